@@ -1,0 +1,128 @@
+//! The one error type of `handfit-core`.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `handfit-core`.
+///
+/// Every variant carries the offending values so that the message alone tells
+/// the user what to fix.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum CoreError {
+    /// A vector or matrix had the wrong size.
+    #[error("{what}: expected size {expected}, got {got}")]
+    DimensionMismatch {
+        /// What was being checked.
+        what: String,
+        /// The size required.
+        expected: usize,
+        /// The size given.
+        got: usize,
+    },
+    /// A value that must be finite was NaN or infinite.
+    #[error("{what}: value at index {index} is not finite ({value})")]
+    NonFinite {
+        /// What was being checked.
+        what: String,
+        /// Index of the first offending value.
+        index: usize,
+        /// The value itself.
+        value: f64,
+    },
+    /// A state name that the model does not have.
+    #[error("unknown state name {name:?} (the model has {dim} states, e.g. {example:?})")]
+    UnknownName {
+        /// The name given.
+        name: String,
+        /// State dimension of the model.
+        dim: usize,
+        /// One valid name, as a hint.
+        example: String,
+    },
+    /// A constraint whose lower bound exceeds its upper bound.
+    #[error("constraint {label:?}: lower bound {lower} exceeds upper bound {upper}")]
+    EmptyBounds {
+        /// The constraint's label.
+        label: String,
+        /// Lower bound.
+        lower: f64,
+        /// Upper bound.
+        upper: f64,
+    },
+    /// A constraint that is malformed (no terms, zero coefficients, no bound, NaN, ...).
+    #[error("constraint {label:?}: {reason}")]
+    InvalidConstraint {
+        /// The constraint's label.
+        label: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The constraint set admits no state at all.
+    #[error("infeasible constraints: {reason}")]
+    Infeasible {
+        /// Which constraints contradict each other, and how.
+        reason: String,
+    },
+    /// A covariance that is not symmetric positive definite.
+    #[error("{what} is not symmetric positive definite: {reason}")]
+    NotPositiveDefinite {
+        /// Which covariance.
+        what: String,
+        /// Why (asymmetry, failed Cholesky factorisation, ...).
+        reason: String,
+    },
+    /// A model that cannot be used (no fingers, a bad rest rotation, ...).
+    #[error("invalid hand model: {0}")]
+    InvalidModel(String),
+    /// A configuration value out of its documented range.
+    #[error("invalid parameter {name}: {reason} (got {value})")]
+    InvalidParameter {
+        /// The parameter.
+        name: String,
+        /// Its allowed range.
+        reason: String,
+        /// The value given.
+        value: f64,
+    },
+    /// A TOML document that could not be parsed or does not have the expected shape.
+    #[error("cannot parse {what}: {message}")]
+    Parse {
+        /// What was being parsed (a file path or "model TOML").
+        what: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A file that could not be read or written.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating system's message.
+        message: String,
+    },
+    /// The filter broke down numerically (a covariance lost positive definiteness, an
+    /// innovation covariance became singular, a truncation had zero mass).
+    #[error("numerical breakdown in {stage}: {reason}")]
+    Numerical {
+        /// Which stage of the step.
+        stage: String,
+        /// What happened.
+        reason: String,
+    },
+}
+
+/// Result alias of `handfit-core`.
+pub type Result<T> = std::result::Result<T, CoreError>;
+
+impl CoreError {
+    pub(crate) fn dim(what: impl Into<String>, expected: usize, got: usize) -> Self {
+        CoreError::DimensionMismatch { what: what.into(), expected, got }
+    }
+}
+
+/// Checks that every value is finite; the error names the first offender.
+pub(crate) fn check_finite(what: &str, values: &[f64]) -> Result<()> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(CoreError::NonFinite { what: what.to_string(), index, value: values[index] }),
+    }
+}

@@ -1,0 +1,9 @@
+//! handfit-core
+#![forbid(unsafe_code)]
+pub mod error;
+pub mod geometry;
+pub mod layout;
+pub mod measurement;
+pub mod model;
+pub mod observation;
+pub mod truncnorm;

@@ -1,0 +1,241 @@
+//! The observation record of DESIGN.md §4: every entry optional.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{CoreError, Result};
+
+/// An observed image point (px), with an optional per-entry noise std (px) that
+/// overrides the tracker's `ObsNoise::position` for this entry.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PointObs {
+    /// Horizontal image coordinate (px, rightward).
+    pub u: f64,
+    /// Vertical image coordinate (px, downward).
+    pub v: f64,
+    /// Noise std for this entry (px); `None` uses the tracker's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std: Option<f64>,
+}
+
+/// An observed directed line `(α, ρ)`: `α = atan2(z_v, z_u)` of its direction (rad),
+/// `ρ = (z_v p_u − z_u p_v)/|z|` for a point p on it (px); optional per-entry stds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LineObs {
+    /// Direction angle (rad), in (−π, π].
+    pub alpha: f64,
+    /// Signed offset (px).
+    pub rho: f64,
+    /// Noise std of α (rad); `None` uses the tracker's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std_alpha: Option<f64>,
+    /// Noise std of ρ (px); `None` uses the tracker's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std_rho: Option<f64>,
+}
+
+impl PointObs {
+    /// A point with the default noise.
+    pub fn new(u: f64, v: f64) -> Self {
+        PointObs { u, v, std: None }
+    }
+}
+
+impl LineObs {
+    /// A line with the default noise.
+    pub fn new(alpha: f64, rho: f64) -> Self {
+        LineObs { alpha, rho, std_alpha: None, std_rho: None }
+    }
+}
+
+/// One frame's observations. Missing (occluded, not found) entries are `None`.
+///
+/// `joints` and `axes` are either empty (nothing of that kind observed) or hold one
+/// `[_; 4]` array per finger (j = 0 knuckle .. 3 fingertip, resp. segment j).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Observation {
+    /// Wrist image position `t`.
+    pub wrist: Option<PointObs>,
+    /// Projected joint points `p_fj`.
+    pub joints: Vec<[Option<PointObs>; 4]>,
+    /// Segment axes: j ≥ 1 the line through `p_f(j−1) → p_fj`, j = 0 the line wrist → knuckle.
+    pub axes: Vec<[Option<LineObs>; 4]>,
+    /// Palm long edges (e = 0 at z = −w/2, e = 1 at +w/2), directed wrist → knuckles.
+    pub palm_lines: [Option<LineObs>; 2],
+}
+
+/// What one scalar entry of an observation is (for diagnostics and noise selection).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum EntryId {
+    /// Wrist coordinate c (0 = u, 1 = v).
+    Wrist(u8),
+    /// Joint point `p_fj`, coordinate c.
+    Joint {
+        /// Finger.
+        f: u8,
+        /// Joint (3 = fingertip).
+        j: u8,
+        /// 0 = u, 1 = v.
+        c: u8,
+    },
+    /// Segment axis of finger f, segment j; c = 0 is α, 1 is ρ.
+    Axis {
+        /// Finger.
+        f: u8,
+        /// Segment.
+        j: u8,
+        /// 0 = α, 1 = ρ.
+        c: u8,
+    },
+    /// Palm edge e; c = 0 is α, 1 is ρ.
+    PalmLine {
+        /// Edge.
+        e: u8,
+        /// 0 = α, 1 = ρ.
+        c: u8,
+    },
+}
+
+impl EntryId {
+    /// Whether this entry is an angle (innovations wrap to (−π, π]).
+    pub fn is_angle(&self) -> bool {
+        matches!(self, EntryId::Axis { c: 0, .. } | EntryId::PalmLine { c: 0, .. })
+    }
+    /// A short label such as `"axis_1_2.alpha"` or `"joint_0_3.u"`.
+    pub fn label(&self) -> String {
+        let uv = |c: u8| if c == 0 { "u" } else { "v" };
+        let ar = |c: u8| if c == 0 { "alpha" } else { "rho" };
+        match *self {
+            EntryId::Wrist(c) => format!("wrist.{}", uv(c)),
+            EntryId::Joint { f, j, c } => format!("joint_{f}_{j}.{}", uv(c)),
+            EntryId::Axis { f, j, c } => format!("axis_{f}_{j}.{}", ar(c)),
+            EntryId::PalmLine { e, c } => format!("palm_line_{e}.{}", ar(c)),
+        }
+    }
+}
+
+fn check_std(what: &str, s: Option<f64>) -> Result<()> {
+    match s {
+        Some(v) if !(v.is_finite() && v > 0.0) => Err(CoreError::InvalidParameter {
+            name: what.to_string(),
+            reason: "a per-entry noise std must be positive and finite".into(),
+            value: v,
+        }),
+        _ => Ok(()),
+    }
+}
+
+fn check_value(what: String, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(CoreError::NonFinite { what, index: 0, value: v })
+    }
+}
+
+impl Observation {
+    /// An observation with nothing in it (a pure prediction step).
+    pub fn empty() -> Self {
+        Observation::default()
+    }
+
+    /// Number of scalar entries present.
+    pub fn scalar_count(&self) -> usize {
+        let points = self.wrist.is_some() as usize + self.joints.iter().flatten().filter(|p| p.is_some()).count();
+        let lines = self.axes.iter().flatten().filter(|l| l.is_some()).count() + self.palm_lines.iter().flatten().count();
+        2 * (points + lines)
+    }
+
+    /// Whether no entry is present.
+    pub fn is_empty(&self) -> bool {
+        self.scalar_count() == 0
+    }
+
+    /// Checks the record against a model with `fingers` fingers: `joints`/`axes` empty or
+    /// of length `fingers`, every present value finite, every per-entry std positive.
+    pub fn validate(&self, fingers: usize) -> Result<()> {
+        for (what, len) in [("observation joints", self.joints.len()), ("observation axes", self.axes.len())] {
+            if len != 0 && len != fingers {
+                return Err(CoreError::dim(format!("{what} (fingers)"), fingers, len));
+            }
+        }
+        let point = |name: String, p: &PointObs| -> Result<()> {
+            check_value(format!("{name}.u"), p.u)?;
+            check_value(format!("{name}.v"), p.v)?;
+            check_std(&format!("{name}.std"), p.std)
+        };
+        let line = |name: String, l: &LineObs| -> Result<()> {
+            check_value(format!("{name}.alpha"), l.alpha)?;
+            check_value(format!("{name}.rho"), l.rho)?;
+            check_std(&format!("{name}.std_alpha"), l.std_alpha)?;
+            check_std(&format!("{name}.std_rho"), l.std_rho)
+        };
+        if let Some(p) = &self.wrist {
+            point("wrist".into(), p)?;
+        }
+        for (f, js) in self.joints.iter().enumerate() {
+            for (j, p) in js.iter().enumerate() {
+                if let Some(p) = p {
+                    point(format!("joints[{f}][{j}]"), p)?;
+                }
+            }
+        }
+        for (f, ls) in self.axes.iter().enumerate() {
+            for (j, l) in ls.iter().enumerate() {
+                if let Some(l) = l {
+                    line(format!("axes[{f}][{j}]"), l)?;
+                }
+            }
+        }
+        for (e, l) in self.palm_lines.iter().enumerate() {
+            if let Some(l) = l {
+                line(format!("palm_lines[{e}]"), l)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    let mut r = a % (2.0 * PI);
+    if r <= -PI {
+        r += 2.0 * PI;
+    } else if r > PI {
+        r -= 2.0 * PI;
+    }
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn wrap_range() {
+        for a in [-10.0, -PI, -PI + 1e-9, 0.0, PI, PI + 1e-9, 3.0 * PI, 7.5] {
+            let w = wrap_angle(a);
+            assert!(w > -PI && w <= PI, "{a} -> {w}");
+            assert!(((a - w) / (2.0 * PI)).fract().abs() < 1e-9 || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9);
+        }
+        assert_eq!(wrap_angle(-PI), PI);
+    }
+
+    #[test]
+    fn counts_and_validation() {
+        let mut o = Observation::empty();
+        assert!(o.is_empty());
+        o.wrist = Some(PointObs::new(1.0, 2.0));
+        o.joints = vec![[None, None, None, Some(PointObs::new(3.0, 4.0))]; 2];
+        o.palm_lines[1] = Some(LineObs::new(0.1, 5.0));
+        assert_eq!(o.scalar_count(), 2 + 4 + 2);
+        o.validate(2).unwrap();
+        assert!(matches!(o.validate(3), Err(CoreError::DimensionMismatch { .. })));
+        o.joints[1][3] = Some(PointObs::new(f64::NAN, 4.0));
+        let e = o.validate(2).unwrap_err();
+        assert!(e.to_string().contains("joints[1][3].u"), "{e}");
+        o.joints[1][3] = Some(PointObs { u: 1.0, v: 1.0, std: Some(-1.0) });
+        assert!(matches!(o.validate(2), Err(CoreError::InvalidParameter { .. })));
+    }
+}

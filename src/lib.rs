@@ -1,0 +1,2 @@
+//! handfit facade
+pub use handfit_core as core;
