@@ -1,0 +1,209 @@
+use super::*;
+use crate::model::HandModel;
+
+fn l2() -> StateLayout {
+    StateLayout::new(2)
+}
+
+#[test]
+fn table1_has_the_papers_rows() {
+    let l = l2();
+    let s = ConstraintSet::paper_table1(&l).unwrap();
+    // 2 + 2 + 6 + 1 pose rows; 2×5 + 3 shape rows; 3 palm rows.
+    assert_eq!(s.len(), 11 + 13 + 3);
+    let find = |label: &str| {
+        s.iter()
+            .find(|c| c.label == label)
+            .unwrap_or_else(|| panic!("{label}"))
+    };
+    let t = find("theta_0_0");
+    assert!((t.lower + 20f64.to_radians()).abs() < 1e-15 && t.upper == 0.0);
+    let t = find("theta_1_0");
+    assert!(t.lower == 0.0 && (t.upper - 20f64.to_radians()).abs() < 1e-15);
+    let d = find("|theta_0_1 - theta_1_1|");
+    assert!((d.upper - 35f64.to_radians()).abs() < 1e-15 && d.lower == -d.upper);
+    let r = find("r_1_1 - r_1_2");
+    assert_eq!((r.lower, r.upper), (0.0, 30.0));
+    assert_eq!(r.indices, &[l.r(1, 1), l.r(1, 2)]);
+    assert_eq!(r.coefficients, &[1.0, -1.0]);
+    assert_eq!(find("|r_0_3 - r_1_3|").upper, 5.0);
+    assert_eq!((find("r_0_3").lower, find("r_0_3").upper), (25.0, 50.0));
+    assert_eq!((find("palm_h").lower, find("palm_h").upper), (50.0, 130.0));
+    s.check_feasible().unwrap();
+    assert!(ConstraintSet::paper_table1(&StateLayout::new(5)).is_err());
+    HandModel::five_finger()
+        .default_constraints()
+        .unwrap()
+        .check_feasible()
+        .unwrap();
+}
+
+#[test]
+fn values_and_violation() {
+    let l = l2();
+    let s = ConstraintSet::paper_table1(&l).unwrap();
+    let mut x = vec![0.0; l.dim()];
+    for f in 0..2 {
+        x[l.r(f, 1)] = 60.0;
+        x[l.r(f, 2)] = 40.0;
+        x[l.r(f, 3)] = 35.0;
+    }
+    x[l.palm_w()] = 80.0;
+    x[l.palm_h()] = 90.0;
+    x[l.palm_d()] = 20.0;
+    assert_eq!(s.max_violation(&x), 0.0);
+    x[l.r(0, 3)] = 52.0; // violates r ≤ 50 by 2 and |r_0_2 − r_0_3| ≤ 10 by 2, |r_0_3 − r_1_3| ≤ 5 by 12
+    assert!((s.max_violation(&x) - 12.0).abs() < 1e-12);
+}
+
+#[test]
+fn validation_errors() {
+    let l = l2();
+    let mut s = ConstraintSet::for_layout(&l);
+    assert!(matches!(
+        s.bound(&l, "r_9_1", Some(0.0), None),
+        Err(CoreError::UnknownName { .. })
+    ));
+    assert!(matches!(
+        s.bound(&l, "r_0_1", Some(5.0), Some(1.0)),
+        Err(CoreError::EmptyBounds { .. })
+    ));
+    assert!(matches!(
+        s.bound(&l, "r_0_1", Some(f64::NAN), None),
+        Err(CoreError::InvalidConstraint { .. })
+    ));
+    assert!(matches!(
+        s.bound(&l, "r_0_1", None, None),
+        Err(CoreError::InvalidConstraint { .. })
+    ));
+    assert!(matches!(
+        s.abs_difference(&l, "r_0_1", "r_0_2", -1.0),
+        Err(CoreError::InvalidConstraint { .. })
+    ));
+    assert!(matches!(
+        s.linear(
+            &l,
+            "zero",
+            &[("r_0_1", 1.0), ("r_0_1", -1.0)],
+            Some(0.0),
+            None
+        ),
+        Err(CoreError::InvalidConstraint { .. })
+    ));
+    assert!(s.is_empty());
+    // Duplicates are summed.
+    s.linear(
+        &l,
+        "twice",
+        &[("r_0_1", 1.0), ("r_0_1", 1.0)],
+        None,
+        Some(10.0),
+    )
+    .unwrap();
+    assert_eq!(s.get(0).coefficients, &[2.0]);
+}
+
+#[test]
+fn infeasibility_is_detected() {
+    let l = l2();
+    let mut s = ConstraintSet::for_layout(&l);
+    s.bound(&l, "r_0_1", Some(55.0), Some(70.0)).unwrap();
+    s.bound(&l, "r_0_1", Some(75.0), None).unwrap();
+    assert!(matches!(
+        s.check_feasible(),
+        Err(CoreError::Infeasible { .. })
+    ));
+    let mut s = ConstraintSet::for_layout(&l);
+    s.bound(&l, "r_0_1", Some(55.0), Some(70.0)).unwrap();
+    s.bound(&l, "r_0_2", Some(30.0), Some(50.0)).unwrap();
+    s.difference(&l, "r_0_1", "r_0_2", Some(45.0), None)
+        .unwrap();
+    let e = s.check_feasible().unwrap_err();
+    assert!(e.to_string().contains("r_0_1 - r_0_2"), "{e}");
+}
+
+#[test]
+fn dense_round_trip() {
+    let l = l2();
+    let s = ConstraintSet::paper_table1(&l).unwrap();
+    let (phi, lo, hi) = s.to_dense();
+    let back = ConstraintSet::from_dense(&phi, &lo, &hi).unwrap();
+    assert_eq!(back.len(), s.len());
+    for (a, b) in s.iter().zip(back.iter()) {
+        assert_eq!(
+            (a.indices, a.coefficients, a.lower, a.upper),
+            (b.indices, b.coefficients, b.lower, b.upper)
+        );
+    }
+    assert!(ConstraintSet::from_dense(&phi, &lo[1..], &hi).is_err());
+}
+
+#[test]
+fn toml_by_name_with_degrees() {
+    let l = l2();
+    let text = r#"
+[[constraint]]
+entry = "theta_0_1"
+lower_deg = 0.0
+upper_deg = 90.0
+
+[[constraint]]
+difference = ["r_0_1", "r_0_2"]
+lower = 0.0
+upper = 30.0
+
+[[constraint]]
+abs_difference = ["theta_0_2", "theta_0_3"]
+max_deg = 10.0
+
+[[constraint]]
+label = "total"
+terms = { r_0_1 = 1.0, r_0_2 = 1.0 }
+upper = 160.0
+"#;
+    let s = ConstraintSet::from_toml_str(text, &l).unwrap();
+    assert_eq!(s.len(), 4);
+    assert!((s.get(0).upper - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+    assert!((s.get(2).lower + 10f64.to_radians()).abs() < 1e-15);
+    assert_eq!(s.get(3).label, "total");
+    // Round trip through the serialiser.
+    let t1 = ConstraintSet::paper_table1(&l).unwrap();
+    let back = ConstraintSet::from_toml_str(&t1.to_toml_string(&l), &l).unwrap();
+    assert_eq!(back, t1);
+}
+
+#[test]
+fn toml_errors_are_clear() {
+    let l = l2();
+    let err = |t: &str| ConstraintSet::from_toml_str(t, &l).unwrap_err();
+    assert!(matches!(
+        err("[[constraint]]\nentry = \"r_7_1\"\nlower = 1.0\n"),
+        CoreError::UnknownName { .. }
+    ));
+    let e = err("[[constraint]]\nentry = \"r_0_1\"\nlower_deg = 1.0\n");
+    assert!(e.to_string().contains("_deg"), "{e}");
+    assert!(matches!(
+        err("[[constraint]]\nentry = \"r_0_1\"\nlower = 9.0\nupper = 1.0\n"),
+        CoreError::EmptyBounds { .. }
+    ));
+    assert!(matches!(
+        err("[[constraint]]\nentry = \"r_0_1\"\nbogus = 1\n"),
+        CoreError::Parse { .. }
+    ));
+    assert!(matches!(
+        err(
+            "[[constraint]]\nentry = \"r_0_1\"\ndifference = [\"r_0_1\", \"r_0_2\"]\nlower = 1.0\n"
+        ),
+        CoreError::InvalidConstraint { .. }
+    ));
+    assert!(matches!(
+        err("[[constraint]]\nabs_difference = [\"r_0_1\", \"r_0_2\"]\n"),
+        CoreError::InvalidConstraint { .. }
+    ));
+    assert!(matches!(
+        err("[[constraint]]\nentry = \"r_0_1\"\nlower = 80.0\n[[constraint]]\nentry = \"r_0_1\"\nupper = 70.0\n"),
+        CoreError::Infeasible { .. }
+    ));
+    let e = ConstraintSet::from_toml_file("/no/such/file.toml", &l).unwrap_err();
+    assert!(matches!(e, CoreError::Io { .. }) && e.to_string().contains("/no/such/file.toml"));
+}

@@ -1,0 +1,549 @@
+//! The constrained EKF tracker with multiple hypotheses (DESIGN.md §7, paper §4–5).
+//!
+//! Per frame and per hypothesis: predict (constant velocity) → truncate the prediction
+//! by the constraints → EKF update with the present entries. Where a segment is
+//! ambiguous in depth ([`ambiguity`]), a depth-mirrored hypothesis is spawned and both
+//! are updated; hypotheses violating a constraint by more than the rejection threshold
+//! are rejected, survivors truncated, weights updated from the innovation likelihood,
+//! near-duplicates merged and the count capped. The reported estimate is the most
+//! probable hypothesis.
+//!
+//! [`Tracker::advance`] is the allocation-free core (after warm-up, with one
+//! hypothesis); [`Tracker::step`] also builds an [`Estimate`].
+
+pub mod ambiguity;
+mod estimate;
+mod fixed_scale;
+mod hypotheses;
+mod noise;
+mod update;
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, ScaleFreeLength, StepDiagnostics};
+pub use fixed_scale::FIXED_SCALE_REL_STD;
+pub use noise::{ObsNoise, ProcessNoise, SHAPE_VARIANCE_FLOOR};
+pub use update::UpdateMethod;
+
+use crate::constraints::ConstraintSet;
+use crate::error::{check_finite, CoreError, Result};
+use crate::layout::StateLayout;
+use crate::model::HandModel;
+use crate::observation::Observation;
+use crate::truncation::{truncate_sequential, ActedConstraint, TruncationWorkspace, DEFAULT_SKIP};
+
+/// Relative asymmetry `max|P − Pᵀ| / max|P|` tolerated in a user-given covariance.
+pub const SYMMETRY_TOLERANCE: f64 = 1e-9;
+
+/// Tracker settings. Every field has a documented default ([`TrackerConfig::default`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackerConfig {
+    /// Process noise (default [`ProcessNoise::default`]).
+    pub process_noise: ProcessNoise,
+    /// Observation noise assumed by the filter (default [`ObsNoise::default`]).
+    pub obs_noise: ObsNoise,
+    /// Truncation skip threshold c_skip (default 3).
+    pub skip: f64,
+    /// Most hypotheses kept (default 4; 1 disables the multiple-hypothesis logic).
+    pub max_hypotheses: usize,
+    /// Known weak-perspective scale `s = |q|²` to hold fixed (default: free).
+    pub fixed_scale: Option<f64>,
+    /// κ below which a segment is depth-ambiguous (default 0.25, see [`ambiguity`]).
+    pub ambiguity_threshold: f64,
+    /// A hypothesis whose mean violates a constraint by more than this many of its std
+    /// is rejected (default 3).
+    pub reject_threshold: f64,
+    /// Two hypotheses merge when no state entry differs by more than this many
+    /// (pooled) standard deviations (default 1).
+    pub merge_distance: f64,
+    /// Hypotheses whose normalised weight falls below this are pruned (default 1e-3).
+    pub prune_weight: f64,
+    /// Linearisation of the update (default: iterated, 3 linearisations).
+    pub update: UpdateMethod,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        TrackerConfig {
+            process_noise: ProcessNoise::default(),
+            obs_noise: ObsNoise::default(),
+            skip: DEFAULT_SKIP,
+            max_hypotheses: 4,
+            fixed_scale: None,
+            ambiguity_threshold: ambiguity::DEFAULT_AMBIGUITY_THRESHOLD,
+            reject_threshold: 3.0,
+            merge_distance: 1.0,
+            prune_weight: 1e-3,
+            update: UpdateMethod::default(),
+        }
+    }
+}
+
+impl TrackerConfig {
+    fn validate(&self) -> Result<()> {
+        self.process_noise.validate()?;
+        self.obs_noise.validate()?;
+        let positive = |name: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(CoreError::InvalidParameter { name: name.into(), reason: "must be positive and finite".into(), value: v })
+            }
+        };
+        positive("skip", self.skip)?;
+        positive("reject_threshold", self.reject_threshold)?;
+        positive("merge_distance", self.merge_distance)?;
+        if !(0.0..1.0).contains(&self.prune_weight) {
+            return Err(CoreError::InvalidParameter { name: "prune_weight".into(), reason: "must be in [0, 1)".into(), value: self.prune_weight });
+        }
+        if !(0.0..=1.0).contains(&self.ambiguity_threshold) {
+            return Err(CoreError::InvalidParameter { name: "ambiguity_threshold".into(), reason: "must be in [0, 1]".into(), value: self.ambiguity_threshold });
+        }
+        if self.max_hypotheses == 0 {
+            return Err(CoreError::InvalidParameter { name: "max_hypotheses".into(), reason: "must be at least 1".into(), value: 0.0 });
+        }
+        if let Some(s) = self.fixed_scale {
+            positive("fixed_scale", s)?;
+        }
+        if let UpdateMethod::Iterated { max_iterations, tolerance } = self.update {
+            if max_iterations == 0 || !(tolerance >= 0.0) {
+                return Err(CoreError::InvalidParameter { name: "update".into(), reason: "iterations ≥ 1 and tolerance ≥ 0".into(), value: tolerance });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One hypothesis with its buffers (kept for reuse when it dies).
+#[derive(Debug, Clone)]
+pub(crate) struct Hypothesis {
+    pub id: u64,
+    pub log_weight: f64,
+    pub mean: DVector<f64>,
+    pub cov: DMatrix<f64>,
+    pub prior_mean: DVector<f64>,
+    pub prior_cov: DMatrix<f64>,
+    pub acted: Vec<ActedConstraint>,
+    pub acted_after: Vec<ActedConstraint>,
+    pub out_mean: DVector<f64>,
+    pub out_cov: DMatrix<f64>,
+    pub acted_static: Vec<ActedConstraint>,
+    pub log_z_static: f64,
+    pub skipped: usize,
+    pub iterations: usize,
+    pub log_likelihood: f64,
+}
+
+impl Hypothesis {
+    fn new(id: u64, mean: DVector<f64>, cov: DMatrix<f64>) -> Self {
+        Hypothesis {
+            id,
+            log_weight: 0.0,
+            out_mean: mean.clone(),
+            out_cov: cov.clone(),
+            prior_mean: mean.clone(),
+            prior_cov: cov.clone(),
+            mean,
+            cov,
+            acted: Vec::new(),
+            acted_after: Vec::new(),
+            acted_static: Vec::new(),
+            log_z_static: 0.0,
+            skipped: 0,
+            iterations: 0,
+            log_likelihood: 0.0,
+        }
+    }
+    fn copy_from(&mut self, other: &Hypothesis) {
+        self.log_weight = other.log_weight;
+        self.mean.copy_from(&other.mean);
+        self.cov.copy_from(&other.cov);
+        self.prior_mean.copy_from(&other.prior_mean);
+        self.prior_cov.copy_from(&other.prior_cov);
+        self.acted.clone_from(&other.acted);
+        self.acted_after.clear();
+        self.out_mean.copy_from(&other.out_mean);
+        self.out_cov.copy_from(&other.out_cov);
+        self.acted_static.clone_from(&other.acted_static);
+        self.log_z_static = other.log_z_static;
+        self.skipped = other.skipped;
+        self.iterations = other.iterations;
+        self.log_likelihood = other.log_likelihood;
+    }
+}
+
+/// The constrained multiple-hypothesis EKF.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    model: HandModel,
+    layout: StateLayout,
+    constraints: ConstraintSet,
+    dynamic: SplitSet,
+    static_: SplitSet,
+    config: TrackerConfig,
+    lin_mean: DVector<f64>,
+    lin_cov: DMatrix<f64>,
+    scratch_acted: Vec<ActedConstraint>,
+    hyps: Vec<Hypothesis>,
+    spare: Vec<Hypothesis>,
+    next_id: u64,
+    frame: usize,
+    trunc_ws: TruncationWorkspace,
+    upd_ws: update::UpdateWorkspace,
+    events: Vec<HypothesisEvent>,
+    last_obs: Observation,
+}
+
+/// A subset of the user's constraints with the map back to their indices.
+#[derive(Debug, Clone)]
+pub(crate) struct SplitSet {
+    pub set: ConstraintSet,
+    pub index: Vec<usize>,
+}
+
+impl SplitSet {
+    fn from_filter(all: &ConstraintSet, keep: impl Fn(&crate::constraints::ConstraintRef<'_>) -> bool) -> Self {
+        let mut set = ConstraintSet::new(all.dim());
+        let mut index = Vec::new();
+        for (k, c) in all.iter().enumerate().filter(|(_, c)| keep(c)) {
+            // The constraint was valid in `all`, so it is valid here.
+            let _ = set.push(crate::constraints::Constraint {
+                label: c.label.to_string(),
+                terms: c.terms().collect(),
+                lower: c.lower.is_finite().then_some(c.lower),
+                upper: c.upper.is_finite().then_some(c.upper),
+            });
+            index.push(k);
+        }
+        SplitSet { set, index }
+    }
+    /// Rewrites the acted constraints' indices to the user's numbering.
+    pub fn renumber(&self, acted: &mut [ActedConstraint]) {
+        for a in acted {
+            a.index = self.index[a.index];
+        }
+    }
+}
+
+/// Checks a user-given mean and covariance for a model; returns the covariance made exactly
+/// symmetric.
+pub fn validate_gaussian(layout: &StateLayout, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    let d = layout.dim();
+    if mean.len() != d {
+        return Err(CoreError::dim("initial mean", d, mean.len()));
+    }
+    if cov.nrows() != d || cov.ncols() != d {
+        return Err(CoreError::dim("initial covariance (rows × cols)", d, if cov.nrows() != d { cov.nrows() } else { cov.ncols() }));
+    }
+    check_finite("initial mean", mean.as_slice())?;
+    check_finite("initial covariance", cov.as_slice())?;
+    let scale = cov.amax().max(f64::MIN_POSITIVE);
+    let asym = (cov - cov.transpose()).amax();
+    if asym > SYMMETRY_TOLERANCE * scale {
+        return Err(CoreError::NotPositiveDefinite { what: "initial covariance".into(), reason: format!("not symmetric (max |P − Pᵀ| = {asym:.3e})") });
+    }
+    let sym = (cov + cov.transpose()) * 0.5;
+    if sym.clone().cholesky().is_none() {
+        let worst = (0..d).find(|&i| sym[(i, i)] <= 0.0);
+        let reason = match worst {
+            Some(i) => format!("diagonal entry {} ({}) is {}", i, layout.name(i).unwrap_or_default(), sym[(i, i)]),
+            None => "Cholesky factorisation failed".to_string(),
+        };
+        return Err(CoreError::NotPositiveDefinite { what: "initial covariance".into(), reason });
+    }
+    Ok(sym)
+}
+
+impl Tracker {
+    /// Builds a tracker.
+    ///
+    /// # Errors
+    /// - [`CoreError::InvalidModel`] for a bad model;
+    /// - [`CoreError::DimensionMismatch`] if the constraints, mean or covariance do not
+    ///   fit the model's state dimension;
+    /// - [`CoreError::NonFinite`], [`CoreError::NotPositiveDefinite`] for a bad initial
+    ///   Gaussian;
+    /// - [`CoreError::Infeasible`] for constraints that contradict each other;
+    /// - [`CoreError::InvalidParameter`] for a bad setting.
+    pub fn new(model: HandModel, constraints: ConstraintSet, mean: DVector<f64>, cov: DMatrix<f64>, config: TrackerConfig) -> Result<Self> {
+        model.validate()?;
+        config.validate()?;
+        let layout = model.layout();
+        if constraints.dim() != layout.dim() {
+            return Err(CoreError::dim("constraint set", layout.dim(), constraints.dim()));
+        }
+        constraints.check_feasible()?;
+        let cov = validate_gaussian(&layout, &mean, &cov)?;
+        let s: f64 = layout.quaternion().map(|i| mean[i] * mean[i]).sum();
+        if !(s > 0.0) {
+            return Err(CoreError::InvalidParameter { name: "initial mean q".into(), reason: "the quaternion must be non-zero".into(), value: s });
+        }
+        let mut hyp = Hypothesis::new(0, mean, cov);
+        let mut b = Vec::new();
+        if let Some(s0) = config.fixed_scale {
+            fixed_scale::enforce_fixed_scale(&mut hyp.mean, &mut hyp.cov, &layout, s0, &mut b);
+        }
+        let mut hyps = Vec::with_capacity(2 * config.max_hypotheses);
+        hyps.push(hyp);
+        let shape_start = layout.shape().start;
+        let dynamic = SplitSet::from_filter(&constraints, |c| c.indices.iter().any(|&i| i < shape_start));
+        let static_ = SplitSet::from_filter(&constraints, |c| c.indices.iter().all(|&i| i >= shape_start));
+        let d = layout.dim();
+        let mut t = Tracker {
+            model,
+            layout,
+            constraints,
+            dynamic,
+            static_,
+            config,
+            lin_mean: DVector::zeros(d),
+            lin_cov: DMatrix::zeros(d, d),
+            scratch_acted: Vec::new(),
+            hyps,
+            spare: Vec::new(),
+            next_id: 1,
+            frame: 0,
+            trunc_ws: TruncationWorkspace::default(),
+            upd_ws: update::UpdateWorkspace::default(),
+            events: Vec::new(),
+            last_obs: Observation::empty(),
+        };
+        t.finish()?;
+        Ok(t)
+    }
+
+    /// The model.
+    pub fn model(&self) -> &HandModel {
+        &self.model
+    }
+    /// The constraint set.
+    pub fn constraints(&self) -> &ConstraintSet {
+        &self.constraints
+    }
+    /// The settings.
+    pub fn config(&self) -> &TrackerConfig {
+        &self.config
+    }
+    /// The state layout.
+    pub fn layout(&self) -> StateLayout {
+        self.layout
+    }
+    /// Number of steps taken.
+    pub fn frame(&self) -> usize {
+        self.frame
+    }
+    /// Number of live hypotheses.
+    pub fn hypothesis_count(&self) -> usize {
+        self.hyps.len()
+    }
+    /// Mean of the most probable hypothesis (with the shape constraints applied).
+    pub fn mean(&self) -> &DVector<f64> {
+        &self.hyps[0].out_mean
+    }
+    /// Covariance of the most probable hypothesis (with the shape constraints applied).
+    pub fn cov(&self) -> &DMatrix<f64> {
+        &self.hyps[0].out_cov
+    }
+
+    /// Applies the shape-only constraints once to every hypothesis' recursive belief to
+    /// produce the reported belief, and ranks the hypotheses.
+    pub(crate) fn finish(&mut self) -> Result<()> {
+        for h in &mut self.hyps {
+            h.out_mean.copy_from(&h.mean);
+            h.out_cov.copy_from(&h.cov);
+            truncate_sequential(&mut h.out_mean, &mut h.out_cov, &self.static_.set, self.config.skip, &mut self.trunc_ws, &mut h.acted_static)?;
+            h.log_z_static = h.acted_static.iter().map(|a| crate::truncnorm::log_normal_mass(a.alpha, a.beta)).sum();
+        }
+        self.hyps.sort_by(|a, b| (b.log_weight + b.log_z_static).total_cmp(&(a.log_weight + a.log_z_static)));
+        Ok(())
+    }
+
+    /// The recursion's linearisation point for hypothesis `i`: its prior with the shape
+    /// constraints applied (into `lin_mean`).
+    pub(crate) fn linearisation_point(&mut self, i: usize) -> Result<()> {
+        let h = &self.hyps[i];
+        self.lin_mean.copy_from(&h.mean);
+        self.lin_cov.copy_from(&h.cov);
+        truncate_sequential(&mut self.lin_mean, &mut self.lin_cov, &self.static_.set, self.config.skip, &mut self.trunc_ws, &mut self.scratch_acted)
+    }
+
+    /// Prediction of every hypothesis: `x ← A x`, `P ← A P Aᵀ + U` (and the fixed-scale
+    /// projection when the scale is fixed). Increments the frame counter.
+    pub fn predict(&mut self) {
+        self.events.clear();
+        let b = &mut self.upd_ws.b;
+        for h in &mut self.hyps {
+            noise::predict_in_place(&mut h.mean, &mut h.cov, &self.layout, &self.config.process_noise);
+            if let Some(s0) = self.config.fixed_scale {
+                fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &self.layout, s0, b);
+            }
+            h.acted.clear();
+            h.acted_after.clear();
+        }
+        self.frame += 1;
+    }
+
+    /// Truncation of every hypothesis by the constraints (DESIGN.md §6). The probability
+    /// mass each cut keeps enters the hypothesis weight.
+    pub fn truncate(&mut self) -> Result<()> {
+        for h in &mut self.hyps {
+            truncate_sequential(&mut h.mean, &mut h.cov, &self.dynamic.set, self.config.skip, &mut self.trunc_ws, &mut h.acted)?;
+            for a in &h.acted {
+                h.log_weight += crate::truncnorm::log_normal_mass(a.alpha, a.beta);
+            }
+        }
+        Ok(())
+    }
+
+    /// Measurement update of every hypothesis with the present entries of `obs`,
+    /// including hypothesis creation, rejection, survivor truncation, weighting, merging
+    /// and capping. An empty observation changes nothing.
+    ///
+    /// # Errors
+    /// [`CoreError::DimensionMismatch`] / [`CoreError::NonFinite`] /
+    /// [`CoreError::InvalidParameter`] for a bad observation (the tracker is left
+    /// unchanged); [`CoreError::Numerical`] on numerical breakdown.
+    pub fn update(&mut self, obs: &Observation) -> Result<()> {
+        obs.validate(self.model.finger_count())?;
+        copy_observation(&mut self.last_obs, obs);
+        for h in &mut self.hyps {
+            h.prior_mean.copy_from(&h.mean);
+            h.prior_cov.copy_from(&h.cov);
+            h.skipped = 0;
+            h.iterations = 0;
+            h.log_likelihood = 0.0;
+        }
+        if !obs.is_empty() {
+            self.update_hypotheses(obs)?;
+        }
+        self.finish()
+    }
+
+    /// One full step without building an [`Estimate`]: predict → truncate → update.
+    /// Allocation free in steady state with one hypothesis.
+    pub fn advance(&mut self, obs: &Observation) -> Result<()> {
+        obs.validate(self.model.finger_count())?;
+        self.predict();
+        self.truncate()?;
+        self.update(obs)
+    }
+
+    /// One full step (predict → truncate → update) returning the estimate.
+    pub fn step(&mut self, obs: &Observation) -> Result<Estimate> {
+        self.advance(obs)?;
+        Ok(self.estimate())
+    }
+
+    /// The current estimate: the most probable hypothesis, all hypotheses and the latest
+    /// step's diagnostics.
+    pub fn estimate(&self) -> Estimate {
+        let best = &self.hyps[0];
+        let (scale, scale_std, scale_free) = estimate::scale_quantities(&self.layout, &best.out_mean, &best.out_cov);
+        let top = best.log_weight + best.log_z_static;
+        let total: f64 = self.hyps.iter().map(|h| (h.log_weight + h.log_z_static - top).exp()).sum();
+        let hypotheses = self
+            .hyps
+            .iter()
+            .map(|h| HypothesisSummary {
+                id: h.id,
+                weight: (h.log_weight + h.log_z_static - top).exp() / total,
+                mean: h.out_mean.clone(),
+                cov: h.out_cov.clone(),
+            })
+            .collect();
+        Estimate {
+            frame: self.frame,
+            layout: self.layout,
+            mean: best.out_mean.clone(),
+            cov: best.out_cov.clone(),
+            scale,
+            scale_std,
+            scale_free,
+            hypotheses,
+            diagnostics: self.diagnostics_for(best),
+        }
+    }
+
+    fn diagnostics_for(&self, h: &Hypothesis) -> StepDiagnostics {
+        let mut entries = Vec::new();
+        let mut acted = h.acted.clone();
+        self.dynamic.renumber(&mut acted);
+        let mut shape_acted = h.acted_static.clone();
+        self.static_.renumber(&mut shape_acted);
+        acted.extend(shape_acted);
+        let mut acted_after = h.acted_after.clone();
+        self.dynamic.renumber(&mut acted_after);
+        let mut diag = StepDiagnostics {
+            acted,
+            acted_after_update: acted_after,
+            events: self.events.clone(),
+            skipped_entries: h.skipped,
+            iterations: h.iterations,
+            log_likelihood: h.log_likelihood,
+            ..StepDiagnostics::default()
+        };
+        if self.last_obs.is_empty()
+            || crate::measurement::linearize_into(&self.model, h.prior_mean.as_slice(), &self.last_obs, &mut entries).is_err()
+        {
+            return diag;
+        }
+        let k = entries.len();
+        let d = self.layout.dim();
+        let mut ph = DMatrix::<f64>::zeros(d, k);
+        for (c, e) in entries.iter().enumerate() {
+            for (i, v) in e.row.entries() {
+                for r in 0..d {
+                    ph[(r, c)] += h.prior_cov[(r, i)] * v;
+                }
+            }
+        }
+        let mut s = DMatrix::<f64>::zeros(k, k);
+        for (a, ea) in entries.iter().enumerate() {
+            for b in 0..k {
+                s[(a, b)] = ea.row.entries().map(|(i, v)| v * ph[(i, b)]).sum();
+            }
+            let r = ea.std.unwrap_or_else(|| self.config.obs_noise.std_for(&ea.id));
+            s[(a, a)] += r * r;
+        }
+        let s = (&s + s.transpose()) * 0.5;
+        let nu = DVector::from_iterator(k, entries.iter().map(|e| e.innovation()));
+        diag.nis = s.clone().cholesky().map(|c| nu.dot(&c.solve(&nu))).unwrap_or(f64::NAN);
+        diag.entries = entries.iter().map(|e| e.id).collect();
+        diag.innovation = nu;
+        diag.innovation_cov = s;
+        diag
+    }
+
+    /// Replaces the belief by a single hypothesis N(mean, cov) (validated as in [`new`](Self::new)).
+    pub fn reset(&mut self, mean: DVector<f64>, cov: DMatrix<f64>) -> Result<()> {
+        let cov = validate_gaussian(&self.layout, &mean, &cov)?;
+        while self.hyps.len() > 1 {
+            if let Some(h) = self.hyps.pop() {
+                self.spare.push(h);
+            }
+        }
+        let h = &mut self.hyps[0];
+        h.mean.copy_from(&mean);
+        h.cov.copy_from(&cov);
+        h.log_weight = 0.0;
+        if let Some(s0) = self.config.fixed_scale {
+            fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &self.layout, s0, &mut self.upd_ws.b);
+        }
+        self.events.clear();
+        self.finish()
+    }
+}
+
+fn copy_observation(dst: &mut Observation, src: &Observation) {
+    dst.wrist = src.wrist;
+    dst.joints.clear();
+    dst.joints.extend_from_slice(&src.joints);
+    dst.axes.clear();
+    dst.axes.extend_from_slice(&src.axes);
+    dst.palm_lines = src.palm_lines;
+}
+
+#[cfg(test)]
+mod tests;

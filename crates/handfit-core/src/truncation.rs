@@ -1,0 +1,205 @@
+//! Distribution truncation of a Gaussian by linear constraints (DESIGN.md §6, paper §4.2).
+//!
+//! Each constraint `l ≤ φᵀx ≤ u` cuts N(q, Q) in turn. With `σ = √(φᵀQφ)`,
+//! `α = (l − φᵀq)/σ`, `β = (u − φᵀq)/σ` and the truncated standard normal's mean ν
+//! and variance v on [α, β], the update only changes the direction φ and is rank one:
+//! `g = Qφ/σ`, `q ← q + ν g`, `Q ← Q − (1 − v) g gᵀ` — algebraically equal to the
+//! paper's eigendecomposition form (eq. 19–27, kept here as
+//! [`truncate_reference`] for tests and benchmarks) at O(n²) instead of O(n³).
+
+use nalgebra::{DMatrix, DVector, SymmetricEigen};
+
+use crate::constraints::ConstraintSet;
+use crate::error::{CoreError, Result};
+use crate::truncnorm::truncnorm_moments;
+
+/// Default skip threshold c_skip: a constraint farther than this many standard
+/// deviations on every bounded side is not applied (paper §4.2).
+pub const DEFAULT_SKIP: f64 = 3.0;
+
+/// Variances `φᵀQφ` at or below this (in the constraint's squared units) mean the form is
+/// already known exactly; such a constraint is skipped (it cannot be cut further).
+pub const MIN_FORM_VARIANCE: f64 = 1e-24;
+
+/// Floor on the variance ratio v kept along φ after a cut (an equality or extremely
+/// narrow constraint would otherwise make Q singular).
+pub const MIN_VARIANCE_RATIO: f64 = 1e-12;
+
+/// A constraint that acted during a truncation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActedConstraint {
+    /// Index of the constraint in its set.
+    pub index: usize,
+    /// Normalised lower distance α (−∞ if no lower bound).
+    pub alpha: f64,
+    /// Normalised upper distance β (+∞ if no upper bound).
+    pub beta: f64,
+    /// Mean shift ν along φ, in standard deviations.
+    pub nu: f64,
+    /// Variance ratio v kept along φ (0 < v ≤ 1).
+    pub variance_ratio: f64,
+}
+
+/// Scratch memory for [`truncate_sequential`] (so the per-frame loop allocates nothing).
+#[derive(Debug, Clone, Default)]
+pub struct TruncationWorkspace {
+    g: Vec<f64>,
+}
+
+/// Normalised bounds (α, β) of constraint `k` under N(mean, cov), and σ.
+#[inline]
+fn normalised_bounds(set: &ConstraintSet, k: usize, mean: &[f64], cov: &DMatrix<f64>) -> (f64, f64, f64) {
+    let c = set.get(k);
+    let mut var = 0.0;
+    for (a, (&i, &ci)) in c.indices.iter().zip(c.coefficients).enumerate() {
+        var += ci * ci * cov[(i, i)];
+        for (&j, &cj) in c.indices[..a].iter().zip(c.coefficients) {
+            var += 2.0 * ci * cj * cov[(i, j)];
+        }
+    }
+    let sigma = var.max(0.0).sqrt();
+    let value = c.value(mean);
+    ((c.lower - value) / sigma, (c.upper - value) / sigma, var)
+}
+
+/// Whether a constraint with normalised bounds (α, β) is far on every bounded side.
+#[inline]
+pub fn is_far(alpha: f64, beta: f64, skip: f64) -> bool {
+    (alpha.is_infinite() || alpha < -skip) && (beta.is_infinite() || beta > skip)
+}
+
+/// Truncates N(mean, cov) by every constraint of `set` in order (rank-one form).
+///
+/// Constraints far from the mean ([`is_far`] with `skip`) and forms with no variance are
+/// skipped before any O(n) work. `acted` is cleared and receives the constraints that
+/// cut. Only `cov`'s values are used as given; it stays exactly symmetric.
+///
+/// # Errors
+/// Dimension mismatch, a non-positive or NaN `skip`, or a truncation with no
+/// probability mass left (a NaN moment).
+pub fn truncate_sequential(
+    mean: &mut DVector<f64>,
+    cov: &mut DMatrix<f64>,
+    set: &ConstraintSet,
+    skip: f64,
+    ws: &mut TruncationWorkspace,
+    acted: &mut Vec<ActedConstraint>,
+) -> Result<()> {
+    let d = set.dim();
+    check_sizes(mean, cov, d)?;
+    if !(skip > 0.0) {
+        return Err(CoreError::InvalidParameter { name: "skip".into(), reason: "must be positive".into(), value: skip });
+    }
+    acted.clear();
+    ws.g.resize(d, 0.0);
+    for k in 0..set.len() {
+        let (alpha, beta, var) = normalised_bounds(set, k, mean.as_slice(), cov);
+        if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) {
+            continue;
+        }
+        let m = truncnorm_moments(alpha, beta).ok_or_else(|| CoreError::Numerical {
+            stage: "truncation".into(),
+            reason: format!("constraint {:?}: no moments for α = {alpha}, β = {beta}", set.get(k).label),
+        })?;
+        let sigma = var.sqrt();
+        let c = set.get(k);
+        let g = &mut ws.g;
+        for (i, gi) in g.iter_mut().enumerate() {
+            let mut s = 0.0;
+            for (&j, &cj) in c.indices.iter().zip(c.coefficients) {
+                s += cov[(i, j)] * cj;
+            }
+            *gi = s / sigma;
+        }
+        let v = m.variance.max(MIN_VARIANCE_RATIO);
+        let shrink = 1.0 - v;
+        for (mi, gi) in mean.iter_mut().zip(g.iter()) {
+            *mi += m.mean * gi;
+        }
+        for j in 0..d {
+            let gj = shrink * g[j];
+            if gj == 0.0 {
+                continue;
+            }
+            for i in j..d {
+                let val = cov[(i, j)] - g[i] * gj;
+                cov[(i, j)] = val;
+                cov[(j, i)] = val;
+            }
+        }
+        acted.push(ActedConstraint { index: k, alpha, beta, nu: m.mean, variance_ratio: v });
+    }
+    Ok(())
+}
+
+fn check_sizes(mean: &DVector<f64>, cov: &DMatrix<f64>, d: usize) -> Result<()> {
+    if mean.len() != d {
+        return Err(CoreError::dim("mean", d, mean.len()));
+    }
+    if cov.nrows() != d || cov.ncols() != d {
+        return Err(CoreError::dim("covariance (rows)", d, if cov.nrows() != d { cov.nrows() } else { cov.ncols() }));
+    }
+    Ok(())
+}
+
+/// Convenience form of [`truncate_sequential`] that copies its inputs and returns
+/// `(mean, cov, acted)`.
+pub fn truncate_gaussian(
+    mean: &DVector<f64>,
+    cov: &DMatrix<f64>,
+    set: &ConstraintSet,
+    skip: f64,
+) -> Result<(DVector<f64>, DMatrix<f64>, Vec<ActedConstraint>)> {
+    let (mut m, mut c) = (mean.clone(), cov.clone());
+    let mut acted = Vec::new();
+    truncate_sequential(&mut m, &mut c, set, skip, &mut TruncationWorkspace::default(), &mut acted)?;
+    Ok((m, c, acted))
+}
+
+/// The paper's eigendecomposition form (eq. 19–27), generalised to two-sided bounds:
+/// `TWTᵀ = Q`, a Householder reflection R with `R W^½ Tᵀ φ ∝ e₁`, the cut along the
+/// first axis of the whitened space, and the inverse transform. O(n³) per constraint;
+/// a reference for tests and the benchmark ratio, not for production use.
+pub fn truncate_reference(mean: &DVector<f64>, cov: &DMatrix<f64>, set: &ConstraintSet, skip: f64) -> Result<(DVector<f64>, DMatrix<f64>)> {
+    let d = set.dim();
+    check_sizes(mean, cov, d)?;
+    let mut q = mean.clone();
+    let mut qc = cov.clone();
+    for k in 0..set.len() {
+        let (alpha, beta, var) = normalised_bounds(set, k, q.as_slice(), &qc);
+        if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) {
+            continue;
+        }
+        let m = truncnorm_moments(alpha, beta)
+            .ok_or_else(|| CoreError::Numerical { stage: "reference truncation".into(), reason: format!("α = {alpha}, β = {beta}") })?;
+        let eig = SymmetricEigen::new(qc.clone());
+        let t = &eig.eigenvectors;
+        let w_half = DVector::from_iterator(d, eig.eigenvalues.iter().map(|w| w.max(0.0).sqrt()));
+        let mut phi = DVector::zeros(d);
+        for (i, a) in set.get(k).terms() {
+            phi[i] = a;
+        }
+        // u = W^½ Tᵀ φ, |u| = σ; R reflects u/σ onto e₁.
+        let u = (t.transpose() * &phi).component_mul(&w_half);
+        let sigma = u.norm();
+        let mut hv = u / sigma;
+        hv[0] -= 1.0;
+        let hn = hv.norm_squared();
+        let mut r = DMatrix::<f64>::identity(d, d);
+        if hn > 1e-300 {
+            r -= &hv * hv.transpose() * (2.0 / hn);
+        }
+        // B = T W^½ Rᵀ maps whitened coordinates back.
+        let b = t * DMatrix::from_diagonal(&w_half) * r.transpose();
+        let mut mu = DVector::zeros(d);
+        mu[0] = m.mean;
+        let mut s = DMatrix::<f64>::identity(d, d);
+        s[(0, 0)] = m.variance.max(MIN_VARIANCE_RATIO);
+        q = &b * mu + q;
+        qc = &b * s * b.transpose();
+    }
+    Ok((q, qc))
+}
+
+#[cfg(test)]
+mod tests;

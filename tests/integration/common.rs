@@ -1,0 +1,133 @@
+//! Shared setup of the integration tests: the paper's experiment (§6–7).
+
+use handfit::core::constraints::ConstraintSet;
+use handfit::core::model::HandModel;
+use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, SimFrame, Simulator};
+use handfit::core::tracker::{Estimate, ObsNoise, ProcessNoise, Tracker, TrackerConfig};
+use nalgebra::DVector;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+/// The paper's true observation noise: 1 px / 0.01 rad / 1 px.
+pub const TRUE_NOISE: ObsNoise = ObsNoise { position: 1.0, angle: 0.01, offset: 1.0 };
+
+/// Process noise matched to the simulator's default motion.
+pub fn process_noise() -> ProcessNoise {
+    ProcessNoise { translation: 0.1, quaternion: 0.001, angle: 0.03, ..ProcessNoise::default() }
+}
+
+/// One run of the experiment: estimates per frame and the truth per frame.
+pub struct Run {
+    pub estimates: Vec<Estimate>,
+    pub truths: Vec<DVector<f64>>,
+    pub tracker: Tracker,
+}
+
+pub struct Setup {
+    pub r03: f64,
+    pub seed: u64,
+    pub frames: usize,
+    pub fixed_scale: bool,
+    /// Filter observation variance relative to the true one (the paper uses 2).
+    pub variance_factor: f64,
+    /// Draw the true shape from the prior (for consistency tests) instead of the paper's hand.
+    pub shape_from_prior: bool,
+    pub config: TrackerConfig,
+}
+
+impl Setup {
+    pub fn paper(r03: f64, fixed_scale: bool) -> Self {
+        Setup { r03, seed: 7, frames: 56, fixed_scale, variance_factor: 2.0, shape_from_prior: false, config: TrackerConfig::default() }
+    }
+}
+
+pub fn run(setup: &Setup) -> Run {
+    let model = HandModel::two_finger();
+    let l = model.layout();
+    let cons = ConstraintSet::paper_table1(&l).unwrap();
+    let filter_cons = if std::env::var("NOCONS").is_ok() {
+        ConstraintSet::new(l.dim())
+    } else if std::env::var("NOSHAPE").is_ok() {
+        let mut c = ConstraintSet::new(l.dim());
+        for k in cons.iter().filter(|k| k.indices.iter().all(|&i| i < l.pose_dim())) {
+            c.push(handfit::core::constraints::Constraint { label: k.label.into(), terms: k.terms().collect(), lower: k.lower.is_finite().then_some(k.lower), upper: k.upper.is_finite().then_some(k.upper) }).unwrap();
+        }
+        c
+    } else {
+        cons.clone()
+    };
+    let mut rng = StdRng::seed_from_u64(setup.seed ^ 0x5eed);
+    let prior_cfg = RoughPrior::default();
+    let fallback = paper_hand_shape(setup.r03);
+    let (mut mean, cov) = prior_cfg.build(&model, &cons, &vec![0.0; l.dim()], &fallback).unwrap();
+    let shape: Vec<f64> = if setup.shape_from_prior {
+        loop {
+            let mut x = mean.clone();
+            for i in l.shape() {
+                x[i] += Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
+            }
+            if cons.max_violation(x.as_slice()) == 0.0 {
+                break x.as_slice()[l.shape()].to_vec();
+            }
+        }
+    } else {
+        paper_hand_shape(setup.r03)
+    };
+    let mut sim_cfg = SimConfig { seed: setup.seed, noise: TRUE_NOISE, ..SimConfig::default() };
+    if let Ok(v) = std::env::var("BASE") {
+        let a = v.parse::<f64>().unwrap().to_radians() / 2.0;
+        sim_cfg.motion.base_rotation = [a.cos(), a.sin(), 0.0, 0.0];
+    }
+    if let Ok(v) = std::env::var("AMP") {
+        let a: f64 = v.parse().unwrap();
+        sim_cfg.motion.rotation_amplitude = [a.to_radians(), (a * 0.6).to_radians(), (a * 0.4).to_radians()];
+    }
+    if std::env::var("ALLOBS").is_ok() {
+        sim_cfg.observed = handfit::core::sim::ObservedEntries::all();
+    }
+    let mut sim = Simulator::new(&model, &cons, &shape, sim_cfg).unwrap();
+    let truth0 = sim.truth_at(0);
+    for i in l.pose().chain(l.velocity()) {
+        let e: f64 = Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
+        mean[i] = truth0[i] + if std::env::var("EXACTPOSE").is_ok() { 0.0 } else { e };
+    }
+    let mut config = setup.config;
+    config.process_noise = process_noise();
+    if let Ok(n) = std::env::var("SKIP") {
+        config.skip = n.parse().unwrap();
+    }
+    if let Ok(n) = std::env::var("ANGLEQ") {
+        config.process_noise.angle = n.parse().unwrap();
+    }
+    if let Ok(n) = std::env::var("ITERS") {
+        config.update = handfit::core::tracker::UpdateMethod::Iterated { max_iterations: n.parse().unwrap(), tolerance: 1e-6 };
+    }
+    config.obs_noise = TRUE_NOISE.scaled_variance(setup.variance_factor);
+    if setup.fixed_scale {
+        config.fixed_scale = Some(sim_cfg.motion.scale);
+    }
+    let mut tracker = Tracker::new(model, filter_cons, mean, cov, config).unwrap();
+    let mut estimates = Vec::new();
+    let mut truths = Vec::new();
+    for k in 0..setup.frames {
+        let SimFrame { truth, observation, .. } = sim.next_frame();
+        if k == 0 {
+            tracker.update(&observation).unwrap();
+            estimates.push(tracker.estimate());
+        } else {
+            estimates.push(tracker.step(&observation).unwrap());
+        }
+        truths.push(truth);
+    }
+    Run { estimates, truths, tracker }
+}
+
+/// Fraction of frames from `from` on where |estimate − truth| ≤ 2σ for entry `i`.
+pub fn coverage(run: &Run, i: usize, from: usize) -> f64 {
+    let n = run.estimates.len() - from;
+    let inside = (from..run.estimates.len())
+        .filter(|&k| (run.estimates[k].mean[i] - run.truths[k][i]).abs() <= 2.0 * run.estimates[k].cov[(i, i)].sqrt())
+        .count();
+    inside as f64 / n as f64
+}
