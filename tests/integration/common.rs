@@ -38,7 +38,15 @@ pub struct Setup {
 
 impl Setup {
     pub fn paper(r03: f64, fixed_scale: bool) -> Self {
-        Setup { r03, seed: 7, frames: 56, fixed_scale, variance_factor: 2.0, shape_from_prior: false, config: TrackerConfig::default() }
+        Setup {
+            r03,
+            seed: 7,
+            frames: 56,
+            fixed_scale,
+            variance_factor: 2.0,
+            shape_from_prior: false,
+            config: TrackerConfig::default(),
+        }
     }
 }
 
@@ -51,7 +59,13 @@ pub fn run(setup: &Setup) -> Run {
     } else if std::env::var("NOSHAPE").is_ok() {
         let mut c = ConstraintSet::new(l.dim());
         for k in cons.iter().filter(|k| k.indices.iter().all(|&i| i < l.pose_dim())) {
-            c.push(handfit::core::constraints::Constraint { label: k.label.into(), terms: k.terms().collect(), lower: k.lower.is_finite().then_some(k.lower), upper: k.upper.is_finite().then_some(k.upper) }).unwrap();
+            c.push(handfit::core::constraints::Constraint {
+                label: k.label.into(),
+                terms: k.terms().collect(),
+                lower: k.lower.is_finite().then_some(k.lower),
+                upper: k.upper.is_finite().then_some(k.upper),
+            })
+            .unwrap();
         }
         c
     } else {
@@ -101,7 +115,8 @@ pub fn run(setup: &Setup) -> Run {
         config.process_noise.angle = n.parse().unwrap();
     }
     if let Ok(n) = std::env::var("ITERS") {
-        config.update = handfit::core::tracker::UpdateMethod::Iterated { max_iterations: n.parse().unwrap(), tolerance: 1e-6 };
+        config.update =
+            handfit::core::tracker::UpdateMethod::Iterated { max_iterations: n.parse().unwrap(), tolerance: 1e-6 };
     }
     config.obs_noise = TRUE_NOISE.scaled_variance(setup.variance_factor);
     if setup.fixed_scale {

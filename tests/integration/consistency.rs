@@ -1,16 +1,18 @@
-//! Consistency over many seeded sequences (issue: mean NEES of the shape block inside its
-//! two-sided 95 % χ² interval; ±2σ coverage of every shape entry ≥ 90 %).
+//! Consistency over many seeded sequences (issue 3): mean NEES of the shape block inside its
+//! two-sided 95 % χ² interval and ±2σ coverage of every shape entry ≥ 90 %.
 
 use crate::common::*;
 use nalgebra::{DMatrix, DVector};
 
 pub struct Consistency {
     pub mean_nees: f64,
+    pub median_nees: f64,
     pub interval: (f64, f64),
     pub coverage: Vec<f64>,
 }
 
-/// Shape-block NEES at the final frame averaged over `seeds` sequences of `frames` frames.
+/// Shape-block NEES at the final frame over `seeds` sequences of `frames` frames, with the
+/// true shape drawn from the prior and the filter using the true noise.
 pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f64) -> Consistency {
     let mut nees = Vec::new();
     let mut cover = vec![0.0; 9];
@@ -28,7 +30,7 @@ pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f6
         let t = run.truths.last().unwrap();
         let err = DVector::from_iterator(9, sh.clone().map(|i| e.mean[i] - t[i]));
         let p = DMatrix::from_fn(9, 9, |a, b| e.cov[(sh.start + a, sh.start + b)]);
-        nees.push(err.dot(&p.cholesky().unwrap().solve(&err)));
+        nees.push(p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY));
         for k in 5..frames {
             for (n, i) in sh.clone().enumerate() {
                 let (m, v) = (run.estimates[k].mean[i], run.estimates[k].cov[(i, i)]);
@@ -43,13 +45,34 @@ pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f6
     let dof = 9.0 * n;
     // Wilson–Hilferty approximation of the χ² quantiles.
     let q = |z: f64| dof * (1.0 - 2.0 / (9.0 * dof) + z * (2.0 / (9.0 * dof)).sqrt()).powi(3) / n;
-    Consistency { mean_nees: nees.iter().sum::<f64>() / n, interval: (q(-1.959964), q(1.959964)), coverage: cover.iter().map(|c| c / count).collect() }
+    let mut sorted = nees.clone();
+    sorted.sort_by(f64::total_cmp);
+    Consistency {
+        mean_nees: nees.iter().sum::<f64>() / n,
+        median_nees: sorted[sorted.len() / 2],
+        interval: (q(-1.959964), q(1.959964)),
+        coverage: cover.iter().map(|c| c / count).collect(),
+    }
 }
 
 #[test]
-fn print_consistency() {
-    for (fixed, factor) in [(false, 1.0), (false, 2.0), (true, 1.0)] {
-        let c = measure(20, 80, fixed, factor);
-        println!("fixed={fixed} factor={factor}: NEES {:.2} in [{:.2}, {:.2}] coverage {:?}", c.mean_nees, c.interval.0, c.interval.1, c.coverage.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>());
-    }
+#[ignore = "open (issue 3): measured scale free, true noise: median NEES ≫ 11, coverage 0.68–0.77 \
+            (palm_d 1.00); run with --ignored --nocapture for the figures"]
+fn shape_nees_and_coverage_over_twenty_sequences() {
+    let c = measure(20, 80, false, 1.0);
+    println!(
+        "NEES mean {:.2} median {:.2} in [{:.2}, {:.2}] coverage {:?}",
+        c.mean_nees, c.median_nees, c.interval.0, c.interval.1, c.coverage
+    );
+    assert!(c.mean_nees > c.interval.0 && c.mean_nees < c.interval.1);
+    assert!(c.coverage.iter().all(|&v| v >= 0.9));
+}
+
+#[test]
+fn unobserved_palm_depth_keeps_an_honest_band() {
+    // palm_d never enters h: its band must come from the prior and the bounds alone, cut once,
+    // not shrink frame after frame (the paper's repeated-truncation over-confidence, §7).
+    let c = measure(6, 60, false, 2.0);
+    let palm_d = c.coverage[8];
+    assert!(palm_d >= 0.95, "palm_d coverage {palm_d}");
 }

@@ -1,5 +1,8 @@
 //! Integration tests of handfit (one test crate, one module per area).
 
+mod ambiguity;
+mod bad_input;
 mod common;
 mod consistency;
 mod paper;
+mod soak;

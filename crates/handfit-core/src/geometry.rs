@@ -121,7 +121,15 @@ impl HandGeometry {
         }
         let edge = |z: f64| [project(&Vector3::new(0.0, 0.0, z)), project(&Vector3::new(h, 0.0, z))];
         let palm_edges = [edge(-w / 2.0), edge(w / 2.0)];
-        Ok(HandGeometry { scale: q.iter().map(|v| v * v).sum(), wrist: t, joints_hand, joints_camera, joints, palm_corners, palm_edges })
+        Ok(HandGeometry {
+            scale: q.iter().map(|v| v * v).sum(),
+            wrist: t,
+            joints_hand,
+            joints_camera,
+            joints,
+            palm_corners,
+            palm_edges,
+        })
     }
 }
 

@@ -22,6 +22,8 @@ pub const MIN_LINE_LENGTH: f64 = 1e-9;
 
 type LocalJac = SMatrix<f64, 2, MAX_ROW_NNZ>;
 type LocalGrad = SMatrix<f64, 1, MAX_ROW_NNZ>;
+/// (α, ρ) with their local gradients.
+type LineLin = [(f64, LocalGrad); 2];
 
 // Local column order of a finger's Jacobian block.
 const L_T: usize = 0;
@@ -219,7 +221,12 @@ pub fn line_params(a: Vector2<f64>, b: Vector2<f64>) -> Option<(f64, f64)> {
     (n > MIN_LINE_LENGTH).then(|| (z.y.atan2(z.x), (z.y * b.x - z.x * b.y) / n))
 }
 
-fn palm_line_lin(layout: &StateLayout, cam: &Camera, x: &[f64], e: usize) -> Option<([(f64, LocalGrad); 2], [usize; MAX_ROW_NNZ])> {
+fn palm_line_lin(
+    layout: &StateLayout,
+    cam: &Camera,
+    x: &[f64],
+    e: usize,
+) -> Option<(LineLin, [usize; MAX_ROW_NNZ])> {
     let w = x[layout.palm_w()];
     let h = x[layout.palm_h()];
     let side = if e == 0 { -0.5 } else { 0.5 };
@@ -232,7 +239,14 @@ fn palm_line_lin(layout: &StateLayout, cam: &Camera, x: &[f64], e: usize) -> Opt
     line_lin(&pa, &ja, &pb, &jb).map(|l| (l, local_map(layout, 0)))
 }
 
-fn push_point(out: &mut Vec<ScalarEntry>, obs: &PointObs, p: &Vector2<f64>, jac: &LocalJac, map: &[usize; MAX_ROW_NNZ], id: impl Fn(u8) -> EntryId) {
+fn push_point(
+    out: &mut Vec<ScalarEntry>,
+    obs: &PointObs,
+    p: &Vector2<f64>,
+    jac: &LocalJac,
+    map: &[usize; MAX_ROW_NNZ],
+    id: impl Fn(u8) -> EntryId,
+) {
     for c in 0..2 {
         out.push(ScalarEntry {
             id: id(c as u8),
@@ -244,7 +258,13 @@ fn push_point(out: &mut Vec<ScalarEntry>, obs: &PointObs, p: &Vector2<f64>, jac:
     }
 }
 
-fn push_line(out: &mut Vec<ScalarEntry>, obs: &LineObs, lin: &[(f64, LocalGrad); 2], map: &[usize; MAX_ROW_NNZ], id: impl Fn(u8) -> EntryId) {
+fn push_line(
+    out: &mut Vec<ScalarEntry>,
+    obs: &LineObs,
+    lin: &[(f64, LocalGrad); 2],
+    map: &[usize; MAX_ROW_NNZ],
+    id: impl Fn(u8) -> EntryId,
+) {
     for (c, (h, grad)) in lin.iter().enumerate() {
         out.push(ScalarEntry {
             id: id(c as u8),
@@ -289,7 +309,8 @@ pub fn linearize_into(model: &HandModel, x: &[f64], obs: &Observation, out: &mut
     for f in 0..model.finger_count() {
         let joints = obs.joints.get(f);
         let axes = obs.axes.get(f);
-        let any = joints.is_some_and(|js| js.iter().any(Option::is_some)) || axes.is_some_and(|a| a.iter().any(Option::is_some));
+        let any = joints.is_some_and(|js| js.iter().any(Option::is_some))
+            || axes.is_some_and(|a| a.iter().any(Option::is_some));
         if !any {
             continue;
         }
@@ -332,11 +353,8 @@ pub fn project(model: &HandModel, x: &[f64]) -> Result<Observation> {
     let pt = |p: &Vector2<f64>| Some(PointObs::new(p.x, p.y));
     let ln = |a: Vector2<f64>, b: Vector2<f64>| line_params(a, b).map(|(al, rho)| LineObs::new(al, rho));
     let joints = g.joints.iter().map(|js| [pt(&js[0]), pt(&js[1]), pt(&js[2]), pt(&js[3])]).collect();
-    let axes = g
-        .joints
-        .iter()
-        .map(|js| [ln(g.wrist, js[0]), ln(js[0], js[1]), ln(js[1], js[2]), ln(js[2], js[3])])
-        .collect();
+    let axes =
+        g.joints.iter().map(|js| [ln(g.wrist, js[0]), ln(js[0], js[1]), ln(js[1], js[2]), ln(js[2], js[3])]).collect();
     let palm_lines = [ln(g.palm_edges[0][0], g.palm_edges[0][1]), ln(g.palm_edges[1][0], g.palm_edges[1][1])];
     Ok(Observation { wrist: pt(&g.wrist), joints, axes, palm_lines })
 }

@@ -86,7 +86,8 @@ impl HandModel {
         fingers[3].widths = [12.0, 10.0, 9.0];
         let r = abduction_matrix((-45.0f64).to_radians());
         let mut thumb = FingerSpec::new("thumb", 0.3, -0.5);
-        thumb.rest_rotation = [[r[(0, 0)], r[(0, 1)], r[(0, 2)]], [r[(1, 0)], r[(1, 1)], r[(1, 2)]], [r[(2, 0)], r[(2, 1)], r[(2, 2)]]];
+        thumb.rest_rotation =
+            [[r[(0, 0)], r[(0, 1)], r[(0, 2)]], [r[(1, 0)], r[(1, 1)], r[(1, 2)]], [r[(2, 0)], r[(2, 1)], r[(2, 2)]]];
         thumb.widths = [18.0, 16.0, 14.0];
         fingers.push(thumb);
         HandModel { name: "five_finger".into(), fingers }
@@ -129,7 +130,10 @@ impl HandModel {
         }
         for (f, spec) in self.fingers.iter().enumerate() {
             if !(spec.bx.is_finite() && spec.bz.is_finite()) {
-                return Err(CoreError::InvalidModel(format!("finger {f}: bx = {}, bz = {} must be finite", spec.bx, spec.bz)));
+                return Err(CoreError::InvalidModel(format!(
+                    "finger {f}: bx = {}, bz = {} must be finite",
+                    spec.bx, spec.bz
+                )));
             }
             if spec.widths.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
                 return Err(CoreError::InvalidModel(format!("finger {f}: widths {:?} must be positive", spec.widths)));
@@ -223,10 +227,14 @@ mod tests {
     #[test]
     fn bad_models_are_rejected() {
         assert!(matches!(HandModel::from_toml_str("name = 'x'\nfinger = []"), Err(CoreError::InvalidModel(_))));
-        let skew = "[[finger]]\nbx = 1.0\nbz = 0.0\nrest_rotation = [[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\n";
+        let skew =
+            "[[finger]]\nbx = 1.0\nbz = 0.0\nrest_rotation = [[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\n";
         assert!(matches!(HandModel::from_toml_str(skew), Err(CoreError::InvalidModel(_))));
         assert!(matches!(HandModel::from_toml_str("[[finger]]\nbx = 1.0\n"), Err(CoreError::Parse { .. })));
-        assert!(matches!(HandModel::from_toml_str("[[finger]]\nbx = 1.0\nbz = 0.0\ncolour = 3\n"), Err(CoreError::Parse { .. })));
+        assert!(matches!(
+            HandModel::from_toml_str("[[finger]]\nbx = 1.0\nbz = 0.0\ncolour = 3\n"),
+            Err(CoreError::Parse { .. })
+        ));
         let e = HandModel::from_toml_file("/nonexistent/model.toml").unwrap_err();
         assert!(e.to_string().contains("/nonexistent/model.toml"));
     }

@@ -141,7 +141,8 @@ impl Observation {
     /// Number of scalar entries present.
     pub fn scalar_count(&self) -> usize {
         let points = self.wrist.is_some() as usize + self.joints.iter().flatten().filter(|p| p.is_some()).count();
-        let lines = self.axes.iter().flatten().filter(|l| l.is_some()).count() + self.palm_lines.iter().flatten().count();
+        let lines =
+            self.axes.iter().flatten().filter(|l| l.is_some()).count() + self.palm_lines.iter().flatten().count();
         2 * (points + lines)
     }
 

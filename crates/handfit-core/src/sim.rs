@@ -34,7 +34,12 @@ pub struct ObservedEntries {
 impl ObservedEntries {
     /// The paper's set (§6): wrist, fingertips, the finger segments' axes, palm edges.
     pub const fn paper() -> Self {
-        ObservedEntries { wrist: true, joints: [false, false, false, true], axes: [false, true, true, true], palm_lines: true }
+        ObservedEntries {
+            wrist: true,
+            joints: [false, false, false, true],
+            axes: [false, true, true, true],
+            palm_lines: true,
+        }
     }
     /// Everything.
     pub const fn all() -> Self {
@@ -97,7 +102,13 @@ pub struct SimConfig {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        SimConfig { seed: 0, motion: MotionConfig::default(), observed: ObservedEntries::paper(), noise: ObsNoise::default(), min_segment_px: 5.0 }
+        SimConfig {
+            seed: 0,
+            motion: MotionConfig::default(),
+            observed: ObservedEntries::paper(),
+            noise: ObsNoise::default(),
+            min_segment_px: 5.0,
+        }
     }
 }
 
@@ -177,14 +188,18 @@ impl Simulator {
         }
         let mut rng = StdRng::seed_from_u64(config.seed);
         let m = config.motion;
-        let wave = |p: [f64; 2], rng: &mut StdRng| Wave { period: rng.random_range(p[0]..=p[1].max(p[0])), phase: rng.random_range(0.0..std::f64::consts::TAU) };
+        let wave = |p: [f64; 2], rng: &mut StdRng| Wave {
+            period: rng.random_range(p[0]..=p[1].max(p[0])),
+            phase: rng.random_range(0.0..std::f64::consts::TAU),
+        };
         let mut angle_waves = Vec::new();
         let mut angle_ranges = Vec::new();
         for f in 0..model.finger_count() {
             for j in 0..4 {
                 let i = layout.theta(f, j);
                 let (lo, hi) = entry_bounds(constraints, i);
-                let (dlo, dhi) = if j == 0 { (-15f64.to_radians(), 15f64.to_radians()) } else { (0.0, 90f64.to_radians()) };
+                let (dlo, dhi) =
+                    if j == 0 { (-15f64.to_radians(), 15f64.to_radians()) } else { (0.0, 90f64.to_radians()) };
                 let lo = if lo.is_finite() { lo } else { dlo };
                 let hi = if hi.is_finite() { hi } else { dhi };
                 angle_ranges.push((lo, hi));
@@ -195,7 +210,11 @@ impl Simulator {
         // small enough that the difference stays inside the bound (2A·sin(δ/2) ≤ 0.9 D), so
         // the motion stays smooth instead of being clipped by the projection below.
         for c in constraints.iter() {
-            if c.indices.len() != 2 || c.coefficients[0] != -c.coefficients[1] || !c.lower.is_finite() || c.lower != -c.upper {
+            if c.indices.len() != 2
+                || c.coefficients[0] != -c.coefficients[1]
+                || !c.lower.is_finite()
+                || c.lower != -c.upper
+            {
                 continue;
             }
             let (ia, ib) = (c.indices[0], c.indices[1]);
@@ -212,7 +231,8 @@ impl Simulator {
             let first: Wave = angle_waves[sa];
             angle_waves[sb] = Wave { period: first.period, phase: first.phase + sign * delta };
         }
-        let rot_waves = [wave(m.rotation_period, &mut rng), wave(m.rotation_period, &mut rng), wave(m.rotation_period, &mut rng)];
+        let rot_waves =
+            [wave(m.rotation_period, &mut rng), wave(m.rotation_period, &mut rng), wave(m.rotation_period, &mut rng)];
         let trans_waves = [wave(m.rotation_period, &mut rng), wave(m.rotation_period, &mut rng)];
         let scale_wave = wave(m.rotation_period, &mut rng);
         Ok(Simulator {
@@ -323,31 +343,42 @@ impl Simulator {
             obs.wrist = full.wrist.map(|p| point(&p));
         }
         if cfg.observed.joints.iter().any(|b| *b) {
-            obs.joints = full.joints.iter().map(|js| {
-                let mut out = [None; 4];
-                for j in 0..4 {
-                    if cfg.observed.joints[j] {
-                        out[j] = js[j].map(|p| point(&p));
+            obs.joints = full
+                .joints
+                .iter()
+                .map(|js| {
+                    let mut out = [None; 4];
+                    for j in 0..4 {
+                        if cfg.observed.joints[j] {
+                            out[j] = js[j].map(|p| point(&p));
+                        }
                     }
-                }
-                out
-            }).collect();
+                    out
+                })
+                .collect();
         }
-        let mut line = |l: &LineObs| LineObs::new(crate::observation::wrap_angle(l.alpha + gauss(n.angle)), l.rho + gauss(n.offset));
+        let mut line = |l: &LineObs| {
+            LineObs::new(crate::observation::wrap_angle(l.alpha + gauss(n.angle)), l.rho + gauss(n.offset))
+        };
         if cfg.observed.axes.iter().any(|b| *b) {
-            obs.axes = full.axes.iter().enumerate().map(|(f, ls)| {
-                let mut out = [None; 4];
-                for j in 0..4 {
-                    let long_enough = geo.as_ref().is_some_and(|g| {
-                        let a = if j == 0 { g.wrist } else { g.joints[f][j - 1] };
-                        (g.joints[f][j] - a).norm() >= cfg.min_segment_px
-                    });
-                    if cfg.observed.axes[j] && long_enough {
-                        out[j] = ls[j].map(|l| line(&l));
+            obs.axes = full
+                .axes
+                .iter()
+                .enumerate()
+                .map(|(f, ls)| {
+                    let mut out = [None; 4];
+                    for j in 0..4 {
+                        let long_enough = geo.as_ref().is_some_and(|g| {
+                            let a = if j == 0 { g.wrist } else { g.joints[f][j - 1] };
+                            (g.joints[f][j] - a).norm() >= cfg.min_segment_px
+                        });
+                        if cfg.observed.axes[j] && long_enough {
+                            out[j] = ls[j].map(|l| line(&l));
+                        }
                     }
-                }
-                out
-            }).collect();
+                    out
+                })
+                .collect();
         }
         if cfg.observed.palm_lines {
             obs.palm_lines = [full.palm_lines[0].map(|l| line(&l)), full.palm_lines[1].map(|l| line(&l))];
@@ -397,7 +428,13 @@ impl Default for RoughPrior {
 impl RoughPrior {
     /// Mean and diagonal covariance around pose `pose` (full state; its velocity and shape
     /// parts are ignored) with the shape prior from `constraints`.
-    pub fn build(&self, model: &HandModel, constraints: &ConstraintSet, pose: &[f64], fallback_shape: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+    pub fn build(
+        &self,
+        model: &HandModel,
+        constraints: &ConstraintSet,
+        pose: &[f64],
+        fallback_shape: &[f64],
+    ) -> Result<(DVector<f64>, DMatrix<f64>)> {
         let l = model.layout();
         let d = l.dim();
         if pose.len() != d {

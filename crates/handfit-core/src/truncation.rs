@@ -85,16 +85,47 @@ pub fn truncate_sequential(
     ws: &mut TruncationWorkspace,
     acted: &mut Vec<ActedConstraint>,
 ) -> Result<()> {
+    truncate_with(mean, cov, set, skip, false, ws, acted)
+}
+
+/// Like [`truncate_sequential`], but only constraints whose bounds the mean violates
+/// (α > 0 or β < 0) act. The tracker uses this for shape-only constraints on its
+/// recursive belief: it pulls a mean that left the feasible set back in without
+/// re-cutting, every frame, tails that an earlier frame already cut.
+pub fn truncate_violated(
+    mean: &mut DVector<f64>,
+    cov: &mut DMatrix<f64>,
+    set: &ConstraintSet,
+    skip: f64,
+    ws: &mut TruncationWorkspace,
+    acted: &mut Vec<ActedConstraint>,
+) -> Result<()> {
+    truncate_with(mean, cov, set, skip, true, ws, acted)
+}
+
+fn truncate_with(
+    mean: &mut DVector<f64>,
+    cov: &mut DMatrix<f64>,
+    set: &ConstraintSet,
+    skip: f64,
+    violated_only: bool,
+    ws: &mut TruncationWorkspace,
+    acted: &mut Vec<ActedConstraint>,
+) -> Result<()> {
     let d = set.dim();
     check_sizes(mean, cov, d)?;
     if !(skip > 0.0) {
-        return Err(CoreError::InvalidParameter { name: "skip".into(), reason: "must be positive".into(), value: skip });
+        return Err(CoreError::InvalidParameter {
+            name: "skip".into(),
+            reason: "must be positive".into(),
+            value: skip,
+        });
     }
     acted.clear();
     ws.g.resize(d, 0.0);
     for k in 0..set.len() {
         let (alpha, beta, var) = normalised_bounds(set, k, mean.as_slice(), cov);
-        if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) {
+        if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) || (violated_only && alpha <= 0.0 && beta >= 0.0) {
             continue;
         }
         let m = truncnorm_moments(alpha, beta).ok_or_else(|| CoreError::Numerical {
@@ -160,7 +191,12 @@ pub fn truncate_gaussian(
 /// `TWTᵀ = Q`, a Householder reflection R with `R W^½ Tᵀ φ ∝ e₁`, the cut along the
 /// first axis of the whitened space, and the inverse transform. O(n³) per constraint;
 /// a reference for tests and the benchmark ratio, not for production use.
-pub fn truncate_reference(mean: &DVector<f64>, cov: &DMatrix<f64>, set: &ConstraintSet, skip: f64) -> Result<(DVector<f64>, DMatrix<f64>)> {
+pub fn truncate_reference(
+    mean: &DVector<f64>,
+    cov: &DMatrix<f64>,
+    set: &ConstraintSet,
+    skip: f64,
+) -> Result<(DVector<f64>, DMatrix<f64>)> {
     let d = set.dim();
     check_sizes(mean, cov, d)?;
     let mut q = mean.clone();
@@ -170,8 +206,10 @@ pub fn truncate_reference(mean: &DVector<f64>, cov: &DMatrix<f64>, set: &Constra
         if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) {
             continue;
         }
-        let m = truncnorm_moments(alpha, beta)
-            .ok_or_else(|| CoreError::Numerical { stage: "reference truncation".into(), reason: format!("α = {alpha}, β = {beta}") })?;
+        let m = truncnorm_moments(alpha, beta).ok_or_else(|| CoreError::Numerical {
+            stage: "reference truncation".into(),
+            reason: format!("α = {alpha}, β = {beta}"),
+        })?;
         let eig = SymmetricEigen::new(qc.clone());
         let t = &eig.eigenvectors;
         let w_half = DVector::from_iterator(d, eig.eigenvalues.iter().map(|w| w.max(0.0).sqrt()));

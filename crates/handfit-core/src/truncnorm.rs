@@ -150,36 +150,20 @@ pub struct TruncMoments {
 pub fn truncnorm_moments(alpha: f64, beta: f64) -> Option<TruncMoments> {
     let (a, b, sign) = match classify(alpha, beta)? {
         Interval::Empty => return None,
-        Interval::Point(x) => {
-            return Some(TruncMoments {
-                mean: x,
-                variance: 0.0,
-            })
-        }
-        Interval::Whole => {
-            return Some(TruncMoments {
-                mean: 0.0,
-                variance: 1.0,
-            })
-        }
+        Interval::Point(x) => return Some(TruncMoments { mean: x, variance: 0.0 }),
+        Interval::Whole => return Some(TruncMoments { mean: 0.0, variance: 1.0 }),
         Interval::Reduced { a, b, sign } => (a, b, sign),
     };
     let w = b - a;
     let m = if is_narrow(a, w) {
         let n = narrow(a, w);
-        TruncMoments {
-            mean: a + n.mean_offset,
-            variance: n.variance,
-        }
+        TruncMoments { mean: a + n.mean_offset, variance: n.variance }
     } else if a < 0.0 {
         straddling(a, b)
     } else {
         same_tail(a, b)
     };
-    Some(TruncMoments {
-        mean: sign * m.mean,
-        variance: m.variance,
-    })
+    Some(TruncMoments { mean: sign * m.mean, variance: m.variance })
 }
 
 /// Mills ratio `M(a) = Φc(a)/φ(a)` (`Φc = 1 − Φ`, `φ` the standard normal density).
@@ -247,25 +231,13 @@ fn classify(alpha: f64, beta: f64) -> Option<Interval> {
     if alpha.is_nan() || beta.is_nan() || alpha > beta {
         None
     } else if alpha == beta {
-        Some(if alpha.is_finite() {
-            Interval::Point(alpha)
-        } else {
-            Interval::Empty
-        })
+        Some(if alpha.is_finite() { Interval::Point(alpha) } else { Interval::Empty })
     } else if alpha == f64::NEG_INFINITY && beta == f64::INFINITY {
         Some(Interval::Whole)
     } else if alpha.abs() > beta.abs() {
-        Some(Interval::Reduced {
-            a: -beta,
-            b: -alpha,
-            sign: -1.0,
-        })
+        Some(Interval::Reduced { a: -beta, b: -alpha, sign: -1.0 })
     } else {
-        Some(Interval::Reduced {
-            a: alpha,
-            b: beta,
-            sign: 1.0,
-        })
+        Some(Interval::Reduced { a: alpha, b: beta, sign: 1.0 })
     }
 }
 
@@ -301,17 +273,8 @@ fn narrow(a: f64, w: f64) -> Narrow {
     }
     let z: f64 = f.iter().sum();
     let mean_offset = y.iter().zip(&f).map(|(y, f)| f * y).sum::<f64>() / z;
-    let variance = y
-        .iter()
-        .zip(&f)
-        .map(|(y, f)| f * (y - mean_offset) * (y - mean_offset))
-        .sum::<f64>()
-        / z;
-    Narrow {
-        log_integral: (half * z).ln(),
-        mean_offset,
-        variance,
-    }
+    let variance = y.iter().zip(&f).map(|(y, f)| f * (y - mean_offset) * (y - mean_offset)).sum::<f64>() / z;
+    Narrow { log_integral: (half * z).ln(), mean_offset, variance }
 }
 
 /// `[a, b]` with `a < 0 < b`, `|a| ≤ b`, not narrow (so `Z > 0.477`); `b` may be `∞`.
@@ -320,20 +283,14 @@ fn straddling(a: f64, b: f64) -> TruncMoments {
     let (pa, pb) = (density(a), density(b));
     let bpb = if b.is_finite() { b * pb } else { 0.0 };
     let mean = (pa - pb) / z;
-    TruncMoments {
-        mean,
-        variance: 1.0 + (a * pa - bpb) / z - mean * mean,
-    }
+    TruncMoments { mean, variance: 1.0 + (a * pa - bpb) / z - mean * mean }
 }
 
 /// `[a, b]` with `0 ≤ a < b` (`b` may be `∞`), not narrow: tail `[a, ∞)` minus tail `[b, ∞)`.
 fn same_tail(a: f64, b: f64) -> TruncMoments {
     let near = upper_tail(a);
     let Some(far) = far_tail(a, b, &near) else {
-        return TruncMoments {
-            mean: a + near.delta,
-            variance: near.variance,
-        };
+        return TruncMoments { mean: a + near.delta, variance: near.variance };
     };
     // Offsets from a: the near tail's mean is a + δ(a), the far one's b + δ(b).
     let p = far.fraction;
@@ -341,10 +298,7 @@ fn same_tail(a: f64, b: f64) -> TruncMoments {
     let e = (near.delta - p * far_offset) / (1.0 - p);
     let near_second = near.variance + (near.delta - e) * (near.delta - e);
     let far_second = far.tail.variance + (far_offset - e) * (far_offset - e);
-    TruncMoments {
-        mean: a + e,
-        variance: (near_second - p * far_second) / (1.0 - p),
-    }
+    TruncMoments { mean: a + e, variance: (near_second - p * far_second) / (1.0 - p) }
 }
 
 /// The tail `[b, ∞)` seen from `[a, ∞)`.
@@ -363,10 +317,7 @@ fn far_tail(a: f64, b: f64, near: &UpperTail) -> Option<FarTail> {
         return None;
     }
     let tail = upper_tail(b);
-    Some(FarTail {
-        fraction: decay * tail.mills / near.mills,
-        tail,
-    })
+    Some(FarTail { fraction: decay * tail.mills / near.mills, tail })
 }
 
 /// N(0, 1) truncated to `[x, ∞)`, `x ≥ 0`.
@@ -382,11 +333,7 @@ struct UpperTail {
 /// Mills ratio, mean offset and variance of the tail `[x, ∞)`, for `x ≥ 0`.
 fn upper_tail(x: f64) -> UpperTail {
     if x == f64::INFINITY {
-        return UpperTail {
-            mills: 0.0,
-            delta: 0.0,
-            variance: 0.0,
-        };
+        return UpperTail { mills: 0.0, delta: 0.0, variance: 0.0 };
     }
     if x < MILLS_CF_FROM {
         // With I_k = ∫₀^∞ yᵏ e^{−xy − y²/2} dy: I_0 = M, I_1 = −M', I_2 = M''; the
@@ -394,11 +341,7 @@ fn upper_tail(x: f64) -> UpperTail {
         // I_0 I_2 ≥ (π/2) I_1², so nothing cancels (unlike 1 − λδ, which loses x² ulp).
         let jet = mills_jet(x);
         let delta = -jet.slope / jet.value;
-        UpperTail {
-            mills: jet.value,
-            delta,
-            variance: jet.curvature / jet.value - delta * delta,
-        }
+        UpperTail { mills: jet.value, delta, variance: jet.curvature / jet.value - delta * delta }
     } else {
         // With U = x + 3/(x + 4/(x + …)) and T = x + 2/U: δ = 1/T, M = 1/(x + δ),
         // and 1 − λδ = (T(T − x) − 1)/T² = (2T/U − 1)δ², where 2T/U ≈ 2.
@@ -407,11 +350,7 @@ fn upper_tail(x: f64) -> UpperTail {
         let r = 1.0 / fraction.value;
         let t = x + 2.0 * r;
         let delta = 1.0 / t;
-        UpperTail {
-            mills: 1.0 / (x + delta),
-            delta,
-            variance: (2.0 * r * t - 1.0) * delta * delta,
-        }
+        UpperTail { mills: 1.0 / (x + delta), delta, variance: (2.0 * r * t - 1.0) * delta * delta }
     }
 }
 
@@ -444,17 +383,9 @@ fn mills_jet(x: f64) -> MillsJet {
     }
     // Horner for the polynomial and its first two derivatives.
     let value = c.iter().rev().fold(0.0, |acc, cn| acc * h + cn);
-    let slope = (1..c.len())
-        .rev()
-        .fold(0.0, |acc, n| acc * h + n as f64 * c[n]);
-    let curvature = (2..c.len())
-        .rev()
-        .fold(0.0, |acc, n| acc * h + (n * (n - 1)) as f64 * c[n]);
-    MillsJet {
-        value,
-        slope,
-        curvature,
-    }
+    let slope = (1..c.len()).rev().fold(0.0, |acc, n| acc * h + n as f64 * c[n]);
+    let curvature = (2..c.len()).rev().fold(0.0, |acc, n| acc * h + (n * (n - 1)) as f64 * c[n]);
+    MillsJet { value, slope, curvature }
 }
 
 /// A continued fraction's value and the number of terms it took.
@@ -482,10 +413,7 @@ fn continued_fraction(x: f64) -> Fraction {
         }
         k += 1.0;
     }
-    Fraction {
-        value: f,
-        terms: CF_MAX_TERMS,
-    }
+    Fraction { value: f, terms: CF_MAX_TERMS }
 }
 
 /// Standard normal density; `0` at `±∞`.
@@ -543,11 +471,9 @@ mod tests {
 
     /// The numeric rows of a fixture CSV (header skipped; `inf`/`-inf` parse).
     fn rows(csv: &str) -> impl Iterator<Item = Vec<f64>> + '_ {
-        csv.lines().skip(1).map(|line| {
-            line.split(',')
-                .map(|field| field.parse().expect("fixture field is a number"))
-                .collect()
-        })
+        csv.lines()
+            .skip(1)
+            .map(|line| line.split(',').map(|field| field.parse().expect("fixture field is a number")).collect())
     }
 
     /// Largest error seen and where, for a failure message.
@@ -586,12 +512,7 @@ mod tests {
             let (alpha, beta) = (r[0], r[1]);
             let got = truncnorm_moments(alpha, beta).expect("reference interval is valid");
             let (em, ev) = (mean_error(&got, r[2], r[3]), relative(got.variance, r[3]));
-            let at = || {
-                format!(
-                    "[{alpha:e}, {beta:e}]: got {got:?}, want ({}, {})",
-                    r[2], r[3]
-                )
-            };
+            let at = || format!("[{alpha:e}, {beta:e}]: got {got:?}, want ({}, {})", r[2], r[3]);
             mean.see(em, at);
             var.see(ev, at);
             let within = em <= MEAN_TOL && ev <= VARIANCE_TOL; // false for NaN too
@@ -600,21 +521,10 @@ mod tests {
             }
             n += 1;
         }
-        println!(
-            "{n} intervals: worst mean error {:.2e} at {}",
-            mean.error, mean.at
-        );
-        println!(
-            "{n} intervals: worst variance error {:.2e} at {}",
-            var.error, var.at
-        );
+        println!("{n} intervals: worst mean error {:.2e} at {}", mean.error, mean.at);
+        println!("{n} intervals: worst variance error {:.2e} at {}", var.error, var.at);
         assert!(n > 500, "reference table has only {n} rows");
-        assert!(
-            failures.is_empty(),
-            "{} rows out of tolerance:\n{}",
-            failures.len(),
-            failures.join("\n")
-        );
+        assert!(failures.is_empty(), "{} rows out of tolerance:\n{}", failures.len(), failures.join("\n"));
     }
 
     #[test]
@@ -633,12 +543,7 @@ mod tests {
             }
         }
         println!("worst ln Z error {:.2e} at {}", worst.error, worst.at);
-        assert!(
-            failures.is_empty(),
-            "{} rows out of tolerance:\n{}",
-            failures.len(),
-            failures.join("\n")
-        );
+        assert!(failures.is_empty(), "{} rows out of tolerance:\n{}", failures.len(), failures.join("\n"));
     }
 
     #[test]
@@ -650,16 +555,8 @@ mod tests {
             let e = relative(got, want) / f64::EPSILON;
             worst.see(e, || format!("x = {x:e}: got {got:e}, want {want:e}"));
         }
-        println!(
-            "worst Mills ratio error {:.2} eps at {}",
-            worst.error, worst.at
-        );
-        assert!(
-            worst.error <= MILLS_EPS,
-            "{:.2} eps at {}",
-            worst.error,
-            worst.at
-        );
+        println!("worst Mills ratio error {:.2} eps at {}", worst.error, worst.at);
+        assert!(worst.error <= MILLS_EPS, "{:.2} eps at {}", worst.error, worst.at);
     }
 
     /// Why this module does not use statrs: its erf/erfc are measured, not trusted.
@@ -676,39 +573,19 @@ mod tests {
                 wc.see(relative(erfc(x), r[2]), || format!("erfc({x})"));
             }
         }
-        println!(
-            "statrs worst relative error: {:.2e} at {}, {:.2e} at {}",
-            we.error, we.at, wc.error, wc.at
-        );
+        println!("statrs worst relative error: {:.2e} at {}, {:.2e} at {}", we.error, we.at, wc.error, wc.at);
         assert!(we.error <= STATRS_ERF_BOUND && wc.error <= STATRS_ERF_BOUND);
     }
 
     #[test]
     fn invalid_and_degenerate_bounds() {
         let (inf, nan) = (f64::INFINITY, f64::NAN);
-        for (alpha, beta) in [
-            (nan, 1.0),
-            (0.0, nan),
-            (nan, nan),
-            (2.0, 1.0),
-            (inf, inf),
-            (-inf, -inf),
-            (inf, -inf),
-        ] {
+        for (alpha, beta) in [(nan, 1.0), (0.0, nan), (nan, nan), (2.0, 1.0), (inf, inf), (-inf, -inf), (inf, -inf)] {
             assert_eq!(truncnorm_moments(alpha, beta), None, "[{alpha}, {beta}]");
         }
-        let point = TruncMoments {
-            mean: 3.5,
-            variance: 0.0,
-        };
+        let point = TruncMoments { mean: 3.5, variance: 0.0 };
         assert_eq!(truncnorm_moments(3.5, 3.5), Some(point));
-        assert_eq!(
-            truncnorm_moments(-inf, inf),
-            Some(TruncMoments {
-                mean: 0.0,
-                variance: 1.0
-            })
-        );
+        assert_eq!(truncnorm_moments(-inf, inf), Some(TruncMoments { mean: 0.0, variance: 1.0 }));
         assert!(log_normal_mass(nan, 0.0).is_nan() && log_normal_mass(1.0, 0.0).is_nan());
         assert_eq!(log_normal_mass(3.5, 3.5), f64::NEG_INFINITY);
         assert_eq!(log_normal_mass(inf, inf), f64::NEG_INFINITY);
@@ -724,33 +601,16 @@ mod tests {
     fn generated_tables_are_consistent() {
         // An n-point rule integrates t^(2k) exactly for 2k < 2n (odd powers cancel).
         for k in 0..GL_POINTS {
-            let sum: f64 = GL_NODES
-                .iter()
-                .zip(GL_WEIGHTS)
-                .map(|(t, w)| 2.0 * w * t.powi(2 * k as i32))
-                .sum();
+            let sum: f64 = GL_NODES.iter().zip(GL_WEIGHTS).map(|(t, w)| 2.0 * w * t.powi(2 * k as i32)).sum();
             let exact = 2.0 / (2 * k + 1) as f64;
-            assert!(
-                (sum - exact).abs() <= 4.0 * f64::EPSILON,
-                "degree {}: {sum} vs {exact}",
-                2 * k
-            );
+            assert!((sum - exact).abs() <= 4.0 * f64::EPSILON, "degree {}: {sum} vs {exact}", 2 * k);
         }
         for (k, [m, slope, curvature]) in MILLS_TABLE.iter().enumerate() {
             let x0 = k as f64 * MILLS_TABLE_STEP;
-            assert!(
-                (x0 * m - 1.0 - slope).abs() <= 4.0 * f64::EPSILON,
-                "anchor {x0}"
-            );
-            assert!(
-                (m + x0 * slope - curvature).abs() <= 4.0 * f64::EPSILON,
-                "anchor {x0}"
-            );
+            assert!((x0 * m - 1.0 - slope).abs() <= 4.0 * f64::EPSILON, "anchor {x0}");
+            assert!((m + x0 * slope - curvature).abs() <= 4.0 * f64::EPSILON, "anchor {x0}");
         }
-        assert_eq!(
-            (MILLS_TABLE.len() - 1) as f64 * MILLS_TABLE_STEP,
-            MILLS_CF_FROM
-        );
+        assert_eq!((MILLS_TABLE.len() - 1) as f64 * MILLS_TABLE_STEP, MILLS_CF_FROM);
     }
 
     #[test]
@@ -790,15 +650,9 @@ mod tests {
     /// Textbook one-sided formulas (paper eq. 24–25) on statrs' erfc.
     fn one_sided_formula(c: f64, upper: bool) -> TruncMoments {
         let phi = (-0.5 * c * c).exp() * FRAC_1_SQRT_2PI;
-        let tail = 0.5
-            * statrs::function::erf::erfc(
-                if upper { c } else { -c } * std::f64::consts::FRAC_1_SQRT_2,
-            );
+        let tail = 0.5 * statrs::function::erf::erfc(if upper { c } else { -c } * std::f64::consts::FRAC_1_SQRT_2);
         let mean = if upper { phi / tail } else { -phi / tail };
-        TruncMoments {
-            mean,
-            variance: 1.0 + c * mean - mean * mean,
-        }
+        TruncMoments { mean, variance: 1.0 + c * mean - mean * mean }
     }
 
     proptest! {

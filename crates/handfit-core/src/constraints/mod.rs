@@ -52,18 +52,11 @@ impl ConstraintRef<'_> {
     /// `φᵀx`.
     #[inline]
     pub fn value(&self, x: &[f64]) -> f64 {
-        self.indices
-            .iter()
-            .zip(self.coefficients)
-            .map(|(&i, &c)| c * x[i])
-            .sum()
+        self.indices.iter().zip(self.coefficients).map(|(&i, &c)| c * x[i]).sum()
     }
     /// The (index, coefficient) pairs.
     pub fn terms(&self) -> impl Iterator<Item = (usize, f64)> + '_ {
-        self.indices
-            .iter()
-            .copied()
-            .zip(self.coefficients.iter().copied())
+        self.indices.iter().copied().zip(self.coefficients.iter().copied())
     }
 }
 
@@ -80,13 +73,7 @@ pub struct ConstraintSet {
 impl ConstraintSet {
     /// An empty set for states of dimension `dim`.
     pub fn new(dim: usize) -> Self {
-        ConstraintSet {
-            dim,
-            rows: Vec::new(),
-            indices: Vec::new(),
-            coefficients: Vec::new(),
-            labels: Vec::new(),
-        }
+        ConstraintSet { dim, rows: Vec::new(), indices: Vec::new(), coefficients: Vec::new(), labels: Vec::new() }
     }
 
     /// An empty set for a layout.
@@ -128,17 +115,11 @@ impl ConstraintSet {
     /// Adds a constraint after validating it: indices in range, finite non-zero
     /// coefficients (duplicates summed), at least one bound, no NaN, lower ≤ upper.
     pub fn push(&mut self, c: Constraint) -> Result<()> {
-        let invalid = |reason: String| CoreError::InvalidConstraint {
-            label: c.label.clone(),
-            reason,
-        };
+        let invalid = |reason: String| CoreError::InvalidConstraint { label: c.label.clone(), reason };
         let mut terms: Vec<(usize, f64)> = Vec::with_capacity(c.terms.len());
         for &(i, a) in &c.terms {
             if i >= self.dim {
-                return Err(invalid(format!(
-                    "state index {i} out of range (dimension {})",
-                    self.dim
-                )));
+                return Err(invalid(format!("state index {i} out of range (dimension {})", self.dim)));
             }
             if !a.is_finite() {
                 return Err(invalid(format!("coefficient of index {i} is {a}")));
@@ -155,54 +136,30 @@ impl ConstraintSet {
         let lower = c.lower.unwrap_or(f64::NEG_INFINITY);
         let upper = c.upper.unwrap_or(f64::INFINITY);
         if lower.is_nan() || upper.is_nan() {
-            return Err(invalid(format!(
-                "bound is NaN (lower {lower}, upper {upper})"
-            )));
+            return Err(invalid(format!("bound is NaN (lower {lower}, upper {upper})")));
         }
         if lower == f64::INFINITY || upper == f64::NEG_INFINITY {
             return Err(invalid(format!("bounds [{lower}, {upper}] admit nothing")));
         }
         if lower.is_infinite() && upper.is_infinite() {
-            return Err(invalid(
-                "a constraint needs at least one finite bound".into(),
-            ));
+            return Err(invalid("a constraint needs at least one finite bound".into()));
         }
         if lower > upper {
-            return Err(CoreError::EmptyBounds {
-                label: c.label,
-                lower,
-                upper,
-            });
+            return Err(CoreError::EmptyBounds { label: c.label, lower, upper });
         }
         terms.sort_by_key(|t| t.0);
         let start = self.indices.len();
         self.indices.extend(terms.iter().map(|t| t.0));
         self.coefficients.extend(terms.iter().map(|t| t.1));
-        self.rows.push(Row {
-            start,
-            len: terms.len(),
-            lower,
-            upper,
-        });
+        self.rows.push(Row { start, len: terms.len(), lower, upper });
         self.labels.push(c.label);
         Ok(())
     }
 
     /// Adds `lower ≤ x[name] ≤ upper`.
-    pub fn bound(
-        &mut self,
-        layout: &StateLayout,
-        name: &str,
-        lower: Option<f64>,
-        upper: Option<f64>,
-    ) -> Result<()> {
+    pub fn bound(&mut self, layout: &StateLayout, name: &str, lower: Option<f64>, upper: Option<f64>) -> Result<()> {
         let i = layout.require(name)?;
-        self.push(Constraint {
-            label: name.to_string(),
-            terms: vec![(i, 1.0)],
-            lower,
-            upper,
-        })
+        self.push(Constraint { label: name.to_string(), terms: vec![(i, 1.0)], lower, upper })
     }
 
     /// Adds `lower ≤ x[a] − x[b] ≤ upper`.
@@ -215,22 +172,11 @@ impl ConstraintSet {
         upper: Option<f64>,
     ) -> Result<()> {
         let (ia, ib) = (layout.require(a)?, layout.require(b)?);
-        self.push(Constraint {
-            label: format!("{a} - {b}"),
-            terms: vec![(ia, 1.0), (ib, -1.0)],
-            lower,
-            upper,
-        })
+        self.push(Constraint { label: format!("{a} - {b}"), terms: vec![(ia, 1.0), (ib, -1.0)], lower, upper })
     }
 
     /// Adds `|x[a] − x[b]| ≤ max` (as −max ≤ x[a] − x[b] ≤ max).
-    pub fn abs_difference(
-        &mut self,
-        layout: &StateLayout,
-        a: &str,
-        b: &str,
-        max: f64,
-    ) -> Result<()> {
+    pub fn abs_difference(&mut self, layout: &StateLayout, a: &str, b: &str, max: f64) -> Result<()> {
         if !(max >= 0.0) {
             return Err(CoreError::InvalidConstraint {
                 label: format!("|{a} - {b}|"),
@@ -255,16 +201,8 @@ impl ConstraintSet {
         lower: Option<f64>,
         upper: Option<f64>,
     ) -> Result<()> {
-        let terms = terms
-            .iter()
-            .map(|(n, c)| Ok((layout.require(n)?, *c)))
-            .collect::<Result<Vec<_>>>()?;
-        self.push(Constraint {
-            label: label.to_string(),
-            terms,
-            lower,
-            upper,
-        })
+        let terms = terms.iter().map(|(n, c)| Ok((layout.require(n)?, *c))).collect::<Result<Vec<_>>>()?;
+        self.push(Constraint { label: label.to_string(), terms, lower, upper })
     }
 
     /// Builds a set from dense rows `phi` (K × dim) with bounds (±∞ = absent), dropping zero
@@ -291,12 +229,7 @@ impl ConstraintSet {
                     reason: format!("bounds [{lo}, {hi}] admit nothing"),
                 });
             }
-            set.push(Constraint {
-                label: format!("row {r}"),
-                terms,
-                lower: b(lo),
-                upper: b(hi),
-            })?;
+            set.push(Constraint { label: format!("row {r}"), terms, lower: b(lo), upper: b(hi) })?;
         }
         Ok(set)
     }
@@ -325,11 +258,7 @@ impl ConstraintSet {
                 phi[(k, i)] = a;
             }
         }
-        (
-            phi,
-            self.iter().map(|c| c.lower).collect(),
-            self.iter().map(|c| c.upper).collect(),
-        )
+        (phi, self.iter().map(|c| c.lower).collect(), self.iter().map(|c| c.upper).collect())
     }
 
     /// The largest violation `max(l − φᵀx, φᵀx − u, 0)` over the set, in the constraint's units.
@@ -353,17 +282,16 @@ impl ConstraintSet {
         for (k, c) in self.iter().enumerate() {
             if c.indices.len() == 1 {
                 let (i, a) = (c.indices[0], c.coefficients[0]);
-                let (l, u) = if a > 0.0 {
-                    (c.lower / a, c.upper / a)
-                } else {
-                    (c.upper / a, c.lower / a)
-                };
+                let (l, u) = if a > 0.0 { (c.lower / a, c.upper / a) } else { (c.upper / a, c.lower / a) };
                 lo[i] = lo[i].max(l);
                 hi[i] = hi[i].min(u);
                 if lo[i] > hi[i] {
                     let prev = who[i].map(|p| self.labels[p].clone()).unwrap_or_default();
                     return Err(CoreError::Infeasible {
-                        reason: format!("bounds on state {i} from {prev:?} and {:?} leave the empty interval [{}, {}]", c.label, lo[i], hi[i]),
+                        reason: format!(
+                            "bounds on state {i} from {prev:?} and {:?} leave the empty interval [{}, {}]",
+                            c.label, lo[i], hi[i]
+                        ),
                     });
                 }
                 who[i] = Some(k);
@@ -378,7 +306,10 @@ impl ConstraintSet {
             }
             if vmin > c.upper || vmax < c.lower {
                 return Err(CoreError::Infeasible {
-                    reason: format!("{:?} needs a value in [{}, {}] but the bounds on its entries allow only [{vmin}, {vmax}]", c.label, c.lower, c.upper),
+                    reason: format!(
+                        "{:?} needs a value in [{}, {}] but the bounds on its entries allow only [{vmin}, {vmax}]",
+                        c.label, c.lower, c.upper
+                    ),
                 });
             }
         }

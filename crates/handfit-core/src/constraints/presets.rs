@@ -6,11 +6,8 @@ use crate::layout::StateLayout;
 use crate::model::HandModel;
 
 /// Broad palm bounds (px) added to every preset: the paper gives none (DESIGN.md §5).
-pub const PALM_BOUNDS: [(&str, f64, f64); 3] = [
-    ("palm_w", 40.0, 120.0),
-    ("palm_h", 50.0, 130.0),
-    ("palm_d", 10.0, 40.0),
-];
+pub const PALM_BOUNDS: [(&str, f64, f64); 3] =
+    [("palm_w", 40.0, 120.0), ("palm_h", 50.0, 130.0), ("palm_d", 10.0, 40.0)];
 
 fn deg(v: f64) -> f64 {
     v.to_radians()
@@ -38,12 +35,7 @@ impl ConstraintSet {
         }
         let mut s = ConstraintSet::for_layout(l);
         for f in 0..2 {
-            s.abs_difference(
-                l,
-                &format!("theta_{f}_2"),
-                &format!("theta_{f}_3"),
-                deg(10.0),
-            )?;
+            s.abs_difference(l, &format!("theta_{f}_2"), &format!("theta_{f}_3"), deg(10.0))?;
         }
         s.bound(l, "theta_0_0", Some(deg(-20.0)), Some(0.0))?;
         s.bound(l, "theta_1_0", Some(0.0), Some(deg(20.0)))?;
@@ -54,13 +46,7 @@ impl ConstraintSet {
         }
         s.abs_difference(l, "theta_0_1", "theta_1_1", deg(35.0))?;
         for f in 0..2 {
-            s.difference(
-                l,
-                &format!("r_{f}_1"),
-                &format!("r_{f}_2"),
-                Some(0.0),
-                Some(30.0),
-            )?;
+            s.difference(l, &format!("r_{f}_1"), &format!("r_{f}_2"), Some(0.0), Some(30.0))?;
             s.abs_difference(l, &format!("r_{f}_2"), &format!("r_{f}_3"), 10.0)?;
             s.bound(l, &format!("r_{f}_1"), Some(55.0), Some(70.0))?;
             s.bound(l, &format!("r_{f}_2"), Some(30.0), Some(50.0))?;
@@ -103,19 +89,8 @@ impl ConstraintSet {
             s.bound(l, &format!("r_{f}_2"), Some(r2.0), Some(r2.1))?;
             s.bound(l, &format!("r_{f}_3"), Some(r3.0), Some(r3.1))?;
             if !thumb {
-                s.abs_difference(
-                    l,
-                    &format!("theta_{f}_2"),
-                    &format!("theta_{f}_3"),
-                    deg(10.0),
-                )?;
-                s.difference(
-                    l,
-                    &format!("r_{f}_1"),
-                    &format!("r_{f}_2"),
-                    Some(0.0),
-                    Some(30.0),
-                )?;
+                s.abs_difference(l, &format!("theta_{f}_2"), &format!("theta_{f}_3"), deg(10.0))?;
+                s.difference(l, &format!("r_{f}_1"), &format!("r_{f}_2"), Some(0.0), Some(30.0))?;
                 s.abs_difference(l, &format!("r_{f}_2"), &format!("r_{f}_3"), 10.0)?;
             }
         }

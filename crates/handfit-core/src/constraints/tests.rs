@@ -11,11 +11,7 @@ fn table1_has_the_papers_rows() {
     let s = ConstraintSet::paper_table1(&l).unwrap();
     // 2 + 2 + 6 + 1 pose rows; 2×5 + 3 shape rows; 3 palm rows.
     assert_eq!(s.len(), 11 + 13 + 3);
-    let find = |label: &str| {
-        s.iter()
-            .find(|c| c.label == label)
-            .unwrap_or_else(|| panic!("{label}"))
-    };
+    let find = |label: &str| s.iter().find(|c| c.label == label).unwrap_or_else(|| panic!("{label}"));
     let t = find("theta_0_0");
     assert!((t.lower + 20f64.to_radians()).abs() < 1e-15 && t.upper == 0.0);
     let t = find("theta_1_0");
@@ -31,11 +27,7 @@ fn table1_has_the_papers_rows() {
     assert_eq!((find("palm_h").lower, find("palm_h").upper), (50.0, 130.0));
     s.check_feasible().unwrap();
     assert!(ConstraintSet::paper_table1(&StateLayout::new(5)).is_err());
-    HandModel::five_finger()
-        .default_constraints()
-        .unwrap()
-        .check_feasible()
-        .unwrap();
+    HandModel::five_finger().default_constraints().unwrap().check_feasible().unwrap();
 }
 
 #[test]
@@ -60,46 +52,18 @@ fn values_and_violation() {
 fn validation_errors() {
     let l = l2();
     let mut s = ConstraintSet::for_layout(&l);
+    assert!(matches!(s.bound(&l, "r_9_1", Some(0.0), None), Err(CoreError::UnknownName { .. })));
+    assert!(matches!(s.bound(&l, "r_0_1", Some(5.0), Some(1.0)), Err(CoreError::EmptyBounds { .. })));
+    assert!(matches!(s.bound(&l, "r_0_1", Some(f64::NAN), None), Err(CoreError::InvalidConstraint { .. })));
+    assert!(matches!(s.bound(&l, "r_0_1", None, None), Err(CoreError::InvalidConstraint { .. })));
+    assert!(matches!(s.abs_difference(&l, "r_0_1", "r_0_2", -1.0), Err(CoreError::InvalidConstraint { .. })));
     assert!(matches!(
-        s.bound(&l, "r_9_1", Some(0.0), None),
-        Err(CoreError::UnknownName { .. })
-    ));
-    assert!(matches!(
-        s.bound(&l, "r_0_1", Some(5.0), Some(1.0)),
-        Err(CoreError::EmptyBounds { .. })
-    ));
-    assert!(matches!(
-        s.bound(&l, "r_0_1", Some(f64::NAN), None),
-        Err(CoreError::InvalidConstraint { .. })
-    ));
-    assert!(matches!(
-        s.bound(&l, "r_0_1", None, None),
-        Err(CoreError::InvalidConstraint { .. })
-    ));
-    assert!(matches!(
-        s.abs_difference(&l, "r_0_1", "r_0_2", -1.0),
-        Err(CoreError::InvalidConstraint { .. })
-    ));
-    assert!(matches!(
-        s.linear(
-            &l,
-            "zero",
-            &[("r_0_1", 1.0), ("r_0_1", -1.0)],
-            Some(0.0),
-            None
-        ),
+        s.linear(&l, "zero", &[("r_0_1", 1.0), ("r_0_1", -1.0)], Some(0.0), None),
         Err(CoreError::InvalidConstraint { .. })
     ));
     assert!(s.is_empty());
     // Duplicates are summed.
-    s.linear(
-        &l,
-        "twice",
-        &[("r_0_1", 1.0), ("r_0_1", 1.0)],
-        None,
-        Some(10.0),
-    )
-    .unwrap();
+    s.linear(&l, "twice", &[("r_0_1", 1.0), ("r_0_1", 1.0)], None, Some(10.0)).unwrap();
     assert_eq!(s.get(0).coefficients, &[2.0]);
 }
 
@@ -109,15 +73,11 @@ fn infeasibility_is_detected() {
     let mut s = ConstraintSet::for_layout(&l);
     s.bound(&l, "r_0_1", Some(55.0), Some(70.0)).unwrap();
     s.bound(&l, "r_0_1", Some(75.0), None).unwrap();
-    assert!(matches!(
-        s.check_feasible(),
-        Err(CoreError::Infeasible { .. })
-    ));
+    assert!(matches!(s.check_feasible(), Err(CoreError::Infeasible { .. })));
     let mut s = ConstraintSet::for_layout(&l);
     s.bound(&l, "r_0_1", Some(55.0), Some(70.0)).unwrap();
     s.bound(&l, "r_0_2", Some(30.0), Some(50.0)).unwrap();
-    s.difference(&l, "r_0_1", "r_0_2", Some(45.0), None)
-        .unwrap();
+    s.difference(&l, "r_0_1", "r_0_2", Some(45.0), None).unwrap();
     let e = s.check_feasible().unwrap_err();
     assert!(e.to_string().contains("r_0_1 - r_0_2"), "{e}");
 }
@@ -130,10 +90,7 @@ fn dense_round_trip() {
     let back = ConstraintSet::from_dense(&phi, &lo, &hi).unwrap();
     assert_eq!(back.len(), s.len());
     for (a, b) in s.iter().zip(back.iter()) {
-        assert_eq!(
-            (a.indices, a.coefficients, a.lower, a.upper),
-            (b.indices, b.coefficients, b.lower, b.upper)
-        );
+        assert_eq!((a.indices, a.coefficients, a.lower, a.upper), (b.indices, b.coefficients, b.lower, b.upper));
     }
     assert!(ConstraintSet::from_dense(&phi, &lo[1..], &hi).is_err());
 }
@@ -176,24 +133,16 @@ upper = 160.0
 fn toml_errors_are_clear() {
     let l = l2();
     let err = |t: &str| ConstraintSet::from_toml_str(t, &l).unwrap_err();
-    assert!(matches!(
-        err("[[constraint]]\nentry = \"r_7_1\"\nlower = 1.0\n"),
-        CoreError::UnknownName { .. }
-    ));
+    assert!(matches!(err("[[constraint]]\nentry = \"r_7_1\"\nlower = 1.0\n"), CoreError::UnknownName { .. }));
     let e = err("[[constraint]]\nentry = \"r_0_1\"\nlower_deg = 1.0\n");
     assert!(e.to_string().contains("_deg"), "{e}");
     assert!(matches!(
         err("[[constraint]]\nentry = \"r_0_1\"\nlower = 9.0\nupper = 1.0\n"),
         CoreError::EmptyBounds { .. }
     ));
+    assert!(matches!(err("[[constraint]]\nentry = \"r_0_1\"\nbogus = 1\n"), CoreError::Parse { .. }));
     assert!(matches!(
-        err("[[constraint]]\nentry = \"r_0_1\"\nbogus = 1\n"),
-        CoreError::Parse { .. }
-    ));
-    assert!(matches!(
-        err(
-            "[[constraint]]\nentry = \"r_0_1\"\ndifference = [\"r_0_1\", \"r_0_2\"]\nlower = 1.0\n"
-        ),
+        err("[[constraint]]\nentry = \"r_0_1\"\ndifference = [\"r_0_1\", \"r_0_2\"]\nlower = 1.0\n"),
         CoreError::InvalidConstraint { .. }
     ));
     assert!(matches!(

@@ -53,24 +53,13 @@ struct Entry {
     max_deg: Option<f64>,
 }
 
-fn pick(
-    label: &str,
-    plain: Option<f64>,
-    deg: Option<f64>,
-    key: &str,
-    angular: bool,
-) -> Result<Option<f64>> {
-    let invalid = |reason: String| CoreError::InvalidConstraint {
-        label: label.to_string(),
-        reason,
-    };
+fn pick(label: &str, plain: Option<f64>, deg: Option<f64>, key: &str, angular: bool) -> Result<Option<f64>> {
+    let invalid = |reason: String| CoreError::InvalidConstraint { label: label.to_string(), reason };
     match (plain, deg) {
-        (Some(_), Some(_)) => Err(invalid(format!(
-            "give either `{key}` or `{key}_deg`, not both"
-        ))),
-        (None, Some(_)) if !angular => Err(invalid(format!(
-            "`{key}_deg` is only allowed when every entry is an angle"
-        ))),
+        (Some(_), Some(_)) => Err(invalid(format!("give either `{key}` or `{key}_deg`, not both"))),
+        (None, Some(_)) if !angular => {
+            Err(invalid(format!("`{key}_deg` is only allowed when every entry is an angle")))
+        }
         (None, Some(d)) => Ok(Some(d.to_radians())),
         (p, None) => Ok(p),
     }
@@ -81,18 +70,11 @@ impl ConstraintSet {
     /// resolving state names against `layout`, then checks them with
     /// [`check_feasible`](ConstraintSet::check_feasible).
     pub fn from_toml_str(text: &str, layout: &StateLayout) -> Result<Self> {
-        let file: File = toml::from_str(text).map_err(|e| CoreError::Parse {
-            what: "constraint TOML".into(),
-            message: e.to_string(),
-        })?;
+        let file: File = toml::from_str(text)
+            .map_err(|e| CoreError::Parse { what: "constraint TOML".into(), message: e.to_string() })?;
         let mut set = ConstraintSet::for_layout(layout);
         for (k, e) in file.constraints.into_iter().enumerate() {
-            let kinds = [
-                e.entry.is_some(),
-                e.difference.is_some(),
-                e.abs_difference.is_some(),
-                e.terms.is_some(),
-            ];
+            let kinds = [e.entry.is_some(), e.difference.is_some(), e.abs_difference.is_some(), e.terms.is_some()];
             let default_label = format!("constraint {k}");
             let invalid = |label: &str, reason: &str| CoreError::InvalidConstraint {
                 label: label.to_string(),
@@ -107,36 +89,19 @@ impl ConstraintSet {
             let (terms, auto_label): (Vec<(String, f64)>, String) = if let Some(n) = &e.entry {
                 (vec![(n.clone(), 1.0)], n.clone())
             } else if let Some([a, b]) = &e.difference {
-                (
-                    vec![(a.clone(), 1.0), (b.clone(), -1.0)],
-                    format!("{a} - {b}"),
-                )
+                (vec![(a.clone(), 1.0), (b.clone(), -1.0)], format!("{a} - {b}"))
             } else if let Some([a, b]) = &e.abs_difference {
-                (
-                    vec![(a.clone(), 1.0), (b.clone(), -1.0)],
-                    format!("|{a} - {b}|"),
-                )
+                (vec![(a.clone(), 1.0), (b.clone(), -1.0)], format!("|{a} - {b}|"))
             } else {
-                let t: Vec<(String, f64)> =
-                    e.terms.clone().unwrap_or_default().into_iter().collect();
+                let t: Vec<(String, f64)> = e.terms.clone().unwrap_or_default().into_iter().collect();
                 (t, default_label.clone())
             };
             let label = e.label.clone().unwrap_or(auto_label);
-            let idx = terms
-                .iter()
-                .map(|(n, c)| Ok((layout.require(n)?, *c)))
-                .collect::<Result<Vec<_>>>()?;
+            let idx = terms.iter().map(|(n, c)| Ok((layout.require(n)?, *c))).collect::<Result<Vec<_>>>()?;
             let angular = idx.iter().all(|(i, _)| layout.is_angular(*i));
             let (lower, upper) = if e.abs_difference.is_some() {
-                if e.lower.is_some()
-                    || e.upper.is_some()
-                    || e.lower_deg.is_some()
-                    || e.upper_deg.is_some()
-                {
-                    return Err(invalid(
-                        &label,
-                        "`abs_difference` takes `max` or `max_deg`, not lower/upper",
-                    ));
+                if e.lower.is_some() || e.upper.is_some() || e.lower_deg.is_some() || e.upper_deg.is_some() {
+                    return Err(invalid(&label, "`abs_difference` takes `max` or `max_deg`, not lower/upper"));
                 }
                 let m = pick(&label, e.max, e.max_deg, "max", angular)?
                     .ok_or_else(|| invalid(&label, "`abs_difference` needs `max` or `max_deg`"))?;
@@ -153,12 +118,7 @@ impl ConstraintSet {
                     pick(&label, e.upper, e.upper_deg, "upper", angular)?,
                 )
             };
-            set.push(Constraint {
-                label,
-                terms: idx,
-                lower,
-                upper,
-            })?;
+            set.push(Constraint { label, terms: idx, lower, upper })?;
         }
         set.check_feasible()?;
         Ok(set)
@@ -167,15 +127,10 @@ impl ConstraintSet {
     /// Reads constraints from a TOML file (see [`from_toml_str`](Self::from_toml_str)).
     pub fn from_toml_file(path: impl AsRef<std::path::Path>, layout: &StateLayout) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| CoreError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| CoreError::Io { path: path.display().to_string(), message: e.to_string() })?;
         Self::from_toml_str(&text, layout).map_err(|e| match e {
-            CoreError::Parse { message, .. } => CoreError::Parse {
-                what: path.display().to_string(),
-                message,
-            },
+            CoreError::Parse { message, .. } => CoreError::Parse { what: path.display().to_string(), message },
             other => other,
         })
     }
@@ -186,10 +141,8 @@ impl ConstraintSet {
         for c in self.iter() {
             out.push_str("[[constraint]]\n");
             out.push_str(&format!("label = {:?}\n", c.label));
-            let terms: Vec<String> = c
-                .terms()
-                .map(|(i, a)| format!("{} = {a:?}", layout.name(i).unwrap_or_default()))
-                .collect();
+            let terms: Vec<String> =
+                c.terms().map(|(i, a)| format!("{} = {a:?}", layout.name(i).unwrap_or_default())).collect();
             out.push_str(&format!("terms = {{ {} }}\n", terms.join(", ")));
             if c.lower.is_finite() {
                 out.push_str(&format!("lower = {:?}\n", c.lower));

@@ -63,7 +63,12 @@ fn check_jacobian(model: &HandModel, seed: u64, cases: usize) {
                 let scale = jac.row(i).amax().max(1e-3);
                 let rel = (fd - an).abs() / scale;
                 worst = worst.max(rel);
-                assert!(rel < 1e-6, "entry {} state {} analytic {an} fd {fd} rel {rel}", ent[i].id.label(), model.layout().name(k).unwrap());
+                assert!(
+                    rel < 1e-6,
+                    "entry {} state {} analytic {an} fd {fd} rel {rel}",
+                    ent[i].id.label(),
+                    model.layout().name(k).unwrap()
+                );
             }
         }
     }

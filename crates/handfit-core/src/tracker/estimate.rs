@@ -135,7 +135,11 @@ impl Estimate {
 }
 
 /// Scale, its std, and the scale-free lengths for `(mean, cov)`.
-pub(crate) fn scale_quantities(layout: &StateLayout, mean: &DVector<f64>, cov: &DMatrix<f64>) -> (f64, f64, Vec<ScaleFreeLength>) {
+pub(crate) fn scale_quantities(
+    layout: &StateLayout,
+    mean: &DVector<f64>,
+    cov: &DMatrix<f64>,
+) -> (f64, f64, Vec<ScaleFreeLength>) {
     let qi = layout.quaternion();
     let s: f64 = qi.clone().map(|i| mean[i] * mean[i]).sum();
     let mut var_s = 0.0;

@@ -13,7 +13,13 @@ use crate::layout::StateLayout;
 pub const FIXED_SCALE_REL_STD: f64 = 1e-4;
 
 /// Applies the projection to `(x, p)` in place; `b` is scratch of length d.
-pub(crate) fn enforce_fixed_scale(x: &mut DVector<f64>, p: &mut DMatrix<f64>, layout: &StateLayout, s0: f64, b: &mut Vec<f64>) {
+pub(crate) fn enforce_fixed_scale(
+    x: &mut DVector<f64>,
+    p: &mut DMatrix<f64>,
+    layout: &StateLayout,
+    s0: f64,
+    b: &mut Vec<f64>,
+) {
     let m = layout.pose_dim();
     let qi = layout.quaternion();
     let n2: f64 = qi.clone().map(|i| x[i] * x[i]).sum();

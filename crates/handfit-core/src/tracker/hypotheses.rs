@@ -13,12 +13,16 @@ fn most_ambiguous(model: &HandModel, x: &[f64], obs: &Observation, threshold: f6
     let mut best: Option<SegmentAmbiguity> = None;
     for f in 0..model.finger_count() {
         for j in 1..=3 {
-            let seen = obs.joints.get(f).is_some_and(|js| js[j].is_some()) || obs.axes.get(f).is_some_and(|a| a[j].is_some());
+            let seen =
+                obs.joints.get(f).is_some_and(|js| js[j].is_some()) || obs.axes.get(f).is_some_and(|a| a[j].is_some());
             if !seen {
                 continue;
             }
             if let Some(a) = segment_ambiguity(model, x, f, j) {
-                if a.kappa < threshold && a.mirror_delta.abs() >= MIN_MIRROR_ANGLE && best.is_none_or(|b| a.kappa < b.kappa) {
+                if a.kappa < threshold
+                    && a.mirror_delta.abs() >= MIN_MIRROR_ANGLE
+                    && best.is_none_or(|b| a.kappa < b.kappa)
+                {
                     best = Some(a);
                 }
             }
@@ -66,7 +70,9 @@ impl Tracker {
                 if self.hyps.len() >= cfg.max_hypotheses {
                     break;
                 }
-                let Some(amb) = most_ambiguous(&self.model, self.hyps[hi].mean.as_slice(), obs, cfg.ambiguity_threshold) else {
+                let Some(amb) =
+                    most_ambiguous(&self.model, self.hyps[hi].mean.as_slice(), obs, cfg.ambiguity_threshold)
+                else {
                     continue;
                 };
                 let mut child = self.spawn_from(hi);
@@ -78,14 +84,28 @@ impl Tracker {
                     continue;
                 }
                 child.prior_mean.copy_from(&child.mean);
-                self.events.push(HypothesisEvent::Created { parent: self.hyps[hi].id, child: child.id, finger: amb.finger, joint: amb.joint });
+                self.events.push(HypothesisEvent::Created {
+                    parent: self.hyps[hi].id,
+                    child: child.id,
+                    finger: amb.finger,
+                    joint: amb.joint,
+                });
                 self.hyps.push(child);
             }
         }
         for hi in 0..self.hyps.len() {
             self.linearisation_point(hi)?;
             let h = &mut self.hyps[hi];
-            let out = update::ekf_update(&self.model, obs, &cfg.obs_noise, cfg.update, &self.lin_mean, &mut h.mean, &mut h.cov, &mut self.upd_ws)?;
+            let out = update::ekf_update(
+                &self.model,
+                obs,
+                &cfg.obs_noise,
+                cfg.update,
+                &self.lin_mean,
+                &mut h.mean,
+                &mut h.cov,
+                &mut self.upd_ws,
+            )?;
             if let Some(s0) = cfg.fixed_scale {
                 fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &l, s0, &mut self.upd_ws.b);
             }
@@ -97,7 +117,14 @@ impl Tracker {
         if self.hyps.len() > 1 {
             self.reject_violators();
             for h in &mut self.hyps {
-                truncate_sequential(&mut h.mean, &mut h.cov, &self.dynamic.set, cfg.skip, &mut self.trunc_ws, &mut h.acted_after)?;
+                truncate_sequential(
+                    &mut h.mean,
+                    &mut h.cov,
+                    &self.dynamic.set,
+                    cfg.skip,
+                    &mut self.trunc_ws,
+                    &mut h.acted_after,
+                )?;
                 for a in &h.acted_after {
                     h.log_weight += crate::truncnorm::log_normal_mass(a.alpha, a.beta);
                 }

@@ -31,7 +31,7 @@ use crate::error::{check_finite, CoreError, Result};
 use crate::layout::StateLayout;
 use crate::model::HandModel;
 use crate::observation::Observation;
-use crate::truncation::{truncate_sequential, ActedConstraint, TruncationWorkspace, DEFAULT_SKIP};
+use crate::truncation::{truncate_sequential, truncate_violated, ActedConstraint, TruncationWorkspace, DEFAULT_SKIP};
 
 /// Relative asymmetry `max|P − Pᵀ| / max|P|` tolerated in a user-given covariance.
 pub const SYMMETRY_TOLERANCE: f64 = 1e-9;
@@ -89,27 +89,47 @@ impl TrackerConfig {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(CoreError::InvalidParameter { name: name.into(), reason: "must be positive and finite".into(), value: v })
+                Err(CoreError::InvalidParameter {
+                    name: name.into(),
+                    reason: "must be positive and finite".into(),
+                    value: v,
+                })
             }
         };
         positive("skip", self.skip)?;
         positive("reject_threshold", self.reject_threshold)?;
         positive("merge_distance", self.merge_distance)?;
         if !(0.0..1.0).contains(&self.prune_weight) {
-            return Err(CoreError::InvalidParameter { name: "prune_weight".into(), reason: "must be in [0, 1)".into(), value: self.prune_weight });
+            return Err(CoreError::InvalidParameter {
+                name: "prune_weight".into(),
+                reason: "must be in [0, 1)".into(),
+                value: self.prune_weight,
+            });
         }
         if !(0.0..=1.0).contains(&self.ambiguity_threshold) {
-            return Err(CoreError::InvalidParameter { name: "ambiguity_threshold".into(), reason: "must be in [0, 1]".into(), value: self.ambiguity_threshold });
+            return Err(CoreError::InvalidParameter {
+                name: "ambiguity_threshold".into(),
+                reason: "must be in [0, 1]".into(),
+                value: self.ambiguity_threshold,
+            });
         }
         if self.max_hypotheses == 0 {
-            return Err(CoreError::InvalidParameter { name: "max_hypotheses".into(), reason: "must be at least 1".into(), value: 0.0 });
+            return Err(CoreError::InvalidParameter {
+                name: "max_hypotheses".into(),
+                reason: "must be at least 1".into(),
+                value: 0.0,
+            });
         }
         if let Some(s) = self.fixed_scale {
             positive("fixed_scale", s)?;
         }
         if let UpdateMethod::Iterated { max_iterations, tolerance } = self.update {
             if max_iterations == 0 || !(tolerance >= 0.0) {
-                return Err(CoreError::InvalidParameter { name: "update".into(), reason: "iterations ≥ 1 and tolerance ≥ 0".into(), value: tolerance });
+                return Err(CoreError::InvalidParameter {
+                    name: "update".into(),
+                    reason: "iterations ≥ 1 and tolerance ≥ 0".into(),
+                    value: tolerance,
+                });
             }
         }
         Ok(())
@@ -235,14 +255,21 @@ pub fn validate_gaussian(layout: &StateLayout, mean: &DVector<f64>, cov: &DMatri
         return Err(CoreError::dim("initial mean", d, mean.len()));
     }
     if cov.nrows() != d || cov.ncols() != d {
-        return Err(CoreError::dim("initial covariance (rows × cols)", d, if cov.nrows() != d { cov.nrows() } else { cov.ncols() }));
+        return Err(CoreError::dim(
+            "initial covariance (rows × cols)",
+            d,
+            if cov.nrows() != d { cov.nrows() } else { cov.ncols() },
+        ));
     }
     check_finite("initial mean", mean.as_slice())?;
     check_finite("initial covariance", cov.as_slice())?;
     let scale = cov.amax().max(f64::MIN_POSITIVE);
     let asym = (cov - cov.transpose()).amax();
     if asym > SYMMETRY_TOLERANCE * scale {
-        return Err(CoreError::NotPositiveDefinite { what: "initial covariance".into(), reason: format!("not symmetric (max |P − Pᵀ| = {asym:.3e})") });
+        return Err(CoreError::NotPositiveDefinite {
+            what: "initial covariance".into(),
+            reason: format!("not symmetric (max |P − Pᵀ| = {asym:.3e})"),
+        });
     }
     let sym = (cov + cov.transpose()) * 0.5;
     if sym.clone().cholesky().is_none() {
@@ -267,7 +294,13 @@ impl Tracker {
     ///   Gaussian;
     /// - [`CoreError::Infeasible`] for constraints that contradict each other;
     /// - [`CoreError::InvalidParameter`] for a bad setting.
-    pub fn new(model: HandModel, constraints: ConstraintSet, mean: DVector<f64>, cov: DMatrix<f64>, config: TrackerConfig) -> Result<Self> {
+    pub fn new(
+        model: HandModel,
+        constraints: ConstraintSet,
+        mean: DVector<f64>,
+        cov: DMatrix<f64>,
+        config: TrackerConfig,
+    ) -> Result<Self> {
         model.validate()?;
         config.validate()?;
         let layout = model.layout();
@@ -278,7 +311,11 @@ impl Tracker {
         let cov = validate_gaussian(&layout, &mean, &cov)?;
         let s: f64 = layout.quaternion().map(|i| mean[i] * mean[i]).sum();
         if !(s > 0.0) {
-            return Err(CoreError::InvalidParameter { name: "initial mean q".into(), reason: "the quaternion must be non-zero".into(), value: s });
+            return Err(CoreError::InvalidParameter {
+                name: "initial mean q".into(),
+                reason: "the quaternion must be non-zero".into(),
+                value: s,
+            });
         }
         let mut hyp = Hypothesis::new(0, mean, cov);
         let mut b = Vec::new();
@@ -339,10 +376,12 @@ impl Tracker {
         self.hyps.len()
     }
     /// Mean of the most probable hypothesis (with the shape constraints applied).
+    #[allow(clippy::misnamed_getters)] // reports the shape-truncated belief, not the recursion's
     pub fn mean(&self) -> &DVector<f64> {
         &self.hyps[0].out_mean
     }
     /// Covariance of the most probable hypothesis (with the shape constraints applied).
+    #[allow(clippy::misnamed_getters)]
     pub fn cov(&self) -> &DMatrix<f64> {
         &self.hyps[0].out_cov
     }
@@ -353,7 +392,14 @@ impl Tracker {
         for h in &mut self.hyps {
             h.out_mean.copy_from(&h.mean);
             h.out_cov.copy_from(&h.cov);
-            truncate_sequential(&mut h.out_mean, &mut h.out_cov, &self.static_.set, self.config.skip, &mut self.trunc_ws, &mut h.acted_static)?;
+            truncate_sequential(
+                &mut h.out_mean,
+                &mut h.out_cov,
+                &self.static_.set,
+                self.config.skip,
+                &mut self.trunc_ws,
+                &mut h.acted_static,
+            )?;
             h.log_z_static = h.acted_static.iter().map(|a| crate::truncnorm::log_normal_mass(a.alpha, a.beta)).sum();
         }
         self.hyps.sort_by(|a, b| (b.log_weight + b.log_z_static).total_cmp(&(a.log_weight + a.log_z_static)));
@@ -366,7 +412,14 @@ impl Tracker {
         let h = &self.hyps[i];
         self.lin_mean.copy_from(&h.mean);
         self.lin_cov.copy_from(&h.cov);
-        truncate_sequential(&mut self.lin_mean, &mut self.lin_cov, &self.static_.set, self.config.skip, &mut self.trunc_ws, &mut self.scratch_acted)
+        truncate_sequential(
+            &mut self.lin_mean,
+            &mut self.lin_cov,
+            &self.static_.set,
+            self.config.skip,
+            &mut self.trunc_ws,
+            &mut self.scratch_acted,
+        )
     }
 
     /// Prediction of every hypothesis: `x ← A x`, `P ← A P Aᵀ + U` (and the fixed-scale
@@ -389,7 +442,22 @@ impl Tracker {
     /// mass each cut keeps enters the hypothesis weight.
     pub fn truncate(&mut self) -> Result<()> {
         for h in &mut self.hyps {
-            truncate_sequential(&mut h.mean, &mut h.cov, &self.dynamic.set, self.config.skip, &mut self.trunc_ws, &mut h.acted)?;
+            truncate_sequential(
+                &mut h.mean,
+                &mut h.cov,
+                &self.dynamic.set,
+                self.config.skip,
+                &mut self.trunc_ws,
+                &mut h.acted,
+            )?;
+            truncate_violated(
+                &mut h.mean,
+                &mut h.cov,
+                &self.static_.set,
+                self.config.skip,
+                &mut self.trunc_ws,
+                &mut self.scratch_acted,
+            )?;
             for a in &h.acted {
                 h.log_weight += crate::truncnorm::log_normal_mass(a.alpha, a.beta);
             }
@@ -485,7 +553,8 @@ impl Tracker {
             ..StepDiagnostics::default()
         };
         if self.last_obs.is_empty()
-            || crate::measurement::linearize_into(&self.model, h.prior_mean.as_slice(), &self.last_obs, &mut entries).is_err()
+            || crate::measurement::linearize_into(&self.model, h.prior_mean.as_slice(), &self.last_obs, &mut entries)
+                .is_err()
         {
             return diag;
         }

@@ -71,9 +71,15 @@ impl ObsNoise {
         ObsNoise { position: self.position * k, angle: self.angle * k, offset: self.offset * k }
     }
     pub(crate) fn validate(&self) -> Result<()> {
-        for (name, v) in [("obs_noise.position", self.position), ("obs_noise.angle", self.angle), ("obs_noise.offset", self.offset)] {
+        for (name, v) in
+            [("obs_noise.position", self.position), ("obs_noise.angle", self.angle), ("obs_noise.offset", self.offset)]
+        {
             if !(v.is_finite() && v > 0.0) {
-                return Err(CoreError::InvalidParameter { name: name.into(), reason: "must be positive and finite".into(), value: v });
+                return Err(CoreError::InvalidParameter {
+                    name: name.into(),
+                    reason: "must be positive and finite".into(),
+                    value: v,
+                });
             }
         }
         Ok(())
@@ -90,7 +96,11 @@ impl ProcessNoise {
             ("process_noise.shape_floor", self.shape_floor),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(CoreError::InvalidParameter { name: name.into(), reason: "must be ≥ 0 and finite".into(), value: v });
+                return Err(CoreError::InvalidParameter {
+                    name: name.into(),
+                    reason: "must be ≥ 0 and finite".into(),
+                    value: v,
+                });
             }
         }
         Ok(())
@@ -186,6 +196,6 @@ mod tests {
         assert!((u[(i, i)] - 0.25 * 0.0025).abs() < 1e-15);
         assert!((u[(i, i + m)] - 0.5 * 0.0025).abs() < 1e-15);
         assert!((u[(i + m, i + m)] - 0.0025).abs() < 1e-15);
-        assert_eq!(u[(layout.r(0, 1), layout.r(0, 1))], 0.01);
+        assert!((u[(layout.r(0, 1), layout.r(0, 1))] - 0.01).abs() < 1e-15);
     }
 }

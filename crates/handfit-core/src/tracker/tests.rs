@@ -1,0 +1,132 @@
+use super::*;
+use crate::measurement::{jacobian, observed_entries, predict_entries, project};
+use crate::observation::wrap_angle;
+use nalgebra::{DMatrix, DVector};
+
+fn state() -> (HandModel, DVector<f64>) {
+    let model = HandModel::two_finger();
+    let l = model.layout();
+    let mut x = DVector::zeros(l.dim());
+    x[l.tx()] = 120.0;
+    x[l.ty()] = 100.0;
+    let a: f64 = 0.35;
+    x[l.q(0)] = a.cos();
+    x[l.q(1)] = a.sin();
+    for f in 0..2 {
+        x[l.theta(f, 1)] = 0.4;
+        x[l.theta(f, 2)] = 0.3;
+        x[l.theta(f, 3)] = 0.25;
+        x[l.r(f, 1)] = 62.0;
+        x[l.r(f, 2)] = 40.0;
+        x[l.r(f, 3)] = 35.0;
+    }
+    x[l.palm_w()] = 75.0;
+    x[l.palm_h()] = 88.0;
+    x[l.palm_d()] = 20.0;
+    (model, x)
+}
+
+fn prior_cov(d: usize) -> DMatrix<f64> {
+    let a = DMatrix::from_fn(d, d, |i, j| (((i * 13 + j * 7) % 17) as f64 - 8.0) * 0.01);
+    &a * a.transpose() + DMatrix::from_diagonal(&DVector::from_fn(d, |i, _| 0.01 + 0.001 * i as f64))
+}
+
+#[test]
+fn sequential_update_equals_dense_ekf() {
+    let (model, x) = state();
+    let d = x.len();
+    let p = prior_cov(d);
+    let mut obs = project(&model, x.as_slice()).unwrap();
+    // Perturb the observation a little so the innovation is non-zero.
+    if let Some(w) = obs.wrist.as_mut() {
+        w.u += 0.7;
+    }
+    obs.axes[1][2].as_mut().unwrap().rho -= 0.5;
+    let noise = ObsNoise::default();
+    let config =
+        TrackerConfig { obs_noise: noise, update: UpdateMethod::Ekf, max_hypotheses: 1, ..TrackerConfig::default() };
+    let mut t = Tracker::new(model.clone(), ConstraintSet::new(d), x.clone(), p.clone(), config).unwrap();
+    t.update(&obs).unwrap();
+    // Dense reference: K = P Hᵀ (H P Hᵀ + R)⁻¹.
+    let h = jacobian(&model, x.as_slice(), &obs).unwrap();
+    let hx = predict_entries(&model, x.as_slice(), &obs).unwrap();
+    let y = observed_entries(&model, x.as_slice(), &obs).unwrap();
+    let mut ent = Vec::new();
+    crate::measurement::linearize_into(&model, x.as_slice(), &obs, &mut ent).unwrap();
+    let r =
+        DMatrix::from_diagonal(&DVector::from_iterator(ent.len(), ent.iter().map(|e| noise.std_for(&e.id).powi(2))));
+    let nu = DVector::from_iterator(
+        ent.len(),
+        (0..ent.len()).map(|i| if ent[i].id.is_angle() { wrap_angle(y[i] - hx[i]) } else { y[i] - hx[i] }),
+    );
+    let s = &h * &p * h.transpose() + r;
+    let k = &p * h.transpose() * s.clone().try_inverse().unwrap();
+    let xm = &x + &k * &nu;
+    let pm = &p - &k * &s * k.transpose();
+    assert!((t.mean() - &xm).amax() < 1e-9, "{}", (t.mean() - &xm).amax());
+    assert!((t.cov() - &pm).amax() < 1e-9);
+    let e = t.estimate();
+    let nis = nu.dot(&(s.clone().try_inverse().unwrap() * &nu));
+    assert!((e.diagnostics.nis - nis).abs() < 1e-6 * nis.max(1.0));
+    assert_eq!(e.diagnostics.entries.len(), obs.scalar_count());
+}
+
+#[test]
+fn empty_observation_is_a_pure_prediction() {
+    let (model, x) = state();
+    let l = model.layout();
+    let d = x.len();
+    let p = prior_cov(d);
+    let config = TrackerConfig::default();
+    let mut t = Tracker::new(model, ConstraintSet::new(d), x.clone(), p.clone(), config).unwrap();
+    let e = t.step(&Observation::empty()).unwrap();
+    let mut a = DMatrix::<f64>::identity(d, d);
+    for i in 0..l.pose_dim() {
+        a[(i, i + l.pose_dim())] = 1.0;
+    }
+    assert!((&e.mean - &a * &x).amax() < 1e-12);
+    let expected = &a * &p * a.transpose() + config.process_noise.matrix(&l);
+    assert!((&e.cov - expected).amax() < 1e-12);
+    assert_eq!(e.frame, 1);
+    assert!(e.diagnostics.entries.is_empty());
+}
+
+#[test]
+fn fixed_scale_holds_the_scale() {
+    let (model, x) = state();
+    let l = model.layout();
+    let d = x.len();
+    let config = TrackerConfig { fixed_scale: Some(1.2), ..TrackerConfig::default() };
+    let mut t = Tracker::new(model.clone(), ConstraintSet::new(d), x.clone(), prior_cov(d), config).unwrap();
+    let obs = project(&model, x.as_slice()).unwrap();
+    for _ in 0..5 {
+        let e = t.step(&obs).unwrap();
+        assert!((e.scale - 1.2).abs() < 1e-9, "{}", e.scale);
+        assert!(e.scale_std < 1e-3);
+        let dot: f64 = l.quaternion().map(|i| e.mean[i] * e.mean[i + l.pose_dim()]).sum();
+        assert!(dot.abs() < 1e-9);
+    }
+}
+
+#[test]
+fn scale_free_lengths_are_s_times_r() {
+    let (model, x) = state();
+    let d = x.len();
+    let t =
+        Tracker::new(model.clone(), ConstraintSet::new(d), x.clone(), prior_cov(d), TrackerConfig::default()).unwrap();
+    let e = t.estimate();
+    let s: f64 = model.layout().quaternion().map(|i| x[i] * x[i]).sum();
+    let r = e.scale_free_of("r_0_3").unwrap();
+    assert!((r.value - s * 35.0).abs() < 1e-9);
+    // First-order std against finite differences of s·r over the covariance.
+    let l = model.layout();
+    let mut grad = DVector::zeros(d);
+    for i in l.quaternion() {
+        grad[i] = 2.0 * x[i] * 35.0;
+    }
+    grad[l.r(0, 3)] = s;
+    let var = grad.dot(&(prior_cov(d) * &grad));
+    assert!((r.std - var.sqrt()).abs() < 1e-9);
+    assert_eq!(e.get("r_0_3"), Some(35.0));
+    assert!(e.std_of("nope").is_none());
+}

@@ -69,7 +69,14 @@ fn ensure_shapes(ws: &mut UpdateWorkspace, d: usize) {
 }
 
 /// One sequential pass over `entries` (linearised at `x_lin`), from prior `(x, p)` in place.
-fn sequential_pass(entries: &[ScalarEntry], noise: &ObsNoise, x_lin: &DVector<f64>, x: &mut DVector<f64>, p: &mut DMatrix<f64>, b: &mut [f64]) -> Result<(f64, f64)> {
+fn sequential_pass(
+    entries: &[ScalarEntry],
+    noise: &ObsNoise,
+    x_lin: &DVector<f64>,
+    x: &mut DVector<f64>,
+    p: &mut DMatrix<f64>,
+    b: &mut [f64],
+) -> Result<(f64, f64)> {
     let d = x.len();
     let (mut nis, mut ll) = (0.0, 0.0);
     for e in entries {
@@ -88,7 +95,10 @@ fn sequential_pass(entries: &[ScalarEntry], noise: &ObsNoise, x_lin: &DVector<f6
             pred += v * (x[k] - x_lin[k]);
         }
         if !(s.is_finite() && s > 0.0) {
-            return Err(CoreError::Numerical { stage: "update".into(), reason: format!("innovation variance of {} is {s}", e.id.label()) });
+            return Err(CoreError::Numerical {
+                stage: "update".into(),
+                reason: format!("innovation variance of {} is {s}", e.id.label()),
+            });
         }
         let mut innov = e.y - pred;
         if e.id.is_angle() {
@@ -117,6 +127,7 @@ fn sequential_pass(entries: &[ScalarEntry], noise: &ObsNoise, x_lin: &DVector<f6
 
 /// EKF (or iterated EKF) update of `(x, p)` in place with the entries present in `obs`,
 /// first linearised at `x_lin0` (then, when iterating, at the latest posterior mean).
+#[allow(clippy::too_many_arguments)] // one call site; the inputs are all distinct roles
 pub(crate) fn ekf_update(
     model: &HandModel,
     obs: &Observation,

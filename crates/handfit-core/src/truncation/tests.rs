@@ -59,7 +59,13 @@ fn matches_monte_carlo_in_low_dimension() {
     let mean = DVector::from_vec(vec![0.3, -0.2]);
     let cov = DMatrix::from_row_slice(2, 2, &[1.0, 0.6, 0.6, 2.0]);
     let mut set = ConstraintSet::new(2);
-    set.push(Constraint { label: "x0 - x1".into(), terms: vec![(0, 1.0), (1, -1.0)], lower: Some(0.2), upper: Some(1.5) }).unwrap();
+    set.push(Constraint {
+        label: "x0 - x1".into(),
+        terms: vec![(0, 1.0), (1, -1.0)],
+        lower: Some(0.2),
+        upper: Some(1.5),
+    })
+    .unwrap();
     let (m, c, acted) = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
     assert_eq!(acted.len(), 1);
     let chol = cov.clone().cholesky().unwrap();
@@ -112,7 +118,9 @@ fn far_constraint_changes_nothing_and_near_one_acts() {
 fn one_sided_violation_moves_mean_inside() {
     let mut set = ConstraintSet::new(1);
     set.push(Constraint { label: "x ≥ 0".into(), terms: vec![(0, 1.0)], lower: Some(0.0), upper: None }).unwrap();
-    let (m, c, acted) = truncate_gaussian(&DVector::from_vec(vec![-2.0]), &DMatrix::from_element(1, 1, 1.0), &set, DEFAULT_SKIP).unwrap();
+    let (m, c, acted) =
+        truncate_gaussian(&DVector::from_vec(vec![-2.0]), &DMatrix::from_element(1, 1, 1.0), &set, DEFAULT_SKIP)
+            .unwrap();
     assert_eq!(acted.len(), 1);
     // Mean of N(−2, 1) truncated to [0, ∞) is −2 + λ(2) ≈ 0.3732; variance ≈ 0.1162.
     assert!(m[0] > 0.0 && m[0] < 0.5, "{m}");
@@ -136,7 +144,9 @@ fn repeated_truncation_stays_spd_and_deep_tail_is_finite() {
     // A mean 30σ outside a bound is pulled onto it, not lost.
     let mut set = ConstraintSet::new(1);
     set.push(Constraint { label: "x ≤ 0".into(), terms: vec![(0, 1.0)], lower: None, upper: Some(0.0) }).unwrap();
-    let (m, c, _) = truncate_gaussian(&DVector::from_vec(vec![30.0]), &DMatrix::from_element(1, 1, 1.0), &set, DEFAULT_SKIP).unwrap();
+    let (m, c, _) =
+        truncate_gaussian(&DVector::from_vec(vec![30.0]), &DMatrix::from_element(1, 1, 1.0), &set, DEFAULT_SKIP)
+            .unwrap();
     assert!(m[0] <= 0.0 && m[0] > -0.1, "{m}");
     assert!(c[(0, 0)] > 0.0 && c[(0, 0)] < 0.01);
 }

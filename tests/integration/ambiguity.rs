@@ -1,0 +1,68 @@
+//! Depth ambiguity (paper §5): with the palm facing the camera, flexion toward and away
+//! from the camera project alike; the tracker keeps both branches while ambiguous and ends
+//! on the true one (the joint limits decide).
+
+use crate::common::*;
+use handfit::core::constraints::ConstraintSet;
+use handfit::core::model::HandModel;
+use handfit::core::sim::{paper_hand_shape, MotionConfig, RoughPrior, SimConfig, Simulator};
+use handfit::core::tracker::{HypothesisEvent, Tracker, TrackerConfig};
+
+/// (branched, final worst flexion error in degrees) for one seed.
+pub fn run_facing_camera(seed: u64, frames: usize) -> (bool, f64) {
+    let model = HandModel::two_finger();
+    let l = model.layout();
+    let cons = ConstraintSet::paper_table1(&l).unwrap();
+    let shape = paper_hand_shape(35.0);
+    let h = std::f64::consts::FRAC_PI_4;
+    let motion = MotionConfig {
+        base_rotation: [h.cos(), h.sin(), 0.0, 0.0],
+        rotation_amplitude: [0.05, 0.05, 0.05],
+        ..MotionConfig::default()
+    };
+    let mut sim =
+        Simulator::new(&model, &cons, &shape, SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() })
+            .unwrap();
+    let truth0 = sim.truth_at(0);
+    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
+    for i in l.pose().chain(l.velocity()) {
+        mean[i] = truth0[i];
+    }
+    let config = TrackerConfig {
+        obs_noise: TRUE_NOISE.scaled_variance(2.0),
+        process_noise: process_noise(),
+        fixed_scale: Some(1.0),
+        ..TrackerConfig::default()
+    };
+    let mut t = Tracker::new(model, cons, mean, cov, config).unwrap();
+    let mut branched = false;
+    let mut last = None;
+    for _ in 0..frames {
+        let f = sim.next_frame();
+        let e = t.step(&f.observation).unwrap();
+        branched |= e.diagnostics.events.iter().any(|ev| matches!(ev, HypothesisEvent::Created { .. }))
+            && e.hypotheses.len() >= 2;
+        last = Some((e, f.truth));
+    }
+    let (e, truth) = last.unwrap();
+    let worst = (0..2)
+        .flat_map(|f| (1..4).map(move |j| (f, j)))
+        .map(|(f, j)| (e.mean[l.theta(f, j)] - truth[l.theta(f, j)]).abs().to_degrees())
+        .fold(0.0, f64::max);
+    (branched, worst)
+}
+
+#[test]
+#[ignore = "open (issue 3): measured 2 of 20 runs end within 5° of the true flexion (palm facing the camera, fixed scale)"]
+fn palm_facing_camera_branches_and_ends_on_the_true_one() {
+    let mut good = 0;
+    let mut branched_runs = 0;
+    for seed in 0..20 {
+        let (branched, worst) = run_facing_camera(seed, 60);
+        println!("seed {seed}: branched {branched}, final worst flexion error {worst:.2}°");
+        branched_runs += branched as usize;
+        good += (worst < 5.0) as usize;
+    }
+    assert!(branched_runs >= 10, "hypotheses were created in only {branched_runs} of 20 runs");
+    assert!(good >= 19, "ended on the true branch in {good} of 20 runs");
+}

@@ -1,0 +1,49 @@
+//! Soak: 10,000 frames of random motion (issue 3).
+
+use crate::common::*;
+use handfit::core::constraints::ConstraintSet;
+use handfit::core::model::HandModel;
+use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
+use handfit::core::tracker::{Tracker, TrackerConfig};
+
+#[test]
+fn ten_thousand_frames_stay_finite_spd_and_inside_the_bounds() {
+    let model = HandModel::two_finger();
+    let l = model.layout();
+    let cons = ConstraintSet::paper_table1(&l).unwrap();
+    let shape = paper_hand_shape(35.0);
+    let mut sim =
+        Simulator::new(&model, &cons, &shape, SimConfig { seed: 99, noise: TRUE_NOISE, ..SimConfig::default() })
+            .unwrap();
+    let truth0 = sim.truth_at(0);
+    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
+    for i in l.pose().chain(l.velocity()) {
+        mean[i] = truth0[i];
+    }
+    let config = TrackerConfig {
+        obs_noise: TRUE_NOISE.scaled_variance(2.0),
+        process_noise: process_noise(),
+        ..TrackerConfig::default()
+    };
+    let mut tracker = Tracker::new(model, cons.clone(), mean, cov, config).unwrap();
+    let mut worst_outside: f64 = 0.0;
+    for k in 0..10_000 {
+        let f = sim.next_frame();
+        tracker.advance(&f.observation).unwrap();
+        let (m, p) = (tracker.mean(), tracker.cov());
+        assert!(m.iter().all(|v| v.is_finite()), "frame {k}: non-finite mean");
+        if k % 50 == 0 || k > 9_990 {
+            assert_eq!(p, &p.transpose(), "frame {k}: covariance not symmetric");
+            assert!(p.clone().cholesky().is_some(), "frame {k}: covariance not positive definite");
+            // Shape inside its bounds widened by 2σ.
+            for c in cons.iter().filter(|c| c.indices.iter().all(|&i| i >= l.shape().start)) {
+                let v = c.value(m.as_slice());
+                let sd: f64 = c.terms().map(|(i, a)| a * a * p[(i, i)]).sum::<f64>().sqrt();
+                let out = (c.lower - 2.0 * sd - v).max(v - c.upper - 2.0 * sd);
+                worst_outside = worst_outside.max(out);
+                assert!(out <= 0.0, "frame {k}: {} = {v} outside [{}, {}] ± 2σ ({sd})", c.label, c.lower, c.upper);
+            }
+        }
+    }
+    println!("soak: worst shape excursion beyond bounds ± 2σ: {worst_outside}");
+}
