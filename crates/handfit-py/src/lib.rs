@@ -1,0 +1,46 @@
+//! Python bindings of handfit: the `handfit._handfit` extension module.
+//!
+//! Bindings only: every function validates and converts its arguments (any array-like
+//! becomes float64; float64 arrays are read in place), calls `handfit-core` with the GIL
+//! released, and converts the result back (one copy into a new numpy array). No
+//! algorithm lives here. Errors of the core become the exception hierarchy of
+//! [`errors`]; no Python input reaches a panic.
+//!
+//! Each area registers its names in `register`; the vision functions
+//! (`load_silhouette`, `extract_features`, `render_silhouette`, `observe`, `track_pngs`)
+//! join the same way as `vision::register` once `handfit-vision` lands, and become
+//! top-level `handfit.` names through `python/handfit/__init__.py`.
+#![deny(missing_docs)]
+
+mod convert;
+mod errors;
+mod estimate;
+mod model;
+mod noise;
+mod numerics;
+mod observation;
+mod sim;
+mod tracker;
+
+use pyo3::prelude::*;
+
+/// handfit's native core: hand model, constraints, truncation, the constrained EKF
+/// tracker and the synthetic-sequence simulator. Import `handfit` instead.
+#[pymodule]
+fn _handfit(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+    m.add_class::<model::PyHandModel>()?;
+    m.add_class::<model::PyConstraints>()?;
+    m.add_class::<noise::PyObsNoise>()?;
+    m.add_class::<noise::PyProcessNoise>()?;
+    m.add_class::<tracker::PyTracker>()?;
+    m.add_class::<estimate::PyEstimate>()?;
+    m.add_class::<estimate::PyHypothesis>()?;
+    m.add_class::<estimate::PyStepDiagnostics>()?;
+    m.add_class::<estimate::PyActedConstraint>()?;
+    observation::register(m)?;
+    numerics::register(m)?;
+    sim::register(m)?;
+    Ok(())
+}

@@ -1,0 +1,291 @@
+//! `Tracker`: the constrained multiple-hypothesis EKF.
+
+use handfit_core::observation::Observation;
+use handfit_core::tracker::{Tracker, TrackerConfig, UpdateMethod};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::convert::{mat_out, matrix, vec_out, vector};
+use crate::errors::{value_error, CoreResultExt};
+use crate::estimate::PyEstimate;
+use crate::model::{PyConstraints, PyHandModel};
+use crate::noise::{PyObsNoise, PyProcessNoise};
+use crate::observation::PyObservation;
+
+/// Linearisations of the default iterated update.
+fn default_iterations() -> usize {
+    match UpdateMethod::default() {
+        UpdateMethod::Iterated { max_iterations, .. } => max_iterations,
+        UpdateMethod::Ekf => 1,
+    }
+}
+
+/// Convergence tolerance of the default iterated update.
+fn default_tolerance() -> f64 {
+    match UpdateMethod::default() {
+        UpdateMethod::Iterated { tolerance, .. } => tolerance,
+        UpdateMethod::Ekf => 0.0,
+    }
+}
+
+fn update_method(update: &str, max_iterations: usize, tolerance: f64) -> PyResult<UpdateMethod> {
+    match update {
+        "ekf" => Ok(UpdateMethod::Ekf),
+        "iterated" => Ok(UpdateMethod::Iterated { max_iterations, tolerance }),
+        other => Err(value_error("InvalidParameter", format!("invalid parameter update: must be \"iterated\" or \"ekf\" (got {other:?})"))),
+    }
+}
+
+/// The constrained multiple-hypothesis EKF of Shimada et al. (DESIGN.md §6–7).
+///
+/// Per frame and per hypothesis: predict (constant velocity) → truncate the prediction by
+/// the constraints → EKF update with the observation's present entries. Where a finger
+/// segment is ambiguous in depth, a mirrored hypothesis is spawned; hypotheses that
+/// violate a constraint are rejected, survivors truncated, weighted by their innovation
+/// likelihood, merged and capped. The reported estimate is the most probable hypothesis.
+///
+/// Every method that does real work releases the GIL, so trackers in different threads
+/// run in parallel. One tracker must not be used from two threads at once (the second
+/// call raises RuntimeError: already borrowed).
+///
+/// Args:
+///     model: The hand model.
+///     constraints: Constraints on the state (copied).
+///     mean: Initial mean, shape (d,).
+///     cov: Initial covariance, shape (d, d), symmetric positive definite.
+///     obs_noise: Observation noise the filter assumes (default ObsNoise()).
+///     process_noise: Process noise (default ProcessNoise()).
+///     skip: Truncation skip threshold c_skip: a constraint farther than this many std
+///         on every bounded side is not applied.
+///     max_hypotheses: Most hypotheses kept (1 disables the multiple-hypothesis logic).
+///     fixed_scale: Known weak-perspective scale s = |q|² to hold fixed, or None (free).
+///     update: "iterated" (iterated EKF, relinearised at the posterior mean) or "ekf"
+///         (the paper's single linearisation at the prediction).
+///     max_iterations: Most linearisations of the iterated update.
+///     tolerance: Convergence tolerance of the iterated update (state units).
+///     ambiguity_threshold: κ below which a segment is depth-ambiguous, in [0, 1].
+///     reject_threshold: A hypothesis violating a constraint by more than this many std
+///         is rejected.
+///     merge_distance: Hypotheses closer than this many pooled std in every entry merge.
+///     prune_weight: Hypotheses whose normalised weight falls below this are pruned.
+///
+/// Raises:
+///     HandfitValueError: Wrong sizes, NaN, a covariance that is not symmetric positive
+///         definite, infeasible constraints, or an invalid setting.
+#[pyclass(name = "Tracker", module = "handfit")]
+#[derive(Debug, Clone)]
+pub struct PyTracker {
+    inner: Tracker,
+}
+
+#[pymethods]
+impl PyTracker {
+    #[new]
+    #[pyo3(
+        signature = (
+            model, constraints, mean, cov, *,
+            obs_noise = None,
+            process_noise = None,
+            skip = TrackerConfig::default().skip,
+            max_hypotheses = TrackerConfig::default().max_hypotheses,
+            fixed_scale = None,
+            update = "iterated",
+            max_iterations = default_iterations(),
+            tolerance = default_tolerance(),
+            ambiguity_threshold = TrackerConfig::default().ambiguity_threshold,
+            reject_threshold = TrackerConfig::default().reject_threshold,
+            merge_distance = TrackerConfig::default().merge_distance,
+            prune_weight = TrackerConfig::default().prune_weight,
+        ),
+        text_signature = "(model, constraints, mean, cov, *, obs_noise=None, process_noise=None, skip=3.0, max_hypotheses=4, \
+                          fixed_scale=None, update='iterated', max_iterations=3, tolerance=0.0001, ambiguity_threshold=0.25, \
+                          reject_threshold=3.0, merge_distance=1.0, prune_weight=0.001)"
+    )]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        model: &PyHandModel,
+        constraints: &PyConstraints,
+        mean: &Bound<'_, PyAny>,
+        cov: &Bound<'_, PyAny>,
+        obs_noise: Option<PyRef<'_, PyObsNoise>>,
+        process_noise: Option<PyRef<'_, PyProcessNoise>>,
+        skip: f64,
+        max_hypotheses: usize,
+        fixed_scale: Option<f64>,
+        update: &str,
+        max_iterations: usize,
+        tolerance: f64,
+        ambiguity_threshold: f64,
+        reject_threshold: f64,
+        merge_distance: f64,
+        prune_weight: f64,
+    ) -> PyResult<Self> {
+        let mean = vector(mean, "mean")?;
+        let cov = matrix(cov, "cov")?;
+        let config = TrackerConfig {
+            process_noise: process_noise.map_or_else(Default::default, |n| n.inner),
+            obs_noise: obs_noise.map_or_else(Default::default, |n| n.inner),
+            skip,
+            max_hypotheses,
+            fixed_scale,
+            ambiguity_threshold,
+            reject_threshold,
+            merge_distance,
+            prune_weight,
+            update: update_method(update, max_iterations, tolerance)?,
+        };
+        let (model, constraints) = (model.inner.clone(), constraints.inner.clone());
+        let inner = py.detach(|| Tracker::new(model, constraints, mean, cov, config)).py_err()?;
+        Ok(PyTracker { inner })
+    }
+
+    /// One full step: predict → truncate → update with `obs`.
+    ///
+    /// Args:
+    ///     obs: This frame's observation; None for a pure prediction step.
+    ///
+    /// Returns:
+    ///     Estimate: the estimate after the step.
+    ///
+    /// Raises:
+    ///     HandfitValueError: The observation does not fit the model (the tracker is left
+    ///         unchanged).
+    ///     NumericalError: Numerical breakdown.
+    #[pyo3(signature = (obs=None))]
+    fn step(&mut self, py: Python<'_>, obs: Option<PyRef<'_, PyObservation>>) -> PyResult<PyEstimate> {
+        let empty = Observation::empty();
+        let o = obs.as_ref().map_or(&empty, |o| &o.inner);
+        let est = py.detach(|| self.inner.step(o)).py_err()?;
+        Ok(PyEstimate::new(est, self.inner.constraints()))
+    }
+
+    /// Same as `step` without building an Estimate (cheaper when only the final
+    /// estimate is needed).
+    #[pyo3(signature = (obs=None))]
+    fn advance(&mut self, py: Python<'_>, obs: Option<PyRef<'_, PyObservation>>) -> PyResult<()> {
+        let empty = Observation::empty();
+        let o = obs.as_ref().map_or(&empty, |o| &o.inner);
+        py.detach(|| self.inner.advance(o)).py_err()
+    }
+
+    /// Prediction of every hypothesis (x ← A x, P ← A P Aᵀ + U); increments `frame`.
+    fn predict(&mut self, py: Python<'_>) {
+        py.detach(|| self.inner.predict());
+    }
+
+    /// Truncation of every hypothesis by the constraints.
+    ///
+    /// Raises:
+    ///     NumericalError: A truncation kept no probability mass.
+    fn truncate(&mut self, py: Python<'_>) -> PyResult<()> {
+        py.detach(|| self.inner.truncate()).py_err()
+    }
+
+    /// Measurement update of every hypothesis with the present entries of `obs`
+    /// (including hypothesis creation, rejection, weighting, merging and capping).
+    ///
+    /// Raises:
+    ///     HandfitValueError: The observation does not fit the model (the tracker is left
+    ///         unchanged).
+    ///     NumericalError: Numerical breakdown.
+    fn update(&mut self, py: Python<'_>, obs: PyRef<'_, PyObservation>) -> PyResult<()> {
+        let o = &obs.inner;
+        py.detach(|| self.inner.update(o)).py_err()
+    }
+
+    /// The current estimate (most probable hypothesis, all hypotheses, diagnostics of
+    /// the latest step).
+    fn estimate(&self, py: Python<'_>) -> PyEstimate {
+        let est = py.detach(|| self.inner.estimate());
+        PyEstimate::new(est, self.inner.constraints())
+    }
+
+    /// Replaces the belief by a single hypothesis N(mean, cov), validated as in the
+    /// constructor.
+    fn reset(&mut self, py: Python<'_>, mean: &Bound<'_, PyAny>, cov: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mean = vector(mean, "mean")?;
+        let cov = matrix(cov, "cov")?;
+        py.detach(|| self.inner.reset(mean, cov)).py_err()
+    }
+
+    /// An independent copy of the tracker and its hypotheses.
+    fn copy(&self) -> Self {
+        self.clone()
+    }
+
+    /// Number of steps (predictions) taken.
+    #[getter]
+    fn frame(&self) -> usize {
+        self.inner.frame()
+    }
+
+    /// Number of live hypotheses.
+    #[getter]
+    fn hypothesis_count(&self) -> usize {
+        self.inner.hypothesis_count()
+    }
+
+    /// Mean of the most probable hypothesis, shape (d,).
+    #[getter]
+    fn mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        vec_out(py, self.inner.mean().as_slice()).into_any()
+    }
+
+    /// Covariance of the most probable hypothesis, shape (d, d).
+    #[getter]
+    fn cov<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        mat_out(py, self.inner.cov()).into_any()
+    }
+
+    /// The model (a copy).
+    #[getter]
+    fn model(&self) -> PyHandModel {
+        PyHandModel { inner: self.inner.model().clone() }
+    }
+
+    /// The constraints (a copy).
+    #[getter]
+    fn constraints(&self) -> PyConstraints {
+        PyConstraints::from_set(self.inner.constraints().clone())
+    }
+
+    /// The settings as a dict (keys as the constructor's keyword arguments).
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = self.inner.config();
+        let d = PyDict::new(py);
+        d.set_item("obs_noise", PyObsNoise { inner: c.obs_noise })?;
+        d.set_item("process_noise", PyProcessNoise { inner: c.process_noise })?;
+        d.set_item("skip", c.skip)?;
+        d.set_item("max_hypotheses", c.max_hypotheses)?;
+        d.set_item("fixed_scale", c.fixed_scale)?;
+        match c.update {
+            UpdateMethod::Ekf => {
+                d.set_item("update", "ekf")?;
+                d.set_item("max_iterations", 1)?;
+                d.set_item("tolerance", 0.0)?;
+            }
+            UpdateMethod::Iterated { max_iterations, tolerance } => {
+                d.set_item("update", "iterated")?;
+                d.set_item("max_iterations", max_iterations)?;
+                d.set_item("tolerance", tolerance)?;
+            }
+        }
+        d.set_item("ambiguity_threshold", c.ambiguity_threshold)?;
+        d.set_item("reject_threshold", c.reject_threshold)?;
+        d.set_item("merge_distance", c.merge_distance)?;
+        d.set_item("prune_weight", c.prune_weight)?;
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Tracker(model={:?}, frame={}, hypotheses={}, constraints={})",
+            self.inner.model().name,
+            self.inner.frame(),
+            self.inner.hypothesis_count(),
+            self.inner.constraints().len()
+        )
+    }
+}

@@ -1,0 +1,84 @@
+"""handfit: hand pose and shape estimation with a constrained EKF (Shimada et al.).
+
+The native core (Rust, ``handfit._handfit``) provides the hand model, constraints,
+exact truncated-normal moments, Gaussian truncation, the constrained multiple-hypothesis
+EKF tracker and a synthetic-sequence simulator. Every call that does real work releases
+the GIL, so trackers in different threads run in parallel.
+
+Units: pixels for lengths, radians for angles, frames for time. Arrays are float64
+numpy arrays in and out (any array-like is accepted); NaN marks a missing observation
+entry.
+
+Example:
+    >>> import numpy as np, handfit
+    >>> model = handfit.HandModel.two_finger()
+    >>> model.state_dim
+    37
+    >>> handfit.truncnorm_moments(0.0, np.inf)[0]  # doctest: +ELLIPSIS
+    0.79788456...
+
+``handfit.plot`` (needs matplotlib, the ``plot`` extra) draws estimates over frames.
+"""
+
+from ._handfit import (
+    ActedConstraint,
+    Constraints,
+    Estimate,
+    HandfitError,
+    HandfitIOError,
+    HandfitValueError,
+    HandModel,
+    Hypothesis,
+    NumericalError,
+    Observation,
+    ObsNoise,
+    ProcessNoise,
+    RoughPrior,
+    Simulator,
+    StepDiagnostics,
+    Tracker,
+    UnknownNameError,
+    __version__,
+    entry_labels,
+    jacobian,
+    log_normal_mass,
+    observed_entries,
+    paper_hand_shape,
+    predict_entries,
+    project,
+    truncate_gaussian,
+    truncnorm_moments,
+)
+
+# The vision functions (load_silhouette, extract_features, render_silhouette, observe,
+# track_pngs) join here as explicit imports from ._handfit once handfit-vision lands.
+
+__all__ = [
+    "ActedConstraint",
+    "Constraints",
+    "Estimate",
+    "HandModel",
+    "HandfitError",
+    "HandfitIOError",
+    "HandfitValueError",
+    "Hypothesis",
+    "NumericalError",
+    "ObsNoise",
+    "Observation",
+    "ProcessNoise",
+    "RoughPrior",
+    "Simulator",
+    "StepDiagnostics",
+    "Tracker",
+    "UnknownNameError",
+    "__version__",
+    "entry_labels",
+    "jacobian",
+    "log_normal_mass",
+    "observed_entries",
+    "paper_hand_shape",
+    "predict_entries",
+    "project",
+    "truncate_gaussian",
+    "truncnorm_moments",
+]
