@@ -1,0 +1,290 @@
+//! Silhouette features: contour, palm, wrist, protrusions (finger candidates), palm edges.
+//!
+//! [`features_from_mask`] runs, in order:
+//! 1. the inside distance transform ([`inside_distance_from_mask`]) and the palm as the
+//!    largest inscribed circle ([`Palm`]);
+//! 2. the outer contour of the palm's component ([`outer_contour_from_mask`]), its convex
+//!    hull and the deep convexity defects (valleys between fingers);
+//! 3. the forearm: the longest stretch of contour on the image frame ([`Forearm`]), and
+//!    the wrist as the narrowing on the walk from the palm centre to it ([`Wrist`]);
+//! 4. protrusions: radial maxima of the contour about the palm centre, each followed from
+//!    its tip toward the palm by cross-sections until the silhouette widens
+//!    ([`Protrusion`]); the wrist fallback from their directions if there is no forearm;
+//! 5. the palm's two long edges ([`PalmEdge`]).
+//!
+//! Every pass is linear in the pixels of the silhouette's bounding box or in the contour
+//! length (the radial-maximum test is O(contour · window), the window ∝ palm radius).
+
+mod axis;
+mod contour;
+mod distance;
+mod palm_edges;
+mod protrusion;
+mod section;
+mod wrist;
+
+pub use axis::{band_half_width, fit_axis_between, pixels_between, QUANTISATION_SIGMA_PX};
+pub use contour::{outer_contour_from_mask, Contour};
+pub use distance::{inside_distance_from_mask, palm_from_distance, InsideDistance, Palm};
+pub use palm_edges::{PalmEdge, Side};
+pub use protrusion::{ContourArc, Protrusion};
+pub use section::CrossSection;
+pub use wrist::{Forearm, Wrist, WristSource};
+
+use crate::error::{Result, VisionError};
+use crate::geometry::{convex_hull_indices, convexity_defects, cross, ConvexityDefect, Pixel};
+use crate::load::MEMORY_ORIGIN;
+use crate::mask::Mask;
+
+/// What to do for the wrist when no forearm enters the image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WristFallback {
+    /// The palm circle's point opposite the mean direction of the protrusions (from the
+    /// palm centre toward their tips), at one palm radius; none without protrusions.
+    #[default]
+    OppositeFingers,
+    /// No wrist.
+    None,
+}
+
+/// Thresholds of [`features_from_mask`]. "× R" means relative to the palm radius.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeatureConfig {
+    /// Smallest palm radius accepted, px (default 3).
+    pub min_palm_radius_px: f64,
+    /// Tolerance below the largest inside distance of the plateau whose centroid is the
+    /// palm centre, px (default 0.5).
+    pub palm_plateau_px: f64,
+    /// A tip candidate lies at least R · (1 + this) from the palm centre, × R (default 0.35).
+    pub tip_min_excess: f64,
+    /// A tip candidate is the farthest contour point from the palm centre within this many
+    /// contour points on each side, × R (default 0.5).
+    pub tip_window: f64,
+    /// A protrusion ends (its base) where its width exceeds this factor times its median
+    /// width so far (default 1.6).
+    pub base_width_factor: f64,
+    /// Shortest protrusion (tip to base), × R (default 0.5).
+    pub min_length: f64,
+    /// Widest protrusion (median width), × R (default 1.2); also bounds the cross-section search.
+    pub max_width: f64,
+    /// Longest walk from a tip, × R (default 4).
+    pub max_length: f64,
+    /// A convexity defect is a valley if at least this deep, × R (default 0.2)…
+    pub min_defect_depth: f64,
+    /// …and at least this deep, px (default 2).
+    pub min_defect_depth_px: f64,
+    /// Shortest cut by the image frame that counts as a forearm, × R (default 0.9).
+    pub forearm_min_width: f64,
+    /// The wrist is searched from this distance from the palm centre on, × R (default 0.5).
+    pub wrist_search_start: f64,
+    /// The wrist is the first cross-section within this much of the narrowest, px (default 1.5).
+    pub wrist_width_tolerance_px: f64,
+    /// Running-median window of the wrist's width profile, samples, odd (default 5).
+    pub wrist_smoothing: usize,
+    /// Wrist without a forearm (default: opposite the fingers).
+    pub wrist_fallback: WristFallback,
+    /// Palm edges use the contour from this fraction of the wrist→knuckle distance (default 0.15)…
+    pub palm_edge_start: f64,
+    /// …to this fraction (default 0.7; beyond it real palms round off toward the knuckles).
+    pub palm_edge_end: f64,
+    /// Fewest contour points for a palm edge (default 6).
+    pub palm_edge_min_points: usize,
+}
+
+impl Default for FeatureConfig {
+    fn default() -> Self {
+        Self {
+            min_palm_radius_px: 3.0,
+            palm_plateau_px: 0.5,
+            tip_min_excess: 0.35,
+            tip_window: 0.5,
+            base_width_factor: 1.6,
+            min_length: 0.5,
+            max_width: 1.2,
+            max_length: 4.0,
+            min_defect_depth: 0.2,
+            min_defect_depth_px: 2.0,
+            forearm_min_width: 0.9,
+            wrist_search_start: 0.5,
+            wrist_width_tolerance_px: 1.5,
+            wrist_smoothing: 5,
+            wrist_fallback: WristFallback::OppositeFingers,
+            palm_edge_start: 0.15,
+            palm_edge_end: 0.7,
+            palm_edge_min_points: 6,
+        }
+    }
+}
+
+impl FeatureConfig {
+    /// Checks the documented ranges.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("min_palm_radius_px", self.min_palm_radius_px),
+            ("tip_window", self.tip_window),
+            ("min_length", self.min_length),
+            ("max_width", self.max_width),
+            ("max_length", self.max_length),
+            ("forearm_min_width", self.forearm_min_width),
+        ];
+        for (field, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(invalid(field, value, "must be finite and > 0"));
+            }
+        }
+        let non_negative = [
+            ("palm_plateau_px", self.palm_plateau_px),
+            ("tip_min_excess", self.tip_min_excess),
+            ("min_defect_depth", self.min_defect_depth),
+            ("min_defect_depth_px", self.min_defect_depth_px),
+            ("wrist_search_start", self.wrist_search_start),
+            ("wrist_width_tolerance_px", self.wrist_width_tolerance_px),
+        ];
+        for (field, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(invalid(field, value, "must be finite and >= 0"));
+            }
+        }
+        if !(self.base_width_factor.is_finite() && self.base_width_factor > 1.0) {
+            return Err(invalid("base_width_factor", self.base_width_factor, "must be finite and > 1"));
+        }
+        if self.wrist_smoothing % 2 == 0 {
+            return Err(VisionError::InvalidConfig {
+                field: "wrist_smoothing",
+                value: self.wrist_smoothing.to_string(),
+                reason: "must be odd",
+            });
+        }
+        if !(0.0 <= self.palm_edge_start && self.palm_edge_start < self.palm_edge_end && self.palm_edge_end <= 2.0) {
+            return Err(VisionError::InvalidConfig {
+                field: "palm_edge_start, palm_edge_end",
+                value: format!("{}, {}", self.palm_edge_start, self.palm_edge_end),
+                reason: "need 0 <= start < end <= 2",
+            });
+        }
+        Ok(())
+    }
+}
+
+fn invalid(field: &'static str, value: f64, reason: &'static str) -> VisionError {
+    VisionError::InvalidConfig { field, value: value.to_string(), reason }
+}
+
+/// Everything [`features_from_mask`] finds. Coordinates are continuous image
+/// coordinates (u, v), px (DESIGN §2); angles in radians.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Features {
+    /// Image width, px.
+    pub width: u32,
+    /// Image height, px.
+    pub height: u32,
+    /// Outer contour of the silhouette component holding the palm.
+    pub contour: Contour,
+    /// Contour indices of the convex hull's vertices, increasing.
+    pub hull: Vec<usize>,
+    /// Convexity defects at least as deep as the configured minimum: valleys between
+    /// fingers, the notches beside the wrist.
+    pub valleys: Vec<ConvexityDefect>,
+    /// The palm: largest inscribed circle.
+    pub palm: Palm,
+    /// The forearm, if the silhouette runs out of the image.
+    pub forearm: Option<Forearm>,
+    /// The wrist, if found (see [`WristSource`]).
+    pub wrist: Option<Wrist>,
+    /// Finger candidates, ordered from the viewer's left to right looking from the wrist
+    /// toward the palm (by the angle of tip − palm centre about the wrist direction); in
+    /// contour order if there is no wrist.
+    pub protrusions: Vec<Protrusion>,
+    /// The palm's long edges that could be fitted, left first.
+    pub palm_edges: Vec<PalmEdge>,
+}
+
+impl Features {
+    /// The palm edge on `side`, if fitted.
+    pub fn palm_edge(&self, side: Side) -> Option<&PalmEdge> {
+        self.palm_edges.iter().find(|e| e.side == side)
+    }
+}
+
+/// Extracts the [`Features`] of a silhouette mask (e.g. from
+/// [`mask_from_image`](crate::mask_from_image): one component, no holes; other
+/// components are ignored, holes are tolerated).
+///
+/// # Errors
+/// [`VisionError::InvalidConfig`] (see [`FeatureConfig::validate`]);
+/// [`VisionError::NoForeground`] for an empty mask;
+/// [`VisionError::PalmTooSmall`] if the largest inscribed circle's radius is below
+/// [`FeatureConfig::min_palm_radius_px`].
+pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Features> {
+    config.validate()?;
+    let dist = inside_distance_from_mask(mask);
+    let no_foreground = || VisionError::NoForeground {
+        origin: MEMORY_ORIGIN.to_string(),
+        detail: format!("the {}x{} mask has no foreground pixel", mask.width(), mask.height()),
+    };
+    let palm = palm_from_distance(&dist, config.palm_plateau_px).ok_or_else(no_foreground)?;
+    if palm.radius < config.min_palm_radius_px {
+        return Err(VisionError::PalmTooSmall { radius: palm.radius, minimum: config.min_palm_radius_px });
+    }
+    let seed = Pixel::containing(palm.centre);
+    let seed = if mask.at(seed) { seed } else { dist.argmax().map(|(p, _)| p).ok_or_else(no_foreground)? };
+    let contour = outer_contour_from_mask(mask, seed).ok_or_else(no_foreground)?;
+    let on_frame: Vec<bool> = contour.pixels().iter().map(|&p| mask.on_frame(p)).collect();
+
+    let hull = convex_hull_indices(contour.pixels());
+    let min_depth = (config.min_defect_depth * palm.radius).max(config.min_defect_depth_px);
+    let valleys: Vec<ConvexityDefect> =
+        convexity_defects(contour.pixels(), &hull).into_iter().filter(|d| d.depth >= min_depth).collect();
+
+    let mut forearm = wrist::forearm_from_contour(&contour, &on_frame, &palm, config);
+    let arm_wrist = forearm.as_mut().and_then(|f| wrist::wrist_from_forearm(mask, &palm, f, config));
+    let mut protrusions = protrusion::find_protrusions(mask, &contour, &palm, &on_frame, config);
+    if let Some(w) = &arm_wrist {
+        // Nothing behind the wrist is a finger.
+        protrusions.retain(|p| (p.tip - w.point).dot(&w.direction) > 0.0);
+    }
+    let wrist = arm_wrist.or_else(|| match config.wrist_fallback {
+        WristFallback::OppositeFingers => wrist::wrist_from_fingers(&palm, &protrusions),
+        WristFallback::None => None,
+    });
+    match &wrist {
+        Some(w) => {
+            let angle = |p: &Protrusion| {
+                let v = p.tip - palm.centre;
+                cross(w.direction, v).atan2(w.direction.dot(&v))
+            };
+            protrusions.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
+        }
+        None => protrusions.sort_by_key(|p| p.tip_index),
+    }
+    let palm_edges = wrist
+        .as_ref()
+        .map(|w| palm_edges::palm_edges_from_contour(&contour, &on_frame, &protrusions, w, &palm, config))
+        .unwrap_or_default();
+    log::debug!(
+        "features: palm r={:.1} at ({:.1}, {:.1}), {} protrusions, wrist {:?}, {} palm edges",
+        palm.radius,
+        palm.centre.x,
+        palm.centre.y,
+        protrusions.len(),
+        wrist.map(|w| w.source),
+        palm_edges.len()
+    );
+    Ok(Features {
+        width: mask.width(),
+        height: mask.height(),
+        contour,
+        hull,
+        valleys,
+        palm,
+        forearm,
+        wrist,
+        protrusions,
+        palm_edges,
+    })
+}

@@ -1,0 +1,129 @@
+//! The palm's two long edges as lines, from the contour between the wrist and the knuckles.
+
+use nalgebra::{Point2, Vector2};
+
+use super::axis::QUANTISATION_SIGMA_PX;
+use super::contour::Contour;
+use super::distance::Palm;
+use super::protrusion::Protrusion;
+use super::section::median;
+use super::wrist::Wrist;
+use super::FeatureConfig;
+use crate::fit::{fit_line, LineFit};
+use crate::geometry::cross;
+
+/// Side of the hand, as seen on screen looking from the wrist toward the palm centre.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Side {
+    /// `direction × (p − wrist) < 0` ([`cross`](crate::geometry::cross)): on the
+    /// viewer's left (for a hand pointing up, smaller u).
+    Left,
+    /// `direction × (p − wrist) > 0`: on the viewer's right (for a hand pointing up, larger u).
+    Right,
+}
+
+/// One long edge of the palm.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PalmEdge {
+    /// Which side.
+    pub side: Side,
+    /// The edge line, directed wrist → knuckles, (α, ρ) as in DESIGN §4.
+    pub line: LineFit,
+    /// The fitted points' extent projected on the line: the wrist end…
+    pub from: Point2<f64>,
+    /// …and the knuckle end.
+    pub to: Point2<f64>,
+}
+
+/// Both palm edges that could be fitted, left first.
+///
+/// Method: in the wrist frame (s along `wrist.direction`, t across), the knuckle line
+/// lies at the largest s of a protrusion base ahead of the wrist (without protrusions:
+/// the far side of the palm circle). Contour points with s between
+/// [`FeatureConfig::palm_edge_start`] and [`FeatureConfig::palm_edge_end`] of it, not on
+/// the image frame and not on any protrusion's arc, are binned by s (1 px bins); each bin
+/// keeps its outermost point on each side. A total-least-squares line through those
+/// points, refitted (twice at most) without the points farther from it than 2.5 robust
+/// standard deviations (1.4826 · median absolute residual, at least 1 px), is the edge; a side with fewer than [`FeatureConfig::palm_edge_min_points`] points is left out.
+pub(crate) fn palm_edges_from_contour(
+    contour: &Contour,
+    excluded: &[bool],
+    protrusions: &[Protrusion],
+    wrist: &Wrist,
+    palm: &Palm,
+    cfg: &FeatureConfig,
+) -> Vec<PalmEdge> {
+    let n = contour.len();
+    let d = wrist.direction;
+    let along = |p: Point2<f64>| (p - wrist.point).dot(&d);
+    let top = protrusions
+        .iter()
+        .map(|p| along(p.base))
+        .filter(|&s| s > 0.0)
+        .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))))
+        .unwrap_or(along(palm.centre) + palm.radius);
+    let (lo, hi) = (cfg.palm_edge_start * top, cfg.palm_edge_end * top);
+    if hi - lo < 3.0 || (hi - lo).is_nan() {
+        return Vec::new();
+    }
+    let mut owned = vec![false; n];
+    for p in protrusions {
+        for step in 0..p.arc.len(n) {
+            owned[(p.arc.start + step) % n] = true;
+        }
+    }
+    let bins = (hi - lo).ceil() as usize;
+    // Per bin: (t, point) of the outermost point on each side.
+    let mut left: Vec<Option<(f64, Point2<f64>)>> = vec![None; bins];
+    let mut right: Vec<Option<(f64, Point2<f64>)>> = vec![None; bins];
+    for k in (0..n).filter(|&k| !owned[k] && !excluded[k]) {
+        let p = contour.point(k);
+        let s = along(p);
+        if !(lo..hi).contains(&s) {
+            continue;
+        }
+        let b = ((s - lo) as usize).min(bins - 1);
+        let t = cross(d, p - wrist.point);
+        if t > 0.0 && right[b].map_or(true, |(best, _)| t > best) {
+            right[b] = Some((t, p));
+        } else if t < 0.0 && left[b].map_or(true, |(best, _)| -t > best) {
+            left[b] = Some((-t, p));
+        }
+    }
+    [(Side::Left, left), (Side::Right, right)]
+        .into_iter()
+        .filter_map(|(side, bins)| {
+            let pts: Vec<Point2<f64>> = bins.into_iter().flatten().map(|(_, p)| p).collect();
+            edge_from_points(side, &pts, d, cfg.palm_edge_min_points)
+        })
+        .collect()
+}
+
+fn edge_from_points(side: Side, pts: &[Point2<f64>], d: Vector2<f64>, min_points: usize) -> Option<PalmEdge> {
+    let min_points = min_points.max(3);
+    if pts.len() < min_points {
+        return None;
+    }
+    let mut line = fit_line(pts, QUANTISATION_SIGMA_PX)?.oriented(d);
+    let mut kept: Vec<Point2<f64>> = pts.to_vec();
+    // Two rounds of trimming at 2.5 robust standard deviations (1.4826 · median |residual|),
+    // never tighter than 1 px: drops the thumb's web, finger roots and specks.
+    for _ in 0..2 {
+        let residuals: Vec<f64> = pts.iter().map(|&p| line.params().signed_distance(p).abs()).collect();
+        let limit = (2.5 * 1.4826 * median(&residuals)).max(1.0);
+        let next: Vec<Point2<f64>> = pts.iter().zip(&residuals).filter(|(_, &r)| r <= limit).map(|(&p, _)| p).collect();
+        if next.len() < min_points || next.len() == kept.len() {
+            break;
+        }
+        match fit_line(&next, QUANTISATION_SIGMA_PX) {
+            Some(l) => line = l.oriented(d),
+            None => break,
+        }
+        kept = next;
+    }
+    let (lo, hi) =
+        kept.iter().map(|&p| line.along(p)).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| (a.min(t), b.max(t)));
+    let dir = line.direction();
+    Some(PalmEdge { side, line, from: line.centroid + dir * lo, to: line.centroid + dir * hi })
+}
