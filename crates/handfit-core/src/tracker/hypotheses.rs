@@ -101,6 +101,7 @@ impl Tracker {
                 obs,
                 &cfg.obs_noise,
                 cfg.update,
+                cfg.robust_threshold,
                 &self.lin_mean,
                 &mut h.mean,
                 &mut h.cov,

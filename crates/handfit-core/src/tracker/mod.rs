@@ -62,6 +62,10 @@ pub struct TrackerConfig {
     pub prune_weight: f64,
     /// Linearisation of the update (default: iterated, 3 linearisations).
     pub update: UpdateMethod,
+    /// Huber threshold k (normalised innovation units) beyond which an entry is
+    /// down-weighted (default 4; `None` = plain Gaussian update). Consistent innovations
+    /// exceed 4σ with probability 6e-5, so this only acts on outliers and lost tracks.
+    pub robust_threshold: Option<f64>,
 }
 
 impl Default for TrackerConfig {
@@ -77,6 +81,7 @@ impl Default for TrackerConfig {
             merge_distance: 1.0,
             prune_weight: 1e-3,
             update: UpdateMethod::default(),
+            robust_threshold: Some(4.0),
         }
     }
 }
@@ -122,6 +127,9 @@ impl TrackerConfig {
         }
         if let Some(s) = self.fixed_scale {
             positive("fixed_scale", s)?;
+        }
+        if let Some(k) = self.robust_threshold {
+            positive("robust_threshold", k)?;
         }
         if let UpdateMethod::Iterated { max_iterations, tolerance } = self.update {
             if max_iterations == 0 || !(tolerance >= 0.0) {

@@ -48,6 +48,8 @@ pub(crate) struct UpdateWorkspace {
     pub x_prior: DVector<f64>,
     pub p_prior: DMatrix<f64>,
     pub x_lin: DVector<f64>,
+    pub x_best: DVector<f64>,
+    pub p_best: DMatrix<f64>,
 }
 
 /// Result of one update.
@@ -63,7 +65,9 @@ fn ensure_shapes(ws: &mut UpdateWorkspace, d: usize) {
     if ws.x_prior.len() != d {
         ws.x_prior = DVector::zeros(d);
         ws.x_lin = DVector::zeros(d);
+        ws.x_best = DVector::zeros(d);
         ws.p_prior = DMatrix::zeros(d, d);
+        ws.p_best = DMatrix::zeros(d, d);
     }
     ws.b.resize(d, 0.0);
 }
@@ -72,6 +76,7 @@ fn ensure_shapes(ws: &mut UpdateWorkspace, d: usize) {
 fn sequential_pass(
     entries: &[ScalarEntry],
     noise: &ObsNoise,
+    huber: Option<f64>,
     x_lin: &DVector<f64>,
     x: &mut DVector<f64>,
     p: &mut DMatrix<f64>,
@@ -104,6 +109,16 @@ fn sequential_pass(
         if e.id.is_angle() {
             innov = wrap_angle(innov);
         }
+        let z = innov.abs() / s.sqrt();
+        nis += z * z;
+        // Huber weighting: beyond `k` normalised units the entry counts as if its innovation
+        // variance were s·z/k, which bounds its pull on the state to k standard deviations
+        // and its covariance reduction accordingly (outliers, lost linearisations).
+        let (s_used, loss) = match huber {
+            Some(k) if z > k => (s * z / k, k * z - 0.5 * k * k),
+            _ => (s, 0.5 * z * z),
+        };
+        let s = s_used;
         let gain = innov / s;
         for (xi, bi) in x.iter_mut().zip(b.iter()) {
             *xi += bi * gain;
@@ -119,8 +134,7 @@ fn sequential_pass(
                 p[(j, i)] = v;
             }
         }
-        nis += innov * gain;
-        ll -= 0.5 * ((2.0 * std::f64::consts::PI * s).ln() + innov * gain);
+        ll -= 0.5 * (2.0 * std::f64::consts::PI * s).ln() + loss;
     }
     Ok((nis, ll))
 }
@@ -133,6 +147,7 @@ pub(crate) fn ekf_update(
     obs: &Observation,
     noise: &ObsNoise,
     method: UpdateMethod,
+    huber: Option<f64>,
     x_lin0: &DVector<f64>,
     x: &mut DVector<f64>,
     p: &mut DMatrix<f64>,
@@ -154,17 +169,39 @@ pub(crate) fn ekf_update(
         ws.p_prior.copy_from(p);
     }
     let mut out = UpdateOutcome::default();
+    let mut last_residual = f64::INFINITY;
+    let mut best = out;
     for it in 0..iterations {
         if it > 0 {
             ws.x_lin.copy_from(x);
-            x.copy_from(&ws.x_prior);
-            p.copy_from(&ws.p_prior);
         }
-        out.skipped = linearize_into(model, ws.x_lin.as_slice(), obs, &mut ws.entries)?;
+        let skipped = linearize_into(model, ws.x_lin.as_slice(), obs, &mut ws.entries)?;
         if ws.entries.is_empty() {
             return Ok(out);
         }
-        let (nis, ll) = sequential_pass(&ws.entries, noise, &ws.x_lin, x, p, &mut ws.b)?;
+        if it > 0 {
+            // Gauss–Newton guard: stop when relinearising at the latest posterior fits the
+            // observation worse than the previous linearisation point did (divergence).
+            let residual = normalised_residual(&ws.entries, noise);
+            if residual > last_residual {
+                if it >= 2 {
+                    x.copy_from(&ws.x_best);
+                    p.copy_from(&ws.p_best);
+                    out = best;
+                }
+                break;
+            }
+            last_residual = residual;
+            ws.x_best.copy_from(x);
+            ws.p_best.copy_from(p);
+            best = out;
+            x.copy_from(&ws.x_prior);
+            p.copy_from(&ws.p_prior);
+        } else {
+            last_residual = normalised_residual(&ws.entries, noise);
+        }
+        out.skipped = skipped;
+        let (nis, ll) = sequential_pass(&ws.entries, noise, huber, &ws.x_lin, x, p, &mut ws.b)?;
         out.nis = nis;
         out.log_likelihood = ll;
         out.iterations = it + 1;
@@ -174,4 +211,15 @@ pub(crate) fn ekf_update(
         }
     }
     Ok(out)
+}
+
+/// `Σ ((y − h)/r)²` of linearised entries at their linearisation point.
+fn normalised_residual(entries: &[ScalarEntry], noise: &ObsNoise) -> f64 {
+    entries
+        .iter()
+        .map(|e| {
+            let r = e.std.unwrap_or_else(|| noise.std_for(&e.id));
+            (e.innovation() / r).powi(2)
+        })
+        .sum()
 }
