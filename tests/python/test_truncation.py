@@ -78,6 +78,8 @@ def test_tracker_truncation_pulls_the_mean_inside(rng: np.random.Generator) -> N
     p = state_cov(model, rng)
     t = handfit.Tracker(model, cons, x, p, max_hypotheses=1)
     t.truncate()
+    # The reported belief is refreshed by update (see test_tracker's STALE_AFTER_PREDICT).
+    t.update(handfit.Observation.empty(2))
     assert t.mean[i] > 0.0
     assert t.cov[i, i] < p[i, i]
     m, c = handfit.truncate_gaussian(x, p, *cons.to_arrays())

@@ -68,6 +68,8 @@ fn update_method(update: &str, max_iterations: usize, tolerance: f64) -> PyResul
 ///         is rejected.
 ///     merge_distance: Hypotheses closer than this many pooled std in every entry merge.
 ///     prune_weight: Hypotheses whose normalised weight falls below this are pruned.
+///     robust_threshold: Huber threshold (in normalised innovation units) beyond which an
+///         entry is down-weighted; None for the plain Gaussian update.
 ///
 /// Raises:
 ///     HandfitValueError: Wrong sizes, NaN, a covariance that is not symmetric positive
@@ -96,10 +98,11 @@ impl PyTracker {
             reject_threshold = TrackerConfig::default().reject_threshold,
             merge_distance = TrackerConfig::default().merge_distance,
             prune_weight = TrackerConfig::default().prune_weight,
+            robust_threshold = TrackerConfig::default().robust_threshold,
         ),
         text_signature = "(model, constraints, mean, cov, *, obs_noise=None, process_noise=None, skip=3.0, max_hypotheses=4, \
                           fixed_scale=None, update='iterated', max_iterations=3, tolerance=0.0001, ambiguity_threshold=0.25, \
-                          reject_threshold=3.0, merge_distance=1.0, prune_weight=0.001)"
+                          reject_threshold=3.0, merge_distance=1.0, prune_weight=0.001, robust_threshold=4.0)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -120,6 +123,7 @@ impl PyTracker {
         reject_threshold: f64,
         merge_distance: f64,
         prune_weight: f64,
+        robust_threshold: Option<f64>,
     ) -> PyResult<Self> {
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
@@ -134,6 +138,7 @@ impl PyTracker {
             merge_distance,
             prune_weight,
             update: update_method(update, max_iterations, tolerance)?,
+            robust_threshold,
         };
         let (model, constraints) = (model.inner.clone(), constraints.inner.clone());
         let inner = py.detach(|| Tracker::new(model, constraints, mean, cov, config)).py_err()?;
@@ -276,6 +281,7 @@ impl PyTracker {
         d.set_item("reject_threshold", c.reject_threshold)?;
         d.set_item("merge_distance", c.merge_distance)?;
         d.set_item("prune_weight", c.prune_weight)?;
+        d.set_item("robust_threshold", c.robust_threshold)?;
         Ok(d)
     }
 

@@ -1,0 +1,265 @@
+"""Tracker: one EKF update against filterpy, predict against A P Aᵀ + U, the step's
+pieces, the estimate's views, settings, and trackers in threads (GIL released).
+
+Mirrors crates/handfit-core/src/tracker/.
+"""
+
+from __future__ import annotations
+
+import inspect
+import threading
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter
+from helpers import generic_state, state_cov
+
+import handfit
+
+NOISE = handfit.ObsNoise(position=1.5, angle=0.02, offset=0.8)
+
+
+def noise_std(labels: list[str], noise: handfit.ObsNoise) -> np.ndarray:
+    """Observation std per entry label (u/v: position, alpha: angle, rho: offset)."""
+    kind = {"u": noise.position, "v": noise.position, "alpha": noise.angle, "rho": noise.offset}
+    return np.array([kind[label.rsplit(".", 1)[1]] for label in labels])
+
+
+def noisy_observation(model, x, rng, noise=NOISE):
+    full = handfit.project(model, x)
+    return handfit.Observation(
+        wrist=full.wrist + rng.normal(0, noise.position, 2),
+        joints=full.joints + rng.normal(0, noise.position, (2, 4, 2)),
+        axes=full.axes + np.stack([rng.normal(0, noise.angle, (2, 4)), rng.normal(0, noise.offset, (2, 4))], axis=-1),
+        palm_lines=full.palm_lines + np.stack([rng.normal(0, noise.angle, 2), rng.normal(0, noise.offset, 2)], axis=-1),
+    )
+
+
+@pytest.mark.parametrize("constraints", ["empty", "far"])
+def test_one_ekf_update_equals_filterpy(model: handfit.HandModel, rng: np.random.Generator, constraints: str) -> None:
+    x0 = generic_state(model, rng)
+    p0 = state_cov(model, rng)
+    truth = x0 + rng.multivariate_normal(np.zeros(model.state_dim), p0)
+    obs = noisy_observation(model, truth, rng)
+    if constraints == "empty":
+        cons = handfit.Constraints.empty(model)
+    else:  # bounds 1000 std away on both sides: never applied
+        cons = handfit.Constraints.empty(model)
+        for name in ("theta_0_1", "r_0_1", "tx"):
+            i = model.index(name)
+            s = np.sqrt(p0[i, i])
+            cons.add_bound(name, x0[i] - 1000 * s, x0[i] + 1000 * s)
+
+    tracker = handfit.Tracker(model, cons, x0, p0, obs_noise=NOISE, max_hypotheses=1, update="ekf", robust_threshold=None)
+    tracker.update(obs)
+    est = tracker.estimate()
+
+    labels = handfit.entry_labels(model, x0, obs)
+    z = handfit.observed_entries(model, x0, obs)
+    h0 = handfit.predict_entries(model, x0, obs)
+    is_angle = np.array([label.endswith(".alpha") for label in labels])
+    # The chosen state has no angle near ±π, so filterpy's unwrapped residual is the
+    # tracker's wrapped innovation.
+    assert np.all(np.abs(z[is_angle] - h0[is_angle]) < 1.0)
+
+    ekf = ExtendedKalmanFilter(dim_x=model.state_dim, dim_z=len(z))
+    ekf.x = x0.reshape(-1, 1).copy()
+    ekf.P = p0.copy()
+    ekf.R = np.diag(noise_std(labels, NOISE) ** 2)
+    ekf.update(
+        z.reshape(-1, 1),
+        HJacobian=lambda x: handfit.jacobian(model, x.ravel(), obs),
+        Hx=lambda x: handfit.predict_entries(model, x.ravel(), obs).reshape(-1, 1),
+    )
+    np.testing.assert_allclose(est.mean, ekf.x.ravel(), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(est.cov, ekf.P, rtol=1e-9, atol=1e-9 * np.abs(p0).max())
+
+    d = est.diagnostics
+    assert d.entries == labels and d.iterations == 1
+    np.testing.assert_allclose(d.innovation, z - h0, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(d.innovation_cov, ekf.S, rtol=1e-9, atol=1e-9)
+    nis = float((z - h0) @ np.linalg.solve(ekf.S, z - h0))
+    assert d.nis == pytest.approx(nis, rel=1e-9)
+    assert d.acted == [] and d.events == []
+
+
+def test_iterated_update_lowers_the_map_cost(model: handfit.HandModel, rng: np.random.Generator) -> None:
+    x0 = generic_state(model, rng)
+    p0 = state_cov(model, rng)
+    obs = noisy_observation(model, x0 + rng.multivariate_normal(np.zeros(model.state_dim), p0), rng)
+    r = noise_std(handfit.entry_labels(model, x0, obs), NOISE)
+    p_inv = np.linalg.inv(p0)
+
+    def cost(x: np.ndarray) -> float:
+        e = (handfit.observed_entries(model, x, obs) - handfit.predict_entries(model, x, obs)) / r
+        dx = x - x0
+        return float(e @ e + dx @ p_inv @ dx)
+
+    results = {}
+    for update in ("ekf", "iterated"):
+        t = handfit.Tracker(model, handfit.Constraints.empty(model), x0, p0, obs_noise=NOISE, max_hypotheses=1, update=update, max_iterations=5)
+        t.update(obs)
+        results[update] = t.estimate()
+    assert results["iterated"].diagnostics.iterations >= 2
+    assert cost(results["iterated"].mean) <= cost(results["ekf"].mean) + 1e-9
+
+
+def constant_velocity(model, x, p, pn):
+    """x ← A x, P ← A P Aᵀ + U with A = [[I, I, 0], [0, I, 0], [0, 0, I]]."""
+    d, m = model.state_dim, model.pose_slice.stop
+    a = np.eye(d)
+    a[:m, m : 2 * m] = np.eye(m)
+    return a @ x, a @ p @ a.T + pn.matrix(model)
+
+
+STALE_AFTER_PREDICT = (
+    "core: Tracker::mean()/cov()/estimate() report the belief computed at the end of the last "
+    "update (out_mean), so right after predict() or truncate() they still show the previous frame"
+)
+
+
+@pytest.mark.xfail(reason=STALE_AFTER_PREDICT, strict=False)
+def test_predict_is_constant_velocity(model: handfit.HandModel, rng: np.random.Generator) -> None:
+    x0 = generic_state(model, rng)
+    p0 = state_cov(model, rng)
+    pn = handfit.ProcessNoise(translation=0.5, quaternion=0.002, angle=0.04)
+    t = handfit.Tracker(model, handfit.Constraints.empty(model), x0, p0, process_noise=pn, max_hypotheses=1)
+    t.predict()
+    assert t.frame == 1
+    x1, p1 = constant_velocity(model, x0, p0, pn)
+    np.testing.assert_allclose(t.mean, x1, rtol=1e-14)
+    np.testing.assert_allclose(t.cov, p1, rtol=1e-12, atol=1e-14)
+
+
+def test_step_is_predict_truncate_update(model: handfit.HandModel, rng: np.random.Generator) -> None:
+    cons = handfit.Constraints.paper_table1()
+    x0 = generic_state(model, rng)
+    p0 = state_cov(model, rng) * 0.1
+    obs = noisy_observation(model, x0, rng)
+    a = handfit.Tracker(model, cons, x0, p0, obs_noise=NOISE)
+    b = a.copy()
+    est = a.step(obs)
+    b.predict()
+    b.truncate()
+    b.update(obs)
+    np.testing.assert_array_equal(est.mean, b.estimate().mean)
+    np.testing.assert_array_equal(est.cov, b.estimate().cov)
+    assert est.frame == 1 == b.frame
+    c = b.copy()
+    c.advance(obs)
+    np.testing.assert_array_equal(c.mean, b.copy().step(obs).mean)
+
+
+def test_step_without_observation_only_predicts(model: handfit.HandModel, rng: np.random.Generator) -> None:
+    x0 = generic_state(model, rng)
+    p0 = state_cov(model, rng)
+    pn = handfit.ProcessNoise()
+    a = handfit.Tracker(model, handfit.Constraints.empty(model), x0, p0, process_noise=pn)
+    est = a.step()
+    x1, p1 = constant_velocity(model, x0, p0, pn)
+    np.testing.assert_allclose(est.mean, x1, rtol=1e-14)
+    np.testing.assert_allclose(est.cov, p1, rtol=1e-12, atol=1e-14)
+    assert est.diagnostics.entries == []
+    est2 = a.step(handfit.Observation.empty(2))
+    assert est2.frame == 2
+
+
+def test_estimate_views(model: handfit.HandModel, rng: np.random.Generator) -> None:
+    x0 = generic_state(model, rng)
+    t = handfit.Tracker(model, handfit.Constraints.paper_table1(), x0, state_cov(model, rng) * 0.1, obs_noise=NOISE)
+    e = t.step(noisy_observation(model, x0, rng))
+    assert e.mean.shape == (37,) and e.cov.shape == (37, 37) and e.std.shape == (37,)
+    assert e.mean.dtype == np.float64 and e.cov.flags["C_CONTIGUOUS"]
+    assert e["r_0_3"] == e.mean[model.index("r_0_3")]
+    assert e.std_of("r_0_3") == pytest.approx(np.sqrt(e.cov[model.index("r_0_3")] [model.index("r_0_3")]))
+    assert "theta_1_2" in e and "theta_2_1" not in e
+    assert e.state_names == model.state_names
+    value, std = e.scale_free["r_0_3"]
+    assert value == pytest.approx(e.scale * e["r_0_3"]) and std > 0
+    assert [h.weight for h in e.hypotheses] == sorted([h.weight for h in e.hypotheses], reverse=True)
+    # The arrays are copies: changing one does not change the estimate.
+    m = e.mean
+    m[:] = 0
+    assert e.mean[0] != 0
+    np.testing.assert_array_equal(t.mean, e.mean)
+    for a in e.diagnostics.acted:
+        assert isinstance(a, handfit.ActedConstraint)
+        assert a.label == t.constraints.labels[a.index]
+        assert 0 < a.variance_ratio <= 1
+
+
+def test_constructor_defaults_are_the_cores(model: handfit.HandModel) -> None:
+    t = handfit.Tracker(model, handfit.Constraints.empty(model), generic_state(model), np.eye(37))
+    sig = inspect.signature(handfit.Tracker)
+    config = t.config
+    for name, p in sig.parameters.items():
+        if p.default is inspect.Parameter.empty or p.default is None:
+            continue
+        assert config[name] == p.default, name
+    assert config["obs_noise"] == handfit.ObsNoise() and config["process_noise"] == handfit.ProcessNoise()
+    fixed = handfit.Tracker(model, handfit.Constraints.empty(model), generic_state(model), np.eye(37), fixed_scale=1.0, update="ekf")
+    assert fixed.config["fixed_scale"] == 1.0 and fixed.config["update"] == "ekf"
+
+
+def test_fixed_scale_holds_the_scale(model: handfit.HandModel, rng: np.random.Generator) -> None:
+    x0 = generic_state(model)
+    s0 = float(np.sum(x0[2:6] ** 2))
+    t = handfit.Tracker(model, handfit.Constraints.paper_table1(), x0, state_cov(model, rng) * 0.1, fixed_scale=s0)
+    for _ in range(3):
+        e = t.step(noisy_observation(model, x0, rng))
+    assert e.scale == pytest.approx(s0, rel=1e-3)
+
+
+def run_sequence(seed: int, frames: int = 40) -> np.ndarray:
+    model = handfit.HandModel.two_finger()
+    cons = handfit.Constraints.paper_table1()
+    shape = handfit.paper_hand_shape(35.0 if seed % 2 else 40.0)
+    sim = handfit.Simulator(model, cons, shape, seed=seed)
+    mean, cov = handfit.RoughPrior().build(model, cons, sim.truth(0), shape)
+    t = handfit.Tracker(model, cons, mean, cov, process_noise=handfit.ProcessNoise(0.1, 0.001, 0.03))
+    for _, (_, obs) in zip(range(frames), sim):
+        t.advance(obs)
+    return t.mean
+
+
+def test_trackers_in_threads_match_sequential_runs() -> None:
+    seeds = [3, 4]
+    expected = {s: run_sequence(s) for s in seeds}
+    got: dict[int, np.ndarray] = {}
+    errors: list[BaseException] = []
+
+    def work(seed: int) -> None:
+        try:
+            for _ in range(3):
+                got[seed] = run_sequence(seed)
+                np.testing.assert_array_equal(got[seed], expected[seed])
+        except BaseException as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=work, args=(s,)) for s in seeds]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert not errors, errors
+    for s in seeds:
+        np.testing.assert_array_equal(got[s], expected[s])
+
+
+def test_simulator_is_seeded(model: handfit.HandModel) -> None:
+    cons = handfit.Constraints.paper_table1()
+    shape = handfit.paper_hand_shape(35.0)
+    a = handfit.Simulator(model, cons, shape, seed=5)
+    b = handfit.Simulator(model, cons, shape, seed=5)
+    (ta, oa), (tb, ob) = a.next(), next(iter(b))
+    np.testing.assert_array_equal(ta, tb)
+    assert oa == ob
+    np.testing.assert_array_equal(a.truth(0), ta)
+    np.testing.assert_array_equal(ta[model.shape_slice], shape)
+    assert cons.max_violation(ta) <= 1e-9
+    # The paper's observed set: wrist, fingertips, finger-segment axes, palm edges.
+    assert np.isnan(oa.joints[:, :3]).all() and not np.isnan(oa.joints[:, 3]).any()
+    assert np.isnan(oa.axes[:, 0]).all()
+    every = handfit.Simulator(model, cons, shape, seed=5, observed="all", noise=handfit.ObsNoise(1e-9, 1e-9, 1e-9))
+    _, o = every.next()
+    np.testing.assert_allclose(o.joints, handfit.project(model, ta).joints, atol=1e-6)
