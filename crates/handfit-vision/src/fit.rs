@@ -17,7 +17,8 @@ impl LineParams {
     /// The line through `p` with direction `z` (need not be unit; must not be zero).
     pub fn through(p: Point2<f64>, z: Vector2<f64>) -> Self {
         let norm = z.norm();
-        Self { alpha: z.y.atan2(z.x), rho: (z.y * p.x - z.x * p.y) / norm }
+        // atan2 returns −π for (−1, −0.0); the convention's range is (−π, π].
+        Self { alpha: wrap_angle(z.y.atan2(z.x)), rho: (z.y * p.x - z.x * p.y) / norm }
     }
 
     /// Unit direction (cos α, sin α).
@@ -183,6 +184,8 @@ mod tests {
         assert_relative_eq!(l.alpha, PI / 2.0);
         assert_relative_eq!(l.rho, 3.0);
         assert_relative_eq!(l.signed_distance(Point2::new(4.0, 0.0)), 1.0);
+        // The direction (−1, −0) is α = π, not −π.
+        assert_relative_eq!(LineParams::through(Point2::new(0.0, 2.0), Vector2::new(-1.0, -0.0)).alpha, PI);
     }
 
     #[test]

@@ -1,4 +1,70 @@
-//! handfit-vision (under construction)
+//! # handfit-vision
+//!
+//! From a PNG silhouette to the features the hand tracker observes (DESIGN.md §8):
+//!
+//! 1. [`load_png`] / [`decode_png`]: any PNG (gray, gray + alpha, RGB, RGBA, 8 or 16 bit)
+//!    into a luminance plane and an optional alpha plane, under size and allocation
+//!    limits ([`MAX_WIDTH`], [`MAX_HEIGHT`], [`MAX_ALLOC_BYTES`]; a header that claims a
+//!    huge image is an error before anything is allocated) and a minimum size
+//!    ([`MIN_WIDTH`] × [`MIN_HEIGHT`]).
+//! 2. [`mask_from_image`]: threshold (Otsu or a given level; alpha when it carries the
+//!    mask; bright, dark or automatic polarity), clean-up, the largest connected
+//!    component, holes filled → a [`Mask`]. [`load_silhouette`] does 1 and 2.
+//! 3. [`features_from_mask`]: the outer [`Contour`](features::Contour), the palm
+//!    ([`Palm`], the largest inscribed circle), the [`Wrist`] (the narrowing between palm
+//!    and forearm where a forearm enters the image, else a documented fallback), the
+//!    [`Protrusion`]s (finger candidates with tip, base, width, length and a
+//!    total-least-squares axis (α, ρ) with its uncertainty) and the [`PalmEdge`]s.
+//!    [`fit_axis_between`] fits the axis of the silhouette between any two points, for
+//!    per-segment finger axes once the segments' cut points are known.
+//!
+//! ## Conventions
+//! Image coordinates as DESIGN.md §2: origin at the top-left corner of the top-left
+//! pixel, u to the right, v down, pixel (i, j) covering [i, i+1) × [j, j+1), so pixel
+//! centres are at (i + 0.5, j + 0.5). Points are [`nalgebra::Point2`] with `x` = u and
+//! `y` = v, in px; angles in radians. Lines are directed and given as (α, ρ) exactly as
+//! DESIGN.md §4: α = atan2(z_v, z_u) of the direction z, ρ = (z_v p_u − z_u p_v) / |z|
+//! for a point p on the line ([`LineParams`]).
+//!
+//! ## Example
+//! A mask drawn in code — a round palm, three fingers pointing up, a forearm leaving the
+//! bottom of the image — and its features:
+//! ```
+//! use handfit_vision::{features_from_mask, FeatureConfig, Mask, WristSource};
+//!
+//! let mask = Mask::from_fn(160, 120, |i, j| {
+//!     let (u, v) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
+//!     let palm = (u - 80.0).powi(2) + (v - 70.0).powi(2) < 20.0f64.powi(2);
+//!     let finger = |c: f64| (u - c).abs() < 4.0 && (20.0..60.0).contains(&v);
+//!     let forearm = (u - 80.0).abs() < 14.0 && v > 80.0;
+//!     palm || finger(66.0) || finger(80.0) || finger(94.0) || forearm
+//! });
+//! let features = features_from_mask(&mask, &FeatureConfig::default())?;
+//!
+//! // The palm: the largest inscribed circle, radius about 20 px around (80, 70).
+//! assert!((features.palm.radius - 20.0).abs() < 1.0);
+//! assert!((features.palm.centre.x - 80.0).abs() < 1.0);
+//!
+//! // Three fingers, left to right as seen from the wrist, each pointing up (α = −π/2)
+//! // with its tip at v = 20.
+//! assert_eq!(features.protrusions.len(), 3);
+//! for (finger, u) in features.protrusions.iter().zip([66.0, 80.0, 94.0]) {
+//!     assert!((finger.tip.x - u).abs() < 1.0 && (finger.tip.y - 20.0).abs() < 1.0);
+//!     assert!((finger.axis.alpha + std::f64::consts::FRAC_PI_2).abs() < 0.02);
+//!     assert!((finger.width - 8.0).abs() < 1.0);
+//! }
+//!
+//! // The wrist: where the palm narrows into the 28 px forearm (v ≈ 84), not where the
+//! // forearm is cut by the image border (v = 120).
+//! let wrist = features.wrist.expect("a forearm enters the image");
+//! assert_eq!(wrist.source, WristSource::ForearmNarrowing);
+//! assert!((wrist.point.x - 80.0).abs() < 1.0 && (wrist.point.y - 84.0).abs() < 2.0);
+//! # Ok::<(), handfit_vision::VisionError>(())
+//! ```
+//!
+//! ## Errors
+//! One error type, [`VisionError`]; every variant that concerns an input names it (the
+//! file path, or [`MEMORY_ORIGIN`]) and carries the offending values.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 

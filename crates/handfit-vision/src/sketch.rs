@@ -138,7 +138,7 @@ impl HandSketch {
             half_width: b,
             exponent: 4.0,
             fingers,
-            forearm: forearm.then_some(ForearmSketch { wrist_width: 1.56 * b, widening: 0.2 }),
+            forearm: forearm.then_some(ForearmSketch { wrist_width: 1.56 * b, widening: 0.08 }),
         }
     }
 

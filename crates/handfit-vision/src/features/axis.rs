@@ -37,7 +37,7 @@ fn band_midpoints(mask: &Mask, from: Point2<f64>, dir: Vector2<f64>, length: f64
         };
         let Some(cs) = cross_section(mask, q + n * t0, n, 2.0 * half_width + 1.0, s) else { continue };
         let [a, b] = cs.ends();
-        if cs.clipped || (a - q).dot(&n).abs() > half_width || (b - q).dot(&n).abs() > half_width {
+        if cs.clipped || cs.at_frame || (a - q).dot(&n).abs() > half_width || (b - q).dot(&n).abs() > half_width {
             continue;
         }
         out.push(cs.centre);

@@ -39,7 +39,31 @@ impl InsideDistance {
     /// squared distance; `None` for an empty mask.
     pub fn argmax(&self) -> Option<(Pixel, f64)> {
         let (k, &best) = self.sq.iter().enumerate().fold((0, &0.0), |acc, x| if x.1 > acc.1 { x } else { acc });
-        (best > 0.0).then(|| (Pixel::new(self.i0 + (k % self.w) as i32, self.j0 + (k / self.w) as i32), best))
+        (best > 0.0).then(|| (self.pixel(k), best))
+    }
+
+    /// Like [`InsideDistance::argmax`], among the pixels whose nearest background is a real
+    /// pixel of the image, not the virtual background beyond the image frame (their
+    /// inscribed circle does not touch the frame); `None` if there is no such pixel.
+    pub fn argmax_inside_frame(&self, width: u32, height: u32) -> Option<(Pixel, f64)> {
+        let (w, h) = (i64::from(width), i64::from(height));
+        let mut best: Option<(usize, f64)> = None;
+        for (k, &d2) in self.sq.iter().enumerate() {
+            if d2 <= best.map_or(0.0, |b| b.1) {
+                continue;
+            }
+            let p = self.pixel(k);
+            let (i, j) = (i64::from(p.i), i64::from(p.j));
+            let frame = (i + 1).min(j + 1).min(w - i).min(h - j) as f64;
+            if d2 < frame * frame {
+                best = Some((k, d2));
+            }
+        }
+        best.map(|(k, d2)| (self.pixel(k), d2))
+    }
+
+    fn pixel(&self, k: usize) -> Pixel {
+        Pixel::new(self.i0 + (k % self.w.max(1)) as i32, self.j0 + (k / self.w.max(1)) as i32)
     }
 }
 
@@ -144,21 +168,30 @@ pub struct Palm {
     /// Centre (u, v), continuous image coordinates, px: the centroid of the pixel centres
     /// whose inside distance is within the plateau tolerance of the maximum (the
     /// connected plateau around the maximum), or the maximum's pixel centre if that
-    /// centroid falls off the plateau.
+    /// centroid falls off the plateau. Along a palm with parallel sides the largest
+    /// circle can slide; this is the middle of where it can.
     pub centre: Point2<f64>,
-    /// Radius, px: the largest distance from a foreground pixel centre to the nearest
-    /// background pixel centre, minus half a pixel. The silhouette's continuous edge lies
-    /// between the last foreground and the first background centre, so this is the
-    /// distance to the edge to within about ±0.5 px (low by up to 0.5 px where the edge
-    /// is curved or oblique to the grid).
+    /// Radius, px: the distance from `centre` to the nearest background pixel centre,
+    /// minus [`RADIUS_OFFSET_PX`]. The silhouette's continuous edge lies between the last
+    /// foreground and the first background pixel centre, so the raw distance exceeds the
+    /// edge's by 0–1 px: by about half a pixel for an edge along the grid, by little for a
+    /// curved or oblique one; the offset centres that range (error within about ±0.5 px).
     pub radius: f64,
 }
 
-/// The palm of `mask` from its inside distances; `None` for an empty mask.
+/// Subtracted from the distance to the nearest background pixel centre to estimate the
+/// distance to the silhouette's continuous edge, px (see [`Palm::radius`]).
+pub const RADIUS_OFFSET_PX: f64 = 0.25;
+
+/// The palm of `mask` from its inside distances `dist`; `None` for an empty mask.
 /// `plateau_px` is the tolerance below the maximum distance (px) of the plateau whose
 /// centroid is the centre.
-pub fn palm_from_distance(dist: &InsideDistance, plateau_px: f64) -> Option<Palm> {
-    let (peak, best_sq) = dist.argmax()?;
+///
+/// Circles that touch the image frame are passed over when any other exists: where a
+/// forearm leaves the image, the widest circle is often the forearm's, held only by the
+/// frame; the palm's is held by the silhouette's own edges.
+pub fn palm_from_distance(mask: &Mask, dist: &InsideDistance, plateau_px: f64) -> Option<Palm> {
+    let (peak, best_sq) = dist.argmax_inside_frame(mask.width(), mask.height()).or_else(|| dist.argmax())?;
     let best = best_sq.sqrt();
     let floor = (best - plateau_px).max(0.0);
     let floor_sq = floor * floor;
@@ -178,8 +211,22 @@ pub fn palm_from_distance(dist: &InsideDistance, plateau_px: f64) -> Option<Palm
         }
     }
     let centroid = Point2::from(sum / count as f64);
-    let on_plateau = seen.contains(&Pixel::containing(centroid));
-    Some(Palm { centre: if on_plateau { centroid } else { peak.centre() }, radius: (best - 0.5).max(0.0) })
+    let centre = if seen.contains(&Pixel::containing(centroid)) { centroid } else { peak.centre() };
+    // The nearest background pixel centre (the frame's virtual pixels included) lies
+    // within best + 1.5 px of the centre: scan that square. O(R²).
+    let reach = (best + 2.0).ceil() as i32;
+    let (ci, cj) = (centre.x.floor() as i32, centre.y.floor() as i32);
+    let mut nearest_sq = f64::INFINITY;
+    for j in cj - reach..=cj + reach {
+        for i in ci - reach..=ci + reach {
+            if !mask.get(i, j) {
+                let d = Pixel::new(i, j).centre() - centre;
+                nearest_sq = nearest_sq.min(d.norm_squared());
+            }
+        }
+    }
+    let nearest = if nearest_sq.is_finite() { nearest_sq.sqrt() } else { best };
+    Some(Palm { centre, radius: (nearest - RADIUS_OFFSET_PX).max(0.0) })
 }
 
 #[cfg(test)]
@@ -225,17 +272,20 @@ mod tests {
         let mask = Mask::from_fn(64, 50, |i, j| {
             (f64::from(i) + 0.5 - cu).powi(2) + (f64::from(j) + 0.5 - cv).powi(2) <= r * r
         });
-        let palm = palm_from_distance(&inside_distance_from_mask(&mask), 0.5).expect("palm");
+        let palm = palm_from_distance(&mask, &inside_distance_from_mask(&mask), 0.5).expect("palm");
         assert!((palm.centre.x - cu).abs() < 0.6 && (palm.centre.y - cv).abs() < 0.6, "{palm:?}");
-        assert!((palm.radius - r).abs() <= 0.75, "{palm:?}");
+        assert!((palm.radius - r).abs() <= 0.5, "{palm:?}");
     }
 
     #[test]
     fn plateau_centroid_of_a_long_bar_is_its_middle() {
         let mask = Mask::from_fn(60, 20, |i, j| (5..55).contains(&i) && (4..14).contains(&j));
-        let palm = palm_from_distance(&inside_distance_from_mask(&mask), 0.5).expect("palm");
+        let palm = palm_from_distance(&mask, &inside_distance_from_mask(&mask), 0.5).expect("palm");
         assert!((palm.centre.x - 30.0).abs() < 1e-9 && (palm.centre.y - 9.0).abs() < 1e-9, "{palm:?}");
-        assert!((palm.radius - 4.5).abs() < 1e-9);
-        assert!(palm_from_distance(&inside_distance_from_mask(&Mask::new(20, 20)), 0.5).is_none());
+        // The bar's edges are 5 px from its middle; the nearest background centre is 5.52 px
+        // away (half a pixel beyond an edge along the grid, half a pixel along it).
+        assert!((palm.radius - 5.0).abs() < 0.3, "{palm:?}");
+        let empty = Mask::new(20, 20);
+        assert!(palm_from_distance(&empty, &inside_distance_from_mask(&empty), 0.5).is_none());
     }
 }

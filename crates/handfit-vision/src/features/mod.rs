@@ -25,7 +25,7 @@ mod wrist;
 
 pub use axis::{band_half_width, fit_axis_between, pixels_between, QUANTISATION_SIGMA_PX};
 pub use contour::{outer_contour_from_mask, Contour};
-pub use distance::{inside_distance_from_mask, palm_from_distance, InsideDistance, Palm};
+pub use distance::{inside_distance_from_mask, palm_from_distance, InsideDistance, Palm, RADIUS_OFFSET_PX};
 pub use palm_edges::{PalmEdge, Side};
 pub use protrusion::{ContourArc, Protrusion};
 pub use section::CrossSection;
@@ -55,7 +55,8 @@ pub struct FeatureConfig {
     /// Smallest palm radius accepted, px (default 3).
     pub min_palm_radius_px: f64,
     /// Tolerance below the largest inside distance of the plateau whose centroid is the
-    /// palm centre, px (default 0.5).
+    /// palm centre, px (default 1; noise makes the inside distance jitter by about ±0.5 px
+    /// along a flat ridge).
     pub palm_plateau_px: f64,
     /// A tip candidate lies at least R · (1 + this) from the palm centre, × R (default 0.35).
     pub tip_min_excess: f64,
@@ -91,13 +92,18 @@ pub struct FeatureConfig {
     pub palm_edge_end: f64,
     /// Fewest contour points for a palm edge (default 6).
     pub palm_edge_min_points: usize,
+    /// Shortest palm edge (extent of its points along the line), × R (default 0.75).
+    pub palm_edge_min_extent: f64,
+    /// Contour left out of the palm edges on each side of a protrusion's arc, × R, counted
+    /// in contour points (≈ px; default 0.3).
+    pub palm_edge_root_margin: f64,
 }
 
 impl Default for FeatureConfig {
     fn default() -> Self {
         Self {
             min_palm_radius_px: 3.0,
-            palm_plateau_px: 0.5,
+            palm_plateau_px: 1.0,
             tip_min_excess: 0.35,
             tip_window: 0.5,
             base_width_factor: 1.6,
@@ -114,6 +120,8 @@ impl Default for FeatureConfig {
             palm_edge_start: 0.15,
             palm_edge_end: 0.7,
             palm_edge_min_points: 6,
+            palm_edge_min_extent: 0.75,
+            palm_edge_root_margin: 0.3,
         }
     }
 }
@@ -144,6 +152,8 @@ impl FeatureConfig {
             ("min_defect_depth_px", self.min_defect_depth_px),
             ("wrist_search_start", self.wrist_search_start),
             ("wrist_width_tolerance_px", self.wrist_width_tolerance_px),
+            ("palm_edge_min_extent", self.palm_edge_min_extent),
+            ("palm_edge_root_margin", self.palm_edge_root_margin),
         ];
         for (field, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
@@ -227,7 +237,7 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
         origin: MEMORY_ORIGIN.to_string(),
         detail: format!("the {}x{} mask has no foreground pixel", mask.width(), mask.height()),
     };
-    let palm = palm_from_distance(&dist, config.palm_plateau_px).ok_or_else(no_foreground)?;
+    let palm = palm_from_distance(mask, &dist, config.palm_plateau_px).ok_or_else(no_foreground)?;
     if palm.radius < config.min_palm_radius_px {
         return Err(VisionError::PalmTooSmall { radius: palm.radius, minimum: config.min_palm_radius_px });
     }

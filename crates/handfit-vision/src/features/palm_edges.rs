@@ -42,7 +42,8 @@ pub struct PalmEdge {
 /// lies at the largest s of a protrusion base ahead of the wrist (without protrusions:
 /// the far side of the palm circle). Contour points with s between
 /// [`FeatureConfig::palm_edge_start`] and [`FeatureConfig::palm_edge_end`] of it, not on
-/// the image frame and not on any protrusion's arc, are binned by s (1 px bins); each bin
+/// the image frame and not on any protrusion's arc or within
+/// [`FeatureConfig::palm_edge_root_margin`] of one, are binned by s (1 px bins); each bin
 /// keeps its outermost point on each side. A total-least-squares line through those
 /// points, refitted (twice at most) without the points farther from it than 2.5 robust
 /// standard deviations (1.4826 · median absolute residual, at least 1 px), is the edge; a side with fewer than [`FeatureConfig::palm_edge_min_points`] points is left out.
@@ -67,10 +68,14 @@ pub(crate) fn palm_edges_from_contour(
     if hi - lo < 3.0 || (hi - lo).is_nan() {
         return Vec::new();
     }
+    // Protrusion arcs, widened by the root margin: where a finger meets the palm the
+    // contour bends (a fillet or a valley), not part of the straight edge.
+    let margin = (cfg.palm_edge_root_margin * palm.radius).round() as usize;
     let mut owned = vec![false; n];
     for p in protrusions {
-        for step in 0..p.arc.len(n) {
-            owned[(p.arc.start + step) % n] = true;
+        let len = p.arc.len(n) + 2 * margin;
+        for step in 0..len.min(n) {
+            owned[(p.arc.start + n - margin % n + step) % n] = true;
         }
     }
     let bins = (hi - lo).ceil() as usize;
@@ -96,6 +101,7 @@ pub(crate) fn palm_edges_from_contour(
         .filter_map(|(side, bins)| {
             let pts: Vec<Point2<f64>> = bins.into_iter().flatten().map(|(_, p)| p).collect();
             edge_from_points(side, &pts, d, cfg.palm_edge_min_points)
+                .filter(|e| (e.to - e.from).norm() >= cfg.palm_edge_min_extent * palm.radius)
         })
         .collect()
 }

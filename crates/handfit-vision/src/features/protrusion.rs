@@ -131,11 +131,18 @@ fn walk_from_tip(
     let mut centre = tip;
     for step in 0..max_steps {
         let q = if step == 0 { tip } else { centre + d };
-        let Some(cs) = cross_section(mask, q, perp(d), max_half, step as f64) else { break };
+        let n = perp(d);
+        // Noise can pinch a thin finger so that the step lands just outside: look up to
+        // 2 px to either side before calling it the end.
+        let found = [0.0, 0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.0, -2.0]
+            .iter()
+            .find_map(|&t| cross_section(mask, q + n * t, n, max_half, step as f64));
+        let Some(cs) = found else { break };
         let k = samples.len();
         // Reference: the median accepted width over the latter half of the walk so far,
         // so that the rounded cap (narrow, near the tip) does not lower it.
         let wide = cs.clipped
+            || cs.at_frame
             || (k >= 3 && {
                 let recent = median(&[samples[k - 2].width, samples[k - 1].width, cs.width]);
                 recent > cfg.base_width_factor * median(&accepted[accepted.len() / 2..])

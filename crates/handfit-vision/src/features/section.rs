@@ -20,6 +20,20 @@ pub struct CrossSection {
     /// Whether the chord was cut at the search limit on either side (then `width` is a
     /// lower bound).
     pub clipped: bool,
+    /// Whether an end of the chord is the image frame rather than the silhouette's edge
+    /// (then `width` is a lower bound too).
+    pub at_frame: bool,
+}
+
+/// Where a ray from inside the silhouette stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Stop {
+    /// At the silhouette's edge, inside the image.
+    Edge,
+    /// At the image frame, the silhouette going on beyond it.
+    Frame,
+    /// At the search limit, still inside.
+    Limit,
 }
 
 impl CrossSection {
@@ -31,10 +45,10 @@ impl CrossSection {
 }
 
 /// Distance from `p` (inside) along the unit vector `dir` to the silhouette's edge, and
-/// whether the search stopped at `max_t` first. Exact for the pixelated mask: the ray is
-/// followed pixel by pixel (Amanatides & Woo's grid traversal) to the first background
-/// pixel, and the distance is where it enters that pixel.
-pub(crate) fn edge_distance(mask: &Mask, p: Point2<f64>, dir: Vector2<f64>, max_t: f64) -> (f64, bool) {
+/// what stopped it. Exact for the pixelated mask: the ray is followed pixel by pixel
+/// (Amanatides & Woo's grid traversal) to the first background pixel, and the distance is
+/// where it enters that pixel.
+pub(crate) fn edge_distance(mask: &Mask, p: Point2<f64>, dir: Vector2<f64>, max_t: f64) -> (f64, Stop) {
     let (mut i, mut j) = (p.x.floor() as i32, p.y.floor() as i32);
     let axis = |pos: f64, cell: i32, d: f64| -> (i32, f64, f64) {
         if d > 0.0 {
@@ -50,7 +64,7 @@ pub(crate) fn edge_distance(mask: &Mask, p: Point2<f64>, dir: Vector2<f64>, max_
     loop {
         let t = next_i.min(next_j);
         if t > max_t || t.is_nan() {
-            return (max_t, true);
+            return (max_t, Stop::Limit);
         }
         if next_i < next_j {
             i += step_i;
@@ -60,7 +74,8 @@ pub(crate) fn edge_distance(mask: &Mask, p: Point2<f64>, dir: Vector2<f64>, max_
             next_j += delta_j;
         }
         if !mask.get(i, j) {
-            return (t, false);
+            let outside = i < 0 || j < 0 || i as u32 >= mask.width() || j as u32 >= mask.height();
+            return (t, if outside { Stop::Frame } else { Stop::Edge });
         }
     }
 }
@@ -77,14 +92,15 @@ pub(crate) fn cross_section(
     if !mask.contains(p) {
         return None;
     }
-    let (plus, clip_plus) = edge_distance(mask, p, normal, max_half);
-    let (minus, clip_minus) = edge_distance(mask, p, -normal, max_half);
+    let (plus, stop_plus) = edge_distance(mask, p, normal, max_half);
+    let (minus, stop_minus) = edge_distance(mask, p, -normal, max_half);
     Some(CrossSection {
         centre: p + normal * (0.5 * (plus - minus)),
         normal,
         width: plus + minus,
         s,
-        clipped: clip_plus || clip_minus,
+        clipped: stop_plus == Stop::Limit || stop_minus == Stop::Limit,
+        at_frame: stop_plus == Stop::Frame || stop_minus == Stop::Frame,
     })
 }
 
@@ -129,7 +145,10 @@ mod tests {
         // within ±0.75 px of the continuous edge on each side for this angle.
         assert!((cs.width - 8.0).abs() < 1.5, "{cs:?}");
         assert!((cs.centre - c).dot(&n).abs() < 0.75, "{cs:?}");
-        assert!(!cs.clipped);
+        assert!(!cs.clipped && !cs.at_frame);
+        // Along the band from near the right border, the chord runs out of the image.
+        let framed = cross_section(&mask, c + z * 30.0, z, 20.0, 0.0).expect("inside");
+        assert!(framed.at_frame, "{framed:?}");
         assert!(cross_section(&mask, Point2::new(2.0, 50.0), n, 20.0, 0.0).is_none());
         let clipped = cross_section(&mask, c, z, 5.0, 0.0).expect("inside");
         assert!(clipped.clipped && (clipped.width - 10.0).abs() < 1e-12);

@@ -121,20 +121,23 @@ pub(crate) fn wrist_from_forearm(
     }
     forearm.profile = profile;
     let profile = &forearm.profile;
-    let first = profile.iter().position(|s| s.s >= cfg.wrist_search_start * radius)?;
-    let widths: Vec<f64> = profile.iter().map(|s| s.width).collect();
+    // Chords cut by the image frame are not the silhouette's width: leave them out (near
+    // an oblique cut they would fake a narrowing at the border).
+    let usable: Vec<&CrossSection> =
+        profile.iter().filter(|s| s.s >= cfg.wrist_search_start * radius && !s.at_frame).collect();
+    let widths: Vec<f64> = usable.iter().map(|s| s.width).collect();
     let smooth = running_median(&widths, cfg.wrist_smoothing);
-    let w_min = smooth[first..].iter().copied().fold(f64::INFINITY, f64::min);
-    let k = (first..profile.len()).find(|&k| smooth[k] <= w_min + cfg.wrist_width_tolerance_px)?;
+    let w_min = smooth.iter().copied().fold(f64::INFINITY, f64::min);
+    let k = (0..usable.len()).find(|&k| smooth[k] <= w_min + cfg.wrist_width_tolerance_px)?;
     let s_end = profile.last().map_or(0.0, |s| s.s);
-    let source = if s_end - profile[k].s <= (0.1 * radius).max(2.0) {
+    let source = if s_end - usable[k].s <= (0.1 * radius).max(2.0) {
         WristSource::BorderCut
     } else {
         WristSource::ForearmNarrowing
     };
-    let point = profile[k].centre;
+    let point = usable[k].centre;
     let direction = (palm.centre - point).try_normalize(1e-9)?;
-    Some(Wrist { point, direction, width: Some(smooth[k]), source, section: Some(profile[k]) })
+    Some(Wrist { point, direction, width: Some(smooth[k]), source, section: Some(*usable[k]) })
 }
 
 /// The fallback wrist: one palm radius from the palm centre, opposite the mean of the

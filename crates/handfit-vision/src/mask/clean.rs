@@ -107,8 +107,10 @@ pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
     out
 }
 
-/// Opening then closing with a (2·radius + 1)-pixel square (imageproc's `L∞` morphology);
-/// removes specks and bumps narrower than that and closes gaps and holes as narrow.
+/// Opening then closing with a diamond of the given radius (imageproc's `L1` morphology;
+/// radius 1 is the pixel and its four edge neighbours). Removes specks and one-pixel
+/// bumps and fills pinholes and one-pixel notches; unlike a square, the diamond still
+/// fits in a thin diagonal finger (a 3×3 square needs a band 4.2 px wide at 45°).
 /// Pixels outside the image count as neither, so a silhouette cut by the frame is not
 /// eroded from the frame side. `radius == 0` returns the mask unchanged.
 pub fn open_close(mask: &Mask, radius: u8) -> Mask {
@@ -116,8 +118,8 @@ pub fn open_close(mask: &Mask, radius: u8) -> Mask {
         return mask.clone();
     }
     let mut gray = mask.to_gray_image();
-    imageproc::morphology::open_mut(&mut gray, Norm::LInf, radius);
-    imageproc::morphology::close_mut(&mut gray, Norm::LInf, radius);
+    imageproc::morphology::open_mut(&mut gray, Norm::L1, radius);
+    imageproc::morphology::close_mut(&mut gray, Norm::L1, radius);
     Mask::from_gray_image(&gray)
 }
 
@@ -163,7 +165,9 @@ mod tests {
         m.set(1, 1, true);
         let c = open_close(&m, 1);
         assert!(c.get(9, 9) && !c.get(1, 1));
-        assert_eq!(c.count(), 144);
+        // The diamond rounds each of the square's corners by one pixel.
+        assert_eq!(c.count(), 144 - 4);
+        assert!(!c.get(4, 4) && c.get(5, 4) && c.get(4, 5));
         // Touching the frame survives (the frame is not background).
         let edge = Mask::from_fn(20, 20, |i, _| i < 6);
         assert_eq!(open_close(&edge, 1), edge);

@@ -5,7 +5,7 @@
 mod clean;
 mod silhouette;
 
-pub use clean::{fill_holes, largest_component, Connectivity};
+pub use clean::{fill_holes, largest_component, open_close, Connectivity};
 pub use silhouette::{load_silhouette, mask_from_image, AlphaMode, MaskConfig, Polarity, Threshold};
 
 use nalgebra::Point2;

@@ -58,8 +58,8 @@ pub struct MaskConfig {
     pub polarity: Polarity,
     /// Alpha handling (default auto).
     pub alpha: AlphaMode,
-    /// Radius of the square structuring element of the open-then-close clean-up, px
-    /// (side 2·radius + 1); 0 turns clean-up off. Default 1.
+    /// Radius of the diamond-shaped structuring element of the open-then-close clean-up,
+    /// px (see [`open_close`](super::open_close)); 0 turns clean-up off. Default 1.
     pub cleanup_radius: u8,
     /// Adjacency of the kept foreground component (default eight).
     pub connectivity: Connectivity,
