@@ -1,7 +1,7 @@
 """Type stubs of the native module handfit._handfit (checked with mypy.stubtest)."""
 
 import os
-from typing import Any, Dict, Iterator, List, Optional, Tuple, Union
+from typing import Any, Dict, Iterator, List, Optional, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -9,6 +9,36 @@ import numpy.typing as npt
 _Array = npt.NDArray[np.float64]
 _ArrayLike = npt.ArrayLike
 _Path = Union[str, "os.PathLike[str]"]
+
+__all__ = [
+    "ActedConstraint",
+    "Constraints",
+    "Estimate",
+    "HandModel",
+    "HandfitError",
+    "HandfitIOError",
+    "HandfitValueError",
+    "Hypothesis",
+    "NumericalError",
+    "ObsNoise",
+    "Observation",
+    "ProcessNoise",
+    "RoughPrior",
+    "Simulator",
+    "StepDiagnostics",
+    "Tracker",
+    "UnknownNameError",
+    "__version__",
+    "entry_labels",
+    "jacobian",
+    "log_normal_mass",
+    "observed_entries",
+    "paper_hand_shape",
+    "predict_entries",
+    "project",
+    "truncate_gaussian",
+    "truncnorm_moments",
+]
 
 __version__: str
 
@@ -20,6 +50,7 @@ class UnknownNameError(HandfitValueError, KeyError): ...
 class HandfitIOError(HandfitError, OSError): ...
 class NumericalError(HandfitError, RuntimeError): ...
 
+@final
 class HandModel:
     @staticmethod
     def two_finger() -> HandModel: ...
@@ -49,9 +80,10 @@ class HandModel:
     @property
     def shape_slice(self) -> slice: ...
     def default_constraints(self) -> Constraints: ...
-    def __eq__(self, other: object) -> bool: ...
-    def __ne__(self, other: object) -> bool: ...
+    def __eq__(self, other: object, /) -> bool: ...
+    def __ne__(self, other: object, /) -> bool: ...
 
+@final
 class Constraints:
     def __new__(cls, phi: _ArrayLike, lower: _ArrayLike, upper: _ArrayLike) -> Constraints: ...
     @staticmethod
@@ -86,6 +118,7 @@ class Constraints:
     def copy(self) -> Constraints: ...
     def __len__(self) -> int: ...
 
+@final
 class ObsNoise:
     def __new__(cls, position: float = 1.0, angle: float = 0.01, offset: float = 1.0) -> ObsNoise: ...
     @property
@@ -95,9 +128,10 @@ class ObsNoise:
     @property
     def offset(self) -> float: ...
     def scaled_variance(self, factor: float) -> ObsNoise: ...
-    def __eq__(self, other: object) -> bool: ...
-    def __ne__(self, other: object) -> bool: ...
+    def __eq__(self, other: object, /) -> bool: ...
+    def __ne__(self, other: object, /) -> bool: ...
 
+@final
 class ProcessNoise:
     def __new__(
         cls,
@@ -118,9 +152,10 @@ class ProcessNoise:
     @property
     def shape_floor(self) -> float: ...
     def matrix(self, model: HandModel) -> _Array: ...
-    def __eq__(self, other: object) -> bool: ...
-    def __ne__(self, other: object) -> bool: ...
+    def __eq__(self, other: object, /) -> bool: ...
+    def __ne__(self, other: object, /) -> bool: ...
 
+@final
 class Observation:
     def __new__(
         cls,
@@ -158,9 +193,10 @@ class Observation:
     @property
     def entry_count(self) -> int: ...
     def is_empty(self) -> bool: ...
-    def __eq__(self, other: object) -> bool: ...
-    def __ne__(self, other: object) -> bool: ...
+    def __eq__(self, other: object, /) -> bool: ...
+    def __ne__(self, other: object, /) -> bool: ...
 
+@final
 class ActedConstraint:
     @property
     def index(self) -> int: ...
@@ -175,6 +211,7 @@ class ActedConstraint:
     @property
     def variance_ratio(self) -> float: ...
 
+@final
 class StepDiagnostics:
     @property
     def entries(self) -> List[str]: ...
@@ -197,6 +234,7 @@ class StepDiagnostics:
     @property
     def iterations(self) -> int: ...
 
+@final
 class Hypothesis:
     @property
     def id(self) -> int: ...
@@ -207,6 +245,7 @@ class Hypothesis:
     @property
     def cov(self) -> _Array: ...
 
+@final
 class Estimate:
     @property
     def frame(self) -> int: ...
@@ -229,9 +268,10 @@ class Estimate:
     @property
     def diagnostics(self) -> StepDiagnostics: ...
     def std_of(self, name: str) -> float: ...
-    def __getitem__(self, name: str) -> float: ...
-    def __contains__(self, name: str) -> bool: ...
+    def __getitem__(self, name: str, /) -> float: ...
+    def __contains__(self, name: str, /) -> bool: ...
 
+@final
 class Tracker:
     def __new__(
         cls,
@@ -277,6 +317,7 @@ class Tracker:
     @property
     def config(self) -> Dict[str, Any]: ...
 
+@final
 class Simulator:
     def __new__(
         cls,
@@ -299,6 +340,7 @@ class Simulator:
     def __iter__(self) -> Iterator[Tuple[_Array, Observation]]: ...
     def __next__(self) -> Tuple[_Array, Observation]: ...
 
+@final
 class RoughPrior:
     def __new__(
         cls,

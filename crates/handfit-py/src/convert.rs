@@ -38,7 +38,10 @@ pub(crate) fn check_shape(view: &ArrayViewD<'_, f64>, what: &str, dims: &[Option
     }
     let want: Vec<String> = dims.iter().map(|d| d.map_or("n".to_string(), |d| d.to_string())).collect();
     let want = if want.len() == 1 { format!("({},)", want[0]) } else { format!("({})", want.join(", ")) };
-    Err(value_error("DimensionMismatch", format!("{what}: expected an array of shape {want}, got shape {}", shape_str(shape))))
+    Err(value_error(
+        "DimensionMismatch",
+        format!("{what}: expected an array of shape {want}, got shape {}", shape_str(shape)),
+    ))
 }
 
 /// A 1-D array-like as a vector (its length is checked by the core).
@@ -77,7 +80,12 @@ pub(crate) fn mat_out<'py>(py: Python<'py>, m: &DMatrix<f64>) -> Bound<'py, PyAr
 }
 
 /// A new array of `shape` holding the row-major `data` (moved, not copied).
-pub(crate) fn array_out<'py>(py: Python<'py>, shape: &[usize], data: Vec<f64>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-    let a = ArrayD::from_shape_vec(IxDyn(shape), data).map_err(|e| value_error("DimensionMismatch", format!("output array: {e}")))?;
+pub(crate) fn array_out<'py>(
+    py: Python<'py>,
+    shape: &[usize],
+    data: Vec<f64>,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let a = ArrayD::from_shape_vec(IxDyn(shape), data)
+        .map_err(|e| value_error("DimensionMismatch", format!("output array: {e}")))?;
     Ok(a.into_pyarray(py))
 }

@@ -46,7 +46,12 @@ fn make_class(py: Python<'_>, name: &str, bases: &[&Bound<'_, PyType>], doc: &st
 
 fn classes(py: Python<'_>) -> PyResult<&'static Classes> {
     CLASSES.get_or_try_init(py, || {
-        let base = make_class(py, "HandfitError", &[&py.get_type::<PyException>()], "Base class of every error raised by handfit.")?;
+        let base = make_class(
+            py,
+            "HandfitError",
+            &[&py.get_type::<PyException>()],
+            "Base class of every error raised by handfit.",
+        )?;
         let value = make_class(
             py,
             "HandfitValueError",
@@ -62,7 +67,12 @@ fn classes(py: Python<'_>) -> PyResult<&'static Classes> {
             "A state name the model does not have (see HandModel.state_names). Also a KeyError, \
              so `estimate[name]` behaves like a mapping.",
         )?;
-        let io = make_class(py, "HandfitIOError", &[base.bind(py), &py.get_type::<PyOSError>()], "A file that cannot be read or written.")?;
+        let io = make_class(
+            py,
+            "HandfitIOError",
+            &[base.bind(py), &py.get_type::<PyOSError>()],
+            "A file that cannot be read or written.",
+        )?;
         let numerical = make_class(
             py,
             "NumericalError",

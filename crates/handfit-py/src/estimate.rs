@@ -272,7 +272,11 @@ impl PyEstimate {
     /// Diagnostics of the step.
     #[getter]
     fn diagnostics(&self) -> PyStepDiagnostics {
-        PyStepDiagnostics { inner: self.inner.diagnostics.clone(), acted: self.acted.clone(), acted_after_update: self.acted_after_update.clone() }
+        PyStepDiagnostics {
+            inner: self.inner.diagnostics.clone(),
+            acted: self.acted.clone(),
+            acted_after_update: self.acted_after_update.clone(),
+        }
     }
     /// Std of one state entry.
     ///
@@ -289,6 +293,11 @@ impl PyEstimate {
         self.inner.layout.index_of(name).is_some()
     }
     fn __repr__(&self) -> String {
-        format!("Estimate(frame={}, hypotheses={}, scale={:.4})", self.inner.frame, self.inner.hypotheses.len(), self.inner.scale)
+        format!(
+            "Estimate(frame={}, hypotheses={}, scale={:.4})",
+            self.inner.frame,
+            self.inner.hypotheses.len(),
+            self.inner.scale
+        )
     }
 }

@@ -146,7 +146,12 @@ impl PyHandModel {
     }
 
     fn __repr__(&self) -> String {
-        format!("HandModel(name={:?}, fingers={}, state_dim={})", self.inner.name, self.inner.finger_count(), self.inner.state_dim())
+        format!(
+            "HandModel(name={:?}, fingers={}, state_dim={})",
+            self.inner.name,
+            self.inner.finger_count(),
+            self.inner.state_dim()
+        )
     }
 }
 
@@ -218,7 +223,12 @@ impl PyConstraints {
     ///         coefficient, a bound or coefficient is NaN, lower > upper, or the set is
     ///         recognisably infeasible.
     #[new]
-    fn new(py: Python<'_>, phi: &Bound<'_, PyAny>, lower: &Bound<'_, PyAny>, upper: &Bound<'_, PyAny>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        phi: &Bound<'_, PyAny>,
+        lower: &Bound<'_, PyAny>,
+        upper: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
         let phi = matrix(phi, "phi")?;
         let (lower, upper) = (vector(lower, "lower")?, vector(upper, "upper")?);
         let set = py
@@ -233,7 +243,12 @@ impl PyConstraints {
 
     /// Same as `Constraints(phi, lower, upper)`.
     #[staticmethod]
-    fn from_arrays(py: Python<'_>, phi: &Bound<'_, PyAny>, lower: &Bound<'_, PyAny>, upper: &Bound<'_, PyAny>) -> PyResult<Self> {
+    fn from_arrays(
+        py: Python<'_>,
+        phi: &Bound<'_, PyAny>,
+        lower: &Bound<'_, PyAny>,
+        upper: &Bound<'_, PyAny>,
+    ) -> PyResult<Self> {
         Self::new(py, phi, lower, upper)
     }
 
@@ -297,7 +312,14 @@ impl PyConstraints {
     #[pyo3(signature = (name, lower=None, upper=None))]
     fn add_bound(&mut self, name: &str, lower: Option<f64>, upper: Option<f64>) -> PyResult<()> {
         let i = self.named()?.require(name).py_err()?;
-        self.edit(|s| s.push(Constraint { label: name.to_string(), terms: vec![(i, 1.0)], lower: lower_bound(lower), upper: upper_bound(upper) }))
+        self.edit(|s| {
+            s.push(Constraint {
+                label: name.to_string(),
+                terms: vec![(i, 1.0)],
+                lower: lower_bound(lower),
+                upper: upper_bound(upper),
+            })
+        })
     }
 
     /// Adds `lower ≤ x[a] − x[b] ≤ upper`.
@@ -321,7 +343,13 @@ impl PyConstraints {
     ///     upper: Upper bound or None.
     ///     label: Label used in messages and diagnostics (default: the terms).
     #[pyo3(signature = (terms, lower=None, upper=None, label=None))]
-    fn add_linear(&mut self, terms: &Bound<'_, PyDict>, lower: Option<f64>, upper: Option<f64>, label: Option<String>) -> PyResult<()> {
+    fn add_linear(
+        &mut self,
+        terms: &Bound<'_, PyDict>,
+        lower: Option<f64>,
+        upper: Option<f64>,
+        label: Option<String>,
+    ) -> PyResult<()> {
         let layout = self.named()?;
         let mut parsed = Vec::with_capacity(terms.len());
         for (k, v) in terms.iter() {
@@ -329,7 +357,8 @@ impl PyConstraints {
             let coef: f64 = v.extract()?;
             parsed.push((layout.require(&name).py_err()?, coef, name));
         }
-        let label = label.unwrap_or_else(|| parsed.iter().map(|(_, c, n)| format!("{c}*{n}")).collect::<Vec<_>>().join(" + "));
+        let label =
+            label.unwrap_or_else(|| parsed.iter().map(|(_, c, n)| format!("{c}*{n}")).collect::<Vec<_>>().join(" + "));
         let terms = parsed.into_iter().map(|(i, c, _)| (i, c)).collect();
         self.edit(|s| s.push(Constraint { label, terms, lower: lower_bound(lower), upper: upper_bound(upper) }))
     }
@@ -352,7 +381,10 @@ impl PyConstraints {
     fn max_violation(&self, x: &Bound<'_, PyAny>) -> PyResult<f64> {
         let x = vector(x, "x")?;
         if x.len() != self.inner.dim() {
-            return Err(value_error("DimensionMismatch", format!("x: expected size {}, got {}", self.inner.dim(), x.len())));
+            return Err(value_error(
+                "DimensionMismatch",
+                format!("x: expected size {}, got {}", self.inner.dim(), x.len()),
+            ));
         }
         Ok(self.inner.max_violation(x.as_slice()))
     }

@@ -36,7 +36,13 @@ fn broadcast(a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>, names: (&str, &str)) ->
         if p != q && p != 1 && q != 1 {
             return Err(value_error(
                 "DimensionMismatch",
-                format!("{} and {} cannot be broadcast together: shapes {} and {}", names.0, names.1, shape_str(xa.shape()), shape_str(xb.shape())),
+                format!(
+                    "{} and {} cannot be broadcast together: shapes {} and {}",
+                    names.0,
+                    names.1,
+                    shape_str(xa.shape()),
+                    shape_str(xb.shape())
+                ),
             ));
         }
         shape.push(if p == 1 { q } else { p });
@@ -49,7 +55,10 @@ fn broadcast(a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>, names: (&str, &str)) ->
 
 fn invalid_bounds(what: &str, k: usize, shape: &[usize], alpha: f64, beta: f64) -> PyErr {
     let at = if shape.is_empty() { String::new() } else { format!(" at flat index {k}") };
-    value_error("InvalidParameter", format!("{what}: bounds must satisfy alpha <= beta and not be NaN, got alpha = {alpha}, beta = {beta}{at}"))
+    value_error(
+        "InvalidParameter",
+        format!("{what}: bounds must satisfy alpha <= beta and not be NaN, got alpha = {alpha}, beta = {beta}{at}"),
+    )
 }
 
 /// Mean and variance of the standard normal truncated to [alpha, beta].
@@ -68,7 +77,11 @@ fn invalid_bounds(what: &str, k: usize, shape: &[usize], alpha: f64, beta: f64) 
 /// Raises:
 ///     HandfitValueError: A bound is NaN, alpha > beta, or alpha == beta == ±inf.
 #[pyfunction]
-pub fn truncnorm_moments<'py>(py: Python<'py>, alpha: &Bound<'py, PyAny>, beta: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+pub fn truncnorm_moments<'py>(
+    py: Python<'py>,
+    alpha: &Bound<'py, PyAny>,
+    beta: &Bound<'py, PyAny>,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let bc = broadcast(alpha, beta, ("alpha", "beta"))?;
     let (a, b) = (&bc.a, &bc.b);
     let out = py.detach(|| {
@@ -97,7 +110,11 @@ pub fn truncnorm_moments<'py>(py: Python<'py>, alpha: &Bound<'py, PyAny>, beta: 
 /// Raises:
 ///     HandfitValueError: A bound is NaN or alpha > beta.
 #[pyfunction]
-pub fn log_normal_mass<'py>(py: Python<'py>, alpha: &Bound<'py, PyAny>, beta: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+pub fn log_normal_mass<'py>(
+    py: Python<'py>,
+    alpha: &Bound<'py, PyAny>,
+    beta: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
     let bc = broadcast(alpha, beta, ("alpha", "beta"))?;
     if let Some(k) = bc.a.iter().zip(&bc.b).position(|(x, y)| x.is_nan() || y.is_nan() || x > y) {
         return Err(invalid_bounds("log_normal_mass", k, &bc.shape, bc.a[k], bc.b[k]));
@@ -114,7 +131,10 @@ pub fn log_normal_mass<'py>(py: Python<'py>, alpha: &Bound<'py, PyAny>, beta: &B
 fn check_gaussian(mean: &DVector<f64>, cov: &DMatrix<f64>) -> PyResult<DMatrix<f64>> {
     let d = mean.len();
     if cov.nrows() != d || cov.ncols() != d {
-        return Err(value_error("DimensionMismatch", format!("cov: expected shape ({d}, {d}) to match mean, got ({}, {})", cov.nrows(), cov.ncols())));
+        return Err(value_error(
+            "DimensionMismatch",
+            format!("cov: expected shape ({d}, {d}) to match mean, got ({}, {})", cov.nrows(), cov.ncols()),
+        ));
     }
     if let Some(i) = mean.iter().position(|v| !v.is_finite()) {
         return Err(value_error("NonFinite", format!("mean: value at index {i} is not finite ({})", mean[i])));
@@ -125,11 +145,17 @@ fn check_gaussian(mean: &DVector<f64>, cov: &DMatrix<f64>) -> PyResult<DMatrix<f
     let scale = cov.amax().max(f64::MIN_POSITIVE);
     let asym = (cov - cov.transpose()).amax();
     if asym > SYMMETRY_TOLERANCE * scale {
-        return Err(value_error("NotPositiveDefinite", format!("cov is not symmetric positive definite: not symmetric (max |P - P^T| = {asym:.3e})")));
+        return Err(value_error(
+            "NotPositiveDefinite",
+            format!("cov is not symmetric positive definite: not symmetric (max |P - P^T| = {asym:.3e})"),
+        ));
     }
     let sym = (cov + cov.transpose()) * 0.5;
     if sym.clone().cholesky().is_none() {
-        return Err(value_error("NotPositiveDefinite", "cov is not symmetric positive definite: Cholesky factorisation failed"));
+        return Err(value_error(
+            "NotPositiveDefinite",
+            "cov is not symmetric positive definite: Cholesky factorisation failed",
+        ));
     }
     Ok(sym)
 }
@@ -170,7 +196,10 @@ pub fn truncate_gaussian<'py>(
     let cov = check_gaussian(&mean, &matrix(cov, "cov")?)?;
     let phi = matrix(phi, "phi")?;
     if phi.ncols() != mean.len() {
-        return Err(value_error("DimensionMismatch", format!("phi: expected {} columns to match mean, got {}", mean.len(), phi.ncols())));
+        return Err(value_error(
+            "DimensionMismatch",
+            format!("phi: expected {} columns to match mean, got {}", mean.len(), phi.ncols()),
+        ));
     }
     let (lower, upper) = (vector(lower, "lower")?, vector(upper, "upper")?);
     let (m, c) = py

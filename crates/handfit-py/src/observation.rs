@@ -93,7 +93,10 @@ fn finger_count(given: Option<usize>, args: &[(&str, &Option<Arg>)]) -> PyResult
         if let Some(a) = arg {
             match known {
                 Some((k, other)) if k != a.fingers => {
-                    return Err(value_error("DimensionMismatch", format!("{what} has {} fingers but {other} has {k}", a.fingers)));
+                    return Err(value_error(
+                        "DimensionMismatch",
+                        format!("{what} has {} fingers but {other} has {k}", a.fingers),
+                    ));
                 }
                 _ => known = Some((a.fingers, what)),
             }
@@ -116,7 +119,12 @@ fn points_from(values: &[f64], stds: Option<&[f64]>, fingers: usize) -> PyResult
     Ok(out)
 }
 
-fn lines_from(values: &[f64], stds: Option<&[f64]>, count: usize, name: impl Fn(usize) -> String) -> PyResult<Vec<Option<LineObs>>> {
+fn lines_from(
+    values: &[f64],
+    stds: Option<&[f64]>,
+    count: usize,
+    name: impl Fn(usize) -> String,
+) -> PyResult<Vec<Option<LineObs>>> {
     (0..count)
         .map(|k| {
             let (sa, sr) = stds.map_or((f64::NAN, f64::NAN), |s| (s[2 * k], s[2 * k + 1]));
@@ -146,7 +154,10 @@ impl PyObservation {
         let axes = opt_fixed(axes, "axes", &POINTS)?;
         let joints_std = opt_fixed(joints_std, "joints_std", &[None, Some(4)])?;
         let axes_std = opt_fixed(axes_std, "axes_std", &POINTS)?;
-        let nf = finger_count(fingers, &[("joints", &joints), ("axes", &axes), ("joints_std", &joints_std), ("axes_std", &axes_std)])?;
+        let nf = finger_count(
+            fingers,
+            &[("joints", &joints), ("axes", &axes), ("joints_std", &joints_std), ("axes_std", &axes_std)],
+        )?;
 
         let mut obs = Observation::empty();
         if let Some(w) = opt_fixed(wrist, "wrist", &[Some(2)])? {
@@ -156,7 +167,9 @@ impl PyObservation {
             obs.joints = points_from(&j.values, joints_std.as_ref().map(|s| s.values.as_slice()), nf)?;
         }
         if let Some(a) = axes {
-            let flat = lines_from(&a.values, axes_std.as_ref().map(|s| s.values.as_slice()), 4 * nf, |k| format!("axes[{}][{}]", k / 4, k % 4))?;
+            let flat = lines_from(&a.values, axes_std.as_ref().map(|s| s.values.as_slice()), 4 * nf, |k| {
+                format!("axes[{}][{}]", k / 4, k % 4)
+            })?;
             obs.axes = flat.chunks(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
         }
         if let Some(p) = opt_fixed(palm_lines, "palm_lines", &[Some(2), Some(2)])? {
@@ -328,7 +341,12 @@ pub fn project(py: Python<'_>, model: &PyHandModel, x: &Bound<'_, PyAny>) -> PyR
 ///     HandfitValueError: Wrong sizes, non-finite state, or an observation that does not
 ///         fit the model.
 #[pyfunction]
-pub fn jacobian<'py>(py: Python<'py>, model: &PyHandModel, x: &Bound<'py, PyAny>, obs: &PyObservation) -> PyResult<Bound<'py, PyAny>> {
+pub fn jacobian<'py>(
+    py: Python<'py>,
+    model: &PyHandModel,
+    x: &Bound<'py, PyAny>,
+    obs: &PyObservation,
+) -> PyResult<Bound<'py, PyAny>> {
     let x = vector(x, "x")?;
     let jac = py.detach(|| measurement::jacobian(&model.inner, x.as_slice(), &obs.inner)).py_err()?;
     Ok(mat_out(py, &jac).into_any())
@@ -339,7 +357,12 @@ pub fn jacobian<'py>(py: Python<'py>, model: &PyHandModel, x: &Bound<'py, PyAny>
 /// Returns:
 ///     numpy.ndarray: shape (k,).
 #[pyfunction]
-pub fn predict_entries<'py>(py: Python<'py>, model: &PyHandModel, x: &Bound<'py, PyAny>, obs: &PyObservation) -> PyResult<Bound<'py, PyAny>> {
+pub fn predict_entries<'py>(
+    py: Python<'py>,
+    model: &PyHandModel,
+    x: &Bound<'py, PyAny>,
+    obs: &PyObservation,
+) -> PyResult<Bound<'py, PyAny>> {
     let x = vector(x, "x")?;
     let h = py.detach(|| measurement::predict_entries(&model.inner, x.as_slice(), &obs.inner)).py_err()?;
     Ok(vec_out(py, h.as_slice()).into_any())
@@ -350,7 +373,12 @@ pub fn predict_entries<'py>(py: Python<'py>, model: &PyHandModel, x: &Bound<'py,
 /// Returns:
 ///     numpy.ndarray: shape (k,).
 #[pyfunction]
-pub fn observed_entries<'py>(py: Python<'py>, model: &PyHandModel, x: &Bound<'py, PyAny>, obs: &PyObservation) -> PyResult<Bound<'py, PyAny>> {
+pub fn observed_entries<'py>(
+    py: Python<'py>,
+    model: &PyHandModel,
+    x: &Bound<'py, PyAny>,
+    obs: &PyObservation,
+) -> PyResult<Bound<'py, PyAny>> {
     let x = vector(x, "x")?;
     let y = py.detach(|| measurement::observed_entries(&model.inner, x.as_slice(), &obs.inner)).py_err()?;
     Ok(vec_out(py, y.as_slice()).into_any())
@@ -359,7 +387,12 @@ pub fn observed_entries<'py>(py: Python<'py>, model: &PyHandModel, x: &Bound<'py
 /// Labels of the entries present in `obs` (e.g. `"wrist.u"`, `"axis_1_2.alpha"`), in the
 /// order of `jacobian`'s rows at `x`.
 #[pyfunction]
-pub fn entry_labels(py: Python<'_>, model: &PyHandModel, x: &Bound<'_, PyAny>, obs: &PyObservation) -> PyResult<Vec<String>> {
+pub fn entry_labels(
+    py: Python<'_>,
+    model: &PyHandModel,
+    x: &Bound<'_, PyAny>,
+    obs: &PyObservation,
+) -> PyResult<Vec<String>> {
     let x = vector(x, "x")?;
     let mut entries = Vec::new();
     py.detach(|| measurement::linearize_into(&model.inner, x.as_slice(), &obs.inner, &mut entries)).py_err()?;

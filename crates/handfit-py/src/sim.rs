@@ -18,10 +18,15 @@ fn observed_entries(obj: &Bound<'_, PyAny>) -> PyResult<ObservedEntries> {
         return match name.as_str() {
             "paper" => Ok(ObservedEntries::paper()),
             "all" => Ok(ObservedEntries::all()),
-            other => Err(value_error("InvalidParameter", format!("observed: expected \"paper\", \"all\" or a dict, got {other:?}"))),
+            other => Err(value_error(
+                "InvalidParameter",
+                format!("observed: expected \"paper\", \"all\" or a dict, got {other:?}"),
+            )),
         };
     }
-    let d = obj.cast::<PyDict>().map_err(|_| value_error("InvalidParameter", "observed: expected \"paper\", \"all\" or a dict"))?;
+    let d = obj
+        .cast::<PyDict>()
+        .map_err(|_| value_error("InvalidParameter", "observed: expected \"paper\", \"all\" or a dict"))?;
     let mut o = ObservedEntries { wrist: false, joints: [false; 4], axes: [false; 4], palm_lines: false };
     for (k, v) in d.iter() {
         let key: String = k.extract()?;
@@ -30,7 +35,12 @@ fn observed_entries(obj: &Bound<'_, PyAny>) -> PyResult<ObservedEntries> {
             "joints" => o.joints = v.extract()?,
             "axes" => o.axes = v.extract()?,
             "palm_lines" => o.palm_lines = v.extract()?,
-            other => return Err(value_error("InvalidParameter", format!("observed: unknown key {other:?} (wrist, joints, axes, palm_lines)"))),
+            other => {
+                return Err(value_error(
+                    "InvalidParameter",
+                    format!("observed: unknown key {other:?} (wrist, joints, axes, palm_lines)"),
+                ))
+            }
         }
     }
     Ok(o)
@@ -199,7 +209,14 @@ impl PyRoughPrior {
         quaternion_velocity_std: f64,
         angle_velocity_std: f64,
     ) -> Self {
-        PyRoughPrior { translation_std, quaternion_std, angle_std, translation_velocity_std, quaternion_velocity_std, angle_velocity_std }
+        PyRoughPrior {
+            translation_std,
+            quaternion_std,
+            angle_std,
+            translation_velocity_std,
+            quaternion_velocity_std,
+            angle_velocity_std,
+        }
     }
 
     /// Mean and diagonal covariance of the prior.
@@ -231,7 +248,8 @@ impl PyRoughPrior {
             quaternion_velocity_std: self.quaternion_velocity_std,
             angle_velocity_std: self.angle_velocity_std,
         };
-        let (mean, cov) = prior.build(&model.inner, &constraints.inner, pose.as_slice(), fallback.as_slice()).py_err()?;
+        let (mean, cov) =
+            prior.build(&model.inner, &constraints.inner, pose.as_slice(), fallback.as_slice()).py_err()?;
         Ok((vec_out(py, mean.as_slice()).into_any(), mat_out(py, &cov).into_any()))
     }
 

@@ -32,7 +32,10 @@ fn update_method(update: &str, max_iterations: usize, tolerance: f64) -> PyResul
     match update {
         "ekf" => Ok(UpdateMethod::Ekf),
         "iterated" => Ok(UpdateMethod::Iterated { max_iterations, tolerance }),
-        other => Err(value_error("InvalidParameter", format!("invalid parameter update: must be \"iterated\" or \"ekf\" (got {other:?})"))),
+        other => Err(value_error(
+            "InvalidParameter",
+            format!("invalid parameter update: must be \"iterated\" or \"ekf\" (got {other:?})"),
+        )),
     }
 }
 
