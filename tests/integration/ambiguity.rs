@@ -76,8 +76,7 @@ fn palm_facing_camera_branches_and_ends_on_the_true_one() {
     let mut good = 0;
     let mut branched_runs = 0;
     for seed in 0..20 {
-        let (branched, worst, branch_ok) =
-            run_facing_camera(seed, 60, std::env::var("MAXHYP").map(|v| v.parse().unwrap()).unwrap_or(4));
+        let (branched, worst, branch_ok) = run_facing_camera(seed, 60, TrackerConfig::default().max_hypotheses);
         println!(
             "seed {seed}: branched {branched}, right depth branch {branch_ok}, final worst flexion error {worst:.2}°"
         );
@@ -86,61 +85,4 @@ fn palm_facing_camera_branches_and_ends_on_the_true_one() {
     }
     assert!(branched_runs >= 10, "hypotheses were created in only {branched_runs} of 20 runs");
     assert!(good >= 19, "ended on the true branch in {good} of 20 runs");
-}
-
-#[test]
-#[ignore = "debugging aid"]
-fn trace_facing_camera() {
-    let seed: u64 = std::env::var("SEED").map(|s| s.parse().unwrap()).unwrap_or(1);
-    let model = HandModel::two_finger();
-    let l = model.layout();
-    let cons = ConstraintSet::paper_table1(&l).unwrap();
-    let shape = paper_hand_shape(35.0);
-    let h = std::f64::consts::FRAC_PI_4;
-    let motion = MotionConfig {
-        base_rotation: [h.cos(), h.sin(), 0.0, 0.0],
-        rotation_amplitude: [0.05, 0.05, 0.05],
-        ..MotionConfig::default()
-    };
-    let mut sim =
-        Simulator::new(&model, &cons, &shape, SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() })
-            .unwrap();
-    let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
-    for i in l.pose().chain(l.velocity()) {
-        mean[i] = truth0[i];
-    }
-    let mut config = TrackerConfig {
-        obs_noise: TRUE_NOISE.scaled_variance(2.0),
-        process_noise: process_noise(),
-        fixed_scale: Some(1.0),
-        ..TrackerConfig::default()
-    };
-    if std::env::var("ONEHYP").is_ok() {
-        config.max_hypotheses = 1;
-    }
-    let mut t = Tracker::new(model, cons, mean, cov, config).unwrap();
-    for k in 0..60 {
-        let f = sim.next_frame();
-        let e = t.step(&f.observation).unwrap();
-        let tr = &f.truth;
-        let th: Vec<String> = (0..2)
-            .flat_map(|fi| (0..4).map(move |j| (fi, j)))
-            .map(|(fi, j)| {
-                format!(
-                    "{:+.0}/{:.0}",
-                    (e.mean[l.theta(fi, j)] - tr[l.theta(fi, j)]).to_degrees(),
-                    tr[l.theta(fi, j)].to_degrees()
-                )
-            })
-            .collect();
-        let ws: Vec<String> = e.hypotheses.iter().map(|h| format!("{:.2}", h.weight)).collect();
-        println!(
-            "k {k:2} nis {:7.1} hyps {:?} ev {:?} th {}",
-            e.diagnostics.nis,
-            ws,
-            e.diagnostics.events,
-            th.join(" ")
-        );
-    }
 }

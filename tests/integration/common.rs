@@ -54,23 +54,6 @@ pub fn run(setup: &Setup) -> Run {
     let model = HandModel::two_finger();
     let l = model.layout();
     let cons = ConstraintSet::paper_table1(&l).unwrap();
-    let filter_cons = if std::env::var("NOCONS").is_ok() {
-        ConstraintSet::new(l.dim())
-    } else if std::env::var("NOSHAPE").is_ok() {
-        let mut c = ConstraintSet::new(l.dim());
-        for k in cons.iter().filter(|k| k.indices.iter().all(|&i| i < l.pose_dim())) {
-            c.push(handfit::core::constraints::Constraint {
-                label: k.label.into(),
-                terms: k.terms().collect(),
-                lower: k.lower.is_finite().then_some(k.lower),
-                upper: k.upper.is_finite().then_some(k.upper),
-            })
-            .unwrap();
-        }
-        c
-    } else {
-        cons.clone()
-    };
     let mut rng = StdRng::seed_from_u64(setup.seed ^ 0x5eed);
     let prior_cfg = RoughPrior::default();
     let fallback = paper_hand_shape(setup.r03);
@@ -88,41 +71,19 @@ pub fn run(setup: &Setup) -> Run {
     } else {
         paper_hand_shape(setup.r03)
     };
-    let mut sim_cfg = SimConfig { seed: setup.seed, noise: TRUE_NOISE, ..SimConfig::default() };
-    if let Ok(v) = std::env::var("BASE") {
-        let a = v.parse::<f64>().unwrap().to_radians() / 2.0;
-        sim_cfg.motion.base_rotation = [a.cos(), a.sin(), 0.0, 0.0];
-    }
-    if let Ok(v) = std::env::var("AMP") {
-        let a: f64 = v.parse().unwrap();
-        sim_cfg.motion.rotation_amplitude = [a.to_radians(), (a * 0.6).to_radians(), (a * 0.4).to_radians()];
-    }
-    if std::env::var("ALLOBS").is_ok() {
-        sim_cfg.observed = handfit::core::sim::ObservedEntries::all();
-    }
+    let sim_cfg = SimConfig { seed: setup.seed, noise: TRUE_NOISE, ..SimConfig::default() };
     let mut sim = Simulator::new(&model, &cons, &shape, sim_cfg).unwrap();
     let truth0 = sim.truth_at(0);
     for i in l.pose().chain(l.velocity()) {
-        let e: f64 = Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
-        mean[i] = truth0[i] + if std::env::var("EXACTPOSE").is_ok() { 0.0 } else { e };
+        mean[i] = truth0[i] + Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
     }
     let mut config = setup.config;
     config.process_noise = process_noise();
-    if let Ok(n) = std::env::var("SKIP") {
-        config.skip = n.parse().unwrap();
-    }
-    if let Ok(n) = std::env::var("ANGLEQ") {
-        config.process_noise.angle = n.parse().unwrap();
-    }
-    if let Ok(n) = std::env::var("ITERS") {
-        config.update =
-            handfit::core::tracker::UpdateMethod::Iterated { max_iterations: n.parse().unwrap(), tolerance: 1e-6 };
-    }
     config.obs_noise = TRUE_NOISE.scaled_variance(setup.variance_factor);
     if setup.fixed_scale {
         config.fixed_scale = Some(sim_cfg.motion.scale);
     }
-    let mut tracker = Tracker::new(model, filter_cons, mean, cov, config).unwrap();
+    let mut tracker = Tracker::new(model, cons, mean, cov, config).unwrap();
     let mut estimates = Vec::new();
     let mut truths = Vec::new();
     for k in 0..setup.frames {

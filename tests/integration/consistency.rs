@@ -9,6 +9,9 @@ pub struct Consistency {
     pub median_nees: f64,
     pub interval: (f64, f64),
     pub coverage: Vec<f64>,
+    /// ±2σ coverage of the scale s and of each scale-free length s·r.
+    pub scale_coverage: f64,
+    pub scale_free_coverage: Vec<f64>,
 }
 
 /// Shape-block NEES at the final frame over `seeds` sequences of `frames` frames, with the
@@ -17,6 +20,8 @@ pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f6
     let mut nees = Vec::new();
     let mut cover = vec![0.0; 9];
     let mut count = 0.0;
+    let mut scale_in = 0.0;
+    let mut sf_in = vec![0.0; 9];
     for seed in 0..seeds {
         let mut s = Setup::paper(37.5, fixed_scale);
         s.seed = 1000 + seed;
@@ -39,6 +44,14 @@ pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f6
                 }
             }
             count += 1.0;
+            let e = &run.estimates[k];
+            let t = &run.truths[k];
+            let st: f64 = l.quaternion().map(|q| t[q] * t[q]).sum();
+            scale_in += ((e.scale - st).abs() <= 2.0 * e.scale_std) as u8 as f64;
+            for (n, i) in sh.clone().enumerate() {
+                let sf = &e.scale_free[n];
+                sf_in[n] += ((sf.value - st * t[i]).abs() <= 2.0 * sf.std) as u8 as f64;
+            }
         }
     }
     let n = seeds as f64;
@@ -52,6 +65,8 @@ pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f6
         median_nees: sorted[sorted.len() / 2],
         interval: (q(-1.959964), q(1.959964)),
         coverage: cover.iter().map(|c| c / count).collect(),
+        scale_coverage: scale_in / count,
+        scale_free_coverage: sf_in.iter().map(|c| c / count).collect(),
     }
 }
 
@@ -60,6 +75,7 @@ pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f6
             (palm_d 1.00); run with --ignored --nocapture for the figures"]
 fn shape_nees_and_coverage_over_twenty_sequences() {
     let c = measure(20, 80, false, 1.0);
+    println!("scale coverage {:.2}, scale-free coverage {:.2?}", c.scale_coverage, c.scale_free_coverage);
     println!(
         "NEES mean {:.2} median {:.2} in [{:.2}, {:.2}] coverage {:?}",
         c.mean_nees, c.median_nees, c.interval.0, c.interval.1, c.coverage
@@ -75,4 +91,33 @@ fn unobserved_palm_depth_keeps_an_honest_band() {
     let c = measure(6, 60, false, 2.0);
     let palm_d = c.coverage[8];
     assert!(palm_d >= 0.95, "palm_d coverage {palm_d}");
+}
+
+#[test]
+#[ignore = "diagnostic: coverage of the shape block by frame range"]
+fn coverage_by_frame_range() {
+    let ranges = [(1usize, 5usize), (5, 20), (20, 40), (40, 80)];
+    let mut inside = vec![0.0; ranges.len()];
+    let mut total = vec![0.0; ranges.len()];
+    for seed in 0..20u64 {
+        let mut s = Setup::paper(37.5, false);
+        s.seed = 1000 + seed;
+        s.frames = 80;
+        s.variance_factor = 1.0;
+        s.shape_from_prior = true;
+        let run = run(&s);
+        let l = run.tracker.layout();
+        for (b, &(a, z)) in ranges.iter().enumerate() {
+            for k in a..z {
+                for i in l.shape() {
+                    let (m, v) = (run.estimates[k].mean[i], run.estimates[k].cov[(i, i)]);
+                    inside[b] += ((m - run.truths[k][i]).abs() <= 2.0 * v.sqrt()) as u8 as f64;
+                    total[b] += 1.0;
+                }
+            }
+        }
+    }
+    for (b, r) in ranges.iter().enumerate() {
+        println!("frames {:?}: coverage {:.3}", r, inside[b] / total[b]);
+    }
 }

@@ -293,6 +293,7 @@ pub fn linearize_into(model: &HandModel, x: &[f64], obs: &Observation, out: &mut
     crate::error::check_finite("state vector", x)?;
     obs.validate(model.finger_count())?;
     out.clear();
+    out.reserve(obs.scalar_count());
     let cam = Camera::new(&layout, x);
     let mut skipped = 0;
     let map0 = local_map(&layout, 0);

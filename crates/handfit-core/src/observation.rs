@@ -113,23 +113,26 @@ impl EntryId {
     }
 }
 
-fn check_std(what: &str, s: Option<f64>) -> Result<()> {
-    match s {
-        Some(v) if !(v.is_finite() && v > 0.0) => Err(CoreError::InvalidParameter {
-            name: what.to_string(),
-            reason: "a per-entry noise std must be positive and finite".into(),
-            value: v,
-        }),
-        _ => Ok(()),
+/// Checks one entry's values and stds; the name is only built when something is wrong,
+/// so validation allocates nothing on good input.
+fn check_entry(name: impl Fn() -> String, values: [(&str, f64); 2], stds: [(&str, Option<f64>); 2]) -> Result<()> {
+    for (field, v) in values {
+        if !v.is_finite() {
+            return Err(CoreError::NonFinite { what: format!("{}.{field}", name()), index: 0, value: v });
+        }
     }
-}
-
-fn check_value(what: String, v: f64) -> Result<()> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(CoreError::NonFinite { what, index: 0, value: v })
+    for (field, s) in stds {
+        if let Some(v) = s {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(CoreError::InvalidParameter {
+                    name: format!("{}.{field}", name()),
+                    reason: "a per-entry noise std must be positive and finite".into(),
+                    value: v,
+                });
+            }
+        }
     }
+    Ok(())
 }
 
 impl Observation {
@@ -159,37 +162,36 @@ impl Observation {
                 return Err(CoreError::dim(format!("{what} (fingers)"), fingers, len));
             }
         }
-        let point = |name: String, p: &PointObs| -> Result<()> {
-            check_value(format!("{name}.u"), p.u)?;
-            check_value(format!("{name}.v"), p.v)?;
-            check_std(&format!("{name}.std"), p.std)
+        let point = |name: &dyn Fn() -> String, p: &PointObs| {
+            check_entry(name, [("u", p.u), ("v", p.v)], [("std", p.std), ("", None)])
         };
-        let line = |name: String, l: &LineObs| -> Result<()> {
-            check_value(format!("{name}.alpha"), l.alpha)?;
-            check_value(format!("{name}.rho"), l.rho)?;
-            check_std(&format!("{name}.std_alpha"), l.std_alpha)?;
-            check_std(&format!("{name}.std_rho"), l.std_rho)
+        let line = |name: &dyn Fn() -> String, l: &LineObs| {
+            check_entry(
+                name,
+                [("alpha", l.alpha), ("rho", l.rho)],
+                [("std_alpha", l.std_alpha), ("std_rho", l.std_rho)],
+            )
         };
         if let Some(p) = &self.wrist {
-            point("wrist".into(), p)?;
+            point(&|| "wrist".to_string(), p)?;
         }
         for (f, js) in self.joints.iter().enumerate() {
             for (j, p) in js.iter().enumerate() {
                 if let Some(p) = p {
-                    point(format!("joints[{f}][{j}]"), p)?;
+                    point(&|| format!("joints[{f}][{j}]"), p)?;
                 }
             }
         }
         for (f, ls) in self.axes.iter().enumerate() {
             for (j, l) in ls.iter().enumerate() {
                 if let Some(l) = l {
-                    line(format!("axes[{f}][{j}]"), l)?;
+                    line(&|| format!("axes[{f}][{j}]"), l)?;
                 }
             }
         }
         for (e, l) in self.palm_lines.iter().enumerate() {
             if let Some(l) = l {
-                line(format!("palm_lines[{e}]"), l)?;
+                line(&|| format!("palm_lines[{e}]"), l)?;
             }
         }
         Ok(())

@@ -122,6 +122,8 @@ fn truncate_with(
         });
     }
     acted.clear();
+    // Room for every constraint at once, so later frames never grow the list.
+    acted.reserve(set.len());
     ws.g.resize(d, 0.0);
     for k in 0..set.len() {
         let (alpha, beta, var) = normalised_bounds(set, k, mean.as_slice(), cov);

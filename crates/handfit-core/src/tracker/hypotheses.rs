@@ -205,7 +205,7 @@ impl Tracker {
     }
 
     fn sort_by_weight(&mut self) {
-        self.hyps.sort_by(|a, b| b.log_weight.total_cmp(&a.log_weight));
+        self.hyps.sort_unstable_by(|a, b| b.log_weight.total_cmp(&a.log_weight));
     }
 
     fn normalise_weights(&mut self) {

@@ -145,7 +145,7 @@ impl TrackerConfig {
 }
 
 /// One hypothesis with its buffers (kept for reuse when it dies).
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub(crate) struct Hypothesis {
     pub id: u64,
     pub log_weight: f64,
@@ -162,6 +162,36 @@ pub(crate) struct Hypothesis {
     pub skipped: usize,
     pub iterations: usize,
     pub log_likelihood: f64,
+}
+
+/// A copy of `v` with at least its capacity, so that a clone of a warmed-up tracker stays
+/// allocation free.
+fn clone_with_capacity<T: Clone>(v: &Vec<T>) -> Vec<T> {
+    let mut out = Vec::with_capacity(v.capacity());
+    out.extend_from_slice(v);
+    out
+}
+
+impl Clone for Hypothesis {
+    fn clone(&self) -> Self {
+        Hypothesis {
+            id: self.id,
+            log_weight: self.log_weight,
+            mean: self.mean.clone(),
+            cov: self.cov.clone(),
+            prior_mean: self.prior_mean.clone(),
+            prior_cov: self.prior_cov.clone(),
+            acted: clone_with_capacity(&self.acted),
+            acted_after: clone_with_capacity(&self.acted_after),
+            out_mean: self.out_mean.clone(),
+            out_cov: self.out_cov.clone(),
+            acted_static: clone_with_capacity(&self.acted_static),
+            log_z_static: self.log_z_static,
+            skipped: self.skipped,
+            iterations: self.iterations,
+            log_likelihood: self.log_likelihood,
+        }
+    }
 }
 
 impl Hypothesis {
@@ -203,7 +233,10 @@ impl Hypothesis {
 }
 
 /// The constrained multiple-hypothesis EKF.
-#[derive(Debug, Clone)]
+///
+/// Cloning keeps the capacity of every internal buffer, so a clone of a warmed-up tracker
+/// steps without allocating too.
+#[derive(Debug)]
 pub struct Tracker {
     model: HandModel,
     layout: StateLayout,
@@ -251,6 +284,35 @@ impl SplitSet {
     pub fn renumber(&self, acted: &mut [ActedConstraint]) {
         for a in acted {
             a.index = self.index[a.index];
+        }
+    }
+}
+
+impl Clone for Tracker {
+    fn clone(&self) -> Self {
+        let mut upd_ws = self.upd_ws.clone();
+        upd_ws.entries = clone_with_capacity(&self.upd_ws.entries);
+        let mut last_obs = self.last_obs.clone();
+        last_obs.joints = clone_with_capacity(&self.last_obs.joints);
+        last_obs.axes = clone_with_capacity(&self.last_obs.axes);
+        Tracker {
+            model: self.model.clone(),
+            layout: self.layout,
+            constraints: self.constraints.clone(),
+            dynamic: self.dynamic.clone(),
+            static_: self.static_.clone(),
+            config: self.config,
+            lin_mean: self.lin_mean.clone(),
+            lin_cov: self.lin_cov.clone(),
+            scratch_acted: clone_with_capacity(&self.scratch_acted),
+            hyps: clone_with_capacity(&self.hyps),
+            spare: clone_with_capacity(&self.spare),
+            next_id: self.next_id,
+            frame: self.frame,
+            trunc_ws: self.trunc_ws.clone(),
+            upd_ws,
+            events: clone_with_capacity(&self.events),
+            last_obs,
         }
     }
 }
@@ -410,7 +472,7 @@ impl Tracker {
             )?;
             h.log_z_static = h.acted_static.iter().map(|a| crate::truncnorm::log_normal_mass(a.alpha, a.beta)).sum();
         }
-        self.hyps.sort_by(|a, b| (b.log_weight + b.log_z_static).total_cmp(&(a.log_weight + a.log_z_static)));
+        self.hyps.sort_unstable_by(|a, b| (b.log_weight + b.log_z_static).total_cmp(&(a.log_weight + a.log_z_static)));
         Ok(())
     }
 
