@@ -1,7 +1,4 @@
-//! Exact Euclidean distance transform of a mask's inside, and the palm as its largest
-//! inscribed circle.
-
-use nalgebra::Point2;
+//! Exact Euclidean distance transform of a mask's inside.
 
 use crate::geometry::Pixel;
 use crate::mask::Mask;
@@ -162,73 +159,6 @@ pub fn inside_distance_from_mask(mask: &Mask) -> InsideDistance {
     InsideDistance { i0: i0 as i32, j0: j0 as i32, w, h, sq }
 }
 
-/// The palm: the silhouette's largest inscribed circle.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Palm {
-    /// Centre (u, v), continuous image coordinates, px: the centroid of the pixel centres
-    /// whose inside distance is within the plateau tolerance of the maximum (the
-    /// connected plateau around the maximum), or the maximum's pixel centre if that
-    /// centroid falls off the plateau. Along a palm with parallel sides the largest
-    /// circle can slide; this is the middle of where it can.
-    pub centre: Point2<f64>,
-    /// Radius, px: the distance from `centre` to the nearest background pixel centre,
-    /// minus [`RADIUS_OFFSET_PX`]. The silhouette's continuous edge lies between the last
-    /// foreground and the first background pixel centre, so the raw distance exceeds the
-    /// edge's by 0–1 px: by about half a pixel for an edge along the grid, by little for a
-    /// curved or oblique one; the offset centres that range (error within about ±0.5 px).
-    pub radius: f64,
-}
-
-/// Subtracted from the distance to the nearest background pixel centre to estimate the
-/// distance to the silhouette's continuous edge, px (see [`Palm::radius`]).
-pub const RADIUS_OFFSET_PX: f64 = 0.25;
-
-/// The palm of `mask` from its inside distances `dist`; `None` for an empty mask.
-/// `plateau_px` is the tolerance below the maximum distance (px) of the plateau whose
-/// centroid is the centre.
-///
-/// Circles that touch the image frame are passed over when any other exists: where a
-/// forearm leaves the image, the widest circle is often the forearm's, held only by the
-/// frame; the palm's is held by the silhouette's own edges.
-pub fn palm_from_distance(mask: &Mask, dist: &InsideDistance, plateau_px: f64) -> Option<Palm> {
-    let (peak, best_sq) = dist.argmax_inside_frame(mask.width(), mask.height()).or_else(|| dist.argmax())?;
-    let best = best_sq.sqrt();
-    let floor = (best - plateau_px).max(0.0);
-    let floor_sq = floor * floor;
-    // Flood the 8-connected plateau from the peak.
-    let mut stack = vec![peak];
-    let mut seen = std::collections::HashSet::new();
-    seen.insert(peak);
-    let (mut sum, mut count) = (nalgebra::Vector2::zeros(), 0usize);
-    while let Some(p) = stack.pop() {
-        sum += p.centre().coords;
-        count += 1;
-        for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
-            let q = Pixel::new(p.i + di, p.j + dj);
-            if dist.squared(q.i, q.j) >= floor_sq && floor_sq > 0.0 && seen.insert(q) {
-                stack.push(q);
-            }
-        }
-    }
-    let centroid = Point2::from(sum / count as f64);
-    let centre = if seen.contains(&Pixel::containing(centroid)) { centroid } else { peak.centre() };
-    // The nearest background pixel centre (the frame's virtual pixels included) lies
-    // within best + 1.5 px of the centre: scan that square. O(R²).
-    let reach = (best + 2.0).ceil() as i32;
-    let (ci, cj) = (centre.x.floor() as i32, centre.y.floor() as i32);
-    let mut nearest_sq = f64::INFINITY;
-    for j in cj - reach..=cj + reach {
-        for i in ci - reach..=ci + reach {
-            if !mask.get(i, j) {
-                let d = Pixel::new(i, j).centre() - centre;
-                nearest_sq = nearest_sq.min(d.norm_squared());
-            }
-        }
-    }
-    let nearest = if nearest_sq.is_finite() { nearest_sq.sqrt() } else { best };
-    Some(Palm { centre, radius: (nearest - RADIUS_OFFSET_PX).max(0.0) })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -264,28 +194,5 @@ mod tests {
                 }
             }
         }
-    }
-
-    #[test]
-    fn disc_palm_centre_and_radius() {
-        let (cu, cv, r) = (30.3, 24.8, 14.0);
-        let mask = Mask::from_fn(64, 50, |i, j| {
-            (f64::from(i) + 0.5 - cu).powi(2) + (f64::from(j) + 0.5 - cv).powi(2) <= r * r
-        });
-        let palm = palm_from_distance(&mask, &inside_distance_from_mask(&mask), 0.5).expect("palm");
-        assert!((palm.centre.x - cu).abs() < 0.6 && (palm.centre.y - cv).abs() < 0.6, "{palm:?}");
-        assert!((palm.radius - r).abs() <= 0.5, "{palm:?}");
-    }
-
-    #[test]
-    fn plateau_centroid_of_a_long_bar_is_its_middle() {
-        let mask = Mask::from_fn(60, 20, |i, j| (5..55).contains(&i) && (4..14).contains(&j));
-        let palm = palm_from_distance(&mask, &inside_distance_from_mask(&mask), 0.5).expect("palm");
-        assert!((palm.centre.x - 30.0).abs() < 1e-9 && (palm.centre.y - 9.0).abs() < 1e-9, "{palm:?}");
-        // The bar's edges are 5 px from its middle; the nearest background centre is 5.52 px
-        // away (half a pixel beyond an edge along the grid, half a pixel along it).
-        assert!((palm.radius - 5.0).abs() < 0.3, "{palm:?}");
-        let empty = Mask::new(20, 20);
-        assert!(palm_from_distance(&empty, &inside_distance_from_mask(&empty), 0.5).is_none());
     }
 }

@@ -18,6 +18,7 @@
 mod axis;
 mod contour;
 mod distance;
+mod palm;
 mod palm_edges;
 mod protrusion;
 mod section;
@@ -25,7 +26,8 @@ mod wrist;
 
 pub use axis::{band_half_width, fit_axis_between, pixels_between, QUANTISATION_SIGMA_PX};
 pub use contour::{outer_contour_from_mask, Contour};
-pub use distance::{inside_distance_from_mask, palm_from_distance, InsideDistance, Palm, RADIUS_OFFSET_PX};
+pub use distance::{inside_distance_from_mask, InsideDistance};
+pub use palm::{palm_from_distance, palm_from_mask, Palm, RADIUS_OFFSET_PX};
 pub use palm_edges::{PalmEdge, Side};
 pub use protrusion::{ContourArc, Protrusion};
 pub use section::CrossSection;
@@ -232,17 +234,20 @@ impl Features {
 /// [`FeatureConfig::min_palm_radius_px`].
 pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Features> {
     config.validate()?;
-    let dist = inside_distance_from_mask(mask);
     let no_foreground = || VisionError::NoForeground {
         origin: MEMORY_ORIGIN.to_string(),
         detail: format!("the {}x{} mask has no foreground pixel", mask.width(), mask.height()),
     };
-    let palm = palm_from_distance(mask, &dist, config.palm_plateau_px).ok_or_else(no_foreground)?;
+    let palm = palm_from_mask(mask, config.palm_plateau_px).ok_or_else(no_foreground)?;
     if palm.radius < config.min_palm_radius_px {
         return Err(VisionError::PalmTooSmall { radius: palm.radius, minimum: config.min_palm_radius_px });
     }
     let seed = Pixel::containing(palm.centre);
-    let seed = if mask.at(seed) { seed } else { dist.argmax().map(|(p, _)| p).ok_or_else(no_foreground)? };
+    let seed = if mask.at(seed) {
+        seed
+    } else {
+        inside_distance_from_mask(mask).argmax().map(|(p, _)| p).ok_or_else(no_foreground)?
+    };
     let contour = outer_contour_from_mask(mask, seed).ok_or_else(no_foreground)?;
     let on_frame: Vec<bool> = contour.pixels().iter().map(|&p| mask.on_frame(p)).collect();
 

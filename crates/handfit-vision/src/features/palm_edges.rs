@@ -4,7 +4,7 @@ use nalgebra::{Point2, Vector2};
 
 use super::axis::QUANTISATION_SIGMA_PX;
 use super::contour::Contour;
-use super::distance::Palm;
+use super::palm::Palm;
 use super::protrusion::Protrusion;
 use super::section::median;
 use super::wrist::Wrist;

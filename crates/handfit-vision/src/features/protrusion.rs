@@ -5,7 +5,7 @@ use nalgebra::{Point2, Vector2};
 
 use super::axis::{band_half_width, fit_axis_between, QUANTISATION_SIGMA_PX};
 use super::contour::Contour;
-use super::distance::Palm;
+use super::palm::Palm;
 use super::section::{cross_section, edge_distance, median, CrossSection};
 use super::FeatureConfig;
 use crate::fit::{fit_line, LineFit};

@@ -4,7 +4,7 @@
 use nalgebra::{Point2, Vector2};
 
 use super::contour::Contour;
-use super::distance::Palm;
+use super::palm::Palm;
 use super::protrusion::{ContourArc, Protrusion};
 use super::section::{cross_section, running_median, CrossSection};
 use super::FeatureConfig;
