@@ -31,9 +31,9 @@ fn main() -> Result<(), handfit::core::CoreError> {
             let config = TrackerConfig {
                 obs_noise: truth_noise.scaled_variance(2.0),
                 process_noise: ProcessNoise {
-                    translation: 0.1,
-                    quaternion: 0.001,
-                    angle: 0.03,
+                    translation: 0.2,
+                    quaternion: 0.002,
+                    angle: 0.06,
                     ..ProcessNoise::default()
                 },
                 fixed_scale: fixed.then_some(1.0),

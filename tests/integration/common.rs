@@ -12,9 +12,13 @@ use rand_distr::{Distribution, Normal};
 /// The paper's true observation noise: 1 px / 0.01 rad / 1 px.
 pub const TRUE_NOISE: ObsNoise = ObsNoise { position: 1.0, angle: 0.01, offset: 1.0 };
 
-/// Process noise matched to the simulator's default motion.
+/// Process noise for the simulator's default motion: about twice the rms acceleration of
+/// the true (sinusoidal) motion, because that acceleration is correlated over many frames and a
+/// white-acceleration model with the same rms under-predicts the constant-velocity model's
+/// error; with 1× the pose, and through it the shape, become over-confident (measured: shape
+/// ±2σ coverage over frames 40–80 is 0.83 at 2× and 3×, 0.77 at 1× and 0.51 at 0.5×).
 pub fn process_noise() -> ProcessNoise {
-    ProcessNoise { translation: 0.1, quaternion: 0.001, angle: 0.03, ..ProcessNoise::default() }
+    ProcessNoise { translation: 0.2, quaternion: 0.002, angle: 0.06, ..ProcessNoise::default() }
 }
 
 /// One run of the experiment: estimates per frame and the truth per frame.
