@@ -11,6 +11,7 @@
 //! join the same way as `vision::register` once `handfit-vision` lands, and become
 //! top-level `handfit.` names through `python/handfit/__init__.py`.
 #![deny(missing_docs)]
+#![forbid(unsafe_code)]
 
 mod convert;
 mod errors;
