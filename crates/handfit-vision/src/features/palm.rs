@@ -176,7 +176,7 @@ pub fn palm_from_mask(mask: &Mask, plateau_px: f64) -> Option<Palm> {
 /// Whether (k, d2) beats `best`: larger, or as large and earlier in row-major order (as
 /// the full transform's argmax).
 fn beats(best: Option<(usize, f64)>, k: usize, d2: f64) -> bool {
-    best.map_or(true, |b| d2 > b.1 || (d2 == b.1 && k < b.0))
+    best.is_none_or(|b| d2 > b.1 || (d2 == b.1 && k < b.0))
 }
 
 /// The palm around the maximum `peak` (squared distance `best_sq`), with `lookup` giving

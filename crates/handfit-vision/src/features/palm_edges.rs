@@ -90,9 +90,9 @@ pub(crate) fn palm_edges_from_contour(
         }
         let b = ((s - lo) as usize).min(bins - 1);
         let t = cross(d, p - wrist.point);
-        if t > 0.0 && right[b].map_or(true, |(best, _)| t > best) {
+        if t > 0.0 && right[b].is_none_or(|(best, _)| t > best) {
             right[b] = Some((t, p));
-        } else if t < 0.0 && left[b].map_or(true, |(best, _)| -t > best) {
+        } else if t < 0.0 && left[b].is_none_or(|(best, _)| -t > best) {
             left[b] = Some((-t, p));
         }
     }

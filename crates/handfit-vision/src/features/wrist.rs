@@ -76,7 +76,7 @@ pub(crate) fn forearm_from_contour(
             (false, Some(s)) => {
                 let e = (k + n - 1) % n;
                 let len = (contour.point(e) - contour.point(s)).norm() + 1.0;
-                if best.map_or(true, |b| len > b.0) {
+                if best.is_none_or(|b| len > b.0) {
                     best = Some((len, s, e));
                 }
                 run_start = None;

@@ -141,7 +141,7 @@ pub fn load_silhouette(path: impl AsRef<Path>, config: &MaskConfig) -> Result<Ma
 }
 
 fn is_constant(values: &[u16]) -> bool {
-    values.first().map_or(true, |&v0| values.iter().all(|&v| v == v0))
+    values.first().is_none_or(|&v0| values.iter().all(|&v| v == v0))
 }
 
 fn check_extremes(mask: &Mask, origin: &str, detail: &str) -> Result<()> {
