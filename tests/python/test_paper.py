@@ -22,6 +22,8 @@ TRUE_NOISE = handfit.ObsNoise(position=1.0, angle=0.01, offset=1.0)
 VARIANCE_FACTOR = 2.0
 FRAMES = 56
 SIM_SEED = 7
+# About twice the rms acceleration of the simulated motion (tests/integration/common.rs).
+PROCESS_NOISE = handfit.ProcessNoise(translation=0.2, quaternion=0.002, angle=0.06)
 LENGTHS = [f"r_{f}_{k}" for f in range(2) for k in (1, 2, 3)]
 
 # Acceptance thresholds (as in tests/integration/paper.rs).
@@ -79,7 +81,7 @@ def run(r03: float, fixed_scale: bool) -> Run:
         mean,
         cov,
         obs_noise=TRUE_NOISE.scaled_variance(VARIANCE_FACTOR),
-        process_noise=handfit.ProcessNoise(translation=0.1, quaternion=0.001, angle=0.03),
+        process_noise=PROCESS_NOISE,
         fixed_scale=1.0 if fixed_scale else None,
     )
     estimates, truths = [], []
@@ -147,8 +149,8 @@ def test_scale_free_r03_tracks_its_truth(r03: float) -> None:
 
 OPEN_FREE_R03 = (
     "open (issue 3): with the scale free, hand 40's absolute r_0_3 band covers the truth on "
-    "0–100 % of frames depending on the initial-pose draw (Rust's draw: 98 %; 12 numpy draws: "
-    "0, 6, 20, 35, 80, 92, 92, 96, 98, 100, 100 %)"
+    "0–100 % of frames depending on the initial-pose draw (Rust's draw passes; 12 numpy draws: "
+    "0, 0, 0, 0, 0, 22, 39, 92, 92, 98, 100, 100 %)"
 )
 
 
