@@ -303,3 +303,76 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
         palm_edges,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point2;
+
+    /// A round palm with three fingers pointing up; optionally a forearm to the bottom edge.
+    fn hand(forearm: bool) -> Mask {
+        Mask::from_fn(160, 120, |i, j| {
+            let (u, v) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
+            let palm = (u - 80.0).powi(2) + (v - 70.0).powi(2) < 400.0;
+            let finger = |c: f64| (u - c).abs() < 4.0 && (20.0..60.0).contains(&v);
+            palm || finger(66.0) || finger(80.0) || finger(94.0) || (forearm && (u - 80.0).abs() < 14.0 && v > 80.0)
+        })
+    }
+
+    #[test]
+    fn config_defaults_validate_and_round_trip() {
+        let cfg = FeatureConfig::default();
+        assert!(cfg.validate().is_ok());
+        let json = serde_json::to_string(&cfg).expect("serialize");
+        assert_eq!(serde_json::from_str::<FeatureConfig>(&json).expect("deserialize"), cfg);
+        let partial: FeatureConfig = serde_json::from_str(r#"{"min_length": 0.8}"#).expect("partial");
+        assert_eq!(partial.min_length, 0.8);
+        assert!(serde_json::from_str::<FeatureConfig>(r#"{"no_such_field": 1}"#).is_err());
+        for bad in [
+            FeatureConfig { base_width_factor: 1.0, ..cfg.clone() },
+            FeatureConfig { min_length: f64::NAN, ..cfg.clone() },
+            FeatureConfig { wrist_smoothing: 4, ..cfg.clone() },
+            FeatureConfig { palm_edge_start: 0.8, palm_edge_end: 0.7, ..cfg.clone() },
+        ] {
+            let err = features_from_mask(&hand(false), &bad).expect_err("invalid config");
+            assert!(matches!(err, VisionError::InvalidConfig { .. }), "{err}");
+        }
+    }
+
+    #[test]
+    fn empty_and_tiny_masks_are_errors() {
+        let err = features_from_mask(&Mask::new(40, 30), &FeatureConfig::default()).expect_err("empty");
+        assert!(matches!(err, VisionError::NoForeground { .. }), "{err}");
+        let speck = Mask::from_fn(40, 30, |i, j| (10..13).contains(&i) && (10..13).contains(&j));
+        let err = features_from_mask(&speck, &FeatureConfig::default()).expect_err("tiny");
+        assert!(matches!(err, VisionError::PalmTooSmall { .. }), "{err}");
+    }
+
+    #[test]
+    fn wrist_falls_back_opposite_the_fingers_without_a_forearm() {
+        let f = features_from_mask(&hand(false), &FeatureConfig::default()).expect("features");
+        let w = f.wrist.expect("fallback wrist");
+        assert_eq!(w.source, WristSource::OppositeFingers);
+        assert!((w.point - Point2::new(80.0, 70.0 + f.palm.radius)).norm() < 1.0, "{w:?}");
+        assert!((w.direction.y + 1.0).abs() < 1e-6);
+        assert!(f.forearm.is_none() && w.width.is_none());
+        let none = FeatureConfig { wrist_fallback: WristFallback::None, ..FeatureConfig::default() };
+        assert!(features_from_mask(&hand(false), &none).expect("features").wrist.is_none());
+    }
+
+    #[test]
+    fn forearm_wrist_is_the_narrowing_not_the_cut() {
+        let f = features_from_mask(&hand(true), &FeatureConfig::default()).expect("features");
+        let arm = f.forearm.as_ref().expect("forearm");
+        assert!((arm.entry.y - 119.5).abs() < 1e-9 && (arm.cut_width - 28.0).abs() < 1.0, "{arm:?}");
+        let w = f.wrist.expect("wrist");
+        assert_eq!(w.source, WristSource::ForearmNarrowing);
+        assert!((w.point.y - 84.0).abs() < 2.0 && (w.point.x - 80.0).abs() < 0.5, "{w:?}");
+        assert!((w.width.expect("measured") - 28.0).abs() < 1.0);
+        // Left to right as seen from the wrist: increasing u for a hand pointing up.
+        let us: Vec<f64> = f.protrusions.iter().map(|p| p.tip.x).collect();
+        assert!(us.windows(2).all(|p| p[0] < p[1]), "{us:?}");
+        // The valleys between the fingers are deep convexity defects.
+        assert!(f.valleys.len() >= 2);
+    }
+}
