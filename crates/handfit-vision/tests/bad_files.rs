@@ -68,3 +68,14 @@ fn missing_file() {
     assert!(matches!(err, VisionError::Io { .. }));
     assert!(err.to_string().contains("no_such_file.png"), "{err}");
 }
+
+#[test]
+fn header_within_the_size_limit_but_too_big_to_decode() {
+    // 8000 x 8000 RGBA at 16 bit would take 512 MB: the decoder's allocation limit stops it.
+    match error_of("alloc_limit.png") {
+        VisionError::AllocationLimit { width: 8000, height: 8000, limit, .. } => {
+            assert_eq!(limit, handfit_vision::MAX_ALLOC_BYTES);
+        }
+        other => panic!("expected AllocationLimit, got {other:?}"),
+    }
+}
