@@ -58,6 +58,7 @@
 
 pub mod constraints;
 pub mod error;
+pub mod gaussian;
 pub mod geometry;
 pub mod layout;
 pub mod measurement;

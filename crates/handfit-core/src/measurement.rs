@@ -221,12 +221,7 @@ pub fn line_params(a: Vector2<f64>, b: Vector2<f64>) -> Option<(f64, f64)> {
     (n > MIN_LINE_LENGTH).then(|| (z.y.atan2(z.x), (z.y * b.x - z.x * b.y) / n))
 }
 
-fn palm_line_lin(
-    layout: &StateLayout,
-    cam: &Camera,
-    x: &[f64],
-    e: usize,
-) -> Option<(LineLin, [usize; MAX_ROW_NNZ])> {
+fn palm_line_lin(layout: &StateLayout, cam: &Camera, x: &[f64], e: usize) -> Option<(LineLin, [usize; MAX_ROW_NNZ])> {
     let w = x[layout.palm_w()];
     let h = x[layout.palm_h()];
     let side = if e == 0 { -0.5 } else { 0.5 };

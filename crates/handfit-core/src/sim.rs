@@ -186,6 +186,21 @@ impl Simulator {
         if constraints.dim() != layout.dim() {
             return Err(CoreError::dim("constraint set", layout.dim(), constraints.dim()));
         }
+        config.noise.validate()?;
+        if !(config.min_segment_px >= 0.0) {
+            return Err(CoreError::InvalidParameter {
+                name: "min_segment_px".into(),
+                reason: "must be ≥ 0".into(),
+                value: config.min_segment_px,
+            });
+        }
+        if !(config.motion.scale > 0.0 && config.motion.scale.is_finite()) {
+            return Err(CoreError::InvalidParameter {
+                name: "motion.scale".into(),
+                reason: "must be positive and finite".into(),
+                value: config.motion.scale,
+            });
+        }
         let mut rng = StdRng::seed_from_u64(config.seed);
         let m = config.motion;
         let wave = |p: [f64; 2], rng: &mut StdRng| Wave {

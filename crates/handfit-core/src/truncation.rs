@@ -175,15 +175,22 @@ fn check_sizes(mean: &DVector<f64>, cov: &DMatrix<f64>, d: usize) -> Result<()> 
     Ok(())
 }
 
-/// Convenience form of [`truncate_sequential`] that copies its inputs and returns
-/// `(mean, cov, acted)`.
+/// Convenience form of [`truncate_sequential`] that validates and copies its inputs and
+/// returns `(mean, cov, acted)`.
+///
+/// # Errors
+/// Besides those of [`truncate_sequential`]: a non-finite mean or covariance, or a
+/// covariance that is not symmetric positive definite (see
+/// [`check_gaussian`](crate::gaussian::check_gaussian)).
 pub fn truncate_gaussian(
     mean: &DVector<f64>,
     cov: &DMatrix<f64>,
     set: &ConstraintSet,
     skip: f64,
 ) -> Result<(DVector<f64>, DMatrix<f64>, Vec<ActedConstraint>)> {
-    let (mut m, mut c) = (mean.clone(), cov.clone());
+    check_sizes(mean, cov, set.dim())?;
+    let mut c = crate::gaussian::check_gaussian("truncation input", mean, cov, |i| format!("entry {i}"))?;
+    let mut m = mean.clone();
     let mut acted = Vec::new();
     truncate_sequential(&mut m, &mut c, set, skip, &mut TruncationWorkspace::default(), &mut acted)?;
     Ok((m, c, acted))

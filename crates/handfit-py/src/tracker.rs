@@ -178,8 +178,8 @@ impl PyTracker {
     }
 
     /// Prediction of every hypothesis (x ← A x, P ← A P Aᵀ + U); increments `frame`.
-    fn predict(&mut self, py: Python<'_>) {
-        py.detach(|| self.inner.predict());
+    fn predict(&mut self, py: Python<'_>) -> PyResult<()> {
+        py.detach(|| self.inner.predict()).py_err()
     }
 
     /// Truncation of every hypothesis by the constraints.

@@ -33,8 +33,7 @@ use crate::model::HandModel;
 use crate::observation::Observation;
 use crate::truncation::{truncate_sequential, truncate_violated, ActedConstraint, TruncationWorkspace, DEFAULT_SKIP};
 
-/// Relative asymmetry `max|P − Pᵀ| / max|P|` tolerated in a user-given covariance.
-pub const SYMMETRY_TOLERANCE: f64 = 1e-9;
+pub use crate::gaussian::SYMMETRY_TOLERANCE;
 
 /// Tracker settings. Every field has a documented default ([`TrackerConfig::default`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -324,33 +323,7 @@ pub fn validate_gaussian(layout: &StateLayout, mean: &DVector<f64>, cov: &DMatri
     if mean.len() != d {
         return Err(CoreError::dim("initial mean", d, mean.len()));
     }
-    if cov.nrows() != d || cov.ncols() != d {
-        return Err(CoreError::dim(
-            "initial covariance (rows × cols)",
-            d,
-            if cov.nrows() != d { cov.nrows() } else { cov.ncols() },
-        ));
-    }
-    check_finite("initial mean", mean.as_slice())?;
-    check_finite("initial covariance", cov.as_slice())?;
-    let scale = cov.amax().max(f64::MIN_POSITIVE);
-    let asym = (cov - cov.transpose()).amax();
-    if asym > SYMMETRY_TOLERANCE * scale {
-        return Err(CoreError::NotPositiveDefinite {
-            what: "initial covariance".into(),
-            reason: format!("not symmetric (max |P − Pᵀ| = {asym:.3e})"),
-        });
-    }
-    let sym = (cov + cov.transpose()) * 0.5;
-    if sym.clone().cholesky().is_none() {
-        let worst = (0..d).find(|&i| sym[(i, i)] <= 0.0);
-        let reason = match worst {
-            Some(i) => format!("diagonal entry {} ({}) is {}", i, layout.name(i).unwrap_or_default(), sym[(i, i)]),
-            None => "Cholesky factorisation failed".to_string(),
-        };
-        return Err(CoreError::NotPositiveDefinite { what: "initial covariance".into(), reason });
-    }
-    Ok(sym)
+    crate::gaussian::check_gaussian("initial", mean, cov, |i| layout.name(i).unwrap_or_default())
 }
 
 impl Tracker {
@@ -494,7 +467,12 @@ impl Tracker {
 
     /// Prediction of every hypothesis: `x ← A x`, `P ← A P Aᵀ + U` (and the fixed-scale
     /// projection when the scale is fixed). Increments the frame counter.
-    pub fn predict(&mut self) {
+    pub fn predict(&mut self) -> Result<()> {
+        self.predict_inner();
+        self.finish()
+    }
+
+    fn predict_inner(&mut self) {
         self.events.clear();
         let b = &mut self.upd_ws.b;
         for h in &mut self.hyps {
@@ -511,6 +489,11 @@ impl Tracker {
     /// Truncation of every hypothesis by the constraints (DESIGN.md §6). The probability
     /// mass each cut keeps enters the hypothesis weight.
     pub fn truncate(&mut self) -> Result<()> {
+        self.truncate_inner()?;
+        self.finish()
+    }
+
+    fn truncate_inner(&mut self) -> Result<()> {
         for h in &mut self.hyps {
             truncate_sequential(
                 &mut h.mean,
@@ -563,8 +546,8 @@ impl Tracker {
     /// Allocation free in steady state with one hypothesis.
     pub fn advance(&mut self, obs: &Observation) -> Result<()> {
         obs.validate(self.model.finger_count())?;
-        self.predict();
-        self.truncate()?;
+        self.predict_inner();
+        self.truncate_inner()?;
         self.update(obs)
     }
 

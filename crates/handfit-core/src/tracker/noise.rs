@@ -70,7 +70,8 @@ impl ObsNoise {
         let k = factor.sqrt();
         ObsNoise { position: self.position * k, angle: self.angle * k, offset: self.offset * k }
     }
-    pub(crate) fn validate(&self) -> Result<()> {
+    /// Checks that every std is positive and finite.
+    pub fn validate(&self) -> Result<()> {
         for (name, v) in
             [("obs_noise.position", self.position), ("obs_noise.angle", self.angle), ("obs_noise.offset", self.offset)]
         {
