@@ -27,7 +27,7 @@ pub use noise::{ObsNoise, ProcessNoise, SHAPE_VARIANCE_FLOOR};
 pub use update::UpdateMethod;
 
 use crate::constraints::ConstraintSet;
-use crate::error::{check_finite, CoreError, Result};
+use crate::error::{CoreError, Result};
 use crate::layout::StateLayout;
 use crate::model::HandModel;
 use crate::observation::Observation;
