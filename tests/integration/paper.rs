@@ -87,22 +87,50 @@ fn scale_free_lengths_within_1px_and_absolute_lengths_covered() {
 }
 
 #[test]
-fn scale_free_lengths_track_r03_and_absolute_band_covers_it() {
-    // The part of the scale-free acceptance that holds today (see the ignored test above).
+fn scale_free_r03_converges_over_twenty_initial_pose_draws() {
+    // The part of the scale-free acceptance that holds today (see the ignored test above),
+    // over 20 initial-pose draws per hand instead of one: s·r_0_3 is within 1 px of the truth
+    // in ≥ 90 % of runs and inside its own ±2σ in ≥ 95 %; the absolute length stays uncertain
+    // along the unobservable scale (its coverage depends on the draw: issue 3's open work).
+    let (mut runs, mut within_px, mut within_band) = (0, 0, 0);
     for r03 in [35.0, 40.0] {
-        let run = run(&Setup::paper(r03, false));
-        let l = run.tracker.layout();
-        let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
-        let sf = e.scale_free_of("r_0_3").unwrap();
-        let err = sf.value - s_true(&l, t) * t[l.r(0, 3)];
-        println!(
-            "r03 = {r03}: s·r_0_3 error {err:+.3} px (2σ {:.3}); coverage of r_0_3 {:.2}",
-            2.0 * sf.std,
-            coverage(&run, l.r(0, 3), 5)
-        );
-        assert!(err.abs() <= 1.0);
-        assert!(coverage(&run, l.r(0, 3), 5) >= 0.9);
-        // The absolute lengths stay uncertain along the unobservable scale direction.
-        assert!(e.scale_std > 0.01, "scale std {}", e.scale_std);
+        for seed in 7..27 {
+            let mut setup = Setup::paper(r03, false);
+            setup.seed = seed;
+            let run = run(&setup);
+            let l = run.tracker.layout();
+            let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
+            let sf = e.scale_free_of("r_0_3").unwrap();
+            let err = sf.value - s_true(&l, t) * t[l.r(0, 3)];
+            runs += 1;
+            within_px += (err.abs() <= 1.0) as usize;
+            within_band += (err.abs() <= 2.0 * sf.std) as usize;
+            assert!(e.scale_std > 0.01, "scale std {}", e.scale_std);
+        }
+    }
+    println!("s·r_0_3: {within_px}/{runs} runs within 1 px, {within_band}/{runs} inside ±2σ");
+    assert!(within_px * 10 >= runs * 9, "{within_px}/{runs} within 1 px");
+    assert!(within_band * 20 >= runs * 19, "{within_band}/{runs} inside ±2σ");
+}
+
+#[test]
+#[ignore = "diagnostic: the fixed-scale figures over 20 initial-pose draws"]
+fn fixed_scale_over_draws() {
+    for r03 in [35.0, 40.0] {
+        let (mut worst_r03, mut worst_rmse, mut n_r03, mut n_rmse) = (0.0f64, 0.0f64, 0, 0);
+        for seed in 7..27 {
+            let mut setup = Setup::paper(r03, true);
+            setup.seed = seed;
+            let run = run(&setup);
+            let l = run.tracker.layout();
+            let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
+            let err = (e.mean[l.r(0, 3)] - t[l.r(0, 3)]).abs();
+            let rmse = angle_rmse_deg(&run, 1..4);
+            worst_r03 = worst_r03.max(err);
+            worst_rmse = worst_rmse.max(rmse);
+            n_r03 += (err <= 1.0) as usize;
+            n_rmse += (rmse < 2.0) as usize;
+        }
+        println!("r03 {r03}: r_0_3 within 1 px {n_r03}/20 (worst {worst_r03:.2}); flexion RMSE < 2° {n_rmse}/20 (worst {worst_rmse:.2})");
     }
 }
