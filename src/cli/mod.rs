@@ -1,0 +1,9 @@
+//! The `handfit` command line: subcommands and their shared pieces.
+
+pub mod eval;
+pub mod frames;
+pub mod output;
+pub mod overlay;
+pub mod plot;
+pub mod record;
+pub mod setup;

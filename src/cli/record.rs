@@ -1,0 +1,215 @@
+//! The JSON Lines records the CLI writes and reads: one `track` record per frame
+//! (`handfit track`) and one `truth` record per frame (`handfit synth`).
+//!
+//! Maps keyed by state name keep the state order of DESIGN.md §3 when written
+//! ([`Named`]); readers accept any order.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use handfit::core::layout::StateLayout;
+use handfit::core::observation::Observation;
+use handfit::core::tracker::Estimate;
+use nalgebra::DVector;
+use serde::de::{MapAccess, Visitor};
+use serde::ser::SerializeMap;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+/// An ordered `{name: value}` map (written in insertion order, read in file order).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Named<T>(pub Vec<(String, T)>);
+
+impl<T> Named<T> {
+    /// The value of `name`, if present.
+    pub fn get(&self, name: &str) -> Option<&T> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| v)
+    }
+}
+
+impl Named<f64> {
+    /// Every entry of `values`, named by `layout`.
+    pub fn from_state(layout: &StateLayout, values: &DVector<f64>) -> Self {
+        Named(layout.names().into_iter().zip(values.iter().copied()).collect())
+    }
+}
+
+impl<T: Serialize> Serialize for Named<T> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(Some(self.0.len()))?;
+        for (k, v) in &self.0 {
+            map.serialize_entry(k, v)?;
+        }
+        map.end()
+    }
+}
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for Named<T> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V<T>(std::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>> Visitor<'de> for V<T> {
+            type Value = Named<T>;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a map from state names to values")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Named<T>, A::Error> {
+                let mut out = Vec::new();
+                while let Some((k, v)) = map.next_entry::<String, T>()? {
+                    out.push((k, v));
+                }
+                Ok(Named(out))
+            }
+        }
+        d.deserialize_map(V(std::marker::PhantomData))
+    }
+}
+
+/// One hypothesis of a track record.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct HypothesisRecord {
+    /// Normalised weight (all hypotheses of a frame sum to 1).
+    pub weight: f64,
+    /// Mean state by name.
+    pub mean: Named<f64>,
+}
+
+/// The observation a frame produced, in image coordinates (px, rad).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ObservedRecord {
+    /// Wrist point `[u, v]`.
+    pub wrist: Option<[f64; 2]>,
+    /// Fingertip (joint 3) of each finger, `[u, v]`.
+    pub tips: Vec<Option<[f64; 2]>>,
+    /// Every joint point `joints[f][j]`, j = 0 (knuckle) .. 3 (tip).
+    pub joints: Vec<[Option<[f64; 2]>; 4]>,
+    /// Segment axes `axes[f][j]` as `[alpha, rho]`.
+    pub axes: Vec<[Option<[f64; 2]>; 4]>,
+    /// The palm's two long edges as `[alpha, rho]`.
+    pub palm_lines: [Option<[f64; 2]>; 2],
+}
+
+impl ObservedRecord {
+    /// The record of `obs` for a model with `fingers` fingers (missing fingers are null).
+    pub fn from_observation(obs: &Observation, fingers: usize) -> Self {
+        let point = |p: &Option<handfit::core::observation::PointObs>| p.map(|p| [p.u, p.v]);
+        let line = |l: &Option<handfit::core::observation::LineObs>| l.map(|l| [l.alpha, l.rho]);
+        let joints: Vec<[Option<[f64; 2]>; 4]> = (0..fingers)
+            .map(|f| {
+                obs.joints
+                    .get(f)
+                    .map(|js| [point(&js[0]), point(&js[1]), point(&js[2]), point(&js[3])])
+                    .unwrap_or([None; 4])
+            })
+            .collect();
+        let axes = (0..fingers)
+            .map(|f| {
+                obs.axes.get(f).map(|ls| [line(&ls[0]), line(&ls[1]), line(&ls[2]), line(&ls[3])]).unwrap_or([None; 4])
+            })
+            .collect();
+        ObservedRecord {
+            wrist: point(&obs.wrist),
+            tips: joints.iter().map(|j| j[3]).collect(),
+            joints,
+            axes,
+            palm_lines: [line(&obs.palm_lines[0]), line(&obs.palm_lines[1])],
+        }
+    }
+}
+
+/// Per-stage wall-clock times of one frame (µs).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct TimingRecord {
+    /// Reading and decoding the PNG.
+    pub decode: u64,
+    /// Mask and features.
+    pub vision: u64,
+    /// Rough pose and observation assembly.
+    pub rough: u64,
+    /// The tracker step.
+    pub filter: u64,
+}
+
+/// One line of `track.jsonl`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrackRecord {
+    /// Frame index (0-based, in the order the frames were tracked).
+    pub frame: usize,
+    /// The frame's file as given on the command line (or found in the folder).
+    pub file: String,
+    /// Mean of the most probable hypothesis, every state name of DESIGN.md §3.
+    pub mean: Named<f64>,
+    /// Its standard deviations (square roots of the covariance diagonal).
+    pub std: Named<f64>,
+    /// Weak-perspective scale `s = |q|²` as `[value, std]`.
+    pub scale: [f64; 2],
+    /// Scale-free lengths `s·r` (px as seen) of every shape entry as `[value, std]`.
+    pub scale_free: Named<[f64; 2]>,
+    /// Every hypothesis, most probable first.
+    pub hypotheses: Vec<HypothesisRecord>,
+    /// What the vision stage observed (all null when no hand was found).
+    pub observed: ObservedRecord,
+    /// True when no hand was found: the estimate is a pure prediction.
+    pub no_hand: bool,
+    /// Stage timings.
+    pub timing_us: TimingRecord,
+}
+
+impl TrackRecord {
+    /// The record of an estimate.
+    pub fn new(
+        frame: usize,
+        file: String,
+        est: &Estimate,
+        obs: &Observation,
+        no_hand: bool,
+        timing_us: TimingRecord,
+    ) -> Self {
+        let l = &est.layout;
+        TrackRecord {
+            frame,
+            file,
+            mean: Named::from_state(l, &est.mean),
+            std: Named::from_state(l, &est.std()),
+            scale: [est.scale, est.scale_std],
+            scale_free: Named(est.scale_free.iter().map(|s| (s.name.clone(), [s.value, s.std])).collect()),
+            hypotheses: est
+                .hypotheses
+                .iter()
+                .map(|h| HypothesisRecord { weight: h.weight, mean: Named::from_state(l, &h.mean) })
+                .collect(),
+            observed: ObservedRecord::from_observation(obs, l.fingers()),
+            no_hand,
+            timing_us,
+        }
+    }
+}
+
+/// The projected points of a true state (px).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ProjectedRecord {
+    /// Wrist `[u, v]`.
+    pub wrist: [f64; 2],
+    /// Fingertip of each finger `[u, v]`.
+    pub tips: Vec<[f64; 2]>,
+}
+
+/// One line of `truth.jsonl`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TruthRecord {
+    /// Frame index.
+    pub frame: usize,
+    /// The frame's PNG (file name, relative to the truth file's folder).
+    pub file: String,
+    /// The true state, every state name of DESIGN.md §3.
+    pub truth: Named<f64>,
+    /// The true weak-perspective scale `s = |q|²`.
+    pub scale: f64,
+    /// The true scale-free lengths `s·r` (px).
+    pub scale_free: Named<f64>,
+    /// Projected wrist and fingertips.
+    pub projected: ProjectedRecord,
+}
+
+/// Values of `name` in a named map, as a lookup table (for readers).
+pub fn as_map<T: Clone>(named: &Named<T>) -> BTreeMap<String, T> {
+    named.0.iter().cloned().collect()
+}
