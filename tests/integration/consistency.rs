@@ -18,10 +18,10 @@ pub struct Consistency {
 /// true shape drawn from the prior and the filter using the true noise.
 pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f64) -> Consistency {
     let mut nees = Vec::new();
-    let mut cover = vec![0.0; 9];
+    let mut cover = [0.0; 9];
     let mut count = 0.0;
     let mut scale_in = 0.0;
-    let mut sf_in = vec![0.0; 9];
+    let mut sf_in = [0.0; 9];
     for seed in 0..seeds {
         let mut s = Setup::paper(37.5, fixed_scale);
         s.seed = 1000 + seed;
