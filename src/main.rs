@@ -28,6 +28,7 @@ struct Cli {
 enum Command {
     Eval(cli::eval::EvalArgs),
     Plot(cli::plot::PlotArgs),
+    Synth(cli::synth::SynthArgs),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +36,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Eval(a) => cli::eval::run(a),
         Command::Plot(a) => cli::plot::run(a),
+        Command::Synth(a) => cli::synth::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

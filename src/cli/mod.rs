@@ -7,3 +7,4 @@ pub mod overlay;
 pub mod plot;
 pub mod record;
 pub mod setup;
+pub mod synth;

@@ -14,6 +14,10 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 use tempfile::NamedTempFile;
 
+/// Unix permissions of a finished output file (rw-r--r--, as `File::create` under the usual umask).
+#[cfg(unix)]
+const FINISHED_FILE_MODE: u32 = 0o644;
+
 /// Where output goes: a file (atomic) or standard output.
 pub enum Sink {
     /// A file written under a temporary name and renamed by [`Sink::commit`].
@@ -90,6 +94,14 @@ impl AtomicFile {
         let path = self.path;
         let tmp = self.writer.into_inner().map_err(|e| anyhow!("{}: {}", path.display(), e.error()))?;
         tmp.as_file().sync_all().with_context(|| path.display().to_string())?;
+        // Temporaries are created owner-only; the finished file gets ordinary permissions.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            tmp.as_file()
+                .set_permissions(std::fs::Permissions::from_mode(FINISHED_FILE_MODE))
+                .with_context(|| path.display().to_string())?;
+        }
         tmp.persist(&path).map_err(|e| anyhow!("{}: cannot rename into place: {}", path.display(), e.error))?;
         Ok(())
     }
