@@ -121,3 +121,59 @@ fn coverage_by_frame_range() {
         println!("frames {:?}: coverage {:.3}", r, inside[b] / total[b]);
     }
 }
+
+#[test]
+#[ignore = "diagnostic: size of the second-order (Hessian) innovation-variance term vs R"]
+fn second_order_term_size() {
+    use handfit::core::measurement::predict_entries;
+    let mut s = Setup::paper(37.5, false);
+    s.seed = 1003;
+    s.frames = 40;
+    s.variance_factor = 1.0;
+    s.shape_from_prior = true;
+    let run = run(&s);
+    let model = run.tracker.model().clone();
+    let e = run.estimates.last().unwrap();
+    let x = e.mean.clone();
+    let p = &e.cov;
+    // Use the last frame's observation pattern: the full paper set at the estimate.
+    let mut sim_obs = handfit::core::measurement::project(&model, x.as_slice()).unwrap();
+    sim_obs.joints.iter_mut().for_each(|j| {
+        j[0] = None;
+        j[1] = None;
+        j[2] = None;
+    });
+    sim_obs.axes.iter_mut().for_each(|a| a[0] = None);
+    let d = x.len();
+    let h0 = predict_entries(&model, x.as_slice(), &sim_obs).unwrap();
+    let k = h0.len();
+    let eps = 1e-4;
+    let mut hess = vec![nalgebra::DMatrix::<f64>::zeros(d, d); k];
+    let pe = |dx: &[(usize, f64)]| {
+        let mut y = x.clone();
+        for &(i, v) in dx {
+            y[i] += v;
+        }
+        predict_entries(&model, y.as_slice(), &sim_obs).unwrap()
+    };
+    for a in 0..d {
+        for b in a..d {
+            let v = (pe(&[(a, eps), (b, eps)]) - pe(&[(a, eps), (b, -eps)]) - pe(&[(a, -eps), (b, eps)])
+                + pe(&[(a, -eps), (b, -eps)]))
+                / (4.0 * eps * eps);
+            for i in 0..k {
+                hess[i][(a, b)] = v[i];
+                hess[i][(b, a)] = v[i];
+            }
+        }
+    }
+    let mut ent = Vec::new();
+    handfit::core::measurement::linearize_into(&model, x.as_slice(), &sim_obs, &mut ent).unwrap();
+    let noise = TRUE_NOISE;
+    for (i, h) in hess.iter().enumerate() {
+        let hp = h * p;
+        let term = 0.5 * (&hp * &hp).trace();
+        let r = noise.std_for(&ent[i].id).powi(2);
+        println!("{:>18}: second-order variance / R = {:.3}", ent[i].id.label(), term / r);
+    }
+}
