@@ -71,8 +71,8 @@ pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f6
 }
 
 #[test]
-#[ignore = "open (issue 3): measured scale free, true noise: median NEES ≫ 11, coverage 0.68–0.77 \
-            (palm_d 1.00); run with --ignored --nocapture for the figures"]
+#[ignore = "open (issue 3): measured mean NEES 24.9 (95 % interval 7.2–11.0), ±2σ coverage \
+            0.75–0.87 (palm_d 1.00); run with --ignored --nocapture for the figures"]
 fn shape_nees_and_coverage_over_twenty_sequences() {
     let c = measure(20, 80, false, 1.0);
     println!("scale coverage {:.2}, scale-free coverage {:.2?}", c.scale_coverage, c.scale_free_coverage);

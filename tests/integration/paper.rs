@@ -48,8 +48,8 @@ fn fixed_scale_flexion_rmse_below_two_degrees() {
 }
 
 #[test]
-#[ignore = "open (issue 3): measured r_1_2 error −2.06 / −2.37 px with 2σ 1.14 px, coverage 0 %; \
-            all-angle RMSE 3.4° / 3.3° (abduction is weakly observable in this view)"]
+#[ignore = "open (issue 3): measured (seed 7) r_0_2 inside ±2σ on 6 % of frames, r_1_2 off by ≈ 2 px; \
+            all-angle RMSE above 3° (abduction is weakly observable in this view)"]
 fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees() {
     for r03 in [35.0, 40.0] {
         let run = run(&Setup::paper(r03, true));
@@ -67,8 +67,8 @@ fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees(
 }
 
 #[test]
-#[ignore = "open (issue 3): measured scale-free errors up to −1.51 px (r_1_2) and absolute-length \
-            coverage 16 % (r_1_2, hand 40) after frame 5"]
+#[ignore = "open (issue 3): measured (seed 7) s·r_1_2 off by −1.53 px; absolute-length coverage \
+            depends on the initial-pose draw"]
 fn scale_free_lengths_within_1px_and_absolute_lengths_covered() {
     for r03 in [35.0, 40.0] {
         let run = run(&Setup::paper(r03, false));
