@@ -26,9 +26,27 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    Track(cli::track::TrackArgs),
+    Synth(cli::synth::SynthArgs),
     Eval(cli::eval::EvalArgs),
     Plot(cli::plot::PlotArgs),
-    Synth(cli::synth::SynthArgs),
+}
+
+/// The error chain as one line: causes joined by ": ", multi-line messages (a TOML
+/// parser's source excerpt) reduced to their text lines.
+fn one_line(e: &anyhow::Error) -> String {
+    let mut parts = Vec::new();
+    for cause in e.chain() {
+        for line in cause.to_string().lines() {
+            let t = line.trim();
+            let excerpt =
+                t.starts_with('|') || t.split_once(" |").is_some_and(|(n, _)| n.chars().all(|c| c.is_ascii_digit()));
+            if !t.is_empty() && !excerpt {
+                parts.push(t.to_string());
+            }
+        }
+    }
+    parts.join(": ")
 }
 
 fn main() -> ExitCode {
@@ -37,13 +55,12 @@ fn main() -> ExitCode {
         Command::Eval(a) => cli::eval::run(a),
         Command::Plot(a) => cli::plot::run(a),
         Command::Synth(a) => cli::synth::run(a),
+        Command::Track(a) => cli::track::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // One line: the context chain joined, the file first.
-            let msg: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-            eprintln!("error: {}", msg.join(": "));
+            eprintln!("error: {}", one_line(&e));
             ExitCode::from(1)
         }
     }

@@ -99,6 +99,9 @@ pub fn png_size(path: &Path) -> Result<(u32, u32)> {
             Err(e) => return Err(anyhow!("{}: cannot read: {e}", path.display())),
         }
     }
+    if got == 0 {
+        return Err(anyhow!("{}: empty file (0 bytes), not a PNG", path.display()));
+    }
     if got < 8 || head[..8] != PNG_SIGNATURE {
         return Err(anyhow!("{}: not a PNG file (no PNG signature; {} bytes read)", path.display(), got));
     }

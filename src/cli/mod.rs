@@ -7,4 +7,6 @@ pub mod overlay;
 pub mod plot;
 pub mod record;
 pub mod setup;
+pub mod stage;
 pub mod synth;
+pub mod track;

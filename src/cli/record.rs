@@ -4,7 +4,6 @@
 //! Maps keyed by state name keep the state order of DESIGN.md §3 when written
 //! ([`Named`]); readers accept any order.
 
-use std::collections::BTreeMap;
 use std::fmt;
 
 use handfit::core::layout::StateLayout;
@@ -207,9 +206,4 @@ pub struct TruthRecord {
     pub scale_free: Named<f64>,
     /// Projected wrist and fingertips.
     pub projected: ProjectedRecord,
-}
-
-/// Values of `name` in a named map, as a lookup table (for readers).
-pub fn as_map<T: Clone>(named: &Named<T>) -> BTreeMap<String, T> {
-    named.0.iter().cloned().collect()
 }

@@ -2,6 +2,7 @@
 
 mod ambiguity;
 mod bad_input;
+mod cli;
 mod common;
 mod consistency;
 mod paper;

@@ -1,0 +1,215 @@
+//! `handfit track`: a PNG sequence → one JSON record per frame.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{anyhow, Result};
+use clap::Args;
+use handfit::core::constraints::ConstraintSet;
+use handfit::core::model::HandModel;
+use handfit::core::observation::Observation;
+use handfit::core::sim::RoughPrior;
+use handfit::core::tracker::{Estimate, Tracker, TrackerConfig};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use nalgebra::{DMatrix, DVector};
+
+use super::frames::{check_frames, collect_frames};
+use super::output::{ensure_dir, Sink};
+use super::overlay::write_overlay;
+use super::record::TrackRecord;
+use super::setup::{apply_init, fallback_shape, load_constraints, load_model};
+use super::stage::{FrameStage, StageOutput};
+
+/// Folder (under the current directory) of the default output: `handfit-out/<NAME>/track.jsonl`
+/// where NAME is the input folder's name (or the first frame's folder's name).
+pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
+
+/// Track hand pose and shape through a sequence of silhouette PNGs.
+///
+/// Frames: one folder (its *.png files in natural order, frame_2.png before
+/// frame_10.png; other files are ignored) or PNG files in the order given. All frames
+/// must be PNGs of one size. Each frame: PNG → silhouette mask → features → rough pose
+/// → observation → constrained EKF step. A frame where no hand is found is a pure
+/// prediction recorded with "no_hand": true, and tracking goes on.
+///
+/// Output: JSON Lines, one record per frame (see the README for the fields), to --out
+/// (default handfit-out/<folder name>/track.jsonl; `-` = standard output). The file
+/// appears only when the run is complete. A summary (frames, fps, final shape ±2σ)
+/// goes to standard error, with a progress bar when that is a terminal.
+///
+/// Initial belief: the rough prior (handfit_core::sim::RoughPrior: every shape entry
+/// at the centre of its constrained range with std = range/4) around the pose of the
+/// first frame with a hand; --init FILE overrides entries by name.
+///
+/// Example:
+///   handfit track fixtures/two_finger
+///   handfit track frames/ --model five-finger --out run.jsonl --overlay run_overlays
+///   handfit track a.png b.png c.png --fixed-scale 0.8 --out -
+#[derive(Debug, Args)]
+#[command(verbatim_doc_comment)]
+pub struct TrackArgs {
+    /// A folder of PNG frames, or PNG files.
+    #[arg(required = true, value_name = "DIR | FILE...")]
+    pub inputs: Vec<PathBuf>,
+    /// Model: `two-finger`, `five-finger` or a model TOML file.
+    #[arg(long, default_value = "two-finger")]
+    pub model: String,
+    /// Constraints TOML (default: the model's own set, Table 1 for two fingers).
+    #[arg(long)]
+    pub constraints: Option<PathBuf>,
+    /// Initial belief, JSON: {"mean": {name: value}, "std": {name: value}} (partial,
+    /// overriding the default prior) or {"mean": …, "cov": [[…]]} (full, state order).
+    #[arg(long, value_name = "PATH.json")]
+    pub init: Option<PathBuf>,
+    /// Known weak-perspective scale s = |q|², held fixed (default: estimated).
+    #[arg(long, value_name = "S")]
+    pub fixed_scale: Option<f64>,
+    /// Output JSON Lines file, `-` for standard output.
+    #[arg(long, value_name = "PATH")]
+    pub out: Option<PathBuf>,
+    /// Write an overlay PNG per frame into this folder: the silhouette, the estimate
+    /// (links blue, joints red), other hypotheses (orange), observed axes and points (green).
+    #[arg(long, value_name = "DIR")]
+    pub overlay: Option<PathBuf>,
+    /// Maximum number of depth hypotheses (1 disables them).
+    #[arg(long, default_value_t = 4)]
+    pub max_hypotheses: usize,
+}
+
+/// Standard deviations of the initial pose when it comes from one frame's features
+/// (wider than [`RoughPrior::default`]: joint angles are not seen by this stage).
+fn initial_prior() -> RoughPrior {
+    RoughPrior { translation_std: 5.0, quaternion_std: 0.1, angle_std: 30f64.to_radians(), ..RoughPrior::default() }
+}
+
+fn default_out(inputs: &[PathBuf]) -> PathBuf {
+    let dir = if inputs.len() == 1 && inputs[0].is_dir() {
+        inputs[0].clone()
+    } else {
+        inputs[0].parent().map(Path::to_path_buf).unwrap_or_default()
+    };
+    let name = std::fs::canonicalize(&dir)
+        .ok()
+        .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| "frames".into());
+    Path::new(DEFAULT_OUT_ROOT).join(name).join("track.jsonl")
+}
+
+fn build_tracker(args: &TrackArgs, model: &HandModel, cons: &ConstraintSet, pose: &DVector<f64>) -> Result<Tracker> {
+    let (mut mean, mut cov): (DVector<f64>, DMatrix<f64>) = initial_prior()
+        .build(model, cons, pose.as_slice(), &fallback_shape(model))
+        .map_err(|e| anyhow!("initial prior: {e}"))?;
+    if let Some(p) = &args.init {
+        apply_init(model, p, &mut mean, &mut cov)?;
+    }
+    let config = TrackerConfig {
+        fixed_scale: args.fixed_scale,
+        max_hypotheses: args.max_hypotheses,
+        ..TrackerConfig::default()
+    };
+    Tracker::new(model.clone(), cons.clone(), mean, cov, config).map_err(|e| {
+        let origin = args.init.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default();
+        anyhow!("{origin}cannot start the tracker: {e}")
+    })
+}
+
+fn progress(n: usize) -> ProgressBar {
+    if std::io::stderr().is_terminal() {
+        let bar = ProgressBar::with_draw_target(Some(n as u64), ProgressDrawTarget::stderr());
+        if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} frames {per_sec} eta {eta}") {
+            bar.set_style(style);
+        }
+        bar
+    } else {
+        ProgressBar::hidden()
+    }
+}
+
+fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out: &str) -> String {
+    let mut s = format!(
+        "tracked {frames} frames ({no_hand} without hand) in {seconds:.2} s, {:.1} fps\n",
+        frames as f64 / seconds.max(1e-9)
+    );
+    s += &format!("final scale s = {:.4} ± {:.4} (2σ)\n", est.scale, 2.0 * est.scale_std);
+    s += &format!("{:<8} {:>20} {:>22}\n", "shape", "absolute ±2σ (px)", "scale-free s·r ±2σ");
+    let std = est.std();
+    for (k, sf) in est.layout.shape().zip(&est.scale_free) {
+        s += &format!(
+            "{:<8} {:>10.2} ± {:<7.2} {:>12.2} ± {:<7.2}\n",
+            sf.name,
+            est.mean[k],
+            2.0 * std[k],
+            sf.value,
+            2.0 * sf.std
+        );
+    }
+    s += &format!("records written to {out}");
+    s
+}
+
+/// Runs `handfit track`.
+pub fn run(args: &TrackArgs) -> Result<()> {
+    let frames = collect_frames(&args.inputs)?;
+    let size = check_frames(&frames)?;
+    let model = load_model(&args.model)?;
+    let cons = load_constraints(&model, args.constraints.as_ref())?;
+    if let Some(s) = args.fixed_scale {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(anyhow!("--fixed-scale {s}: must be positive"));
+        }
+    }
+    let out_path = match &args.out {
+        Some(p) => p.clone(),
+        None => {
+            let p = default_out(&args.inputs);
+            if let Some(dir) = p.parent() {
+                ensure_dir(dir)?;
+            }
+            p
+        }
+    };
+    if let Some(dir) = &args.overlay {
+        ensure_dir(dir)?;
+    }
+    let mut sink = Sink::open(&out_path)?;
+    let mut stage = FrameStage::new(&model, &cons, size)?;
+    let bar = progress(frames.len());
+    let started = Instant::now();
+    let mut tracker: Option<Tracker> = None;
+    let mut last = None;
+    let mut no_hand_count = 0;
+    for (i, path) in frames.iter().enumerate() {
+        let StageOutput { observation, mask, pose, mut timing } = stage.process(path, tracker.as_ref())?;
+        let no_hand = observation.is_none();
+        if tracker.is_none() {
+            // The first frame with a hand places the prior; before it, the image centre.
+            let centre = stage.centre_pose();
+            tracker = Some(build_tracker(args, &model, &cons, pose.as_ref().unwrap_or(&centre))?);
+        }
+        let Some(t) = tracker.as_mut() else { unreachable!("the tracker was just built") };
+        let obs = observation.unwrap_or_else(Observation::empty);
+        let t0 = Instant::now();
+        let est = t.step(&obs).map_err(|e| anyhow!("{}: tracker step failed: {e}", path.display()))?;
+        timing.filter = t0.elapsed().as_micros() as u64;
+        no_hand_count += usize::from(no_hand);
+        let rec = TrackRecord::new(i, path.display().to_string(), &est, &obs, no_hand, timing);
+        if let Some(dir) = &args.overlay {
+            let others: Vec<&[f64]> = est.hypotheses.iter().skip(1).map(|h| h.mean.as_slice()).collect();
+            let name = path.file_name().map(PathBuf::from).unwrap_or_else(|| format!("frame_{i:04}.png").into());
+            write_overlay(&dir.join(name), mask.as_ref(), size, &model, est.mean.as_slice(), &others, &rec.observed)?;
+        }
+        sink.write_json_line(&rec)?;
+        bar.inc(1);
+        last = Some(est);
+    }
+    bar.finish_and_clear();
+    let out = sink.describe();
+    sink.commit()?;
+    let est = last.ok_or_else(|| anyhow!("no frames"))?;
+    eprintln!("{}", summary(&est, frames.len(), no_hand_count, started.elapsed().as_secs_f64(), &out));
+    if let Some(dir) = &args.overlay {
+        eprintln!("overlays written to {}", dir.display());
+    }
+    Ok(())
+}
