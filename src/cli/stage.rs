@@ -1,39 +1,45 @@
-//! The per-frame vision stage of `handfit track`: PNG → mask → features → (rough pose,
-//! observation). Interim: until the vision crate's pipeline lands this finds the
-//! silhouette and its features only and observes nothing.
+//! The per-frame stage of `handfit track`: the vision crate's [`Pipeline`] (PNG → mask →
+//! features → rough pose → observation → tracker step), plus what the CLI adds around
+//! it: frames without a hand become pure predictions, and the silhouette is kept for
+//! overlays.
 
 use std::path::Path;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
-use handfit::core::tracker::Tracker;
-use handfit::vision::{features_from_mask, load_png, mask_from_image, FeatureConfig, Mask, MaskConfig, VisionError};
-use nalgebra::DVector;
+use handfit::core::sim::RoughPrior;
+use handfit::core::tracker::{Estimate, Tracker, TrackerConfig};
+use handfit::vision::pipeline::{Pipeline, PipelineConfig};
+use handfit::vision::{load_silhouette, Mask, VisionError};
+use nalgebra::{DMatrix, DVector};
 
 use super::record::TimingRecord;
 use super::setup::fallback_shape;
 
-/// What one frame gives the tracker.
+/// What one frame produced.
 pub struct StageOutput {
-    /// The observation; `None` when no hand was found.
-    pub observation: Option<Observation>,
-    /// The silhouette (for overlays), when one was found.
-    pub mask: Option<Mask>,
-    /// A full state whose pose part places the prior (when a hand was found).
-    pub pose: Option<DVector<f64>>,
-    /// Decode, vision and rough times (filter is filled by the caller).
+    /// The estimate after the frame.
+    pub estimate: Estimate,
+    /// The observation given to the tracker (empty when no hand was found).
+    pub observation: Observation,
+    /// True when no hand was found (the estimate is a pure prediction).
+    pub no_hand: bool,
+    /// Why no hand was found (the vision stage's message), if so.
+    pub no_hand_reason: Option<String>,
+    /// Stage timings.
     pub timing: TimingRecord,
 }
 
 /// The per-frame stage.
 pub struct FrameStage {
     model: HandModel,
+    constraints: ConstraintSet,
+    config: PipelineConfig,
     size: (u32, u32),
-    mask_config: MaskConfig,
-    feature_config: FeatureConfig,
+    pipeline: Pipeline,
 }
 
 /// Whether a vision error means "no hand in this frame" rather than a bad file.
@@ -41,63 +47,134 @@ fn is_no_hand(e: &VisionError) -> bool {
     matches!(e, VisionError::NoForeground { .. } | VisionError::AllForeground { .. } | VisionError::PalmTooSmall { .. })
 }
 
+fn micros(d: Duration) -> u64 {
+    u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
+}
+
 impl FrameStage {
-    /// A stage for `model` on frames of `size`.
-    pub fn new(model: &HandModel, _constraints: &ConstraintSet, size: (u32, u32)) -> Result<Self> {
-        Ok(FrameStage {
-            model: model.clone(),
-            size,
-            mask_config: MaskConfig::default(),
-            feature_config: FeatureConfig::default(),
-        })
+    /// A stage for `model` on frames of `size`; `prior` is the initial belief, or `None` to
+    /// let the pipeline make it from the first frame with a hand.
+    pub fn new(
+        model: &HandModel,
+        constraints: &ConstraintSet,
+        tracker: TrackerConfig,
+        size: (u32, u32),
+        prior: Option<(DVector<f64>, DMatrix<f64>)>,
+    ) -> Result<Self> {
+        let config = PipelineConfig { tracker, ..PipelineConfig::default() };
+        let pipeline = match prior {
+            Some((mean, cov)) => Pipeline::with_prior(model.clone(), constraints.clone(), mean, cov, config.clone()),
+            None => Pipeline::new(model.clone(), constraints.clone(), config.clone()),
+        }
+        .map_err(|e| anyhow!("cannot start the pipeline: {e}"))?;
+        Ok(FrameStage { model: model.clone(), constraints: constraints.clone(), config, size, pipeline })
     }
 
-    /// A pose at the image centre, identity rotation, unit scale (when no frame shows a hand yet).
-    pub fn centre_pose(&self) -> DVector<f64> {
-        let l = self.model.layout();
+    /// A pose at the image centre, identity rotation, unit scale.
+    pub fn centre_pose(model: &HandModel, size: (u32, u32)) -> DVector<f64> {
+        let l = model.layout();
         let mut x = DVector::zeros(l.dim());
-        x[l.tx()] = f64::from(self.size.0) / 2.0;
-        x[l.ty()] = f64::from(self.size.1) / 2.0;
+        x[l.tx()] = f64::from(size.0) / 2.0;
+        x[l.ty()] = f64::from(size.1) / 2.0;
         x[l.q(0)] = 1.0;
         x
     }
 
+    /// The silhouette of a frame (for overlays); `None` if it has none.
+    pub fn silhouette(&self, path: &Path) -> Option<Mask> {
+        load_silhouette(path, &self.config.mask).ok()
+    }
+
     /// Processes one frame.
-    pub fn process(&mut self, path: &Path, _tracker: Option<&Tracker>) -> Result<StageOutput> {
-        let mut timing = TimingRecord::default();
-        let t0 = Instant::now();
-        let image = load_png(path).map_err(|e| anyhow!("{e}"))?;
-        timing.decode = t0.elapsed().as_micros() as u64;
-        let t1 = Instant::now();
-        let none = |timing| StageOutput { observation: None, mask: None, pose: None, timing };
-        let mask = match mask_from_image(&image, &self.mask_config) {
-            Ok(m) => m,
-            Err(e) if is_no_hand(&e) => return Ok(none(timing)),
-            Err(e) => return Err(anyhow!("{}: {e}", path.display())),
-        };
-        let features = match features_from_mask(&mask, &self.feature_config) {
-            Ok(f) => f,
-            Err(e) if is_no_hand(&e) => {
-                return Ok(StageOutput { mask: Some(mask), ..none(timing) });
+    ///
+    /// # Errors
+    /// A file that cannot be read or decoded, or a numerical breakdown of the tracker.
+    pub fn process(&mut self, path: &Path) -> Result<StageOutput> {
+        let frame_before = self.pipeline.frame();
+        match self.pipeline.step_png(path) {
+            Ok(r) => {
+                let t = &r.timings;
+                let timing = TimingRecord {
+                    decode: micros(t.decode),
+                    vision: micros(t.mask + t.features),
+                    rough: micros(t.rough + t.assemble),
+                    filter: micros(t.predict + t.update),
+                };
+                Ok(StageOutput {
+                    estimate: r.estimate,
+                    observation: r.observation,
+                    no_hand: false,
+                    no_hand_reason: None,
+                    timing,
+                })
             }
-            Err(e) => return Err(anyhow!("{}: {e}", path.display())),
+            Err(e) if is_no_hand(&e) => {
+                let t0 = Instant::now();
+                let estimate = self.predict_only()?;
+                let timing = TimingRecord { filter: micros(t0.elapsed()), ..TimingRecord::default() };
+                Ok(StageOutput {
+                    estimate,
+                    observation: Observation::empty(),
+                    no_hand: true,
+                    no_hand_reason: Some(e.to_string()),
+                    timing,
+                })
+            }
+            // The rough stage or the assembly failed after the prediction: the pipeline's
+            // tracker holds that prediction (a frame without observation).
+            Err(e) if self.pipeline.frame() > frame_before && !matches!(e, VisionError::Core { .. }) => {
+                let estimate =
+                    self.pipeline.tracker().map(Tracker::estimate).ok_or_else(|| anyhow!("{}: {e}", path.display()))?;
+                Ok(StageOutput {
+                    estimate,
+                    observation: Observation::empty(),
+                    no_hand: true,
+                    no_hand_reason: Some(e.to_string()),
+                    timing: TimingRecord::default(),
+                })
+            }
+            Err(e) => {
+                let msg = e.to_string();
+                let p = path.display().to_string();
+                Err(if msg.contains(&p) { anyhow!("{msg}") } else { anyhow!("{p}: {msg}") })
+            }
+        }
+    }
+
+    /// A frame without hand: predict (and truncate) the pipeline's belief one frame, report
+    /// it, and restart the pipeline from the belief predicted for the next frame (the
+    /// pipeline's frame 0 updates its prior without predicting). Depth hypotheses collapse
+    /// to the most probable one here. Before the first frame with a hand there is no
+    /// belief yet: the record carries the rough prior around the image centre, and the
+    /// pipeline still starts from the first frame with a hand.
+    fn predict_only(&mut self) -> Result<Estimate> {
+        let err = |e: handfit::core::CoreError| anyhow!("prediction without observation failed: {e}");
+        let Some(tracker) = self.pipeline.tracker() else {
+            let centre = Self::centre_pose(&self.model, self.size);
+            let (mean, cov) = RoughPrior::default()
+                .build(&self.model, &self.constraints, centre.as_slice(), &fallback_shape(&self.model))
+                .map_err(err)?;
+            let t = Tracker::new(self.model.clone(), self.constraints.clone(), mean, cov, self.config.tracker)
+                .map_err(err)?;
+            return Ok(t.estimate());
         };
-        timing.vision = t1.elapsed().as_micros() as u64;
-        // Pose from the features: wrist position, palm direction, scale from the palm radius.
-        let l = self.model.layout();
-        let mut x = self.centre_pose();
-        let (origin, dir) = match &features.wrist {
-            Some(w) => (w.point, w.direction),
-            None => (features.palm.centre, nalgebra::Vector2::new(1.0, 0.0)),
-        };
-        x[l.tx()] = origin.x;
-        x[l.ty()] = origin.y;
-        let palm_w = fallback_shape(&self.model)[l.palm_w() - l.shape().start];
-        let scale = (2.0 * features.palm.radius / palm_w).clamp(0.05, 20.0);
-        let phi = dir.y.atan2(dir.x);
-        let k = scale.sqrt();
-        x[l.q(0)] = k * (phi / 2.0).cos();
-        x[l.q(3)] = k * (phi / 2.0).sin();
-        Ok(StageOutput { observation: Some(Observation::empty()), mask: Some(mask), pose: Some(x), timing })
+        let mut t = tracker.clone();
+        if self.pipeline.frame() > 0 {
+            // The belief is the previous frame's posterior: predict it to this frame.
+            t.predict().map_err(err)?;
+            t.truncate().map_err(err)?;
+        }
+        let estimate = t.estimate();
+        t.predict().map_err(err)?;
+        t.truncate().map_err(err)?;
+        self.pipeline = Pipeline::with_prior(
+            self.model.clone(),
+            self.constraints.clone(),
+            t.mean().clone(),
+            t.cov().clone(),
+            self.config.clone(),
+        )
+        .map_err(|e| anyhow!("restarting the pipeline after a frame without hand: {e}"))?;
+        Ok(estimate)
     }
 }

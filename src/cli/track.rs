@@ -8,9 +8,8 @@ use anyhow::{anyhow, Result};
 use clap::Args;
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
-use handfit::core::observation::Observation;
 use handfit::core::sim::RoughPrior;
-use handfit::core::tracker::{Estimate, Tracker, TrackerConfig};
+use handfit::core::tracker::{Estimate, TrackerConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::{DMatrix, DVector};
 
@@ -38,9 +37,12 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 /// appears only when the run is complete. A summary (frames, fps, final shape ±2σ)
 /// goes to standard error, with a progress bar when that is a terminal.
 ///
-/// Initial belief: the rough prior (handfit_core::sim::RoughPrior: every shape entry
-/// at the centre of its constrained range with std = range/4) around the pose of the
-/// first frame with a hand; --init FILE overrides entries by name.
+/// Initial belief (default): made by the vision pipeline from the first frame with a
+/// hand: wrist, heading and palm size give pose guesses over a set of palm rolls, the
+/// rough stage refines each, and the best becomes the pose of handfit_core's RoughPrior
+/// (every shape entry at the centre of its constrained range, std = range/4). With
+/// --init FILE: RoughPrior around a pose at the image centre (identity rotation, scale
+/// 1), overridden by the file's entries (give tx, ty, q0..q3 for a real start).
 ///
 /// Example:
 ///   handfit track fixtures/two_finger
@@ -77,12 +79,6 @@ pub struct TrackArgs {
     pub max_hypotheses: usize,
 }
 
-/// Standard deviations of the initial pose when it comes from one frame's features
-/// (wider than [`RoughPrior::default`]: joint angles are not seen by this stage).
-fn initial_prior() -> RoughPrior {
-    RoughPrior { translation_std: 5.0, quaternion_std: 0.1, angle_std: 30f64.to_radians(), ..RoughPrior::default() }
-}
-
 fn default_out(inputs: &[PathBuf]) -> PathBuf {
     let dir = if inputs.len() == 1 && inputs[0].is_dir() {
         inputs[0].clone()
@@ -96,22 +92,21 @@ fn default_out(inputs: &[PathBuf]) -> PathBuf {
     Path::new(DEFAULT_OUT_ROOT).join(name).join("track.jsonl")
 }
 
-fn build_tracker(args: &TrackArgs, model: &HandModel, cons: &ConstraintSet, pose: &DVector<f64>) -> Result<Tracker> {
-    let (mut mean, mut cov): (DVector<f64>, DMatrix<f64>) = initial_prior()
-        .build(model, cons, pose.as_slice(), &fallback_shape(model))
+/// The initial belief of `--init`: RoughPrior around a pose at the image centre (identity
+/// rotation, scale 1), overridden entry by entry by the file.
+fn init_prior(
+    args: &TrackArgs,
+    model: &HandModel,
+    cons: &ConstraintSet,
+    size: (u32, u32),
+) -> Result<Option<(DVector<f64>, DMatrix<f64>)>> {
+    let Some(p) = &args.init else { return Ok(None) };
+    let centre = FrameStage::centre_pose(model, size);
+    let (mut mean, mut cov) = RoughPrior::default()
+        .build(model, cons, centre.as_slice(), &fallback_shape(model))
         .map_err(|e| anyhow!("initial prior: {e}"))?;
-    if let Some(p) = &args.init {
-        apply_init(model, p, &mut mean, &mut cov)?;
-    }
-    let config = TrackerConfig {
-        fixed_scale: args.fixed_scale,
-        max_hypotheses: args.max_hypotheses,
-        ..TrackerConfig::default()
-    };
-    Tracker::new(model.clone(), cons.clone(), mean, cov, config).map_err(|e| {
-        let origin = args.init.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default();
-        anyhow!("{origin}cannot start the tracker: {e}")
-    })
+    apply_init(model, p, &mut mean, &mut cov)?;
+    Ok(Some((mean, cov)))
 }
 
 fn progress(n: usize) -> ProgressBar {
@@ -173,30 +168,31 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         ensure_dir(dir)?;
     }
     let mut sink = Sink::open(&out_path)?;
-    let mut stage = FrameStage::new(&model, &cons, size)?;
+    let config = TrackerConfig {
+        fixed_scale: args.fixed_scale,
+        max_hypotheses: args.max_hypotheses,
+        ..TrackerConfig::default()
+    };
+    let prior = init_prior(args, &model, &cons, size)?;
+    let mut stage = FrameStage::new(&model, &cons, config, size, prior).map_err(|e| match &args.init {
+        Some(p) => anyhow!("{}: {e}", p.display()),
+        None => e,
+    })?;
     let bar = progress(frames.len());
     let started = Instant::now();
-    let mut tracker: Option<Tracker> = None;
     let mut last = None;
     let mut no_hand_count = 0;
     for (i, path) in frames.iter().enumerate() {
-        let StageOutput { observation, mask, pose, mut timing } = stage.process(path, tracker.as_ref())?;
-        let no_hand = observation.is_none();
-        if tracker.is_none() {
-            // The first frame with a hand places the prior; before it, the image centre.
-            let centre = stage.centre_pose();
-            tracker = Some(build_tracker(args, &model, &cons, pose.as_ref().unwrap_or(&centre))?);
+        let StageOutput { estimate: est, observation: obs, no_hand, no_hand_reason, timing } = stage.process(path)?;
+        if let Some(reason) = no_hand_reason {
+            bar.suspend(|| eprintln!("note: {}: no hand found, prediction only ({reason})", path.display()));
         }
-        let Some(t) = tracker.as_mut() else { unreachable!("the tracker was just built") };
-        let obs = observation.unwrap_or_else(Observation::empty);
-        let t0 = Instant::now();
-        let est = t.step(&obs).map_err(|e| anyhow!("{}: tracker step failed: {e}", path.display()))?;
-        timing.filter = t0.elapsed().as_micros() as u64;
         no_hand_count += usize::from(no_hand);
         let rec = TrackRecord::new(i, path.display().to_string(), &est, &obs, no_hand, timing);
         if let Some(dir) = &args.overlay {
             let others: Vec<&[f64]> = est.hypotheses.iter().skip(1).map(|h| h.mean.as_slice()).collect();
             let name = path.file_name().map(PathBuf::from).unwrap_or_else(|| format!("frame_{i:04}.png").into());
+            let mask = stage.silhouette(path);
             write_overlay(&dir.join(name), mask.as_ref(), size, &model, est.mean.as_slice(), &others, &rec.observed)?;
         }
         sink.write_json_line(&rec)?;

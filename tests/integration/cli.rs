@@ -345,7 +345,7 @@ fn track_writes_to_stdout_with_dash() {
 /// The acceptance of issue 6: track the two-finger fixture, evaluate, every scale-free
 /// length within 3 px of truth at the last frame.
 #[test]
-#[ignore = "open: measured with the interim stage (no rough pose or observation until the vision pipeline lands): final scale-free errors r_0_1 -18.7, palm_h -23.4 px"]
+#[ignore = "open: measured with the vision pipeline of today (uncommitted): final scale-free errors r_0_1 +42.2, r_0_2 +15.6, r_0_3 +11.5, r_1_1 +46.8, r_1_2 +20.1, r_1_3 +10.6, palm_w +8.2, palm_h +51.6, palm_d +22.3 px; scale 1.50 vs truth 0.76"]
 fn track_then_eval_two_finger_fixture_reaches_scale_free_lengths() {
     let (recs, tmp, out) = track(&fixture("two_finger"), &[]);
     let truth_path = fixture("two_finger/truth.jsonl");
