@@ -61,6 +61,7 @@ pub mod error;
 pub mod gaussian;
 pub mod geometry;
 pub mod layout;
+mod linalg;
 pub mod measurement;
 pub mod model;
 pub mod observation;

@@ -137,30 +137,20 @@ fn truncate_with(
         let sigma = var.sqrt();
         let c = set.get(k);
         let g = &mut ws.g;
-        for (i, gi) in g.iter_mut().enumerate() {
-            let mut s = 0.0;
-            for (&j, &cj) in c.indices.iter().zip(c.coefficients) {
-                s += cov[(i, j)] * cj;
-            }
-            *gi = s / sigma;
+        g.fill(0.0);
+        for (&j, &cj) in c.indices.iter().zip(c.coefficients) {
+            crate::linalg::sym_column_axpy(cov, j, cj / sigma, g);
         }
         let v = m.variance.max(MIN_VARIANCE_RATIO);
         let shrink = 1.0 - v;
         for (mi, gi) in mean.iter_mut().zip(g.iter()) {
             *mi += m.mean * gi;
         }
-        for j in 0..d {
-            let gj = shrink * g[j];
-            if gj == 0.0 {
-                continue;
-            }
-            for i in j..d {
-                let val = cov[(i, j)] - g[i] * gj;
-                cov[(i, j)] = val;
-                cov[(j, i)] = val;
-            }
-        }
+        crate::linalg::rank_one_downdate_lower(cov, g, shrink);
         acted.push(ActedConstraint { index: k, alpha, beta, nu: m.mean, variance_ratio: v });
+    }
+    if !acted.is_empty() {
+        crate::linalg::mirror_lower(cov);
     }
     Ok(())
 }

@@ -47,24 +47,13 @@ pub(crate) fn enforce_fixed_scale(
     for row in &rows {
         b.fill(0.0);
         for &(kk, v) in row.iter().filter(|t| t.1 != 0.0) {
-            for (bi, pi) in b.iter_mut().zip(p.column(kk).iter()) {
-                *bi += v * pi;
-            }
+            crate::linalg::sym_column_axpy(p, kk, v, b);
         }
         let s: f64 = row.iter().map(|&(kk, v)| v * b[kk]).sum::<f64>() + r;
         if !(s > 0.0) {
             continue;
         }
-        for j in 0..d {
-            let bj = b[j] / s;
-            if bj == 0.0 {
-                continue;
-            }
-            for i in j..d {
-                let v = p[(i, j)] - b[i] * bj;
-                p[(i, j)] = v;
-                p[(j, i)] = v;
-            }
-        }
+        crate::linalg::rank_one_downdate_lower(p, b, 1.0 / s);
     }
+    crate::linalg::mirror_lower(p);
 }

@@ -82,15 +82,11 @@ fn sequential_pass(
     p: &mut DMatrix<f64>,
     b: &mut [f64],
 ) -> Result<(f64, f64)> {
-    let d = x.len();
     let (mut nis, mut ll) = (0.0, 0.0);
     for e in entries {
         b.fill(0.0);
         for (k, v) in e.row.entries() {
-            let col = p.column(k);
-            for (bi, pi) in b.iter_mut().zip(col.iter()) {
-                *bi += v * pi;
-            }
+            crate::linalg::sym_column_axpy(p, k, v, b);
         }
         let r = e.std.unwrap_or_else(|| noise.std_for(&e.id));
         let mut s = r * r;
@@ -123,19 +119,10 @@ fn sequential_pass(
         for (xi, bi) in x.iter_mut().zip(b.iter()) {
             *xi += bi * gain;
         }
-        for j in 0..d {
-            let bj = b[j] / s;
-            if bj == 0.0 {
-                continue;
-            }
-            for i in j..d {
-                let v = p[(i, j)] - b[i] * bj;
-                p[(i, j)] = v;
-                p[(j, i)] = v;
-            }
-        }
+        crate::linalg::rank_one_downdate_lower(p, b, 1.0 / s);
         ll -= 0.5 * (2.0 * std::f64::consts::PI * s).ln() + loss;
     }
+    crate::linalg::mirror_lower(p);
     Ok((nis, ll))
 }
 
