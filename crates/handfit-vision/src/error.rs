@@ -183,6 +183,17 @@ pub enum VisionError {
         minimum: f64,
     },
 
+    /// A `handfit-core` operation failed: a state or covariance that does not fit the
+    /// model, an observation the tracker rejects, a numerical breakdown in the filter.
+    #[error("{context}: {source}")]
+    Core {
+        /// What was being done.
+        context: &'static str,
+        /// The core's error, with its offending values.
+        #[source]
+        source: handfit_core::CoreError,
+    },
+
     /// A configuration value is out of its documented range.
     #[error("invalid configuration: {field} = {value}: {reason}")]
     InvalidConfig {

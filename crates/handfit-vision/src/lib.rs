@@ -68,13 +68,18 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod assemble;
 mod error;
 pub mod features;
 pub mod fit;
 pub mod geometry;
 mod load;
 pub mod mask;
+pub mod pipeline;
+pub mod render;
+pub mod rough;
 pub mod sketch;
+pub mod synthetic;
 
 pub use error::{Result, VisionError};
 pub use features::{

@@ -21,7 +21,7 @@ mod distance;
 mod palm;
 mod palm_edges;
 mod protrusion;
-mod section;
+pub(crate) mod section;
 mod wrist;
 
 pub use axis::{band_half_width, fit_axis_between, pixels_between, QUANTISATION_SIGMA_PX};

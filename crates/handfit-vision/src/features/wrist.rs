@@ -92,8 +92,9 @@ pub(crate) fn forearm_from_contour(
     Some(Forearm { entry, cut_width, arc: ContourArc { start, end }, profile: Vec::new() })
 }
 
-/// Walks from the palm centre toward the forearm's entry, re-centring on each
-/// cross-section, and finds the narrowing; stores the walk in `forearm.profile`.
+/// Walks from the palm centre toward the forearm's entry along a fixed direction,
+/// re-centring across on each cross-section, and finds the narrowing; stores the walk in
+/// `forearm.profile`.
 pub(crate) fn wrist_from_forearm(
     mask: &Mask,
     palm: &Palm,
@@ -105,12 +106,18 @@ pub(crate) fn wrist_from_forearm(
     let max_steps = (2.0 * (forearm.entry - palm.centre).norm()) as usize + 10;
     let mut centre = palm.centre;
     let mut profile = Vec::new();
+    // One fixed direction, palm centre → entry: the chords stay parallel and each step
+    // advances exactly 1 px along it, the midpoints free to follow the silhouette across.
+    // (Re-aiming at the entry from every midpoint lets the walk zig-zag in place where a
+    // chord grazes the palm's corners on alternate sides.)
+    let Some(d) = (forearm.entry - palm.centre).try_normalize(1e-9) else {
+        forearm.profile = profile;
+        return None;
+    };
     for step in 1..=max_steps {
-        let to_entry = forearm.entry - centre;
-        if to_entry.norm() < 1.0 {
+        if (forearm.entry - centre).dot(&d) < 1.0 {
             break;
         }
-        let d = to_entry.normalize();
         let q = centre + d;
         let Some(cs) = cross_section(mask, q, perp(d), max_half, step as f64) else { break };
         centre = cs.centre;

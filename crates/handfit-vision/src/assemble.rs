@@ -1,0 +1,439 @@
+//! Observation assembly (DESIGN §4, §8): from the features and the rough stage's
+//! correspondence to the observation record the tracker consumes.
+//!
+//! - **Wrist**: the forearm narrowing (std [`AssembleConfig::wrist_std_px`]); a wrist
+//!   placed at the border cut or by the no-forearm fallback is only used when its std is
+//!   configured ([`AssembleConfig::border_cut_wrist_std_px`],
+//!   [`AssembleConfig::fallback_wrist_std_px`]).
+//! - **Segment axes** (j = 1..3) of every finger the correspondence found: a
+//!   total-least-squares axis ([`fit_axis_between`]) of the silhouette between the cut
+//!   points `joints[j − 1]` and `joints[j]`, each end trimmed by
+//!   [`AssembleConfig::joint_margin`] finger widths (where the next link's capsule or a
+//!   real finger's joint crease bends the outline). A segment shorter than
+//!   [`AssembleConfig::min_segment_px`] after trimming, with too few chords, or whose fit
+//!   turns more than [`AssembleConfig::max_axis_deviation`] away from the candidate's
+//!   segment is left out.
+//! - **Fingertip** `p_f3`: the silhouette's cap is found along the distal axis by rays
+//!   parallel to it (offsets 0, ±0.35 r, ±0.7 r of the cap radius r); a circular cap of
+//!   radius r = w/2 puts its centre, `p_f3`, `√(r² − o²)` behind each ray's exit. The
+//!   median over rays is `p_f3` — the silhouette tip moved back along the axis by half
+//!   the finger width (DESIGN §8). Without a distal fit: the protrusion's tip moved back
+//!   by half its width along its axis.
+//! - **Palm lines**: the fitted palm edges, each assigned to e = 0 / e = 1 by comparing
+//!   it with the best candidate's projected palm edges; the silhouette's edge is the
+//!   outline of the box (its y = ±d/2 edge, whichever is outside), so it is moved inward
+//!   onto the mid-plane edge by the candidate's own outline-to-mid-plane offset.
+//!
+//! Standard deviations: fit σ × [`AssembleConfig::sigma_factor`] combined in quadrature
+//! with a floor per kind, plus the uncertainty of each model-based correction.
+
+use handfit_core::geometry::HandGeometry;
+use handfit_core::model::HandModel;
+use handfit_core::observation::{LineObs, Observation, PointObs};
+use nalgebra::{Point2, Vector2};
+
+use crate::error::{Result, VisionError};
+use crate::features::section::{cross_section, edge_distance, Stop};
+use crate::features::{band_half_width, fit_axis_between, Features, Protrusion, WristSource};
+use crate::fit::{wrap_angle, LineFit, LineParams};
+use crate::geometry::perp;
+use crate::mask::Mask;
+use crate::rough::{FingerMatch, RoughResult};
+
+/// Settings of [`observation_from_features`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AssembleConfig {
+    /// Shortest segment fitted, after trimming, px (default 6).
+    pub min_segment_px: f64,
+    /// Trimmed from each end of a segment, × its width (default 0.5).
+    pub joint_margin: f64,
+    /// Fewest chords per px of trimmed segment (default 0.5).
+    pub min_chord_density: f64,
+    /// Largest angle between a fitted segment axis and the candidate's, rad (default 25°).
+    pub max_axis_deviation: f64,
+    /// Factor on the fits' standard deviations (default 1.5: chord midpoints of one
+    /// outline are not independent).
+    pub sigma_factor: f64,
+    /// Floor of a point's std, px (default 0.5).
+    pub position_floor_px: f64,
+    /// Floor of a line angle's std, rad (default 0.005).
+    pub angle_floor: f64,
+    /// Floor of a line offset's std, px (default 0.5).
+    pub offset_floor_px: f64,
+    /// Relative std of the half width taken off a fingertip (default 0.15: real caps are
+    /// not exact half discs).
+    pub cap_uncertainty: f64,
+    /// Std of a wrist found at the forearm narrowing, px (default 1.5).
+    pub wrist_std_px: f64,
+    /// Std of a wrist placed at the border cut, px; `None` leaves it out (default 6).
+    pub border_cut_wrist_std_px: Option<f64>,
+    /// Std of the no-forearm fallback wrist, px; `None` leaves it out (default).
+    pub fallback_wrist_std_px: Option<f64>,
+    /// A palm edge is assigned to a candidate edge within this angle, rad (default 20°)…
+    pub palm_line_gate: f64,
+    /// …and this distance of its ends from the candidate's outline, px (default 10).
+    pub palm_line_gate_px: f64,
+    /// Relative std of the outline-to-mid-plane correction of the palm lines (default 0.3).
+    pub palm_correction_uncertainty: f64,
+}
+
+impl Default for AssembleConfig {
+    fn default() -> Self {
+        Self {
+            min_segment_px: 6.0,
+            joint_margin: 0.5,
+            min_chord_density: 0.5,
+            max_axis_deviation: 25f64.to_radians(),
+            sigma_factor: 1.5,
+            position_floor_px: 0.5,
+            angle_floor: 0.005,
+            offset_floor_px: 0.5,
+            cap_uncertainty: 0.15,
+            wrist_std_px: 1.5,
+            border_cut_wrist_std_px: Some(6.0),
+            fallback_wrist_std_px: None,
+            palm_line_gate: 20f64.to_radians(),
+            palm_line_gate_px: 10.0,
+            palm_correction_uncertainty: 0.3,
+        }
+    }
+}
+
+impl AssembleConfig {
+    /// Checks the documented ranges.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        let non_negative = [
+            ("min_segment_px", self.min_segment_px),
+            ("joint_margin", self.joint_margin),
+            ("min_chord_density", self.min_chord_density),
+            ("max_axis_deviation", self.max_axis_deviation),
+            ("cap_uncertainty", self.cap_uncertainty),
+            ("palm_line_gate", self.palm_line_gate),
+            ("palm_line_gate_px", self.palm_line_gate_px),
+            ("palm_correction_uncertainty", self.palm_correction_uncertainty),
+        ];
+        for (field, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(VisionError::InvalidConfig {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be finite and >= 0",
+                });
+            }
+        }
+        let positive = [
+            ("sigma_factor", Some(self.sigma_factor)),
+            ("position_floor_px", Some(self.position_floor_px)),
+            ("angle_floor", Some(self.angle_floor)),
+            ("offset_floor_px", Some(self.offset_floor_px)),
+            ("wrist_std_px", Some(self.wrist_std_px)),
+            ("border_cut_wrist_std_px", self.border_cut_wrist_std_px),
+            ("fallback_wrist_std_px", self.fallback_wrist_std_px),
+        ];
+        for (field, v) in positive {
+            if let Some(v) = v {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(VisionError::InvalidConfig {
+                        field,
+                        value: v.to_string(),
+                        reason: "must be finite and > 0",
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The observation record of one frame (see the module docs).
+///
+/// `mask` is the silhouette the `features` were extracted from, `rough` the rough stage's
+/// result for them. Every entry not found is `None`; nothing is guessed.
+///
+/// # Errors
+/// [`VisionError::InvalidConfig`] for a bad `config`; [`VisionError::Core`] if the rough
+/// result's best state does not fit `model`.
+pub fn observation_from_features(
+    mask: &Mask,
+    features: &Features,
+    model: &HandModel,
+    rough: &RoughResult,
+    config: &AssembleConfig,
+) -> Result<Observation> {
+    config.validate()?;
+    let best = HandGeometry::from_state(model, rough.best().state.as_slice())
+        .map_err(|source| VisionError::Core { context: "observation assembly: the best candidate", source })?;
+    let fingers = model.finger_count();
+    let mut obs =
+        Observation { joints: vec![[None; 4]; fingers], axes: vec![[None; 4]; fingers], ..Observation::empty() };
+    obs.wrist = features.wrist.and_then(|w| {
+        let std = match w.source {
+            WristSource::ForearmNarrowing => Some(config.wrist_std_px),
+            WristSource::BorderCut => config.border_cut_wrist_std_px,
+            WristSource::OppositeFingers => config.fallback_wrist_std_px,
+        }?;
+        let p = if w.source == WristSource::ForearmNarrowing {
+            refined_wrist(features).unwrap_or(w.point)
+        } else {
+            w.point
+        };
+        Some(PointObs { u: p.x, v: p.y, std: Some(std) })
+    });
+    for (f, m) in rough.correspondence.fingers.iter().enumerate().take(fingers) {
+        let Some(p) = m.protrusion.and_then(|k| features.protrusions.get(k)) else { continue };
+        let finger = finger_observation(mask, p, m, config);
+        obs.axes[f] = finger.axes;
+        obs.joints[f][3] = finger.tip;
+    }
+    obs.palm_lines = palm_lines(features, &best, config);
+    Ok(obs)
+}
+
+/// Sections of the forearm walk beyond the wrist used to straighten it (px past the wrist).
+const FOREARM_AXIS_START_PX: f64 = 2.0;
+
+/// The wrist moved across onto the forearm's centre line: the total-least-squares line
+/// through the midpoints of the forearm walk's cross-sections from
+/// [`FOREARM_AXIS_START_PX`] past the wrist to the image frame (at least five, none cut
+/// by the frame or the search limit). The first chord past the palm often still grazes
+/// the palm's end, which pulls its midpoint sideways; the forearm's own midpoints do not.
+/// `None` when there are too few sections.
+fn refined_wrist(features: &Features) -> Option<Point2<f64>> {
+    let w = features.wrist?;
+    let s0 = w.section?.s;
+    let centres: Vec<Point2<f64>> = features
+        .forearm
+        .as_ref()?
+        .profile
+        .iter()
+        .filter(|c| c.s >= s0 + FOREARM_AXIS_START_PX && !c.at_frame && !c.clipped)
+        .map(|c| c.centre)
+        .collect();
+    if centres.len() < 5 {
+        return None;
+    }
+    let axis = crate::fit::fit_line(&centres, crate::features::QUANTISATION_SIGMA_PX)?;
+    Some(axis.project(w.point))
+}
+
+struct FingerObservation {
+    axes: [Option<LineObs>; 4],
+    tip: Option<PointObs>,
+}
+
+fn line_obs(fit: &LineFit, cfg: &AssembleConfig, extra_rho: f64) -> LineObs {
+    let k = cfg.sigma_factor;
+    LineObs {
+        alpha: fit.alpha,
+        rho: fit.rho,
+        std_alpha: Some((k * fit.sigma_alpha).hypot(cfg.angle_floor)),
+        std_rho: Some((k * fit.sigma_rho).hypot(cfg.offset_floor_px).hypot(extra_rho)),
+    }
+}
+
+fn finger_observation(mask: &Mask, p: &Protrusion, m: &FingerMatch, cfg: &AssembleConfig) -> FingerObservation {
+    let mut out = FingerObservation { axes: [None; 4], tip: None };
+    // Widths of the links as seen: the protrusion's measured width, in the model's proportions.
+    let distal = m.widths[2].max(1e-9);
+    let width = |j: usize| p.width * m.widths[j - 1] / distal;
+    let mut distal_fit: Option<(LineFit, Point2<f64>, Point2<f64>)> = None;
+    for j in 1..=3 {
+        let (a, b) = (m.joints[j - 1], m.joints[j]);
+        let Some(dir) = (b - a).try_normalize(1e-9) else { continue };
+        let w = width(j);
+        let margin = cfg.joint_margin * w;
+        let from = a + dir * margin;
+        // The distal segment runs into the cap: nothing bends there, so only the start is trimmed.
+        let to = if j == 3 { b } else { b - dir * margin };
+        let len = (to - from).dot(&dir);
+        if len < cfg.min_segment_px.max(2.0) {
+            continue;
+        }
+        let Some(fit) = fit_axis_between(mask, from, to, band_half_width(w)) else { continue };
+        let fit = fit.oriented(dir);
+        if (fit.n as f64) < (cfg.min_chord_density * len).max(3.0)
+            || wrap_angle(fit.alpha - dir.y.atan2(dir.x)).abs() > cfg.max_axis_deviation
+        {
+            continue;
+        }
+        out.axes[j] = Some(line_obs(&fit, cfg, 0.0));
+        if j == 3 {
+            distal_fit = Some((fit, from, to));
+        }
+    }
+    if !m.tip_visible {
+        return out;
+    }
+    out.tip = match distal_fit {
+        Some((fit, from, to)) => tip_from_axis(mask, &fit, from, to, width(3), cfg),
+        None => {
+            // The protrusion's own tip and axis, if they agree with the candidate's finger.
+            let r = 0.5 * p.width;
+            let q = p.tip - p.direction() * r;
+            ((q - m.joints[3]).norm() <= 2.0 * p.width + 4.0).then(|| PointObs {
+                u: q.x,
+                v: q.y,
+                std: Some((2.0 * cfg.position_floor_px).hypot(2.0 * cfg.cap_uncertainty * r)),
+            })
+        }
+    };
+    out
+}
+
+/// `p_f3` from the distal axis: rays parallel to the axis through the cap (module docs).
+fn tip_from_axis(
+    mask: &Mask,
+    fit: &LineFit,
+    from: Point2<f64>,
+    to: Point2<f64>,
+    model_width: f64,
+    cfg: &AssembleConfig,
+) -> Option<PointObs> {
+    let d = fit.direction();
+    let n = perp(d);
+    let (a, b) = (fit.project(from), fit.project(to));
+    // The width of this segment as seen: trimmed mean of chords across the axis, short of the cap.
+    let len = (b - a).norm();
+    let mut widths: Vec<f64> = (0..len.floor() as usize)
+        .filter_map(|k| {
+            let s = k as f64 + 0.5;
+            (s <= len - 0.5 * model_width).then(|| a + d * s)
+        })
+        .filter_map(|q| cross_section(mask, q, n, model_width + 3.0, 0.0))
+        .filter(|c| !c.clipped && !c.at_frame)
+        .map(|c| c.width)
+        .collect();
+    let w = if widths.len() >= 3 { trimmed_mean(&mut widths) } else { model_width };
+    let r = 0.5 * w;
+    let mid = Point2::from((a.coords + b.coords) * 0.5);
+    let mut centres: Vec<f64> = Vec::with_capacity(5);
+    for o in [0.0, 0.35, -0.35, 0.7, -0.7] {
+        let start = mid + n * (o * r);
+        if !mask.contains(start) {
+            continue;
+        }
+        let (t, stop) = edge_distance(mask, start, d, 4.0 * (len + w) + 8.0);
+        if stop != Stop::Edge {
+            continue;
+        }
+        centres.push(t - r * (1.0 - o * o).sqrt());
+    }
+    if centres.len() < 3 {
+        return None;
+    }
+    let spread = mad(&mut centres);
+    let c = median(&centres);
+    let q = mid + d * c;
+    let std =
+        cfg.position_floor_px.hypot(1.4826 * spread / (centres.len() as f64).sqrt()).hypot(cfg.cap_uncertainty * r);
+    Some(PointObs { u: q.x, v: q.y, std: Some(std) })
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let m = s.len() / 2;
+    if s.len() % 2 == 1 {
+        s[m]
+    } else {
+        0.5 * (s[m - 1] + s[m])
+    }
+}
+
+fn mad(v: &mut [f64]) -> f64 {
+    let m = median(v);
+    let dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
+    median(&dev)
+}
+
+/// Mean of the middle half (sorts `v`).
+fn trimmed_mean(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let q = v.len() / 4;
+    let mid = &v[q..v.len() - q];
+    mid.iter().sum::<f64>() / mid.len() as f64
+}
+
+/// The candidate's palm side e: its mid-plane line and the outward offset of its outline.
+struct CandidateEdge {
+    /// Outward unit normal.
+    outward: Vector2<f64>,
+    /// Outline minus mid-plane along `outward`, px (≥ 0).
+    offset: f64,
+    /// The outline line.
+    outline: LineParams,
+}
+
+fn candidate_edges(g: &HandGeometry) -> [CandidateEdge; 2] {
+    let c = g.palm_corners;
+    let centre = c.iter().sum::<Vector2<f64>>() / 8.0;
+    let edge = |e: usize| {
+        let [a, b] = g.palm_edges[e];
+        let u = (b - a).try_normalize(1e-9).unwrap_or(Vector2::new(1.0, 0.0));
+        let mut outward = perp(u);
+        let mid_point = (a + b) * 0.5;
+        if outward.dot(&(mid_point - centre)) < 0.0 {
+            outward = -outward;
+        }
+        // Box edges at z = ∓w/2: (iy = 0, 1) × (ix = 0 → 1), corner index 4 ix + 2 iy + iz.
+        let iz = e;
+        let offsets = [0usize, 2].map(|iy| outward.dot(&((c[iy + iz] + c[4 + iy + iz]) * 0.5 - mid_point)));
+        let (k, offset) = if offsets[0] >= offsets[1] { (0, offsets[0]) } else { (2, offsets[1]) };
+        let outline = LineParams::through(Point2::from(c[k + iz]), u);
+        CandidateEdge { outward, offset: offset.max(0.0), outline }
+    };
+    [edge(0), edge(1)]
+}
+
+fn palm_lines(features: &Features, g: &HandGeometry, cfg: &AssembleConfig) -> [Option<LineObs>; 2] {
+    let cands = candidate_edges(g);
+    let edges = &features.palm_edges;
+    // cost[i][e]: feature edge i as candidate side e, if within the gates.
+    let cost = |i: usize, e: usize| -> Option<f64> {
+        let fe = edges.get(i)?;
+        let c = &cands[e];
+        let angle = wrap_angle(fe.line.alpha - c.outline.alpha).abs();
+        let off = c.outline.signed_distance(fe.from).abs().max(c.outline.signed_distance(fe.to).abs());
+        (angle <= cfg.palm_line_gate && off <= cfg.palm_line_gate_px)
+            .then(|| angle / cfg.palm_line_gate.max(1e-9) + off / cfg.palm_line_gate_px.max(1e-9))
+    };
+    let mut best: (f64, [Option<usize>; 2]) = (f64::INFINITY, [None, None]);
+    let options = [None, Some(0), Some(1)];
+    for a in options {
+        for b in options {
+            if a.is_some() && a == b {
+                continue;
+            }
+            let mut total = 0.0;
+            let mut ok = true;
+            for (e, i) in [(0, a), (1, b)] {
+                match i {
+                    Some(i) => match cost(i, e) {
+                        Some(c) => total += c,
+                        None => ok = false,
+                    },
+                    None => total += 2.0,
+                }
+            }
+            if ok && total < best.0 {
+                best = (total, [a, b]);
+            }
+        }
+    }
+    let mut out = [None, None];
+    for (e, i) in best.1.iter().enumerate() {
+        let Some(fe) = i.and_then(|i| edges.get(i)) else { continue };
+        let c = &cands[e];
+        // Move the outline inward onto the mid-plane: ρ' = ρ − δ (n_α · outward).
+        let n_alpha = Vector2::new(fe.line.alpha.sin(), -fe.line.alpha.cos());
+        let shift = c.offset * n_alpha.dot(&c.outward);
+        let mut line = line_obs(&fe.line, cfg, cfg.palm_correction_uncertainty * c.offset);
+        line.rho -= shift;
+        out[e] = Some(line);
+    }
+    out
+}

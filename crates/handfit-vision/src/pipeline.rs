@@ -1,0 +1,464 @@
+//! The whole path per frame: PNG → mask → features → rough pose → observation record →
+//! constrained EKF step ([`Pipeline`]), and the single-image part of it ([`observe`]).
+//!
+//! Frames are streamed: the pipeline holds its settings, the tracker and reusable
+//! buffers, never past frames, so memory stays flat over a sequence of any length.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use handfit_core::constraints::ConstraintSet;
+use handfit_core::model::HandModel;
+use handfit_core::observation::Observation;
+use handfit_core::sim::RoughPrior;
+use handfit_core::tracker::{Estimate, Tracker, TrackerConfig};
+use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
+
+use crate::assemble::{observation_from_features, AssembleConfig};
+use crate::error::{Result, VisionError};
+use crate::features::{features_from_mask, FeatureConfig, Features};
+use crate::load::{decode_png, load_png, DecodedImage};
+use crate::mask::{mask_from_image, Mask, MaskConfig};
+use crate::rough::{rough_pose, RoughConfig, RoughResult, RoughWorkspace};
+
+/// Settings of [`observe`]: features, rough stage, assembly.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObserveConfig {
+    /// Feature extraction.
+    pub features: FeatureConfig,
+    /// Rough pose stage.
+    pub rough: RoughConfig,
+    /// Observation assembly.
+    pub assemble: AssembleConfig,
+}
+
+/// The observation record of one silhouette, given the tracker's prediction.
+///
+/// `prediction_mean` / `prediction_cov` are the full-state prediction (after predict and
+/// truncate; for a first frame, the prior). Returns the record and the rough stage's
+/// result (candidates, correspondence).
+///
+/// # Errors
+/// The errors of [`features_from_mask`], [`rough_pose`] and [`observation_from_features`].
+pub fn observe(
+    mask: &Mask,
+    model: &HandModel,
+    prediction_mean: &DVector<f64>,
+    prediction_cov: &DMatrix<f64>,
+    config: &ObserveConfig,
+) -> Result<(Observation, RoughResult)> {
+    let features = features_from_mask(mask, &config.features)?;
+    let mut ws = RoughWorkspace::default();
+    let rough = rough_pose(mask, &features, model, prediction_mean, prediction_cov, &config.rough, &mut ws)?;
+    let obs = observation_from_features(mask, &features, model, &rough, &config.assemble)?;
+    Ok((obs, rough))
+}
+
+/// How the first frame's belief is made when no prior is given ([`Pipeline::new`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InitConfig {
+    /// Palm rolls about the hand's long axis tried, rad (default −150°, −120°, …, 150°
+    /// in 30° steps; 0° puts the flexion plane in the image plane, ±90° the palm facing
+    /// or turned away from the camera).
+    pub rolls: Vec<f64>,
+    /// Std of the wrist position in the search, px (default 8).
+    pub search_translation_std: f64,
+    /// Std of each quaternion component in the search (default 0.08).
+    pub search_quaternion_std: f64,
+    /// Std of each joint angle in the search, rad (default 25°).
+    pub search_angle_std: f64,
+    /// The tracker's prior around the chosen pose (default [`RoughPrior::default`]'s stds).
+    pub translation_std: f64,
+    /// See [`InitConfig::translation_std`].
+    pub quaternion_std: f64,
+    /// See [`InitConfig::translation_std`], rad.
+    pub angle_std: f64,
+}
+
+impl Default for InitConfig {
+    fn default() -> Self {
+        let p = RoughPrior::default();
+        Self {
+            rolls: (-5..=6).map(|k| f64::from(k * 30).to_radians()).collect(),
+            search_translation_std: 8.0,
+            search_quaternion_std: 0.08,
+            search_angle_std: 25f64.to_radians(),
+            translation_std: p.translation_std,
+            quaternion_std: p.quaternion_std,
+            angle_std: p.angle_std,
+        }
+    }
+}
+
+/// Settings of a [`Pipeline`].
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// Silhouette extraction.
+    pub mask: MaskConfig,
+    /// Features, rough stage, assembly.
+    pub observe: ObserveConfig,
+    /// The tracker.
+    pub tracker: TrackerConfig,
+    /// First-frame initialisation (when no prior is given).
+    pub init: InitConfig,
+}
+
+/// Wall-clock time of each stage of one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Timings {
+    /// PNG decoding (zero for a mask given directly).
+    pub decode: Duration,
+    /// Threshold and clean-up.
+    pub mask: Duration,
+    /// Feature extraction.
+    pub features: Duration,
+    /// Tracker prediction and truncation (or the first frame's initialisation).
+    pub predict: Duration,
+    /// Rough pose stage.
+    pub rough: Duration,
+    /// Observation assembly.
+    pub assemble: Duration,
+    /// Tracker update.
+    pub update: Duration,
+    /// Everything.
+    pub total: Duration,
+}
+
+/// What one [`Pipeline`] step produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameResult {
+    /// Frame index (0 for the first frame).
+    pub frame: usize,
+    /// The tracker's estimate after this frame.
+    pub estimate: Estimate,
+    /// The observation record given to the tracker.
+    pub observation: Observation,
+    /// The rough stage's result.
+    pub rough: RoughResult,
+    /// The silhouette's features.
+    pub features: Features,
+    /// Stage timings.
+    pub timings: Timings,
+}
+
+/// A PNG given as a file or as bytes.
+#[derive(Debug, Clone, Copy)]
+pub enum PngInput<'a> {
+    /// A file.
+    Path(&'a Path),
+    /// Encoded bytes.
+    Bytes(&'a [u8]),
+}
+
+impl<'a> From<&'a Path> for PngInput<'a> {
+    fn from(p: &'a Path) -> Self {
+        PngInput::Path(p)
+    }
+}
+impl<'a> From<&'a std::path::PathBuf> for PngInput<'a> {
+    fn from(p: &'a std::path::PathBuf) -> Self {
+        PngInput::Path(p.as_path())
+    }
+}
+impl<'a> From<&'a str> for PngInput<'a> {
+    fn from(p: &'a str) -> Self {
+        PngInput::Path(Path::new(p))
+    }
+}
+impl<'a> From<&'a [u8]> for PngInput<'a> {
+    fn from(b: &'a [u8]) -> Self {
+        PngInput::Bytes(b)
+    }
+}
+impl<'a> From<&'a Vec<u8>> for PngInput<'a> {
+    fn from(b: &'a Vec<u8>) -> Self {
+        PngInput::Bytes(b)
+    }
+}
+
+/// The streaming pipeline: one call per frame.
+///
+/// Frame 0 updates the prior (given, or made from the first silhouette — see
+/// [`InitConfig`]); every later frame predicts and truncates, runs the rough stage at the
+/// prediction and updates with the assembled record. If a frame fails after its
+/// prediction (the rough stage or assembly), the tracker keeps that prediction — the
+/// frame counts as one without observation — and the error is returned; decoding,
+/// silhouette and feature errors leave the tracker untouched.
+#[derive(Debug)]
+pub struct Pipeline {
+    model: HandModel,
+    constraints: ConstraintSet,
+    config: PipelineConfig,
+    prior: Option<(DVector<f64>, DMatrix<f64>)>,
+    tracker: Option<Tracker>,
+    workspace: RoughWorkspace,
+    frame: usize,
+}
+
+impl Pipeline {
+    /// A pipeline whose prior is made from the first frame's silhouette.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] for bad vision settings; [`VisionError::Core`] for a
+    /// bad model, constraints of the wrong dimension or a bad tracker setting.
+    pub fn new(model: HandModel, constraints: ConstraintSet, config: PipelineConfig) -> Result<Self> {
+        validate(&model, &constraints, &config)?;
+        Ok(Self {
+            model,
+            constraints,
+            config,
+            prior: None,
+            tracker: None,
+            workspace: RoughWorkspace::default(),
+            frame: 0,
+        })
+    }
+
+    /// A pipeline with a given prior N(`mean`, `cov`) over the full state.
+    ///
+    /// # Errors
+    /// As [`Pipeline::new`], and [`VisionError::Core`] for a prior the tracker rejects.
+    pub fn with_prior(
+        model: HandModel,
+        constraints: ConstraintSet,
+        mean: DVector<f64>,
+        cov: DMatrix<f64>,
+        config: PipelineConfig,
+    ) -> Result<Self> {
+        validate(&model, &constraints, &config)?;
+        let tracker = Tracker::new(model.clone(), constraints.clone(), mean, cov, config.tracker)
+            .map_err(|source| VisionError::Core { context: "pipeline: tracker", source })?;
+        Ok(Self {
+            model,
+            constraints,
+            config,
+            prior: None,
+            tracker: Some(tracker),
+            workspace: RoughWorkspace::default(),
+            frame: 0,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &HandModel {
+        &self.model
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    /// The tracker (`None` before the first frame of a pipeline without a prior).
+    pub fn tracker(&self) -> Option<&Tracker> {
+        self.tracker.as_ref()
+    }
+
+    /// Frames processed.
+    pub fn frame(&self) -> usize {
+        self.frame
+    }
+
+    /// The prior made from the first frame, once it has been made.
+    pub fn initial_prior(&self) -> Option<&(DVector<f64>, DMatrix<f64>)> {
+        self.prior.as_ref()
+    }
+
+    /// One frame from a PNG file or PNG bytes.
+    ///
+    /// # Errors
+    /// The loading and silhouette errors ([`load_png`], [`decode_png`], [`mask_from_image`]),
+    /// and those of [`Pipeline::step_mask`].
+    pub fn step_png<'a>(&mut self, input: impl Into<PngInput<'a>>) -> Result<FrameResult> {
+        let t0 = Instant::now();
+        let image: DecodedImage = match input.into() {
+            PngInput::Path(p) => load_png(p)?,
+            PngInput::Bytes(b) => decode_png(b)?,
+        };
+        let decode = t0.elapsed();
+        let t1 = Instant::now();
+        let mask = mask_from_image(&image, &self.config.mask)?;
+        let mask_time = t1.elapsed();
+        drop(image);
+        let mut result = self.step_mask(&mask)?;
+        result.timings.decode = decode;
+        result.timings.mask = mask_time;
+        result.timings.total += decode + mask_time;
+        Ok(result)
+    }
+
+    /// One frame from a silhouette mask.
+    ///
+    /// # Errors
+    /// [`features_from_mask`]'s errors (the tracker untouched); [`VisionError::Core`] if
+    /// the tracker fails (a numerical breakdown) or the first frame's prior cannot be made.
+    pub fn step_mask(&mut self, mask: &Mask) -> Result<FrameResult> {
+        let start = Instant::now();
+        let mut timings = Timings::default();
+        let t = Instant::now();
+        let features = features_from_mask(mask, &self.config.observe.features)?;
+        timings.features = t.elapsed();
+
+        let t = Instant::now();
+        if self.tracker.is_none() {
+            let (mean, cov) = self.initial_belief(mask, &features)?;
+            let tracker = Tracker::new(
+                self.model.clone(),
+                self.constraints.clone(),
+                mean.clone(),
+                cov.clone(),
+                self.config.tracker,
+            )
+            .map_err(|source| VisionError::Core { context: "pipeline: tracker from the first frame", source })?;
+            self.prior = Some((mean, cov));
+            self.tracker = Some(tracker);
+        } else if self.frame > 0 {
+            let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
+            tracker
+                .predict()
+                .and_then(|()| tracker.truncate())
+                .map_err(|source| VisionError::Core { context: "pipeline: prediction", source })?;
+        }
+        timings.predict = t.elapsed();
+        let frame = self.frame;
+        self.frame += 1;
+
+        let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
+        let t = Instant::now();
+        let (mean, cov) = (tracker.mean().clone(), tracker.cov().clone());
+        let rough =
+            rough_pose(mask, &features, &self.model, &mean, &cov, &self.config.observe.rough, &mut self.workspace)?;
+        timings.rough = t.elapsed();
+        let t = Instant::now();
+        let observation =
+            observation_from_features(mask, &features, &self.model, &rough, &self.config.observe.assemble)?;
+        timings.assemble = t.elapsed();
+        let t = Instant::now();
+        tracker.update(&observation).map_err(|source| VisionError::Core { context: "pipeline: update", source })?;
+        let estimate = tracker.estimate();
+        timings.update = t.elapsed();
+        timings.total = start.elapsed();
+        Ok(FrameResult { frame, estimate, observation, rough, features, timings })
+    }
+
+    /// The first frame's belief: a pose guessed from the features (wrist, direction, palm
+    /// size) for each configured roll, refined by the rough stage with broad stds; the best
+    /// match becomes the pose of a [`RoughPrior`] (shape from the constraints' ranges).
+    fn initial_belief(&mut self, mask: &Mask, features: &Features) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let layout = self.model.layout();
+        let init = &self.config.init;
+        let core = |source| VisionError::Core { context: "pipeline: first-frame prior", source };
+        let zero = DVector::zeros(layout.dim());
+        // Shape: the constraints' range centres (RoughPrior), pose from the guesses below.
+        let fallback: Vec<f64> = (0..layout.shape_dim()).map(|_| 50.0).collect();
+        let mut q_unit = DVector::zeros(layout.dim());
+        q_unit[layout.q(0)] = 1.0;
+        let (shape_mean, shape_cov) =
+            RoughPrior::default().build(&self.model, &self.constraints, q_unit.as_slice(), &fallback).map_err(core)?;
+        let (origin, toward) = match features.wrist {
+            Some(w) => (w.point, w.direction),
+            None => (features.palm.centre, nalgebra::Vector2::new(0.0, -1.0)),
+        };
+        let heading = toward.y.atan2(toward.x);
+        let palm_w = shape_mean[layout.palm_w()];
+        let palm_d = shape_mean[layout.palm_d()];
+        let mut best: Option<RoughResult> = None;
+        for &roll in &init.rolls {
+            let across = palm_w * roll.sin().abs() + palm_d * roll.cos().abs();
+            let scale = (2.0 * features.palm.radius / across.max(1e-6)).clamp(0.05, 20.0);
+            let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading)
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), roll);
+            let q = rot.quaternion() * scale.sqrt();
+            let mut mean = shape_mean.clone();
+            for i in layout.pose().chain(layout.velocity()) {
+                mean[i] = zero[i];
+            }
+            mean[layout.tx()] = origin.x;
+            mean[layout.ty()] = origin.y;
+            for (k, v) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
+                mean[layout.q(k)] = v;
+            }
+            let mut cov = shape_cov.clone();
+            for i in layout.pose() {
+                let s = match i {
+                    0 | 1 => init.search_translation_std,
+                    2..=5 => init.search_quaternion_std * scale.sqrt(),
+                    _ => init.search_angle_std,
+                };
+                cov[(i, i)] = s * s;
+            }
+            let rough =
+                rough_pose(mask, features, &self.model, &mean, &cov, &self.config.observe.rough, &mut self.workspace)?;
+            if best.as_ref().is_none_or(|b| rough.best().cost < b.best().cost) {
+                best = Some(rough);
+            }
+        }
+        let best = best.ok_or(VisionError::InvalidConfig {
+            field: "init.rolls",
+            value: "[]".into(),
+            reason: "at least one roll is needed to initialise from a frame",
+        })?;
+        let pose = best.best().state.clone();
+        let prior = RoughPrior {
+            translation_std: init.translation_std,
+            quaternion_std: init.quaternion_std,
+            angle_std: init.angle_std,
+            ..RoughPrior::default()
+        };
+        let shape: Vec<f64> = pose.as_slice()[layout.shape()].to_vec();
+        prior.build(&self.model, &self.constraints, pose.as_slice(), &shape).map_err(core)
+    }
+}
+
+fn no_tracker() -> VisionError {
+    VisionError::InvalidConfig { field: "tracker", value: "none".into(), reason: "the pipeline has no tracker" }
+}
+
+fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineConfig) -> Result<()> {
+    let core = |source| VisionError::Core { context: "pipeline: model and constraints", source };
+    model.validate().map_err(core)?;
+    if constraints.dim() != model.state_dim() {
+        return Err(core(handfit_core::CoreError::DimensionMismatch {
+            what: "constraint set".into(),
+            expected: model.state_dim(),
+            got: constraints.dim(),
+        }));
+    }
+    config.mask.validate()?;
+    config.observe.features.validate()?;
+    config.observe.rough.validate()?;
+    config.observe.assemble.validate()?;
+    if config.init.rolls.is_empty() {
+        return Err(VisionError::InvalidConfig {
+            field: "init.rolls",
+            value: "[]".into(),
+            reason: "at least one roll is needed to initialise from a frame",
+        });
+    }
+    Ok(())
+}
+
+/// Tracks a sequence of PNG files: the estimates after each frame.
+///
+/// `prior`: the belief before the first frame, or `None` to make it from the first
+/// frame's silhouette ([`InitConfig`]).
+///
+/// # Errors
+/// The first frame's error, as [`Pipeline::step_png`] (the path is named by the loading
+/// errors; later errors carry the frame's own origin).
+pub fn track_pngs<P: AsRef<Path>>(
+    paths: impl IntoIterator<Item = P>,
+    model: HandModel,
+    constraints: ConstraintSet,
+    prior: Option<(DVector<f64>, DMatrix<f64>)>,
+    config: PipelineConfig,
+) -> Result<Vec<Estimate>> {
+    let mut pipeline = match prior {
+        Some((mean, cov)) => Pipeline::with_prior(model, constraints, mean, cov, config)?,
+        None => Pipeline::new(model, constraints, config)?,
+    };
+    paths.into_iter().map(|p| pipeline.step_png(p.as_ref()).map(|r| r.estimate)).collect()
+}

@@ -1,0 +1,415 @@
+//! The rough pose stage (paper §2, DESIGN §8): from the tracker's prediction and the
+//! image features, candidate poses are rendered and matched against the silhouette; the
+//! best fixes the correspondence — which protrusion is which finger, and where each
+//! finger is cut into segments.
+//!
+//! Method ([`rough_pose`]):
+//! 1. **Search space**: the prediction N(μ, P) restricted to the pose entries (and, by
+//!    default, the shape entries, so that the cut points follow the silhouette even while
+//!    the shape is still rough), in its principal axes v_k with standard deviations σ_k.
+//!    Directions the prediction holds fixed (σ_k ≈ 0, e.g. the scale in fixed-scale
+//!    tracking) are not searched.
+//! 2. **Cost** of a candidate x: the symmetric difference (pixels) between its rendered
+//!    silhouette and the input, over the region the model explains (the forearm side of
+//!    the wrist line is left out), plus [`RoughConfig::prior_weight`] × its squared
+//!    Mahalanobis distance from μ. The reported score is the IoU.
+//! 3. **Candidates in order of prior probability**: μ itself; then μ ± `perturbation` σ_k
+//!    v_k along the [`RoughConfig::principal_directions`] largest axes; then, for each
+//!    finger whose rendered tip has no protrusion near it — likely folded or hidden — the
+//!    finger folded further and straightened (all flexions ± [`RoughConfig::fold_step`])
+//!    and turned sideways (abduction ± [`RoughConfig::abduction_step`]). Generation stops
+//!    early once a candidate's IoU reaches [`RoughConfig::good_iou`].
+//! 4. **Refinement** of the best candidates: a compass search along the principal axes,
+//!    steps from [`RoughConfig::refine_start`] σ halved down to [`RoughConfig::refine_end`] σ,
+//!    at most [`RoughConfig::max_evaluations`] renderings in all.
+//! 5. **Correspondence** of the best: each finger whose rendered tip is clear of the palm
+//!    takes the nearest protrusion tip within a gate (one protrusion per finger, least
+//!    total distance); its cut points are the candidate's projected joints.
+
+mod correspond;
+mod score;
+mod search;
+
+pub use correspond::{Correspondence, FingerMatch};
+pub use score::Match;
+
+use handfit_core::geometry::HandGeometry;
+use handfit_core::model::HandModel;
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::{Result, VisionError};
+use crate::features::{Features, WristSource};
+use crate::mask::Mask;
+use crate::render::{HandShapes, RenderConfig};
+pub(crate) use score::Scorer;
+use search::Basis;
+
+/// Settings of [`rough_pose`]. σ are the prediction's principal standard deviations.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RoughConfig {
+    /// Candidates kept in the result, best first (default 4).
+    pub keep: usize,
+    /// Principal axes perturbed when generating candidates (default 6).
+    pub principal_directions: usize,
+    /// Size of those perturbations, σ (default 1.5).
+    pub perturbation: f64,
+    /// Flexion change of the fold/straighten candidates, rad (default 30°).
+    pub fold_step: f64,
+    /// Abduction change of the sideways candidates, rad (default 12°).
+    pub abduction_step: f64,
+    /// Search the shape entries too (default true).
+    pub search_shape: bool,
+    /// Cost per unit of squared Mahalanobis distance, in pixels of symmetric difference
+    /// (default 8): how strongly the prediction holds what the silhouette cannot tell
+    /// (a flexion in depth, a length hidden behind the palm).
+    pub prior_weight: f64,
+    /// Candidate generation stops once a candidate matches with at least this IoU
+    /// (default 0.985).
+    pub good_iou: f64,
+    /// Candidates refined by the compass search (default 1).
+    pub refine_candidates: usize,
+    /// First compass step, σ (default 2).
+    pub refine_start: f64,
+    /// Last compass step, σ (default 0.1).
+    pub refine_end: f64,
+    /// Most renderings per frame, generation and refinement together (default 1500).
+    pub max_evaluations: usize,
+    /// Correspondence gate: a protrusion tip within `tip_gate` × the finger's rendered
+    /// distal width + `tip_gate_px` of the candidate's tip can be that finger (default 1.5).
+    pub tip_gate: f64,
+    /// See [`RoughConfig::tip_gate`], px (default 6).
+    pub tip_gate_px: f64,
+    /// Scale the model's link widths to the protrusions' measured widths (default true;
+    /// real fingers are rarely as wide as a generic model's).
+    pub adapt_widths: bool,
+}
+
+impl Default for RoughConfig {
+    fn default() -> Self {
+        Self {
+            keep: 4,
+            principal_directions: 6,
+            perturbation: 1.5,
+            fold_step: 30f64.to_radians(),
+            abduction_step: 12f64.to_radians(),
+            search_shape: true,
+            prior_weight: 8.0,
+            good_iou: 0.985,
+            refine_candidates: 1,
+            refine_start: 2.0,
+            refine_end: 0.1,
+            max_evaluations: 1500,
+            tip_gate: 1.5,
+            tip_gate_px: 6.0,
+            adapt_widths: true,
+        }
+    }
+}
+
+impl RoughConfig {
+    /// Checks the documented ranges.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &'static str, value: String, reason: &'static str| {
+            Err(VisionError::InvalidConfig { field, value, reason })
+        };
+        if self.keep == 0 {
+            return bad("keep", self.keep.to_string(), "must be at least 1");
+        }
+        for (field, v) in [
+            ("perturbation", self.perturbation),
+            ("fold_step", self.fold_step),
+            ("abduction_step", self.abduction_step),
+            ("prior_weight", self.prior_weight),
+            ("tip_gate", self.tip_gate),
+            ("tip_gate_px", self.tip_gate_px),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(field, v.to_string(), "must be finite and >= 0");
+            }
+        }
+        if !(self.refine_end > 0.0 && self.refine_end <= self.refine_start && self.refine_start.is_finite()) {
+            return bad(
+                "refine_start, refine_end",
+                format!("{}, {}", self.refine_start, self.refine_end),
+                "need 0 < end <= start, finite",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.good_iou) {
+            return bad("good_iou", self.good_iou.to_string(), "must be in [0, 1]");
+        }
+        Ok(())
+    }
+}
+
+/// One candidate pose with its match.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// The full state (the prediction's velocities; shape searched or the prediction's).
+    pub state: DVector<f64>,
+    /// Intersection over union of its silhouette with the input, in [0, 1].
+    pub score: f64,
+    /// The minimised cost: symmetric difference (px) + prior weight × squared Mahalanobis distance.
+    pub cost: f64,
+    /// Squared Mahalanobis distance from the prediction (within the searched subspace).
+    pub prior_distance2: f64,
+    /// The pixel counts.
+    pub matched: Match,
+}
+
+/// What [`rough_pose`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoughResult {
+    /// The best candidates, best (least cost) first; never empty.
+    pub candidates: Vec<Candidate>,
+    /// The best candidate's correspondence.
+    pub correspondence: Correspondence,
+    /// Factor applied to the model's link widths for matching.
+    pub width_scale: f64,
+    /// Renderings made.
+    pub evaluations: usize,
+}
+
+impl RoughResult {
+    /// The best candidate.
+    pub fn best(&self) -> &Candidate {
+        &self.candidates[0]
+    }
+}
+
+/// Reusable buffers of the rough stage (the scorer's rendering and prefix sums).
+#[derive(Debug, Clone, Default)]
+pub struct RoughWorkspace {
+    scorer: Option<Scorer>,
+}
+
+/// The rough stage for one image (see the module docs).
+///
+/// `mask` is the silhouette, `features` its features, `mean`/`cov` the tracker's
+/// prediction (full state, e.g. [`Tracker::mean`]/[`Tracker::cov`] after predict and
+/// truncate).
+///
+/// # Errors
+/// [`VisionError::InvalidConfig`] for a bad `config`; [`VisionError::Core`] if `mean` or
+/// `cov` does not fit the model or is not finite.
+///
+/// [`Tracker::mean`]: handfit_core::tracker::Tracker::mean
+/// [`Tracker::cov`]: handfit_core::tracker::Tracker::cov
+pub fn rough_pose(
+    mask: &Mask,
+    features: &Features,
+    model: &HandModel,
+    mean: &DVector<f64>,
+    cov: &DMatrix<f64>,
+    config: &RoughConfig,
+    workspace: &mut RoughWorkspace,
+) -> Result<RoughResult> {
+    config.validate()?;
+    let layout = model.layout();
+    let d = layout.dim();
+    if mean.len() != d || cov.nrows() != d || cov.ncols() != d {
+        return Err(VisionError::Core {
+            context: "rough pose: the prediction does not fit the model",
+            source: handfit_core::CoreError::DimensionMismatch {
+                what: format!("prediction mean ({}) / covariance ({}x{})", mean.len(), cov.nrows(), cov.ncols()),
+                expected: d,
+                got: if mean.len() != d { mean.len() } else { cov.nrows().max(cov.ncols()) },
+            },
+        });
+    }
+    let first = HandGeometry::from_state(model, mean.as_slice())
+        .map_err(|source| VisionError::Core { context: "rough pose: the prediction mean", source })?;
+    if let Some((index, value)) = cov.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(VisionError::Core {
+            context: "rough pose: the prediction covariance",
+            source: handfit_core::CoreError::NonFinite { what: "covariance".into(), index, value: *value },
+        });
+    }
+    let cut = features
+        .wrist
+        .filter(|w| matches!(w.source, WristSource::ForearmNarrowing | WristSource::BorderCut))
+        .map(|w| (w.point, w.direction));
+    let scorer = match workspace.scorer.take() {
+        Some(mut s) => {
+            s.reset(mask, cut);
+            workspace.scorer.insert(s)
+        }
+        None => workspace.scorer.insert(Scorer::new(mask, cut)),
+    };
+    let unit = RenderConfig::default();
+    let mut views = correspond::finger_views(model, &HandShapes::from_geometry(model, first, &unit));
+    correspond::correspond(&mut views, features, config);
+    let width_scale = if config.adapt_widths { width_scale(&views, features) } else { 1.0 };
+    let render = RenderConfig { forearm: None, width_scale };
+    let basis = Basis::new(&layout, mean, cov, config.search_shape);
+    let mut search = Search { model, basis: &basis, scorer, render, config, tried: Vec::new() };
+
+    // Candidates in order of prior probability.
+    let mut x = mean.clone();
+    search.try_state(&x);
+    let n_dir = config.principal_directions.min(basis.len());
+    'generate: {
+        for k in 0..n_dir {
+            for sign in [1.0, -1.0] {
+                if search.good() || search.exhausted() {
+                    break 'generate;
+                }
+                x.copy_from(mean);
+                basis.step(x.as_mut_slice(), k, sign * config.perturbation);
+                search.try_state(&x);
+            }
+        }
+        for (f, view) in views.iter().enumerate() {
+            if view.protrusion.is_some() {
+                continue;
+            }
+            let variations = [
+                (1..=3, config.fold_step),
+                (1..=3, -config.fold_step),
+                (1..=3, 2.0 * config.fold_step),
+                (0..=0, config.abduction_step),
+                (0..=0, -config.abduction_step),
+            ];
+            for (joints, delta) in variations {
+                if search.good() || search.exhausted() {
+                    break 'generate;
+                }
+                x.copy_from(mean);
+                for j in joints {
+                    x[layout.theta(f, j)] += delta;
+                }
+                search.try_state(&x);
+            }
+        }
+    }
+
+    // Refinement of the best few.
+    search.tried.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    let starts: Vec<Candidate> = search.tried.iter().take(config.refine_candidates).cloned().collect();
+    for start in starts {
+        search.refine(start);
+    }
+    search.tried.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    search.tried.dedup_by(|a, b| a.state == b.state);
+    let evaluations = search.scorer.evaluations;
+    let mut candidates = std::mem::take(&mut search.tried);
+    candidates.truncate(config.keep);
+    let best = &candidates[0];
+    let best_geometry = HandGeometry::from_state(model, best.state.as_slice())
+        .map_err(|source| VisionError::Core { context: "rough pose: the best candidate", source })?;
+    let shapes = HandShapes::from_geometry(model, best_geometry, &render);
+    let mut fingers = correspond::finger_views(model, &shapes);
+    correspond::correspond(&mut fingers, features, config);
+    log::debug!(
+        "rough: {} evaluations, best IoU {:.4}, cost {:.1}, correspondence {:?}",
+        evaluations,
+        best.score,
+        best.cost,
+        fingers.iter().map(|f| f.protrusion).collect::<Vec<_>>()
+    );
+    Ok(RoughResult { candidates, correspondence: Correspondence { fingers }, width_scale, evaluations })
+}
+
+/// Median ratio of the matched protrusions' widths to the mean rendered link widths of their
+/// fingers (the correspondence at the prediction, fingers whose tip shows), clamped to [0.5, 2]; 1 when nothing
+/// matches.
+fn width_scale(views: &[FingerMatch], features: &Features) -> f64 {
+    let mut ratios: Vec<f64> = views
+        .iter()
+        .filter(|v| v.tip_visible)
+        .filter_map(|v| {
+            let p = features.protrusions.get(v.protrusion?)?;
+            let mean = v.widths.iter().sum::<f64>() / 3.0;
+            (mean > 0.0).then(|| p.width / mean)
+        })
+        .collect();
+    if ratios.is_empty() {
+        return 1.0;
+    }
+    ratios.sort_by(f64::total_cmp);
+    ratios[ratios.len() / 2].clamp(0.5, 2.0)
+}
+
+struct Search<'a> {
+    model: &'a HandModel,
+    basis: &'a Basis,
+    scorer: &'a mut Scorer,
+    render: RenderConfig,
+    config: &'a RoughConfig,
+    tried: Vec<Candidate>,
+}
+
+impl Search<'_> {
+    fn evaluate(&mut self, x: &DVector<f64>) -> Option<Candidate> {
+        let matched = self.scorer.evaluate(self.model, x.as_slice(), &self.render)?;
+        let prior_distance2 = self.basis.distance2(x.as_slice());
+        Some(Candidate {
+            state: x.clone(),
+            score: matched.iou(),
+            cost: f64::from(matched.xor) + self.config.prior_weight * prior_distance2,
+            prior_distance2,
+            matched,
+        })
+    }
+
+    fn try_state(&mut self, x: &DVector<f64>) {
+        if let Some(c) = self.evaluate(x) {
+            self.tried.push(c);
+        }
+    }
+
+    fn good(&self) -> bool {
+        self.tried.iter().any(|c| c.score >= self.config.good_iou)
+    }
+
+    fn exhausted(&self) -> bool {
+        self.scorer.evaluations >= self.config.max_evaluations
+    }
+
+    /// Compass search along the principal axes from `start`, with a pattern move (the
+    /// last sweep's total displacement, tried once more) after each improving sweep;
+    /// pushes the result.
+    fn refine(&mut self, start: Candidate) {
+        let mut best = start;
+        let mut step = self.config.refine_start;
+        let mut x = best.state.clone();
+        'levels: while step >= self.config.refine_end {
+            for _sweep in 0..2 {
+                let before = best.state.clone();
+                let mut improved = false;
+                for k in 0..self.basis.len() {
+                    for sign in [1.0, -1.0] {
+                        if self.exhausted() {
+                            break 'levels;
+                        }
+                        x.copy_from(&best.state);
+                        self.basis.step(x.as_mut_slice(), k, sign * step);
+                        if let Some(c) = self.evaluate(&x) {
+                            if c.cost < best.cost {
+                                best = c;
+                                improved = true;
+                                break;
+                            }
+                        }
+                    }
+                }
+                if !improved {
+                    break;
+                }
+                // Pattern move: x + (x − x_before).
+                x.copy_from(&best.state);
+                x.axpy(-1.0, &before, 2.0);
+                if let Some(c) = self.evaluate(&x) {
+                    if c.cost < best.cost {
+                        best = c;
+                    }
+                }
+            }
+            step *= 0.5;
+        }
+        self.tried.push(best);
+    }
+}
