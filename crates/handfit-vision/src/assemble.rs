@@ -9,7 +9,8 @@
 //!   total-least-squares axis ([`fit_axis_between`]) of the silhouette between the cut
 //!   points `joints[j − 1]` and `joints[j]`, each end trimmed by
 //!   [`AssembleConfig::joint_margin`] finger widths (where the next link's capsule or a
-//!   real finger's joint crease bends the outline). A segment shorter than
+//!   real finger's joint crease bends the outline), and only along its longest stretch
+//!   clear of the candidate's other fingers and palm (occlusion). A segment shorter than
 //!   [`AssembleConfig::min_segment_px`] after trimming, with too few chords, or whose fit
 //!   turns more than [`AssembleConfig::max_axis_deviation`] away from the candidate's
 //!   segment is left out.
@@ -17,8 +18,10 @@
 //!   parallel to it (offsets 0, ±0.35 r, ±0.7 r of the cap radius r); a circular cap of
 //!   radius r = w/2 puts its centre, `p_f3`, `√(r² − o²)` behind each ray's exit. The
 //!   median over rays is `p_f3` — the silhouette tip moved back along the axis by half
-//!   the finger width (DESIGN §8). Without a distal fit: the protrusion's tip moved back
-//!   by half its width along its axis.
+//!   the finger width (DESIGN §8); a ray may bridge a background gap shorter than half the
+//!   width (a neck or a pinhole in a thin, noisy finger). Without a distal fit: the
+//!   protrusion's tip moved back by half its width along its axis, if that axis agrees
+//!   with the candidate's distal segment and the point with its `p_f3`.
 //! - **Palm lines**: the fitted palm edges, each assigned to e = 0 / e = 1 by comparing
 //!   it with the best candidate's projected palm edges; the silhouette's edge is the
 //!   outline of the box (its y = ±d/2 edge, whichever is outside), so it is moved inward
@@ -38,6 +41,7 @@ use crate::features::{band_half_width, fit_axis_between, Features, Protrusion, W
 use crate::fit::{wrap_angle, LineFit, LineParams};
 use crate::geometry::perp;
 use crate::mask::Mask;
+use crate::render::{Capsule, ConvexPolygon, HandShapes, RenderConfig};
 use crate::rough::{FingerMatch, RoughResult};
 
 /// Settings of [`observation_from_features`].
@@ -50,6 +54,10 @@ pub struct AssembleConfig {
     pub joint_margin: f64,
     /// Fewest chords per px of trimmed segment (default 0.5).
     pub min_chord_density: f64,
+    /// A segment is fitted only where the best candidate's link is clear of its other
+    /// fingers and its palm by this much, px (default 1.5): where they overlap in the image
+    /// the chords cross both.
+    pub occlusion_clearance_px: f64,
     /// Largest angle between a fitted segment axis and the candidate's, rad (default 25°).
     pub max_axis_deviation: f64,
     /// Factor on the fits' standard deviations (default 1.5: chord midpoints of one
@@ -84,6 +92,7 @@ impl Default for AssembleConfig {
             min_segment_px: 6.0,
             joint_margin: 0.5,
             min_chord_density: 0.5,
+            occlusion_clearance_px: 1.5,
             max_axis_deviation: 25f64.to_radians(),
             sigma_factor: 1.5,
             position_floor_px: 0.5,
@@ -110,6 +119,7 @@ impl AssembleConfig {
             ("min_segment_px", self.min_segment_px),
             ("joint_margin", self.joint_margin),
             ("min_chord_density", self.min_chord_density),
+            ("occlusion_clearance_px", self.occlusion_clearance_px),
             ("max_axis_deviation", self.max_axis_deviation),
             ("cap_uncertainty", self.cap_uncertainty),
             ("palm_line_gate", self.palm_line_gate),
@@ -183,9 +193,15 @@ pub fn observation_from_features(
         };
         Some(PointObs { u: p.x, v: p.y, std: Some(std) })
     });
+    let shapes =
+        HandShapes::from_geometry(model, best.clone(), &RenderConfig { forearm: None, width_scale: rough.width_scale });
     for (f, m) in rough.correspondence.fingers.iter().enumerate().take(fingers) {
         let Some(p) = m.protrusion.and_then(|k| features.protrusions.get(k)) else { continue };
-        let finger = finger_observation(mask, p, m, config);
+        let around = Surroundings {
+            others: shapes.links.iter().enumerate().filter(|&(g, _)| g != f).flat_map(|(_, l)| *l).collect(),
+            palm: &shapes.palm,
+        };
+        let finger = finger_observation(mask, p, m, &around, config);
         obs.axes[f] = finger.axes;
         obs.joints[f][3] = finger.tip;
     }
@@ -220,6 +236,12 @@ fn refined_wrist(features: &Features) -> Option<Point2<f64>> {
     Some(axis.project(w.point))
 }
 
+/// The protrusion's own tip stands in for a fingertip whose distal axis could not be
+/// fitted only if its axis is within 10° of the candidate's distal segment…
+const FALLBACK_TIP_COS: f64 = 0.984_807_753_012_208;
+/// …and the point lies within half a width plus this of the candidate's `p_f3`, px.
+const FALLBACK_TIP_GATE_PX: f64 = 2.0;
+
 struct FingerObservation {
     axes: [Option<LineObs>; 4],
     tip: Option<PointObs>,
@@ -235,11 +257,56 @@ fn line_obs(fit: &LineFit, cfg: &AssembleConfig, extra_rho: f64) -> LineObs {
     }
 }
 
-fn finger_observation(mask: &Mask, p: &Protrusion, m: &FingerMatch, cfg: &AssembleConfig) -> FingerObservation {
+/// What else the best candidate draws near a finger: the other fingers' links and the palm.
+struct Surroundings<'a> {
+    others: Vec<Capsule>,
+    palm: &'a ConvexPolygon,
+}
+
+impl Surroundings<'_> {
+    /// Whether a point of a link of radius `r` at `q` is clear of everything else by `gap` px.
+    fn clear(&self, q: Point2<f64>, r: f64, gap: f64) -> bool {
+        self.palm.distance(q) > r + gap && self.others.iter().all(|c| c.segment_distance(q) > r + c.radius + gap)
+    }
+}
+
+/// The longest stretch of `from → from + dir · len` (sampled every px) whose points are
+/// clear of the rest of the hand, as (start, end) distances along it.
+fn clear_run(
+    around: &Surroundings<'_>,
+    from: Point2<f64>,
+    dir: Vector2<f64>,
+    len: f64,
+    r: f64,
+    gap: f64,
+) -> Option<(f64, f64)> {
+    let samples = (0..=len.floor() as usize).map(|k| k as f64).chain(std::iter::once(len));
+    let mut best: Option<(f64, f64)> = None;
+    let mut start: Option<f64> = None;
+    for s in samples {
+        if around.clear(from + dir * s, r, gap) {
+            let a = *start.get_or_insert(s);
+            if best.is_none_or(|(x, y)| s - a > y - x) {
+                best = Some((a, s));
+            }
+        } else {
+            start = None;
+        }
+    }
+    best.filter(|(a, b)| b > a)
+}
+
+fn finger_observation(
+    mask: &Mask,
+    p: &Protrusion,
+    m: &FingerMatch,
+    around: &Surroundings<'_>,
+    cfg: &AssembleConfig,
+) -> FingerObservation {
     let mut out = FingerObservation { axes: [None; 4], tip: None };
-    // Widths of the links as seen: the protrusion's measured width, in the model's proportions.
-    let distal = m.widths[2].max(1e-9);
-    let width = |j: usize| p.width * m.widths[j - 1] / distal;
+    // The links' widths as the best candidate draws them (the model's widths, scaled to
+    // the protrusions); a merged protrusion's own width would widen the bands.
+    let width = |j: usize| m.widths[j - 1];
     let mut distal_fit: Option<(LineFit, Point2<f64>, Point2<f64>)> = None;
     for j in 1..=3 {
         let (a, b) = (m.joints[j - 1], m.joints[j]);
@@ -253,6 +320,13 @@ fn finger_observation(mask: &Mask, p: &Protrusion, m: &FingerMatch, cfg: &Assemb
         if len < cfg.min_segment_px.max(2.0) {
             continue;
         }
+        // Only the part clear of the other fingers and the palm: where they overlap in the
+        // image, the chords cross both and their midpoints lie between.
+        let Some((s0, s1)) = clear_run(around, from, dir, len, 0.5 * w, cfg.occlusion_clearance_px) else { continue };
+        if s1 - s0 < cfg.min_segment_px.max(2.0) {
+            continue;
+        }
+        let (from, to, reaches_end, len) = (from + dir * s0, from + dir * s1, s1 >= len - 1.0, s1 - s0);
         let Some(fit) = fit_axis_between(mask, from, to, band_half_width(w)) else { continue };
         let fit = fit.oriented(dir);
         if (fit.n as f64) < (cfg.min_chord_density * len).max(3.0)
@@ -261,7 +335,7 @@ fn finger_observation(mask: &Mask, p: &Protrusion, m: &FingerMatch, cfg: &Assemb
             continue;
         }
         out.axes[j] = Some(line_obs(&fit, cfg, 0.0));
-        if j == 3 {
+        if j == 3 && reaches_end {
             distal_fit = Some((fit, from, to));
         }
     }
@@ -274,7 +348,9 @@ fn finger_observation(mask: &Mask, p: &Protrusion, m: &FingerMatch, cfg: &Assemb
             // The protrusion's own tip and axis, if they agree with the candidate's finger.
             let r = 0.5 * p.width;
             let q = p.tip - p.direction() * r;
-            ((q - m.joints[3]).norm() <= 2.0 * p.width + 4.0).then(|| PointObs {
+            let distal = (m.joints[3] - m.joints[2]).try_normalize(1e-9);
+            let aligned = distal.is_some_and(|d| d.dot(&p.direction()) >= FALLBACK_TIP_COS);
+            (aligned && (q - m.joints[3]).norm() <= r + FALLBACK_TIP_GATE_PX).then(|| PointObs {
                 u: q.x,
                 v: q.y,
                 std: Some((2.0 * cfg.position_floor_px).hypot(2.0 * cfg.cap_uncertainty * r)),
@@ -316,10 +392,7 @@ fn tip_from_axis(
         if !mask.contains(start) {
             continue;
         }
-        let (t, stop) = edge_distance(mask, start, d, 4.0 * (len + w) + 8.0);
-        if stop != Stop::Edge {
-            continue;
-        }
+        let Some(t) = ray_end(mask, start, d, 4.0 * (len + w) + 8.0, (0.5 * w).max(1.5)) else { continue };
         centres.push(t - r * (1.0 - o * o).sqrt());
     }
     if centres.len() < 3 {
@@ -331,6 +404,29 @@ fn tip_from_axis(
     let std =
         cfg.position_floor_px.hypot(1.4826 * spread / (centres.len() as f64).sqrt()).hypot(cfg.cap_uncertainty * r);
     Some(PointObs { u: q.x, v: q.y, std: Some(std) })
+}
+
+/// Where the silhouette ends along the ray from `start` (inside) in the unit direction
+/// `dir`: the exit from the last foreground run, gaps of background shorter than
+/// `max_gap` (px; a neck or a pinhole in a thin finger) bridged. `None` if the ray reaches
+/// the image frame or `max_t` still inside, or `start` is background.
+fn ray_end(mask: &Mask, start: Point2<f64>, dir: Vector2<f64>, max_t: f64, max_gap: f64) -> Option<f64> {
+    if !mask.contains(start) {
+        return None;
+    }
+    let mut t = 0.0;
+    loop {
+        let (d, stop) = edge_distance(mask, start + dir * t, dir, max_t - t);
+        if stop != Stop::Edge {
+            return None;
+        }
+        let exit = t + d;
+        let resume = (1..).map(|k| exit + 0.25 * f64::from(k)).take_while(|&s| s <= exit + max_gap);
+        match resume.into_iter().find(|&s| mask.contains(start + dir * s)) {
+            Some(s) if s < max_t => t = s,
+            _ => return Some(exit),
+        }
+    }
 }
 
 fn median(v: &[f64]) -> f64 {

@@ -250,6 +250,19 @@ impl ConvexPolygon {
         true
     }
 
+    /// Distance of `p` from the polygon, px (0 inside or on it).
+    pub fn distance(&self, p: Point2<f64>) -> f64 {
+        let v = self.vertices();
+        match v.len() {
+            0 => f64::INFINITY,
+            1 => (p - v[0]).norm(),
+            _ if v.len() >= 3 && self.contains(p) => 0.0,
+            n => (0..n)
+                .map(|k| Capsule { a: v[k], b: v[(k + 1) % n], radius: 0.0 }.segment_distance(p))
+                .fold(f64::INFINITY, f64::min),
+        }
+    }
+
     fn row_interval(&self, v: f64) -> Option<(f64, f64)> {
         let pts = self.vertices();
         let n = pts.len();

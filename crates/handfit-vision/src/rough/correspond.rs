@@ -5,7 +5,7 @@ use nalgebra::Point2;
 
 use super::RoughConfig;
 use crate::features::Features;
-use crate::render::HandShapes;
+use crate::render::{ConvexPolygon, HandShapes};
 
 /// One finger of the model as the rough stage sees it in the image.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -80,26 +80,38 @@ fn link_distance(v: &FingerMatch, p: Point2<f64>) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Assigns protrusions to fingers: a protrusion can be finger f when its tip lies on f's
-/// rendered links, within `tip_gate · distal width + tip_gate_px` (a curled finger shows
-/// its middle joint as the tip). Each finger takes one protrusion and each protrusion goes
-/// to one finger at most; the assignment with the least total cost wins, a pair costing
-/// its link distance (≥ 0) plus a twentieth of the distance between the protrusion's tip
-/// and the finger's (so that of two protrusions on one finger the one at its tip wins),
-/// an unassigned finger the gate. Exhaustive search — fingers and protrusions are few.
-/// Sets [`FingerMatch::tip_visible`] where the protrusion's tip is the finger's own tip
-/// (within the same gate of it). Returns the number of fingers matched.
-pub(crate) fn correspond(views: &mut [FingerMatch], features: &Features, cfg: &RoughConfig) -> usize {
-    let tips: Vec<Point2<f64>> = features.protrusions.iter().map(|p| p.tip).collect();
-    let gates: Vec<f64> = views.iter().map(|v| cfg.tip_gate * v.widths[2] + cfg.tip_gate_px).collect();
+/// Assigns protrusions to fingers. A protrusion can be finger f when its tip (the contour
+/// point it was found from) lies on f's
+/// rendered links — within `link_gate · distal width + link_gate_px` of them (a curled
+/// finger shows a bent joint as its tip) — and nearer to them than to the rendered palm
+/// (a corner of the palm is not a finger). Each finger takes one protrusion and each
+/// protrusion goes to one finger at most; the assignment with the least total cost wins,
+/// a pair costing its link distance (≥ 0) plus a twentieth of the distance between the
+/// protrusion's tip and the finger's (so that of two protrusions on one finger the one at
+/// its tip wins), an unassigned finger the gate. Exhaustive search — fingers and
+/// protrusions are few. Sets [`FingerMatch::tip_visible`] where the protrusion's tip is the
+/// finger's own tip: within `tip_gate · distal width + tip_gate_px` of it, clear of the
+/// palm. Returns the number of fingers matched.
+pub(crate) fn correspond(
+    views: &mut [FingerMatch],
+    palm: &ConvexPolygon,
+    features: &Features,
+    cfg: &RoughConfig,
+) -> usize {
+    // The contour point each protrusion was found from: always on the outline, where the
+    // axis-based tip of a bent finger may not be.
+    let tips: Vec<Point2<f64>> = features.protrusions.iter().map(|p| features.contour.point(p.tip_index)).collect();
+    let gates: Vec<f64> = views.iter().map(|v| cfg.link_gate * v.widths[2] + cfg.link_gate_px).collect();
+    let palm_distance: Vec<f64> = tips.iter().map(|&t| palm.distance(t)).collect();
     let dist: Vec<Vec<Option<f64>>> = views
         .iter()
         .zip(&gates)
         .map(|(v, &gate)| {
             tips.iter()
-                .map(|&t| {
+                .zip(&palm_distance)
+                .map(|(&t, &dp)| {
                     let d = link_distance(v, t);
-                    (d <= gate).then(|| d.max(0.0) + 0.05 * (t - v.tip).norm())
+                    (d <= gate && d < dp).then(|| d.max(0.0) + 0.05 * (t - v.tip).norm())
                 })
                 .collect()
         })
@@ -109,7 +121,8 @@ pub(crate) fn correspond(views: &mut [FingerMatch], features: &Features, cfg: &R
     let mut used = vec![false; tips.len()];
     search(0, 0.0, &dist, &gates, &mut used, &mut current, &mut best);
     let mut matched = 0;
-    for ((v, k), gate) in views.iter_mut().zip(best.1).zip(gates) {
+    for (v, k) in views.iter_mut().zip(best.1) {
+        let gate = cfg.tip_gate * v.widths[2] + cfg.tip_gate_px;
         v.protrusion = k;
         v.tip_distance = k.map(|k| (tips[k] - v.tip).norm());
         v.tip_visible = v.clear_of_palm && v.tip_distance.is_some_and(|d| d <= gate);

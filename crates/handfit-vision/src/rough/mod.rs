@@ -22,9 +22,10 @@
 //! 4. **Refinement** of the best candidates: a compass search along the principal axes,
 //!    steps from [`RoughConfig::refine_start`] σ halved down to [`RoughConfig::refine_end`] σ,
 //!    at most [`RoughConfig::max_evaluations`] renderings in all.
-//! 5. **Correspondence** of the best: each finger whose rendered tip is clear of the palm
-//!    takes the nearest protrusion tip within a gate (one protrusion per finger, least
-//!    total distance); its cut points are the candidate's projected joints.
+//! 5. **Correspondence** of the best: a protrusion whose tip lies on a finger's rendered
+//!    links (within a gate, nearer to them than to the palm) can be that finger; one
+//!    protrusion per finger, least total cost; the finger's cut points are the
+//!    candidate's projected joints.
 
 mod correspond;
 mod score;
@@ -75,8 +76,14 @@ pub struct RoughConfig {
     pub refine_end: f64,
     /// Most renderings per frame, generation and refinement together (default 1500).
     pub max_evaluations: usize,
-    /// Correspondence gate: a protrusion tip within `tip_gate` × the finger's rendered
-    /// distal width + `tip_gate_px` of the candidate's tip can be that finger (default 1.5).
+    /// Correspondence gate: a protrusion whose tip lies within `link_gate` × the finger's
+    /// rendered distal width + `link_gate_px` of a candidate finger's links (and nearer to
+    /// them than to the palm) can be that finger (default 0.5).
+    pub link_gate: f64,
+    /// See [`RoughConfig::link_gate`], px (default 5).
+    pub link_gate_px: f64,
+    /// A matched protrusion's tip is the finger's tip (not a bent joint) within `tip_gate`
+    /// × the rendered distal width + `tip_gate_px` of the candidate's tip (default 1.5).
     pub tip_gate: f64,
     /// See [`RoughConfig::tip_gate`], px (default 6).
     pub tip_gate_px: f64,
@@ -100,6 +107,8 @@ impl Default for RoughConfig {
             refine_start: 2.0,
             refine_end: 0.1,
             max_evaluations: 1500,
+            link_gate: 0.5,
+            link_gate_px: 5.0,
             tip_gate: 1.5,
             tip_gate_px: 6.0,
             adapt_widths: true,
@@ -124,6 +133,8 @@ impl RoughConfig {
             ("fold_step", self.fold_step),
             ("abduction_step", self.abduction_step),
             ("prior_weight", self.prior_weight),
+            ("link_gate", self.link_gate),
+            ("link_gate_px", self.link_gate_px),
             ("tip_gate", self.tip_gate),
             ("tip_gate_px", self.tip_gate_px),
         ] {
@@ -240,8 +251,9 @@ pub fn rough_pose(
         None => workspace.scorer.insert(Scorer::new(mask, cut)),
     };
     let unit = RenderConfig::default();
-    let mut views = correspond::finger_views(model, &HandShapes::from_geometry(model, first, &unit));
-    correspond::correspond(&mut views, features, config);
+    let shapes0 = HandShapes::from_geometry(model, first, &unit);
+    let mut views = correspond::finger_views(model, &shapes0);
+    correspond::correspond(&mut views, &shapes0.palm, features, config);
     let width_scale = if config.adapt_widths { width_scale(&views, features) } else { 1.0 };
     let render = RenderConfig { forearm: None, width_scale };
     let basis = Basis::new(&layout, mean, cov, config.search_shape);
@@ -302,7 +314,7 @@ pub fn rough_pose(
         .map_err(|source| VisionError::Core { context: "rough pose: the best candidate", source })?;
     let shapes = HandShapes::from_geometry(model, best_geometry, &render);
     let mut fingers = correspond::finger_views(model, &shapes);
-    correspond::correspond(&mut fingers, features, config);
+    correspond::correspond(&mut fingers, &shapes.palm, features, config);
     log::debug!(
         "rough: {} evaluations, best IoU {:.4}, cost {:.1}, correspondence {:?}",
         evaluations,
