@@ -7,3 +7,4 @@ mod common;
 mod consistency;
 mod paper;
 mod soak;
+mod vision_e2e;

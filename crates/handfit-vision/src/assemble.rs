@@ -1,7 +1,9 @@
 //! Observation assembly (DESIGN §4, §8): from the features and the rough stage's
 //! correspondence to the observation record the tracker consumes.
 //!
-//! - **Wrist**: the forearm narrowing (std [`AssembleConfig::wrist_std_px`]); a wrist
+//! - **Wrist**: the forearm narrowing moved across onto the forearm's centre line and
+//!   along by the best candidate's slant of the palm's wrist end (the silhouette narrows
+//!   where the end face ends, not at its centre `t`), std [`AssembleConfig::wrist_std_px`]; a wrist
 //!   placed at the border cut or by the no-forearm fallback is only used when its std is
 //!   configured ([`AssembleConfig::border_cut_wrist_std_px`],
 //!   [`AssembleConfig::fallback_wrist_std_px`]).
@@ -22,10 +24,12 @@
 //!   width (a neck or a pinhole in a thin, noisy finger). Without a distal fit: the
 //!   protrusion's tip moved back by half its width along its axis, if that axis agrees
 //!   with the candidate's distal segment and the point with its `p_f3`.
-//! - **Palm lines**: the fitted palm edges, each assigned to e = 0 / e = 1 by comparing
-//!   it with the best candidate's projected palm edges; the silhouette's edge is the
-//!   outline of the box (its y = ±d/2 edge, whichever is outside), so it is moved inward
-//!   onto the mid-plane edge by the candidate's own outline-to-mid-plane offset.
+//! - **Palm lines**: the silhouette's outline along each of the best candidate's projected
+//!   palm edges (e = 0 / e = 1 by that comparison): the contour points near the
+//!   candidate's outline edge, clear of its fingers, robustly fitted. The silhouette's
+//!   edge is the outline of the box (its y = ±d/2 edge, whichever is outside), so the line
+//!   is moved inward onto the mid-plane edge by the candidate's own outline-to-mid-plane
+//!   offset.
 //!
 //! Standard deviations: fit σ × [`AssembleConfig::sigma_factor`] combined in quadrature
 //! with a floor per kind, plus the uncertainty of each model-based correction.
@@ -60,6 +64,10 @@ pub struct AssembleConfig {
     pub occlusion_clearance_px: f64,
     /// Largest angle between a fitted segment axis and the candidate's, rad (default 25°).
     pub max_axis_deviation: f64,
+    /// A fitted segment is kept only if the chords across it are this range × its width…
+    pub limb_width_range: [f64; 2],
+    /// …at this fraction of the px along it at least (default 0.7; range default [0.6, 1.5]).
+    pub limb_support: f64,
     /// Factor on the fits' standard deviations (default 1.5: chord midpoints of one
     /// outline are not independent).
     pub sigma_factor: f64,
@@ -74,14 +82,32 @@ pub struct AssembleConfig {
     pub cap_uncertainty: f64,
     /// Std of a wrist found at the forearm narrowing, px (default 1.5).
     pub wrist_std_px: f64,
+    /// Fraction of the candidate's narrowing-to-wrist correction applied (default 0). The
+    /// correction comes from the tracker's own belief (the prediction's palm slant): applied
+    /// in full, an error in that belief moves the wrist observation with it, which then
+    /// confirms the belief — measured in the end-to-end test, a slant error fed back this
+    /// way let the wrist drift by 8 px. By default the silhouette's narrowing is reported as
+    /// it is and the correction only widens its std.
+    pub wrist_correction: f64,
+    /// Std added per px of the candidate's correction (default 0.5).
+    pub wrist_correction_uncertainty: f64,
+    /// Largest narrowing-to-wrist correction, × the wrist's width; a larger one leaves the
+    /// wrist out (default 0.2).
+    pub wrist_correction_cap: f64,
     /// Std of a wrist placed at the border cut, px; `None` leaves it out (default 6).
     pub border_cut_wrist_std_px: Option<f64>,
     /// Std of the no-forearm fallback wrist, px; `None` leaves it out (default).
     pub fallback_wrist_std_px: Option<f64>,
-    /// A palm edge is assigned to a candidate edge within this angle, rad (default 20°)…
+    /// A palm line is kept within this angle of the candidate's edge, rad (default 20°)…
     pub palm_line_gate: f64,
-    /// …and this distance of its ends from the candidate's outline, px (default 10).
+    /// …and fitted to the contour points within this distance of the candidate's
+    /// outline, px (default 6).
     pub palm_line_gate_px: f64,
+    /// A palm line is kept only if one of the features' palm edges (found without the
+    /// model) lies within this angle of it, rad (default 10°)…
+    pub palm_line_agreement: f64,
+    /// …with both its ends within this distance of it, px (default 5).
+    pub palm_line_agreement_px: f64,
     /// Relative std of the outline-to-mid-plane correction of the palm lines (default 0.3).
     pub palm_correction_uncertainty: f64,
 }
@@ -94,16 +120,23 @@ impl Default for AssembleConfig {
             min_chord_density: 0.5,
             occlusion_clearance_px: 1.5,
             max_axis_deviation: 25f64.to_radians(),
+            limb_width_range: [0.6, 1.5],
+            limb_support: 0.7,
             sigma_factor: 1.5,
             position_floor_px: 0.5,
             angle_floor: 0.005,
             offset_floor_px: 0.5,
             cap_uncertainty: 0.15,
             wrist_std_px: 1.5,
+            wrist_correction: 0.0,
+            wrist_correction_uncertainty: 0.5,
+            wrist_correction_cap: 0.2,
             border_cut_wrist_std_px: Some(6.0),
             fallback_wrist_std_px: None,
             palm_line_gate: 20f64.to_radians(),
-            palm_line_gate_px: 10.0,
+            palm_line_gate_px: 6.0,
+            palm_line_agreement: 10f64.to_radians(),
+            palm_line_agreement_px: 5.0,
             palm_correction_uncertainty: 0.3,
         }
     }
@@ -121,10 +154,16 @@ impl AssembleConfig {
             ("min_chord_density", self.min_chord_density),
             ("occlusion_clearance_px", self.occlusion_clearance_px),
             ("max_axis_deviation", self.max_axis_deviation),
+            ("limb_support", self.limb_support),
             ("cap_uncertainty", self.cap_uncertainty),
+            ("wrist_correction", self.wrist_correction),
+            ("wrist_correction_uncertainty", self.wrist_correction_uncertainty),
+            ("wrist_correction_cap", self.wrist_correction_cap),
             ("palm_line_gate", self.palm_line_gate),
             ("palm_line_gate_px", self.palm_line_gate_px),
             ("palm_correction_uncertainty", self.palm_correction_uncertainty),
+            ("palm_line_agreement", self.palm_line_agreement),
+            ("palm_line_agreement_px", self.palm_line_agreement_px),
         ];
         for (field, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -134,6 +173,14 @@ impl AssembleConfig {
                     reason: "must be finite and >= 0",
                 });
             }
+        }
+        let [lo, hi] = self.limb_width_range;
+        if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo < hi) {
+            return Err(VisionError::InvalidConfig {
+                field: "limb_width_range",
+                value: format!("[{lo}, {hi}]"),
+                reason: "need 0 <= low < high, finite",
+            });
         }
         let positive = [
             ("sigma_factor", Some(self.sigma_factor)),
@@ -186,12 +233,18 @@ pub fn observation_from_features(
             WristSource::BorderCut => config.border_cut_wrist_std_px,
             WristSource::OppositeFingers => config.fallback_wrist_std_px,
         }?;
-        let p = if w.source == WristSource::ForearmNarrowing {
-            refined_wrist(features).unwrap_or(w.point)
-        } else {
-            w.point
-        };
-        Some(PointObs { u: p.x, v: p.y, std: Some(std) })
+        if w.source != WristSource::ForearmNarrowing {
+            return Some(PointObs { u: w.point.x, v: w.point.y, std: Some(std) });
+        }
+        let (shift, ext) = wrist_correction(&best);
+        // A candidate far off could suggest a large slant; beyond the cap the narrowing is
+        // not trusted at all.
+        let cap = config.wrist_correction_cap * w.width.unwrap_or(0.0);
+        if ext > cap {
+            return None;
+        }
+        let p = refined_wrist(features).unwrap_or(w.point) + shift * config.wrist_correction;
+        Some(PointObs { u: p.x, v: p.y, std: Some(std.hypot(config.wrist_correction_uncertainty * ext)) })
     });
     let shapes =
         HandShapes::from_geometry(model, best.clone(), &RenderConfig { forearm: None, width_scale: rough.width_scale });
@@ -205,7 +258,8 @@ pub fn observation_from_features(
         obs.axes[f] = finger.axes;
         obs.joints[f][3] = finger.tip;
     }
-    obs.palm_lines = palm_lines(features, &best, config);
+    let all_links: Vec<Capsule> = shapes.links.iter().flatten().copied().collect();
+    obs.palm_lines = palm_lines(features, &best, &all_links, config);
     Ok(obs)
 }
 
@@ -241,6 +295,18 @@ fn refined_wrist(features: &Features) -> Option<Point2<f64>> {
 const FALLBACK_TIP_COS: f64 = 0.984_807_753_012_208;
 /// …and the point lies within half a width plus this of the candidate's `p_f3`, px.
 const FALLBACK_TIP_GATE_PX: f64 = 2.0;
+
+/// The silhouette narrows where the palm box's wrist end (the face x = 0) ends on the
+/// forearm side, which is behind the wrist point `t` (the face's centre) whenever the face
+/// is seen at a slant. The best candidate's face corners tell by how much: the shift (along
+/// the projected hand x axis, toward the knuckles) that puts the narrowing back on `t`,
+/// and its length, px.
+fn wrist_correction(g: &HandGeometry) -> (Vector2<f64>, f64) {
+    let x_img = (g.palm_edges[0][1] + g.palm_edges[1][1] - g.palm_edges[0][0] - g.palm_edges[1][0]) * 0.5;
+    let Some(x) = x_img.try_normalize(1e-9) else { return (Vector2::zeros(), 0.0) };
+    let ext = g.palm_corners[..4].iter().map(|c| (g.wrist - c).dot(&x)).fold(0.0, f64::max);
+    (x * ext, ext)
+}
 
 struct FingerObservation {
     axes: [Option<LineObs>; 4],
@@ -331,6 +397,7 @@ fn finger_observation(
         let fit = fit.oriented(dir);
         if (fit.n as f64) < (cfg.min_chord_density * len).max(3.0)
             || wrap_angle(fit.alpha - dir.y.atan2(dir.x)).abs() > cfg.max_axis_deviation
+            || !is_limb(mask, &fit, from, to, w, cfg)
         {
             continue;
         }
@@ -358,6 +425,33 @@ fn finger_observation(
         }
     };
     out
+}
+
+/// Whether the silhouette along the fitted axis really is a link of width `w`: at every px
+/// between the projections of `from` and `to`, the chord across the axis (searched up to
+/// 1.5 w + 2 px each way) must exist, lie within [`AssembleConfig::limb_width_range`] × w
+/// and have its midpoint within a third of `w` of the axis — at [`AssembleConfig::limb_support`]
+/// of the stations at least. A band that caught a neighbour's edge, a palm corner or a
+/// finger the candidate put in the wrong place fails.
+fn is_limb(mask: &Mask, fit: &LineFit, from: Point2<f64>, to: Point2<f64>, w: f64, cfg: &AssembleConfig) -> bool {
+    let d = fit.direction();
+    let n = perp(d);
+    let (a, b) = (fit.project(from), fit.project(to));
+    let len = (b - a).norm();
+    let stations = len.floor() as usize;
+    if stations == 0 {
+        return false;
+    }
+    let [lo, hi] = cfg.limb_width_range;
+    let good = (0..stations)
+        .filter(|&k| {
+            let q = a + d * (k as f64 + 0.5);
+            cross_section(mask, q, n, 1.5 * w + 2.0, 0.0).is_some_and(|c| {
+                !c.clipped && c.width >= lo * w && c.width <= hi * w && (c.centre - q).norm() <= w / 3.0
+            })
+        })
+        .count();
+    good as f64 >= cfg.limb_support * stations as f64
 }
 
 /// `p_f3` from the distal axis: rays parallel to the axis through the cap (module docs).
@@ -462,6 +556,10 @@ struct CandidateEdge {
     offset: f64,
     /// The outline line.
     outline: LineParams,
+    /// The outline edge's wrist end…
+    from: Point2<f64>,
+    /// …and knuckle end.
+    to: Point2<f64>,
 }
 
 fn candidate_edges(g: &HandGeometry) -> [CandidateEdge; 2] {
@@ -480,56 +578,93 @@ fn candidate_edges(g: &HandGeometry) -> [CandidateEdge; 2] {
         let offsets = [0usize, 2].map(|iy| outward.dot(&((c[iy + iz] + c[4 + iy + iz]) * 0.5 - mid_point)));
         let (k, offset) = if offsets[0] >= offsets[1] { (0, offsets[0]) } else { (2, offsets[1]) };
         let outline = LineParams::through(Point2::from(c[k + iz]), u);
-        CandidateEdge { outward, offset: offset.max(0.0), outline }
+        CandidateEdge {
+            outward,
+            offset: offset.max(0.0),
+            outline,
+            from: Point2::from(c[k + iz]),
+            to: Point2::from(c[4 + k + iz]),
+        }
     };
     [edge(0), edge(1)]
 }
 
-fn palm_lines(features: &Features, g: &HandGeometry, cfg: &AssembleConfig) -> [Option<LineObs>; 2] {
+/// Fewest contour points of a palm edge, and the least fraction of the edge's length
+/// they must cover.
+const PALM_EDGE_MIN_POINTS: usize = 8;
+const PALM_EDGE_MIN_COVER: f64 = 0.3;
+
+/// The palm lines: for each side e of the best candidate, the contour points within
+/// [`AssembleConfig::palm_line_gate_px`] of its outline edge, between 10 % and 90 % of the
+/// edge's length, off the image frame and clear of every candidate finger by
+/// [`AssembleConfig::occlusion_clearance_px`] (a finger lying along the palm's side is
+/// not the palm); a total-least-squares line through them, refitted twice without the
+/// points beyond 2.5 robust standard deviations (at least 1 px). Contour pixels' centres
+/// lie inside the outline by half a pixel's extent across it, (|u_x| + |u_y|)/2; the line
+/// is moved out by that, then in onto the mid-plane by the candidate's outline offset.
+fn palm_lines(features: &Features, g: &HandGeometry, links: &[Capsule], cfg: &AssembleConfig) -> [Option<LineObs>; 2] {
     let cands = candidate_edges(g);
-    let edges = &features.palm_edges;
-    // cost[i][e]: feature edge i as candidate side e, if within the gates.
-    let cost = |i: usize, e: usize| -> Option<f64> {
-        let fe = edges.get(i)?;
-        let c = &cands[e];
-        let angle = wrap_angle(fe.line.alpha - c.outline.alpha).abs();
-        let off = c.outline.signed_distance(fe.from).abs().max(c.outline.signed_distance(fe.to).abs());
-        (angle <= cfg.palm_line_gate && off <= cfg.palm_line_gate_px)
-            .then(|| angle / cfg.palm_line_gate.max(1e-9) + off / cfg.palm_line_gate_px.max(1e-9))
-    };
-    let mut best: (f64, [Option<usize>; 2]) = (f64::INFINITY, [None, None]);
-    let options = [None, Some(0), Some(1)];
-    for a in options {
-        for b in options {
-            if a.is_some() && a == b {
-                continue;
-            }
-            let mut total = 0.0;
-            let mut ok = true;
-            for (e, i) in [(0, a), (1, b)] {
-                match i {
-                    Some(i) => match cost(i, e) {
-                        Some(c) => total += c,
-                        None => ok = false,
-                    },
-                    None => total += 2.0,
-                }
-            }
-            if ok && total < best.0 {
-                best = (total, [a, b]);
-            }
-        }
-    }
+    let contour = &features.contour;
+    let (w, h) = (features.width as i32, features.height as i32);
     let mut out = [None, None];
-    for (e, i) in best.1.iter().enumerate() {
-        let Some(fe) = i.and_then(|i| edges.get(i)) else { continue };
-        let c = &cands[e];
-        // Move the outline inward onto the mid-plane: ρ' = ρ − δ (n_α · outward).
-        let n_alpha = Vector2::new(fe.line.alpha.sin(), -fe.line.alpha.cos());
-        let shift = c.offset * n_alpha.dot(&c.outward);
-        let mut line = line_obs(&fe.line, cfg, cfg.palm_correction_uncertainty * c.offset);
-        line.rho -= shift;
+    for (e, c) in cands.iter().enumerate() {
+        let Some(u) = (c.to - c.from).try_normalize(1e-9) else { continue };
+        let len = (c.to - c.from).norm();
+        let pts: Vec<Point2<f64>> = contour
+            .pixels()
+            .iter()
+            .filter(|px| px.i > 0 && px.j > 0 && px.i < w - 1 && px.j < h - 1)
+            .map(|px| px.centre())
+            .filter(|&p| {
+                let t = (p - c.from).dot(&u);
+                (0.1 * len..=0.9 * len).contains(&t)
+                    && c.outline.signed_distance(p).abs() <= cfg.palm_line_gate_px
+                    && links.iter().all(|l| l.segment_distance(p) > l.radius + cfg.occlusion_clearance_px)
+            })
+            .collect();
+        if pts.len() < PALM_EDGE_MIN_POINTS {
+            continue;
+        }
+        let Some(fit) = robust_line(&pts, u) else { continue };
+        if wrap_angle(fit.alpha - c.outline.alpha).abs() > cfg.palm_line_gate
+            || fit.spread * 12f64.sqrt() < PALM_EDGE_MIN_COVER * len
+        {
+            continue;
+        }
+        // The brief's check, independent of the candidate: a palm edge of the features
+        // (fitted without the model) must lie along the same line.
+        let agrees = features.palm_edges.iter().any(|fe| {
+            let l = fit.params();
+            wrap_angle(fe.line.alpha - fit.alpha).abs() <= cfg.palm_line_agreement
+                && l.signed_distance(fe.from).abs().max(l.signed_distance(fe.to).abs()) <= cfg.palm_line_agreement_px
+        });
+        if !agrees {
+            continue;
+        }
+        let n_alpha = Vector2::new(fit.alpha.sin(), -fit.alpha.cos());
+        let pixel = 0.5 * (u.x.abs() + u.y.abs());
+        let mut line = line_obs(&fit, cfg, cfg.palm_correction_uncertainty * c.offset);
+        line.rho += (pixel - c.offset) * n_alpha.dot(&c.outward);
         out[e] = Some(line);
     }
     out
+}
+
+/// Total-least-squares line through `pts` directed along `dir`, refitted twice without the
+/// points farther than 2.5 robust standard deviations (1.4826 · median |residual|, at
+/// least 1 px).
+fn robust_line(pts: &[Point2<f64>], dir: Vector2<f64>) -> Option<LineFit> {
+    let mut line = crate::fit::fit_line(pts, crate::features::QUANTISATION_SIGMA_PX)?.oriented(dir);
+    let mut kept = pts.len();
+    for _ in 0..2 {
+        let residuals: Vec<f64> = pts.iter().map(|&p| line.params().signed_distance(p).abs()).collect();
+        let limit = (2.5 * 1.4826 * median(&residuals)).max(1.0);
+        let next: Vec<Point2<f64>> = pts.iter().zip(&residuals).filter(|(_, &r)| r <= limit).map(|(&p, _)| p).collect();
+        if next.len() < PALM_EDGE_MIN_POINTS || next.len() == kept {
+            break;
+        }
+        kept = next.len();
+        line = crate::fit::fit_line(&next, crate::features::QUANTISATION_SIGMA_PX)?.oriented(dir);
+    }
+    Some(line)
 }

@@ -10,7 +10,9 @@
 //! maximum is printed), finger correspondence right on ≥ 95 % of frames.
 //!
 //! `cargo test -p handfit-vision --test rendered_sequences -- --nocapture` prints the
-//! figures; `DUMP_DIR=/tmp/frames` also writes each frame as a PNG.
+//! figures; `DUMP_DIR=/tmp/frames` also writes each frame as a PNG, and `PRINT_TIPS`,
+//! `PRINT_AXES`, `PRINT_CORR`, `PRINT_WRIST` print the frames with large errors.
+//! `entry_biases` (ignored) prints every entry kind's signed error and z-score.
 
 mod common;
 
@@ -186,7 +188,7 @@ fn run(seq: &Sequence) -> Stats {
         let mut ok = true;
         for f in 0..l.fingers() {
             let got = rough.correspondence.fingers[f].protrusion;
-            let owns = owner.iter().any(|&o| o == Some(f));
+            let owns = owner.contains(&Some(f));
             stats.fingers_expected += usize::from(owns);
             stats.fingers_seen += usize::from(got.is_some());
             ok &= match got {
@@ -368,148 +370,101 @@ fn five_finger_degraded() {
     s.assert_thresholds(seq.name);
 }
 
+/// Signed errors (biases) and z-scores of every observed entry on the end-to-end sequence.
 #[test]
 #[ignore = "diagnostics"]
-fn debug_frames() {
-    let seq = two_finger("dbg", None, false, 1);
+fn entry_biases() {
+    use handfit_vision::fit::LineParams;
+    let mut seq = two_finger("bias", None, false, 7);
+    if std::env::var_os("DEGRADED").is_some() {
+        seq.damage = degraded(21);
+    }
     let model = &seq.model;
     let l = model.layout();
     let motion = upright_motion(320, 240, model, &seq.shape, seq.roll_deg);
-    let sim = Simulator::new(
-        model,
-        &seq.sim_constraints,
-        &seq.shape,
-        SimConfig { seed: seq.seed, motion, ..SimConfig::default() },
-    )
-    .expect("simulator");
+    let sim =
+        Simulator::new(model, &seq.sim_constraints, &seq.shape, SimConfig { seed: 7, motion, ..SimConfig::default() })
+            .unwrap();
     let frames = SyntheticSequence::new(
         model.clone(),
         sim,
         SyntheticConfig { width: 320, height: 240, render: seq.render, damage: seq.damage },
     )
-    .expect("seq");
+    .unwrap();
     let cov = prediction_cov(model);
     let sd: Vec<f64> = (0..l.dim()).map(|i| cov[(i, i)].sqrt()).collect();
-    let mut rng = SplitMix64::new(seq.seed ^ 0x5151);
+    let mut rng = SplitMix64::new(99);
     let mut ws = RoughWorkspace::default();
+    let mut acc: std::collections::BTreeMap<String, Vec<(f64, f64)>> = Default::default();
+    let mut push = |k: String, e: f64, std: f64| acc.entry(k).or_default().push((e, e / std));
     for frame in frames.frames(60) {
         let frame = frame.unwrap();
+        if let Some(dir) = std::env::var_os("DUMP_DIR") {
+            let path = std::path::Path::new(&dir).join(format!("bias_{:03}.png", frame.frame));
+            std::fs::write(path, png_from_mask(&frame.mask).unwrap()).unwrap();
+        }
         let truth = &frame.truth;
         let mean = DVector::from_iterator(l.dim(), (0..l.dim()).map(|i| truth[i] + sd[i] * gaussian(&mut rng)));
         let features = features_from_mask(&frame.mask, &FeatureConfig::default()).unwrap();
         let rough = rough_pose(&frame.mask, &features, model, &mean, &cov, &RoughConfig::default(), &mut ws).unwrap();
-        let t = rough_pose(
-            &frame.mask,
-            &features,
-            model,
-            truth,
-            &cov,
-            &RoughConfig { max_evaluations: 1, ..RoughConfig::default() },
-            &mut ws,
-        )
-        .unwrap();
         let obs = observation_from_features(&frame.mask, &features, model, &rough, &AssembleConfig::default()).unwrap();
-        let exact = project(model, truth.as_slice()).unwrap();
-        let tips: Vec<String> = (0..2)
-            .map(|f| match (obs.joints[f][3], exact.joints[f][3]) {
-                (Some(o), Some(e)) => format!("{:.1}", (o.u - e.u).hypot(o.v - e.v)),
-                _ => "-".into(),
-            })
-            .collect();
-        let shapes = HandShapes::new(model, truth.as_slice(), &seq.render).unwrap();
-        let owner: Vec<String> = features
-            .protrusions
-            .iter()
-            .map(|pr| {
-                (0..2)
-                    .map(|f| {
-                        format!(
-                            "{:.1}",
-                            shapes.links[f]
-                                .iter()
-                                .map(|c| c.segment_distance(pr.tip) - c.radius)
-                                .fold(f64::INFINITY, f64::min)
-                        )
-                    })
-                    .collect::<Vec<_>>()
-                    .join("/")
-            })
-            .collect();
-        println!(
-            "   owner dists {:?} tipvis {:?} prot tips {:?}",
-            owner,
-            rough.correspondence.fingers.iter().map(|f| f.tip_visible).collect::<Vec<_>>(),
-            features.protrusions.iter().map(|p| (p.tip.x.round(), p.tip.y.round(), p.width)).collect::<Vec<_>>()
-        );
-        {
-            let g = &shapes.geometry;
-            let x_img = (g.palm_edges[0][1] + g.palm_edges[1][1] - g.palm_edges[0][0] - g.palm_edges[1][0]) * 0.5;
-            let away = -x_img.normalize();
-            let e = g.palm_corners[..4].iter().map(|c| (c - g.wrist).dot(&away)).fold(0.0, f64::max);
-            let e8 = g.palm_corners.iter().map(|c| (c - g.wrist).dot(&away)).fold(0.0, f64::max);
-            if let Some(w) = features.wrist {
-                let cand = handfit_vision::render::render_silhouette_with(
-                    model,
-                    rough.best().state.as_slice(),
-                    320,
-                    240,
-                    &RenderConfig::with_forearm(),
-                )
-                .unwrap();
-                let cf = features_from_mask(&cand, &FeatureConfig::default()).unwrap();
-                let ct = nalgebra::Vector2::new(rough.best().state[0], rough.best().state[1]);
-                let corrected = cf.wrist.map(|cw| w.point.coords - (cw.point.coords - ct));
-                let cand_t_err = (ct - g.wrist).norm();
-                println!(
-                    "   raw err {:.2} corrected err {:?} cand t err {:.2}",
-                    (w.point.coords - g.wrist).norm(),
-                    corrected.map(|c| format!("{:.2}", (c - g.wrist).norm())),
-                    cand_t_err
+        let g = handfit_core::geometry::HandGeometry::from_state(model, truth.as_slice()).unwrap();
+        let x_img =
+            ((g.palm_edges[0][1] + g.palm_edges[1][1] - g.palm_edges[0][0] - g.palm_edges[1][0]) * 0.5).normalize();
+        if let Some(w) = obs.wrist {
+            let d = nalgebra::Vector2::new(w.u, w.v) - g.wrist;
+            push("wrist along".into(), d.dot(&x_img), w.std.unwrap());
+            push("wrist across".into(), d.dot(&nalgebra::Vector2::new(-x_img.y, x_img.x)), w.std.unwrap());
+        }
+        for f in 0..2 {
+            let p = g.joints[f];
+            if let Some(t) = obs.joints[f][3] {
+                let d3 = (p[3] - p[2]).normalize();
+                let d = nalgebra::Vector2::new(t.u, t.v) - p[3];
+                push(format!("tip along f{f}"), d.dot(&d3), t.std.unwrap());
+                push(format!("tip across f{f}"), d.dot(&nalgebra::Vector2::new(-d3.y, d3.x)), t.std.unwrap());
+            }
+            for j in 1..=3 {
+                if let Some(a) = obs.axes[f][j] {
+                    let truth_line = LineParams::through(nalgebra::Point2::from(p[j]), p[j] - p[j - 1]);
+                    push(
+                        format!("axis{j} alpha"),
+                        wrap_angle(a.alpha - truth_line.alpha).to_degrees(),
+                        a.std_alpha.unwrap().to_degrees(),
+                    );
+                    let line = LineParams { alpha: a.alpha, rho: a.rho };
+                    push(
+                        format!("axis{j} offset@p{j}"),
+                        line.signed_distance(nalgebra::Point2::from(p[j])),
+                        a.std_rho.unwrap(),
+                    );
+                }
+            }
+        }
+        for e in 0..2 {
+            if let Some(pl) = obs.palm_lines[e] {
+                let [a, b] = g.palm_edges[e];
+                let truth_line = LineParams::through(nalgebra::Point2::from(a), b - a);
+                push(
+                    format!("palm{e} alpha"),
+                    wrap_angle(pl.alpha - truth_line.alpha).to_degrees(),
+                    pl.std_alpha.unwrap().to_degrees(),
                 );
-                let d = w.point.coords - g.wrist;
-                println!(
-                    "   wrist along {:.2} across {:.2} | face ext {:.2} all {:.2}",
-                    d.dot(&away),
-                    d.dot(&nalgebra::Vector2::new(-away.y, away.x)),
-                    e,
-                    e8
+                let line = LineParams { alpha: pl.alpha, rho: pl.rho };
+                push(
+                    format!("palm{e} offset@mid"),
+                    line.signed_distance(nalgebra::Point2::from((a + b) * 0.5)),
+                    pl.std_rho.unwrap(),
                 );
             }
         }
-        let bj = HandShapes::new(model, rough.best().state.as_slice(), &RenderConfig::default()).unwrap();
-        let tj = HandShapes::new(model, truth.as_slice(), &RenderConfig::default()).unwrap();
-        let joint_err: Vec<String> = (0..2)
-            .map(|f| {
-                (0..4)
-                    .map(|j| format!("{:.1}", (bj.geometry.joints[f][j] - tj.geometry.joints[f][j]).norm()))
-                    .collect::<Vec<_>>()
-                    .join(",")
-            })
-            .collect();
-        println!(
-            "frame {:2}: best IoU {:.4} cost {:.0} (prior {:.1}) | truth IoU {:.4} cost {:.0} | evals {} ws {:.2} | prot {} corr {:?} | tips {:?} | joint err {:?} | wrist {:?} vs ({:.1},{:.1}) theta {:?}",
-            frame.frame, rough.best().score, rough.best().cost, rough.best().prior_distance2, t.best().score, t.best().cost, rough.evaluations, rough.width_scale,
-            features.protrusions.len(), rough.correspondence.protrusions(), tips, joint_err,
-            features.wrist.map(|w| (w.point.x, w.point.y, w.source)), truth[0], truth[1],
-            (0..2).map(|f| (0..4).map(|j| format!("{:.0}", truth[l.theta(f, j)].to_degrees())).collect::<Vec<_>>().join("/")).collect::<Vec<_>>(),
-        );
     }
-}
-
-#[test]
-#[ignore = "diagnostics"]
-fn debug_wrist_profile() {
-    let path = std::env::var("FRAME").unwrap();
-    let mask = handfit_vision::load_silhouette(&path, &handfit_vision::MaskConfig::default()).unwrap();
-    let f = features_from_mask(&mask, &FeatureConfig::default()).unwrap();
-    println!("wrist {:?}", f.wrist);
-    println!("palm {:?}", f.palm);
-    let fa = f.forearm.unwrap();
-    println!("entry {:?} cut {}", fa.entry, fa.cut_width);
-    for c in &fa.profile {
-        println!(
-            "s {:5.1} centre ({:6.2}, {:6.2}) width {:6.2} clip {} frame {}",
-            c.s, c.centre.x, c.centre.y, c.width, c.clipped, c.at_frame
-        );
+    for (k, v) in &acc {
+        let n = v.len() as f64;
+        let mean = v.iter().map(|x| x.0).sum::<f64>() / n;
+        let rms = (v.iter().map(|x| x.0 * x.0).sum::<f64>() / n).sqrt();
+        let zrms = (v.iter().map(|x| x.1 * x.1).sum::<f64>() / n).sqrt();
+        let zmean = v.iter().map(|x| x.1).sum::<f64>() / n;
+        println!("{k:<18} n {:3}  mean {mean:+.3}  rms {rms:.3}  z mean {zmean:+.2} z rms {zrms:.2}", v.len());
     }
 }
