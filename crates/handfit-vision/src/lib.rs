@@ -17,6 +17,17 @@
 //!    total-least-squares axis (α, ρ) with its uncertainty) and the [`PalmEdge`]s.
 //!    [`fit_axis_between`] fits the axis of the silhouette between any two points, for
 //!    per-segment finger axes once the segments' cut points are known.
+//! 4. [`rough::rough_pose`]: from the tracker's prediction, candidate poses rendered and
+//!    matched against the silhouette; the best fixes which protrusion is which finger and
+//!    where each finger is cut into segments ([`rough::Correspondence`]).
+//! 5. [`assemble::observation_from_features`]: the observation record of DESIGN §4
+//!    (wrist, fingertips, per-segment axes, palm lines) with per-entry stds; what is not
+//!    found is missing.
+//! 6. [`pipeline::Pipeline`]: all of it per frame with the tracker, streamed
+//!    ([`pipeline::observe`] for one image, [`pipeline::track_pngs`] for files).
+//!
+//! [`render`] draws the model's silhouette (projected box palm, capsule links, optional
+//! forearm) for the rough stage and for synthetic sequences ([`synthetic`]).
 //!
 //! ## Conventions
 //! Image coordinates as DESIGN.md §2: origin at the top-left corner of the top-left

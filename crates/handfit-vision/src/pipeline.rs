@@ -3,6 +3,34 @@
 //!
 //! Frames are streamed: the pipeline holds its settings, the tracker and reusable
 //! buffers, never past frames, so memory stays flat over a sequence of any length.
+//!
+//! ```
+//! use handfit_core::constraints::ConstraintSet;
+//! use handfit_core::model::HandModel;
+//! use handfit_core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
+//! use handfit_vision::pipeline::{Pipeline, PipelineConfig};
+//! use handfit_vision::synthetic::{png_from_mask, upright_motion, SyntheticConfig, SyntheticSequence};
+//!
+//! // A rendered two-finger sequence at 320 × 240 with a forearm.
+//! let model = HandModel::two_finger();
+//! let cons = ConstraintSet::paper_table1(&model.layout())?;
+//! let shape = paper_hand_shape(35.0);
+//! let motion = upright_motion(320, 240, &model, &shape, 65.0);
+//! let sim = Simulator::new(&model, &cons, &shape, SimConfig { motion, ..SimConfig::default() })?;
+//! let frames = SyntheticSequence::new(model.clone(), sim, SyntheticConfig::qvga())?;
+//!
+//! // The paper's rough prior around the first frame's pose.
+//! let first = frames.frame(0)?.truth;
+//! let (mean, cov) = RoughPrior::default().build(&model, &cons, first.as_slice(), &shape)?;
+//! let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, PipelineConfig::default())?;
+//! for frame in frames.frames(3) {
+//!     let png = png_from_mask(&frame?.mask)?;
+//!     let result = pipeline.step_png(&png)?;
+//!     assert!(result.observation.wrist.is_some());
+//! }
+//! assert_eq!(pipeline.frame(), 3);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 use std::path::Path;
 use std::time::{Duration, Instant};

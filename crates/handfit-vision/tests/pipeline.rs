@@ -1,0 +1,96 @@
+//! The pipeline's API: `observe` on one silhouette, `Pipeline` from PNG files and bytes,
+//! with and without a prior, errors that leave the tracker untouched, `track_pngs`.
+
+use handfit_core::constraints::ConstraintSet;
+use handfit_core::model::HandModel;
+use handfit_core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
+use handfit_vision::pipeline::{observe, track_pngs, ObserveConfig, Pipeline, PipelineConfig};
+use handfit_vision::synthetic::{png_from_mask, upright_motion, SyntheticConfig, SyntheticSequence};
+use handfit_vision::VisionError;
+
+fn sequence() -> (HandModel, ConstraintSet, SyntheticSequence) {
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+    let shape = paper_hand_shape(35.0);
+    let motion = upright_motion(320, 240, &model, &shape, 65.0);
+    let sim =
+        Simulator::new(&model, &cons, &shape, SimConfig { seed: 5, motion, ..SimConfig::default() }).expect("sim");
+    let seq = SyntheticSequence::new(model.clone(), sim, SyntheticConfig::qvga()).expect("sequence");
+    (model, cons, seq)
+}
+
+fn prior(
+    model: &HandModel,
+    cons: &ConstraintSet,
+    truth: &nalgebra::DVector<f64>,
+) -> (nalgebra::DVector<f64>, nalgebra::DMatrix<f64>) {
+    let shape = paper_hand_shape(35.0);
+    RoughPrior::default().build(model, cons, truth.as_slice(), &shape).expect("prior")
+}
+
+#[test]
+fn observe_gives_a_record_the_tracker_accepts() {
+    let (model, cons, seq) = sequence();
+    let frame = seq.frame(30).expect("frame");
+    let (mean, cov) = prior(&model, &cons, &frame.truth);
+    let (obs, rough) = observe(&frame.mask, &model, &mean, &cov, &ObserveConfig::default()).expect("observe");
+    obs.validate(2).expect("a valid record");
+    assert!(obs.wrist.is_some() && obs.palm_lines.iter().any(Option::is_some));
+    assert!(!rough.candidates.is_empty() && rough.best().score > 0.8, "IoU {}", rough.best().score);
+    assert_eq!(rough.correspondence.fingers.len(), 2);
+    // Every present entry carries its own std.
+    assert!(obs.wrist.and_then(|w| w.std).is_some());
+    for a in obs.axes.iter().flatten().flatten() {
+        assert!(a.std_alpha.is_some() && a.std_rho.is_some());
+    }
+    // A prediction of the wrong size is an error naming it.
+    let err = observe(&frame.mask, &model, &mean.rows(0, 10).into_owned(), &cov, &ObserveConfig::default())
+        .expect_err("wrong size");
+    assert!(matches!(err, VisionError::Core { .. }), "{err}");
+}
+
+#[test]
+fn pipeline_from_files_and_bytes_with_and_without_a_prior() {
+    let (model, cons, seq) = sequence();
+    let dir = std::env::temp_dir().join(format!("handfit-pipeline-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let mut paths = Vec::new();
+    for k in 0..6 {
+        let frame = seq.frame(k).expect("frame");
+        let path = dir.join(format!("frame_{k:03}.png"));
+        std::fs::write(&path, png_from_mask(&frame.mask).expect("png")).expect("write");
+        paths.push(path);
+    }
+    // Without a prior: the first frame makes one.
+    let mut p = Pipeline::new(model.clone(), cons.clone(), PipelineConfig::default()).expect("pipeline");
+    assert!(p.tracker().is_none());
+    let first = p.step_png(&paths[0]).expect("first frame");
+    assert_eq!(first.frame, 0);
+    assert!(p.initial_prior().is_some() && p.tracker().is_some());
+    let truth0 = seq.frame(0).expect("frame").truth;
+    let l = model.layout();
+    let wrist_err = (first.estimate.mean[l.tx()] - truth0[l.tx()]).hypot(first.estimate.mean[l.ty()] - truth0[l.ty()]);
+    assert!(wrist_err < 6.0, "first-frame wrist {wrist_err:.2} px off");
+    // A bad file is an error and leaves the tracker as it was.
+    let before = p.tracker().expect("tracker").mean().clone();
+    let err = p.step_png(dir.join("missing.png").as_path()).expect_err("missing file");
+    assert!(matches!(err, VisionError::Io { .. }), "{err}");
+    let err = p.step_png(&b"not a png"[..]).expect_err("garbage");
+    assert!(matches!(err, VisionError::NotPng { .. }), "{err}");
+    assert_eq!(p.tracker().expect("tracker").mean(), &before);
+    assert_eq!(p.frame(), 1);
+    // Bytes work like files.
+    let bytes = std::fs::read(&paths[1]).expect("read");
+    let second = p.step_png(&bytes).expect("second frame");
+    assert_eq!(second.frame, 1);
+    assert!(second.timings.total >= second.timings.rough);
+
+    // With a prior, through track_pngs.
+    let (mean, cov) = prior(&model, &cons, &truth0);
+    let estimates = track_pngs(&paths, model, cons, Some((mean, cov)), PipelineConfig::default()).expect("track");
+    assert_eq!(estimates.len(), paths.len());
+    let last = estimates.last().expect("estimate");
+    let truth = seq.frame(paths.len() - 1).expect("frame").truth;
+    assert!((last.mean[l.tx()] - truth[l.tx()]).abs() < 4.0 && (last.mean[l.ty()] - truth[l.ty()]).abs() < 4.0);
+    std::fs::remove_dir_all(&dir).ok();
+}
