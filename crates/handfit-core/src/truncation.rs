@@ -68,6 +68,16 @@ pub fn is_far(alpha: f64, beta: f64, skip: f64) -> bool {
     (alpha.is_infinite() || alpha < -skip) && (beta.is_infinite() || beta > skip)
 }
 
+/// Whether any constraint of `set` would cut N(mean, cov) as the first of a sequential
+/// truncation (O(terms) per constraint: a cheap test that lets callers skip copying a
+/// covariance that no constraint would change).
+pub fn would_act(mean: &DVector<f64>, cov: &DMatrix<f64>, set: &ConstraintSet, skip: f64) -> bool {
+    (0..set.len()).any(|k| {
+        let (alpha, beta, var) = normalised_bounds(set, k, mean.as_slice(), cov);
+        var > MIN_FORM_VARIANCE && !is_far(alpha, beta, skip)
+    })
+}
+
 /// Truncates N(mean, cov) by every constraint of `set` in order (rank-one form).
 ///
 /// Constraints far from the mean ([`is_far`] with `skip`) and forms with no variance are

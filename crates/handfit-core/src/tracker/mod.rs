@@ -31,7 +31,9 @@ use crate::error::{CoreError, Result};
 use crate::layout::StateLayout;
 use crate::model::HandModel;
 use crate::observation::Observation;
-use crate::truncation::{truncate_sequential, truncate_violated, ActedConstraint, TruncationWorkspace, DEFAULT_SKIP};
+use crate::truncation::{
+    truncate_sequential, truncate_violated, would_act, ActedConstraint, TruncationWorkspace, DEFAULT_SKIP,
+};
 
 pub use crate::gaussian::SYMMETRY_TOLERANCE;
 
@@ -154,8 +156,11 @@ pub(crate) struct Hypothesis {
     pub prior_cov: DMatrix<f64>,
     pub acted: Vec<ActedConstraint>,
     pub acted_after: Vec<ActedConstraint>,
+    /// The reported belief (shape constraints applied), valid unless `out_same`.
     pub out_mean: DVector<f64>,
     pub out_cov: DMatrix<f64>,
+    /// No shape constraint acted: the reported belief is the recursion's (no copy made).
+    pub out_same: bool,
     pub acted_static: Vec<ActedConstraint>,
     pub log_z_static: f64,
     pub skipped: usize,
@@ -184,6 +189,7 @@ impl Clone for Hypothesis {
             acted_after: clone_with_capacity(&self.acted_after),
             out_mean: self.out_mean.clone(),
             out_cov: self.out_cov.clone(),
+            out_same: self.out_same,
             acted_static: clone_with_capacity(&self.acted_static),
             log_z_static: self.log_z_static,
             skipped: self.skipped,
@@ -194,12 +200,30 @@ impl Clone for Hypothesis {
 }
 
 impl Hypothesis {
+    /// Mean of the reported belief.
+    pub(crate) fn reported_mean(&self) -> &DVector<f64> {
+        if self.out_same {
+            &self.mean
+        } else {
+            &self.out_mean
+        }
+    }
+    /// Covariance of the reported belief.
+    pub(crate) fn reported_cov(&self) -> &DMatrix<f64> {
+        if self.out_same {
+            &self.cov
+        } else {
+            &self.out_cov
+        }
+    }
+
     fn new(id: u64, mean: DVector<f64>, cov: DMatrix<f64>) -> Self {
         Hypothesis {
             id,
             log_weight: 0.0,
             out_mean: mean.clone(),
             out_cov: cov.clone(),
+            out_same: false,
             prior_mean: mean.clone(),
             prior_cov: cov.clone(),
             mean,
@@ -223,6 +247,7 @@ impl Hypothesis {
         self.acted_after.clear();
         self.out_mean.copy_from(&other.out_mean);
         self.out_cov.copy_from(&other.out_cov);
+        self.out_same = other.out_same;
         self.acted_static.clone_from(&other.acted_static);
         self.log_z_static = other.log_z_static;
         self.skipped = other.skipped;
@@ -421,18 +446,25 @@ impl Tracker {
     /// Mean of the most probable hypothesis (with the shape constraints applied).
     #[allow(clippy::misnamed_getters)] // reports the shape-truncated belief, not the recursion's
     pub fn mean(&self) -> &DVector<f64> {
-        &self.hyps[0].out_mean
+        self.hyps[0].reported_mean()
     }
     /// Covariance of the most probable hypothesis (with the shape constraints applied).
     #[allow(clippy::misnamed_getters)]
     pub fn cov(&self) -> &DMatrix<f64> {
-        &self.hyps[0].out_cov
+        self.hyps[0].reported_cov()
     }
 
     /// Applies the shape-only constraints once to every hypothesis' recursive belief to
     /// produce the reported belief, and ranks the hypotheses.
     pub(crate) fn finish(&mut self) -> Result<()> {
         for h in &mut self.hyps {
+            if !would_act(&h.mean, &h.cov, &self.static_.set, self.config.skip) {
+                h.out_same = true;
+                h.acted_static.clear();
+                h.log_z_static = 0.0;
+                continue;
+            }
+            h.out_same = false;
             h.out_mean.copy_from(&h.mean);
             h.out_cov.copy_from(&h.cov);
             truncate_sequential(
@@ -454,6 +486,9 @@ impl Tracker {
     pub(crate) fn linearisation_point(&mut self, i: usize) -> Result<()> {
         let h = &self.hyps[i];
         self.lin_mean.copy_from(&h.mean);
+        if !would_act(&h.mean, &h.cov, &self.static_.set, self.config.skip) {
+            return Ok(());
+        }
         self.lin_cov.copy_from(&h.cov);
         truncate_sequential(
             &mut self.lin_mean,
@@ -561,7 +596,8 @@ impl Tracker {
     /// step's diagnostics.
     pub fn estimate(&self) -> Estimate {
         let best = &self.hyps[0];
-        let (scale, scale_std, scale_free) = estimate::scale_quantities(&self.layout, &best.out_mean, &best.out_cov);
+        let (scale, scale_std, scale_free) =
+            estimate::scale_quantities(&self.layout, best.reported_mean(), best.reported_cov());
         let top = best.log_weight + best.log_z_static;
         let total: f64 = self.hyps.iter().map(|h| (h.log_weight + h.log_z_static - top).exp()).sum();
         let hypotheses = self
@@ -570,15 +606,15 @@ impl Tracker {
             .map(|h| HypothesisSummary {
                 id: h.id,
                 weight: (h.log_weight + h.log_z_static - top).exp() / total,
-                mean: h.out_mean.clone(),
-                cov: h.out_cov.clone(),
+                mean: h.reported_mean().clone(),
+                cov: h.reported_cov().clone(),
             })
             .collect();
         Estimate {
             frame: self.frame,
             layout: self.layout,
-            mean: best.out_mean.clone(),
-            cov: best.out_cov.clone(),
+            mean: best.reported_mean().clone(),
+            cov: best.reported_cov().clone(),
             scale,
             scale_std,
             scale_free,
