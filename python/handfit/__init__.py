@@ -2,7 +2,9 @@
 
 The native core (Rust, ``handfit._handfit``) provides the hand model, constraints,
 exact truncated-normal moments, Gaussian truncation, the constrained multiple-hypothesis
-EKF tracker and a synthetic-sequence simulator. Every call that does real work releases
+EKF tracker, a synthetic-sequence simulator and the silhouette pipeline
+(``load_silhouette``, ``extract_features``, ``render_silhouette``, ``observe``,
+``track_pngs``). Every call that does real work releases
 the GIL, so trackers in different threads run in parallel.
 
 Units: pixels for lengths, radians for angles, frames for time. Arrays are float64
@@ -22,8 +24,10 @@ Example:
 
 from ._handfit import (
     ActedConstraint,
+    Candidate,
     Constraints,
     Estimate,
+    Features,
     HandfitError,
     HandfitIOError,
     HandfitValueError,
@@ -33,6 +37,7 @@ from ._handfit import (
     Observation,
     ObsNoise,
     ProcessNoise,
+    Protrusion,
     RoughPrior,
     Simulator,
     StepDiagnostics,
@@ -40,23 +45,27 @@ from ._handfit import (
     UnknownNameError,
     __version__,
     entry_labels,
+    extract_features,
     jacobian,
+    load_silhouette,
     log_normal_mass,
+    observe,
     observed_entries,
     paper_hand_shape,
     predict_entries,
     project,
+    render_silhouette,
+    track_pngs,
     truncate_gaussian,
     truncnorm_moments,
 )
 
-# The vision functions (load_silhouette, extract_features, render_silhouette, observe,
-# track_pngs) join here as explicit imports from ._handfit once handfit-vision lands.
-
 __all__ = [
     "ActedConstraint",
+    "Candidate",
     "Constraints",
     "Estimate",
+    "Features",
     "HandModel",
     "HandfitError",
     "HandfitIOError",
@@ -66,6 +75,7 @@ __all__ = [
     "ObsNoise",
     "Observation",
     "ProcessNoise",
+    "Protrusion",
     "RoughPrior",
     "Simulator",
     "StepDiagnostics",
@@ -73,12 +83,17 @@ __all__ = [
     "UnknownNameError",
     "__version__",
     "entry_labels",
+    "extract_features",
     "jacobian",
+    "load_silhouette",
     "log_normal_mass",
+    "observe",
     "observed_entries",
     "paper_hand_shape",
     "predict_entries",
     "project",
+    "render_silhouette",
+    "track_pngs",
     "truncate_gaussian",
     "truncnorm_moments",
 ]

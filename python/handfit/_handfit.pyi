@@ -1,7 +1,7 @@
 """Type stubs of the native module handfit._handfit (checked with mypy.stubtest)."""
 
 import os
-from typing import Any, Dict, Iterator, List, Optional, Tuple, Union, final
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -9,11 +9,14 @@ import numpy.typing as npt
 _Array = npt.NDArray[np.float64]
 _ArrayLike = npt.ArrayLike
 _Path = Union[str, "os.PathLike[str]"]
+_Mask = npt.NDArray[np.bool_]
 
 __all__ = [
     "ActedConstraint",
+    "Candidate",
     "Constraints",
     "Estimate",
+    "Features",
     "HandModel",
     "HandfitError",
     "HandfitIOError",
@@ -23,6 +26,7 @@ __all__ = [
     "ObsNoise",
     "Observation",
     "ProcessNoise",
+    "Protrusion",
     "RoughPrior",
     "Simulator",
     "StepDiagnostics",
@@ -30,12 +34,17 @@ __all__ = [
     "UnknownNameError",
     "__version__",
     "entry_labels",
+    "extract_features",
     "jacobian",
+    "load_silhouette",
     "log_normal_mass",
+    "observe",
     "observed_entries",
     "paper_hand_shape",
     "predict_entries",
     "project",
+    "render_silhouette",
+    "track_pngs",
     "truncate_gaussian",
     "truncnorm_moments",
 ]
@@ -383,3 +392,66 @@ def truncate_gaussian(
     skip: float = 3.0,
 ) -> Tuple[_Array, _Array]: ...
 def paper_hand_shape(r03: float) -> _Array: ...
+
+@final
+class Protrusion:
+    @property
+    def tip(self) -> Tuple[float, float]: ...
+    @property
+    def base(self) -> Tuple[float, float]: ...
+    @property
+    def axis(self) -> Tuple[float, float]: ...
+    @property
+    def axis_std(self) -> Tuple[float, float]: ...
+    @property
+    def width(self) -> float: ...
+    @property
+    def length(self) -> float: ...
+
+@final
+class Features:
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    @property
+    def wrist(self) -> Optional[Tuple[float, float]]: ...
+    @property
+    def wrist_source(self) -> Optional[str]: ...
+    @property
+    def palm_center(self) -> Tuple[float, float]: ...
+    @property
+    def palm_radius(self) -> float: ...
+    @property
+    def protrusions(self) -> List[Protrusion]: ...
+    @property
+    def palm_edges(self) -> List[Tuple[str, Tuple[float, float]]]: ...
+
+@final
+class Candidate:
+    @property
+    def state(self) -> _Array: ...
+    @property
+    def score(self) -> float: ...
+    @property
+    def cost(self) -> float: ...
+    @property
+    def correspondence(self) -> Optional[List[Optional[int]]]: ...
+
+def load_silhouette(path: _Path, *, threshold: Optional[float] = None, polarity: str = "auto") -> _Mask: ...
+def extract_features(mask: _ArrayLike) -> Features: ...
+def render_silhouette(model: HandModel, x: _ArrayLike, width: int, height: int, *, forearm: bool = False) -> _Mask: ...
+def observe(
+    mask: _ArrayLike, model: HandModel, prediction: Union[Tracker, Tuple[_ArrayLike, _ArrayLike]]
+) -> Tuple[Observation, List[Candidate]]: ...
+def track_pngs(
+    paths: Sequence[_Path],
+    model: HandModel,
+    constraints: Optional[Constraints] = None,
+    *,
+    prior: Optional[Tuple[_ArrayLike, _ArrayLike]] = None,
+    fixed_scale: Optional[float] = None,
+    obs_noise: Optional[ObsNoise] = None,
+    process_noise: Optional[ProcessNoise] = None,
+    max_hypotheses: int = 4,
+) -> List[Estimate]: ...

@@ -17,6 +17,7 @@
 //! check done by the bindings themselves.
 
 use handfit_core::error::CoreError;
+use handfit_vision::VisionError;
 use pyo3::exceptions::{PyBaseException, PyException, PyKeyError, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -131,9 +132,9 @@ pub(crate) fn value_error(kind: &str, message: impl Into<String>) -> PyErr {
     raise(Class::Value, kind, message.into())
 }
 
-/// Maps every `CoreError` variant to its Python exception; the message is the Rust one.
-pub(crate) fn core_err(e: CoreError) -> PyErr {
-    let (class, kind) = match &e {
+/// The exception class and `kind` of a `CoreError` variant.
+fn core_class(e: &CoreError) -> (Class, &'static str) {
+    match e {
         CoreError::DimensionMismatch { .. } => (Class::Value, "DimensionMismatch"),
         CoreError::NonFinite { .. } => (Class::Value, "NonFinite"),
         CoreError::UnknownName { .. } => (Class::UnknownName, "UnknownName"),
@@ -146,7 +147,12 @@ pub(crate) fn core_err(e: CoreError) -> PyErr {
         CoreError::Parse { .. } => (Class::Value, "Parse"),
         CoreError::Io { .. } => (Class::Io, "Io"),
         CoreError::Numerical { .. } => (Class::Numerical, "Numerical"),
-    };
+    }
+}
+
+/// Maps every `CoreError` variant to its Python exception; the message is the Rust one.
+pub(crate) fn core_err(e: CoreError) -> PyErr {
+    let (class, kind) = core_class(&e);
     raise(class, kind, e.to_string())
 }
 
@@ -159,5 +165,46 @@ pub(crate) trait CoreResultExt<T> {
 impl<T> CoreResultExt<T> for handfit_core::error::Result<T> {
     fn py_err(self) -> PyResult<T> {
         self.map_err(core_err)
+    }
+}
+
+/// Maps every `VisionError` variant to its Python exception: a file that cannot be read or
+/// decoded (missing, too large, not a PNG, truncated, corrupt, beyond the size limits) is
+/// a `HandfitIOError` (as PIL raises `OSError` for an image it cannot identify); a
+/// silhouette without a hand, a bad mask or setting a `HandfitValueError`; a core error
+/// as [`core_err`]. The message is the Rust one.
+pub(crate) fn vision_err(e: VisionError) -> PyErr {
+    let (class, kind) = match &e {
+        VisionError::Io { .. } => (Class::Io, "Io"),
+        VisionError::FileTooLarge { .. } => (Class::Io, "FileTooLarge"),
+        VisionError::EmptyFile { .. } => (Class::Io, "EmptyFile"),
+        VisionError::NotPng { .. } => (Class::Io, "NotPng"),
+        VisionError::Truncated { .. } => (Class::Io, "Truncated"),
+        VisionError::Corrupt { .. } => (Class::Io, "Corrupt"),
+        VisionError::TooLarge { .. } => (Class::Io, "TooLarge"),
+        VisionError::AllocationLimit { .. } => (Class::Io, "AllocationLimit"),
+        VisionError::TooSmall { .. } => (Class::Io, "TooSmall"),
+        VisionError::UnsupportedFormat { .. } => (Class::Io, "UnsupportedFormat"),
+        VisionError::PlaneSize { .. } => (Class::Value, "PlaneSize"),
+        VisionError::ValueRange { .. } => (Class::Value, "ValueRange"),
+        VisionError::NoForeground { .. } => (Class::Value, "NoForeground"),
+        VisionError::AllForeground { .. } => (Class::Value, "AllForeground"),
+        VisionError::PalmTooSmall { .. } => (Class::Value, "PalmTooSmall"),
+        VisionError::InvalidConfig { .. } => (Class::Value, "InvalidConfig"),
+        VisionError::Core { source, .. } => core_class(source),
+        _ => (Class::Value, "Vision"),
+    };
+    raise(class, kind, e.to_string())
+}
+
+/// `Result<T, VisionError>` → `PyResult<T>`.
+pub(crate) trait VisionResultExt<T> {
+    /// Converts the error with [`vision_err`].
+    fn py_vision_err(self) -> PyResult<T>;
+}
+
+impl<T> VisionResultExt<T> for handfit_vision::Result<T> {
+    fn py_vision_err(self) -> PyResult<T> {
+        self.map_err(vision_err)
     }
 }

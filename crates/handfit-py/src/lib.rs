@@ -8,8 +8,7 @@
 //!
 //! Each area registers its names in `register`; the vision functions
 //! (`load_silhouette`, `extract_features`, `render_silhouette`, `observe`, `track_pngs`)
-//! join the same way as `vision::register` once `handfit-vision` lands, and become
-//! top-level `handfit.` names through `python/handfit/__init__.py`.
+//! in `vision::register`, top-level `handfit.` names through `python/handfit/__init__.py`.
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
@@ -22,11 +21,13 @@ mod numerics;
 mod observation;
 mod sim;
 mod tracker;
+mod vision;
 
 use pyo3::prelude::*;
 
 /// handfit's native core: hand model, constraints, truncation, the constrained EKF
-/// tracker and the synthetic-sequence simulator. Import `handfit` instead.
+/// tracker, the synthetic-sequence simulator and the silhouette vision pipeline. Import
+/// `handfit` instead.
 #[pymodule]
 fn _handfit(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -43,5 +44,6 @@ fn _handfit(m: &Bound<'_, PyModule>) -> PyResult<()> {
     observation::register(m)?;
     numerics::register(m)?;
     sim::register(m)?;
+    vision::register(m)?;
     Ok(())
 }

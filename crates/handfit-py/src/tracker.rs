@@ -80,7 +80,7 @@ fn update_method(update: &str, max_iterations: usize, tolerance: f64) -> PyResul
 #[pyclass(name = "Tracker", module = "handfit")]
 #[derive(Debug, Clone)]
 pub struct PyTracker {
-    inner: Tracker,
+    pub(crate) inner: Tracker,
 }
 
 #[pymethods]

@@ -1,0 +1,205 @@
+"""The silhouette pipeline from Python: load_silhouette, extract_features,
+render_silhouette, observe, track_pngs (mirrors crates/handfit-vision)."""
+
+from __future__ import annotations
+
+import math
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import handfit
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURES = ROOT / "fixtures"
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def upright_state(model: handfit.HandModel, k: int = 0) -> np.ndarray:
+    """The two-finger hand pointing up in a 320 × 240 image, palm rolled 65° about its
+    long axis, scale 0.75, fingers mildly flexed; `k` moves it a little (a sequence)."""
+    x = np.zeros(model.state_dim)
+    x[model.index("tx")], x[model.index("ty")] = 160.0 + 0.5 * k, 212.0
+    rz = np.array([math.cos(-math.pi / 4), 0.0, 0.0, math.sin(-math.pi / 4)])
+    rx = np.array([math.cos(math.radians(32.5)), math.sin(math.radians(32.5)), 0.0, 0.0])
+    q = quat_mul(rz, rx) * math.sqrt(0.75)
+    x[model.index("q0") : model.index("q3") + 1] = q
+    for f, ab in ((0, -0.15), (1, 0.15)):
+        x[model.index(f"theta_{f}_0")] = ab
+        for j, a in zip((1, 2, 3), (0.2, 0.3, 0.25)):
+            x[model.index(f"theta_{f}_{j}")] = a + 0.01 * k
+    x[model.shape_slice] = handfit.paper_hand_shape(35.0)
+    return x
+
+
+def prediction(model: handfit.HandModel, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A tracker-like prediction around `x` (2 px, 0.01, 3°, 3 px)."""
+    std = np.empty(model.state_dim)
+    for i, name in enumerate(model.state_names):
+        base = name.removesuffix("_dot")
+        if base in ("tx", "ty"):
+            std[i] = 2.0
+        elif base.startswith("q"):
+            std[i] = 0.01
+        elif base.startswith("theta"):
+            std[i] = 0.05
+        else:
+            std[i] = 3.0
+    return x.copy(), np.diag(std**2)
+
+
+def write_png(path: Path, mask: np.ndarray) -> None:
+    """An 8-bit gray PNG of a boolean mask (no imaging library needed)."""
+    h, w = mask.shape
+    rows = b"".join(b"\x00" + (mask[j].astype(np.uint8) * 255).tobytes() for j in range(h))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+        return struct.pack(">I", len(data)) + kind + data + crc
+
+    header = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)
+    body = chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b"")
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + body)
+
+
+def test_render_silhouette_shape_dtype_and_forearm(model: handfit.HandModel) -> None:
+    x = upright_state(model)
+    mask = handfit.render_silhouette(model, x, 320, 240)
+    assert mask.shape == (240, 320) and mask.dtype == np.bool_
+    assert 3000 < mask.sum() < 20000
+    with_arm = handfit.render_silhouette(model, x, 320, 240, forearm=True)
+    assert with_arm.sum() > mask.sum() and with_arm[-1].any() and not mask[-1].any()
+    with pytest.raises(handfit.HandfitValueError) as e:
+        handfit.render_silhouette(model, x[:10], 320, 240)
+    assert e.value.kind == "DimensionMismatch"
+
+
+def test_extract_features_of_a_rendered_hand(model: handfit.HandModel) -> None:
+    x = upright_state(model)
+    mask = handfit.render_silhouette(model, x, 320, 240, forearm=True)
+    f = handfit.extract_features(mask)
+    assert f.width == 320 and f.height == 240
+    assert f.wrist is not None and f.wrist_source == "forearm_narrowing"
+    assert abs(f.wrist[0] - 160.0) < 3.0 and abs(f.wrist[1] - 212.0) < 4.0
+    u, v = f.palm_center
+    assert 140 < u < 180 and 150 < v < 210 and f.palm_radius > 10
+    assert len(f.protrusions) == 2
+    for p in f.protrusions:
+        assert p.tip[1] < f.palm_center[1] - 40  # fingers point up
+        assert 5.0 < p.width < 14.0 and p.length > 20.0
+        alpha, _rho = p.axis
+        assert -math.pi < alpha <= math.pi and all(s > 0 for s in p.axis_std)
+    assert all(side in ("left", "right") for side, _ in f.palm_edges)
+    # Any array-like of booleans; floats are read as nonzero.
+    assert len(handfit.extract_features(mask.astype(float)).protrusions) == 2
+    with pytest.raises(handfit.HandfitValueError) as e:
+        handfit.extract_features(np.zeros((40, 50), dtype=bool))
+    assert e.value.kind == "NoForeground"
+    with pytest.raises(handfit.HandfitValueError):
+        handfit.extract_features(np.zeros(10, dtype=bool))
+
+
+def test_observe_with_a_pair_and_with_a_tracker(model: handfit.HandModel) -> None:
+    x = upright_state(model)
+    mask = handfit.render_silhouette(model, x, 320, 240, forearm=True)
+    mean, cov = prediction(model, x)
+    obs, candidates = handfit.observe(mask, model, (mean, cov))
+    assert isinstance(obs, handfit.Observation) and obs.fingers == 2
+    assert np.all(np.isfinite(obs.wrist)) and obs.wrist_std is not None
+    assert np.linalg.norm(obs.wrist - x[:2]) < 3.0
+    exact = handfit.project(model, x)
+    tips = obs.joints[:, 3, :]
+    seen = ~np.isnan(tips[:, 0])
+    assert seen.any()
+    assert np.all(np.linalg.norm(tips[seen] - exact.joints[seen, 3, :], axis=1) < 1.5)
+    axes = obs.axes[:, 1:, 0]
+    present = ~np.isnan(axes)
+    assert present.sum() >= 3
+    err = np.angle(np.exp(1j * (axes[present] - exact.axes[:, 1:, 0][present])))
+    assert np.median(np.abs(np.degrees(err))) < 1.5
+    assert candidates and 0.8 < candidates[0].score <= 1.0
+    assert candidates[0].correspondence is not None and len(candidates[0].correspondence) == 2
+    assert all(c.correspondence is None for c in candidates[1:])
+    assert candidates[0].state.shape == (model.state_dim,)
+    # A Tracker's belief works as the prediction.
+    tracker = handfit.Tracker(model, handfit.Constraints.paper_table1(), mean, cov)
+    obs2, _ = handfit.observe(mask, model, tracker)
+    assert obs2.fingers == 2 and np.all(np.isfinite(obs2.wrist))
+    with pytest.raises(handfit.HandfitValueError):
+        handfit.observe(mask, model, (mean[:5], cov))
+    with pytest.raises(handfit.HandfitValueError):
+        handfit.observe(mask, model, "not a prediction")  # type: ignore[arg-type]
+
+
+def test_track_pngs_streams_files(model: handfit.HandModel, tmp_path: Path) -> None:
+    paths = []
+    for k in range(5):
+        mask = handfit.render_silhouette(model, upright_state(model, k), 320, 240, forearm=True)
+        path = tmp_path / f"frame_{k:02}.png"
+        write_png(path, mask)
+        paths.append(path)
+    # The file reads back as the rendered mask, up to the clean-up's touch on corners.
+    rendered = handfit.render_silhouette(model, upright_state(model), 320, 240, forearm=True)
+    assert np.sum(handfit.load_silhouette(paths[0]) != rendered) < 0.01 * rendered.sum()
+    cons = handfit.Constraints.paper_table1()
+    prior = handfit.RoughPrior().build(model, cons, upright_state(model), handfit.paper_hand_shape(35.0))
+    estimates = handfit.track_pngs(paths, model, cons, prior=prior)
+    assert len(estimates) == 5 and all(isinstance(e, handfit.Estimate) for e in estimates)
+    last = estimates[-1]
+    truth = upright_state(model, 4)
+    assert abs(last["tx"] - truth[0]) < 3.0 and abs(last["ty"] - truth[1]) < 3.0
+    # Without a prior the first silhouette makes one; constraints default to the model's.
+    free = handfit.track_pngs([str(p) for p in paths[:2]], model)
+    assert len(free) == 2 and abs(free[-1]["tx"] - truth[0]) < 8.0
+    with pytest.raises(handfit.HandfitIOError) as e:
+        handfit.track_pngs([tmp_path / "missing.png"], model, cons, prior=prior)
+    assert e.value.kind == "Io" and "missing.png" in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "name, error, kind",
+    [
+        ("empty.png", handfit.HandfitIOError, "EmptyFile"),
+        ("truncated.png", handfit.HandfitIOError, "Truncated"),
+        ("jpeg_renamed.png", handfit.HandfitIOError, "NotPng"),
+        ("tiny_1x1.png", handfit.HandfitIOError, "TooSmall"),
+        ("huge_header.png", handfit.HandfitIOError, "TooLarge"),
+        ("all_black.png", handfit.HandfitValueError, "NoForeground"),
+        ("all_white.png", handfit.HandfitValueError, None),
+    ],
+)
+def test_bad_files(name: str, error: type[handfit.HandfitError], kind: str | None) -> None:
+    with pytest.raises(error) as e:
+        handfit.load_silhouette(FIXTURES / "bad" / name)
+    if kind is not None:
+        assert e.value.kind == kind, str(e.value)
+    assert name in str(e.value)
+    assert isinstance(e.value, OSError if error is handfit.HandfitIOError else ValueError)
+
+
+def test_load_silhouette_fixture_and_settings() -> None:
+    path = FIXTURES / "vision" / "five_fingers_forearm.png"
+    mask = handfit.load_silhouette(path)
+    assert mask.dtype == np.bool_ and mask.ndim == 2 and 0 < mask.mean() < 0.5
+    f = handfit.extract_features(mask)
+    assert len(f.protrusions) == 5
+    assert np.array_equal(handfit.load_silhouette(str(path), polarity="bright"), mask)
+    with pytest.raises(handfit.HandfitValueError):
+        handfit.load_silhouette(path, polarity="sideways")
+    with pytest.raises(handfit.HandfitValueError):
+        handfit.load_silhouette(path, threshold=2.0)
