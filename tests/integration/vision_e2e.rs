@@ -68,10 +68,12 @@ fn run(fixed_scale: bool, damage: Option<Degradation>, seed: u64) -> Outcome {
     let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, config).unwrap();
     let (mut last, mut truth) = (None, None);
     let (mut observed_tips, mut observed_axes) = (0, 0);
+    let mut times = Vec::new();
     for frame in frames.frames(FRAMES) {
         let frame = frame.unwrap();
         let png = png_from_mask(&frame.mask).unwrap();
         let result = pipeline.step_png(&png).unwrap();
+        times.push((result.timings.total.as_secs_f64() * 1e3, result.timings.rough.as_secs_f64() * 1e3));
         observed_tips += result.observation.joints.iter().filter(|j| j[3].is_some()).count();
         observed_axes += result.observation.axes.iter().flatten().filter(|a| a.is_some()).count();
         if std::env::var_os("E2E_TRACE").is_some() {
@@ -80,6 +82,9 @@ fn run(fixed_scale: bool, damage: Option<Degradation>, seed: u64) -> Outcome {
         last = Some(result.estimate);
         truth = Some(frame.truth);
     }
+    times.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (total, rough) = times[times.len() / 2];
+    println!("median frame {total:.1} ms (rough stage {rough:.1} ms), slowest {:.1} ms", times[times.len() - 1].0);
     Outcome { last: last.unwrap(), truth: truth.unwrap(), observed_tips, observed_axes }
 }
 
