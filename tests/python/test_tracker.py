@@ -112,13 +112,8 @@ def constant_velocity(model, x, p, pn):
     return a @ x, a @ p @ a.T + pn.matrix(model)
 
 
-STALE_AFTER_PREDICT = (
-    "core: Tracker::mean()/cov()/estimate() report the belief computed at the end of the last "
-    "update (out_mean), so right after predict() or truncate() they still show the previous frame"
-)
 
 
-@pytest.mark.xfail(reason=STALE_AFTER_PREDICT, strict=False)
 def test_predict_is_constant_velocity(model: handfit.HandModel, rng: np.random.Generator) -> None:
     x0 = generic_state(model, rng)
     p0 = state_cov(model, rng)
