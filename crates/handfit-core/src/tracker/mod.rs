@@ -457,6 +457,7 @@ impl Tracker {
     /// Applies the shape-only constraints once to every hypothesis' recursive belief to
     /// produce the reported belief, and ranks the hypotheses.
     pub(crate) fn finish(&mut self) -> Result<()> {
+        let single = self.hyps.len() == 1;
         for h in &mut self.hyps {
             if !would_act(&h.mean, &h.cov, &self.static_.set, self.config.skip) {
                 h.out_same = true;
@@ -475,7 +476,11 @@ impl Tracker {
                 &mut self.trunc_ws,
                 &mut h.acted_static,
             )?;
-            h.log_z_static = h.acted_static.iter().map(|a| crate::truncnorm::log_normal_mass(a.alpha, a.beta)).sum();
+            h.log_z_static = if single {
+                0.0
+            } else {
+                h.acted_static.iter().map(|a| crate::truncnorm::log_normal_mass(a.alpha, a.beta)).sum()
+            };
         }
         self.hyps.sort_unstable_by(|a, b| (b.log_weight + b.log_z_static).total_cmp(&(a.log_weight + a.log_z_static)));
         Ok(())
@@ -529,6 +534,7 @@ impl Tracker {
     }
 
     fn truncate_inner(&mut self) -> Result<()> {
+        let single = self.hyps.len() == 1;
         for h in &mut self.hyps {
             truncate_sequential(
                 &mut h.mean,
@@ -546,6 +552,11 @@ impl Tracker {
                 &mut self.trunc_ws,
                 &mut self.scratch_acted,
             )?;
+            // Weights only matter relative to other hypotheses (a spawned child starts from its
+            // parent's weight), so with one hypothesis the constraint masses are not needed.
+            if single {
+                continue;
+            }
             for a in &h.acted {
                 h.log_weight += crate::truncnorm::log_normal_mass(a.alpha, a.beta);
             }
