@@ -12,18 +12,21 @@
 //! hypothesis); [`Tracker::step`] also builds an [`Estimate`].
 
 pub mod ambiguity;
+mod config;
 mod estimate;
 mod fixed_scale;
 mod hypotheses;
 mod noise;
+mod state;
 mod update;
 
 use nalgebra::{DMatrix, DVector};
-use serde::{Deserialize, Serialize};
 
+pub use config::TrackerConfig;
 pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, ScaleFreeLength, StepDiagnostics};
 pub use fixed_scale::FIXED_SCALE_REL_STD;
 pub use noise::{ObsNoise, ProcessNoise, SHAPE_VARIANCE_FLOOR};
+pub(crate) use state::{clone_with_capacity, Hypothesis, SplitSet};
 pub use update::UpdateMethod;
 
 use crate::constraints::ConstraintSet;
@@ -31,230 +34,9 @@ use crate::error::{CoreError, Result};
 use crate::layout::StateLayout;
 use crate::model::HandModel;
 use crate::observation::Observation;
-use crate::truncation::{
-    truncate_sequential, truncate_violated, would_act, ActedConstraint, TruncationWorkspace, DEFAULT_SKIP,
-};
+use crate::truncation::{truncate_sequential, truncate_violated, would_act, ActedConstraint, TruncationWorkspace};
 
 pub use crate::gaussian::SYMMETRY_TOLERANCE;
-
-/// Tracker settings. Every field has a documented default ([`TrackerConfig::default`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct TrackerConfig {
-    /// Process noise (default [`ProcessNoise::default`]).
-    pub process_noise: ProcessNoise,
-    /// Observation noise assumed by the filter (default [`ObsNoise::default`]).
-    pub obs_noise: ObsNoise,
-    /// Truncation skip threshold c_skip (default 3).
-    pub skip: f64,
-    /// Most hypotheses kept (default 4; 1 disables the multiple-hypothesis logic).
-    pub max_hypotheses: usize,
-    /// Known weak-perspective scale `s = |q|²` to hold fixed (default: free).
-    pub fixed_scale: Option<f64>,
-    /// κ below which a segment is depth-ambiguous (default 0.25, see [`ambiguity`]).
-    pub ambiguity_threshold: f64,
-    /// A hypothesis whose mean violates a constraint by more than this many of its std
-    /// is rejected (default 3).
-    pub reject_threshold: f64,
-    /// Two hypotheses merge when no state entry differs by more than this many
-    /// (pooled) standard deviations (default 1).
-    pub merge_distance: f64,
-    /// Hypotheses whose normalised weight falls below this are pruned (default 1e-3).
-    pub prune_weight: f64,
-    /// Linearisation of the update (default: iterated, 3 linearisations).
-    pub update: UpdateMethod,
-    /// Huber threshold k (normalised innovation units) beyond which an entry is
-    /// down-weighted (default 4; `None` = plain Gaussian update). Consistent innovations
-    /// exceed 4σ with probability 6e-5, so this only acts on outliers and lost tracks.
-    pub robust_threshold: Option<f64>,
-}
-
-impl Default for TrackerConfig {
-    fn default() -> Self {
-        TrackerConfig {
-            process_noise: ProcessNoise::default(),
-            obs_noise: ObsNoise::default(),
-            skip: DEFAULT_SKIP,
-            max_hypotheses: 4,
-            fixed_scale: None,
-            ambiguity_threshold: ambiguity::DEFAULT_AMBIGUITY_THRESHOLD,
-            reject_threshold: 3.0,
-            merge_distance: 1.0,
-            prune_weight: 1e-3,
-            update: UpdateMethod::default(),
-            robust_threshold: Some(4.0),
-        }
-    }
-}
-
-impl TrackerConfig {
-    fn validate(&self) -> Result<()> {
-        self.process_noise.validate()?;
-        self.obs_noise.validate()?;
-        let positive = |name: &str, v: f64| -> Result<()> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(CoreError::InvalidParameter {
-                    name: name.into(),
-                    reason: "must be positive and finite".into(),
-                    value: v,
-                })
-            }
-        };
-        positive("skip", self.skip)?;
-        positive("reject_threshold", self.reject_threshold)?;
-        positive("merge_distance", self.merge_distance)?;
-        if !(0.0..1.0).contains(&self.prune_weight) {
-            return Err(CoreError::InvalidParameter {
-                name: "prune_weight".into(),
-                reason: "must be in [0, 1)".into(),
-                value: self.prune_weight,
-            });
-        }
-        if !(0.0..=1.0).contains(&self.ambiguity_threshold) {
-            return Err(CoreError::InvalidParameter {
-                name: "ambiguity_threshold".into(),
-                reason: "must be in [0, 1]".into(),
-                value: self.ambiguity_threshold,
-            });
-        }
-        if self.max_hypotheses == 0 {
-            return Err(CoreError::InvalidParameter {
-                name: "max_hypotheses".into(),
-                reason: "must be at least 1".into(),
-                value: 0.0,
-            });
-        }
-        if let Some(s) = self.fixed_scale {
-            positive("fixed_scale", s)?;
-        }
-        if let Some(k) = self.robust_threshold {
-            positive("robust_threshold", k)?;
-        }
-        if let UpdateMethod::Iterated { max_iterations, tolerance } = self.update {
-            if max_iterations == 0 || !(tolerance >= 0.0) {
-                return Err(CoreError::InvalidParameter {
-                    name: "update".into(),
-                    reason: "iterations ≥ 1 and tolerance ≥ 0".into(),
-                    value: tolerance,
-                });
-            }
-        }
-        Ok(())
-    }
-}
-
-/// One hypothesis with its buffers (kept for reuse when it dies).
-#[derive(Debug)]
-pub(crate) struct Hypothesis {
-    pub id: u64,
-    pub log_weight: f64,
-    pub mean: DVector<f64>,
-    pub cov: DMatrix<f64>,
-    pub prior_mean: DVector<f64>,
-    pub prior_cov: DMatrix<f64>,
-    pub acted: Vec<ActedConstraint>,
-    pub acted_after: Vec<ActedConstraint>,
-    /// The reported belief (shape constraints applied), valid unless `out_same`.
-    pub out_mean: DVector<f64>,
-    pub out_cov: DMatrix<f64>,
-    /// No shape constraint acted: the reported belief is the recursion's (no copy made).
-    pub out_same: bool,
-    pub acted_static: Vec<ActedConstraint>,
-    pub log_z_static: f64,
-    pub skipped: usize,
-    pub iterations: usize,
-    pub log_likelihood: f64,
-}
-
-/// A copy of `v` with at least its capacity, so that a clone of a warmed-up tracker stays
-/// allocation free.
-fn clone_with_capacity<T: Clone>(v: &Vec<T>) -> Vec<T> {
-    let mut out = Vec::with_capacity(v.capacity());
-    out.extend_from_slice(v);
-    out
-}
-
-impl Clone for Hypothesis {
-    fn clone(&self) -> Self {
-        Hypothesis {
-            id: self.id,
-            log_weight: self.log_weight,
-            mean: self.mean.clone(),
-            cov: self.cov.clone(),
-            prior_mean: self.prior_mean.clone(),
-            prior_cov: self.prior_cov.clone(),
-            acted: clone_with_capacity(&self.acted),
-            acted_after: clone_with_capacity(&self.acted_after),
-            out_mean: self.out_mean.clone(),
-            out_cov: self.out_cov.clone(),
-            out_same: self.out_same,
-            acted_static: clone_with_capacity(&self.acted_static),
-            log_z_static: self.log_z_static,
-            skipped: self.skipped,
-            iterations: self.iterations,
-            log_likelihood: self.log_likelihood,
-        }
-    }
-}
-
-impl Hypothesis {
-    /// Mean of the reported belief.
-    pub(crate) fn reported_mean(&self) -> &DVector<f64> {
-        if self.out_same {
-            &self.mean
-        } else {
-            &self.out_mean
-        }
-    }
-    /// Covariance of the reported belief.
-    pub(crate) fn reported_cov(&self) -> &DMatrix<f64> {
-        if self.out_same {
-            &self.cov
-        } else {
-            &self.out_cov
-        }
-    }
-
-    fn new(id: u64, mean: DVector<f64>, cov: DMatrix<f64>) -> Self {
-        Hypothesis {
-            id,
-            log_weight: 0.0,
-            out_mean: mean.clone(),
-            out_cov: cov.clone(),
-            out_same: false,
-            prior_mean: mean.clone(),
-            prior_cov: cov.clone(),
-            mean,
-            cov,
-            acted: Vec::new(),
-            acted_after: Vec::new(),
-            acted_static: Vec::new(),
-            log_z_static: 0.0,
-            skipped: 0,
-            iterations: 0,
-            log_likelihood: 0.0,
-        }
-    }
-    fn copy_from(&mut self, other: &Hypothesis) {
-        self.log_weight = other.log_weight;
-        self.mean.copy_from(&other.mean);
-        self.cov.copy_from(&other.cov);
-        self.prior_mean.copy_from(&other.prior_mean);
-        self.prior_cov.copy_from(&other.prior_cov);
-        self.acted.clone_from(&other.acted);
-        self.acted_after.clear();
-        self.out_mean.copy_from(&other.out_mean);
-        self.out_cov.copy_from(&other.out_cov);
-        self.out_same = other.out_same;
-        self.acted_static.clone_from(&other.acted_static);
-        self.log_z_static = other.log_z_static;
-        self.skipped = other.skipped;
-        self.iterations = other.iterations;
-        self.log_likelihood = other.log_likelihood;
-    }
-}
 
 /// The constrained multiple-hypothesis EKF.
 ///
@@ -279,37 +61,6 @@ pub struct Tracker {
     upd_ws: update::UpdateWorkspace,
     events: Vec<HypothesisEvent>,
     last_obs: Observation,
-}
-
-/// A subset of the user's constraints with the map back to their indices.
-#[derive(Debug, Clone)]
-pub(crate) struct SplitSet {
-    pub set: ConstraintSet,
-    pub index: Vec<usize>,
-}
-
-impl SplitSet {
-    fn from_filter(all: &ConstraintSet, keep: impl Fn(&crate::constraints::ConstraintRef<'_>) -> bool) -> Self {
-        let mut set = ConstraintSet::new(all.dim());
-        let mut index = Vec::new();
-        for (k, c) in all.iter().enumerate().filter(|(_, c)| keep(c)) {
-            // The constraint was valid in `all`, so it is valid here.
-            let _ = set.push(crate::constraints::Constraint {
-                label: c.label.to_string(),
-                terms: c.terms().collect(),
-                lower: c.lower.is_finite().then_some(c.lower),
-                upper: c.upper.is_finite().then_some(c.upper),
-            });
-            index.push(k);
-        }
-        SplitSet { set, index }
-    }
-    /// Rewrites the acted constraints' indices to the user's numbering.
-    pub fn renumber(&self, acted: &mut [ActedConstraint]) {
-        for a in acted {
-            a.index = self.index[a.index];
-        }
-    }
 }
 
 impl Clone for Tracker {

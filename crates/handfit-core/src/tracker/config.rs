@@ -1,0 +1,117 @@
+//! Tracker settings.
+
+use serde::{Deserialize, Serialize};
+
+use super::ambiguity;
+use super::noise::{ObsNoise, ProcessNoise};
+use super::update::UpdateMethod;
+use crate::error::{CoreError, Result};
+use crate::truncation::DEFAULT_SKIP;
+
+/// Tracker settings. Every field has a documented default ([`TrackerConfig::default`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackerConfig {
+    /// Process noise (default [`ProcessNoise::default`]).
+    pub process_noise: ProcessNoise,
+    /// Observation noise assumed by the filter (default [`ObsNoise::default`]).
+    pub obs_noise: ObsNoise,
+    /// Truncation skip threshold c_skip (default 3).
+    pub skip: f64,
+    /// Most hypotheses kept (default 4; 1 disables the multiple-hypothesis logic).
+    pub max_hypotheses: usize,
+    /// Known weak-perspective scale `s = |q|²` to hold fixed (default: free).
+    pub fixed_scale: Option<f64>,
+    /// κ below which a segment is depth-ambiguous (default 0.25, see [`ambiguity`]).
+    pub ambiguity_threshold: f64,
+    /// A hypothesis whose mean violates a constraint by more than this many of its std
+    /// is rejected (default 3).
+    pub reject_threshold: f64,
+    /// Two hypotheses merge when no state entry differs by more than this many
+    /// (pooled) standard deviations (default 1).
+    pub merge_distance: f64,
+    /// Hypotheses whose normalised weight falls below this are pruned (default 1e-3).
+    pub prune_weight: f64,
+    /// Linearisation of the update (default: iterated, 3 linearisations).
+    pub update: UpdateMethod,
+    /// Huber threshold k (normalised innovation units) beyond which an entry is
+    /// down-weighted (default 4; `None` = plain Gaussian update). Consistent innovations
+    /// exceed 4σ with probability 6e-5, so this only acts on outliers and lost tracks.
+    pub robust_threshold: Option<f64>,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        TrackerConfig {
+            process_noise: ProcessNoise::default(),
+            obs_noise: ObsNoise::default(),
+            skip: DEFAULT_SKIP,
+            max_hypotheses: 4,
+            fixed_scale: None,
+            ambiguity_threshold: ambiguity::DEFAULT_AMBIGUITY_THRESHOLD,
+            reject_threshold: 3.0,
+            merge_distance: 1.0,
+            prune_weight: 1e-3,
+            update: UpdateMethod::default(),
+            robust_threshold: Some(4.0),
+        }
+    }
+}
+
+impl TrackerConfig {
+    pub(crate) fn validate(&self) -> Result<()> {
+        self.process_noise.validate()?;
+        self.obs_noise.validate()?;
+        let positive = |name: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(CoreError::InvalidParameter {
+                    name: name.into(),
+                    reason: "must be positive and finite".into(),
+                    value: v,
+                })
+            }
+        };
+        positive("skip", self.skip)?;
+        positive("reject_threshold", self.reject_threshold)?;
+        positive("merge_distance", self.merge_distance)?;
+        if !(0.0..1.0).contains(&self.prune_weight) {
+            return Err(CoreError::InvalidParameter {
+                name: "prune_weight".into(),
+                reason: "must be in [0, 1)".into(),
+                value: self.prune_weight,
+            });
+        }
+        if !(0.0..=1.0).contains(&self.ambiguity_threshold) {
+            return Err(CoreError::InvalidParameter {
+                name: "ambiguity_threshold".into(),
+                reason: "must be in [0, 1]".into(),
+                value: self.ambiguity_threshold,
+            });
+        }
+        if self.max_hypotheses == 0 {
+            return Err(CoreError::InvalidParameter {
+                name: "max_hypotheses".into(),
+                reason: "must be at least 1".into(),
+                value: 0.0,
+            });
+        }
+        if let Some(s) = self.fixed_scale {
+            positive("fixed_scale", s)?;
+        }
+        if let Some(k) = self.robust_threshold {
+            positive("robust_threshold", k)?;
+        }
+        if let UpdateMethod::Iterated { max_iterations, tolerance } = self.update {
+            if max_iterations == 0 || !(tolerance >= 0.0) {
+                return Err(CoreError::InvalidParameter {
+                    name: "update".into(),
+                    reason: "iterations ≥ 1 and tolerance ≥ 0".into(),
+                    value: tolerance,
+                });
+            }
+        }
+        Ok(())
+    }
+}
