@@ -204,30 +204,14 @@ impl PyObservation {
     /// Joint points, shape (F, 4, 2), NaN where missing.
     #[getter]
     fn joints<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let mut data = vec![f64::NAN; self.fingers * 8];
-        for (f, js) in self.inner.joints.iter().enumerate().take(self.fingers) {
-            for (j, p) in js.iter().enumerate() {
-                if let Some(p) = p {
-                    data[f * 8 + 2 * j] = p.u;
-                    data[f * 8 + 2 * j + 1] = p.v;
-                }
-            }
-        }
+        let data = per_finger_pairs(&self.inner.joints, self.fingers, |p| [p.u, p.v]);
         Ok(array_out(py, &[self.fingers, 4, 2], data)?.into_any())
     }
 
     /// Segment axes (α, ρ), shape (F, 4, 2), NaN where missing.
     #[getter]
     fn axes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let mut data = vec![f64::NAN; self.fingers * 8];
-        for (f, ls) in self.inner.axes.iter().enumerate().take(self.fingers) {
-            for (j, l) in ls.iter().enumerate() {
-                if let Some(l) = l {
-                    data[f * 8 + 2 * j] = l.alpha;
-                    data[f * 8 + 2 * j + 1] = l.rho;
-                }
-            }
-        }
+        let data = per_finger_pairs(&self.inner.axes, self.fingers, |l| [l.alpha, l.rho]);
         Ok(array_out(py, &[self.fingers, 4, 2], data)?.into_any())
     }
 
@@ -408,4 +392,17 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(observed_entries, m)?)?;
     m.add_function(wrap_pyfunction!(entry_labels, m)?)?;
     Ok(())
+}
+
+/// Flattens per-finger `[Option<T>; 4]` entries into an (F, 4, 2) buffer, NaN where missing.
+fn per_finger_pairs<T>(rows: &[[Option<T>; 4]], fingers: usize, pair: impl Fn(&T) -> [f64; 2]) -> Vec<f64> {
+    let mut data = vec![f64::NAN; fingers * 8];
+    for (f, row) in rows.iter().enumerate().take(fingers) {
+        for (j, entry) in row.iter().enumerate() {
+            if let Some(e) = entry {
+                data[f * 8 + 2 * j..f * 8 + 2 * j + 2].copy_from_slice(&pair(e));
+            }
+        }
+    }
+    data
 }

@@ -114,15 +114,9 @@ mod tests {
     use super::*;
     use crate::geometry::is_closed_chain;
 
-    fn from_rows(rows: &[&str]) -> Mask {
-        let h = rows.len() as u32;
-        let w = rows[0].len() as u32;
-        Mask::from_fn(w, h, |i, j| rows[j as usize].as_bytes()[i as usize] == b'#')
-    }
-
     #[test]
     fn square_contour_is_its_ring_clockwise() {
-        let m = from_rows(&[".....", ".###.", ".###.", ".###.", "....."]);
+        let m = Mask::from_rows(&[".....", ".###.", ".###.", ".###.", "....."]);
         let c = outer_contour_from_mask(&m, Pixel::new(2, 2)).expect("contour");
         assert_eq!(c.len(), 8);
         assert!(is_closed_chain(c.pixels()));
@@ -132,7 +126,7 @@ mod tests {
 
     #[test]
     fn holes_are_crossed_and_thin_parts_visited_twice() {
-        let m = from_rows(&[
+        let m = Mask::from_rows(&[
             "..........",
             ".########.",
             ".#......#.",
@@ -157,7 +151,7 @@ mod tests {
 
     #[test]
     fn single_pixel_and_background_seed() {
-        let m = from_rows(&["...", ".#.", "..."]);
+        let m = Mask::from_rows(&["...", ".#.", "..."]);
         assert_eq!(outer_contour_from_mask(&m, Pixel::new(1, 1)).expect("dot").len(), 1);
         assert!(outer_contour_from_mask(&m, Pixel::new(0, 0)).is_none());
         let full = Mask::from_fn(4, 3, |_, _| true);

@@ -127,15 +127,9 @@ pub fn open_close(mask: &Mask, radius: u8) -> Mask {
 mod tests {
     use super::*;
 
-    fn from_rows(rows: &[&str]) -> Mask {
-        let h = rows.len() as u32;
-        let w = rows[0].len() as u32;
-        Mask::from_fn(w, h, |i, j| rows[j as usize].as_bytes()[i as usize] == b'#')
-    }
-
     #[test]
     fn largest_component_respects_connectivity() {
-        let m = from_rows(&["##....", "##....", "..#...", "...###", "...###"]);
+        let m = Mask::from_rows(&["##....", "##....", "..#...", "...###", "...###"]);
         // Eight-connected: everything is one component of 11 pixels.
         assert_eq!(largest_component(&m, Connectivity::Eight).count(), 11);
         // Four-connected: the 2x3 block wins.
@@ -147,13 +141,13 @@ mod tests {
 
     #[test]
     fn holes_fill_but_bays_do_not() {
-        let m = from_rows(&["######", "#..#.#", "####.#", "......"]);
+        let m = Mask::from_rows(&["######", "#..#.#", "####.#", "......"]);
         let filled = fill_holes(&m, Connectivity::Eight);
         assert!(filled.get(1, 1) && filled.get(2, 1), "enclosed hole filled");
         assert!(!filled.get(4, 1) && !filled.get(4, 2), "bay open to the bottom row stays");
         // A diagonal gap: with 8-connected foreground the background is 4-connected, so
         // the pixel at (1, 1) is a hole even though it touches open background diagonally.
-        let d = from_rows(&["###.", "#.#.", "##..", "...."]);
+        let d = Mask::from_rows(&["###.", "#.#.", "##..", "...."]);
         assert!(fill_holes(&d, Connectivity::Eight).get(1, 1));
         assert!(!fill_holes(&d, Connectivity::Four).get(1, 1));
     }

@@ -51,6 +51,13 @@ impl Mask {
         Self { width, height, data: vec![false; width as usize * height as usize] }
     }
 
+    /// Test helper: a mask from text rows, `#` = foreground.
+    #[cfg(test)]
+    pub(crate) fn from_rows(rows: &[&str]) -> Self {
+        let w = rows.first().map_or(0, |r| r.len()) as u32;
+        Mask::from_fn(w, rows.len() as u32, |i, j| rows[j as usize].as_bytes()[i as usize] == b'#')
+    }
+
     /// A mask whose pixel (i, j) is `f(i, j)`, evaluated in row-major order.
     pub fn from_fn(width: u32, height: u32, mut f: impl FnMut(u32, u32) -> bool) -> Self {
         let mut data = Vec::with_capacity(width as usize * height as usize);
