@@ -296,7 +296,7 @@ class Tracker:
         fixed_scale: Optional[float] = None,
         update: str = "iterated",
         max_iterations: int = 3,
-        tolerance: float = 0.0001,
+        tolerance: float = 0.1,
         ambiguity_threshold: float = 0.25,
         reject_threshold: float = 3.0,
         merge_distance: float = 1.0,

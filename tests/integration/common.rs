@@ -38,6 +38,8 @@ pub struct Setup {
     /// Draw the true shape from the prior (for consistency tests) instead of the paper's hand.
     pub shape_from_prior: bool,
     pub config: TrackerConfig,
+    /// Process noise of the filter (default [`process_noise`]).
+    pub process_noise: ProcessNoise,
 }
 
 impl Setup {
@@ -50,6 +52,7 @@ impl Setup {
             variance_factor: 2.0,
             shape_from_prior: false,
             config: TrackerConfig::default(),
+            process_noise: process_noise(),
         }
     }
 }
@@ -82,7 +85,7 @@ pub fn run(setup: &Setup) -> Run {
         mean[i] = truth0[i] + Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
     }
     let mut config = setup.config;
-    config.process_noise = process_noise();
+    config.process_noise = setup.process_noise;
     config.obs_noise = TRUE_NOISE.scaled_variance(setup.variance_factor);
     if setup.fixed_scale {
         config.fixed_scale = Some(sim_cfg.motion.scale);

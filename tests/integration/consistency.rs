@@ -17,6 +17,17 @@ pub struct Consistency {
 /// Shape-block NEES at the final frame over `seeds` sequences of `frames` frames, with the
 /// true shape drawn from the prior and the filter using the true noise.
 pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f64) -> Consistency {
+    measure_with(seeds, frames, fixed_scale, variance_factor, |_| {})
+}
+
+/// [`measure`] with the setup adjusted by `adjust` before each run.
+pub fn measure_with(
+    seeds: u64,
+    frames: usize,
+    fixed_scale: bool,
+    variance_factor: f64,
+    adjust: impl Fn(&mut Setup),
+) -> Consistency {
     let mut nees = Vec::new();
     let mut cover = [0.0; 9];
     let mut count = 0.0;
@@ -28,6 +39,7 @@ pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f6
         s.frames = frames;
         s.variance_factor = variance_factor;
         s.shape_from_prior = true;
+        adjust(&mut s);
         let run = run(&s);
         let l = run.tracker.layout();
         let sh = l.shape();
@@ -176,4 +188,29 @@ fn second_order_term_size() {
         let r = noise.std_for(&ent[i].id).powi(2);
         println!("{:>18}: second-order variance / R = {:.3}", ent[i].id.label(), term / r);
     }
+}
+
+#[test]
+#[ignore = "diagnostic: NEES and coverage of the shape block under settings other than the default"]
+fn consistency_under_other_settings() {
+    use handfit::core::tracker::UpdateMethod;
+    let show = |name: &str, c: Consistency| {
+        println!(
+            "{name:>28}: NEES {:6.2} (med {:5.2}) cov {:.2?} scale {:.2} sf {:.2?}",
+            c.mean_nees, c.median_nees, c.coverage, c.scale_coverage, c.scale_free_coverage
+        )
+    };
+    show("baseline", measure(20, 80, false, 1.0));
+    show("ekf", measure_with(20, 80, false, 1.0, |s| s.config.update = UpdateMethod::Ekf));
+    show("one hypothesis", measure_with(20, 80, false, 1.0, |s| s.config.max_hypotheses = 1));
+    show(
+        "pn x3",
+        measure_with(20, 80, false, 1.0, |s| {
+            s.process_noise.translation *= 3.0;
+            s.process_noise.quaternion *= 3.0;
+            s.process_noise.angle *= 3.0;
+        }),
+    );
+    show("no huber", measure_with(20, 80, false, 1.0, |s| s.config.robust_threshold = None));
+    show("fixed", measure(20, 80, true, 1.0));
 }

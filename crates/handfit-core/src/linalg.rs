@@ -34,6 +34,31 @@ pub(crate) fn rank_one_downdate_lower(p: &mut DMatrix<f64>, b: &[f64], c: f64) {
     }
 }
 
+/// `P ← P − Σₙ wₙ · bₙ bₙᵀ` on the lower triangle only, for `N` vectors at once: one pass
+/// over the triangle instead of `N` (each element is loaded and stored once), which is
+/// what makes blocks of sequential scalar updates cheaper than one update at a time.
+/// Columns where every `wₙ bₙ[j]` is zero are skipped.
+#[inline]
+pub(crate) fn rank_n_downdate_lower<const N: usize>(p: &mut DMatrix<f64>, b: [&[f64]; N], w: [f64; N]) {
+    let d = p.nrows();
+    let data = p.as_mut_slice();
+    for j in 0..d {
+        let c: [f64; N] = std::array::from_fn(|n| w[n] * b[n][j]);
+        if c.iter().all(|&v| v == 0.0) {
+            continue;
+        }
+        let col = &mut data[j * d + j..(j + 1) * d];
+        for (r, pij) in col.iter_mut().enumerate() {
+            let i = j + r;
+            let mut acc = 0.0;
+            for n in 0..N {
+                acc += b[n][i] * c[n];
+            }
+            *pij -= acc;
+        }
+    }
+}
+
 /// Copies the lower triangle onto the upper one, making `P` exactly symmetric.
 #[inline]
 pub(crate) fn mirror_lower(p: &mut DMatrix<f64>) {
@@ -73,5 +98,37 @@ mod tests {
         mirror_lower(&mut p);
         assert!((&p - &expected).amax() < 1e-12);
         assert_eq!(p, p.transpose());
+    }
+
+    #[test]
+    fn rank_n_downdate_equals_n_rank_one_downdates() {
+        let d = 9;
+        let a = DMatrix::from_fn(d, d, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);
+        let p0 = &a * a.transpose() + DMatrix::identity(d, d);
+        let vecs: Vec<Vec<f64>> =
+            (0..4).map(|n| (0..d).map(|i| if i == n { 0.0 } else { (i as f64 - n as f64) * 0.37 }).collect()).collect();
+        let w = [0.5, 0.0, 1.25, 0.1];
+        let mut expected = p0.clone();
+        for (v, &wn) in vecs.iter().zip(&w) {
+            let bv = nalgebra::DVector::from_column_slice(v);
+            expected -= &bv * bv.transpose() * wn;
+        }
+        let mut p = p0.clone();
+        for j in 0..d {
+            for i in 0..j {
+                p[(i, j)] = f64::NAN;
+            }
+        }
+        rank_n_downdate_lower(&mut p, [&vecs[0], &vecs[1], &vecs[2], &vecs[3]], w);
+        mirror_lower(&mut p);
+        assert!((&p - &expected).amax() < 1e-12, "{}", (&p - &expected).amax());
+        // A block of one is the rank-one kernel.
+        let mut p1 = p0.clone();
+        let mut p2 = p0.clone();
+        rank_n_downdate_lower(&mut p1, [&vecs[2]], [0.3]);
+        rank_one_downdate_lower(&mut p2, &vecs[2], 0.3);
+        mirror_lower(&mut p1);
+        mirror_lower(&mut p2);
+        assert!((&p1 - &p2).amax() < 1e-13);
     }
 }

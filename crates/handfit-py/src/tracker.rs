@@ -65,7 +65,7 @@ fn update_method(update: &str, max_iterations: usize, tolerance: f64) -> PyResul
 ///     update: "iterated" (iterated EKF, relinearised at the posterior mean) or "ekf"
 ///         (the paper's single linearisation at the prediction).
 ///     max_iterations: Most linearisations of the iterated update.
-///     tolerance: Convergence tolerance of the iterated update (state units).
+///     tolerance: Convergence tolerance of the iterated update: largest mean change, per state entry, in prior standard deviations.
 ///     ambiguity_threshold: κ below which a segment is depth-ambiguous, in [0, 1].
 ///     reject_threshold: A hypothesis violating a constraint by more than this many std
 ///         is rejected.
@@ -104,7 +104,7 @@ impl PyTracker {
             robust_threshold = TrackerConfig::default().robust_threshold,
         ),
         text_signature = "(model, constraints, mean, cov, *, obs_noise=None, process_noise=None, skip=3.0, max_hypotheses=4, \
-                          fixed_scale=None, update='iterated', max_iterations=3, tolerance=0.0001, ambiguity_threshold=0.25, \
+                          fixed_scale=None, update='iterated', max_iterations=3, tolerance=0.1, ambiguity_threshold=0.25, \
                           reject_threshold=3.0, merge_distance=1.0, prune_weight=0.001, robust_threshold=4.0)"
     )]
     #[allow(clippy::too_many_arguments)]

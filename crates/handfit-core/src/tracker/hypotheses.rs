@@ -106,6 +106,7 @@ impl Tracker {
                 &mut h.mean,
                 &mut h.cov,
                 &mut self.upd_ws,
+                cfg.fixed_scale.is_none(),
             )?;
             if let Some(s0) = cfg.fixed_scale {
                 fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &l, s0, &mut self.upd_ws.b);

@@ -63,6 +63,27 @@ fn sequential_update_equals_dense_ekf() {
     let k = &p * h.transpose() * s.clone().try_inverse().unwrap();
     let xm = &x + &k * &nu;
     let pm = &p - &k * &s * k.transpose();
+    // Free scale: the covariance's symmetry direction is then transported from N(x⁻) to
+    // N(x⁺) by T = I + (N(x⁺) − N(x⁻)) nᵀ, n = 2q⁻/|q⁻|² (written out densely here).
+    let l = model.layout();
+    let null = |v: &DVector<f64>| {
+        let mut n = DVector::zeros(d);
+        for i in l.quaternion() {
+            n[i] = 0.5 * v[i];
+            n[i + l.pose_dim()] = 0.5 * v[i + l.pose_dim()];
+        }
+        for i in l.shape() {
+            n[i] = -v[i];
+        }
+        n
+    };
+    let q2: f64 = l.quaternion().map(|i| x[i] * x[i]).sum();
+    let mut dual = DVector::zeros(d);
+    for i in l.quaternion() {
+        dual[i] = 2.0 * x[i] / q2;
+    }
+    let tm = DMatrix::identity(d, d) + (null(&xm) - null(&x)) * dual.transpose();
+    let pm = &tm * pm * tm.transpose();
     assert!((t.mean() - &xm).amax() < 1e-9, "{}", (t.mean() - &xm).amax());
     assert!((t.cov() - &pm).amax() < 1e-9);
     let e = t.estimate();
@@ -129,4 +150,59 @@ fn scale_free_lengths_are_s_times_r() {
     assert!((r.std - var.sqrt()).abs() < 1e-9);
     assert_eq!(e.get("r_0_3"), Some(35.0));
     assert!(e.std_of("nope").is_none());
+}
+
+/// `N(x) = (q/2, q̇/2, −r, −palm)` (DESIGN.md §7).
+fn scale_null(l: &StateLayout, x: &DVector<f64>) -> DVector<f64> {
+    let mut n = DVector::zeros(l.dim());
+    super::update::scale_null_into(l, x, &mut n);
+    n
+}
+
+#[test]
+fn every_row_annihilates_its_own_symmetry_direction() {
+    // The exact invariance behind the free-scale handling: h(x) is unchanged along N(x).
+    let (model, x) = state();
+    let l = model.layout();
+    let obs = project(&model, x.as_slice()).unwrap();
+    let h = jacobian(&model, x.as_slice(), &obs).unwrap();
+    let n = scale_null(&l, &x);
+    let hn = &h * &n;
+    assert!(hn.amax() < 1e-9 * h.amax(), "{}", hn.amax());
+}
+
+#[test]
+fn information_along_the_symmetry_direction_never_grows() {
+    // Without process noise and without constraints nothing may inform the unobservable
+    // scale direction: I = N(x)ᵀ P⁻¹ N(x) at the current mean stays what the prior gave,
+    // through iterated updates at shifting linearisation points and predictions (the
+    // predict maps N(x) to N(Ax), the update annihilates N(x⁻) and the transport moves it
+    // to N(x⁺)). A plain EKF in these coordinates gains information here every frame.
+    let (model, x) = state();
+    let l = model.layout();
+    let d = x.len();
+    let p = prior_cov(d);
+    let zero = ProcessNoise { translation: 0.0, quaternion: 0.0, angle: 0.0, shape: 0.0, shape_floor: 0.0 };
+    let config =
+        TrackerConfig { process_noise: zero, max_hypotheses: 1, robust_threshold: None, ..TrackerConfig::default() };
+    let mut truth = x.clone();
+    // A true hand with other lengths, so that every update moves the mean.
+    for f in 0..2 {
+        truth[l.r(f, 2)] += 2.0;
+        truth[l.theta(f, 1)] += 0.05;
+    }
+    let info = |t: &Tracker| {
+        let n = scale_null(&l, t.mean());
+        let pinv = t.cov().clone().cholesky().unwrap().inverse();
+        n.dot(&(&pinv * &n))
+    };
+    let mut t = Tracker::new(model.clone(), ConstraintSet::new(d), x.clone(), p, config).unwrap();
+    let i0 = info(&t);
+    for k in 0..12 {
+        truth[l.theta(0, 2)] = 0.3 + 0.02 * k as f64;
+        let obs = project(&model, truth.as_slice()).unwrap();
+        t.step(&obs).unwrap();
+        let ik = info(&t);
+        assert!((ik - i0).abs() <= 1e-6 * i0, "frame {k}: information along N {ik} (prior {i0})");
+    }
 }

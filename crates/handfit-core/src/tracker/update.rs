@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::noise::ObsNoise;
 use crate::error::{CoreError, Result};
+use crate::layout::StateLayout;
 use crate::measurement::{linearize_into, ScalarEntry};
 use crate::model::HandModel;
 use crate::observation::{wrap_angle, Observation};
@@ -25,18 +26,19 @@ pub enum UpdateMethod {
     Ekf,
     /// Iterated EKF (Gauss–Newton on the MAP cost): relinearise at the latest posterior
     /// mean up to `max_iterations` times, stopping when the step's largest change falls
-    /// below `tolerance` (in state units).
+    /// below `tolerance`, measured for each state entry in units of its prior std (so one
+    /// threshold fits pixels, radians and lengths alike).
     Iterated {
         /// Most linearisations per update (≥ 1; 1 is the plain EKF).
         max_iterations: usize,
-        /// Convergence tolerance on the mean change.
+        /// Convergence tolerance on the mean change, in prior standard deviations.
         tolerance: f64,
     },
 }
 
 impl Default for UpdateMethod {
     fn default() -> Self {
-        UpdateMethod::Iterated { max_iterations: 3, tolerance: 1e-4 }
+        UpdateMethod::Iterated { max_iterations: 3, tolerance: 0.1 }
     }
 }
 
@@ -45,11 +47,14 @@ impl Default for UpdateMethod {
 pub(crate) struct UpdateWorkspace {
     pub entries: Vec<ScalarEntry>,
     pub b: Vec<f64>,
+    pub cols: Vec<f64>,
     pub x_prior: DVector<f64>,
     pub p_prior: DMatrix<f64>,
     pub x_lin: DVector<f64>,
     pub x_best: DVector<f64>,
     pub p_best: DMatrix<f64>,
+    pub null: DVector<f64>,
+    pub delta: DVector<f64>,
 }
 
 /// Result of one update.
@@ -68,11 +73,21 @@ fn ensure_shapes(ws: &mut UpdateWorkspace, d: usize) {
         ws.x_best = DVector::zeros(d);
         ws.p_prior = DMatrix::zeros(d, d);
         ws.p_best = DMatrix::zeros(d, d);
+        ws.null = DVector::zeros(d);
+        ws.delta = DVector::zeros(d);
     }
     ws.b.resize(d, 0.0);
+    ws.cols.resize(BLOCK * d, 0.0);
 }
 
+/// Entries processed together: their `P hᵀ` columns are formed against the same `P` (and
+/// corrected for the block's earlier entries), then `P` is downdated once by the whole
+/// block ([`crate::linalg::rank_n_downdate_lower`]). Algebraically this is exactly the
+/// one-at-a-time sequential update; it only reads and writes `P` a quarter as often.
+const BLOCK: usize = 4;
+
 /// One sequential pass over `entries` (linearised at `x_lin`), from prior `(x, p)` in place.
+/// `cols` is scratch of length `BLOCK · d`.
 fn sequential_pass(
     entries: &[ScalarEntry],
     noise: &ObsNoise,
@@ -80,47 +95,70 @@ fn sequential_pass(
     x_lin: &DVector<f64>,
     x: &mut DVector<f64>,
     p: &mut DMatrix<f64>,
-    b: &mut [f64],
+    cols: &mut [f64],
 ) -> Result<(f64, f64)> {
+    let d = x.len();
     let (mut nis, mut ll) = (0.0, 0.0);
-    for e in entries {
-        b.fill(0.0);
-        for (k, v) in e.row.entries() {
-            crate::linalg::sym_column_axpy(p, k, v, b);
+    for chunk in entries.chunks(BLOCK) {
+        let mut w = [0.0; BLOCK];
+        for (n, e) in chunk.iter().enumerate() {
+            let (done, rest) = cols.split_at_mut(n * d);
+            let b = &mut rest[..d];
+            b.fill(0.0);
+            for (k, v) in e.row.entries() {
+                crate::linalg::sym_column_axpy(p, k, v, b);
+            }
+            // The block's earlier entries are not in P yet: b ← b − Σₘ wₘ bₘ (bₘᵀ h).
+            for (m, bm) in done.chunks_exact(d).enumerate() {
+                let c = w[m] * e.row.entries().map(|(k, v)| v * bm[k]).sum::<f64>();
+                if c != 0.0 {
+                    for (bi, &bmi) in b.iter_mut().zip(bm) {
+                        *bi -= c * bmi;
+                    }
+                }
+            }
+            let r = e.std.unwrap_or_else(|| noise.std_for(&e.id));
+            let mut s = r * r;
+            let mut pred = e.h;
+            for (k, v) in e.row.entries() {
+                s += v * b[k];
+                pred += v * (x[k] - x_lin[k]);
+            }
+            if !(s.is_finite() && s > 0.0) {
+                return Err(CoreError::Numerical {
+                    stage: "update".into(),
+                    reason: format!("innovation variance of {} is {s}", e.id.label()),
+                });
+            }
+            let mut innov = e.y - pred;
+            if e.id.is_angle() {
+                innov = wrap_angle(innov);
+            }
+            let z = innov.abs() / s.sqrt();
+            nis += z * z;
+            // Huber weighting: beyond `k` normalised units the entry counts as if its innovation
+            // variance were s·z/k, which bounds its pull on the state to k standard deviations
+            // and its covariance reduction accordingly (outliers, lost linearisations).
+            let (s_used, loss) = match huber {
+                Some(k) if z > k => (s * z / k, k * z - 0.5 * k * k),
+                _ => (s, 0.5 * z * z),
+            };
+            w[n] = 1.0 / s_used;
+            let gain = innov * w[n];
+            for (xi, bi) in x.iter_mut().zip(b.iter()) {
+                *xi += bi * gain;
+            }
+            ll -= 0.5 * (2.0 * std::f64::consts::PI * s_used).ln() + loss;
         }
-        let r = e.std.unwrap_or_else(|| noise.std_for(&e.id));
-        let mut s = r * r;
-        let mut pred = e.h;
-        for (k, v) in e.row.entries() {
-            s += v * b[k];
-            pred += v * (x[k] - x_lin[k]);
+        let c = &cols[..];
+        match chunk.len() {
+            4 => {
+                crate::linalg::rank_n_downdate_lower(p, [&c[..d], &c[d..2 * d], &c[2 * d..3 * d], &c[3 * d..4 * d]], w)
+            }
+            3 => crate::linalg::rank_n_downdate_lower(p, [&c[..d], &c[d..2 * d], &c[2 * d..3 * d]], [w[0], w[1], w[2]]),
+            2 => crate::linalg::rank_n_downdate_lower(p, [&c[..d], &c[d..2 * d]], [w[0], w[1]]),
+            _ => crate::linalg::rank_n_downdate_lower(p, [&c[..d]], [w[0]]),
         }
-        if !(s.is_finite() && s > 0.0) {
-            return Err(CoreError::Numerical {
-                stage: "update".into(),
-                reason: format!("innovation variance of {} is {s}", e.id.label()),
-            });
-        }
-        let mut innov = e.y - pred;
-        if e.id.is_angle() {
-            innov = wrap_angle(innov);
-        }
-        let z = innov.abs() / s.sqrt();
-        nis += z * z;
-        // Huber weighting: beyond `k` normalised units the entry counts as if its innovation
-        // variance were s·z/k, which bounds its pull on the state to k standard deviations
-        // and its covariance reduction accordingly (outliers, lost linearisations).
-        let (s_used, loss) = match huber {
-            Some(k) if z > k => (s * z / k, k * z - 0.5 * k * k),
-            _ => (s, 0.5 * z * z),
-        };
-        let s = s_used;
-        let gain = innov / s;
-        for (xi, bi) in x.iter_mut().zip(b.iter()) {
-            *xi += bi * gain;
-        }
-        crate::linalg::rank_one_downdate_lower(p, b, 1.0 / s);
-        ll -= 0.5 * (2.0 * std::f64::consts::PI * s).ln() + loss;
     }
     crate::linalg::mirror_lower(p);
     Ok((nis, ll))
@@ -139,9 +177,19 @@ pub(crate) fn ekf_update(
     x: &mut DVector<f64>,
     p: &mut DMatrix<f64>,
     ws: &mut UpdateWorkspace,
+    free_scale: bool,
 ) -> Result<UpdateOutcome> {
     let d = x.len();
     ensure_shapes(ws, d);
+    let layout = model.layout();
+    // With the scale free, every row is made to annihilate the prior mean's symmetry
+    // direction and the covariance is transported to the new mean afterwards (see
+    // `annihilate`, `transport_scale_direction`); with the scale fixed there is no such
+    // direction left.
+    let oc = free_scale;
+    if oc {
+        scale_null_into(&layout, x, &mut ws.null);
+    }
     let iterations = match method {
         UpdateMethod::Ekf => 1,
         UpdateMethod::Iterated { max_iterations, .. } => max_iterations.max(1),
@@ -166,6 +214,9 @@ pub(crate) fn ekf_update(
         if ws.entries.is_empty() {
             return Ok(out);
         }
+        if oc {
+            annihilate(&mut ws.entries, &ws.null);
+        }
         if it > 0 {
             // Gauss–Newton guard: stop when relinearising at the latest posterior fits the
             // observation worse than the previous linearisation point did (divergence).
@@ -188,16 +239,100 @@ pub(crate) fn ekf_update(
             last_residual = normalised_residual(&ws.entries, noise);
         }
         out.skipped = skipped;
-        let (nis, ll) = sequential_pass(&ws.entries, noise, huber, &ws.x_lin, x, p, &mut ws.b)?;
+        let (nis, ll) = sequential_pass(&ws.entries, noise, huber, &ws.x_lin, x, p, &mut ws.cols)?;
         out.nis = nis;
         out.log_likelihood = ll;
         out.iterations = it + 1;
-        let change = x.iter().zip(ws.x_lin.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        if it + 1 < iterations && change < tolerance {
-            break;
+        if it + 1 < iterations {
+            // Largest change of the step in units of the prior std of each entry.
+            let change = (0..d).map(|i| (x[i] - ws.x_lin[i]).abs() / ws.p_prior[(i, i)].sqrt()).fold(0.0, f64::max);
+            if change < tolerance {
+                break;
+            }
         }
     }
+    if oc {
+        transport_scale_direction(&layout, &ws.x_prior, x, p, &mut ws.delta, &mut ws.b);
+    }
     Ok(out)
+}
+
+/// The direction of the exact scale symmetry at `x` (DESIGN.md §7): `N(x) = S x` with
+/// `q/2, q̇/2` on the quaternion and its rate, `−r, −palm` on the shape, 0 elsewhere.
+pub(crate) fn scale_null_into(layout: &StateLayout, x: &DVector<f64>, out: &mut DVector<f64>) {
+    out.fill(0.0);
+    let m = layout.pose_dim();
+    for i in layout.quaternion() {
+        out[i] = 0.5 * x[i];
+        out[i + m] = 0.5 * x[i + m];
+    }
+    for i in layout.shape() {
+        out[i] = -x[i];
+    }
+}
+
+/// Observability-consistent rows: each row is changed, on its own support only and by
+/// the least amount, so that it annihilates `null` exactly (a row linearised away from
+/// the prior mean otherwise carries information along the prior's unobservable scale
+/// direction).
+fn annihilate(entries: &mut [ScalarEntry], null: &DVector<f64>) {
+    for e in entries {
+        let row = &mut e.row;
+        let (mut c, mut n2) = (0.0, 0.0);
+        for k in 0..row.len {
+            let nk = null[row.idx[k]];
+            c += row.val[k] * nk;
+            n2 += nk * nk;
+        }
+        if n2 > 0.0 && c != 0.0 {
+            let f = c / n2;
+            for k in 0..row.len {
+                row.val[k] -= f * null[row.idx[k]];
+            }
+        }
+    }
+}
+
+/// Moves the covariance's unobservable scale direction from `N(x⁻)` to `N(x⁺)` after an
+/// update changed the mean from `x⁻` to `x⁺`: `P ← T P Tᵀ` with `T = I + (N(x⁺) − N(x⁻)) nᵀ`,
+/// `n = 2q⁻/|q⁻|²` (so that `n·N(x⁻) = 1` and `T` is the identity on directions with no
+/// scale component). To first order this is the change of base point of a chart in which
+/// the symmetry is a translation of the log-scale; without it the next update, which
+/// annihilates `N(x⁺)`, informs the stale direction `N(x⁻)` a little every frame.
+pub(crate) fn transport_scale_direction(
+    layout: &StateLayout,
+    x_prior: &DVector<f64>,
+    x: &DVector<f64>,
+    p: &mut DMatrix<f64>,
+    delta: &mut DVector<f64>,
+    w: &mut [f64],
+) {
+    let n2: f64 = layout.quaternion().map(|i| x_prior[i] * x_prior[i]).sum();
+    if !(n2 > 0.0) {
+        return;
+    }
+    let m = layout.pose_dim();
+    delta.fill(0.0);
+    for i in layout.quaternion() {
+        delta[i] = 0.5 * (x[i] - x_prior[i]);
+        delta[i + m] = 0.5 * (x[i + m] - x_prior[i + m]);
+    }
+    for i in layout.shape() {
+        delta[i] = -(x[i] - x_prior[i]);
+    }
+    w.fill(0.0);
+    for i in layout.quaternion() {
+        crate::linalg::sym_column_axpy(p, i, 2.0 * x_prior[i] / n2, w);
+    }
+    let c: f64 = layout.quaternion().map(|i| 2.0 * x_prior[i] / n2 * w[i]).sum();
+    let d = p.nrows();
+    for j in 0..d {
+        for i in j..d {
+            let v = delta[i] * w[j] + w[i] * delta[j] + c * delta[i] * delta[j];
+            p[(i, j)] += v;
+        }
+    }
+    crate::linalg::mirror_lower(p);
 }
 
 /// `Σ ((y − h)/r)²` of linearised entries at their linearisation point.
