@@ -223,15 +223,16 @@ pub(crate) fn ekf_update(
             let residual = normalised_residual(&ws.entries, noise);
             if residual > last_residual {
                 if it >= 2 {
-                    x.copy_from(&ws.x_best);
-                    p.copy_from(&ws.p_best);
+                    std::mem::swap(x, &mut ws.x_best);
+                    std::mem::swap(p, &mut ws.p_best);
                     out = best;
                 }
                 break;
             }
             last_residual = residual;
-            ws.x_best.copy_from(x);
-            ws.p_best.copy_from(p);
+            // Keep this pass's result by swapping buffers (no copy), then restart from the prior.
+            std::mem::swap(x, &mut ws.x_best);
+            std::mem::swap(p, &mut ws.p_best);
             best = out;
             x.copy_from(&ws.x_prior);
             p.copy_from(&ws.p_prior);

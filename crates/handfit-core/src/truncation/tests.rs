@@ -52,6 +52,27 @@ fn rank_one_equals_eigendecomposition_form() {
 }
 
 #[test]
+fn blocks_of_pending_cuts_equal_the_reference_with_many_acting_constraints() {
+    // More acting constraints than one block holds, so cuts are pending (corrected for)
+    // and flushed in the middle of the set.
+    let mut rng = StdRng::seed_from_u64(21);
+    let mut many = 0;
+    for case in 0..40 {
+        let d = rng.random_range(3..10);
+        let mean = DVector::from_fn(d, |_, _| rng.sample::<f64, _>(StandardNormal));
+        let cov = random_spd(d, &mut rng);
+        let set = random_set(d, rng.random_range(9..16), &mut rng);
+        let (m1, c1, acted) = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+        let (m2, c2) = truncate_reference(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+        assert!((&m1 - &m2).amax() < 1e-9, "case {case}: mean differs by {}", (&m1 - &m2).amax());
+        assert!((&c1 - &c2).amax() < 1e-9, "case {case}: cov differs by {}", (&c1 - &c2).amax());
+        assert_spd(&c1);
+        many += usize::from(acted.len() > 2 * BLOCK);
+    }
+    assert!(many >= 5, "only {many} cases with more than two blocks of cuts");
+}
+
+#[test]
 fn matches_monte_carlo_in_low_dimension() {
     let mut rng = StdRng::seed_from_u64(12);
     // 2-D: one bound on x0 and a difference bound; the sequential approximation is exact for a
