@@ -17,23 +17,6 @@ pub(crate) fn sym_column_axpy(p: &DMatrix<f64>, k: usize, v: f64, out: &mut [f64
     }
 }
 
-/// `P ← P − c · b bᵀ` on the lower triangle only (column by column, contiguous; columns
-/// with `b_j = 0` are skipped). Call [`mirror_lower`] once the batch of updates is done.
-#[inline]
-pub(crate) fn rank_one_downdate_lower(p: &mut DMatrix<f64>, b: &[f64], c: f64) {
-    let d = b.len();
-    let data = p.as_mut_slice();
-    for (j, &bj) in b.iter().enumerate() {
-        let cj = c * bj;
-        if cj == 0.0 {
-            continue;
-        }
-        for (pij, &bi) in data[j * d + j..(j + 1) * d].iter_mut().zip(&b[j..]) {
-            *pij -= bi * cj;
-        }
-    }
-}
-
 /// `P ← P − Σₙ wₙ · bₙ bₙᵀ` on the lower triangle only, for `N` vectors at once: one pass
 /// over the triangle instead of `N` (each element is loaded and stored once), which is
 /// what makes blocks of sequential scalar updates cheaper than one update at a time.
@@ -94,14 +77,14 @@ mod tests {
         for i in 0..d {
             assert!((col[i] - 2.0 * p0[(i, 4)]).abs() < 1e-12);
         }
-        rank_one_downdate_lower(&mut p, &b, 0.25);
+        rank_n_downdate_lower(&mut p, [&b], [0.25]);
         mirror_lower(&mut p);
         assert!((&p - &expected).amax() < 1e-12);
         assert_eq!(p, p.transpose());
     }
 
     #[test]
-    fn rank_n_downdate_equals_n_rank_one_downdates() {
+    fn rank_n_downdate_equals_the_dense_sum() {
         let d = 9;
         let a = DMatrix::from_fn(d, d, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);
         let p0 = &a * a.transpose() + DMatrix::identity(d, d);
@@ -122,13 +105,5 @@ mod tests {
         rank_n_downdate_lower(&mut p, [&vecs[0], &vecs[1], &vecs[2], &vecs[3]], w);
         mirror_lower(&mut p);
         assert!((&p - &expected).amax() < 1e-12, "{}", (&p - &expected).amax());
-        // A block of one is the rank-one kernel.
-        let mut p1 = p0.clone();
-        let mut p2 = p0.clone();
-        rank_n_downdate_lower(&mut p1, [&vecs[2]], [0.3]);
-        rank_one_downdate_lower(&mut p2, &vecs[2], 0.3);
-        mirror_lower(&mut p1);
-        mirror_lower(&mut p2);
-        assert!((&p1 - &p2).amax() < 1e-13);
     }
 }
