@@ -31,11 +31,13 @@ pub(crate) fn rank_n_downdate_lower<const N: usize>(p: &mut DMatrix<f64>, b: [&[
             continue;
         }
         let col = &mut data[j * d + j..(j + 1) * d];
+        // Slices of the column's exact length, so the loop below has no bounds checks and
+        // vectorises.
+        let bj: [&[f64]; N] = std::array::from_fn(|n| &b[n][j..j + col.len()]);
         for (r, pij) in col.iter_mut().enumerate() {
-            let i = j + r;
             let mut acc = 0.0;
             for n in 0..N {
-                acc += b[n][i] * c[n];
+                acc += bj[n][r] * c[n];
             }
             *pij -= acc;
         }
