@@ -5,8 +5,10 @@
 //!    largest inscribed circle ([`Palm`]);
 //! 2. the outer contour of the palm's component ([`outer_contour_from_mask`]), its convex
 //!    hull and the deep convexity defects (valleys between fingers);
-//! 3. the forearm: the longest stretch of contour on the image frame ([`Forearm`]), and
-//!    the wrist as the narrowing on the walk from the palm centre to it ([`Wrist`]);
+//! 3. the forearm: the longest stretch of contour on the image frame ([`Forearm`]); if the
+//!    largest circle lies in it (a forearm wider than a palm seen edge-on), the palm is
+//!    taken as the largest circle beyond the narrowing seen from the cut; the wrist is the
+//!    narrowing on the walk from the palm centre to the cut ([`Wrist`]);
 //! 4. protrusions: radial maxima of the contour about the palm centre, each followed from
 //!    its tip toward the palm by cross-sections until the silhouette widens
 //!    ([`Protrusion`]); the wrist fallback from their directions if there is no forearm;
@@ -15,6 +17,7 @@
 //! Every pass is linear in the pixels of the silhouette's bounding box or in the contour
 //! length (the radial-maximum test is O(contour · window), the window ∝ palm radius).
 
+mod arm;
 mod axis;
 mod contour;
 mod distance;
@@ -238,7 +241,7 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
         origin: MEMORY_ORIGIN.to_string(),
         detail: format!("the {}x{} mask has no foreground pixel", mask.width(), mask.height()),
     };
-    let palm = palm_from_mask(mask, config.palm_plateau_px).ok_or_else(no_foreground)?;
+    let mut palm = palm_from_mask(mask, config.palm_plateau_px).ok_or_else(no_foreground)?;
     if palm.radius < config.min_palm_radius_px {
         return Err(VisionError::PalmTooSmall { radius: palm.radius, minimum: config.min_palm_radius_px });
     }
@@ -257,6 +260,13 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
         convexity_defects(contour.pixels(), &hull).into_iter().filter(|d| d.depth >= min_depth).collect();
 
     let mut forearm = wrist::forearm_from_contour(&contour, &on_frame, &palm, config);
+    if let Some(arm) = &forearm {
+        let dist = inside_distance_from_mask(mask);
+        if let Some(p) = arm::palm_beyond_forearm(mask, &dist, &contour, arm, &palm, config.palm_plateau_px) {
+            log::debug!("features: the largest circle lies in the forearm; palm taken beyond the wrist");
+            palm = p;
+        }
+    }
     let arm_wrist = forearm.as_mut().and_then(|f| wrist::wrist_from_forearm(mask, &palm, f, config));
     let mut protrusions = protrusion::find_protrusions(mask, &contour, &palm, &on_frame, config);
     if let Some(w) = &arm_wrist {

@@ -181,7 +181,13 @@ fn beats(best: Option<(usize, f64)>, k: usize, d2: f64) -> bool {
 
 /// The palm around the maximum `peak` (squared distance `best_sq`), with `lookup` giving
 /// the squared inside distance of a pixel (0 for unknown or background).
-fn palm_from_peak(mask: &Mask, peak: Pixel, best_sq: f64, lookup: impl Fn(Pixel) -> f64, plateau_px: f64) -> Palm {
+pub(crate) fn palm_from_peak(
+    mask: &Mask,
+    peak: Pixel,
+    best_sq: f64,
+    lookup: impl Fn(Pixel) -> f64,
+    plateau_px: f64,
+) -> Palm {
     let best = best_sq.sqrt();
     let floor = (best - plateau_px).max(0.0);
     let floor_sq = floor * floor;

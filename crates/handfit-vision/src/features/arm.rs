@@ -1,0 +1,253 @@
+//! The palm when a forearm enters the image: the largest inscribed circle *beyond* the
+//! wrist's narrowing, seen from the forearm's cut by the image frame.
+//!
+//! The largest inscribed circle of the whole silhouette is the palm's only while the palm
+//! is the widest part. A palm seen nearly edge-on (its thickness toward the camera's side)
+//! is narrower than a forearm that widens toward the elbow, and the largest circle then
+//! sits in the forearm. Walking into the silhouette from the cut, the half-width (the
+//! largest inside distance at each geodesic distance from the cut) shrinks along the
+//! forearm to the wrist, grows again over the palm and falls off along the fingers: a
+//! circle with a narrowing beyond it that is followed by a wider part is the forearm's,
+//! and the palm is the largest circle beyond that narrowing.
+
+use super::distance::InsideDistance;
+use super::palm::{palm_from_peak, Palm};
+use super::section::running_median;
+use super::wrist::Forearm;
+use super::Contour;
+use crate::geometry::Pixel;
+use crate::mask::Mask;
+
+/// Chamfer weights of an axis-parallel and a diagonal step (5–7: within 2 % of Euclidean).
+const STEP_AXIS: u32 = 5;
+const STEP_DIAGONAL: u32 = 7;
+
+/// A widening after a narrowing counts when the half-width grows by at least this much, px…
+const MIN_RISE_PX: f64 = 1.0;
+/// …and by at least this fraction of the narrowing's half-width.
+const MIN_RISE_FRACTION: f64 = 0.1;
+/// A bulge beyond a narrowing can be the palm only if its half-width reaches this
+/// fraction of the largest before the narrowing (a bump along a finger cannot).
+const PALM_MIN_FRACTION: f64 = 0.5;
+/// The largest circle is the forearm's only if its centre lies within this many of its
+/// radii…
+const NEAR_CUT_RADII: f64 = 1.5;
+/// …plus this many px of the cut (geodesically).
+const NEAR_CUT_PX: f64 = 2.0;
+/// Running-median window of the half-width profile, px (odd).
+const PROFILE_SMOOTHING: usize = 5;
+
+/// Geodesic distance from the cut to every foreground pixel of the palm's component, in
+/// px (chamfer 5–7), row-major over the whole image; `u32::MAX` where not reached.
+fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Vec<u32> {
+    let (w, h) = (mask.width() as usize, mask.height() as usize);
+    let mut dist = vec![u32::MAX; w * h];
+    let mut heap = std::collections::BinaryHeap::new();
+    let n = contour.len();
+    let mut k = forearm.arc.start;
+    for _ in 0..forearm.arc.len(n) {
+        let p = contour.pixels()[k];
+        if mask.at(p) {
+            let at = p.j as usize * w + p.i as usize;
+            if dist[at] != 0 {
+                dist[at] = 0;
+                heap.push(std::cmp::Reverse((0u32, at)));
+            }
+        }
+        k = (k + 1) % n;
+    }
+    while let Some(std::cmp::Reverse((d, at))) = heap.pop() {
+        if d > dist[at] {
+            continue;
+        }
+        let (i, j) = ((at % w) as i32, (at / w) as i32);
+        for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+            let (qi, qj) = (i + di, j + dj);
+            if !mask.get(qi, qj) {
+                continue;
+            }
+            let q = qj as usize * w + qi as usize;
+            let nd = d + if di != 0 && dj != 0 { STEP_DIAGONAL } else { STEP_AXIS };
+            if nd < dist[q] {
+                dist[q] = nd;
+                heap.push(std::cmp::Reverse((nd, q)));
+            }
+        }
+    }
+    dist
+}
+
+/// The palm beyond the wrist's narrowing if `palm` (the largest inscribed circle) lies in
+/// the forearm; `None` if it does not (or nothing lies beyond a narrowing).
+///
+/// `dist` is the mask's inside distance; `plateau_px` as for
+/// [`palm_from_distance`](super::palm_from_distance).
+pub(crate) fn palm_beyond_forearm(
+    mask: &Mask,
+    dist: &InsideDistance,
+    contour: &Contour,
+    forearm: &Forearm,
+    palm: &Palm,
+    plateau_px: f64,
+) -> Option<Palm> {
+    let w = mask.width() as usize;
+    let geo = geodesic_from_cut(mask, contour, forearm);
+    let level = |g: u32| (g / STEP_AXIS) as usize;
+    let top = geo.iter().filter(|&&g| g != u32::MAX).map(|&g| level(g)).max()?;
+    // Half-width profile: the largest inside distance at each geodesic level.
+    let mut half = vec![0.0f64; top + 1];
+    for (at, &g) in geo.iter().enumerate() {
+        if g != u32::MAX {
+            let d = dist.distance((at % w) as i32, (at / w) as i32);
+            let b = &mut half[level(g)];
+            *b = b.max(d);
+        }
+    }
+    let half = running_median(&half, PROFILE_SMOOTHING);
+    // From the cut inward: forearm, wrist (the first narrowing), palm, fingers; fingers
+    // touching in the view (their gap filled with the silhouette's holes) or a notch in
+    // the forearm's edge make more bulges: the palm is the largest beyond the wrist.
+    let bulge = palm_levels(&half)?;
+    let centre = Pixel::containing(palm.centre);
+    let g_palm = if mask.at(centre) { geo[centre.j as usize * w + centre.i as usize] } else { u32::MAX };
+    // A forearm's largest circle is held next to the cut (the forearm widens toward it);
+    // one farther in, or already in the palm's bulge, is left as it is.
+    let near_cut = g_palm != u32::MAX && (level(g_palm) as f64) <= NEAR_CUT_RADII * palm.radius + NEAR_CUT_PX;
+    if !near_cut || bulge.contains(&level(g_palm)) {
+        return None;
+    }
+    let in_bulge = |g: u32| g != u32::MAX && bulge.contains(&level(g));
+    let beyond = |p: Pixel| -> bool { mask.at(p) && in_bulge(geo[p.j as usize * w + p.i as usize]) };
+    let (width, height) = (i64::from(mask.width()), i64::from(mask.height()));
+    let mut best: Option<(Pixel, f64, bool)> = None;
+    for (at, &g) in geo.iter().enumerate() {
+        if !in_bulge(g) {
+            continue;
+        }
+        let p = Pixel::new((at % w) as i32, (at / w) as i32);
+        let d2 = dist.squared(p.i, p.j);
+        let (i, j) = (i64::from(p.i), i64::from(p.j));
+        let frame = (i + 1).min(j + 1).min(width - i).min(height - j) as f64;
+        let inside = d2 < frame * frame;
+        // Circles clear of the image frame first, then the larger.
+        if best.is_none_or(|(_, b2, b_in)| (inside && !b_in) || (inside == b_in && d2 > b2)) {
+            best = Some((p, d2, inside));
+        }
+    }
+    let (peak, best_sq, _) = best?;
+    let lookup = |q: Pixel| if beyond(q) { dist.squared(q.i, q.j) } else { 0.0 };
+    Some(palm_from_peak(mask, peak, best_sq, lookup, plateau_px))
+}
+
+/// The smallest change of the half-width that counts as a widening or a narrowing, px.
+fn significant(half_width: f64) -> f64 {
+    MIN_RISE_PX.max(MIN_RISE_FRACTION * half_width)
+}
+
+/// The levels of the narrowings of the half-width profile `half` (level 0 at the cut):
+/// local minima followed by a widening of at least [`significant`] of the minimum to at
+/// least [`PALM_MIN_FRACTION`] of the largest half-width before them, after a fall of
+/// [`significant`] from the maximum before them (hysteresis, so that the noise of a rising
+/// or falling flank is no narrowing). The profile starts rising: the inside distance
+/// counts the image frame as background, so it climbs away from the cut.
+fn narrowings(half: &[f64]) -> Vec<usize> {
+    let mut found = Vec::new();
+    // Falling: the running minimum (level, value); rising: the running maximum.
+    let mut low = (0, 0.0);
+    let mut high = f64::NEG_INFINITY;
+    let mut falling = false;
+    for (b, &v) in half.iter().enumerate() {
+        if falling {
+            if v < low.1 {
+                low = (b, v);
+            } else if v >= low.1 + significant(low.1) {
+                let before = half[..low.0].iter().copied().fold(0.0, f64::max);
+                if peak_after(half, low.0) >= PALM_MIN_FRACTION * before {
+                    found.push(low.0);
+                }
+                falling = false;
+                high = v;
+            }
+        } else if v > high {
+            high = v;
+        } else if v <= high - significant(high) {
+            falling = true;
+            low = (b, v);
+        }
+    }
+    found
+}
+
+/// The largest half-width beyond level `from` up to the next significant fall.
+fn peak_after(half: &[f64], from: usize) -> f64 {
+    let mut high = f64::NEG_INFINITY;
+    for &v in &half[from..] {
+        if v > high {
+            high = v;
+        } else if v <= high - significant(high) {
+            break;
+        }
+    }
+    high
+}
+
+/// The palm's stretch of levels: of the bulges between consecutive narrowings (the last
+/// one open-ended) the one of largest sum of squared half-widths over its levels (the
+/// area its inscribed circles sweep, with width weighing more than length); before the
+/// first narrowing lies the forearm. `None` without a narrowing. Neither width nor length
+/// alone: two fingers touching in the view can make a blob as wide as a palm seen
+/// edge-on (but shorter), or one longer than the palm (but narrower), and a notch in the
+/// forearm's edge makes a short bulge before the wrist.
+fn palm_levels(half: &[f64]) -> Option<std::ops::Range<usize>> {
+    let cuts = narrowings(half);
+    let first = *cuts.first()?;
+    let ends = cuts.iter().skip(1).copied().chain(std::iter::once(half.len()));
+    let bulges = std::iter::once(first).chain(cuts.iter().skip(1).copied()).zip(ends).map(|(a, b)| a + 1..b);
+    let area = |r: &std::ops::Range<usize>| half[r.clone()].iter().map(|h| h * h).sum::<f64>();
+    bulges.filter(|r| !r.is_empty()).max_by(|a, b| area(a).total_cmp(&area(b)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::{features_from_mask, inside_distance_from_mask, FeatureConfig};
+
+    /// A hand pointing right: a forearm from the left border widening toward it (half-width
+    /// 9 px at the wrist, 20 px at the border), a palm of half-width `palm_half` from
+    /// u = 110 to 160, two fingers.
+    fn side_view(palm_half: f64) -> Mask {
+        Mask::from_fn(240, 160, |i, j| {
+            let (u, v) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
+            let arm = u < 110.0 && (v - 80.0).abs() < 9.0 + 11.0 * (110.0 - u) / 110.0;
+            let palm = (110.0..160.0).contains(&u) && (v - 80.0).abs() < palm_half;
+            let finger = |c: f64| (160.0..200.0).contains(&u) && (v - c).abs() < 3.5;
+            arm || palm || finger(80.0 - palm_half + 5.0) || finger(80.0 + palm_half - 5.0)
+        })
+    }
+
+    #[test]
+    fn a_palm_narrower_than_the_forearm_is_found_beyond_the_wrist() {
+        let mask = side_view(14.0);
+        let dist = inside_distance_from_mask(&mask);
+        // The largest circle of the whole silhouette is the forearm's…
+        assert!(dist.argmax_inside_frame(240, 160).is_some_and(|(p, _)| p.i < 100));
+        // …the features' palm is the palm's.
+        let f = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
+        assert!((f.palm.centre.x - 135.0).abs() < 12.0 && (f.palm.centre.y - 80.0).abs() < 1.0, "{:?}", f.palm);
+        assert!((f.palm.radius - 14.0).abs() < 1.0, "{:?}", f.palm);
+        let wrist = f.wrist.expect("wrist");
+        assert!((wrist.point.x - 110.0).abs() < 6.0, "{wrist:?}");
+        assert_eq!(f.protrusions.len(), 2, "{:?}", f.protrusions);
+    }
+
+    #[test]
+    fn a_palm_wider_than_the_forearm_is_left_as_it_is() {
+        let mask = side_view(24.0);
+        let dist = inside_distance_from_mask(&mask);
+        let f = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
+        let contour = &f.contour;
+        let forearm = f.forearm.as_ref().expect("forearm");
+        assert!(palm_beyond_forearm(&mask, &dist, contour, forearm, &f.palm, 1.0).is_none());
+        assert!((f.palm.centre.x - 135.0).abs() < 2.0 && (f.palm.radius - 24.0).abs() < 1.0, "{:?}", f.palm);
+    }
+}
