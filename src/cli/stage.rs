@@ -141,40 +141,23 @@ impl FrameStage {
         }
     }
 
-    /// A frame without hand: predict (and truncate) the pipeline's belief one frame, report
-    /// it, and restart the pipeline from the belief predicted for the next frame (the
-    /// pipeline's frame 0 updates its prior without predicting). Depth hypotheses collapse
-    /// to the most probable one here. Before the first frame with a hand there is no
-    /// belief yet: the record carries the rough prior around the image centre, and the
-    /// pipeline still starts from the first frame with a hand.
+    /// A frame without hand: the pipeline's belief predicted (and truncated) to this frame
+    /// ([`Pipeline::skip_frame`]; depth hypotheses are kept). Before the first frame with
+    /// a hand there is no belief yet: the record carries the rough prior around the image
+    /// centre, and the pipeline still starts from the first frame with a hand.
     fn predict_only(&mut self) -> Result<Estimate> {
         let err = |e: handfit::core::CoreError| anyhow!("prediction without observation failed: {e}");
-        let Some(tracker) = self.pipeline.tracker() else {
-            let centre = Self::centre_pose(&self.model, self.size);
-            let (mean, cov) = RoughPrior::default()
-                .build(&self.model, &self.constraints, centre.as_slice(), &fallback_shape(&self.model))
-                .map_err(err)?;
-            let t = Tracker::new(self.model.clone(), self.constraints.clone(), mean, cov, self.config.tracker)
-                .map_err(err)?;
-            return Ok(t.estimate());
-        };
-        let mut t = tracker.clone();
-        if self.pipeline.frame() > 0 {
-            // The belief is the previous frame's posterior: predict it to this frame.
-            t.predict().map_err(err)?;
-            t.truncate().map_err(err)?;
+        if let Some(estimate) =
+            self.pipeline.skip_frame().map_err(|e| anyhow!("prediction without observation failed: {e}"))?
+        {
+            return Ok(estimate);
         }
-        let estimate = t.estimate();
-        t.predict().map_err(err)?;
-        t.truncate().map_err(err)?;
-        self.pipeline = Pipeline::with_prior(
-            self.model.clone(),
-            self.constraints.clone(),
-            t.mean().clone(),
-            t.cov().clone(),
-            self.config.clone(),
-        )
-        .map_err(|e| anyhow!("restarting the pipeline after a frame without hand: {e}"))?;
-        Ok(estimate)
+        let centre = Self::centre_pose(&self.model, self.size);
+        let (mean, cov) = RoughPrior::default()
+            .build(&self.model, &self.constraints, centre.as_slice(), &fallback_shape(&self.model))
+            .map_err(err)?;
+        let t =
+            Tracker::new(self.model.clone(), self.constraints.clone(), mean, cov, self.config.tracker).map_err(err)?;
+        Ok(t.estimate())
     }
 }

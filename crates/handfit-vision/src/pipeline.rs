@@ -87,9 +87,12 @@ pub fn observe(
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct InitConfig {
-    /// Palm rolls about the hand's long axis tried, rad (default −150°, −120°, …, 150°
-    /// in 30° steps; 0° puts the flexion plane in the image plane, ±90° the palm facing
-    /// or turned away from the camera).
+    /// Palm rolls about the hand's long axis tried, rad (default −165°, −150°, …, 180°
+    /// in 15° steps; 0° puts the flexion plane in the image plane, ±90° the palm facing
+    /// or turned away from the camera). Near the edge-on view the silhouette's width
+    /// changes fast with the roll and with it the scale guessed from the palm's width, so
+    /// 30° steps can leave every guess outside the rough stage's reach (measured on
+    /// `fixtures/two_finger`: best IoU 0.64 at 30° steps, 0.83 at 15°).
     pub rolls: Vec<f64>,
     /// Std of the wrist position in the search, px (default 8).
     pub search_translation_std: f64,
@@ -109,7 +112,7 @@ impl Default for InitConfig {
     fn default() -> Self {
         let p = RoughPrior::default();
         Self {
-            rolls: (-5..=6).map(|k| f64::from(k * 30).to_radians()).collect(),
+            rolls: (-11..=12).map(|k| f64::from(k * 15).to_radians()).collect(),
             search_translation_std: 8.0,
             search_quaternion_std: 0.08,
             search_angle_std: 25f64.to_radians(),
@@ -293,6 +296,29 @@ impl Pipeline {
     /// The prior made from the first frame, once it has been made.
     pub fn initial_prior(&self) -> Option<&(DVector<f64>, DMatrix<f64>)> {
         self.prior.as_ref()
+    }
+
+    /// A frame without observation — no hand found in it, or a frame to drop: the belief
+    /// is predicted (and truncated) to this frame and reported as it is, and the frame
+    /// counts, so the next frame predicts from here. Depth hypotheses are kept.
+    ///
+    /// Returns the prediction, or `None` before the first frame of a pipeline without a
+    /// prior (there is no belief yet; the frame is not counted and the pipeline still
+    /// initialises from the first frame with a hand).
+    ///
+    /// # Errors
+    /// [`VisionError::Core`] if the prediction fails (a numerical breakdown).
+    pub fn skip_frame(&mut self) -> Result<Option<Estimate>> {
+        let frame = self.frame;
+        let Some(tracker) = self.tracker.as_mut() else { return Ok(None) };
+        if frame > 0 {
+            tracker
+                .predict()
+                .and_then(|()| tracker.truncate())
+                .map_err(|source| VisionError::Core { context: "pipeline: prediction of a skipped frame", source })?;
+        }
+        self.frame += 1;
+        Ok(Some(tracker.estimate()))
     }
 
     /// One frame from a PNG file or PNG bytes.

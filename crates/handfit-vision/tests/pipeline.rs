@@ -94,3 +94,36 @@ fn pipeline_from_files_and_bytes_with_and_without_a_prior() {
     assert!((last.mean[l.tx()] - truth[l.tx()]).abs() < 4.0 && (last.mean[l.ty()] - truth[l.ty()]).abs() < 4.0);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_skipped_frame_is_a_prediction_and_tracking_goes_on() {
+    let (model, cons, seq) = sequence();
+    let l = model.layout();
+    // Without a belief there is nothing to predict: no estimate, the frame is not counted.
+    let mut fresh = Pipeline::new(model.clone(), cons.clone(), PipelineConfig::default()).expect("pipeline");
+    assert!(fresh.skip_frame().expect("skip").is_none());
+    assert_eq!(fresh.frame(), 0);
+
+    let (mean, cov) = prior(&model, &cons, &seq.frame(0).expect("frame").truth);
+    let mut p = Pipeline::with_prior(model.clone(), cons, mean, cov, PipelineConfig::default()).expect("pipeline");
+    for k in 0..3 {
+        p.step_mask(&seq.frame(k).expect("frame").mask).expect("frame with hand");
+    }
+    let posterior = p.tracker().expect("tracker").clone();
+    let skipped = p.skip_frame().expect("skip").expect("a prediction");
+    assert_eq!(p.frame(), 4, "the skipped frame counts");
+    // The estimate is the posterior carried one frame ahead by its velocity, less certain.
+    let mut expected = posterior.clone();
+    expected.predict().expect("predict");
+    expected.truncate().expect("truncate");
+    assert_eq!(&skipped.mean, expected.mean());
+    let moved = skipped.mean[l.tx()] - posterior.mean()[l.tx()];
+    assert!((moved - posterior.mean()[l.vel(l.tx())]).abs() < 0.5, "moved {moved:.3} px");
+    assert!(skipped.cov[(l.tx(), l.tx())] > posterior.cov()[(l.tx(), l.tx())]);
+    assert_eq!(skipped.hypotheses.len(), posterior.estimate().hypotheses.len(), "hypotheses are kept");
+    // The next frame predicts from the skipped one (not from the last posterior).
+    let next = p.step_mask(&seq.frame(4).expect("frame").mask).expect("tracking goes on");
+    assert_eq!(next.frame, 4);
+    let truth = seq.frame(4).expect("frame").truth;
+    assert!((next.estimate.mean[l.tx()] - truth[l.tx()]).abs() < 4.0, "{}", next.estimate.mean[l.tx()] - truth[l.tx()]);
+}
