@@ -10,12 +10,14 @@
 //! `cargo test --test integration vision_e2e -- --nocapture` prints the final errors;
 //! `E2E_TRACE=1` adds one line per frame (estimate errors, observation errors).
 //!
-//! Measured (seed 7): scale free, every `s·r` within 2.92 px (r_0_3 the largest). With the
-//! scale fixed the distal and middle lengths of one finger end 3–5 px long (see the
-//! ignored tests): where a finger is straight or curled out of sight the record holds no
-//! joint position along it, so `palm_h`, `r_f1..3` and the flexion in depth trade off, and
-//! the vision's record is sparser than the simulator's (a fingertip in ~40 % of the
-//! finger-frames, a segment axis in ~50 %).
+//! Measured (seed 7): scale free, every `s·r` within 1.51 px; scale fixed, every `r` within
+//! 2.44 px; degraded and fixed, r_1_1 +3.49 and r_0_3 +3.31 px (ignored test). Other seeds
+//! are not there yet (max |error| over the six lengths, seeds 1, 3, 11, 13, 21: fixed 6.31,
+//! 2.70, 10.25, 3.62, 4.34 px; free 9.40, 5.76, 4.04, 2.05, 18.53 px): where a finger is
+//! straight or curled out of sight the record holds no joint position along it, so
+//! `palm_h`, `r_f1..3` and the flexion in depth trade off, the vision's record is sparser
+//! than the simulator's (a fingertip in ~35 % of the finger-frames, a segment axis in
+//! ~50 %), and the final errors are 2–4 of the tracker's own σ.
 
 use crate::common::{process_noise, TRUE_NOISE};
 use handfit::core::constraints::ConstraintSet;
@@ -196,8 +198,6 @@ fn scale_free_lengths_within_3px_after_60_frames() {
 }
 
 #[test]
-#[ignore = "open: measured r_0_3 +4.96 px (std 1.13), r_0_2 +3.25 px, the other four within 2.1 px; \
-            the same motion on the simulator's own records (same_motion_without_vision): all within 1.7 px"]
 fn lengths_within_3px_with_the_scale_fixed() {
     let outcome = run(true, None, 7);
     let failures = check(&outcome, true, "scale fixed");
@@ -205,7 +205,7 @@ fn lengths_within_3px_with_the_scale_fixed() {
 }
 
 #[test]
-#[ignore = "open: measured r_1_1 +4.16 px (std 1.05), r_1_3 +3.40 px, r_0_1 +3.02 px, the other three within 2.0 px"]
+#[ignore = "open: measured r_1_1 +3.49 px (std 1.12), r_0_3 +3.31 px (std 1.38), the other four within 3.0 px"]
 fn degraded_silhouettes_scale_fixed() {
     let outcome = run(true, Some(Degradation { seed: 21, ..Degradation::default() }), 7);
     let failures = check(&outcome, true, "scale fixed, degraded");

@@ -7,7 +7,9 @@
 //!   placed at the border cut or by the no-forearm fallback is only used when its std is
 //!   configured ([`AssembleConfig::border_cut_wrist_std_px`],
 //!   [`AssembleConfig::fallback_wrist_std_px`]).
-//! - **Segment axes** (j = 1..3) of every finger the correspondence found: a
+//! - **Segment axes** (j = 1..3) of every finger the correspondence found (and, when the
+//!   best candidate matches the silhouette well, [`AssembleConfig::unmatched_finger_min_iou`],
+//!   of the fingers it matched to no protrusion — curled or seen end-on): a
 //!   total-least-squares axis ([`fit_axis_between`]) of the silhouette between the cut
 //!   points `joints[j − 1]` and `joints[j]`, each end trimmed by
 //!   [`AssembleConfig::joint_margin`] finger widths (where the next link's capsule or a
@@ -89,7 +91,10 @@ pub struct AssembleConfig {
     /// way let the wrist drift by 8 px. By default the silhouette's narrowing is reported as
     /// it is and the correction only widens its std.
     pub wrist_correction: f64,
-    /// Std added per px of the candidate's correction (default 0.5).
+    /// Std added per px of the candidate's correction (default 1: the narrowing reported
+    /// uncorrected lies about the whole correction off `t`, always toward the forearm; at
+    /// 0.5 that offset was 2σ on every frame of the upright test sequences, measured
+    /// +2.5 px along the hand axis, and pulled the fixed-scale lengths 3–5 px long).
     pub wrist_correction_uncertainty: f64,
     /// Largest narrowing-to-wrist correction, × the wrist's width; a larger one leaves the
     /// wrist out (default 0.2).
@@ -110,6 +115,12 @@ pub struct AssembleConfig {
     pub palm_line_agreement_px: f64,
     /// Relative std of the outline-to-mid-plane correction of the palm lines (default 0.3).
     pub palm_correction_uncertainty: f64,
+    /// Segment axes of a finger the correspondence matched to no protrusion (curled, seen
+    /// end-on, merged with a neighbour) are fitted along the best candidate's links when
+    /// its IoU with the silhouette is at least this (default 0.85); `None`: never. Each
+    /// axis still has to pass the limb, deviation and occlusion checks; such a finger
+    /// gives no fingertip (no protrusion shows where it ends).
+    pub unmatched_finger_min_iou: Option<f64>,
 }
 
 impl Default for AssembleConfig {
@@ -129,7 +140,7 @@ impl Default for AssembleConfig {
             cap_uncertainty: 0.15,
             wrist_std_px: 1.5,
             wrist_correction: 0.0,
-            wrist_correction_uncertainty: 0.5,
+            wrist_correction_uncertainty: 1.0,
             wrist_correction_cap: 0.2,
             border_cut_wrist_std_px: Some(6.0),
             fallback_wrist_std_px: None,
@@ -138,6 +149,7 @@ impl Default for AssembleConfig {
             palm_line_agreement: 10f64.to_radians(),
             palm_line_agreement_px: 5.0,
             palm_correction_uncertainty: 0.3,
+            unmatched_finger_min_iou: Some(0.85),
         }
     }
 }
@@ -171,6 +183,15 @@ impl AssembleConfig {
                     field,
                     value: v.to_string(),
                     reason: "must be finite and >= 0",
+                });
+            }
+        }
+        if let Some(iou) = self.unmatched_finger_min_iou {
+            if !(0.0..=1.0).contains(&iou) {
+                return Err(VisionError::InvalidConfig {
+                    field: "unmatched_finger_min_iou",
+                    value: iou.to_string(),
+                    reason: "an IoU must be in [0, 1]",
                 });
             }
         }
@@ -249,7 +270,10 @@ pub fn observation_from_features(
     let shapes =
         HandShapes::from_geometry(model, best.clone(), &RenderConfig { forearm: None, width_scale: rough.width_scale });
     for (f, m) in rough.correspondence.fingers.iter().enumerate().take(fingers) {
-        let Some(p) = m.protrusion.and_then(|k| features.protrusions.get(k)) else { continue };
+        let p = m.protrusion.and_then(|k| features.protrusions.get(k));
+        if p.is_none() && config.unmatched_finger_min_iou.is_none_or(|iou| rough.best().score < iou) {
+            continue;
+        }
         let around = Surroundings {
             others: shapes.links.iter().enumerate().filter(|&(g, _)| g != f).flat_map(|(_, l)| *l).collect(),
             palm: &shapes.palm,
@@ -364,7 +388,7 @@ fn clear_run(
 
 fn finger_observation(
     mask: &Mask,
-    p: &Protrusion,
+    p: Option<&Protrusion>,
     m: &FingerMatch,
     around: &Surroundings<'_>,
     cfg: &AssembleConfig,
@@ -406,9 +430,7 @@ fn finger_observation(
             distal_fit = Some((fit, from, to));
         }
     }
-    if !m.tip_visible {
-        return out;
-    }
+    let Some(p) = p.filter(|_| m.tip_visible) else { return out };
     out.tip = match distal_fit {
         Some((fit, from, to)) => tip_from_axis(mask, &fit, from, to, width(3), cfg),
         None => {

@@ -127,3 +127,50 @@ fn a_skipped_frame_is_a_prediction_and_tracking_goes_on() {
     let truth = seq.frame(4).expect("frame").truth;
     assert!((next.estimate.mean[l.tx()] - truth[l.tx()]).abs() < 4.0, "{}", next.estimate.mean[l.tx()] - truth[l.tx()]);
 }
+
+#[test]
+fn a_finger_without_protrusion_gets_its_axes_from_a_good_candidate_but_no_tip() {
+    use handfit_core::measurement::project;
+    use handfit_vision::assemble::{observation_from_features, AssembleConfig};
+    use handfit_vision::rough::{rough_pose, RoughConfig, RoughWorkspace};
+    use handfit_vision::{features_from_mask, FeatureConfig};
+    let (model, cons, seq) = sequence();
+    // A frame where a finger matched to a protrusion has at least two axes fitted.
+    let (frame, features, mut rough, matched, f) = (0..40)
+        .find_map(|k| {
+            let frame = seq.frame(k).expect("frame");
+            let (mean, cov) = prior(&model, &cons, &frame.truth);
+            let features = features_from_mask(&frame.mask, &FeatureConfig::default()).expect("features");
+            let mut ws = RoughWorkspace::default();
+            let rough = rough_pose(&frame.mask, &features, &model, &mean, &cov, &RoughConfig::default(), &mut ws)
+                .expect("rough");
+            let obs = observation_from_features(&frame.mask, &features, &model, &rough, &AssembleConfig::default())
+                .expect("obs");
+            let f = (0..2).find(|&f| {
+                rough.correspondence.fingers[f].protrusion.is_some() && obs.axes[f].iter().flatten().count() >= 2
+            })?;
+            (rough.best().score >= 0.9).then_some((frame, features, rough, obs, f))
+        })
+        .expect("a frame with a matched, fitted finger");
+    // The same finger as if no protrusion had shown it (curled toward the camera, merged).
+    rough.correspondence.fingers[f].protrusion = None;
+    let never = AssembleConfig { unmatched_finger_min_iou: None, ..AssembleConfig::default() };
+    let without = observation_from_features(&frame.mask, &features, &model, &rough, &never).expect("obs");
+    assert!(without.axes[f].iter().all(Option::is_none) && without.joints[f][3].is_none());
+    let beyond =
+        AssembleConfig { unmatched_finger_min_iou: Some(rough.best().score + 1e-6), ..AssembleConfig::default() };
+    let without = observation_from_features(&frame.mask, &features, &model, &rough, &beyond).expect("obs");
+    assert!(without.axes[f].iter().all(Option::is_none), "the candidate's IoU is below the threshold");
+    let unmatched =
+        observation_from_features(&frame.mask, &features, &model, &rough, &AssembleConfig::default()).expect("obs");
+    assert!(unmatched.joints[f][3].is_none(), "no protrusion, no fingertip");
+    assert_eq!(unmatched.axes[f], matched.axes[f], "the same axes, fitted along the candidate's links");
+    let exact = project(&model, frame.truth.as_slice()).expect("projection");
+    for j in 1..4 {
+        if let (Some(a), Some(t)) = (unmatched.axes[f][j], exact.axes[f][j]) {
+            assert!(handfit_vision::fit::wrap_angle(a.alpha - t.alpha).abs() < 3f64.to_radians(), "axis {j}");
+        }
+    }
+    let bad = AssembleConfig { unmatched_finger_min_iou: Some(1.5), ..AssembleConfig::default() };
+    assert!(observation_from_features(&frame.mask, &features, &model, &rough, &bad).is_err());
+}
