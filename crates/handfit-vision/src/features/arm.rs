@@ -6,9 +6,13 @@
 //! is narrower than a forearm that widens toward the elbow, and the largest circle then
 //! sits in the forearm. Walking into the silhouette from the cut, the half-width (the
 //! largest inside distance at each geodesic distance from the cut) shrinks along the
-//! forearm to the wrist, grows again over the palm and falls off along the fingers: a
-//! circle with a narrowing beyond it that is followed by a wider part is the forearm's,
-//! and the palm is the largest circle beyond that narrowing.
+//! forearm to the wrist, grows again over the palm and falls off along the fingers. The
+//! narrowings cut that profile into bulges; a largest circle held next to the cut, with a
+//! narrowing beyond it, is the forearm's, and the palm is the largest circle of the
+//! heaviest bulge beyond the first narrowing ([`palm_levels`]).
+//!
+//! Cost: one inside distance transform and one geodesic walk (Dijkstra on the 8-connected
+//! foreground) per frame with a forearm, linear-logarithmic in the silhouette's pixels.
 
 use super::distance::InsideDistance;
 use super::palm::{palm_from_peak, Palm};
@@ -18,7 +22,8 @@ use super::Contour;
 use crate::geometry::Pixel;
 use crate::mask::Mask;
 
-/// Chamfer weights of an axis-parallel and a diagonal step (5–7: within 2 % of Euclidean).
+/// Chamfer weights of an axis-parallel and a diagonal step (5–7: at most 8 % longer than
+/// Euclidean; the levels only need to cross the silhouette, not to be exact).
 const STEP_AXIS: u32 = 5;
 const STEP_DIAGONAL: u32 = 7;
 
