@@ -94,3 +94,83 @@ fn pipeline_from_files_and_bytes_with_and_without_a_prior() {
     assert!((last.mean[l.tx()] - truth[l.tx()]).abs() < 4.0 && (last.mean[l.ty()] - truth[l.ty()]).abs() < 4.0);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_skipped_frame_is_a_prediction_and_tracking_goes_on() {
+    let (model, cons, seq) = sequence();
+    let l = model.layout();
+    // Without a belief there is nothing to predict: no estimate, the frame is not counted.
+    let mut fresh = Pipeline::new(model.clone(), cons.clone(), PipelineConfig::default()).expect("pipeline");
+    assert!(fresh.skip_frame().expect("skip").is_none());
+    assert_eq!(fresh.frame(), 0);
+
+    let (mean, cov) = prior(&model, &cons, &seq.frame(0).expect("frame").truth);
+    let mut p = Pipeline::with_prior(model.clone(), cons, mean, cov, PipelineConfig::default()).expect("pipeline");
+    for k in 0..3 {
+        p.step_mask(&seq.frame(k).expect("frame").mask).expect("frame with hand");
+    }
+    let posterior = p.tracker().expect("tracker").clone();
+    let skipped = p.skip_frame().expect("skip").expect("a prediction");
+    assert_eq!(p.frame(), 4, "the skipped frame counts");
+    // The estimate is the posterior carried one frame ahead by its velocity, less certain.
+    let mut expected = posterior.clone();
+    expected.predict().expect("predict");
+    expected.truncate().expect("truncate");
+    assert_eq!(&skipped.mean, expected.mean());
+    let moved = skipped.mean[l.tx()] - posterior.mean()[l.tx()];
+    assert!((moved - posterior.mean()[l.vel(l.tx())]).abs() < 0.5, "moved {moved:.3} px");
+    assert!(skipped.cov[(l.tx(), l.tx())] > posterior.cov()[(l.tx(), l.tx())]);
+    assert_eq!(skipped.hypotheses.len(), posterior.estimate().hypotheses.len(), "hypotheses are kept");
+    // The next frame predicts from the skipped one (not from the last posterior).
+    let next = p.step_mask(&seq.frame(4).expect("frame").mask).expect("tracking goes on");
+    assert_eq!(next.frame, 4);
+    let truth = seq.frame(4).expect("frame").truth;
+    assert!((next.estimate.mean[l.tx()] - truth[l.tx()]).abs() < 4.0, "{}", next.estimate.mean[l.tx()] - truth[l.tx()]);
+}
+
+#[test]
+fn a_finger_without_protrusion_gets_its_axes_from_a_good_candidate_but_no_tip() {
+    use handfit_core::measurement::project;
+    use handfit_vision::assemble::{observation_from_features, AssembleConfig};
+    use handfit_vision::rough::{rough_pose, RoughConfig, RoughWorkspace};
+    use handfit_vision::{features_from_mask, FeatureConfig};
+    let (model, cons, seq) = sequence();
+    // A frame where a finger matched to a protrusion has at least two axes fitted.
+    let (frame, features, mut rough, matched, f) = (0..40)
+        .find_map(|k| {
+            let frame = seq.frame(k).expect("frame");
+            let (mean, cov) = prior(&model, &cons, &frame.truth);
+            let features = features_from_mask(&frame.mask, &FeatureConfig::default()).expect("features");
+            let mut ws = RoughWorkspace::default();
+            let rough = rough_pose(&frame.mask, &features, &model, &mean, &cov, &RoughConfig::default(), &mut ws)
+                .expect("rough");
+            let obs = observation_from_features(&frame.mask, &features, &model, &rough, &AssembleConfig::default())
+                .expect("obs");
+            let f = (0..2).find(|&f| {
+                rough.correspondence.fingers[f].protrusion.is_some() && obs.axes[f].iter().flatten().count() >= 2
+            })?;
+            (rough.best().score >= 0.9).then_some((frame, features, rough, obs, f))
+        })
+        .expect("a frame with a matched, fitted finger");
+    // The same finger as if no protrusion had shown it (curled toward the camera, merged).
+    rough.correspondence.fingers[f].protrusion = None;
+    let never = AssembleConfig { unmatched_finger_min_iou: None, ..AssembleConfig::default() };
+    let without = observation_from_features(&frame.mask, &features, &model, &rough, &never).expect("obs");
+    assert!(without.axes[f].iter().all(Option::is_none) && without.joints[f][3].is_none());
+    let beyond =
+        AssembleConfig { unmatched_finger_min_iou: Some(rough.best().score + 1e-6), ..AssembleConfig::default() };
+    let without = observation_from_features(&frame.mask, &features, &model, &rough, &beyond).expect("obs");
+    assert!(without.axes[f].iter().all(Option::is_none), "the candidate's IoU is below the threshold");
+    let unmatched =
+        observation_from_features(&frame.mask, &features, &model, &rough, &AssembleConfig::default()).expect("obs");
+    assert!(unmatched.joints[f][3].is_none(), "no protrusion, no fingertip");
+    assert_eq!(unmatched.axes[f], matched.axes[f], "the same axes, fitted along the candidate's links");
+    let exact = project(&model, frame.truth.as_slice()).expect("projection");
+    for j in 1..4 {
+        if let (Some(a), Some(t)) = (unmatched.axes[f][j], exact.axes[f][j]) {
+            assert!(handfit_vision::fit::wrap_angle(a.alpha - t.alpha).abs() < 3f64.to_radians(), "axis {j}");
+        }
+    }
+    let bad = AssembleConfig { unmatched_finger_min_iou: Some(1.5), ..AssembleConfig::default() };
+    assert!(observation_from_features(&frame.mask, &features, &model, &rough, &bad).is_err());
+}
