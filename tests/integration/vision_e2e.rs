@@ -10,14 +10,13 @@
 //! `cargo test --test integration vision_e2e -- --nocapture` prints the final errors;
 //! `E2E_TRACE=1` adds one line per frame (estimate errors, observation errors).
 //!
-//! Measured (seed 7): scale free, every `s·r` within 1.51 px; scale fixed, every `r` within
-//! 2.44 px; degraded and fixed, r_1_1 +3.49 and r_0_3 +3.31 px (ignored test). Other seeds
-//! are not there yet (max |error| over the six lengths, seeds 1, 3, 11, 13, 21: fixed 6.31,
-//! 2.70, 10.25, 3.62, 4.34 px; free 9.40, 5.76, 4.04, 2.05, 18.53 px): where a finger is
-//! straight or curled out of sight the record holds no joint position along it, so
-//! `palm_h`, `r_f1..3` and the flexion in depth trade off, the vision's record is sparser
-//! than the simulator's (a fingertip in ~35 % of the finger-frames, a segment axis in
-//! ~50 %), and the final errors are 2–4 of the tracker's own σ.
+//! Measured (seed 7): scale free, every `s·r` within 1.59 px; scale fixed, every `r` within
+//! 2.13 px; degraded and fixed, within 2.66 px. Other seeds are not all there
+//! (`other_seeds`, seeds 1–20, largest |error| of the six lengths): scale free median
+//! 4.59 px, 6 of 20 within 3 px; scale fixed median 2.57 px, 11 of 20 within 3 px. Where a
+//! finger is straight or curled out of sight the record holds no joint position along it,
+//! so `palm_h`, `r_f1..3` and the flexion in depth trade off, and the vision's record is
+//! sparser than the simulator's.
 
 use crate::common::{process_noise, TRUE_NOISE};
 use handfit::core::constraints::ConstraintSet;
@@ -205,11 +204,46 @@ fn lengths_within_3px_with_the_scale_fixed() {
 }
 
 #[test]
-#[ignore = "open: measured r_1_1 +3.49 px (std 1.12), r_0_3 +3.31 px (std 1.38), the other four within 3.0 px"]
 fn degraded_silhouettes_scale_fixed() {
     let outcome = run(true, Some(Degradation { seed: 21, ..Degradation::default() }), 7);
     let failures = check(&outcome, true, "scale fixed, degraded");
     assert!(failures.is_empty(), "length errors above 3 px with the scale fixed (degraded): {failures:?}");
+}
+
+/// The acceptance runs on other seeds: the largest |error| over the six lengths per seed
+/// (scale-free `s·r` with the scale free, `r` with it fixed).
+#[test]
+#[ignore = "diagnostics"]
+fn other_seeds() {
+    let worst = |o: &Outcome, fixed: bool| {
+        let l = o.last.layout;
+        let s_true = scale_of(&l, &o.truth);
+        (0..2)
+            .flat_map(|f| (1..=3).map(move |k| (f, k)))
+            .map(|(f, k)| {
+                let i = l.r(f, k);
+                if fixed {
+                    (o.last.mean[i] - o.truth[i]).abs()
+                } else {
+                    let sf = o.last.scale_free_of(&format!("r_{f}_{k}")).unwrap();
+                    (sf.value - s_true * o.truth[i]).abs()
+                }
+            })
+            .fold(0.0, f64::max)
+    };
+    let (mut free_all, mut fixed_all) = (Vec::new(), Vec::new());
+    for seed in 1..=20 {
+        let free = worst(&run(false, None, seed), false);
+        let fixed = worst(&run(true, None, seed), true);
+        println!("seed {seed:2}: worst |error| free {free:.2} px, fixed {fixed:.2} px");
+        free_all.push(free);
+        fixed_all.push(fixed);
+    }
+    for (label, v) in [("free", &mut free_all), ("fixed", &mut fixed_all)] {
+        v.sort_by(f64::total_cmp);
+        let within = v.iter().filter(|&&e| e <= 3.0).count();
+        println!("{label}: median worst |error| {:.2} px, {within}/{} seeds within 3 px", v[v.len() / 2], v.len());
+    }
 }
 
 /// The same motion and tracker on the simulator's own noisy records (no vision): separates
