@@ -48,8 +48,28 @@ fn fixed_scale_flexion_rmse_below_two_degrees() {
 }
 
 #[test]
-#[ignore = "open (issue 3): measured (seed 7) r_0_2 inside ±2σ on 6 % of frames, r_1_2 off by ≈ 2 px; \
-            all-angle RMSE above 3° (abduction is weakly observable in this view)"]
+fn fixed_scale_every_length_within_2px() {
+    // The error part of the fixed-scale acceptance (the coverage and all-angle parts are the
+    // ignored test below).
+    for r03 in [35.0, 40.0] {
+        let run = run(&Setup::paper(r03, true));
+        let l = run.tracker.layout();
+        let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
+        for f in 0..2 {
+            for k in 1..=3 {
+                let i = l.r(f, k);
+                let err = e.mean[i] - t[i];
+                println!("r03 = {r03}: r_{f}_{k} error {err:+.2} px (2σ {:.2})", 2.0 * e.cov[(i, i)].sqrt());
+                assert!(err.abs() <= 2.0, "r_{f}_{k} error {err}");
+            }
+        }
+    }
+}
+
+#[test]
+#[ignore = "open (issue 3): measured (seed 7, hands 35 / 40) every r_f_k within 1.26 px, but r_0_2 inside \
+            ±2σ on 67 / 61 % of frames and r_1_2 on 35 / 31 % (both end 0.8 and 1.25 px short, at 2σ); abduction \
+            RMSE 6.2° / 3.9° (unobservable while the finger points along the palm normal)"]
 fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees() {
     for r03 in [35.0, 40.0] {
         let run = run(&Setup::paper(r03, true));
@@ -67,8 +87,8 @@ fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees(
 }
 
 #[test]
-#[ignore = "open (issue 3): measured (seed 7) s·r_1_2 off by −1.53 px; absolute-length coverage \
-            depends on the initial-pose draw"]
+#[ignore = "open (issue 3): measured (seed 7) s·r_1_2 off by −1.51 / −1.56 px (the others within 0.96 px); \
+            absolute-length coverage of hand 40: r_0_2 24 %, r_1_2 8 % (the rest ≥ 88 %)"]
 fn scale_free_lengths_within_1px_and_absolute_lengths_covered() {
     for r03 in [35.0, 40.0] {
         let run = run(&Setup::paper(r03, false));
