@@ -260,15 +260,32 @@ fn push_line(
     map: &[usize; MAX_ROW_NNZ],
     id: impl Fn(u8) -> EntryId,
 ) {
-    for (c, (h, grad)) in lin.iter().enumerate() {
-        out.push(ScalarEntry {
-            id: id(c as u8),
-            y: if c == 0 { obs.alpha } else { obs.rho },
-            h: *h,
-            std: if c == 0 { obs.std_alpha } else { obs.std_rho },
-            row: SparseRow::from_local(grad, map),
-        });
-    }
+    let [(h_alpha, g_alpha), (h_rho, g_rho)] = lin;
+    out.push(ScalarEntry {
+        id: id(0),
+        y: obs.alpha,
+        h: *h_alpha,
+        std: obs.std_alpha,
+        row: SparseRow::from_local(g_alpha, map),
+    });
+    let rho = match (obs.cov_alpha_rho, obs.std_alpha, obs.std_rho) {
+        (Some(c), Some(sa), Some(sr)) => {
+            // Decorrelated offset ρ − kα (see `LineObs::cov_alpha_rho`); the α prediction is
+            // taken on the observation's side of the ±π cut so the combined innovation is
+            // (ρ − h_ρ) − k·wrap(α − h_α).
+            let k = c / (sa * sa);
+            let h_alpha_near = obs.alpha - wrap_angle(obs.alpha - h_alpha);
+            ScalarEntry {
+                id: id(1),
+                y: obs.rho - k * obs.alpha,
+                h: h_rho - k * h_alpha_near,
+                std: Some((sr * sr - k * c).max(0.0).sqrt()),
+                row: SparseRow::from_local(&(g_rho - g_alpha * k), map),
+            }
+        }
+        _ => ScalarEntry { id: id(1), y: obs.rho, h: *h_rho, std: obs.std_rho, row: SparseRow::from_local(g_rho, map) },
+    };
+    out.push(rho);
 }
 
 /// Linearises `h` at `x` for the entries present in `obs`, appending to `out` (cleared first).

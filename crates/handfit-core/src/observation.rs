@@ -31,6 +31,14 @@ pub struct LineObs {
     /// Noise std of ρ (px); `None` uses the tracker's default.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub std_rho: Option<f64>,
+    /// Noise covariance of α and ρ (rad·px), when both stds are given. A line fitted on a
+    /// segment far from the image origin has strongly correlated α and ρ (ρ is measured
+    /// from the origin, so an error in α moves it by the lever arm); with the covariance the
+    /// tracker uses the offset at the segment instead of throwing most of it away. The
+    /// update then replaces the ρ entry by the decorrelated `ρ − k α`, `k = cov/σ_α²`, of
+    /// variance `σ_ρ² − cov²/σ_α²`, which is exactly the 2×2 correlated update.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cov_alpha_rho: Option<f64>,
 }
 
 impl PointObs {
@@ -43,7 +51,7 @@ impl PointObs {
 impl LineObs {
     /// A line with the default noise.
     pub fn new(alpha: f64, rho: f64) -> Self {
-        LineObs { alpha, rho, std_alpha: None, std_rho: None }
+        LineObs { alpha, rho, std_alpha: None, std_rho: None, cov_alpha_rho: None }
     }
 }
 
@@ -135,6 +143,27 @@ fn check_entry(name: impl Fn() -> String, values: [(&str, f64); 2], stds: [(&str
     Ok(())
 }
 
+/// A line's α–ρ covariance must come with both stds and leave the 2×2 noise covariance
+/// positive definite (|correlation| < 1).
+fn check_line_covariance(name: &dyn Fn() -> String, l: &LineObs) -> Result<()> {
+    let Some(c) = l.cov_alpha_rho else { return Ok(()) };
+    let invalid = |reason: &str| CoreError::InvalidParameter {
+        name: format!("{}.cov_alpha_rho", name()),
+        reason: reason.into(),
+        value: c,
+    };
+    if !c.is_finite() {
+        return Err(invalid("must be finite"));
+    }
+    let (Some(sa), Some(sr)) = (l.std_alpha, l.std_rho) else {
+        return Err(invalid("needs both std_alpha and std_rho"));
+    };
+    if !(c.abs() < sa * sr * (1.0 - 1e-12)) {
+        return Err(invalid("|cov| must be below std_alpha · std_rho (a positive definite 2×2 noise)"));
+    }
+    Ok(())
+}
+
 impl Observation {
     /// An observation with nothing in it (a pure prediction step).
     pub fn empty() -> Self {
@@ -170,7 +199,8 @@ impl Observation {
                 name,
                 [("alpha", l.alpha), ("rho", l.rho)],
                 [("std_alpha", l.std_alpha), ("std_rho", l.std_rho)],
-            )
+            )?;
+            check_line_covariance(name, l)
         };
         if let Some(p) = &self.wrist {
             point(&|| "wrist".to_string(), p)?;
@@ -223,6 +253,31 @@ mod tests {
             assert!(((a - w) / (2.0 * PI)).fract().abs() < 1e-9 || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9);
         }
         assert_eq!(wrap_angle(-PI), PI);
+    }
+
+    #[test]
+    fn line_covariance_is_validated() {
+        let mut o = Observation::empty();
+        let line = |c: Option<f64>, sa: Option<f64>, sr: Option<f64>| LineObs {
+            alpha: 0.1,
+            rho: 5.0,
+            std_alpha: sa,
+            std_rho: sr,
+            cov_alpha_rho: c,
+        };
+        o.palm_lines[0] = Some(line(Some(0.009), Some(0.01), Some(1.0)));
+        o.validate(2).unwrap();
+        for (bad, why) in [
+            (line(Some(0.001), None, Some(1.0)), "needs both"),
+            (line(Some(0.001), Some(0.01), None), "needs both"),
+            (line(Some(0.01), Some(0.01), Some(1.0)), "positive definite"),
+            (line(Some(-0.02), Some(0.01), Some(1.0)), "positive definite"),
+            (line(Some(f64::NAN), Some(0.01), Some(1.0)), "finite"),
+        ] {
+            o.palm_lines[0] = Some(bad);
+            let e = o.validate(2).unwrap_err();
+            assert!(e.to_string().contains("palm_lines[0].cov_alpha_rho") && e.to_string().contains(why), "{e}");
+        }
     }
 
     #[test]

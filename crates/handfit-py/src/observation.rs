@@ -67,7 +67,13 @@ fn point(what: &str, u: f64, v: f64, std: f64) -> PyResult<Option<PointObs>> {
 }
 
 fn line(what: &str, alpha: f64, rho: f64, sa: f64, sr: f64) -> PyResult<Option<LineObs>> {
-    Ok(pair(what, alpha, rho)?.map(|(alpha, rho)| LineObs { alpha, rho, std_alpha: std_of(sa), std_rho: std_of(sr) }))
+    Ok(pair(what, alpha, rho)?.map(|(alpha, rho)| LineObs {
+        alpha,
+        rho,
+        std_alpha: std_of(sa),
+        std_rho: std_of(sr),
+        cov_alpha_rho: None,
+    }))
 }
 
 /// An optional array read once: its shape and row-major values; None → None.

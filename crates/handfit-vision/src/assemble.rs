@@ -121,6 +121,15 @@ pub struct AssembleConfig {
     /// axis still has to pass the limb, deviation and occlusion checks; such a finger
     /// gives no fingertip (no protrusion shows where it ends).
     pub unmatched_finger_min_iou: Option<f64>,
+    /// Report each fitted line's α–ρ covariance (`LineObs::cov_alpha_rho`), so the tracker
+    /// uses the offset at the segment rather than at the image origin (default false).
+    /// Measured on the end-to-end sequences, seeds 1–20 (`vision_e2e::other_seeds`): with it,
+    /// the scale-free worst |error| has median 3.66 px instead of 4.59 and at most 14 px
+    /// instead of 543, but seed 7 and the bundled fixture end at 3.62 and 4.47 px instead of
+    /// 1.59 and 2.15; the stronger offsets make the remaining biases of the features (the
+    /// wrist narrowing, −2.3 px along the hand) count for more. Off until a larger sweep
+    /// settles it.
+    pub line_covariance: bool,
 }
 
 impl Default for AssembleConfig {
@@ -150,6 +159,7 @@ impl Default for AssembleConfig {
             palm_line_agreement_px: 5.0,
             palm_correction_uncertainty: 0.3,
             unmatched_finger_min_iou: Some(0.85),
+            line_covariance: false,
         }
     }
 }
@@ -337,6 +347,10 @@ struct FingerObservation {
     tip: Option<PointObs>,
 }
 
+/// The record's line from a fit: the fit's covariance of (α, ρ) scaled by `sigma_factor`²,
+/// plus independent floors on each (so the 2×2 stays positive definite). The α–ρ
+/// covariance is kept: ρ is measured from the image origin, so most of its variance is the
+/// lever arm times α's, which the tracker must not count twice.
 fn line_obs(fit: &LineFit, cfg: &AssembleConfig, extra_rho: f64) -> LineObs {
     let k = cfg.sigma_factor;
     LineObs {
@@ -344,6 +358,7 @@ fn line_obs(fit: &LineFit, cfg: &AssembleConfig, extra_rho: f64) -> LineObs {
         rho: fit.rho,
         std_alpha: Some((k * fit.sigma_alpha).hypot(cfg.angle_floor)),
         std_rho: Some((k * fit.sigma_rho).hypot(cfg.offset_floor_px).hypot(extra_rho)),
+        cov_alpha_rho: cfg.line_covariance.then_some(k * k * fit.cov_alpha_rho),
     }
 }
 
@@ -689,4 +704,33 @@ fn robust_line(pts: &[Point2<f64>], dir: Vector2<f64>) -> Option<LineFit> {
         line = crate::fit::fit_line(&next, crate::features::QUANTISATION_SIGMA_PX)?.oriented(dir);
     }
     Some(line)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::fit_line;
+    use nalgebra::Point2;
+
+    #[test]
+    fn line_covariance_keeps_the_offset_at_the_segment() {
+        // A segment far from the image origin: α's error moves ρ by the lever arm, so the
+        // reported ρ std is large, while the decorrelated offset ρ − kα (what the tracker
+        // uses when the covariance is kept) is known to the chords' own scatter.
+        let pts: Vec<Point2<f64>> =
+            (0..40).map(|i| Point2::new(200.0 + i as f64 * 0.5, 150.0 + 0.2 * ((i * 7) % 5) as f64 - 0.4)).collect();
+        let fit = fit_line(&pts, 0.0).unwrap();
+        let off = line_obs(&fit, &AssembleConfig::default(), 0.0);
+        assert!(off.cov_alpha_rho.is_none());
+        let cfg = AssembleConfig { line_covariance: true, ..AssembleConfig::default() };
+        let on = line_obs(&fit, &cfg, 0.0);
+        let (sa, sr, c) = (on.std_alpha.unwrap(), on.std_rho.unwrap(), on.cov_alpha_rho.unwrap());
+        assert_eq!((sa, sr), (off.std_alpha.unwrap(), off.std_rho.unwrap()));
+        let mut obs = handfit_core::observation::Observation::empty();
+        obs.palm_lines[0] = Some(on);
+        obs.validate(2).unwrap();
+        let decorrelated = (sr * sr - c * c / (sa * sa)).sqrt();
+        assert!(decorrelated < 0.5 * sr, "decorrelated {decorrelated} vs σ_ρ {sr}");
+        assert!(decorrelated >= cfg.offset_floor_px * (1.0 - 1e-9), "{decorrelated}");
+    }
 }

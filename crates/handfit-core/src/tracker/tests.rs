@@ -59,12 +59,31 @@ fn sequential_update_equals_dense_ekf() {
         ent.len(),
         (0..ent.len()).map(|i| if ent[i].id.is_angle() { wrap_angle(y[i] - hx[i]) } else { y[i] - hx[i] }),
     );
-    let s = &h * &p * h.transpose() + r;
-    let k = &p * h.transpose() * s.clone().try_inverse().unwrap();
-    let xm = &x + &k * &nu;
-    let pm = &p - &k * &s * k.transpose();
-    // Free scale: the covariance's symmetry direction is then transported from N(x⁻) to
-    // N(x⁺) by T = I + (N(x⁺) − N(x⁻)) nᵀ, n = 2q⁻/|q⁻|² (written out densely here).
+    let (xm, pm, s) = dense_free_scale_update(&model, &x, &p, &h, &r, &nu);
+    assert!((t.mean() - &xm).amax() < 1e-9, "{}", (t.mean() - &xm).amax());
+    assert!((t.cov() - &pm).amax() < 1e-9);
+    let e = t.estimate();
+    let nis = nu.dot(&(s.clone().try_inverse().unwrap() * &nu));
+    assert!((e.diagnostics.nis - nis).abs() < 1e-6 * nis.max(1.0));
+    assert_eq!(e.diagnostics.entries.len(), obs.scalar_count());
+}
+
+/// The dense EKF update with noise covariance `r` followed by the free-scale transport of
+/// the symmetry direction, `T = I + (N(x⁺) − N(x⁻)) nᵀ`, `n = 2q⁻/|q⁻|²` (written out
+/// densely): `(x⁺, P⁺, S)`.
+fn dense_free_scale_update(
+    model: &HandModel,
+    x: &DVector<f64>,
+    p: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    nu: &DVector<f64>,
+) -> (DVector<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let d = x.len();
+    let s = h * p * h.transpose() + r;
+    let k = p * h.transpose() * s.clone().try_inverse().unwrap();
+    let xm = x + &k * nu;
+    let pm = p - &k * &s * k.transpose();
     let l = model.layout();
     let null = |v: &DVector<f64>| {
         let mut n = DVector::zeros(d);
@@ -82,14 +101,63 @@ fn sequential_update_equals_dense_ekf() {
     for i in l.quaternion() {
         dual[i] = 2.0 * x[i] / q2;
     }
-    let tm = DMatrix::identity(d, d) + (null(&xm) - null(&x)) * dual.transpose();
-    let pm = &tm * pm * tm.transpose();
-    assert!((t.mean() - &xm).amax() < 1e-9, "{}", (t.mean() - &xm).amax());
-    assert!((t.cov() - &pm).amax() < 1e-9);
-    let e = t.estimate();
-    let nis = nu.dot(&(s.clone().try_inverse().unwrap() * &nu));
-    assert!((e.diagnostics.nis - nis).abs() < 1e-6 * nis.max(1.0));
-    assert_eq!(e.diagnostics.entries.len(), obs.scalar_count());
+    let tm = DMatrix::identity(d, d) + (null(&xm) - null(x)) * dual.transpose();
+    (xm, &tm * pm * tm.transpose(), s)
+}
+
+#[test]
+fn correlated_line_noise_equals_the_dense_update_with_the_full_covariance() {
+    // Lines with their own (std_α, std_ρ, cov): the sequential update with the decorrelated
+    // offset must equal the batch EKF whose R has the 2×2 blocks.
+    let (model, x) = state();
+    let d = x.len();
+    let p = prior_cov(d);
+    let mut obs = project(&model, x.as_slice()).unwrap();
+    obs.wrist = None;
+    obs.joints.clear();
+    let mut blocks = Vec::new();
+    for (n, l) in obs.axes.iter_mut().flatten().flatten().chain(obs.palm_lines.iter_mut().flatten()).enumerate() {
+        let (sa, sr) = (0.004 + 0.001 * n as f64, 0.6 + 0.1 * n as f64);
+        let c = if n % 2 == 0 { 0.9 } else { -0.7 } * sa * sr;
+        l.std_alpha = Some(sa);
+        l.std_rho = Some(sr);
+        l.cov_alpha_rho = Some(c);
+        l.rho += 0.3 * (n as f64 - 2.0);
+        l.alpha = wrap_angle(l.alpha + 0.002);
+        blocks.push((sa, sr, c));
+    }
+    let config = TrackerConfig {
+        update: UpdateMethod::Ekf,
+        max_hypotheses: 1,
+        robust_threshold: None,
+        ..TrackerConfig::default()
+    };
+    let mut t = Tracker::new(model.clone(), ConstraintSet::new(d), x.clone(), p.clone(), config).unwrap();
+    t.update(&obs).unwrap();
+    // Dense reference on the raw (α, ρ) entries: the line's true ρ and α predictions.
+    let mut raw = obs.clone();
+    raw.axes
+        .iter_mut()
+        .flatten()
+        .flatten()
+        .chain(raw.palm_lines.iter_mut().flatten())
+        .for_each(|l| l.cov_alpha_rho = None);
+    let h = jacobian(&model, x.as_slice(), &raw).unwrap();
+    let hx = predict_entries(&model, x.as_slice(), &raw).unwrap();
+    let y = observed_entries(&model, x.as_slice(), &raw).unwrap();
+    let m = y.len();
+    assert_eq!(m, 2 * blocks.len());
+    let mut r = DMatrix::zeros(m, m);
+    for (b, &(sa, sr, c)) in blocks.iter().enumerate() {
+        r[(2 * b, 2 * b)] = sa * sa;
+        r[(2 * b + 1, 2 * b + 1)] = sr * sr;
+        r[(2 * b, 2 * b + 1)] = c;
+        r[(2 * b + 1, 2 * b)] = c;
+    }
+    let nu = DVector::from_fn(m, |i, _| if i % 2 == 0 { wrap_angle(y[i] - hx[i]) } else { y[i] - hx[i] });
+    let (xm, pm, _) = dense_free_scale_update(&model, &x, &p, &h, &r, &nu);
+    assert!((t.mean() - &xm).amax() < 1e-8, "mean differs by {}", (t.mean() - &xm).amax());
+    assert!((t.cov() - &pm).amax() < 1e-9, "cov differs by {}", (t.cov() - &pm).amax());
 }
 
 #[test]
