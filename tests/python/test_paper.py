@@ -36,8 +36,8 @@ COVERAGE_FREE = 0.90  # the same for the absolute lengths, free scale (r_0_3 hol
 MIN_SCALE_STD = 0.01  # with the scale free the absolute lengths stay uncertain along it
 
 OPEN_FIXED = (
-    "open (issue 3): r_1_2 error about −2 px with 2σ about 1.1 px; all-angle RMSE above 3° "
-    "(abduction is weakly observable in this view)"
+    "open (issue 3): the middle segments r_f_2 end about 1 px short at 2σ (coverage below 95 %); "
+    "abduction RMSE above 2° (unobservable while a finger points along the palm normal)"
 )
 OPEN_FREE = "open (issue 3): scale-free errors up to about −1.5 px (r_1_2); absolute-length coverage low for hand 40"
 

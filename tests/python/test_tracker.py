@@ -35,6 +35,25 @@ def noisy_observation(model, x, rng, noise=NOISE):
     )
 
 
+def scale_transport(model: handfit.HandModel, x_prior: np.ndarray, x_post: np.ndarray) -> np.ndarray:
+    """T = I + (N(x⁺) − N(x⁻)) nᵀ for the scale symmetry (written from the README's formula)."""
+    names = model.state_names
+    q = [names.index(f"q{k}") for k in range(4)]
+    qd = [names.index(f"q{k}_dot") for k in range(4)]
+    shape = [i for i, n in enumerate(names) if n.startswith("r_") or n.startswith("palm_")]
+
+    def null(x: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(names))
+        out[q] = 0.5 * x[q]
+        out[qd] = 0.5 * x[qd]
+        out[shape] = -x[shape]
+        return out
+
+    dual = np.zeros(len(names))
+    dual[q] = 2.0 * x_prior[q] / np.dot(x_prior[q], x_prior[q])
+    return np.eye(len(names)) + np.outer(null(x_post) - null(x_prior), dual)
+
+
 @pytest.mark.parametrize("constraints", ["empty", "far"])
 def test_one_ekf_update_equals_filterpy(model: handfit.HandModel, rng: np.random.Generator, constraints: str) -> None:
     x0 = generic_state(model, rng)
@@ -72,7 +91,11 @@ def test_one_ekf_update_equals_filterpy(model: handfit.HandModel, rng: np.random
         Hx=lambda x: handfit.predict_entries(model, x.ravel(), obs).reshape(-1, 1),
     )
     np.testing.assert_allclose(est.mean, ekf.x.ravel(), rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(est.cov, ekf.P, rtol=1e-9, atol=1e-9 * np.abs(p0).max())
+    # With the scale free the tracker then moves the covariance's unobservable scale direction
+    # N(x) = (q/2, q̇/2, −r, −palm) from N(x⁻) to N(x⁺): P ← T P Tᵀ, T = I + (N(x⁺) − N(x⁻)) nᵀ,
+    # n = 2q⁻/|q⁻|² on q (README, "How it works").
+    p_ref = scale_transport(model, x0, ekf.x.ravel()) @ ekf.P @ scale_transport(model, x0, ekf.x.ravel()).T
+    np.testing.assert_allclose(est.cov, p_ref, rtol=1e-9, atol=1e-9 * np.abs(p0).max())
 
     d = est.diagnostics
     assert d.entries == labels and d.iterations == 1
