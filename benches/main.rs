@@ -4,15 +4,15 @@
 //! |---|---|
 //! | [`truncate`] | `truncate/{two,five}_finger`, `truncate_reference/{two,five}_finger` |
 //! | [`step`] | `step/*`, `step_ekf/*`, `step_estimate/*` (two and five fingers), `step_hyp/two_finger` |
+//! | [`vision`] | `vision/features_320x240`, `vision/features_640x480`, `vision/rough_320x240`, `pipeline/frame_320x240` |
 //!
 //! Shared setup (the paper's synthetic experiment for both presets) lives in [`setup`] and
-//! runs outside every timed closure. The vision ids (`vision/features_320x240`,
-//! `vision/features_640x480`, `vision/rough_320x240`, `pipeline/frame_320x240`) will come as
-//! a `vision` module with its own `benches` function added to the group below.
+//! runs outside every timed closure; the vision module draws its own rendered sequence.
 //!
 //! ```text
 //! cargo bench --bench handfit -- --warm-up-time 1 --measurement-time 3
 //! cargo bench --bench handfit -- step/            # one area
+//! cargo bench --bench handfit -- 'vision/|pipeline/'
 //! ```
 
 use criterion::{criterion_group, criterion_main};
@@ -20,6 +20,7 @@ use criterion::{criterion_group, criterion_main};
 mod setup;
 mod step;
 mod truncate;
+mod vision;
 
-criterion_group!(benches, truncate::benches, step::benches);
+criterion_group!(benches, truncate::benches, step::benches, vision::benches);
 criterion_main!(benches);

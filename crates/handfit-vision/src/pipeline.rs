@@ -215,7 +215,10 @@ impl<'a> From<&'a Vec<u8>> for PngInput<'a> {
 /// prediction (the rough stage or assembly), the tracker keeps that prediction — the
 /// frame counts as one without observation — and the error is returned; decoding,
 /// silhouette and feature errors leave the tracker untouched.
-#[derive(Debug)]
+///
+/// A clone carries the tracker and the warmed-up buffers, so it continues the sequence
+/// independently of the original.
+#[derive(Debug, Clone)]
 pub struct Pipeline {
     model: HandModel,
     constraints: ConstraintSet,

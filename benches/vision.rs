@@ -1,0 +1,191 @@
+//! The vision stages (issue 7) on rendered, degraded silhouettes:
+//!
+//! - `vision/features_320x240`, `vision/features_640x480`: `features_from_mask` on a mask
+//!   decoded from a PNG (the decode and the silhouette extraction are outside the timing —
+//!   the same work as OpenCV's contour/hull/defects/distance-transform/fitLine pipeline in
+//!   `benches/compare.py`, which reads the same PNGs);
+//! - `vision/rough_320x240`: `rough_pose` at the tracker's prediction (after predict and
+//!   truncate) for the frame, with a reused workspace;
+//! - `pipeline/frame_320x240`: `Pipeline::step_png` on the frame's PNG bytes in memory:
+//!   decode, silhouette, features, predict + truncate, rough stage, assembly, update and
+//!   the estimate.
+//!
+//! Inputs: the end-to-end test's sequence (`tests/integration/vision_e2e.rs`: two fingers,
+//! the paper's hand B, seed 7, roll 65°, a forearm leaving the bottom border) drawn with
+//! the degradations of the vision tests ([`Degradation::default`] with seed 21: boundary
+//! noise, specks, holes, gray noise thresholded back). The tracker runs [`WARM_UP`] frames
+//! from PNG bytes first; the rough and pipeline ids cycle through the next [`FRAMES`]
+//! frames, each with the pipeline's state just before it (cloned outside the timing).
+//!
+//! The feature masks are the sequence's frame [`FEATURE_FRAME`] at both sizes; they are
+//! also committed as `fixtures/bench/mask_{320x240,640x480}.png` for `compare.py`. The
+//! setup checks that the fixtures still are those masks; `REGENERATE=1` rewrites them.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+
+use criterion::{BatchSize, Criterion};
+use handfit::core::constraints::ConstraintSet;
+use handfit::core::model::HandModel;
+use handfit::core::sim::Simulator;
+use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig};
+use handfit::core::tracker::TrackerConfig;
+use handfit::vision::pipeline::{Pipeline, PipelineConfig};
+use handfit::vision::rough::{rough_pose, RoughConfig, RoughWorkspace};
+use handfit::vision::sketch::Degradation;
+use handfit::vision::synthetic::{png_from_mask, upright_motion, SyntheticConfig, SyntheticSequence};
+use handfit::vision::{decode_png, features_from_mask, mask_from_image, FeatureConfig, Features, Mask, MaskConfig};
+use nalgebra::{DMatrix, DVector};
+
+use crate::setup::{process_noise, TRUE_NOISE};
+
+/// Frames tracked before the timed frames.
+pub const WARM_UP: usize = 20;
+
+/// Frames the rough and pipeline ids cycle through.
+pub const FRAMES: usize = 20;
+
+/// The frame whose mask the feature ids time.
+pub const FEATURE_FRAME: usize = 24;
+
+/// Seed of the simulated motion (as `vision_e2e`).
+const SEED: u64 = 7;
+
+/// Palm roll of the sequence, degrees (as `vision_e2e`).
+const ROLL_DEG: f64 = 65.0;
+
+/// `vision/*` and `pipeline/*`.
+pub fn benches(c: &mut Criterion) {
+    let features = FeatureConfig::default();
+    let mut group = c.benchmark_group("vision");
+    for (width, height) in [(320, 240), (640, 480)] {
+        let mask = feature_mask(width, height);
+        group.bench_function(format!("features_{width}x{height}"), |b| {
+            b.iter(|| features_from_mask(black_box(&mask), &features).expect("features"))
+        });
+    }
+    let frames = tracked_frames();
+    let rough = RoughConfig::default();
+    let model = HandModel::two_finger();
+    let mut workspace = RoughWorkspace::default();
+    let mut next = 0;
+    group.bench_function("rough_320x240", |b| {
+        b.iter(|| {
+            let f = &frames[next % frames.len()];
+            next += 1;
+            rough_pose(&f.mask, &f.features, &model, black_box(&f.mean), &f.cov, &rough, &mut workspace)
+                .expect("rough pose")
+        })
+    });
+    group.finish();
+
+    let mut group = c.benchmark_group("pipeline");
+    let mut next = 0;
+    group.bench_function("frame_320x240", |b| {
+        b.iter_batched_ref(
+            || {
+                let f = &frames[next % frames.len()];
+                next += 1;
+                (f.pipeline.clone(), &f.png)
+            },
+            |(pipeline, png)| pipeline.step_png(black_box(png.as_slice())).expect("pipeline step"),
+            BatchSize::SmallInput,
+        )
+    });
+    group.finish();
+}
+
+/// One timed frame and the state before it.
+struct TrackedFrame {
+    /// The frame as PNG bytes.
+    png: Vec<u8>,
+    /// Its silhouette (decoded from `png`) and features.
+    mask: Mask,
+    features: Features,
+    /// The tracker's prediction for the frame (after predict and truncate).
+    mean: DVector<f64>,
+    cov: DMatrix<f64>,
+    /// The pipeline before the frame.
+    pipeline: Pipeline,
+}
+
+/// The benchmark sequence at `width × height` (the end-to-end test's motion, degraded).
+fn sequence(width: u32, height: u32) -> SyntheticSequence {
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("Table 1");
+    let shape = paper_hand_shape(35.0);
+    let motion = upright_motion(width, height, &model, &shape, ROLL_DEG);
+    let sim = Simulator::new(
+        &model,
+        &cons,
+        &shape,
+        SimConfig { seed: SEED, motion, noise: TRUE_NOISE, ..SimConfig::default() },
+    )
+    .expect("simulator");
+    let damage = Some(Degradation { seed: 21, ..Degradation::default() });
+    let config = SyntheticConfig { width, height, damage, ..SyntheticConfig::qvga() };
+    SyntheticSequence::new(model, sim, config).expect("sequence")
+}
+
+/// Frame `k` of the sequence as PNG bytes and the silhouette decoded from them.
+fn png_frame(seq: &SyntheticSequence, k: usize) -> (Vec<u8>, Mask) {
+    let png = png_from_mask(&seq.frame(k).expect("frame").mask).expect("png");
+    let mask = mask_from_image(&decode_png(&png).expect("decode"), &MaskConfig::default()).expect("silhouette");
+    (png, mask)
+}
+
+/// The feature ids' mask at `width × height`, checked against (or, with `REGENERATE=1`,
+/// written to) its fixture.
+fn feature_mask(width: u32, height: u32) -> Mask {
+    let (png, mask) = png_frame(&sequence(width, height), FEATURE_FRAME);
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("fixtures/bench/mask_{width}x{height}.png"));
+    if std::env::var_os("REGENERATE").is_some() {
+        std::fs::write(&path, &png).expect("write the fixture");
+    }
+    let fixture = std::fs::read(&path).expect("fixtures/bench: run the benchmark once with REGENERATE=1");
+    let stored = mask_from_image(&decode_png(&fixture).expect("decode"), &MaskConfig::default()).expect("silhouette");
+    assert!(stored == mask, "{} is not the benchmark's mask any more: regenerate it (REGENERATE=1)", path.display());
+    mask
+}
+
+/// The pipeline tracked over [`WARM_UP`] frames from PNG bytes, then the next [`FRAMES`]
+/// frames, each with the state before it.
+fn tracked_frames() -> Vec<TrackedFrame> {
+    let seq = sequence(320, 240);
+    let model = seq.model().clone();
+    let l = model.layout();
+    let cons = ConstraintSet::paper_table1(&l).expect("Table 1");
+    // The paper's rough prior (shape at the centre of Table 1's ranges), the pose of frame 0.
+    let truth0 = seq.frame(0).expect("frame 0").truth;
+    let (mut mean, cov) =
+        RoughPrior::default().build(&model, &cons, truth0.as_slice(), &paper_hand_shape(35.0)).expect("prior");
+    for i in l.pose().chain(l.velocity()) {
+        mean[i] = truth0[i];
+    }
+    let tracker = TrackerConfig {
+        process_noise: process_noise(),
+        obs_noise: TRUE_NOISE.scaled_variance(2.0),
+        ..TrackerConfig::default()
+    };
+    let config = PipelineConfig { tracker, ..PipelineConfig::default() };
+    let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, config).expect("pipeline");
+    let mut frames = Vec::with_capacity(FRAMES);
+    for k in 0..WARM_UP + FRAMES {
+        let (png, mask) = png_frame(&seq, k);
+        if k >= WARM_UP {
+            let mut prediction = pipeline.tracker().expect("tracker").clone();
+            prediction.predict().and_then(|()| prediction.truncate()).expect("prediction");
+            let features = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
+            frames.push(TrackedFrame {
+                png: png.clone(),
+                mask,
+                features,
+                mean: prediction.mean().clone(),
+                cov: prediction.cov().clone(),
+                pipeline: pipeline.clone(),
+            });
+        }
+        pipeline.step_png(png.as_slice()).expect("pipeline step");
+    }
+    frames
+}
