@@ -123,46 +123,26 @@ impl Capsule {
         2.0 * self.radius * (self.b - self.a).norm() + std::f64::consts::PI * self.radius * self.radius
     }
 
-    /// The u-interval of the row at height `v`, if the row meets the capsule.
-    fn row_interval(&self, v: f64) -> Option<(f64, f64)> {
+    /// The capsule prepared for [`CapsuleRows::interval`].
+    fn rows(&self) -> CapsuleRows {
         let r = self.radius;
-        let mut lo = f64::INFINITY;
-        let mut hi = f64::NEG_INFINITY;
-        for c in [self.a, self.b] {
-            let dv = v - c.y;
-            let h2 = r * r - dv * dv;
-            if h2 >= 0.0 {
-                let h = h2.sqrt();
-                lo = lo.min(c.x - h);
-                hi = hi.max(c.x + h);
-            }
-        }
         let ab = self.b - self.a;
         let len = ab.norm();
+        let mut slabs = [Slab::Level { ky: 0.0, lower: 0.0, upper: 0.0 }; 2];
         if len > 1e-12 {
             let d = ab / len;
             let n = Vector2::new(-d.y, d.x);
-            // 0 ≤ d·(p − a) ≤ len and −r ≤ n·(p − a) ≤ r, each linear in u.
-            let mut rlo = f64::NEG_INFINITY;
-            let mut rhi = f64::INFINITY;
-            let mut empty = false;
-            for (k, lower, upper) in [(d, 0.0, len), (n, -r, r)] {
-                let rest = k.y * (v - self.a.y);
-                if k.x.abs() > 1e-12 {
-                    let e0 = self.a.x + (lower - rest) / k.x;
-                    let e1 = self.a.x + (upper - rest) / k.x;
-                    rlo = rlo.max(e0.min(e1));
-                    rhi = rhi.min(e0.max(e1));
-                } else if !(lower..=upper).contains(&rest) {
-                    empty = true;
-                }
-            }
-            if !empty && rlo <= rhi {
-                lo = lo.min(rlo);
-                hi = hi.max(rhi);
+            // 0 ≤ d·(p − a) ≤ len and −r ≤ n·(p − a) ≤ r, each linear in u (or not in u).
+            for (slab, (k, lower, upper)) in slabs.iter_mut().zip([(d, 0.0, len), (n, -r, r)]) {
+                *slab = if k.x.abs() > 1e-12 {
+                    let (e0, e1) = (self.a.x + lower / k.x, self.a.x + upper / k.x);
+                    Slab::Sloped { lo: e0.min(e1), hi: e0.max(e1), slope: k.y / k.x }
+                } else {
+                    Slab::Level { ky: k.y, lower, upper }
+                };
             }
         }
-        (lo <= hi).then_some((lo, hi))
+        CapsuleRows { a: self.a, b: self.b, r2: r * r, has_rect: len > 1e-12, slabs }
     }
 
     fn v_range(&self) -> (f64, f64) {
@@ -263,30 +243,23 @@ impl ConvexPolygon {
         }
     }
 
-    fn row_interval(&self, v: f64) -> Option<(f64, f64)> {
+    /// The polygon prepared for [`PolygonRows::interval`].
+    fn rows(&self) -> PolygonRows {
         let pts = self.vertices();
         let n = pts.len();
-        if n < 3 {
-            return None;
-        }
-        let mut lo = f64::INFINITY;
-        let mut hi = f64::NEG_INFINITY;
-        for k in 0..n {
-            let (a, b) = (pts[k], pts[(k + 1) % n]);
-            let (vmin, vmax) = (a.y.min(b.y), a.y.max(b.y));
-            if v < vmin || v > vmax {
-                continue;
-            }
-            if (b.y - a.y).abs() < 1e-12 {
-                lo = lo.min(a.x.min(b.x));
-                hi = hi.max(a.x.max(b.x));
-            } else {
-                let u = a.x + (b.x - a.x) * (v - a.y) / (b.y - a.y);
-                lo = lo.min(u);
-                hi = hi.max(u);
+        let mut edges = [Edge::default(); 8];
+        if n >= 3 {
+            for (k, e) in edges.iter_mut().enumerate().take(n) {
+                let (a, b) = (pts[k], pts[(k + 1) % n]);
+                let (vmin, vmax) = (a.y.min(b.y), a.y.max(b.y));
+                *e = if (b.y - a.y).abs() < 1e-12 {
+                    Edge { vmin, vmax, flat: true, x0: a.x.min(b.x), x1: a.x.max(b.x), y0: a.y, slope: 0.0 }
+                } else {
+                    Edge { vmin, vmax, flat: false, x0: a.x, x1: a.x, y0: a.y, slope: (b.x - a.x) / (b.y - a.y) }
+                };
             }
         }
-        (lo <= hi).then_some((lo, hi))
+        PolygonRows { edges, len: if n >= 3 { n } else { 0 } }
     }
 
     fn v_range(&self) -> (f64, f64) {
@@ -354,41 +327,201 @@ impl HandShapes {
         let (w, h) = (mask.width(), mask.height());
         let mut rect: Option<PixelRect> = None;
         let data = mask.data_mut();
-        let mut fill = |range: (f64, f64), interval: &dyn Fn(f64) -> Option<(f64, f64)>| {
-            let j0 = (range.0 - 0.5).ceil().max(0.0);
-            let j1 = (range.1 - 0.5).floor().min(f64::from(h) - 1.0);
-            if !(j0 <= j1) {
-                return;
-            }
-            for j in j0 as u32..=j1 as u32 {
-                let Some((lo, hi)) = interval(f64::from(j) + 0.5) else { continue };
-                let i0 = (lo - 0.5).ceil().max(0.0);
-                let i1 = (hi - 0.5).floor().min(f64::from(w) - 1.0);
-                if !(i0 <= i1) {
-                    continue;
-                }
-                let (i0, i1) = (i0 as u32, i1 as u32);
-                let row = j as usize * w as usize;
-                data[row + i0 as usize..=row + i1 as usize].fill(true);
-                rect = Some(match rect {
-                    None => PixelRect { i_min: i0, j_min: j, i_max: i1, j_max: j },
-                    Some(r) => PixelRect {
-                        i_min: r.i_min.min(i0),
-                        j_min: r.j_min.min(j),
-                        i_max: r.i_max.max(i1),
-                        j_max: r.j_max.max(j),
-                    },
-                });
-            }
-        };
-        fill(self.palm.v_range(), &|v| self.palm.row_interval(v));
+        self.for_each_span(w, h, |j, i0, i1| {
+            let row = j as usize * w as usize;
+            data[row + i0 as usize..=row + i1 as usize].fill(true);
+            rect = Some(match rect {
+                None => PixelRect { i_min: i0, j_min: j, i_max: i1, j_max: j },
+                Some(r) => PixelRect {
+                    i_min: r.i_min.min(i0),
+                    j_min: r.j_min.min(j),
+                    i_max: r.i_max.max(i1),
+                    j_max: r.j_max.max(j),
+                },
+            });
+        });
+        rect
+    }
+
+    /// Calls `span(j, i0, i1)` for every row interval of every shape that falls inside a
+    /// `width × height` image: pixels `i0..=i1` of row `j` have their centres in that
+    /// shape. Exactly the pixels [`HandShapes::draw`] sets, shape by shape (palm, forearm,
+    /// links), so intervals of different shapes may overlap.
+    pub fn for_each_span(&self, width: u32, height: u32, mut span: impl FnMut(u32, u32, u32)) {
+        let (w, h) = (f64::from(width), f64::from(height));
+        let palm = self.palm.rows();
+        shape_spans(self.palm.v_range(), w, h, |v| palm.interval(v), &mut span);
         if let Some(f) = &self.forearm {
-            fill(f.v_range(), &|v| f.row_interval(v));
+            let forearm = f.rows();
+            shape_spans(f.v_range(), w, h, |v| forearm.interval(v), &mut span);
         }
         for c in self.links.iter().flatten() {
-            fill(c.v_range(), &|v| c.row_interval(v));
+            let link = c.rows();
+            shape_spans(c.v_range(), w, h, |v| link.interval(v), &mut span);
         }
-        rect
+    }
+}
+
+/// One of a capsule's two slabs as seen along a row: the u-range `lo − slope·t ..= hi −
+/// slope·t` at `t = v − a.y` (`Sloped`), or a condition on the row alone (`Level`: the
+/// row is inside when `lower ≤ ky·t ≤ upper`).
+#[derive(Debug, Clone, Copy)]
+enum Slab {
+    Sloped { lo: f64, hi: f64, slope: f64 },
+    Level { ky: f64, lower: f64, upper: f64 },
+}
+
+/// A capsule's row intervals with the per-capsule work (direction, normal, divisions) done
+/// once ([`Capsule::rows`]).
+#[derive(Debug, Clone, Copy)]
+struct CapsuleRows {
+    a: Point2<f64>,
+    b: Point2<f64>,
+    r2: f64,
+    has_rect: bool,
+    slabs: [Slab; 2],
+}
+
+impl CapsuleRows {
+    /// The u-interval of the row at height `v`: the union of the two end discs' and the
+    /// rectangle's intervals (one interval: the capsule is convex).
+    #[inline]
+    fn interval(&self, v: f64) -> Option<(f64, f64)> {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for c in [self.a, self.b] {
+            let dv = v - c.y;
+            let h2 = self.r2 - dv * dv;
+            if h2 >= 0.0 {
+                let h = h2.sqrt();
+                lo = lo.min(c.x - h);
+                hi = hi.max(c.x + h);
+            }
+        }
+        if self.has_rect {
+            let t = v - self.a.y;
+            let mut rlo = f64::NEG_INFINITY;
+            let mut rhi = f64::INFINITY;
+            let mut empty = false;
+            for slab in &self.slabs {
+                match *slab {
+                    Slab::Sloped { lo, hi, slope } => {
+                        rlo = rlo.max(lo - slope * t);
+                        rhi = rhi.min(hi - slope * t);
+                    }
+                    Slab::Level { ky, lower, upper } => empty |= !(lower..=upper).contains(&(ky * t)),
+                }
+            }
+            if !empty && rlo <= rhi {
+                lo = lo.min(rlo);
+                hi = hi.max(rhi);
+            }
+        }
+        (lo <= hi).then_some((lo, hi))
+    }
+}
+
+/// One polygon edge for row intervals: at rows `vmin..=vmax` it meets the row at
+/// `u = x0 + slope·(v − y0)`, or spans `x0..=x1` if it is flat.
+#[derive(Debug, Clone, Copy, Default)]
+struct Edge {
+    vmin: f64,
+    vmax: f64,
+    flat: bool,
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    slope: f64,
+}
+
+/// A convex polygon's row intervals with the edge slopes computed once
+/// ([`ConvexPolygon::rows`]); no edges for fewer than 3 vertices.
+#[derive(Debug, Clone, Copy)]
+struct PolygonRows {
+    edges: [Edge; 8],
+    len: usize,
+}
+
+impl PolygonRows {
+    /// The u-interval of the row at height `v`, if the row meets the polygon.
+    #[inline]
+    fn interval(&self, v: f64) -> Option<(f64, f64)> {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for e in &self.edges[..self.len] {
+            if v < e.vmin || v > e.vmax {
+                continue;
+            }
+            if e.flat {
+                lo = lo.min(e.x0);
+                hi = hi.max(e.x1);
+            } else {
+                let u = e.x0 + e.slope * (v - e.y0);
+                lo = lo.min(u);
+                hi = hi.max(u);
+            }
+        }
+        (lo <= hi).then_some((lo, hi))
+    }
+}
+
+/// The pixel spans of one convex shape with rows in `range` (v, px) and row intervals
+/// `interval(v)` (u, px) in a `w × h` image: a pixel is in when its centre is.
+#[inline]
+fn shape_spans(
+    range: (f64, f64),
+    w: f64,
+    h: f64,
+    interval: impl Fn(f64) -> Option<(f64, f64)>,
+    span: &mut impl FnMut(u32, u32, u32),
+) {
+    let j0 = ceil(range.0 - 0.5).max(0.0);
+    let j1 = floor(range.1 - 0.5).min(h - 1.0);
+    if !(j0 <= j1) {
+        return;
+    }
+    for j in j0 as u32..=j1 as u32 {
+        let Some((lo, hi)) = interval(f64::from(j) + 0.5) else { continue };
+        let i0 = ceil(lo - 0.5).max(0.0);
+        let i1 = floor(hi - 0.5).min(w - 1.0);
+        if i0 <= i1 {
+            span(j, i0 as u32, i1 as u32);
+        }
+    }
+}
+
+/// Below this magnitude an f64 rounds exactly through `i64` (2^52: every larger f64 is an
+/// integer).
+const EXACT_INTEGER: f64 = 4_503_599_627_370_496.0;
+
+/// `x.floor()` without the libm call that baseline x86-64 (no SSE4.1 `roundsd`) makes;
+/// the same value for every input (NaN and huge values go to `f64::floor`).
+#[inline]
+fn floor(x: f64) -> f64 {
+    if x.abs() < EXACT_INTEGER {
+        let t = x as i64 as f64;
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        x.floor()
+    }
+}
+
+/// `x.ceil()`, as [`floor`].
+#[inline]
+fn ceil(x: f64) -> f64 {
+    if x.abs() < EXACT_INTEGER {
+        let t = x as i64 as f64;
+        if t < x {
+            t + 1.0
+        } else {
+            t
+        }
+    } else {
+        x.ceil()
     }
 }
 
@@ -449,6 +582,24 @@ pub fn render_into(mask: &mut Mask, model: &HandModel, x: &[f64], config: &Rende
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fast_floor_and_ceil_are_std() {
+        let mut xs = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 1e300, -1e300, f64::MAX, f64::MIN];
+        xs.extend([f64::INFINITY, f64::NEG_INFINITY, f64::EPSILON, -f64::EPSILON, 4.5e15, -4.5e15, 9.9e15]);
+        xs.extend([EXACT_INTEGER, -EXACT_INTEGER, EXACT_INTEGER - 0.5, 1.0 - f64::EPSILON, -1.0 + f64::EPSILON / 2.0]);
+        let mut state = 7u64;
+        for _ in 0..10_000 {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+            xs.push((u - 0.5) * 2f64.powi((state % 60) as i32));
+        }
+        for x in xs {
+            assert_eq!(floor(x), x.floor(), "floor({x:e})");
+            assert_eq!(ceil(x), x.ceil(), "ceil({x:e})");
+        }
+        assert!(floor(f64::NAN).is_nan() && ceil(f64::NAN).is_nan());
+    }
 
     #[test]
     fn capsule_rows_match_point_tests() {

@@ -354,22 +354,55 @@ struct Search<'a> {
     tried: Vec<Candidate>,
 }
 
+/// A candidate's match and cost, without its state.
+#[derive(Debug, Clone, Copy)]
+struct Scored {
+    matched: Match,
+    prior_distance2: f64,
+    cost: f64,
+}
+
+impl Scored {
+    fn candidate(self, state: DVector<f64>) -> Candidate {
+        Candidate {
+            state,
+            score: self.matched.iou(),
+            cost: self.cost,
+            prior_distance2: self.prior_distance2,
+            matched: self.matched,
+        }
+    }
+}
+
 impl Search<'_> {
-    fn evaluate(&mut self, x: &DVector<f64>) -> Option<Candidate> {
+    fn evaluate(&mut self, x: &DVector<f64>) -> Option<Scored> {
         let matched = self.scorer.evaluate(self.model, x.as_slice(), &self.render)?;
         let prior_distance2 = self.basis.distance2(x.as_slice());
-        Some(Candidate {
-            state: x.clone(),
-            score: matched.iou(),
-            cost: f64::from(matched.xor) + self.config.prior_weight * prior_distance2,
-            prior_distance2,
+        Some(Scored {
             matched,
+            prior_distance2,
+            cost: f64::from(matched.xor) + self.config.prior_weight * prior_distance2,
         })
     }
 
     fn try_state(&mut self, x: &DVector<f64>) {
         if let Some(c) = self.evaluate(x) {
-            self.tried.push(c);
+            self.tried.push(c.candidate(x.clone()));
+        }
+    }
+
+    /// Makes `x` the new best if it scores better.
+    fn improve(&mut self, best: &mut Candidate, x: &DVector<f64>) -> bool {
+        match self.evaluate(x) {
+            Some(c) if c.cost < best.cost => {
+                best.state.copy_from(x);
+                best.score = c.matched.iou();
+                best.cost = c.cost;
+                best.prior_distance2 = c.prior_distance2;
+                best.matched = c.matched;
+                true
+            }
+            _ => false,
         }
     }
 
@@ -388,9 +421,10 @@ impl Search<'_> {
         let mut best = start;
         let mut step = self.config.refine_start;
         let mut x = best.state.clone();
+        let mut before = best.state.clone();
         'levels: while step >= self.config.refine_end {
             for _sweep in 0..2 {
-                let before = best.state.clone();
+                before.copy_from(&best.state);
                 let mut improved = false;
                 for k in 0..self.basis.len() {
                     for sign in [1.0, -1.0] {
@@ -399,12 +433,9 @@ impl Search<'_> {
                         }
                         x.copy_from(&best.state);
                         self.basis.step(x.as_mut_slice(), k, sign * step);
-                        if let Some(c) = self.evaluate(&x) {
-                            if c.cost < best.cost {
-                                best = c;
-                                improved = true;
-                                break;
-                            }
+                        if self.improve(&mut best, &x) {
+                            improved = true;
+                            break;
                         }
                     }
                 }
@@ -414,11 +445,7 @@ impl Search<'_> {
                 // Pattern move: x + (x − x_before).
                 x.copy_from(&best.state);
                 x.axpy(-1.0, &before, 2.0);
-                if let Some(c) = self.evaluate(&x) {
-                    if c.cost < best.cost {
-                        best = c;
-                    }
-                }
+                self.improve(&mut best, &x);
             }
             step *= 0.5;
         }

@@ -5,7 +5,7 @@ use handfit_core::geometry::HandGeometry;
 use handfit_core::model::HandModel;
 use nalgebra::{Point2, Vector2};
 
-use crate::mask::{Mask, PixelRect};
+use crate::mask::Mask;
 use crate::render::{HandShapes, RenderConfig};
 
 /// How well one rendered candidate matches the input.
@@ -33,24 +33,29 @@ impl Match {
     }
 }
 
-/// Renders candidates into a reused buffer and compares them with the input.
+/// Compares rendered candidates with the input without drawing them.
 ///
 /// Pixels behind the wrist line (the forearm side of the line through the wrist
 /// perpendicular to its direction, when a forearm was found) are left out of both masks:
-/// the forearm is not part of the model. Image foreground is counted per row with prefix
-/// sums, so one comparison costs the rendered rectangle only.
+/// the forearm is not part of the model. A candidate's shapes are rasterised into row
+/// spans ([`HandShapes::for_each_span`], the pixels [`HandShapes::draw`] would set),
+/// collected per row; each row's union of spans is counted against the input's per-row
+/// prefix sums. So one comparison costs O(rows × shapes), not O(pixels), and writes no
+/// image.
 #[derive(Debug, Clone)]
 pub(crate) struct Scorer {
     width: u32,
     height: u32,
-    image: Vec<bool>,
     /// `prefix[j * (width + 1) + i]`: foreground pixels of row j left of column i.
     prefix: Vec<u32>,
     /// Per row, the inclusive column range counted (`lo > hi`: none).
     rows: Vec<(i32, i32)>,
     observed: u32,
-    buffer: Mask,
-    drawn: Option<PixelRect>,
+    /// Spans of the current candidate: row j holds `span_count[j]` of them at
+    /// `spans[j * span_stride..]`.
+    spans: Vec<(u32, u32)>,
+    span_count: Vec<u32>,
+    span_stride: usize,
     /// Number of comparisons made.
     pub evaluations: usize,
 }
@@ -59,16 +64,15 @@ impl Scorer {
     /// A scorer for `image`; with `cut = Some((point, direction))` the half-plane
     /// `(p − point) · direction < 0` is left out.
     pub fn new(image: &Mask, cut: Option<(Point2<f64>, Vector2<f64>)>) -> Self {
-        let (w, h) = (image.width(), image.height());
         let mut s = Self {
-            width: w,
-            height: h,
-            image: Vec::new(),
+            width: 0,
+            height: 0,
             prefix: Vec::new(),
             rows: Vec::new(),
             observed: 0,
-            buffer: Mask::new(w, h),
-            drawn: None,
+            spans: Vec::new(),
+            span_count: Vec::new(),
+            span_stride: 0,
             evaluations: 0,
         };
         s.reset(image, cut);
@@ -78,19 +82,17 @@ impl Scorer {
     /// Re-targets the scorer at a new image of any size, reusing its buffers.
     pub fn reset(&mut self, image: &Mask, cut: Option<(Point2<f64>, Vector2<f64>)>) {
         let (w, h) = (image.width(), image.height());
-        if (w, h) != (self.width, self.height) {
-            self.buffer = Mask::new(w, h);
-            self.drawn = None;
-        }
         self.width = w;
         self.height = h;
-        self.image.clear();
-        self.image.extend_from_slice(image.as_slice());
         self.rows.clear();
         self.prefix.clear();
         self.prefix.reserve((w as usize + 1) * h as usize);
+        self.span_count.clear();
+        self.span_count.resize(h as usize, 0);
+        self.spans.resize(h as usize * self.span_stride, (0, 0));
         self.observed = 0;
         self.evaluations = 0;
+        let data = image.as_slice();
         for j in 0..h {
             let v = f64::from(j) + 0.5;
             let (lo, hi) = match cut {
@@ -98,7 +100,7 @@ impl Scorer {
                 Some((p, d)) => half_plane_row(p, d, v, w),
             };
             self.rows.push((lo, hi));
-            let row = &self.image[j as usize * w as usize..(j as usize + 1) * w as usize];
+            let row = &data[j as usize * w as usize..(j as usize + 1) * w as usize];
             let mut acc = 0u32;
             self.prefix.push(0);
             for &b in row {
@@ -128,36 +130,64 @@ impl Scorer {
     /// Compares already built shapes.
     pub fn evaluate_shapes(&mut self, shapes: &HandShapes) -> Match {
         self.evaluations += 1;
-        let w = self.width as usize;
-        if let Some(r) = self.drawn.take() {
-            let data = self.buffer.data_mut();
-            for j in r.j_min..=r.j_max {
-                let row = j as usize * w;
-                data[row + r.i_min as usize..=row + r.i_max as usize].fill(false);
-            }
+        // At most one span per shape and row.
+        let stride = 1 + usize::from(shapes.forearm.is_some()) + 3 * shapes.links.len();
+        if stride > self.span_stride {
+            self.span_stride = stride;
+            self.spans.resize(self.height as usize * stride, (0, 0));
         }
-        self.drawn = shapes.draw(&mut self.buffer);
+        let stride = self.span_stride;
+        let (spans, count) = (&mut self.spans, &mut self.span_count);
+        let (mut j_min, mut j_max) = (u32::MAX, 0);
+        shapes.for_each_span(self.width, self.height, |j, i0, i1| {
+            let n = &mut count[j as usize];
+            spans[j as usize * stride + *n as usize] = (i0, i1);
+            *n += 1;
+            j_min = j_min.min(j);
+            j_max = j_max.max(j);
+        });
         let mut m = Match { observed: self.observed, ..Match::default() };
-        let Some(r) = self.drawn else {
+        if j_min > j_max {
             m.xor = self.observed;
             return m;
-        };
-        let rendered = self.buffer.as_slice();
-        for j in r.j_min..=r.j_max {
+        }
+        let w1 = self.width as usize + 1;
+        for j in j_min..=j_max {
+            let n = std::mem::take(&mut self.span_count[j as usize]) as usize;
             let (lo, hi) = self.rows[j as usize];
-            let (a, b) = (lo.max(r.i_min as i32), hi.min(r.i_max as i32));
-            if a > b {
+            if n == 0 || lo > hi {
                 continue;
             }
-            let row = j as usize * w;
-            let (a, b) = (row + a as usize, row + b as usize);
-            for (&p, &q) in rendered[a..=b].iter().zip(&self.image[a..=b]) {
-                m.rendered += u32::from(p);
-                m.intersection += u32::from(p & q);
+            let row = &mut self.spans[j as usize * stride..j as usize * stride + n];
+            sort_spans(row);
+            let prefix = &self.prefix[j as usize * w1..(j as usize + 1) * w1];
+            // The union of the row's spans, clipped to the counted columns.
+            let (lo, hi) = (lo as u32, hi as u32);
+            let mut covered_to = lo; // first column not yet counted
+            for &(i0, i1) in row.iter() {
+                let a = i0.max(covered_to);
+                let b = i1.min(hi);
+                if a > b {
+                    continue;
+                }
+                m.rendered += b - a + 1;
+                m.intersection += prefix[b as usize + 1] - prefix[a as usize];
+                covered_to = b + 1;
             }
         }
         m.xor = m.observed + m.rendered - 2 * m.intersection;
         m
+    }
+}
+
+/// Insertion sort by first column (a row holds a handful of spans).
+fn sort_spans(spans: &mut [(u32, u32)]) {
+    for k in 1..spans.len() {
+        let mut i = k;
+        while i > 0 && spans[i - 1].0 > spans[i].0 {
+            spans.swap(i - 1, i);
+            i -= 1;
+        }
     }
 }
 
@@ -219,5 +249,67 @@ mod tests {
         let m2 = s.evaluate(&model, &x, &RenderConfig::default()).expect("fits");
         assert!(m2.intersection < m.intersection);
         assert!(m.iou() > 0.0 && m.iou() <= 1.0);
+    }
+
+    /// The counts of a direct pixel comparison of the drawn candidate with the image.
+    fn direct(image: &Mask, drawn: &Mask, rows: &[(i32, i32)]) -> (u32, u32, u32) {
+        let (mut xor, mut inter, mut r) = (0, 0, 0);
+        for j in 0..image.height() as i32 {
+            let (lo, hi) = rows[j as usize];
+            for i in lo.max(0)..=hi.min(image.width() as i32 - 1) {
+                let (a, b) = (drawn.get(i, j), image.get(i, j));
+                xor += u32::from(a != b);
+                inter += u32::from(a && b);
+                r += u32::from(a);
+            }
+        }
+        (xor, inter, r)
+    }
+
+    #[test]
+    fn span_counts_equal_drawn_pixels_on_random_hands() {
+        use crate::sketch::SplitMix64;
+        let mut rng = SplitMix64::new(99);
+        for model in [HandModel::two_finger(), HandModel::five_finger()] {
+            let l = model.layout();
+            // A ragged image: a blob, noise, one row fully set.
+            let image = Mask::from_fn(90, 70, |i, j| {
+                let blob = (f64::from(i) - 45.0).powi(2) / 500.0 + (f64::from(j) - 35.0).powi(2) / 300.0 < 1.0;
+                blob ^ ((i * 7 + j * 13) % 11 == 0) || j == 3
+            });
+            for cut in [None, Some((Point2::new(40.0, 50.0), Vector2::new(0.3, -1.0).normalize()))] {
+                let mut s = Scorer::new(&image, cut);
+                for trial in 0..60 {
+                    let mut x = vec![0.0; l.dim()];
+                    let q = [1.0, 0.0, 0.0, 0.0].map(|v: f64| v + 0.6 * (rng.next_f64() - 0.5));
+                    for (k, v) in q.into_iter().enumerate() {
+                        x[l.q(k)] = v;
+                    }
+                    x[l.tx()] = 10.0 + 70.0 * rng.next_f64();
+                    x[l.ty()] = 10.0 + 50.0 * rng.next_f64();
+                    for f in 0..l.fingers() {
+                        for j in 0..4 {
+                            x[l.theta(f, j)] = rng.next_f64() - 0.3;
+                        }
+                        for k in 1..=3 {
+                            x[l.r(f, k)] = 5.0 + 20.0 * rng.next_f64();
+                        }
+                    }
+                    x[l.palm_w()] = 10.0 + 20.0 * rng.next_f64();
+                    x[l.palm_h()] = 10.0 + 20.0 * rng.next_f64();
+                    x[l.palm_d()] = 3.0 + 10.0 * rng.next_f64();
+                    let render = RenderConfig {
+                        width_scale: 0.5 + rng.next_f64(),
+                        forearm: (trial % 3 == 0).then(crate::render::ForearmConfig::default),
+                    };
+                    let m = s.evaluate(&model, &x, &render).expect("fits");
+                    let mut drawn = Mask::new(90, 70);
+                    crate::render::render_into(&mut drawn, &model, &x, &render).expect("render");
+                    let (xor, inter, r) = direct(&image, &drawn, &s.rows);
+                    assert_eq!((m.xor, m.intersection, m.rendered), (xor, inter, r), "trial {trial}");
+                    assert_eq!(m.observed, s.observed());
+                }
+            }
+        }
     }
 }
