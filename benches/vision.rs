@@ -4,6 +4,9 @@
 //!   decoded from a PNG (the decode and the silhouette extraction are outside the timing —
 //!   the same work as OpenCV's contour/hull/defects/distance-transform/fitLine pipeline in
 //!   `benches/compare.py`, which reads the same PNGs);
+//! - `vision/silhouette_320x240` (extra): PNG bytes → silhouette (`decode_png`, then
+//!   `mask_from_image`: Otsu threshold, open/close clean-up, largest component, holes
+//!   filled), the first part of `pipeline/frame_320x240`;
 //! - `vision/rough_320x240`: `rough_pose` at the tracker's prediction (after predict and
 //!   truncate) for the frame, with a reused workspace;
 //! - `pipeline/frame_320x240`: `Pipeline::step_png` on the frame's PNG bytes in memory:
@@ -65,6 +68,15 @@ pub fn benches(c: &mut Criterion) {
         });
     }
     let frames = tracked_frames();
+    let mask_config = MaskConfig::default();
+    let mut next = 0;
+    group.bench_function("silhouette_320x240", |b| {
+        b.iter(|| {
+            let png = &frames[next % frames.len()].png;
+            next += 1;
+            mask_from_image(&decode_png(black_box(png)).expect("decode"), &mask_config).expect("silhouette")
+        })
+    });
     let rough = RoughConfig::default();
     let model = HandModel::two_finger();
     let mut workspace = RoughWorkspace::default();

@@ -2,8 +2,6 @@
 //!
 //! All passes are O(pixels) over flat buffers; labelling uses an explicit stack, no recursion.
 
-use imageproc::distance_transform::Norm;
-
 use super::Mask;
 
 /// Pixel adjacency for connected components.
@@ -87,21 +85,60 @@ pub fn largest_component(mask: &Mask, connectivity: Connectivity) -> Mask {
 
 /// Fills holes: background components (with the dual of `connectivity`) that do not
 /// touch the image frame become foreground.
+///
+/// Works in the foreground's bounding box grown by one pixel: everything outside it is
+/// background connected to the frame, and so is every background pixel of the grown box's
+/// border (outside the bounding box, or on the frame). A flood fill from those pixels
+/// inside the grown box reaches exactly the background that touches the frame; the rest
+/// are holes. O(pixels of the box).
 pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
-    let (w, h) = (mask.width() as usize, mask.height() as usize);
-    let (labels, sizes) = label(mask, false, connectivity.dual());
-    let mut touches = vec![false; sizes.len() + 1];
-    for j in 0..h {
-        for i in 0..w {
-            if i == 0 || j == 0 || i + 1 == w || j + 1 == h {
-                touches[labels[j * w + i] as usize] = true;
+    let mut out = mask.clone();
+    let Some(bb) = mask.bounding_box() else {
+        return out;
+    };
+    let (w, h) = (mask.width() as i32, mask.height() as i32);
+    let (i0, j0) = ((bb.i_min as i32 - 1).max(0), (bb.j_min as i32 - 1).max(0));
+    let (i1, j1) = ((bb.i_max as i32 + 1).min(w - 1), (bb.j_max as i32 + 1).min(h - 1));
+    let bw = (i1 - i0 + 1) as usize;
+    let data = mask.as_slice();
+    let at = |i: i32, j: i32| j as usize * w as usize + i as usize;
+    // Background reached from the frame, over the grown box.
+    let mut reached = vec![false; bw * (j1 - j0 + 1) as usize];
+    let local = |i: i32, j: i32| (j - j0) as usize * bw + (i - i0) as usize;
+    let mut stack: Vec<(i32, i32)> = Vec::new();
+    let seed = |i: i32, j: i32, reached: &mut [bool], stack: &mut Vec<(i32, i32)>| {
+        if !data[at(i, j)] && !reached[local(i, j)] {
+            reached[local(i, j)] = true;
+            stack.push((i, j));
+        }
+    };
+    for i in i0..=i1 {
+        seed(i, j0, &mut reached, &mut stack);
+        seed(i, j1, &mut reached, &mut stack);
+    }
+    for j in j0..=j1 {
+        seed(i0, j, &mut reached, &mut stack);
+        seed(i1, j, &mut reached, &mut stack);
+    }
+    let offsets = connectivity.dual().offsets();
+    while let Some((i, j)) = stack.pop() {
+        for &(di, dj) in offsets {
+            let (ni, nj) = (i + di, j + dj);
+            if ni < i0 || nj < j0 || ni > i1 || nj > j1 {
+                continue;
+            }
+            let k = local(ni, nj);
+            if !reached[k] && !data[at(ni, nj)] {
+                reached[k] = true;
+                stack.push((ni, nj));
             }
         }
     }
-    let mut out = mask.clone();
-    for (o, &l) in out.data_mut().iter_mut().zip(&labels) {
-        if l != 0 && !touches[l as usize] {
-            *o = true;
+    let out_data = out.data_mut();
+    for j in j0..=j1 {
+        let row = &mut out_data[at(i0, j)..=at(i1, j)];
+        for (o, &r) in row.iter_mut().zip(&reached[local(i0, j)..local(i0, j) + bw]) {
+            *o |= !r;
         }
     }
     out
@@ -113,14 +150,49 @@ pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
 /// fits in a thin diagonal finger (a 3×3 square needs a band 4.2 px wide at 45°).
 /// Pixels outside the image count as neither, so a silhouette cut by the frame is not
 /// eroded from the frame side. `radius == 0` returns the mask unchanged.
+///
+/// The diamond of radius r is the r-fold sum of the 4-neighbour cross, so each of the four
+/// passes is r cross steps over the image (with the frame rule above, the same result as
+/// imageproc's distance-transform morphology, about ten times faster).
 pub fn open_close(mask: &Mask, radius: u8) -> Mask {
     if radius == 0 {
         return mask.clone();
     }
-    let mut gray = mask.to_gray_image();
-    imageproc::morphology::open_mut(&mut gray, Norm::L1, radius);
-    imageproc::morphology::close_mut(&mut gray, Norm::L1, radius);
-    Mask::from_gray_image(&gray)
+    let (w, h) = (mask.width() as usize, mask.height() as usize);
+    let mut a = mask.as_slice().to_vec();
+    let mut b = vec![false; a.len()];
+    for erode in [true, false, false, true] {
+        for _ in 0..radius {
+            cross_step(&a, &mut b, w, h, erode);
+            std::mem::swap(&mut a, &mut b);
+        }
+    }
+    let mut out = Mask::new(mask.width(), mask.height());
+    out.data_mut().copy_from_slice(&a);
+    out
+}
+
+/// One erosion (`erode`) or dilation of `src` by the 4-neighbour cross into `dst`
+/// (`w × h`, row-major); neighbours outside the image are ignored.
+fn cross_step(src: &[bool], dst: &mut [bool], w: usize, h: usize, erode: bool) {
+    let op = |x: bool, y: bool| if erode { x & y } else { x | y };
+    for j in 0..h {
+        let c = &src[j * w..(j + 1) * w];
+        let up = if j > 0 { &src[(j - 1) * w..j * w] } else { c };
+        let down = if j + 1 < h { &src[(j + 1) * w..(j + 2) * w] } else { c };
+        let o = &mut dst[j * w..(j + 1) * w];
+        for (((o, &x), &u), &d) in o.iter_mut().zip(c).zip(up).zip(down) {
+            *o = op(op(x, u), d);
+        }
+        if w > 1 {
+            for (o, &l) in o[1..].iter_mut().zip(&c[..w - 1]) {
+                *o = op(*o, l);
+            }
+            for (o, &r) in o[..w - 1].iter_mut().zip(&c[1..]) {
+                *o = op(*o, r);
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -166,5 +238,76 @@ mod tests {
         let edge = Mask::from_fn(20, 20, |i, _| i < 6);
         assert_eq!(open_close(&edge, 1), edge);
         assert_eq!(open_close(&m, 0), m);
+    }
+
+    /// imageproc's morphology: the reference for [`open_close`].
+    fn open_close_imageproc(mask: &Mask, radius: u8) -> Mask {
+        use imageproc::distance_transform::Norm;
+        let mut gray = mask.to_gray_image();
+        imageproc::morphology::open_mut(&mut gray, Norm::L1, radius);
+        imageproc::morphology::close_mut(&mut gray, Norm::L1, radius);
+        Mask::from_gray_image(&gray)
+    }
+
+    /// Labelling every background component: the reference for [`fill_holes`].
+    fn fill_holes_by_labels(mask: &Mask, connectivity: Connectivity) -> Mask {
+        let (w, h) = (mask.width() as usize, mask.height() as usize);
+        let (labels, sizes) = label(mask, false, connectivity.dual());
+        let mut touches = vec![false; sizes.len() + 1];
+        for j in 0..h {
+            for i in 0..w {
+                if i == 0 || j == 0 || i + 1 == w || j + 1 == h {
+                    touches[labels[j * w + i] as usize] = true;
+                }
+            }
+        }
+        let mut out = mask.clone();
+        for (o, &l) in out.data_mut().iter_mut().zip(&labels) {
+            if l != 0 && !touches[l as usize] {
+                *o = true;
+            }
+        }
+        out
+    }
+
+    /// Random masks: blobs with noise of several densities, some touching the frame.
+    fn random_masks() -> Vec<Mask> {
+        let mut state = 2024u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state >> 33
+        };
+        let mut masks = Vec::new();
+        for trial in 0..24u64 {
+            let (w, h) = (1 + (next() % 40) as u32, 1 + (next() % 30) as u32);
+            let density = 1 + trial % 6;
+            let (cx, cy, rx) = (next() % 40, next() % 30, 3 + next() % 15);
+            let mask = Mask::from_fn(w, h, |i, j| {
+                let d = (i64::from(i) - cx as i64).pow(2) + 2 * (i64::from(j) - cy as i64).pow(2);
+                (d < (rx * rx) as i64) ^ (next() % (density + 1) == 0)
+            });
+            masks.push(mask);
+        }
+        masks.push(Mask::new(7, 5));
+        masks.push(Mask::from_fn(7, 5, |_, _| true));
+        masks
+    }
+
+    #[test]
+    fn open_close_equals_imageproc_morphology_on_random_masks() {
+        for (k, m) in random_masks().iter().enumerate() {
+            for radius in 1..=3 {
+                assert_eq!(open_close(m, radius), open_close_imageproc(m, radius), "mask {k}, radius {radius}");
+            }
+        }
+    }
+
+    #[test]
+    fn fill_holes_equals_labelling_on_random_masks() {
+        for (k, m) in random_masks().iter().enumerate() {
+            for c in [Connectivity::Eight, Connectivity::Four] {
+                assert_eq!(fill_holes(m, c), fill_holes_by_labels(m, c), "mask {k}, {c:?}");
+            }
+        }
     }
 }
