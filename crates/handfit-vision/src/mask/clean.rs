@@ -2,7 +2,8 @@
 //!
 //! All passes are O(pixels) over flat buffers; labelling uses an explicit stack, no recursion.
 
-use super::Mask;
+use super::runs::run_components;
+use super::{Mask, PixelRect};
 
 /// Pixel adjacency for connected components.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -25,6 +26,7 @@ impl Connectivity {
         }
     }
 
+    #[cfg(test)]
     fn offsets(self) -> &'static [(i32, i32)] {
         match self {
             Connectivity::Four => &[(1, 0), (-1, 0), (0, 1), (0, -1)],
@@ -34,7 +36,9 @@ impl Connectivity {
 }
 
 /// Labels the components of pixels equal to `value`; returns (labels, sizes) with label
-/// 0 = "not of `value`" and component `k` having label `k + 1`.
+/// 0 = "not of `value`" and component `k` having label `k + 1` (a per-pixel flood fill:
+/// the reference for the run-based passes).
+#[cfg(test)]
 fn label(mask: &Mask, value: bool, connectivity: Connectivity) -> (Vec<u32>, Vec<usize>) {
     let (w, h) = (mask.width() as i32, mask.height() as i32);
     let data = mask.as_slice();
@@ -69,16 +73,26 @@ fn label(mask: &Mask, value: bool, connectivity: Connectivity) -> (Vec<u32>, Vec
 }
 
 /// The largest connected foreground component (ties: the first in row-major order);
-/// an empty mask stays empty.
+/// an empty mask stays empty. Run-based ([`run_components`]).
 pub fn largest_component(mask: &Mask, connectivity: Connectivity) -> Mask {
-    let (labels, sizes) = label(mask, true, connectivity);
     let mut out = Mask::new(mask.width(), mask.height());
-    let Some(best) = sizes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map(|(k, _)| k) else {
+    let Some(bb) = mask.bounding_box() else {
         return out;
     };
-    let id = best as u32 + 1;
-    for (o, &l) in out.data_mut().iter_mut().zip(&labels) {
-        *o = l == id;
+    let c = run_components(mask, true, connectivity, bb);
+    let mut sizes = vec![0usize; c.runs.len()];
+    for (run, &r) in c.runs.iter().zip(&c.root) {
+        sizes[r as usize] += run.len();
+    }
+    // The largest; among equals the smallest root, i.e. the first in row-major order.
+    let best = sizes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map_or(0, |(k, _)| k) as u32;
+    let w = mask.width() as usize;
+    let data = out.data_mut();
+    for (run, &r) in c.runs.iter().zip(&c.root) {
+        if r == best {
+            let row = run.j as usize * w;
+            data[row + run.i0 as usize..=row + run.i1 as usize].fill(true);
+        }
     }
     out
 }
@@ -87,58 +101,34 @@ pub fn largest_component(mask: &Mask, connectivity: Connectivity) -> Mask {
 /// touch the image frame become foreground.
 ///
 /// Works in the foreground's bounding box grown by one pixel: everything outside it is
-/// background connected to the frame, and so is every background pixel of the grown box's
-/// border (outside the bounding box, or on the frame). A flood fill from those pixels
-/// inside the grown box reaches exactly the background that touches the frame; the rest
-/// are holes. O(pixels of the box).
+/// background connected to the frame, and so is every background pixel on the grown
+/// box's border (outside the bounding box, or on the frame). So the holes are the
+/// background components inside the grown box ([`run_components`]) that do not reach its
+/// border. O(pixels of the box).
 pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
     let mut out = mask.clone();
     let Some(bb) = mask.bounding_box() else {
         return out;
     };
-    let (w, h) = (mask.width() as i32, mask.height() as i32);
-    let (i0, j0) = ((bb.i_min as i32 - 1).max(0), (bb.j_min as i32 - 1).max(0));
-    let (i1, j1) = ((bb.i_max as i32 + 1).min(w - 1), (bb.j_max as i32 + 1).min(h - 1));
-    let bw = (i1 - i0 + 1) as usize;
-    let data = mask.as_slice();
-    let at = |i: i32, j: i32| j as usize * w as usize + i as usize;
-    // Background reached from the frame, over the grown box.
-    let mut reached = vec![false; bw * (j1 - j0 + 1) as usize];
-    let local = |i: i32, j: i32| (j - j0) as usize * bw + (i - i0) as usize;
-    let mut stack: Vec<(i32, i32)> = Vec::new();
-    let seed = |i: i32, j: i32, reached: &mut [bool], stack: &mut Vec<(i32, i32)>| {
-        if !data[at(i, j)] && !reached[local(i, j)] {
-            reached[local(i, j)] = true;
-            stack.push((i, j));
-        }
+    let (w, h) = (mask.width(), mask.height());
+    let grown = PixelRect {
+        i_min: bb.i_min.saturating_sub(1),
+        j_min: bb.j_min.saturating_sub(1),
+        i_max: (bb.i_max + 1).min(w - 1),
+        j_max: (bb.j_max + 1).min(h - 1),
     };
-    for i in i0..=i1 {
-        seed(i, j0, &mut reached, &mut stack);
-        seed(i, j1, &mut reached, &mut stack);
-    }
-    for j in j0..=j1 {
-        seed(i0, j, &mut reached, &mut stack);
-        seed(i1, j, &mut reached, &mut stack);
-    }
-    let offsets = connectivity.dual().offsets();
-    while let Some((i, j)) = stack.pop() {
-        for &(di, dj) in offsets {
-            let (ni, nj) = (i + di, j + dj);
-            if ni < i0 || nj < j0 || ni > i1 || nj > j1 {
-                continue;
-            }
-            let k = local(ni, nj);
-            if !reached[k] && !data[at(ni, nj)] {
-                reached[k] = true;
-                stack.push((ni, nj));
-            }
+    let c = run_components(mask, false, connectivity.dual(), grown);
+    let mut open = vec![false; c.runs.len()];
+    for (run, &r) in c.runs.iter().zip(&c.root) {
+        if run.j == grown.j_min || run.j == grown.j_max || run.i0 == grown.i_min || run.i1 == grown.i_max {
+            open[r as usize] = true;
         }
     }
-    let out_data = out.data_mut();
-    for j in j0..=j1 {
-        let row = &mut out_data[at(i0, j)..=at(i1, j)];
-        for (o, &r) in row.iter_mut().zip(&reached[local(i0, j)..local(i0, j) + bw]) {
-            *o |= !r;
+    let data = out.data_mut();
+    for (run, &r) in c.runs.iter().zip(&c.root) {
+        if !open[r as usize] {
+            let row = run.j as usize * w as usize;
+            data[row + run.i0 as usize..=row + run.i1 as usize].fill(true);
         }
     }
     out
@@ -268,6 +258,33 @@ mod tests {
             }
         }
         out
+    }
+
+    /// Labelling every component: the reference for [`largest_component`].
+    fn largest_by_labels(mask: &Mask, connectivity: Connectivity) -> Mask {
+        let (labels, sizes) = label(mask, true, connectivity);
+        let mut out = Mask::new(mask.width(), mask.height());
+        let Some(best) = sizes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map(|(k, _)| k)
+        else {
+            return out;
+        };
+        for (o, &l) in out.data_mut().iter_mut().zip(&labels) {
+            *o = l == best as u32 + 1;
+        }
+        out
+    }
+
+    #[test]
+    fn largest_component_equals_labelling_on_random_masks() {
+        for (k, m) in random_masks().iter().enumerate() {
+            for c in [Connectivity::Eight, Connectivity::Four] {
+                assert_eq!(largest_component(m, c), largest_by_labels(m, c), "mask {k}, {c:?}");
+            }
+        }
+        // Ties go to the component whose first pixel comes first in row-major order.
+        let tie = Mask::from_rows(&["...##", "##.##", "##..."]);
+        assert!(largest_component(&tie, Connectivity::Four).get(3, 0));
+        assert_eq!(largest_component(&tie, Connectivity::Four), largest_by_labels(&tie, Connectivity::Four));
     }
 
     /// Random masks: blobs with noise of several densities, some touching the frame.

@@ -3,6 +3,7 @@
 //! [`DecodedImage`]: crate::DecodedImage
 
 mod clean;
+mod runs;
 mod silhouette;
 
 pub use clean::{fill_holes, largest_component, open_close, Connectivity};
