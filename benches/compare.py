@@ -11,14 +11,15 @@ experiment, seed 7, DESIGN.md §9):
 (b) filterpy's ``ExtendedKalmanFilter`` predict + update (no constraints) on the same data;
 (c) the paper's eigendecomposition truncation (eq. 19–27) in numpy against the rank-one
     form, on the Gaussian the tracker predicts after 20 frames;
-(d) OpenCV's contour pipeline against ``handfit.extract_features`` (skipped until the
-    vision bindings exist).
+(d) OpenCV's contour pipeline (findContours, convexHull, convexityDefects,
+    distanceTransform, fitLine; one thread) against ``handfit.extract_features`` on the
+    masks of the criterion ids ``vision/features_*`` (``fixtures/bench/mask_*.png``).
 
 Ratios are printed beside the absolute times. The Rust-side numbers come from criterion's
 ``estimates.json`` (run ``cargo bench --bench handfit`` first); without ``import handfit``
 the script times the numpy/filterpy side on its own data and compares with those.
 
-    .venv-py/bin/python benches/compare.py [--repeat 5] [--frames 200] [--criterion-dir DIR]
+    .venv/bin/python benches/compare.py [--repeat 5] [--frames 200] [--criterion-dir DIR] [--vision-only]
 
 Needs numpy, scipy, filterpy (benches/requirements.txt); opencv-python-headless for (d).
 """
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import statistics
 import sys
@@ -426,40 +426,37 @@ def compare_truncation(case: Case, repeat: int, crit: Optional[Path]) -> None:
 # ---------------------------------------------------------------------------------------
 # (d): vision — OpenCV against handfit.extract_features
 # ---------------------------------------------------------------------------------------
-# ===== VISION SECTION (for later): runs once handfit has extract_features and OpenCV is installed =====
 
 
-def synthetic_mask(width: int, height: int):
-    """A hand-like silhouette (forearm from the bottom border, palm, five fingers), uint8 0/255."""
+def bench_mask(width: int, height: int):
+    """The criterion feature ids' mask (fixtures/bench/mask_WxH.png, written by benches/vision.rs)
+    as uint8 0/255, and the PNG's bytes."""
     import cv2
 
-    s = width / 320.0
-    mask = np.zeros((height, width), np.uint8)
-    cx, wrist_y = width * 0.5, height * 0.78
-    cv2.rectangle(mask, (int(cx - 28 * s), int(wrist_y)), (int(cx + 28 * s), height - 1), 255, -1)
-    cv2.ellipse(mask, (int(cx), int(wrist_y - 40 * s)), (int(45 * s), int(48 * s)), 0, 0, 360, 255, -1)
-    for k, (angle, length) in enumerate(((-35, 45), (-12, 70), (0, 78), (12, 72), (26, 58))):
-        base = (cx + (-40 + 20 * k) * s, wrist_y - 70 * s) if k else (cx - 42 * s, wrist_y - 35 * s)
-        a = math.radians(angle if k else -60)
-        tip = (base[0] + math.sin(a) * length * s, base[1] - math.cos(a) * length * s)
-        cv2.line(mask, (int(base[0]), int(base[1])), (int(tip[0]), int(tip[1])), 255, max(2, int(14 * s)), cv2.LINE_8)
-    return mask
+    path = ROOT / "fixtures" / "bench" / f"mask_{width}x{height}.png"
+    data = path.read_bytes()
+    gray = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+    if gray is None or gray.shape != (height, width):
+        raise RuntimeError(f"{path}: not a {width}x{height} gray PNG")
+    return np.where(gray > 127, 255, 0).astype(np.uint8), data
 
 
 def opencv_features(mask) -> int:
-    """findContours → convexHull → convexityDefects → distanceTransform → fitLine per protrusion."""
+    """findContours → convexHull → convexityDefects → distanceTransform (+ its maximum: the palm)
+    → fitLine on the contour between consecutive deep defects (the finger candidates)."""
     import cv2
 
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     contour = max(contours, key=cv2.contourArea)
     hull = cv2.convexHull(contour, returnPoints=False)
     defects = cv2.convexityDefects(contour, hull)
-    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
+    dist = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     cv2.minMaxLoc(dist)
-    deep = sorted(int(f) for _, _, f, depth in defects[:, 0] if depth > 256 * 10) if defects is not None else []
+    # Depths are fixed-point (× 256): deeper than 4 px.
+    deep = sorted(int(f) for _, _, f, depth in defects[:, 0] if depth > 256 * 4) if defects is not None else []
     lines = 0
-    for a, b in zip(deep, deep[1:]):
-        pts = contour[a : b + 1]
+    for a, b in zip(deep, deep[1:] + deep[:1]):
+        pts = contour[a : b + 1] if a < b else np.concatenate([contour[a:], contour[: b + 1]])
         if len(pts) >= 5:
             cv2.fitLine(pts, cv2.DIST_L2, 0, 0.01, 0.01)
             lines += 1
@@ -467,34 +464,39 @@ def opencv_features(mask) -> int:
 
 
 def compare_vision(repeat: int, crit: Optional[Path]) -> None:
-    rep = Report("vision: OpenCV contour pipeline vs handfit.extract_features")
+    """OpenCV's contour pipeline against handfit.extract_features on the criterion ids' masks."""
+    rep = Report("vision: OpenCV contour pipeline vs handfit.extract_features (same masks)")
     if handfit is None or not hasattr(handfit, "extract_features"):
-        print("  skipped: handfit has no extract_features yet (the vision bindings come with handfit-vision)")
+        print("  skipped: the handfit module has no extract_features")
         return
     try:
-        import cv2  # noqa: F401
+        import cv2
     except ImportError:
         print("  skipped: OpenCV is not installed (pip install opencv-python-headless)")
         return
+    cv2.setNumThreads(1)
+    print(f"  OpenCV {cv2.__version__}, single thread; masks fixtures/bench/mask_*.png (criterion's vision/features_*)")
     extract = getattr(handfit, "extract_features")
     for width, height in ((320, 240), (640, 480)):
-        mask = synthetic_mask(width, height)
-        inner = 50
-        t_cv = per_call(calls(lambda: opencv_features(mask), inner), repeat)
+        mask, png = bench_mask(width, height)
         hand = mask > 0  # handfit.extract_features takes a bool (H, W) mask
-        try:  # TODO(vision): time on handfit.render_silhouette masks and from PNG bytes as well
-            t_hf = per_call(calls(lambda: extract(hand), inner), repeat)
-        except (TypeError, ValueError) as e:
-            print(f"  handfit.extract_features(mask) failed ({e}); adapt compare_vision to the binding")
-            return
+        f = extract(hand)
+        inner = 200 if width == 320 else 100
+        t_cv = per_call(calls(lambda: opencv_features(mask), inner), repeat)
+        t_hf = per_call(calls(lambda: extract(hand), inner), repeat)
+        t_dec = per_call(calls(lambda: cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE), inner), repeat)
         rust = criterion_median(crit, f"vision/features_{width}x{height}")
-        rep.row(f"OpenCV {width}×{height}", t_cv, "= 1")
-        label = f"handfit.extract_features {width}×{height}"
-        rep.row(label, t_hf, f"handfit/OpenCV {ratio(t_hf, t_cv)} (target ≤ 1)")
+        print(f"  {width}×{height}: handfit finds {len(f.protrusions)} protrusions, OpenCV fits {opencv_features(mask)} lines")
+        rep.row(f"OpenCV contour pipeline {width}×{height}", t_cv, "= 1")
+        rep.row(f"handfit.extract_features {width}×{height} (Python)", t_hf, f"handfit/OpenCV {ratio(t_hf, t_cv)} (target ≤ 1)")
         rep.row(f"criterion vision/features_{width}x{height} (Rust)", rust, f"Rust/OpenCV {ratio(rust, t_cv)}")
+        rep.row(f"cv2.imdecode of the mask's PNG {width}×{height}", t_dec, "(for scale)")
+    rust = criterion_median(crit, "vision/silhouette_320x240")
+    rep.row("criterion vision/silhouette_320x240 (decode + mask)", rust, "")
+    rust = criterion_median(crit, "pipeline/frame_320x240")
+    rep.row("criterion pipeline/frame_320x240", rust, "target ≤ 2 ms")
 
 
-# ===== END VISION SECTION =====
 
 # ---------------------------------------------------------------------------------------
 
@@ -507,6 +509,7 @@ def main() -> int:
         "--criterion-dir", help="criterion output (default: $CARGO_TARGET_DIR/criterion, target-bench/criterion)"
     )
     parser.add_argument("--only", choices=["two_finger", "five_finger"], help="one preset only")
+    parser.add_argument("--vision-only", action="store_true", help="only the vision section (d)")
     args = parser.parse_args()
     crit = find_criterion_dir(args.criterion_dir)
     print(f"# handfit side-by-side (numpy {np.__version__}, python {sys.version.split()[0]})")
@@ -514,7 +517,7 @@ def main() -> int:
     print(f"handfit Python module: {where}")
     print(f"criterion results: {crit or 'not found (run cargo bench --bench handfit first)'}")
     for model in (TWO, FIVE):
-        if args.only and model.name != args.only:
+        if args.vision_only or (args.only and model.name != args.only):
             continue
         frames = WARM_UP + args.frames
         case = case_from_handfit(model, frames) if handfit is not None else case_from_numpy(model, frames)

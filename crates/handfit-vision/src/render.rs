@@ -480,14 +480,31 @@ fn shape_spans(
     if !(j0 <= j1) {
         return;
     }
+    let last = w as i32 - 1;
     for j in j0 as u32..=j1 as u32 {
         let Some((lo, hi)) = interval(f64::from(j) + 0.5) else { continue };
-        let i0 = ceil(lo - 0.5).max(0.0);
-        let i1 = floor(hi - 0.5).min(w - 1.0);
+        // ceil / floor of the clamped value: the clamp bounds are integers, so this is
+        // the clamp of the ceil / floor (intervals are finite).
+        let i0 = ceil_small((lo - 0.5).clamp(-1.0, w)).max(0);
+        let i1 = floor_small((hi - 0.5).clamp(-1.0, w)).min(last);
         if i0 <= i1 {
             span(j, i0 as u32, i1 as u32);
         }
     }
+}
+
+/// `x.ceil()` as an integer for |x| < 2^31, branch-free.
+#[inline]
+fn ceil_small(x: f64) -> i32 {
+    let t = x as i32;
+    t + i32::from(f64::from(t) < x)
+}
+
+/// `x.floor()` as an integer for |x| < 2^31, branch-free.
+#[inline]
+fn floor_small(x: f64) -> i32 {
+    let t = x as i32;
+    t - i32::from(f64::from(t) > x)
 }
 
 /// Below this magnitude an f64 rounds exactly through `i64` (2^52: every larger f64 is an
@@ -599,6 +616,10 @@ mod tests {
             assert_eq!(ceil(x), x.ceil(), "ceil({x:e})");
         }
         assert!(floor(f64::NAN).is_nan() && ceil(f64::NAN).is_nan());
+        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 1e9, -1e9, 1.0 - f64::EPSILON, -f64::EPSILON] {
+            assert_eq!(f64::from(ceil_small(x)), x.ceil(), "ceil_small({x:e})");
+            assert_eq!(f64::from(floor_small(x)), x.floor(), "floor_small({x:e})");
+        }
     }
 
     #[test]

@@ -9,6 +9,10 @@ use handfit_core::layout::StateLayout;
 /// prediction holds fixed, such as the scale in fixed-scale tracking).
 const EIGEN_FLOOR: f64 = 1e-10;
 
+/// Searched entries held on the stack by [`Basis::distance2`] (more fall back to a slower
+/// path).
+const MAX_SEARCHED: usize = 64;
+
 /// The prediction restricted to the searched entries, in principal axes.
 #[derive(Debug, Clone)]
 pub(crate) struct Basis {
@@ -60,6 +64,32 @@ impl Basis {
 
     /// Squared Mahalanobis distance of `x` from the mean within the principal subspace.
     pub fn distance2(&self, x: &[f64]) -> f64 {
+        let n = self.indices.len();
+        let mean = self.mean.as_slice();
+        // x − mean over the searched entries, on the stack for any model of up to
+        // MAX_SEARCHED entries (five fingers: 44).
+        let mut buf = [0.0; MAX_SEARCHED];
+        let dx: &[f64] = if n <= MAX_SEARCHED {
+            for (d, &i) in buf.iter_mut().zip(&self.indices) {
+                *d = x[i] - mean[i];
+            }
+            &buf[..n]
+        } else {
+            return self.distance2_direct(x);
+        };
+        self.directions
+            .as_slice()
+            .chunks_exact(n.max(1))
+            .zip(&self.sigmas)
+            .map(|(v, &sigma)| {
+                let z = v.iter().zip(dx).map(|(&a, &b)| a * b).sum::<f64>() / sigma;
+                z * z
+            })
+            .sum()
+    }
+
+    /// [`Basis::distance2`] without the stack buffer.
+    fn distance2_direct(&self, x: &[f64]) -> f64 {
         (0..self.len())
             .map(|k| {
                 let z: f64 = self
@@ -72,5 +102,31 @@ impl Basis {
                 z * z
             })
             .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distance2_is_the_mahalanobis_distance() {
+        let layout = StateLayout::new(2);
+        let d = layout.dim();
+        let mean = DVector::from_fn(d, |i, _| (i as f64 * 0.37).sin());
+        let a = DMatrix::from_fn(d, d, |i, j| ((i * 7 + j * 3) % 11) as f64 / 11.0 - 0.4);
+        let cov = &a * a.transpose() + DMatrix::identity(d, d) * 0.1;
+        let basis = Basis::new(&layout, &mean, &cov, true);
+        let mut x = mean.clone();
+        for k in 0..basis.len() {
+            basis.step(x.as_mut_slice(), k, 0.1 * k as f64 - 0.5);
+        }
+        let idx = &basis.indices;
+        let sub = DMatrix::from_fn(idx.len(), idx.len(), |r, c| cov[(idx[r], idx[c])]);
+        let dx = DVector::from_fn(idx.len(), |r, _| x[idx[r]] - mean[idx[r]]);
+        let want = (dx.transpose() * sub.try_inverse().expect("SPD") * &dx)[0];
+        let got = basis.distance2(x.as_slice());
+        assert!((got - want).abs() < 1e-9 * want.max(1.0), "{got} vs {want}");
+        assert_eq!(got.to_bits(), basis.distance2_direct(x.as_slice()).to_bits());
     }
 }
