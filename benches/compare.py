@@ -441,16 +441,18 @@ def bench_mask(width: int, height: int):
     return np.where(gray > 127, 255, 0).astype(np.uint8), data
 
 
-def opencv_features(mask) -> int:
+def opencv_features(mask, dist_mask: int) -> int:
     """findContours → convexHull → convexityDefects → distanceTransform (+ its maximum: the palm)
-    → fitLine on the contour between consecutive deep defects (the finger candidates)."""
+    → fitLine on the contour between consecutive deep defects (the finger candidates).
+
+    `dist_mask`: cv2.DIST_MASK_PRECISE (exact, as handfit's) or 5 (OpenCV's 5×5 approximation)."""
     import cv2
 
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     contour = max(contours, key=cv2.contourArea)
     hull = cv2.convexHull(contour, returnPoints=False)
     defects = cv2.convexityDefects(contour, hull)
-    dist = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    dist = cv2.distanceTransform(mask, cv2.DIST_L2, dist_mask)
     cv2.minMaxLoc(dist)
     # Depths are fixed-point (× 256): deeper than 4 px.
     deep = sorted(int(f) for _, _, f, depth in defects[:, 0] if depth > 256 * 4) if defects is not None else []
@@ -461,6 +463,11 @@ def opencv_features(mask) -> int:
             cv2.fitLine(pts, cv2.DIST_L2, 0, 0.01, 0.01)
             lines += 1
     return lines
+
+
+def ratio2(a: Optional[float], b: Optional[float]) -> str:
+    """A ratio with two decimals (the vision ratios are near 1)."""
+    return "n/a" if a is None or b is None else f"{a / b:.2f}×"
 
 
 def compare_vision(repeat: int, crit: Optional[Path]) -> None:
@@ -482,14 +489,19 @@ def compare_vision(repeat: int, crit: Optional[Path]) -> None:
         hand = mask > 0  # handfit.extract_features takes a bool (H, W) mask
         f = extract(hand)
         inner = 200 if width == 320 else 100
-        t_cv = per_call(calls(lambda: opencv_features(mask), inner), repeat)
+        t_cv = per_call(calls(lambda: opencv_features(mask, 5), inner), repeat)
+        t_exact = per_call(calls(lambda: opencv_features(mask, cv2.DIST_MASK_PRECISE), inner), repeat)
+        t_dt = per_call(calls(lambda: cv2.distanceTransform(mask, cv2.DIST_L2, 5), inner), repeat)
         t_hf = per_call(calls(lambda: extract(hand), inner), repeat)
         t_dec = per_call(calls(lambda: cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE), inner), repeat)
         rust = criterion_median(crit, f"vision/features_{width}x{height}")
-        print(f"  {width}×{height}: handfit finds {len(f.protrusions)} protrusions, OpenCV fits {opencv_features(mask)} lines")
-        rep.row(f"OpenCV contour pipeline {width}×{height}", t_cv, "= 1")
-        rep.row(f"handfit.extract_features {width}×{height} (Python)", t_hf, f"handfit/OpenCV {ratio(t_hf, t_cv)} (target ≤ 1)")
-        rep.row(f"criterion vision/features_{width}x{height} (Rust)", rust, f"Rust/OpenCV {ratio(rust, t_cv)}")
+        lines = opencv_features(mask, 5)
+        print(f"  {width}×{height}: handfit finds {len(f.protrusions)} protrusions, OpenCV fits {lines} lines")
+        rep.row(f"OpenCV contour pipeline {width}×{height} (5×5 distance mask)", t_cv, "= 1")
+        rep.row("  … of which distanceTransform (5×5)", t_dt, "")
+        rep.row(f"OpenCV contour pipeline {width}×{height} (exact distance)", t_exact, f"{ratio2(t_exact, t_cv)}")
+        rep.row(f"handfit.extract_features {width}×{height} (Python)", t_hf, f"handfit/OpenCV {ratio2(t_hf, t_cv)} (target ≤ 1)")
+        rep.row(f"criterion vision/features_{width}x{height} (Rust)", rust, f"Rust/OpenCV {ratio2(rust, t_cv)}, Rust/OpenCV exact {ratio2(rust, t_exact)}")
         rep.row(f"cv2.imdecode of the mask's PNG {width}×{height}", t_dec, "(for scale)")
     rust = criterion_median(crit, "vision/silhouette_320x240")
     rep.row("criterion vision/silhouette_320x240 (decode + mask)", rust, "")

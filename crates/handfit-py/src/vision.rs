@@ -36,7 +36,9 @@ fn mask_in(obj: &Bound<'_, PyAny>) -> PyResult<Mask> {
     let (Ok(w32), Ok(h32)) = (u32::try_from(w), u32::try_from(h)) else {
         return Err(value_error("DimensionMismatch", format!("mask: shape ({h}, {w}) is too large")));
     };
-    Mask::from_vec(w32, h32, v.iter().copied().collect()).py_vision_err()
+    // A C-contiguous array is copied as one slice; anything else element by element.
+    let data = v.as_slice().map_or_else(|| v.iter().copied().collect(), <[bool]>::to_vec);
+    Mask::from_vec(w32, h32, data).py_vision_err()
 }
 
 /// A mask as a new boolean array of shape (H, W).

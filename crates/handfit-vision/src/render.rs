@@ -160,31 +160,44 @@ pub struct ConvexPolygon {
 impl ConvexPolygon {
     /// The convex hull of up to 8 points (Andrew's monotone chain); collinear points dropped.
     pub fn hull(points: &[Point2<f64>]) -> Self {
-        let mut pts: Vec<Point2<f64>> = points.iter().copied().take(8).collect();
-        pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
-        pts.dedup();
-        let cross = |o: Point2<f64>, a: Point2<f64>, b: Point2<f64>| (a - o).perp(&(b - o));
-        let mut out = [Point2::origin(); 8];
-        let mut hull: Vec<Point2<f64>> = Vec::with_capacity(17);
-        if pts.len() < 3 {
-            hull.extend_from_slice(&pts);
-        } else {
-            for pass in 0..2 {
-                let start = hull.len();
-                let iter: Box<dyn Iterator<Item = &Point2<f64>>> =
-                    if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
-                for &p in iter {
-                    while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
-                        hull.pop();
-                    }
-                    hull.push(p);
-                }
-                hull.pop();
+        // On the stack: at most 8 points, a chain of at most 2 × 8 + 1.
+        let mut pts = [Point2::origin(); 8];
+        let mut n = 0;
+        for &p in points.iter().take(8) {
+            pts[n] = p;
+            n += 1;
+        }
+        let pts = &mut pts[..n];
+        pts.sort_unstable_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+        let mut m = 0;
+        for k in 0..pts.len() {
+            if m == 0 || pts[k] != pts[m - 1] {
+                pts[m] = pts[k];
+                m += 1;
             }
         }
-        let len = hull.len().min(8);
-        out[..len].copy_from_slice(&hull[..len]);
-        Self { vertices: out, len }
+        let pts = &pts[..m];
+        let cross = |o: Point2<f64>, a: Point2<f64>, b: Point2<f64>| (a - o).perp(&(b - o));
+        let mut hull = [Point2::origin(); 17];
+        let mut len = 0;
+        if pts.len() < 3 {
+            hull[..pts.len()].copy_from_slice(pts);
+            len = pts.len();
+        } else {
+            for pass in 0..2 {
+                let start = len;
+                for k in 0..pts.len() {
+                    let p = if pass == 0 { pts[k] } else { pts[pts.len() - 1 - k] };
+                    while len >= start + 2 && cross(hull[len - 2], hull[len - 1], p) <= 0.0 {
+                        len -= 1;
+                    }
+                    hull[len] = p;
+                    len += 1;
+                }
+                len -= 1;
+            }
+        }
+        Self::from_convex(&hull[..len])
     }
 
     /// A polygon from vertices already in convex order (at most 8 are used).
@@ -599,6 +612,28 @@ pub fn render_into(mask: &mut Mask, model: &HandModel, x: &[f64], config: &Rende
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn hull_holds_every_point_and_is_convex() {
+        let mut state = 3u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 40) % 21) as f64 - 10.0
+        };
+        for trial in 0..500 {
+            let n = 1 + trial % 8;
+            let pts: Vec<Point2<f64>> = (0..n).map(|_| Point2::new(next(), next())).collect();
+            let hull = ConvexPolygon::hull(&pts);
+            let v = hull.vertices();
+            assert!(v.iter().all(|p| pts.contains(p)), "trial {trial}: {v:?} from {pts:?}");
+            if v.len() >= 3 {
+                assert!(pts.iter().all(|&p| hull.contains(p)), "trial {trial}: {v:?} misses a point of {pts:?}");
+                let k = v.len();
+                // Strictly convex, counter-clockwise in (u, v): every turn is positive.
+                assert!((0..k).all(|i| (v[(i + 1) % k] - v[i]).perp(&(v[(i + 2) % k] - v[(i + 1) % k])) > 0.0));
+            }
+        }
+    }
 
     #[test]
     fn fast_floor_and_ceil_are_std() {
