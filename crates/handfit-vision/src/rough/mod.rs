@@ -191,7 +191,7 @@ impl RoughResult {
     }
 }
 
-/// Reusable buffers of the rough stage (the scorer's rendering and prefix sums).
+/// Reusable buffers of the rough stage (the scorer's per-row spans and prefix sums).
 #[derive(Debug, Clone, Default)]
 pub struct RoughWorkspace {
     scorer: Option<Scorer>,
