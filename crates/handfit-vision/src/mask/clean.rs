@@ -2,9 +2,8 @@
 //!
 //! All passes are O(pixels) over flat buffers; labelling uses an explicit stack, no recursion.
 
-use imageproc::distance_transform::Norm;
-
-use super::Mask;
+use super::runs::run_components;
+use super::{Mask, PixelRect};
 
 /// Pixel adjacency for connected components.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -27,6 +26,7 @@ impl Connectivity {
         }
     }
 
+    #[cfg(test)]
     fn offsets(self) -> &'static [(i32, i32)] {
         match self {
             Connectivity::Four => &[(1, 0), (-1, 0), (0, 1), (0, -1)],
@@ -36,7 +36,9 @@ impl Connectivity {
 }
 
 /// Labels the components of pixels equal to `value`; returns (labels, sizes) with label
-/// 0 = "not of `value`" and component `k` having label `k + 1`.
+/// 0 = "not of `value`" and component `k` having label `k + 1` (a per-pixel flood fill:
+/// the reference for the run-based passes).
+#[cfg(test)]
 fn label(mask: &Mask, value: bool, connectivity: Connectivity) -> (Vec<u32>, Vec<usize>) {
     let (w, h) = (mask.width() as i32, mask.height() as i32);
     let data = mask.as_slice();
@@ -71,37 +73,62 @@ fn label(mask: &Mask, value: bool, connectivity: Connectivity) -> (Vec<u32>, Vec
 }
 
 /// The largest connected foreground component (ties: the first in row-major order);
-/// an empty mask stays empty.
+/// an empty mask stays empty. Run-based ([`run_components`]).
 pub fn largest_component(mask: &Mask, connectivity: Connectivity) -> Mask {
-    let (labels, sizes) = label(mask, true, connectivity);
     let mut out = Mask::new(mask.width(), mask.height());
-    let Some(best) = sizes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map(|(k, _)| k) else {
+    let Some(bb) = mask.bounding_box() else {
         return out;
     };
-    let id = best as u32 + 1;
-    for (o, &l) in out.data_mut().iter_mut().zip(&labels) {
-        *o = l == id;
+    let c = run_components(mask, true, connectivity, bb);
+    let mut sizes = vec![0usize; c.runs.len()];
+    for (run, &r) in c.runs.iter().zip(&c.root) {
+        sizes[r as usize] += run.len();
+    }
+    // The largest; among equals the smallest root, i.e. the first in row-major order.
+    let best = sizes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map_or(0, |(k, _)| k) as u32;
+    let w = mask.width() as usize;
+    let data = out.data_mut();
+    for (run, &r) in c.runs.iter().zip(&c.root) {
+        if r == best {
+            let row = run.j as usize * w;
+            data[row + run.i0 as usize..=row + run.i1 as usize].fill(true);
+        }
     }
     out
 }
 
 /// Fills holes: background components (with the dual of `connectivity`) that do not
 /// touch the image frame become foreground.
+///
+/// Works in the foreground's bounding box grown by one pixel: everything outside it is
+/// background connected to the frame, and so is every background pixel on the grown
+/// box's border (outside the bounding box, or on the frame). So the holes are the
+/// background components inside the grown box ([`run_components`]) that do not reach its
+/// border. O(pixels of the box).
 pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
-    let (w, h) = (mask.width() as usize, mask.height() as usize);
-    let (labels, sizes) = label(mask, false, connectivity.dual());
-    let mut touches = vec![false; sizes.len() + 1];
-    for j in 0..h {
-        for i in 0..w {
-            if i == 0 || j == 0 || i + 1 == w || j + 1 == h {
-                touches[labels[j * w + i] as usize] = true;
-            }
+    let mut out = mask.clone();
+    let Some(bb) = mask.bounding_box() else {
+        return out;
+    };
+    let (w, h) = (mask.width(), mask.height());
+    let grown = PixelRect {
+        i_min: bb.i_min.saturating_sub(1),
+        j_min: bb.j_min.saturating_sub(1),
+        i_max: (bb.i_max + 1).min(w - 1),
+        j_max: (bb.j_max + 1).min(h - 1),
+    };
+    let c = run_components(mask, false, connectivity.dual(), grown);
+    let mut open = vec![false; c.runs.len()];
+    for (run, &r) in c.runs.iter().zip(&c.root) {
+        if run.j == grown.j_min || run.j == grown.j_max || run.i0 == grown.i_min || run.i1 == grown.i_max {
+            open[r as usize] = true;
         }
     }
-    let mut out = mask.clone();
-    for (o, &l) in out.data_mut().iter_mut().zip(&labels) {
-        if l != 0 && !touches[l as usize] {
-            *o = true;
+    let data = out.data_mut();
+    for (run, &r) in c.runs.iter().zip(&c.root) {
+        if !open[r as usize] {
+            let row = run.j as usize * w as usize;
+            data[row + run.i0 as usize..=row + run.i1 as usize].fill(true);
         }
     }
     out
@@ -113,14 +140,49 @@ pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
 /// fits in a thin diagonal finger (a 3×3 square needs a band 4.2 px wide at 45°).
 /// Pixels outside the image count as neither, so a silhouette cut by the frame is not
 /// eroded from the frame side. `radius == 0` returns the mask unchanged.
+///
+/// The diamond of radius r is the r-fold sum of the 4-neighbour cross, so each of the four
+/// passes is r cross steps over the image (with the frame rule above, the same result as
+/// imageproc's distance-transform morphology, about ten times faster).
 pub fn open_close(mask: &Mask, radius: u8) -> Mask {
     if radius == 0 {
         return mask.clone();
     }
-    let mut gray = mask.to_gray_image();
-    imageproc::morphology::open_mut(&mut gray, Norm::L1, radius);
-    imageproc::morphology::close_mut(&mut gray, Norm::L1, radius);
-    Mask::from_gray_image(&gray)
+    let (w, h) = (mask.width() as usize, mask.height() as usize);
+    let mut a = mask.as_slice().to_vec();
+    let mut b = vec![false; a.len()];
+    for erode in [true, false, false, true] {
+        for _ in 0..radius {
+            cross_step(&a, &mut b, w, h, erode);
+            std::mem::swap(&mut a, &mut b);
+        }
+    }
+    let mut out = Mask::new(mask.width(), mask.height());
+    out.data_mut().copy_from_slice(&a);
+    out
+}
+
+/// One erosion (`erode`) or dilation of `src` by the 4-neighbour cross into `dst`
+/// (`w × h`, row-major); neighbours outside the image are ignored.
+fn cross_step(src: &[bool], dst: &mut [bool], w: usize, h: usize, erode: bool) {
+    let op = |x: bool, y: bool| if erode { x & y } else { x | y };
+    for j in 0..h {
+        let c = &src[j * w..(j + 1) * w];
+        let up = if j > 0 { &src[(j - 1) * w..j * w] } else { c };
+        let down = if j + 1 < h { &src[(j + 1) * w..(j + 2) * w] } else { c };
+        let o = &mut dst[j * w..(j + 1) * w];
+        for (((o, &x), &u), &d) in o.iter_mut().zip(c).zip(up).zip(down) {
+            *o = op(op(x, u), d);
+        }
+        if w > 1 {
+            for (o, &l) in o[1..].iter_mut().zip(&c[..w - 1]) {
+                *o = op(*o, l);
+            }
+            for (o, &r) in o[..w - 1].iter_mut().zip(&c[1..]) {
+                *o = op(*o, r);
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -166,5 +228,103 @@ mod tests {
         let edge = Mask::from_fn(20, 20, |i, _| i < 6);
         assert_eq!(open_close(&edge, 1), edge);
         assert_eq!(open_close(&m, 0), m);
+    }
+
+    /// imageproc's morphology: the reference for [`open_close`].
+    fn open_close_imageproc(mask: &Mask, radius: u8) -> Mask {
+        use imageproc::distance_transform::Norm;
+        let mut gray = mask.to_gray_image();
+        imageproc::morphology::open_mut(&mut gray, Norm::L1, radius);
+        imageproc::morphology::close_mut(&mut gray, Norm::L1, radius);
+        Mask::from_gray_image(&gray)
+    }
+
+    /// Labelling every background component: the reference for [`fill_holes`].
+    fn fill_holes_by_labels(mask: &Mask, connectivity: Connectivity) -> Mask {
+        let (w, h) = (mask.width() as usize, mask.height() as usize);
+        let (labels, sizes) = label(mask, false, connectivity.dual());
+        let mut touches = vec![false; sizes.len() + 1];
+        for j in 0..h {
+            for i in 0..w {
+                if i == 0 || j == 0 || i + 1 == w || j + 1 == h {
+                    touches[labels[j * w + i] as usize] = true;
+                }
+            }
+        }
+        let mut out = mask.clone();
+        for (o, &l) in out.data_mut().iter_mut().zip(&labels) {
+            if l != 0 && !touches[l as usize] {
+                *o = true;
+            }
+        }
+        out
+    }
+
+    /// Labelling every component: the reference for [`largest_component`].
+    fn largest_by_labels(mask: &Mask, connectivity: Connectivity) -> Mask {
+        let (labels, sizes) = label(mask, true, connectivity);
+        let mut out = Mask::new(mask.width(), mask.height());
+        let Some(best) = sizes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map(|(k, _)| k)
+        else {
+            return out;
+        };
+        for (o, &l) in out.data_mut().iter_mut().zip(&labels) {
+            *o = l == best as u32 + 1;
+        }
+        out
+    }
+
+    #[test]
+    fn largest_component_equals_labelling_on_random_masks() {
+        for (k, m) in random_masks().iter().enumerate() {
+            for c in [Connectivity::Eight, Connectivity::Four] {
+                assert_eq!(largest_component(m, c), largest_by_labels(m, c), "mask {k}, {c:?}");
+            }
+        }
+        // Ties go to the component whose first pixel comes first in row-major order.
+        let tie = Mask::from_rows(&["...##", "##.##", "##..."]);
+        assert!(largest_component(&tie, Connectivity::Four).get(3, 0));
+        assert_eq!(largest_component(&tie, Connectivity::Four), largest_by_labels(&tie, Connectivity::Four));
+    }
+
+    /// Random masks: blobs with noise of several densities, some touching the frame.
+    fn random_masks() -> Vec<Mask> {
+        let mut state = 2024u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state >> 33
+        };
+        let mut masks = Vec::new();
+        for trial in 0..24u64 {
+            let (w, h) = (1 + (next() % 40) as u32, 1 + (next() % 30) as u32);
+            let density = 1 + trial % 6;
+            let (cx, cy, rx) = (next() % 40, next() % 30, 3 + next() % 15);
+            let mask = Mask::from_fn(w, h, |i, j| {
+                let d = (i64::from(i) - cx as i64).pow(2) + 2 * (i64::from(j) - cy as i64).pow(2);
+                (d < (rx * rx) as i64) ^ (next() % (density + 1) == 0)
+            });
+            masks.push(mask);
+        }
+        masks.push(Mask::new(7, 5));
+        masks.push(Mask::from_fn(7, 5, |_, _| true));
+        masks
+    }
+
+    #[test]
+    fn open_close_equals_imageproc_morphology_on_random_masks() {
+        for (k, m) in random_masks().iter().enumerate() {
+            for radius in 1..=3 {
+                assert_eq!(open_close(m, radius), open_close_imageproc(m, radius), "mask {k}, radius {radius}");
+            }
+        }
+    }
+
+    #[test]
+    fn fill_holes_equals_labelling_on_random_masks() {
+        for (k, m) in random_masks().iter().enumerate() {
+            for c in [Connectivity::Eight, Connectivity::Four] {
+                assert_eq!(fill_holes(m, c), fill_holes_by_labels(m, c), "mask {k}, {c:?}");
+            }
+        }
     }
 }
