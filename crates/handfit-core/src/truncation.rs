@@ -134,82 +134,35 @@ fn truncate_with(
     acted.clear();
     // Room for every constraint at once, so later frames never grow the list.
     acted.reserve(set.len());
-    // Cuts are applied to the covariance in blocks of up to BLOCK (one pass over the lower
-    // triangle per block, `rank_n_downdate_lower`); until a block is flushed its cuts are
-    // pending, and every later constraint sees them through exact corrections:
-    // Q = Q_flushed − Σ wₘ gₘ gₘᵀ, so φᵀQφ and Qφ are the sequential ones.
-    ws.g.resize(BLOCK * d, 0.0);
-    let mut w = [0.0; BLOCK];
-    let mut pending = 0;
-    let mut any = false;
+    ws.g.resize(d, 0.0);
     for k in 0..set.len() {
-        let c = set.get(k);
-        let (alpha, beta, var) = {
-            let (_, _, var0) = normalised_bounds(set, k, mean.as_slice(), cov);
-            let mut var = var0;
-            for (m, gm) in ws.g.chunks_exact(d).take(pending).enumerate() {
-                let gphi: f64 = c.terms().map(|(j, a)| a * gm[j]).sum();
-                var -= w[m] * gphi * gphi;
-            }
-            let sigma = var.max(0.0).sqrt();
-            let value = c.value(mean.as_slice());
-            ((c.lower - value) / sigma, (c.upper - value) / sigma, var)
-        };
+        let (alpha, beta, var) = normalised_bounds(set, k, mean.as_slice(), cov);
         if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) || (violated_only && alpha <= 0.0 && beta >= 0.0) {
             continue;
         }
         let m = truncnorm_moments(alpha, beta).ok_or_else(|| CoreError::Numerical {
             stage: "truncation".into(),
-            reason: format!("constraint {:?}: no moments for α = {alpha}, β = {beta}", c.label),
+            reason: format!("constraint {:?}: no moments for α = {alpha}, β = {beta}", set.get(k).label),
         })?;
         let sigma = var.sqrt();
-        let (done, rest) = ws.g.split_at_mut(pending * d);
-        let g = &mut rest[..d];
+        let c = set.get(k);
+        let g = &mut ws.g;
         g.fill(0.0);
         for (&j, &cj) in c.indices.iter().zip(c.coefficients) {
             crate::linalg::sym_column_axpy(cov, j, cj / sigma, g);
         }
-        for (mi, gm) in done.chunks_exact(d).enumerate() {
-            let f = w[mi] * c.terms().map(|(j, a)| a * gm[j]).sum::<f64>() / sigma;
-            if f != 0.0 {
-                for (gi, &gmi) in g.iter_mut().zip(gm) {
-                    *gi -= f * gmi;
-                }
-            }
-        }
         let v = m.variance.max(MIN_VARIANCE_RATIO);
+        let shrink = 1.0 - v;
         for (mi, gi) in mean.iter_mut().zip(g.iter()) {
             *mi += m.mean * gi;
         }
-        w[pending] = 1.0 - v;
-        pending += 1;
-        any = true;
-        if pending == BLOCK {
-            flush(cov, &ws.g, &w, pending, d);
-            pending = 0;
-        }
+        crate::linalg::rank_n_downdate_lower(cov, [&g[..]], [shrink]);
         acted.push(ActedConstraint { index: k, alpha, beta, nu: m.mean, variance_ratio: v });
     }
-    if pending > 0 {
-        flush(cov, &ws.g, &w, pending, d);
-    }
-    if any {
+    if !acted.is_empty() {
         crate::linalg::mirror_lower(cov);
     }
     Ok(())
-}
-
-/// Cuts held back per pass over the covariance (see `truncate_with`).
-const BLOCK: usize = 4;
-
-/// Applies the `n` pending cuts `Q ← Q − Σ wₘ gₘ gₘᵀ` to the lower triangle.
-fn flush(cov: &mut DMatrix<f64>, g: &[f64], w: &[f64; BLOCK], n: usize, d: usize) {
-    match n {
-        4 => crate::linalg::rank_n_downdate_lower(cov, [&g[..d], &g[d..2 * d], &g[2 * d..3 * d], &g[3 * d..4 * d]], *w),
-        3 => crate::linalg::rank_n_downdate_lower(cov, [&g[..d], &g[d..2 * d], &g[2 * d..3 * d]], [w[0], w[1], w[2]]),
-        2 => crate::linalg::rank_n_downdate_lower(cov, [&g[..d], &g[d..2 * d]], [w[0], w[1]]),
-        _ => crate::linalg::rank_n_downdate_lower(cov, [&g[..d]], [w[0]]),
-    }
 }
 
 fn check_sizes(mean: &DVector<f64>, cov: &DMatrix<f64>, d: usize) -> Result<()> {

@@ -52,9 +52,8 @@ fn rank_one_equals_eigendecomposition_form() {
 }
 
 #[test]
-fn blocks_of_pending_cuts_equal_the_reference_with_many_acting_constraints() {
-    // More acting constraints than one block holds, so cuts are pending (corrected for)
-    // and flushed in the middle of the set.
+fn many_acting_constraints_equal_the_reference() {
+    // Sets where many constraints act one after another on overlapping entries.
     let mut rng = StdRng::seed_from_u64(21);
     let mut many = 0;
     for case in 0..40 {
@@ -67,9 +66,9 @@ fn blocks_of_pending_cuts_equal_the_reference_with_many_acting_constraints() {
         assert!((&m1 - &m2).amax() < 1e-9, "case {case}: mean differs by {}", (&m1 - &m2).amax());
         assert!((&c1 - &c2).amax() < 1e-9, "case {case}: cov differs by {}", (&c1 - &c2).amax());
         assert_spd(&c1);
-        many += usize::from(acted.len() > 2 * BLOCK);
+        many += usize::from(acted.len() > 8);
     }
-    assert!(many >= 5, "only {many} cases with more than two blocks of cuts");
+    assert!(many >= 5, "only {many} cases with more than eight acting constraints");
 }
 
 #[test]
