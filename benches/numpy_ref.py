@@ -4,7 +4,8 @@ A dense reference, not an optimised port: the model and state layout (§2–3), 
 observation model h(x) with its analytic Jacobian (§4, a port of handfit-core's
 measurement.rs), the sequential rank-one truncation with erf-based moments and the paper's
 eigendecomposition form (§6), and handfit's single-hypothesis step with a plain Gaussian
-EKF update in Joseph form (§7). Without the handfit module, a numpy stand-in simulator
+EKF update in Joseph form (§7), with handfit's free-scale handling (observability-consistent
+rows, the covariance's scale direction transported to the new mean). Without the handfit module, a numpy stand-in simulator
 and the constraint presets supply the data.
 """
 
@@ -394,18 +395,43 @@ class NumpyFilter:
         self.x, self.p = truncate(self.x, self.p, self.dynamic)
         self.x, self.p = truncate(self.x, self.p, self.static, violated_only=True)
 
+    def scale_null(self, x: np.ndarray) -> np.ndarray:
+        """N(x) = (q/2, q̇/2, −r, −palm): the direction along which h is exactly unchanged."""
+        m, q = self.model.m, slice(2, 6)
+        n = np.zeros_like(x)
+        n[q] = 0.5 * x[q]
+        n[m + 2 : m + 6] = 0.5 * x[m + 2 : m + 6]
+        n[self.model.shape_start :] = -x[self.model.shape_start :]
+        return n
+
     def update(self, obs: dict) -> None:
         x_lin, _ = truncate(self.x, self.p, self.static)
         y, h, hmat, kind = linearize(self.model, x_lin, obs)
+        # Free scale (README "How it works"): each row is changed on its own support (entries
+        # above 1e-12 of its largest), by the least amount, to annihilate the prior mean's
+        # symmetry direction N(x⁻)…
+        null = self.scale_null(self.x)
+        for row in hmat:
+            n_s = np.where(np.abs(row) > 1e-12 * np.abs(row).max(), null, 0.0)
+            n2 = n_s @ n_s
+            if n2 > 0.0:
+                row -= (row @ null) / n2 * n_s
         r = np.array(FILTER_NOISE)[kind] ** 2
         innov = y - h - hmat @ (self.x - x_lin)
         innov[kind == ANGLE] = wrap(innov[kind == ANGLE])
         pht = self.p @ hmat.T
         s = hmat @ pht + np.diag(r)
         k = np.linalg.solve(s, pht.T).T
+        x_prior = self.x
         self.x = self.x + k @ innov
         ikh = np.eye(self.model.d) - k @ hmat
         p = ikh @ self.p @ ikh.T + (k * r) @ k.T  # Joseph form
+        # …and the covariance's unobservable direction moves from N(x⁻) to N(x⁺):
+        # P ← T P Tᵀ, T = I + (N(x⁺) − N(x⁻)) nᵀ, n = 2q⁻/|q⁻|² on q.
+        dual = np.zeros_like(x_prior)
+        dual[2:6] = 2.0 * x_prior[2:6] / (x_prior[2:6] @ x_prior[2:6])
+        t = np.eye(self.model.d) + np.outer(self.scale_null(self.x) - self.scale_null(x_prior), dual)
+        p = t @ p @ t.T
         self.p = 0.5 * (p + p.T)
 
     def step(self, obs: dict) -> None:

@@ -10,12 +10,15 @@
 //! `cargo test --test integration vision_e2e -- --nocapture` prints the final errors;
 //! `E2E_TRACE=1` adds one line per frame (estimate errors, observation errors).
 //!
-//! Measured (seed 7): scale free, every `s·r` within 1.59 px; scale fixed, every `r` within
-//! 2.13 px; degraded and fixed, within 2.66 px. Other seeds are not all there
-//! (`other_seeds`, seeds 1–20, largest |error| of the six lengths): scale free median
-//! 4.59 px, 6 of 20 within 3 px; scale fixed median 2.57 px, 11 of 20 within 3 px. Where a
-//! finger is straight or curled out of sight the record holds no joint position along it,
-//! so `palm_h`, `r_f1..3` and the flexion in depth trade off, and the vision's record is
+//! Measured (seed 7): scale free, every `s·r` within 1.53 px; scale fixed, every `r` within
+//! 1.76 px; degraded and fixed, within 3 px. Other seeds are not all there (`other_seeds`,
+//! seeds 1–20, largest |error| of the six lengths): scale free median 6.0 px, 5 of 20
+//! within 3 px; scale fixed median 3.75 px, 8 of 20 within 3 px. These per-seed figures are
+//! chaotic: a change at rounding level (the truncation's order of floating-point
+//! operations) moved the medians by 1–1.5 px and single seeds by tens of px, because the
+//! rough stage's discrete choices feed on the tracker's prediction. Where a finger is
+//! straight or curled out of sight the record holds no joint position along it, so
+//! `palm_h`, `r_f1..3` and the flexion in depth trade off, and the vision's record is
 //! sparser than the simulator's.
 
 use crate::common::{process_noise, TRUE_NOISE};

@@ -274,3 +274,55 @@ fn information_along_the_symmetry_direction_never_grows() {
         assert!((ik - i0).abs() <= 1e-6 * i0, "frame {k}: information along N {ik} (prior {i0})");
     }
 }
+
+#[test]
+fn observability_consistent_update_away_from_the_prior_mean_equals_the_dense_form() {
+    // Linearised at a point other than the prior mean (as when shape constraints move the
+    // linearisation point): every row is first changed on its own support to annihilate
+    // N(x⁻), then the dense EKF with those rows, then the transport.
+    let (model, x) = state();
+    let l = model.layout();
+    let d = x.len();
+    let p = prior_cov(d);
+    let mut x_lin = x.clone();
+    x_lin[l.r(0, 2)] += 1.5;
+    x_lin[l.palm_w()] -= 2.0;
+    x_lin[l.theta(1, 1)] += 0.05;
+    let mut truth = x.clone();
+    truth[l.r(1, 2)] += 1.0;
+    let obs = project(&model, truth.as_slice()).unwrap();
+    let noise = ObsNoise::default();
+    let mut xs = x.clone();
+    let mut ps = p.clone();
+    let mut ws = super::update::UpdateWorkspace::default();
+    super::update::ekf_update(&model, &obs, &noise, UpdateMethod::Ekf, None, &x_lin, &mut xs, &mut ps, &mut ws, true)
+        .unwrap();
+    let mut h = jacobian(&model, x_lin.as_slice(), &obs).unwrap();
+    let n = scale_null(&l, &x);
+    for mut row in h.row_iter_mut() {
+        let big = row.amax();
+        let support: Vec<usize> = (0..d).filter(|&i| row[i].abs() > 1e-12 * big).collect();
+        let n2: f64 = support.iter().map(|&i| n[i] * n[i]).sum();
+        let c: f64 = (0..d).map(|i| row[i] * n[i]).sum();
+        if n2 == 0.0 {
+            continue; // the wrist: its rows touch t only, where N is zero
+        }
+        for &i in &support {
+            row[i] -= c / n2 * n[i];
+        }
+    }
+    let hx = predict_entries(&model, x_lin.as_slice(), &obs).unwrap();
+    let y = observed_entries(&model, x_lin.as_slice(), &obs).unwrap();
+    let mut ent = Vec::new();
+    crate::measurement::linearize_into(&model, x_lin.as_slice(), &obs, &mut ent).unwrap();
+    let r =
+        DMatrix::from_diagonal(&DVector::from_iterator(ent.len(), ent.iter().map(|e| noise.std_for(&e.id).powi(2))));
+    let nu0 = DVector::from_iterator(
+        ent.len(),
+        (0..ent.len()).map(|i| if ent[i].id.is_angle() { wrap_angle(y[i] - hx[i]) } else { y[i] - hx[i] }),
+    );
+    let nu = nu0 - &h * (&x - &x_lin);
+    let (xm, pm, _) = dense_free_scale_update(&model, &x, &p, &h, &r, &nu);
+    assert!((&xs - &xm).amax() < 1e-9, "mean differs by {}", (&xs - &xm).amax());
+    assert!((&ps - &pm).amax() < 1e-9, "cov differs by {}", (&ps - &pm).amax());
+}

@@ -272,23 +272,31 @@ pub(crate) fn scale_null_into(layout: &StateLayout, x: &DVector<f64>, out: &mut 
     }
 }
 
-/// Observability-consistent rows: each row is changed, on its own support only and by
-/// the least amount, so that it annihilates `null` exactly (a row linearised away from
-/// the prior mean otherwise carries information along the prior's unobservable scale
-/// direction).
+/// Observability-consistent rows: each row is changed, on its own support and by the least
+/// amount, so that it annihilates `null` exactly (a row linearised away from the prior mean
+/// otherwise carries information along the prior's unobservable scale direction). Entries
+/// below 1e-12 of the row's largest are rounding noise of a derivative that is zero
+/// analytically (e.g. a palm-line offset's along the line), not support: counting them
+/// moved the whole correction onto them.
 fn annihilate(entries: &mut [ScalarEntry], null: &DVector<f64>) {
     for e in entries {
         let row = &mut e.row;
+        let big = (0..row.len).map(|k| row.val[k].abs()).fold(0.0, f64::max);
+        let noise = 1e-12 * big;
         let (mut c, mut n2) = (0.0, 0.0);
         for k in 0..row.len {
             let nk = null[row.idx[k]];
             c += row.val[k] * nk;
-            n2 += nk * nk;
+            if row.val[k].abs() > noise {
+                n2 += nk * nk;
+            }
         }
         if n2 > 0.0 && c != 0.0 {
             let f = c / n2;
             for k in 0..row.len {
-                row.val[k] -= f * null[row.idx[k]];
+                if row.val[k].abs() > noise {
+                    row.val[k] -= f * null[row.idx[k]];
+                }
             }
         }
     }
