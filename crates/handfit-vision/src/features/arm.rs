@@ -82,6 +82,30 @@ fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Vec<u
     dist
 }
 
+/// Whether the largest circle's centre can be near the cut in the sense of
+/// [`palm_beyond_forearm`], from a lower bound of its geodesic distance: a chamfer 5–7 path
+/// is never shorter than 0.9899 × its Euclidean length (the diagonal's 7/(5√2)), and no
+/// path is shorter than the straight line to the nearest pixel of the cut. `false` means
+/// `palm_beyond_forearm` returns `None` for sure, so the caller can skip the inside
+/// distance transform and the geodesic walk (most frames: the palm is well inside).
+pub(crate) fn may_lie_next_to_cut(mask: &Mask, contour: &Contour, forearm: &Forearm, palm: &Palm) -> bool {
+    let centre = Pixel::containing(palm.centre);
+    let n = contour.len();
+    let mut k = forearm.arc.start;
+    let mut nearest = f64::INFINITY;
+    for _ in 0..forearm.arc.len(n) {
+        let p = contour.pixels()[k];
+        if mask.at(p) {
+            let (di, dj) = (f64::from(p.i - centre.i), f64::from(p.j - centre.j));
+            nearest = nearest.min(di.hypot(dj));
+        }
+        k = (k + 1) % n;
+    }
+    // level = ⌊g/5⌋ ≥ g/5 − 1 ≥ 0.9899·nearest − 1.
+    let min_diag_ratio = f64::from(STEP_DIAGONAL) / (f64::from(STEP_AXIS) * std::f64::consts::SQRT_2);
+    min_diag_ratio * nearest - 1.0 <= NEAR_CUT_RADII * palm.radius + NEAR_CUT_PX
+}
+
 /// The palm beyond the wrist's narrowing if `palm` (the largest inscribed circle) lies in
 /// the forearm; `None` if it does not (or nothing lies beyond a narrowing).
 ///
@@ -254,5 +278,35 @@ mod tests {
         let forearm = f.forearm.as_ref().expect("forearm");
         assert!(palm_beyond_forearm(&mask, &dist, contour, forearm, &f.palm, 1.0).is_none());
         assert!((f.palm.centre.x - 135.0).abs() < 2.0 && (f.palm.radius - 24.0).abs() < 1.0, "{:?}", f.palm);
+    }
+
+    #[test]
+    fn the_cheap_bound_never_skips_a_palm_next_to_the_cut() {
+        // Wherever the geodesic test would call the largest circle "next to the cut", the
+        // Euclidean lower bound must say it may be: try the real palm and circles moved
+        // along the hand (from the cut to the fingers) on both views.
+        for half in [14.0, 24.0] {
+            let mask = side_view(half);
+            let f = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
+            let forearm = f.forearm.as_ref().expect("forearm");
+            let geo = geodesic_from_cut(&mask, &f.contour, forearm);
+            let w = mask.width() as usize;
+            let mut skipped = 0;
+            for u in (2..200).step_by(3) {
+                for radius in [5.0, 12.0, 20.0] {
+                    let palm = Palm { centre: nalgebra::Point2::new(f64::from(u) + 0.5, 80.5), radius };
+                    let c = Pixel::containing(palm.centre);
+                    if !mask.at(c) {
+                        continue;
+                    }
+                    let level = (geo[c.j as usize * w + c.i as usize] / STEP_AXIS) as f64;
+                    let near = level <= NEAR_CUT_RADII * palm.radius + NEAR_CUT_PX;
+                    let may = may_lie_next_to_cut(&mask, &f.contour, forearm, &palm);
+                    assert!(may || !near, "u = {u}, r = {radius}: near the cut but skipped");
+                    skipped += usize::from(!may);
+                }
+            }
+            assert!(skipped > 20, "the bound skips too little to matter ({skipped})");
+        }
     }
 }

@@ -260,7 +260,7 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
         convexity_defects(contour.pixels(), &hull).into_iter().filter(|d| d.depth >= min_depth).collect();
 
     let mut forearm = wrist::forearm_from_contour(&contour, &on_frame, &palm, config);
-    if let Some(arm) = &forearm {
+    if let Some(arm) = forearm.as_ref().filter(|a| arm::may_lie_next_to_cut(mask, &contour, a, &palm)) {
         let dist = inside_distance_from_mask(mask);
         if let Some(p) = arm::palm_beyond_forearm(mask, &dist, &contour, arm, &palm, config.palm_plateau_px) {
             log::debug!("features: the largest circle lies in the forearm; palm taken beyond the wrist");
