@@ -25,15 +25,8 @@ use crate::layout::StateLayout;
 /// projection; non-zero only to keep the covariance strictly positive definite.
 pub const FIXED_SCALE_REL_STD: f64 = 1e-4;
 
-/// Applies the projection to `(x, p)` in place. `_b` is unused scratch kept for the call
-/// sites' signature (the projection works on an 8×8 block in registers).
-pub(crate) fn enforce_fixed_scale(
-    x: &mut DVector<f64>,
-    p: &mut DMatrix<f64>,
-    layout: &StateLayout,
-    s0: f64,
-    _b: &mut Vec<f64>,
-) {
+/// Applies the projection to `(x, p)` in place (an 8×8 block on the stack; no scratch).
+pub(crate) fn enforce_fixed_scale(x: &mut DVector<f64>, p: &mut DMatrix<f64>, layout: &StateLayout, s0: f64) {
     let m = layout.pose_dim();
     let q0 = layout.quaternion().start;
     let q: [f64; 4] = std::array::from_fn(|a| x[q0 + a]);
@@ -137,7 +130,7 @@ mod tests {
         let mut p = spd(l.dim(), 3);
         let p_before = p.clone();
         let s0 = 1.3;
-        enforce_fixed_scale(&mut x, &mut p, &l, s0, &mut Vec::new());
+        enforce_fixed_scale(&mut x, &mut p, &l, s0);
         let q: Vec<f64> = (0..4).map(|a| x[q0 + a]).collect();
         let n2: f64 = q.iter().map(|v| v * v).sum();
         assert!((n2 - s0).abs() < 1e-12);
@@ -174,7 +167,7 @@ mod tests {
         let project = |x: &DVector<f64>| {
             let mut y = x.clone();
             let mut p = DMatrix::identity(d, d);
-            enforce_fixed_scale(&mut y, &mut p, &l, s0, &mut Vec::new());
+            enforce_fixed_scale(&mut y, &mut p, &l, s0);
             y
         };
         let h = 1e-6;
@@ -191,7 +184,7 @@ mod tests {
         let expected = &t * &p0 * t.transpose();
         let mut x = x0.clone();
         let mut p = p0.clone();
-        enforce_fixed_scale(&mut x, &mut p, &l, s0, &mut Vec::new());
+        enforce_fixed_scale(&mut x, &mut p, &l, s0);
         // Up to the tiny radial variance that is added back.
         let err = (&p - &expected).amax();
         assert!(err < 1e-6, "max difference {err}");
@@ -208,7 +201,7 @@ mod tests {
         let mut x = state(&l);
         let mut p = DMatrix::identity(d, d) * 1e-2;
         let s0 = 1.0;
-        enforce_fixed_scale(&mut x, &mut p, &l, s0, &mut Vec::new());
+        enforce_fixed_scale(&mut x, &mut p, &l, s0);
         let q: Vec<f64> = (0..4).map(|a| x[q0 + a]).collect();
         // A tangential unit direction w (orthogonal to q).
         let mut w = [q[1], -q[0], q[3], -q[2]];
@@ -217,7 +210,7 @@ mod tests {
         for a in 0..4 {
             x[q0 + a] += 0.05 * w[a];
         }
-        enforce_fixed_scale(&mut x, &mut p, &l, s0, &mut Vec::new());
+        enforce_fixed_scale(&mut x, &mut p, &l, s0);
         let qn: Vec<f64> = (0..4).map(|a| x[q0 + a]).collect();
         let nq = qn.iter().map(|v| v * v).sum::<f64>().sqrt();
         // Tangential direction at the new q in the plane of the turn.

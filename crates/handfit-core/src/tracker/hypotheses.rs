@@ -109,7 +109,7 @@ impl Tracker {
                 cfg.fixed_scale.is_none(),
             )?;
             if let Some(s0) = cfg.fixed_scale {
-                fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &l, s0, &mut self.upd_ws.b);
+                fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &l, s0);
             }
             h.log_weight += out.log_likelihood;
             h.log_likelihood = out.log_likelihood;

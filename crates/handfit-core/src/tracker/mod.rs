@@ -137,9 +137,8 @@ impl Tracker {
             });
         }
         let mut hyp = Hypothesis::new(0, mean, cov);
-        let mut b = Vec::new();
         if let Some(s0) = config.fixed_scale {
-            fixed_scale::enforce_fixed_scale(&mut hyp.mean, &mut hyp.cov, &layout, s0, &mut b);
+            fixed_scale::enforce_fixed_scale(&mut hyp.mean, &mut hyp.cov, &layout, s0);
         }
         let mut hyps = Vec::with_capacity(2 * config.max_hypotheses);
         hyps.push(hyp);
@@ -265,11 +264,10 @@ impl Tracker {
 
     fn predict_inner(&mut self) {
         self.events.clear();
-        let b = &mut self.upd_ws.b;
         for h in &mut self.hyps {
             noise::predict_in_place(&mut h.mean, &mut h.cov, &self.layout, &self.config.process_noise);
             if let Some(s0) = self.config.fixed_scale {
-                fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &self.layout, s0, b);
+                fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &self.layout, s0);
             }
             h.acted.clear();
             h.acted_after.clear();
@@ -449,7 +447,7 @@ impl Tracker {
         h.cov.copy_from(&cov);
         h.log_weight = 0.0;
         if let Some(s0) = self.config.fixed_scale {
-            fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &self.layout, s0, &mut self.upd_ws.b);
+            fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &self.layout, s0);
         }
         self.events.clear();
         self.finish()

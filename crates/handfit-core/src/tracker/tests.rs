@@ -85,17 +85,7 @@ fn dense_free_scale_update(
     let xm = x + &k * nu;
     let pm = p - &k * &s * k.transpose();
     let l = model.layout();
-    let null = |v: &DVector<f64>| {
-        let mut n = DVector::zeros(d);
-        for i in l.quaternion() {
-            n[i] = 0.5 * v[i];
-            n[i + l.pose_dim()] = 0.5 * v[i + l.pose_dim()];
-        }
-        for i in l.shape() {
-            n[i] = -v[i];
-        }
-        n
-    };
+    let null = |v: &DVector<f64>| scale_null(&l, v);
     let q2: f64 = l.quaternion().map(|i| x[i] * x[i]).sum();
     let mut dual = DVector::zeros(d);
     for i in l.quaternion() {

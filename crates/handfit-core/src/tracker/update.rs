@@ -253,7 +253,7 @@ pub(crate) fn ekf_update(
         }
     }
     if oc {
-        transport_scale_direction(&layout, &ws.x_prior, x, p, &mut ws.delta, &mut ws.b);
+        transport_scale_direction(&layout, &ws.x_prior, &ws.null, x, p, &mut ws.delta, &mut ws.b);
     }
     Ok(out)
 }
@@ -308,9 +308,12 @@ fn annihilate(entries: &mut [ScalarEntry], null: &DVector<f64>) {
 /// scale component). To first order this is the change of base point of a chart in which
 /// the symmetry is a translation of the log-scale; without it the next update, which
 /// annihilates `N(x⁺)`, informs the stale direction `N(x⁻)` a little every frame.
+///
+/// `null_prior` is `N(x⁻)` ([`scale_null_into`]); `delta` and `w` are scratch.
 pub(crate) fn transport_scale_direction(
     layout: &StateLayout,
     x_prior: &DVector<f64>,
+    null_prior: &DVector<f64>,
     x: &DVector<f64>,
     p: &mut DMatrix<f64>,
     delta: &mut DVector<f64>,
@@ -320,15 +323,8 @@ pub(crate) fn transport_scale_direction(
     if !(n2 > 0.0) {
         return;
     }
-    let m = layout.pose_dim();
-    delta.fill(0.0);
-    for i in layout.quaternion() {
-        delta[i] = 0.5 * (x[i] - x_prior[i]);
-        delta[i + m] = 0.5 * (x[i + m] - x_prior[i + m]);
-    }
-    for i in layout.shape() {
-        delta[i] = -(x[i] - x_prior[i]);
-    }
+    scale_null_into(layout, x, delta);
+    *delta -= null_prior;
     w.fill(0.0);
     for i in layout.quaternion() {
         crate::linalg::sym_column_axpy(p, i, 2.0 * x_prior[i] / n2, w);
