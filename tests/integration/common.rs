@@ -1,6 +1,7 @@
 //! Shared setup of the integration tests: the paper's experiment (§6–7).
 
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, SimFrame, Simulator};
 use handfit::core::tracker::{Estimate, ObsNoise, ProcessNoise, Tracker, TrackerConfig};
@@ -113,4 +114,9 @@ pub fn coverage(run: &Run, i: usize, from: usize) -> f64 {
         .filter(|&k| (run.estimates[k].mean[i] - run.truths[k][i]).abs() <= 2.0 * run.estimates[k].cov[(i, i)].sqrt())
         .count();
     inside as f64 / n as f64
+}
+
+/// Every link length `r_f_k` of a layout as (name, state index), f-major.
+pub fn lengths(l: StateLayout) -> impl Iterator<Item = (String, usize)> {
+    (0..l.fingers()).flat_map(move |f| (1..=3).map(move |k| (format!("r_{f}_{k}"), l.r(f, k))))
 }

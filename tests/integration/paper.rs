@@ -55,13 +55,10 @@ fn fixed_scale_every_length_within_2px() {
         let run = run(&Setup::paper(r03, true));
         let l = run.tracker.layout();
         let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
-        for f in 0..2 {
-            for k in 1..=3 {
-                let i = l.r(f, k);
-                let err = e.mean[i] - t[i];
-                println!("r03 = {r03}: r_{f}_{k} error {err:+.2} px (2σ {:.2})", 2.0 * e.cov[(i, i)].sqrt());
-                assert!(err.abs() <= 2.0, "r_{f}_{k} error {err}");
-            }
+        for (name, i) in lengths(l) {
+            let err = e.mean[i] - t[i];
+            println!("r03 = {r03}: {name} error {err:+.2} px (2σ {:.2})", 2.0 * e.cov[(i, i)].sqrt());
+            assert!(err.abs() <= 2.0, "{name} error {err}");
         }
     }
 }
@@ -75,12 +72,9 @@ fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees(
         let run = run(&Setup::paper(r03, true));
         let l = run.tracker.layout();
         let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
-        for f in 0..2 {
-            for k in 1..=3 {
-                let i = l.r(f, k);
-                assert!((e.mean[i] - t[i]).abs() <= 2.0, "r_{f}_{k} error {}", e.mean[i] - t[i]);
-                assert!(coverage(&run, i, 5) >= 0.95, "r_{f}_{k} coverage {}", coverage(&run, i, 5));
-            }
+        for (name, i) in lengths(l) {
+            assert!((e.mean[i] - t[i]).abs() <= 2.0, "{name} error {}", e.mean[i] - t[i]);
+            assert!(coverage(&run, i, 5) >= 0.95, "{name} coverage {}", coverage(&run, i, 5));
         }
         assert!(angle_rmse_deg(&run, 0..4) < 2.0);
     }
@@ -94,14 +88,10 @@ fn scale_free_lengths_within_1px_and_absolute_lengths_covered() {
         let run = run(&Setup::paper(r03, false));
         let l = run.tracker.layout();
         let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
-        for f in 0..2 {
-            for k in 1..=3 {
-                let i = l.r(f, k);
-                let sf = e.scale_free_of(&format!("r_{f}_{k}")).unwrap();
-                let err = sf.value - s_true(&l, t) * t[i];
-                assert!(err.abs() <= 1.0, "s·r_{f}_{k} error {err}");
-                assert!(coverage(&run, i, 5) >= 0.90, "r_{f}_{k} coverage {}", coverage(&run, i, 5));
-            }
+        for (name, i) in lengths(l) {
+            let err = e.scale_free_of(&name).unwrap().value - s_true(&l, t) * t[i];
+            assert!(err.abs() <= 1.0, "s·{name} error {err}");
+            assert!(coverage(&run, i, 5) >= 0.90, "{name} coverage {}", coverage(&run, i, 5));
         }
     }
 }

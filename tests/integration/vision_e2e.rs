@@ -21,7 +21,7 @@
 //! `palm_h`, `r_f1..3` and the flexion in depth trade off, and the vision's record is
 //! sparser than the simulator's.
 
-use crate::common::{process_noise, TRUE_NOISE};
+use crate::common::{lengths, process_noise, TRUE_NOISE};
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
@@ -130,11 +130,8 @@ fn trace(result: &handfit::vision::pipeline::FrameResult, truth: &DVector<f64>) 
         }
     }
     let s_true = scale_of(&l, truth);
-    let sr: Vec<String> = (0..2)
-        .flat_map(|f| (1..=3).map(move |k| (f, k)))
-        .map(|(f, k)| {
-            format!("{:+.1}", e.scale_free_of(&format!("r_{f}_{k}")).unwrap().value - s_true * truth[l.r(f, k)])
-        })
+    let sr: Vec<String> = lengths(l)
+        .map(|(name, i)| format!("{:+.1}", e.scale_free_of(&name).unwrap().value - s_true * truth[i]))
         .collect();
     let pose: Vec<String> = (0..2)
         .flat_map(|f| (0..4).map(move |j| (f, j)))
@@ -170,23 +167,19 @@ fn check(outcome: &Outcome, fixed_scale: bool, label: &str) -> Vec<String> {
         outcome.observed_tips, outcome.observed_axes, e.scale, s_true
     );
     let mut failures = Vec::new();
-    for f in 0..2 {
-        for k in 1..=3 {
-            let name = format!("r_{f}_{k}");
-            let i = l.r(f, k);
-            let truth = outcome.truth[i];
-            let sf = e.scale_free_of(&name).unwrap();
-            let sf_err = sf.value - s_true * truth;
-            let abs_err = e.mean[i] - truth;
-            println!(
-                "  {name}: s·r error {sf_err:+.2} px (std {:.2}), r error {abs_err:+.2} px (std {:.2})",
-                sf.std,
-                e.cov[(i, i)].sqrt()
-            );
-            let err = if fixed_scale { abs_err } else { sf_err };
-            if err.abs() > 3.0 {
-                failures.push(format!("{name}: {err:+.2} px"));
-            }
+    for (name, i) in lengths(l) {
+        let truth = outcome.truth[i];
+        let sf = e.scale_free_of(&name).unwrap();
+        let sf_err = sf.value - s_true * truth;
+        let abs_err = e.mean[i] - truth;
+        println!(
+            "  {name}: s·r error {sf_err:+.2} px (std {:.2}), r error {abs_err:+.2} px (std {:.2})",
+            sf.std,
+            e.cov[(i, i)].sqrt()
+        );
+        let err = if fixed_scale { abs_err } else { sf_err };
+        if err.abs() > 3.0 {
+            failures.push(format!("{name}: {err:+.2} px"));
         }
     }
     failures
@@ -221,15 +214,12 @@ fn other_seeds() {
     let worst = |o: &Outcome, fixed: bool| {
         let l = o.last.layout;
         let s_true = scale_of(&l, &o.truth);
-        (0..2)
-            .flat_map(|f| (1..=3).map(move |k| (f, k)))
-            .map(|(f, k)| {
-                let i = l.r(f, k);
+        lengths(l)
+            .map(|(name, i)| {
                 if fixed {
                     (o.last.mean[i] - o.truth[i]).abs()
                 } else {
-                    let sf = o.last.scale_free_of(&format!("r_{f}_{k}")).unwrap();
-                    (sf.value - s_true * o.truth[i]).abs()
+                    (o.last.scale_free_of(&name).unwrap().value - s_true * o.truth[i]).abs()
                 }
             })
             .fold(0.0, f64::max)

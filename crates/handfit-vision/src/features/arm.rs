@@ -42,24 +42,26 @@ const NEAR_CUT_PX: f64 = 2.0;
 /// Running-median window of the half-width profile, px (odd).
 const PROFILE_SMOOTHING: usize = 5;
 
+/// The foreground pixels of the cut: the contour points along the forearm's arc that are
+/// in the mask (the geodesic walk's seeds).
+fn cut_pixels<'a>(mask: &'a Mask, contour: &'a Contour, forearm: &Forearm) -> impl Iterator<Item = Pixel> + 'a {
+    let n = contour.len();
+    let start = forearm.arc.start;
+    (0..forearm.arc.len(n)).map(move |k| contour.pixels()[(start + k) % n]).filter(|&p| mask.at(p))
+}
+
 /// Geodesic distance from the cut to every foreground pixel of the palm's component, in
 /// px (chamfer 5–7), row-major over the whole image; `u32::MAX` where not reached.
 fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Vec<u32> {
     let (w, h) = (mask.width() as usize, mask.height() as usize);
     let mut dist = vec![u32::MAX; w * h];
     let mut heap = std::collections::BinaryHeap::new();
-    let n = contour.len();
-    let mut k = forearm.arc.start;
-    for _ in 0..forearm.arc.len(n) {
-        let p = contour.pixels()[k];
-        if mask.at(p) {
-            let at = p.j as usize * w + p.i as usize;
-            if dist[at] != 0 {
-                dist[at] = 0;
-                heap.push(std::cmp::Reverse((0u32, at)));
-            }
+    for p in cut_pixels(mask, contour, forearm) {
+        let at = p.j as usize * w + p.i as usize;
+        if dist[at] != 0 {
+            dist[at] = 0;
+            heap.push(std::cmp::Reverse((0u32, at)));
         }
-        k = (k + 1) % n;
     }
     while let Some(std::cmp::Reverse((d, at))) = heap.pop() {
         if d > dist[at] {
@@ -90,17 +92,9 @@ fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Vec<u
 /// distance transform and the geodesic walk (most frames: the palm is well inside).
 pub(crate) fn may_lie_next_to_cut(mask: &Mask, contour: &Contour, forearm: &Forearm, palm: &Palm) -> bool {
     let centre = Pixel::containing(palm.centre);
-    let n = contour.len();
-    let mut k = forearm.arc.start;
-    let mut nearest = f64::INFINITY;
-    for _ in 0..forearm.arc.len(n) {
-        let p = contour.pixels()[k];
-        if mask.at(p) {
-            let (di, dj) = (f64::from(p.i - centre.i), f64::from(p.j - centre.j));
-            nearest = nearest.min(di.hypot(dj));
-        }
-        k = (k + 1) % n;
-    }
+    let nearest = cut_pixels(mask, contour, forearm)
+        .map(|p| f64::from(p.i - centre.i).hypot(f64::from(p.j - centre.j)))
+        .fold(f64::INFINITY, f64::min);
     // level = ⌊g/5⌋ ≥ g/5 − 1 ≥ 0.9899·nearest − 1.
     let min_diag_ratio = f64::from(STEP_DIAGONAL) / (f64::from(STEP_AXIS) * std::f64::consts::SQRT_2);
     min_diag_ratio * nearest - 1.0 <= NEAR_CUT_RADII * palm.radius + NEAR_CUT_PX
