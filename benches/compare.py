@@ -360,15 +360,7 @@ def predicted_gaussian(case: Case) -> tuple[np.ndarray, np.ndarray]:
     """What the truncation of frame WARM_UP + 1 receives (as in benches/setup.rs)."""
     a, u = dynamics(case.model)
     if handfit is not None:
-        tr = handfit.Tracker(
-            case.hf_model,
-            case.hf_cons,
-            case.mean,
-            case.cov,
-            obs_noise=handfit.ObsNoise(*TRUE_NOISE).scaled_variance(2.0),
-            process_noise=handfit.ProcessNoise(*PROCESS_NOISE),
-            max_hypotheses=1,
-        )
+        tr = handfit_tracker(case, "iterated")
         tr.update(case.hf_obs[0])
         for k in range(1, WARM_UP):
             tr.advance(case.hf_obs[k])
