@@ -97,8 +97,9 @@ def case_from_handfit(model: Model, frames: int) -> Case:
 
 def handfit_tracker(case: Case, update: str, plain_gaussian: bool = False):
     """handfit's tracker with the criterion settings (one hypothesis, default robust update);
-    ``plain_gaussian`` turns the Huber weighting off (DESIGN.md §7, as the numpy port)."""
-    kwargs: dict[str, Any] = {"robust_threshold": None} if plain_gaussian else {}
+    ``plain_gaussian`` turns the Huber weighting off and cuts every prediction by the joint
+    limits (DESIGN.md §7 read literally, as the numpy port)."""
+    kwargs: dict[str, Any] = {"robust_threshold": None, "pose_limits": "every_frame"} if plain_gaussian else {}
     return handfit.Tracker(
         case.hf_model,
         case.hf_cons,

@@ -9,7 +9,7 @@ use clap::Args;
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::sim::RoughPrior;
-use handfit::core::tracker::{Estimate, TrackerConfig};
+use handfit::core::tracker::{Estimate, LimitFeedback, TrackerConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::{DMatrix, DVector};
 
@@ -77,6 +77,11 @@ pub struct TrackArgs {
     /// Maximum number of depth hypotheses (1 disables them).
     #[arg(long, default_value_t = 4)]
     pub max_hypotheses: usize,
+    /// How joint limits act on the recursion: `when-violated` (cut it only when its mean
+    /// leaves the limits; the limits always shape the linearisation point and the output)
+    /// or `every-frame` (the paper's: cut every prediction).
+    #[arg(long, default_value = "when-violated", value_parser = ["when-violated", "every-frame"])]
+    pub pose_limits: String,
 }
 
 fn default_out(inputs: &[PathBuf]) -> PathBuf {
@@ -171,6 +176,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     let config = TrackerConfig {
         fixed_scale: args.fixed_scale,
         max_hypotheses: args.max_hypotheses,
+        pose_limits: LimitFeedback::parse(&args.pose_limits)?,
         ..TrackerConfig::default()
     };
     let prior = init_prior(args, &model, &cons, size)?;

@@ -83,8 +83,9 @@ pub fn measure_with(
 }
 
 #[test]
-#[ignore = "open (issue 3): measured mean NEES 23.0 (95 % interval 7.2–11.0), ±2σ coverage 0.83 (r_0_2), \
-            0.83 (palm_w), the other seven 0.92–1.00; run with --ignored --nocapture for the figures"]
+#[ignore = "open (issue 3): measured mean NEES 12.65 (95 % interval 7.2–11.0; 23.0 with pose_limits = EveryFrame), \
+            ±2σ coverage 0.83 (palm_w), 0.89 (r_0_2), the other seven 0.92–1.00; run with --ignored --nocapture for \
+            the figures"]
 fn shape_nees_and_coverage_over_twenty_sequences() {
     let c = measure(20, 80, false, 1.0);
     println!("scale coverage {:.2}, scale-free coverage {:.2?}", c.scale_coverage, c.scale_free_coverage);

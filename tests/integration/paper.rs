@@ -64,36 +64,51 @@ fn fixed_scale_every_length_within_2px() {
 }
 
 #[test]
-#[ignore = "open (issue 3): measured (seed 7, hands 35 / 40) every r_f_k within 1.26 px, but r_0_2 inside \
-            ±2σ on 67 / 61 % of frames and r_1_2 on 35 / 31 % (both end 0.8 and 1.25 px short, at 2σ); abduction \
-            RMSE 6.2° / 3.9° (unobservable while the finger points along the palm normal)"]
+#[ignore = "open (issue 3): measured (seed 7, hands 35 / 40) every r_f_k within 0.94 px, but r_0_2 inside \
+            ±2σ on 75 / 75 % of frames and r_1_2 on 59 / 43 % (both end short: −0.43/−0.50 and −0.94/−0.88 px); \
+            RMSE of all angles 2.97° / 2.87° (abduction is unobservable while the finger points along the palm \
+            normal); run with --ignored --nocapture for every figure"]
 fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees() {
+    let mut failures = Vec::new();
     for r03 in [35.0, 40.0] {
         let run = run(&Setup::paper(r03, true));
         let l = run.tracker.layout();
         let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
         for (name, i) in lengths(l) {
-            assert!((e.mean[i] - t[i]).abs() <= 2.0, "{name} error {}", e.mean[i] - t[i]);
-            assert!(coverage(&run, i, 5) >= 0.95, "{name} coverage {}", coverage(&run, i, 5));
+            let (err, cov) = (e.mean[i] - t[i], coverage(&run, i, 5));
+            println!("r03 = {r03}: {name} error {err:+.2} px, ±2σ coverage {cov:.2}");
+            if err.abs() > 2.0 || cov < 0.95 {
+                failures.push(format!("r03 {r03} {name}: error {err:+.2}, coverage {cov:.2}"));
+            }
         }
-        assert!(angle_rmse_deg(&run, 0..4) < 2.0);
+        let rmse = angle_rmse_deg(&run, 0..4);
+        println!("r03 = {r03}: RMSE of all angles {rmse:.2}°");
+        if rmse >= 2.0 {
+            failures.push(format!("r03 {r03}: angle RMSE {rmse:.2}°"));
+        }
     }
+    assert!(failures.is_empty(), "{failures:?}");
 }
 
 #[test]
-#[ignore = "open (issue 3): measured (seed 7) s·r_1_2 off by −1.51 / −1.56 px (the others within 0.96 px); \
-            absolute-length coverage of hand 40: r_0_2 24 %, r_1_2 8 % (the rest ≥ 88 %)"]
+#[ignore = "open (issue 3): measured (seed 7) s·r_1_2 off by −1.45 / −1.51 px (the others within 0.56 px); \
+            absolute-length coverage of hand 40: r_0_2 61 %, r_1_2 12 %, r_1_3 84 % (the rest 100 %)"]
 fn scale_free_lengths_within_1px_and_absolute_lengths_covered() {
+    let mut failures = Vec::new();
     for r03 in [35.0, 40.0] {
         let run = run(&Setup::paper(r03, false));
         let l = run.tracker.layout();
         let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
         for (name, i) in lengths(l) {
             let err = e.scale_free_of(&name).unwrap().value - s_true(&l, t) * t[i];
-            assert!(err.abs() <= 1.0, "s·{name} error {err}");
-            assert!(coverage(&run, i, 5) >= 0.90, "{name} coverage {}", coverage(&run, i, 5));
+            let cov = coverage(&run, i, 5);
+            println!("r03 = {r03}: s·{name} error {err:+.2} px, absolute {name} ±2σ coverage {cov:.2}");
+            if err.abs() > 1.0 || cov < 0.90 {
+                failures.push(format!("r03 {r03} {name}: s·r error {err:+.2}, coverage {cov:.2}"));
+            }
         }
     }
+    assert!(failures.is_empty(), "{failures:?}");
 }
 
 #[test]

@@ -10,10 +10,12 @@
 //! `cargo test --test integration vision_e2e -- --nocapture` prints the final errors;
 //! `E2E_TRACE=1` adds one line per frame (estimate errors, observation errors).
 //!
-//! Measured (seed 7): scale free, every `s·r` within 1.53 px; scale fixed, every `r` within
-//! 1.76 px; degraded and fixed, within 3 px. Other seeds are not all there (`other_seeds`,
-//! seeds 1–20, largest |error| of the six lengths): scale free median 6.0 px, 5 of 20
-//! within 3 px; scale fixed median 3.75 px, 8 of 20 within 3 px. These per-seed figures are
+//! Measured (seed 7, default `pose_limits = WhenViolated`): scale free, every `s·r` within
+//! 2.30 px; scale fixed, every `r` within 1.34 px; degraded and fixed, within 1.48 px. Other
+//! seeds are not all there (`other_seeds`, seeds 1–20, largest |error| of the six lengths):
+//! scale free median 5.7 px, 6 of 20 within 3 px; scale fixed median 2.9 px, 11 of 20 within
+//! 3 px (with `EveryFrame`: 6.2 px, 5/20 and 3.75 px, 8/20). The middle segments end short
+//! (scale fixed: median signed error of r_0_2 −1.6 px, of r_1_2 −1.4 px). These per-seed figures are
 //! chaotic: a change at rounding level (the truncation's order of floating-point
 //! operations) moved the medians by 1–1.5 px and single seeds by tens of px, because the
 //! rough stage's discrete choices feed on the tracker's prediction. Where a finger is
@@ -227,7 +229,12 @@ fn other_seeds() {
     let (mut free_all, mut fixed_all) = (Vec::new(), Vec::new());
     for seed in 1..=20 {
         let free = worst(&run(false, None, seed), false);
-        let fixed = worst(&run(true, None, seed), true);
+        let fo = run(true, None, seed);
+        let fixed = worst(&fo, true);
+        let l = fo.last.layout;
+        let signed: Vec<String> =
+            lengths(l).map(|(name, i)| format!("{name} {:+.2}", fo.last.mean[i] - fo.truth[i])).collect();
+        println!("seed {seed:2}: fixed-scale signed errors {}", signed.join(", "));
         println!("seed {seed:2}: worst |error| free {free:.2} px, fixed {fixed:.2} px");
         free_all.push(free);
         fixed_all.push(fixed);

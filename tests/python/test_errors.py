@@ -143,6 +143,7 @@ def test_unknown_state_names(model, x) -> None:
         ({"fixed_scale": 0.0}, "fixed_scale"),
         ({"prune_weight": 1.5}, "prune_weight"),
         ({"robust_threshold": -2.0}, "robust_threshold"),
+        ({"pose_limits": "sometimes"}, "pose_limits"),
         ({"obs_noise": handfit.ObsNoise(position=0.0)}, "obs_noise.position"),
         ({"process_noise": handfit.ProcessNoise(angle=np.nan)}, "process_noise.angle"),
     ],

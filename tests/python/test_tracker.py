@@ -281,3 +281,25 @@ def test_simulator_is_seeded(model: handfit.HandModel) -> None:
     every = handfit.Simulator(model, cons, shape, seed=5, observed="all", noise=handfit.ObsNoise(1e-9, 1e-9, 1e-9))
     _, o = every.next()
     np.testing.assert_allclose(o.joints, handfit.project(model, ta).joints, atol=1e-6)
+
+
+@pytest.mark.parametrize("mode", ["every_frame", "when_violated"])
+def test_pose_limits_modes(model: handfit.HandModel, rng: np.random.Generator, mode: str) -> None:
+    # A joint limit 0.5σ above a feasible mean: the paper's form cuts the same tail again on
+    # every truncation, the default cuts the reported belief once and leaves it there.
+    x0 = generic_state(model, rng)
+    p0 = state_cov(model, rng)
+    i = model.index("theta_0_1")
+    cons = handfit.Constraints.empty(model)
+    cons.add_bound("theta_0_1", None, x0[i] + 0.5 * np.sqrt(p0[i, i]))
+    t = handfit.Tracker(model, cons, x0, p0, max_hypotheses=1, pose_limits=mode)
+    assert t.config["pose_limits"] == mode
+    variances = []
+    for _ in range(4):
+        t.truncate()
+        variances.append(t.cov[i, i])
+    assert variances[0] < p0[i, i]
+    if mode == "every_frame":
+        assert all(b < 0.99 * a for a, b in zip(variances, variances[1:]))
+    else:
+        np.testing.assert_allclose(variances, variances[0], rtol=1e-12)

@@ -1,7 +1,7 @@
 //! `Tracker`: the constrained multiple-hypothesis EKF.
 
 use handfit_core::observation::Observation;
-use handfit_core::tracker::{Tracker, TrackerConfig, UpdateMethod};
+use handfit_core::tracker::{LimitFeedback, Tracker, TrackerConfig, UpdateMethod};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -73,6 +73,10 @@ fn update_method(update: &str, max_iterations: usize, tolerance: f64) -> PyResul
 ///     prune_weight: Hypotheses whose normalised weight falls below this are pruned.
 ///     robust_threshold: Huber threshold (in normalised innovation units) beyond which an
 ///         entry is down-weighted; None for the plain Gaussian update.
+///     pose_limits: How joint limits act on the recursion: "when_violated" (cut it only
+///         when its mean leaves the limits; the limits always shape the linearisation
+///         point and the reported estimate) or "every_frame" (the paper's: cut every
+///         prediction, which compounds the same cut frame after frame).
 ///
 /// Raises:
 ///     HandfitValueError: Wrong sizes, NaN, a covariance that is not symmetric positive
@@ -102,10 +106,12 @@ impl PyTracker {
             merge_distance = TrackerConfig::default().merge_distance,
             prune_weight = TrackerConfig::default().prune_weight,
             robust_threshold = TrackerConfig::default().robust_threshold,
+            pose_limits = TrackerConfig::default().pose_limits.name(),
         ),
         text_signature = "(model, constraints, mean, cov, *, obs_noise=None, process_noise=None, skip=3.0, max_hypotheses=4, \
                           fixed_scale=None, update='iterated', max_iterations=3, tolerance=0.1, ambiguity_threshold=0.25, \
-                          reject_threshold=3.0, merge_distance=1.0, prune_weight=0.001, robust_threshold=4.0)"
+                          reject_threshold=3.0, merge_distance=1.0, prune_weight=0.001, robust_threshold=4.0, \
+                          pose_limits='when_violated')"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -127,6 +133,7 @@ impl PyTracker {
         merge_distance: f64,
         prune_weight: f64,
         robust_threshold: Option<f64>,
+        pose_limits: &str,
     ) -> PyResult<Self> {
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
@@ -142,6 +149,14 @@ impl PyTracker {
             prune_weight,
             update: update_method(update, max_iterations, tolerance)?,
             robust_threshold,
+            pose_limits: LimitFeedback::parse(pose_limits).map_err(|_| {
+                value_error(
+                    "InvalidParameter",
+                    format!(
+                        "invalid parameter pose_limits: must be \"when_violated\" or \"every_frame\" (got {pose_limits:?})"
+                    ),
+                )
+            })?,
         };
         let (model, constraints) = (model.inner.clone(), constraints.inner.clone());
         let inner = py.detach(|| Tracker::new(model, constraints, mean, cov, config)).py_err()?;
@@ -285,6 +300,7 @@ impl PyTracker {
         d.set_item("merge_distance", c.merge_distance)?;
         d.set_item("prune_weight", c.prune_weight)?;
         d.set_item("robust_threshold", c.robust_threshold)?;
+        d.set_item("pose_limits", c.pose_limits.name())?;
         Ok(d)
     }
 

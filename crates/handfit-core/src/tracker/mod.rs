@@ -22,7 +22,7 @@ mod update;
 
 use nalgebra::{DMatrix, DVector};
 
-pub use config::TrackerConfig;
+pub use config::{LimitFeedback, TrackerConfig};
 pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, ScaleFreeLength, StepDiagnostics};
 pub use fixed_scale::FIXED_SCALE_REL_STD;
 pub use noise::{ObsNoise, ProcessNoise, SHAPE_VARIANCE_FLOOR};
@@ -47,8 +47,14 @@ pub struct Tracker {
     model: HandModel,
     layout: StateLayout,
     constraints: ConstraintSet,
+    /// Constraints on pose entries (rejection of hypotheses).
     dynamic: SplitSet,
-    static_: SplitSet,
+    /// Cut every frame's prediction (the pose constraints, or none).
+    every: SplitSet,
+    /// Cut the recursion when its mean violates them.
+    violated: SplitSet,
+    /// Applied once per frame to the linearisation point and the reported belief.
+    report: SplitSet,
     config: TrackerConfig,
     lin_mean: DVector<f64>,
     lin_cov: DMatrix<f64>,
@@ -75,7 +81,9 @@ impl Clone for Tracker {
             layout: self.layout,
             constraints: self.constraints.clone(),
             dynamic: self.dynamic.clone(),
-            static_: self.static_.clone(),
+            every: self.every.clone(),
+            violated: self.violated.clone(),
+            report: self.report.clone(),
             config: self.config,
             lin_mean: self.lin_mean.clone(),
             lin_cov: self.lin_cov.clone(),
@@ -143,15 +151,25 @@ impl Tracker {
         let mut hyps = Vec::with_capacity(2 * config.max_hypotheses);
         hyps.push(hyp);
         let shape_start = layout.shape().start;
-        let dynamic = SplitSet::from_filter(&constraints, |c| c.indices.iter().any(|&i| i < shape_start));
-        let static_ = SplitSet::from_filter(&constraints, |c| c.indices.iter().all(|&i| i >= shape_start));
+        let is_pose = |c: &crate::constraints::ConstraintRef<'_>| c.indices.iter().any(|&i| i < shape_start);
+        let dynamic = SplitSet::from_filter(&constraints, is_pose);
+        let static_ = SplitSet::from_filter(&constraints, |c| !is_pose(c));
+        let (every, violated, report) = match config.pose_limits {
+            LimitFeedback::EveryFrame => (dynamic.clone(), static_.clone(), static_),
+            LimitFeedback::WhenViolated => {
+                let all = SplitSet::from_filter(&constraints, |_| true);
+                (SplitSet::from_filter(&constraints, |_| false), all.clone(), all)
+            }
+        };
         let d = layout.dim();
         let mut t = Tracker {
             model,
             layout,
             constraints,
             dynamic,
-            static_,
+            every,
+            violated,
+            report,
             config,
             lin_mean: DVector::zeros(d),
             lin_cov: DMatrix::zeros(d, d),
@@ -204,12 +222,13 @@ impl Tracker {
         self.hyps[0].reported_cov()
     }
 
-    /// Applies the shape-only constraints once to every hypothesis' recursive belief to
-    /// produce the reported belief, and ranks the hypotheses.
+    /// Applies the reporting constraints (the shape-only ones, and with
+    /// [`LimitFeedback::WhenViolated`] also the pose ones) once to every hypothesis'
+    /// recursive belief to produce the reported belief, and ranks the hypotheses.
     pub(crate) fn finish(&mut self) -> Result<()> {
         let single = self.hyps.len() == 1;
         for h in &mut self.hyps {
-            if !would_act(&h.mean, &h.cov, &self.static_.set, self.config.skip) {
+            if !would_act(&h.mean, &h.cov, &self.report.set, self.config.skip) {
                 h.out_same = true;
                 h.acted_static.clear();
                 h.log_z_static = 0.0;
@@ -221,11 +240,12 @@ impl Tracker {
             truncate_sequential(
                 &mut h.out_mean,
                 &mut h.out_cov,
-                &self.static_.set,
+                &self.report.set,
                 self.config.skip,
                 &mut self.trunc_ws,
                 &mut h.acted_static,
             )?;
+            self.report.renumber(&mut h.acted_static);
             h.log_z_static = if single {
                 0.0
             } else {
@@ -236,19 +256,19 @@ impl Tracker {
         Ok(())
     }
 
-    /// The recursion's linearisation point for hypothesis `i`: its prior with the shape
+    /// The recursion's linearisation point for hypothesis `i`: its prior with the reporting
     /// constraints applied (into `lin_mean`).
     pub(crate) fn linearisation_point(&mut self, i: usize) -> Result<()> {
         let h = &self.hyps[i];
         self.lin_mean.copy_from(&h.mean);
-        if !would_act(&h.mean, &h.cov, &self.static_.set, self.config.skip) {
+        if !would_act(&h.mean, &h.cov, &self.report.set, self.config.skip) {
             return Ok(());
         }
         self.lin_cov.copy_from(&h.cov);
         truncate_sequential(
             &mut self.lin_mean,
             &mut self.lin_cov,
-            &self.static_.set,
+            &self.report.set,
             self.config.skip,
             &mut self.trunc_ws,
             &mut self.scratch_acted,
@@ -288,19 +308,23 @@ impl Tracker {
             truncate_sequential(
                 &mut h.mean,
                 &mut h.cov,
-                &self.dynamic.set,
+                &self.every.set,
                 self.config.skip,
                 &mut self.trunc_ws,
                 &mut h.acted,
             )?;
+            self.every.renumber(&mut h.acted);
             truncate_violated(
                 &mut h.mean,
                 &mut h.cov,
-                &self.static_.set,
+                &self.violated.set,
                 self.config.skip,
                 &mut self.trunc_ws,
                 &mut self.scratch_acted,
             )?;
+            self.violated.renumber(&mut self.scratch_acted);
+            h.acted.reserve(self.constraints.len());
+            h.acted.extend_from_slice(&self.scratch_acted);
             // Weights only matter relative to other hypotheses (a spawned child starts from its
             // parent's weight), so with one hypothesis the constraint masses are not needed.
             if single {
@@ -386,12 +410,12 @@ impl Tracker {
     fn diagnostics_for(&self, h: &Hypothesis) -> StepDiagnostics {
         let mut entries = Vec::new();
         let mut acted = h.acted.clone();
-        self.dynamic.renumber(&mut acted);
-        let mut shape_acted = h.acted_static.clone();
-        self.static_.renumber(&mut shape_acted);
-        acted.extend(shape_acted);
-        let mut acted_after = h.acted_after.clone();
-        self.dynamic.renumber(&mut acted_after);
+        for a in &h.acted_static {
+            if !acted.iter().any(|b| b.index == a.index) {
+                acted.push(*a);
+            }
+        }
+        let acted_after = h.acted_after.clone();
         let mut diag = StepDiagnostics {
             acted,
             acted_after_update: acted_after,

@@ -316,3 +316,70 @@ fn observability_consistent_update_away_from_the_prior_mean_equals_the_dense_for
     assert!((&xs - &xm).amax() < 1e-9, "mean differs by {}", (&xs - &xm).amax());
     assert!((&ps - &pm).amax() < 1e-9, "cov differs by {}", (&ps - &pm).amax());
 }
+
+/// A tracker whose single pose constraint on `θ_0_1` lies 0.5σ above its feasible mean;
+/// calling `truncate()` again repeats the same frame's cut.
+fn tracker_near_a_limit(pose_limits: LimitFeedback) -> (Tracker, usize, f64) {
+    let (model, x) = state();
+    let l = model.layout();
+    let d = x.len();
+    let p = prior_cov(d);
+    let i = l.theta(0, 1);
+    let upper = x[i] + 0.5 * p[(i, i)].sqrt();
+    let mut cons = ConstraintSet::new(d);
+    cons.bound(&l, "theta_0_1", None, Some(upper)).unwrap();
+    let config = TrackerConfig { max_hypotheses: 1, pose_limits, ..TrackerConfig::default() };
+    (Tracker::new(model, cons, x, p, config).unwrap(), i, upper)
+}
+
+#[test]
+fn pose_limits_every_frame_compound_the_same_cut() {
+    let (mut t, i, _) = tracker_near_a_limit(LimitFeedback::EveryFrame);
+    let mut last = t.cov()[(i, i)];
+    for _ in 0..5 {
+        t.truncate().unwrap();
+        let v = t.cov()[(i, i)];
+        assert!(v < 0.99 * last, "the paper's form cuts the same tail again: {v} vs {last}");
+        last = v;
+    }
+}
+
+#[test]
+fn pose_limits_when_violated_cut_the_reported_belief_once() {
+    let (mut t, i, upper) = tracker_near_a_limit(LimitFeedback::WhenViolated);
+    let (m0, p0) = (t.hyps[0].mean.clone(), t.hyps[0].cov.clone());
+    let (want_m, want_p, acted) =
+        crate::truncation::truncate_gaussian(&m0, &p0, t.constraints(), t.config().skip).unwrap();
+    assert_eq!(acted.len(), 1);
+    for _ in 0..5 {
+        t.truncate().unwrap();
+        // The recursion is untouched (its mean is feasible) ...
+        assert!((&t.hyps[0].mean - &m0).amax() < 1e-12);
+        assert!((&t.hyps[0].cov - &p0).amax() < 1e-12);
+        // ... and the reported belief is the recursion cut once, every frame the same.
+        assert!((t.mean() - &want_m).amax() < 1e-12);
+        assert!((t.cov() - &want_p).amax() < 1e-12);
+        assert!(t.mean()[i] < upper);
+    }
+}
+
+#[test]
+fn pose_limits_when_violated_pull_a_violating_mean_back() {
+    let (mut t, i, upper) = tracker_near_a_limit(LimitFeedback::WhenViolated);
+    let sd = t.hyps[0].cov[(i, i)].sqrt();
+    t.hyps[0].mean[i] = upper + 0.5 * sd;
+    t.truncate().unwrap();
+    assert!(t.hyps[0].mean[i] < upper, "recursion mean {} vs bound {upper}", t.hyps[0].mean[i]);
+    assert!(t.hyps[0].cov[(i, i)] < sd * sd);
+    let d = t.estimate().diagnostics;
+    assert_eq!(d.acted.iter().filter(|a| a.index == 0).count(), 1, "acted listed once: {:?}", d.acted);
+}
+
+#[test]
+fn pose_limit_names_parse() {
+    for m in [LimitFeedback::EveryFrame, LimitFeedback::WhenViolated] {
+        assert_eq!(LimitFeedback::parse(m.name()).unwrap(), m);
+        assert_eq!(LimitFeedback::parse(&m.name().replace('_', "-")).unwrap(), m);
+    }
+    assert!(matches!(LimitFeedback::parse("sometimes"), Err(CoreError::Parse { .. })));
+}
