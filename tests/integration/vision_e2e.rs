@@ -227,7 +227,8 @@ fn other_seeds() {
             .fold(0.0, f64::max)
     };
     let (mut free_all, mut fixed_all) = (Vec::new(), Vec::new());
-    for seed in 1..=20 {
+    let last_seed: u64 = std::env::var("SWEEP_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    for seed in 1..=last_seed {
         let free = worst(&run(false, None, seed), false);
         let fo = run(true, None, seed);
         let fixed = worst(&fo, true);
