@@ -383,3 +383,40 @@ fn pose_limit_names_parse() {
     }
     assert!(matches!(LimitFeedback::parse("sometimes"), Err(CoreError::Parse { .. })));
 }
+
+#[test]
+fn observed_block_pass_with_regressed_velocities_equals_the_full_pass() {
+    // An iterated update that stops after its first pass (a huge tolerance) runs on the
+    // observed block and regresses the velocities; the plain EKF runs the same linearisation
+    // on the full state. Both must give the same posterior, velocities included.
+    let (model, x) = state();
+    let l = model.layout();
+    let d = x.len();
+    let mut x = x;
+    for (k, i) in l.velocity().enumerate() {
+        x[i] = 0.01 * (k as f64 - 6.0);
+    }
+    let p = prior_cov(d);
+    let mut obs = project(&model, x.as_slice()).unwrap();
+    if let Some(w) = obs.wrist.as_mut() {
+        w.u += 1.3;
+    }
+    obs.axes[0][1].as_mut().unwrap().alpha += 0.02;
+    obs.axes[1][2].as_mut().unwrap().rho -= 0.8;
+    for free in [None, Some(1.0)] {
+        let run = |update| {
+            let config = TrackerConfig { update, max_hypotheses: 1, fixed_scale: free, ..TrackerConfig::default() };
+            let mut t = Tracker::new(model.clone(), ConstraintSet::new(d), x.clone(), p.clone(), config).unwrap();
+            t.update(&obs).unwrap();
+            (t.mean().clone(), t.cov().clone(), t.estimate().diagnostics.iterations)
+        };
+        let (m1, p1, it1) = run(UpdateMethod::Ekf);
+        let (m2, p2, it2) = run(UpdateMethod::Iterated { max_iterations: 3, tolerance: 1e9 });
+        assert_eq!((it1, it2), (1, 1));
+        assert!((&m1 - &m2).amax() < 1e-9, "mean differs by {}", (&m1 - &m2).amax());
+        assert!((&p1 - &p2).amax() < 1e-9 * p.amax(), "cov differs by {}", (&p1 - &p2).amax());
+        let moved: f64 = l.velocity().map(|i| (m1[i] - x[i]).abs()).fold(0.0, f64::max);
+        assert!(moved > 1e-6, "the velocities must be informed through their correlations ({moved})");
+        assert_eq!(p2, p2.transpose());
+    }
+}
