@@ -91,11 +91,6 @@ pub fn tracker_config(update: UpdateMethod, max_hypotheses: usize) -> TrackerCon
         process_noise: process_noise(),
         max_hypotheses,
         update,
-        pose_limits: if std::env::var("LF0").is_ok() {
-            handfit::core::tracker::LimitFeedback::EveryFrame
-        } else {
-            handfit::core::tracker::LimitFeedback::WhenViolated
-        },
         ..TrackerConfig::default()
     }
 }
