@@ -308,6 +308,21 @@ def compare_steps(case: Case, repeat: int, frames: int, crit: Optional[Path]) ->
                     return len(hf_timed)
 
                 results[f"py_{method}_{update}"] = per_call(run_handfit, repeat)
+                # The same loop inside Rust, timed around the Rust calls only, in this process
+                # and interleaved with Python runs: overhead = Python per call − this per frame.
+                py_times, rust_times = [], []
+                for _ in range(repeat):
+                    t = tr.copy()
+                    rust_times.append(t.timed_steps(hf_timed, estimate=(method == "step")) / len(hf_timed))
+                    t = tr.copy()
+                    call = getattr(t, method)
+                    start = time.perf_counter()
+                    for o in hf_timed:
+                        call(o)
+                    py_times.append((time.perf_counter() - start) / len(hf_timed))
+                diffs = sorted(p - r for p, r in zip(py_times, rust_times))
+                results[f"inproc_{method}_{update}"] = statistics.median(rust_times)
+                results[f"overhead_{method}_{update}"] = (statistics.median(diffs), diffs[0], diffs[-1])
     results["rust_ekf"] = criterion_median(crit, f"step_ekf/{name}")
     results["rust_iterated"] = criterion_median(crit, f"step/{name}")
     results["rust_step_estimate"] = criterion_median(crit, f"step_estimate/{name}")
@@ -346,9 +361,16 @@ def compare_steps(case: Case, repeat: int, frames: int, crit: Optional[Path]) ->
             py, rust = results[f"py_{method}_{update}"], results[key]
             if py is not None and rust is not None:
                 print(
-                    f"  Python overhead of Tracker.{method} ('{update}') over Rust {rust_name}: "
-                    f"{(py - rust) * 1e6:+.1f} µs (target ≤ 5 µs)"
+                    f"  Python overhead of Tracker.{method} ('{update}') over criterion's Rust {rust_name}: "
+                    f"{(py - rust) * 1e6:+.1f} µs (different processes and times)"
                 )
+            med, lo, hi = results[f"overhead_{method}_{update}"]
+            inproc = results[f"inproc_{method}_{update}"]
+            print(
+                f"  Python overhead of Tracker.{method} ('{update}') over the same loop in Rust, same process "
+                f"(Rust {inproc * 1e6:.1f} µs/frame): {med * 1e6:+.1f} µs, runs {lo * 1e6:+.1f} … {hi * 1e6:+.1f} µs "
+                f"(target ≤ 5 µs)"
+            )
     return results
 
 

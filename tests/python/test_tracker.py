@@ -303,3 +303,25 @@ def test_pose_limits_modes(model: handfit.HandModel, rng: np.random.Generator, m
         assert all(b < 0.99 * a for a, b in zip(variances, variances[1:]))
     else:
         np.testing.assert_allclose(variances, variances[0], rtol=1e-12)
+
+
+@pytest.mark.parametrize("estimate", [False, True])
+def test_timed_steps_is_the_same_loop_as_advance(estimate: bool) -> None:
+    model = handfit.HandModel.two_finger()
+    cons = handfit.Constraints.paper_table1()
+    shape = handfit.paper_hand_shape(35.0)
+    sim = handfit.Simulator(model, cons, shape, seed=5)
+    mean, cov = handfit.RoughPrior().build(model, cons, sim.truth(0), shape)
+    observations = [obs for _, (_, obs) in zip(range(12), sim)]
+    a = handfit.Tracker(model, cons, mean, cov)
+    b = a.copy()
+    for obs in observations:
+        a.advance(obs)
+    seconds = b.timed_steps(observations, estimate=estimate)
+    assert 0.0 < seconds < 10.0
+    assert a.frame == b.frame == 12
+    np.testing.assert_array_equal(a.mean, b.mean)
+    np.testing.assert_array_equal(a.cov, b.cov)
+    bad = handfit.Observation(joints=np.zeros((3, 4, 2)))
+    with pytest.raises(handfit.HandfitValueError):
+        b.timed_steps([bad])

@@ -192,6 +192,38 @@ impl PyTracker {
         py.detach(|| self.inner.advance(o)).py_err()
     }
 
+    /// Steps through `observations` inside Rust (`advance`, or `step` with `estimate=True`)
+    /// and returns the seconds that loop took, measured in Rust around the calls only.
+    ///
+    /// For benchmarks: the Python-call overhead of `Tracker.advance` is its per-call time
+    /// minus this per frame, both measured in the same process on the same data (the
+    /// observations are copied before the clock starts).
+    ///
+    /// Raises:
+    ///     HandfitValueError: An observation does not fit the model.
+    ///     NumericalError: Numerical breakdown.
+    #[pyo3(signature = (observations, estimate=false))]
+    fn timed_steps(
+        &mut self,
+        py: Python<'_>,
+        observations: Vec<PyRef<'_, PyObservation>>,
+        estimate: bool,
+    ) -> PyResult<f64> {
+        let obs: Vec<Observation> = observations.iter().map(|o| o.inner.clone()).collect();
+        py.detach(|| -> handfit_core::error::Result<f64> {
+            let start = std::time::Instant::now();
+            for o in &obs {
+                if estimate {
+                    std::hint::black_box(self.inner.step(o)?);
+                } else {
+                    self.inner.advance(o)?;
+                }
+            }
+            Ok(start.elapsed().as_secs_f64())
+        })
+        .py_err()
+    }
+
     /// Prediction of every hypothesis (x ← A x, P ← A P Aᵀ + U); increments `frame`.
     fn predict(&mut self, py: Python<'_>) -> PyResult<()> {
         py.detach(|| self.inner.predict()).py_err()
