@@ -470,7 +470,9 @@ def opencv_features(mask, dist_mask: int) -> int:
     dist = cv2.distanceTransform(mask, cv2.DIST_L2, dist_mask)
     cv2.minMaxLoc(dist)
     # Depths are fixed-point (× 256): deeper than 4 px.
-    deep = sorted(int(f) for _, _, f, depth in defects[:, 0] if depth > 256 * 4) if defects is not None else []
+    # (OpenCV 4 returns them as n × 1 × 4, OpenCV 5 as n × 4.)
+    rows = defects.reshape(-1, 4) if defects is not None else np.zeros((0, 4), dtype=np.int32)
+    deep = sorted(int(f) for _, _, f, depth in rows if depth > 256 * 4)
     lines = 0
     for a, b in zip(deep, deep[1:] + deep[:1]):
         pts = contour[a : b + 1] if a < b else np.concatenate([contour[a:], contour[: b + 1]])
