@@ -357,7 +357,7 @@ fn track_writes_to_stdout_with_dash() {
 #[ignore = "open (issue 6): with the default pose_limits = when-violated the last frame's s·r_1_1 is +3.05 px and \
             s·r_1_3 −3.28 px (the rest within 2.15 px; with every-frame all were within 2.10 px), although over all \
             40 frames the RMSE fell (s·r_0_3 4.78 → 2.72 px, s·r_1_3 3.20 → 2.28 px) and the ±2σ coverage rose \
-            (s·r_0_3 0.42 → 0.97); the 20-seed vision sweep improved too (issue 3 notes)"]
+            (s·r_0_3 0.42 → 0.97); the vision sweep over 60 seeds does not tell the two modes apart (issue 3 notes)"]
 fn track_then_eval_two_finger_fixture_reaches_scale_free_lengths() {
     let (recs, tmp, out) = track(&fixture("two_finger"), &[]);
     let truth_path = fixture("two_finger/truth.jsonl");

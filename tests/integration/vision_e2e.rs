@@ -11,11 +11,12 @@
 //! `E2E_TRACE=1` adds one line per frame (estimate errors, observation errors).
 //!
 //! Measured (seed 7, default `pose_limits = WhenViolated`): scale free, every `s·r` within
-//! 2.30 px; scale fixed, every `r` within 1.34 px; degraded and fixed, within 1.48 px. Other
-//! seeds are not all there (`other_seeds`, seeds 1–20, largest |error| of the six lengths):
-//! scale free median 5.7 px, 6 of 20 within 3 px; scale fixed median 2.9 px, 11 of 20 within
-//! 3 px (with `EveryFrame`: 6.2 px, 5/20 and 3.75 px, 8/20). The middle segments end short
-//! (scale fixed: median signed error of r_0_2 −1.6 px, of r_1_2 −1.4 px). These per-seed figures are
+//! 2.30 px; scale fixed, every `r` within 1.12 px; degraded and fixed, within 0.90 px. Other
+//! seeds are not all there (`other_seeds`; `SWEEP_SEEDS=60` for seeds 1–60; largest |error|
+//! of the six lengths): scale free median 6.8 px, 9 of 60 within 3 px; scale fixed median
+//! 3.6 px, 24 of 60 within 3 px (with `EveryFrame`: 5.3 px, 11/60 and 3.7 px, 23/60 — not
+//! resolved). The middle segments end short (scale fixed, 20 seeds: median signed error of
+//! r_0_2 −1.6 px, of r_1_2 −1.4 px). These per-seed figures are
 //! chaotic: a change at rounding level (the truncation's order of floating-point
 //! operations) moved the medians by 1–1.5 px and single seeds by tens of px, because the
 //! rough stage's discrete choices feed on the tracker's prediction. Where a finger is

@@ -56,8 +56,8 @@ pub struct TrackerConfig {
 ///
 /// Measured over the 20 seeded 80-frame sequences of the consistency test (shape-block
 /// NEES, 9 dimensions, interval 7.2–11.0): 23.1 with `EveryFrame`, 12.7 with
-/// `WhenViolated`; over the 20 rendered sequences of the vision sweep the median worst
-/// length error fell from 6.2 to 5.7 px (scale free) and from 3.8 to 2.9 px (scale fixed).
+/// `WhenViolated`. Over 60 rendered sequences through the vision pipeline the two are not
+/// told apart (that loop's outcome moves as much with rounding-level changes).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LimitFeedback {
