@@ -13,8 +13,7 @@
 //! end by regression on `o`: with `Kᵀ = P⁻ₒₒ⁻¹ P⁻ₒᵥ` and `ΔP = P⁻ₒₒ − P⁺ₒₒ`,
 //! `x⁺ᵥ = x⁻ᵥ + K (x⁺ₒ − x⁻ₒ)`, `P⁺ₒᵥ = P⁻ₒᵥ − ΔP Kᵀ`, `P⁺ᵥᵥ = P⁻ᵥᵥ − K ΔP Kᵀ` — exactly the
 //! full update (the measurement leaves `v`'s regression on `o` unchanged), at a fraction of
-//! the cost when the iterated update makes several passes. The plain EKF's single pass runs
-//! on the full state.
+//! the cost when the iterated update makes several passes.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -121,7 +120,7 @@ fn ensure_shapes(ws: &mut UpdateWorkspace, layout: &StateLayout) {
         ws.v_lin = DVector::zeros(v);
     }
     ws.b.resize(d, 0.0);
-    ws.cols.resize(BLOCK * d, 0.0);
+    ws.cols.resize(BLOCK * ws.o_index.len(), 0.0);
 }
 
 /// Compact index of full index `i` (an observed-block entry: pose or shape).
@@ -258,22 +257,6 @@ pub(crate) fn ekf_update(
     };
     ws.x_prior.copy_from(x);
     ws.x_lin.copy_from(x_lin0);
-    if iterations == 1 {
-        // One pass: on the full state directly (the velocities' regression only pays for
-        // itself when the iterated update makes several passes).
-        let skipped = linearize_into(model, ws.x_lin.as_slice(), obs, &mut ws.entries)?;
-        if ws.entries.is_empty() {
-            return Ok(UpdateOutcome::default());
-        }
-        if oc {
-            annihilate(&mut ws.entries, &ws.null);
-        }
-        let (nis, log_likelihood) = sequential_pass(&ws.entries, noise, huber, &ws.x_lin, x, p, &mut ws.cols)?;
-        if oc {
-            transport_scale_direction(&layout, &ws.x_prior, &ws.null, x, p, &mut ws.delta, &mut ws.b);
-        }
-        return Ok(UpdateOutcome { nis, log_likelihood, skipped, iterations: 1 });
-    }
     // The observed block.
     let o = ws.o_index.len();
     let m = layout.pose_dim();
