@@ -41,25 +41,14 @@ pub struct ActedConstraint {
 }
 
 /// Scratch memory for [`truncate_sequential`] and [`truncate_mean`] (so the per-frame loop
-/// allocates nothing). A clone keeps the buffers' capacity.
-#[derive(Debug, Default)]
+/// allocates nothing).
+#[derive(Debug, Clone, Default)]
 pub struct TruncationWorkspace {
     g: Vec<f64>,
     /// The cuts' directions `g_k`, one after another (low-rank form of [`truncate_mean`]).
     cuts: Vec<f64>,
     /// The cuts' factors `1 − v_k`.
     shrink: Vec<f64>,
-}
-
-impl Clone for TruncationWorkspace {
-    fn clone(&self) -> Self {
-        let keep = |v: &Vec<f64>| {
-            let mut out = Vec::with_capacity(v.capacity());
-            out.extend_from_slice(v);
-            out
-        };
-        TruncationWorkspace { g: keep(&self.g), cuts: keep(&self.cuts), shrink: keep(&self.shrink) }
-    }
 }
 
 /// Normalised bounds (α, β) of constraint `k` under N(mean, cov), and σ.

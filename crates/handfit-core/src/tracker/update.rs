@@ -7,13 +7,6 @@
 //! the Joseph form for the Kalman gain. The sum of the sequential innovations' squared
 //! normalised values is the NIS, and their log densities sum to the innovation
 //! log-likelihood.
-//!
-//! No entry depends on the velocities, so the passes run on the observed block `o` (pose and
-//! shape, 23 of 37 states for two fingers) alone, and the velocities `v` follow once at the
-//! end by regression on `o`: with `Kᵀ = P⁻ₒₒ⁻¹ P⁻ₒᵥ` and `ΔP = P⁻ₒₒ − P⁺ₒₒ`,
-//! `x⁺ᵥ = x⁻ᵥ + K (x⁺ₒ − x⁻ₒ)`, `P⁺ₒᵥ = P⁻ₒᵥ − ΔP Kᵀ`, `P⁺ᵥᵥ = P⁻ᵥᵥ − K ΔP Kᵀ` — exactly the
-//! full update (the measurement leaves `v`'s regression on `o` unchanged), at a fraction of
-//! the cost when the iterated update makes several passes.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -55,33 +48,13 @@ pub(crate) struct UpdateWorkspace {
     pub entries: Vec<ScalarEntry>,
     pub b: Vec<f64>,
     pub cols: Vec<f64>,
-    /// The full prior mean and the full linearisation point.
     pub x_prior: DVector<f64>,
+    pub p_prior: DMatrix<f64>,
     pub x_lin: DVector<f64>,
+    pub x_best: DVector<f64>,
+    pub p_best: DMatrix<f64>,
     pub null: DVector<f64>,
     pub delta: DVector<f64>,
-    /// Full index of each observed-block (compact) index, and of each velocity.
-    pub o_index: Vec<usize>,
-    pub v_index: Vec<usize>,
-    /// The observed block: mean, covariance, prior, linearisation point, best pass, null.
-    pub xo: DVector<f64>,
-    pub po: DMatrix<f64>,
-    pub xo_prior: DVector<f64>,
-    pub po_prior: DMatrix<f64>,
-    pub xo_lin: DVector<f64>,
-    pub xo_best: DVector<f64>,
-    pub po_best: DMatrix<f64>,
-    pub null_o: DVector<f64>,
-    /// The velocities' regression (v × o and v × v): P ᵥₒ, P ᵥᵥ, K, KΔP, and the storage of
-    /// the Cholesky factor of P⁻ₒₒ.
-    pub p_vo: DMatrix<f64>,
-    pub p_vv: DMatrix<f64>,
-    pub k: DMatrix<f64>,
-    pub kdp: DMatrix<f64>,
-    pub chol: Option<DMatrix<f64>>,
-    /// Regressed velocities of the latest pass and of the one before.
-    pub v_new: DVector<f64>,
-    pub v_lin: DVector<f64>,
 }
 
 /// Result of one update.
@@ -93,46 +66,18 @@ pub(crate) struct UpdateOutcome {
     pub iterations: usize,
 }
 
-fn ensure_shapes(ws: &mut UpdateWorkspace, layout: &StateLayout) {
-    let d = layout.dim();
+fn ensure_shapes(ws: &mut UpdateWorkspace, d: usize) {
     if ws.x_prior.len() != d {
-        ws.o_index = layout.pose().chain(layout.shape()).collect();
-        ws.v_index = layout.velocity().collect();
-        let (o, v) = (ws.o_index.len(), ws.v_index.len());
         ws.x_prior = DVector::zeros(d);
         ws.x_lin = DVector::zeros(d);
+        ws.x_best = DVector::zeros(d);
+        ws.p_prior = DMatrix::zeros(d, d);
+        ws.p_best = DMatrix::zeros(d, d);
         ws.null = DVector::zeros(d);
         ws.delta = DVector::zeros(d);
-        ws.xo = DVector::zeros(o);
-        ws.po = DMatrix::zeros(o, o);
-        ws.xo_prior = DVector::zeros(o);
-        ws.po_prior = DMatrix::zeros(o, o);
-        ws.xo_lin = DVector::zeros(o);
-        ws.xo_best = DVector::zeros(o);
-        ws.po_best = DMatrix::zeros(o, o);
-        ws.null_o = DVector::zeros(o);
-        ws.p_vo = DMatrix::zeros(v, o);
-        ws.p_vv = DMatrix::zeros(v, v);
-        ws.k = DMatrix::zeros(v, o);
-        ws.kdp = DMatrix::zeros(v, o);
-        ws.chol = Some(DMatrix::zeros(o, o));
-        ws.v_new = DVector::zeros(v);
-        ws.v_lin = DVector::zeros(v);
     }
     ws.b.resize(d, 0.0);
-    ws.cols.resize(BLOCK * ws.o_index.len(), 0.0);
-}
-
-/// Compact index of full index `i` (an observed-block entry: pose or shape).
-#[inline]
-fn compact(layout: &StateLayout, i: usize) -> usize {
-    let m = layout.pose_dim();
-    if i < m {
-        i
-    } else {
-        debug_assert!(i >= 2 * m, "a Jacobian row touches velocity {i}");
-        i - m
-    }
+    ws.cols.resize(BLOCK * d, 0.0);
 }
 
 /// Entries processed together: their `P hᵀ` columns are formed against the same `P` (and
@@ -143,7 +88,6 @@ const BLOCK: usize = 4;
 
 /// One sequential pass over `entries` (linearised at `x_lin`), from prior `(x, p)` in place.
 /// `cols` is scratch of length `BLOCK · d`.
-#[inline(never)]
 fn sequential_pass(
     entries: &[ScalarEntry],
     noise: &ObsNoise,
@@ -155,8 +99,6 @@ fn sequential_pass(
 ) -> Result<(f64, f64)> {
     let d = x.len();
     let (mut nis, mut ll) = (0.0, 0.0);
-    let x_lin = x_lin.as_slice();
-    let x = x.as_mut_slice();
     for chunk in entries.chunks(BLOCK) {
         let mut w = [0.0; BLOCK];
         for (n, e) in chunk.iter().enumerate() {
@@ -237,8 +179,9 @@ pub(crate) fn ekf_update(
     ws: &mut UpdateWorkspace,
     free_scale: bool,
 ) -> Result<UpdateOutcome> {
+    let d = x.len();
+    ensure_shapes(ws, d);
     let layout = model.layout();
-    ensure_shapes(ws, &layout);
     // With the scale free, every row is made to annihilate the prior mean's symmetry
     // direction and the covariance is transported to the new mean afterwards (see
     // `annihilate`, `transport_scale_direction`); with the scale fixed there is no such
@@ -257,42 +200,22 @@ pub(crate) fn ekf_update(
     };
     ws.x_prior.copy_from(x);
     ws.x_lin.copy_from(x_lin0);
-    // The observed block.
-    let o = ws.o_index.len();
-    let m = layout.pose_dim();
-    gather_observed(m, x.as_slice(), ws.xo.as_mut_slice());
-    gather_observed(m, x_lin0.as_slice(), ws.xo_lin.as_mut_slice());
-    gather_observed(m, ws.null.as_slice(), ws.null_o.as_mut_slice());
-    let d = x.len();
-    for (a, &j) in ws.o_index.iter().enumerate() {
-        gather_observed(m, &p.as_slice()[j * d..(j + 1) * d], &mut ws.po.as_mut_slice()[a * o..(a + 1) * o]);
+    if iterations > 1 {
+        ws.p_prior.copy_from(p);
     }
-    ws.xo_prior.copy_from(&ws.xo);
-    ws.po_prior.copy_from(&ws.po);
-    velocity_gain(ws, p)?;
     let mut out = UpdateOutcome::default();
     let mut last_residual = f64::INFINITY;
     let mut best = out;
     for it in 0..iterations {
         if it > 0 {
-            ws.xo_lin.copy_from(&ws.xo);
-            scatter_observed(m, ws.xo.as_slice(), ws.x_lin.as_mut_slice());
+            ws.x_lin.copy_from(x);
         }
         let skipped = linearize_into(model, ws.x_lin.as_slice(), obs, &mut ws.entries)?;
         if ws.entries.is_empty() {
-            if it == 0 {
-                return Ok(out);
-            }
-            // Nothing left to relinearise at: keep the previous pass.
-            break;
-        }
-        for e in &mut ws.entries {
-            for k in 0..e.row.len {
-                e.row.idx[k] = compact(&layout, e.row.idx[k]);
-            }
+            return Ok(out);
         }
         if oc {
-            annihilate(&mut ws.entries, &ws.null_o);
+            annihilate(&mut ws.entries, &ws.null);
         }
         if it > 0 {
             // Gauss–Newton guard: stop when relinearising at the latest posterior fits the
@@ -300,161 +223,39 @@ pub(crate) fn ekf_update(
             let residual = normalised_residual(&ws.entries, noise);
             if residual > last_residual {
                 if it >= 2 {
-                    std::mem::swap(&mut ws.xo, &mut ws.xo_best);
-                    std::mem::swap(&mut ws.po, &mut ws.po_best);
+                    std::mem::swap(x, &mut ws.x_best);
+                    std::mem::swap(p, &mut ws.p_best);
                     out = best;
                 }
                 break;
             }
             last_residual = residual;
             // Keep this pass's result by swapping buffers (no copy), then restart from the prior.
-            std::mem::swap(&mut ws.xo, &mut ws.xo_best);
-            std::mem::swap(&mut ws.po, &mut ws.po_best);
+            std::mem::swap(x, &mut ws.x_best);
+            std::mem::swap(p, &mut ws.p_best);
             best = out;
-            ws.xo.copy_from(&ws.xo_prior);
-            ws.po.copy_from(&ws.po_prior);
+            x.copy_from(&ws.x_prior);
+            p.copy_from(&ws.p_prior);
         } else {
             last_residual = normalised_residual(&ws.entries, noise);
         }
         out.skipped = skipped;
-        let (nis, ll) = sequential_pass(&ws.entries, noise, huber, &ws.xo_lin, &mut ws.xo, &mut ws.po, &mut ws.cols)?;
+        let (nis, ll) = sequential_pass(&ws.entries, noise, huber, &ws.x_lin, x, p, &mut ws.cols)?;
         out.nis = nis;
         out.log_likelihood = ll;
         out.iterations = it + 1;
         if it + 1 < iterations {
-            // Largest change of the step in units of the prior std of each entry, the
-            // velocities' (by their regression) included.
-            let mut change =
-                (0..o).map(|a| (ws.xo[a] - ws.xo_lin[a]).abs() / ws.po_prior[(a, a)].sqrt()).fold(0.0, f64::max);
-            let mut v_new = std::mem::take(&mut ws.v_new);
-            regressed_velocities(ws, ws.x_prior.as_slice(), v_new.as_mut_slice());
-            for (b, &j) in ws.v_index.iter().enumerate() {
-                let before = if it == 0 { x_lin0[j] } else { ws.v_lin[b] };
-                change = change.max((v_new[b] - before).abs() / p[(j, j)].sqrt());
-            }
-            ws.v_lin.copy_from(&v_new);
-            ws.v_new = v_new;
+            // Largest change of the step in units of the prior std of each entry.
+            let change = (0..d).map(|i| (x[i] - ws.x_lin[i]).abs() / ws.p_prior[(i, i)].sqrt()).fold(0.0, f64::max);
             if change < tolerance {
                 break;
             }
         }
     }
-    regress_velocities(ws, x, p)?;
     if oc {
         transport_scale_direction(&layout, &ws.x_prior, &ws.null, x, p, &mut ws.delta, &mut ws.b);
     }
     Ok(out)
-}
-
-/// `out ← full[o]`: the observed block (pose, then shape) of a full-length slice.
-#[inline]
-fn gather_observed(m: usize, full: &[f64], out: &mut [f64]) {
-    out[..m].copy_from_slice(&full[..m]);
-    out[m..].copy_from_slice(&full[2 * m..]);
-}
-
-/// `full[o] ← compact`, the inverse of [`gather_observed`].
-#[inline]
-fn scatter_observed(m: usize, compact: &[f64], full: &mut [f64]) {
-    full[..m].copy_from_slice(&compact[..m]);
-    full[2 * m..].copy_from_slice(&compact[m..]);
-}
-
-/// `a ← a − b` element-wise on equally shaped matrices.
-#[inline]
-fn sub_assign(a: &mut DMatrix<f64>, b: &DMatrix<f64>) {
-    for (x, y) in a.as_mut_slice().iter_mut().zip(b.as_slice()) {
-        *x -= y;
-    }
-}
-
-/// The velocities' regression gain on the observed block, `K = P⁻ᵥₒ P⁻ₒₒ⁻¹` (into `ws.k`,
-/// with `P⁻ᵥₒ` kept in `ws.p_vo`; see the module docs). The velocity-by-observed matrices
-/// are held v × o, so every kernel here and in [`regress_velocities`] is an axpy along a
-/// contiguous column of length v.
-#[inline(never)]
-fn velocity_gain(ws: &mut UpdateWorkspace, p: &DMatrix<f64>) -> Result<()> {
-    let (o, v, d) = (ws.o_index.len(), ws.v_index.len(), p.nrows());
-    let m = v;
-    let mut chol_store = ws.chol.take().unwrap_or_else(|| DMatrix::zeros(o, o));
-    chol_store.copy_from(&ws.po_prior);
-    let Some(chol) = nalgebra::linalg::Cholesky::new(chol_store) else {
-        return Err(CoreError::Numerical {
-            stage: "update".into(),
-            reason: "the observed block of the prior covariance is not positive definite".into(),
-        });
-    };
-    // K = P⁻ᵥₒ P⁻ₒₒ⁻¹ (v × o), starting from P⁻ᵥₒ: column a is rows m..2m of full column o[a].
-    {
-        let pd = p.as_slice();
-        let k = ws.k.as_mut_slice();
-        for (a, &j) in ws.o_index.iter().enumerate() {
-            k[a * v..(a + 1) * v].copy_from_slice(&pd[j * d + m..j * d + 2 * m]);
-        }
-        ws.p_vo.copy_from(&ws.k);
-        crate::linalg::right_solve_cholesky_in_place(chol.l_dirty(), &mut ws.k);
-    }
-    ws.chol = Some(chol.unpack_dirty());
-    Ok(())
-}
-
-/// The velocities of `x⁻ᵥ + K (x_o − x⁻ₒ)` into `out` (K from [`velocity_gain`]).
-fn regressed_velocities(ws: &UpdateWorkspace, x_prior: &[f64], out: &mut [f64]) {
-    let v = ws.v_index.len();
-    let m = v;
-    out.copy_from_slice(&x_prior[m..2 * m]);
-    let k = ws.k.as_slice();
-    for a in 0..ws.o_index.len() {
-        let dx = ws.xo[a] - ws.xo_prior[a];
-        for (xv, &kba) in out.iter_mut().zip(&k[a * v..(a + 1) * v]) {
-            *xv += kba * dx;
-        }
-    }
-}
-
-/// Writes the observed block's posterior back and regresses the velocities on it, with the
-/// gain [`velocity_gain`] formed from the prior.
-#[inline(never)]
-fn regress_velocities(ws: &mut UpdateWorkspace, x: &mut DVector<f64>, p: &mut DMatrix<f64>) -> Result<()> {
-    let (o, v, d) = (ws.o_index.len(), ws.v_index.len(), x.len());
-    let m = v;
-    // ΔP = P⁻ₒₒ − P⁺ₒₒ (in po_prior, no longer needed).
-    sub_assign(&mut ws.po_prior, &ws.po);
-    // KΔP (v × o); P⁺ᵥₒ = P⁻ᵥₒ − KΔP; P⁺ᵥᵥ = P⁻ᵥᵥ − KΔP Kᵀ; x⁺ᵥ = x⁻ᵥ + K (x⁺ₒ − x⁻ₒ).
-    crate::linalg::matmul_into(&mut ws.kdp, &ws.k, &ws.po_prior);
-    sub_assign(&mut ws.p_vo, &ws.kdp);
-    {
-        let pd = p.as_mut_slice();
-        for b in 0..v {
-            ws.p_vv.as_mut_slice()[b * v..(b + 1) * v].copy_from_slice(&pd[(m + b) * d + m..(m + b) * d + 2 * m]);
-        }
-    }
-    crate::linalg::sub_abt_in_place(&mut ws.p_vv, &ws.kdp, &ws.k);
-    let xs = x.as_mut_slice();
-    let mut v_new = std::mem::take(&mut ws.v_new);
-    regressed_velocities(ws, ws.x_prior.as_slice(), v_new.as_mut_slice());
-    xs[m..2 * m].copy_from_slice(v_new.as_slice());
-    ws.v_new = v_new;
-    // Back into the full state: the observed block's columns (their observed rows, then their
-    // velocity rows P⁺ᵥₒ), then the velocity columns (observed rows (P⁺ᵥₒ)ᵀ, velocity rows
-    // P⁺ᵥᵥ symmetrised).
-    scatter_observed(m, ws.xo.as_slice(), xs);
-    let pd = p.as_mut_slice();
-    let pvo = ws.p_vo.as_slice();
-    for (a, &j) in ws.o_index.iter().enumerate() {
-        scatter_observed(m, &ws.po.as_slice()[a * o..(a + 1) * o], &mut pd[j * d..(j + 1) * d]);
-        pd[j * d + m..j * d + 2 * m].copy_from_slice(&pvo[a * v..(a + 1) * v]);
-    }
-    for b in 0..v {
-        let col = &mut pd[(m + b) * d..(m + b + 1) * d];
-        for (a, &j) in ws.o_index.iter().enumerate() {
-            col[j] = pvo[a * v + b];
-        }
-        for c in 0..v {
-            col[m + c] = 0.5 * (ws.p_vv[(c, b)] + ws.p_vv[(b, c)]);
-        }
-    }
-    Ok(())
 }
 
 /// The direction of the exact scale symmetry at `x` (DESIGN.md §7): `N(x) = S x` with
@@ -477,7 +278,6 @@ pub(crate) fn scale_null_into(layout: &StateLayout, x: &DVector<f64>, out: &mut 
 /// below 1e-12 of the row's largest are rounding noise of a derivative that is zero
 /// analytically (e.g. a palm-line offset's along the line), not support: counting them
 /// moved the whole correction onto them.
-#[inline(never)]
 fn annihilate(entries: &mut [ScalarEntry], null: &DVector<f64>) {
     for e in entries {
         let row = &mut e.row;
@@ -510,7 +310,6 @@ fn annihilate(entries: &mut [ScalarEntry], null: &DVector<f64>) {
 /// annihilates `N(x⁺)`, informs the stale direction `N(x⁻)` a little every frame.
 ///
 /// `null_prior` is `N(x⁻)` ([`scale_null_into`]); `delta` and `w` are scratch.
-#[inline(never)]
 pub(crate) fn transport_scale_direction(
     layout: &StateLayout,
     x_prior: &DVector<f64>,
@@ -542,7 +341,6 @@ pub(crate) fn transport_scale_direction(
 }
 
 /// `Σ ((y − h)/r)²` of linearised entries at their linearisation point.
-#[inline(never)]
 fn normalised_residual(entries: &[ScalarEntry], noise: &ObsNoise) -> f64 {
     entries
         .iter()
