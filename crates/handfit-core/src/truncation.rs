@@ -40,15 +40,10 @@ pub struct ActedConstraint {
     pub variance_ratio: f64,
 }
 
-/// Scratch memory for [`truncate_sequential`] and [`truncate_mean`] (so the per-frame loop
-/// allocates nothing).
+/// Scratch memory for [`truncate_sequential`] (so the per-frame loop allocates nothing).
 #[derive(Debug, Clone, Default)]
 pub struct TruncationWorkspace {
     g: Vec<f64>,
-    /// The cuts' directions `g_k`, one after another (low-rank form of [`truncate_mean`]).
-    cuts: Vec<f64>,
-    /// The cuts' factors `1 − v_k`.
-    shrink: Vec<f64>,
 }
 
 /// Normalised bounds (α, β) of constraint `k` under N(mean, cov), and σ.
@@ -166,90 +161,6 @@ fn truncate_with(
     }
     if !acted.is_empty() {
         crate::linalg::mirror_lower(cov);
-    }
-    Ok(())
-}
-
-/// The mean of [`truncate_sequential`]'s result, without forming its covariance: `cov` is
-/// read only (both triangles must hold it).
-///
-/// After cuts `j < k` the covariance is `Q − Σⱼ (1 − vⱼ) gⱼ gⱼᵀ`, so cut k's direction and
-/// variance follow from the sparse form φₖ and the earlier `gⱼ` at O(d · (terms + k))
-/// instead of the O(d²) downdate per cut — what the linearisation point needs every frame.
-/// (The subtraction loses relative precision where cuts shrink a direction by orders of
-/// magnitude, so the covariance itself is always downdated in place by
-/// [`truncate_sequential`]; a mean needs no such care.) `acted` receives the cuts as
-/// [`truncate_sequential`] would report them.
-///
-/// # Errors
-/// As [`truncate_sequential`].
-pub fn truncate_mean(
-    mean: &mut DVector<f64>,
-    cov: &DMatrix<f64>,
-    set: &ConstraintSet,
-    skip: f64,
-    ws: &mut TruncationWorkspace,
-    acted: &mut Vec<ActedConstraint>,
-) -> Result<()> {
-    let d = set.dim();
-    check_sizes(mean, cov, d)?;
-    if !(skip > 0.0) {
-        return Err(CoreError::InvalidParameter {
-            name: "skip".into(),
-            reason: "must be positive".into(),
-            value: skip,
-        });
-    }
-    acted.clear();
-    acted.reserve(set.len());
-    ws.cuts.clear();
-    ws.cuts.reserve(set.len() * d);
-    ws.shrink.clear();
-    ws.shrink.reserve(set.len());
-    ws.g.resize(d, 0.0);
-    let data = cov.as_slice();
-    for k in 0..set.len() {
-        let c = set.get(k);
-        let form = |g: &[f64]| -> f64 { c.indices.iter().zip(c.coefficients).map(|(&i, &ci)| ci * g[i]).sum() };
-        // φᵀQₖφ = φᵀQφ − Σⱼ (1 − vⱼ)(gⱼᵀφ)².
-        let (_, _, mut var) = normalised_bounds(set, k, mean.as_slice(), cov);
-        for (gj, &sj) in ws.cuts.chunks_exact(d).zip(&ws.shrink) {
-            var -= sj * form(gj).powi(2);
-        }
-        let sigma = var.max(0.0).sqrt();
-        let value = c.value(mean.as_slice());
-        let (alpha, beta) = ((c.lower - value) / sigma, (c.upper - value) / sigma);
-        if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) {
-            continue;
-        }
-        let m = truncnorm_moments(alpha, beta).ok_or_else(|| CoreError::Numerical {
-            stage: "truncation".into(),
-            reason: format!("constraint {:?}: no moments for α = {alpha}, β = {beta}", c.label),
-        })?;
-        // gₖ = Qₖφ/σ = (Qφ − Σⱼ (1 − vⱼ) gⱼ (gⱼᵀφ))/σ, from whole columns of Q.
-        let g = &mut ws.g;
-        g.fill(0.0);
-        for (&j, &cj) in c.indices.iter().zip(c.coefficients) {
-            for (gi, &qij) in g.iter_mut().zip(&data[j * d..(j + 1) * d]) {
-                *gi += cj * qij;
-            }
-        }
-        for (gj, &sj) in ws.cuts.chunks_exact(d).zip(&ws.shrink) {
-            let t = sj * form(gj);
-            for (gi, &gji) in g.iter_mut().zip(gj) {
-                *gi -= t * gji;
-            }
-        }
-        for gi in g.iter_mut() {
-            *gi /= sigma;
-        }
-        for (mi, gi) in mean.iter_mut().zip(g.iter()) {
-            *mi += m.mean * gi;
-        }
-        let v = m.variance.max(MIN_VARIANCE_RATIO);
-        ws.cuts.extend_from_slice(g);
-        ws.shrink.push(1.0 - v);
-        acted.push(ActedConstraint { index: k, alpha, beta, nu: m.mean, variance_ratio: v });
     }
     Ok(())
 }

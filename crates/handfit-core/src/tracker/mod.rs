@@ -34,9 +34,7 @@ use crate::error::{CoreError, Result};
 use crate::layout::StateLayout;
 use crate::model::HandModel;
 use crate::observation::Observation;
-use crate::truncation::{
-    truncate_mean, truncate_sequential, truncate_violated, would_act, ActedConstraint, TruncationWorkspace,
-};
+use crate::truncation::{truncate_sequential, truncate_violated, would_act, ActedConstraint, TruncationWorkspace};
 
 pub use crate::gaussian::SYMMETRY_TOLERANCE;
 
@@ -59,6 +57,7 @@ pub struct Tracker {
     report: SplitSet,
     config: TrackerConfig,
     lin_mean: DVector<f64>,
+    lin_cov: DMatrix<f64>,
     scratch_acted: Vec<ActedConstraint>,
     hyps: Vec<Hypothesis>,
     spare: Vec<Hypothesis>,
@@ -87,6 +86,7 @@ impl Clone for Tracker {
             report: self.report.clone(),
             config: self.config,
             lin_mean: self.lin_mean.clone(),
+            lin_cov: self.lin_cov.clone(),
             scratch_acted: clone_with_capacity(&self.scratch_acted),
             hyps: clone_with_capacity(&self.hyps),
             spare: clone_with_capacity(&self.spare),
@@ -172,6 +172,7 @@ impl Tracker {
             report,
             config,
             lin_mean: DVector::zeros(d),
+            lin_cov: DMatrix::zeros(d, d),
             scratch_acted: Vec::new(),
             hyps,
             spare: Vec::new(),
@@ -263,9 +264,10 @@ impl Tracker {
         if !would_act(&h.mean, &h.cov, &self.report.set, self.config.skip) {
             return Ok(());
         }
-        truncate_mean(
+        self.lin_cov.copy_from(&h.cov);
+        truncate_sequential(
             &mut self.lin_mean,
-            &h.cov,
+            &mut self.lin_cov,
             &self.report.set,
             self.config.skip,
             &mut self.trunc_ws,

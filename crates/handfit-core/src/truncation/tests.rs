@@ -179,31 +179,3 @@ fn bad_inputs() {
     assert!(matches!(truncate_gaussian(&m, &c, &set, 3.0), Err(CoreError::DimensionMismatch { .. })));
     assert!(matches!(truncate_gaussian(&DVector::zeros(3), &c, &set, 0.0), Err(CoreError::InvalidParameter { .. })));
 }
-
-#[test]
-fn mean_only_truncation_equals_the_sequential_mean() {
-    // Many cuts acting one after another on overlapping entries: the low-rank mean must
-    // follow every earlier cut's change of the covariance exactly.
-    let mut rng = StdRng::seed_from_u64(31);
-    let mut ws = TruncationWorkspace::default();
-    let (mut acted_a, mut acted_b) = (Vec::new(), Vec::new());
-    let mut cuts = 0;
-    for case in 0..80 {
-        let d = rng.random_range(2..14);
-        let mean = DVector::from_fn(d, |_, _| rng.sample::<f64, _>(StandardNormal));
-        let cov = random_spd(d, &mut rng);
-        let set = random_set(d, rng.random_range(1..10), &mut rng);
-        let (mut m1, mut c1) = (mean.clone(), cov.clone());
-        truncate_sequential(&mut m1, &mut c1, &set, DEFAULT_SKIP, &mut ws, &mut acted_a).unwrap();
-        let mut m2 = mean.clone();
-        truncate_mean(&mut m2, &cov, &set, DEFAULT_SKIP, &mut ws, &mut acted_b).unwrap();
-        assert!((&m1 - &m2).amax() < 1e-10, "case {case}: mean differs by {}", (&m1 - &m2).amax());
-        assert_eq!(acted_a.len(), acted_b.len(), "case {case}");
-        for (a, b) in acted_a.iter().zip(&acted_b) {
-            assert_eq!(a.index, b.index);
-            assert!((a.nu - b.nu).abs() < 1e-9 && (a.variance_ratio - b.variance_ratio).abs() < 1e-9);
-        }
-        cuts += acted_a.len();
-    }
-    assert!(cuts > 150, "the cases must exercise many successive cuts ({cuts})");
-}
