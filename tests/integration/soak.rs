@@ -30,10 +30,11 @@ fn ten_thousand_frames_stay_finite_spd_and_inside_the_bounds() {
     for k in 0..10_000 {
         let f = sim.next_frame();
         tracker.advance(&f.observation).unwrap();
-        let (m, p) = (tracker.mean(), tracker.cov());
+        let m = tracker.mean();
         assert!(m.iter().all(|v| v.is_finite()), "frame {k}: non-finite mean");
         if k % 50 == 0 || k > 9_990 {
-            assert_eq!(p, &p.transpose(), "frame {k}: covariance not symmetric");
+            let p = tracker.cov();
+            assert_eq!(p, p.transpose(), "frame {k}: covariance not symmetric");
             assert!(p.clone().cholesky().is_some(), "frame {k}: covariance not positive definite");
             // Shape inside its bounds widened by 2σ.
             for c in cons.iter().filter(|c| c.indices.iter().all(|&i| i >= l.shape().start)) {

@@ -40,10 +40,26 @@ pub struct ActedConstraint {
     pub variance_ratio: f64,
 }
 
-/// Scratch memory for [`truncate_sequential`] (so the per-frame loop allocates nothing).
-#[derive(Debug, Clone, Default)]
+/// Scratch memory for [`truncate_sequential`] and [`truncate_mean`] (so the per-frame loop
+/// allocates nothing). A clone keeps the buffers' capacity.
+#[derive(Debug, Default)]
 pub struct TruncationWorkspace {
     g: Vec<f64>,
+    /// The cuts' directions `g_k`, one after another, and their factors `1 − v_k`
+    /// ([`truncate_mean`]).
+    cuts: Vec<f64>,
+    shrink: Vec<f64>,
+}
+
+impl Clone for TruncationWorkspace {
+    fn clone(&self) -> Self {
+        let keep = |v: &Vec<f64>| {
+            let mut out = Vec::with_capacity(v.capacity());
+            out.extend_from_slice(v);
+            out
+        };
+        TruncationWorkspace { g: keep(&self.g), cuts: keep(&self.cuts), shrink: keep(&self.shrink) }
+    }
 }
 
 /// Normalised bounds (α, β) of constraint `k` under N(mean, cov), and σ.
@@ -161,6 +177,96 @@ fn truncate_with(
     }
     if !acted.is_empty() {
         crate::linalg::mirror_lower(cov);
+    }
+    Ok(())
+}
+
+/// Exactly (bit for bit) the mean [`truncate_sequential`] gives, without forming or
+/// changing a covariance: `cov` is read only (its lower triangle).
+///
+/// [`truncate_sequential`] downdates the lower triangle by `Q[r, c] −= g[r] · ((1 − v) g[c])`
+/// once per cut, in order, and later cuts read only the entries their sparse forms touch
+/// (φᵀQφ and the columns `Q φ`). Here those entries are formed on demand by replaying the
+/// same operations on the one entry, so the mean costs O(d · terms · cuts) instead of an
+/// O(d²) copy and an O(d²) downdate per cut — what the linearisation point and the reported
+/// mean need every frame.
+///
+/// # Errors
+/// As [`truncate_sequential`].
+pub fn truncate_mean(
+    mean: &mut DVector<f64>,
+    cov: &DMatrix<f64>,
+    set: &ConstraintSet,
+    skip: f64,
+    ws: &mut TruncationWorkspace,
+    acted: &mut Vec<ActedConstraint>,
+) -> Result<()> {
+    let d = set.dim();
+    check_sizes(mean, cov, d)?;
+    if !(skip > 0.0) {
+        return Err(CoreError::InvalidParameter {
+            name: "skip".into(),
+            reason: "must be positive".into(),
+            value: skip,
+        });
+    }
+    acted.clear();
+    acted.reserve(set.len());
+    ws.cuts.clear();
+    ws.cuts.reserve(set.len() * d);
+    ws.shrink.clear();
+    ws.shrink.reserve(set.len());
+    ws.g.resize(d, 0.0);
+    let data = cov.as_slice();
+    for k in 0..set.len() {
+        let (cuts, shrink) = (&ws.cuts, &ws.shrink);
+        // Lower-triangle entry (r ≥ c) after the cuts so far, as the in-place downdate has it.
+        let entry = |r: usize, c: usize| -> f64 {
+            let mut v = data[c * d + r];
+            for (g, &w) in cuts.chunks_exact(d).zip(shrink) {
+                let cc = w * g[c];
+                if cc != 0.0 {
+                    v -= 0.0 + g[r] * cc;
+                }
+            }
+            v
+        };
+        let c = set.get(k);
+        let mut var = 0.0;
+        for (a, (&i, &ci)) in c.indices.iter().zip(c.coefficients).enumerate() {
+            var += ci * ci * entry(i, i);
+            for (&j, &cj) in c.indices[..a].iter().zip(c.coefficients) {
+                var += 2.0 * ci * cj * entry(i, j);
+            }
+        }
+        let sigma = var.max(0.0).sqrt();
+        let value = c.value(mean.as_slice());
+        let (alpha, beta) = ((c.lower - value) / sigma, (c.upper - value) / sigma);
+        if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) {
+            continue;
+        }
+        let m = truncnorm_moments(alpha, beta).ok_or_else(|| CoreError::Numerical {
+            stage: "truncation".into(),
+            reason: format!("constraint {:?}: no moments for α = {alpha}, β = {beta}", c.label),
+        })?;
+        let sigma = var.sqrt();
+        let mut g = std::mem::take(&mut ws.g);
+        g.fill(0.0);
+        for (&j, &cj) in c.indices.iter().zip(c.coefficients) {
+            // As `sym_column_axpy`: rows above j from row j, the rest from column j.
+            let v = cj / sigma;
+            for (i, o) in g.iter_mut().enumerate() {
+                *o += v * if i < j { entry(j, i) } else { entry(i, j) };
+            }
+        }
+        let v = m.variance.max(MIN_VARIANCE_RATIO);
+        for (mi, gi) in mean.iter_mut().zip(g.iter()) {
+            *mi += m.mean * gi;
+        }
+        ws.cuts.extend_from_slice(&g);
+        ws.shrink.push(1.0 - v);
+        ws.g = g;
+        acted.push(ActedConstraint { index: k, alpha, beta, nu: m.mean, variance_ratio: v });
     }
     Ok(())
 }

@@ -290,7 +290,7 @@ impl PyTracker {
     /// Covariance of the most probable hypothesis, shape (d, d).
     #[getter]
     fn cov<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
-        mat_out(py, self.inner.cov()).into_any()
+        mat_out(py, &self.inner.cov()).into_any()
     }
 
     /// The model (a copy).

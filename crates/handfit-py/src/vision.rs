@@ -295,7 +295,7 @@ impl PyCandidate {
 fn prediction_in(obj: &Bound<'_, PyAny>) -> PyResult<(DVector<f64>, DMatrix<f64>)> {
     if let Ok(t) = obj.cast::<PyTracker>() {
         let t = t.borrow();
-        return Ok((t.inner.mean().clone(), t.inner.cov().clone()));
+        return Ok((t.inner.mean().clone(), t.inner.cov()));
     }
     let (mean, cov): (Bound<'_, PyAny>, Bound<'_, PyAny>) = obj.extract().map_err(|_| {
         value_error("NotAnArray", "prediction: must be a Tracker or a pair (mean, cov) of arrays".to_string())

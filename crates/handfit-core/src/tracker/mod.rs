@@ -34,7 +34,9 @@ use crate::error::{CoreError, Result};
 use crate::layout::StateLayout;
 use crate::model::HandModel;
 use crate::observation::Observation;
-use crate::truncation::{truncate_sequential, truncate_violated, would_act, ActedConstraint, TruncationWorkspace};
+use crate::truncation::{
+    truncate_mean, truncate_sequential, truncate_violated, would_act, ActedConstraint, TruncationWorkspace,
+};
 
 pub use crate::gaussian::SYMMETRY_TOLERANCE;
 
@@ -57,7 +59,6 @@ pub struct Tracker {
     report: SplitSet,
     config: TrackerConfig,
     lin_mean: DVector<f64>,
-    lin_cov: DMatrix<f64>,
     scratch_acted: Vec<ActedConstraint>,
     hyps: Vec<Hypothesis>,
     spare: Vec<Hypothesis>,
@@ -86,7 +87,6 @@ impl Clone for Tracker {
             report: self.report.clone(),
             config: self.config,
             lin_mean: self.lin_mean.clone(),
-            lin_cov: self.lin_cov.clone(),
             scratch_acted: clone_with_capacity(&self.scratch_acted),
             hyps: clone_with_capacity(&self.hyps),
             spare: clone_with_capacity(&self.spare),
@@ -172,7 +172,6 @@ impl Tracker {
             report,
             config,
             lin_mean: DVector::zeros(d),
-            lin_cov: DMatrix::zeros(d, d),
             scratch_acted: Vec::new(),
             hyps,
             spare: Vec::new(),
@@ -216,10 +215,36 @@ impl Tracker {
     pub fn mean(&self) -> &DVector<f64> {
         self.hyps[0].reported_mean()
     }
-    /// Covariance of the most probable hypothesis (with the shape constraints applied).
-    #[allow(clippy::misnamed_getters)]
-    pub fn cov(&self) -> &DMatrix<f64> {
-        self.hyps[0].reported_cov()
+    /// Covariance of the most probable hypothesis (with the reporting constraints
+    /// applied), formed on demand: the per-frame loop keeps only the reported mean and the
+    /// cuts' masses, so [`advance`](Self::advance) never pays for this O(d²) copy and cut.
+    pub fn cov(&self) -> DMatrix<f64> {
+        self.reported_cov_of(&self.hyps[0])
+    }
+
+    /// The reported covariance of `h`: its recursive covariance cut by the reporting
+    /// constraints in place and in order (`finish` formed the same cuts' mean, bit for bit,
+    /// with [`truncate_mean`]).
+    fn reported_cov_of(&self, h: &Hypothesis) -> DMatrix<f64> {
+        let mut cov = h.cov.clone();
+        if h.out_same {
+            return cov;
+        }
+        let mut mean = h.mean.clone();
+        let cut = truncate_sequential(
+            &mut mean,
+            &mut cov,
+            &self.report.set,
+            self.config.skip,
+            &mut TruncationWorkspace::default(),
+            &mut Vec::new(),
+        );
+        // The same cuts already succeeded in `finish` (same operations on the same input);
+        // should one fail here all the same, the uncut covariance is the conservative answer.
+        if cut.is_err() {
+            cov.copy_from(&h.cov);
+        }
+        cov
     }
 
     /// Applies the reporting constraints (the shape-only ones, and with
@@ -236,10 +261,9 @@ impl Tracker {
             }
             h.out_same = false;
             h.out_mean.copy_from(&h.mean);
-            h.out_cov.copy_from(&h.cov);
-            truncate_sequential(
+            truncate_mean(
                 &mut h.out_mean,
-                &mut h.out_cov,
+                &h.cov,
                 &self.report.set,
                 self.config.skip,
                 &mut self.trunc_ws,
@@ -264,10 +288,9 @@ impl Tracker {
         if !would_act(&h.mean, &h.cov, &self.report.set, self.config.skip) {
             return Ok(());
         }
-        self.lin_cov.copy_from(&h.cov);
-        truncate_sequential(
+        truncate_mean(
             &mut self.lin_mean,
-            &mut self.lin_cov,
+            &h.cov,
             &self.report.set,
             self.config.skip,
             &mut self.trunc_ws,
@@ -380,8 +403,8 @@ impl Tracker {
     /// step's diagnostics.
     pub fn estimate(&self) -> Estimate {
         let best = &self.hyps[0];
-        let (scale, scale_std, scale_free) =
-            estimate::scale_quantities(&self.layout, best.reported_mean(), best.reported_cov());
+        let best_cov = self.reported_cov_of(best);
+        let (scale, scale_std, scale_free) = estimate::scale_quantities(&self.layout, best.reported_mean(), &best_cov);
         let top = best.log_weight + best.log_z_static;
         let total: f64 = self.hyps.iter().map(|h| (h.log_weight + h.log_z_static - top).exp()).sum();
         let hypotheses = self
@@ -391,14 +414,14 @@ impl Tracker {
                 id: h.id,
                 weight: (h.log_weight + h.log_z_static - top).exp() / total,
                 mean: h.reported_mean().clone(),
-                cov: h.reported_cov().clone(),
+                cov: self.reported_cov_of(h),
             })
             .collect();
         Estimate {
             frame: self.frame,
             layout: self.layout,
             mean: best.reported_mean().clone(),
-            cov: best.reported_cov().clone(),
+            cov: best_cov,
             scale,
             scale_std,
             scale_free,

@@ -16,10 +16,10 @@ pub(crate) struct Hypothesis {
     pub prior_cov: DMatrix<f64>,
     pub acted: Vec<ActedConstraint>,
     pub acted_after: Vec<ActedConstraint>,
-    /// The reported belief (shape constraints applied), valid unless `out_same`.
+    /// The reported mean (reporting constraints applied), valid unless `out_same`; the
+    /// reported covariance is formed on demand (`Tracker::cov`, `Tracker::estimate`).
     pub out_mean: DVector<f64>,
-    pub out_cov: DMatrix<f64>,
-    /// No shape constraint acted: the reported belief is the recursion's (no copy made).
+    /// No reporting constraint acted: the reported belief is the recursion's (no copy made).
     pub out_same: bool,
     pub acted_static: Vec<ActedConstraint>,
     pub log_z_static: f64,
@@ -48,7 +48,6 @@ impl Clone for Hypothesis {
             acted: clone_with_capacity(&self.acted),
             acted_after: clone_with_capacity(&self.acted_after),
             out_mean: self.out_mean.clone(),
-            out_cov: self.out_cov.clone(),
             out_same: self.out_same,
             acted_static: clone_with_capacity(&self.acted_static),
             log_z_static: self.log_z_static,
@@ -68,21 +67,12 @@ impl Hypothesis {
             &self.out_mean
         }
     }
-    /// Covariance of the reported belief.
-    pub(crate) fn reported_cov(&self) -> &DMatrix<f64> {
-        if self.out_same {
-            &self.cov
-        } else {
-            &self.out_cov
-        }
-    }
 
     pub(crate) fn new(id: u64, mean: DVector<f64>, cov: DMatrix<f64>) -> Self {
         Hypothesis {
             id,
             log_weight: 0.0,
             out_mean: mean.clone(),
-            out_cov: cov.clone(),
             out_same: false,
             prior_mean: mean.clone(),
             prior_cov: cov.clone(),
@@ -106,7 +96,6 @@ impl Hypothesis {
         self.acted.clone_from(&other.acted);
         self.acted_after.clear();
         self.out_mean.copy_from(&other.out_mean);
-        self.out_cov.copy_from(&other.out_cov);
         self.out_same = other.out_same;
         self.acted_static.clone_from(&other.acted_static);
         self.log_z_static = other.log_z_static;

@@ -179,3 +179,28 @@ fn bad_inputs() {
     assert!(matches!(truncate_gaussian(&m, &c, &set, 3.0), Err(CoreError::DimensionMismatch { .. })));
     assert!(matches!(truncate_gaussian(&DVector::zeros(3), &c, &set, 0.0), Err(CoreError::InvalidParameter { .. })));
 }
+
+#[test]
+fn mean_only_truncation_is_bit_identical_to_the_sequential_mean() {
+    // The tracker's linearisation point and reported mean come from `truncate_mean`; the
+    // vision loop downstream is chaotic, so they must equal `truncate_sequential`'s bit for
+    // bit, through many successive cuts on overlapping entries.
+    let mut rng = StdRng::seed_from_u64(31);
+    let mut ws = TruncationWorkspace::default();
+    let (mut acted_a, mut acted_b) = (Vec::new(), Vec::new());
+    let mut cuts = 0;
+    for case in 0..80 {
+        let d = rng.random_range(2..14);
+        let mean = DVector::from_fn(d, |_, _| rng.sample::<f64, _>(StandardNormal));
+        let cov = random_spd(d, &mut rng);
+        let set = random_set(d, rng.random_range(1..10), &mut rng);
+        let (mut m1, mut c1) = (mean.clone(), cov.clone());
+        truncate_sequential(&mut m1, &mut c1, &set, DEFAULT_SKIP, &mut ws, &mut acted_a).unwrap();
+        let mut m2 = mean.clone();
+        truncate_mean(&mut m2, &cov, &set, DEFAULT_SKIP, &mut ws, &mut acted_b).unwrap();
+        assert_eq!(m1, m2, "case {case}");
+        assert_eq!(acted_a, acted_b, "case {case}");
+        cuts += acted_a.len();
+    }
+    assert!(cuts > 150, "the cases must exercise many successive cuts ({cuts})");
+}
