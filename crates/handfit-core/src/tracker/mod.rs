@@ -410,11 +410,12 @@ impl Tracker {
         let hypotheses = self
             .hyps
             .iter()
-            .map(|h| HypothesisSummary {
+            .enumerate()
+            .map(|(i, h)| HypothesisSummary {
                 id: h.id,
                 weight: (h.log_weight + h.log_z_static - top).exp() / total,
                 mean: h.reported_mean().clone(),
-                cov: self.reported_cov_of(h),
+                cov: if i == 0 { best_cov.clone() } else { self.reported_cov_of(h) },
             })
             .collect();
         Estimate {
