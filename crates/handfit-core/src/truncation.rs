@@ -9,7 +9,7 @@
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 
-use crate::constraints::ConstraintSet;
+use crate::constraints::{ConstraintRef, ConstraintSet};
 use crate::error::{CoreError, Result};
 use crate::truncnorm::truncnorm_moments;
 
@@ -53,11 +53,7 @@ pub struct TruncationWorkspace {
 
 impl Clone for TruncationWorkspace {
     fn clone(&self) -> Self {
-        let keep = |v: &Vec<f64>| {
-            let mut out = Vec::with_capacity(v.capacity());
-            out.extend_from_slice(v);
-            out
-        };
+        use crate::tracker::clone_with_capacity as keep;
         TruncationWorkspace { g: keep(&self.g), cuts: keep(&self.cuts), shrink: keep(&self.shrink) }
     }
 }
@@ -65,17 +61,41 @@ impl Clone for TruncationWorkspace {
 /// Normalised bounds (α, β) of constraint `k` under N(mean, cov), and σ.
 #[inline]
 fn normalised_bounds(set: &ConstraintSet, k: usize, mean: &[f64], cov: &DMatrix<f64>) -> (f64, f64, f64) {
-    let c = set.get(k);
+    form_bounds(&set.get(k), mean, |i, j| cov[(i, j)])
+}
+
+/// (α, β, φᵀQφ) of constraint `c` with `entry(i, j)` giving the lower-triangle entry
+/// `Q[i, j]` (i ≥ j) of the covariance.
+#[inline]
+fn form_bounds(c: &ConstraintRef<'_>, mean: &[f64], entry: impl Fn(usize, usize) -> f64) -> (f64, f64, f64) {
     let mut var = 0.0;
     for (a, (&i, &ci)) in c.indices.iter().zip(c.coefficients).enumerate() {
-        var += ci * ci * cov[(i, i)];
+        var += ci * ci * entry(i, i);
         for (&j, &cj) in c.indices[..a].iter().zip(c.coefficients) {
-            var += 2.0 * ci * cj * cov[(i, j)];
+            var += 2.0 * ci * cj * entry(i, j);
         }
     }
     let sigma = var.max(0.0).sqrt();
     let value = c.value(mean);
     ((c.lower - value) / sigma, (c.upper - value) / sigma, var)
+}
+
+/// `skip` must be positive (and not NaN).
+fn check_skip(skip: f64) -> Result<()> {
+    if skip > 0.0 {
+        Ok(())
+    } else {
+        Err(CoreError::InvalidParameter { name: "skip".into(), reason: "must be positive".into(), value: skip })
+    }
+}
+
+/// The truncated standard normal's moments on [α, β] for constraint `label`, or the
+/// numerical error that none are left.
+fn moments(label: &str, alpha: f64, beta: f64) -> Result<crate::truncnorm::TruncMoments> {
+    truncnorm_moments(alpha, beta).ok_or_else(|| CoreError::Numerical {
+        stage: "truncation".into(),
+        reason: format!("constraint {label:?}: no moments for α = {alpha}, β = {beta}"),
+    })
 }
 
 /// Whether a constraint with normalised bounds (α, β) is far on every bounded side.
@@ -140,13 +160,7 @@ fn truncate_with(
 ) -> Result<()> {
     let d = set.dim();
     check_sizes(mean, cov, d)?;
-    if !(skip > 0.0) {
-        return Err(CoreError::InvalidParameter {
-            name: "skip".into(),
-            reason: "must be positive".into(),
-            value: skip,
-        });
-    }
+    check_skip(skip)?;
     acted.clear();
     // Room for every constraint at once, so later frames never grow the list.
     acted.reserve(set.len());
@@ -156,10 +170,7 @@ fn truncate_with(
         if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) || (violated_only && alpha <= 0.0 && beta >= 0.0) {
             continue;
         }
-        let m = truncnorm_moments(alpha, beta).ok_or_else(|| CoreError::Numerical {
-            stage: "truncation".into(),
-            reason: format!("constraint {:?}: no moments for α = {alpha}, β = {beta}", set.get(k).label),
-        })?;
+        let m = moments(set.get(k).label, alpha, beta)?;
         let sigma = var.sqrt();
         let c = set.get(k);
         let g = &mut ws.g;
@@ -203,13 +214,7 @@ pub fn truncate_mean(
 ) -> Result<()> {
     let d = set.dim();
     check_sizes(mean, cov, d)?;
-    if !(skip > 0.0) {
-        return Err(CoreError::InvalidParameter {
-            name: "skip".into(),
-            reason: "must be positive".into(),
-            value: skip,
-        });
-    }
+    check_skip(skip)?;
     acted.clear();
     acted.reserve(set.len());
     ws.cuts.clear();
@@ -232,25 +237,13 @@ pub fn truncate_mean(
             v
         };
         let c = set.get(k);
-        let mut var = 0.0;
-        for (a, (&i, &ci)) in c.indices.iter().zip(c.coefficients).enumerate() {
-            var += ci * ci * entry(i, i);
-            for (&j, &cj) in c.indices[..a].iter().zip(c.coefficients) {
-                var += 2.0 * ci * cj * entry(i, j);
-            }
-        }
-        let sigma = var.max(0.0).sqrt();
-        let value = c.value(mean.as_slice());
-        let (alpha, beta) = ((c.lower - value) / sigma, (c.upper - value) / sigma);
+        let (alpha, beta, var) = form_bounds(&c, mean.as_slice(), entry);
         if var <= MIN_FORM_VARIANCE || is_far(alpha, beta, skip) {
             continue;
         }
-        let m = truncnorm_moments(alpha, beta).ok_or_else(|| CoreError::Numerical {
-            stage: "truncation".into(),
-            reason: format!("constraint {:?}: no moments for α = {alpha}, β = {beta}", c.label),
-        })?;
+        let m = moments(c.label, alpha, beta)?;
         let sigma = var.sqrt();
-        let mut g = std::mem::take(&mut ws.g);
+        let g = &mut ws.g;
         g.fill(0.0);
         for (&j, &cj) in c.indices.iter().zip(c.coefficients) {
             // As `sym_column_axpy`: rows above j from row j, the rest from column j.
@@ -263,9 +256,8 @@ pub fn truncate_mean(
         for (mi, gi) in mean.iter_mut().zip(g.iter()) {
             *mi += m.mean * gi;
         }
-        ws.cuts.extend_from_slice(&g);
+        ws.cuts.extend_from_slice(g);
         ws.shrink.push(1.0 - v);
-        ws.g = g;
         acted.push(ActedConstraint { index: k, alpha, beta, nu: m.mean, variance_ratio: v });
     }
     Ok(())

@@ -6,7 +6,6 @@ use super::{fixed_scale, update, Hypothesis, HypothesisEvent, LimitFeedback, Tra
 use crate::error::Result;
 use crate::model::HandModel;
 use crate::observation::Observation;
-use crate::truncation::{truncate_sequential, truncate_violated};
 
 /// The most ambiguous observed segment of a hypothesis, if any is below `threshold`.
 fn most_ambiguous(model: &HandModel, x: &[f64], obs: &Observation, threshold: f64) -> Option<SegmentAmbiguity> {
@@ -121,28 +120,16 @@ impl Tracker {
             for h in &mut self.hyps {
                 // Survivors are cut like predictions: every frame by `every`, and by the
                 // constraints their mean violates.
-                truncate_sequential(
-                    &mut h.mean,
-                    &mut h.cov,
-                    &self.every.set,
+                let violated = (cfg.pose_limits == LimitFeedback::WhenViolated).then_some(&self.violated);
+                super::cut_recursion(
+                    h,
+                    true,
+                    &self.every,
+                    violated,
                     cfg.skip,
                     &mut self.trunc_ws,
-                    &mut h.acted_after,
+                    &mut self.scratch_acted,
                 )?;
-                self.every.renumber(&mut h.acted_after);
-                if cfg.pose_limits == LimitFeedback::WhenViolated {
-                    truncate_violated(
-                        &mut h.mean,
-                        &mut h.cov,
-                        &self.violated.set,
-                        cfg.skip,
-                        &mut self.trunc_ws,
-                        &mut self.scratch_acted,
-                    )?;
-                    self.violated.renumber(&mut self.scratch_acted);
-                    h.acted_after.reserve(self.constraints.len());
-                    h.acted_after.extend_from_slice(&self.scratch_acted);
-                }
                 for a in &h.acted_after {
                     h.log_weight += crate::truncnorm::log_normal_mass(a.alpha, a.beta);
                 }

@@ -328,26 +328,15 @@ impl Tracker {
     fn truncate_inner(&mut self) -> Result<()> {
         let single = self.hyps.len() == 1;
         for h in &mut self.hyps {
-            truncate_sequential(
-                &mut h.mean,
-                &mut h.cov,
-                &self.every.set,
-                self.config.skip,
-                &mut self.trunc_ws,
-                &mut h.acted,
-            )?;
-            self.every.renumber(&mut h.acted);
-            truncate_violated(
-                &mut h.mean,
-                &mut h.cov,
-                &self.violated.set,
+            cut_recursion(
+                h,
+                false,
+                &self.every,
+                Some(&self.violated),
                 self.config.skip,
                 &mut self.trunc_ws,
                 &mut self.scratch_acted,
             )?;
-            self.violated.renumber(&mut self.scratch_acted);
-            h.acted.reserve(self.constraints.len());
-            h.acted.extend_from_slice(&self.scratch_acted);
             // Weights only matter relative to other hypotheses (a spawned child starts from its
             // parent's weight), so with one hypothesis the constraint masses are not needed.
             if single {
@@ -500,6 +489,32 @@ impl Tracker {
         self.events.clear();
         self.finish()
     }
+}
+
+/// Cuts a hypothesis' recursive belief: every time by `every`, then (if given) by the
+/// constraints of `violated` its mean violates. The cuts that acted, in the user's
+/// numbering, go to `h.acted` (a prediction's) or `h.acted_after` (a survivor's, `after`).
+#[allow(clippy::too_many_arguments)] // disjoint fields of the tracker, borrowed separately
+fn cut_recursion(
+    h: &mut Hypothesis,
+    after: bool,
+    every: &SplitSet,
+    violated: Option<&SplitSet>,
+    skip: f64,
+    ws: &mut TruncationWorkspace,
+    scratch: &mut Vec<ActedConstraint>,
+) -> Result<()> {
+    let acted = if after { &mut h.acted_after } else { &mut h.acted };
+    truncate_sequential(&mut h.mean, &mut h.cov, &every.set, skip, ws, acted)?;
+    every.renumber(acted);
+    if let Some(violated) = violated {
+        truncate_violated(&mut h.mean, &mut h.cov, &violated.set, skip, ws, scratch)?;
+        violated.renumber(scratch);
+        // Room for every constraint, so later frames never grow the list.
+        acted.reserve(every.set.len() + violated.set.len());
+        acted.extend_from_slice(scratch);
+    }
+    Ok(())
 }
 
 fn copy_observation(dst: &mut Observation, src: &Observation) {
