@@ -456,4 +456,5 @@ def track_pngs(
     obs_noise: Optional[ObsNoise] = None,
     process_noise: Optional[ProcessNoise] = None,
     max_hypotheses: int = 4,
+    recover_below: float = 0.6,
 ) -> List[Estimate]: ...

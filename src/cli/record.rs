@@ -148,6 +148,10 @@ pub struct TrackRecord {
     pub observed: ObservedRecord,
     /// True when no hand was found: the estimate is a pure prediction.
     pub no_hand: bool,
+    /// True when the track was lost at this frame and restarted from a search of it
+    /// (the vision pipeline's recovery); absent in records of older versions.
+    #[serde(default)]
+    pub reinitialised: bool,
     /// Stage timings.
     pub timing_us: TimingRecord,
 }
@@ -160,6 +164,7 @@ impl TrackRecord {
         est: &Estimate,
         obs: &Observation,
         no_hand: bool,
+        reinitialised: bool,
         timing_us: TimingRecord,
     ) -> Self {
         let l = &est.layout;
@@ -177,6 +182,7 @@ impl TrackRecord {
                 .collect(),
             observed: ObservedRecord::from_observation(obs, l.fingers()),
             no_hand,
+            reinitialised,
             timing_us,
         }
     }

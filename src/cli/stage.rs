@@ -29,6 +29,8 @@ pub struct StageOutput {
     pub no_hand: bool,
     /// Why no hand was found (the vision stage's message), if so.
     pub no_hand_reason: Option<String>,
+    /// The track was lost and restarted from a search of this frame.
+    pub reinitialised: bool,
     /// Stage timings.
     pub timing: TimingRecord,
 }
@@ -53,15 +55,18 @@ fn micros(d: Duration) -> u64 {
 
 impl FrameStage {
     /// A stage for `model` on frames of `size`; `prior` is the initial belief, or `None` to
-    /// let the pipeline make it from the first frame with a hand.
+    /// let the pipeline make it from the first frame with a hand; `recover_below` is the
+    /// pipeline's track-loss IoU (`RecoveryConfig::min_iou`).
     pub fn new(
         model: &HandModel,
         constraints: &ConstraintSet,
         tracker: TrackerConfig,
+        recover_below: f64,
         size: (u32, u32),
         prior: Option<(DVector<f64>, DMatrix<f64>)>,
     ) -> Result<Self> {
-        let config = PipelineConfig { tracker, ..PipelineConfig::default() };
+        let mut config = PipelineConfig { tracker, ..PipelineConfig::default() };
+        config.recovery.min_iou = recover_below;
         let pipeline = match prior {
             Some((mean, cov)) => Pipeline::with_prior(model.clone(), constraints.clone(), mean, cov, config.clone()),
             None => Pipeline::new(model.clone(), constraints.clone(), config.clone()),
@@ -105,6 +110,7 @@ impl FrameStage {
                     observation: r.observation,
                     no_hand: false,
                     no_hand_reason: None,
+                    reinitialised: r.reinitialised,
                     timing,
                 })
             }
@@ -117,6 +123,7 @@ impl FrameStage {
                     observation: Observation::empty(),
                     no_hand: true,
                     no_hand_reason: Some(e.to_string()),
+                    reinitialised: false,
                     timing,
                 })
             }
@@ -130,6 +137,7 @@ impl FrameStage {
                     observation: Observation::empty(),
                     no_hand: true,
                     no_hand_reason: Some(e.to_string()),
+                    reinitialised: false,
                     timing: TimingRecord::default(),
                 })
             }

@@ -82,6 +82,11 @@ pub struct TrackArgs {
     /// or `every-frame` (the paper's: cut every prediction).
     #[arg(long, default_value = "when-violated", value_parser = ["when-violated", "every-frame"])]
     pub pose_limits: String,
+    /// Track-loss recovery: when the rough stage's best match of the prediction overlaps
+    /// the silhouette by less than this IoU, the tracker restarts from a search of the
+    /// frame, as at the first frame (0 disables; a followed hand matches with 0.83–0.95).
+    #[arg(long, default_value_t = 0.6, value_name = "IOU")]
+    pub recover_below: f64,
 }
 
 fn default_out(inputs: &[PathBuf]) -> PathBuf {
@@ -180,21 +185,26 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         ..TrackerConfig::default()
     };
     let prior = init_prior(args, &model, &cons, size)?;
-    let mut stage = FrameStage::new(&model, &cons, config, size, prior).map_err(|e| match &args.init {
-        Some(p) => anyhow!("{}: {e}", p.display()),
-        None => e,
-    })?;
+    let mut stage =
+        FrameStage::new(&model, &cons, config, args.recover_below, size, prior).map_err(|e| match &args.init {
+            Some(p) => anyhow!("{}: {e}", p.display()),
+            None => e,
+        })?;
     let bar = progress(frames.len());
     let started = Instant::now();
     let mut last = None;
     let mut no_hand_count = 0;
     for (i, path) in frames.iter().enumerate() {
-        let StageOutput { estimate: est, observation: obs, no_hand, no_hand_reason, timing } = stage.process(path)?;
+        let StageOutput { estimate: est, observation: obs, no_hand, no_hand_reason, reinitialised, timing } =
+            stage.process(path)?;
         if let Some(reason) = no_hand_reason {
             bar.suspend(|| eprintln!("note: {}: no hand found, prediction only ({reason})", path.display()));
         }
+        if reinitialised {
+            bar.suspend(|| eprintln!("note: {}: track lost, restarted from a search of this frame", path.display()));
+        }
         no_hand_count += usize::from(no_hand);
-        let rec = TrackRecord::new(i, path.display().to_string(), &est, &obs, no_hand, timing);
+        let rec = TrackRecord::new(i, path.display().to_string(), &est, &obs, no_hand, reinitialised, timing);
         if let Some(dir) = &args.overlay {
             let others: Vec<&[f64]> = est.hypotheses.iter().skip(1).map(|h| h.mean.as_slice()).collect();
             let name = path.file_name().map(PathBuf::from).unwrap_or_else(|| format!("frame_{i:04}.png").into());

@@ -413,3 +413,36 @@ fn track_accepts_both_pose_limit_modes_and_rejects_others() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("pose-limits"), "{}", stderr(&o));
 }
+
+#[test]
+fn track_recovers_from_an_initial_belief_that_misses_the_hand() {
+    let seq = copy_frames("two_finger", 3);
+    let init = seq.path().join("init.json");
+    std::fs::write(&init, r#"{"mean": {"tx": 20.0, "ty": 20.0}}"#).unwrap();
+    let go = |extra: &[&str]| {
+        let mut a = vec!["track", seq.path().to_str().unwrap(), "--out", "-", "--init", init.to_str().unwrap()];
+        a.extend_from_slice(extra);
+        run(&a)
+    };
+    let restarted = |o: &std::process::Output| -> Vec<bool> {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .map(|l| serde_json::from_str::<Value>(l).unwrap()["reinitialised"].as_bool().unwrap())
+            .collect()
+    };
+    // A belief in the image's corner overlaps nothing: the first frame restarts from a search.
+    let o = go(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = restarted(&o);
+    assert_eq!(r.len(), 3);
+    assert!(r[0], "frame 0 restarted: {r:?}");
+    assert!(stderr(&o).contains("track lost"), "{}", stderr(&o));
+    // Recovery off: never restarted.
+    let o = go(&["--recover-below", "0"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(restarted(&o).iter().all(|&x| !x));
+    // Outside [0, 1]: an error naming the setting.
+    let o = go(&["--recover-below", "1.5"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("recovery.min_iou"), "{}", stderr(&o));
+}

@@ -71,7 +71,10 @@ fn run(fixed_scale: bool, damage: Option<Degradation>, seed: u64) -> Outcome {
         fixed_scale: fixed_scale.then_some(motion.scale),
         ..TrackerConfig::default()
     };
-    let config = PipelineConfig { tracker, ..PipelineConfig::default() };
+    let mut config = PipelineConfig { tracker, ..PipelineConfig::default() };
+    if let Some(v) = std::env::var("E2E_MIN_IOU").ok().and_then(|s| s.parse().ok()) {
+        config.recovery.min_iou = v;
+    }
     let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, config).unwrap();
     let (mut last, mut truth) = (None, None);
     let (mut observed_tips, mut observed_axes) = (0, 0);
@@ -141,8 +144,10 @@ fn trace(result: &handfit::vision::pipeline::FrameResult, truth: &DVector<f64>) 
         .map(|(f, j)| format!("{:+.0}", (e.mean[l.theta(f, j)] - truth[l.theta(f, j)]).to_degrees()))
         .collect();
     println!(
-        "frame {:2} s {:+.3} t ({:+.1},{:+.1}) palm s·w/h/d {:+.1}/{:+.1}/{:+.1} sr [{}] th [{}] hyps {} corr {:?} | obs {}",
+        "frame {:2}{} iou {:.3} s {:+.3} t ({:+.1},{:+.1}) palm s·w/h/d {:+.1}/{:+.1}/{:+.1} sr [{}] th [{}] hyps {} corr {:?} | obs {}",
         result.frame,
+        if result.reinitialised { " RESTART" } else { "" },
+        result.rough.best().score,
         e.scale - s_true,
         e.mean[0] - truth[0],
         e.mean[1] - truth[1],
@@ -209,6 +214,27 @@ fn degraded_silhouettes_scale_fixed() {
     assert!(failures.is_empty(), "length errors above 3 px with the scale fixed (degraded): {failures:?}");
 }
 
+/// Seeds where the scale-free run once lost the hand for good (a single update doubled the
+/// scale and the constant-velocity model carried it on: worst |s·r| error 271, 225, 1059
+/// and 174 px at `c0ff763`, before the pipeline's track-loss recovery). With recovery each
+/// ends within 10 px (measured 3.83, 5.87, 10.72, 5.92 → bar 15 px, which a lost track
+/// misses by an order of magnitude).
+#[test]
+fn lost_tracks_are_recovered() {
+    let mut worst = Vec::new();
+    for seed in [3, 11, 32, 49] {
+        let o = run(false, None, seed);
+        let l = o.last.layout;
+        let s_true = scale_of(&l, &o.truth);
+        let w = lengths(l)
+            .map(|(name, i)| (o.last.scale_free_of(&name).unwrap().value - s_true * o.truth[i]).abs())
+            .fold(0.0, f64::max);
+        worst.push((seed, w));
+    }
+    println!("worst |s·r error| per seed: {worst:?}");
+    assert!(worst.iter().all(|&(_, w)| w < 15.0), "a lost track: {worst:?}");
+}
+
 /// The acceptance runs on other seeds: the largest |error| over the six lengths per seed
 /// (scale-free `s·r` with the scale free, `r` with it fixed).
 #[test]
@@ -246,6 +272,18 @@ fn other_seeds() {
         let within = v.iter().filter(|&&e| e <= 3.0).count();
         println!("{label}: median worst |error| {:.2} px, {within}/{} seeds within 3 px", v[v.len() / 2], v.len());
     }
+}
+
+/// One seed of [`other_seeds`], chosen by `E2E_SEED` (default 7), scale free unless
+/// `E2E_FIXED` is set; with `E2E_TRACE=1` one line per frame.
+#[test]
+#[ignore = "diagnostics"]
+fn one_seed() {
+    let seed = std::env::var("E2E_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(7);
+    let fixed = std::env::var_os("E2E_FIXED").is_some();
+    let outcome = run(fixed, None, seed);
+    let failures = check(&outcome, fixed, if fixed { "scale fixed" } else { "scale free" });
+    println!("seed {seed}: {} lengths beyond 3 px: {failures:?}", failures.len());
 }
 
 /// The same motion and tracker on the simulator's own noisy records (no vision): separates

@@ -171,6 +171,30 @@ def test_track_pngs_streams_files(model: handfit.HandModel, tmp_path: Path) -> N
     assert e.value.kind == "Io" and "missing.png" in str(e.value)
 
 
+def test_track_pngs_recovers_a_lost_track(model: handfit.HandModel, tmp_path: Path) -> None:
+    """A prior at 2.5x the scale and 40 px off misses the hand: with recovery (the default)
+    the pipeline restarts from a search of the frame and ends near the true scale; with
+    recover_below=0 it stays lost. A threshold outside [0, 1] is a ValueError."""
+    paths = []
+    for k in range(4):
+        mask = handfit.render_silhouette(model, upright_state(model, k), 320, 240, forearm=True)
+        paths.append(tmp_path / f"frame_{k:02}.png")
+        write_png(paths[-1], mask)
+    cons = handfit.Constraints.paper_table1()
+    off = upright_state(model)
+    q = slice(model.index("q0"), model.index("q3") + 1)
+    off[q] *= math.sqrt(2.5)
+    off[model.index("tx")] += 40.0
+    prior = handfit.RoughPrior().build(model, cons, off, handfit.paper_hand_shape(35.0))
+    recovered = handfit.track_pngs(paths, model, cons, prior=prior)
+    lost = handfit.track_pngs(paths, model, cons, prior=prior, recover_below=0.0)
+    ratio = lambda e: e.scale / 0.75  # noqa: E731
+    assert abs(ratio(recovered[-1]) - 1.0) < 0.3, ratio(recovered[-1])
+    assert abs(ratio(lost[-1]) - 1.0) > 2 * abs(ratio(recovered[-1]) - 1.0), (ratio(lost[-1]), ratio(recovered[-1]))
+    with pytest.raises(ValueError, match="recovery.min_iou"):
+        handfit.track_pngs(paths, model, cons, prior=prior, recover_below=1.5)
+
+
 @pytest.mark.parametrize(
     "name, error, kind",
     [

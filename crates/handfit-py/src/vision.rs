@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use handfit_core::tracker::{ObsNoise, ProcessNoise, TrackerConfig};
-use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig};
+use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig};
 use handfit_vision::render::{render_silhouette_with, RenderConfig};
 use handfit_vision::{
     features_from_mask, load_silhouette as load_mask, FeatureConfig, Features, Mask, MaskConfig, Side, WristSource,
@@ -359,6 +359,9 @@ pub fn observe(
 ///     obs_noise: Noise for entries without their own std (the vision gives every entry one).
 ///     process_noise: Process noise (default ProcessNoise()).
 ///     max_hypotheses: Most hypotheses kept.
+///     recover_below: Track-loss recovery: when the rough stage's best match of the
+///         prediction overlaps the silhouette by less than this IoU, the tracker restarts
+///         from a search of the frame, as at the first frame (default 0.6; 0 disables).
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.
@@ -372,9 +375,10 @@ pub fn observe(
     signature = (
         paths, model, constraints = None, *, prior = None, fixed_scale = None, obs_noise = None,
         process_noise = None, max_hypotheses = TrackerConfig::default().max_hypotheses,
+        recover_below = RecoveryConfig::default().min_iou,
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
-                      process_noise=None, max_hypotheses=4)"
+                      process_noise=None, max_hypotheses=4, recover_below=0.6)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(
@@ -387,6 +391,7 @@ pub fn track_pngs(
     obs_noise: Option<PyRef<'_, PyObsNoise>>,
     process_noise: Option<PyRef<'_, PyProcessNoise>>,
     max_hypotheses: usize,
+    recover_below: f64,
 ) -> PyResult<Vec<PyEstimate>> {
     use crate::errors::CoreResultExt;
     let set = match constraints {
@@ -404,7 +409,8 @@ pub fn track_pngs(
         max_hypotheses,
         ..TrackerConfig::default()
     };
-    let config = PipelineConfig { tracker, ..PipelineConfig::default() };
+    let config =
+        PipelineConfig { tracker, recovery: RecoveryConfig { min_iou: recover_below }, ..PipelineConfig::default() };
     let (m, s) = (model.inner.clone(), set.clone());
     let estimates = py.detach(|| pipeline::track_pngs(&paths, m, s, prior, config)).py_vision_err()?;
     Ok(estimates.into_iter().map(|e| PyEstimate::new(e, &set)).collect())

@@ -123,6 +123,31 @@ impl Default for InitConfig {
     }
 }
 
+/// Track-loss detection and recovery.
+///
+/// The rough stage matches candidates around the tracker's prediction; when even its best
+/// candidate overlaps the silhouette by less than `min_iou`, the prediction has left the
+/// hand (typically after one bad update, the constant-velocity model carries the scale or
+/// the pose away while few features are observed). The pipeline then searches the frame as
+/// it does the first one ([`InitConfig`]) and restarts the tracker from the result (pose
+/// and shape, as at the first frame) if it matches better than the lost prediction. A
+/// lost track's shape is not trusted: a run that lost the hand had also pushed palm_w to
+/// its bound. A given prior that misses the first frame is caught the same way.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecoveryConfig {
+    /// IoU of the rough stage's best candidate below which the track counts as lost
+    /// (default 0.6; 0 disables recovery). Measured on the rendered two-finger sequences
+    /// of the end-to-end tests, a followed hand matches with IoU 0.83–0.95.
+    pub min_iou: f64,
+}
+
+impl Default for RecoveryConfig {
+    fn default() -> Self {
+        RecoveryConfig { min_iou: 0.6 }
+    }
+}
+
 /// Settings of a [`Pipeline`].
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -133,8 +158,10 @@ pub struct PipelineConfig {
     pub observe: ObserveConfig,
     /// The tracker.
     pub tracker: TrackerConfig,
-    /// First-frame initialisation (when no prior is given).
+    /// First-frame initialisation (when no prior is given), also used to recover a lost track.
     pub init: InitConfig,
+    /// Track-loss detection and recovery.
+    pub recovery: RecoveryConfig,
 }
 
 /// Wall-clock time of each stage of one frame.
@@ -173,6 +200,9 @@ pub struct FrameResult {
     pub features: Features,
     /// Stage timings.
     pub timings: Timings,
+    /// The track was lost at this frame's prediction and the tracker restarted from a
+    /// search of this frame ([`RecoveryConfig`]).
+    pub reinitialised: bool,
 }
 
 /// A PNG given as a file or as bytes.
@@ -360,7 +390,8 @@ impl Pipeline {
         timings.features = t.elapsed();
 
         let t = Instant::now();
-        if self.tracker.is_none() {
+        let searched = self.tracker.is_none();
+        if searched {
             let (mean, cov) = self.initial_belief(mask, &features)?;
             let tracker = Tracker::new(
                 self.model.clone(),
@@ -383,12 +414,26 @@ impl Pipeline {
         let frame = self.frame;
         self.frame += 1;
 
-        let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
+        let tracker = self.tracker.as_ref().ok_or_else(no_tracker)?;
         let t = Instant::now();
-        let (mean, cov) = (tracker.mean().clone(), tracker.cov().clone());
-        let rough =
+        let (mean, cov) = (tracker.mean().clone(), tracker.cov());
+        let mut rough =
             rough_pose(mask, &features, &self.model, &mean, &cov, &self.config.observe.rough, &mut self.workspace)?;
+        let mut reinitialised = false;
+        if !searched && rough.best().score < self.config.recovery.min_iou {
+            let (search, restart) = self.search_frame(mask, &features, None)?;
+            if search.best().score > rough.best().score {
+                let (m, c) = restart;
+                let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
+                tracker.reset(m, c).map_err(|source| VisionError::Core { context: "pipeline: recovery", source })?;
+                let (m, c) = (tracker.mean().clone(), tracker.cov());
+                rough =
+                    rough_pose(mask, &features, &self.model, &m, &c, &self.config.observe.rough, &mut self.workspace)?;
+                reinitialised = true;
+            }
+        }
         timings.rough = t.elapsed();
+        let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
         let t = Instant::now();
         let observation =
             observation_from_features(mask, &features, &self.model, &rough, &self.config.observe.assemble)?;
@@ -398,13 +443,26 @@ impl Pipeline {
         let estimate = tracker.estimate();
         timings.update = t.elapsed();
         timings.total = start.elapsed();
-        Ok(FrameResult { frame, estimate, observation, rough, features, timings })
+        Ok(FrameResult { frame, estimate, observation, rough, features, timings, reinitialised })
     }
 
     /// The first frame's belief: a pose guessed from the features (wrist, direction, palm
     /// size) for each configured roll, refined by the rough stage with broad stds; the best
     /// match becomes the pose of a [`RoughPrior`] (shape from the constraints' ranges).
     fn initial_belief(&mut self, mask: &Mask, features: &Features) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        Ok(self.search_frame(mask, features, None)?.1)
+    }
+
+    /// The search of [`initial_belief`](Self::initial_belief), its shape starting from
+    /// `shape` when given (a lost track's) instead of the constraints' range centres: the
+    /// best rough match and the prior made around it.
+    #[allow(clippy::type_complexity)] // a pair of a result and a Gaussian, used once
+    fn search_frame(
+        &mut self,
+        mask: &Mask,
+        features: &Features,
+        shape: Option<&[f64]>,
+    ) -> Result<(RoughResult, (DVector<f64>, DMatrix<f64>))> {
         let layout = self.model.layout();
         let init = &self.config.init;
         let core = |source| VisionError::Core { context: "pipeline: first-frame prior", source };
@@ -413,8 +471,15 @@ impl Pipeline {
         let fallback: Vec<f64> = (0..layout.shape_dim()).map(|_| 50.0).collect();
         let mut q_unit = DVector::zeros(layout.dim());
         q_unit[layout.q(0)] = 1.0;
-        let (shape_mean, shape_cov) =
+        let (mut shape_mean, shape_cov) =
             RoughPrior::default().build(&self.model, &self.constraints, q_unit.as_slice(), &fallback).map_err(core)?;
+        if let Some(shape) = shape {
+            for (i, &v) in layout.shape().zip(shape) {
+                if v.is_finite() {
+                    shape_mean[i] = v;
+                }
+            }
+        }
         let (origin, toward) = match features.wrist {
             Some(w) => (w.point, w.direction),
             None => (features.palm.centre, nalgebra::Vector2::new(0.0, -1.0)),
@@ -466,7 +531,8 @@ impl Pipeline {
             ..RoughPrior::default()
         };
         let shape: Vec<f64> = pose.as_slice()[layout.shape()].to_vec();
-        prior.build(&self.model, &self.constraints, pose.as_slice(), &shape).map_err(core)
+        let belief = prior.build(&self.model, &self.constraints, pose.as_slice(), &shape).map_err(core)?;
+        Ok((best, belief))
     }
 }
 
@@ -488,6 +554,14 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
     config.observe.features.validate()?;
     config.observe.rough.validate()?;
     config.observe.assemble.validate()?;
+    let min_iou = config.recovery.min_iou;
+    if !(0.0..=1.0).contains(&min_iou) {
+        return Err(VisionError::InvalidConfig {
+            field: "recovery.min_iou",
+            value: min_iou.to_string(),
+            reason: "must be in [0, 1]",
+        });
+    }
     if config.init.rolls.is_empty() {
         return Err(VisionError::InvalidConfig {
             field: "init.rolls",

@@ -174,3 +174,49 @@ fn a_finger_without_protrusion_gets_its_axes_from_a_good_candidate_but_no_tip() 
     let bad = AssembleConfig { unmatched_finger_min_iou: Some(1.5), ..AssembleConfig::default() };
     assert!(observation_from_features(&frame.mask, &features, &model, &rough, &bad).is_err());
 }
+
+/// A prediction that has left the hand (here: a prior at 2.5× the scale and 40 px off) is
+/// detected by the rough stage's IoU and the tracker restarts from a search of the frame;
+/// with recovery off the same frames stay lost. A bad threshold is a config error.
+#[test]
+fn a_lost_track_is_detected_and_restarted_from_a_search() {
+    let (model, cons, seq) = sequence();
+    let l = model.layout();
+    let frame0 = seq.frame(0).expect("frame");
+    let (mut mean, cov) = prior(&model, &cons, &frame0.truth);
+    let k = 2.5f64.sqrt();
+    for i in l.quaternion() {
+        mean[i] *= k;
+    }
+    mean[l.tx()] += 40.0;
+    let run = |min_iou: f64| {
+        let mut config = PipelineConfig::default();
+        config.recovery.min_iou = min_iou;
+        let mut p =
+            Pipeline::with_prior(model.clone(), cons.clone(), mean.clone(), cov.clone(), config).expect("pipeline");
+        let mut out = Vec::new();
+        for k in 0..6 {
+            let frame = seq.frame(k).expect("frame");
+            let r = p.step_png(&png_from_mask(&frame.mask).expect("png")[..]).expect("step");
+            let s_true: f64 = l.quaternion().map(|i| frame.truth[i].powi(2)).sum();
+            out.push((r.reinitialised, r.rough.best().score, r.estimate.scale / s_true));
+        }
+        out
+    };
+    let on = run(0.6);
+    let off = run(0.0);
+    assert!(off.iter().all(|o| !o.0), "recovery off never restarts: {off:?}");
+    // The given prior misses frame 0 already (IoU 0.10 without recovery).
+    assert!(on[0].0 && off[0].1 < 0.3, "restarted at the first frame: {on:?} / {off:?}");
+    assert_eq!(on.iter().filter(|o| o.0).count(), 1, "one restart, then followed: {on:?}");
+    let (_, iou, ratio) = *on.last().expect("frames");
+    assert!(iou > 0.8 && (ratio - 1.0).abs() < 0.3, "after the restart IoU {iou:.3}, scale ratio {ratio:.3}: {on:?}");
+    let (_, iou_off, ratio_off) = *off.last().expect("frames");
+    assert!(iou_off < iou && (ratio_off - 1.0).abs() > (ratio - 1.0).abs(), "lost without recovery: {off:?}");
+    println!("with recovery {on:?}\nwithout {off:?}");
+
+    let mut bad = PipelineConfig::default();
+    bad.recovery.min_iou = 1.5;
+    let err = Pipeline::new(model.clone(), cons.clone(), bad).expect_err("min_iou 1.5");
+    assert!(err.to_string().contains("recovery.min_iou"), "{err}");
+}
