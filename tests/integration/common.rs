@@ -3,7 +3,7 @@
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
-use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, SimFrame, Simulator};
+use handfit::core::sim::{paper_hand_shape, ObservedEntries, RoughPrior, SimConfig, SimFrame, Simulator};
 use handfit::core::tracker::{Estimate, ObsNoise, ProcessNoise, Tracker, TrackerConfig};
 use nalgebra::DVector;
 use rand::rngs::StdRng;
@@ -41,6 +41,11 @@ pub struct Setup {
     pub config: TrackerConfig,
     /// Process noise of the filter (default [`process_noise`]).
     pub process_noise: ProcessNoise,
+    /// Entries the simulator observes (default: the paper's set).
+    pub observed: ObservedEntries,
+    /// Diagnostics: start the filter at the true shape with this std (px) and the scale fixed
+    /// at the truth, so that only the pose is estimated (`None`: the rough prior).
+    pub known_shape_std: Option<f64>,
 }
 
 impl Setup {
@@ -54,6 +59,8 @@ impl Setup {
             shape_from_prior: false,
             config: TrackerConfig::default(),
             process_noise: process_noise(),
+            observed: ObservedEntries::paper(),
+            known_shape_std: None,
         }
     }
 }
@@ -79,11 +86,22 @@ pub fn run(setup: &Setup) -> Run {
     } else {
         paper_hand_shape(setup.r03)
     };
-    let sim_cfg = SimConfig { seed: setup.seed, noise: TRUE_NOISE, ..SimConfig::default() };
+    let sim_cfg = SimConfig { seed: setup.seed, noise: TRUE_NOISE, observed: setup.observed, ..SimConfig::default() };
     let mut sim = Simulator::new(&model, &cons, &shape, sim_cfg).unwrap();
     let truth0 = sim.truth_at(0);
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i] + Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
+    }
+    let mut cov = cov;
+    if let Some(sd) = setup.known_shape_std {
+        for (n, i) in l.shape().enumerate() {
+            mean[i] = shape[n];
+            for j in 0..l.dim() {
+                cov[(i, j)] = 0.0;
+                cov[(j, i)] = 0.0;
+            }
+            cov[(i, i)] = sd * sd;
+        }
     }
     let mut config = setup.config;
     config.process_noise = setup.process_noise;

@@ -215,3 +215,183 @@ fn consistency_under_other_settings() {
     show("no huber", measure_with(20, 80, false, 1.0, |s| s.config.robust_threshold = None));
     show("fixed", measure(20, 80, true, 1.0));
 }
+
+#[test]
+#[ignore = "diagnostic: per-entry bias and squared normalised error of the shape block at the final frame"]
+fn per_entry_bias_and_spread() {
+    let frames = std::env::var("DIAG_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(80);
+    let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
+    let mut z = [0.0; 9];
+    let mut z2 = [0.0; 9];
+    let mut sfz = [0.0; 9];
+    let mut sfz2 = [0.0; 9];
+    let mut nees = Vec::new();
+    for seed in 0..seeds {
+        let mut s = Setup::paper(37.5, false);
+        s.seed = 1000 + seed;
+        s.frames = frames;
+        s.variance_factor = 1.0;
+        s.shape_from_prior = true;
+        let run = run(&s);
+        let l = run.tracker.layout();
+        let e = run.estimates.last().unwrap();
+        let t = run.truths.last().unwrap();
+        let st: f64 = l.quaternion().map(|q| t[q] * t[q]).sum();
+        let mut row = Vec::new();
+        for (n, i) in l.shape().enumerate() {
+            let zi = (e.mean[i] - t[i]) / e.cov[(i, i)].sqrt();
+            z[n] += zi;
+            z2[n] += zi * zi;
+            let sf = &e.scale_free[n];
+            let zs = (sf.value - st * t[i]) / sf.std;
+            sfz[n] += zs;
+            sfz2[n] += zs * zs;
+            row.push(format!("{zi:+.1}"));
+        }
+        let sh = l.shape();
+        let err = DVector::from_iterator(9, sh.clone().map(|i| e.mean[i] - t[i]));
+        let p = DMatrix::from_fn(9, 9, |a, b| e.cov[(sh.start + a, sh.start + b)]);
+        let v = p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY);
+        nees.push(v);
+        println!(
+            "seed {seed:2}: NEES {v:6.2} scale err {:+.4} (std {:.4}) z [{}]",
+            e.scale - st,
+            e.scale_std,
+            row.join(" ")
+        );
+    }
+    let n = seeds as f64;
+    println!("mean NEES {:.2}", nees.iter().sum::<f64>() / n);
+    let names = ["r_0_1", "r_0_2", "r_0_3", "r_1_1", "r_1_2", "r_1_3", "palm_w", "palm_h", "palm_d"];
+    for k in 0..9 {
+        println!(
+            "{:>7}: mean z {:+.2}  mean z² {:.2}   scale-free: mean z {:+.2} mean z² {:.2}",
+            names[k],
+            z[k] / n,
+            z2[k] / n,
+            sfz[k] / n,
+            sfz2[k] / n
+        );
+    }
+}
+
+#[test]
+#[ignore = "diagnostic: pose and velocity NEES per group over frames 10.. (env DIAG_SEEDS, DIAG_PN, DIAG_EKF, DIAG_ONE, DIAG_ALL, DIAG_ITERS, DIAG_HUBER, DIAG_KNOWN)"]
+fn pose_consistency() {
+    let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
+    let (mut sum_pose, mut sum_vel, mut count) = (0.0, 0.0, 0.0);
+    let mut group = [0.0; 6];
+    let mut per_theta = [0.0; 8];
+    let mut shape_nees = 0.0;
+    let mut abs_err = [0.0; 8];
+    for seed in 0..seeds {
+        let mut s = Setup::paper(37.5, false);
+        s.seed = 1000 + seed;
+        s.frames = 80;
+        s.variance_factor = 1.0;
+        s.shape_from_prior = true;
+        let f: f64 = std::env::var("DIAG_PN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
+        s.process_noise.translation *= f;
+        s.process_noise.quaternion *= f;
+        s.process_noise.angle *= f;
+        if std::env::var_os("DIAG_EKF").is_some() {
+            s.config.update = handfit::core::tracker::UpdateMethod::Ekf;
+        }
+        if std::env::var_os("DIAG_ONE").is_some() {
+            s.config.max_hypotheses = 1;
+        }
+        if std::env::var_os("DIAG_ALL").is_some() {
+            s.observed = handfit::core::sim::ObservedEntries::all();
+        }
+        if let Some(n) = std::env::var("DIAG_ITERS").ok().and_then(|v| v.parse().ok()) {
+            s.config.update = handfit::core::tracker::UpdateMethod::Iterated { max_iterations: n, tolerance: 0.001 };
+        }
+        if let Some(sd) = std::env::var("DIAG_KNOWN").ok().and_then(|v| v.parse().ok()) {
+            s.known_shape_std = Some(sd);
+            s.fixed_scale = true;
+        }
+        if let Some(k) = std::env::var("DIAG_HUBER").ok().and_then(|v| v.parse().ok()) {
+            s.config.robust_threshold = if k > 0.0 { Some(k) } else { None };
+        }
+        let run = run(&s);
+        let l = run.tracker.layout();
+        let e = run.estimates.last().unwrap();
+        let t = run.truths.last().unwrap();
+        let sh = l.shape();
+        let err = DVector::from_iterator(9, sh.clone().map(|i| e.mean[i] - t[i]));
+        let p = DMatrix::from_fn(9, 9, |a, b| e.cov[(sh.start + a, sh.start + b)]);
+        shape_nees += p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY);
+        for k in 10..80 {
+            let e = &run.estimates[k];
+            let t = &run.truths[k];
+            let block = |r: std::ops::Range<usize>| {
+                let n = r.len();
+                let err = DVector::from_iterator(n, r.clone().map(|i| e.mean[i] - t[i]));
+                let p = DMatrix::from_fn(n, n, |a, b| e.cov[(r.start + a, r.start + b)]);
+                p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY)
+            };
+            sum_pose += block(l.pose());
+            sum_vel += block(l.velocity());
+            let m = l.pose_dim();
+            group[0] += block(0..2) / 2.0;
+            group[1] += block(2..6) / 4.0;
+            group[2] += block(6..m) / (m - 6) as f64;
+            group[3] += block(m..m + 2) / 2.0;
+            group[4] += block(m + 2..m + 6) / 4.0;
+            group[5] += block(m + 6..2 * m) / (m - 6) as f64;
+            for (n, i) in (6..m).enumerate() {
+                per_theta[n] += (e.mean[i] - t[i]).powi(2) / e.cov[(i, i)];
+                let tr = (e.mean[i] - t[i]).abs();
+                if k >= 40 {
+                    abs_err[n] += tr;
+                }
+            }
+            count += 1.0;
+        }
+    }
+    println!("shape NEES (final frame, mean) {:.2}", shape_nees / seeds as f64);
+    println!("per joint z²: {:.2?}", per_theta.map(|v| v / count));
+    println!(
+        "per joint mean |err| (deg, frames 40..): {:.2?}",
+        abs_err.map(|v| (v / (count * 40.0 / 70.0)).to_degrees())
+    );
+    let m = LAYOUT_POSE_DIM as f64;
+    println!("pose NEES/dim {:.2}, velocity NEES/dim {:.2}", sum_pose / count / m, sum_vel / count / m);
+    println!(
+        "per dim: t {:.2} q {:.2} theta {:.2} | vt {:.2} vq {:.2} vtheta {:.2}",
+        group[0] / count,
+        group[1] / count,
+        group[2] / count,
+        group[3] / count,
+        group[4] / count,
+        group[5] / count
+    );
+}
+const LAYOUT_POSE_DIM: usize = handfit::core::layout::StateLayout::new(2).pose_dim();
+
+#[test]
+#[ignore = "diagnostic: one seed's trace of one joint angle (DIAG_SEED, DIAG_INDEX, DIAG_ALL)"]
+fn trace_one_angle() {
+    let seed: u64 = std::env::var("DIAG_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
+    let idx: usize = std::env::var("DIAG_INDEX").ok().and_then(|v| v.parse().ok()).unwrap_or(6);
+    let mut s = Setup::paper(37.5, false);
+    s.seed = 1000 + seed;
+    s.frames = 80;
+    s.variance_factor = 1.0;
+    s.shape_from_prior = true;
+    if std::env::var_os("DIAG_ALL").is_some() {
+        s.observed = handfit::core::sim::ObservedEntries::all();
+    }
+    let run = run(&s);
+    for (k, (e, t)) in run.estimates.iter().zip(&run.truths).enumerate() {
+        let sd = e.cov[(idx, idx)].sqrt();
+        println!(
+            "frame {k:2}: truth {:+7.2} mean {:+7.2} std {:5.2} z {:+6.2} hyps {}",
+            t[idx].to_degrees(),
+            e.mean[idx].to_degrees(),
+            sd.to_degrees(),
+            (e.mean[idx] - t[idx]) / sd,
+            e.hypotheses.len()
+        );
+    }
+}
