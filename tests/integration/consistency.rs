@@ -310,6 +310,9 @@ fn pose_consistency() {
             s.known_shape_std = Some(sd);
             s.fixed_scale = true;
         }
+        if let Some(a) = std::env::var("DIAG_AMB").ok().and_then(|v| v.parse().ok()) {
+            s.config.ambiguity_threshold = a;
+        }
         if let Some(k) = std::env::var("DIAG_HUBER").ok().and_then(|v| v.parse().ok()) {
             s.config.robust_threshold = if k > 0.0 { Some(k) } else { None };
         }
