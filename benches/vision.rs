@@ -197,7 +197,9 @@ fn tracked_frames() -> Vec<TrackedFrame> {
                 pipeline: pipeline.clone(),
             });
         }
-        pipeline.step_png(png.as_slice()).expect("pipeline step");
+        let result = pipeline.step_png(png.as_slice()).expect("pipeline step");
+        // The ids time steady-state frames: a track-loss restart (a full search) is not one.
+        assert!(!result.reinitialised, "frame {k} of the benchmark sequence restarted the track");
     }
     frames
 }
