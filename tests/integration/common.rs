@@ -46,6 +46,48 @@ pub struct Setup {
     /// Diagnostics: start the filter at the true shape with this std (px) and the scale fixed
     /// at the truth, so that only the pose is estimated (`None`: the rough prior).
     pub known_shape_std: Option<f64>,
+    /// Diagnostics: true and filter observation variance both multiplied by this (default 1).
+    pub noise_variance_scale: f64,
+    /// Diagnostics: which shape constraints of Table 1 the truth and the tracker obey
+    /// (`All`; the prior is always built from the whole table).
+    pub shape_constraints: ShapeConstraints,
+    /// Diagnostics: the true pose follows the filter's own constant-velocity model with its
+    /// process noise (white acceleration, drawn per frame; trajectories that leave the
+    /// constraints are redrawn), starting at rest at the simulator's first pose.
+    pub cv_truth: bool,
+}
+
+/// Which of Table 1's constraints on the shape are kept (diagnostics).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShapeConstraints {
+    /// The whole table.
+    All,
+    /// Single-entry bounds only (no couplings between lengths).
+    BoundsOnly,
+    /// None: only the pose constraints.
+    None,
+}
+
+fn filtered(cons: &ConstraintSet, l: &StateLayout, keep: ShapeConstraints) -> ConstraintSet {
+    let mut out = ConstraintSet::for_layout(l);
+    for c in cons.iter() {
+        let shape = c.indices.iter().any(|&i| i >= 2 * l.pose_dim());
+        let keep = match keep {
+            ShapeConstraints::All => true,
+            ShapeConstraints::BoundsOnly => !shape || c.indices.len() == 1,
+            ShapeConstraints::None => !shape,
+        };
+        if keep {
+            out.push(handfit::core::constraints::Constraint {
+                label: c.label.to_string(),
+                terms: c.terms().collect(),
+                lower: c.lower.is_finite().then_some(c.lower),
+                upper: c.upper.is_finite().then_some(c.upper),
+            })
+            .unwrap();
+        }
+    }
+    out
 }
 
 impl Setup {
@@ -61,6 +103,9 @@ impl Setup {
             process_noise: process_noise(),
             observed: ObservedEntries::paper(),
             known_shape_std: None,
+            noise_variance_scale: 1.0,
+            shape_constraints: ShapeConstraints::All,
+            cv_truth: false,
         }
     }
 }
@@ -73,6 +118,7 @@ pub fn run(setup: &Setup) -> Run {
     let prior_cfg = RoughPrior::default();
     let fallback = paper_hand_shape(setup.r03);
     let (mut mean, cov) = prior_cfg.build(&model, &cons, &vec![0.0; l.dim()], &fallback).unwrap();
+    let cons = filtered(&cons, &l, setup.shape_constraints);
     let shape: Vec<f64> = if setup.shape_from_prior {
         loop {
             let mut x = mean.clone();
@@ -86,7 +132,8 @@ pub fn run(setup: &Setup) -> Run {
     } else {
         paper_hand_shape(setup.r03)
     };
-    let sim_cfg = SimConfig { seed: setup.seed, noise: TRUE_NOISE, observed: setup.observed, ..SimConfig::default() };
+    let true_noise = TRUE_NOISE.scaled_variance(setup.noise_variance_scale);
+    let sim_cfg = SimConfig { seed: setup.seed, noise: true_noise, observed: setup.observed, ..SimConfig::default() };
     let mut sim = Simulator::new(&model, &cons, &shape, sim_cfg).unwrap();
     let truth0 = sim.truth_at(0);
     for i in l.pose().chain(l.velocity()) {
@@ -105,15 +152,56 @@ pub fn run(setup: &Setup) -> Run {
     }
     let mut config = setup.config;
     config.process_noise = setup.process_noise;
-    config.obs_noise = TRUE_NOISE.scaled_variance(setup.variance_factor);
+    config.obs_noise = true_noise.scaled_variance(setup.variance_factor);
     if setup.fixed_scale {
         config.fixed_scale = Some(sim_cfg.motion.scale);
+    }
+    let cv_truths = setup.cv_truth.then(|| {
+        let m = l.pose_dim();
+        let pn = setup.process_noise;
+        let std_of = |i: usize| {
+            if i < 2 {
+                pn.translation
+            } else if i < 6 {
+                pn.quaternion
+            } else {
+                pn.angle
+            }
+        };
+        'draw: loop {
+            let mut x = truth0.clone();
+            for i in l.velocity() {
+                x[i] = 0.0;
+            }
+            let mut out = vec![x.clone()];
+            for _ in 1..setup.frames {
+                for i in 0..m {
+                    let a = Normal::new(0.0, std_of(i)).unwrap().sample(&mut rng);
+                    x[i] += x[i + m] + 0.5 * a;
+                    x[i + m] += a;
+                }
+                if cons.max_violation(x.as_slice()) > 0.0 {
+                    continue 'draw;
+                }
+                out.push(x.clone());
+            }
+            break out;
+        }
+    });
+    if let Some(t) = &cv_truths {
+        for i in l.velocity() {
+            mean[i] = t[0][i] + Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
+        }
     }
     let mut tracker = Tracker::new(model, cons, mean, cov, config).unwrap();
     let mut estimates = Vec::new();
     let mut truths = Vec::new();
     for k in 0..setup.frames {
-        let SimFrame { truth, observation, .. } = sim.next_frame();
+        let SimFrame { mut truth, mut observation, .. } = sim.next_frame();
+        if let Some(t) = &cv_truths {
+            truth = t[k].clone();
+            observation = sim.observe(&truth);
+        }
         if k == 0 {
             tracker.update(&observation).unwrap();
             estimates.push(tracker.estimate());

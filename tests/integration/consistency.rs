@@ -122,7 +122,12 @@ fn coverage_by_frame_range() {
         let l = run.tracker.layout();
         for (b, &(a, z)) in ranges.iter().enumerate() {
             for k in a..z {
-                for i in l.shape() {
+                // DIAG_ENTRY = n: only the n-th shape entry (0..9, 6 = palm_w).
+                let only: Option<usize> = std::env::var("DIAG_ENTRY").ok().and_then(|v| v.parse().ok());
+                for (n, i) in l.shape().enumerate() {
+                    if only.is_some_and(|o| o != n) {
+                        continue;
+                    }
                     let (m, v) = (run.estimates[k].mean[i], run.estimates[k].cov[(i, i)]);
                     inside[b] += ((m - run.truths[k][i]).abs() <= 2.0 * v.sqrt()) as u8 as f64;
                     total[b] += 1.0;
@@ -276,13 +281,14 @@ fn per_entry_bias_and_spread() {
 }
 
 #[test]
-#[ignore = "diagnostic: pose and velocity NEES per group over frames 10.. (env DIAG_SEEDS, DIAG_PN, DIAG_EKF, DIAG_ONE, DIAG_ALL, DIAG_ITERS, DIAG_HUBER, DIAG_KNOWN)"]
+#[ignore = "diagnostic: pose and velocity NEES per group over frames 10.. (env DIAG_SEEDS, DIAG_PN, DIAG_EKF, DIAG_ONE, DIAG_ALL, DIAG_OBS=jjjjaaaa, DIAG_ITERS, DIAG_HUBER, DIAG_KNOWN, DIAG_NOISE, DIAG_AMB, DIAG_CV, DIAG_SHAPECONS=bounds|none)"]
 fn pose_consistency() {
     let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
     let (mut sum_pose, mut sum_vel, mut count) = (0.0, 0.0, 0.0);
     let mut group = [0.0; 6];
     let mut per_theta = [0.0; 8];
     let mut shape_nees = 0.0;
+    let (mut by_dist, mut by_dist_n) = ([0.0; 3], [0.0; 3]);
     let mut abs_err = [0.0; 8];
     for seed in 0..seeds {
         let mut s = Setup::paper(37.5, false);
@@ -303,12 +309,35 @@ fn pose_consistency() {
         if std::env::var_os("DIAG_ALL").is_some() {
             s.observed = handfit::core::sim::ObservedEntries::all();
         }
+        if let Ok(v) = std::env::var("DIAG_OBS") {
+            // Eight 0/1 flags: joints 0..3, axes 0..3 (wrist and palm lines stay on).
+            let f: Vec<bool> = v.chars().map(|c| c == '1').collect();
+            if f.len() == 8 {
+                s.observed.joints = [f[0], f[1], f[2], f[3]];
+                s.observed.axes = [f[4], f[5], f[6], f[7]];
+            }
+        }
         if let Some(n) = std::env::var("DIAG_ITERS").ok().and_then(|v| v.parse().ok()) {
             s.config.update = handfit::core::tracker::UpdateMethod::Iterated { max_iterations: n, tolerance: 0.001 };
         }
         if let Some(sd) = std::env::var("DIAG_KNOWN").ok().and_then(|v| v.parse().ok()) {
             s.known_shape_std = Some(sd);
             s.fixed_scale = true;
+        }
+        if let Some(v) = std::env::var("DIAG_NOISE").ok().and_then(|v| v.parse().ok()) {
+            s.noise_variance_scale = v;
+        }
+        if let Some(f) = std::env::var("DIAG_CV").ok().and_then(|v| v.parse::<f64>().ok()) {
+            // The truth follows the filter's own motion model, with process noise × f.
+            s.cv_truth = true;
+            s.process_noise.translation *= f;
+            s.process_noise.quaternion *= f;
+            s.process_noise.angle *= f;
+        }
+        match std::env::var("DIAG_SHAPECONS").as_deref() {
+            Ok("bounds") => s.shape_constraints = ShapeConstraints::BoundsOnly,
+            Ok("none") => s.shape_constraints = ShapeConstraints::None,
+            _ => {}
         }
         if let Some(a) = std::env::var("DIAG_AMB").ok().and_then(|v| v.parse().ok()) {
             s.config.ambiguity_threshold = a;
@@ -343,7 +372,27 @@ fn pose_consistency() {
             group[4] += block(m + 2..m + 6) / 4.0;
             group[5] += block(m + 6..2 * m) / (m - 6) as f64;
             for (n, i) in (6..m).enumerate() {
-                per_theta[n] += (e.mean[i] - t[i]).powi(2) / e.cov[(i, i)];
+                let z2 = (e.mean[i] - t[i]).powi(2) / e.cov[(i, i)];
+                let (lo, hi) = if n % 4 == 0 {
+                    if n == 0 {
+                        (-20f64, 0f64)
+                    } else {
+                        (0.0, 20.0)
+                    }
+                } else {
+                    (0.0, 90.0)
+                };
+                let dist = (t[i].to_degrees() - lo).min(hi - t[i].to_degrees());
+                let bin = if dist < 2.0 {
+                    0
+                } else if dist < 5.0 {
+                    1
+                } else {
+                    2
+                };
+                by_dist[bin] += z2;
+                by_dist_n[bin] += 1.0;
+                per_theta[n] += z2;
                 let tr = (e.mean[i] - t[i]).abs();
                 if k >= 40 {
                     abs_err[n] += tr;
@@ -353,6 +402,14 @@ fn pose_consistency() {
         }
     }
     println!("shape NEES (final frame, mean) {:.2}", shape_nees / seeds as f64);
+    println!(
+        "angle z² by the truth's distance to its nearest Table 1 bound: < 2° {:.2} ({:.0} %), 2–5° {:.2} ({:.0} %), ≥ 5° {:.2}",
+        by_dist[0] / by_dist_n[0],
+        100.0 * by_dist_n[0] / by_dist_n.iter().sum::<f64>(),
+        by_dist[1] / by_dist_n[1],
+        100.0 * by_dist_n[1] / by_dist_n.iter().sum::<f64>(),
+        by_dist[2] / by_dist_n[2]
+    );
     println!("per joint z²: {:.2?}", per_theta.map(|v| v / count));
     println!(
         "per joint mean |err| (deg, frames 40..): {:.2?}",
@@ -384,6 +441,17 @@ fn trace_one_angle() {
     s.shape_from_prior = true;
     if std::env::var_os("DIAG_ALL").is_some() {
         s.observed = handfit::core::sim::ObservedEntries::all();
+    }
+    if let Ok(v) = std::env::var("DIAG_OBS") {
+        let f: Vec<bool> = v.chars().map(|c| c == '1').collect();
+        if f.len() == 8 {
+            s.observed.joints = [f[0], f[1], f[2], f[3]];
+            s.observed.axes = [f[4], f[5], f[6], f[7]];
+        }
+    }
+    if let Some(sd) = std::env::var("DIAG_KNOWN").ok().and_then(|v| v.parse().ok()) {
+        s.known_shape_std = Some(sd);
+        s.fixed_scale = true;
     }
     let run = run(&s);
     for (k, (e, t)) in run.estimates.iter().zip(&run.truths).enumerate() {
