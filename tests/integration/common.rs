@@ -180,6 +180,15 @@ pub fn run(setup: &Setup) -> Run {
                     x[i] += x[i + m] + 0.5 * a;
                     x[i + m] += a;
                 }
+                if setup.fixed_scale {
+                    // Keep |q|² at the scale held fixed, and q̇ tangent to that sphere.
+                    let s0 = sim_cfg.motion.scale;
+                    let n2: f64 = l.quaternion().map(|i| x[i] * x[i]).sum();
+                    let k = (s0 / n2).sqrt();
+                    l.quaternion().for_each(|i| x[i] *= k);
+                    let dot: f64 = l.quaternion().map(|i| x[i] * x[i + m]).sum();
+                    l.quaternion().for_each(|i| x[i + m] -= dot / s0 * x[i]);
+                }
                 if cons.max_violation(x.as_slice()) > 0.0 {
                     continue 'draw;
                 }

@@ -281,7 +281,7 @@ fn per_entry_bias_and_spread() {
 }
 
 #[test]
-#[ignore = "diagnostic: pose and velocity NEES per group over frames 10.. (env DIAG_SEEDS, DIAG_PN, DIAG_EKF, DIAG_ONE, DIAG_ALL, DIAG_OBS=jjjjaaaa, DIAG_ITERS, DIAG_HUBER, DIAG_KNOWN, DIAG_NOISE, DIAG_AMB, DIAG_CV, DIAG_SHAPECONS=bounds|none)"]
+#[ignore = "diagnostic: pose and velocity NEES per group over frames 10.. (env DIAG_SEEDS, DIAG_PN, DIAG_EKF, DIAG_ONE, DIAG_ALL, DIAG_OBS=jjjjaaaa, DIAG_ITERS, DIAG_HUBER, DIAG_KNOWN, DIAG_NOISE, DIAG_AMB, DIAG_CV, DIAG_FIXED, DIAG_SHAPECONS=bounds|none)"]
 fn pose_consistency() {
     let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
     let (mut sum_pose, mut sum_vel, mut count) = (0.0, 0.0, 0.0);
@@ -333,6 +333,9 @@ fn pose_consistency() {
             s.process_noise.translation *= f;
             s.process_noise.quaternion *= f;
             s.process_noise.angle *= f;
+        }
+        if std::env::var_os("DIAG_FIXED").is_some() {
+            s.fixed_scale = true;
         }
         match std::env::var("DIAG_SHAPECONS").as_deref() {
             Ok("bounds") => s.shape_constraints = ShapeConstraints::BoundsOnly,
@@ -452,6 +455,12 @@ fn trace_one_angle() {
     if let Some(sd) = std::env::var("DIAG_KNOWN").ok().and_then(|v| v.parse().ok()) {
         s.known_shape_std = Some(sd);
         s.fixed_scale = true;
+    }
+    if let Some(f) = std::env::var("DIAG_CV").ok().and_then(|v| v.parse::<f64>().ok()) {
+        s.cv_truth = true;
+        s.process_noise.translation *= f;
+        s.process_noise.quaternion *= f;
+        s.process_noise.angle *= f;
     }
     let run = run(&s);
     for (k, (e, t)) in run.estimates.iter().zip(&run.truths).enumerate() {
