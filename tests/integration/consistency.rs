@@ -107,7 +107,7 @@ fn unobserved_palm_depth_keeps_an_honest_band() {
 }
 
 #[test]
-#[ignore = "diagnostic: coverage of the shape block by frame range"]
+#[ignore = "diagnostic: coverage of the shape block (or entry DIAG_ENTRY) by frame range, with the switches of diagnostic_switches"]
 fn coverage_by_frame_range() {
     let ranges = [(1usize, 5usize), (5, 20), (20, 40), (40, 80)];
     let mut inside = vec![0.0; ranges.len()];
@@ -118,6 +118,7 @@ fn coverage_by_frame_range() {
         s.frames = 80;
         s.variance_factor = 1.0;
         s.shape_from_prior = true;
+        diagnostic_switches(&mut s);
         let run = run(&s);
         let l = run.tracker.layout();
         for (b, &(a, z)) in ranges.iter().enumerate() {
@@ -222,7 +223,7 @@ fn consistency_under_other_settings() {
 }
 
 #[test]
-#[ignore = "diagnostic: per-entry bias and squared normalised error of the shape block at the final frame"]
+#[ignore = "diagnostic: per-entry bias and squared normalised error of the shape block at the final frame (DIAG_SEEDS, DIAG_FRAMES, and the switches of diagnostic_switches)"]
 fn per_entry_bias_and_spread() {
     let frames = std::env::var("DIAG_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(80);
     let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
@@ -237,6 +238,7 @@ fn per_entry_bias_and_spread() {
         s.frames = frames;
         s.variance_factor = 1.0;
         s.shape_from_prior = true;
+        diagnostic_switches(&mut s);
         let run = run(&s);
         let l = run.tracker.layout();
         let e = run.estimates.last().unwrap();
@@ -281,7 +283,7 @@ fn per_entry_bias_and_spread() {
 }
 
 #[test]
-#[ignore = "diagnostic: pose and velocity NEES per group over frames 10.. (env DIAG_SEEDS, DIAG_PN, DIAG_EKF, DIAG_ONE, DIAG_ALL, DIAG_OBS=jjjjaaaa, DIAG_ITERS, DIAG_HUBER, DIAG_KNOWN, DIAG_NOISE, DIAG_AMB, DIAG_CV, DIAG_FIXED, DIAG_SHAPECONS=bounds|none)"]
+#[ignore = "diagnostic: pose and velocity NEES per group over frames 10.. (env DIAG_SEEDS, and the switches of diagnostic_switches)"]
 fn pose_consistency() {
     let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
     let (mut sum_pose, mut sum_vel, mut count) = (0.0, 0.0, 0.0);
@@ -296,58 +298,7 @@ fn pose_consistency() {
         s.frames = 80;
         s.variance_factor = 1.0;
         s.shape_from_prior = true;
-        let f: f64 = std::env::var("DIAG_PN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
-        s.process_noise.translation *= f;
-        s.process_noise.quaternion *= f;
-        s.process_noise.angle *= f;
-        if std::env::var_os("DIAG_EKF").is_some() {
-            s.config.update = handfit::core::tracker::UpdateMethod::Ekf;
-        }
-        if std::env::var_os("DIAG_ONE").is_some() {
-            s.config.max_hypotheses = 1;
-        }
-        if std::env::var_os("DIAG_ALL").is_some() {
-            s.observed = handfit::core::sim::ObservedEntries::all();
-        }
-        if let Ok(v) = std::env::var("DIAG_OBS") {
-            // Eight 0/1 flags: joints 0..3, axes 0..3 (wrist and palm lines stay on).
-            let f: Vec<bool> = v.chars().map(|c| c == '1').collect();
-            if f.len() == 8 {
-                s.observed.joints = [f[0], f[1], f[2], f[3]];
-                s.observed.axes = [f[4], f[5], f[6], f[7]];
-            }
-        }
-        if let Some(n) = std::env::var("DIAG_ITERS").ok().and_then(|v| v.parse().ok()) {
-            s.config.update = handfit::core::tracker::UpdateMethod::Iterated { max_iterations: n, tolerance: 0.001 };
-        }
-        if let Some(sd) = std::env::var("DIAG_KNOWN").ok().and_then(|v| v.parse().ok()) {
-            s.known_shape_std = Some(sd);
-            s.fixed_scale = true;
-        }
-        if let Some(v) = std::env::var("DIAG_NOISE").ok().and_then(|v| v.parse().ok()) {
-            s.noise_variance_scale = v;
-        }
-        if let Some(f) = std::env::var("DIAG_CV").ok().and_then(|v| v.parse::<f64>().ok()) {
-            // The truth follows the filter's own motion model, with process noise × f.
-            s.cv_truth = true;
-            s.process_noise.translation *= f;
-            s.process_noise.quaternion *= f;
-            s.process_noise.angle *= f;
-        }
-        if std::env::var_os("DIAG_FIXED").is_some() {
-            s.fixed_scale = true;
-        }
-        match std::env::var("DIAG_SHAPECONS").as_deref() {
-            Ok("bounds") => s.shape_constraints = ShapeConstraints::BoundsOnly,
-            Ok("none") => s.shape_constraints = ShapeConstraints::None,
-            _ => {}
-        }
-        if let Some(a) = std::env::var("DIAG_AMB").ok().and_then(|v| v.parse().ok()) {
-            s.config.ambiguity_threshold = a;
-        }
-        if let Some(k) = std::env::var("DIAG_HUBER").ok().and_then(|v| v.parse().ok()) {
-            s.config.robust_threshold = if k > 0.0 { Some(k) } else { None };
-        }
+        diagnostic_switches(&mut s);
         let run = run(&s);
         let l = run.tracker.layout();
         let e = run.estimates.last().unwrap();
@@ -433,7 +384,7 @@ fn pose_consistency() {
 const LAYOUT_POSE_DIM: usize = handfit::core::layout::StateLayout::new(2).pose_dim();
 
 #[test]
-#[ignore = "diagnostic: one seed's trace of one joint angle (DIAG_SEED, DIAG_INDEX, DIAG_ALL)"]
+#[ignore = "diagnostic: one seed's trace of one state entry (DIAG_SEED, DIAG_INDEX, and the switches of diagnostic_switches)"]
 fn trace_one_angle() {
     let seed: u64 = std::env::var("DIAG_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
     let idx: usize = std::env::var("DIAG_INDEX").ok().and_then(|v| v.parse().ok()).unwrap_or(6);
@@ -442,26 +393,7 @@ fn trace_one_angle() {
     s.frames = 80;
     s.variance_factor = 1.0;
     s.shape_from_prior = true;
-    if std::env::var_os("DIAG_ALL").is_some() {
-        s.observed = handfit::core::sim::ObservedEntries::all();
-    }
-    if let Ok(v) = std::env::var("DIAG_OBS") {
-        let f: Vec<bool> = v.chars().map(|c| c == '1').collect();
-        if f.len() == 8 {
-            s.observed.joints = [f[0], f[1], f[2], f[3]];
-            s.observed.axes = [f[4], f[5], f[6], f[7]];
-        }
-    }
-    if let Some(sd) = std::env::var("DIAG_KNOWN").ok().and_then(|v| v.parse().ok()) {
-        s.known_shape_std = Some(sd);
-        s.fixed_scale = true;
-    }
-    if let Some(f) = std::env::var("DIAG_CV").ok().and_then(|v| v.parse::<f64>().ok()) {
-        s.cv_truth = true;
-        s.process_noise.translation *= f;
-        s.process_noise.quaternion *= f;
-        s.process_noise.angle *= f;
-    }
+    diagnostic_switches(&mut s);
     let run = run(&s);
     for (k, (e, t)) in run.estimates.iter().zip(&run.truths).enumerate() {
         let sd = e.cov[(idx, idx)].sqrt();
@@ -473,5 +405,73 @@ fn trace_one_angle() {
             (e.mean[idx] - t[idx]) / sd,
             e.hypotheses.len()
         );
+    }
+}
+
+/// The diagnostics' environment switches, applied to a setup:
+/// - `DIAG_PN=f`: the filter's pose process noise × f;
+/// - `DIAG_EKF`: one linearisation; `DIAG_ITERS=n`: n linearisations at tolerance 0.001;
+/// - `DIAG_ONE`: one hypothesis; `DIAG_AMB=a`: ambiguity threshold a;
+/// - `DIAG_HUBER=k`: Huber threshold k (0 = off);
+/// - `DIAG_ALL`: every entry observed; `DIAG_OBS=jjjjaaaa`: 0/1 flags for joints 0..3 and
+///   axes 0..3 (wrist and palm lines stay on);
+/// - `DIAG_KNOWN=sd`: start at the true shape with std sd, scale fixed;
+/// - `DIAG_NOISE=v`: true and filter observation variance × v;
+/// - `DIAG_CV=f`: the truth follows the filter's own constant-velocity model, with the
+///   process noise × f for both;
+/// - `DIAG_FIXED`: scale fixed;
+/// - `DIAG_SHAPECONS=bounds|none`: Table 1 without its shape couplings / shape constraints.
+fn diagnostic_switches(s: &mut Setup) {
+    let f: f64 = std::env::var("DIAG_PN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
+    s.process_noise.translation *= f;
+    s.process_noise.quaternion *= f;
+    s.process_noise.angle *= f;
+    if std::env::var_os("DIAG_EKF").is_some() {
+        s.config.update = handfit::core::tracker::UpdateMethod::Ekf;
+    }
+    if std::env::var_os("DIAG_ONE").is_some() {
+        s.config.max_hypotheses = 1;
+    }
+    if std::env::var_os("DIAG_ALL").is_some() {
+        s.observed = handfit::core::sim::ObservedEntries::all();
+    }
+    if let Ok(v) = std::env::var("DIAG_OBS") {
+        // Eight 0/1 flags: joints 0..3, axes 0..3 (wrist and palm lines stay on).
+        let f: Vec<bool> = v.chars().map(|c| c == '1').collect();
+        if f.len() == 8 {
+            s.observed.joints = [f[0], f[1], f[2], f[3]];
+            s.observed.axes = [f[4], f[5], f[6], f[7]];
+        }
+    }
+    if let Some(n) = std::env::var("DIAG_ITERS").ok().and_then(|v| v.parse().ok()) {
+        s.config.update = handfit::core::tracker::UpdateMethod::Iterated { max_iterations: n, tolerance: 0.001 };
+    }
+    if let Some(sd) = std::env::var("DIAG_KNOWN").ok().and_then(|v| v.parse().ok()) {
+        s.known_shape_std = Some(sd);
+        s.fixed_scale = true;
+    }
+    if let Some(v) = std::env::var("DIAG_NOISE").ok().and_then(|v| v.parse().ok()) {
+        s.noise_variance_scale = v;
+    }
+    if let Some(f) = std::env::var("DIAG_CV").ok().and_then(|v| v.parse::<f64>().ok()) {
+        // The truth follows the filter's own motion model, with process noise × f.
+        s.cv_truth = true;
+        s.process_noise.translation *= f;
+        s.process_noise.quaternion *= f;
+        s.process_noise.angle *= f;
+    }
+    if std::env::var_os("DIAG_FIXED").is_some() {
+        s.fixed_scale = true;
+    }
+    match std::env::var("DIAG_SHAPECONS").as_deref() {
+        Ok("bounds") => s.shape_constraints = ShapeConstraints::BoundsOnly,
+        Ok("none") => s.shape_constraints = ShapeConstraints::None,
+        _ => {}
+    }
+    if let Some(a) = std::env::var("DIAG_AMB").ok().and_then(|v| v.parse().ok()) {
+        s.config.ambiguity_threshold = a;
+    }
+    if let Some(k) = std::env::var("DIAG_HUBER").ok().and_then(|v| v.parse().ok()) {
+        s.config.robust_threshold = if k > 0.0 { Some(k) } else { None };
     }
 }
