@@ -395,13 +395,15 @@ fn trace_one_angle() {
     s.shape_from_prior = true;
     diagnostic_switches(&mut s);
     let run = run(&s);
+    // Angles in degrees, the rest in their own units.
+    let unit = if run.tracker.layout().is_angular(idx) { 1f64.to_degrees() } else { 1.0 };
     for (k, (e, t)) in run.estimates.iter().zip(&run.truths).enumerate() {
         let sd = e.cov[(idx, idx)].sqrt();
         println!(
             "frame {k:2}: truth {:+7.2} mean {:+7.2} std {:5.2} z {:+6.2} hyps {}",
-            t[idx].to_degrees(),
-            e.mean[idx].to_degrees(),
-            sd.to_degrees(),
+            t[idx] * unit,
+            e.mean[idx] * unit,
+            sd * unit,
             (e.mean[idx] - t[idx]) / sd,
             e.hypotheses.len()
         );
