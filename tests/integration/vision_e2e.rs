@@ -144,10 +144,12 @@ fn trace(result: &handfit::vision::pipeline::FrameResult, truth: &DVector<f64>) 
         .map(|(f, j)| format!("{:+.0}", (e.mean[l.theta(f, j)] - truth[l.theta(f, j)]).to_degrees()))
         .collect();
     println!(
-        "frame {:2}{} iou {:.3} s {:+.3} t ({:+.1},{:+.1}) palm s·w/h/d {:+.1}/{:+.1}/{:+.1} sr [{}] th [{}] hyps {} corr {:?} | obs {}",
+        "frame {:2}{} iou {:.3} nis {:.0}/{} s {:+.3} t ({:+.1},{:+.1}) palm s·w/h/d {:+.1}/{:+.1}/{:+.1} sr [{}] th [{}] hyps {} corr {:?} | obs {}",
         result.frame,
         if result.reinitialised { " RESTART" } else { "" },
         result.rough.best().score,
+        e.diagnostics.nis,
+        e.diagnostics.entries.len(),
         e.scale - s_true,
         e.mean[0] - truth[0],
         e.mean[1] - truth[1],
