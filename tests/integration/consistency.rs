@@ -292,6 +292,8 @@ fn pose_consistency() {
     let mut shape_nees = 0.0;
     let (mut by_dist, mut by_dist_n) = ([0.0; 3], [0.0; 3]);
     let mut abs_err = [0.0; 8];
+    let (mut iterations, mut at_cap, mut updates) = (0.0, 0.0, 0.0);
+    let mut cap = 0;
     for seed in 0..seeds {
         let mut s = Setup::paper(37.5, false);
         s.seed = 1000 + seed;
@@ -299,6 +301,10 @@ fn pose_consistency() {
         s.variance_factor = 1.0;
         s.shape_from_prior = true;
         diagnostic_switches(&mut s);
+        cap = match s.config.update {
+            handfit::core::tracker::UpdateMethod::Iterated { max_iterations, .. } => max_iterations,
+            _ => 1,
+        };
         let run = run(&s);
         let l = run.tracker.layout();
         let e = run.estimates.last().unwrap();
@@ -307,6 +313,11 @@ fn pose_consistency() {
         let err = DVector::from_iterator(9, sh.clone().map(|i| e.mean[i] - t[i]));
         let p = DMatrix::from_fn(9, 9, |a, b| e.cov[(sh.start + a, sh.start + b)]);
         shape_nees += p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY);
+        for e in &run.estimates[1..] {
+            iterations += e.diagnostics.iterations as f64;
+            at_cap += f64::from(u8::from(e.diagnostics.iterations >= cap));
+            updates += 1.0;
+        }
         for k in 10..80 {
             let e = &run.estimates[k];
             let t = &run.truths[k];
@@ -356,6 +367,11 @@ fn pose_consistency() {
         }
     }
     println!("shape NEES (final frame, mean) {:.2}", shape_nees / seeds as f64);
+    println!(
+        "linearisations per update {:.2}, {:.0} % of updates at the cap of {cap}",
+        iterations / updates,
+        100.0 * at_cap / updates
+    );
     println!(
         "angle z² by the truth's distance to its nearest Table 1 bound: < 2° {:.2} ({:.0} %), 2–5° {:.2} ({:.0} %), ≥ 5° {:.2}",
         by_dist[0] / by_dist_n[0],
