@@ -27,6 +27,10 @@ pub struct Run {
     pub estimates: Vec<Estimate>,
     pub truths: Vec<DVector<f64>>,
     pub tracker: Tracker,
+    /// The observation of each frame.
+    pub observations: Vec<handfit::core::observation::Observation>,
+    /// The tracker's initial mean and covariance.
+    pub prior: (DVector<f64>, nalgebra::DMatrix<f64>),
 }
 
 pub struct Setup {
@@ -202,9 +206,11 @@ pub fn run(setup: &Setup) -> Run {
             mean[i] = t[0][i] + Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
         }
     }
+    let prior = (mean.clone(), cov.clone());
     let mut tracker = Tracker::new(model, cons, mean, cov, config).unwrap();
     let mut estimates = Vec::new();
     let mut truths = Vec::new();
+    let mut observations = Vec::new();
     for k in 0..setup.frames {
         let SimFrame { mut truth, mut observation, .. } = sim.next_frame();
         if let Some(t) = &cv_truths {
@@ -218,8 +224,9 @@ pub fn run(setup: &Setup) -> Run {
             estimates.push(tracker.step(&observation).unwrap());
         }
         truths.push(truth);
+        observations.push(observation);
     }
-    Run { estimates, truths, tracker }
+    Run { estimates, truths, tracker, observations, prior }
 }
 
 /// Fraction of frames from `from` on where |estimate − truth| ≤ 2σ for entry `i`.

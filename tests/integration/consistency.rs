@@ -493,3 +493,176 @@ fn diagnostic_switches(s: &mut Setup) {
         s.config.robust_threshold = if k > 0.0 { Some(k) } else { None };
     }
 }
+
+/// The batch reference for one run: the Gauss–Newton MAP over frames `0..frames` of the whole
+/// problem (initial state, per-frame white accelerations of the constant-velocity model, every
+/// frame's observation; constraints left out), and its Laplace covariance. Returns the shape
+/// block's NEES at the MAP and the Gauss–Newton iterations used.
+fn batch_shape_nees(run: &Run, setup: &Setup, frames: usize) -> (f64, usize) {
+    use handfit::core::measurement::linearize_into;
+    use handfit::core::observation::wrap_angle;
+    let model = run.tracker.model();
+    let l = model.layout();
+    let (d, m) = (l.dim(), l.pose_dim());
+    let n = d + m * (frames - 1);
+    let noise = run.tracker.config().obs_noise;
+    let pn = setup.process_noise;
+    let accel_std = |i: usize| {
+        if i < 2 {
+            pn.translation
+        } else if i < 6 {
+            pn.quaternion
+        } else {
+            pn.angle
+        }
+    };
+    let (mu0, p0) = &run.prior;
+    let state_at = |theta: &DVector<f64>, k: usize| {
+        let mut x = DVector::from_iterator(d, theta.iter().take(d).copied());
+        for i in 0..m {
+            let mut p = theta[i] + k as f64 * theta[m + i];
+            let mut v = theta[m + i];
+            for j in 0..k {
+                let a = theta[d + m * j + i];
+                p += (k - 1 - j) as f64 * a + 0.5 * a;
+                v += a;
+            }
+            x[i] = p;
+            x[m + i] = v;
+        }
+        x
+    };
+    // Start from the filter's trajectory: its first estimate (with its last shape) and the
+    // changes of its velocity estimates as the accelerations.
+    let mut theta = DVector::zeros(n);
+    theta.rows_mut(0, d).copy_from(&run.estimates[0].mean);
+    for i in l.shape() {
+        theta[i] = run.estimates[frames - 1].mean[i];
+    }
+    for j in 0..frames - 1 {
+        for i in 0..m {
+            theta[d + m * j + i] = run.estimates[j + 1].mean[m + i] - run.estimates[j].mean[m + i];
+        }
+    }
+    let mut entries = Vec::new();
+    // Residuals and Jacobian (rows: prior, accelerations, observations), whitened.
+    let build = |theta: &DVector<f64>, entries: &mut Vec<handfit::core::measurement::ScalarEntry>| {
+        let mut rows: Vec<(f64, Vec<(usize, f64)>)> = Vec::new();
+        for i in 0..d {
+            let s = p0[(i, i)].sqrt();
+            rows.push(((mu0[i] - theta[i]) / s, vec![(i, 1.0 / s)]));
+        }
+        for j in 0..frames - 1 {
+            for i in 0..m {
+                let s = accel_std(i);
+                rows.push((-theta[d + m * j + i] / s, vec![(d + m * j + i, 1.0 / s)]));
+            }
+        }
+        for k in 0..frames {
+            let x = state_at(theta, k);
+            if linearize_into(model, x.as_slice(), &run.observations[k], entries).is_err() {
+                continue;
+            }
+            for e in entries.iter() {
+                let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
+                let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h };
+                let mut row = Vec::new();
+                for (i, v) in e.row.entries() {
+                    if i < m {
+                        row.push((i, v / s));
+                        row.push((m + i, k as f64 * v / s));
+                        for j in 0..k {
+                            row.push((d + m * j + i, ((k - 1 - j) as f64 + 0.5) * v / s));
+                        }
+                    } else {
+                        row.push((i, v / s));
+                    }
+                }
+                rows.push((r / s, row));
+            }
+        }
+        rows
+    };
+    let cost = |rows: &[(f64, Vec<(usize, f64)>)]| rows.iter().map(|(r, _)| r * r).sum::<f64>();
+    let normal = |rows: &[(f64, Vec<(usize, f64)>)]| {
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        let mut g = DVector::<f64>::zeros(n);
+        for (r, row) in rows {
+            for &(i, vi) in row {
+                g[i] += vi * r;
+                for &(j, vj) in row {
+                    a[(i, j)] += vi * vj;
+                }
+            }
+        }
+        (a, g)
+    };
+    let mut rows = build(&theta, &mut entries);
+    let mut c = cost(&rows);
+    let mut used = 0;
+    for it in 0..30 {
+        used = it + 1;
+        let (a, g) = normal(&rows);
+        let Some(ch) = a.cholesky() else { break };
+        let delta = ch.solve(&g);
+        let mut step = 1.0;
+        let mut accepted = false;
+        for _ in 0..20 {
+            let trial = &theta + &delta * step;
+            let trial_rows = build(&trial, &mut entries);
+            let tc = cost(&trial_rows);
+            if tc <= c {
+                theta = trial;
+                rows = trial_rows;
+                accepted = (c - tc) > 1e-9 * c.max(1.0);
+                c = tc;
+                break;
+            }
+            step *= 0.5;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    let (a, _) = normal(&rows);
+    let cov = a.cholesky().map(|ch| ch.inverse()).unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN));
+    let sh = l.shape();
+    let t = &run.truths[frames - 1];
+    let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| theta[i] - t[i]));
+    let p = DMatrix::from_fn(sh.len(), sh.len(), |x, y| cov[(sh.start + x, sh.start + y)]);
+    (p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY), used)
+}
+
+#[test]
+#[ignore = "diagnostic: shape NEES of the batch MAP (Laplace) against the filter's, over DIAG_SEEDS runs of DIAG_FRAMES frames"]
+fn batch_map_reference() {
+    let frames = std::env::var("DIAG_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
+    let (mut batch, mut filter) = (Vec::new(), Vec::new());
+    for seed in 0..seeds {
+        let mut s = Setup::paper(37.5, false);
+        s.seed = 1000 + seed;
+        s.frames = frames;
+        s.variance_factor = 1.0;
+        s.shape_from_prior = true;
+        diagnostic_switches(&mut s);
+        let run = run(&s);
+        let l = run.tracker.layout();
+        let sh = l.shape();
+        let e = run.estimates.last().unwrap();
+        let t = run.truths.last().unwrap();
+        let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| e.mean[i] - t[i]));
+        let p = DMatrix::from_fn(sh.len(), sh.len(), |a, b| e.cov[(sh.start + a, sh.start + b)]);
+        let f = p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY);
+        let (b, it) = batch_shape_nees(&run, &s, frames);
+        println!("seed {seed:2}: shape NEES filter {f:7.2} batch {b:7.2} ({it} Gauss–Newton steps)");
+        batch.push(b);
+        filter.push(f);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    println!(
+        "mean shape NEES over {seeds} runs of {frames} frames: filter {:.2}, batch MAP {:.2}",
+        mean(&filter),
+        mean(&batch)
+    );
+}
