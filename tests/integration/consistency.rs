@@ -499,6 +499,24 @@ fn diagnostic_switches(s: &mut Setup) {
 /// frame's observation; constraints left out), and its Laplace covariance. Returns the shape
 /// block's NEES at the MAP and the Gauss–Newton iterations used.
 fn batch_shape_nees(run: &Run, setup: &Setup, frames: usize) -> (f64, usize) {
+    let b = batch_map(run, setup, frames);
+    let l = run.tracker.layout();
+    let sh = l.shape();
+    let t = &run.truths[frames - 1];
+    let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| b.state[i] - t[i]));
+    let p = DMatrix::from_fn(sh.len(), sh.len(), |x, y| b.cov[(sh.start + x, sh.start + y)]);
+    (p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY), b.iterations)
+}
+
+/// The batch MAP's state at its last frame, with its Laplace covariance.
+struct BatchMap {
+    state: DVector<f64>,
+    cov: DMatrix<f64>,
+    iterations: usize,
+}
+
+/// See [`batch_shape_nees`].
+fn batch_map(run: &Run, setup: &Setup, frames: usize) -> BatchMap {
     use handfit::core::measurement::linearize_into;
     use handfit::core::observation::wrap_angle;
     let model = run.tracker.model();
@@ -626,11 +644,18 @@ fn batch_shape_nees(run: &Run, setup: &Setup, frames: usize) -> (f64, usize) {
     }
     let (a, _) = normal(&rows);
     let cov = a.cholesky().map(|ch| ch.inverse()).unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN));
-    let sh = l.shape();
-    let t = &run.truths[frames - 1];
-    let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| theta[i] - t[i]));
-    let p = DMatrix::from_fn(sh.len(), sh.len(), |x, y| cov[(sh.start + x, sh.start + y)]);
-    (p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY), used)
+    // The last frame's state is linear in θ: x = M θ.
+    let mmap = DMatrix::from_fn(d, n, |_, _| 0.0);
+    let mut mmap = mmap;
+    for c in 0..n {
+        let mut e = DVector::zeros(n);
+        e[c] = 1.0;
+        mmap.set_column(c, &state_at(&e, frames - 1));
+    }
+    let state = state_at(&theta, frames - 1);
+    let cov_x = &mmap * &cov * mmap.transpose();
+    let cov_x = (&cov_x + cov_x.transpose()) * 0.5;
+    BatchMap { state, cov: cov_x, iterations: used }
 }
 
 #[test]
@@ -665,4 +690,66 @@ fn batch_map_reference() {
         mean(&filter),
         mean(&batch)
     );
+}
+
+#[test]
+#[ignore = "diagnostic: the filter started from the batch MAP of the first DIAG_INIT frames (default 5): final shape NEES and coverage against the plain filter"]
+fn batch_initialised_filter() {
+    let init = std::env::var("DIAG_INIT").ok().and_then(|s| s.parse().ok()).unwrap_or(5usize);
+    let frames = std::env::var("DIAG_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(80usize);
+    let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
+    let (mut plain, mut started) = (Vec::new(), Vec::new());
+    let (mut cover_plain, mut cover_started, mut count) = ([0.0; 9], [0.0; 9], 0.0);
+    let nees = |e: &handfit::core::tracker::Estimate, t: &DVector<f64>| {
+        let sh = e.layout.shape();
+        let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| e.mean[i] - t[i]));
+        let p = DMatrix::from_fn(sh.len(), sh.len(), |a, b| e.cov[(sh.start + a, sh.start + b)]);
+        p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY)
+    };
+    for seed in 0..seeds {
+        let mut s = Setup::paper(37.5, false);
+        s.seed = 1000 + seed;
+        s.frames = frames;
+        s.variance_factor = 1.0;
+        s.shape_from_prior = true;
+        diagnostic_switches(&mut s);
+        let run = run(&s);
+        let b = batch_map(&run, &s, init);
+        let mut tracker = handfit::core::tracker::Tracker::new(
+            run.tracker.model().clone(),
+            run.tracker.constraints().clone(),
+            b.state.clone(),
+            b.cov.clone(),
+            *run.tracker.config(),
+        )
+        .unwrap();
+        let mut last = tracker.estimate();
+        for k in init..frames {
+            last = tracker.step(&run.observations[k]).unwrap();
+            let l = last.layout;
+            if k >= 5 {
+                for (n, i) in l.shape().enumerate() {
+                    let t = run.truths[k][i];
+                    let inside =
+                        |e: &handfit::core::tracker::Estimate| (e.mean[i] - t).abs() <= 2.0 * e.cov[(i, i)].sqrt();
+                    cover_started[n] += f64::from(u8::from(inside(&last)));
+                    cover_plain[n] += f64::from(u8::from(inside(&run.estimates[k])));
+                }
+                count += 1.0;
+            }
+        }
+        let t = run.truths.last().unwrap();
+        let (p, q) = (nees(run.estimates.last().unwrap(), t), nees(&last, t));
+        println!("seed {seed:2}: final shape NEES plain {p:7.2}, batch-started {q:7.2}");
+        plain.push(p);
+        started.push(q);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    println!(
+        "mean final shape NEES over {seeds} runs of {frames} frames: plain {:.2}, started from the batch MAP of {init} frames {:.2}",
+        mean(&plain),
+        mean(&started)
+    );
+    println!("coverage from frame 5, plain:   {:.2?}", cover_plain.map(|c| c / count));
+    println!("coverage from frame 5, started: {:.2?}", cover_started.map(|c| c / count));
 }
