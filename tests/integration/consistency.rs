@@ -762,6 +762,9 @@ struct Window {
     cov: DMatrix<f64>,
     d: usize,
     m: usize,
+    /// Gauss–Newton steps taken, and the final cost (sum of squared whitened residuals).
+    iterations: usize,
+    cost: f64,
 }
 
 impl Window {
@@ -825,7 +828,7 @@ fn batch_window(
     };
     let chol = p.clone().cholesky().expect("window prior positive definite");
     let linv = chol.l().try_inverse().expect("invertible factor");
-    let shell = Window { theta: DVector::zeros(n), cov: DMatrix::zeros(0, 0), d, m };
+    let shell = Window { theta: DVector::zeros(n), cov: DMatrix::zeros(0, 0), d, m, iterations: 0, cost: 0.0 };
     let mut theta = DVector::zeros(n);
     match guess {
         Some(g) => theta.copy_from(g),
@@ -894,7 +897,9 @@ fn batch_window(
     };
     let mut rows = build(&theta, &mut entries);
     let mut c = cost(&rows);
-    for _ in 0..30 {
+    let mut used = 0;
+    for it in 0..30 {
+        used = it + 1;
         let (a, g) = normal(&rows);
         let Some(ch) = a.cholesky() else { break };
         let delta = ch.solve(&g);
@@ -919,11 +924,11 @@ fn batch_window(
     }
     let (a, _) = normal(&rows);
     let cov = a.cholesky().map(|ch| ch.inverse()).unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN));
-    Window { theta, cov, d, m }
+    Window { theta, cov, d, m, iterations: used, cost: c }
 }
 
 #[test]
-#[ignore = "diagnostic: a fixed-lag smoother (window of DIAG_LAG frames, default 10, the frame leaving it marginalised at the window's estimate): final shape NEES and coverage against the filter"]
+#[ignore = "diagnostic: a fixed-lag smoother (window of DIAG_LAG frames, default 10, the frame leaving it marginalised at the window estimate; DIAG_TRACE=1 prints each window): final shape NEES and coverage against the filter"]
 fn fixed_lag_smoother() {
     let lag = std::env::var("DIAG_LAG").ok().and_then(|s| s.parse().ok()).unwrap_or(10usize);
     let frames = std::env::var("DIAG_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(80usize);
@@ -957,6 +962,18 @@ fn fixed_lag_smoother() {
             let w = batch_window(&run, &s, start, end, &mu, &p, g.as_ref());
             last = w.marginal(end - 1 - start);
             let k = end - 1;
+            if std::env::var_os("DIAG_TRACE").is_some() {
+                let t = &run.truths[k];
+                let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| last.0[i] - t[i]));
+                let pp = DMatrix::from_fn(sh.len(), sh.len(), |a, b| last.1[(sh.start + a, sh.start + b)]);
+                let v = pp.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY);
+                let viol = run.tracker.constraints().max_violation(last.0.as_slice());
+                println!(
+                    "  frame {k:2}: window {start}..{end}, {} Gauss–Newton steps, cost {:.1}, shape NEES {v:.2}, \
+                     largest constraint violation {viol:.3}",
+                    w.iterations, w.cost
+                );
+            }
             if k >= 5 {
                 for (n, i) in sh.clone().enumerate() {
                     let t = run.truths[k][i];
