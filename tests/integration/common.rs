@@ -162,16 +162,7 @@ pub fn run(setup: &Setup) -> Run {
     }
     let cv_truths = setup.cv_truth.then(|| {
         let m = l.pose_dim();
-        let pn = setup.process_noise;
-        let std_of = |i: usize| {
-            if i < 2 {
-                pn.translation
-            } else if i < 6 {
-                pn.quaternion
-            } else {
-                pn.angle
-            }
-        };
+        let std_of = |i: usize| setup.process_noise.pose_std(&l, i);
         'draw: loop {
             let mut x = truth0.clone();
             for i in l.velocity() {

@@ -4,6 +4,27 @@
 use crate::common::*;
 use nalgebra::{DMatrix, DVector};
 
+/// Squared normalised error of `mean`'s entries `range` against `truth` under `cov` (∞ when
+/// that block of `cov` is not positive definite).
+pub fn block_nees(mean: &DVector<f64>, cov: &DMatrix<f64>, truth: &DVector<f64>, range: std::ops::Range<usize>) -> f64 {
+    let n = range.len();
+    let err = DVector::from_iterator(n, range.clone().map(|i| mean[i] - truth[i]));
+    let p = DMatrix::from_fn(n, n, |a, b| cov[(range.start + a, range.start + b)]);
+    p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY)
+}
+
+/// The diagnostics' setup: the consistency test's (seed `1000 + seed`, true noise, shape drawn
+/// from the prior) over `frames` frames, with [`diagnostic_switches`] applied.
+fn diagnostic_setup(seed: u64, frames: usize) -> Setup {
+    let mut s = Setup::paper(37.5, false);
+    s.seed = 1000 + seed;
+    s.frames = frames;
+    s.variance_factor = 1.0;
+    s.shape_from_prior = true;
+    diagnostic_switches(&mut s);
+    s
+}
+
 pub struct Consistency {
     pub mean_nees: f64,
     pub median_nees: f64,
@@ -45,9 +66,7 @@ pub fn measure_with(
         let sh = l.shape();
         let e = run.estimates.last().unwrap();
         let t = run.truths.last().unwrap();
-        let err = DVector::from_iterator(9, sh.clone().map(|i| e.mean[i] - t[i]));
-        let p = DMatrix::from_fn(9, 9, |a, b| e.cov[(sh.start + a, sh.start + b)]);
-        nees.push(p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY));
+        nees.push(block_nees(&e.mean, &e.cov, t, sh.clone()));
         for k in 5..frames {
             for (n, i) in sh.clone().enumerate() {
                 let (m, v) = (run.estimates[k].mean[i], run.estimates[k].cov[(i, i)]);
@@ -113,12 +132,7 @@ fn coverage_by_frame_range() {
     let mut inside = vec![0.0; ranges.len()];
     let mut total = vec![0.0; ranges.len()];
     for seed in 0..20u64 {
-        let mut s = Setup::paper(37.5, false);
-        s.seed = 1000 + seed;
-        s.frames = 80;
-        s.variance_factor = 1.0;
-        s.shape_from_prior = true;
-        diagnostic_switches(&mut s);
+        let s = diagnostic_setup(seed, 80);
         let run = run(&s);
         let l = run.tracker.layout();
         for (b, &(a, z)) in ranges.iter().enumerate() {
@@ -233,12 +247,7 @@ fn per_entry_bias_and_spread() {
     let mut sfz2 = [0.0; 9];
     let mut nees = Vec::new();
     for seed in 0..seeds {
-        let mut s = Setup::paper(37.5, false);
-        s.seed = 1000 + seed;
-        s.frames = frames;
-        s.variance_factor = 1.0;
-        s.shape_from_prior = true;
-        diagnostic_switches(&mut s);
+        let s = diagnostic_setup(seed, frames);
         let run = run(&s);
         let l = run.tracker.layout();
         let e = run.estimates.last().unwrap();
@@ -255,10 +264,7 @@ fn per_entry_bias_and_spread() {
             sfz2[n] += zs * zs;
             row.push(format!("{zi:+.1}"));
         }
-        let sh = l.shape();
-        let err = DVector::from_iterator(9, sh.clone().map(|i| e.mean[i] - t[i]));
-        let p = DMatrix::from_fn(9, 9, |a, b| e.cov[(sh.start + a, sh.start + b)]);
-        let v = p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY);
+        let v = block_nees(&e.mean, &e.cov, t, l.shape());
         nees.push(v);
         println!(
             "seed {seed:2}: NEES {v:6.2} scale err {:+.4} (std {:.4}) z [{}]",
@@ -295,12 +301,7 @@ fn pose_consistency() {
     let (mut iterations, mut at_cap, mut updates) = (0.0, 0.0, 0.0);
     let mut cap = 0;
     for seed in 0..seeds {
-        let mut s = Setup::paper(37.5, false);
-        s.seed = 1000 + seed;
-        s.frames = 80;
-        s.variance_factor = 1.0;
-        s.shape_from_prior = true;
-        diagnostic_switches(&mut s);
+        let s = diagnostic_setup(seed, 80);
         cap = match s.config.update {
             handfit::core::tracker::UpdateMethod::Iterated { max_iterations, .. } => max_iterations,
             _ => 1,
@@ -309,10 +310,7 @@ fn pose_consistency() {
         let l = run.tracker.layout();
         let e = run.estimates.last().unwrap();
         let t = run.truths.last().unwrap();
-        let sh = l.shape();
-        let err = DVector::from_iterator(9, sh.clone().map(|i| e.mean[i] - t[i]));
-        let p = DMatrix::from_fn(9, 9, |a, b| e.cov[(sh.start + a, sh.start + b)]);
-        shape_nees += p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY);
+        shape_nees += block_nees(&e.mean, &e.cov, t, l.shape());
         for e in &run.estimates[1..] {
             iterations += e.diagnostics.iterations as f64;
             at_cap += f64::from(u8::from(e.diagnostics.iterations >= cap));
@@ -321,12 +319,7 @@ fn pose_consistency() {
         for k in 10..80 {
             let e = &run.estimates[k];
             let t = &run.truths[k];
-            let block = |r: std::ops::Range<usize>| {
-                let n = r.len();
-                let err = DVector::from_iterator(n, r.clone().map(|i| e.mean[i] - t[i]));
-                let p = DMatrix::from_fn(n, n, |a, b| e.cov[(r.start + a, r.start + b)]);
-                p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY)
-            };
+            let block = |r: std::ops::Range<usize>| block_nees(&e.mean, &e.cov, t, r);
             sum_pose += block(l.pose());
             sum_vel += block(l.velocity());
             let m = l.pose_dim();
@@ -404,12 +397,7 @@ const LAYOUT_POSE_DIM: usize = handfit::core::layout::StateLayout::new(2).pose_d
 fn trace_one_angle() {
     let seed: u64 = std::env::var("DIAG_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
     let idx: usize = std::env::var("DIAG_INDEX").ok().and_then(|v| v.parse().ok()).unwrap_or(6);
-    let mut s = Setup::paper(37.5, false);
-    s.seed = 1000 + seed;
-    s.frames = 80;
-    s.variance_factor = 1.0;
-    s.shape_from_prior = true;
-    diagnostic_switches(&mut s);
+    let s = diagnostic_setup(seed, 80);
     let run = run(&s);
     // Angles in degrees, the rest in their own units.
     let unit = if run.tracker.layout().is_angular(idx) { 1f64.to_degrees() } else { 1.0 };
@@ -500,12 +488,7 @@ fn diagnostic_switches(s: &mut Setup) {
 /// block's NEES at the MAP and the Gauss–Newton iterations used.
 fn batch_shape_nees(run: &Run, setup: &Setup, frames: usize) -> (f64, usize) {
     let b = batch_map(run, setup, frames);
-    let l = run.tracker.layout();
-    let sh = l.shape();
-    let t = &run.truths[frames - 1];
-    let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| b.state[i] - t[i]));
-    let p = DMatrix::from_fn(sh.len(), sh.len(), |x, y| b.cov[(sh.start + x, sh.start + y)]);
-    (p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY), b.iterations)
+    (block_nees(&b.state, &b.cov, &run.truths[frames - 1], run.tracker.layout().shape()), b.iterations)
 }
 
 /// The batch MAP's state at its last frame, with its Laplace covariance.
@@ -515,147 +498,11 @@ struct BatchMap {
     iterations: usize,
 }
 
-/// See [`batch_shape_nees`].
+/// See [`batch_shape_nees`]: the window from frame 0 with the run's prior.
 fn batch_map(run: &Run, setup: &Setup, frames: usize) -> BatchMap {
-    use handfit::core::measurement::linearize_into;
-    use handfit::core::observation::wrap_angle;
-    let model = run.tracker.model();
-    let l = model.layout();
-    let (d, m) = (l.dim(), l.pose_dim());
-    let n = d + m * (frames - 1);
-    let noise = run.tracker.config().obs_noise;
-    let pn = setup.process_noise;
-    let accel_std = |i: usize| {
-        if i < 2 {
-            pn.translation
-        } else if i < 6 {
-            pn.quaternion
-        } else {
-            pn.angle
-        }
-    };
-    let (mu0, p0) = &run.prior;
-    let state_at = |theta: &DVector<f64>, k: usize| {
-        let mut x = DVector::from_iterator(d, theta.iter().take(d).copied());
-        for i in 0..m {
-            let mut p = theta[i] + k as f64 * theta[m + i];
-            let mut v = theta[m + i];
-            for j in 0..k {
-                let a = theta[d + m * j + i];
-                p += (k - 1 - j) as f64 * a + 0.5 * a;
-                v += a;
-            }
-            x[i] = p;
-            x[m + i] = v;
-        }
-        x
-    };
-    // Start from the filter's trajectory: its first estimate (with its last shape) and the
-    // changes of its velocity estimates as the accelerations.
-    let mut theta = DVector::zeros(n);
-    theta.rows_mut(0, d).copy_from(&run.estimates[0].mean);
-    for i in l.shape() {
-        theta[i] = run.estimates[frames - 1].mean[i];
-    }
-    for j in 0..frames - 1 {
-        for i in 0..m {
-            theta[d + m * j + i] = run.estimates[j + 1].mean[m + i] - run.estimates[j].mean[m + i];
-        }
-    }
-    let mut entries = Vec::new();
-    // Residuals and Jacobian (rows: prior, accelerations, observations), whitened.
-    let build = |theta: &DVector<f64>, entries: &mut Vec<handfit::core::measurement::ScalarEntry>| {
-        let mut rows: Vec<(f64, Vec<(usize, f64)>)> = Vec::new();
-        for i in 0..d {
-            let s = p0[(i, i)].sqrt();
-            rows.push(((mu0[i] - theta[i]) / s, vec![(i, 1.0 / s)]));
-        }
-        for j in 0..frames - 1 {
-            for i in 0..m {
-                let s = accel_std(i);
-                rows.push((-theta[d + m * j + i] / s, vec![(d + m * j + i, 1.0 / s)]));
-            }
-        }
-        for k in 0..frames {
-            let x = state_at(theta, k);
-            if linearize_into(model, x.as_slice(), &run.observations[k], entries).is_err() {
-                continue;
-            }
-            for e in entries.iter() {
-                let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
-                let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h };
-                let mut row = Vec::new();
-                for (i, v) in e.row.entries() {
-                    if i < m {
-                        row.push((i, v / s));
-                        row.push((m + i, k as f64 * v / s));
-                        for j in 0..k {
-                            row.push((d + m * j + i, ((k - 1 - j) as f64 + 0.5) * v / s));
-                        }
-                    } else {
-                        row.push((i, v / s));
-                    }
-                }
-                rows.push((r / s, row));
-            }
-        }
-        rows
-    };
-    let cost = |rows: &[(f64, Vec<(usize, f64)>)]| rows.iter().map(|(r, _)| r * r).sum::<f64>();
-    let normal = |rows: &[(f64, Vec<(usize, f64)>)]| {
-        let mut a = DMatrix::<f64>::zeros(n, n);
-        let mut g = DVector::<f64>::zeros(n);
-        for (r, row) in rows {
-            for &(i, vi) in row {
-                g[i] += vi * r;
-                for &(j, vj) in row {
-                    a[(i, j)] += vi * vj;
-                }
-            }
-        }
-        (a, g)
-    };
-    let mut rows = build(&theta, &mut entries);
-    let mut c = cost(&rows);
-    let mut used = 0;
-    for it in 0..30 {
-        used = it + 1;
-        let (a, g) = normal(&rows);
-        let Some(ch) = a.cholesky() else { break };
-        let delta = ch.solve(&g);
-        let mut step = 1.0;
-        let mut accepted = false;
-        for _ in 0..20 {
-            let trial = &theta + &delta * step;
-            let trial_rows = build(&trial, &mut entries);
-            let tc = cost(&trial_rows);
-            if tc <= c {
-                theta = trial;
-                rows = trial_rows;
-                accepted = (c - tc) > 1e-9 * c.max(1.0);
-                c = tc;
-                break;
-            }
-            step *= 0.5;
-        }
-        if !accepted {
-            break;
-        }
-    }
-    let (a, _) = normal(&rows);
-    let cov = a.cholesky().map(|ch| ch.inverse()).unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN));
-    // The last frame's state is linear in θ: x = M θ.
-    let mmap = DMatrix::from_fn(d, n, |_, _| 0.0);
-    let mut mmap = mmap;
-    for c in 0..n {
-        let mut e = DVector::zeros(n);
-        e[c] = 1.0;
-        mmap.set_column(c, &state_at(&e, frames - 1));
-    }
-    let state = state_at(&theta, frames - 1);
-    let cov_x = &mmap * &cov * mmap.transpose();
-    let cov_x = (&cov_x + cov_x.transpose()) * 0.5;
-    BatchMap { state, cov: cov_x, iterations: used }
+    let w = batch_window(run, setup, 0, frames, &run.prior.0, &run.prior.1, None);
+    let (state, cov) = w.marginal(frames - 1);
+    BatchMap { state, cov, iterations: w.iterations }
 }
 
 #[test]
@@ -665,20 +512,10 @@ fn batch_map_reference() {
     let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
     let (mut batch, mut filter) = (Vec::new(), Vec::new());
     for seed in 0..seeds {
-        let mut s = Setup::paper(37.5, false);
-        s.seed = 1000 + seed;
-        s.frames = frames;
-        s.variance_factor = 1.0;
-        s.shape_from_prior = true;
-        diagnostic_switches(&mut s);
+        let s = diagnostic_setup(seed, frames);
         let run = run(&s);
-        let l = run.tracker.layout();
-        let sh = l.shape();
         let e = run.estimates.last().unwrap();
-        let t = run.truths.last().unwrap();
-        let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| e.mean[i] - t[i]));
-        let p = DMatrix::from_fn(sh.len(), sh.len(), |a, b| e.cov[(sh.start + a, sh.start + b)]);
-        let f = p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY);
+        let f = block_nees(&e.mean, &e.cov, run.truths.last().unwrap(), e.layout.shape());
         let (b, it) = batch_shape_nees(&run, &s, frames);
         println!("seed {seed:2}: shape NEES filter {f:7.2} batch {b:7.2} ({it} Gauss–Newton steps)");
         batch.push(b);
@@ -700,19 +537,10 @@ fn batch_initialised_filter() {
     let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
     let (mut plain, mut started) = (Vec::new(), Vec::new());
     let (mut cover_plain, mut cover_started, mut count) = ([0.0; 9], [0.0; 9], 0.0);
-    let nees = |e: &handfit::core::tracker::Estimate, t: &DVector<f64>| {
-        let sh = e.layout.shape();
-        let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| e.mean[i] - t[i]));
-        let p = DMatrix::from_fn(sh.len(), sh.len(), |a, b| e.cov[(sh.start + a, sh.start + b)]);
-        p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY)
-    };
+    let nees =
+        |e: &handfit::core::tracker::Estimate, t: &DVector<f64>| block_nees(&e.mean, &e.cov, t, e.layout.shape());
     for seed in 0..seeds {
-        let mut s = Setup::paper(37.5, false);
-        s.seed = 1000 + seed;
-        s.frames = frames;
-        s.variance_factor = 1.0;
-        s.shape_from_prior = true;
-        diagnostic_switches(&mut s);
+        let s = diagnostic_setup(seed, frames);
         let run = run(&s);
         let b = batch_map(&run, &s, init);
         let mut tracker = handfit::core::tracker::Tracker::new(
@@ -816,16 +644,7 @@ fn batch_window(
     let len = end - start;
     let n = d + m * (len - 1);
     let noise = run.tracker.config().obs_noise;
-    let pn = setup.process_noise;
-    let accel_std = |i: usize| {
-        if i < 2 {
-            pn.translation
-        } else if i < 6 {
-            pn.quaternion
-        } else {
-            pn.angle
-        }
-    };
+    let accel_std = |i: usize| setup.process_noise.pose_std(&l, i);
     let chol = p.clone().cholesky().expect("window prior positive definite");
     let linv = chol.l().try_inverse().expect("invertible factor");
     let shell = Window { theta: DVector::zeros(n), cov: DMatrix::zeros(0, 0), d, m, iterations: 0, cost: 0.0 };
@@ -833,7 +652,12 @@ fn batch_window(
     match guess {
         Some(g) => theta.copy_from(g),
         None => {
-            theta.rows_mut(0, d).copy_from(mu);
+            // The filter's trajectory: its estimate at `start` (with its last shape) and the
+            // changes of its velocity estimates as the accelerations.
+            theta.rows_mut(0, d).copy_from(&run.estimates[start].mean);
+            for i in l.shape() {
+                theta[i] = run.estimates[end - 1].mean[i];
+            }
             for j in 0..len - 1 {
                 for i in 0..m {
                     theta[d + m * j + i] =
@@ -936,12 +760,7 @@ fn fixed_lag_smoother() {
     let (mut plain, mut smooth) = (Vec::new(), Vec::new());
     let (mut cover_plain, mut cover_smooth, mut count) = ([0.0; 9], [0.0; 9], 0.0);
     for seed in 0..seeds {
-        let mut s = Setup::paper(37.5, false);
-        s.seed = 1000 + seed;
-        s.frames = frames;
-        s.variance_factor = 1.0;
-        s.shape_from_prior = true;
-        diagnostic_switches(&mut s);
+        let s = diagnostic_setup(seed, frames);
         let run = run(&s);
         let l = run.tracker.layout();
         let sh = l.shape();
@@ -963,10 +782,7 @@ fn fixed_lag_smoother() {
             last = w.marginal(end - 1 - start);
             let k = end - 1;
             if std::env::var_os("DIAG_TRACE").is_some() {
-                let t = &run.truths[k];
-                let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| last.0[i] - t[i]));
-                let pp = DMatrix::from_fn(sh.len(), sh.len(), |a, b| last.1[(sh.start + a, sh.start + b)]);
-                let v = pp.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY);
+                let v = block_nees(&last.0, &last.1, &run.truths[k], sh.clone());
                 let viol = run.tracker.constraints().max_violation(last.0.as_slice());
                 println!(
                     "  frame {k:2}: window {start}..{end}, {} Gauss–Newton steps, cost {:.1}, shape NEES {v:.2}, \
@@ -1001,11 +817,7 @@ fn fixed_lag_smoother() {
             }
         }
         let t = run.truths.last().unwrap();
-        let nees = |m: &DVector<f64>, c: &DMatrix<f64>| {
-            let err = DVector::from_iterator(sh.len(), sh.clone().map(|i| m[i] - t[i]));
-            let pp = DMatrix::from_fn(sh.len(), sh.len(), |a, b| c[(sh.start + a, sh.start + b)]);
-            pp.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY)
-        };
+        let nees = |m: &DVector<f64>, c: &DMatrix<f64>| block_nees(m, c, t, sh.clone());
         let e = run.estimates.last().unwrap();
         let (a, b) = (nees(&e.mean, &e.cov), nees(&last.0, &last.1));
         println!("seed {seed:2}: final shape NEES filter {a:7.2}, fixed-lag smoother {b:7.2}");
@@ -1040,16 +852,7 @@ fn marginalised_prior(
     let n = d + m;
     let model = run.tracker.model();
     let noise = run.tracker.config().obs_noise;
-    let pn = setup.process_noise;
-    let accel_std = |i: usize| {
-        if i < 2 {
-            pn.translation
-        } else if i < 6 {
-            pn.quaternion
-        } else {
-            pn.angle
-        }
-    };
+    let accel_std = |i: usize| setup.process_noise.pose_std(&model.layout(), i);
     let theta0 = DVector::from_iterator(n, w.theta.iter().take(n).copied());
     let x0 = theta0.rows(0, d).into_owned();
     let linv = p.clone().cholesky().expect("prior positive definite").l().try_inverse().expect("invertible");

@@ -392,7 +392,7 @@ impl Pipeline {
         let t = Instant::now();
         let searched = self.tracker.is_none();
         if searched {
-            let (mean, cov) = self.initial_belief(mask, &features)?;
+            let (_, (mean, cov)) = self.search_frame(mask, &features)?;
             let tracker = Tracker::new(
                 self.model.clone(),
                 self.constraints.clone(),
@@ -421,7 +421,7 @@ impl Pipeline {
             rough_pose(mask, &features, &self.model, &mean, &cov, &self.config.observe.rough, &mut self.workspace)?;
         let mut reinitialised = false;
         if !searched && rough.best().score < self.config.recovery.min_iou {
-            let (search, restart) = self.search_frame(mask, &features, None)?;
+            let (search, restart) = self.search_frame(mask, &features)?;
             if search.best().score > rough.best().score {
                 let (m, c) = restart;
                 let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
@@ -446,22 +446,15 @@ impl Pipeline {
         Ok(FrameResult { frame, estimate, observation, rough, features, timings, reinitialised })
     }
 
-    /// The first frame's belief: a pose guessed from the features (wrist, direction, palm
-    /// size) for each configured roll, refined by the rough stage with broad stds; the best
-    /// match becomes the pose of a [`RoughPrior`] (shape from the constraints' ranges).
-    fn initial_belief(&mut self, mask: &Mask, features: &Features) -> Result<(DVector<f64>, DMatrix<f64>)> {
-        Ok(self.search_frame(mask, features, None)?.1)
-    }
-
-    /// The search of [`initial_belief`](Self::initial_belief), its shape starting from
-    /// `shape` when given (a lost track's) instead of the constraints' range centres: the
-    /// best rough match and the prior made around it.
-    #[allow(clippy::type_complexity)] // a pair of a result and a Gaussian, used once
+    /// The search of a frame without a usable prediction (the first frame, or a lost
+    /// track's): a pose guessed from the features (wrist, direction, palm size) for each
+    /// configured roll, refined by the rough stage with broad stds; the best match, and the
+    /// [`RoughPrior`] made around its pose (shape from the constraints' ranges).
+    #[allow(clippy::type_complexity)] // a pair of a result and a Gaussian, used twice
     fn search_frame(
         &mut self,
         mask: &Mask,
         features: &Features,
-        shape: Option<&[f64]>,
     ) -> Result<(RoughResult, (DVector<f64>, DMatrix<f64>))> {
         let layout = self.model.layout();
         let init = &self.config.init;
@@ -471,15 +464,8 @@ impl Pipeline {
         let fallback: Vec<f64> = (0..layout.shape_dim()).map(|_| 50.0).collect();
         let mut q_unit = DVector::zeros(layout.dim());
         q_unit[layout.q(0)] = 1.0;
-        let (mut shape_mean, shape_cov) =
+        let (shape_mean, shape_cov) =
             RoughPrior::default().build(&self.model, &self.constraints, q_unit.as_slice(), &fallback).map_err(core)?;
-        if let Some(shape) = shape {
-            for (i, &v) in layout.shape().zip(shape) {
-                if v.is_finite() {
-                    shape_mean[i] = v;
-                }
-            }
-        }
         let (origin, toward) = match features.wrist {
             Some(w) => (w.point, w.direction),
             None => (features.palm.centre, nalgebra::Vector2::new(0.0, -1.0)),

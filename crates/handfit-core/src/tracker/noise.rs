@@ -107,7 +107,9 @@ impl ProcessNoise {
         Ok(())
     }
 
-    fn pose_std(&self, layout: &StateLayout, i: usize) -> f64 {
+    /// The white-acceleration std of pose entry `i`: `translation`, `quaternion` or `angle`
+    /// by the entry's kind (an index outside the pose gets `angle`).
+    pub fn pose_std(&self, layout: &StateLayout, i: usize) -> f64 {
         match layout.kind(i) {
             Some(EntryKind::Translation) => self.translation,
             Some(EntryKind::Quaternion) => self.quaternion,
