@@ -17,6 +17,7 @@ mod estimate;
 mod fixed_scale;
 mod hypotheses;
 mod noise;
+mod smoother;
 mod state;
 mod update;
 
@@ -26,6 +27,7 @@ pub use config::{LimitFeedback, TrackerConfig};
 pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, ScaleFreeLength, StepDiagnostics};
 pub use fixed_scale::FIXED_SCALE_REL_STD;
 pub use noise::{ObsNoise, ProcessNoise, SHAPE_VARIANCE_FLOOR};
+pub use smoother::{FixedLagSmoother, SmootherConfig};
 pub(crate) use state::{clone_with_capacity, Hypothesis, SplitSet};
 pub use update::UpdateMethod;
 

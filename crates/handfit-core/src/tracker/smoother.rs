@@ -1,0 +1,611 @@
+//! Fixed-lag smoothing on top of the filter: the consistent estimator of the shape (issue 3).
+//!
+//! The filter's linearisation of each past frame is frozen at that frame's estimate. Where
+//! one view barely constrains a direction (the scale, an abduction pointing at the camera,
+//! a length seen end-on) those frozen linearisations add information the data do not hold,
+//! and the filter's shape block ends over-confident (mean NEES 12.7 for 9 dimensions over
+//! the 20 sequences of `tests/integration/consistency.rs`). The same problem solved in batch,
+//! every frame linearised at one estimate, is consistent. [`FixedLagSmoother`] does that
+//! over a sliding window of the last `lag` frames:
+//!
+//! - the variables are the window's first state and the white accelerations of the
+//!   constant-velocity model between its frames (DESIGN.md §3), so the motion model holds
+//!   exactly and the window's states are linear in the variables;
+//! - the cost is the prior on the first state, the accelerations' prior and every frame's
+//!   observation entries (their noise from the tracker's [`ObsNoise`](super::ObsNoise) or the
+//!   entry's own std), minimised by Gauss–Newton with a step-halving line search, every
+//!   frame relinearised at each iterate; the reported belief on the latest frame is the
+//!   window MAP's state there and its Laplace covariance;
+//! - when the window is full, its first frame is marginalised: the factors on
+//!   (first state, first acceleration) — prior, that frame's observation, the acceleration's
+//!   prior — linearised at the window MAP give a Gaussian, pushed through the motion model
+//!   onto the next frame's state, which becomes the next window's prior;
+//! - every window's Gauss–Newton starts from the wrapped [`Tracker`]'s trajectory (its
+//!   estimate at the window's first frame with its latest shape, and its velocity changes as
+//!   accelerations). The filter keeps the constraints and the depth-mirrored hypotheses, so
+//!   it picks the branch of each depth ambiguity; the window refines within that branch.
+//!   (Warm-starting each window from the previous window's solution instead let a flexion
+//!   follow its depth-mirrored branch past its joint limit in 7 of the 20 sequences.)
+//!
+//! The window MAP is unconstrained, as the batch reference is: constraints act through the
+//! filter's trajectory, and a reported mean may lie slightly outside a bound. The shape is
+//! constant within the window (the filter's tiny shape variance floor is not modelled). The
+//! scale must be free ([`TrackerConfig::fixed_scale`](super::TrackerConfig::fixed_scale)
+//! `None`).
+//!
+//! Cost: a dense Gauss–Newton system of `d + m (lag − 1)` variables (two fingers, lag 10:
+//! 244) per iteration, so milliseconds per frame where the filter takes microseconds; the
+//! per-frame work allocates. Use the filter for speed and this for honest uncertainty.
+
+use std::collections::VecDeque;
+
+use nalgebra::{DMatrix, DVector};
+
+use super::estimate::{scale_quantities, Estimate, HypothesisSummary};
+use super::{Tracker, TrackerConfig};
+use crate::constraints::ConstraintSet;
+use crate::error::{CoreError, Result};
+use crate::measurement::{linearize_into, ScalarEntry};
+use crate::model::HandModel;
+use crate::observation::{wrap_angle, Observation};
+
+/// Settings of a [`FixedLagSmoother`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SmootherConfig {
+    /// Frames in the window (≥ 1). Over the consistency test's 20 sequences of 80 frames the
+    /// shape block's mean NEES (9 dimensions) was 10.84 at lag 5 and 9.12 at lag 10.
+    pub lag: usize,
+    /// Gauss–Newton iterations per window at most (≥ 1).
+    pub max_iterations: usize,
+}
+
+impl Default for SmootherConfig {
+    fn default() -> Self {
+        SmootherConfig { lag: 10, max_iterations: 30 }
+    }
+}
+
+/// Per frame of the window: what was observed and the filter's mean after it.
+#[derive(Debug, Clone)]
+struct Frame {
+    observation: Observation,
+    filter_mean: DVector<f64>,
+}
+
+/// A fixed-lag smoother wrapping a [`Tracker`] (see the [module docs](self)).
+#[derive(Debug, Clone)]
+pub struct FixedLagSmoother {
+    tracker: Tracker,
+    config: SmootherConfig,
+    /// Acceleration std per pose coordinate.
+    accel_std: Vec<f64>,
+    /// Belief on the window's first state: mean and information (inverse covariance).
+    prior_mean: DVector<f64>,
+    prior_info: DMatrix<f64>,
+    frames: VecDeque<Frame>,
+    /// The latest window's variables, its Gauss–Newton iterations and final cost.
+    theta: DVector<f64>,
+    iterations: usize,
+    cost: f64,
+    estimate: Option<Estimate>,
+    entries: Vec<ScalarEntry>,
+    row: Vec<(usize, f64)>,
+}
+
+impl FixedLagSmoother {
+    /// A smoother around the filter [`Tracker::new`] builds from the same arguments. The
+    /// initial Gaussian `(mean, cov)` is the belief on the state at the first frame that
+    /// [`step`](Self::step) is given, as for the filter (that first step updates without
+    /// predicting, as [`Tracker::update`]); it is the first window's prior as given, before
+    /// any constraint cut.
+    ///
+    /// # Errors
+    /// Those of [`Tracker::new`]; [`CoreError::InvalidParameter`] for a lag or an iteration
+    /// count of 0, a fixed scale, or a pose acceleration std that is not positive and finite.
+    pub fn new(
+        model: HandModel,
+        constraints: ConstraintSet,
+        mean: DVector<f64>,
+        cov: DMatrix<f64>,
+        tracker_config: TrackerConfig,
+        config: SmootherConfig,
+    ) -> Result<Self> {
+        for (name, v) in [("smoother.lag", config.lag), ("smoother.max_iterations", config.max_iterations)] {
+            if v == 0 {
+                return Err(CoreError::InvalidParameter {
+                    name: name.into(),
+                    reason: "must be at least 1".into(),
+                    value: 0.0,
+                });
+            }
+        }
+        if let Some(s0) = tracker_config.fixed_scale {
+            return Err(CoreError::InvalidParameter {
+                name: "fixed_scale".into(),
+                reason: "the fixed-lag smoother supports the free scale only".into(),
+                value: s0,
+            });
+        }
+        let tracker = Tracker::new(model, constraints, mean.clone(), cov.clone(), tracker_config)?;
+        let cov = super::validate_gaussian(&tracker.layout(), &mean, &cov)?;
+        let layout = tracker.layout();
+        let accel_std: Vec<f64> = layout.pose().map(|i| tracker.config().process_noise.pose_std(&layout, i)).collect();
+        if let Some((i, &v)) = accel_std.iter().enumerate().find(|(_, v)| !(v.is_finite() && **v > 0.0)) {
+            return Err(CoreError::InvalidParameter {
+                name: format!("process_noise (acceleration std of {})", layout.name(i).unwrap_or_default()),
+                reason: "the smoother needs a positive, finite acceleration std for every pose entry".into(),
+                value: v,
+            });
+        }
+        let prior_mean = mean;
+        let prior_info = information(cov, "initial covariance")?;
+        Ok(FixedLagSmoother {
+            tracker,
+            config,
+            accel_std,
+            prior_mean,
+            prior_info,
+            frames: VecDeque::new(),
+            theta: DVector::zeros(0),
+            iterations: 0,
+            cost: 0.0,
+            estimate: None,
+            entries: Vec::new(),
+            row: Vec::new(),
+        })
+    }
+
+    /// The wrapped filter (its estimate is the window's starting trajectory).
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &SmootherConfig {
+        &self.config
+    }
+
+    /// Frames in the current window.
+    pub fn window_len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Gauss–Newton iterations of the latest window.
+    pub fn last_iterations(&self) -> usize {
+        self.iterations
+    }
+
+    /// Final cost of the latest window (sum of squared normalised residuals).
+    pub fn last_cost(&self) -> f64 {
+        self.cost
+    }
+
+    /// The latest estimate, if a frame has been processed.
+    pub fn estimate(&self) -> Option<&Estimate> {
+        self.estimate.as_ref()
+    }
+
+    /// Takes one frame: the filter steps (the first frame: updates only), the window
+    /// gains the frame and is solved, and, when full, its first frame is marginalised.
+    /// Returns the belief on the latest frame: the window MAP and its Laplace covariance,
+    /// a single hypothesis, and the filter step's diagnostics.
+    ///
+    /// # Errors
+    /// The tracker's errors for a bad observation (nothing changes);
+    /// [`CoreError::Numerical`] if a Gauss–Newton system is not positive definite (the
+    /// frame stays in the window).
+    pub fn step(&mut self, obs: &Observation) -> Result<Estimate> {
+        if self.frames.is_empty() && self.estimate.is_none() {
+            self.tracker.update(obs)?;
+        } else {
+            self.tracker.advance(obs)?;
+        }
+        let filter = self.tracker.estimate();
+        self.frames.push_back(Frame { observation: obs.clone(), filter_mean: filter.mean.clone() });
+        self.solve()?;
+        let layout = self.tracker.layout();
+        let last = self.frames.len() - 1;
+        let mean = self.state(&self.theta, last);
+        let cov = self.marginal_cov(last)?;
+        let (scale, scale_std, scale_free) = scale_quantities(&layout, &mean, &cov);
+        let estimate = Estimate {
+            frame: filter.frame,
+            layout,
+            hypotheses: vec![HypothesisSummary { id: 0, weight: 1.0, mean: mean.clone(), cov: cov.clone() }],
+            mean,
+            cov,
+            scale,
+            scale_std,
+            scale_free,
+            diagnostics: filter.diagnostics,
+        };
+        if self.frames.len() >= self.config.lag {
+            self.marginalise_first()?;
+        }
+        self.estimate = Some(estimate.clone());
+        Ok(estimate)
+    }
+
+    fn dims(&self) -> (usize, usize) {
+        let l = self.tracker.layout();
+        (l.dim(), l.pose_dim())
+    }
+
+    /// The window's state at local frame `k` (linear in `theta`).
+    fn state(&self, theta: &DVector<f64>, k: usize) -> DVector<f64> {
+        let (d, m) = self.dims();
+        let mut x = theta.rows(0, d).into_owned();
+        for i in 0..m {
+            let mut p = theta[i] + k as f64 * theta[m + i];
+            let mut v = theta[m + i];
+            for j in 0..k {
+                let a = theta[d + m * j + i];
+                p += (k - 1 - j) as f64 * a + 0.5 * a;
+                v += a;
+            }
+            x[i] = p;
+            x[m + i] = v;
+        }
+        x
+    }
+
+    /// `∂x_k/∂θ` as a dense `d × n` matrix.
+    fn state_map(&self, k: usize, n: usize) -> DMatrix<f64> {
+        let (d, m) = self.dims();
+        let mut map = DMatrix::zeros(d, n);
+        for i in 0..d {
+            map[(i, i)] = 1.0;
+        }
+        for i in 0..m {
+            map[(i, m + i)] = k as f64;
+            for j in 0..k {
+                map[(i, d + m * j + i)] = (k - 1 - j) as f64 + 0.5;
+                map[(m + i, d + m * j + i)] = 1.0;
+            }
+        }
+        map
+    }
+
+    /// The filter's trajectory as window variables.
+    fn start_from_filter(&self) -> DVector<f64> {
+        let (d, m) = self.dims();
+        let len = self.frames.len();
+        let mut theta = DVector::zeros(d + m * (len - 1));
+        theta.rows_mut(0, d).copy_from(&self.frames[0].filter_mean);
+        let shape = self.tracker.layout().shape();
+        for i in shape {
+            theta[i] = self.frames[len - 1].filter_mean[i];
+        }
+        for j in 0..len - 1 {
+            for i in 0..m {
+                theta[d + m * j + i] = self.frames[j + 1].filter_mean[m + i] - self.frames[j].filter_mean[m + i];
+            }
+        }
+        theta
+    }
+
+    /// The window's cost at `theta`, and with `normal = Some((a, g))` also its Gauss–Newton
+    /// normal equations `a δ = g`.
+    fn evaluate(&mut self, theta: &DVector<f64>, mut normal: Option<(&mut DMatrix<f64>, &mut DVector<f64>)>) -> f64 {
+        let (d, m) = self.dims();
+        let len = self.frames.len();
+        let noise = self.tracker.config().obs_noise;
+        let mut cost = 0.0;
+        // Prior on the first state.
+        let dx = &self.prior_mean - theta.rows(0, d);
+        let info_dx = &self.prior_info * &dx;
+        cost += dx.dot(&info_dx);
+        if let Some((a, g)) = normal.as_mut() {
+            a.fill(0.0);
+            g.fill(0.0);
+            a.view_mut((0, 0), (d, d)).copy_from(&self.prior_info);
+            g.rows_mut(0, d).copy_from(&info_dx);
+        }
+        // Accelerations.
+        for j in 0..len.saturating_sub(1) {
+            for i in 0..m {
+                let c = d + m * j + i;
+                let w = 1.0 / (self.accel_std[i] * self.accel_std[i]);
+                cost += theta[c] * theta[c] * w;
+                if let Some((a, g)) = normal.as_mut() {
+                    a[(c, c)] += w;
+                    g[c] -= theta[c] * w;
+                }
+            }
+        }
+        // Observations.
+        let mut entries = std::mem::take(&mut self.entries);
+        let mut row = std::mem::take(&mut self.row);
+        for k in 0..len {
+            let x = self.state(theta, k);
+            if linearize_into(self.tracker.model(), x.as_slice(), &self.frames[k].observation, &mut entries).is_err() {
+                continue;
+            }
+            for e in &entries {
+                let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
+                let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
+                cost += r * r;
+                let Some((a, g)) = normal.as_mut() else { continue };
+                row.clear();
+                for (i, v) in e.row.entries() {
+                    let v = v / s;
+                    row.push((i, v));
+                    if i < m {
+                        row.push((m + i, k as f64 * v));
+                        for j in 0..k {
+                            row.push((d + m * j + i, ((k - 1 - j) as f64 + 0.5) * v));
+                        }
+                    }
+                }
+                for &(i, vi) in &row {
+                    g[i] += vi * r;
+                    for &(j, vj) in &row {
+                        a[(i, j)] += vi * vj;
+                    }
+                }
+            }
+        }
+        self.entries = entries;
+        self.row = row;
+        cost
+    }
+
+    /// Gauss–Newton over the window from the filter's trajectory.
+    fn solve(&mut self) -> Result<()> {
+        let mut theta = self.start_from_filter();
+        let n = theta.len();
+        let mut a = DMatrix::zeros(n, n);
+        let mut g = DVector::zeros(n);
+        let mut cost = self.evaluate(&theta, Some((&mut a, &mut g)));
+        let mut used = 0;
+        for it in 0..self.config.max_iterations {
+            used = it + 1;
+            let Some(ch) = a.clone().cholesky() else {
+                return Err(numerical("the window's Gauss–Newton system is not positive definite"));
+            };
+            let delta = ch.solve(&g);
+            let mut step = 1.0;
+            let mut accepted = None;
+            for _ in 0..20 {
+                let trial = &theta + &delta * step;
+                let c = self.evaluate(&trial, None);
+                if c <= cost {
+                    accepted = Some((trial, c));
+                    break;
+                }
+                step *= 0.5;
+            }
+            let Some((trial, c)) = accepted else { break };
+            let progress = cost - c > 1e-9 * cost.max(1.0);
+            theta = trial;
+            cost = self.evaluate(&theta, Some((&mut a, &mut g)));
+            if !progress {
+                break;
+            }
+        }
+        self.theta = theta;
+        self.iterations = used;
+        self.cost = cost;
+        Ok(())
+    }
+
+    /// Laplace covariance of the state at local frame `k` of the latest window.
+    fn marginal_cov(&mut self, k: usize) -> Result<DMatrix<f64>> {
+        let n = self.theta.len();
+        let mut a = DMatrix::zeros(n, n);
+        let mut g = DVector::zeros(n);
+        let theta = self.theta.clone();
+        self.evaluate(&theta, Some((&mut a, &mut g)));
+        let ch = a.cholesky().ok_or_else(|| numerical("the window's information is not positive definite"))?;
+        let map = self.state_map(k, n);
+        let x = ch.solve(&map.transpose());
+        let cov = &map * x;
+        Ok((&cov + cov.transpose()) * 0.5)
+    }
+
+    /// Marginalises the window's first frame onto the next frame's state.
+    fn marginalise_first(&mut self) -> Result<()> {
+        let (d, m) = self.dims();
+        let n = d + m;
+        let theta0 = self.theta.rows(0, n).into_owned();
+        let x0 = theta0.rows(0, d).into_owned();
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        let mut g = DVector::<f64>::zeros(n);
+        let info_dx = &self.prior_info * (&self.prior_mean - &x0);
+        a.view_mut((0, 0), (d, d)).copy_from(&self.prior_info);
+        g.rows_mut(0, d).copy_from(&info_dx);
+        for i in 0..m {
+            let w = 1.0 / (self.accel_std[i] * self.accel_std[i]);
+            a[(d + i, d + i)] += w;
+            g[d + i] -= theta0[d + i] * w;
+        }
+        let noise = self.tracker.config().obs_noise;
+        let mut entries = std::mem::take(&mut self.entries);
+        if linearize_into(self.tracker.model(), x0.as_slice(), &self.frames[0].observation, &mut entries).is_ok() {
+            for e in &entries {
+                let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
+                let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
+                for (i, vi) in e.row.entries() {
+                    g[i] += vi / s * r;
+                    for (j, vj) in e.row.entries() {
+                        a[(i, j)] += vi * vj / (s * s);
+                    }
+                }
+            }
+        }
+        self.entries = entries;
+        let ch =
+            a.cholesky().ok_or_else(|| numerical("the marginalised frame's information is not positive definite"))?;
+        let mean0 = &theta0 + ch.solve(&g);
+        let cov0 = ch.inverse();
+        // x_{start+1} = B (x_start, a_start): the constant-velocity step with the acceleration.
+        let mut b = DMatrix::<f64>::zeros(d, n);
+        for i in 0..d {
+            b[(i, i)] = 1.0;
+        }
+        for i in 0..m {
+            b[(i, m + i)] = 1.0;
+            b[(i, d + i)] = 0.5;
+            b[(m + i, d + i)] = 1.0;
+        }
+        let cov = &b * cov0 * b.transpose();
+        let cov = (&cov + cov.transpose()) * 0.5;
+        let new_mean = &b * mean0;
+        self.prior_info = information(cov, "marginalised prior")?;
+        self.prior_mean = new_mean;
+        self.frames.pop_front();
+        Ok(())
+    }
+}
+
+/// `cov⁻¹`, symmetric.
+fn information(cov: DMatrix<f64>, what: &str) -> Result<DMatrix<f64>> {
+    let ch = cov.cholesky().ok_or_else(|| CoreError::NotPositiveDefinite {
+        what: what.into(),
+        reason: "Cholesky factorisation failed".into(),
+    })?;
+    let info = ch.inverse();
+    Ok((&info + info.transpose()) * 0.5)
+}
+
+fn numerical(reason: &str) -> CoreError {
+    CoreError::Numerical { stage: "smoother".into(), reason: reason.into() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
+    use crate::tracker::ProcessNoise;
+
+    /// The paper's two-finger experiment: model, constraints, the rough prior around the
+    /// first true pose, a tracker configuration with the consistency tests' process noise,
+    /// and `frames` observations.
+    fn setup(frames: usize) -> (HandModel, ConstraintSet, DVector<f64>, DMatrix<f64>, TrackerConfig, Vec<Observation>) {
+        let model = HandModel::two_finger();
+        let l = model.layout();
+        let cons = ConstraintSet::paper_table1(&l).unwrap();
+        let shape = paper_hand_shape(40.0);
+        let mut sim = Simulator::new(&model, &cons, &shape, SimConfig { seed: 11, ..SimConfig::default() }).unwrap();
+        let truth0 = sim.truth_at(0);
+        let (mean, cov) =
+            RoughPrior::default().build(&model, &cons, truth0.as_slice(), &paper_hand_shape(37.5)).unwrap();
+        let config = TrackerConfig {
+            process_noise: ProcessNoise { translation: 0.2, quaternion: 0.002, angle: 0.06, ..ProcessNoise::default() },
+            ..TrackerConfig::default()
+        };
+        let obs = (0..frames).map(|_| sim.next_frame().observation).collect();
+        (model, cons, mean, cov, config, obs)
+    }
+
+    fn smoother(lag: usize, frames: usize) -> (FixedLagSmoother, Vec<Observation>) {
+        let (model, cons, mean, cov, config, obs) = setup(frames);
+        let s =
+            FixedLagSmoother::new(model, cons, mean, cov, config, SmootherConfig { lag, ..SmootherConfig::default() })
+                .unwrap();
+        (s, obs)
+    }
+
+    #[test]
+    fn bad_settings_and_observations_are_errors() {
+        let (model, cons, mean, cov, config, obs) = setup(2);
+        let make = |config: TrackerConfig, sc: SmootherConfig| {
+            FixedLagSmoother::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config, sc)
+        };
+        for (config, sc, name) in [
+            (config, SmootherConfig { lag: 0, ..SmootherConfig::default() }, "smoother.lag"),
+            (config, SmootherConfig { max_iterations: 0, ..SmootherConfig::default() }, "smoother.max_iterations"),
+            (TrackerConfig { fixed_scale: Some(1.0), ..config }, SmootherConfig::default(), "fixed_scale"),
+        ] {
+            match make(config, sc) {
+                Err(CoreError::InvalidParameter { name: got, .. }) => assert_eq!(got, name),
+                other => panic!("{name}: expected InvalidParameter, got {other:?}"),
+            }
+        }
+        let still = TrackerConfig { process_noise: ProcessNoise { angle: 0.0, ..config.process_noise }, ..config };
+        assert!(matches!(make(still, SmootherConfig::default()), Err(CoreError::InvalidParameter { .. })));
+        let mut s = make(config, SmootherConfig::default()).unwrap();
+        let mut bad = obs[0].clone();
+        bad.joints.push([None; 4]);
+        assert!(s.step(&bad).is_err());
+        assert_eq!(s.window_len(), 0, "a rejected observation leaves the smoother unchanged");
+        assert_eq!(s.tracker().frame(), 0);
+        s.step(&obs[0]).unwrap();
+        assert_eq!(s.window_len(), 1);
+    }
+
+    #[test]
+    fn each_window_ends_at_a_minimum_of_its_cost() {
+        // A wrong normal-equation build (a Jacobian entry of the acceleration map, a sign of
+        // the gradient) stops Gauss–Newton short of the minimum. (A window longer than the
+        // sequence: the solved window is the current one.)
+        let (mut s, obs) = smoother(20, 9);
+        for o in &obs {
+            s.step(o).unwrap();
+            let theta = s.theta.clone();
+            let n = theta.len();
+            let mut a = DMatrix::zeros(n, n);
+            let mut g = DVector::zeros(n);
+            let c0 = s.evaluate(&theta, Some((&mut a, &mut g)));
+            // The gradient in the metric of the Gauss–Newton matrix: gᵀ A⁻¹ g, the cost the
+            // next step could still remove, is tiny against the cost itself.
+            let left = g.dot(&a.clone().cholesky().unwrap().solve(&g));
+            assert!(left < 1e-6 * c0.max(1.0), "frame {}: {left} of {c0} left", s.tracker().frame());
+            for k in [0, n / 3, n - 1] {
+                let mut t = theta.clone();
+                let h = 1e-3 / a[(k, k)].sqrt();
+                t[k] += h;
+                assert!(s.evaluate(&t, None) >= c0 - 1e-9 * c0, "variable {k}");
+                t[k] -= 2.0 * h;
+                assert!(s.evaluate(&t, None) >= c0 - 1e-9 * c0, "variable {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn marginalising_frames_keeps_the_whole_window_answer() {
+        // Over 14 frames a window of 4 (11 marginalisations) and one window of all frames
+        // must agree on the latest state to a fraction of its std (they differ only in where
+        // the marginalised frames were linearised); double-counting the marginalised frames'
+        // information would shrink the band.
+        let frames = 14;
+        let (mut short, obs) = smoother(4, frames);
+        let (mut whole, _) = smoother(frames + 1, frames);
+        let (mut a, mut b) = (None, None);
+        for o in &obs {
+            a = Some(short.step(o).unwrap());
+            b = Some(whole.step(o).unwrap());
+        }
+        let (a, b) = (a.unwrap(), b.unwrap());
+        assert_eq!(short.window_len(), 3);
+        assert_eq!(whole.window_len(), frames);
+        let l = a.layout;
+        for i in l.shape() {
+            let (sa, sb) = (a.cov[(i, i)].sqrt(), b.cov[(i, i)].sqrt());
+            assert!(
+                (a.mean[i] - b.mean[i]).abs() < 0.35 * sb,
+                "{}: {} vs {}",
+                l.name(i).unwrap(),
+                a.mean[i],
+                b.mean[i]
+            );
+            // Measured 0.977–1.000; counting each marginalised frame's observation twice gives
+            // 0.887–0.945 on the lengths.
+            assert!((0.96..1.04).contains(&(sa / sb)), "{}: std {sa} vs {sb}", l.name(i).unwrap());
+        }
+    }
+
+    #[test]
+    fn reported_covariances_are_symmetric_positive_definite() {
+        let (mut s, obs) = smoother(5, 12);
+        for o in &obs {
+            let e = s.step(o).unwrap();
+            assert_eq!(e.cov, e.cov.transpose());
+            assert!(e.cov.clone().cholesky().is_some(), "frame {}", e.frame);
+            assert_eq!(e.hypotheses.len(), 1);
+            assert!(e.mean.iter().all(|v| v.is_finite()));
+        }
+        assert_eq!(s.tracker().frame(), 11, "the filter stepped every frame after the first");
+    }
+}
