@@ -4,7 +4,9 @@ use handfit::core::constraints::ConstraintSet;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, ObservedEntries, RoughPrior, SimConfig, SimFrame, Simulator};
-use handfit::core::tracker::{Estimate, ObsNoise, ProcessNoise, Tracker, TrackerConfig};
+use handfit::core::tracker::{
+    Estimate, FixedLagSmoother, ObsNoise, ProcessNoise, SmootherConfig, Tracker, TrackerConfig,
+};
 use nalgebra::DVector;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -59,6 +61,9 @@ pub struct Setup {
     /// process noise (white acceleration, drawn per frame; trajectories that leave the
     /// constraints are redrawn), starting at rest at the simulator's first pose.
     pub cv_truth: bool,
+    /// Estimate with a fixed-lag smoother wrapping the filter (`None`: the filter's own
+    /// estimates).
+    pub smoother: Option<SmootherConfig>,
 }
 
 /// Which of Table 1's constraints on the shape are kept (diagnostics).
@@ -110,6 +115,7 @@ impl Setup {
             noise_variance_scale: 1.0,
             shape_constraints: ShapeConstraints::All,
             cv_truth: false,
+            smoother: None,
         }
     }
 }
@@ -198,6 +204,9 @@ pub fn run(setup: &Setup) -> Run {
         }
     }
     let prior = (mean.clone(), cov.clone());
+    let mut smoother = setup
+        .smoother
+        .map(|c| FixedLagSmoother::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config, c).unwrap());
     let mut tracker = Tracker::new(model, cons, mean, cov, config).unwrap();
     let mut estimates = Vec::new();
     let mut truths = Vec::new();
@@ -208,7 +217,9 @@ pub fn run(setup: &Setup) -> Run {
             truth = t[k].clone();
             observation = sim.observe(&truth);
         }
-        if k == 0 {
+        if let Some(s) = smoother.as_mut() {
+            estimates.push(s.step(&observation).unwrap());
+        } else if k == 0 {
             tracker.update(&observation).unwrap();
             estimates.push(tracker.estimate());
         } else {
@@ -216,6 +227,9 @@ pub fn run(setup: &Setup) -> Run {
         }
         truths.push(truth);
         observations.push(observation);
+    }
+    if let Some(s) = smoother {
+        tracker = s.tracker().clone();
     }
     Run { estimates, truths, tracker, observations, prior }
 }

@@ -2,6 +2,7 @@
 //! two-sided 95 % χ² interval and ±2σ coverage of every shape entry ≥ 90 %.
 
 use crate::common::*;
+use handfit::core::tracker::{FixedLagSmoother, SmootherConfig};
 use nalgebra::{DMatrix, DVector};
 
 /// Squared normalised error of `mean`'s entries `range` against `truth` under `cov` (∞ when
@@ -101,12 +102,14 @@ pub fn measure_with(
     }
 }
 
+/// The issue's consistency test, on the fixed-lag smoother (the filter's own figures are the
+/// `baseline` line of `consistency_under_other_settings`).
 #[test]
-#[ignore = "open (issue 3): measured mean NEES 12.65 (95 % interval 7.2–11.0; 23.0 with pose_limits = EveryFrame), \
-            ±2σ coverage 0.83 (palm_w), 0.89 (r_0_2), the other seven 0.92–1.00; run with --ignored --nocapture for \
-            the figures"]
+#[ignore = "open (issue 3): with FixedLagSmoother (lag 10) mean NEES 9.12 inside the 95 % interval 7.24–10.95 and \
+            ±2σ coverage 0.88 (r_1_2), 0.91–1.00 for the other eight; the filter alone: NEES 12.65, coverage 0.83 \
+            (palm_w), 0.89 (r_0_2), 0.92–1.00; run with --ignored --nocapture for the figures"]
 fn shape_nees_and_coverage_over_twenty_sequences() {
-    let c = measure(20, 80, false, 1.0);
+    let c = measure_with(20, 80, false, 1.0, |s| s.smoother = Some(SmootherConfig::default()));
     println!("scale coverage {:.2}, scale-free coverage {:.2?}", c.scale_coverage, c.scale_free_coverage);
     println!(
         "NEES mean {:.2} median {:.2} in [{:.2}, {:.2}] coverage {:?}",
@@ -234,6 +237,9 @@ fn consistency_under_other_settings() {
     );
     show("no huber", measure_with(20, 80, false, 1.0, |s| s.config.robust_threshold = None));
     show("fixed", measure(20, 80, true, 1.0));
+    // The paper's experiment (§7) gives the filter twice the true observation variance; the
+    // consistency test uses the true one.
+    show("filter variance x2 (paper)", measure(20, 80, false, 2.0));
 }
 
 #[test]
@@ -426,12 +432,21 @@ fn trace_one_angle() {
 /// - `DIAG_CV=f`: the truth follows the filter's own constant-velocity model, with the
 ///   process noise × f for both;
 /// - `DIAG_FIXED`: scale fixed;
-/// - `DIAG_SHAPECONS=bounds|none`: Table 1 without its shape couplings / shape constraints.
+/// - `DIAG_SHAPECONS=bounds|none`: Table 1 without its shape couplings / shape constraints;
+/// - `DIAG_SHAPE=sd`: a shape random walk of std sd px per frame in the filter (the truth's
+///   shape stays constant);
+/// - `DIAG_SMOOTHER=lag`: estimate with a `FixedLagSmoother` of that lag around the filter.
 fn diagnostic_switches(s: &mut Setup) {
     let f: f64 = std::env::var("DIAG_PN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
     s.process_noise.translation *= f;
     s.process_noise.quaternion *= f;
     s.process_noise.angle *= f;
+    if let Some(lag) = std::env::var("DIAG_SMOOTHER").ok().and_then(|v| v.parse().ok()) {
+        s.smoother = Some(SmootherConfig { lag, ..SmootherConfig::default() });
+    }
+    if let Some(v) = std::env::var("DIAG_SHAPE").ok().and_then(|v| v.parse().ok()) {
+        s.process_noise.shape = v;
+    }
     if std::env::var_os("DIAG_EKF").is_some() {
         s.config.update = handfit::core::tracker::UpdateMethod::Ekf;
     }
@@ -484,11 +499,20 @@ fn diagnostic_switches(s: &mut Setup) {
 
 /// The batch reference for one run: the Gauss–Newton MAP over frames `0..frames` of the whole
 /// problem (initial state, per-frame white accelerations of the constant-velocity model, every
-/// frame's observation; constraints left out), and its Laplace covariance. Returns the shape
-/// block's NEES at the MAP and the Gauss–Newton iterations used.
-fn batch_shape_nees(run: &Run, setup: &Setup, frames: usize) -> (f64, usize) {
-    let b = batch_map(run, setup, frames);
-    (block_nees(&b.state, &b.cov, &run.truths[frames - 1], run.tracker.layout().shape()), b.iterations)
+/// frame's observation; constraints left out) and its Laplace covariance, i.e. a
+/// [`FixedLagSmoother`] whose window never fills; its state at the last frame.
+fn batch_map(run: &Run, frames: usize) -> BatchMap {
+    let t = &run.tracker;
+    let config = SmootherConfig { lag: frames + 1, ..SmootherConfig::default() };
+    let (mean, cov) = run.prior.clone();
+    let mut s =
+        FixedLagSmoother::new(t.model().clone(), t.constraints().clone(), mean, cov, *t.config(), config).unwrap();
+    let mut last = None;
+    for o in &run.observations[..frames] {
+        last = Some(s.step(o).unwrap());
+    }
+    let e = last.expect("at least one frame");
+    BatchMap { state: e.mean, cov: e.cov, iterations: s.last_iterations() }
 }
 
 /// The batch MAP's state at its last frame, with its Laplace covariance.
@@ -496,13 +520,6 @@ struct BatchMap {
     state: DVector<f64>,
     cov: DMatrix<f64>,
     iterations: usize,
-}
-
-/// See [`batch_shape_nees`]: the window from frame 0 with the run's prior.
-fn batch_map(run: &Run, setup: &Setup, frames: usize) -> BatchMap {
-    let w = batch_window(run, setup, 0, frames, &run.prior.0, &run.prior.1, None);
-    let (state, cov) = w.marginal(frames - 1);
-    BatchMap { state, cov, iterations: w.iterations }
 }
 
 #[test]
@@ -516,7 +533,8 @@ fn batch_map_reference() {
         let run = run(&s);
         let e = run.estimates.last().unwrap();
         let f = block_nees(&e.mean, &e.cov, run.truths.last().unwrap(), e.layout.shape());
-        let (b, it) = batch_shape_nees(&run, &s, frames);
+        let bm = batch_map(&run, frames);
+        let (b, it) = (block_nees(&bm.state, &bm.cov, &run.truths[frames - 1], e.layout.shape()), bm.iterations);
         println!("seed {seed:2}: shape NEES filter {f:7.2} batch {b:7.2} ({it} Gauss–Newton steps)");
         batch.push(b);
         filter.push(f);
@@ -542,7 +560,7 @@ fn batch_initialised_filter() {
     for seed in 0..seeds {
         let s = diagnostic_setup(seed, frames);
         let run = run(&s);
-        let b = batch_map(&run, &s, init);
+        let b = batch_map(&run, init);
         let mut tracker = handfit::core::tracker::Tracker::new(
             run.tracker.model().clone(),
             run.tracker.constraints().clone(),
@@ -580,323 +598,4 @@ fn batch_initialised_filter() {
     );
     println!("coverage from frame 5, plain:   {:.2?}", cover_plain.map(|c| c / count));
     println!("coverage from frame 5, started: {:.2?}", cover_started.map(|c| c / count));
-}
-
-/// The MAP over frames `start..end` of one run with a Gaussian prior `(mu, p)` on the state at
-/// frame `start` (as [`batch_map`], which is the window from frame 0 with the run's prior), its
-/// θ = (x_start, accelerations) and Laplace covariance of θ.
-struct Window {
-    theta: DVector<f64>,
-    cov: DMatrix<f64>,
-    d: usize,
-    m: usize,
-    /// Gauss–Newton steps taken, and the final cost (sum of squared whitened residuals).
-    iterations: usize,
-    cost: f64,
-}
-
-impl Window {
-    /// The state at local frame k (0 = `start`), linear in θ.
-    fn state(&self, theta: &DVector<f64>, k: usize) -> DVector<f64> {
-        let (d, m) = (self.d, self.m);
-        let mut x = DVector::from_iterator(d, theta.iter().take(d).copied());
-        for i in 0..m {
-            let mut p = theta[i] + k as f64 * theta[m + i];
-            let mut v = theta[m + i];
-            for j in 0..k {
-                let a = theta[d + m * j + i];
-                p += (k - 1 - j) as f64 * a + 0.5 * a;
-                v += a;
-            }
-            x[i] = p;
-            x[m + i] = v;
-        }
-        x
-    }
-    /// Mean and covariance of the state at local frame k.
-    fn marginal(&self, k: usize) -> (DVector<f64>, DMatrix<f64>) {
-        let n = self.theta.len();
-        let mut map = DMatrix::zeros(self.d, n);
-        for c in 0..n {
-            let mut e = DVector::zeros(n);
-            e[c] = 1.0;
-            map.set_column(c, &self.state(&e, k));
-        }
-        let cov = &map * &self.cov * map.transpose();
-        (self.state(&self.theta, k), (&cov + cov.transpose()) * 0.5)
-    }
-}
-
-fn batch_window(
-    run: &Run,
-    setup: &Setup,
-    start: usize,
-    end: usize,
-    mu: &DVector<f64>,
-    p: &DMatrix<f64>,
-    guess: Option<&DVector<f64>>,
-) -> Window {
-    use handfit::core::measurement::linearize_into;
-    use handfit::core::observation::wrap_angle;
-    let model = run.tracker.model();
-    let l = model.layout();
-    let (d, m) = (l.dim(), l.pose_dim());
-    let len = end - start;
-    let n = d + m * (len - 1);
-    let noise = run.tracker.config().obs_noise;
-    let accel_std = |i: usize| setup.process_noise.pose_std(&l, i);
-    let chol = p.clone().cholesky().expect("window prior positive definite");
-    let linv = chol.l().try_inverse().expect("invertible factor");
-    let shell = Window { theta: DVector::zeros(n), cov: DMatrix::zeros(0, 0), d, m, iterations: 0, cost: 0.0 };
-    let mut theta = DVector::zeros(n);
-    match guess {
-        Some(g) => theta.copy_from(g),
-        None => {
-            // The filter's trajectory: its estimate at `start` (with its last shape) and the
-            // changes of its velocity estimates as the accelerations.
-            theta.rows_mut(0, d).copy_from(&run.estimates[start].mean);
-            for i in l.shape() {
-                theta[i] = run.estimates[end - 1].mean[i];
-            }
-            for j in 0..len - 1 {
-                for i in 0..m {
-                    theta[d + m * j + i] =
-                        run.estimates[start + j + 1].mean[m + i] - run.estimates[start + j].mean[m + i];
-                }
-            }
-        }
-    }
-    let mut entries = Vec::new();
-    let build = |theta: &DVector<f64>, entries: &mut Vec<handfit::core::measurement::ScalarEntry>| {
-        let mut rows: Vec<(f64, Vec<(usize, f64)>)> = Vec::new();
-        let dx = mu - theta.rows(0, d);
-        let w = &linv * dx;
-        for r in 0..d {
-            rows.push((w[r], (0..=r).map(|c| (c, linv[(r, c)])).collect()));
-        }
-        for j in 0..len - 1 {
-            for i in 0..m {
-                let s = accel_std(i);
-                rows.push((-theta[d + m * j + i] / s, vec![(d + m * j + i, 1.0 / s)]));
-            }
-        }
-        for k in 0..len {
-            let x = shell.state(theta, k);
-            if linearize_into(model, x.as_slice(), &run.observations[start + k], entries).is_err() {
-                continue;
-            }
-            for e in entries.iter() {
-                let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
-                let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h };
-                let mut row = Vec::new();
-                for (i, v) in e.row.entries() {
-                    if i < m {
-                        row.push((i, v / s));
-                        row.push((m + i, k as f64 * v / s));
-                        for j in 0..k {
-                            row.push((d + m * j + i, ((k - 1 - j) as f64 + 0.5) * v / s));
-                        }
-                    } else {
-                        row.push((i, v / s));
-                    }
-                }
-                rows.push((r / s, row));
-            }
-        }
-        rows
-    };
-    let cost = |rows: &[(f64, Vec<(usize, f64)>)]| rows.iter().map(|(r, _)| r * r).sum::<f64>();
-    let normal = |rows: &[(f64, Vec<(usize, f64)>)]| {
-        let mut a = DMatrix::<f64>::zeros(n, n);
-        let mut g = DVector::<f64>::zeros(n);
-        for (r, row) in rows {
-            for &(i, vi) in row {
-                g[i] += vi * r;
-                for &(j, vj) in row {
-                    a[(i, j)] += vi * vj;
-                }
-            }
-        }
-        (a, g)
-    };
-    let mut rows = build(&theta, &mut entries);
-    let mut c = cost(&rows);
-    let mut used = 0;
-    for it in 0..30 {
-        used = it + 1;
-        let (a, g) = normal(&rows);
-        let Some(ch) = a.cholesky() else { break };
-        let delta = ch.solve(&g);
-        let mut step = 1.0;
-        let mut accepted = false;
-        for _ in 0..20 {
-            let trial = &theta + &delta * step;
-            let trial_rows = build(&trial, &mut entries);
-            let tc = cost(&trial_rows);
-            if tc <= c {
-                theta = trial;
-                rows = trial_rows;
-                accepted = (c - tc) > 1e-9 * c.max(1.0);
-                c = tc;
-                break;
-            }
-            step *= 0.5;
-        }
-        if !accepted {
-            break;
-        }
-    }
-    let (a, _) = normal(&rows);
-    let cov = a.cholesky().map(|ch| ch.inverse()).unwrap_or_else(|| DMatrix::from_element(n, n, f64::NAN));
-    Window { theta, cov, d, m, iterations: used, cost: c }
-}
-
-#[test]
-#[ignore = "diagnostic: a fixed-lag smoother (window of DIAG_LAG frames, default 10, the frame leaving it marginalised at the window estimate; DIAG_TRACE=1 prints each window): final shape NEES and coverage against the filter"]
-fn fixed_lag_smoother() {
-    let lag = std::env::var("DIAG_LAG").ok().and_then(|s| s.parse().ok()).unwrap_or(10usize);
-    let frames = std::env::var("DIAG_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(80usize);
-    let seeds = std::env::var("DIAG_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20u64);
-    let (mut plain, mut smooth) = (Vec::new(), Vec::new());
-    let (mut cover_plain, mut cover_smooth, mut count) = ([0.0; 9], [0.0; 9], 0.0);
-    for seed in 0..seeds {
-        let s = diagnostic_setup(seed, frames);
-        let run = run(&s);
-        let l = run.tracker.layout();
-        let sh = l.shape();
-        let (mut mu, mut p) = run.prior.clone();
-        let mut start = 0;
-        let mut last = (DVector::zeros(0), DMatrix::zeros(0, 0));
-        let (d, m) = (l.dim(), l.pose_dim());
-        // Warm start: the previous window's θ, shifted when its first frame was marginalised,
-        // with the new frame's acceleration 0.
-        let mut guess: Option<DVector<f64>> = None;
-        for end in 1..=frames {
-            let g = guess.take().map(|prev| {
-                let mut g = DVector::zeros(d + m * (end - start - 1));
-                let keep = prev.len().min(g.len());
-                g.rows_mut(0, keep).copy_from(&prev.rows(0, keep));
-                g
-            });
-            let w = batch_window(&run, &s, start, end, &mu, &p, g.as_ref());
-            last = w.marginal(end - 1 - start);
-            let k = end - 1;
-            if std::env::var_os("DIAG_TRACE").is_some() {
-                let v = block_nees(&last.0, &last.1, &run.truths[k], sh.clone());
-                let viol = run.tracker.constraints().max_violation(last.0.as_slice());
-                println!(
-                    "  frame {k:2}: window {start}..{end}, {} Gauss–Newton steps, cost {:.1}, shape NEES {v:.2}, \
-                     largest constraint violation {viol:.3}",
-                    w.iterations, w.cost
-                );
-            }
-            if k >= 5 {
-                for (n, i) in sh.clone().enumerate() {
-                    let t = run.truths[k][i];
-                    cover_smooth[n] += f64::from(u8::from((last.0[i] - t).abs() <= 2.0 * last.1[(i, i)].sqrt()));
-                    let e = &run.estimates[k];
-                    cover_plain[n] += f64::from(u8::from((e.mean[i] - t).abs() <= 2.0 * e.cov[(i, i)].sqrt()));
-                }
-                count += 1.0;
-            }
-            if end - start == lag {
-                // Marginalise the window's first frame: the next window starts one frame later,
-                // with a prior on its first state from the factors that leave (the prior, the
-                // first frame's observation, its acceleration), linearised at this window's MAP.
-                let (m1, p1) = marginalised_prior(&run, &s, &w, start, &mu, &p);
-                let mut next = DVector::zeros(w.theta.len() - m);
-                next.rows_mut(0, d).copy_from(&w.state(&w.theta, 1));
-                let rest = w.theta.len() - d - m;
-                next.rows_mut(d, rest).copy_from(&w.theta.rows(d + m, rest));
-                guess = Some(next);
-                mu = m1;
-                p = p1;
-                start += 1;
-            } else {
-                guess = Some(w.theta.clone());
-            }
-        }
-        let t = run.truths.last().unwrap();
-        let nees = |m: &DVector<f64>, c: &DMatrix<f64>| block_nees(m, c, t, sh.clone());
-        let e = run.estimates.last().unwrap();
-        let (a, b) = (nees(&e.mean, &e.cov), nees(&last.0, &last.1));
-        println!("seed {seed:2}: final shape NEES filter {a:7.2}, fixed-lag smoother {b:7.2}");
-        plain.push(a);
-        smooth.push(b);
-    }
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    println!(
-        "mean final shape NEES over {seeds} runs of {frames} frames: filter {:.2}, fixed-lag smoother (lag {lag}) {:.2}",
-        mean(&plain),
-        mean(&smooth)
-    );
-    println!("coverage from frame 5, filter:   {:.2?}", cover_plain.map(|c| c / count));
-    println!("coverage from frame 5, smoother: {:.2?}", cover_smooth.map(|c| c / count));
-}
-
-/// The Gaussian on the state at frame `start + 1` that marginalising frame `start` out of
-/// window `w` leaves: the factors on (x_start, a_start) only (the window's prior `(mu, p)`,
-/// frame `start`'s observation, the acceleration's prior), linearised at the window's MAP,
-/// pushed through the constant-velocity step.
-fn marginalised_prior(
-    run: &Run,
-    setup: &Setup,
-    w: &Window,
-    start: usize,
-    mu: &DVector<f64>,
-    p: &DMatrix<f64>,
-) -> (DVector<f64>, DMatrix<f64>) {
-    use handfit::core::measurement::linearize_into;
-    use handfit::core::observation::wrap_angle;
-    let (d, m) = (w.d, w.m);
-    let n = d + m;
-    let model = run.tracker.model();
-    let noise = run.tracker.config().obs_noise;
-    let accel_std = |i: usize| setup.process_noise.pose_std(&model.layout(), i);
-    let theta0 = DVector::from_iterator(n, w.theta.iter().take(n).copied());
-    let x0 = theta0.rows(0, d).into_owned();
-    let linv = p.clone().cholesky().expect("prior positive definite").l().try_inverse().expect("invertible");
-    let mut a = DMatrix::<f64>::zeros(n, n);
-    let mut g = DVector::<f64>::zeros(n);
-    let mut add = |r: f64, row: &[(usize, f64)]| {
-        for &(i, vi) in row {
-            g[i] += vi * r;
-            for &(j, vj) in row {
-                a[(i, j)] += vi * vj;
-            }
-        }
-    };
-    let wv = &linv * (mu - &x0);
-    for r in 0..d {
-        let row: Vec<(usize, f64)> = (0..=r).map(|c| (c, linv[(r, c)])).collect();
-        add(wv[r], &row);
-    }
-    for i in 0..m {
-        let sd = accel_std(i);
-        add(-theta0[d + i] / sd, &[(d + i, 1.0 / sd)]);
-    }
-    let mut entries = Vec::new();
-    if linearize_into(model, x0.as_slice(), &run.observations[start], &mut entries).is_ok() {
-        for e in &entries {
-            let sd = e.std.unwrap_or_else(|| noise.std_for(&e.id));
-            let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h };
-            let row: Vec<(usize, f64)> = e.row.entries().map(|(i, v)| (i, v / sd)).collect();
-            add(r / sd, &row);
-        }
-    }
-    let ch = a.cholesky().expect("marginal information positive definite");
-    let mean = &theta0 + ch.solve(&g);
-    let cov = ch.inverse();
-    // x_{start+1} = B (x_start, a_start).
-    let mut b = DMatrix::<f64>::zeros(d, n);
-    for i in 0..d {
-        b[(i, i)] = 1.0;
-    }
-    for i in 0..m {
-        b[(i, m + i)] = 1.0;
-        b[(i, d + i)] = 0.5;
-        b[(m + i, d + i)] = 1.0;
-    }
-    let c = &b * cov * b.transpose();
-    (&b * mean, (&c + c.transpose()) * 0.5)
 }
