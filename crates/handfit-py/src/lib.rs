@@ -37,6 +37,7 @@ fn _handfit(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<noise::PyObsNoise>()?;
     m.add_class::<noise::PyProcessNoise>()?;
     m.add_class::<tracker::PyTracker>()?;
+    m.add_class::<tracker::PyFixedLagSmoother>()?;
     m.add_class::<estimate::PyEstimate>()?;
     m.add_class::<estimate::PyHypothesis>()?;
     m.add_class::<estimate::PyStepDiagnostics>()?;

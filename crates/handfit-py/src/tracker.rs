@@ -1,7 +1,7 @@
 //! `Tracker`: the constrained multiple-hypothesis EKF.
 
 use handfit_core::observation::Observation;
-use handfit_core::tracker::{LimitFeedback, Tracker, TrackerConfig, UpdateMethod};
+use handfit_core::tracker::{FixedLagSmoother, LimitFeedback, SmootherConfig, Tracker, TrackerConfig, UpdateMethod};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -343,6 +343,103 @@ impl PyTracker {
             self.inner.frame(),
             self.inner.hypothesis_count(),
             self.inner.constraints().len()
+        )
+    }
+}
+
+/// A fixed-lag smoother around the filter: the estimator whose uncertainty stays honest
+/// where the filter's frozen linearisations make it over-confident (README, "Consistent
+/// uncertainty").
+///
+/// Each step runs the filter's step, then solves the last `lag` frames jointly by
+/// Gauss–Newton (the window's first state and the constant-velocity model's accelerations,
+/// every frame relinearised), started from the filter's trajectory, and reports the latest
+/// state's MAP with its Laplace covariance; the frame leaving the window is marginalised.
+/// Milliseconds per frame where the filter takes microseconds. The scale must be free.
+///
+/// Args:
+///     tracker: A Tracker whose model, constraints and settings are used (copied; its
+///         belief is not).
+///     mean: The initial mean, shape (d,): the belief at the first frame given to `step`,
+///         as for the tracker (that first step updates without predicting).
+///     cov: The initial covariance, shape (d, d).
+///     lag: Frames in the window (≥ 1).
+///     max_iterations: Gauss–Newton iterations per window at most (≥ 1).
+///
+/// Raises:
+///     HandfitValueError: A lag or iteration count of 0, a tracker with a fixed scale, a
+///         zero acceleration std, or a bad initial Gaussian.
+#[pyclass(name = "FixedLagSmoother", module = "handfit")]
+#[derive(Debug, Clone)]
+pub struct PyFixedLagSmoother {
+    inner: FixedLagSmoother,
+}
+
+#[pymethods]
+impl PyFixedLagSmoother {
+    #[new]
+    #[pyo3(
+        signature = (tracker, mean, cov, *, lag = SmootherConfig::default().lag,
+                     max_iterations = SmootherConfig::default().max_iterations),
+        text_signature = "(tracker, mean, cov, *, lag=10, max_iterations=30)"
+    )]
+    fn new(
+        py: Python<'_>,
+        tracker: &PyTracker,
+        mean: &Bound<'_, PyAny>,
+        cov: &Bound<'_, PyAny>,
+        lag: usize,
+        max_iterations: usize,
+    ) -> PyResult<Self> {
+        let mean = vector(mean, "mean")?;
+        let cov = matrix(cov, "cov")?;
+        let t = &tracker.inner;
+        let (model, constraints, config) = (t.model().clone(), t.constraints().clone(), *t.config());
+        let sc = SmootherConfig { lag, max_iterations };
+        let inner = py.detach(|| FixedLagSmoother::new(model, constraints, mean, cov, config, sc)).py_err()?;
+        Ok(PyFixedLagSmoother { inner })
+    }
+
+    /// Takes one frame and returns the smoothed estimate of it.
+    ///
+    /// Raises:
+    ///     HandfitValueError: The observation does not fit the model (nothing changes).
+    ///     NumericalError: A Gauss–Newton system is not positive definite.
+    fn step(&mut self, py: Python<'_>, obs: PyRef<'_, PyObservation>) -> PyResult<PyEstimate> {
+        let o = &obs.inner;
+        let est = py.detach(|| self.inner.step(o)).py_err()?;
+        Ok(PyEstimate::new(est, self.inner.tracker().constraints()))
+    }
+
+    /// The wrapped filter's current estimate (the window's starting trajectory).
+    fn filter_estimate(&self) -> PyEstimate {
+        PyEstimate::new(self.inner.tracker().estimate(), self.inner.tracker().constraints())
+    }
+
+    /// Frames in the current window.
+    #[getter]
+    fn window_len(&self) -> usize {
+        self.inner.window_len()
+    }
+
+    /// The window length setting.
+    #[getter]
+    fn lag(&self) -> usize {
+        self.inner.config().lag
+    }
+
+    /// Gauss–Newton iterations of the latest window.
+    #[getter]
+    fn last_iterations(&self) -> usize {
+        self.inner.last_iterations()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "FixedLagSmoother(lag={}, window={}, frame={})",
+            self.inner.config().lag,
+            self.inner.window_len(),
+            self.inner.tracker().frame()
         )
     }
 }

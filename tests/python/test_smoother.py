@@ -1,0 +1,83 @@
+"""FixedLagSmoother from Python: settings as errors, the window, and the consistency gain over
+the filter on seeded sequences (mirrors crates/handfit-core/src/tracker/smoother.rs and
+tests/integration/consistency.rs)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import handfit
+
+TRUE_NOISE = handfit.ObsNoise(position=1.0, angle=0.01, offset=1.0)
+PROCESS_NOISE = handfit.ProcessNoise(translation=0.2, quaternion=0.002, angle=0.06)
+
+
+def setup(seed: int):
+    model = handfit.HandModel.two_finger()
+    cons = handfit.Constraints.paper_table1()
+    shape = handfit.paper_hand_shape(40.0)
+    sim = handfit.Simulator(model, cons, shape, seed=seed, noise=TRUE_NOISE)
+    truth0 = sim.truth(0)
+    mean, cov = handfit.RoughPrior().build(model, cons, truth0, handfit.paper_hand_shape(37.5))
+    tracker = handfit.Tracker(model, cons, mean, cov, obs_noise=TRUE_NOISE, process_noise=PROCESS_NOISE)
+    return model, sim, tracker, mean, cov
+
+
+def test_settings_are_value_errors() -> None:
+    model, _, tracker, mean, cov = setup(3)
+    for kwargs in ({"lag": 0}, {"max_iterations": 0}):
+        with pytest.raises(ValueError, match="smoother"):
+            handfit.FixedLagSmoother(tracker, mean, cov, **kwargs)
+    fixed = handfit.Tracker(model, handfit.Constraints.paper_table1(), mean, cov, fixed_scale=1.0)
+    with pytest.raises(ValueError, match="free scale"):
+        handfit.FixedLagSmoother(fixed, mean, cov)
+    with pytest.raises(ValueError):
+        handfit.FixedLagSmoother(tracker, mean[:-1], cov)
+
+
+def test_window_fills_and_slides() -> None:
+    _, sim, tracker, mean, cov = setup(3)
+    s = handfit.FixedLagSmoother(tracker, mean, cov, lag=4)
+    lens = []
+    for _ in range(7):
+        _, obs = sim.next()
+        e = s.step(obs)
+        lens.append(s.window_len)
+        assert np.all(np.isfinite(e.mean))
+        np.testing.assert_array_equal(e.cov, e.cov.T)
+        assert np.all(np.linalg.eigvalsh(e.cov) > 0)
+    # The window holds the last `lag` frames while solving; the first leaves after each solve.
+    assert lens == [1, 2, 3, 3, 3, 3, 3]
+    assert s.lag == 4 and s.last_iterations >= 1
+    assert "FixedLagSmoother(lag=4" in repr(s)
+
+
+def test_smoother_shape_band_is_wider_where_the_filter_is_over_confident() -> None:
+    # Over 20 frames the filter's shape block gains more information than the data hold;
+    # relinearising the window at one estimate gives it back: the smoother's shape NEES
+    # (summed over seeds) is the smaller, and its band is not narrower than the filter's.
+    nees_s, nees_f = 0.0, 0.0
+    for seed in range(4):
+        model, sim, tracker, mean, cov = setup(100 + seed)
+        s = handfit.FixedLagSmoother(tracker, mean, cov, lag=8)
+        for _ in range(20):
+            truth, obs = sim.next()
+            e = s.step(obs)
+        f = s.filter_estimate()
+        sh = model.shape_slice
+        for est, acc in ((e, "s"), (f, "f")):
+            err = est.mean[sh] - truth[sh]
+            v = float(err @ np.linalg.solve(est.cov[sh, sh], err))
+            if acc == "s":
+                nees_s += v
+            else:
+                nees_f += v
+        assert np.trace(e.cov[sh, sh]) >= 0.9 * np.trace(f.cov[sh, sh])
+    assert nees_s < nees_f, (nees_s, nees_f)
+
+
+def test_constructor_defaults_are_the_cores() -> None:
+    _, _, tracker, mean, cov = setup(3)
+    s = handfit.FixedLagSmoother(tracker, mean, cov)
+    assert s.lag == 10
