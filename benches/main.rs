@@ -4,6 +4,7 @@
 //! |---|---|
 //! | [`truncate`] | `truncate/{two,five}_finger`, `truncate_reference/{two,five}_finger` |
 //! | [`step`] | `step/*`, `step_ekf/*`, `step_estimate/*` (two and five fingers), `step_hyp/two_finger` |
+//! | [`smoother`] | `smoother/{two,five}_finger` |
 //! | [`vision`] | `vision/features_{320x240,640x480}`, `vision/silhouette_320x240`, `vision/rough_320x240`, `pipeline/frame_320x240` |
 //!
 //! Shared setup (the paper's synthetic experiment for both presets) lives in [`setup`] and
@@ -18,9 +19,10 @@
 use criterion::{criterion_group, criterion_main};
 
 mod setup;
+mod smoother;
 mod step;
 mod truncate;
 mod vision;
 
-criterion_group!(benches, truncate::benches, step::benches, vision::benches);
+criterion_group!(benches, truncate::benches, step::benches, smoother::benches, vision::benches);
 criterion_main!(benches);
