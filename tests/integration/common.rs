@@ -218,7 +218,7 @@ pub fn run(setup: &Setup) -> Run {
             observation = sim.observe(&truth);
         }
         if let Some(s) = smoother.as_mut() {
-            estimates.push(s.step(&observation).unwrap());
+            estimates.push(s.step(&observation).unwrap_or_else(|e| panic!("seed {} frame {k}: {e}", setup.seed)));
         } else if k == 0 {
             tracker.update(&observation).unwrap();
             estimates.push(tracker.estimate());

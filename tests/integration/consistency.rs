@@ -119,6 +119,32 @@ fn shape_nees_and_coverage_over_twenty_sequences() {
     assert!(c.coverage.iter().all(|&v| v >= 0.9));
 }
 
+/// The consistency test's measurement on another 20 seeds (`DIAG_SEED_BASE`, default 2000,
+/// instead of 1000), for the smoother (`DIAG_SMOOTHER` lag, default 10) and the filter: is the
+/// test's outcome particular to its seeds?
+#[test]
+#[ignore = "diagnostic: the consistency measurement on other seeds, smoother and filter"]
+fn consistency_on_other_seeds() {
+    let base: u64 = std::env::var("DIAG_SEED_BASE").ok().and_then(|v| v.parse().ok()).unwrap_or(2000);
+    let lag = std::env::var("DIAG_SMOOTHER").ok().and_then(|v| v.parse().ok()).unwrap_or(10);
+    for (name, smoother) in [("smoother", Some(SmootherConfig { lag, ..SmootherConfig::default() })), ("filter", None)]
+    {
+        let c = measure_with(20, 80, false, 1.0, |s| {
+            s.seed = s.seed - 1000 + base;
+            s.smoother = smoother;
+        });
+        println!(
+            "seeds {base}..{}: {name:>8}: NEES mean {:.2} (median {:.2}) in [{:.2}, {:.2}], coverage {:.3?}",
+            base + 20,
+            c.mean_nees,
+            c.median_nees,
+            c.interval.0,
+            c.interval.1,
+            c.coverage
+        );
+    }
+}
+
 #[test]
 fn unobserved_palm_depth_keeps_an_honest_band() {
     // palm_d never enters h: its band must come from the prior and the bounds alone, cut once,

@@ -13,9 +13,13 @@
 //!   exactly and the window's states are linear in the variables;
 //! - the cost is the prior on the first state, the accelerations' prior and every frame's
 //!   observation entries (their noise from the tracker's [`ObsNoise`](super::ObsNoise) or the
-//!   entry's own std), minimised by Gauss–Newton with a step-halving line search, every
-//!   frame relinearised at each iterate; the reported belief on the latest frame is the
-//!   window MAP's state there and its Laplace covariance;
+//!   entry's own std) under the filter's robust loss (Huber beyond
+//!   [`TrackerConfig::robust_threshold`](super::TrackerConfig::robust_threshold) normalised
+//!   units: a line whose direction flips while its segment is seen end-on otherwise puts
+//!   hundreds of σ into its offset ρ and takes the whole window with it), minimised by
+//!   Gauss–Newton (iteratively reweighted) with a step-halving line search, every frame
+//!   relinearised at each iterate; the reported belief on the latest frame is the window
+//!   MAP's state there and its Laplace covariance (with the robust weights);
 //! - when the window is full, its first frame is marginalised: the factors on
 //!   (first state, first acceleration) — prior, that frame's observation, the acceleration's
 //!   prior — linearised at the window MAP give a Gaussian, pushed through the motion model
@@ -291,6 +295,7 @@ impl FixedLagSmoother {
         let (d, m) = self.dims();
         let len = self.frames.len();
         let noise = self.tracker.config().obs_noise;
+        let huber_k = self.tracker.config().robust_threshold;
         let mut cost = 0.0;
         // Prior on the first state.
         let dx = &self.prior_mean - theta.rows(0, d);
@@ -325,7 +330,8 @@ impl FixedLagSmoother {
             for e in &entries {
                 let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
                 let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
-                cost += r * r;
+                let (loss, w) = huber(r, huber_k);
+                cost += loss;
                 let Some((a, g)) = normal.as_mut() else { continue };
                 row.clear();
                 for (i, v) in e.row.entries() {
@@ -339,9 +345,9 @@ impl FixedLagSmoother {
                     }
                 }
                 for &(i, vi) in &row {
-                    g[i] += vi * r;
+                    g[i] += w * vi * r;
                     for &(j, vj) in &row {
-                        a[(i, j)] += vi * vj;
+                        a[(i, j)] += w * vi * vj;
                     }
                 }
             }
@@ -426,10 +432,11 @@ impl FixedLagSmoother {
             for e in &entries {
                 let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
                 let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
+                let (_, w) = huber(r, self.tracker.config().robust_threshold);
                 for (i, vi) in e.row.entries() {
-                    g[i] += vi / s * r;
+                    g[i] += w * vi / s * r;
                     for (j, vj) in e.row.entries() {
-                        a[(i, j)] += vi * vj / (s * s);
+                        a[(i, j)] += w * vi * vj / (s * s);
                     }
                 }
             }
@@ -456,6 +463,17 @@ impl FixedLagSmoother {
         self.prior_mean = new_mean;
         self.frames.pop_front();
         Ok(())
+    }
+}
+
+/// The filter's robust loss of a normalised residual `z` (Huber with threshold `k`, as
+/// [`TrackerConfig::robust_threshold`]): `(ρ(z), w)` with `ρ = z²` inside `k` and
+/// `2k|z| − k²` beyond, and the iteratively-reweighted least-squares weight `w = ρ'(z) / 2z`
+/// (`1` inside, `k/|z|` beyond: the filter's inflation of the entry's variance by `|z|/k`).
+fn huber(z: f64, k: Option<f64>) -> (f64, f64) {
+    match k {
+        Some(k) if z.abs() > k => (2.0 * k * z.abs() - k * k, k / z.abs()),
+        _ => (z * z, 1.0),
     }
 }
 
@@ -594,6 +612,50 @@ mod tests {
             // 0.887–0.945 on the lengths.
             assert!((0.96..1.04).contains(&(sa / sb)), "{}: std {sa} vs {sb}", l.name(i).unwrap());
         }
+    }
+
+    #[test]
+    fn one_wild_line_offset_does_not_take_the_window_with_it() {
+        // A segment seen end-on can flip its fitted direction, which flips the sign of its
+        // offset ρ: hundreds of σ in one entry. Under the filter's robust loss the window
+        // keeps to the other entries; under least squares the shape follows the outlier.
+        let frames = 12;
+        let (mut clean, obs) = smoother(6, frames);
+        let (mut hit, _) = smoother(6, frames);
+        let (mut plain, _) = {
+            let (model, cons, mean, cov, config, obs) = setup(frames);
+            let config = TrackerConfig { robust_threshold: None, ..config };
+            (
+                FixedLagSmoother::new(
+                    model,
+                    cons,
+                    mean,
+                    cov,
+                    config,
+                    SmootherConfig { lag: 6, ..SmootherConfig::default() },
+                )
+                .unwrap(),
+                obs,
+            )
+        };
+        let (mut a, mut b, mut c) = (None, None, None);
+        for (k, o) in obs.iter().enumerate() {
+            let mut wild = o.clone();
+            if k == 8 {
+                let line = wild.axes[1][2].as_mut().expect("axis observed");
+                line.rho = -line.rho + 300.0;
+            }
+            a = Some(clean.step(o).unwrap());
+            b = Some(hit.step(&wild).unwrap());
+            c = Some(plain.step(&wild).unwrap());
+        }
+        let (a, b, c) = (a.unwrap(), b.unwrap(), c.unwrap());
+        let l = a.layout;
+        let moved =
+            |e: &Estimate| l.shape().map(|i| (e.mean[i] - a.mean[i]).abs() / a.cov[(i, i)].sqrt()).fold(0.0, f64::max);
+        // Measured: 0.56σ robust (the wrapped filter sees the outlier too), 2.93σ without.
+        assert!(moved(&b) < 1.0, "robust: the shape moved {} σ", moved(&b));
+        assert!(moved(&c) > 3.0 * moved(&b), "least squares moved {} σ, robust {} σ", moved(&c), moved(&b));
     }
 
     #[test]
