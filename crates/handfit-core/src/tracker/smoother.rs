@@ -88,13 +88,19 @@ pub struct FixedLagSmoother {
     prior_mean: DVector<f64>,
     prior_info: DMatrix<f64>,
     frames: VecDeque<Frame>,
-    /// The latest window's variables, its Gauss–Newton iterations and final cost.
+    /// The latest window's variables, its Gauss–Newton matrix there (the information of the
+    /// variables), its Gauss–Newton iterations and final cost.
     theta: DVector<f64>,
+    information: DMatrix<f64>,
     iterations: usize,
     cost: f64,
     estimate: Option<Estimate>,
     entries: Vec<ScalarEntry>,
-    row: Vec<(usize, f64)>,
+    /// Per-frame scratch of `evaluate`: information and gradient in state space, and the
+    /// states the frame's entries touch.
+    hk: DMatrix<f64>,
+    gk: DVector<f64>,
+    used: Vec<usize>,
 }
 
 impl FixedLagSmoother {
@@ -152,11 +158,14 @@ impl FixedLagSmoother {
             prior_info,
             frames: VecDeque::new(),
             theta: DVector::zeros(0),
+            information: DMatrix::zeros(0, 0),
             iterations: 0,
             cost: 0.0,
             estimate: None,
             entries: Vec::new(),
-            row: Vec::new(),
+            hk: DMatrix::zeros(0, 0),
+            gk: DVector::zeros(0),
+            used: Vec::new(),
         })
     }
 
@@ -319,41 +328,68 @@ impl FixedLagSmoother {
                 }
             }
         }
-        // Observations.
+        // Observations: per frame, the entries' information in state space (each entry touches
+        // at most 15 states), then mapped once onto the window variables through the frame's
+        // ∂x_k/∂θ (a pose entry reaches the first state, its velocity and the earlier
+        // accelerations): far fewer products than expanding every entry's row.
         let mut entries = std::mem::take(&mut self.entries);
-        let mut row = std::mem::take(&mut self.row);
+        let mut hk = std::mem::replace(&mut self.hk, DMatrix::zeros(0, 0));
+        let mut gk = std::mem::replace(&mut self.gk, DVector::zeros(0));
+        let mut used = std::mem::take(&mut self.used);
+        if hk.nrows() != d {
+            hk = DMatrix::zeros(d, d);
+            gk = DVector::zeros(d);
+        }
         for k in 0..len {
             let x = self.state(theta, k);
             if linearize_into(self.tracker.model(), x.as_slice(), &self.frames[k].observation, &mut entries).is_err() {
                 continue;
             }
+            used.clear();
             for e in &entries {
                 let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
                 let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
                 let (loss, w) = huber(r, huber_k);
                 cost += loss;
-                let Some((a, g)) = normal.as_mut() else { continue };
-                row.clear();
-                for (i, v) in e.row.entries() {
-                    let v = v / s;
-                    row.push((i, v));
-                    if i < m {
-                        row.push((m + i, k as f64 * v));
-                        for j in 0..k {
-                            row.push((d + m * j + i, ((k - 1 - j) as f64 + 0.5) * v));
+                if normal.is_none() {
+                    continue;
+                }
+                for (i, vi) in e.row.entries() {
+                    if !used.contains(&i) {
+                        used.push(i);
+                    }
+                    gk[i] += w * vi / s * r;
+                    for (j, vj) in e.row.entries() {
+                        hk[(i, j)] += w * vi * vj / (s * s);
+                    }
+                }
+            }
+            let Some((a, g)) = normal.as_mut() else { continue };
+            for &p in &used {
+                for (cp, ap) in state_columns(p, k, d, m) {
+                    g[cp] += ap * gk[p];
+                    for &q in &used {
+                        let h = hk[(p, q)];
+                        if h == 0.0 {
+                            continue;
+                        }
+                        for (cq, aq) in state_columns(q, k, d, m) {
+                            a[(cp, cq)] += ap * aq * h;
                         }
                     }
                 }
-                for &(i, vi) in &row {
-                    g[i] += w * vi * r;
-                    for &(j, vj) in &row {
-                        a[(i, j)] += w * vi * vj;
-                    }
+            }
+            for &p in &used {
+                gk[p] = 0.0;
+                for &q in &used {
+                    hk[(p, q)] = 0.0;
                 }
             }
         }
         self.entries = entries;
-        self.row = row;
+        self.hk = hk;
+        self.gk = gk;
+        self.used = used;
         cost
     }
 
@@ -391,6 +427,7 @@ impl FixedLagSmoother {
             }
         }
         self.theta = theta;
+        self.information = a;
         self.iterations = used;
         self.cost = cost;
         Ok(())
@@ -399,11 +436,11 @@ impl FixedLagSmoother {
     /// Laplace covariance of the state at local frame `k` of the latest window.
     fn marginal_cov(&mut self, k: usize) -> Result<DMatrix<f64>> {
         let n = self.theta.len();
-        let mut a = DMatrix::zeros(n, n);
-        let mut g = DVector::zeros(n);
-        let theta = self.theta.clone();
-        self.evaluate(&theta, Some((&mut a, &mut g)));
-        let ch = a.cholesky().ok_or_else(|| numerical("the window's information is not positive definite"))?;
+        let ch = self
+            .information
+            .clone()
+            .cholesky()
+            .ok_or_else(|| numerical("the window's information is not positive definite"))?;
         let map = self.state_map(k, n);
         let x = ch.solve(&map.transpose());
         let cov = &map * x;
@@ -464,6 +501,20 @@ impl FixedLagSmoother {
         self.frames.pop_front();
         Ok(())
     }
+}
+
+/// The window variables state `i` of local frame `k` depends on, with `∂x_k[i]/∂θ_c`: a pose
+/// entry on the first state's entry, its velocity (× k) and each earlier acceleration
+/// (× (k − 1 − j) + ½); a velocity on its first value and each earlier acceleration; a shape
+/// entry on itself.
+fn state_columns(i: usize, k: usize, d: usize, m: usize) -> impl Iterator<Item = (usize, f64)> {
+    let (pose, vel) = (i < m, (m..2 * m).contains(&i));
+    let base = if vel { i - m } else { i };
+    let first = std::iter::once((i, 1.0));
+    let velocity = pose.then_some((m + i, k as f64));
+    let accel = (0..if pose || vel { k } else { 0 })
+        .map(move |j| (d + m * j + base, if pose { (k - 1 - j) as f64 + 0.5 } else { 1.0 }));
+    first.chain(velocity).chain(accel)
 }
 
 /// The filter's robust loss of a normalised residual `z` (Huber with threshold `k`, as
