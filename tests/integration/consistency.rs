@@ -68,6 +68,22 @@ pub fn measure_with(
         let e = run.estimates.last().unwrap();
         let t = run.truths.last().unwrap();
         nees.push(block_nees(&e.mean, &e.cov, t, sh.clone()));
+        if std::env::var_os("DIAG_PER_SEED").is_some() {
+            // Per-sequence coverage of each shape entry from frame 5, and the final NEES.
+            let cov: Vec<String> = sh
+                .clone()
+                .map(|i| {
+                    let inside = (5..frames)
+                        .filter(|&k| {
+                            (run.estimates[k].mean[i] - run.truths[k][i]).abs()
+                                <= 2.0 * run.estimates[k].cov[(i, i)].sqrt()
+                        })
+                        .count();
+                    format!("{:.2}", inside as f64 / (frames - 5) as f64)
+                })
+                .collect();
+            println!("seed {}: final NEES {:.2}, coverage [{}]", s.seed, nees.last().unwrap(), cov.join(" "));
+        }
         for k in 5..frames {
             for (n, i) in sh.clone().enumerate() {
                 let (m, v) = (run.estimates[k].mean[i], run.estimates[k].cov[(i, i)]);
