@@ -9,7 +9,7 @@ use clap::Args;
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::sim::RoughPrior;
-use handfit::core::tracker::{Estimate, LimitFeedback, TrackerConfig};
+use handfit::core::tracker::{Estimate, LimitFeedback, SmootherConfig, TrackerConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::{DMatrix, DVector};
 
@@ -87,6 +87,11 @@ pub struct TrackArgs {
     /// frame, as at the first frame (0 disables; a followed hand matches with 0.83–0.95).
     #[arg(long, default_value_t = 0.6, value_name = "IOU")]
     pub recover_below: f64,
+    /// Report a fixed-lag smoother's estimates over the last LAG frames (every frame
+    /// relinearised, started from the filter's trajectory) instead of the filter's: honest
+    /// ±2σ bands at milliseconds per frame. Needs the scale free.
+    #[arg(long, value_name = "LAG", value_parser = clap::value_parser!(u32).range(1..), conflicts_with = "fixed_scale")]
+    pub smooth: Option<u32>,
 }
 
 fn default_out(inputs: &[PathBuf]) -> PathBuf {
@@ -185,11 +190,13 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         ..TrackerConfig::default()
     };
     let prior = init_prior(args, &model, &cons, size)?;
-    let mut stage =
-        FrameStage::new(&model, &cons, config, args.recover_below, size, prior).map_err(|e| match &args.init {
+    let smoother = args.smooth.map(|lag| SmootherConfig { lag: lag as usize, ..SmootherConfig::default() });
+    let mut stage = FrameStage::new(&model, &cons, config, args.recover_below, smoother, size, prior).map_err(|e| {
+        match &args.init {
             Some(p) => anyhow!("{}: {e}", p.display()),
             None => e,
-        })?;
+        }
+    })?;
     let bar = progress(frames.len());
     let started = Instant::now();
     let mut last = None;

@@ -446,3 +446,32 @@ fn track_recovers_from_an_initial_belief_that_misses_the_hand() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("recovery.min_iou"), "{}", stderr(&o));
 }
+
+#[test]
+fn track_with_a_smoother_reports_its_bands() {
+    let seq = copy_frames("two_finger", 6);
+    let go = |extra: &[&str]| {
+        let mut a = vec!["track", seq.path().to_str().unwrap(), "--out", "-"];
+        a.extend_from_slice(extra);
+        run(&a)
+    };
+    let records = |o: &std::process::Output| -> Vec<Value> {
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str::<Value>(l).unwrap()).collect()
+    };
+    let plain = go(&[]);
+    let smooth = go(&["--smooth", "4"]);
+    assert!(plain.status.success() && smooth.status.success(), "{}", stderr(&smooth));
+    let (p, s) = (records(&plain), records(&smooth));
+    assert_eq!((p.len(), s.len()), (6, 6));
+    // Later frames report the window's belief, not the filter's.
+    let std_of = |r: &Value, n: &str| r["std"][n].as_f64().unwrap();
+    let mean_of = |r: &Value, n: &str| r["mean"][n].as_f64().unwrap();
+    assert!(s.iter().all(|r| std_of(r, "r_0_3").is_finite() && std_of(r, "r_0_3") > 0.0));
+    assert!((1..6).any(|k| (mean_of(&s[k], "r_0_3") - mean_of(&p[k], "r_0_3")).abs() > 1e-9), "smoothed estimates");
+    // With the scale fixed there is no smoother: a usage error.
+    let o = go(&["--smooth", "4", "--fixed-scale", "1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--fixed-scale"), "{}", stderr(&o));
+    let o = go(&["--smooth", "0"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}

@@ -171,15 +171,21 @@ def test_track_pngs_streams_files(model: handfit.HandModel, tmp_path: Path) -> N
     assert e.value.kind == "Io" and "missing.png" in str(e.value)
 
 
+def write_upright_frames(model: handfit.HandModel, tmp_path: Path, count: int) -> list:
+    """`count` rendered upright frames with a forearm, as PNG files in `tmp_path`."""
+    paths = []
+    for k in range(count):
+        mask = handfit.render_silhouette(model, upright_state(model, k), 320, 240, forearm=True)
+        paths.append(tmp_path / f"frame_{k:02}.png")
+        write_png(paths[-1], mask)
+    return paths
+
+
 def test_track_pngs_recovers_a_lost_track(model: handfit.HandModel, tmp_path: Path) -> None:
     """A prior at 2.5x the scale and 40 px off misses the hand: with recovery (the default)
     the pipeline restarts from a search of the frame and ends near the true scale; with
     recover_below=0 it stays lost. A threshold outside [0, 1] is a ValueError."""
-    paths = []
-    for k in range(4):
-        mask = handfit.render_silhouette(model, upright_state(model, k), 320, 240, forearm=True)
-        paths.append(tmp_path / f"frame_{k:02}.png")
-        write_png(paths[-1], mask)
+    paths = write_upright_frames(model, tmp_path, 4)
     cons = handfit.Constraints.paper_table1()
     off = upright_state(model)
     q = slice(model.index("q0"), model.index("q3") + 1)
@@ -193,6 +199,26 @@ def test_track_pngs_recovers_a_lost_track(model: handfit.HandModel, tmp_path: Pa
     assert abs(ratio(lost[-1]) - 1.0) > 2 * abs(ratio(recovered[-1]) - 1.0), (ratio(lost[-1]), ratio(recovered[-1]))
     with pytest.raises(ValueError, match="recovery.min_iou"):
         handfit.track_pngs(paths, model, cons, prior=prior, recover_below=1.5)
+
+
+def test_track_pngs_with_a_smoother(model: handfit.HandModel, tmp_path: Path) -> None:
+    """smooth=LAG reports the smoothing window's single belief (SPD, not the filter's);
+    a lag of 0 or a fixed scale is a ValueError."""
+    paths = write_upright_frames(model, tmp_path, 4)
+    cons = handfit.Constraints.paper_table1()
+    prior = handfit.RoughPrior().build(model, cons, upright_state(model), handfit.paper_hand_shape(35.0))
+    plain = handfit.track_pngs(paths, model, cons, prior=prior)
+    smooth = handfit.track_pngs(paths, model, cons, prior=prior, smooth=3)
+    assert len(smooth) == 4
+    for e in smooth:
+        assert len(e.hypotheses) == 1
+        assert np.all(np.linalg.eigvalsh(e.cov) > 0)
+    sh = model.shape_slice
+    assert any(not np.allclose(a.mean[sh], b.mean[sh], rtol=0, atol=1e-9) for a, b in zip(plain[1:], smooth[1:]))
+    with pytest.raises(ValueError, match="smoother.lag"):
+        handfit.track_pngs(paths, model, cons, prior=prior, smooth=0)
+    with pytest.raises(ValueError, match="smoother"):
+        handfit.track_pngs(paths, model, cons, prior=prior, smooth=3, fixed_scale=0.75)
 
 
 @pytest.mark.parametrize(

@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use handfit_core::tracker::{ObsNoise, ProcessNoise, TrackerConfig};
+use handfit_core::tracker::{ObsNoise, ProcessNoise, SmootherConfig, TrackerConfig};
 use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig};
 use handfit_vision::render::{render_silhouette_with, RenderConfig};
 use handfit_vision::{
@@ -362,6 +362,8 @@ pub fn observe(
 ///     recover_below: Track-loss recovery: when the rough stage's best match of the
 ///         prediction overlaps the silhouette by less than this IoU, the tracker restarts
 ///         from a search of the frame, as at the first frame (default 0.6; 0 disables).
+///     smooth: Report a fixed-lag smoother's estimates over the last `smooth` frames instead
+///         of the filter's (see FixedLagSmoother; needs the scale free), or None.
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.
@@ -375,10 +377,10 @@ pub fn observe(
     signature = (
         paths, model, constraints = None, *, prior = None, fixed_scale = None, obs_noise = None,
         process_noise = None, max_hypotheses = TrackerConfig::default().max_hypotheses,
-        recover_below = RecoveryConfig::default().min_iou,
+        recover_below = RecoveryConfig::default().min_iou, smooth = None,
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
-                      process_noise=None, max_hypotheses=4, recover_below=0.6)"
+                      process_noise=None, max_hypotheses=4, recover_below=0.6, smooth=None)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(
@@ -392,6 +394,7 @@ pub fn track_pngs(
     process_noise: Option<PyRef<'_, PyProcessNoise>>,
     max_hypotheses: usize,
     recover_below: f64,
+    smooth: Option<usize>,
 ) -> PyResult<Vec<PyEstimate>> {
     use crate::errors::CoreResultExt;
     let set = match constraints {
@@ -409,8 +412,12 @@ pub fn track_pngs(
         max_hypotheses,
         ..TrackerConfig::default()
     };
-    let config =
-        PipelineConfig { tracker, recovery: RecoveryConfig { min_iou: recover_below }, ..PipelineConfig::default() };
+    let config = PipelineConfig {
+        tracker,
+        recovery: RecoveryConfig { min_iou: recover_below },
+        smoother: smooth.map(|lag| SmootherConfig { lag, ..SmootherConfig::default() }),
+        ..PipelineConfig::default()
+    };
     let (m, s) = (model.inner.clone(), set.clone());
     let estimates = py.detach(|| pipeline::track_pngs(&paths, m, s, prior, config)).py_vision_err()?;
     Ok(estimates.into_iter().map(|e| PyEstimate::new(e, &set)).collect())

@@ -39,7 +39,7 @@ use handfit_core::constraints::ConstraintSet;
 use handfit_core::model::HandModel;
 use handfit_core::observation::Observation;
 use handfit_core::sim::RoughPrior;
-use handfit_core::tracker::{Estimate, Tracker, TrackerConfig};
+use handfit_core::tracker::{smoothed_estimate, Estimate, SmootherConfig, SmoothingWindow, Tracker, TrackerConfig};
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 
 use crate::assemble::{observation_from_features, AssembleConfig};
@@ -162,6 +162,10 @@ pub struct PipelineConfig {
     pub init: InitConfig,
     /// Track-loss detection and recovery.
     pub recovery: RecoveryConfig,
+    /// Report a fixed-lag smoother's estimate ([`SmoothingWindow`], fed with the tracker's
+    /// steps) instead of the tracker's: honest uncertainty at milliseconds per frame.
+    /// `None` (the default): the tracker's estimate. Needs the scale free.
+    pub smoother: Option<SmootherConfig>,
 }
 
 /// Wall-clock time of each stage of one frame.
@@ -258,6 +262,7 @@ pub struct Pipeline {
     config: PipelineConfig,
     prior: Option<(DVector<f64>, DMatrix<f64>)>,
     tracker: Option<Tracker>,
+    window: Option<SmoothingWindow>,
     workspace: RoughWorkspace,
     frame: usize,
 }
@@ -276,6 +281,7 @@ impl Pipeline {
             config,
             prior: None,
             tracker: None,
+            window: None,
             workspace: RoughWorkspace::default(),
             frame: 0,
         })
@@ -293,6 +299,7 @@ impl Pipeline {
         config: PipelineConfig,
     ) -> Result<Self> {
         validate(&model, &constraints, &config)?;
+        let window = new_window(&model, &config, &mean, &cov)?;
         let tracker = Tracker::new(model.clone(), constraints.clone(), mean, cov, config.tracker)
             .map_err(|source| VisionError::Core { context: "pipeline: tracker", source })?;
         Ok(Self {
@@ -301,6 +308,7 @@ impl Pipeline {
             config,
             prior: None,
             tracker: Some(tracker),
+            window,
             workspace: RoughWorkspace::default(),
             frame: 0,
         })
@@ -351,7 +359,14 @@ impl Pipeline {
                 .map_err(|source| VisionError::Core { context: "pipeline: prediction of a skipped frame", source })?;
         }
         self.frame += 1;
-        Ok(Some(tracker.estimate()))
+        let estimate = tracker.estimate();
+        Ok(Some(match self.window.as_mut() {
+            Some(w) => {
+                let (m, c) = smooth(w, &Observation::empty(), &estimate)?;
+                smoothed_estimate(&estimate, m, c)
+            }
+            None => estimate,
+        }))
     }
 
     /// One frame from a PNG file or PNG bytes.
@@ -401,6 +416,7 @@ impl Pipeline {
                 self.config.tracker,
             )
             .map_err(|source| VisionError::Core { context: "pipeline: tracker from the first frame", source })?;
+            self.window = new_window(&self.model, &self.config, &mean, &cov)?;
             self.prior = Some((mean, cov));
             self.tracker = Some(tracker);
         } else if self.frame > 0 {
@@ -424,6 +440,9 @@ impl Pipeline {
             let (search, restart) = self.search_frame(mask, &features)?;
             if search.best().score > rough.best().score {
                 let (m, c) = restart;
+                if let Some(w) = self.window.as_mut() {
+                    w.reset(&m, &c).map_err(|source| VisionError::Core { context: "pipeline: recovery", source })?;
+                }
                 let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
                 tracker.reset(m, c).map_err(|source| VisionError::Core { context: "pipeline: recovery", source })?;
                 let (m, c) = (tracker.mean().clone(), tracker.cov());
@@ -440,7 +459,11 @@ impl Pipeline {
         timings.assemble = t.elapsed();
         let t = Instant::now();
         tracker.update(&observation).map_err(|source| VisionError::Core { context: "pipeline: update", source })?;
-        let estimate = tracker.estimate();
+        let mut estimate = tracker.estimate();
+        if let Some(w) = self.window.as_mut() {
+            let (m, c) = smooth(w, &observation, &estimate)?;
+            estimate = smoothed_estimate(&estimate, m, c);
+        }
         timings.update = t.elapsed();
         timings.total = start.elapsed();
         Ok(FrameResult { frame, estimate, observation, rough, features, timings, reinitialised })
@@ -526,6 +549,35 @@ fn no_tracker() -> VisionError {
     VisionError::InvalidConfig { field: "tracker", value: "none".into(), reason: "the pipeline has no tracker" }
 }
 
+/// One frame into the smoothing window; where the window cannot be solved it restarts at the
+/// filter's belief (logged), so tracking goes on.
+fn smooth(w: &mut SmoothingWindow, obs: &Observation, filter: &Estimate) -> Result<(DVector<f64>, DMatrix<f64>)> {
+    let core = |source| VisionError::Core { context: "pipeline: smoother", source };
+    match w.push(obs, &filter.mean) {
+        Ok(belief) => Ok(belief),
+        Err(handfit_core::CoreError::Numerical { reason, .. }) => {
+            log::warn!("frame {}: smoothing window restarted at the filter's belief ({reason})", filter.frame);
+            w.restart_at(&filter.mean, &filter.cov).map_err(core)
+        }
+        Err(e) => Err(core(e)),
+    }
+}
+
+/// The smoothing window of `config.smoother` with the prior `(mean, cov)` (`None` without a
+/// smoother).
+fn new_window(
+    model: &HandModel,
+    config: &PipelineConfig,
+    mean: &DVector<f64>,
+    cov: &DMatrix<f64>,
+) -> Result<Option<SmoothingWindow>> {
+    config
+        .smoother
+        .map(|sc| SmoothingWindow::new(model.clone(), &config.tracker, sc, mean, cov))
+        .transpose()
+        .map_err(|source| VisionError::Core { context: "pipeline: smoother", source })
+}
+
 fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineConfig) -> Result<()> {
     let core = |source| VisionError::Core { context: "pipeline: model and constraints", source };
     model.validate().map_err(core)?;
@@ -540,6 +592,20 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
     config.observe.features.validate()?;
     config.observe.rough.validate()?;
     config.observe.assemble.validate()?;
+    if let Some(sc) = config.smoother {
+        for (field, v) in [("smoother.lag", sc.lag), ("smoother.max_iterations", sc.max_iterations)] {
+            if v == 0 {
+                return Err(VisionError::InvalidConfig { field, value: "0".into(), reason: "must be at least 1" });
+            }
+        }
+        if let Some(s0) = config.tracker.fixed_scale {
+            return Err(VisionError::InvalidConfig {
+                field: "smoother",
+                value: format!("with tracker.fixed_scale = {s0}"),
+                reason: "the smoother needs the scale free",
+            });
+        }
+    }
     let min_iou = config.recovery.min_iou;
     if !(0.0..=1.0).contains(&min_iou) {
         return Err(VisionError::InvalidConfig {

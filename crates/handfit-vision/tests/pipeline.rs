@@ -220,3 +220,47 @@ fn a_lost_track_is_detected_and_restarted_from_a_search() {
     let err = Pipeline::new(model.clone(), cons.clone(), bad).expect_err("min_iou 1.5");
     assert!(err.to_string().contains("recovery.min_iou"), "{err}");
 }
+
+#[test]
+fn a_smoother_reports_the_window_belief_and_follows_skipped_frames() {
+    use handfit_core::tracker::{SmootherConfig, TrackerConfig};
+    let (model, cons, seq) = sequence();
+    let l = model.layout();
+    let frame0 = seq.frame(0).expect("frame");
+    let (mean, cov) = prior(&model, &cons, &frame0.truth);
+    let config = PipelineConfig {
+        smoother: Some(SmootherConfig { lag: 4, ..SmootherConfig::default() }),
+        ..PipelineConfig::default()
+    };
+    let mut smoothed =
+        Pipeline::with_prior(model.clone(), cons.clone(), mean.clone(), cov.clone(), config).expect("pipeline");
+    let mut plain =
+        Pipeline::with_prior(model.clone(), cons.clone(), mean, cov, PipelineConfig::default()).expect("pipeline");
+    let mut differs = false;
+    for k in 0..7 {
+        let (a, b) = if k == 3 {
+            let a = smoothed.skip_frame().expect("skip").expect("a belief");
+            let b = plain.skip_frame().expect("skip").expect("a belief");
+            (a, b)
+        } else {
+            let png = png_from_mask(&seq.frame(k).expect("frame").mask).expect("png");
+            (smoothed.step_png(&png[..]).expect("step").estimate, plain.step_png(&png[..]).expect("step").estimate)
+        };
+        assert_eq!(a.cov, a.cov.transpose());
+        assert!(a.cov.clone().cholesky().is_some(), "frame {k}: SPD");
+        assert_eq!(a.hypotheses.len(), 1, "the window's single belief");
+        // The wrapped filter is the plain pipeline's, step for step.
+        assert_eq!(smoothed.tracker().expect("tracker").mean(), plain.tracker().expect("tracker").mean(), "frame {k}");
+        differs |= l.shape().any(|i| (a.mean[i] - b.mean[i]).abs() > 1e-9);
+    }
+    assert!(differs, "the reported belief is the window's, not the filter's");
+
+    for (field, sc, tracker) in [
+        ("smoother.lag", SmootherConfig { lag: 0, ..SmootherConfig::default() }, TrackerConfig::default()),
+        ("smoother", SmootherConfig::default(), TrackerConfig { fixed_scale: Some(1.0), ..TrackerConfig::default() }),
+    ] {
+        let bad = PipelineConfig { smoother: Some(sc), tracker, ..PipelineConfig::default() };
+        let err = Pipeline::new(model.clone(), cons.clone(), bad).expect_err(field);
+        assert!(err.to_string().contains(field), "{err}");
+    }
+}

@@ -77,10 +77,15 @@ struct Frame {
     filter_mean: DVector<f64>,
 }
 
-/// A fixed-lag smoother wrapping a [`Tracker`] (see the [module docs](self)).
+/// The smoothing window on its own: the last `lag` frames' observations and the filter's
+/// means after them, solved jointly ([module docs](self)). [`FixedLagSmoother`] pairs it with
+/// its own [`Tracker`]; a caller that runs the filter's steps itself (the vision pipeline,
+/// which predicts, searches and updates in between) feeds it with [`push`](Self::push).
 #[derive(Debug, Clone)]
-pub struct FixedLagSmoother {
-    tracker: Tracker,
+pub struct SmoothingWindow {
+    model: HandModel,
+    obs_noise: super::ObsNoise,
+    robust_threshold: Option<f64>,
     config: SmootherConfig,
     /// Acceleration std per pose coordinate.
     accel_std: Vec<f64>,
@@ -94,32 +99,29 @@ pub struct FixedLagSmoother {
     information: DMatrix<f64>,
     iterations: usize,
     cost: f64,
-    estimate: Option<Estimate>,
     entries: Vec<ScalarEntry>,
     /// Per-frame scratch of `evaluate`: information and gradient in state space, and the
     /// states the frame's entries touch.
     hk: DMatrix<f64>,
     gk: DVector<f64>,
     used: Vec<usize>,
+    restarts: usize,
 }
 
-impl FixedLagSmoother {
-    /// A smoother around the filter [`Tracker::new`] builds from the same arguments. The
-    /// initial Gaussian `(mean, cov)` is the belief on the state at the first frame that
-    /// [`step`](Self::step) is given, as for the filter (that first step updates without
-    /// predicting, as [`Tracker::update`]); it is the first window's prior as given, before
-    /// any constraint cut.
+impl SmoothingWindow {
+    /// An empty window for `model` with the noises and robust threshold of `tracker_config`
+    /// and the prior `(mean, cov)` on the first frame it will be given.
     ///
     /// # Errors
-    /// Those of [`Tracker::new`]; [`CoreError::InvalidParameter`] for a lag or an iteration
-    /// count of 0, a fixed scale, or a pose acceleration std that is not positive and finite.
+    /// [`CoreError::InvalidParameter`] for a lag or an iteration count of 0, a fixed scale
+    /// in `tracker_config`, or a pose acceleration std that is not positive and finite;
+    /// the errors of [`validate_gaussian`](super::validate_gaussian) for a bad prior.
     pub fn new(
         model: HandModel,
-        constraints: ConstraintSet,
-        mean: DVector<f64>,
-        cov: DMatrix<f64>,
-        tracker_config: TrackerConfig,
+        tracker_config: &TrackerConfig,
         config: SmootherConfig,
+        mean: &DVector<f64>,
+        cov: &DMatrix<f64>,
     ) -> Result<Self> {
         for (name, v) in [("smoother.lag", config.lag), ("smoother.max_iterations", config.max_iterations)] {
             if v == 0 {
@@ -137,10 +139,8 @@ impl FixedLagSmoother {
                 value: s0,
             });
         }
-        let tracker = Tracker::new(model, constraints, mean.clone(), cov.clone(), tracker_config)?;
-        let cov = super::validate_gaussian(&tracker.layout(), &mean, &cov)?;
-        let layout = tracker.layout();
-        let accel_std: Vec<f64> = layout.pose().map(|i| tracker.config().process_noise.pose_std(&layout, i)).collect();
+        let layout = model.layout();
+        let accel_std: Vec<f64> = layout.pose().map(|i| tracker_config.process_noise.pose_std(&layout, i)).collect();
         if let Some((i, &v)) = accel_std.iter().enumerate().find(|(_, v)| !(v.is_finite() && **v > 0.0)) {
             return Err(CoreError::InvalidParameter {
                 name: format!("process_noise (acceleration std of {})", layout.name(i).unwrap_or_default()),
@@ -148,30 +148,58 @@ impl FixedLagSmoother {
                 value: v,
             });
         }
-        let prior_mean = mean;
-        let prior_info = information(cov, "initial covariance")?;
-        Ok(FixedLagSmoother {
-            tracker,
+        let mut w = SmoothingWindow {
+            model,
+            obs_noise: tracker_config.obs_noise,
+            robust_threshold: tracker_config.robust_threshold,
             config,
             accel_std,
-            prior_mean,
-            prior_info,
+            prior_mean: DVector::zeros(0),
+            prior_info: DMatrix::zeros(0, 0),
             frames: VecDeque::new(),
             theta: DVector::zeros(0),
             information: DMatrix::zeros(0, 0),
             iterations: 0,
             cost: 0.0,
-            estimate: None,
             entries: Vec::new(),
             hk: DMatrix::zeros(0, 0),
             gk: DVector::zeros(0),
             used: Vec::new(),
-        })
+            restarts: 0,
+        };
+        w.reset(mean, cov)?;
+        Ok(w)
     }
 
-    /// The wrapped filter (its estimate is the window's starting trajectory).
-    pub fn tracker(&self) -> &Tracker {
-        &self.tracker
+    /// Empties the window; `(mean, cov)` becomes the prior on the next frame pushed (as after
+    /// a tracker's [`reset`](Tracker::reset)).
+    ///
+    /// # Errors
+    /// Those of [`validate_gaussian`](super::validate_gaussian); the window is unchanged.
+    pub fn reset(&mut self, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<()> {
+        let cov = super::validate_gaussian(&self.model.layout(), mean, cov)?;
+        self.prior_info = information(cov, "initial covariance")?;
+        self.prior_mean = mean.clone();
+        self.frames.clear();
+        Ok(())
+    }
+
+    /// Restarts the window at a frame already taken into `(mean, cov)` (the filter's belief
+    /// after it): the window becomes that one frame, without an observation, with `(mean,
+    /// cov)` as its prior, and `(mean, cov)` is the belief returned. For a frame whose window
+    /// cannot be solved ([`push`](Self::push) failed): tracking goes on from the filter.
+    ///
+    /// # Errors
+    /// Those of [`validate_gaussian`](super::validate_gaussian).
+    pub fn restart_at(&mut self, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        self.reset(mean, cov)?;
+        self.restarts += 1;
+        self.push(&Observation::empty(), mean)
+    }
+
+    /// Windows restarted by [`restart_at`](Self::restart_at) so far.
+    pub fn restarts(&self) -> usize {
+        self.restarts
     }
 
     /// The settings.
@@ -179,69 +207,55 @@ impl FixedLagSmoother {
         &self.config
     }
 
-    /// Frames in the current window.
-    pub fn window_len(&self) -> usize {
+    /// Frames in the window.
+    pub fn len(&self) -> usize {
         self.frames.len()
     }
 
-    /// Gauss–Newton iterations of the latest window.
+    /// Whether the window holds no frame.
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Gauss–Newton iterations of the latest solve.
     pub fn last_iterations(&self) -> usize {
         self.iterations
     }
 
-    /// Final cost of the latest window (sum of squared normalised residuals).
+    /// Final cost of the latest solve (sum of the entries' robust losses and the priors'
+    /// squared normalised residuals).
     pub fn last_cost(&self) -> f64 {
         self.cost
     }
 
-    /// The latest estimate, if a frame has been processed.
-    pub fn estimate(&self) -> Option<&Estimate> {
-        self.estimate.as_ref()
-    }
-
-    /// Takes one frame: the filter steps (the first frame: updates only), the window
-    /// gains the frame and is solved, and, when full, its first frame is marginalised.
-    /// Returns the belief on the latest frame: the window MAP and its Laplace covariance,
-    /// a single hypothesis, and the filter step's diagnostics.
+    /// Adds a frame — what was observed (an empty observation for a frame without one) and
+    /// the filter's mean after it, which starts the Gauss–Newton — solves the window, and,
+    /// when full, marginalises its first frame. Returns the latest frame's MAP state and
+    /// Laplace covariance.
     ///
     /// # Errors
-    /// The tracker's errors for a bad observation (nothing changes);
-    /// [`CoreError::Numerical`] if a Gauss–Newton system is not positive definite (the
-    /// frame stays in the window).
-    pub fn step(&mut self, obs: &Observation) -> Result<Estimate> {
-        if self.frames.is_empty() && self.estimate.is_none() {
-            self.tracker.update(obs)?;
-        } else {
-            self.tracker.advance(obs)?;
+    /// [`CoreError::DimensionMismatch`] / the observation's validation errors (nothing
+    /// changes); [`CoreError::Numerical`] if a Gauss–Newton system is not positive definite
+    /// (the frame stays in the window).
+    pub fn push(&mut self, obs: &Observation, filter_mean: &DVector<f64>) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let d = self.model.layout().dim();
+        if filter_mean.len() != d {
+            return Err(CoreError::dim("filter mean", d, filter_mean.len()));
         }
-        let filter = self.tracker.estimate();
-        self.frames.push_back(Frame { observation: obs.clone(), filter_mean: filter.mean.clone() });
+        obs.validate(self.model.finger_count())?;
+        self.frames.push_back(Frame { observation: obs.clone(), filter_mean: filter_mean.clone() });
         self.solve()?;
-        let layout = self.tracker.layout();
         let last = self.frames.len() - 1;
         let mean = self.state(&self.theta, last);
         let cov = self.marginal_cov(last)?;
-        let (scale, scale_std, scale_free) = scale_quantities(&layout, &mean, &cov);
-        let estimate = Estimate {
-            frame: filter.frame,
-            layout,
-            hypotheses: vec![HypothesisSummary { id: 0, weight: 1.0, mean: mean.clone(), cov: cov.clone() }],
-            mean,
-            cov,
-            scale,
-            scale_std,
-            scale_free,
-            diagnostics: filter.diagnostics,
-        };
         if self.frames.len() >= self.config.lag {
             self.marginalise_first()?;
         }
-        self.estimate = Some(estimate.clone());
-        Ok(estimate)
+        Ok((mean, cov))
     }
 
     fn dims(&self) -> (usize, usize) {
-        let l = self.tracker.layout();
+        let l = self.model.layout();
         (l.dim(), l.pose_dim())
     }
 
@@ -286,7 +300,7 @@ impl FixedLagSmoother {
         let len = self.frames.len();
         let mut theta = DVector::zeros(d + m * (len - 1));
         theta.rows_mut(0, d).copy_from(&self.frames[0].filter_mean);
-        let shape = self.tracker.layout().shape();
+        let shape = self.model.layout().shape();
         for i in shape {
             theta[i] = self.frames[len - 1].filter_mean[i];
         }
@@ -303,8 +317,8 @@ impl FixedLagSmoother {
     fn evaluate(&mut self, theta: &DVector<f64>, mut normal: Option<(&mut DMatrix<f64>, &mut DVector<f64>)>) -> f64 {
         let (d, m) = self.dims();
         let len = self.frames.len();
-        let noise = self.tracker.config().obs_noise;
-        let huber_k = self.tracker.config().robust_threshold;
+        let noise = self.obs_noise;
+        let huber_k = self.robust_threshold;
         let mut cost = 0.0;
         // Prior on the first state.
         let dx = &self.prior_mean - theta.rows(0, d);
@@ -342,7 +356,7 @@ impl FixedLagSmoother {
         }
         for k in 0..len {
             let x = self.state(theta, k);
-            if linearize_into(self.tracker.model(), x.as_slice(), &self.frames[k].observation, &mut entries).is_err() {
+            if linearize_into(&self.model, x.as_slice(), &self.frames[k].observation, &mut entries).is_err() {
                 continue;
             }
             used.clear();
@@ -403,7 +417,7 @@ impl FixedLagSmoother {
         let mut used = 0;
         for it in 0..self.config.max_iterations {
             used = it + 1;
-            let Some(ch) = a.clone().cholesky() else {
+            let Some(ch) = Factor::new(&a) else {
                 return Err(numerical("the window's Gauss–Newton system is not positive definite"));
             };
             let delta = ch.solve(&g);
@@ -436,10 +450,7 @@ impl FixedLagSmoother {
     /// Laplace covariance of the state at local frame `k` of the latest window.
     fn marginal_cov(&mut self, k: usize) -> Result<DMatrix<f64>> {
         let n = self.theta.len();
-        let ch = self
-            .information
-            .clone()
-            .cholesky()
+        let ch = Factor::new(&self.information)
             .ok_or_else(|| numerical("the window's information is not positive definite"))?;
         let map = self.state_map(k, n);
         let x = ch.solve(&map.transpose());
@@ -463,13 +474,13 @@ impl FixedLagSmoother {
             a[(d + i, d + i)] += w;
             g[d + i] -= theta0[d + i] * w;
         }
-        let noise = self.tracker.config().obs_noise;
+        let noise = self.obs_noise;
         let mut entries = std::mem::take(&mut self.entries);
-        if linearize_into(self.tracker.model(), x0.as_slice(), &self.frames[0].observation, &mut entries).is_ok() {
+        if linearize_into(&self.model, x0.as_slice(), &self.frames[0].observation, &mut entries).is_ok() {
             for e in &entries {
                 let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
                 let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
-                let (_, w) = huber(r, self.tracker.config().robust_threshold);
+                let (_, w) = huber(r, self.robust_threshold);
                 for (i, vi) in e.row.entries() {
                     g[i] += w * vi / s * r;
                     for (j, vj) in e.row.entries() {
@@ -503,6 +514,118 @@ impl FixedLagSmoother {
     }
 }
 
+/// A fixed-lag smoother wrapping a [`Tracker`] (see the [module docs](self)): the filter and
+/// a [`SmoothingWindow`] fed with its steps.
+#[derive(Debug, Clone)]
+pub struct FixedLagSmoother {
+    tracker: Tracker,
+    window: SmoothingWindow,
+    estimate: Option<Estimate>,
+}
+
+impl FixedLagSmoother {
+    /// A smoother around the filter [`Tracker::new`] builds from the same arguments. The
+    /// initial Gaussian `(mean, cov)` is the belief on the state at the first frame that
+    /// [`step`](Self::step) is given, as for the filter (that first step updates without
+    /// predicting, as [`Tracker::update`]); it is the first window's prior as given, before
+    /// any constraint cut.
+    ///
+    /// # Errors
+    /// Those of [`Tracker::new`] and [`SmoothingWindow::new`].
+    pub fn new(
+        model: HandModel,
+        constraints: ConstraintSet,
+        mean: DVector<f64>,
+        cov: DMatrix<f64>,
+        tracker_config: TrackerConfig,
+        config: SmootherConfig,
+    ) -> Result<Self> {
+        let window = SmoothingWindow::new(model.clone(), &tracker_config, config, &mean, &cov)?;
+        let tracker = Tracker::new(model, constraints, mean, cov, tracker_config)?;
+        Ok(FixedLagSmoother { tracker, window, estimate: None })
+    }
+
+    /// The wrapped filter (its estimate is the window's starting trajectory).
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &SmootherConfig {
+        self.window.config()
+    }
+
+    /// Frames in the current window.
+    pub fn window_len(&self) -> usize {
+        self.window.len()
+    }
+
+    /// Gauss–Newton iterations of the latest window.
+    pub fn last_iterations(&self) -> usize {
+        self.window.last_iterations()
+    }
+
+    /// Final cost of the latest window.
+    pub fn last_cost(&self) -> f64 {
+        self.window.last_cost()
+    }
+
+    /// The latest estimate, if a frame has been processed.
+    pub fn estimate(&self) -> Option<&Estimate> {
+        self.estimate.as_ref()
+    }
+
+    /// Frames at which the window could not be solved and restarted at the filter's belief.
+    pub fn restarts(&self) -> usize {
+        self.window.restarts()
+    }
+
+    /// Takes one frame: the filter steps (the first frame: updates only), the window
+    /// gains the frame and is solved, and, when full, its first frame is marginalised.
+    /// Returns the belief on the latest frame: the window MAP and its Laplace covariance,
+    /// a single hypothesis, and the filter step's diagnostics. If the window cannot be
+    /// solved (a Gauss–Newton system that is not positive definite), it restarts at the
+    /// filter's belief ([`SmoothingWindow::restart_at`]; counted by
+    /// [`restarts`](Self::restarts)) and that belief is returned.
+    ///
+    /// # Errors
+    /// The tracker's errors for a bad observation (nothing changes) or a numerical
+    /// breakdown of the filter.
+    pub fn step(&mut self, obs: &Observation) -> Result<Estimate> {
+        if self.window.is_empty() && self.estimate.is_none() {
+            self.tracker.update(obs)?;
+        } else {
+            self.tracker.advance(obs)?;
+        }
+        let filter = self.tracker.estimate();
+        let (mean, cov) = match self.window.push(obs, &filter.mean) {
+            Ok(belief) => belief,
+            Err(CoreError::Numerical { .. }) => self.window.restart_at(&filter.mean, &filter.cov)?,
+            Err(e) => return Err(e),
+        };
+        let estimate = smoothed_estimate(&filter, mean, cov);
+        self.estimate = Some(estimate.clone());
+        Ok(estimate)
+    }
+}
+
+/// The smoothed belief `(mean, cov)` as an [`Estimate`] of the filter's frame: one
+/// hypothesis, the scale quantities of `(mean, cov)`, the filter step's diagnostics.
+pub fn smoothed_estimate(filter: &Estimate, mean: DVector<f64>, cov: DMatrix<f64>) -> Estimate {
+    let (scale, scale_std, scale_free) = scale_quantities(&filter.layout, &mean, &cov);
+    Estimate {
+        frame: filter.frame,
+        layout: filter.layout,
+        hypotheses: vec![HypothesisSummary { id: 0, weight: 1.0, mean: mean.clone(), cov: cov.clone() }],
+        mean,
+        cov,
+        scale,
+        scale_std,
+        scale_free,
+        diagnostics: filter.diagnostics.clone(),
+    }
+}
+
 /// The window variables state `i` of local frame `k` depends on, with `∂x_k[i]/∂θ_c`: a pose
 /// entry on the first state's entry, its velocity (× k) and each earlier acceleration
 /// (× (k − 1 − j) + ½); a velocity on its first value and each earlier acceleration; a shape
@@ -525,6 +648,47 @@ fn huber(z: f64, k: Option<f64>) -> (f64, f64) {
     match k {
         Some(k) if z.abs() > k => (2.0 * k * z.abs() - k * k, k / z.abs()),
         _ => (z * z, 1.0),
+    }
+}
+
+/// The Cholesky factor of a Gauss–Newton matrix after Jacobi scaling (`D A D` with
+/// `D = diag(A)^(-1/2)`): a window's variables span px, rad and rad per frame², and an
+/// entry of a segment seen nearly end-on has derivatives of 1/length, so the unscaled matrix
+/// can be too ill-conditioned for a factorisation that the scaled one survives.
+struct Factor {
+    ch: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    d: DVector<f64>,
+}
+
+impl Factor {
+    fn new(a: &DMatrix<f64>) -> Option<Self> {
+        let n = a.nrows();
+        let d = DVector::from_iterator(n, (0..n).map(|i| a[(i, i)]));
+        if !d.iter().all(|v| v.is_finite() && *v > 0.0) {
+            return None;
+        }
+        let d = d.map(|v| 1.0 / v.sqrt());
+        let scaled = DMatrix::from_fn(n, n, |i, j| d[i] * a[(i, j)] * d[j]);
+        scaled.cholesky().map(|ch| Factor { ch, d })
+    }
+
+    /// `A⁻¹ b` for each column of `b`.
+    fn solve<C: nalgebra::Dim, S: nalgebra::Storage<f64, nalgebra::Dyn, C>>(
+        &self,
+        b: &nalgebra::Matrix<f64, nalgebra::Dyn, C, S>,
+    ) -> nalgebra::OMatrix<f64, nalgebra::Dyn, C>
+    where
+        nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<nalgebra::Dyn, C>,
+    {
+        let mut x = b.clone_owned();
+        for mut col in x.column_iter_mut() {
+            col.component_mul_assign(&self.d);
+        }
+        let mut x = self.ch.solve(&x);
+        for mut col in x.column_iter_mut() {
+            col.component_mul_assign(&self.d);
+        }
+        x
     }
 }
 
@@ -612,11 +776,11 @@ mod tests {
         let (mut s, obs) = smoother(20, 9);
         for o in &obs {
             s.step(o).unwrap();
-            let theta = s.theta.clone();
+            let theta = s.window.theta.clone();
             let n = theta.len();
             let mut a = DMatrix::zeros(n, n);
             let mut g = DVector::zeros(n);
-            let c0 = s.evaluate(&theta, Some((&mut a, &mut g)));
+            let c0 = s.window.evaluate(&theta, Some((&mut a, &mut g)));
             // The gradient in the metric of the Gauss–Newton matrix: gᵀ A⁻¹ g, the cost the
             // next step could still remove, is tiny against the cost itself.
             let left = g.dot(&a.clone().cholesky().unwrap().solve(&g));
@@ -625,9 +789,9 @@ mod tests {
                 let mut t = theta.clone();
                 let h = 1e-3 / a[(k, k)].sqrt();
                 t[k] += h;
-                assert!(s.evaluate(&t, None) >= c0 - 1e-9 * c0, "variable {k}");
+                assert!(s.window.evaluate(&t, None) >= c0 - 1e-9 * c0, "variable {k}");
                 t[k] -= 2.0 * h;
-                assert!(s.evaluate(&t, None) >= c0 - 1e-9 * c0, "variable {k}");
+                assert!(s.window.evaluate(&t, None) >= c0 - 1e-9 * c0, "variable {k}");
             }
         }
     }
@@ -707,6 +871,25 @@ mod tests {
         // Measured: 0.56σ robust (the wrapped filter sees the outlier too), 2.93σ without.
         assert!(moved(&b) < 1.0, "robust: the shape moved {} σ", moved(&b));
         assert!(moved(&c) > 3.0 * moved(&b), "least squares moved {} σ, robust {} σ", moved(&c), moved(&b));
+    }
+
+    #[test]
+    fn a_restart_continues_from_the_given_belief() {
+        let (model, _, mean, cov, config, obs) = setup(6);
+        let mut w =
+            SmoothingWindow::new(model, &config, SmootherConfig { lag: 3, ..SmootherConfig::default() }, &mean, &cov)
+                .unwrap();
+        let (m0, c0) = w.push(&obs[0], &mean).unwrap();
+        let (m, c) = w.restart_at(&m0, &c0).unwrap();
+        assert_eq!((w.len(), w.restarts()), (1, 1));
+        // One frame without an observation: the belief is the prior itself.
+        assert!((&m - &m0).amax() < 1e-9 * m0.amax(), "mean");
+        assert!((&c - &c0).amax() < 1e-9 * c0.amax(), "covariance");
+        // And the window goes on from there.
+        let (m1, _) = w.push(&obs[1], &m0).unwrap();
+        assert!(m1.iter().all(|v| v.is_finite()));
+        assert_eq!(w.len(), 2);
+        assert!(w.push(&obs[2], &DVector::zeros(3)).is_err(), "a filter mean of the wrong size");
     }
 
     #[test]
