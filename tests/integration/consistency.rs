@@ -121,7 +121,7 @@ pub fn measure_with(
 /// The issue's consistency test, on the fixed-lag smoother (the filter's own figures are the
 /// `baseline` line of `consistency_under_other_settings`).
 #[test]
-#[ignore = "open (issue 3): with FixedLagSmoother (lag 10) mean NEES 9.12 inside the 95 % interval 7.24–10.95 and \
+#[ignore = "open (issue 3): with FixedLagSmoother (lag 10) mean NEES 9.13 inside the 95 % interval 7.24–10.95 and \
             ±2σ coverage 0.88 (r_1_2), 0.91–1.00 for the other eight; the filter alone: NEES 12.65, coverage 0.83 \
             (palm_w), 0.89 (r_0_2), 0.92–1.00; run with --ignored --nocapture for the figures"]
 fn shape_nees_and_coverage_over_twenty_sequences() {
