@@ -58,7 +58,8 @@ use crate::observation::{wrap_angle, Observation};
 #[serde(default, deny_unknown_fields)]
 pub struct SmootherConfig {
     /// Frames in the window (≥ 1). Over the consistency test's 20 sequences of 80 frames the
-    /// shape block's mean NEES (9 dimensions) was 10.84 at lag 5, 9.13 at lag 10 and 9.64 at lag 15.
+    /// shape block's mean NEES (9 dimensions) was 10.84 at lag 5, 9.13 at lag 10 and 9.64 at
+    /// lag 15.
     pub lag: usize,
     /// Gauss–Newton iterations per window at most (≥ 1).
     pub max_iterations: usize,
