@@ -49,7 +49,7 @@ def test_window_fills_and_slides() -> None:
         assert np.all(np.linalg.eigvalsh(e.cov) > 0)
     # The window holds the last `lag` frames while solving; the first leaves after each solve.
     assert lens == [1, 2, 3, 3, 3, 3, 3]
-    assert s.lag == 4 and s.last_iterations >= 1
+    assert s.lag == 4 and s.last_iterations >= 1 and s.restarts == 0
     assert "FixedLagSmoother(lag=4" in repr(s)
 
 

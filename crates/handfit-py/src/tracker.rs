@@ -434,6 +434,12 @@ impl PyFixedLagSmoother {
         self.inner.last_iterations()
     }
 
+    /// Frames at which the window could not be solved and restarted at the filter's belief.
+    #[getter]
+    fn restarts(&self) -> usize {
+        self.inner.restarts()
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "FixedLagSmoother(lag={}, window={}, frame={})",
