@@ -118,12 +118,12 @@ pub fn measure_with(
     }
 }
 
-/// The issue's consistency test, on the fixed-lag smoother (the filter's own figures are the
-/// `baseline` line of `consistency_under_other_settings`).
+/// The issue's consistency test, on the fixed-lag smoother (default settings: lag 10, the
+/// scale orbit's marginal mode). Measured: mean NEES 9.09 in 7.24–10.95, ±2σ coverage 0.906
+/// (palm_w) … 1.00. The filter alone: NEES 12.65, coverage 0.83 (palm_w), 0.89 (r_0_2),
+/// 0.92–1.00 (the `baseline` line of `consistency_under_other_settings`); the smoother
+/// reporting its plain window MAP: NEES 9.13, coverage 0.88 (r_1_2).
 #[test]
-#[ignore = "open (issue 3): with FixedLagSmoother (lag 10) mean NEES 9.13 inside the 95 % interval 7.24–10.95 and \
-            ±2σ coverage 0.88 (r_1_2), 0.91–1.00 for the other eight; the filter alone: NEES 12.65, coverage 0.83 \
-            (palm_w), 0.89 (r_0_2), 0.92–1.00; run with --ignored --nocapture for the figures"]
 fn shape_nees_and_coverage_over_twenty_sequences() {
     let c = measure_with(20, 80, false, 1.0, |s| s.smoother = Some(SmootherConfig::default()));
     println!("scale coverage {:.2}, scale-free coverage {:.2?}", c.scale_coverage, c.scale_free_coverage);
@@ -545,7 +545,8 @@ fn diagnostic_switches(s: &mut Setup) {
 /// [`FixedLagSmoother`] whose window never fills; its state at the last frame.
 fn batch_map(run: &Run, frames: usize) -> BatchMap {
     let t = &run.tracker;
-    let config = SmootherConfig { lag: frames + 1, ..SmootherConfig::default() };
+    // The plain MAP (not the orbit's marginal mode): the reference as measured before.
+    let config = SmootherConfig { lag: frames + 1, orbit_mean: false, ..SmootherConfig::default() };
     let (mean, cov) = run.prior.clone();
     let mut s =
         FixedLagSmoother::new(t.model().clone(), t.constraints().clone(), mean, cov, *t.config(), config).unwrap();

@@ -96,7 +96,11 @@ fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees(
 fn scale_free_lengths_within_1px_and_absolute_lengths_covered() {
     let mut failures = Vec::new();
     for r03 in [35.0, 40.0] {
-        let run = run(&Setup::paper(r03, false));
+        let mut setup = Setup::paper(r03, false);
+        if let Some(lag) = std::env::var("DIAG_SMOOTHER").ok().and_then(|v| v.parse().ok()) {
+            setup.smoother = Some(handfit::core::tracker::SmootherConfig { lag, ..Default::default() });
+        }
+        let run = run(&setup);
         let l = run.tracker.layout();
         let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
         for (name, i) in lengths(l) {

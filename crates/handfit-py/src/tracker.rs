@@ -395,7 +395,7 @@ impl PyFixedLagSmoother {
         let cov = matrix(cov, "cov")?;
         let t = &tracker.inner;
         let (model, constraints, config) = (t.model().clone(), t.constraints().clone(), *t.config());
-        let sc = SmootherConfig { lag, max_iterations };
+        let sc = SmootherConfig { lag, max_iterations, ..SmootherConfig::default() };
         let inner = py.detach(|| FixedLagSmoother::new(model, constraints, mean, cov, config, sc)).py_err()?;
         Ok(PyFixedLagSmoother { inner })
     }

@@ -19,7 +19,9 @@
 //!   hundreds of σ into its offset ρ and takes the whole window with it), minimised by
 //!   Gauss–Newton (iteratively reweighted) with a step-halving line search, every frame
 //!   relinearised at each iterate; the reported belief on the latest frame is the window
-//!   MAP's state there and its Laplace covariance (with the robust weights);
+//!   MAP's state there and its Laplace covariance (with the robust weights), moved along the
+//!   scale orbit to the marginal mode (`SmoothingWindow::orbit_mode`: the joint MAP misses
+//!   the orbit's volume factor and left every absolute length about +0.45σ high);
 //! - when the window is full, its first frame is marginalised: the factors on
 //!   (first state, first acceleration) — prior, that frame's observation, the acceleration's
 //!   prior — linearised at the window MAP give a Gaussian, pushed through the motion model
@@ -58,16 +60,19 @@ use crate::observation::{wrap_angle, Observation};
 #[serde(default, deny_unknown_fields)]
 pub struct SmootherConfig {
     /// Frames in the window (≥ 1). Over the consistency test's 20 sequences of 80 frames the
-    /// shape block's mean NEES (9 dimensions) was 10.84 at lag 5, 9.13 at lag 10 and 9.64 at
-    /// lag 15.
+    /// shape block's mean NEES (9 dimensions) was 10.85 at lag 5, 9.09 at lag 10 and 9.77 at
+    /// lag 15, the smallest ±2σ coverage of an entry 0.85, 0.906 and 0.88.
     pub lag: usize,
     /// Gauss–Newton iterations per window at most (≥ 1).
     pub max_iterations: usize,
+    /// Report the marginal mode along the scale orbit instead of the joint MAP
+    /// ([`SmoothingWindow`]'s `orbit_mode`): default `true`; `false` for the plain window MAP.
+    pub orbit_mean: bool,
 }
 
 impl Default for SmootherConfig {
     fn default() -> Self {
-        SmootherConfig { lag: 10, max_iterations: 30 }
+        SmootherConfig { lag: 10, max_iterations: 30, orbit_mean: true }
     }
 }
 
@@ -195,7 +200,10 @@ impl SmoothingWindow {
     pub fn restart_at(&mut self, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<(DVector<f64>, DMatrix<f64>)> {
         self.reset(mean, cov)?;
         self.restarts += 1;
-        self.push(&Observation::empty(), mean)
+        // The window is now that frame alone; its belief is the given one (reported as given,
+        // without the orbit's volume factor of a one-frame window).
+        self.push(&Observation::empty(), mean)?;
+        Ok((mean.clone(), super::validate_gaussian(&self.model.layout(), mean, cov)?))
     }
 
     /// Windows restarted by [`restart_at`](Self::restart_at) so far.
@@ -247,12 +255,98 @@ impl SmoothingWindow {
         self.frames.push_back(Frame { observation: obs.clone(), filter_mean: filter_mean.clone() });
         self.solve()?;
         let last = self.frames.len() - 1;
-        let mean = self.state(&self.theta, last);
-        let cov = self.marginal_cov(last)?;
+        let mut mean = self.state(&self.theta, last);
+        let mut cov = self.marginal_cov(last)?;
+        if self.config.orbit_mean {
+            let c = self.orbit_mode();
+            mean = self.state(&self.orbit(&self.theta, c), last);
+            let l = self.model.layout();
+            let m = l.pose_dim();
+            let mut g = DVector::from_element(mean.len(), 1.0);
+            for i in l.quaternion() {
+                g[i] = c.sqrt();
+                g[i + m] = c.sqrt();
+            }
+            for i in l.shape() {
+                g[i] = 1.0 / c;
+            }
+            let moved = DMatrix::from_fn(cov.nrows(), cov.ncols(), |i, j| g[i] * cov[(i, j)] * g[j]);
+            cov = (&moved + moved.transpose()) * 0.5;
+        }
         if self.frames.len() >= self.config.lag {
             self.marginalise_first()?;
         }
         Ok((mean, cov))
+    }
+
+    /// The mode of the window posterior's marginal along the scale orbit through the MAP:
+    /// `c ↦ g_c(θ̂)` (q, q̇ and the q accelerations × √c, the shape × 1/c) leaves every
+    /// observation's cost unchanged, so along the orbit only the priors change, and in
+    /// coordinates (c, a slice across the orbit) the posterior density carries the volume
+    /// factor `|det G_c| / c = c^(2·len − 8)` (8 + 4(len − 1) entries scaled by √c, 9 by 1/c,
+    /// and dc/c along the orbit). The joint MAP ignores that factor; the marginal mode is
+    /// `argmax −½ C_prior(g_c θ̂) + (2·len − 8) ln c`, found by golden-section search on
+    /// [0.5, 2]. Measured: without it all nine absolute lengths ended about +0.45σ high on
+    /// average over the consistency test's sequences (lag 10), with it +0.06…+0.17σ.
+    fn orbit_mode(&self) -> f64 {
+        let power = 2.0 * self.frames.len() as f64 - 8.0;
+        let f = |c: f64| -0.5 * self.prior_cost(&self.orbit(&self.theta, c)) + power * c.ln();
+        let (mut lo, mut hi) = (0.5f64, 2.0f64);
+        let g = 0.5 * (5f64.sqrt() - 1.0);
+        let (mut a, mut b) = (hi - g * (hi - lo), lo + g * (hi - lo));
+        let (mut fa, mut fb) = (f(a), f(b));
+        for _ in 0..80 {
+            if fa > fb {
+                hi = b;
+                b = a;
+                fb = fa;
+                a = hi - g * (hi - lo);
+                fa = f(a);
+            } else {
+                lo = a;
+                a = b;
+                fa = fb;
+                b = lo + g * (hi - lo);
+                fb = f(b);
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// The priors' part of the window cost (the first state's prior and the accelerations').
+    fn prior_cost(&self, theta: &DVector<f64>) -> f64 {
+        let (d, m) = self.dims();
+        let dx = &self.prior_mean - theta.rows(0, d);
+        let mut cost = dx.dot(&(&self.prior_info * &dx));
+        for j in 0..self.frames.len().saturating_sub(1) {
+            for i in 0..m {
+                let a = theta[d + m * j + i] / self.accel_std[i];
+                cost += a * a;
+            }
+        }
+        cost
+    }
+
+    /// The scale symmetry's action on window variables: q, q̇ and the q accelerations × √c,
+    /// the shape × 1/c.
+    fn orbit(&self, theta: &DVector<f64>, c: f64) -> DVector<f64> {
+        let l = self.model.layout();
+        let (d, m) = (l.dim(), l.pose_dim());
+        let mut t = theta.clone();
+        let k = c.sqrt();
+        for i in l.quaternion() {
+            t[i] *= k;
+            t[m + i] *= k;
+            let mut j = d + i;
+            while j < t.len() {
+                t[j] *= k;
+                j += m;
+            }
+        }
+        for i in l.shape() {
+            t[i] /= c;
+        }
+        t
     }
 
     fn dims(&self) -> (usize, usize) {
@@ -734,11 +828,12 @@ mod tests {
     }
 
     fn smoother(lag: usize, frames: usize) -> (FixedLagSmoother, Vec<Observation>) {
+        smoother_with(SmootherConfig { lag, ..SmootherConfig::default() }, frames)
+    }
+
+    fn smoother_with(sc: SmootherConfig, frames: usize) -> (FixedLagSmoother, Vec<Observation>) {
         let (model, cons, mean, cov, config, obs) = setup(frames);
-        let s =
-            FixedLagSmoother::new(model, cons, mean, cov, config, SmootherConfig { lag, ..SmootherConfig::default() })
-                .unwrap();
-        (s, obs)
+        (FixedLagSmoother::new(model, cons, mean, cov, config, sc).unwrap(), obs)
     }
 
     #[test]
@@ -804,8 +899,9 @@ mod tests {
         // the marginalised frames were linearised); double-counting the marginalised frames'
         // information would shrink the band.
         let frames = 14;
-        let (mut short, obs) = smoother(4, frames);
-        let (mut whole, _) = smoother(frames + 1, frames);
+        let map = |lag| SmootherConfig { lag, orbit_mean: false, ..SmootherConfig::default() };
+        let (mut short, obs) = smoother_with(map(4), frames);
+        let (mut whole, _) = smoother_with(map(frames + 1), frames);
         let (mut a, mut b) = (None, None);
         for o in &obs {
             a = Some(short.step(o).unwrap());
@@ -872,6 +968,34 @@ mod tests {
         // Measured: 0.56σ robust (the wrapped filter sees the outlier too), 2.93σ without.
         assert!(moved(&b) < 1.0, "robust: the shape moved {} σ", moved(&b));
         assert!(moved(&c) > 3.0 * moved(&b), "least squares moved {} σ, robust {} σ", moved(&c), moved(&b));
+    }
+
+    #[test]
+    fn the_orbit_mode_is_the_map_without_volume_and_a_larger_scale_with_it() {
+        // Along the scale orbit only the priors change. With 4 frames the volume factor
+        // c^(2·4 − 8) is 1, so the marginal mode is the MAP itself; with more frames it
+        // favours a larger scale (q × √c, lengths × 1/c): the lengths reported shrink.
+        let frames = 9;
+        let (mut orbit, obs) = smoother_with(SmootherConfig { lag: 20, ..SmootherConfig::default() }, frames);
+        let (mut map, _) =
+            smoother_with(SmootherConfig { lag: 20, orbit_mean: false, ..SmootherConfig::default() }, frames);
+        for (k, o) in obs.iter().enumerate() {
+            let (a, b) = (orbit.step(o).unwrap(), map.step(o).unwrap());
+            let c = orbit.window.orbit_mode();
+            let r = a.layout.index_of("r_0_3").unwrap();
+            match k + 1 {
+                4 => {
+                    assert!((c - 1.0).abs() < 1e-6, "4 frames: mode at c = {c}");
+                    assert!((a.mean[r] - b.mean[r]).abs() < 1e-4 * b.mean[r]);
+                }
+                n if n > 4 => {
+                    assert!(c > 1.0, "{n} frames: c = {c}");
+                    assert!(a.mean[r] < b.mean[r], "{n} frames: r_0_3 {} vs MAP {}", a.mean[r], b.mean[r]);
+                    assert!(a.scale > b.scale);
+                }
+                _ => {}
+            }
+        }
     }
 
     #[test]
