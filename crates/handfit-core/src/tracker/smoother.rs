@@ -39,6 +39,12 @@
 //! scale must be free ([`TrackerConfig::fixed_scale`](super::TrackerConfig::fixed_scale)
 //! `None`).
 //!
+//! Measured with the defaults over those 20 sequences: mean NEES 9.09, inside the 95 %
+//! interval 7.24–10.95, and every shape entry's ±2σ coverage 0.906–1.000 (the test,
+//! `consistency::shape_nees_and_coverage_over_twenty_sequences`). A window whose Gauss–Newton
+//! system is not positive definite restarts at the filter's belief
+//! ([`SmoothingWindow::restart_at`]) instead of failing.
+//!
 //! Cost: a dense Gauss–Newton system of `d + m (lag − 1)` variables (two fingers, lag 10:
 //! 244) per iteration, so milliseconds per frame where the filter takes microseconds; the
 //! per-frame work allocates. Use the filter for speed and this for honest uncertainty.
