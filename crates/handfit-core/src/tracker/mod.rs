@@ -17,7 +17,7 @@ mod estimate;
 mod fixed_scale;
 mod hypotheses;
 mod noise;
-mod smoother;
+pub mod smoother;
 mod state;
 mod update;
 
