@@ -39,7 +39,7 @@ use handfit_core::constraints::ConstraintSet;
 use handfit_core::model::HandModel;
 use handfit_core::observation::Observation;
 use handfit_core::sim::RoughPrior;
-use handfit_core::tracker::{smoothed_estimate, Estimate, SmootherConfig, SmoothingWindow, Tracker, TrackerConfig};
+use handfit_core::tracker::{Estimate, SmootherConfig, SmoothingWindow, Tracker, TrackerConfig};
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 
 use crate::assemble::{observation_from_features, AssembleConfig};
@@ -361,10 +361,7 @@ impl Pipeline {
         self.frame += 1;
         let estimate = tracker.estimate();
         Ok(Some(match self.window.as_mut() {
-            Some(w) => {
-                let (m, c) = smooth(w, &Observation::empty(), &estimate)?;
-                smoothed_estimate(&estimate, m, c)
-            }
+            Some(w) => smooth(w, &Observation::empty(), &estimate)?,
             None => estimate,
         }))
     }
@@ -461,8 +458,7 @@ impl Pipeline {
         tracker.update(&observation).map_err(|source| VisionError::Core { context: "pipeline: update", source })?;
         let mut estimate = tracker.estimate();
         if let Some(w) = self.window.as_mut() {
-            let (m, c) = smooth(w, &observation, &estimate)?;
-            estimate = smoothed_estimate(&estimate, m, c);
+            estimate = smooth(w, &observation, &estimate)?;
         }
         timings.update = t.elapsed();
         timings.total = start.elapsed();
@@ -549,18 +545,15 @@ fn no_tracker() -> VisionError {
     VisionError::InvalidConfig { field: "tracker", value: "none".into(), reason: "the pipeline has no tracker" }
 }
 
-/// One frame into the smoothing window; where the window cannot be solved it restarts at the
-/// filter's belief (logged), so tracking goes on.
-fn smooth(w: &mut SmoothingWindow, obs: &Observation, filter: &Estimate) -> Result<(DVector<f64>, DMatrix<f64>)> {
-    let core = |source| VisionError::Core { context: "pipeline: smoother", source };
-    match w.push(obs, &filter.mean) {
-        Ok(belief) => Ok(belief),
-        Err(handfit_core::CoreError::Numerical { reason, .. }) => {
-            log::warn!("frame {}: smoothing window restarted at the filter's belief ({reason})", filter.frame);
-            w.restart_at(&filter.mean, &filter.cov).map_err(core)
-        }
-        Err(e) => Err(core(e)),
+/// One frame into the smoothing window ([`SmoothingWindow::step`]); a restart at the
+/// filter's belief is logged.
+fn smooth(w: &mut SmoothingWindow, obs: &Observation, filter: &Estimate) -> Result<Estimate> {
+    let restarts = w.restarts();
+    let estimate = w.step(obs, filter).map_err(|source| VisionError::Core { context: "pipeline: smoother", source })?;
+    if w.restarts() > restarts {
+        log::warn!("frame {}: smoothing window restarted at the filter's belief", filter.frame);
     }
+    Ok(estimate)
 }
 
 /// The smoothing window of `config.smoother` with the prior `(mean, cov)` (`None` without a

@@ -27,7 +27,7 @@ pub use config::{LimitFeedback, TrackerConfig};
 pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, ScaleFreeLength, StepDiagnostics};
 pub use fixed_scale::FIXED_SCALE_REL_STD;
 pub use noise::{ObsNoise, ProcessNoise, SHAPE_VARIANCE_FLOOR};
-pub use smoother::{smoothed_estimate, FixedLagSmoother, SmootherConfig, SmoothingWindow};
+pub use smoother::{FixedLagSmoother, SmootherConfig, SmoothingWindow};
 pub(crate) use state::{clone_with_capacity, Hypothesis, SplitSet};
 pub use update::UpdateMethod;
 

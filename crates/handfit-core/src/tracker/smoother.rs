@@ -212,6 +212,22 @@ impl SmoothingWindow {
         Ok((mean.clone(), super::validate_gaussian(&self.model.layout(), mean, cov)?))
     }
 
+    /// [`push`](Self::push) of a frame after the filter's step whose estimate is `filter`, as
+    /// an [`Estimate`] of that frame (one hypothesis, the filter step's diagnostics); where
+    /// the window cannot be solved it [restarts](Self::restart_at) at the filter's belief and
+    /// reports that.
+    ///
+    /// # Errors
+    /// Those of [`push`](Self::push) other than a numerical breakdown.
+    pub fn step(&mut self, obs: &Observation, filter: &Estimate) -> Result<Estimate> {
+        let (mean, cov) = match self.push(obs, &filter.mean) {
+            Ok(belief) => belief,
+            Err(CoreError::Numerical { .. }) => self.restart_at(&filter.mean, &filter.cov)?,
+            Err(e) => return Err(e),
+        };
+        Ok(smoothed_estimate(filter, mean, cov))
+    }
+
     /// Windows restarted by [`restart_at`](Self::restart_at) so far.
     pub fn restarts(&self) -> usize {
         self.restarts
@@ -266,16 +282,8 @@ impl SmoothingWindow {
         if self.config.orbit_mean {
             let c = self.orbit_mode();
             mean = self.state(&self.orbit(&self.theta, c), last);
-            let l = self.model.layout();
-            let m = l.pose_dim();
-            let mut g = DVector::from_element(mean.len(), 1.0);
-            for i in l.quaternion() {
-                g[i] = c.sqrt();
-                g[i + m] = c.sqrt();
-            }
-            for i in l.shape() {
-                g[i] = 1.0 / c;
-            }
+            // The action's Jacobian on the state: the state-sized part of `orbit`.
+            let g = self.orbit(&DVector::from_element(mean.len(), 1.0), c);
             let moved = DMatrix::from_fn(cov.nrows(), cov.ncols(), |i, j| g[i] * cov[(i, j)] * g[j]);
             cov = (&moved + moved.transpose()) * 0.5;
         }
@@ -383,13 +391,8 @@ impl SmoothingWindow {
         let (d, m) = self.dims();
         let mut map = DMatrix::zeros(d, n);
         for i in 0..d {
-            map[(i, i)] = 1.0;
-        }
-        for i in 0..m {
-            map[(i, m + i)] = k as f64;
-            for j in 0..k {
-                map[(i, d + m * j + i)] = (k - 1 - j) as f64 + 0.5;
-                map[(m + i, d + m * j + i)] = 1.0;
+            for (c, a) in state_columns(i, k, d, m) {
+                map[(i, c)] = a;
             }
         }
         map
@@ -461,24 +464,8 @@ impl SmoothingWindow {
                 continue;
             }
             used.clear();
-            for e in &entries {
-                let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
-                let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
-                let (loss, w) = huber(r, huber_k);
-                cost += loss;
-                if normal.is_none() {
-                    continue;
-                }
-                for (i, vi) in e.row.entries() {
-                    if !used.contains(&i) {
-                        used.push(i);
-                    }
-                    gk[i] += w * vi / s * r;
-                    for (j, vj) in e.row.entries() {
-                        hk[(i, j)] += w * vi * vj / (s * s);
-                    }
-                }
-            }
+            let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
+            cost += add_entries(&entries, &noise, huber_k, info);
             let Some((a, g)) = normal.as_mut() else { continue };
             for &p in &used {
                 for (cp, ap) in state_columns(p, k, d, m) {
@@ -575,20 +562,15 @@ impl SmoothingWindow {
             a[(d + i, d + i)] += w;
             g[d + i] -= theta0[d + i] * w;
         }
-        let noise = self.obs_noise;
         let mut entries = std::mem::take(&mut self.entries);
         if linearize_into(&self.model, x0.as_slice(), &self.frames[0].observation, &mut entries).is_ok() {
-            for e in &entries {
-                let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
-                let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
-                let (_, w) = huber(r, self.robust_threshold);
-                for (i, vi) in e.row.entries() {
-                    g[i] += w * vi / s * r;
-                    for (j, vj) in e.row.entries() {
-                        a[(i, j)] += w * vi * vj / (s * s);
-                    }
-                }
-            }
+            let (mut hk, mut gk) = (DMatrix::zeros(d, d), DVector::zeros(d));
+            let mut used = Vec::new();
+            add_entries(&entries, &self.obs_noise, self.robust_threshold, Some((&mut hk, &mut gk, &mut used)));
+            let mut top = a.view_mut((0, 0), (d, d));
+            top += &hk;
+            let mut top_g = g.rows_mut(0, d);
+            top_g += &gk;
         }
         self.entries = entries;
         let ch =
@@ -698,13 +680,7 @@ impl FixedLagSmoother {
         } else {
             self.tracker.advance(obs)?;
         }
-        let filter = self.tracker.estimate();
-        let (mean, cov) = match self.window.push(obs, &filter.mean) {
-            Ok(belief) => belief,
-            Err(CoreError::Numerical { .. }) => self.window.restart_at(&filter.mean, &filter.cov)?,
-            Err(e) => return Err(e),
-        };
-        let estimate = smoothed_estimate(&filter, mean, cov);
+        let estimate = self.window.step(obs, &self.tracker.estimate())?;
         self.estimate = Some(estimate.clone());
         Ok(estimate)
     }
@@ -712,7 +688,7 @@ impl FixedLagSmoother {
 
 /// The smoothed belief `(mean, cov)` as an [`Estimate`] of the filter's frame: one
 /// hypothesis, the scale quantities of `(mean, cov)`, the filter step's diagnostics.
-pub fn smoothed_estimate(filter: &Estimate, mean: DVector<f64>, cov: DMatrix<f64>) -> Estimate {
+fn smoothed_estimate(filter: &Estimate, mean: DVector<f64>, cov: DMatrix<f64>) -> Estimate {
     let (scale, scale_std, scale_free) = scale_quantities(&filter.layout, &mean, &cov);
     Estimate {
         frame: filter.frame,
@@ -725,6 +701,35 @@ pub fn smoothed_estimate(filter: &Estimate, mean: DVector<f64>, cov: DMatrix<f64
         scale_free,
         diagnostics: filter.diagnostics.clone(),
     }
+}
+
+/// Adds linearised entries: returns the sum of their robust losses and, with `info = Some((h,
+/// g, used))`, adds their state-space information `Σ w hᵀh / s²` to `h`, `Σ w h r / s` to `g`
+/// (r normalised, w the robust weight) and the states they touch to `used`.
+fn add_entries(
+    entries: &[ScalarEntry],
+    noise: &super::ObsNoise,
+    huber_k: Option<f64>,
+    mut info: Option<(&mut DMatrix<f64>, &mut DVector<f64>, &mut Vec<usize>)>,
+) -> f64 {
+    let mut cost = 0.0;
+    for e in entries {
+        let s = e.std.unwrap_or_else(|| noise.std_for(&e.id));
+        let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
+        let (loss, w) = huber(r, huber_k);
+        cost += loss;
+        let Some((h, g, used)) = info.as_mut() else { continue };
+        for (i, vi) in e.row.entries() {
+            if !used.contains(&i) {
+                used.push(i);
+            }
+            g[i] += w * vi / s * r;
+            for (j, vj) in e.row.entries() {
+                h[(i, j)] += w * vi * vj / (s * s);
+            }
+        }
+    }
+    cost
 }
 
 /// The window variables state `i` of local frame `k` depends on, with `∂x_k[i]/∂θ_c`: a pose
