@@ -284,7 +284,14 @@ class Estimate:
 @final
 class FixedLagSmoother:
     def __new__(
-        cls, tracker: Tracker, mean: _ArrayLike, cov: _ArrayLike, *, lag: int = 10, max_iterations: int = 30
+        cls,
+        tracker: Tracker,
+        mean: _ArrayLike,
+        cov: _ArrayLike,
+        *,
+        lag: int = 10,
+        max_iterations: int = 30,
+        scale_invariant_motion: bool = True,
     ) -> FixedLagSmoother: ...
     def step(self, obs: Observation) -> Estimate: ...
     def filter_estimate(self) -> Estimate: ...

@@ -478,7 +478,7 @@ fn trace_one_angle() {
 /// - `DIAG_SHAPE=sd`: a shape random walk of std sd px per frame in the filter (the truth's
 ///   shape stays constant);
 /// - `DIAG_SMOOTHER=lag`: estimate with a `FixedLagSmoother` of that lag around the filter.
-fn diagnostic_switches(s: &mut Setup) {
+pub fn diagnostic_switches(s: &mut Setup) {
     let f: f64 = std::env::var("DIAG_PN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
     s.process_noise.translation *= f;
     s.process_noise.quaternion *= f;

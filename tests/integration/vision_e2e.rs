@@ -8,7 +8,8 @@
 //! the scale free, and every `r_f_k` within 3 px with the scale fixed at its true value.
 //!
 //! `cargo test --test integration vision_e2e -- --nocapture` prints the final errors;
-//! `E2E_TRACE=1` adds one line per frame (estimate errors, observation errors).
+//! `E2E_TRACE=1` adds one line per frame (estimate errors, observation errors);
+//! `E2E_SMOOTH=lag` runs the scale-free diagnostics with the fixed-lag smoother.
 //!
 //! Measured (seed 7, default `pose_limits = WhenViolated`): scale free, every `s·r` within
 //! 2.30 px; scale fixed, every `r` within 1.12 px; degraded and fixed, within 0.90 px. Other
@@ -74,6 +75,9 @@ fn run(fixed_scale: bool, damage: Option<Degradation>, seed: u64) -> Outcome {
     let mut config = PipelineConfig { tracker, ..PipelineConfig::default() };
     if let Some(v) = std::env::var("E2E_MIN_IOU").ok().and_then(|s| s.parse().ok()) {
         config.recovery.min_iou = v;
+    }
+    if let Some(lag) = std::env::var("E2E_SMOOTH").ok().and_then(|s| s.parse().ok()).filter(|_| !fixed_scale) {
+        config.smoother = Some(handfit::core::tracker::SmootherConfig { lag, ..Default::default() });
     }
     let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, config).unwrap();
     let (mut last, mut truth) = (None, None);

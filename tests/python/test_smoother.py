@@ -81,3 +81,23 @@ def test_constructor_defaults_are_the_cores() -> None:
     _, _, tracker, mean, cov = setup(3)
     s = handfit.FixedLagSmoother(tracker, mean, cov)
     assert s.lag == 10
+
+
+def test_scale_invariant_motion_is_the_default_and_can_be_turned_off() -> None:
+    # With the absolute acceleration prior the window's scale is pulled by the size of the
+    # quaternion accelerations; the relative one leaves the scale to the priors. The same
+    # frames give the same scale-free lengths closely (the observations pin them) but a
+    # different scale.
+    _, sim, tracker, mean, cov = setup(5)
+    rel = handfit.FixedLagSmoother(tracker, mean, cov, lag=6)
+    default = handfit.FixedLagSmoother(tracker, mean, cov, lag=6, scale_invariant_motion=True)
+    absolute = handfit.FixedLagSmoother(tracker, mean, cov, lag=6, scale_invariant_motion=False)
+    for _ in range(12):
+        _, obs = sim.next()
+        a, b, c = rel.step(obs), default.step(obs), absolute.step(obs)
+    np.testing.assert_array_equal(a.mean, b.mean)
+    assert abs(a.scale - c.scale) > 1e-4 * a.scale
+    sf = lambda e: np.array([v for v, _ in e.scale_free.values()])  # noqa: E731
+    np.testing.assert_allclose(sf(a), sf(c), rtol=0.05)
+    with pytest.raises(TypeError):
+        handfit.FixedLagSmoother(tracker, mean, cov, scale_invariant_motion="yes")

@@ -365,6 +365,9 @@ impl PyTracker {
 ///     cov: The initial covariance, shape (d, d).
 ///     lag: Frames in the window (≥ 1).
 ///     max_iterations: Gauss–Newton iterations per window at most (≥ 1).
+///     scale_invariant_motion: The quaternion accelerations' prior relative to the scale
+///         (std σ_q·|q₀|), so that the motion model carries no information on the
+///         unobservable scale (default); False for the filter's absolute prior.
 ///
 /// Raises:
 ///     HandfitValueError: A lag or iteration count of 0, a tracker with a fixed scale, a
@@ -380,8 +383,9 @@ impl PyFixedLagSmoother {
     #[new]
     #[pyo3(
         signature = (tracker, mean, cov, *, lag = SmootherConfig::default().lag,
-                     max_iterations = SmootherConfig::default().max_iterations),
-        text_signature = "(tracker, mean, cov, *, lag=10, max_iterations=30)"
+                     max_iterations = SmootherConfig::default().max_iterations,
+                     scale_invariant_motion = SmootherConfig::default().scale_invariant_motion),
+        text_signature = "(tracker, mean, cov, *, lag=10, max_iterations=30, scale_invariant_motion=True)"
     )]
     fn new(
         py: Python<'_>,
@@ -390,12 +394,13 @@ impl PyFixedLagSmoother {
         cov: &Bound<'_, PyAny>,
         lag: usize,
         max_iterations: usize,
+        scale_invariant_motion: bool,
     ) -> PyResult<Self> {
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
         let t = &tracker.inner;
         let (model, constraints, config) = (t.model().clone(), t.constraints().clone(), *t.config());
-        let sc = SmootherConfig { lag, max_iterations, ..SmootherConfig::default() };
+        let sc = SmootherConfig { lag, max_iterations, scale_invariant_motion, ..SmootherConfig::default() };
         let inner = py.detach(|| FixedLagSmoother::new(model, constraints, mean, cov, config, sc)).py_err()?;
         Ok(PyFixedLagSmoother { inner })
     }

@@ -11,7 +11,8 @@
 //! - the variables are the window's first state and the white accelerations of the
 //!   constant-velocity model between its frames (DESIGN.md §3), so the motion model holds
 //!   exactly and the window's states are linear in the variables;
-//! - the cost is the prior on the first state, the accelerations' prior and every frame's
+//! - the cost is the prior on the first state, the accelerations' prior (the quaternion's
+//!   relative to the scale, [`SmootherConfig::scale_invariant_motion`]) and every frame's
 //!   observation entries (their noise from the tracker's [`ObsNoise`](super::ObsNoise) or the
 //!   entry's own std) under the filter's robust loss (Huber beyond
 //!   [`TrackerConfig::robust_threshold`](super::TrackerConfig::robust_threshold) normalised
@@ -21,7 +22,7 @@
 //!   relinearised at each iterate; the reported belief on the latest frame is the window
 //!   MAP's state there and its Laplace covariance (with the robust weights), moved along the
 //!   scale orbit to the marginal mode (`SmoothingWindow::orbit_mode`: the joint MAP misses
-//!   the orbit's volume factor and left every absolute length about +0.45σ high);
+//!   the orbit's volume factor);
 //! - when the window is full, its first frame is marginalised: the factors on
 //!   (first state, first acceleration) — prior, that frame's observation, the acceleration's
 //!   prior — linearised at the window MAP give a Gaussian, pushed through the motion model
@@ -39,9 +40,13 @@
 //! scale must be free ([`TrackerConfig::fixed_scale`](super::TrackerConfig::fixed_scale)
 //! `None`).
 //!
-//! Measured with the defaults over those 20 sequences: mean NEES 9.09, inside the 95 %
-//! interval 7.24–10.95, and every shape entry's ±2σ coverage 0.906–1.000 (the test,
-//! `consistency::shape_nees_and_coverage_over_twenty_sequences`). A window whose Gauss–Newton
+//! Measured with the defaults over those 20 sequences: mean NEES 9.00, inside the 95 %
+//! interval 7.24–10.95, and every shape entry's ±2σ coverage 0.918–1.000 (the test,
+//! `consistency::shape_nees_and_coverage_over_twenty_sequences`); every absolute length's
+//! mean normalised error +0.07…+0.17σ at lag 10 and +0.12…+0.26σ at lag 20. With the
+//! filter's absolute acceleration prior instead it drifted with the lag, +0.06…+0.17σ at lag
+//! 10 to −0.23…−0.41σ at lag 20 (palm_d +0.04σ; the accelerations' size, which the process noise only
+//! roughly matches, pulling the scale), with NEES 9.09 and coverage 0.906 at lag 10. A window whose Gauss–Newton
 //! system is not positive definite restarts at the filter's belief
 //! ([`SmoothingWindow::restart_at`]) instead of failing.
 //!
@@ -66,19 +71,29 @@ use crate::observation::{wrap_angle, Observation};
 #[serde(default, deny_unknown_fields)]
 pub struct SmootherConfig {
     /// Frames in the window (≥ 1). Over the consistency test's 20 sequences of 80 frames the
-    /// shape block's mean NEES (9 dimensions) was 10.85 at lag 5, 9.09 at lag 10 and 9.77 at
-    /// lag 15, the smallest ±2σ coverage of an entry 0.85, 0.906 and 0.88.
+    /// shape block's mean NEES (9 dimensions) was 10.68 at lag 5, 9.00 at lag 10, 9.51 at
+    /// lag 15 and 9.48 at lag 20, the smallest ±2σ coverage of an entry 0.838, 0.918, 0.883
+    /// and 0.879.
     pub lag: usize,
     /// Gauss–Newton iterations per window at most (≥ 1).
     pub max_iterations: usize,
     /// Report the marginal mode along the scale orbit instead of the joint MAP
     /// ([`SmoothingWindow`]'s `orbit_mode`): default `true`; `false` for the plain window MAP.
     pub orbit_mean: bool,
+    /// The quaternion accelerations' prior relative to the scale: std `σ_q·|q₀|` (`q₀` the
+    /// window's first quaternion) instead of `σ_q`. A hand's angular acceleration does not
+    /// depend on its distance from the camera, and `q = √s·(unit quaternion)`, so the
+    /// relative form is the physical one; with it the motion model holds no information on
+    /// the unobservable scale, and the window cost is exactly invariant along the scale orbit
+    /// except for the first state's prior. With the absolute form (`false`, the filter's)
+    /// the accelerations' magnitude pulls the scale, by an amount that depends on the lag
+    /// and on how well the process noise matches the motion. Default `true`.
+    pub scale_invariant_motion: bool,
 }
 
 impl Default for SmootherConfig {
     fn default() -> Self {
-        SmootherConfig { lag: 10, max_iterations: 30, orbit_mean: true }
+        SmootherConfig { lag: 10, max_iterations: 30, orbit_mean: true, scale_invariant_motion: true }
     }
 }
 
@@ -297,13 +312,22 @@ impl SmoothingWindow {
     /// `c ↦ g_c(θ̂)` (q, q̇ and the q accelerations × √c, the shape × 1/c) leaves every
     /// observation's cost unchanged, so along the orbit only the priors change, and in
     /// coordinates (c, a slice across the orbit) the posterior density carries the volume
-    /// factor `|det G_c| / c = c^(2·len − 8)` (8 + 4(len − 1) entries scaled by √c, 9 by 1/c,
-    /// and dc/c along the orbit). The joint MAP ignores that factor; the marginal mode is
-    /// `argmax −½ C_prior(g_c θ̂) + (2·len − 8) ln c`, found by golden-section search on
-    /// [0.5, 2]. Measured: without it all nine absolute lengths ended about +0.45σ high on
-    /// average over the consistency test's sequences (lag 10), with it +0.06…+0.17σ.
+    /// factor `|det G_c| / c`: `c^(4 − n_shape − 1)` from the first state (its 8 q and q̇
+    /// entries × √c, the shape × 1/c, and dc/c), times `c^(2·(len − 1))` from the 4(len − 1)
+    /// q accelerations × √c when their prior is absolute; a relative prior's normaliser
+    /// `(σ_q|q₀|)^−1` per entry cancels that part, and its cost is constant along the orbit.
+    /// The joint MAP ignores the factor; the marginal mode is
+    /// `argmax −½ C_prior(g_c θ̂) + power · ln c`, found by golden-section search on [0.5, 2].
+    /// Measured (absolute prior, lag 10): without it all nine absolute lengths ended about
+    /// +0.45σ high on average over the consistency test's sequences, with it +0.06…+0.17σ.
     fn orbit_mode(&self) -> f64 {
-        let power = 2.0 * self.frames.len() as f64 - 8.0;
+        let l = self.model.layout();
+        // q and q̇ of the first state (8 entries) × √c, the shape × 1/c, dc/c; the
+        // accelerations' 4 per frame × √c unless their prior is relative, whose normaliser
+        // then cancels them.
+        let accelerations =
+            if self.config.scale_invariant_motion { 0.0 } else { 2.0 * self.frames.len().saturating_sub(1) as f64 };
+        let power = 4.0 + accelerations - l.shape_dim() as f64 - 1.0;
         let f = |c: f64| -0.5 * self.prior_cost(&self.orbit(&self.theta, c)) + power * c.ln();
         let (mut lo, mut hi) = (0.5f64, 2.0f64);
         let g = 0.5 * (5f64.sqrt() - 1.0);
@@ -330,15 +354,64 @@ impl SmoothingWindow {
     /// The priors' part of the window cost (the first state's prior and the accelerations').
     fn prior_cost(&self, theta: &DVector<f64>) -> f64 {
         let (d, m) = self.dims();
-        let dx = &self.prior_mean - theta.rows(0, d);
-        let mut cost = dx.dot(&(&self.prior_info * &dx));
+        let mut cost = self.first_state_cost(theta);
         for j in 0..self.frames.len().saturating_sub(1) {
             for i in 0..m {
-                let a = theta[d + m * j + i] / self.accel_std[i];
-                cost += a * a;
+                cost += self.acceleration_term(theta.as_slice(), d + m * j + i, i, None);
             }
         }
         cost
+    }
+
+    /// The first state's prior part of the window cost.
+    fn first_state_cost(&self, theta: &DVector<f64>) -> f64 {
+        let d = self.model.layout().dim();
+        let dx = &self.prior_mean - theta.rows(0, d);
+        dx.dot(&(&self.prior_info * &dx))
+    }
+
+    /// The prior term of the acceleration `theta[c]` of pose coordinate `i`: its cost
+    /// (squared normalised value) and, with `normal`, its Gauss–Newton rows. With
+    /// [`SmootherConfig::scale_invariant_motion`] a quaternion acceleration is normalised by
+    /// `σ_q·|q₀|`, `q₀` the first state's quaternion (`theta[..]`'s), so its residual
+    /// `r = a/(σ_q|q₀|)` also has the derivatives `−r q₀ₚ/|q₀|²` on q₀, and is unchanged
+    /// along the scale orbit (a and q₀ both × √c).
+    fn acceleration_term(
+        &self,
+        theta: &[f64],
+        c: usize,
+        i: usize,
+        normal: Option<(&mut DMatrix<f64>, &mut DVector<f64>)>,
+    ) -> f64 {
+        let quaternion = self.model.layout().quaternion();
+        if !(self.config.scale_invariant_motion && quaternion.contains(&i)) {
+            let w = 1.0 / self.accel_std[i];
+            let r = theta[c] * w;
+            if let Some((a, g)) = normal {
+                a[(c, c)] += w * w;
+                g[c] -= r * w;
+            }
+            return r * r;
+        }
+        // A first quaternion of (numerically) zero length is no scale at all: the cost is
+        // huge there, so the line search turns away from it.
+        let s0 = quaternion.clone().map(|p| theta[p] * theta[p]).sum::<f64>().max(1e-12);
+        let w = 1.0 / (self.accel_std[i] * s0.sqrt());
+        let r = theta[c] * w;
+        if let Some((a, g)) = normal {
+            a[(c, c)] += w * w;
+            g[c] -= w * r;
+            for p in quaternion.clone() {
+                let jp = -r * theta[p] / s0;
+                a[(c, p)] += w * jp;
+                a[(p, c)] += w * jp;
+                g[p] -= jp * r;
+                for p2 in quaternion.clone() {
+                    a[(p, p2)] += jp * (-r * theta[p2] / s0);
+                }
+            }
+        }
+        r * r
     }
 
     /// The scale symmetry's action on window variables: q, q̇ and the q accelerations × √c,
@@ -437,13 +510,8 @@ impl SmoothingWindow {
         // Accelerations.
         for j in 0..len.saturating_sub(1) {
             for i in 0..m {
-                let c = d + m * j + i;
-                let w = 1.0 / (self.accel_std[i] * self.accel_std[i]);
-                cost += theta[c] * theta[c] * w;
-                if let Some((a, g)) = normal.as_mut() {
-                    a[(c, c)] += w;
-                    g[c] -= theta[c] * w;
-                }
+                let rows = normal.as_mut().map(|(a, g)| (&mut **a, &mut **g));
+                cost += self.acceleration_term(theta.as_slice(), d + m * j + i, i, rows);
             }
         }
         // Observations: per frame, the entries' information in state space (each entry touches
@@ -558,9 +626,7 @@ impl SmoothingWindow {
         a.view_mut((0, 0), (d, d)).copy_from(&self.prior_info);
         g.rows_mut(0, d).copy_from(&info_dx);
         for i in 0..m {
-            let w = 1.0 / (self.accel_std[i] * self.accel_std[i]);
-            a[(d + i, d + i)] += w;
-            g[d + i] -= theta0[d + i] * w;
+            self.acceleration_term(theta0.as_slice(), d + i, i, Some((&mut a, &mut g)));
         }
         let mut entries = std::mem::take(&mut self.entries);
         if linearize_into(&self.model, x0.as_slice(), &self.frames[0].observation, &mut entries).is_ok() {
@@ -982,14 +1048,15 @@ mod tests {
     }
 
     #[test]
-    fn the_orbit_mode_is_the_map_without_volume_and_a_larger_scale_with_it() {
-        // Along the scale orbit only the priors change. With 4 frames the volume factor
-        // c^(2·4 − 8) is 1, so the marginal mode is the MAP itself; with more frames it
-        // favours a larger scale (q × √c, lengths × 1/c): the lengths reported shrink.
+    fn with_absolute_motion_the_orbit_mode_is_the_map_at_four_frames_and_a_larger_scale_beyond() {
+        // The filter's absolute acceleration prior: along the scale orbit only the priors
+        // change, and with 4 frames the volume factor c^(4 + 2·3 − 9 − 1) is 1, so the
+        // marginal mode is the MAP itself; with more frames it favours a larger scale
+        // (q × √c, lengths × 1/c): the lengths reported shrink.
         let frames = 9;
-        let (mut orbit, obs) = smoother_with(SmootherConfig { lag: 20, ..SmootherConfig::default() }, frames);
-        let (mut map, _) =
-            smoother_with(SmootherConfig { lag: 20, orbit_mean: false, ..SmootherConfig::default() }, frames);
+        let absolute = SmootherConfig { lag: 20, scale_invariant_motion: false, ..SmootherConfig::default() };
+        let (mut orbit, obs) = smoother_with(absolute, frames);
+        let (mut map, _) = smoother_with(SmootherConfig { orbit_mean: false, ..absolute }, frames);
         for (k, o) in obs.iter().enumerate() {
             let (a, b) = (orbit.step(o).unwrap(), map.step(o).unwrap());
             let c = orbit.window.orbit_mode();
@@ -1005,6 +1072,79 @@ mod tests {
                     assert!(a.scale > b.scale);
                 }
                 _ => {}
+            }
+        }
+    }
+
+    #[test]
+    fn with_scale_invariant_motion_only_the_first_prior_changes_along_the_orbit() {
+        // The relative acceleration prior is exactly invariant along the orbit, so the joint
+        // MAP is stationary there under the first state's prior alone, and the volume factor
+        // c^(4 − 9 − 1) moves the mode to a smaller scale: the lengths reported grow. An
+        // absolute prior (or a wrong normalisation) changes the acceleration cost along the
+        // orbit.
+        let frames = 9;
+        let (mut orbit, obs) = smoother_with(SmootherConfig { lag: 20, ..SmootherConfig::default() }, frames);
+        let (mut map, _) =
+            smoother_with(SmootherConfig { lag: 20, orbit_mean: false, ..SmootherConfig::default() }, frames);
+        for o in &obs {
+            let (a, b) = (orbit.step(o).unwrap(), map.step(o).unwrap());
+            let w = &orbit.window;
+            if w.len() < 2 {
+                continue;
+            }
+            let accelerations = |c: f64| {
+                let t = w.orbit(&w.theta, c);
+                w.prior_cost(&t) - w.first_state_cost(&t)
+            };
+            let a1 = accelerations(1.0);
+            assert!(a1 > 0.0);
+            for c in [0.6, 0.9, 1.3, 1.9] {
+                assert!((accelerations(c) - a1).abs() < 1e-9 * a1, "c = {c}: {} vs {a1}", accelerations(c));
+            }
+            let c = w.orbit_mode();
+            let r = a.layout.index_of("r_0_3").unwrap();
+            assert!(c < 1.0, "mode at c = {c}");
+            assert!(a.mean[r] > b.mean[r] && a.scale < b.scale);
+        }
+    }
+
+    #[test]
+    fn acceleration_rows_match_finite_differences() {
+        // The Gauss–Newton rows of one acceleration term: the gradient −½∇C and, C = r², the
+        // matrix JᵀJ = ∇C ∇Cᵀ / (4C), both from central differences of the cost alone.
+        let (mut s, obs) = smoother(20, 4);
+        for o in &obs {
+            s.step(o).unwrap();
+        }
+        let w = &s.window;
+        let theta = w.theta.as_slice().to_vec();
+        let (d, m) = w.dims();
+        let l = w.model.layout();
+        for (i, relative) in [(l.q(1), true), (l.tx(), false), (l.theta(0, 2), false)] {
+            let c = d + m + i; // the second frame's acceleration of pose coordinate i
+            let n = theta.len();
+            let (mut a, mut g) = (DMatrix::zeros(n, n), DVector::zeros(n));
+            let cost = w.acceleration_term(&theta, c, i, Some((&mut a, &mut g)));
+            let mut grad = DVector::zeros(n);
+            for k in 0..n {
+                let h = 1e-6 * theta[k].abs().max(1e-3);
+                let (mut up, mut down) = (theta.clone(), theta.clone());
+                up[k] += h;
+                down[k] -= h;
+                grad[k] = (w.acceleration_term(&up, c, i, None) - w.acceleration_term(&down, c, i, None)) / (2.0 * h);
+            }
+            let touched = (0..n).filter(|&k| grad[k].abs() > 1e-12).count();
+            assert_eq!(touched, if relative { 5 } else { 1 }, "coordinate {i}");
+            let expected = &grad * grad.transpose() / (4.0 * cost);
+            for k in 0..n {
+                assert!((g[k] + 0.5 * grad[k]).abs() <= 1e-6 * grad.amax(), "coordinate {i}: gradient {k}");
+                for j in 0..n {
+                    assert!(
+                        (a[(k, j)] - expected[(k, j)]).abs() <= 1e-5 * expected.amax(),
+                        "coordinate {i}: ({k}, {j})"
+                    );
+                }
             }
         }
     }
