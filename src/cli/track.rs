@@ -89,8 +89,9 @@ pub struct TrackArgs {
     pub recover_below: f64,
     /// Report a fixed-lag smoother's estimates over the last LAG frames (every frame
     /// relinearised, started from the filter's trajectory) instead of the filter's: honest
-    /// ±2σ bands at milliseconds per frame. Needs the scale free.
-    #[arg(long, value_name = "LAG", value_parser = clap::value_parser!(u32).range(1..), conflicts_with = "fixed_scale")]
+    /// ±2σ bands at milliseconds per frame. With `--fixed-scale` every window frame holds
+    /// that scale.
+    #[arg(long, value_name = "LAG", value_parser = clap::value_parser!(u32).range(1..))]
     pub smooth: Option<u32>,
 }
 

@@ -468,10 +468,13 @@ fn track_with_a_smoother_reports_its_bands() {
     let mean_of = |r: &Value, n: &str| r["mean"][n].as_f64().unwrap();
     assert!(s.iter().all(|r| std_of(r, "r_0_3").is_finite() && std_of(r, "r_0_3") > 0.0));
     assert!((1..6).any(|k| (mean_of(&s[k], "r_0_3") - mean_of(&p[k], "r_0_3")).abs() > 1e-9), "smoothed estimates");
-    // With the scale fixed there is no smoother: a usage error.
-    let o = go(&["--smooth", "4", "--fixed-scale", "1"]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("--fixed-scale"), "{}", stderr(&o));
+    // With the scale fixed every window frame holds it: the reported scale is the fixed one.
+    let o = go(&["--smooth", "4", "--fixed-scale", "0.75"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for r in records(&o) {
+        let s = r["scale"][0].as_f64().unwrap();
+        assert!((s - 0.75).abs() < 1e-4, "scale {s}");
+    }
     let o = go(&["--smooth", "0"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }

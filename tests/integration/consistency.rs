@@ -161,6 +161,31 @@ fn consistency_on_other_seeds() {
     }
 }
 
+/// The consistency measurement with the scale fixed (the paper's real-image mode): the
+/// filter's shape block is over-confident (mean NEES 18.88, median 11.54), the fixed-lag
+/// smoother's, every window frame holding the scale, is not far from consistent. Measured:
+/// smoother mean NEES 10.86 (median 8.80; the 95 % interval is 7.24–10.95), every entry's ±2σ
+/// coverage 0.921–1.000 (the filter: 0.773–1.000). Keeping the fixed scale's pseudo-observations in
+/// the marginalised prior instead (a stale radial pin that turns into a pinned rotation)
+/// gave 26.94, worse than the filter.
+#[test]
+fn fixed_scale_smoother_is_consistent_where_the_filter_is_not() {
+    let smoother = measure_with(20, 80, true, 1.0, |s| s.smoother = Some(SmootherConfig::default()));
+    let filter = measure(20, 80, true, 1.0);
+    println!(
+        "fixed scale: smoother NEES mean {:.2} median {:.2}, coverage {:.3?}; filter mean {:.2} median {:.2}, coverage {:.3?}",
+        smoother.mean_nees,
+        smoother.median_nees,
+        smoother.coverage,
+        filter.mean_nees,
+        filter.median_nees,
+        filter.coverage
+    );
+    assert!(smoother.mean_nees < 0.7 * filter.mean_nees);
+    assert!(smoother.median_nees > smoother.interval.0 && smoother.median_nees < smoother.interval.1);
+    assert!(smoother.coverage.iter().all(|&c| c >= 0.9), "{:?}", smoother.coverage);
+}
+
 #[test]
 fn unobserved_palm_depth_keeps_an_honest_band() {
     // palm_d never enters h: its band must come from the prior and the bounds alone, cut once,

@@ -29,9 +29,6 @@ def test_settings_are_value_errors() -> None:
     for kwargs in ({"lag": 0}, {"max_iterations": 0}):
         with pytest.raises(ValueError, match="smoother"):
             handfit.FixedLagSmoother(tracker, mean, cov, **kwargs)
-    fixed = handfit.Tracker(model, handfit.Constraints.paper_table1(), mean, cov, fixed_scale=1.0)
-    with pytest.raises(ValueError, match="free scale"):
-        handfit.FixedLagSmoother(fixed, mean, cov)
     with pytest.raises(ValueError):
         handfit.FixedLagSmoother(tracker, mean[:-1], cov)
 
@@ -101,3 +98,15 @@ def test_scale_invariant_motion_is_the_default_and_can_be_turned_off() -> None:
     np.testing.assert_allclose(sf(a), sf(c), rtol=0.05)
     with pytest.raises(TypeError):
         handfit.FixedLagSmoother(tracker, mean, cov, scale_invariant_motion="yes")
+
+
+def test_a_fixed_scale_holds_in_the_window() -> None:
+    model, sim, _, mean, cov = setup(3)
+    cons = handfit.Constraints.paper_table1()
+    fixed = handfit.Tracker(model, cons, mean, cov, fixed_scale=1.0, obs_noise=TRUE_NOISE, process_noise=PROCESS_NOISE)
+    s = handfit.FixedLagSmoother(fixed, mean, cov, lag=4)
+    for _ in range(8):
+        _, obs = sim.next()
+        e = s.step(obs)
+        assert abs(e.scale - 1.0) < 1e-4 and e.scale_std < 1e-4
+        assert np.all(np.linalg.eigvalsh(e.cov) > 0)

@@ -217,8 +217,8 @@ def test_track_pngs_with_a_smoother(model: handfit.HandModel, tmp_path: Path) ->
     assert any(not np.allclose(a.mean[sh], b.mean[sh], rtol=0, atol=1e-9) for a, b in zip(plain[1:], smooth[1:]))
     with pytest.raises(ValueError, match="smoother.lag"):
         handfit.track_pngs(paths, model, cons, prior=prior, smooth=0)
-    with pytest.raises(ValueError, match="smoother"):
-        handfit.track_pngs(paths, model, cons, prior=prior, smooth=3, fixed_scale=0.75)
+    fixed = handfit.track_pngs(paths, model, cons, prior=prior, smooth=3, fixed_scale=0.75)
+    assert all(abs(e.scale - 0.75) < 1e-4 for e in fixed)
 
 
 @pytest.mark.parametrize(

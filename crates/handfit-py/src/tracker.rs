@@ -355,7 +355,8 @@ impl PyTracker {
 /// Gauss–Newton (the window's first state and the constant-velocity model's accelerations,
 /// every frame relinearised), started from the filter's trajectory, and reports the latest
 /// state's MAP with its Laplace covariance; the frame leaving the window is marginalised.
-/// Milliseconds per frame where the filter takes microseconds. The scale must be free.
+/// Milliseconds per frame where the filter takes microseconds. With the tracker's
+/// fixed_scale every window frame holds that scale.
 ///
 /// Args:
 ///     tracker: A Tracker whose model, constraints and settings are used (copied; its
@@ -370,8 +371,8 @@ impl PyTracker {
 ///         unobservable scale (default); False for the filter's absolute prior.
 ///
 /// Raises:
-///     HandfitValueError: A lag or iteration count of 0, a tracker with a fixed scale, a
-///         zero acceleration std, or a bad initial Gaussian.
+///     HandfitValueError: A lag or iteration count of 0, a zero acceleration std, or a bad
+///         initial Gaussian.
 #[pyclass(name = "FixedLagSmoother", module = "handfit")]
 #[derive(Debug, Clone)]
 pub struct PyFixedLagSmoother {

@@ -363,7 +363,7 @@ pub fn observe(
 ///         prediction overlaps the silhouette by less than this IoU, the tracker restarts
 ///         from a search of the frame, as at the first frame (default 0.6; 0 disables).
 ///     smooth: Report a fixed-lag smoother's estimates over the last `smooth` frames instead
-///         of the filter's (see FixedLagSmoother; needs the scale free), or None.
+///         of the filter's (see FixedLagSmoother), or None.
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.

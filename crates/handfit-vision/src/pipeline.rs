@@ -164,7 +164,8 @@ pub struct PipelineConfig {
     pub recovery: RecoveryConfig,
     /// Report a fixed-lag smoother's estimate ([`SmoothingWindow`], fed with the tracker's
     /// steps) instead of the tracker's: honest uncertainty at milliseconds per frame.
-    /// `None` (the default): the tracker's estimate. Needs the scale free.
+    /// `None` (the default): the tracker's estimate. With a fixed scale every window frame
+    /// holds it.
     pub smoother: Option<SmootherConfig>,
 }
 
@@ -590,13 +591,6 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
             if v == 0 {
                 return Err(VisionError::InvalidConfig { field, value: "0".into(), reason: "must be at least 1" });
             }
-        }
-        if let Some(s0) = config.tracker.fixed_scale {
-            return Err(VisionError::InvalidConfig {
-                field: "smoother",
-                value: format!("with tracker.fixed_scale = {s0}"),
-                reason: "the smoother needs the scale free",
-            });
         }
     }
     let min_iou = config.recovery.min_iou;

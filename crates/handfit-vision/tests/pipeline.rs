@@ -223,7 +223,7 @@ fn a_lost_track_is_detected_and_restarted_from_a_search() {
 
 #[test]
 fn a_smoother_reports_the_window_belief_and_follows_skipped_frames() {
-    use handfit_core::tracker::{SmootherConfig, TrackerConfig};
+    use handfit_core::tracker::SmootherConfig;
     let (model, cons, seq) = sequence();
     let l = model.layout();
     let frame0 = seq.frame(0).expect("frame");
@@ -255,12 +255,10 @@ fn a_smoother_reports_the_window_belief_and_follows_skipped_frames() {
     }
     assert!(differs, "the reported belief is the window's, not the filter's");
 
-    for (field, sc, tracker) in [
-        ("smoother.lag", SmootherConfig { lag: 0, ..SmootherConfig::default() }, TrackerConfig::default()),
-        ("smoother", SmootherConfig::default(), TrackerConfig { fixed_scale: Some(1.0), ..TrackerConfig::default() }),
-    ] {
-        let bad = PipelineConfig { smoother: Some(sc), tracker, ..PipelineConfig::default() };
-        let err = Pipeline::new(model.clone(), cons.clone(), bad).expect_err(field);
-        assert!(err.to_string().contains(field), "{err}");
-    }
+    let bad = PipelineConfig {
+        smoother: Some(SmootherConfig { lag: 0, ..SmootherConfig::default() }),
+        ..PipelineConfig::default()
+    };
+    let err = Pipeline::new(model.clone(), cons.clone(), bad).expect_err("smoother.lag");
+    assert!(err.to_string().contains("smoother.lag"), "{err}");
 }

@@ -36,9 +36,15 @@
 //!
 //! The window MAP is unconstrained, as the batch reference is: constraints act through the
 //! filter's trajectory, and a reported mean may lie slightly outside a bound. The shape is
-//! constant within the window (the filter's tiny shape variance floor is not modelled). The
-//! scale must be free ([`TrackerConfig::fixed_scale`](super::TrackerConfig::fixed_scale)
-//! `None`).
+//! constant within the window (the filter's tiny shape variance floor is not modelled).
+//!
+//! With a fixed scale ([`TrackerConfig::fixed_scale`](super::TrackerConfig::fixed_scale)) every
+//! frame of the window holds it by two tight pseudo-observations, `|q|² = s₀` and `q·q̇ = 0`
+//! (std 1e-5·s₀), and there is no orbit to move along. They stay out of the marginalised
+//! prior: linearised there, they would pin q along the leaving frame's radial direction for
+//! good, and as q turns that stale pin becomes a pinned rotation (measured: mean NEES 26.9,
+//! worse than the filter's 18.9; left out, 10.86 with every coverage ≥ 0.921 —
+//! `consistency::fixed_scale_smoother_is_consistent_where_the_filter_is_not`).
 //!
 //! Measured with the defaults over those 20 sequences: mean NEES 9.00, inside the 95 %
 //! interval 7.24–10.95, and every shape entry's ±2σ coverage 0.918–1.000 (the test,
@@ -114,6 +120,8 @@ pub struct SmoothingWindow {
     obs_noise: super::ObsNoise,
     robust_threshold: Option<f64>,
     config: SmootherConfig,
+    /// The tracker's fixed scale `s₀`, held in every window frame (`None`: free).
+    fixed_scale: Option<f64>,
     /// Acceleration std per pose coordinate.
     accel_std: Vec<f64>,
     /// Belief on the window's first state: mean and information (inverse covariance).
@@ -141,7 +149,7 @@ impl SmoothingWindow {
     ///
     /// # Errors
     /// [`CoreError::InvalidParameter`] for a lag or an iteration count of 0, a fixed scale
-    /// in `tracker_config`, or a pose acceleration std that is not positive and finite;
+    /// that is not positive and finite, or a pose acceleration std that is not;
     /// the errors of [`validate_gaussian`](super::validate_gaussian) for a bad prior.
     pub fn new(
         model: HandModel,
@@ -159,10 +167,10 @@ impl SmoothingWindow {
                 });
             }
         }
-        if let Some(s0) = tracker_config.fixed_scale {
+        if let Some(s0) = tracker_config.fixed_scale.filter(|s0| !(s0.is_finite() && *s0 > 0.0)) {
             return Err(CoreError::InvalidParameter {
                 name: "fixed_scale".into(),
-                reason: "the fixed-lag smoother supports the free scale only".into(),
+                reason: "a fixed scale must be positive and finite".into(),
                 value: s0,
             });
         }
@@ -180,6 +188,7 @@ impl SmoothingWindow {
             obs_noise: tracker_config.obs_noise,
             robust_threshold: tracker_config.robust_threshold,
             config,
+            fixed_scale: tracker_config.fixed_scale,
             accel_std,
             prior_mean: DVector::zeros(0),
             prior_info: DMatrix::zeros(0, 0),
@@ -294,7 +303,7 @@ impl SmoothingWindow {
         let last = self.frames.len() - 1;
         let mut mean = self.state(&self.theta, last);
         let mut cov = self.marginal_cov(last)?;
-        if self.config.orbit_mean {
+        if self.config.orbit_mean && self.fixed_scale.is_none() {
             let c = self.orbit_mode();
             mean = self.state(&self.orbit(&self.theta, c), last);
             // The action's Jacobian on the state: the state-sized part of `orbit`.
@@ -528,12 +537,15 @@ impl SmoothingWindow {
         }
         for k in 0..len {
             let x = self.state(theta, k);
-            if linearize_into(&self.model, x.as_slice(), &self.frames[k].observation, &mut entries).is_err() {
-                continue;
-            }
             used.clear();
-            let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
-            cost += add_entries(&entries, &noise, huber_k, info);
+            if let Some(s0) = self.fixed_scale {
+                let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
+                cost += add_fixed_scale(&self.model.layout(), &x, s0, info);
+            }
+            if linearize_into(&self.model, x.as_slice(), &self.frames[k].observation, &mut entries).is_ok() {
+                let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
+                cost += add_entries(&entries, &noise, huber_k, info);
+            }
             let Some((a, g)) = normal.as_mut() else { continue };
             for &p in &used {
                 for (cp, ap) in state_columns(p, k, d, m) {
@@ -629,15 +641,19 @@ impl SmoothingWindow {
             self.acceleration_term(theta0.as_slice(), d + i, i, Some((&mut a, &mut g)));
         }
         let mut entries = std::mem::take(&mut self.entries);
+        let (mut hk, mut gk) = (DMatrix::zeros(d, d), DVector::zeros(d));
+        let mut used = Vec::new();
+        // The fixed scale's pseudo-observations stay out of the marginalised factor: linearised
+        // here they would pin q along this frame's radial direction for good, and as q turns
+        // that stale pin becomes a pinned rotation (the trap the filter's fixed-scale
+        // projection avoids). Every frame in the window holds the scale itself.
         if linearize_into(&self.model, x0.as_slice(), &self.frames[0].observation, &mut entries).is_ok() {
-            let (mut hk, mut gk) = (DMatrix::zeros(d, d), DVector::zeros(d));
-            let mut used = Vec::new();
             add_entries(&entries, &self.obs_noise, self.robust_threshold, Some((&mut hk, &mut gk, &mut used)));
-            let mut top = a.view_mut((0, 0), (d, d));
-            top += &hk;
-            let mut top_g = g.rows_mut(0, d);
-            top_g += &gk;
         }
+        let mut top = a.view_mut((0, 0), (d, d));
+        top += &hk;
+        let mut top_g = g.rows_mut(0, d);
+        top_g += &gk;
         self.entries = entries;
         let ch =
             a.cholesky().ok_or_else(|| numerical("the marginalised frame's information is not positive definite"))?;
@@ -798,6 +814,45 @@ fn add_entries(
     cost
 }
 
+/// Relative std of the fixed scale's two pseudo-observations per frame (of `s₀`): tight
+/// enough that the lengths move by 1e-5 of themselves at most, loose enough that the
+/// Gauss–Newton matrix stays well conditioned after its Jacobi scaling.
+const FIXED_SCALE_STD: f64 = 1e-5;
+
+/// The fixed scale held at one frame's state `x`, as two pseudo-observations in the form of
+/// [`add_entries`]: `|q|² = s₀` and `q·q̇ = 0` (the filter's projection,
+/// `tracker/fixed_scale.rs`), each with std `FIXED_SCALE_STD · s₀`. Returns their cost.
+fn add_fixed_scale(
+    l: &crate::layout::StateLayout,
+    x: &DVector<f64>,
+    s0: f64,
+    mut info: Option<(&mut DMatrix<f64>, &mut DVector<f64>, &mut Vec<usize>)>,
+) -> f64 {
+    let sd = FIXED_SCALE_STD * s0;
+    let q: Vec<usize> = l.quaternion().collect();
+    let norm = q.iter().map(|&i| x[i] * x[i]).sum::<f64>();
+    let tangent = q.iter().map(|&i| x[i] * x[l.vel(i)]).sum::<f64>();
+    let rows: [(f64, Vec<(usize, f64)>); 2] = [
+        ((s0 - norm) / sd, q.iter().map(|&i| (i, 2.0 * x[i] / sd)).collect()),
+        (-tangent / sd, q.iter().flat_map(|&i| [(i, x[l.vel(i)] / sd), (l.vel(i), x[i] / sd)]).collect()),
+    ];
+    let mut cost = 0.0;
+    for (r, row) in &rows {
+        cost += r * r;
+        let Some((h, g, used)) = info.as_mut() else { continue };
+        for &(i, vi) in row {
+            if !used.contains(&i) {
+                used.push(i);
+            }
+            g[i] += vi * r;
+            for &(j, vj) in row {
+                h[(i, j)] += vi * vj;
+            }
+        }
+    }
+    cost
+}
+
 /// The window variables state `i` of local frame `k` depends on, with `∂x_k[i]/∂θ_c`: a pose
 /// entry on the first state's entry, its velocity (× k) and each earlier acceleration
 /// (× (k − 1 − j) + ½); a velocity on its first value and each earlier acceleration; a shape
@@ -922,7 +977,7 @@ mod tests {
         for (config, sc, name) in [
             (config, SmootherConfig { lag: 0, ..SmootherConfig::default() }, "smoother.lag"),
             (config, SmootherConfig { max_iterations: 0, ..SmootherConfig::default() }, "smoother.max_iterations"),
-            (TrackerConfig { fixed_scale: Some(1.0), ..config }, SmootherConfig::default(), "fixed_scale"),
+            (TrackerConfig { fixed_scale: Some(-1.0), ..config }, SmootherConfig::default(), "fixed_scale"),
         ] {
             match make(config, sc) {
                 Err(CoreError::InvalidParameter { name: got, .. }) => assert_eq!(got, name),
@@ -939,6 +994,38 @@ mod tests {
         assert_eq!(s.tracker().frame(), 0);
         s.step(&obs[0]).unwrap();
         assert_eq!(s.window_len(), 1);
+    }
+
+    #[test]
+    fn a_fixed_scale_holds_in_every_reported_frame_and_the_window_keeps_moving() {
+        // Every reported state has |q|² = s₀ and q·q̇ = 0 to the pseudo-observations' std, the
+        // reported band has no width left along the radial q direction, and the window goes
+        // on solving after marginalisations (a stale radial pin left in the marginalised
+        // prior would instead pin the rotation: the shape band collapses; see the
+        // integration test `consistency::fixed_scale_smoother_*`).
+        let (model, cons, mean, cov, config, obs) = setup(16);
+        let s0 = 1.0;
+        let config = TrackerConfig { fixed_scale: Some(s0), ..config };
+        let mut s =
+            FixedLagSmoother::new(model, cons, mean, cov, config, SmootherConfig { lag: 5, ..Default::default() })
+                .unwrap();
+        let l = s.tracker().layout();
+        for o in &obs {
+            let e = s.step(o).unwrap();
+            let q: Vec<usize> = l.quaternion().collect();
+            let norm: f64 = q.iter().map(|&i| e.mean[i] * e.mean[i]).sum();
+            let tangent: f64 = q.iter().map(|&i| e.mean[i] * e.mean[l.vel(i)]).sum();
+            assert!((norm - s0).abs() < 1e-4, "|q|² = {norm}");
+            assert!(tangent.abs() < 1e-4, "q·q̇ = {tangent}");
+            // Variance of |q|² to first order: 4 qᵀ P_qq q.
+            let var: f64 =
+                q.iter().map(|&i| q.iter().map(|&j| 4.0 * e.mean[i] * e.cov[(i, j)] * e.mean[j]).sum::<f64>()).sum();
+            assert!(var.sqrt() < 1e-4 * s0, "std of |q|² {}", var.sqrt());
+            assert!(e.scale_std < 1e-4 && (e.scale - s0).abs() < 1e-4);
+            assert!(l.shape().all(|i| e.cov[(i, i)] > 0.01), "the shape keeps a band");
+        }
+        assert_eq!(s.restarts(), 0);
+        assert_eq!(s.window_len(), 4);
     }
 
     #[test]
