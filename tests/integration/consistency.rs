@@ -163,9 +163,10 @@ fn consistency_on_other_seeds() {
 
 /// The consistency measurement with the scale fixed (the paper's real-image mode): the
 /// filter's shape block is over-confident (mean NEES 18.88, median 11.54), the fixed-lag
-/// smoother's, every window frame holding the scale, is not far from consistent. Measured:
-/// smoother mean NEES 10.86 (median 8.80; the 95 % interval is 7.24–10.95), every entry's ±2σ
-/// coverage 0.921–1.000 (the filter: 0.773–1.000). Keeping the fixed scale's pseudo-observations in
+/// smoother's, every window frame holding the scale, is consistent. Measured: smoother mean
+/// NEES 8.87 (median 7.90; the 95 % interval is 7.24–10.95), every entry's ±2σ coverage
+/// 0.967–1.000 (the filter: 0.773–1.000); without the kept constraints 10.86 (median 8.80),
+/// 0.921–1.000. Keeping the fixed scale's pseudo-observations in
 /// the marginalised prior instead (a stale radial pin that turns into a pinned rotation)
 /// gave 26.94, worse than the filter.
 #[test]
@@ -502,7 +503,8 @@ fn trace_one_angle() {
 /// - `DIAG_SHAPECONS=bounds|none`: Table 1 without its shape couplings / shape constraints;
 /// - `DIAG_SHAPE=sd`: a shape random walk of std sd px per frame in the filter (the truth's
 ///   shape stays constant);
-/// - `DIAG_SMOOTHER=lag`: estimate with a `FixedLagSmoother` of that lag around the filter.
+/// - `DIAG_SMOOTHER=lag`: estimate with a `FixedLagSmoother` of that lag around the filter;
+/// - `DIAG_VF=v`: the filter's observation variance v × the true one.
 pub fn diagnostic_switches(s: &mut Setup) {
     let f: f64 = std::env::var("DIAG_PN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
     s.process_noise.translation *= f;
@@ -559,6 +561,9 @@ pub fn diagnostic_switches(s: &mut Setup) {
     if let Some(a) = std::env::var("DIAG_AMB").ok().and_then(|v| v.parse().ok()) {
         s.config.ambiguity_threshold = a;
     }
+    if let Some(v) = std::env::var("DIAG_VF").ok().and_then(|v| v.parse().ok()) {
+        s.variance_factor = v;
+    }
     if let Some(k) = std::env::var("DIAG_HUBER").ok().and_then(|v| v.parse().ok()) {
         s.config.robust_threshold = if k > 0.0 { Some(k) } else { None };
     }
@@ -571,7 +576,7 @@ pub fn diagnostic_switches(s: &mut Setup) {
 fn batch_map(run: &Run, frames: usize) -> BatchMap {
     let t = &run.tracker;
     // The plain MAP (not the orbit's marginal mode): the reference as measured before.
-    let config = SmootherConfig { lag: frames + 1, orbit_mean: false, ..SmootherConfig::default() };
+    let config = SmootherConfig { lag: frames + 1, orbit_mean: false, constrained: false, ..SmootherConfig::default() };
     let (mean, cov) = run.prior.clone();
     let mut s =
         FixedLagSmoother::new(t.model().clone(), t.constraints().clone(), mean, cov, *t.config(), config).unwrap();

@@ -94,7 +94,7 @@ fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees(
 #[test]
 #[ignore = "issue 3, criteria beyond the data: seed 7 has s·r_1_2 off by −1.45 / −1.51 px (2σ 1.7 px) and hand \
             40's absolute r_0_2 / r_1_2 / r_1_3 covered on 61 / 12 / 84 % of frames. Over 20 draws every s·r is \
-            within 1 px in 5–8 (filter) and 4–6 (smoother) while each s·r's mean z² is 0.48–1.04, and hand 40 lies \
+            within 1 px in 5–8 (filter) and 10–11 (smoother) while each s·r's mean z² is 0.34–0.98, and hand 40 lies \
             1.5–1.7σ along the scale from the exact posterior given the prior (paper_scale_free_over_draws)"]
 fn scale_free_lengths_within_1px_and_absolute_lengths_covered() {
     let mut failures = Vec::new();

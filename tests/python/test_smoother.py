@@ -80,24 +80,36 @@ def test_constructor_defaults_are_the_cores() -> None:
     assert s.lag == 10
 
 
+def default_on_and_off(option: str):
+    """The last of 12 frames' estimates with the default, `option=True` and `option=False`."""
+    _, sim, tracker, mean, cov = setup(5)
+    smoothers = [
+        handfit.FixedLagSmoother(tracker, mean, cov, lag=6, **kw) for kw in ({}, {option: True}, {option: False})
+    ]
+    for _ in range(12):
+        _, obs = sim.next()
+        out = [s.step(obs) for s in smoothers]
+    with pytest.raises(TypeError):
+        handfit.FixedLagSmoother(tracker, mean, cov, **{option: "yes"})
+    return out
+
+
 def test_scale_invariant_motion_is_the_default_and_can_be_turned_off() -> None:
     # With the absolute acceleration prior the window's scale is pulled by the size of the
     # quaternion accelerations; the relative one leaves the scale to the priors. The same
     # frames give the same scale-free lengths closely (the observations pin them) but a
     # different scale.
-    _, sim, tracker, mean, cov = setup(5)
-    rel = handfit.FixedLagSmoother(tracker, mean, cov, lag=6)
-    default = handfit.FixedLagSmoother(tracker, mean, cov, lag=6, scale_invariant_motion=True)
-    absolute = handfit.FixedLagSmoother(tracker, mean, cov, lag=6, scale_invariant_motion=False)
-    for _ in range(12):
-        _, obs = sim.next()
-        a, b, c = rel.step(obs), default.step(obs), absolute.step(obs)
+    a, b, c = default_on_and_off("scale_invariant_motion")
     np.testing.assert_array_equal(a.mean, b.mean)
     assert abs(a.scale - c.scale) > 1e-4 * a.scale
     sf = lambda e: np.array([v for v, _ in e.scale_free.values()])  # noqa: E731
     np.testing.assert_allclose(sf(a), sf(c), rtol=0.05)
-    with pytest.raises(TypeError):
-        handfit.FixedLagSmoother(tracker, mean, cov, scale_invariant_motion="yes")
+
+
+def test_constrained_is_the_default_and_can_be_turned_off() -> None:
+    a, b, c = default_on_and_off("constrained")
+    np.testing.assert_array_equal(a.mean, b.mean)
+    assert not np.array_equal(a.mean, c.mean)
 
 
 def test_a_fixed_scale_holds_in_the_window() -> None:
@@ -110,3 +122,4 @@ def test_a_fixed_scale_holds_in_the_window() -> None:
         e = s.step(obs)
         assert abs(e.scale - 1.0) < 1e-4 and e.scale_std < 1e-4
         assert np.all(np.linalg.eigvalsh(e.cov) > 0)
+

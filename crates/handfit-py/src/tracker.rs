@@ -369,6 +369,8 @@ impl PyTracker {
 ///     scale_invariant_motion: The quaternion accelerations' prior relative to the scale
 ///         (std σ_q·|q₀|), so that the motion model carries no information on the
 ///         unobservable scale (default); False for the filter's absolute prior.
+///     constrained: Keep the tracker's constraints in every window MAP (default); the band
+///         stays the data's and priors' alone.
 ///
 /// Raises:
 ///     HandfitValueError: A lag or iteration count of 0, a zero acceleration std, or a bad
@@ -385,9 +387,11 @@ impl PyFixedLagSmoother {
     #[pyo3(
         signature = (tracker, mean, cov, *, lag = SmootherConfig::default().lag,
                      max_iterations = SmootherConfig::default().max_iterations,
-                     scale_invariant_motion = SmootherConfig::default().scale_invariant_motion),
-        text_signature = "(tracker, mean, cov, *, lag=10, max_iterations=30, scale_invariant_motion=True)"
+                     scale_invariant_motion = SmootherConfig::default().scale_invariant_motion,
+                     constrained = SmootherConfig::default().constrained),
+        text_signature = "(tracker, mean, cov, *, lag=10, max_iterations=30, scale_invariant_motion=True, constrained=True)"
     )]
+    #[allow(clippy::too_many_arguments)] // Python keyword arguments, one Rust parameter each
     fn new(
         py: Python<'_>,
         tracker: &PyTracker,
@@ -396,12 +400,14 @@ impl PyFixedLagSmoother {
         lag: usize,
         max_iterations: usize,
         scale_invariant_motion: bool,
+        constrained: bool,
     ) -> PyResult<Self> {
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
         let t = &tracker.inner;
         let (model, constraints, config) = (t.model().clone(), t.constraints().clone(), *t.config());
-        let sc = SmootherConfig { lag, max_iterations, scale_invariant_motion, ..SmootherConfig::default() };
+        let sc =
+            SmootherConfig { lag, max_iterations, scale_invariant_motion, constrained, ..SmootherConfig::default() };
         let inner = py.detach(|| FixedLagSmoother::new(model, constraints, mean, cov, config, sc)).py_err()?;
         Ok(PyFixedLagSmoother { inner })
     }

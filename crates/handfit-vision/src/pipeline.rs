@@ -300,7 +300,7 @@ impl Pipeline {
         config: PipelineConfig,
     ) -> Result<Self> {
         validate(&model, &constraints, &config)?;
-        let window = new_window(&model, &config, &mean, &cov)?;
+        let window = new_window(&model, &constraints, &config, &mean, &cov)?;
         let tracker = Tracker::new(model.clone(), constraints.clone(), mean, cov, config.tracker)
             .map_err(|source| VisionError::Core { context: "pipeline: tracker", source })?;
         Ok(Self {
@@ -414,7 +414,7 @@ impl Pipeline {
                 self.config.tracker,
             )
             .map_err(|source| VisionError::Core { context: "pipeline: tracker from the first frame", source })?;
-            self.window = new_window(&self.model, &self.config, &mean, &cov)?;
+            self.window = new_window(&self.model, &self.constraints, &self.config, &mean, &cov)?;
             self.prior = Some((mean, cov));
             self.tracker = Some(tracker);
         } else if self.frame > 0 {
@@ -561,15 +561,18 @@ fn smooth(w: &mut SmoothingWindow, obs: &Observation, filter: &Estimate) -> Resu
 /// smoother).
 fn new_window(
     model: &HandModel,
+    constraints: &ConstraintSet,
     config: &PipelineConfig,
     mean: &DVector<f64>,
     cov: &DMatrix<f64>,
 ) -> Result<Option<SmoothingWindow>> {
-    config
-        .smoother
-        .map(|sc| SmoothingWindow::new(model.clone(), &config.tracker, sc, mean, cov))
-        .transpose()
-        .map_err(|source| VisionError::Core { context: "pipeline: smoother", source })
+    let Some(sc) = config.smoother else { return Ok(None) };
+    let mut w = SmoothingWindow::new(model.clone(), &config.tracker, sc, mean, cov)
+        .map_err(|source| VisionError::Core { context: "pipeline: smoother", source })?;
+    if sc.constrained {
+        w.keep_constraints(constraints, cov);
+    }
+    Ok(Some(w))
 }
 
 fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineConfig) -> Result<()> {

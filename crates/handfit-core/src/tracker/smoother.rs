@@ -34,9 +34,13 @@
 //!   (Warm-starting each window from the previous window's solution instead let a flexion
 //!   follow its depth-mirrored branch past its joint limit in 7 of the 20 sequences.)
 //!
-//! The window MAP is unconstrained, as the batch reference is: constraints act through the
-//! filter's trajectory, and a reported mean may lie slightly outside a bound. The shape is
-//! constant within the window (the filter's tiny shape variance floor is not modelled).
+//! The window MAP keeps the tracker's constraints at every frame of the window by an exterior
+//! penalty ([`SmootherConfig::constrained`], default on), and the reported covariance is the
+//! information of the data and priors alone, so a band does not collapse onto a bound the MAP
+//! rests on (it is the conservative side: a truncated posterior would be narrower). The
+//! marginalised frame's factor leaves the penalties out, and the orbit move after the MAP
+//! ignores them, so a reported mean may lie slightly outside a bound. The shape is constant
+//! within the window (the filter's tiny shape variance floor is not modelled).
 //!
 //! With a fixed scale ([`TrackerConfig::fixed_scale`](super::TrackerConfig::fixed_scale)) every
 //! frame of the window holds it by two tight pseudo-observations, `|q|² = s₀` and `q·q̇ = 0`
@@ -46,10 +50,12 @@
 //! worse than the filter's 18.9; left out, 10.86 with every coverage ≥ 0.921 —
 //! `consistency::fixed_scale_smoother_is_consistent_where_the_filter_is_not`).
 //!
-//! Measured with the defaults over those 20 sequences: mean NEES 9.00, inside the 95 %
-//! interval 7.24–10.95, and every shape entry's ±2σ coverage 0.918–1.000 (the test,
-//! `consistency::shape_nees_and_coverage_over_twenty_sequences`); every absolute length's
-//! mean normalised error +0.07…+0.17σ at lag 10 and +0.12…+0.26σ at lag 20. With the
+//! Measured with the defaults over those 20 sequences: mean NEES 8.82, inside the 95 %
+//! interval 7.24–10.95, and every shape entry's ±2σ coverage 0.921–1.000 (the test,
+//! `consistency::shape_nees_and_coverage_over_twenty_sequences`; 9.00 and 0.918 without the
+//! kept constraints, 7.72 and 6.81 on seeds 3000–3019 without and with them). Without the
+//! constraints every absolute length's mean normalised error was +0.07…+0.17σ at lag 10 and
+//! +0.12…+0.26σ at lag 20. With the
 //! filter's absolute acceleration prior instead it drifted with the lag, +0.06…+0.17σ at lag
 //! 10 to −0.23…−0.41σ at lag 20 (palm_d +0.04σ; the accelerations' size, which the process noise only
 //! roughly matches, pulling the scale), with NEES 9.09 and coverage 0.906 at lag 10. A window whose Gauss–Newton
@@ -77,9 +83,10 @@ use crate::observation::{wrap_angle, Observation};
 #[serde(default, deny_unknown_fields)]
 pub struct SmootherConfig {
     /// Frames in the window (≥ 1). Over the consistency test's 20 sequences of 80 frames the
-    /// shape block's mean NEES (9 dimensions) was 10.68 at lag 5, 9.00 at lag 10, 9.51 at
-    /// lag 15 and 9.48 at lag 20, the smallest ±2σ coverage of an entry 0.838, 0.918, 0.883
-    /// and 0.879.
+    /// shape block's mean NEES (9 dimensions) was 9.22 at lag 5, 8.82 at lag 10 and 9.17 at
+    /// lag 15, the smallest ±2σ coverage of an entry 0.867, 0.921 and 0.861 (without
+    /// [`constrained`](Self::constrained): 10.68, 9.00, 9.51, and 9.48 at lag 20; 0.838,
+    /// 0.918, 0.883, 0.879).
     pub lag: usize,
     /// Gauss–Newton iterations per window at most (≥ 1).
     pub max_iterations: usize,
@@ -95,11 +102,24 @@ pub struct SmootherConfig {
     /// the accelerations' magnitude pulls the scale, by an amount that depends on the lag
     /// and on how well the process noise matches the motion. Default `true`.
     pub scale_invariant_motion: bool,
+    /// Keep the tracker's constraints (joint limits, couplings, shape bounds) in every window
+    /// MAP, at each frame's state, by an exterior penalty
+    /// ([`SmoothingWindow::keep_constraints`]); the reported covariance stays the
+    /// information of the data and the priors alone, so it does not shrink along a bound
+    /// the MAP rests on. Default `true`. Measured on the paper's draws: the scale-free
+    /// lengths' rms error 0.57–1.11 px instead of 0.68–1.51 (the filter: 0.48–1.06).
+    pub constrained: bool,
 }
 
 impl Default for SmootherConfig {
     fn default() -> Self {
-        SmootherConfig { lag: 10, max_iterations: 30, orbit_mean: true, scale_invariant_motion: true }
+        SmootherConfig {
+            lag: 10,
+            max_iterations: 30,
+            orbit_mean: true,
+            scale_invariant_motion: true,
+            constrained: true,
+        }
     }
 }
 
@@ -122,6 +142,11 @@ pub struct SmoothingWindow {
     config: SmootherConfig,
     /// The tracker's fixed scale `s₀`, held in every window frame (`None`: free).
     fixed_scale: Option<f64>,
+    /// Constraints the window MAP keeps (exterior penalty): terms, lower, upper, std.
+    limits: Vec<Limit>,
+    /// Whether `evaluate` adds the limits' penalties (the solve's iterations) or not (the
+    /// information the covariance is read from).
+    penalize: bool,
     /// Acceleration std per pose coordinate.
     accel_std: Vec<f64>,
     /// Belief on the window's first state: mean and information (inverse covariance).
@@ -189,6 +214,8 @@ impl SmoothingWindow {
             robust_threshold: tracker_config.robust_threshold,
             config,
             fixed_scale: tracker_config.fixed_scale,
+            limits: Vec::new(),
+            penalize: false,
             accel_std,
             prior_mean: DVector::zeros(0),
             prior_info: DMatrix::zeros(0, 0),
@@ -205,6 +232,23 @@ impl SmoothingWindow {
         };
         w.reset(mean, cov)?;
         Ok(w)
+    }
+
+    /// Keeps `constraints` in every window MAP, each frame's state, by an exterior quadratic
+    /// penalty with std 1e-3 × the constraint form's std under `cov` (the initial
+    /// covariance); the reported covariance is read from the information without them, and
+    /// the marginalised frame's factor leaves them out. [`new`](Self::new) keeps none;
+    /// [`FixedLagSmoother`] and the vision pipeline call this with
+    /// [`SmootherConfig::constrained`].
+    pub fn keep_constraints(&mut self, constraints: &ConstraintSet, cov: &DMatrix<f64>) {
+        self.limits = constraints
+            .iter()
+            .map(|c| {
+                let terms: Vec<(usize, f64)> = c.terms().collect();
+                let var: f64 = terms.iter().map(|&(i, a)| a * a * cov[(i, i)]).sum();
+                (terms, c.lower, c.upper, LIMIT_STD * var.sqrt().max(1e-12))
+            })
+            .collect();
     }
 
     /// Empties the window; `(mean, cov)` becomes the prior on the next frame pushed (as after
@@ -542,6 +586,10 @@ impl SmoothingWindow {
                 let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
                 cost += add_fixed_scale(&self.model.layout(), &x, s0, info);
             }
+            if self.penalize {
+                let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
+                cost += add_limits(&self.limits, &x, info);
+            }
             if linearize_into(&self.model, x.as_slice(), &self.frames[k].observation, &mut entries).is_ok() {
                 let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
                 cost += add_entries(&entries, &noise, huber_k, info);
@@ -577,6 +625,22 @@ impl SmoothingWindow {
 
     /// Gauss–Newton over the window from the filter's trajectory.
     fn solve(&mut self) -> Result<()> {
+        self.penalize = !self.limits.is_empty();
+        let out = self.solve_inner();
+        self.penalize = false;
+        out?;
+        if !self.limits.is_empty() {
+            // The covariance from the information of the data and priors alone.
+            let theta = self.theta.clone();
+            let mut a = DMatrix::zeros(theta.len(), theta.len());
+            let mut g = DVector::zeros(theta.len());
+            self.evaluate(&theta, Some((&mut a, &mut g)));
+            self.information = a;
+        }
+        Ok(())
+    }
+
+    fn solve_inner(&mut self) -> Result<()> {
         let mut theta = self.start_from_filter();
         let n = theta.len();
         let mut a = DMatrix::zeros(n, n);
@@ -705,7 +769,10 @@ impl FixedLagSmoother {
         tracker_config: TrackerConfig,
         config: SmootherConfig,
     ) -> Result<Self> {
-        let window = SmoothingWindow::new(model.clone(), &tracker_config, config, &mean, &cov)?;
+        let mut window = SmoothingWindow::new(model.clone(), &tracker_config, config, &mean, &cov)?;
+        if config.constrained {
+            window.keep_constraints(&constraints, &cov);
+        }
         let tracker = Tracker::new(model, constraints, mean, cov, tracker_config)?;
         Ok(FixedLagSmoother { tracker, window, estimate: None })
     }
@@ -808,6 +875,46 @@ fn add_entries(
             g[i] += w * vi / s * r;
             for (j, vj) in e.row.entries() {
                 h[(i, j)] += w * vi * vj / (s * s);
+            }
+        }
+    }
+    cost
+}
+
+/// A kept constraint: its terms (state index, coefficient), lower and upper bound (±∞ when
+/// absent) and its penalty's std.
+type Limit = (Vec<(usize, f64)>, f64, f64, f64);
+
+/// Std of a kept constraint's penalty, relative to the constraint form's std under the
+/// initial covariance.
+const LIMIT_STD: f64 = 1e-3;
+
+/// The violated limits at one frame's state `x` as rows in the form of [`add_entries`].
+fn add_limits(
+    limits: &[Limit],
+    x: &DVector<f64>,
+    mut info: Option<(&mut DMatrix<f64>, &mut DVector<f64>, &mut Vec<usize>)>,
+) -> f64 {
+    let mut cost = 0.0;
+    for (terms, lower, upper, sd) in limits {
+        let v: f64 = terms.iter().map(|&(i, a)| a * x[i]).sum();
+        let gap = if v > *upper {
+            upper - v
+        } else if v < *lower {
+            lower - v
+        } else {
+            continue;
+        };
+        let r = gap / sd;
+        cost += r * r;
+        let Some((h, g, used)) = info.as_mut() else { continue };
+        for &(i, ai) in terms {
+            if !used.contains(&i) {
+                used.push(i);
+            }
+            g[i] += ai / sd * r;
+            for &(j, aj) in terms {
+                h[(i, j)] += ai * aj / (sd * sd);
             }
         }
     }
@@ -1029,11 +1136,45 @@ mod tests {
     }
 
     #[test]
+    fn kept_constraints_hold_in_the_map_and_leave_the_band_alone() {
+        // A bound the data push against (this hand's r_0_3 is 40 px; the bound 37): the kept
+        // constraint holds the window MAP at it, the unconstrained MAP ends beyond it, and the
+        // reported band is the one of the data and priors alone (not collapsed onto the bound).
+        let (model, mut cons, mean, cov, config, obs) = setup(12);
+        let l = model.layout();
+        let r03 = l.r(0, 3);
+        let label = "test: r_0_3 ≤ 37".to_string();
+        cons.push(crate::constraints::Constraint { label, terms: vec![(r03, 1.0)], lower: None, upper: Some(37.0) })
+            .unwrap();
+        let make = |constrained| {
+            let sc = SmootherConfig { lag: 6, constrained, ..SmootherConfig::default() };
+            FixedLagSmoother::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config, sc).unwrap()
+        };
+        let (mut kept, mut free) = (make(true), make(false));
+        let (mut a, mut b) = (None, None);
+        for o in &obs {
+            a = Some(kept.step(o).unwrap());
+            b = Some(free.step(o).unwrap());
+        }
+        let (a, b) = (a.unwrap(), b.unwrap());
+        // The reported mean is moved along the scale orbit after the MAP: compare the MAP's
+        // own state, and the bands.
+        let map_kept = kept.window.state(&kept.window.theta, kept.window.len() - 1);
+        let map_free = free.window.state(&free.window.theta, free.window.len() - 1);
+        assert!(map_kept[r03] <= 37.0 + 0.01, "kept: r_0_3 {}", map_kept[r03]);
+        assert!(map_free[r03] > 37.5, "free: r_0_3 {}", map_free[r03]);
+        let (sa, sb) = (a.cov[(r03, r03)].sqrt(), b.cov[(r03, r03)].sqrt());
+        assert!(sa > 0.5 * sb && sa < 2.0 * sb, "band {sa} against {sb}");
+    }
+
+    #[test]
     fn each_window_ends_at_a_minimum_of_its_cost() {
         // A wrong normal-equation build (a Jacobian entry of the acceleration map, a sign of
         // the gradient) stops Gauss–Newton short of the minimum. (A window longer than the
         // sequence: the solved window is the current one.)
-        let (mut s, obs) = smoother(20, 9);
+        // Unconstrained: a kept constraint's penalty is not part of the cost evaluated here.
+        let (mut s, obs) =
+            smoother_with(SmootherConfig { lag: 20, constrained: false, ..SmootherConfig::default() }, 9);
         for o in &obs {
             s.step(o).unwrap();
             let theta = s.window.theta.clone();
@@ -1063,7 +1204,9 @@ mod tests {
         // the marginalised frames were linearised); double-counting the marginalised frames'
         // information would shrink the band.
         let frames = 14;
-        let map = |lag| SmootherConfig { lag, orbit_mean: false, ..SmootherConfig::default() };
+        // Unconstrained: a kept constraint acts on the window's frames but not on the
+        // marginalised ones, so the two answers would differ by where a bound acted.
+        let map = |lag| SmootherConfig { lag, orbit_mean: false, constrained: false, ..SmootherConfig::default() };
         let (mut short, obs) = smoother_with(map(4), frames);
         let (mut whole, _) = smoother_with(map(frames + 1), frames);
         let (mut a, mut b) = (None, None);
@@ -1141,7 +1284,9 @@ mod tests {
         // marginal mode is the MAP itself; with more frames it favours a larger scale
         // (q × √c, lengths × 1/c): the lengths reported shrink.
         let frames = 9;
-        let absolute = SmootherConfig { lag: 20, scale_invariant_motion: false, ..SmootherConfig::default() };
+        // Unconstrained, so that the MAP is stationary along the orbit.
+        let absolute =
+            SmootherConfig { lag: 20, scale_invariant_motion: false, constrained: false, ..SmootherConfig::default() };
         let (mut orbit, obs) = smoother_with(absolute, frames);
         let (mut map, _) = smoother_with(SmootherConfig { orbit_mean: false, ..absolute }, frames);
         for (k, o) in obs.iter().enumerate() {
@@ -1171,9 +1316,9 @@ mod tests {
         // absolute prior (or a wrong normalisation) changes the acceleration cost along the
         // orbit.
         let frames = 9;
-        let (mut orbit, obs) = smoother_with(SmootherConfig { lag: 20, ..SmootherConfig::default() }, frames);
-        let (mut map, _) =
-            smoother_with(SmootherConfig { lag: 20, orbit_mean: false, ..SmootherConfig::default() }, frames);
+        let free = SmootherConfig { lag: 20, constrained: false, ..SmootherConfig::default() };
+        let (mut orbit, obs) = smoother_with(free, frames);
+        let (mut map, _) = smoother_with(SmootherConfig { orbit_mean: false, ..free }, frames);
         for o in &obs {
             let (a, b) = (orbit.step(o).unwrap(), map.step(o).unwrap());
             let w = &orbit.window;
