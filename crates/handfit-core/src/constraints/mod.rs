@@ -175,7 +175,7 @@ impl ConstraintSet {
         self.push(Constraint { label: format!("{a} - {b}"), terms: vec![(ia, 1.0), (ib, -1.0)], lower, upper })
     }
 
-    /// Adds `|x[a] − x[b]| ≤ max` (as −max ≤ x[a] − x[b] ≤ max).
+    /// Adds `|x[a] − x[b]| ≤ max` (as `−max ≤ x[a] − x[b] ≤ max`).
     pub fn abs_difference(&mut self, layout: &StateLayout, a: &str, b: &str, max: f64) -> Result<()> {
         if !(max >= 0.0) {
             return Err(CoreError::InvalidConstraint {

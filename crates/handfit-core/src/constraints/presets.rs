@@ -22,7 +22,7 @@ fn palm(set: &mut ConstraintSet, l: &StateLayout) -> Result<()> {
 
 impl ConstraintSet {
     /// The paper's Table 1 for the two-finger model (DESIGN.md §5), angles converted to
-    /// radians, plus the broad palm bounds [`PALM_BOUNDS`].
+    /// radians, plus the broad palm bounds `PALM_BOUNDS`.
     ///
     /// # Errors
     /// [`CoreError::InvalidModel`] unless the layout has exactly two fingers.
@@ -63,7 +63,7 @@ impl ConstraintSet {
     /// [0, 90°], |θ_f2 − θ_f3| ≤ 10°, 40 ≤ r_f1 ≤ 70, 25 ≤ r_f2 ≤ 50, 20 ≤ r_f3 ≤ 45,
     /// 0 ≤ r_f1 − r_f2 ≤ 30, |r_f2 − r_f3| ≤ 10, neighbours |r_fk − r_(f+1)k| ≤ 12;
     /// the thumb (finger 4) abduction in [−30°, 30°], flexion in [0, 90°],
-    /// 35 ≤ r_41 ≤ 65, 25 ≤ r_42 ≤ 50, 20 ≤ r_43 ≤ 45; plus [`PALM_BOUNDS`].
+    /// 35 ≤ r_41 ≤ 65, 25 ≤ r_42 ≤ 50, 20 ≤ r_43 ≤ 45; plus `PALM_BOUNDS`.
     /// (Loose anthropometric ranges chosen for handfit, not from the paper.)
     pub fn five_finger_default(l: &StateLayout) -> Result<Self> {
         if l.fingers() != 5 {
