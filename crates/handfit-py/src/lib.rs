@@ -4,7 +4,7 @@
 //! becomes float64; float64 arrays are read in place), calls `handfit-core` with the GIL
 //! released, and converts the result back (one copy into a new numpy array). No
 //! algorithm lives here. Errors of the core become the exception hierarchy of
-//! [`errors`]; no Python input reaches a panic.
+//! `errors` (the `HandfitError` family); no Python input reaches a panic.
 //!
 //! Each area registers its names in `register`; the vision functions
 //! (`load_silhouette`, `extract_features`, `render_silhouette`, `observe`, `track_pngs`)

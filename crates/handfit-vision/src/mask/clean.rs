@@ -73,7 +73,7 @@ fn label(mask: &Mask, value: bool, connectivity: Connectivity) -> (Vec<u32>, Vec
 }
 
 /// The largest connected foreground component (ties: the first in row-major order);
-/// an empty mask stays empty. Run-based ([`run_components`]).
+/// an empty mask stays empty. Run-based (`run_components`).
 pub fn largest_component(mask: &Mask, connectivity: Connectivity) -> Mask {
     let mut out = Mask::new(mask.width(), mask.height());
     let Some(bb) = mask.bounding_box() else {
@@ -103,7 +103,7 @@ pub fn largest_component(mask: &Mask, connectivity: Connectivity) -> Mask {
 /// Works in the foreground's bounding box grown by one pixel: everything outside it is
 /// background connected to the frame, and so is every background pixel on the grown
 /// box's border (outside the bounding box, or on the frame). So the holes are the
-/// background components inside the grown box ([`run_components`]) that do not reach its
+/// background components inside the grown box (`run_components`) that do not reach its
 /// border. O(pixels of the box).
 pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
     let mut out = mask.clone();
