@@ -169,7 +169,14 @@ pub fn run(setup: &Setup) -> Run {
     let cv_truths = setup.cv_truth.then(|| {
         let m = l.pose_dim();
         let std_of = |i: usize| setup.process_noise.pose_std(&l, i);
+        let mut draws = 0;
         'draw: loop {
+            draws += 1;
+            assert!(
+                draws <= 10_000,
+                "cv_truth: no trajectory of {} frames inside the constraints in 10000 draws",
+                setup.frames
+            );
             let mut x = truth0.clone();
             for i in l.velocity() {
                 x[i] = 0.0;
