@@ -504,7 +504,8 @@ fn trace_one_angle() {
 /// - `DIAG_SHAPE=sd`: a shape random walk of std sd px per frame in the filter (the truth's
 ///   shape stays constant);
 /// - `DIAG_SMOOTHER=lag`: estimate with a `FixedLagSmoother` of that lag around the filter;
-/// - `DIAG_VF=v`: the filter's observation variance v × the true one.
+/// - `DIAG_VF=v`: the filter's observation variance v × the true one;
+/// - `DIAG_TRUNC` (with `DIAG_SMOOTHER`): the smoother reports its truncated moments.
 pub fn diagnostic_switches(s: &mut Setup) {
     let f: f64 = std::env::var("DIAG_PN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
     s.process_noise.translation *= f;
@@ -560,6 +561,9 @@ pub fn diagnostic_switches(s: &mut Setup) {
     }
     if let Some(a) = std::env::var("DIAG_AMB").ok().and_then(|v| v.parse().ok()) {
         s.config.ambiguity_threshold = a;
+    }
+    if let (Some(sc), Some(_)) = (s.smoother.as_mut(), std::env::var_os("DIAG_TRUNC")) {
+        sc.truncate_reported = true;
     }
     if let Some(v) = std::env::var("DIAG_VF").ok().and_then(|v| v.parse().ok()) {
         s.variance_factor = v;

@@ -123,3 +123,12 @@ def test_a_fixed_scale_holds_in_the_window() -> None:
         assert abs(e.scale - 1.0) < 1e-4 and e.scale_std < 1e-4
         assert np.all(np.linalg.eigvalsh(e.cov) > 0)
 
+
+
+def test_truncate_reported_is_off_by_default_and_narrows_the_band() -> None:
+    a, b, c = default_on_and_off("truncate_reported")
+    np.testing.assert_array_equal(a.mean, c.mean)  # the default is off
+    sh = handfit.HandModel.two_finger().shape_slice
+    assert np.trace(b.cov) < np.trace(a.cov)
+    assert np.trace(b.cov[sh, sh]) <= np.trace(a.cov[sh, sh]) * (1 + 1e-12)
+    assert np.all(np.linalg.eigvalsh(b.cov) > 0)

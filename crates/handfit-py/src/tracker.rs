@@ -371,6 +371,8 @@ impl PyTracker {
 ///         unobservable scale (default); False for the filter's absolute prior.
 ///     constrained: Keep the tracker's constraints in every window MAP (default); the band
 ///         stays the data's and priors' alone.
+///     truncate_reported: Report the window's Gaussian cut by those constraints (truncated
+///         moments, like the filter's reported belief) instead; tighter bands (default False).
 ///
 /// Raises:
 ///     HandfitValueError: A lag or iteration count of 0, a zero acceleration std, or a bad
@@ -388,8 +390,9 @@ impl PyFixedLagSmoother {
         signature = (tracker, mean, cov, *, lag = SmootherConfig::default().lag,
                      max_iterations = SmootherConfig::default().max_iterations,
                      scale_invariant_motion = SmootherConfig::default().scale_invariant_motion,
-                     constrained = SmootherConfig::default().constrained),
-        text_signature = "(tracker, mean, cov, *, lag=10, max_iterations=30, scale_invariant_motion=True, constrained=True)"
+                     constrained = SmootherConfig::default().constrained,
+                     truncate_reported = SmootherConfig::default().truncate_reported),
+        text_signature = "(tracker, mean, cov, *, lag=10, max_iterations=30, scale_invariant_motion=True, constrained=True, truncate_reported=False)"
     )]
     #[allow(clippy::too_many_arguments)] // Python keyword arguments, one Rust parameter each
     fn new(
@@ -401,13 +404,20 @@ impl PyFixedLagSmoother {
         max_iterations: usize,
         scale_invariant_motion: bool,
         constrained: bool,
+        truncate_reported: bool,
     ) -> PyResult<Self> {
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
         let t = &tracker.inner;
         let (model, constraints, config) = (t.model().clone(), t.constraints().clone(), *t.config());
-        let sc =
-            SmootherConfig { lag, max_iterations, scale_invariant_motion, constrained, ..SmootherConfig::default() };
+        let sc = SmootherConfig {
+            lag,
+            max_iterations,
+            scale_invariant_motion,
+            constrained,
+            truncate_reported,
+            ..SmootherConfig::default()
+        };
         let inner = py.detach(|| FixedLagSmoother::new(model, constraints, mean, cov, config, sc)).py_err()?;
         Ok(PyFixedLagSmoother { inner })
     }

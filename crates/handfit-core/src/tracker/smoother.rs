@@ -109,6 +109,15 @@ pub struct SmootherConfig {
     /// the MAP rests on. Default `true`. Measured on the paper's draws: the scale-free
     /// lengths' rms error 0.57–1.11 px instead of 0.68–1.51 (the filter: 0.48–1.06).
     pub constrained: bool,
+    /// Report the moments of the window's Gaussian truncated by the kept constraints (the
+    /// filter's kind of reported belief: [`truncate_sequential`](crate::truncation::truncate_sequential)
+    /// with the tracker's skip distance) instead of the constrained MAP with the penalty-free
+    /// band. Only with [`constrained`](Self::constrained). Default `false`. Measured: the
+    /// bands tighter and closer to nominal (consistency NEES 9.52 against 8.82, with the
+    /// scale fixed 9.33 against 8.87, abduction std 3.6° against 10.9° for an RMSE of 3.9°),
+    /// the point estimate less accurate where the truth rides a bound (fixed-scale flexion
+    /// RMSE 1.71° / 1.61° against 1.47° / 1.38°).
+    pub truncate_reported: bool,
 }
 
 impl Default for SmootherConfig {
@@ -119,6 +128,7 @@ impl Default for SmootherConfig {
             orbit_mean: true,
             scale_invariant_motion: true,
             constrained: true,
+            truncate_reported: false,
         }
     }
 }
@@ -142,8 +152,13 @@ pub struct SmoothingWindow {
     config: SmootherConfig,
     /// The tracker's fixed scale `s₀`, held in every window frame (`None`: free).
     fixed_scale: Option<f64>,
+    /// The tracker's skip distance of a constraint cut.
+    skip: f64,
     /// Constraints the window MAP keeps (exterior penalty): terms, lower, upper, std.
     limits: Vec<Limit>,
+    /// The kept constraints and the skip distance, to cut the reported belief with
+    /// ([`SmootherConfig::truncate_reported`]).
+    cut: Option<(ConstraintSet, f64)>,
     /// Whether `evaluate` adds the limits' penalties (the solve's iterations) or not (the
     /// information the covariance is read from).
     penalize: bool,
@@ -214,7 +229,9 @@ impl SmoothingWindow {
             robust_threshold: tracker_config.robust_threshold,
             config,
             fixed_scale: tracker_config.fixed_scale,
+            skip: tracker_config.skip,
             limits: Vec::new(),
+            cut: None,
             penalize: false,
             accel_std,
             prior_mean: DVector::zeros(0),
@@ -241,6 +258,9 @@ impl SmoothingWindow {
     /// [`FixedLagSmoother`] and the vision pipeline call this with
     /// [`SmootherConfig::constrained`].
     pub fn keep_constraints(&mut self, constraints: &ConstraintSet, cov: &DMatrix<f64>) {
+        if self.config.truncate_reported {
+            self.cut = Some((constraints.clone(), self.skip));
+        }
         self.limits = constraints
             .iter()
             .map(|c| {
@@ -354,6 +374,15 @@ impl SmoothingWindow {
             let g = self.orbit(&DVector::from_element(mean.len(), 1.0), c);
             let moved = DMatrix::from_fn(cov.nrows(), cov.ncols(), |i, j| g[i] * cov[(i, j)] * g[j]);
             cov = (&moved + moved.transpose()) * 0.5;
+        }
+        if let Some((set, skip)) = &self.cut {
+            // Cut a copy: should a cut fail, the uncut belief is the conservative answer.
+            let (mut m, mut c) = (mean.clone(), cov.clone());
+            let mut ws = crate::truncation::TruncationWorkspace::default();
+            if crate::truncation::truncate_sequential(&mut m, &mut c, set, *skip, &mut ws, &mut Vec::new()).is_ok() {
+                mean = m;
+                cov = c;
+            }
         }
         if self.frames.len() >= self.config.lag {
             self.marginalise_first()?;
@@ -1135,28 +1164,35 @@ mod tests {
         assert_eq!(s.window_len(), 4);
     }
 
-    #[test]
-    fn kept_constraints_hold_in_the_map_and_leave_the_band_alone() {
-        // A bound the data push against (this hand's r_0_3 is 40 px; the bound 37): the kept
-        // constraint holds the window MAP at it, the unconstrained MAP ends beyond it, and the
-        // reported band is the one of the data and priors alone (not collapsed onto the bound).
+    /// Two smoothers (settings `a`, `b`, lag 6) over the same 12 frames of a 40 px hand with
+    /// the extra bound `r_0_3 ≤ 37`, which the data push against; their final estimates, and
+    /// the index of `r_0_3`.
+    fn pair_against_a_bound(
+        a: SmootherConfig,
+        b: SmootherConfig,
+    ) -> ((FixedLagSmoother, Estimate), (FixedLagSmoother, Estimate), usize) {
         let (model, mut cons, mean, cov, config, obs) = setup(12);
-        let l = model.layout();
-        let r03 = l.r(0, 3);
+        let r03 = model.layout().r(0, 3);
         let label = "test: r_0_3 ≤ 37".to_string();
         cons.push(crate::constraints::Constraint { label, terms: vec![(r03, 1.0)], lower: None, upper: Some(37.0) })
             .unwrap();
-        let make = |constrained| {
-            let sc = SmootherConfig { lag: 6, constrained, ..SmootherConfig::default() };
-            FixedLagSmoother::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config, sc).unwrap()
+        let run = |sc: SmootherConfig| {
+            let sc = SmootherConfig { lag: 6, ..sc };
+            let mut s =
+                FixedLagSmoother::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config, sc).unwrap();
+            let last = obs.iter().map(|o| s.step(o).unwrap()).last().unwrap();
+            (s, last)
         };
-        let (mut kept, mut free) = (make(true), make(false));
-        let (mut a, mut b) = (None, None);
-        for o in &obs {
-            a = Some(kept.step(o).unwrap());
-            b = Some(free.step(o).unwrap());
-        }
-        let (a, b) = (a.unwrap(), b.unwrap());
+        (run(a), run(b), r03)
+    }
+
+    #[test]
+    fn kept_constraints_hold_in_the_map_and_leave_the_band_alone() {
+        // The kept constraint holds the window MAP at the bound, the unconstrained MAP ends
+        // beyond it, and the reported band is the one of the data and priors alone (not
+        // collapsed onto the bound).
+        let d = SmootherConfig::default();
+        let ((kept, a), (free, b), r03) = pair_against_a_bound(d, SmootherConfig { constrained: false, ..d });
         // The reported mean is moved along the scale orbit after the MAP: compare the MAP's
         // own state, and the bands.
         let map_kept = kept.window.state(&kept.window.theta, kept.window.len() - 1);
@@ -1165,6 +1201,17 @@ mod tests {
         assert!(map_free[r03] > 37.5, "free: r_0_3 {}", map_free[r03]);
         let (sa, sb) = (a.cov[(r03, r03)].sqrt(), b.cov[(r03, r03)].sqrt());
         assert!(sa > 0.5 * sb && sa < 2.0 * sb, "band {sa} against {sb}");
+    }
+
+    #[test]
+    fn a_truncated_report_lies_inside_the_kept_bound_with_a_narrower_band() {
+        // The reported moments of the window's Gaussian cut by the bound lie inside it and are
+        // narrower than the penalty-free band; without the option the report is that band.
+        let d = SmootherConfig::default();
+        let ((_, a), (_, b), r03) = pair_against_a_bound(SmootherConfig { truncate_reported: true, ..d }, d);
+        assert!(a.mean[r03] < 37.0, "cut mean {}", a.mean[r03]);
+        assert!(a.cov[(r03, r03)] < 0.8 * b.cov[(r03, r03)], "{} against {}", a.cov[(r03, r03)], b.cov[(r03, r03)]);
+        assert!(a.cov.clone().cholesky().is_some());
     }
 
     #[test]
