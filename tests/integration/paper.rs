@@ -130,10 +130,7 @@ fn scale_free_r03_converges_over_twenty_initial_pose_draws() {
     // along the unobservable scale (its coverage depends on the draw: issue 3's open work).
     let (mut runs, mut within_px, mut within_band) = (0, 0, 0);
     for r03 in [35.0, 40.0] {
-        for seed in 7..27 {
-            let mut setup = Setup::paper(r03, false);
-            setup.seed = seed;
-            let run = run(&setup);
+        for (_, run) in draws(r03, false, 20, |_| {}) {
             let l = run.tracker.layout();
             let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
             let sf = e.scale_free_of("r_0_3").unwrap();
@@ -231,10 +228,7 @@ fn scale_free_lengths_honest_over_twenty_draws() {
 fn fixed_scale_over_draws() {
     for r03 in [35.0, 40.0] {
         let (mut worst_r03, mut worst_rmse, mut n_r03, mut n_rmse) = (0.0f64, 0.0f64, 0, 0);
-        for seed in 7..27 {
-            let mut setup = Setup::paper(r03, true);
-            setup.seed = seed;
-            let run = run(&setup);
+        for (_, run) in draws(r03, true, 20, |_| {}) {
             let l = run.tracker.layout();
             let (e, t) = (run.estimates.last().unwrap(), run.truths.last().unwrap());
             let err = (e.mean[l.r(0, 3)] - t[l.r(0, 3)]).abs();

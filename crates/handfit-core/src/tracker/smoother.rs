@@ -156,9 +156,9 @@ pub struct SmoothingWindow {
     skip: f64,
     /// Constraints the window MAP keeps (exterior penalty): terms, lower, upper, std.
     limits: Vec<Limit>,
-    /// The kept constraints and the skip distance, to cut the reported belief with
-    /// ([`SmootherConfig::truncate_reported`]).
-    cut: Option<(ConstraintSet, f64)>,
+    /// The kept constraints, to cut the reported belief with (with `skip`;
+    /// [`SmootherConfig::truncate_reported`]).
+    cut: Option<ConstraintSet>,
     /// Whether `evaluate` adds the limits' penalties (the solve's iterations) or not (the
     /// information the covariance is read from).
     penalize: bool,
@@ -259,7 +259,7 @@ impl SmoothingWindow {
     /// [`SmootherConfig::constrained`].
     pub fn keep_constraints(&mut self, constraints: &ConstraintSet, cov: &DMatrix<f64>) {
         if self.config.truncate_reported {
-            self.cut = Some((constraints.clone(), self.skip));
+            self.cut = Some(constraints.clone());
         }
         self.limits = constraints
             .iter()
@@ -375,11 +375,12 @@ impl SmoothingWindow {
             let moved = DMatrix::from_fn(cov.nrows(), cov.ncols(), |i, j| g[i] * cov[(i, j)] * g[j]);
             cov = (&moved + moved.transpose()) * 0.5;
         }
-        if let Some((set, skip)) = &self.cut {
+        if let Some(set) = &self.cut {
             // Cut a copy: should a cut fail, the uncut belief is the conservative answer.
             let (mut m, mut c) = (mean.clone(), cov.clone());
             let mut ws = crate::truncation::TruncationWorkspace::default();
-            if crate::truncation::truncate_sequential(&mut m, &mut c, set, *skip, &mut ws, &mut Vec::new()).is_ok() {
+            if crate::truncation::truncate_sequential(&mut m, &mut c, set, self.skip, &mut ws, &mut Vec::new()).is_ok()
+            {
                 mean = m;
                 cov = c;
             }
@@ -888,7 +889,7 @@ fn add_entries(
     entries: &[ScalarEntry],
     noise: &super::ObsNoise,
     huber_k: Option<f64>,
-    mut info: Option<(&mut DMatrix<f64>, &mut DVector<f64>, &mut Vec<usize>)>,
+    mut info: Option<FrameInfo>,
 ) -> f64 {
     let mut cost = 0.0;
     for e in entries {
@@ -896,18 +897,31 @@ fn add_entries(
         let r = if e.id.is_angle() { wrap_angle(e.y - e.h) } else { e.y - e.h } / s;
         let (loss, w) = huber(r, huber_k);
         cost += loss;
-        let Some((h, g, used)) = info.as_mut() else { continue };
-        for (i, vi) in e.row.entries() {
-            if !used.contains(&i) {
-                used.push(i);
-            }
-            g[i] += w * vi / s * r;
-            for (j, vj) in e.row.entries() {
-                h[(i, j)] += w * vi * vj / (s * s);
-            }
+        if let Some(info) = info.as_mut() {
+            add_row(info, || e.row.entries(), r, s, w);
         }
     }
     cost
+}
+
+/// A frame's normal equations in state space while they are formed: information, gradient
+/// (in the residual's direction), and the states touched so far.
+type FrameInfo<'a> = (&'a mut DMatrix<f64>, &'a mut DVector<f64>, &'a mut Vec<usize>);
+
+/// Adds one residual: normalised value `r`, model Jacobian row `row()` (state index, ∂h/∂x)
+/// of a quantity with std `s`, and robust weight `w`: `g += w·(row/s)·r`,
+/// `H += w·(row/s)(row/s)ᵀ`.
+fn add_row<I: Iterator<Item = (usize, f64)>>(info: &mut FrameInfo, row: impl Fn() -> I, r: f64, s: f64, w: f64) {
+    let (h, g, used) = info;
+    for (i, vi) in row() {
+        if !used.contains(&i) {
+            used.push(i);
+        }
+        g[i] += w * vi / s * r;
+        for (j, vj) in row() {
+            h[(i, j)] += w * vi * vj / (s * s);
+        }
+    }
 }
 
 /// A kept constraint: its terms (state index, coefficient), lower and upper bound (±∞ when
@@ -919,11 +933,7 @@ type Limit = (Vec<(usize, f64)>, f64, f64, f64);
 const LIMIT_STD: f64 = 1e-3;
 
 /// The violated limits at one frame's state `x` as rows in the form of [`add_entries`].
-fn add_limits(
-    limits: &[Limit],
-    x: &DVector<f64>,
-    mut info: Option<(&mut DMatrix<f64>, &mut DVector<f64>, &mut Vec<usize>)>,
-) -> f64 {
+fn add_limits(limits: &[Limit], x: &DVector<f64>, mut info: Option<FrameInfo>) -> f64 {
     let mut cost = 0.0;
     for (terms, lower, upper, sd) in limits {
         let v: f64 = terms.iter().map(|&(i, a)| a * x[i]).sum();
@@ -936,15 +946,8 @@ fn add_limits(
         };
         let r = gap / sd;
         cost += r * r;
-        let Some((h, g, used)) = info.as_mut() else { continue };
-        for &(i, ai) in terms {
-            if !used.contains(&i) {
-                used.push(i);
-            }
-            g[i] += ai / sd * r;
-            for &(j, aj) in terms {
-                h[(i, j)] += ai * aj / (sd * sd);
-            }
+        if let Some(info) = info.as_mut() {
+            add_row(info, || terms.iter().copied(), r, *sd, 1.0);
         }
     }
     cost
@@ -958,35 +961,17 @@ const FIXED_SCALE_STD: f64 = 1e-5;
 /// The fixed scale held at one frame's state `x`, as two pseudo-observations in the form of
 /// [`add_entries`]: `|q|² = s₀` and `q·q̇ = 0` (the filter's projection,
 /// `tracker/fixed_scale.rs`), each with std `FIXED_SCALE_STD · s₀`. Returns their cost.
-fn add_fixed_scale(
-    l: &crate::layout::StateLayout,
-    x: &DVector<f64>,
-    s0: f64,
-    mut info: Option<(&mut DMatrix<f64>, &mut DVector<f64>, &mut Vec<usize>)>,
-) -> f64 {
+fn add_fixed_scale(l: &crate::layout::StateLayout, x: &DVector<f64>, s0: f64, info: Option<FrameInfo>) -> f64 {
     let sd = FIXED_SCALE_STD * s0;
-    let q: Vec<usize> = l.quaternion().collect();
-    let norm = q.iter().map(|&i| x[i] * x[i]).sum::<f64>();
-    let tangent = q.iter().map(|&i| x[i] * x[l.vel(i)]).sum::<f64>();
-    let rows: [(f64, Vec<(usize, f64)>); 2] = [
-        ((s0 - norm) / sd, q.iter().map(|&i| (i, 2.0 * x[i] / sd)).collect()),
-        (-tangent / sd, q.iter().flat_map(|&i| [(i, x[l.vel(i)] / sd), (l.vel(i), x[i] / sd)]).collect()),
-    ];
-    let mut cost = 0.0;
-    for (r, row) in &rows {
-        cost += r * r;
-        let Some((h, g, used)) = info.as_mut() else { continue };
-        for &(i, vi) in row {
-            if !used.contains(&i) {
-                used.push(i);
-            }
-            g[i] += vi * r;
-            for &(j, vj) in row {
-                h[(i, j)] += vi * vj;
-            }
-        }
+    let q = l.quaternion();
+    let norm = q.clone().map(|i| x[i] * x[i]).sum::<f64>();
+    let tangent = q.clone().map(|i| x[i] * x[l.vel(i)]).sum::<f64>();
+    let (r_norm, r_tangent) = ((s0 - norm) / sd, -tangent / sd);
+    if let Some(mut info) = info {
+        add_row(&mut info, || q.clone().map(|i| (i, 2.0 * x[i])), r_norm, sd, 1.0);
+        add_row(&mut info, || q.clone().flat_map(|i| [(i, x[l.vel(i)]), (l.vel(i), x[i])]), r_tangent, sd, 1.0);
     }
-    cost
+    r_norm * r_norm + r_tangent * r_tangent
 }
 
 /// The window variables state `i` of local frame `k` depends on, with `∂x_k[i]/∂θ_c`: a pose
