@@ -68,7 +68,8 @@ fn fixed_scale_every_length_within_2px() {
             inside ±2σ on 75 / 75 % of frames and r_1_2 on 59 / 43 %, one of the 1–3 draws in 20 below 95 % \
             (mean coverage over the 20 draws 0.97–1.00: fixed_scale_lengths_over_twenty_draws); RMSE of all \
             angles 2.97° / 2.87°, while the abduction's own rms std is 3.2° (all angles below 2° in 2–3 of 20 \
-            draws: fixed_scale_coverage_over_draws)"]
+            draws: fixed_scale_coverage_over_draws); even with the true shape given (DIAG_KNOWN=0.01) the \
+            abduction RMSE is 3.68° / 3.53° against its std 3.09° / 3.02°, all angles below 2° in 7 of 20"]
 fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees() {
     let mut failures = Vec::new();
     for r03 in [35.0, 40.0] {
