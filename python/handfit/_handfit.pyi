@@ -483,5 +483,6 @@ def track_pngs(
     process_noise: Optional[ProcessNoise] = None,
     max_hypotheses: int = 4,
     recover_below: float = 0.6,
+    recover_drift_below: float = 0.6,
     smooth: Optional[int] = None,
 ) -> List[Estimate]: ...

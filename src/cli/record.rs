@@ -148,8 +148,8 @@ pub struct TrackRecord {
     pub observed: ObservedRecord,
     /// True when no hand was found: the estimate is a pure prediction.
     pub no_hand: bool,
-    /// True when the track was lost at this frame and restarted from a search of it
-    /// (the vision pipeline's recovery); absent in records of older versions.
+    /// True when the tracker restarted at this frame because the track was lost or
+    /// drifting (the vision pipeline's recovery); absent in records of older versions.
     #[serde(default)]
     pub reinitialised: bool,
     /// Stage timings.

@@ -12,7 +12,7 @@ use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
 use handfit::core::sim::RoughPrior;
 use handfit::core::tracker::{Estimate, SmootherConfig, Tracker, TrackerConfig};
-use handfit::vision::pipeline::{Pipeline, PipelineConfig};
+use handfit::vision::pipeline::{Pipeline, PipelineConfig, RecoveryConfig};
 use handfit::vision::{load_silhouette, Mask, VisionError};
 use nalgebra::{DMatrix, DVector};
 
@@ -55,20 +55,19 @@ fn micros(d: Duration) -> u64 {
 
 impl FrameStage {
     /// A stage for `model` on frames of `size`; `prior` is the initial belief, or `None` to
-    /// let the pipeline make it from the first frame with a hand; `recover_below` is the
-    /// pipeline's track-loss IoU (`RecoveryConfig::min_iou`); `smoother` makes the pipeline
+    /// let the pipeline make it from the first frame with a hand; `recovery` holds the
+    /// pipeline's track-loss and drift IoUs ([`RecoveryConfig`]); `smoother` makes the pipeline
     /// report a fixed-lag smoother's estimates (`PipelineConfig::smoother`).
     pub fn new(
         model: &HandModel,
         constraints: &ConstraintSet,
         tracker: TrackerConfig,
-        recover_below: f64,
+        recovery: RecoveryConfig,
         smoother: Option<SmootherConfig>,
         size: (u32, u32),
         prior: Option<(DVector<f64>, DMatrix<f64>)>,
     ) -> Result<Self> {
-        let mut config = PipelineConfig { tracker, smoother, ..PipelineConfig::default() };
-        config.recovery.min_iou = recover_below;
+        let config = PipelineConfig { tracker, smoother, recovery, ..PipelineConfig::default() };
         let pipeline = match prior {
             Some((mean, cov)) => Pipeline::with_prior(model.clone(), constraints.clone(), mean, cov, config.clone()),
             None => Pipeline::new(model.clone(), constraints.clone(), config.clone()),

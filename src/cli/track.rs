@@ -10,6 +10,7 @@ use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::sim::RoughPrior;
 use handfit::core::tracker::{Estimate, LimitFeedback, SmootherConfig, TrackerConfig};
+use handfit::vision::pipeline::RecoveryConfig;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::{DMatrix, DVector};
 
@@ -87,6 +88,11 @@ pub struct TrackArgs {
     /// frame, as at the first frame (0 disables; a followed hand matches with 0.83–0.95).
     #[arg(long, default_value_t = 0.6, value_name = "IOU")]
     pub recover_below: f64,
+    /// Drift recovery: when the tracker's own prediction overlaps the silhouette by less
+    /// than this fraction of the rough stage's best match's IoU, the tracker restarts
+    /// around that match (0 disables; a followed track's prediction reaches 0.74–1.0).
+    #[arg(long, default_value_t = 0.6, value_name = "RATIO")]
+    pub recover_drift_below: f64,
     /// Report a fixed-lag smoother's estimates over the last LAG frames (every frame
     /// relinearised, started from the filter's trajectory) instead of the filter's: honest
     /// ±2σ bands at milliseconds per frame. With `--fixed-scale` every window frame holds
@@ -192,11 +198,22 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     };
     let prior = init_prior(args, &model, &cons, size)?;
     let smoother = args.smooth.map(|lag| SmootherConfig { lag: lag as usize, ..SmootherConfig::default() });
-    let mut stage = FrameStage::new(&model, &cons, config, args.recover_below, smoother, size, prior).map_err(|e| {
-        match &args.init {
-            Some(p) => anyhow!("{}: {e}", p.display()),
-            None => e,
-        }
+    let mut stage = FrameStage::new(
+        &model,
+        &cons,
+        config,
+        RecoveryConfig {
+            min_iou: args.recover_below,
+            min_prediction_ratio: args.recover_drift_below,
+            ..RecoveryConfig::default()
+        },
+        smoother,
+        size,
+        prior,
+    )
+    .map_err(|e| match &args.init {
+        Some(p) => anyhow!("{}: {e}", p.display()),
+        None => e,
     })?;
     let bar = progress(frames.len());
     let started = Instant::now();
@@ -209,7 +226,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
             bar.suspend(|| eprintln!("note: {}: no hand found, prediction only ({reason})", path.display()));
         }
         if reinitialised {
-            bar.suspend(|| eprintln!("note: {}: track lost, restarted from a search of this frame", path.display()));
+            bar.suspend(|| eprintln!("note: {}: track lost or drifting, restarted from this frame", path.display()));
         }
         no_hand_count += usize::from(no_hand);
         let rec = TrackRecord::new(i, path.display().to_string(), &est, &obs, no_hand, reinitialised, timing);

@@ -438,13 +438,16 @@ fn track_recovers_from_an_initial_belief_that_misses_the_hand() {
     assert!(r[0], "frame 0 restarted: {r:?}");
     assert!(stderr(&o).contains("track lost"), "{}", stderr(&o));
     // Recovery off: never restarted.
-    let o = go(&["--recover-below", "0"]);
+    let o = go(&["--recover-below", "0", "--recover-drift-below", "0"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(restarted(&o).iter().all(|&x| !x));
     // Outside [0, 1]: an error naming the setting.
     let o = go(&["--recover-below", "1.5"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("recovery.min_iou"), "{}", stderr(&o));
+    let o = go(&["--recover-drift-below", "1.5"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("recovery.min_prediction_ratio"), "{}", stderr(&o));
 }
 
 #[test]

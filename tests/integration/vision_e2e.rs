@@ -46,9 +46,21 @@ struct Outcome {
     truth: DVector<f64>,
     observed_tips: usize,
     observed_axes: usize,
+    /// Frames where the pipeline restarted the tracker (lost or drifting track).
+    restarts: usize,
 }
 
 fn run(fixed_scale: bool, damage: Option<Degradation>, seed: u64) -> Outcome {
+    run_with(fixed_scale, damage, seed, |_| {})
+}
+
+/// [`run`] with the pipeline's configuration adjusted by `adjust`.
+fn run_with(
+    fixed_scale: bool,
+    damage: Option<Degradation>,
+    seed: u64,
+    adjust: impl Fn(&mut PipelineConfig),
+) -> Outcome {
     let model = HandModel::two_finger();
     let l = model.layout();
     let cons = ConstraintSet::paper_table1(&l).unwrap();
@@ -76,18 +88,23 @@ fn run(fixed_scale: bool, damage: Option<Degradation>, seed: u64) -> Outcome {
     if let Some(v) = std::env::var("E2E_MIN_IOU").ok().and_then(|s| s.parse().ok()) {
         config.recovery.min_iou = v;
     }
+    if let Some(v) = std::env::var("E2E_DRIFT_RATIO").ok().and_then(|s| s.parse().ok()) {
+        config.recovery.min_prediction_ratio = v;
+    }
     if let Some(lag) = std::env::var("E2E_SMOOTH").ok().and_then(|s| s.parse().ok()).filter(|_| !fixed_scale) {
         config.smoother = Some(handfit::core::tracker::SmootherConfig { lag, ..Default::default() });
     }
+    adjust(&mut config);
     let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, config).unwrap();
     let (mut last, mut truth) = (None, None);
-    let (mut observed_tips, mut observed_axes) = (0, 0);
+    let (mut observed_tips, mut observed_axes, mut restarts) = (0, 0, 0);
     let mut times = Vec::new();
     for frame in frames.frames(FRAMES) {
         let frame = frame.unwrap();
         let png = png_from_mask(&frame.mask).unwrap();
         let result = pipeline.step_png(&png).unwrap();
         times.push((result.timings.total.as_secs_f64() * 1e3, result.timings.rough.as_secs_f64() * 1e3));
+        restarts += usize::from(result.reinitialised);
         observed_tips += result.observation.joints.iter().filter(|j| j[3].is_some()).count();
         observed_axes += result.observation.axes.iter().flatten().filter(|a| a.is_some()).count();
         if std::env::var_os("E2E_TRACE").is_some() {
@@ -99,7 +116,7 @@ fn run(fixed_scale: bool, damage: Option<Degradation>, seed: u64) -> Outcome {
     times.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (total, rough) = times[times.len() / 2];
     println!("median frame {total:.1} ms (rough stage {rough:.1} ms), slowest {:.1} ms", times[times.len() - 1].0);
-    Outcome { last: last.unwrap(), truth: truth.unwrap(), observed_tips, observed_axes }
+    Outcome { last: last.unwrap(), truth: truth.unwrap(), observed_tips, observed_axes, restarts }
 }
 
 /// One line per frame: estimate errors and the observation's errors against the truth.
@@ -224,7 +241,9 @@ fn degraded_silhouettes_scale_fixed() {
 /// scale and the constant-velocity model carried it on: worst |s·r| error 271, 225, 1059
 /// and 174 px at `c0ff763`, before the pipeline's track-loss recovery). With recovery each
 /// ends within 10 px (measured 3.83, 5.87, 10.72, 5.92 → bar 15 px, which a lost track
-/// misses by an order of magnitude).
+/// misses by an order of magnitude). With drift recovery as well (`min_prediction_ratio`),
+/// seed 49 restarts at frame 53 of 60 and has few frames left to relearn its shape: 3.83,
+/// 9.02, 5.50, 16.24 px; the bar is 20 px, still an order of magnitude below a lost track.
 #[test]
 fn lost_tracks_are_recovered() {
     let mut worst = Vec::new();
@@ -238,7 +257,38 @@ fn lost_tracks_are_recovered() {
         worst.push((seed, w));
     }
     println!("worst |s·r error| per seed: {worst:?}");
-    assert!(worst.iter().all(|&(_, w)| w < 15.0), "a lost track: {worst:?}");
+    assert!(worst.iter().all(|&(_, w)| w < 20.0), "a lost track: {worst:?}");
+}
+
+/// A seed whose scale-free run drifts while the rough stage still matches the hand: with
+/// few features observed the constant-velocity model carries the scale away (seed 1 ends at
+/// scale 1.35 against 0.80, its prediction overlapping the silhouette with 0.43–0.56 of the
+/// rough stage's best match over the last 17 frames). Without drift recovery the worst
+/// |s·r| error is 34.7 px; with it (the default, `RecoveryConfig::min_prediction_ratio` 0.6
+/// for 3 frames) the run restarts at frame 45 and ends within 6 px (measured 5.29 → bar
+/// 15 px, and at most half the error without). One seed, and the vision loop is chaotic:
+/// over seeds 1–120 the drift restart brings the runs beyond 10 px (scale free) from 26 to
+/// 22 and beyond 5 px (scale fixed) from 39 to 26, but single seeds move either way (seed
+/// 14: 64.0 → 41.4 px; `other_seeds` with `E2E_DRIFT_RATIO=0` for the comparison).
+#[test]
+fn drifting_tracks_are_restarted() {
+    let worst = |o: &Outcome| {
+        let l = o.last.layout;
+        let s_true = scale_of(&l, &o.truth);
+        lengths(l)
+            .map(|(name, i)| (o.last.scale_free_of(&name).unwrap().value - s_true * o.truth[i]).abs())
+            .fold(0.0, f64::max)
+    };
+    let seed = 1;
+    let on = run(false, None, seed);
+    let off = run_with(false, None, seed, |c| c.recovery.min_prediction_ratio = 0.0);
+    let (w_on, w_off) = (worst(&on), worst(&off));
+    println!(
+        "seed {seed}: worst |s·r error| {w_on:.2} px with drift recovery ({} restarts), {w_off:.2} px without ({} restarts)",
+        on.restarts, off.restarts
+    );
+    assert!(on.restarts > off.restarts, "seed {seed}: drift restarts {} vs {}", on.restarts, off.restarts);
+    assert!(w_on < 15.0 && 2.0 * w_on < w_off, "seed {seed}: {w_on:.2} px with, {w_off:.2} px without");
 }
 
 /// The acceptance runs on other seeds: the largest |error| over the six lengths per seed
@@ -261,7 +311,8 @@ fn other_seeds() {
     };
     let (mut free_all, mut fixed_all) = (Vec::new(), Vec::new());
     let last_seed: u64 = std::env::var("SWEEP_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
-    for seed in 1..=last_seed {
+    let first_seed: u64 = std::env::var("SWEEP_FROM").ok().and_then(|s| s.parse().ok()).unwrap_or(1);
+    for seed in first_seed..=last_seed {
         let free = worst(&run(false, None, seed), false);
         let fo = run(true, None, seed);
         let fixed = worst(&fo, true);
@@ -330,7 +381,8 @@ fn same_motion_without_vision() {
             }
             truth = Some(f.truth);
         }
-        let outcome = Outcome { last: last.unwrap(), truth: truth.unwrap(), observed_tips: 0, observed_axes: 0 };
+        let outcome =
+            Outcome { last: last.unwrap(), truth: truth.unwrap(), observed_tips: 0, observed_axes: 0, restarts: 0 };
         check(&outcome, fixed, if fixed { "no vision, fixed" } else { "no vision, free" });
     }
 }

@@ -184,7 +184,8 @@ def write_upright_frames(model: handfit.HandModel, tmp_path: Path, count: int) -
 def test_track_pngs_recovers_a_lost_track(model: handfit.HandModel, tmp_path: Path) -> None:
     """A prior at 2.5x the scale and 40 px off misses the hand: with recovery (the default)
     the pipeline restarts from a search of the frame and ends near the true scale; with
-    recover_below=0 it stays lost. A threshold outside [0, 1] is a ValueError."""
+    recover_below=0 and recover_drift_below=0 it stays lost. A threshold outside [0, 1] is a
+    ValueError."""
     paths = write_upright_frames(model, tmp_path, 4)
     cons = handfit.Constraints.paper_table1()
     off = upright_state(model)
@@ -193,12 +194,14 @@ def test_track_pngs_recovers_a_lost_track(model: handfit.HandModel, tmp_path: Pa
     off[model.index("tx")] += 40.0
     prior = handfit.RoughPrior().build(model, cons, off, handfit.paper_hand_shape(35.0))
     recovered = handfit.track_pngs(paths, model, cons, prior=prior)
-    lost = handfit.track_pngs(paths, model, cons, prior=prior, recover_below=0.0)
+    lost = handfit.track_pngs(paths, model, cons, prior=prior, recover_below=0.0, recover_drift_below=0.0)
     ratio = lambda e: e.scale / 0.75  # noqa: E731
     assert abs(ratio(recovered[-1]) - 1.0) < 0.3, ratio(recovered[-1])
     assert abs(ratio(lost[-1]) - 1.0) > 2 * abs(ratio(recovered[-1]) - 1.0), (ratio(lost[-1]), ratio(recovered[-1]))
     with pytest.raises(ValueError, match="recovery.min_iou"):
         handfit.track_pngs(paths, model, cons, prior=prior, recover_below=1.5)
+    with pytest.raises(ValueError, match="recovery.min_prediction_ratio"):
+        handfit.track_pngs(paths, model, cons, prior=prior, recover_drift_below=1.5)
 
 
 def test_track_pngs_with_a_smoother(model: handfit.HandModel, tmp_path: Path) -> None:

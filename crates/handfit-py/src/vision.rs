@@ -362,6 +362,9 @@ pub fn observe(
 ///     recover_below: Track-loss recovery: when the rough stage's best match of the
 ///         prediction overlaps the silhouette by less than this IoU, the tracker restarts
 ///         from a search of the frame, as at the first frame (default 0.6; 0 disables).
+///     recover_drift_below: Drift recovery: when the tracker's own prediction overlaps the
+///         silhouette by less than this fraction of the rough stage's best match's IoU, the
+///         tracker restarts around that match (default 0.6; 0 disables).
 ///     smooth: Report a fixed-lag smoother's estimates over the last `smooth` frames instead
 ///         of the filter's (see FixedLagSmoother), or None.
 ///
@@ -377,10 +380,12 @@ pub fn observe(
     signature = (
         paths, model, constraints = None, *, prior = None, fixed_scale = None, obs_noise = None,
         process_noise = None, max_hypotheses = TrackerConfig::default().max_hypotheses,
-        recover_below = RecoveryConfig::default().min_iou, smooth = None,
+        recover_below = RecoveryConfig::default().min_iou,
+        recover_drift_below = RecoveryConfig::default().min_prediction_ratio, smooth = None,
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
-                      process_noise=None, max_hypotheses=4, recover_below=0.6, smooth=None)"
+                      process_noise=None, max_hypotheses=4, recover_below=0.6, \
+                      recover_drift_below=0.6, smooth=None)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(
@@ -394,6 +399,7 @@ pub fn track_pngs(
     process_noise: Option<PyRef<'_, PyProcessNoise>>,
     max_hypotheses: usize,
     recover_below: f64,
+    recover_drift_below: f64,
     smooth: Option<usize>,
 ) -> PyResult<Vec<PyEstimate>> {
     use crate::errors::CoreResultExt;
@@ -414,7 +420,11 @@ pub fn track_pngs(
     };
     let config = PipelineConfig {
         tracker,
-        recovery: RecoveryConfig { min_iou: recover_below },
+        recovery: RecoveryConfig {
+            min_iou: recover_below,
+            min_prediction_ratio: recover_drift_below,
+            ..RecoveryConfig::default()
+        },
         smoother: smooth.map(|lag| SmootherConfig { lag, ..SmootherConfig::default() }),
         ..PipelineConfig::default()
     };

@@ -133,6 +133,16 @@ impl Default for InitConfig {
 /// and shape, as at the first frame) if it matches better than the lost prediction. A
 /// lost track's shape is not trusted: a run that lost the hand had also pushed palm_w to
 /// its bound. A given prior that misses the first frame is caught the same way.
+///
+/// A track can also drift while the rough stage still finds the hand: with few features
+/// observed (fingers bent out of view, only the palm edges), the filter's scale and
+/// out-of-plane rotation trade off, and the constant-velocity model carries the scale
+/// away while the rough search, free to move from the prediction, keeps matching the
+/// silhouette. So the tracker's own prediction is scored too: when it overlaps the
+/// silhouette far less than the rough stage's best match does (`min_prediction_ratio`)
+/// for `drift_frames` frames in a row, the tracker restarts around the rough stage's best
+/// candidate's pose, with the first frame's prior (shape from the constraints' ranges, as
+/// after a lost track).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RecoveryConfig {
@@ -140,11 +150,24 @@ pub struct RecoveryConfig {
     /// (default 0.6; 0 disables recovery). Measured on the rendered two-finger sequences
     /// of the end-to-end tests, a followed hand matches with IoU 0.83–0.95.
     pub min_iou: f64,
+    /// The track counts as drifting when its prediction (the mean, rendered with the rough
+    /// stage's widths) overlaps the silhouette by less than this fraction of the rough
+    /// stage's best match's IoU (default 0.6; 0 disables). Relative, so that a frame every
+    /// candidate fits poorly does not count. Measured on the end-to-end tests' rendered
+    /// two-finger sequences: followed tracks' predictions reach 0.68–1.0 of the rough
+    /// match (seeds 3 and 7, but for one frame of seed 3 at 0.51), seed 1's drifting one
+    /// 0.43–0.56 over its last 17 frames.
+    pub min_prediction_ratio: f64,
+    /// Consecutive frames below `min_prediction_ratio` before a drifting track restarts
+    /// (default 3, at least 1): a prediction can dip for a frame or two and come back by
+    /// itself (the bundled fixture's frames 31–32 at 0.49 and 0.54, back at 0.66 and 0.79),
+    /// while a drift stays down.
+    pub drift_frames: usize,
 }
 
 impl Default for RecoveryConfig {
     fn default() -> Self {
-        RecoveryConfig { min_iou: 0.6 }
+        RecoveryConfig { min_iou: 0.6, min_prediction_ratio: 0.6, drift_frames: 3 }
     }
 }
 
@@ -205,8 +228,11 @@ pub struct FrameResult {
     pub features: Features,
     /// Stage timings.
     pub timings: Timings,
-    /// The track was lost at this frame's prediction and the tracker restarted from a
-    /// search of this frame ([`RecoveryConfig`]).
+    /// The tracker restarted at this frame ([`RecoveryConfig`]): the track was lost (the
+    /// rough stage's best match below `min_iou`, restarted from a search of the frame) or
+    /// drifting (its prediction's IoU below `min_prediction_ratio` of the rough match's,
+    /// restarted around the rough
+    /// stage's best match).
     pub reinitialised: bool,
 }
 
@@ -266,6 +292,8 @@ pub struct Pipeline {
     window: Option<SmoothingWindow>,
     workspace: RoughWorkspace,
     frame: usize,
+    /// Consecutive frames whose prediction fell below the drift ratio.
+    drifting: usize,
 }
 
 impl Pipeline {
@@ -285,6 +313,7 @@ impl Pipeline {
             window: None,
             workspace: RoughWorkspace::default(),
             frame: 0,
+            drifting: 0,
         })
     }
 
@@ -312,6 +341,7 @@ impl Pipeline {
             window,
             workspace: RoughWorkspace::default(),
             frame: 0,
+            drifting: 0,
         })
     }
 
@@ -447,6 +477,25 @@ impl Pipeline {
                 rough =
                     rough_pose(mask, &features, &self.model, &m, &c, &self.config.observe.rough, &mut self.workspace)?;
                 reinitialised = true;
+                self.drifting = 0;
+            }
+        } else if !searched && self.config.recovery.min_prediction_ratio > 0.0 {
+            let predicted = self.workspace.iou_of(&self.model, mean.as_slice(), rough.width_scale);
+            let matched = rough.best().score;
+            let below = predicted.is_some_and(|iou| iou < self.config.recovery.min_prediction_ratio * matched);
+            self.drifting = if below { self.drifting + 1 } else { 0 };
+            if self.drifting >= self.config.recovery.drift_frames.max(1) {
+                self.drifting = 0;
+                let (m, c) = self.belief_around(&rough.best().state.clone())?;
+                if let Some(w) = self.window.as_mut() {
+                    w.reset(&m, &c).map_err(|source| VisionError::Core { context: "pipeline: recovery", source })?;
+                }
+                let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
+                tracker.reset(m, c).map_err(|source| VisionError::Core { context: "pipeline: recovery", source })?;
+                let (m, c) = (tracker.mean().clone(), tracker.cov());
+                rough =
+                    rough_pose(mask, &features, &self.model, &m, &c, &self.config.observe.rough, &mut self.workspace)?;
+                reinitialised = true;
             }
         }
         timings.rough = t.elapsed();
@@ -529,16 +578,23 @@ impl Pipeline {
             value: "[]".into(),
             reason: "at least one roll is needed to initialise from a frame",
         })?;
-        let pose = best.best().state.clone();
+        let belief = self.belief_around(&best.best().state.clone())?;
+        Ok((best, belief))
+    }
+
+    /// The first frame's prior spread ([`InitConfig`]'s stds, shape from the constraints'
+    /// ranges) around the pose and shape of `state`.
+    fn belief_around(&self, state: &DVector<f64>) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let init = &self.config.init;
+        let core = |source| VisionError::Core { context: "pipeline: first-frame prior", source };
         let prior = RoughPrior {
             translation_std: init.translation_std,
             quaternion_std: init.quaternion_std,
             angle_std: init.angle_std,
             ..RoughPrior::default()
         };
-        let shape: Vec<f64> = pose.as_slice()[layout.shape()].to_vec();
-        let belief = prior.build(&self.model, &self.constraints, pose.as_slice(), &shape).map_err(core)?;
-        Ok((best, belief))
+        let shape: Vec<f64> = state.as_slice()[self.model.layout().shape()].to_vec();
+        prior.build(&self.model, &self.constraints, state.as_slice(), &shape).map_err(core)
     }
 }
 
@@ -601,6 +657,14 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
         return Err(VisionError::InvalidConfig {
             field: "recovery.min_iou",
             value: min_iou.to_string(),
+            reason: "must be in [0, 1]",
+        });
+    }
+    let min_prediction_ratio = config.recovery.min_prediction_ratio;
+    if !(0.0..=1.0).contains(&min_prediction_ratio) {
+        return Err(VisionError::InvalidConfig {
+            field: "recovery.min_prediction_ratio",
+            value: min_prediction_ratio.to_string(),
             reason: "must be in [0, 1]",
         });
     }

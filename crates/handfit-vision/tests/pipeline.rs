@@ -192,6 +192,9 @@ fn a_lost_track_is_detected_and_restarted_from_a_search() {
     let run = |min_iou: f64| {
         let mut config = PipelineConfig::default();
         config.recovery.min_iou = min_iou;
+        if min_iou == 0.0 {
+            config.recovery.min_prediction_ratio = 0.0;
+        }
         let mut p =
             Pipeline::with_prior(model.clone(), cons.clone(), mean.clone(), cov.clone(), config).expect("pipeline");
         let mut out = Vec::new();
@@ -219,6 +222,10 @@ fn a_lost_track_is_detected_and_restarted_from_a_search() {
     bad.recovery.min_iou = 1.5;
     let err = Pipeline::new(model.clone(), cons.clone(), bad).expect_err("min_iou 1.5");
     assert!(err.to_string().contains("recovery.min_iou"), "{err}");
+    let mut bad = PipelineConfig::default();
+    bad.recovery.min_prediction_ratio = -0.1;
+    let err = Pipeline::new(model.clone(), cons.clone(), bad).expect_err("min_prediction_ratio -0.1");
+    assert!(err.to_string().contains("recovery.min_prediction_ratio"), "{err}");
 }
 
 #[test]

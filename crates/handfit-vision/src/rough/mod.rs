@@ -197,6 +197,16 @@ pub struct RoughWorkspace {
     scorer: Option<Scorer>,
 }
 
+impl RoughWorkspace {
+    /// IoU against the silhouette of the last [`rough_pose`] call of the model at state `x`,
+    /// rendered as that call rendered its candidates (link widths × `width_scale`, see
+    /// [`RoughResult::width_scale`]); `None` before any call or where `x` has no geometry.
+    pub fn iou_of(&mut self, model: &HandModel, x: &[f64], width_scale: f64) -> Option<f64> {
+        let render = RenderConfig { forearm: None, width_scale };
+        self.scorer.as_mut()?.evaluate(model, x, &render).map(|m| m.iou())
+    }
+}
+
 /// The rough stage for one image (see the module docs).
 ///
 /// `mask` is the silhouette, `features` its features, `mean`/`cov` the tracker's
