@@ -467,15 +467,7 @@ impl Pipeline {
         if !searched && rough.best().score < self.config.recovery.min_iou {
             let (search, restart) = self.search_frame(mask, &features)?;
             if search.best().score > rough.best().score {
-                let (m, c) = restart;
-                if let Some(w) = self.window.as_mut() {
-                    w.reset(&m, &c).map_err(|source| VisionError::Core { context: "pipeline: recovery", source })?;
-                }
-                let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
-                tracker.reset(m, c).map_err(|source| VisionError::Core { context: "pipeline: recovery", source })?;
-                let (m, c) = (tracker.mean().clone(), tracker.cov());
-                rough =
-                    rough_pose(mask, &features, &self.model, &m, &c, &self.config.observe.rough, &mut self.workspace)?;
+                rough = self.restart(restart, mask, &features)?;
                 reinitialised = true;
                 self.drifting = 0;
             }
@@ -486,15 +478,8 @@ impl Pipeline {
             self.drifting = if below { self.drifting + 1 } else { 0 };
             if self.drifting >= self.config.recovery.drift_frames.max(1) {
                 self.drifting = 0;
-                let (m, c) = self.belief_around(&rough.best().state.clone())?;
-                if let Some(w) = self.window.as_mut() {
-                    w.reset(&m, &c).map_err(|source| VisionError::Core { context: "pipeline: recovery", source })?;
-                }
-                let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
-                tracker.reset(m, c).map_err(|source| VisionError::Core { context: "pipeline: recovery", source })?;
-                let (m, c) = (tracker.mean().clone(), tracker.cov());
-                rough =
-                    rough_pose(mask, &features, &self.model, &m, &c, &self.config.observe.rough, &mut self.workspace)?;
+                let belief = self.belief_around(&rough.best().state.clone())?;
+                rough = self.restart(belief, mask, &features)?;
                 reinitialised = true;
             }
         }
@@ -580,6 +565,24 @@ impl Pipeline {
         })?;
         let belief = self.belief_around(&best.best().state.clone())?;
         Ok((best, belief))
+    }
+
+    /// Restarts the tracker (and the smoothing window) at `belief` and runs the rough stage
+    /// again at its prediction.
+    fn restart(
+        &mut self,
+        (mean, cov): (DVector<f64>, DMatrix<f64>),
+        mask: &Mask,
+        features: &Features,
+    ) -> Result<RoughResult> {
+        let recovery = |source| VisionError::Core { context: "pipeline: recovery", source };
+        if let Some(w) = self.window.as_mut() {
+            w.reset(&mean, &cov).map_err(recovery)?;
+        }
+        let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
+        tracker.reset(mean, cov).map_err(recovery)?;
+        let (m, c) = (tracker.mean().clone(), tracker.cov());
+        rough_pose(mask, features, &self.model, &m, &c, &self.config.observe.rough, &mut self.workspace)
     }
 
     /// The first frame's prior spread ([`InitConfig`]'s stds, shape from the constraints'
