@@ -90,7 +90,7 @@ pub struct TrackArgs {
     pub recover_below: f64,
     /// Drift recovery: when the tracker's own prediction overlaps the silhouette by less
     /// than this fraction of the rough stage's best match's IoU, the tracker restarts
-    /// around that match (0 disables; a followed track's prediction reaches 0.74–1.0).
+    /// around that match (0 disables; a followed track's prediction reaches 0.68–1.0).
     #[arg(long, default_value_t = 0.6, value_name = "RATIO")]
     pub recover_drift_below: f64,
     /// Report a fixed-lag smoother's estimates over the last LAG frames (every frame

@@ -231,8 +231,7 @@ pub struct FrameResult {
     /// The tracker restarted at this frame ([`RecoveryConfig`]): the track was lost (the
     /// rough stage's best match below `min_iou`, restarted from a search of the frame) or
     /// drifting (its prediction's IoU below `min_prediction_ratio` of the rough match's,
-    /// restarted around the rough
-    /// stage's best match).
+    /// restarted around the rough stage's best match).
     pub reinitialised: bool,
 }
 
@@ -478,7 +477,7 @@ impl Pipeline {
             self.drifting = if below { self.drifting + 1 } else { 0 };
             if self.drifting >= self.config.recovery.drift_frames.max(1) {
                 self.drifting = 0;
-                let belief = self.belief_around(&rough.best().state.clone())?;
+                let belief = self.belief_around(&rough.best().state)?;
                 rough = self.restart(belief, mask, &features)?;
                 reinitialised = true;
             }
@@ -563,7 +562,7 @@ impl Pipeline {
             value: "[]".into(),
             reason: "at least one roll is needed to initialise from a frame",
         })?;
-        let belief = self.belief_around(&best.best().state.clone())?;
+        let belief = self.belief_around(&best.best().state)?;
         Ok((best, belief))
     }
 
@@ -655,21 +654,13 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
             }
         }
     }
-    let min_iou = config.recovery.min_iou;
-    if !(0.0..=1.0).contains(&min_iou) {
-        return Err(VisionError::InvalidConfig {
-            field: "recovery.min_iou",
-            value: min_iou.to_string(),
-            reason: "must be in [0, 1]",
-        });
-    }
-    let min_prediction_ratio = config.recovery.min_prediction_ratio;
-    if !(0.0..=1.0).contains(&min_prediction_ratio) {
-        return Err(VisionError::InvalidConfig {
-            field: "recovery.min_prediction_ratio",
-            value: min_prediction_ratio.to_string(),
-            reason: "must be in [0, 1]",
-        });
+    let recovery = config.recovery;
+    for (field, v) in
+        [("recovery.min_iou", recovery.min_iou), ("recovery.min_prediction_ratio", recovery.min_prediction_ratio)]
+    {
+        if !(0.0..=1.0).contains(&v) {
+            return Err(VisionError::InvalidConfig { field, value: v.to_string(), reason: "must be in [0, 1]" });
+        }
     }
     if config.init.rolls.is_empty() {
         return Err(VisionError::InvalidConfig {
