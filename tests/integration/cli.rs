@@ -430,13 +430,20 @@ fn track_recovers_from_an_initial_belief_that_misses_the_hand() {
             .map(|l| serde_json::from_str::<Value>(l).unwrap()["reinitialised"].as_bool().unwrap())
             .collect()
     };
-    // A belief in the image's corner overlaps nothing: the first frame restarts from a search.
+    // A belief in the image's corner overlaps nothing. The given prior is frame 0's belief
+    // (kept, not replaced by a search: frame 0 differs from a run without --init); the
+    // next frame finds the track lost and restarts from a search.
     let o = go(&[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let r = restarted(&o);
     assert_eq!(r.len(), 3);
-    assert!(r[0], "frame 0 restarted: {r:?}");
+    assert!(!r[0] && r[1..].iter().any(|&x| x), "restarts: {r:?}");
     assert!(stderr(&o).contains("track lost"), "{}", stderr(&o));
+    let plain = run(&["track", seq.path().to_str().unwrap(), "--out", "-"]);
+    let first = |o: &std::process::Output| String::from_utf8_lossy(&o.stdout).lines().next().map(str::to_owned);
+    let mean_tx =
+        |l: Option<String>| serde_json::from_str::<Value>(&l.unwrap()).unwrap()["mean"]["tx"].as_f64().unwrap();
+    assert_ne!(mean_tx(first(&o)), mean_tx(first(&plain)), "the --init prior was discarded at frame 0");
     // Recovery off: never restarted.
     let o = go(&["--recover-below", "0", "--recover-drift-below", "0"]);
     assert!(o.status.success(), "{}", stderr(&o));

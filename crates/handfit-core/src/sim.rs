@@ -162,18 +162,6 @@ pub fn paper_hand_shape(r03: f64) -> Vec<f64> {
     }
 }
 
-/// Per-entry bounds implied by the single-term constraints (±∞ when absent).
-fn entry_bounds(constraints: &ConstraintSet, i: usize) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-    for c in constraints.iter().filter(|c| c.indices == [i]) {
-        let a = c.coefficients[0];
-        let (l, u) = if a > 0.0 { (c.lower / a, c.upper / a) } else { (c.upper / a, c.lower / a) };
-        lo = lo.max(l);
-        hi = hi.min(u);
-    }
-    (lo, hi)
-}
-
 impl Simulator {
     /// A simulator for `model` whose true shape is `shape` (`r_f_k`…, `palm_w, palm_h, palm_d`).
     /// Joint angles sweep the ranges the constraints allow (flexion [0, 90°] and abduction
@@ -212,7 +200,7 @@ impl Simulator {
         for f in 0..model.finger_count() {
             for j in 0..4 {
                 let i = layout.theta(f, j);
-                let (lo, hi) = entry_bounds(constraints, i);
+                let (lo, hi) = constraints.entry_bounds(i);
                 let (dlo, dhi) =
                     if j == 0 { (-15f64.to_radians(), 15f64.to_radians()) } else { (0.0, 90f64.to_radians()) };
                 let lo = if lo.is_finite() { lo } else { dlo };
@@ -471,7 +459,7 @@ impl RoughPrior {
             var[l.vel(i)] = s.1 * s.1;
         }
         for (k, i) in l.shape().enumerate() {
-            let (lo, hi) = entry_bounds(constraints, i);
+            let (lo, hi) = constraints.entry_bounds(i);
             if lo.is_finite() && hi.is_finite() {
                 mean[i] = 0.5 * (lo + hi);
                 var[i] = ((hi - lo) / 4.0).powi(2);

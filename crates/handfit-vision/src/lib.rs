@@ -84,6 +84,7 @@ mod error;
 pub mod features;
 pub mod fit;
 pub mod geometry;
+pub mod guided;
 mod load;
 pub mod mask;
 pub mod pipeline;

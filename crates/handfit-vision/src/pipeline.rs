@@ -37,14 +37,15 @@ use std::time::{Duration, Instant};
 
 use handfit_core::constraints::ConstraintSet;
 use handfit_core::model::HandModel;
-use handfit_core::observation::Observation;
+use handfit_core::observation::{Observation, PointObs};
 use handfit_core::sim::RoughPrior;
-use handfit_core::tracker::{Estimate, SmootherConfig, SmoothingWindow, Tracker, TrackerConfig};
+use handfit_core::tracker::{Estimate, ObsNoise, SmootherConfig, SmoothingWindow, Tracker, TrackerConfig};
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 
 use crate::assemble::{observation_from_features, AssembleConfig};
 use crate::error::{Result, VisionError};
 use crate::features::{features_from_mask, FeatureConfig, Features};
+use crate::guided::{gate_observation, observation_guided, GuidedConfig, SearchCentre};
 use crate::load::{decode_png, load_png, DecodedImage};
 use crate::mask::{mask_from_image, Mask, MaskConfig};
 use crate::rough::{rough_pose, RoughConfig, RoughResult, RoughWorkspace};
@@ -59,6 +60,97 @@ pub struct ObserveConfig {
     pub rough: RoughConfig,
     /// Observation assembly.
     pub assemble: AssembleConfig,
+    /// Measure the fingers along the prediction ([`observation_guided`]) instead of from
+    /// the rough stage's correspondence (default `None`: the feature path). The wrist and
+    /// palm lines still come from the feature path.
+    pub guided: Option<GuidedConfig>,
+    /// Drop every entry block whose innovation at the prediction lies beyond the χ²₂
+    /// quantile of this probability ([`gate_observation`]; default `None`: no gate).
+    pub gate_probability: Option<f64>,
+    /// A whole-silhouette anchor: the rough stage's best match (the pose whose rendering
+    /// overlaps the silhouette best near the prediction) enters the record as its
+    /// projected wrist and joints, each with this std (px), wherever the measurement left
+    /// that entry out (default `None`: no anchor).
+    pub anchor_std_px: Option<f64>,
+}
+
+impl ObserveConfig {
+    /// Checks the documented ranges of every part.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        self.features.validate()?;
+        self.rough.validate()?;
+        self.assemble.validate()?;
+        if let Some(g) = &self.guided {
+            g.validate()?;
+        }
+        if let Some(p) = self.gate_probability {
+            if !(p > 0.0 && p < 1.0) {
+                return Err(VisionError::InvalidConfig {
+                    field: "observe.gate_probability",
+                    value: p.to_string(),
+                    reason: "must be in (0, 1)",
+                });
+            }
+        }
+        if let Some(s) = self.anchor_std_px {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(VisionError::InvalidConfig {
+                    field: "observe.anchor_std_px",
+                    value: s.to_string(),
+                    reason: "must be finite and > 0",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The record of the features and the rough stage's result, measured as `config` says
+/// (the feature path, or guided along the prediction N(`mean`, `cov`)), then gated.
+#[allow(clippy::too_many_arguments)] // the two call sites pass distinct roles
+fn measure(
+    mask: &Mask,
+    features: &Features,
+    model: &HandModel,
+    rough: &RoughResult,
+    mean: &DVector<f64>,
+    cov: &DMatrix<f64>,
+    config: &ObserveConfig,
+    noise: &ObsNoise,
+) -> Result<Observation> {
+    let mut obs = observation_from_features(mask, features, model, rough, &config.assemble)?;
+    if let Some(g) = &config.guided {
+        let centre = match g.centre {
+            SearchCentre::Prediction => mean,
+            SearchCentre::Rough => &rough.best().state,
+        };
+        obs = observation_guided(mask, model, centre, cov, rough.width_scale, &obs, g)?;
+    }
+    if let Some(p) = config.gate_probability {
+        obs = gate_observation(model, mean, cov, &obs, noise, p)?.0;
+    }
+    if let Some(std) = config.anchor_std_px {
+        let a = handfit_core::measurement::project(model, rough.best().state.as_slice())
+            .map_err(|source| VisionError::Core { context: "anchor: projection of the rough match", source })?;
+        let soft = |p: Option<PointObs>| p.map(|p| PointObs { std: Some(std), ..p });
+        if obs.wrist.is_none() {
+            obs.wrist = soft(a.wrist);
+        }
+        if obs.joints.is_empty() {
+            obs.joints = vec![[None; 4]; model.finger_count()];
+        }
+        for (f, js) in a.joints.iter().enumerate() {
+            for j in 0..4 {
+                if obs.joints[f][j].is_none() {
+                    obs.joints[f][j] = soft(js[j]);
+                }
+            }
+        }
+    }
+    Ok(obs)
 }
 
 /// The observation record of one silhouette, given the tracker's prediction.
@@ -79,7 +171,7 @@ pub fn observe(
     let features = features_from_mask(mask, &config.features)?;
     let mut ws = RoughWorkspace::default();
     let rough = rough_pose(mask, &features, model, prediction_mean, prediction_cov, &config.rough, &mut ws)?;
-    let obs = observation_from_features(mask, &features, model, &rough, &config.assemble)?;
+    let obs = measure(mask, &features, model, &rough, prediction_mean, prediction_cov, config, &ObsNoise::default())?;
     Ok((obs, rough))
 }
 
@@ -94,6 +186,30 @@ pub struct InitConfig {
     /// 30° steps can leave every guess outside the rough stage's reach (measured on
     /// `fixtures/two_finger`: best IoU 0.64 at 30° steps, 0.83 at 15°).
     pub rolls: Vec<f64>,
+    /// Tilts of the hand's long axis toward (+) or away from the camera tried with each
+    /// roll, rad (default −30°, 0°, 30°): motions start from arbitrary poses, and a palm
+    /// pointing at the camera shortens in the image by cos(tilt) — 13 % at 30°, which the
+    /// rough stage's scale search still reaches; the steps leave no tilt in [−45°, 45°]
+    /// farther than 15° from a guess.
+    pub pitches: Vec<f64>,
+    /// Finger configurations tried with each roll and tilt: every finger's flexions and
+    /// abduction on a grid over its joint ranges ([`InitConfig::flexion_steps`] values of
+    /// the proximal flexion × as many of the two distal ones, held equal, × 3 abductions),
+    /// one finger at a time, twice over the fingers, and the best
+    /// [`InitConfig::refine_guesses`] of all rolls and tilts refined by the rough stage
+    /// (default true; false: every roll and tilt refined by the rough stage from the
+    /// joints' range centres). The rough stage's own search moves each joint by its std
+    /// about the prior's range centre, which does not reach a finger bent far from it.
+    /// Measured over 14 foreign and 32 own-renderer sequences (docs/findings/image-path.md):
+    /// the median final worst s·r error fell in all four model × renderer groups and the
+    /// restarts per two-finger sequence halved.
+    pub finger_grid: bool,
+    /// Values per flexion range in the finger grid (default 4: 0°, 30°, 60°, 90° on the
+    /// 0–90° ranges, so no flexion is more than 15° from a grid value, within the rough
+    /// stage's refinement).
+    pub flexion_steps: usize,
+    /// Guesses refined by the rough stage after the finger grid (default 3).
+    pub refine_guesses: usize,
     /// Std of the wrist position in the search, px (default 8).
     pub search_translation_std: f64,
     /// Std of each quaternion component in the search (default 0.08).
@@ -113,6 +229,10 @@ impl Default for InitConfig {
         let p = RoughPrior::default();
         Self {
             rolls: (-11..=12).map(|k| f64::from(k * 15).to_radians()).collect(),
+            pitches: [-30.0f64, 0.0, 30.0].iter().map(|d| d.to_radians()).collect(),
+            finger_grid: true,
+            flexion_steps: 4,
+            refine_guesses: 3,
             search_translation_std: 8.0,
             search_quaternion_std: 0.08,
             search_angle_std: 25f64.to_radians(),
@@ -163,11 +283,18 @@ pub struct RecoveryConfig {
     /// itself (the bundled fixture's frames 31–32 at 0.49 and 0.54, back at 0.66 and 0.79),
     /// while a drift stays down.
     pub drift_frames: usize,
+    /// A restart keeps the tracker's shape belief instead of resetting it to the prior:
+    /// the scale-free lengths `s·r` are kept (the absolute lengths rescaled to the
+    /// restart's scale) and the shape covariance is inflated by this factor, each variance
+    /// capped at the prior's (default `None`: the prior's shape, as at the first frame).
+    /// The shape is time-invariant, so what earlier frames measured stays true after the
+    /// pose was lost — unless bad measurements had gone into it.
+    pub keep_shape: Option<f64>,
 }
 
 impl Default for RecoveryConfig {
     fn default() -> Self {
-        RecoveryConfig { min_iou: 0.6, min_prediction_ratio: 0.6, drift_frames: 3 }
+        RecoveryConfig { min_iou: 0.6, min_prediction_ratio: 0.6, drift_frames: 3, keep_shape: None }
     }
 }
 
@@ -463,14 +590,18 @@ impl Pipeline {
         let mut rough =
             rough_pose(mask, &features, &self.model, &mean, &cov, &self.config.observe.rough, &mut self.workspace)?;
         let mut reinitialised = false;
-        if !searched && rough.best().score < self.config.recovery.min_iou {
+        // Frame 0 is never restarted: it was searched, or its belief is a prior given by the
+        // user, which is updated, not replaced (later frames may still recover).
+        let may_restart = frame > 0 && !searched;
+        if may_restart && rough.best().score < self.config.recovery.min_iou {
             let (search, restart) = self.search_frame(mask, &features)?;
             if search.best().score > rough.best().score {
+                let restart = self.keep_shape(restart);
                 rough = self.restart(restart, mask, &features)?;
                 reinitialised = true;
                 self.drifting = 0;
             }
-        } else if !searched && self.config.recovery.min_prediction_ratio > 0.0 {
+        } else if may_restart && self.config.recovery.min_prediction_ratio > 0.0 {
             let predicted = self.workspace.iou_of(&self.model, mean.as_slice(), rough.width_scale);
             let matched = rough.best().score;
             let below = predicted.is_some_and(|iou| iou < self.config.recovery.min_prediction_ratio * matched);
@@ -478,6 +609,7 @@ impl Pipeline {
             if self.drifting >= self.config.recovery.drift_frames.max(1) {
                 self.drifting = 0;
                 let belief = self.belief_around(&rough.best().state)?;
+                let belief = self.keep_shape(belief);
                 rough = self.restart(belief, mask, &features)?;
                 reinitialised = true;
             }
@@ -485,8 +617,18 @@ impl Pipeline {
         timings.rough = t.elapsed();
         let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
         let t = Instant::now();
-        let observation =
-            observation_from_features(mask, &features, &self.model, &rough, &self.config.observe.assemble)?;
+        // After a restart the prediction is the restarted belief.
+        let (mean, cov) = if reinitialised { (tracker.mean().clone(), tracker.cov()) } else { (mean, cov) };
+        let observation = measure(
+            mask,
+            &features,
+            &self.model,
+            &rough,
+            &mean,
+            &cov,
+            &self.config.observe,
+            &self.config.tracker.obs_noise,
+        )?;
         timings.assemble = t.elapsed();
         let t = Instant::now();
         tracker.update(&observation).map_err(|source| VisionError::Core { context: "pipeline: update", source })?;
@@ -510,7 +652,7 @@ impl Pipeline {
         features: &Features,
     ) -> Result<(RoughResult, (DVector<f64>, DMatrix<f64>))> {
         let layout = self.model.layout();
-        let init = &self.config.init;
+        let init = self.config.init.clone();
         let core = |source| VisionError::Core { context: "pipeline: first-frame prior", source };
         let zero = DVector::zeros(layout.dim());
         // Shape: the constraints' range centres (RoughPrior), pose from the guesses below.
@@ -526,31 +668,61 @@ impl Pipeline {
         let heading = toward.y.atan2(toward.x);
         let palm_w = shape_mean[layout.palm_w()];
         let palm_d = shape_mean[layout.palm_d()];
-        let mut best: Option<RoughResult> = None;
+        let pitches: &[f64] = if init.pitches.is_empty() { &[0.0] } else { &init.pitches };
+        let mut guesses: Vec<(f64, DVector<f64>, f64)> = Vec::new();
+        let mut width_scale = None;
         for &roll in &init.rolls {
-            let across = palm_w * roll.sin().abs() + palm_d * roll.cos().abs();
-            let scale = (2.0 * features.palm.radius / across.max(1e-6)).clamp(0.05, 20.0);
-            let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading)
-                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), roll);
-            let q = rot.quaternion() * scale.sqrt();
-            let mut mean = shape_mean.clone();
-            for i in layout.pose().chain(layout.velocity()) {
-                mean[i] = zero[i];
-            }
-            mean[layout.tx()] = origin.x;
-            mean[layout.ty()] = origin.y;
-            for (k, v) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
-                mean[layout.q(k)] = v;
-            }
-            let mut cov = shape_cov.clone();
-            for i in layout.pose() {
-                let s = match i {
-                    0 | 1 => init.search_translation_std,
-                    2..=5 => init.search_quaternion_std * scale.sqrt(),
-                    _ => init.search_angle_std,
+            for &pitch in pitches {
+                let across = palm_w * roll.sin().abs() + palm_d * roll.cos().abs();
+                let scale = (2.0 * features.palm.radius / across.max(1e-6)).clamp(0.05, 20.0);
+                let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading)
+                    * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), pitch)
+                    * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), roll);
+                let q = rot.quaternion() * scale.sqrt();
+                let mut mean = shape_mean.clone();
+                for i in layout.pose().chain(layout.velocity()) {
+                    mean[i] = zero[i];
+                }
+                mean[layout.tx()] = origin.x;
+                mean[layout.ty()] = origin.y;
+                for (k, v) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
+                    mean[layout.q(k)] = v;
+                }
+                if !init.finger_grid {
+                    guesses.push((0.0, mean, scale));
+                    continue;
+                }
+                let ws = match width_scale {
+                    Some(w) => w,
+                    None => {
+                        // The first guess prepares the scorer for this mask and calibrates the
+                        // link widths to the protrusions.
+                        let cov = self.search_cov(&shape_cov, scale);
+                        let r = rough_pose(
+                            mask,
+                            features,
+                            &self.model,
+                            &mean,
+                            &cov,
+                            &self.config.observe.rough,
+                            &mut self.workspace,
+                        )?;
+                        *width_scale.insert(r.width_scale)
+                    }
                 };
-                cov[(i, i)] = s * s;
+                let iou = self.finger_grid(&mut mean, ws);
+                guesses.push((iou, mean, scale));
             }
+        }
+        let refined = if init.finger_grid {
+            guesses.sort_by(|a, b| b.0.total_cmp(&a.0));
+            init.refine_guesses.max(1)
+        } else {
+            guesses.len()
+        };
+        let mut best: Option<RoughResult> = None;
+        for (_, mean, scale) in guesses.into_iter().take(refined) {
+            let cov = self.search_cov(&shape_cov, scale);
             let rough =
                 rough_pose(mask, features, &self.model, &mean, &cov, &self.config.observe.rough, &mut self.workspace)?;
             if best.as_ref().is_none_or(|b| rough.best().cost < b.best().cost) {
@@ -564,6 +736,67 @@ impl Pipeline {
         })?;
         let belief = self.belief_around(&best.best().state)?;
         Ok((best, belief))
+    }
+
+    /// The search covariance of [`InitConfig`] around a guess of scale `scale`: its pose
+    /// stds, the shape of `shape_cov`.
+    fn search_cov(&self, shape_cov: &DMatrix<f64>, scale: f64) -> DMatrix<f64> {
+        let init = &self.config.init;
+        let layout = self.model.layout();
+        let mut cov = shape_cov.clone();
+        for i in layout.pose() {
+            let s = match i {
+                0 | 1 => init.search_translation_std,
+                2..=5 => init.search_quaternion_std * scale.sqrt(),
+                _ => init.search_angle_std,
+            };
+            cov[(i, i)] = s * s;
+        }
+        cov
+    }
+
+    /// Sets each finger of `x` to the configuration of the grid ([`InitConfig::finger_grid`])
+    /// that best overlaps the silhouette of the last rough-stage call, one finger at a time,
+    /// twice over the fingers; returns the best IoU.
+    fn finger_grid(&mut self, x: &mut DVector<f64>, width_scale: f64) -> f64 {
+        let layout = self.model.layout();
+        let steps = self.config.init.flexion_steps.max(2);
+        let values = |i: usize, n: usize, fallback: (f64, f64)| -> Vec<f64> {
+            let (mut lo, mut hi) = self.constraints.entry_bounds(i);
+            if !(lo.is_finite() && hi.is_finite()) {
+                (lo, hi) = fallback;
+            }
+            (0..n).map(|k| lo + (hi - lo) * k as f64 / (n - 1) as f64).collect()
+        };
+        let mut best = self.workspace.iou_of(&self.model, x.as_slice(), width_scale).unwrap_or(0.0);
+        for _ in 0..2 {
+            for f in 0..layout.fingers() {
+                let (i0, i1, i2, i3) = (layout.theta(f, 0), layout.theta(f, 1), layout.theta(f, 2), layout.theta(f, 3));
+                let flex = (0.0, std::f64::consts::FRAC_PI_2);
+                let abd = values(i0, 3, (-15f64.to_radians(), 15f64.to_radians()));
+                let prox = values(i1, steps, flex);
+                let dist = values(i2, steps, flex);
+                let keep = [x[i0], x[i1], x[i2], x[i3]];
+                let mut chosen = keep;
+                for &a in &abd {
+                    for &p in &prox {
+                        for &d in &dist {
+                            x[i0] = a;
+                            x[i1] = p;
+                            x[i2] = d;
+                            x[i3] = d;
+                            let iou = self.workspace.iou_of(&self.model, x.as_slice(), width_scale).unwrap_or(0.0);
+                            if iou > best {
+                                best = iou;
+                                chosen = [a, p, d, d];
+                            }
+                        }
+                    }
+                }
+                [x[i0], x[i1], x[i2], x[i3]] = chosen;
+            }
+        }
+        best
     }
 
     /// Restarts the tracker (and the smoothing window) at `belief` and runs the rough stage
@@ -582,6 +815,42 @@ impl Pipeline {
         tracker.reset(mean, cov).map_err(recovery)?;
         let (m, c) = (tracker.mean().clone(), tracker.cov());
         rough_pose(mask, features, &self.model, &m, &c, &self.config.observe.rough, &mut self.workspace)
+    }
+
+    /// `belief` with the tracker's shape kept ([`RecoveryConfig::keep_shape`]), if so set
+    /// and there is a tracker.
+    fn keep_shape(&self, belief: (DVector<f64>, DMatrix<f64>)) -> (DVector<f64>, DMatrix<f64>) {
+        let (Some(inflation), Some(tracker)) = (self.config.recovery.keep_shape, self.tracker.as_ref()) else {
+            return belief;
+        };
+        let (mut mean, mut cov) = belief;
+        let layout = self.model.layout();
+        let scale_of = |x: &DVector<f64>| layout.quaternion().map(|i| x[i] * x[i]).sum::<f64>();
+        let (s_old, s_new) = (scale_of(tracker.mean()), scale_of(&mean));
+        if !(s_old > 0.0 && s_new > 0.0) {
+            return (mean, cov);
+        }
+        let k = s_old / s_new;
+        let old = tracker.cov();
+        let shape: Vec<usize> = layout.shape().collect();
+        let prior_var: Vec<f64> = shape.iter().map(|&i| cov[(i, i)]).collect();
+        for &i in &shape {
+            mean[i] = tracker.mean()[i] * k;
+            for j in 0..layout.dim() {
+                cov[(i, j)] = 0.0;
+                cov[(j, i)] = 0.0;
+            }
+        }
+        // D (k² c P) D with D diagonal: each variance capped at the prior's, still PSD.
+        let f = k * k * inflation;
+        let d: Vec<f64> =
+            shape.iter().zip(&prior_var).map(|(&i, &pv)| (pv / (f * old[(i, i)])).min(1.0).sqrt()).collect();
+        for (a, &i) in shape.iter().enumerate() {
+            for (b, &j) in shape.iter().enumerate() {
+                cov[(i, j)] = f * old[(i, j)] * d[a] * d[b];
+            }
+        }
+        (mean, cov)
     }
 
     /// The first frame's prior spread ([`InitConfig`]'s stds, shape from the constraints'
@@ -644,9 +913,7 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
         }));
     }
     config.mask.validate()?;
-    config.observe.features.validate()?;
-    config.observe.rough.validate()?;
-    config.observe.assemble.validate()?;
+    config.observe.validate()?;
     if let Some(sc) = config.smoother {
         for (field, v) in [("smoother.lag", sc.lag), ("smoother.max_iterations", sc.max_iterations)] {
             if v == 0 {
@@ -655,6 +922,15 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
         }
     }
     let recovery = config.recovery;
+    if let Some(k) = recovery.keep_shape {
+        if !(k.is_finite() && k >= 1.0) {
+            return Err(VisionError::InvalidConfig {
+                field: "recovery.keep_shape",
+                value: k.to_string(),
+                reason: "must be finite and >= 1 (an inflation of the shape covariance)",
+            });
+        }
+    }
     for (field, v) in
         [("recovery.min_iou", recovery.min_iou), ("recovery.min_prediction_ratio", recovery.min_prediction_ratio)]
     {
@@ -692,4 +968,95 @@ pub fn track_pngs<P: AsRef<Path>>(
         None => Pipeline::new(model, constraints, config)?,
     };
     paths.into_iter().map(|p| pipeline.step_png(p.as_ref()).map(|r| r.estimate)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use handfit_core::sim::paper_hand_shape;
+
+    fn pipeline(config: PipelineConfig) -> (Pipeline, DVector<f64>) {
+        let model = HandModel::two_finger();
+        let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+        let layout = model.layout();
+        let mut pose = DVector::zeros(layout.dim());
+        pose[layout.tx()] = 160.0;
+        pose[layout.ty()] = 200.0;
+        pose[layout.q(0)] = 0.8f64.sqrt();
+        let shape = paper_hand_shape(35.0);
+        let (mut mean, mut cov) = RoughPrior::default().build(&model, &cons, pose.as_slice(), &shape).expect("prior");
+        // A learnt shape: the truth, narrowed well below the prior.
+        for (i, v) in layout.shape().zip(&shape) {
+            mean[i] = *v;
+            cov[(i, i)] *= 0.01;
+        }
+        let p = Pipeline::with_prior(model, cons, mean.clone(), cov, config).expect("pipeline");
+        (p, mean)
+    }
+
+    #[test]
+    fn a_restart_keeps_the_scale_free_shape_with_inflated_capped_variances() {
+        let config = PipelineConfig {
+            recovery: RecoveryConfig { keep_shape: Some(4.0), ..RecoveryConfig::default() },
+            ..PipelineConfig::default()
+        };
+        let (p, learnt) = pipeline(config);
+        let layout = p.model().layout();
+        // A restart belief at scale 0.5 (the tracker's is 0.8) with the prior's shape.
+        let mut state = learnt.clone();
+        state[layout.q(0)] = 0.5f64.sqrt();
+        let reset = p.belief_around(&state).expect("belief");
+        let (mean, cov) = p.keep_shape(reset.clone());
+        let tracker_cov = p.tracker().expect("tracker").cov();
+        for i in layout.shape() {
+            // s·r kept: 0.8 r_old = 0.5 r_new.
+            assert!((0.5 * mean[i] - 0.8 * learnt[i]).abs() < 1e-9, "entry {i}");
+            let k2 = (0.8f64 / 0.5).powi(2);
+            let want = (4.0 * k2 * tracker_cov[(i, i)]).min(reset.1[(i, i)]);
+            assert!((cov[(i, i)] - want).abs() <= 1e-9 * want, "entry {i}: {} vs {want}", cov[(i, i)]);
+            assert!(cov[(i, i)] <= reset.1[(i, i)] * (1.0 + 1e-12));
+            for j in layout.pose() {
+                assert_eq!(cov[(i, j)], 0.0);
+            }
+        }
+        assert!(cov.clone().cholesky().is_some(), "not positive definite");
+        // The pose part is the restart's.
+        for i in layout.pose() {
+            assert_eq!(mean[i], reset.0[i]);
+        }
+        // Without the setting the restart belief is returned as it is.
+        let (p, _) = pipeline(PipelineConfig::default());
+        assert_eq!(p.keep_shape(reset.clone()), reset);
+    }
+
+    #[test]
+    fn recovery_and_observe_settings_are_validated() {
+        let bad = [
+            PipelineConfig {
+                recovery: RecoveryConfig { keep_shape: Some(0.5), ..RecoveryConfig::default() },
+                ..PipelineConfig::default()
+            },
+            PipelineConfig {
+                observe: ObserveConfig { gate_probability: Some(1.0), ..ObserveConfig::default() },
+                ..PipelineConfig::default()
+            },
+            PipelineConfig {
+                observe: ObserveConfig { anchor_std_px: Some(-1.0), ..ObserveConfig::default() },
+                ..PipelineConfig::default()
+            },
+            PipelineConfig {
+                observe: ObserveConfig {
+                    guided: Some(GuidedConfig { stations: 2, ..GuidedConfig::default() }),
+                    ..ObserveConfig::default()
+                },
+                ..PipelineConfig::default()
+            },
+        ];
+        let model = HandModel::two_finger();
+        let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+        for config in bad {
+            let e = Pipeline::new(model.clone(), cons.clone(), config).expect_err("refused");
+            assert!(matches!(e, VisionError::InvalidConfig { .. }), "{e}");
+        }
+    }
 }

@@ -269,3 +269,30 @@ fn a_smoother_reports_the_window_belief_and_follows_skipped_frames() {
     let err = Pipeline::new(model.clone(), cons.clone(), bad).expect_err("smoother.lag");
     assert!(err.to_string().contains("smoother.lag"), "{err}");
 }
+
+#[test]
+fn the_anchor_fills_what_the_measurement_left_out_with_the_rough_match() {
+    let (model, cons, seq) = sequence();
+    let frame = seq.frame(30).expect("frame");
+    let (mean, cov) = prior(&model, &cons, &frame.truth);
+    let plain = ObserveConfig::default();
+    let (obs, _) = observe(&frame.mask, &model, &mean, &cov, &plain).expect("observe");
+    let anchored = ObserveConfig { anchor_std_px: Some(5.0), ..ObserveConfig::default() };
+    let (with, rough) = observe(&frame.mask, &model, &mean, &cov, &anchored).expect("observe");
+    let matched = handfit_core::measurement::project(&model, rough.best().state.as_slice()).expect("projection");
+    for f in 0..2 {
+        for j in 0..4 {
+            let measured = obs.joints.get(f).and_then(|js| js[j]);
+            let p = with.joints[f][j].expect("every joint present");
+            match measured {
+                Some(m) => assert_eq!(p, m, "a measured joint is kept as measured"),
+                None => {
+                    let a = matched.joints[f][j].expect("projected");
+                    assert_eq!((p.u, p.v, p.std), (a.u, a.v, Some(5.0)));
+                }
+            }
+        }
+    }
+    assert_eq!(with.axes, obs.axes);
+    assert_eq!(with.palm_lines, obs.palm_lines);
+}

@@ -261,6 +261,19 @@ impl ConstraintSet {
         (phi, self.iter().map(|c| c.lower).collect(), self.iter().map(|c| c.upper).collect())
     }
 
+    /// The bounds `(lo, hi)` that the single-term constraints put on state entry `i` (±∞
+    /// where none does).
+    pub fn entry_bounds(&self, i: usize) -> (f64, f64) {
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for c in self.iter().filter(|c| c.indices == [i]) {
+            let a = c.coefficients[0];
+            let (l, u) = if a > 0.0 { (c.lower / a, c.upper / a) } else { (c.upper / a, c.lower / a) };
+            lo = lo.max(l);
+            hi = hi.min(u);
+        }
+        (lo, hi)
+    }
+
     /// The largest violation `max(l − φᵀx, φᵀx − u, 0)` over the set, in the constraint's units.
     pub fn max_violation(&self, x: &[f64]) -> f64 {
         self.iter()
