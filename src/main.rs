@@ -2,7 +2,8 @@
 //! sequences, evaluate tracks against truth, plot estimates with their ±2σ bands.
 //!
 //! Exit status: 0 on success, 1 on a failure (the one-line message names the file and the
-//! cause), 2 on a usage error (clap's).
+//! cause), 2 on a usage error (clap's), 128 + the signal's number when SIGINT (130),
+//! SIGTERM (143) or SIGHUP (129) stopped a run (its partial outputs removed).
 
 mod cli;
 
@@ -61,7 +62,10 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", one_line(&e));
-            ExitCode::from(1)
+            match e.downcast_ref::<cli::interrupt::Interrupted>() {
+                Some(stop) => ExitCode::from(stop.exit_status()),
+                None => ExitCode::from(1),
+            }
         }
     }
 }

@@ -2,6 +2,7 @@
 
 pub mod eval;
 pub mod frames;
+pub mod interrupt;
 pub mod output;
 pub mod overlay;
 pub mod plot;

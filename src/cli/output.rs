@@ -1,9 +1,18 @@
-//! Output files that appear only when complete, and JSON Lines reading.
+//! Writing outputs without losing data, and JSON Lines reading.
 //!
-//! Every file the CLI writes goes to a temporary name in its destination folder and is
-//! renamed over the final name at the end ([`AtomicFile::commit`]); a run that fails
-//! part-way leaves nothing that pretends to be complete (the temporary is removed when
-//! the [`AtomicFile`] is dropped uncommitted).
+//! Where an output goes depends on what its path names ([`Destination::of`]):
+//! - a regular file or a new path: a temporary beside it, renamed over it when complete
+//!   ([`OutputFile::commit`]), so a run that fails or is interrupted part-way leaves nothing
+//!   that pretends to be complete (the temporary is removed when the [`OutputFile`] is
+//!   dropped uncommitted);
+//! - a symbolic link: the same, at the file the link points to (the link stays);
+//! - a character device or a FIFO: written straight into, as the bytes come (renaming
+//!   over them would replace the device node or the pipe by a regular file);
+//! - a folder, a block device or a socket: refused.
+//!
+//! Folders of outputs (overlays, synthetic sequences) are written into a temporary
+//! folder beside the target and moved into place at the end ([`StagedDir`]).
+//! [`refuse_inputs`] and [`refuse_input_folders`] keep an output off the run's inputs.
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter, Write};
@@ -12,38 +21,185 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, Context, Result};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
-use tempfile::NamedTempFile;
+use tempfile::{NamedTempFile, TempDir};
+
+use super::interrupt::{self, Registered};
 
 /// Unix permissions of a finished output file (rw-r--r--, as `File::create` under the usual umask).
 #[cfg(unix)]
 const FINISHED_FILE_MODE: u32 = 0o644;
 
-/// Where output goes: a file (atomic) or standard output.
+/// Unix permissions of a finished output folder (rwxr-xr-x, as `create_dir` under the usual umask).
+#[cfg(unix)]
+const FINISHED_DIR_MODE: u32 = 0o755;
+
+/// How many symbolic links are followed before giving up (Linux's own limit).
+const MAX_SYMLINK_HOPS: usize = 40;
+
+/// Where the bytes for an output path go.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Destination {
+    /// A regular file or a new path (symbolic links followed): written atomically here.
+    File(PathBuf),
+    /// A character device or a FIFO (symbolic links followed): written straight into.
+    Stream(PathBuf),
+}
+
+impl Destination {
+    /// Follows symbolic links from `path` and classifies what they end at.
+    ///
+    /// # Errors
+    /// A folder, a block device or a socket; a missing or non-folder parent of a new
+    /// path; a link cycle; a path that cannot be examined.
+    pub fn of(path: &Path) -> Result<Self> {
+        let mut p = path.to_path_buf();
+        for _ in 0..MAX_SYMLINK_HOPS {
+            let meta = match std::fs::symlink_metadata(&p) {
+                Ok(m) => m,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    check_parent(path, &p)?;
+                    return Ok(Destination::File(p));
+                }
+                Err(e) => return Err(anyhow!("{}: cannot examine: {e}", path.display())),
+            };
+            let ft = meta.file_type();
+            if ft.is_symlink() {
+                let target =
+                    std::fs::read_link(&p).map_err(|e| anyhow!("{}: cannot read link: {e}", path.display()))?;
+                p = match p.parent() {
+                    Some(dir) if target.is_relative() => dir.join(target),
+                    _ => target,
+                };
+                continue;
+            }
+            if ft.is_dir() {
+                return Err(anyhow!("{}: is a folder; give a file name for the output", path.display()));
+            }
+            if ft.is_file() {
+                return Ok(Destination::File(p));
+            }
+            return stream_or_refuse(path, p, &ft);
+        }
+        Err(anyhow!("{}: too many levels of symbolic links", path.display()))
+    }
+}
+
+/// A character device or FIFO is a stream; other special files are refused.
+#[cfg(unix)]
+fn stream_or_refuse(path: &Path, resolved: PathBuf, ft: &std::fs::FileType) -> Result<Destination> {
+    use std::os::unix::fs::FileTypeExt;
+    if ft.is_char_device() || ft.is_fifo() {
+        return Ok(Destination::Stream(resolved));
+    }
+    let what = if ft.is_block_device() { "a block device" } else { "a socket" };
+    Err(anyhow!("{}: is {what}; give a regular file, a character device or a FIFO", path.display()))
+}
+
+#[cfg(not(unix))]
+fn stream_or_refuse(path: &Path, _resolved: PathBuf, _ft: &std::fs::FileType) -> Result<Destination> {
+    Err(anyhow!("{}: not a regular file", path.display()))
+}
+
+/// The folder a file is created in: its parent, or `.`.
+fn parent_of(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// The folder of a new file `resolved` (reached from `given`) must exist.
+fn check_parent(given: &Path, resolved: &Path) -> Result<()> {
+    let dir = parent_of(resolved);
+    if !dir.is_dir() {
+        let what = if dir.exists() { "is not a folder" } else { "does not exist" };
+        return Err(anyhow!("{}: output folder {} {what}", given.display(), dir.display()));
+    }
+    Ok(())
+}
+
+/// True when `a` and `b` name the same existing file or folder (links and `..` resolved;
+/// on Unix by device and inode, so hard links count too).
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (std::fs::metadata(a), std::fs::metadata(b)) {
+            (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => false,
+        }
+    }
+}
+
+/// Refuses an output that would overwrite one of the run's inputs.
+///
+/// `flag` names the option in the message (`--out`).
+///
+/// # Errors
+/// `output` is (or links to) one of `inputs`.
+pub fn refuse_inputs<'a>(flag: &str, output: &Path, inputs: impl IntoIterator<Item = &'a Path>) -> Result<()> {
+    for input in inputs {
+        if same_file(output, input) {
+            let what = if input.is_dir() { "input folder" } else { "input" };
+            return Err(anyhow!(
+                "{flag} {}: is the {what} {}; refusing to overwrite it (nothing written)",
+                output.display(),
+                input.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Refuses an output folder that is the folder of an input file (its outputs, named
+/// as the inputs, would overwrite them).
+///
+/// # Errors
+/// `dir` is (or links to) the folder of one of `inputs`.
+pub fn refuse_input_folders<'a>(flag: &str, dir: &Path, inputs: impl IntoIterator<Item = &'a Path>) -> Result<()> {
+    for input in inputs {
+        let folder = parent_of(input);
+        if same_file(dir, &folder) {
+            return Err(anyhow!(
+                "{flag} {}: is the folder of the input {}; refusing to overwrite the inputs (nothing written)",
+                dir.display(),
+                input.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Where output goes: a file (see [`OutputFile`]) or standard output.
 pub enum Sink {
-    /// A file written under a temporary name and renamed by [`Sink::commit`].
-    File(AtomicFile),
+    /// A file, device or FIFO.
+    File(OutputFile),
     /// Standard output (`-`), buffered.
     Stdout(BufWriter<std::io::Stdout>),
 }
 
 impl Sink {
-    /// `-` is standard output; anything else a file created atomically.
+    /// `-` is standard output; anything else an [`OutputFile`].
     pub fn open(path: &Path) -> Result<Self> {
         if path.as_os_str() == "-" {
             Ok(Sink::Stdout(BufWriter::new(std::io::stdout())))
         } else {
-            Ok(Sink::File(AtomicFile::create(path)?))
+            Ok(Sink::File(OutputFile::create(path)?))
         }
     }
     /// Writes one JSON value and a newline.
     pub fn write_json_line<T: Serialize>(&mut self, value: &T) -> Result<()> {
-        let w: &mut dyn Write = match self {
-            Sink::File(f) => &mut f.writer,
-            Sink::Stdout(s) => s,
-        };
-        serde_json::to_writer(&mut *w, value)?;
-        w.write_all(b"\n")?;
-        Ok(())
+        match self {
+            Sink::File(f) => f.write_json_line(value),
+            Sink::Stdout(s) => write_json_line(s, value).context("standard output"),
+        }
     }
     /// Finishes the output: flushes, and renames a file to its final name.
     pub fn commit(self) -> Result<()> {
@@ -61,55 +217,100 @@ impl Sink {
     }
 }
 
-/// A file written under a temporary name in its destination folder.
-pub struct AtomicFile {
-    path: PathBuf,
-    writer: BufWriter<NamedTempFile>,
+fn write_json_line<T: Serialize>(w: &mut impl Write, value: &T) -> Result<()> {
+    serde_json::to_writer(&mut *w, value)?;
+    w.write_all(b"\n")?;
+    Ok(())
 }
 
-impl AtomicFile {
-    /// Creates the temporary beside `path` (the folder must exist and be writable).
+/// How an [`OutputFile`] writes.
+enum Writer {
+    /// Into a temporary beside `target`, renamed over it by `commit`.
+    Atomic { target: PathBuf, writer: BufWriter<NamedTempFile>, _listed: Registered },
+    /// Straight into a device or FIFO.
+    Stream(BufWriter<File>),
+}
+
+/// An output file: atomic for regular files and new paths, streamed into devices and
+/// FIFOs (see the module docs).
+pub struct OutputFile {
+    /// The path as given, for messages.
+    path: PathBuf,
+    writer: Writer,
+}
+
+impl OutputFile {
+    /// Opens the output at `path` (a new file's folder must exist and be writable).
+    ///
+    /// A FIFO is opened here, so this waits until the FIFO has a reader.
+    ///
+    /// # Errors
+    /// [`Destination::of`]'s, and any failure to create the temporary or open the stream.
     pub fn create(path: &Path) -> Result<Self> {
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
+        let writer = match Destination::of(path)? {
+            Destination::File(target) => {
+                let dir = parent_of(&target);
+                let name = target.file_name().ok_or_else(|| anyhow!("{}: not a file name", path.display()))?;
+                let tmp = tempfile::Builder::new()
+                    .prefix(&format!(".{}.", name.to_string_lossy()))
+                    .suffix(".partial")
+                    .tempfile_in(&dir)
+                    .map_err(|e| anyhow!("{}: cannot write in {}: {e}", path.display(), dir.display()))?;
+                let listed = Registered::new(tmp.path());
+                Writer::Atomic { target, writer: BufWriter::new(tmp), _listed: listed }
+            }
+            Destination::Stream(target) => {
+                let file = std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(&target)
+                    .map_err(|e| anyhow!("{}: cannot open for writing: {e}", path.display()))?;
+                Writer::Stream(BufWriter::new(file))
+            }
         };
-        if !dir.is_dir() {
-            return Err(anyhow!("{}: output folder {} does not exist", path.display(), dir.display()));
-        }
-        let name = path.file_name().ok_or_else(|| anyhow!("{}: not a file name", path.display()))?;
-        let tmp = tempfile::Builder::new()
-            .prefix(&format!(".{}.", name.to_string_lossy()))
-            .suffix(".partial")
-            .tempfile_in(&dir)
-            .map_err(|e| anyhow!("{}: cannot write in {}: {e}", path.display(), dir.display()))?;
-        Ok(AtomicFile { path: path.to_path_buf(), writer: BufWriter::new(tmp) })
+        Ok(OutputFile { path: path.to_path_buf(), writer })
     }
     /// The writer.
-    pub fn writer(&mut self) -> &mut BufWriter<NamedTempFile> {
-        &mut self.writer
+    pub fn writer(&mut self) -> &mut dyn Write {
+        match &mut self.writer {
+            Writer::Atomic { writer, .. } => writer,
+            Writer::Stream(w) => w,
+        }
     }
-    /// Flushes and renames the temporary to the final name.
+    /// Writes one JSON value and a newline.
+    pub fn write_json_line<T: Serialize>(&mut self, value: &T) -> Result<()> {
+        let path = self.path.display().to_string();
+        write_json_line(&mut self.writer(), value).context(path)
+    }
+    /// Finishes the output: flushes a stream; flushes, syncs and renames a temporary to
+    /// its final name unless a signal arrived (then [`interrupt::Interrupted`] and the
+    /// temporary is removed).
     pub fn commit(self) -> Result<()> {
         let path = self.path;
-        let tmp = self.writer.into_inner().map_err(|e| anyhow!("{}: {}", path.display(), e.error()))?;
-        tmp.as_file().sync_all().with_context(|| path.display().to_string())?;
-        // Temporaries are created owner-only; the finished file gets ordinary permissions.
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            tmp.as_file()
-                .set_permissions(std::fs::Permissions::from_mode(FINISHED_FILE_MODE))
-                .with_context(|| path.display().to_string())?;
+        match self.writer {
+            Writer::Stream(mut w) => w.flush().with_context(|| path.display().to_string()),
+            Writer::Atomic { target, writer, _listed } => {
+                let tmp = writer.into_inner().map_err(|e| anyhow!("{}: {}", path.display(), e.error()))?;
+                tmp.as_file().sync_all().with_context(|| path.display().to_string())?;
+                // Temporaries are created owner-only; the finished file gets ordinary permissions.
+                #[cfg(unix)]
+                {
+                    use std::os::unix::fs::PermissionsExt;
+                    tmp.as_file()
+                        .set_permissions(std::fs::Permissions::from_mode(FINISHED_FILE_MODE))
+                        .with_context(|| path.display().to_string())?;
+                }
+                interrupt::check()?;
+                tmp.persist(&target)
+                    .map_err(|e| anyhow!("{}: cannot rename into place: {}", path.display(), e.error))?;
+                Ok(())
+            }
         }
-        tmp.persist(&path).map_err(|e| anyhow!("{}: cannot rename into place: {}", path.display(), e.error))?;
-        Ok(())
     }
 }
 
-/// Writes `bytes` to `path` atomically.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut f = AtomicFile::create(path)?;
+/// Writes `bytes` to `path` as an [`OutputFile`].
+pub fn write_output(path: &Path, bytes: &[u8]) -> Result<()> {
+    let mut f = OutputFile::create(path)?;
     f.writer().write_all(bytes).with_context(|| path.display().to_string())?;
     f.commit()
 }
@@ -123,6 +324,120 @@ pub fn ensure_dir(dir: &Path) -> Result<()> {
         .map_err(|e| anyhow!("{}: folder is not writable: {e}", dir.display()))?;
     drop(probe);
     Ok(())
+}
+
+/// A folder of outputs written into a temporary folder beside it (`.NAME.XXXXXX.partial`)
+/// and moved into place by [`StagedDir::commit`]; dropped uncommitted (an error, a
+/// signal), the temporary folder is removed, and so are the target's parent folders
+/// that [`StagedDir::create`] made.
+pub struct StagedDir {
+    target: PathBuf,
+    staging: Option<TempDir>,
+    /// Folders created for the target's parent, deepest first.
+    created: Vec<PathBuf>,
+    _listed: Registered,
+}
+
+impl StagedDir {
+    /// Prepares the staging folder for `target` (an existing folder, a link to one, or a
+    /// new path whose missing parents are created).
+    ///
+    /// # Errors
+    /// `target` exists and is not a folder; its parent cannot be created or written.
+    pub fn create(target: &Path) -> Result<Self> {
+        if target.exists() && !target.is_dir() {
+            return Err(anyhow!("{}: exists and is not a folder", target.display()));
+        }
+        // An existing target (`.`, a link) is staged beside the folder it really is.
+        let real = std::fs::canonicalize(target).unwrap_or_else(|_| target.to_path_buf());
+        let parent = parent_of(&real);
+        let mut created = Vec::new();
+        let mut missing = parent.as_path();
+        while !missing.exists() {
+            created.push(missing.to_path_buf());
+            match missing.parent() {
+                Some(up) if !up.as_os_str().is_empty() => missing = up,
+                _ => break,
+            }
+        }
+        std::fs::create_dir_all(&parent)
+            .map_err(|e| anyhow!("{}: cannot create folder {}: {e}", target.display(), parent.display()))?;
+        let name = real.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        let staging = tempfile::Builder::new()
+            .prefix(&format!(".{name}."))
+            .suffix(".partial")
+            .tempdir_in(&parent)
+            .map_err(|e| anyhow!("{}: folder {} is not writable: {e}", target.display(), parent.display()))?;
+        let listed = Registered::new(staging.path());
+        Ok(StagedDir { target: target.to_path_buf(), staging: Some(staging), created, _listed: listed })
+    }
+    /// The final folder.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+    /// Where the file `name` is written until the commit.
+    pub fn staged(&self, name: &Path) -> PathBuf {
+        match &self.staging {
+            Some(s) => s.path().join(name),
+            None => self.target.join(name),
+        }
+    }
+    /// Writes the file `name` into the staging folder.
+    pub fn write(&self, name: &Path, bytes: &[u8]) -> Result<()> {
+        let path = self.staged(name);
+        std::fs::write(&path, bytes).map_err(|e| anyhow!("{}: cannot write: {e}", self.target.join(name).display()))
+    }
+    /// Moves the staged files into place, unless a signal arrived: a new target is the
+    /// staging folder renamed; into an existing one each file goes as an [`OutputFile`]
+    /// (atomically, through links, into FIFOs).
+    ///
+    /// # Errors
+    /// [`interrupt::Interrupted`]; a file that cannot be moved (those already moved stay).
+    pub fn commit(mut self) -> Result<()> {
+        interrupt::check()?;
+        let Some(staging) = self.staging.take() else { return Ok(()) };
+        let staging = staging.keep();
+        let result = self.move_into_place(&staging);
+        if staging.exists() {
+            let _ = std::fs::remove_dir_all(&staging);
+        }
+        if result.is_ok() {
+            self.created.clear();
+        }
+        result
+    }
+    fn move_into_place(&self, staging: &Path) -> Result<()> {
+        if std::fs::symlink_metadata(&self.target).is_err() {
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                std::fs::set_permissions(staging, std::fs::Permissions::from_mode(FINISHED_DIR_MODE))
+                    .with_context(|| self.target.display().to_string())?;
+            }
+            return std::fs::rename(staging, &self.target)
+                .map_err(|e| anyhow!("{}: cannot rename into place: {e}", self.target.display()));
+        }
+        let mut names: Vec<PathBuf> = std::fs::read_dir(staging)
+            .and_then(|entries| entries.map(|e| e.map(|e| PathBuf::from(e.file_name()))).collect())
+            .map_err(|e| anyhow!("{}: cannot read {}: {e}", self.target.display(), staging.display()))?;
+        names.sort();
+        for name in names {
+            let from = staging.join(&name);
+            let bytes = std::fs::read(&from).map_err(|e| anyhow!("{}: cannot read: {e}", from.display()))?;
+            write_output(&self.target.join(&name), &bytes)?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        drop(self.staging.take());
+        for dir in &self.created {
+            // Only empty folders go; one that something else filled meanwhile stays.
+            let _ = std::fs::remove_dir(dir);
+        }
+    }
 }
 
 /// Reads a JSON Lines file: one `T` per non-blank line; errors name the file and line.
@@ -141,4 +456,87 @@ pub fn read_json_lines<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
         return Err(anyhow!("{}: no records", path.display()));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn destinations_follow_links_and_refuse_folders() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("a.jsonl");
+        std::fs::write(&file, b"x").unwrap();
+        assert_eq!(Destination::of(&file).unwrap(), Destination::File(file.clone()));
+        let new = dir.path().join("new.jsonl");
+        assert_eq!(Destination::of(&new).unwrap(), Destination::File(new));
+        assert!(Destination::of(dir.path()).unwrap_err().to_string().contains("is a folder"));
+        let orphan = dir.path().join("missing").join("x.jsonl");
+        assert!(Destination::of(&orphan).unwrap_err().to_string().contains("does not exist"));
+        #[cfg(unix)]
+        {
+            let link = dir.path().join("link.jsonl");
+            std::os::unix::fs::symlink("a.jsonl", &link).unwrap();
+            assert_eq!(Destination::of(&link).unwrap(), Destination::File(dir.path().join("a.jsonl")));
+            let cycle = dir.path().join("cycle");
+            std::os::unix::fs::symlink("cycle", &cycle).unwrap();
+            assert!(Destination::of(&cycle).unwrap_err().to_string().contains("symbolic links"));
+        }
+    }
+
+    #[test]
+    fn output_file_appears_only_on_commit_and_keeps_a_link() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("t.jsonl");
+        std::fs::write(&target, b"old\n").unwrap();
+        let link = dir.path().join("link.jsonl");
+        #[cfg(unix)]
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        #[cfg(not(unix))]
+        std::fs::copy(&target, &link).unwrap();
+        let mut f = OutputFile::create(&link).unwrap();
+        f.writer().write_all(b"new\n").unwrap();
+        assert_eq!(std::fs::read(&link).unwrap(), b"old\n", "nothing replaced before the commit");
+        f.commit().unwrap();
+        assert_eq!(std::fs::read(&link).unwrap(), b"new\n");
+        #[cfg(unix)]
+        assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link stays a link");
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left.len(), 2, "no temporary left: {left:?}");
+    }
+
+    #[test]
+    fn staged_dir_dropped_uncommitted_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("deep").join("er").join("overlays");
+        let staged = StagedDir::create(&target).unwrap();
+        staged.write(Path::new("a.png"), b"png").unwrap();
+        drop(staged);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "created parents removed too");
+        let staged = StagedDir::create(&target).unwrap();
+        staged.write(Path::new("a.png"), b"png").unwrap();
+        staged.commit().unwrap();
+        assert_eq!(std::fs::read(target.join("a.png")).unwrap(), b"png");
+        // Into the existing folder: files replaced one by one, others kept.
+        std::fs::write(target.join("keep.txt"), b"k").unwrap();
+        let staged = StagedDir::create(&target).unwrap();
+        staged.write(Path::new("a.png"), b"png2").unwrap();
+        staged.commit().unwrap();
+        assert_eq!(std::fs::read(target.join("a.png")).unwrap(), b"png2");
+        assert!(target.join("keep.txt").is_file());
+        assert_eq!(std::fs::read_dir(target.parent().unwrap()).unwrap().count(), 1, "no staging folder left");
+    }
+
+    #[test]
+    fn inputs_are_refused_as_outputs_by_identity() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("in.png");
+        std::fs::write(&input, b"x").unwrap();
+        let dotted = dir.path().join("sub").join("..").join("in.png");
+        std::fs::create_dir(dir.path().join("sub")).unwrap();
+        assert!(refuse_inputs("--out", &dotted, [input.as_path()]).is_err());
+        assert!(refuse_inputs("--out", &dir.path().join("other.png"), [input.as_path()]).is_ok());
+        assert!(refuse_input_folders("--overlay", &dir.path().join("sub").join(".."), [input.as_path()]).is_err());
+        assert!(refuse_input_folders("--overlay", &dir.path().join("sub"), [input.as_path()]).is_ok());
+    }
 }

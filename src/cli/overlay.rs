@@ -1,7 +1,5 @@
 //! Overlay images: a frame's silhouette with the estimated model drawn over it.
 
-use std::path::Path;
-
 use anyhow::{Context, Result};
 use handfit::core::geometry::HandGeometry;
 use handfit::core::model::HandModel;
@@ -10,7 +8,6 @@ use image::{Rgb, RgbImage};
 use imageproc::drawing::{draw_filled_circle_mut, draw_hollow_circle_mut, draw_line_segment_mut};
 use nalgebra::Vector2;
 
-use super::output::write_atomic;
 use super::record::ObservedRecord;
 
 /// Colour of the silhouette (foreground) and background.
@@ -53,18 +50,17 @@ fn draw_hand(img: &mut RgbImage, g: &HandGeometry, link: Rgb<u8>, joint: Option<
     }
 }
 
-/// Draws the overlay of one frame and writes it to `out` (PNG).
+/// Draws the overlay of one frame and encodes it as a PNG.
 ///
 /// `best` is the reported estimate, `others` the other hypotheses' means.
-pub fn write_overlay(
-    out: &Path,
+pub fn overlay_png(
     mask: Option<&Mask>,
     size: (u32, u32),
     model: &HandModel,
     best: &[f64],
     others: &[&[f64]],
     observed: &ObservedRecord,
-) -> Result<()> {
+) -> Result<Vec<u8>> {
     let (w, h) = size;
     let mut img = RgbImage::from_pixel(w, h, BACKGROUND);
     if let Some(m) = mask {
@@ -105,7 +101,6 @@ pub fn write_overlay(
         draw_hollow_circle_mut(&mut img, (p[0] as i32, p[1] as i32), 4, OBSERVED);
     }
     let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .with_context(|| format!("{}: encoding PNG", out.display()))?;
-    write_atomic(out, &png)
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).context("encoding PNG")?;
+    Ok(png)
 }

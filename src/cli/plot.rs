@@ -7,7 +7,8 @@ use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use plotters::prelude::*;
 
-use super::output::{read_json_lines, write_atomic};
+use super::interrupt;
+use super::output::{read_json_lines, refuse_inputs, write_output, Destination};
 use super::record::{TrackRecord, TruthRecord};
 
 /// Fonts tried, in order, for the plot's labels; without any the plot has no text.
@@ -43,7 +44,9 @@ pub struct PlotArgs {
     /// The truth (JSON Lines from `handfit synth`), drawn as a dashed line.
     #[arg(long)]
     pub truth: Option<PathBuf>,
-    /// Output PNG.
+    /// Output PNG: written under a temporary name and renamed when complete (through a
+    /// symbolic link to its target; a character device or FIFO is written straight into).
+    /// It may not be the track or the truth.
     #[arg(long, default_value = "plot.png")]
     pub out: PathBuf,
 }
@@ -193,11 +196,14 @@ fn render(panels: &[Series], out: &Path) -> Result<()> {
     let mut png = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .with_context(|| format!("{}: encoding PNG", out.display()))?;
-    write_atomic(out, &png)
+    write_output(out, &png)
 }
 
 /// Runs `handfit plot`.
 pub fn run(args: &PlotArgs) -> Result<()> {
+    interrupt::install()?;
+    Destination::of(&args.out)?;
+    refuse_inputs("--out", &args.out, std::iter::once(args.track.as_path()).chain(args.truth.as_deref()))?;
     let track: Vec<TrackRecord> = read_json_lines(&args.track)?;
     let truth: Option<Vec<TruthRecord>> = args.truth.as_deref().map(read_json_lines).transpose()?;
     let panels = args.params.iter().map(|p| series(&track, truth.as_deref(), p)).collect::<Result<Vec<_>>>()?;

@@ -1,6 +1,7 @@
 //! `handfit synth`: a rendered synthetic sequence with its truth.
 
-use std::path::PathBuf;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Result};
 use clap::Args;
@@ -15,7 +16,8 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
-use super::output::{ensure_dir, write_atomic, AtomicFile};
+use super::interrupt;
+use super::output::{refuse_inputs, StagedDir};
 use super::record::{Named, ProjectedRecord, TruthRecord};
 use super::setup::{fallback_shape, load_constraints, load_model};
 
@@ -34,6 +36,9 @@ const BLOB_RADIUS: (f64, f64) = (1.5, 4.0);
 /// then optional degradations. Writes DIR/frame_0000.png … and DIR/truth.jsonl (one
 /// record per frame: the true state by name, the true scale s, the true scale-free
 /// lengths s·r, the projected wrist and fingertips) and DIR/README.md (the command).
+/// The files are written into a temporary folder beside DIR (.DIR.XXXXXX.partial) and
+/// moved into place when all are done: a failed or interrupted run (SIGINT, SIGTERM)
+/// leaves DIR as it was.
 ///
 /// Example:
 ///   handfit synth --model two-finger --frames 40 --out seq --seed 3 --noise 0.002 --gray-noise 12 --blobs 3
@@ -150,8 +155,24 @@ fn degrade(mask: &Mask, args: &SynthArgs, rng: &mut StdRng) -> GrayImage {
     img
 }
 
+/// The file name of frame `frame`.
+fn frame_name(frame: usize) -> String {
+    format!("frame_{frame:04}.png")
+}
+
+/// True for the name of a file `handfit synth` writes with `frames` frames.
+fn is_output_name(name: &str, frames: usize) -> bool {
+    let frame = name
+        .strip_prefix("frame_")
+        .and_then(|n| n.strip_suffix(".png"))
+        .and_then(|n| n.parse::<usize>().ok())
+        .is_some_and(|n| n < frames && frame_name(n) == name);
+    frame || name == "truth.jsonl" || name == "README.md"
+}
+
 /// Runs `handfit synth`.
 pub fn run(args: &SynthArgs) -> Result<()> {
+    interrupt::install()?;
     if args.frames == 0 {
         return Err(anyhow!("--frames must be at least 1"));
     }
@@ -177,19 +198,33 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     config.motion.scale = scale;
     config.motion.scale_amplitude = if args.fixed_scale { 0.0 } else { args.scale_amplitude };
     let sim = Simulator::new(&model, &cons, &shape, config).map_err(|e| anyhow!("simulator: {e}"))?;
-    ensure_dir(&args.out)?;
+    let inputs: Vec<&Path> =
+        args.constraints.iter().map(PathBuf::as_path).chain(std::iter::once(Path::new(&args.model))).collect();
+    // Only what is already in the folder can be an input: check the entries it would replace.
+    if let Ok(entries) = std::fs::read_dir(&args.out) {
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if is_output_name(&name, args.frames) {
+                refuse_inputs("--out", &entry.path(), inputs.iter().copied())?;
+            }
+        }
+    }
+    let out = StagedDir::create(&args.out)?;
     let mut rng = StdRng::seed_from_u64(args.seed ^ 0x005e_ed0f_de9a_da7e);
     let render = if args.no_forearm { RenderConfig::default() } else { RenderConfig::with_forearm() };
-    let mut truth = AtomicFile::create(&args.out.join("truth.jsonl"))?;
+    let truth_path = out.staged(Path::new("truth.jsonl"));
+    let truth_error = |e: std::io::Error| anyhow!("{}: {e}", args.out.join("truth.jsonl").display());
+    let mut truth = BufWriter::new(std::fs::File::create(&truth_path).map_err(truth_error)?);
     for frame in 0..args.frames {
+        interrupt::check()?;
         let x: DVector<f64> = sim.truth_at(frame);
         let mask = render_silhouette_with(&model, x.as_slice(), w, h, &render)
             .map_err(|e| anyhow!("frame {frame}: rendering: {e}"))?;
         let img = degrade(&mask, args, &mut rng);
-        let file = format!("frame_{frame:04}.png");
+        let file = frame_name(frame);
         let mut png = Vec::new();
         img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
-        write_atomic(&args.out.join(&file), &png)?;
+        out.write(Path::new(&file), &png)?;
         let g = HandGeometry::from_state(&model, x.as_slice()).map_err(|e| anyhow!("frame {frame}: {e}"))?;
         let s = g.scale;
         let rec = TruthRecord {
@@ -203,10 +238,10 @@ pub fn run(args: &SynthArgs) -> Result<()> {
                 tips: g.joints.iter().map(|js| [js[3].x, js[3].y]).collect(),
             },
         };
-        serde_json::to_writer(&mut *truth.writer(), &rec)?;
-        std::io::Write::write_all(truth.writer(), b"\n")?;
+        serde_json::to_writer(&mut truth, &rec)?;
+        truth.write_all(b"\n").map_err(truth_error)?;
     }
-    truth.commit()?;
+    truth.into_inner().map_err(|e| truth_error(e.into_error()))?;
     let command: Vec<String> = std::iter::once("handfit".to_string()).chain(std::env::args().skip(1)).collect();
     let readme = format!(
         "Synthetic {} sequence, {} frames of {w}x{h}, made by `handfit synth` (seed {}):\n\n    {}\n",
@@ -215,7 +250,8 @@ pub fn run(args: &SynthArgs) -> Result<()> {
         args.seed,
         command.join(" ")
     );
-    write_atomic(&args.out.join("README.md"), readme.as_bytes())?;
+    out.write(Path::new("README.md"), readme.as_bytes())?;
+    out.commit()?;
     eprintln!("synth: {} frames and truth.jsonl written to {} (scale {scale:.4})", args.frames, args.out.display());
     Ok(())
 }

@@ -15,8 +15,9 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::{DMatrix, DVector};
 
 use super::frames::{check_frames, collect_frames};
-use super::output::{ensure_dir, Sink};
-use super::overlay::write_overlay;
+use super::interrupt;
+use super::output::{ensure_dir, refuse_input_folders, refuse_inputs, Sink, StagedDir};
+use super::overlay::overlay_png;
 use super::record::TrackRecord;
 use super::setup::{apply_init, fallback_shape, load_constraints, load_model};
 use super::stage::{FrameStage, StageOutput};
@@ -34,8 +35,13 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 /// prediction recorded with "no_hand": true, and tracking goes on.
 ///
 /// Output: JSON Lines, one record per frame (see the README for the fields), to --out
-/// (default handfit-out/<folder name>/track.jsonl; `-` = standard output). The file
-/// appears only when the run is complete. A summary (frames, fps, final shape ±2σ)
+/// (default handfit-out/<folder name>/track.jsonl; `-` = standard output). A file
+/// appears only when the run is complete (written under a temporary name beside it,
+/// renamed at the end; through a symbolic link to its target); a character device or a
+/// FIFO is written straight into, record by record. An output that is one of the inputs
+/// (or an overlay folder that holds them) is refused before anything is written.
+/// SIGINT or SIGTERM stops the run after the current frame, removes the temporaries and
+/// exits with 130 or 143. A summary (frames, fps, final shape ±2σ)
 /// goes to standard error, with a progress bar when that is a terminal.
 ///
 /// Initial belief (default): made by the vision pipeline from the first frame with a
@@ -73,6 +79,9 @@ pub struct TrackArgs {
     pub out: Option<PathBuf>,
     /// Write an overlay PNG per frame into this folder: the silhouette, the estimate
     /// (links blue, joints red), other hypotheses (orange), observed axes and points (green).
+    /// They are written into a temporary folder beside it (.DIR.XXXXXX.partial) and moved
+    /// into place when the run is complete; a failed or interrupted run removes them and
+    /// leaves the folder as it was. It may not be the folder of the input frames.
     #[arg(long, value_name = "DIR")]
     pub overlay: Option<PathBuf>,
     /// Maximum number of depth hypotheses (1 disables them).
@@ -167,6 +176,7 @@ fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out: &st
 
 /// Runs `handfit track`.
 pub fn run(args: &TrackArgs) -> Result<()> {
+    interrupt::install()?;
     let frames = collect_frames(&args.inputs)?;
     let size = check_frames(&frames)?;
     let model = load_model(&args.model)?;
@@ -176,20 +186,33 @@ pub fn run(args: &TrackArgs) -> Result<()> {
             return Err(anyhow!("--fixed-scale {s}: must be positive"));
         }
     }
+    let inputs: Vec<&Path> = args
+        .inputs
+        .iter()
+        .chain(&frames)
+        .chain(&args.init)
+        .chain(&args.constraints)
+        .map(PathBuf::as_path)
+        .chain(std::iter::once(Path::new(&args.model)))
+        .collect();
     let out_path = match &args.out {
         Some(p) => p.clone(),
-        None => {
-            let p = default_out(&args.inputs);
-            if let Some(dir) = p.parent() {
-                ensure_dir(dir)?;
-            }
-            p
-        }
+        None => default_out(&args.inputs),
     };
+    if out_path.as_os_str() != "-" {
+        refuse_inputs("--out", &out_path, inputs.iter().copied())?;
+    }
     if let Some(dir) = &args.overlay {
-        ensure_dir(dir)?;
+        refuse_inputs("--overlay", dir, inputs.iter().copied())?;
+        refuse_input_folders("--overlay", dir, frames.iter().map(PathBuf::as_path))?;
+    }
+    if args.out.is_none() {
+        if let Some(dir) = out_path.parent() {
+            ensure_dir(dir)?;
+        }
     }
     let mut sink = Sink::open(&out_path)?;
+    let overlays = args.overlay.as_deref().map(StagedDir::create).transpose()?;
     let config = TrackerConfig {
         fixed_scale: args.fixed_scale,
         max_hypotheses: args.max_hypotheses,
@@ -220,6 +243,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     let mut last = None;
     let mut no_hand_count = 0;
     for (i, path) in frames.iter().enumerate() {
+        interrupt::check()?;
         let StageOutput { estimate: est, observation: obs, no_hand, no_hand_reason, reinitialised, timing } =
             stage.process(path)?;
         if let Some(reason) = no_hand_reason {
@@ -230,11 +254,13 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         }
         no_hand_count += usize::from(no_hand);
         let rec = TrackRecord::new(i, path.display().to_string(), &est, &obs, no_hand, reinitialised, timing);
-        if let Some(dir) = &args.overlay {
+        if let Some(dir) = &overlays {
             let others: Vec<&[f64]> = est.hypotheses.iter().skip(1).map(|h| h.mean.as_slice()).collect();
             let name = path.file_name().map(PathBuf::from).unwrap_or_else(|| format!("frame_{i:04}.png").into());
             let mask = stage.silhouette(path);
-            write_overlay(&dir.join(name), mask.as_ref(), size, &model, est.mean.as_slice(), &others, &rec.observed)?;
+            let png = overlay_png(mask.as_ref(), size, &model, est.mean.as_slice(), &others, &rec.observed)
+                .map_err(|e| anyhow!("{}: {e}", dir.target().join(&name).display()))?;
+            dir.write(&name, &png)?;
         }
         sink.write_json_line(&rec)?;
         bar.inc(1);
@@ -242,6 +268,9 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let out = sink.describe();
+    if let Some(dir) = overlays {
+        dir.commit()?;
+    }
     sink.commit()?;
     let est = last.ok_or_else(|| anyhow!("no frames"))?;
     eprintln!("{}", summary(&est, frames.len(), no_hand_count, started.elapsed().as_secs_f64(), &out));

@@ -481,3 +481,345 @@ fn track_with_a_smoother_reports_its_bands() {
     let o = go(&["--smooth", "0"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+// ---- Outputs and data loss: special files, outputs onto inputs, interrupted runs. ----
+
+/// Every entry of `dir` whose name ends in `.partial` (temporary files and folders).
+fn partials(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".partial"))
+        .collect()
+}
+
+/// Makes a FIFO at `path` with `mkfifo`.
+fn mkfifo(path: &Path) {
+    let o = Command::new("mkfifo").arg(path).output().expect("mkfifo runs");
+    assert!(o.status.success(), "mkfifo: {}", stderr(&o));
+}
+
+/// A reader of a FIFO (`cat`) whose bytes are collected once the writer is done.
+struct FifoReader(std::process::Child);
+
+impl FifoReader {
+    fn start(fifo: &Path) -> Self {
+        let child = Command::new("cat").arg(fifo).stdout(std::process::Stdio::piped()).spawn().expect("cat runs");
+        FifoReader(child)
+    }
+    /// The bytes read; a reader still waiting 10 s after the writer ended (the FIFO was
+    /// replaced and never opened) is killed and has read nothing.
+    fn finish(mut self) -> Vec<u8> {
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while self.0.try_wait().unwrap().is_none() && std::time::Instant::now() < deadline {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        self.0.wait_with_output().unwrap().stdout
+    }
+}
+
+#[cfg(unix)]
+fn is_fifo(p: &Path) -> bool {
+    use std::os::unix::fs::FileTypeExt;
+    std::fs::symlink_metadata(p).is_ok_and(|m| m.file_type().is_fifo())
+}
+
+#[cfg(unix)]
+fn is_char_device(p: &Path) -> bool {
+    use std::os::unix::fs::FileTypeExt;
+    std::fs::symlink_metadata(p).is_ok_and(|m| m.file_type().is_char_device())
+}
+
+/// A character device node `major:minor` at `path` (`mknod`), or `None` with a message
+/// when this machine does not allow one (no permission, or a `nodev` file system).
+#[cfg(unix)]
+fn mknod(path: &Path, major: u32, minor: u32) -> Option<()> {
+    let o = Command::new("mknod").arg(path).args(["c", &major.to_string(), &minor.to_string()]).output().ok()?;
+    if !o.status.success() {
+        eprintln!("skipping the device-node part: mknod {} failed: {}", path.display(), stderr(&o).trim());
+        return None;
+    }
+    if let Err(e) = std::fs::OpenOptions::new().write(true).open(path) {
+        eprintln!("skipping the device-node part: {} cannot be opened: {e}", path.display());
+        return None;
+    }
+    Some(())
+}
+
+#[cfg(unix)]
+#[test]
+fn track_writes_into_fifos_and_devices_and_through_links() {
+    let seq = copy_frames("two_finger", 4);
+    let dir = tempfile::tempdir().unwrap();
+    // A FIFO: its reader gets every record, and it stays a FIFO.
+    let fifo = dir.path().join("records.fifo");
+    mkfifo(&fifo);
+    let reader = FifoReader::start(&fifo);
+    let o = run(&["track", seq.path().to_str().unwrap(), "--out", fifo.to_str().unwrap()]);
+    let got = reader.finish();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines: Vec<Value> = String::from_utf8_lossy(&got).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 4, "the FIFO's reader gets every record");
+    assert!(is_fifo(&fifo), "the FIFO is still a FIFO");
+    // A symbolic link: the target gets the records, the link stays a link.
+    let target = dir.path().join("target.jsonl");
+    let link = dir.path().join("link.jsonl");
+    std::os::unix::fs::symlink("target.jsonl", &link).unwrap();
+    let o = run(&["track", seq.path().to_str().unwrap(), "--out", link.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link is kept");
+    assert_eq!(read_jsonl(&target).len(), 4, "the link's target holds the records");
+    assert!(partials(dir.path()).is_empty());
+    // Device nodes made here (never the system's own): a null device takes the records
+    // and stays a device; a full device fails the run and stays a device.
+    let null = dir.path().join("null");
+    if mknod(&null, 1, 3).is_some() {
+        let o = run(&["track", seq.path().to_str().unwrap(), "--out", null.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(is_char_device(&null), "the null device is still a character device");
+        let full = dir.path().join("full");
+        if mknod(&full, 1, 7).is_some() {
+            let o = run(&["track", seq.path().to_str().unwrap(), "--out", full.to_str().unwrap()]);
+            assert_failure(&o, &[full.to_str().unwrap()]);
+            assert!(is_char_device(&full), "the full device is still a character device");
+        }
+    }
+    assert!(partials(dir.path()).is_empty());
+}
+
+#[cfg(unix)]
+#[test]
+fn plot_and_synth_write_into_fifos() {
+    let dir = tempfile::tempdir().unwrap();
+    // plot --out FIFO: the reader gets the whole PNG.
+    let fifo = dir.path().join("plot.fifo");
+    mkfifo(&fifo);
+    let track_path = dir.path().join("t.jsonl");
+    let seq = copy_frames("two_finger", 3);
+    assert!(run(&["track", seq.path().to_str().unwrap(), "--out", track_path.to_str().unwrap()]).status.success());
+    let reader = FifoReader::start(&fifo);
+    let o = run(&["plot", track_path.to_str().unwrap(), "--param", "r_0_3", "--out", fifo.to_str().unwrap()]);
+    let got = reader.finish();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(image::load_from_memory(&got).is_ok(), "the reader got a whole PNG ({} bytes)", got.len());
+    assert!(is_fifo(&fifo));
+    // synth into a folder whose truth.jsonl is a FIFO: the reader gets every record.
+    let out = dir.path().join("seq");
+    std::fs::create_dir(&out).unwrap();
+    let truth = out.join("truth.jsonl");
+    mkfifo(&truth);
+    let reader = FifoReader::start(&truth);
+    let o = run(&["synth", "--frames", "3", "--size", "64x48", "--out", out.to_str().unwrap()]);
+    let got = reader.finish();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(String::from_utf8_lossy(&got).lines().count(), 3, "the truth FIFO's reader gets every record");
+    assert!(is_fifo(&truth));
+    assert!(out.join("frame_0002.png").is_file());
+    assert!(partials(dir.path()).is_empty() && partials(&out).is_empty());
+}
+
+/// The bytes of every file under `dir`, by relative path (to see that nothing changed).
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        let meta = std::fs::symlink_metadata(&p).unwrap();
+        if meta.is_dir() {
+            out.extend(snapshot(&p).into_iter().map(|(q, b)| (Path::new(p.file_name().unwrap()).join(q), b)));
+        } else if meta.is_file() {
+            out.push((PathBuf::from(p.file_name().unwrap()), std::fs::read(&p).unwrap()));
+        } else {
+            out.push((PathBuf::from(p.file_name().unwrap()), b"<special>".to_vec()));
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn outputs_onto_inputs_are_refused() {
+    let base = tempfile::tempdir().unwrap();
+    let seq_dir = base.path().join("seq");
+    std::fs::create_dir(&seq_dir).unwrap();
+    for e in std::fs::read_dir(copy_frames("two_finger", 3).path()).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, seq_dir.join(p.file_name().unwrap())).unwrap();
+    }
+    let track_path = base.path().join("t.jsonl");
+    let seq = seq_dir.to_str().unwrap();
+    assert!(run(&["track", seq, "--out", track_path.to_str().unwrap()]).status.success());
+    let frame = seq_dir.join("frame_0001.png");
+    let frame_s = frame.to_str().unwrap();
+    let dotted = format!("{}/../seq", seq);
+    let here = format!("{}/./", seq);
+    let mut cases: Vec<Vec<String>> = vec![
+        // The input folder as the overlay folder, spelled three ways.
+        vec!["track".into(), seq.into(), "--out".into(), "-".into(), "--overlay".into(), seq.into()],
+        vec!["track".into(), seq.into(), "--out".into(), "-".into(), "--overlay".into(), dotted],
+        vec!["track".into(), seq.into(), "--out".into(), "-".into(), "--overlay".into(), here],
+        // The folder of input files as the overlay folder.
+        vec!["track".into(), frame_s.into(), "--out".into(), "-".into(), "--overlay".into(), seq.into()],
+        // An input frame as the output.
+        vec!["track".into(), frame_s.into(), "--out".into(), frame_s.into()],
+        vec!["track".into(), seq.into(), "--out".into(), frame_s.into()],
+        // The track as the plot.
+        vec!["plot".into(), track_path.to_str().unwrap().into(), "--param".into(), "r_0_3".into(), "--out".into()],
+    ];
+    cases[6].push(track_path.to_str().unwrap().into());
+    #[cfg(unix)]
+    {
+        // A link to an input, as the output and as the overlay folder.
+        let link = base.path().join("link.png");
+        std::os::unix::fs::symlink(&frame, &link).unwrap();
+        cases.push(vec!["track".into(), frame_s.into(), "--out".into(), link.to_str().unwrap().into()]);
+        let dir_link = base.path().join("seq_link");
+        std::os::unix::fs::symlink(&seq_dir, &dir_link).unwrap();
+        cases.push(vec!["track".into(), seq.into(), "--overlay".into(), dir_link.to_str().unwrap().into()]);
+    }
+    let before = snapshot(base.path());
+    for args in &cases {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = run(&a);
+        assert_failure(&o, &["refusing to overwrite"]);
+        assert!(o.stdout.is_empty(), "{a:?}: nothing written to standard output");
+        assert_eq!(snapshot(base.path()), before, "{a:?}: nothing changed");
+    }
+    // synth's constraints file where it would write its README.
+    let model = handfit::core::model::HandModel::two_finger();
+    let l = model.layout();
+    let constraints = handfit::core::constraints::ConstraintSet::paper_table1(&l).unwrap().to_toml_string(&l);
+    let synth_dir = base.path().join("synth");
+    std::fs::create_dir(&synth_dir).unwrap();
+    std::fs::write(synth_dir.join("README.md"), &constraints).unwrap();
+    let synth_before = snapshot(&synth_dir);
+    let readme = synth_dir.join("README.md");
+    let o = run(&[
+        "synth",
+        "--frames",
+        "2",
+        "--constraints",
+        readme.to_str().unwrap(),
+        "--out",
+        synth_dir.to_str().unwrap(),
+    ]);
+    assert_failure(&o, &["refusing to overwrite", "README.md"]);
+    assert_eq!(snapshot(&synth_dir), synth_before, "synth wrote nothing");
+    assert!(partials(base.path()).is_empty());
+    // An output beside the inputs that is none of them is fine.
+    let o = run(&["track", frame_s, "--out", seq_dir.join("track.jsonl").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// Copies the first `count` frames of the two-finger fixture into a fresh folder, the
+/// frame at `bad` cut after its header: it passes the size check, then fails to decode.
+fn frames_with_a_broken_one(count: usize, bad: usize) -> tempfile::TempDir {
+    let seq = copy_frames("two_finger", count);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(seq.path()).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    let bytes = std::fs::read(&files[bad]).unwrap();
+    std::fs::write(&files[bad], &bytes[..64]).unwrap();
+    seq
+}
+
+#[test]
+fn track_checks_its_output_path_before_any_frame() {
+    // Frame 0 fails to decode: an error about the output shows it was checked first.
+    let seq = frames_with_a_broken_one(3, 0);
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&["track", seq.path().to_str().unwrap(), "--out", dir.path().to_str().unwrap()]);
+    assert_failure(&o, &[dir.path().to_str().unwrap(), "is a folder"]);
+    let orphan = dir.path().join("missing").join("t.jsonl");
+    let o = run(&["track", seq.path().to_str().unwrap(), "--out", orphan.to_str().unwrap()]);
+    assert_failure(&o, &["missing", "does not exist"]);
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing written");
+}
+
+#[test]
+fn a_failed_track_leaves_no_overlays_and_keeps_the_old_ones() {
+    let seq = frames_with_a_broken_one(5, 3);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t.jsonl");
+    let overlays = dir.path().join("new").join("overlays");
+    let o = run(&[
+        "track",
+        seq.path().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--overlay",
+        overlays.to_str().unwrap(),
+    ]);
+    assert_failure(&o, &["frame_0003.png"]);
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "no overlays, no temporaries, no made folders");
+    // An existing overlay folder keeps what it had.
+    let kept = dir.path().join("kept");
+    std::fs::create_dir(&kept).unwrap();
+    std::fs::write(kept.join("frame_0000.png"), b"an earlier overlay").unwrap();
+    let o = run(&["track", seq.path().to_str().unwrap(), "--out", "-", "--overlay", kept.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(snapshot(&kept), vec![(PathBuf::from("frame_0000.png"), b"an earlier overlay".to_vec())]);
+    assert!(partials(dir.path()).is_empty());
+}
+
+/// Polls until `ready` holds (10 ms steps, 60 s at most).
+fn wait_for(what: &str, ready: impl Fn() -> bool) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !ready() {
+        assert!(std::time::Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
+/// Sends `signal` (`INT`, `TERM`) to `child` with `kill`.
+fn send_signal(child: &std::process::Child, signal: &str) {
+    let o = Command::new("kill").arg(format!("-{signal}")).arg(child.id().to_string()).output().expect("kill runs");
+    assert!(o.status.success(), "kill -{signal}: {}", stderr(&o));
+}
+
+/// True when a first file was written into the folder `target` or into a staging folder
+/// `.NAME.*.partial` beside it.
+fn first_file_written(target: &Path) -> bool {
+    let parent = target.parent().unwrap();
+    let non_empty = |d: &Path| std::fs::read_dir(d).is_ok_and(|mut d| d.next().is_some());
+    non_empty(target) || partials(parent).iter().any(|n| non_empty(&parent.join(n)))
+}
+
+#[cfg(unix)]
+#[test]
+fn signals_stop_track_and_synth_and_remove_their_temporaries() {
+    let dir = tempfile::tempdir().unwrap();
+    // A sequence long enough to be interrupted (the signal goes at its first overlay).
+    let seq = dir.path().join("long");
+    let o = run(&["synth", "--frames", "600", "--size", "96x72", "--out", seq.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for (signal, status, name) in [("INT", 130, "SIGINT"), ("TERM", 143, "SIGTERM")] {
+        let work = tempfile::tempdir().unwrap();
+        let out = work.path().join("t.jsonl");
+        let overlays = work.path().join("overlays");
+        let child = handfit()
+            .args(["track", seq.to_str().unwrap(), "--out", out.to_str().unwrap()])
+            .args(["--overlay", overlays.to_str().unwrap()])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        wait_for("the first overlay", || first_file_written(&overlays));
+        send_signal(&child, signal);
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(status), "track, SIG{signal}: {}", stderr(&o));
+        assert!(stderr(&o).contains(name), "{}", stderr(&o));
+        assert_eq!(std::fs::read_dir(work.path()).unwrap().count(), 0, "no partial output left after {name}");
+    }
+    // synth: its temporary folder goes too, and the target folder is not made.
+    let work = tempfile::tempdir().unwrap();
+    let out = work.path().join("seq");
+    let child = handfit()
+        .args(["synth", "--frames", "1000000", "--size", "64x48", "--out", out.to_str().unwrap()])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for("the first synthetic frame", || first_file_written(&out));
+    send_signal(&child, "TERM");
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(143), "synth: {}", stderr(&o));
+    assert_eq!(std::fs::read_dir(work.path()).unwrap().count(), 0, "no partial output left by synth");
+}
