@@ -2,8 +2,8 @@
 //! sequences, evaluate tracks against truth, plot estimates with their ±2σ bands.
 //!
 //! Exit status: 0 on success, 1 on a failure (the one-line message names the file and the
-//! cause), 2 on a usage error (clap's), 128 + the signal's number when SIGINT (130),
-//! SIGTERM (143) or SIGHUP (129) stopped a run (its partial outputs removed).
+//! cause), 2 on a usage error (clap's), 128 + the signal's number when SIGINT (130) or
+//! SIGTERM (143) stopped a run (its partial outputs removed).
 
 mod cli;
 

@@ -1,4 +1,4 @@
-//! SIGINT, SIGTERM and SIGHUP: stop at the next frame boundary and leave no temporaries.
+//! SIGINT and SIGTERM: stop at the next frame boundary and leave no temporaries.
 //!
 //! [`install`] starts a thread that receives the signals. The first one is only recorded;
 //! the command notices it at its next [`check`] (between frames, and before any output is
@@ -8,6 +8,9 @@
 //! temporary from the signal thread and exits at once. Either way the exit status is
 //! 128 + the signal's number (130 for SIGINT, 143 for SIGTERM), as a shell reports a
 //! process the signal killed.
+//!
+//! SIGHUP keeps its default action, so `nohup` still protects a run. A run started with
+//! SIGINT ignored (a background job of a non-interactive shell) does react to it.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicI32, Ordering};
@@ -25,7 +28,7 @@ static NEXT_KEY: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::ne
 /// A run stopped by a signal; `main` turns it into exit status 128 + `signal`.
 #[derive(Debug)]
 pub struct Interrupted {
-    /// The signal's number (2 = SIGINT, 15 = SIGTERM, 1 = SIGHUP).
+    /// The signal's number (2 = SIGINT, 15 = SIGTERM).
     pub signal: i32,
 }
 
@@ -44,10 +47,9 @@ impl std::fmt::Display for Interrupted {
 
 impl std::error::Error for Interrupted {}
 
-/// `SIGINT`, `SIGTERM`, `SIGHUP` or `signal N`.
+/// `SIGINT`, `SIGTERM` or `signal N`.
 fn signal_name(signal: i32) -> String {
     match signal {
-        1 => "SIGHUP".into(),
         2 => "SIGINT".into(),
         15 => "SIGTERM".into(),
         n => format!("signal {n}"),
@@ -59,7 +61,7 @@ fn temporaries() -> MutexGuard<'static, Vec<(u64, PathBuf)>> {
     TEMPORARIES.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// Starts receiving SIGINT, SIGTERM and SIGHUP (once per process; later calls do nothing).
+/// Starts receiving SIGINT and SIGTERM (once per process; later calls do nothing).
 ///
 /// Only commands that call [`check`] while they work install it: elsewhere the signals
 /// keep their default action (end the process at once).
@@ -68,11 +70,11 @@ fn temporaries() -> MutexGuard<'static, Vec<(u64, PathBuf)>> {
 /// The handlers cannot be registered.
 #[cfg(unix)]
 pub fn install() -> anyhow::Result<()> {
-    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    use signal_hook::consts::{SIGINT, SIGTERM};
     static INSTALLED: std::sync::Once = std::sync::Once::new();
     let mut result = Ok(());
     INSTALLED.call_once(|| {
-        let mut signals = match signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) {
+        let mut signals = match signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) {
             Ok(s) => s,
             Err(e) => {
                 result = Err(anyhow::anyhow!("cannot install the signal handlers: {e}"));
