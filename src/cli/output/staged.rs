@@ -34,6 +34,9 @@ impl StagedDir {
         if target.exists() && !target.is_dir() {
             return Err(anyhow!("{}: exists and is not a folder", target.display()));
         }
+        if !target.exists() && std::fs::symlink_metadata(target).is_ok() {
+            return Err(anyhow!("{}: is a symbolic link to nothing; make its folder first", target.display()));
+        }
         // An existing target (`.`, a link) is staged beside the folder it really is.
         let real = std::fs::canonicalize(target).unwrap_or_else(|_| target.to_path_buf());
         let parent = parent_of(&real);
@@ -74,7 +77,7 @@ impl StagedDir {
         std::fs::write(&path, bytes).map_err(|e| anyhow!("{}: cannot write: {e}", self.target.join(name).display()))
     }
     /// Moves the staged files into place, unless a signal arrived: a new target is the
-    /// staging folder renamed; into an existing one each file goes as an [`OutputFile`]
+    /// staging folder renamed; into an existing one each file goes as an [`OutputFile`](super::OutputFile)
     /// (atomically, through links, into FIFOs).
     ///
     /// # Errors
