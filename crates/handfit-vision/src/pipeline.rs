@@ -208,6 +208,12 @@ pub struct InitConfig {
     /// 0–90° ranges, so no flexion is more than 15° from a grid value, within the rough
     /// stage's refinement).
     pub flexion_steps: usize,
+    /// Palm guesses (rolls × tilts, fingers straight) given the finger grid, best overlap
+    /// first (default 72: all of the default 24 rolls × 3 tilts). The grid costs 48
+    /// renderings per finger and pass, about 1 s per search for two fingers on the CI
+    /// machine; 8 guesses cost a ninth of that but measured no better than no grid on the
+    /// own-renderer sequences (docs/findings/image-path.md).
+    pub grid_guesses: usize,
     /// Guesses refined by the rough stage after the finger grid (default 3).
     pub refine_guesses: usize,
     /// Std of the wrist position in the search, px (default 8).
@@ -232,6 +238,7 @@ impl Default for InitConfig {
             pitches: [-30.0f64, 0.0, 30.0].iter().map(|d| d.to_radians()).collect(),
             finger_grid: true,
             flexion_steps: 4,
+            grid_guesses: 72,
             refine_guesses: 3,
             search_translation_std: 8.0,
             search_quaternion_std: 0.08,
@@ -710,8 +717,17 @@ impl Pipeline {
                         *width_scale.insert(r.width_scale)
                     }
                 };
-                let iou = self.finger_grid(&mut mean, ws);
+                let iou = self.workspace.iou_of(&self.model, mean.as_slice(), ws).unwrap_or(0.0);
                 guesses.push((iou, mean, scale));
+            }
+        }
+        if init.finger_grid {
+            // The palm's pose decides most of the overlap: the grid refines the best few.
+            guesses.sort_by(|a, b| b.0.total_cmp(&a.0));
+            guesses.truncate(init.grid_guesses.max(1));
+            let ws = width_scale.unwrap_or(1.0);
+            for g in &mut guesses {
+                g.0 = self.finger_grid(&mut g.1, ws);
             }
         }
         let refined = if init.finger_grid {
