@@ -17,6 +17,7 @@ use clap::{Parser, Subcommand};
 ///   handfit eval handfit-out/two_finger/track.jsonl fixtures/two_finger/truth.jsonl
 ///   handfit plot handfit-out/two_finger/track.jsonl --param r_0_3 --truth fixtures/two_finger/truth.jsonl --out r03.png
 ///   handfit synth --model two-finger --frames 40 --out my_seq
+///   handfit bench fixtures/foreign                      # every sequence with truth below a folder, scored
 #[derive(Debug, Parser)]
 #[command(name = "handfit", version, verbatim_doc_comment)]
 struct Cli {
@@ -27,6 +28,7 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     Track(cli::track::TrackArgs),
+    Bench(cli::bench::BenchArgs),
     Synth(cli::synth::SynthArgs),
     Eval(cli::eval::EvalArgs),
     Plot(cli::plot::PlotArgs),
@@ -52,6 +54,7 @@ fn one_line(e: &anyhow::Error) -> String {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Bench(a) => cli::bench::run(a),
         Command::Eval(a) => cli::eval::run(a),
         Command::Plot(a) => cli::plot::run(a),
         Command::Synth(a) => cli::synth::run(a),

@@ -1,5 +1,6 @@
 //! The `handfit` command line: subcommands and their shared pieces.
 
+pub mod bench;
 pub mod eval;
 pub mod frames;
 pub mod output;
@@ -10,3 +11,4 @@ pub mod setup;
 pub mod stage;
 pub mod synth;
 pub mod track;
+pub mod tracking;

@@ -11,8 +11,8 @@ use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
 use handfit::core::sim::RoughPrior;
-use handfit::core::tracker::{Estimate, SmootherConfig, Tracker, TrackerConfig};
-use handfit::vision::pipeline::{Pipeline, PipelineConfig, RecoveryConfig};
+use handfit::core::tracker::{Estimate, Tracker};
+use handfit::vision::pipeline::{Pipeline, PipelineConfig};
 use handfit::vision::{load_silhouette, Mask, VisionError};
 use nalgebra::{DMatrix, DVector};
 
@@ -54,20 +54,16 @@ fn micros(d: Duration) -> u64 {
 }
 
 impl FrameStage {
-    /// A stage for `model` on frames of `size`; `prior` is the initial belief, or `None` to
-    /// let the pipeline make it from the first frame with a hand; `recovery` holds the
-    /// pipeline's track-loss and drift IoUs ([`RecoveryConfig`]); `smoother` makes the pipeline
-    /// report a fixed-lag smoother's estimates (`PipelineConfig::smoother`).
+    /// A stage for `model` on frames of `size` with the pipeline settings `config`; `prior`
+    /// is the initial belief, or `None` to let the pipeline make it from the first frame
+    /// with a hand.
     pub fn new(
         model: &HandModel,
         constraints: &ConstraintSet,
-        tracker: TrackerConfig,
-        recovery: RecoveryConfig,
-        smoother: Option<SmootherConfig>,
+        config: PipelineConfig,
         size: (u32, u32),
         prior: Option<(DVector<f64>, DMatrix<f64>)>,
     ) -> Result<Self> {
-        let config = PipelineConfig { tracker, smoother, recovery, ..PipelineConfig::default() };
         let pipeline = match prior {
             Some((mean, cov)) => Pipeline::with_prior(model.clone(), constraints.clone(), mean, cov, config.clone()),
             None => Pipeline::new(model.clone(), constraints.clone(), config.clone()),

@@ -9,8 +9,7 @@ use clap::Args;
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::sim::RoughPrior;
-use handfit::core::tracker::{Estimate, LimitFeedback, SmootherConfig, TrackerConfig};
-use handfit::vision::pipeline::RecoveryConfig;
+use handfit::core::tracker::Estimate;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nalgebra::{DMatrix, DVector};
 
@@ -20,6 +19,7 @@ use super::overlay::write_overlay;
 use super::record::TrackRecord;
 use super::setup::{apply_init, fallback_shape, load_constraints, load_model};
 use super::stage::{FrameStage, StageOutput};
+use super::tracking::{default_config_toml, TrackingArgs};
 
 /// Folder (under the current directory) of the default output: `handfit-out/<NAME>/track.jsonl`
 /// where NAME is the input folder's name (or the first frame's folder's name).
@@ -53,7 +53,7 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 #[command(verbatim_doc_comment)]
 pub struct TrackArgs {
     /// A folder of PNG frames, or PNG files.
-    #[arg(required = true, value_name = "DIR | FILE...")]
+    #[arg(required_unless_present = "print_config", value_name = "DIR | FILE...")]
     pub inputs: Vec<PathBuf>,
     /// Model: `two-finger`, `five-finger` or a model TOML file.
     #[arg(long, default_value = "two-finger")]
@@ -65,9 +65,6 @@ pub struct TrackArgs {
     /// overriding the default prior) or {"mean": …, "cov": [[…]]} (full, state order).
     #[arg(long, value_name = "PATH.json")]
     pub init: Option<PathBuf>,
-    /// Known weak-perspective scale s = |q|², held fixed (default: estimated).
-    #[arg(long, value_name = "S")]
-    pub fixed_scale: Option<f64>,
     /// Output JSON Lines file, `-` for standard output.
     #[arg(long, value_name = "PATH")]
     pub out: Option<PathBuf>,
@@ -75,30 +72,12 @@ pub struct TrackArgs {
     /// (links blue, joints red), other hypotheses (orange), observed axes and points (green).
     #[arg(long, value_name = "DIR")]
     pub overlay: Option<PathBuf>,
-    /// Maximum number of depth hypotheses (1 disables them).
-    #[arg(long, default_value_t = 4)]
-    pub max_hypotheses: usize,
-    /// How joint limits act on the recursion: `when-violated` (cut it only when its mean
-    /// leaves the limits; the limits always shape the linearisation point and the output)
-    /// or `every-frame` (the paper's: cut every prediction).
-    #[arg(long, default_value = "when-violated", value_parser = ["when-violated", "every-frame"])]
-    pub pose_limits: String,
-    /// Track-loss recovery: when the rough stage's best match of the prediction overlaps
-    /// the silhouette by less than this IoU, the tracker restarts from a search of the
-    /// frame, as at the first frame (0 disables; a followed hand matches with 0.83–0.95).
-    #[arg(long, default_value_t = 0.6, value_name = "IOU")]
-    pub recover_below: f64,
-    /// Drift recovery: when the tracker's own prediction overlaps the silhouette by less
-    /// than this fraction of the rough stage's best match's IoU, the tracker restarts
-    /// around that match (0 disables; a followed track's prediction reaches 0.68–1.0).
-    #[arg(long, default_value_t = 0.6, value_name = "RATIO")]
-    pub recover_drift_below: f64,
-    /// Report a fixed-lag smoother's estimates over the last LAG frames (every frame
-    /// relinearised, started from the filter's trajectory) instead of the filter's: honest
-    /// ±2σ bands at milliseconds per frame. With `--fixed-scale` every window frame holds
-    /// that scale.
-    #[arg(long, value_name = "LAG", value_parser = clap::value_parser!(u32).range(1..))]
-    pub smooth: Option<u32>,
+    /// Write the default pipeline configuration (the `--config` format) as TOML to
+    /// standard output and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    #[command(flatten)]
+    pub tracking: TrackingArgs,
 }
 
 fn default_out(inputs: &[PathBuf]) -> PathBuf {
@@ -167,15 +146,14 @@ fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out: &st
 
 /// Runs `handfit track`.
 pub fn run(args: &TrackArgs) -> Result<()> {
+    if args.print_config {
+        print!("{}", default_config_toml()?);
+        return Ok(());
+    }
     let frames = collect_frames(&args.inputs)?;
     let size = check_frames(&frames)?;
     let model = load_model(&args.model)?;
     let cons = load_constraints(&model, args.constraints.as_ref())?;
-    if let Some(s) = args.fixed_scale {
-        if !(s.is_finite() && s > 0.0) {
-            return Err(anyhow!("--fixed-scale {s}: must be positive"));
-        }
-    }
     let out_path = match &args.out {
         Some(p) => p.clone(),
         None => {
@@ -190,28 +168,9 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         ensure_dir(dir)?;
     }
     let mut sink = Sink::open(&out_path)?;
-    let config = TrackerConfig {
-        fixed_scale: args.fixed_scale,
-        max_hypotheses: args.max_hypotheses,
-        pose_limits: LimitFeedback::parse(&args.pose_limits)?,
-        ..TrackerConfig::default()
-    };
+    let config = args.tracking.pipeline_config()?;
     let prior = init_prior(args, &model, &cons, size)?;
-    let smoother = args.smooth.map(|lag| SmootherConfig { lag: lag as usize, ..SmootherConfig::default() });
-    let mut stage = FrameStage::new(
-        &model,
-        &cons,
-        config,
-        RecoveryConfig {
-            min_iou: args.recover_below,
-            min_prediction_ratio: args.recover_drift_below,
-            ..RecoveryConfig::default()
-        },
-        smoother,
-        size,
-        prior,
-    )
-    .map_err(|e| match &args.init {
+    let mut stage = FrameStage::new(&model, &cons, config, size, prior).map_err(|e| match &args.init {
         Some(p) => anyhow!("{}: {e}", p.display()),
         None => e,
     })?;

@@ -6,28 +6,28 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
-fn handfit() -> Command {
+pub(crate) fn handfit() -> Command {
     Command::new(env!("CARGO_BIN_EXE_handfit"))
 }
 
-fn run(args: &[&str]) -> Output {
+pub(crate) fn run(args: &[&str]) -> Output {
     handfit().args(args).output().expect("the handfit binary runs")
 }
 
-fn root() -> PathBuf {
+pub(crate) fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn fixture(rel: &str) -> String {
+pub(crate) fn fixture(rel: &str) -> String {
     root().join("fixtures").join(rel).display().to_string()
 }
 
-fn stderr(o: &Output) -> String {
+pub(crate) fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// Exit status 1 and a one-line `error: …` message containing every `needle`.
-fn assert_failure(o: &Output, needles: &[&str]) {
+pub(crate) fn assert_failure(o: &Output, needles: &[&str]) {
     let err = stderr(o);
     assert_eq!(o.status.code(), Some(1), "expected exit 1, stderr: {err}");
     let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
@@ -38,7 +38,7 @@ fn assert_failure(o: &Output, needles: &[&str]) {
     }
 }
 
-fn read_jsonl(path: &Path) -> Vec<Value> {
+pub(crate) fn read_jsonl(path: &Path) -> Vec<Value> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     text.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).unwrap()).collect()
 }
@@ -67,7 +67,7 @@ fn help_explains_every_subcommand() {
     let top = run(&["--help"]);
     assert!(top.status.success());
     let text = String::from_utf8_lossy(&top.stdout);
-    for sub in ["track", "synth", "eval", "plot"] {
+    for sub in ["track", "synth", "eval", "plot", "bench"] {
         assert!(text.contains(sub), "top-level help lists {sub}");
         let o = run(&[sub, "--help"]);
         assert!(o.status.success(), "{sub} --help");

@@ -2,6 +2,7 @@
 
 mod ambiguity;
 mod bad_input;
+mod bench;
 mod cli;
 mod common;
 mod consistency;

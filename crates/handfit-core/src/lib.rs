@@ -13,6 +13,7 @@
 //! | [`model`], [`layout`] | fingers, presets, state names and indices |
 //! | [`geometry`], [`measurement`] | kinematics, projection, h(x) and ∂h/∂x |
 //! | [`observation`] | the observation record (every entry optional) |
+//! | [`mirror`] | the two-finger model's mirror relabelling |
 //! | [`constraints`] | `l ≤ φᵀx ≤ u`, Table 1, TOML |
 //! | [`truncnorm`], [`truncation`] | exact moments, rank-one sequential truncation |
 //! | [`tracker`] | predict → truncate → update, hypotheses, estimates |
@@ -63,6 +64,7 @@ pub mod geometry;
 pub mod layout;
 mod linalg;
 pub mod measurement;
+pub mod mirror;
 pub mod model;
 pub mod observation;
 pub mod sim;

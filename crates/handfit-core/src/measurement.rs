@@ -400,4 +400,4 @@ pub fn jacobian(model: &HandModel, x: &[f64], obs: &Observation) -> Result<DMatr
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

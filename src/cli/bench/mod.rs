@@ -1,0 +1,301 @@
+//! `handfit bench`: the tracking pipeline over many sequences with truth, scored per
+//! sequence and per model.
+
+mod run;
+pub mod score;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, Result};
+use clap::Args;
+use handfit::vision::pipeline::PipelineConfig;
+use serde::Serialize;
+
+use super::frames::natural_cmp;
+use super::tracking::TrackingArgs;
+use run::{run_sequence, SequenceRun};
+use score::{summarise, LengthScore, ModelSummary, SummaryInput};
+
+/// Track every sequence with truth below the given folders and score the tracks.
+///
+/// A sequence is any folder at or below ROOT that holds a `truth.jsonl` (the `handfit
+/// synth` format) beside PNG frames; frames are matched with their truth record by file
+/// name. Each runs through the same pipeline as `handfit track` (in this process, with the
+/// same tracking flags and `--config`), starting from the pipeline's own first-frame
+/// initialisation.
+///
+/// Per sequence, over the scale-free link lengths s·r of r_f_k (px as seen; not the
+/// palm): the worst and mean final |error| at the last frame, the ±2σ coverage over frames
+/// 10 on (pooled over links and frames; from the middle frame in sequences shorter than 20), the mean s·r std at the first and the last frame
+/// and their ratio, restarts (frames where the tracker restarted), frames without hand, and
+/// the pipeline's frames per second. A two-finger track is compared with its truth up to
+/// the model's mirror relabelling (DESIGN.md §7), chosen once per sequence: the labelling
+/// with the smaller final worst error, used for every figure of that sequence.
+///
+/// Summary per model: median and mean final worst error, sequences within 3 px and
+/// beyond 10 px, pooled coverage, mean restarts per sequence, mean std ratio.
+///
+/// Example:
+///   handfit bench fixtures/foreign
+///   handfit bench fixtures/foreign --frames 15 --json > bench.json
+///   handfit bench runs/ --config measure.toml --jobs 2
+#[derive(Debug, Args)]
+#[command(verbatim_doc_comment)]
+pub struct BenchArgs {
+    /// Folders to search for sequences (a folder holding truth.jsonl and PNG frames).
+    #[arg(required = true, value_name = "ROOT")]
+    pub roots: Vec<PathBuf>,
+    /// Model of every sequence: `auto` (by the fingers in the truth's state names:
+    /// theta_4_0 present → five-finger, else two-finger), `two-finger`, `five-finger` or
+    /// a model TOML file. Constraints: the model's own default set.
+    #[arg(long, default_value = "auto")]
+    pub model: String,
+    /// Track only the first N frames of each sequence.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub frames: Option<u64>,
+    /// Sequences tracked at once (threads). The figures do not depend on it; the frame
+    /// rates do (default 1, for comparable timing).
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub jobs: u64,
+    /// Print a JSON document instead of the tables.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub tracking: TrackingArgs,
+}
+
+/// One sequence's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct SequenceReport {
+    /// Its folder relative to its root (the root's own name if the root is the sequence).
+    pub name: String,
+    /// Its folder as found.
+    pub path: String,
+    /// Model name.
+    pub model: String,
+    /// Frames tracked.
+    pub frames: usize,
+    /// Scale-free length figures.
+    #[serde(flatten)]
+    pub lengths: LengthScore,
+    /// Frames where the tracker restarted (records with `reinitialised`).
+    pub restarts: usize,
+    /// Frames without hand.
+    pub no_hand: usize,
+    /// Wall-clock seconds of the pipeline over the sequence.
+    pub seconds: f64,
+    /// Frames per second.
+    pub fps: f64,
+}
+
+/// The whole benchmark.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    /// Every sequence, in path order.
+    pub sequences: Vec<SequenceReport>,
+    /// One entry per model, by model name.
+    pub summary: Vec<ModelSummary>,
+}
+
+/// A sequence found below a root.
+#[derive(Debug, Clone)]
+pub struct SequenceDir {
+    /// Display name.
+    pub name: String,
+    /// Folder.
+    pub dir: PathBuf,
+}
+
+fn has_png(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|entries| {
+        entries.flatten().any(|e| e.path().extension().is_some_and(|x| x.eq_ignore_ascii_case("png")))
+    })
+}
+
+/// Every sequence folder at or below `root`, in natural path order.
+///
+/// # Errors
+/// A root that is not a folder or a folder that cannot be read.
+pub fn find_sequences(root: &Path) -> Result<Vec<SequenceDir>> {
+    if !root.is_dir() {
+        return Err(anyhow!("{}: not a folder", root.display()));
+    }
+    let mut found = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        if dir.join("truth.jsonl").is_file() && has_png(&dir) {
+            found.push(dir.clone());
+        }
+        let entries = std::fs::read_dir(&dir).map_err(|e| anyhow!("{}: cannot read folder: {e}", dir.display()))?;
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            }
+        }
+    }
+    found.sort_by(|a, b| natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
+    let root_name = std::fs::canonicalize(root)
+        .ok()
+        .and_then(|r| r.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| root.display().to_string());
+    Ok(found
+        .into_iter()
+        .map(|dir| {
+            let rel = dir.strip_prefix(root).map(|r| r.display().to_string()).unwrap_or_default();
+            let name = if rel.is_empty() { root_name.clone() } else { rel };
+            SequenceDir { name, dir }
+        })
+        .collect())
+}
+
+/// Runs the sequences on `jobs` threads; results in the order of `seqs`.
+fn run_all(seqs: &[SequenceDir], args: &BenchArgs, config: &PipelineConfig, jobs: usize) -> Vec<Result<SequenceRun>> {
+    let frames = args.frames.map(|n| usize::try_from(n).unwrap_or(usize::MAX));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: std::sync::Mutex<Vec<Option<Result<SequenceRun>>>> =
+        std::sync::Mutex::new(seqs.iter().map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, seqs.len().max(1)) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(seq) = seqs.get(i) else { break };
+                let r = run_sequence(seq, &args.model, config, frames);
+                match &r {
+                    Ok(run) => eprintln!(
+                        "bench: {} ({}, {} frames): worst {:.2} px, {:.1} fps",
+                        seq.name,
+                        run.model.name,
+                        run.records.len(),
+                        run.lengths.final_worst_px,
+                        run.fps()
+                    ),
+                    Err(e) => eprintln!("bench: {}: failed: {e}", seq.name),
+                }
+                if let Ok(mut slots) = results.lock() {
+                    slots[i] = Some(r);
+                }
+            });
+        }
+    });
+    results
+        .into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(anyhow!("a worker thread stopped"))))
+        .collect()
+}
+
+fn report(seq: &SequenceDir, run: &SequenceRun) -> SequenceReport {
+    SequenceReport {
+        name: seq.name.clone(),
+        path: seq.dir.display().to_string(),
+        model: run.model.name.clone(),
+        frames: run.records.len(),
+        lengths: run.lengths.clone(),
+        restarts: run.records.iter().filter(|r| r.reinitialised).count(),
+        no_hand: run.records.iter().filter(|r| r.no_hand).count(),
+        seconds: run.seconds,
+        fps: run.fps(),
+    }
+}
+
+fn tables(rep: &BenchReport) -> String {
+    let mut s = format!(
+        "{:<24} {:<12} {:>6} {:<9} {:>8} {:>8} {:>6} {:>7} {:>7} {:>6} {:>8} {:>7} {:>6}\n",
+        "sequence",
+        "model",
+        "frames",
+        "label",
+        "worst",
+        "mean",
+        "cov2σ",
+        "std0",
+        "stdN",
+        "ratio",
+        "restarts",
+        "no_hand",
+        "fps"
+    );
+    for r in &rep.sequences {
+        let l = &r.lengths;
+        s += &format!(
+            "{:<24} {:<12} {:>6} {:<9} {:>8.2} {:>8.2} {:>6.2} {:>7.2} {:>7.2} {:>6.2} {:>8} {:>7} {:>6.1}\n",
+            r.name,
+            r.model,
+            r.frames,
+            l.labelling.name(),
+            l.final_worst_px,
+            l.final_mean_px,
+            l.coverage_2sigma,
+            l.std_first_px,
+            l.std_last_px,
+            l.std_ratio,
+            r.restarts,
+            r.no_hand,
+            r.fps
+        );
+    }
+    s += "\nworst, mean: final |s·r − truth| over the link lengths r_f_k (px); cov2σ: frames ≥ 10; \
+          std0, stdN: mean s·r std at the first and last frame (px)\n\n";
+    s += &format!(
+        "{:<12} {:>5} {:>13} {:>11} {:>6} {:>6} {:>6} {:>13} {:>10}\n",
+        "model", "seqs", "median worst", "mean worst", "≤3px", ">10px", "cov2σ", "restarts/seq", "std ratio"
+    );
+    for m in &rep.summary {
+        s += &format!(
+            "{:<12} {:>5} {:>13.2} {:>11.2} {:>6} {:>6} {:>6.2} {:>13.2} {:>10.2}\n",
+            m.model,
+            m.sequences,
+            m.median_worst_px,
+            m.mean_worst_px,
+            m.within_3px,
+            m.beyond_10px,
+            m.coverage_2sigma,
+            m.mean_restarts,
+            m.mean_std_ratio
+        );
+    }
+    s
+}
+
+/// Runs `handfit bench`.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let mut seqs = Vec::new();
+    for root in &args.roots {
+        seqs.extend(find_sequences(root)?);
+    }
+    if seqs.is_empty() {
+        let roots: Vec<String> = args.roots.iter().map(|r| r.display().to_string()).collect();
+        return Err(anyhow!("{}: no sequence found (a folder with truth.jsonl and PNG frames)", roots.join(", ")));
+    }
+    let config = args.tracking.pipeline_config()?;
+    let jobs = usize::try_from(args.jobs).unwrap_or(1);
+    let runs = run_all(&seqs, args, &config, jobs);
+    let mut sequences = Vec::new();
+    let mut by_model: BTreeMap<String, Vec<SummaryInput<'_>>> = BTreeMap::new();
+    let mut ok = Vec::new();
+    for (seq, r) in seqs.iter().zip(&runs) {
+        match r {
+            Ok(run) => ok.push((seq, run)),
+            Err(e) => return Err(anyhow!("{e}")),
+        }
+    }
+    for (seq, run) in &ok {
+        let rep = report(seq, run);
+        by_model
+            .entry(run.model.name.clone())
+            .or_default()
+            .push(SummaryInput { lengths: &run.lengths, restarts: rep.restarts });
+        sequences.push(rep);
+    }
+    let summary = by_model.iter().map(|(m, s)| summarise(m, s)).collect();
+    let rep = BenchReport { sequences, summary };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&rep)?);
+    } else {
+        print!("{}", tables(&rep));
+    }
+    Ok(())
+}

@@ -1,0 +1,118 @@
+//! Tracking one benchmark sequence in-process: the frames, the model chosen from the
+//! truth, the `handfit track` stage, the records and observations it produced.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{anyhow, Result};
+use handfit::core::model::HandModel;
+use handfit::vision::pipeline::PipelineConfig;
+
+use super::score::{score_lengths, LengthScore};
+use super::SequenceDir;
+use crate::cli::frames::{check_frames, collect_frames};
+use crate::cli::output::read_json_lines;
+use crate::cli::record::{TrackRecord, TruthRecord};
+use crate::cli::setup::{load_constraints, load_model};
+use crate::cli::stage::FrameStage;
+
+/// One tracked sequence.
+pub struct SequenceRun {
+    /// The model it was tracked with.
+    pub model: HandModel,
+    /// One record per frame, as `handfit track` writes them.
+    pub records: Vec<TrackRecord>,
+    /// Wall-clock seconds of the pipeline (frames only, not the scoring).
+    pub seconds: f64,
+    /// The scale-free length figures.
+    pub lengths: LengthScore,
+}
+
+impl SequenceRun {
+    /// Frames per second of the pipeline.
+    pub fn fps(&self) -> f64 {
+        self.records.len() as f64 / self.seconds.max(1e-9)
+    }
+}
+
+/// The number of fingers named in a truth record's states (`theta_{f}_0`).
+fn truth_fingers(t: &TruthRecord) -> usize {
+    (0..).take_while(|f| t.truth.get(&format!("theta_{f}_0")).is_some()).count()
+}
+
+/// The model of a sequence: `spec` (a preset name or a TOML file), or with `auto` the
+/// preset whose finger count the truth names.
+fn sequence_model(spec: &str, truth: &TruthRecord, truth_path: &Path) -> Result<HandModel> {
+    if spec != "auto" {
+        return load_model(spec);
+    }
+    match truth_fingers(truth) {
+        2 => Ok(HandModel::two_finger()),
+        5 => Ok(HandModel::five_finger()),
+        n => Err(anyhow!(
+            "{}: the truth names {n} fingers; --model auto knows two and five, give --model",
+            truth_path.display()
+        )),
+    }
+}
+
+/// Tracks one sequence (at most `max_frames` frames) and scores its link lengths.
+///
+/// # Errors
+/// Unreadable frames or truth, a frame without a truth record, a model that does not fit
+/// the truth, a pipeline failure.
+pub fn run_sequence(
+    seq: &SequenceDir,
+    model_spec: &str,
+    config: &PipelineConfig,
+    max_frames: Option<usize>,
+) -> Result<SequenceRun> {
+    let name = &seq.name;
+    let mut frames = collect_frames(std::slice::from_ref(&seq.dir))?;
+    if let Some(n) = max_frames {
+        frames.truncate(n);
+    }
+    let size = check_frames(&frames)?;
+    let truth_path = seq.dir.join("truth.jsonl");
+    let truth_all: Vec<TruthRecord> = read_json_lines(&truth_path)?;
+    let model = sequence_model(model_spec, &truth_all[0], &truth_path)?;
+    if truth_fingers(&truth_all[0]) != model.finger_count() {
+        return Err(anyhow!(
+            "{}: the truth names {} fingers, model {:?} has {}",
+            truth_path.display(),
+            truth_fingers(&truth_all[0]),
+            model.name,
+            model.finger_count()
+        ));
+    }
+    let by_file: HashMap<&str, &TruthRecord> = truth_all.iter().map(|t| (t.file.as_str(), t)).collect();
+    let mut truth = Vec::with_capacity(frames.len());
+    for p in &frames {
+        let file = p.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+        let t = by_file
+            .get(file.as_str())
+            .ok_or_else(|| anyhow!("{}: frame {file} has no record in truth.jsonl", seq.dir.display()))?;
+        truth.push((*t).clone());
+    }
+    let cons = load_constraints(&model, None)?;
+    let mut stage = FrameStage::new(&model, &cons, config.clone(), size, None).map_err(|e| anyhow!("{name}: {e}"))?;
+    let mut records = Vec::with_capacity(frames.len());
+    let started = Instant::now();
+    for (i, path) in frames.iter().enumerate() {
+        let out = stage.process(path)?;
+        records.push(TrackRecord::new(
+            i,
+            path.display().to_string(),
+            &out.estimate,
+            &out.observation,
+            out.no_hand,
+            out.reinitialised,
+            out.timing,
+        ));
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    let lengths = score_lengths(&model, &records, &truth)
+        .ok_or_else(|| anyhow!("{}: a link length is missing from the track or the truth", seq.dir.display()))?;
+    Ok(SequenceRun { model, records, seconds, lengths })
+}

@@ -1,0 +1,104 @@
+//! The tracking flags `handfit track` and `handfit bench` share, and the vision
+//! [`PipelineConfig`] they make: a `--config` TOML (partial files fill the rest with the
+//! defaults) with the flags given on the command line applied on top.
+
+use std::path::PathBuf;
+
+use anyhow::{anyhow, Result};
+use clap::Args;
+use handfit::core::tracker::{LimitFeedback, SmootherConfig};
+use handfit::vision::pipeline::PipelineConfig;
+
+/// Tracking flags. Each one given overrides the `--config` file's value; each one left out
+/// keeps the file's (or the default) value.
+#[derive(Debug, Args)]
+pub struct TrackingArgs {
+    /// Vision pipeline settings, TOML of the vision crate's PipelineConfig (`[mask]`,
+    /// `[observe.features]`, `[observe.rough]`, `[observe.assemble]`, `[tracker]`, `[init]`,
+    /// `[recovery]`, `[smoother]`); keys left out keep their defaults, unknown keys are
+    /// errors. `handfit track --print-config` writes the defaults.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Known weak-perspective scale s = |q|², held fixed (default: estimated).
+    #[arg(long, value_name = "S")]
+    pub fixed_scale: Option<f64>,
+    /// Maximum number of depth hypotheses (1 disables them; default 4).
+    #[arg(long, value_name = "N")]
+    pub max_hypotheses: Option<usize>,
+    /// How joint limits act on the recursion: `when-violated` (the default: cut it only when
+    /// its mean leaves the limits; the limits always shape the linearisation point and the
+    /// output) or `every-frame` (the paper's: cut every prediction).
+    #[arg(long, value_parser = ["when-violated", "every-frame"])]
+    pub pose_limits: Option<String>,
+    /// Track-loss recovery: when the rough stage's best match of the prediction overlaps
+    /// the silhouette by less than this IoU, the tracker restarts from a search of the
+    /// frame, as at the first frame (default 0.6; 0 disables; a followed hand matches with
+    /// 0.83–0.95).
+    #[arg(long, value_name = "IOU")]
+    pub recover_below: Option<f64>,
+    /// Drift recovery: when the tracker's own prediction overlaps the silhouette by less
+    /// than this fraction of the rough stage's best match's IoU, the tracker restarts
+    /// around that match (default 0.6; 0 disables; a followed track's prediction reaches
+    /// 0.68–1.0).
+    #[arg(long, value_name = "RATIO")]
+    pub recover_drift_below: Option<f64>,
+    /// Report a fixed-lag smoother's estimates over the last LAG frames (every frame
+    /// relinearised, started from the filter's trajectory) instead of the filter's: honest
+    /// ±2σ bands at milliseconds per frame. With `--fixed-scale` every window frame holds
+    /// that scale.
+    #[arg(long, value_name = "LAG", value_parser = clap::value_parser!(u32).range(1..))]
+    pub smooth: Option<u32>,
+}
+
+/// Reads a `--config` file: a partial or complete [`PipelineConfig`] as TOML.
+///
+/// # Errors
+/// The file cannot be read, is not TOML, or holds an unknown key or a value of the wrong type.
+pub fn read_config(path: &std::path::Path) -> Result<PipelineConfig> {
+    let text = std::fs::read_to_string(path).map_err(|e| anyhow!("{}: cannot read: {e}", path.display()))?;
+    toml::from_str(&text).map_err(|e| anyhow!("{}: not a pipeline configuration: {e}", path.display()))
+}
+
+/// The default [`PipelineConfig`] as TOML (`handfit track --print-config`).
+///
+/// # Errors
+/// Serialisation failure (a value TOML cannot hold).
+pub fn default_config_toml() -> Result<String> {
+    toml::to_string(&PipelineConfig::default()).map_err(|e| anyhow!("cannot write the default configuration: {e}"))
+}
+
+impl TrackingArgs {
+    /// The pipeline configuration: the `--config` file (or the defaults) with the flags
+    /// given on the command line applied.
+    ///
+    /// # Errors
+    /// An unreadable or invalid `--config` file, a non-positive `--fixed-scale`.
+    pub fn pipeline_config(&self) -> Result<PipelineConfig> {
+        let mut config = match &self.config {
+            Some(p) => read_config(p)?,
+            None => PipelineConfig::default(),
+        };
+        if let Some(s) = self.fixed_scale {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(anyhow!("--fixed-scale {s}: must be positive"));
+            }
+            config.tracker.fixed_scale = Some(s);
+        }
+        if let Some(n) = self.max_hypotheses {
+            config.tracker.max_hypotheses = n;
+        }
+        if let Some(p) = &self.pose_limits {
+            config.tracker.pose_limits = LimitFeedback::parse(p)?;
+        }
+        if let Some(v) = self.recover_below {
+            config.recovery.min_iou = v;
+        }
+        if let Some(v) = self.recover_drift_below {
+            config.recovery.min_prediction_ratio = v;
+        }
+        if let Some(lag) = self.smooth {
+            config.smoother = Some(SmootherConfig { lag: lag as usize, ..config.smoother.unwrap_or_default() });
+        }
+        Ok(config)
+    }
+}

@@ -1,0 +1,183 @@
+//! `handfit bench` end to end: sequences found below a root, per-sequence and summary
+//! figures, the mirror relabelling, `--jobs`, `--config`.
+
+use std::path::Path;
+
+use handfit::core::mirror::mirror_state;
+use handfit::core::model::HandModel;
+use serde_json::Value;
+
+use super::cli::{assert_failure, fixture, read_jsonl, run, stderr};
+
+fn synth(out: &Path, seed: &str, frames: &str) {
+    let o = run(&["synth", "--frames", frames, "--seed", seed, "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+fn bench_json(args: &[&str]) -> Value {
+    let mut all = vec!["bench", "--json"];
+    all.extend_from_slice(args);
+    let o = run(&all);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document")
+}
+
+/// Copies the first `count` frames of a fixture sequence and its truth.jsonl into `dst`.
+fn copy_sequence(src: &str, dst: &Path, count: usize) {
+    std::fs::create_dir_all(dst).unwrap();
+    let src = Path::new(src);
+    for i in 0..count {
+        let name = format!("frame_{i:04}.png");
+        std::fs::copy(src.join(&name), dst.join(&name)).unwrap();
+    }
+    std::fs::copy(src.join("truth.jsonl"), dst.join("truth.jsonl")).unwrap();
+}
+
+/// The figures of a report that do not depend on timing.
+fn figures(rep: &Value) -> Vec<Value> {
+    rep["sequences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            let mut s = s.clone();
+            let o = s.as_object_mut().unwrap();
+            o.remove("fps");
+            o.remove("seconds");
+            s
+        })
+        .collect()
+}
+
+#[test]
+fn bench_scores_every_sequence_below_a_root_and_summarises() {
+    let dir = tempfile::tempdir().unwrap();
+    synth(&dir.path().join("a"), "1", "8");
+    synth(&dir.path().join("nested").join("b"), "2", "8");
+    std::fs::create_dir_all(dir.path().join("empty")).unwrap();
+    let root = dir.path().to_str().unwrap();
+    let o = run(&["bench", root]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.lines().any(|l| l.starts_with("a ")), "{text}");
+    assert!(text.lines().any(|l| l.starts_with("nested/b ")), "{text}");
+    assert!(text.contains("median worst"), "summary table: {text}");
+
+    let rep = bench_json(&[root]);
+    let seqs = rep["sequences"].as_array().unwrap();
+    assert_eq!(seqs.len(), 2, "the empty folder is not a sequence");
+    for s in seqs {
+        assert_eq!(s["frames"], 8);
+        assert_eq!(s["model"], "two_finger");
+        for k in
+            ["final_worst_px", "final_mean_px", "coverage_2sigma", "std_first_px", "std_last_px", "std_ratio", "fps"]
+        {
+            assert!(s[k].as_f64().is_some_and(f64::is_finite), "{k}: {s}");
+        }
+        assert!(s["final_mean_px"].as_f64() <= s["final_worst_px"].as_f64());
+        assert!(["identity", "mirrored"].contains(&s["labelling"].as_str().unwrap()));
+        assert!(s["restarts"].is_u64() && s["no_hand"].is_u64());
+    }
+    let summary = rep["summary"].as_array().unwrap();
+    assert_eq!(summary.len(), 1);
+    let m = &summary[0];
+    assert_eq!(m["sequences"], 2);
+    let worst: Vec<f64> = seqs.iter().map(|s| s["final_worst_px"].as_f64().unwrap()).collect();
+    assert!((m["mean_worst_px"].as_f64().unwrap() - (worst[0] + worst[1]) / 2.0).abs() < 1e-9);
+    assert!((m["median_worst_px"].as_f64().unwrap() - (worst[0] + worst[1]) / 2.0).abs() < 1e-9);
+    for k in ["within_3px", "beyond_10px"] {
+        assert!(m[k].as_u64().unwrap() <= 2);
+    }
+
+    // Parallel sequences give the serial figures.
+    let parallel = bench_json(&[root, "--jobs", "2"]);
+    assert_eq!(figures(&rep), figures(&parallel));
+}
+
+#[test]
+fn bench_runs_the_foreign_two_finger_fixture_briefly() {
+    let rep = bench_json(&[&fixture("foreign/two_00"), &fixture("foreign/two_01"), "--frames", "15"]);
+    let seqs = rep["sequences"].as_array().unwrap();
+    assert_eq!(seqs.len(), 2);
+    for s in seqs {
+        assert_eq!(s["frames"], 15);
+        assert_eq!(s["model"], "two_finger", "auto model from the truth's names");
+        assert!(s["final_worst_px"].as_f64().is_some_and(f64::is_finite));
+    }
+}
+
+#[test]
+fn bench_with_the_truth_mirrored_gives_the_same_worst_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let (orig, mirr) = (dir.path().join("orig"), dir.path().join("mirrored"));
+    copy_sequence(&fixture("foreign/two_02"), &orig, 10);
+    copy_sequence(&fixture("foreign/two_02"), &mirr, 10);
+    let model = HandModel::two_finger();
+    let l = model.layout();
+    let names = model.state_names();
+    let mut lines = Vec::new();
+    for mut rec in read_jsonl(&orig.join("truth.jsonl")) {
+        let x: Vec<f64> = names.iter().map(|n| rec["truth"][n].as_f64().unwrap()).collect();
+        let y = mirror_state(&model, &x).unwrap();
+        let scale = rec["scale"].as_f64().unwrap();
+        for (i, n) in names.iter().enumerate() {
+            rec["truth"][n] = y[i].into();
+            if l.shape().contains(&i) {
+                rec["scale_free"][n] = (scale * y[i]).into();
+            }
+        }
+        let tips = rec["projected"]["tips"].as_array_mut().unwrap();
+        tips.swap(0, 1);
+        lines.push(rec.to_string());
+    }
+    std::fs::write(mirr.join("truth.jsonl"), lines.join("\n") + "\n").unwrap();
+    let a = bench_json(&[orig.to_str().unwrap()]);
+    let b = bench_json(&[mirr.to_str().unwrap()]);
+    let (a, b) = (&a["sequences"][0], &b["sequences"][0]);
+    for k in ["final_worst_px", "final_mean_px", "coverage_2sigma"] {
+        assert!((a[k].as_f64().unwrap() - b[k].as_f64().unwrap()).abs() < 1e-6, "{k}: {a} vs {b}");
+    }
+    assert_ne!(a["labelling"], b["labelling"], "the mirrored truth is matched the other way round");
+}
+
+#[test]
+fn track_config_file_round_trips_and_rejects_unknown_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let printed = run(&["track", "--print-config"]);
+    assert!(printed.status.success(), "{}", stderr(&printed));
+    let cfg = dir.path().join("default.toml");
+    std::fs::write(&cfg, &printed.stdout).unwrap();
+    let seq = fixture("two_finger");
+    let (plain, with_cfg) = (dir.path().join("plain.jsonl"), dir.path().join("cfg.jsonl"));
+    let o = run(&["track", &seq, "--out", plain.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["track", &seq, "--config", cfg.to_str().unwrap(), "--out", with_cfg.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let means = |p: &Path| read_jsonl(p).iter().map(|r| r["mean"].clone()).collect::<Vec<_>>();
+    assert_eq!(means(&plain), means(&with_cfg), "the printed defaults are the defaults");
+
+    // A partial file changes what it names, and a flag given overrides the file.
+    let partial = dir.path().join("partial.toml");
+    std::fs::write(&partial, "[tracker]\nmax_hypotheses = 1\n").unwrap();
+    let (one, flag) = (dir.path().join("one.jsonl"), dir.path().join("flag.jsonl"));
+    let o = run(&["track", &seq, "--config", partial.to_str().unwrap(), "--out", one.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(read_jsonl(&one).iter().all(|r| r["hypotheses"].as_array().unwrap().len() == 1));
+    let o = run(&[
+        "track",
+        &seq,
+        "--config",
+        partial.to_str().unwrap(),
+        "--max-hypotheses",
+        "4",
+        "--out",
+        flag.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(means(&plain), means(&flag));
+
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[tracker]\nmax_hypothesis = 1\n").unwrap();
+    assert_failure(&run(&["track", &seq, "--config", bad.to_str().unwrap()]), &["bad.toml", "max_hypothesis"]);
+    assert_failure(&run(&["bench", &fixture("foreign/two_00"), "--config", bad.to_str().unwrap()]), &["bad.toml"]);
+}
