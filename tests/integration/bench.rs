@@ -181,3 +181,23 @@ fn track_config_file_round_trips_and_rejects_unknown_keys() {
     assert_failure(&run(&["track", &seq, "--config", bad.to_str().unwrap()]), &["bad.toml", "max_hypothesis"]);
     assert_failure(&run(&["bench", &fixture("foreign/two_00"), "--config", bad.to_str().unwrap()]), &["bad.toml"]);
 }
+
+#[test]
+fn bench_attribution_finds_the_project_renderer_tips_where_the_truth_projects_them() {
+    // The bundled sequence of `handfit synth` (the project's own renderer).
+    let rep = bench_json(&[&fixture("two_finger")]);
+    let pooled = &rep["attribution"][0];
+    assert_eq!(pooled["model"], "two_finger");
+    assert_eq!(pooled["sequences"], 1);
+    let kinds = pooled["kinds"].as_array().unwrap();
+    let names: Vec<&str> = kinds.iter().map(|k| k["kind"].as_str().unwrap()).collect();
+    assert_eq!(names, ["wrist", "tips", "joints", "axis_alpha", "axis_rho", "palm_alpha", "palm_rho"]);
+    let tips = &kinds[1];
+    assert!(tips["present_fraction"].as_f64().unwrap() > 0.5, "{tips}");
+    let median = tips["median_error"].as_f64().unwrap();
+    assert!(median < 1.0, "tips' median error {median} px on the project's own renderer");
+    assert!(tips["nearer_other_finger"].as_f64().unwrap() < 0.5, "{tips}");
+    assert!(kinds[0]["nearer_other_finger"].is_null(), "the wrist belongs to no finger");
+    let per_seq = &rep["sequences"][0]["attribution"];
+    assert_eq!(per_seq.as_array().unwrap().len(), 7);
+}

@@ -1,6 +1,7 @@
 //! `handfit bench`: the tracking pipeline over many sequences with truth, scored per
 //! sequence and per model.
 
+pub mod attribution;
 mod run;
 pub mod score;
 
@@ -14,6 +15,7 @@ use serde::Serialize;
 
 use super::frames::natural_cmp;
 use super::tracking::TrackingArgs;
+use attribution::{attribution_table, Attribution, KindReport};
 use run::{run_sequence, SequenceRun};
 use score::{summarise, LengthScore, ModelSummary, SummaryInput};
 
@@ -87,6 +89,8 @@ pub struct SequenceReport {
     pub seconds: f64,
     /// Frames per second.
     pub fps: f64,
+    /// Observed entries against the truth's projection, per entry kind.
+    pub attribution: Vec<KindReport>,
 }
 
 /// The whole benchmark.
@@ -96,6 +100,19 @@ pub struct BenchReport {
     pub sequences: Vec<SequenceReport>,
     /// One entry per model, by model name.
     pub summary: Vec<ModelSummary>,
+    /// Observed entries against the truth's projection, pooled over each model's sequences.
+    pub attribution: Vec<ModelAttribution>,
+}
+
+/// The attribution of one model's sequences.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelAttribution {
+    /// Model name.
+    pub model: String,
+    /// Sequences pooled.
+    pub sequences: usize,
+    /// Per entry kind.
+    pub kinds: Vec<KindReport>,
 }
 
 /// A sequence found below a root.
@@ -198,17 +215,19 @@ fn report(seq: &SequenceDir, run: &SequenceRun) -> SequenceReport {
         no_hand: run.records.iter().filter(|r| r.no_hand).count(),
         seconds: run.seconds,
         fps: run.fps(),
+        attribution: run.attribution.report(),
     }
 }
 
 fn tables(rep: &BenchReport) -> String {
     let mut s = format!(
-        "{:<24} {:<12} {:>6} {:<9} {:>8} {:>8} {:>6} {:>7} {:>7} {:>6} {:>8} {:>7} {:>6}\n",
+        "{:<24} {:<12} {:>6} {:<9} {:>8} {:>8} {:>8} {:>6} {:>7} {:>7} {:>6} {:>8} {:>7} {:>6}\n",
         "sequence",
         "model",
         "frames",
         "label",
         "worst",
+        "other",
         "mean",
         "cov2σ",
         "std0",
@@ -221,12 +240,13 @@ fn tables(rep: &BenchReport) -> String {
     for r in &rep.sequences {
         let l = &r.lengths;
         s += &format!(
-            "{:<24} {:<12} {:>6} {:<9} {:>8.2} {:>8.2} {:>6.2} {:>7.2} {:>7.2} {:>6.2} {:>8} {:>7} {:>6.1}\n",
+            "{:<24} {:<12} {:>6} {:<9} {:>8.2} {:>8.2} {:>8.2} {:>6.2} {:>7.2} {:>7.2} {:>6.2} {:>8} {:>7} {:>6.1}\n",
             r.name,
             r.model,
             r.frames,
             l.labelling.name(),
             l.final_worst_px,
+            l.other_labelling_worst_px,
             l.final_mean_px,
             l.coverage_2sigma,
             l.std_first_px,
@@ -237,7 +257,8 @@ fn tables(rep: &BenchReport) -> String {
             r.fps
         );
     }
-    s += "\nworst, mean: final |s·r − truth| over the link lengths r_f_k (px); cov2σ: frames ≥ 10; \
+    s += "\nworst, mean: final |s·r − truth| over the link lengths r_f_k (px) in the chosen labelling; \
+          other: worst in the other labelling; cov2σ: frames ≥ 10 (the second half if shorter than 20); \
           std0, stdN: mean s·r std at the first and last frame (px)\n\n";
     s += &format!(
         "{:<12} {:>5} {:>13} {:>11} {:>6} {:>6} {:>6} {:>13} {:>10}\n",
@@ -257,6 +278,12 @@ fn tables(rep: &BenchReport) -> String {
             m.mean_std_ratio
         );
     }
+    for a in &rep.attribution {
+        s += "\n";
+        s += &attribution_table(&a.model, &a.kinds);
+    }
+    s += "\npresent: fraction of the truth's entries observed; errors: points by distance, α wrapped (deg), ρ (px); \
+          e/σ: |error| / the entry's claimed std; nearer: fraction nearer another finger's truth than its own\n";
     s
 }
 
@@ -275,6 +302,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let runs = run_all(&seqs, args, &config, jobs);
     let mut sequences = Vec::new();
     let mut by_model: BTreeMap<String, Vec<SummaryInput<'_>>> = BTreeMap::new();
+    let mut pooled: BTreeMap<String, (usize, Attribution)> = BTreeMap::new();
     let mut ok = Vec::new();
     for (seq, r) in seqs.iter().zip(&runs) {
         match r {
@@ -288,10 +316,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             .entry(run.model.name.clone())
             .or_default()
             .push(SummaryInput { lengths: &run.lengths, restarts: rep.restarts });
+        let entry = pooled.entry(run.model.name.clone()).or_default();
+        entry.0 += 1;
+        entry.1.merge(&run.attribution);
         sequences.push(rep);
     }
     let summary = by_model.iter().map(|(m, s)| summarise(m, s)).collect();
-    let rep = BenchReport { sequences, summary };
+    let attribution =
+        pooled.into_iter().map(|(model, (n, a))| ModelAttribution { model, sequences: n, kinds: a.report() }).collect();
+    let rep = BenchReport { sequences, summary, attribution };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {

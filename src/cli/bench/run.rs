@@ -6,10 +6,14 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
+use handfit::core::measurement::project;
+use handfit::core::mirror::mirror_state;
 use handfit::core::model::HandModel;
+use handfit::core::observation::Observation;
 use handfit::vision::pipeline::PipelineConfig;
 
-use super::score::{score_lengths, LengthScore};
+use super::attribution::Attribution;
+use super::score::{score_lengths, Labelling, LengthScore};
 use super::SequenceDir;
 use crate::cli::frames::{check_frames, collect_frames};
 use crate::cli::output::read_json_lines;
@@ -27,6 +31,8 @@ pub struct SequenceRun {
     pub seconds: f64,
     /// The scale-free length figures.
     pub lengths: LengthScore,
+    /// Every observed entry against the truth's projection, in the chosen labelling.
+    pub attribution: Attribution,
 }
 
 impl SequenceRun {
@@ -98,6 +104,7 @@ pub fn run_sequence(
     let cons = load_constraints(&model, None)?;
     let mut stage = FrameStage::new(&model, &cons, config.clone(), size, None).map_err(|e| anyhow!("{name}: {e}"))?;
     let mut records = Vec::with_capacity(frames.len());
+    let mut observations = Vec::with_capacity(frames.len());
     let started = Instant::now();
     for (i, path) in frames.iter().enumerate() {
         let out = stage.process(path)?;
@@ -110,9 +117,28 @@ pub fn run_sequence(
             out.reinitialised,
             out.timing,
         ));
+        observations.push(out.observation);
     }
     let seconds = started.elapsed().as_secs_f64();
     let lengths = score_lengths(&model, &records, &truth)
         .ok_or_else(|| anyhow!("{}: a link length is missing from the track or the truth", seq.dir.display()))?;
-    Ok(SequenceRun { model, records, seconds, lengths })
+    let mut attribution = Attribution::default();
+    for (obs, t) in observations.iter().zip(&truth) {
+        let projected = truth_projection(&model, t, lengths.labelling)
+            .map_err(|e| anyhow!("{}: frame {}: {e}", truth_path.display(), t.frame))?;
+        attribution.add_frame(obs, &projected, &config.tracker.obs_noise);
+    }
+    Ok(SequenceRun { model, records, seconds, lengths, attribution })
+}
+
+/// The projection (DESIGN.md §4) of a truth record's state in the track's labelling.
+fn truth_projection(model: &HandModel, t: &TruthRecord, labelling: Labelling) -> Result<Observation> {
+    let mut x = Vec::with_capacity(model.state_dim());
+    for name in model.state_names() {
+        x.push(*t.truth.get(&name).ok_or_else(|| anyhow!("state {name:?} missing from the truth"))?);
+    }
+    if labelling == Labelling::Mirrored {
+        x = mirror_state(model, &x)?;
+    }
+    Ok(project(model, &x)?)
 }

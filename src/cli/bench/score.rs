@@ -56,6 +56,10 @@ pub struct LengthScore {
     pub final_worst_px: f64,
     /// Mean of the same.
     pub final_mean_px: f64,
+    /// The final worst error under the labelling not chosen (NaN for a model without
+    /// mirror): close to `final_worst_px` when the truth's mirrored fingers have nearly the
+    /// same lengths, and then the choice says little about which finger is which.
+    pub other_labelling_worst_px: f64,
     /// First frame of the coverage: [`COVERAGE_FROM_FRAME`], or half the frames of a
     /// shorter sequence.
     pub coverage_from_frame: usize,
@@ -115,10 +119,13 @@ pub fn score_lengths(model: &HandModel, track: &[TrackRecord], truth: &[TruthRec
     let worst = |e: &[f64]| e.iter().copied().fold(0.0, f64::max);
     let mut labelling = Labelling::Identity;
     let mut errors = final_errors(model, pair, track, truth, Labelling::Identity)?;
+    let mut other_labelling_worst_px = f64::NAN;
     if pair.is_some() {
         let mirrored = final_errors(model, pair, track, truth, Labelling::Mirrored)?;
+        other_labelling_worst_px = worst(&mirrored);
         if worst(&mirrored) < worst(&errors) {
             labelling = Labelling::Mirrored;
+            other_labelling_worst_px = worst(&errors);
             errors = mirrored;
         }
     }
@@ -152,6 +159,7 @@ pub fn score_lengths(model: &HandModel, track: &[TrackRecord], truth: &[TruthRec
         labelling,
         final_worst_px: worst(&errors),
         final_mean_px: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
+        other_labelling_worst_px,
         coverage_from_frame,
         covered,
         coverage_entries: entries,
