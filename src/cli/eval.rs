@@ -126,12 +126,93 @@ impl Acc {
     }
 }
 
+/// Checks that the records' frame indices strictly increase (no duplicate, no reordering).
+fn check_frame_order(what: &str, frames: impl Iterator<Item = usize>) -> Result<()> {
+    let mut prev: Option<(usize, usize)> = None;
+    for (i, f) in frames.enumerate() {
+        if let Some((j, p)) = prev {
+            if f == p {
+                return Err(anyhow!("{what}: frame {f} appears twice (records {} and {})", j + 1, i + 1));
+            }
+            if f < p {
+                return Err(anyhow!(
+                    "{what}: frame {f} (record {}) comes after frame {p}; records must be in frame order",
+                    i + 1
+                ));
+            }
+        }
+        prev = Some((i, f));
+    }
+    Ok(())
+}
+
+/// The number of fingers whose abduction `theta_{f}_0` a name list holds.
+fn fingers_named<'a>(names: impl Iterator<Item = &'a String> + Clone) -> usize {
+    (0..).take_while(|f| names.clone().any(|n| *n == format!("theta_{f}_0"))).count()
+}
+
+/// Checks that a track record is complete for the truth's state names and that every std it
+/// holds is a non-negative number.
+fn check_record(rec: &TrackRecord, truth_names: &[String], shape_names: &[String]) -> Result<()> {
+    for name in truth_names {
+        if rec.mean.get(name).is_none() || rec.std.get(name).is_none() {
+            return Err(anyhow!(
+                "frame {}: the track has no {name:?} (mean or std) although the truth has it",
+                rec.frame
+            ));
+        }
+    }
+    for name in shape_names {
+        if rec.scale_free.get(name).is_none() {
+            return Err(anyhow!("frame {}: the track has no scale-free {name:?} although the truth has it", rec.frame));
+        }
+    }
+    let stds = rec
+        .std
+        .0
+        .iter()
+        .map(|(n, s)| (n.as_str(), *s))
+        .chain(std::iter::once(("scale", rec.scale[1])))
+        .chain(rec.scale_free.0.iter().map(|(n, v)| (n.as_str(), v[1])));
+    for (name, s) in stds {
+        if !(s >= 0.0 && s.is_finite()) {
+            return Err(anyhow!(
+                "frame {}: the std of {name:?} is {s}; a std must be a non-negative number",
+                rec.frame
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Evaluates `track` against `truth` (frames matched by their index).
+///
+/// # Errors
+/// Empty inputs, records not in strictly increasing frame order, a track of another model
+/// than the truth (other state names), a track record missing an entry the truth has, a
+/// negative or non-finite std, no frame in common.
 pub fn evaluate(track: &[TrackRecord], truth: &[TruthRecord]) -> Result<Evaluation> {
+    check_frame_order("the track", track.iter().map(|r| r.frame))?;
+    check_frame_order("the truth", truth.iter().map(|t| t.frame))?;
     let by_frame: BTreeMap<usize, &TruthRecord> = truth.iter().map(|t| (t.frame, t)).collect();
     let first = track.first().ok_or_else(|| anyhow!("the track has no records"))?;
+    let first_truth = truth.first().ok_or_else(|| anyhow!("the truth has no records"))?;
     let names: Vec<String> = first.mean.0.iter().map(|(n, _)| n.clone()).collect();
-    let shape_names: Vec<String> = first.scale_free.0.iter().map(|(n, _)| n.clone()).collect();
+    let truth_names: Vec<String> = first_truth.truth.0.iter().map(|(n, _)| n.clone()).collect();
+    let (track_fingers, truth_fingers) = (fingers_named(names.iter()), fingers_named(truth_names.iter()));
+    if track_fingers != truth_fingers {
+        return Err(anyhow!(
+            "the track is of a {track_fingers}-finger model but the truth of a {truth_fingers}-finger one"
+        ));
+    }
+    if let Some(extra) = names.iter().find(|n| !truth_names.contains(n)) {
+        return Err(anyhow!("the track has a state {extra:?} that the truth does not have"));
+    }
+    let shape_names: Vec<String> = first_truth.scale_free.0.iter().map(|(n, _)| n.clone()).collect();
+    for rec in track {
+        check_record(rec, &truth_names, &shape_names)?;
+    }
+    let names = truth_names;
     let mut accs: Vec<Acc> = names.iter().map(|_| Acc::default()).collect();
     let mut sf_accs: Vec<Acc> = shape_names.iter().map(|_| Acc::default()).collect();
     let mut scale_acc = Acc::default();

@@ -7,7 +7,7 @@
 use std::fmt;
 
 use handfit::core::layout::StateLayout;
-use handfit::core::observation::Observation;
+use handfit::core::observation::{LineObs, Observation, PointObs};
 use handfit::core::tracker::Estimate;
 use nalgebra::DVector;
 use serde::de::{MapAccess, Visitor};
@@ -71,7 +71,34 @@ pub struct HypothesisRecord {
     pub mean: Named<f64>,
 }
 
+/// The noise a line entry claims: α's and ρ's std and their covariance, each only when
+/// the vision stage gave it (else the tracker's default applies).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct LineStdRecord {
+    /// Std of α (rad).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    /// Std of ρ (px).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rho: Option<f64>,
+    /// Covariance of α and ρ (rad·px).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cov_alpha_rho: Option<f64>,
+}
+
+impl LineStdRecord {
+    fn of(l: &LineObs) -> Option<Self> {
+        let r = LineStdRecord { alpha: l.std_alpha, rho: l.std_rho, cov_alpha_rho: l.cov_alpha_rho };
+        (r != LineStdRecord::default()).then_some(r)
+    }
+}
+
 /// The observation a frame produced, in image coordinates (px, rad).
+///
+/// Values and their claimed noise sit in parallel fields of the same shape: `joints[f][j]`
+/// and `joints_std[f][j]`, `axes[f][j]` and `axes_std[f][j]`, and so on; a std entry is
+/// null where the value is missing or claims no noise of its own (the tracker's default
+/// applies). The std fields arrived with record schema 2 and are empty in older records.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct ObservedRecord {
     /// Wrist point `[u, v]`.
@@ -84,32 +111,45 @@ pub struct ObservedRecord {
     pub axes: Vec<[Option<[f64; 2]>; 4]>,
     /// The palm's two long edges as `[alpha, rho]`.
     pub palm_lines: [Option<[f64; 2]>; 2],
+    /// Std (px, per coordinate) of the wrist point.
+    #[serde(default)]
+    pub wrist_std: Option<f64>,
+    /// Std (px, per coordinate) of each joint point, `joints_std[f][j]`.
+    #[serde(default)]
+    pub joints_std: Vec<[Option<f64>; 4]>,
+    /// Noise of each segment axis, `axes_std[f][j]`.
+    #[serde(default)]
+    pub axes_std: Vec<[Option<LineStdRecord>; 4]>,
+    /// Noise of each palm edge.
+    #[serde(default)]
+    pub palm_lines_std: [Option<LineStdRecord>; 2],
 }
 
 impl ObservedRecord {
     /// The record of `obs` for a model with `fingers` fingers (missing fingers are null).
     pub fn from_observation(obs: &Observation, fingers: usize) -> Self {
-        let point = |p: &Option<handfit::core::observation::PointObs>| p.map(|p| [p.u, p.v]);
-        let line = |l: &Option<handfit::core::observation::LineObs>| l.map(|l| [l.alpha, l.rho]);
-        let joints: Vec<[Option<[f64; 2]>; 4]> = (0..fingers)
-            .map(|f| {
-                obs.joints
-                    .get(f)
-                    .map(|js| [point(&js[0]), point(&js[1]), point(&js[2]), point(&js[3])])
-                    .unwrap_or([None; 4])
-            })
-            .collect();
-        let axes = (0..fingers)
-            .map(|f| {
-                obs.axes.get(f).map(|ls| [line(&ls[0]), line(&ls[1]), line(&ls[2]), line(&ls[3])]).unwrap_or([None; 4])
-            })
-            .collect();
+        let point = |p: &Option<PointObs>| p.map(|p| [p.u, p.v]);
+        let line = |l: &Option<LineObs>| l.map(|l| [l.alpha, l.rho]);
+        let point_std = |p: &Option<PointObs>| p.and_then(|p| p.std);
+        let line_std = |l: &Option<LineObs>| l.as_ref().and_then(LineStdRecord::of);
+        let joints: Vec<[Option<[f64; 2]>; 4]> =
+            (0..fingers).map(|f| obs.joints.get(f).map(|js| js.each_ref().map(point)).unwrap_or([None; 4])).collect();
         ObservedRecord {
             wrist: point(&obs.wrist),
             tips: joints.iter().map(|j| j[3]).collect(),
             joints,
-            axes,
-            palm_lines: [line(&obs.palm_lines[0]), line(&obs.palm_lines[1])],
+            axes: (0..fingers)
+                .map(|f| obs.axes.get(f).map(|ls| ls.each_ref().map(line)).unwrap_or([None; 4]))
+                .collect(),
+            palm_lines: obs.palm_lines.each_ref().map(line),
+            wrist_std: point_std(&obs.wrist),
+            joints_std: (0..fingers)
+                .map(|f| obs.joints.get(f).map(|js| js.each_ref().map(point_std)).unwrap_or([None; 4]))
+                .collect(),
+            axes_std: (0..fingers)
+                .map(|f| obs.axes.get(f).map(|ls| ls.each_ref().map(line_std)).unwrap_or([None; 4]))
+                .collect(),
+            palm_lines_std: obs.palm_lines.each_ref().map(line_std),
         }
     }
 }
@@ -127,9 +167,20 @@ pub struct TimingRecord {
     pub filter: u64,
 }
 
+/// The schema version `track` writes: 2 added `schema` itself and the observed entries'
+/// stds ([`ObservedRecord`]); records without `schema` are version 1.
+pub const TRACK_SCHEMA: u32 = 2;
+
+fn schema_1() -> u32 {
+    1
+}
+
 /// One line of `track.jsonl`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrackRecord {
+    /// Record schema version ([`TRACK_SCHEMA`]; 1 when absent).
+    #[serde(default = "schema_1")]
+    pub schema: u32,
     /// Frame index (0-based, in the order the frames were tracked).
     pub frame: usize,
     /// The frame's file as given on the command line (or found in the folder).
@@ -169,6 +220,7 @@ impl TrackRecord {
     ) -> Self {
         let l = &est.layout;
         TrackRecord {
+            schema: TRACK_SCHEMA,
             frame,
             file,
             mean: Named::from_state(l, &est.mean),

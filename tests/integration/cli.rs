@@ -142,32 +142,42 @@ fn synth_reports_an_unwritable_folder() {
     assert_failure(&o, &[out.to_str().unwrap()]);
 }
 
+/// A schema-1 "track" whose mean is the truth of each frame (std 1, scale-free std 0.5).
+fn truth_as_track(truth_path: &Path) -> Vec<Value> {
+    read_jsonl(truth_path)
+        .into_iter()
+        .map(|t| {
+            let mean = t["truth"].clone();
+            let std: serde_json::Map<String, Value> =
+                mean.as_object().unwrap().keys().map(|k| (k.clone(), Value::from(1.0))).collect();
+            let sf: serde_json::Map<String, Value> = t["scale_free"]
+                .as_object()
+                .unwrap()
+                .iter()
+                .map(|(k, v)| (k.clone(), serde_json::json!([v.as_f64().unwrap(), 0.5])))
+                .collect();
+            serde_json::json!({
+                "frame": t["frame"], "file": t["file"], "mean": mean, "std": std, "scale": [t["scale"], 0.01],
+                "scale_free": sf, "hypotheses": [], "observed": {"wrist": null, "tips": [], "joints": [], "axes": [],
+                "palm_lines": [null, null]}, "no_hand": false,
+                "timing_us": {"decode": 0, "vision": 0, "rough": 0, "filter": 0}
+            })
+        })
+        .collect()
+}
+
+fn write_jsonl(path: &Path, records: &[Value]) {
+    let text: String = records.iter().map(|r| format!("{r}\n")).collect();
+    std::fs::write(path, text).unwrap();
+}
+
 #[test]
 fn eval_of_the_truth_itself_is_exact() {
     // A "track" whose mean is the truth (std 1): zero error, full coverage.
     let truth_path = PathBuf::from(fixture("two_finger/truth.jsonl"));
     let dir = tempfile::tempdir().unwrap();
     let track_path = dir.path().join("track.jsonl");
-    let mut lines = String::new();
-    for t in read_jsonl(&truth_path) {
-        let mean = t["truth"].clone();
-        let std: serde_json::Map<String, Value> =
-            mean.as_object().unwrap().keys().map(|k| (k.clone(), Value::from(1.0))).collect();
-        let sf: serde_json::Map<String, Value> = t["scale_free"]
-            .as_object()
-            .unwrap()
-            .iter()
-            .map(|(k, v)| (k.clone(), serde_json::json!([v.as_f64().unwrap(), 0.5])))
-            .collect();
-        let rec = serde_json::json!({
-            "frame": t["frame"], "file": t["file"], "mean": mean, "std": std, "scale": [t["scale"], 0.01],
-            "scale_free": sf, "hypotheses": [], "observed": {"wrist": null, "tips": [], "joints": [], "axes": [],
-            "palm_lines": [null, null]}, "no_hand": false,
-            "timing_us": {"decode": 0, "vision": 0, "rough": 0, "filter": 0}
-        });
-        lines += &format!("{rec}\n");
-    }
-    std::fs::write(&track_path, lines).unwrap();
+    write_jsonl(&track_path, &truth_as_track(&truth_path));
     let o = run(&["eval", track_path.to_str().unwrap(), truth_path.to_str().unwrap(), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let ev: Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -182,6 +192,123 @@ fn eval_of_the_truth_itself_is_exact() {
     assert!(table.status.success());
     let t = String::from_utf8_lossy(&table.stdout);
     assert!(t.contains("scale-free lengths") && t.contains("r_0_3") && t.contains("NEES"), "{t}");
+}
+
+/// Writes `records` as a track and runs `eval` of it against `truth`.
+fn eval_of(records: &[Value], truth: &str) -> Output {
+    let dir = tempfile::tempdir().unwrap();
+    let track = dir.path().join("track.jsonl");
+    write_jsonl(&track, records);
+    run(&["eval", track.to_str().unwrap(), truth])
+}
+
+#[test]
+fn eval_refuses_a_track_of_another_model() {
+    let two = truth_as_track(Path::new(&fixture("two_finger/truth.jsonl")));
+    let o = eval_of(&two, &fixture("five_finger/truth.jsonl"));
+    assert_failure(&o, &["2-finger", "5-finger"]);
+    let five = truth_as_track(Path::new(&fixture("five_finger/truth.jsonl")));
+    assert_failure(&eval_of(&five, &fixture("two_finger/truth.jsonl")), &["5-finger", "2-finger"]);
+}
+
+#[test]
+fn eval_refuses_a_track_missing_a_state_entry() {
+    let truth = fixture("two_finger/truth.jsonl");
+    let mut recs = truth_as_track(Path::new(&truth));
+    for r in &mut recs {
+        r["mean"].as_object_mut().unwrap().remove("r_0_3");
+        r["std"].as_object_mut().unwrap().remove("r_0_3");
+    }
+    assert_failure(&eval_of(&recs, &truth), &["frame 0", "\"r_0_3\""]);
+    let mut recs = truth_as_track(Path::new(&truth));
+    recs[4]["scale_free"].as_object_mut().unwrap().remove("palm_w");
+    assert_failure(&eval_of(&recs, &truth), &["frame 4", "\"palm_w\""]);
+}
+
+#[test]
+fn eval_refuses_duplicated_or_unordered_frames() {
+    let truth = fixture("two_finger/truth.jsonl");
+    let recs = truth_as_track(Path::new(&truth));
+    let mut dup = recs.clone();
+    dup.insert(3, recs[2].clone());
+    assert_failure(&eval_of(&dup, &truth), &["the track", "frame 2 appears twice", "records 3 and 4"]);
+    let reversed: Vec<Value> = recs.iter().rev().cloned().collect();
+    assert_failure(&eval_of(&reversed, &truth), &["the track", "frame order"]);
+    // The truth is checked the same way.
+    let dir = tempfile::tempdir().unwrap();
+    let truth_rev = dir.path().join("truth.jsonl");
+    let truth_recs: Vec<Value> = read_jsonl(Path::new(&truth)).into_iter().rev().collect();
+    write_jsonl(&truth_rev, &truth_recs);
+    assert_failure(&eval_of(&recs, truth_rev.to_str().unwrap()), &["the truth", "frame order"]);
+}
+
+#[test]
+fn eval_refuses_a_negative_std() {
+    let truth = fixture("two_finger/truth.jsonl");
+    let mut recs = truth_as_track(Path::new(&truth));
+    recs[5]["std"]["r_0_1"] = Value::from(-1.0);
+    assert_failure(&eval_of(&recs, &truth), &["frame 5", "\"r_0_1\"", "-1"]);
+    let mut recs = truth_as_track(Path::new(&truth));
+    recs[6]["scale_free"]["r_1_2"] = serde_json::json!([30.0, -0.5]);
+    assert_failure(&eval_of(&recs, &truth), &["frame 6", "\"r_1_2\"", "-0.5"]);
+}
+
+#[test]
+fn track_records_schema_2_with_the_observed_stds_and_eval_reads_both_schemas() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("track.jsonl");
+    let frames: Vec<String> = (0..6).map(|i| fixture(&format!("two_finger/frame_{i:04}.png"))).collect();
+    let mut args = vec!["track"];
+    args.extend(frames.iter().map(String::as_str));
+    args.extend(["--out", out.to_str().unwrap()]);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let recs = read_jsonl(&out);
+    let mut stds_seen = 0;
+    for r in &recs {
+        assert_eq!(r["schema"], 2);
+        let obs = &r["observed"];
+        for (vals, stds) in [("joints", "joints_std"), ("axes", "axes_std")] {
+            let (v, s) = (obs[vals].as_array().unwrap(), obs[stds].as_array().unwrap());
+            assert_eq!(v.len(), s.len(), "{stds} parallels {vals}");
+            for (vf, sf) in v.iter().zip(s) {
+                for (ve, se) in vf.as_array().unwrap().iter().zip(sf.as_array().unwrap()) {
+                    assert!(ve.is_null() <= se.is_null(), "a std only where a value is: {ve} {se}");
+                    if !se.is_null() {
+                        stds_seen += 1;
+                        let x = if se.is_object() { se["rho"].as_f64() } else { se.as_f64() };
+                        assert!(x.is_some_and(|x| x > 0.0), "{se}");
+                    }
+                }
+            }
+        }
+    }
+    assert!(stds_seen > 0, "the vision stage claims stds for its entries");
+    let truth = fixture("two_finger/truth.jsonl");
+    let direct = run(&["eval", out.to_str().unwrap(), &truth]);
+    assert!(direct.status.success(), "{}", stderr(&direct));
+    // The same records without the schema-2 fields are schema 1, and read the same (both
+    // rewritten through serde_json values, whose float parsing may move the last digit).
+    let a = eval_of(&recs, &truth);
+    assert!(a.status.success(), "{}", stderr(&a));
+    let old: Vec<Value> = recs
+        .iter()
+        .map(|r| {
+            let mut r = r.clone();
+            r.as_object_mut().unwrap().remove("schema");
+            let obs = r["observed"].as_object_mut().unwrap();
+            for k in ["wrist_std", "joints_std", "axes_std", "palm_lines_std"] {
+                obs.remove(k);
+            }
+            r
+        })
+        .collect();
+    let b = eval_of(&old, &truth);
+    assert!(b.status.success(), "{}", stderr(&b));
+    // Past the first line, which names the (temporary) files.
+    let body = |o: &Output| String::from_utf8_lossy(&o.stdout).lines().skip(1).collect::<Vec<_>>().join("\n");
+    assert!(body(&a).contains("r_0_3"));
+    assert_eq!(body(&a), body(&b));
 }
 
 #[test]
