@@ -131,13 +131,21 @@ fn bench_with_the_truth_mirrored_gives_the_same_worst_error() {
         lines.push(rec.to_string());
     }
     std::fs::write(mirr.join("truth.jsonl"), lines.join("\n") + "\n").unwrap();
-    let a = bench_json(&[orig.to_str().unwrap()]);
-    let b = bench_json(&[mirr.to_str().unwrap()]);
-    let (a, b) = (&a["sequences"][0], &b["sequences"][0]);
-    for k in ["final_worst_px", "final_mean_px", "coverage_2sigma"] {
-        assert!((a[k].as_f64().unwrap() - b[k].as_f64().unwrap()).abs() < 1e-6, "{k}: {a} vs {b}");
+    for rule in ["lengths", "observations"] {
+        let a = bench_json(&[orig.to_str().unwrap(), "--labelling", rule]);
+        let b = bench_json(&[mirr.to_str().unwrap(), "--labelling", rule]);
+        assert_eq!(a["labelling_rule"], rule);
+        let (a, b) = (&a["sequences"][0], &b["sequences"][0]);
+        for k in ["final_worst_px", "final_mean_px", "coverage_2sigma"] {
+            assert!((a[k].as_f64().unwrap() - b[k].as_f64().unwrap()).abs() < 1e-6, "{rule} {k}: {a} vs {b}");
+        }
+        assert_ne!(a["labelling"], b["labelling"], "{rule}: the mirrored truth is matched the other way round");
+        let tips = |s: &Value| s["attribution"][1]["median_error"].as_f64();
+        assert_eq!(tips(a).is_some(), tips(b).is_some());
+        if let (Some(x), Some(y)) = (tips(a), tips(b)) {
+            assert!((x - y).abs() < 1e-6, "{rule}: the attribution follows the labelling ({x} vs {y})");
+        }
     }
-    assert_ne!(a["labelling"], b["labelling"], "the mirrored truth is matched the other way round");
 }
 
 #[test]

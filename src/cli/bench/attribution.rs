@@ -198,6 +198,17 @@ impl Attribution {
         }
     }
 
+    /// How far the observations lie from this truth: the median error of the observed
+    /// fingertips (px), or with none the median error of the axes' α (deg); `None` with
+    /// neither. The smaller of two labellings' is the one the observations follow.
+    pub fn observation_distance(&self) -> Option<f64> {
+        [EntryKind::Tips, EntryKind::AxisAlpha]
+            .iter()
+            .map(|&k| &self.kinds[k as usize].errors)
+            .find(|e| !e.is_empty())
+            .map(|e| quantile(e, 0.5))
+    }
+
     /// Adds another attribution's samples (pooling sequences).
     pub fn merge(&mut self, other: &Attribution) {
         for (a, b) in self.kinds.iter_mut().zip(&other.kinds) {

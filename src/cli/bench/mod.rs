@@ -17,7 +17,7 @@ use super::frames::natural_cmp;
 use super::tracking::TrackingArgs;
 use attribution::{attribution_table, Attribution, KindReport};
 use run::{run_sequence, SequenceRun};
-use score::{summarise, LengthScore, ModelSummary, SummaryInput};
+use score::{summarise, LabellingRule, LengthScore, ModelSummary, SummaryInput};
 
 /// Track every sequence with truth below the given folders and score the tracks.
 ///
@@ -33,7 +33,8 @@ use score::{summarise, LengthScore, ModelSummary, SummaryInput};
 /// and their ratio, restarts (frames where the tracker restarted), frames without hand, and
 /// the pipeline's frames per second. A two-finger track is compared with its truth up to
 /// the model's mirror relabelling (DESIGN.md §7), chosen once per sequence: the labelling
-/// with the smaller final worst error, used for every figure of that sequence.
+/// with the smaller final worst error (or with `--labelling observations` the one the
+/// observed fingertips follow), used for every figure of that sequence.
 ///
 /// Summary per model: median and mean final worst error, sequences within 3 px and
 /// beyond 10 px, pooled coverage, mean restarts per sequence, mean std ratio.
@@ -63,6 +64,13 @@ pub struct BenchArgs {
     /// Print a JSON document instead of the tables.
     #[arg(long)]
     pub json: bool,
+    /// How each two-finger sequence's labelling (identity or mirrored truth) is chosen:
+    /// `lengths`, the smaller final worst link-length error; or `observations`, the truth
+    /// whose projection the observed fingertips lie nearer (median over the sequence).
+    /// Where the two fingers' true lengths are close the length rule can pick the labelling
+    /// opposite to the one the observations follow.
+    #[arg(long, value_enum, default_value = "lengths")]
+    pub labelling: LabellingRule,
     #[command(flatten)]
     pub tracking: TrackingArgs,
 }
@@ -96,6 +104,8 @@ pub struct SequenceReport {
 /// The whole benchmark.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
+    /// How the labellings were chosen (`--labelling`).
+    pub labelling_rule: LabellingRule,
     /// Every sequence, in path order.
     pub sequences: Vec<SequenceReport>,
     /// One entry per model, by model name.
@@ -178,7 +188,7 @@ fn run_all(seqs: &[SequenceDir], args: &BenchArgs, config: &PipelineConfig, jobs
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let Some(seq) = seqs.get(i) else { break };
-                let r = run_sequence(seq, &args.model, config, frames);
+                let r = run_sequence(seq, &args.model, config, frames, args.labelling);
                 match &r {
                     Ok(run) => eprintln!(
                         "bench: {} ({}, {} frames): worst {:.2} px, {:.1} fps",
@@ -324,7 +334,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let summary = by_model.iter().map(|(m, s)| summarise(m, s)).collect();
     let attribution =
         pooled.into_iter().map(|(model, (n, a))| ModelAttribution { model, sequences: n, kinds: a.report() }).collect();
-    let rep = BenchReport { sequences, summary, attribution };
+    let rep = BenchReport { labelling_rule: args.labelling, sequences, summary, attribution };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {

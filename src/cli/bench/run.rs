@@ -7,13 +7,13 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Result};
 use handfit::core::measurement::project;
-use handfit::core::mirror::mirror_state;
+use handfit::core::mirror::{mirror_pairing, mirror_state};
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
 use handfit::vision::pipeline::PipelineConfig;
 
 use super::attribution::Attribution;
-use super::score::{score_lengths, Labelling, LengthScore};
+use super::score::{score_lengths, Labelling, LabellingRule, LengthScore};
 use super::SequenceDir;
 use crate::cli::frames::{check_frames, collect_frames};
 use crate::cli::output::read_json_lines;
@@ -63,7 +63,8 @@ fn sequence_model(spec: &str, truth: &TruthRecord, truth_path: &Path) -> Result<
     }
 }
 
-/// Tracks one sequence (at most `max_frames` frames) and scores its link lengths.
+/// Tracks one sequence (at most `max_frames` frames), chooses its labelling by `rule` and
+/// scores it.
 ///
 /// # Errors
 /// Unreadable frames or truth, a frame without a truth record, a model that does not fit
@@ -73,6 +74,7 @@ pub fn run_sequence(
     model_spec: &str,
     config: &PipelineConfig,
     max_frames: Option<usize>,
+    rule: LabellingRule,
 ) -> Result<SequenceRun> {
     let name = &seq.name;
     let mut frames = collect_frames(std::slice::from_ref(&seq.dir))?;
@@ -120,14 +122,31 @@ pub fn run_sequence(
         observations.push(out.observation);
     }
     let seconds = started.elapsed().as_secs_f64();
-    let lengths = score_lengths(&model, &records, &truth)
+    let attribute = |labelling: Labelling| -> Result<Attribution> {
+        let mut attribution = Attribution::default();
+        for (obs, t) in observations.iter().zip(&truth) {
+            let projected = truth_projection(&model, t, labelling)
+                .map_err(|e| anyhow!("{}: frame {}: {e}", truth_path.display(), t.frame))?;
+            attribution.add_frame(obs, &projected, &config.tracker.obs_noise);
+        }
+        Ok(attribution)
+    };
+    let identity = attribute(Labelling::Identity)?;
+    let mirrored = if mirror_pairing(&model).is_some() { Some(attribute(Labelling::Mirrored)?) } else { None };
+    let forced = match (rule, &mirrored) {
+        (LabellingRule::Observations, Some(m)) => match (identity.observation_distance(), m.observation_distance()) {
+            (Some(i), Some(m)) if m < i => Some(Labelling::Mirrored),
+            (Some(_), Some(_)) => Some(Labelling::Identity),
+            _ => None,
+        },
+        _ => None,
+    };
+    let lengths = score_lengths(&model, &records, &truth, forced)
         .ok_or_else(|| anyhow!("{}: a link length is missing from the track or the truth", seq.dir.display()))?;
-    let mut attribution = Attribution::default();
-    for (obs, t) in observations.iter().zip(&truth) {
-        let projected = truth_projection(&model, t, lengths.labelling)
-            .map_err(|e| anyhow!("{}: frame {}: {e}", truth_path.display(), t.frame))?;
-        attribution.add_frame(obs, &projected, &config.tracker.obs_noise);
-    }
+    let attribution = match (lengths.labelling, mirrored) {
+        (Labelling::Mirrored, Some(m)) => m,
+        _ => identity,
+    };
     Ok(SequenceRun { model, records, seconds, lengths, attribution })
 }
 

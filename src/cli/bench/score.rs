@@ -46,6 +46,17 @@ impl Labelling {
     }
 }
 
+/// How a sequence's labelling is chosen (`--labelling`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum LabellingRule {
+    /// The labelling with the smaller final worst link-length error.
+    Lengths,
+    /// The labelling whose projected truth the observed fingertips (or, with none, the
+    /// axes' angles) lie nearer, by their median error over the sequence.
+    Observations,
+}
+
 /// The scale-free link-length figures of one sequence (px as seen, `s·r`).
 #[derive(Debug, Clone, Serialize)]
 pub struct LengthScore {
@@ -110,10 +121,15 @@ fn final_errors(
     Some(out)
 }
 
-/// Scores `track` against `truth` (the truth record of each track frame, same order),
-/// choosing the labelling with the smaller final worst error. `None` if a link length is
-/// missing from a record.
-pub fn score_lengths(model: &HandModel, track: &[TrackRecord], truth: &[TruthRecord]) -> Option<LengthScore> {
+/// Scores `track` against `truth` (the truth record of each track frame, same order) in
+/// the labelling `forced`, or with `None` in the labelling with the smaller final worst
+/// error. `None` if a link length is missing from a record.
+pub fn score_lengths(
+    model: &HandModel,
+    track: &[TrackRecord],
+    truth: &[TruthRecord],
+    forced: Option<Labelling>,
+) -> Option<LengthScore> {
     let pair = mirror_pairing(model);
     let pair = pair.as_deref();
     let worst = |e: &[f64]| e.iter().copied().fold(0.0, f64::max);
@@ -123,7 +139,11 @@ pub fn score_lengths(model: &HandModel, track: &[TrackRecord], truth: &[TruthRec
     if pair.is_some() {
         let mirrored = final_errors(model, pair, track, truth, Labelling::Mirrored)?;
         other_labelling_worst_px = worst(&mirrored);
-        if worst(&mirrored) < worst(&errors) {
+        let mirror = match forced {
+            Some(l) => l == Labelling::Mirrored,
+            None => worst(&mirrored) < worst(&errors),
+        };
+        if mirror {
             labelling = Labelling::Mirrored;
             other_labelling_worst_px = worst(&errors);
             errors = mirrored;
