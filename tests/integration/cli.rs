@@ -481,3 +481,25 @@ fn track_with_a_smoother_reports_its_bands() {
     let o = go(&["--smooth", "0"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+#[test]
+fn track_with_a_smoother_of_one_to_three_frames_runs_every_frame() {
+    // A window of one frame marginalises the only frame it holds: every lag from 1 up runs
+    // the whole sequence, each record with a finite mean and a positive std everywhere.
+    let seq = copy_frames("two_finger", 6);
+    let names = two_finger_names();
+    for lag in ["1", "2", "3"] {
+        let o = run(&["track", seq.path().to_str().unwrap(), "--out", "-", "--smooth", lag]);
+        assert_eq!(o.status.code(), Some(0), "--smooth {lag}: {}", stderr(&o));
+        let recs: Vec<Value> =
+            String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(recs.len(), 6, "--smooth {lag}");
+        for (i, r) in recs.iter().enumerate() {
+            check_record(r, i, &names, 2);
+            for n in &names {
+                let (m, s) = (r["mean"][n].as_f64().unwrap(), r["std"][n].as_f64().unwrap());
+                assert!(m.is_finite() && s.is_finite() && s > 0.0, "--smooth {lag}, frame {i}: {n} = {m} ± {s}");
+            }
+        }
+    }
+}

@@ -50,6 +50,22 @@ def test_window_fills_and_slides() -> None:
     assert "FixedLagSmoother(lag=4" in repr(s)
 
 
+@pytest.mark.parametrize("lag", [1, 2, 3])
+def test_short_windows_report_finite_positive_definite_beliefs(lag: int) -> None:
+    # A lag of 1 marginalises the window's only frame after each solve (an iterated filter);
+    # every short window steps without a restart and keeps lag - 1 frames between steps.
+    _, sim, tracker, mean, cov = setup(3)
+    s = handfit.FixedLagSmoother(tracker, mean, cov, lag=lag)
+    for k in range(8):
+        _, obs = sim.next()
+        e = s.step(obs)
+        assert np.all(np.isfinite(e.mean)), f"frame {k}"
+        np.testing.assert_array_equal(e.cov, e.cov.T)
+        assert np.all(np.linalg.eigvalsh(e.cov) > 0), f"frame {k}"
+        assert s.window_len == min(k + 1, lag - 1)
+    assert s.restarts == 0
+
+
 def test_smoother_shape_band_is_wider_where_the_filter_is_over_confident() -> None:
     # Over 20 frames the filter's shape block gains more information than the data hold;
     # relinearising the window at one estimate gives it back: the smoother's shape NEES

@@ -181,6 +181,19 @@ def write_upright_frames(model: handfit.HandModel, tmp_path: Path, count: int) -
     return paths
 
 
+@pytest.mark.parametrize("smooth", [1, 2, 3])
+def test_track_pngs_with_a_short_smoothing_window(model: handfit.HandModel, tmp_path: Path, smooth: int) -> None:
+    """Every window from one frame up runs the pipeline to the end: finite means and
+    symmetric positive definite covariances."""
+    paths = write_upright_frames(model, tmp_path, 4)
+    estimates = handfit.track_pngs(paths, model, smooth=smooth)
+    assert len(estimates) == 4
+    for e in estimates:
+        assert np.all(np.isfinite(e.mean))
+        np.testing.assert_array_equal(e.cov, e.cov.T)
+        assert np.all(np.linalg.eigvalsh(e.cov) > 0)
+
+
 def test_track_pngs_recovers_a_lost_track(model: handfit.HandModel, tmp_path: Path) -> None:
     """A prior at 2.5x the scale and 40 px off misses the hand: with recovery (the default)
     the pipeline restarts from a search of the frame and ends near the true scale; with

@@ -86,7 +86,9 @@ pub struct SmootherConfig {
     /// shape block's mean NEES (9 dimensions) was 9.22 at lag 5, 8.82 at lag 10 and 9.17 at
     /// lag 15, the smallest ±2σ coverage of an entry 0.867, 0.921 and 0.861 (without
     /// [`constrained`](Self::constrained): 10.68, 9.00, 9.51, and 9.48 at lag 20; 0.838,
-    /// 0.918, 0.883, 0.879).
+    /// 0.918, 0.883, 0.879). A lag of 1 is a window of the latest frame alone, the previous
+    /// one marginalised: an iterated filter whose every frame is relinearised to convergence
+    /// and then predicted by the constant-velocity model.
     pub lag: usize,
     /// Gauss–Newton iterations per window at most (≥ 1).
     pub max_iterations: usize,
@@ -724,7 +726,13 @@ impl SmoothingWindow {
     fn marginalise_first(&mut self) -> Result<()> {
         let (d, m) = self.dims();
         let n = d + m;
-        let theta0 = self.theta.rows(0, n).into_owned();
+        // The first state and the acceleration out of it. A one-frame window (lag 1) has no
+        // such acceleration among its variables: its factor is then the acceleration's prior
+        // alone, whose mode is zero, and the marginalisation is the filter's prediction from
+        // the window's (iterated) belief.
+        let mut theta0 = DVector::<f64>::zeros(n);
+        let held = self.theta.len().min(n);
+        theta0.rows_mut(0, held).copy_from(&self.theta.rows(0, held));
         let x0 = theta0.rows(0, d).into_owned();
         let mut a = DMatrix::<f64>::zeros(n, n);
         let mut g = DVector::<f64>::zeros(n);
@@ -1229,17 +1237,16 @@ mod tests {
         }
     }
 
-    #[test]
-    fn marginalising_frames_keeps_the_whole_window_answer() {
-        // Over 14 frames a window of 4 (11 marginalisations) and one window of all frames
-        // must agree on the latest state to a fraction of its std (they differ only in where
-        // the marginalised frames were linearised); double-counting the marginalised frames'
-        // information would shrink the band.
+    /// Over 14 frames a window of `lag` frames (14 − lag + 1 marginalisations) and one window
+    /// of all frames must agree on the latest state to a fraction of its std (they differ only
+    /// in where the marginalised frames were linearised), and their shape stds' ratio must lie
+    /// in `ratio`: double-counting the marginalised frames' information would shrink the band.
+    fn assert_marginalising_keeps_the_whole_window_answer(lag: usize, ratio: std::ops::Range<f64>) {
         let frames = 14;
         // Unconstrained: a kept constraint acts on the window's frames but not on the
         // marginalised ones, so the two answers would differ by where a bound acted.
         let map = |lag| SmootherConfig { lag, orbit_mean: false, constrained: false, ..SmootherConfig::default() };
-        let (mut short, obs) = smoother_with(map(4), frames);
+        let (mut short, obs) = smoother_with(map(lag), frames);
         let (mut whole, _) = smoother_with(map(frames + 1), frames);
         let (mut a, mut b) = (None, None);
         for o in &obs {
@@ -1247,21 +1254,94 @@ mod tests {
             b = Some(whole.step(o).unwrap());
         }
         let (a, b) = (a.unwrap(), b.unwrap());
-        assert_eq!(short.window_len(), 3);
+        assert_eq!(short.window_len(), lag - 1);
         assert_eq!(whole.window_len(), frames);
         let l = a.layout;
         for i in l.shape() {
             let (sa, sb) = (a.cov[(i, i)].sqrt(), b.cov[(i, i)].sqrt());
             assert!(
                 (a.mean[i] - b.mean[i]).abs() < 0.35 * sb,
-                "{}: {} vs {}",
+                "lag {lag}, {}: {} vs {}",
                 l.name(i).unwrap(),
                 a.mean[i],
                 b.mean[i]
             );
-            // Measured 0.977–1.000; counting each marginalised frame's observation twice gives
-            // 0.887–0.945 on the lengths.
-            assert!((0.96..1.04).contains(&(sa / sb)), "{}: std {sa} vs {sb}", l.name(i).unwrap());
+            assert!(ratio.contains(&(sa / sb)), "lag {lag}, {}: std {sa} vs {sb}", l.name(i).unwrap());
+        }
+    }
+
+    #[test]
+    fn marginalising_frames_keeps_the_whole_window_answer() {
+        // Measured 0.977–1.000 at lag 4; counting each marginalised frame's observation twice
+        // gives 0.887–0.945 on the lengths.
+        assert_marginalising_keeps_the_whole_window_answer(4, 0.96..1.04);
+    }
+
+    #[test]
+    fn windows_of_two_and_three_frames_keep_the_whole_window_answer() {
+        // Measured: mean within 0.31σ (lag 2) and 0.12σ (lag 3) of the whole window's, std
+        // ratios 0.952–1.009 and 0.968–1.000.
+        assert_marginalising_keeps_the_whole_window_answer(2, 0.94..1.04);
+        assert_marginalising_keeps_the_whole_window_answer(3, 0.96..1.04);
+    }
+
+    #[test]
+    fn windows_of_one_to_three_frames_report_finite_positive_definite_beliefs() {
+        // Every short window (a lag of 1 has no acceleration among its variables when its
+        // only frame is marginalised) solves every frame without a restart, keeps lag − 1
+        // frames, and reports a finite mean with a symmetric positive definite covariance.
+        for lag in 1..=3 {
+            let (mut s, obs) = smoother(lag, 12);
+            for (k, o) in obs.iter().enumerate() {
+                let e = s.step(o).unwrap();
+                assert!(e.mean.iter().all(|v| v.is_finite()), "lag {lag}, frame {k}: mean");
+                assert_eq!(e.cov, e.cov.transpose(), "lag {lag}, frame {k}");
+                assert!(e.cov.clone().cholesky().is_some(), "lag {lag}, frame {k}: not positive definite");
+                assert_eq!(s.window_len(), (k + 1).min(lag - 1), "lag {lag}, frame {k}");
+            }
+            assert_eq!(s.restarts(), 0, "lag {lag}");
+        }
+    }
+
+    #[test]
+    fn a_one_frame_window_is_an_iterated_filter() {
+        // Lag 1: each frame's belief is the Laplace posterior of its own observation under the
+        // prediction of the previous frame's belief, and marginalising the frame is the
+        // constant-velocity prediction of the reported belief (`noise::predict_in_place`,
+        // the filter's). Plain settings (no orbit move, no kept constraints, the absolute
+        // acceleration prior) and no constraints: the filter's own model. On this
+        // well-observed sequence the estimate then stays inside the filter's ±2σ band
+        // (measured: within 0.55σ on the shape, 0.89σ on the pose).
+        let (model, _, mean, cov, config, obs) = setup(14);
+        let none = ConstraintSet::for_layout(&model.layout());
+        let plain = SmootherConfig {
+            lag: 1,
+            orbit_mean: false,
+            scale_invariant_motion: false,
+            constrained: false,
+            ..SmootherConfig::default()
+        };
+        let mut s = FixedLagSmoother::new(model, none, mean, cov, config, plain).unwrap();
+        let l = s.tracker().layout();
+        for (k, o) in obs.iter().enumerate() {
+            let e = s.step(o).unwrap();
+            let (mut m, mut p) = (e.mean.clone(), e.cov.clone());
+            super::super::noise::predict_in_place(&mut m, &mut p, &l, &config.process_noise);
+            let w = &s.window;
+            // Up to the Gauss–Newton's own tolerance: the marginalisation takes one more step
+            // from where the window's iterations stopped (measured 0.06 px at most).
+            for i in 0..l.dim() {
+                let z = (w.prior_mean[i] - m[i]).abs() / p[(i, i)].sqrt();
+                assert!(z < 0.1, "frame {k}, {}: predicted mean {z} σ off", l.name(i).unwrap_or_default());
+            }
+            // The window's prior information against the predicted covariance: P·I = 1.
+            let unit = &p * &w.prior_info;
+            assert!((unit - DMatrix::identity(l.dim(), l.dim())).amax() < 1e-5, "frame {k}: predicted covariance");
+            let f = s.tracker().estimate();
+            for i in 0..l.dim() {
+                let z = (e.mean[i] - f.mean[i]).abs() / f.cov[(i, i)].sqrt();
+                assert!(z < 2.0, "frame {k}, {}: {z} σ from the filter", l.name(i).unwrap_or_default());
+            }
         }
     }
 
