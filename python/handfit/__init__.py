@@ -23,6 +23,9 @@ Example:
 """
 
 from ._handfit import (
+    MAX_FINGERS,
+    MAX_IMAGE_HEIGHT,
+    MAX_IMAGE_WIDTH,
     ActedConstraint,
     Candidate,
     Constraints,
@@ -62,6 +65,9 @@ from ._handfit import (
 )
 
 __all__ = [
+    "MAX_FINGERS",
+    "MAX_IMAGE_HEIGHT",
+    "MAX_IMAGE_WIDTH",
     "ActedConstraint",
     "Candidate",
     "Constraints",

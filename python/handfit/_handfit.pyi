@@ -12,6 +12,9 @@ _Path = Union[str, "os.PathLike[str]"]
 _Mask = npt.NDArray[np.bool_]
 
 __all__ = [
+    "MAX_FINGERS",
+    "MAX_IMAGE_HEIGHT",
+    "MAX_IMAGE_WIDTH",
     "ActedConstraint",
     "Candidate",
     "Constraints",
@@ -51,6 +54,9 @@ __all__ = [
 ]
 
 __version__: str
+MAX_FINGERS: int
+MAX_IMAGE_WIDTH: int
+MAX_IMAGE_HEIGHT: int
 
 class HandfitError(Exception):
     kind: str

@@ -503,3 +503,26 @@ fn track_with_a_smoother_of_one_to_three_frames_runs_every_frame() {
         }
     }
 }
+
+#[test]
+fn a_model_above_the_finger_limit_is_refused_naming_the_limit() {
+    // One finger more than MAX_FINGERS: `track` and `synth` exit 1 with one line naming the
+    // file and the limit, before any frame is read or written.
+    use handfit::core::model::{FingerSpec, HandModel, MAX_FINGERS};
+    let n = MAX_FINGERS + 1;
+    let model = HandModel {
+        name: "too_many".into(),
+        fingers: (0..n).map(|f| FingerSpec::new(&format!("f{f}"), 1.0, f as f64 / n as f64 - 0.5)).collect(),
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let toml = tmp.path().join("too_many.toml");
+    std::fs::write(&toml, model.to_toml_string()).unwrap();
+    let limit = format!("MAX_FINGERS = {MAX_FINGERS}");
+    let out = tmp.path().join("t.jsonl");
+    let o = run(&["track", &fixture("two_finger"), "--model", toml.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_failure(&o, &["too_many.toml", &format!("{n} fingers"), &limit]);
+    assert!(!out.exists());
+    let seq = tmp.path().join("seq");
+    let o = run(&["synth", "--model", toml.to_str().unwrap(), "--frames", "2", "--out", seq.to_str().unwrap()]);
+    assert_failure(&o, &["too_many.toml", &limit]);
+}

@@ -259,3 +259,35 @@ def test_no_input_reaches_a_panic(model, rng) -> None:
             t.step(handfit.Observation(obs.wrist, joints, obs.axes, obs.palm_lines))
         except handfit.HandfitError:
             pass
+
+
+def test_image_sizes_above_the_limit_are_value_errors(model, x) -> None:
+    """A render above MAX_IMAGE_WIDTH x MAX_IMAGE_HEIGHT (the PNG decoder's limit) is refused
+    before anything is allocated (a 1000000 x 1000000 render used to abort the interpreter);
+    at the limit it works."""
+    limit = f"{handfit.MAX_IMAGE_WIDTH}x{handfit.MAX_IMAGE_HEIGHT}"
+    for w, h in ((1_000_000, 1_000_000), (handfit.MAX_IMAGE_WIDTH + 1, 16), (16, handfit.MAX_IMAGE_HEIGHT + 1)):
+        with pytest.raises(ValueError, match=f"{w}x{h} px exceeds the limit of {limit}") as e:
+            handfit.render_silhouette(model, x, w, h)
+        assert isinstance(e.value, handfit.HandfitValueError) and e.value.kind == "SizeLimit"
+    edge = handfit.render_silhouette(model, x, handfit.MAX_IMAGE_WIDTH, 16)
+    assert edge.shape == (16, handfit.MAX_IMAGE_WIDTH)
+
+
+def test_finger_counts_above_the_limit_are_value_errors(model, x) -> None:
+    """An observation for more than MAX_FINGERS fingers (whose NaN arrays used to abort the
+    interpreter at 2**40) and a model of more fingers are refused, naming the limit."""
+    limit = f"MAX_FINGERS = {handfit.MAX_FINGERS}"
+    assert handfit.Observation.empty(handfit.MAX_FINGERS).joints.shape == (handfit.MAX_FINGERS, 4, 2)
+    for n in (handfit.MAX_FINGERS + 1, 2**40):
+        with pytest.raises(handfit.HandfitValueError, match=limit):
+            handfit.Observation.empty(n)
+        with pytest.raises(handfit.HandfitValueError, match=limit):
+            handfit.Observation(fingers=n)
+    n = handfit.MAX_FINGERS + 1
+    fingers = "".join(f'[[finger]]\nbx = 1.0\nbz = {f / n - 0.5}\n' for f in range(n))
+    with pytest.raises(ValueError, match=f"{n} fingers.*{limit}") as e:
+        handfit.HandModel.from_toml_str(fingers)
+    assert e.value.kind == "InvalidModel"
+    at = "".join(f'[[finger]]\nbx = 1.0\nbz = {f / 10 - 0.5}\n' for f in range(handfit.MAX_FINGERS))
+    assert handfit.HandModel.from_toml_str(at).finger_count == handfit.MAX_FINGERS

@@ -9,6 +9,26 @@ use crate::layout::StateLayout;
 /// Tolerance on `R0ᵀR0 = I` and `det R0 = 1` when a model is validated.
 pub const ROTATION_TOLERANCE: f64 = 1e-9;
 
+/// Most fingers a model may have, hence at most [`MAX_STATE_DIM`] states;
+/// [`HandModel::validate`] (which every loader and the tracker call) refuses more, and
+/// [`Observation::validate`](crate::observation::Observation::validate) an observation for more.
+///
+/// A real hand has 5 fingers; 10 leaves room for research models (two hands' worth, extra
+/// digits) while the tracker's step stays near a millisecond. Its dense covariance work grows
+/// as the cube of the state dimension (`15 + 11 F`): 100 fingers would cost some 700 times
+/// as much per step. Measured at 10 fingers (125 states) on the shared 2-core
+/// development machine (load average about 5), `m10.toml` being ten fingers at `bx = 1`,
+/// `bz` from −0.45 to 0.45, three runs of
+/// `handfit synth --model m10.toml --frames 20 --size 640x480 --out s10` then
+/// `handfit track s10 --model m10.toml --out s10.jsonl`: the tracker step
+/// (`timing_us.filter`) 0.53–0.65 ms median over frames 1–19 (at most 5.0 ms), the first
+/// frame's update from the rough prior 1.2–2.3 s, the rough stage 63–75 ms median; the whole
+/// pipeline 3.3–5.0 frames per second.
+pub const MAX_FINGERS: usize = 10;
+
+/// Most states a model may have: [`MAX_FINGERS`] fingers' layout (`15 + 11 F`).
+pub const MAX_STATE_DIM: usize = StateLayout::new(MAX_FINGERS).dim();
+
 /// One finger: where it sits on the palm, how it is turned at rest, how wide it is drawn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -122,11 +142,22 @@ impl HandModel {
         self.layout().names()
     }
 
-    /// Checks the model: at least one finger, finite fractions, orthonormal rest rotations,
-    /// positive widths.
+    /// Checks the model: at least one finger and at most [`MAX_FINGERS`], finite fractions,
+    /// orthonormal rest rotations, positive widths.
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidModel`] naming the first problem.
     pub fn validate(&self) -> Result<()> {
         if self.fingers.is_empty() {
             return Err(CoreError::InvalidModel("a model needs at least one finger".into()));
+        }
+        if self.fingers.len() > MAX_FINGERS {
+            return Err(CoreError::InvalidModel(format!(
+                "a model of {} fingers ({} states) exceeds the limit of MAX_FINGERS = {MAX_FINGERS} fingers \
+                 ({MAX_STATE_DIM} states)",
+                self.fingers.len(),
+                self.state_dim()
+            )));
         }
         for (f, spec) in self.fingers.iter().enumerate() {
             if !(spec.bx.is_finite() && spec.bz.is_finite()) {
@@ -237,5 +268,38 @@ mod tests {
         ));
         let e = HandModel::from_toml_file("/nonexistent/model.toml").unwrap_err();
         assert!(e.to_string().contains("/nonexistent/model.toml"));
+    }
+
+    #[test]
+    fn models_above_the_finger_limit_are_refused_at_validation() {
+        // MAX_FINGERS fingers validate (from TOML too); one more is an InvalidModel naming
+        // the limit and the state count, for a loaded TOML and for the tracker alike.
+        let model_of = |n: usize| HandModel {
+            name: format!("{n} fingers"),
+            fingers: (0..n).map(|f| FingerSpec::new(&format!("f{f}"), 1.0, f as f64 / n as f64 - 0.5)).collect(),
+        };
+        let at = model_of(MAX_FINGERS);
+        at.validate().unwrap();
+        assert_eq!(at.state_dim(), MAX_STATE_DIM);
+        HandModel::from_toml_str(&at.to_toml_string()).unwrap();
+        for n in [MAX_FINGERS + 1, 1000] {
+            let over = model_of(n);
+            for e in [over.validate().unwrap_err(), HandModel::from_toml_str(&over.to_toml_string()).unwrap_err()] {
+                let CoreError::InvalidModel(text) = &e else { panic!("{n} fingers: {e:?}") };
+                assert!(text.contains(&format!("{n} fingers")), "{text}");
+                assert!(text.contains(&format!("MAX_FINGERS = {MAX_FINGERS}")), "{text}");
+                assert!(text.contains(&format!("{MAX_STATE_DIM} states")), "{text}");
+            }
+        }
+        let over = model_of(MAX_FINGERS + 1);
+        let l = over.layout();
+        let r = crate::tracker::Tracker::new(
+            over,
+            crate::constraints::ConstraintSet::for_layout(&l),
+            nalgebra::DVector::zeros(l.dim()),
+            nalgebra::DMatrix::identity(l.dim(), l.dim()),
+            crate::tracker::TrackerConfig::default(),
+        );
+        assert!(matches!(r, Err(CoreError::InvalidModel(_))));
     }
 }

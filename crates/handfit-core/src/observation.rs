@@ -183,9 +183,25 @@ impl Observation {
         self.scalar_count() == 0
     }
 
-    /// Checks the record against a model with `fingers` fingers: `joints`/`axes` empty or
-    /// of length `fingers`, every present value finite, every per-entry std positive.
+    /// Checks the record against a model with `fingers` fingers: `fingers` at most
+    /// [`MAX_FINGERS`](crate::model::MAX_FINGERS) (no model has more), `joints`/`axes` empty
+    /// or of length `fingers`, every present value finite, every per-entry std positive.
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidParameter`] for too many fingers or a non-positive std,
+    /// [`CoreError::DimensionMismatch`] for a length other than `fingers`, and the entries'
+    /// non-finite value errors.
     pub fn validate(&self, fingers: usize) -> Result<()> {
+        if fingers > crate::model::MAX_FINGERS {
+            return Err(CoreError::InvalidParameter {
+                name: "fingers".into(),
+                reason: format!(
+                    "an observation is for a model of at most MAX_FINGERS = {} fingers",
+                    crate::model::MAX_FINGERS
+                ),
+                value: fingers as f64,
+            });
+        }
         for (what, len) in [("observation joints", self.joints.len()), ("observation axes", self.axes.len())] {
             if len != 0 && len != fingers {
                 return Err(CoreError::dim(format!("{what} (fingers)"), fingers, len));
@@ -295,5 +311,21 @@ mod tests {
         assert!(e.to_string().contains("joints[1][3].u"), "{e}");
         o.joints[1][3] = Some(PointObs { u: 1.0, v: 1.0, std: Some(-1.0) });
         assert!(matches!(o.validate(2), Err(CoreError::InvalidParameter { .. })));
+    }
+
+    #[test]
+    fn an_observation_for_more_fingers_than_any_model_is_refused() {
+        // The limit is the model's (MAX_FINGERS): an empty record validates for it and is
+        // refused, naming the limit, for one more or for 2^40 fingers.
+        let o = Observation::empty();
+        o.validate(crate::model::MAX_FINGERS).unwrap();
+        for n in [crate::model::MAX_FINGERS + 1, 1 << 40] {
+            match o.validate(n) {
+                Err(e @ CoreError::InvalidParameter { .. }) => {
+                    assert!(e.to_string().contains(&format!("MAX_FINGERS = {}", crate::model::MAX_FINGERS)), "{e}");
+                }
+                other => panic!("{n} fingers: {other:?}"),
+            }
+        }
     }
 }

@@ -171,7 +171,8 @@ impl<T> CoreResultExt<T> for handfit_core::error::Result<T> {
 /// Maps every `VisionError` variant to its Python exception: a file that cannot be read or
 /// decoded (missing, too large, not a PNG, truncated, corrupt, beyond the size limits) is
 /// a `HandfitIOError` (as PIL raises `OSError` for an image it cannot identify); a
-/// silhouette without a hand, a bad mask or setting a `HandfitValueError`; a core error
+/// silhouette without a hand, a bad mask or setting, an image asked for above the size
+/// limit a `HandfitValueError`; a core error
 /// as [`core_err`]. The message is the Rust one.
 pub(crate) fn vision_err(e: VisionError) -> PyErr {
     let (class, kind) = match &e {
@@ -183,6 +184,7 @@ pub(crate) fn vision_err(e: VisionError) -> PyErr {
         VisionError::Corrupt { .. } => (Class::Io, "Corrupt"),
         VisionError::TooLarge { .. } => (Class::Io, "TooLarge"),
         VisionError::AllocationLimit { .. } => (Class::Io, "AllocationLimit"),
+        VisionError::SizeLimit { .. } => (Class::Value, "SizeLimit"),
         VisionError::TooSmall { .. } => (Class::Io, "TooSmall"),
         VisionError::UnsupportedFormat { .. } => (Class::Io, "UnsupportedFormat"),
         VisionError::PlaneSize { .. } => (Class::Value, "PlaneSize"),

@@ -31,6 +31,10 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _handfit(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // The size limits of the core and the vision crate, as they are (one place each).
+    m.add("MAX_FINGERS", handfit_core::model::MAX_FINGERS)?;
+    m.add("MAX_IMAGE_WIDTH", handfit_vision::MAX_WIDTH)?;
+    m.add("MAX_IMAGE_HEIGHT", handfit_vision::MAX_HEIGHT)?;
     errors::register(m)?;
     m.add_class::<model::PyHandModel>()?;
     m.add_class::<model::PyConstraints>()?;

@@ -54,7 +54,8 @@ impl PyHandModel {
     ///
     /// Raises:
     ///     HandfitIOError: The file cannot be read.
-    ///     HandfitValueError: The document cannot be parsed or describes an invalid model.
+    ///     HandfitValueError: The document cannot be parsed or describes an invalid model
+    ///         (one of more than `MAX_FINGERS` fingers among them).
     #[staticmethod]
     fn from_toml(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Self> {
         let inner = py.detach(|| HandModel::from_toml_file(&path)).py_err()?;
@@ -64,7 +65,8 @@ impl PyHandModel {
     /// Parses a model from TOML text (same format as `from_toml`).
     ///
     /// Raises:
-    ///     HandfitValueError: The text cannot be parsed or describes an invalid model.
+    ///     HandfitValueError: The text cannot be parsed or describes an invalid model
+    ///         (one of more than `MAX_FINGERS` fingers among them).
     #[staticmethod]
     fn from_toml_str(text: &str) -> PyResult<Self> {
         Ok(PyHandModel { inner: HandModel::from_toml_str(text).py_err()? })

@@ -26,14 +26,15 @@ use crate::model::PyHandModel;
 ///     axes_std: Per-axis (std α, std ρ), shape (F, 4, 2), NaN = default.
 ///     palm_lines_std: Per-edge (std α, std ρ), shape (2, 2), NaN = default.
 ///     fingers: F, needed only when both `joints` and `axes` are None (the getters
-///         then return NaN arrays of that many fingers; default 0).
+///         then return NaN arrays of that many fingers; default 0); at most
+///         `MAX_FINGERS`, as every F.
 ///
 /// An entry is missing when all its values are NaN; a half-missing entry (one of u, v
 /// NaN) is an error. The attributes return new arrays with NaN for missing entries.
 ///
 /// Raises:
-///     HandfitValueError: Wrong shapes, F disagreeing between arguments, infinite
-///         values, a half-missing entry, or a non-positive std.
+///     HandfitValueError: Wrong shapes, F disagreeing between arguments or above
+///         `MAX_FINGERS`, infinite values, a half-missing entry, or a non-positive std.
 #[pyclass(name = "Observation", module = "handfit", frozen, eq)]
 #[derive(Debug, Clone, PartialEq)]
 pub struct PyObservation {
@@ -188,10 +189,18 @@ impl PyObservation {
     }
 
     /// An observation with nothing in it (a pure prediction step).
+    ///
+    /// Args:
+    ///     fingers: F of the (NaN) arrays, at most `MAX_FINGERS`.
+    ///
+    /// Raises:
+    ///     HandfitValueError: More than `MAX_FINGERS` fingers.
     #[staticmethod]
     #[pyo3(signature = (fingers=0))]
-    fn empty(fingers: usize) -> Self {
-        PyObservation { inner: Observation::empty(), fingers }
+    fn empty(fingers: usize) -> PyResult<Self> {
+        let inner = Observation::empty();
+        inner.validate(fingers).py_err()?;
+        Ok(PyObservation { inner, fingers })
     }
 
     /// Number of fingers F of the arrays.

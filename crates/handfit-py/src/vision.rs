@@ -226,15 +226,16 @@ pub fn extract_features(py: Python<'_>, mask: &Bound<'_, PyAny>) -> PyResult<PyF
 /// Args:
 ///     model: The hand model.
 ///     x: Full state, shape (d,).
-///     width: Image width, px.
-///     height: Image height, px.
+///     width: Image width, px, at most `MAX_IMAGE_WIDTH` (8192, the PNG decoder's limit).
+///     height: Image height, px, at most `MAX_IMAGE_HEIGHT` (8192).
 ///     forearm: Also draw a forearm band from the wrist to beyond the image frame.
 ///
 /// Returns:
 ///     numpy.ndarray: bool, shape (height, width).
 ///
 /// Raises:
-///     HandfitValueError: `x` has the wrong length or is not finite.
+///     HandfitValueError: `x` has the wrong length or is not finite, or the size exceeds
+///         the limit (kind "SizeLimit"; nothing is allocated).
 #[pyfunction]
 #[pyo3(signature = (model, x, width, height, *, forearm = false))]
 pub fn render_silhouette<'py>(

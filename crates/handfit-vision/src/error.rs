@@ -84,6 +84,24 @@ pub enum VisionError {
         max_height: u32,
     },
 
+    /// An image asked for in memory (a rendered silhouette, a synthetic sequence's frames) is
+    /// larger than [`MAX_WIDTH`](crate::MAX_WIDTH) × [`MAX_HEIGHT`](crate::MAX_HEIGHT), the
+    /// decoder's own limit; rejected before any pixel buffer is allocated
+    /// ([`check_image_size`](crate::check_image_size)).
+    #[error("{what}: an image of {width}x{height} px exceeds the limit of {max_width}x{max_height} px")]
+    SizeLimit {
+        /// What asked for the image (e.g. `"render_silhouette"`).
+        what: &'static str,
+        /// Requested width, px.
+        width: u32,
+        /// Requested height, px.
+        height: u32,
+        /// Largest accepted width, px.
+        max_width: u32,
+        /// Largest accepted height, px.
+        max_height: u32,
+    },
+
     /// Decoding would need more memory than [`MAX_ALLOC_BYTES`](crate::MAX_ALLOC_BYTES).
     #[error("{origin}: decoding a {width}x{height} px image needs more than the limit of {limit} bytes")]
     AllocationLimit {

@@ -15,10 +15,23 @@ use image::{DynamicImage, ImageError, ImageFormat, ImageReader};
 
 use crate::error::{Result, VisionError};
 
-/// Largest accepted image width, px.
+/// Largest accepted image width, px: of a decoded PNG, and of an image made in memory
+/// (rendering, synthetic sequences; [`check_image_size`]). 8192 × 8192 is 64 MiB of mask.
 pub const MAX_WIDTH: u32 = 8192;
-/// Largest accepted image height, px.
+/// Largest accepted image height, px (as [`MAX_WIDTH`]).
 pub const MAX_HEIGHT: u32 = 8192;
+
+/// Checks an image size asked for in memory against [`MAX_WIDTH`] × [`MAX_HEIGHT`], before
+/// anything is allocated; `what` names the caller in the error.
+///
+/// # Errors
+/// [`VisionError::SizeLimit`] above either limit.
+pub fn check_image_size(what: &'static str, width: u32, height: u32) -> Result<()> {
+    if width > MAX_WIDTH || height > MAX_HEIGHT {
+        return Err(VisionError::SizeLimit { what, width, height, max_width: MAX_WIDTH, max_height: MAX_HEIGHT });
+    }
+    Ok(())
+}
 /// Most memory the decoder may allocate at once, bytes (256 MiB).
 pub const MAX_ALLOC_BYTES: u64 = 256 * 1024 * 1024;
 /// Largest file [`load_png`] reads, bytes (256 MiB).

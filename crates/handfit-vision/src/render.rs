@@ -577,7 +577,9 @@ fn forearm_band(g: &HandGeometry, f: &ForearmConfig) -> ConvexPolygon {
 /// the default [`RenderConfig`] (no forearm). See the module docs for the shapes.
 ///
 /// # Errors
-/// [`VisionError::Core`] if `x` does not fit the model (wrong length, not finite).
+/// [`VisionError::SizeLimit`] for a size above [`MAX_WIDTH`](crate::MAX_WIDTH) ×
+/// [`MAX_HEIGHT`](crate::MAX_HEIGHT) (nothing is allocated); [`VisionError::Core`] if `x`
+/// does not fit the model (wrong length, not finite).
 pub fn render_silhouette(model: &HandModel, x: &[f64], width: u32, height: u32) -> Result<Mask> {
     render_silhouette_with(model, x, width, height, &RenderConfig::default())
 }
@@ -593,6 +595,7 @@ pub fn render_silhouette_with(
     height: u32,
     config: &RenderConfig,
 ) -> Result<Mask> {
+    crate::check_image_size("render_silhouette", width, height)?;
     let mut mask = Mask::new(width, height);
     render_into(&mut mask, model, x, config)?;
     Ok(mask)

@@ -87,9 +87,12 @@ impl SyntheticSequence {
     /// A sequence of `sim`'s true states of `model`, drawn as `config` says.
     ///
     /// # Errors
-    /// [`VisionError::InvalidConfig`] for a bad render setting or an image size of 0.
+    /// [`VisionError::InvalidConfig`] for a bad render setting or an image size of 0;
+    /// [`VisionError::SizeLimit`] for one above [`MAX_WIDTH`](crate::MAX_WIDTH) ×
+    /// [`MAX_HEIGHT`](crate::MAX_HEIGHT).
     pub fn new(model: HandModel, sim: Simulator, config: SyntheticConfig) -> Result<Self> {
         config.render.validate()?;
+        crate::check_image_size("synthetic sequence", config.width, config.height)?;
         if config.width == 0 || config.height == 0 {
             return Err(VisionError::InvalidConfig {
                 field: "width, height",

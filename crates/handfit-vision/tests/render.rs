@@ -159,3 +159,33 @@ fn rendered_fingertips_surround_the_projected_tips() {
     }
     assert!(checked >= 10, "only {checked} fingertips could be checked");
 }
+
+#[test]
+fn sizes_above_the_decoders_limit_are_refused_before_any_allocation() {
+    // The renderer and the synthetic sequences take their image size from a user: above
+    // MAX_WIDTH × MAX_HEIGHT (the PNG decoder's limit) they refuse it, naming the size and
+    // the limit, instead of allocating (a 100000 × 100000 render took 19.5 GB). At the
+    // limit a render still works.
+    use handfit_vision::synthetic::{SyntheticConfig, SyntheticSequence};
+    use handfit_vision::{VisionError, MAX_HEIGHT, MAX_WIDTH};
+    let (model, x) = face_on(10.0, 1.0);
+    for (w, h) in [(MAX_WIDTH + 1, 16), (16, MAX_HEIGHT + 1), (1_000_000, 1_000_000), (u32::MAX, u32::MAX)] {
+        match render_silhouette(&model, &x, w, h) {
+            Err(e @ VisionError::SizeLimit { width, height, max_width, max_height, .. }) => {
+                assert_eq!((width, height, max_width, max_height), (w, h, MAX_WIDTH, MAX_HEIGHT));
+                let text = e.to_string();
+                assert!(
+                    text.contains(&format!("{w}x{h}")) && text.contains(&format!("{MAX_WIDTH}x{MAX_HEIGHT}")),
+                    "{text}"
+                );
+            }
+            other => panic!("{w}x{h}: expected SizeLimit, got {other:?}"),
+        }
+    }
+    let edge = render_silhouette(&model, &x, MAX_WIDTH, 16).expect("a render at the width limit");
+    assert_eq!((edge.width(), edge.height()), (MAX_WIDTH, 16));
+    let cons = ConstraintSet::paper_table1(&model.layout()).unwrap();
+    let sim = Simulator::new(&model, &cons, &paper_hand_shape(35.0), SimConfig::default()).unwrap();
+    let huge = SyntheticConfig { width: MAX_WIDTH + 1, ..SyntheticConfig::qvga() };
+    assert!(matches!(SyntheticSequence::new(model, sim, huge), Err(VisionError::SizeLimit { .. })));
+}

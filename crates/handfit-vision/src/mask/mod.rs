@@ -47,7 +47,9 @@ impl std::fmt::Debug for Mask {
 }
 
 impl Mask {
-    /// An all-background mask.
+    /// An all-background mask of `width × height` bytes. Infallible, like `vec!`: a size
+    /// that comes from a user goes through [`check_image_size`](crate::check_image_size)
+    /// first (as the renderer and the synthetic sequences do).
     pub fn new(width: u32, height: u32) -> Self {
         Self { width, height, data: vec![false; width as usize * height as usize] }
     }
