@@ -135,7 +135,7 @@ pub fn run(setup: &Setup) -> Run {
             for i in l.shape() {
                 x[i] += Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
             }
-            if cons.max_violation(x.as_slice()) == 0.0 {
+            if cons.max_violation(x.as_slice()).unwrap() == 0.0 {
                 break x.as_slice()[l.shape()].to_vec();
             }
         }
@@ -197,7 +197,7 @@ pub fn run(setup: &Setup) -> Run {
                     let dot: f64 = l.quaternion().map(|i| x[i] * x[i + m]).sum();
                     l.quaternion().for_each(|i| x[i + m] -= dot / s0 * x[i]);
                 }
-                if cons.max_violation(x.as_slice()) > 0.0 {
+                if cons.max_violation(x.as_slice()).unwrap() > 0.0 {
                     continue 'draw;
                 }
                 out.push(x.clone());

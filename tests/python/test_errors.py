@@ -291,3 +291,15 @@ def test_finger_counts_above_the_limit_are_value_errors(model, x) -> None:
     assert e.value.kind == "InvalidModel"
     at = "".join(f'[[finger]]\nbx = 1.0\nbz = {f / 10 - 0.5}\n' for f in range(handfit.MAX_FINGERS))
     assert handfit.HandModel.from_toml_str(at).finger_count == handfit.MAX_FINGERS
+
+
+def test_max_violation_refuses_a_state_with_nan(model, x) -> None:
+    """A NaN entry compares false with both bounds; it used to read as no violation (0.0)."""
+    cons = handfit.Constraints.paper_table1()
+    assert cons.max_violation(x) >= 0.0
+    for value in (np.nan, np.inf):
+        bad = x.copy()
+        bad[model.index("r_0_3")] = value
+        with pytest.raises(handfit.HandfitValueError, match=f"index {model.index('r_0_3')} is not finite") as e:
+            cons.max_violation(bad)
+        assert e.value.kind == "NonFinite"

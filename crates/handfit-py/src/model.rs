@@ -380,6 +380,10 @@ impl PyConstraints {
     }
 
     /// Largest violation `max(l − φᵀx, φᵀx − u, 0)` at state `x`.
+    ///
+    /// Raises:
+    ///     HandfitValueError: `x` has the wrong size or a NaN or infinite entry (kind
+    ///         "NonFinite": a NaN form would otherwise read as no violation).
     fn max_violation(&self, x: &Bound<'_, PyAny>) -> PyResult<f64> {
         let x = vector(x, "x")?;
         if x.len() != self.inner.dim() {
@@ -388,7 +392,7 @@ impl PyConstraints {
                 format!("x: expected size {}, got {}", self.inner.dim(), x.len()),
             ));
         }
-        Ok(self.inner.max_violation(x.as_slice()))
+        self.inner.max_violation(x.as_slice()).py_err()
     }
 
     /// State dimension d.

@@ -261,14 +261,25 @@ impl ConstraintSet {
         (phi, self.iter().map(|c| c.lower).collect(), self.iter().map(|c| c.upper).collect())
     }
 
-    /// The largest violation `max(l − φᵀx, φᵀx − u, 0)` over the set, in the constraint's units.
-    pub fn max_violation(&self, x: &[f64]) -> f64 {
-        self.iter()
+    /// The largest violation `max(l − φᵀx, φᵀx − u, 0)` over the set at state `x`, in the
+    /// constraint's units.
+    ///
+    /// # Errors
+    /// [`CoreError::DimensionMismatch`] if `x` is not of the set's dimension;
+    /// [`CoreError::NonFinite`] for a NaN or infinite entry of `x` (a NaN form compares false
+    /// with both bounds, so it would otherwise read as no violation at all).
+    pub fn max_violation(&self, x: &[f64]) -> Result<f64> {
+        if x.len() != self.dim {
+            return Err(CoreError::dim("state for max_violation", self.dim, x.len()));
+        }
+        crate::error::check_finite("state for max_violation", x)?;
+        Ok(self
+            .iter()
             .map(|c| {
                 let v = c.value(x);
                 (c.lower - v).max(v - c.upper).max(0.0)
             })
-            .fold(0.0, f64::max)
+            .fold(0.0, f64::max))
     }
 
     /// A quick, sufficient infeasibility check: intersects the single-entry bounds into a

@@ -43,9 +43,28 @@ fn values_and_violation() {
     x[l.palm_w()] = 80.0;
     x[l.palm_h()] = 90.0;
     x[l.palm_d()] = 20.0;
-    assert_eq!(s.max_violation(&x), 0.0);
+    assert_eq!(s.max_violation(&x).unwrap(), 0.0);
     x[l.r(0, 3)] = 52.0; // violates r ≤ 50 by 2 and |r_0_2 − r_0_3| ≤ 10 by 2, |r_0_3 − r_1_3| ≤ 5 by 12
-    assert!((s.max_violation(&x) - 12.0).abs() < 1e-12);
+    assert!((s.max_violation(&x).unwrap() - 12.0).abs() < 1e-12);
+}
+
+#[test]
+fn max_violation_refuses_a_state_it_cannot_judge() {
+    // A NaN form compares false with both bounds: unchecked, a NaN anywhere the set looks
+    // (or a state of the wrong size) read as "no violation".
+    let l = l2();
+    let s = ConstraintSet::paper_table1(&l).unwrap();
+    let x = vec![30.0; l.dim()];
+    s.max_violation(&x).unwrap();
+    for (i, v) in [(l.r(0, 3), f64::NAN), (l.palm_w(), f64::INFINITY), (0, f64::NEG_INFINITY)] {
+        let mut bad = x.clone();
+        bad[i] = v;
+        match s.max_violation(&bad) {
+            Err(CoreError::NonFinite { index, .. }) => assert_eq!(index, i),
+            other => panic!("entry {i} = {v}: {other:?}"),
+        }
+    }
+    assert!(matches!(s.max_violation(&x[1..]), Err(CoreError::DimensionMismatch { .. })));
 }
 
 #[test]
