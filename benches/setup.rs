@@ -72,7 +72,7 @@ impl Hand {
     /// The true shape of the simulated hand.
     pub fn shape(self) -> Vec<f64> {
         match self {
-            Hand::Two => paper_hand_shape(35.0),
+            Hand::Two => paper_hand_shape(35.0).expect("a finite r_0_3"),
             Hand::Five => FIVE_FINGER_SHAPE.to_vec(),
         }
     }

@@ -125,7 +125,7 @@ struct TrackedFrame {
 fn sequence(width: u32, height: u32) -> SyntheticSequence {
     let model = HandModel::two_finger();
     let cons = ConstraintSet::paper_table1(&model.layout()).expect("Table 1");
-    let shape = paper_hand_shape(35.0);
+    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
     let motion = upright_motion(width, height, &model, &shape, ROLL_DEG);
     let sim = Simulator::new(
         &model,
@@ -169,8 +169,9 @@ fn tracked_frames() -> Vec<TrackedFrame> {
     let cons = ConstraintSet::paper_table1(&l).expect("Table 1");
     // The paper's rough prior (shape at the centre of Table 1's ranges), the pose of frame 0.
     let truth0 = seq.frame(0).expect("frame 0").truth;
-    let (mut mean, cov) =
-        RoughPrior::default().build(&model, &cons, truth0.as_slice(), &paper_hand_shape(35.0)).expect("prior");
+    let (mut mean, cov) = RoughPrior::default()
+        .build(&model, &cons, truth0.as_slice(), &paper_hand_shape(35.0).expect("a finite r_0_3"))
+        .expect("prior");
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i];
     }

@@ -16,7 +16,7 @@ fn main() -> Result<(), handfit::core::CoreError> {
     println!("hand   scale  r_0_3 start      r_0_3 after 55 frames   truth   s·r_0_3 (scale-free)");
     for r03 in [35.0, 40.0] {
         for fixed in [true, false] {
-            let shape = paper_hand_shape(r03);
+            let shape = paper_hand_shape(r03).expect("a finite r_0_3");
             let mut sim = Simulator::new(
                 &model,
                 &cons,

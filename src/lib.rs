@@ -15,7 +15,7 @@
 //!
 //! let model = HandModel::two_finger();
 //! let cons = ConstraintSet::paper_table1(&model.layout()).unwrap();
-//! let shape = paper_hand_shape(35.0);
+//! let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
 //! let mut sim = Simulator::new(&model, &cons, &shape, SimConfig::default()).unwrap();
 //! let first = sim.truth_at(0);
 //! // Rough prior: the centre of each Table 1 range, std = range / 4; pose from frame 0.

@@ -102,7 +102,7 @@ fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
 /// range (the generic shape where open).
 fn true_shape(model: &HandModel, cons: &handfit::core::constraints::ConstraintSet, r03: f64) -> Result<Vec<f64>> {
     if model.finger_count() == 2 {
-        return Ok(paper_hand_shape(r03));
+        return Ok(paper_hand_shape(r03)?);
     }
     let l = model.layout();
     let mut pose = vec![0.0; l.dim()];

@@ -30,7 +30,7 @@ pub fn run_facing_camera(seed: u64, frames: usize, max_hypotheses: usize) -> (bo
     let model = HandModel::two_finger();
     let l = model.layout();
     let cons = ConstraintSet::paper_table1(&l).unwrap();
-    let shape = paper_hand_shape(35.0);
+    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
     let h = std::f64::consts::FRAC_PI_4;
     let motion = MotionConfig {
         base_rotation: [h.cos(), h.sin(), 0.0, 0.0],

@@ -96,3 +96,33 @@ fn infeasible_constraints_and_bad_settings() {
         Err(CoreError::DimensionMismatch { .. })
     ));
 }
+
+#[test]
+fn negative_or_nan_settings_are_refused_naming_the_field() {
+    // Each used to be accepted and to turn into a NaN or singular covariance later.
+    use handfit::core::sim::{paper_hand_shape, RoughPrior};
+    use handfit::core::tracker::{ObsNoise, ProcessNoise};
+    let field = |r: Result<(), CoreError>| match r {
+        Err(CoreError::InvalidParameter { name, .. }) => name,
+        other => panic!("expected InvalidParameter, got {other:?}"),
+    };
+    for v in [f64::NAN, f64::INFINITY] {
+        assert_eq!(field(paper_hand_shape(v).map(|_| ())), "r03", "r03 = {v}");
+    }
+    for v in [f64::NAN, -1.0, f64::INFINITY] {
+        assert_eq!(field(ObsNoise { angle: v, ..ObsNoise::default() }.validate()), "obs_noise.angle");
+        let noise = ProcessNoise { quaternion: v, ..ProcessNoise::default() };
+        assert_eq!(field(noise.validate()), "process_noise.quaternion");
+        let prior = RoughPrior { angle_velocity_std: v, ..RoughPrior::default() };
+        assert_eq!(field(prior.validate()), "rough_prior.angle_velocity_std");
+        // The prior is refused before anything is built from it.
+        let (model, cons, mean, _) = setup();
+        let shape = mean.as_slice()[model.layout().shape()].to_vec();
+        assert_eq!(
+            field(prior.build(&model, &cons, mean.as_slice(), &shape).map(|_| ())),
+            "rough_prior.angle_velocity_std"
+        );
+    }
+    assert!(paper_hand_shape(35.0).is_ok() && paper_hand_shape(40.0).is_ok());
+    RoughPrior::default().validate().unwrap();
+}

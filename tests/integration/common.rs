@@ -126,7 +126,7 @@ pub fn run(setup: &Setup) -> Run {
     let cons = ConstraintSet::paper_table1(&l).unwrap();
     let mut rng = StdRng::seed_from_u64(setup.seed ^ 0x5eed);
     let prior_cfg = RoughPrior::default();
-    let fallback = paper_hand_shape(setup.r03);
+    let fallback = paper_hand_shape(setup.r03).expect("a finite r_0_3");
     let (mut mean, cov) = prior_cfg.build(&model, &cons, &vec![0.0; l.dim()], &fallback).unwrap();
     let cons = filtered(&cons, &l, setup.shape_constraints);
     let shape: Vec<f64> = if setup.shape_from_prior {
@@ -140,7 +140,7 @@ pub fn run(setup: &Setup) -> Run {
             }
         }
     } else {
-        paper_hand_shape(setup.r03)
+        paper_hand_shape(setup.r03).expect("a finite r_0_3")
     };
     let true_noise = TRUE_NOISE.scaled_variance(setup.noise_variance_scale);
     let sim_cfg = SimConfig { seed: setup.seed, noise: true_noise, observed: setup.observed, ..SimConfig::default() };

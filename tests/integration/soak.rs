@@ -11,7 +11,7 @@ fn ten_thousand_frames_stay_finite_spd_and_inside_the_bounds() {
     let model = HandModel::two_finger();
     let l = model.layout();
     let cons = ConstraintSet::paper_table1(&l).unwrap();
-    let shape = paper_hand_shape(35.0);
+    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
     let mut sim =
         Simulator::new(&model, &cons, &shape, SimConfig { seed: 99, noise: TRUE_NOISE, ..SimConfig::default() })
             .unwrap();

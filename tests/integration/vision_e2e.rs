@@ -64,7 +64,7 @@ fn run_with(
     let model = HandModel::two_finger();
     let l = model.layout();
     let cons = ConstraintSet::paper_table1(&l).unwrap();
-    let shape = paper_hand_shape(35.0);
+    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
     let motion = upright_motion(320, 240, &model, &shape, ROLL_DEG);
     let sim_cfg = SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() };
     let sim = Simulator::new(&model, &cons, &shape, sim_cfg).unwrap();
@@ -352,7 +352,7 @@ fn same_motion_without_vision() {
         let model = HandModel::two_finger();
         let l = model.layout();
         let cons = ConstraintSet::paper_table1(&l).unwrap();
-        let shape = paper_hand_shape(35.0);
+        let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
         let motion = upright_motion(320, 240, &model, &shape, ROLL_DEG);
         let sim_cfg = SimConfig { seed: 7, motion, noise: TRUE_NOISE, ..SimConfig::default() };
         let mut sim = Simulator::new(&model, &cons, &shape, sim_cfg).unwrap();

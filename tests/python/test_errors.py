@@ -144,8 +144,6 @@ def test_unknown_state_names(model, x) -> None:
         ({"prune_weight": 1.5}, "prune_weight"),
         ({"robust_threshold": -2.0}, "robust_threshold"),
         ({"pose_limits": "sometimes"}, "pose_limits"),
-        ({"obs_noise": handfit.ObsNoise(position=0.0)}, "obs_noise.position"),
-        ({"process_noise": handfit.ProcessNoise(angle=np.nan)}, "process_noise.angle"),
     ],
 )
 def test_invalid_settings(model, kw, match) -> None:
@@ -303,3 +301,29 @@ def test_max_violation_refuses_a_state_with_nan(model, x) -> None:
         with pytest.raises(handfit.HandfitValueError, match=f"index {model.index('r_0_3')} is not finite") as e:
             cons.max_violation(bad)
         assert e.value.kind == "NonFinite"
+
+
+@pytest.mark.parametrize(
+    "make,field",
+    [
+        (lambda: handfit.ObsNoise(position=0.0), "obs_noise.position"),
+        (lambda: handfit.ObsNoise(angle=-0.01), "obs_noise.angle"),
+        (lambda: handfit.ObsNoise(offset=np.nan), "obs_noise.offset"),
+        (lambda: handfit.ObsNoise().scaled_variance(np.nan), "obs_noise.position"),
+        (lambda: handfit.ObsNoise().scaled_variance(-2.0), "obs_noise.position"),
+        (lambda: handfit.ProcessNoise(angle=np.nan), "process_noise.angle"),
+        (lambda: handfit.ProcessNoise(translation=-1.0), "process_noise.translation"),
+        (lambda: handfit.ProcessNoise(shape_floor=np.inf), "process_noise.shape_floor"),
+        (lambda: handfit.RoughPrior(translation_std=-3.0), "rough_prior.translation_std"),
+        (lambda: handfit.RoughPrior(angle_velocity_std=np.nan), "rough_prior.angle_velocity_std"),
+        (lambda: handfit.RoughPrior(quaternion_std=0.0), "rough_prior.quaternion_std"),
+        (lambda: handfit.paper_hand_shape(np.nan), "r03"),
+        (lambda: handfit.Observation(wrist=[1.0, 2.0], wrist_std=np.nan), "wrist_std"),
+    ],
+)
+def test_bad_settings_are_refused_at_construction(make, field) -> None:
+    """Negative or NaN noise, prior stds and hand choices used to be accepted here and
+    turn into NaN covariances later; each is refused where it is made, naming the field."""
+    with pytest.raises(handfit.HandfitValueError, match=field) as e:
+        make()
+    assert e.value.kind == "InvalidParameter"

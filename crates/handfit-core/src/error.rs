@@ -119,6 +119,17 @@ impl CoreError {
     }
 }
 
+/// Checks that every named value is positive and finite (a std, a scale); the error names
+/// the first offender.
+pub(crate) fn check_positive(fields: &[(&str, f64)]) -> Result<()> {
+    match fields.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        None => Ok(()),
+        Some(&(name, value)) => {
+            Err(CoreError::InvalidParameter { name: name.into(), reason: "must be positive and finite".into(), value })
+        }
+    }
+}
+
 /// Checks that every value is finite; the error names the first offender.
 pub(crate) fn check_finite(what: &str, values: &[f64]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {

@@ -153,13 +153,25 @@ pub struct Simulator {
 }
 
 /// The true shapes of the paper's two hands (§6): `r_0_3` = 35 px (`B`) or 40 px (`C`),
-/// as `r_0_1..r_1_3, palm_w, palm_h, palm_d`; both satisfy Table 1.
-pub fn paper_hand_shape(r03: f64) -> Vec<f64> {
-    if r03 >= 37.5 {
+/// as `r_0_1..r_1_3, palm_w, palm_h, palm_d`; both satisfy Table 1. `r03` picks the nearer
+/// hand (`C` from 37.5 px).
+///
+/// # Errors
+/// [`CoreError::InvalidParameter`] for an `r03` that is not finite (a NaN compares false
+/// with the threshold and would silently pick hand `B`).
+pub fn paper_hand_shape(r03: f64) -> Result<Vec<f64>> {
+    if !r03.is_finite() {
+        return Err(CoreError::InvalidParameter {
+            name: "r03".into(),
+            reason: "must be finite (35 or 40 px picks the paper's hand B or C)".into(),
+            value: r03,
+        });
+    }
+    Ok(if r03 >= 37.5 {
         vec![66.0, 45.0, 40.0, 68.0, 47.0, 43.0, 80.0, 95.0, 22.0]
     } else {
         vec![62.0, 40.0, 35.0, 64.0, 42.0, 37.0, 70.0, 85.0, 20.0]
-    }
+    })
 }
 
 /// Per-entry bounds implied by the single-term constraints (±∞ when absent).
@@ -441,6 +453,22 @@ impl Default for RoughPrior {
 }
 
 impl RoughPrior {
+    /// Checks that every std is positive and finite (a negative, zero or NaN one makes the
+    /// prior's covariance singular or NaN).
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidParameter`] naming the first bad field.
+    pub fn validate(&self) -> Result<()> {
+        crate::error::check_positive(&[
+            ("rough_prior.translation_std", self.translation_std),
+            ("rough_prior.quaternion_std", self.quaternion_std),
+            ("rough_prior.angle_std", self.angle_std),
+            ("rough_prior.translation_velocity_std", self.translation_velocity_std),
+            ("rough_prior.quaternion_velocity_std", self.quaternion_velocity_std),
+            ("rough_prior.angle_velocity_std", self.angle_velocity_std),
+        ])
+    }
+
     /// Mean and diagonal covariance around pose `pose` (full state; its velocity and shape
     /// parts are ignored) with the shape prior from `constraints`.
     pub fn build(
@@ -450,6 +478,7 @@ impl RoughPrior {
         pose: &[f64],
         fallback_shape: &[f64],
     ) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        self.validate()?;
         let l = model.layout();
         let d = l.dim();
         if pose.len() != d {

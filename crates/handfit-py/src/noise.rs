@@ -4,10 +4,12 @@ use handfit_core::tracker::{ObsNoise, ProcessNoise};
 use pyo3::prelude::*;
 
 use crate::convert::mat_out;
+use crate::errors::CoreResultExt;
 use crate::model::PyHandModel;
 
 /// Observation noise std per kind of entry (DESIGN.md §4). Values are checked (positive,
-/// finite) when a `Tracker` or `Simulator` is built.
+/// finite) here, as in `scaled_variance`: a bad one raises HandfitValueError naming the
+/// field.
 ///
 /// Args:
 ///     position: Image positions, px (default 1.0).
@@ -26,8 +28,10 @@ impl PyObsNoise {
         signature = (position = ObsNoise::default().position, angle = ObsNoise::default().angle, offset = ObsNoise::default().offset),
         text_signature = "(position=1.0, angle=0.01, offset=1.0)"
     )]
-    fn new(position: f64, angle: f64, offset: f64) -> Self {
-        PyObsNoise { inner: ObsNoise { position, angle, offset } }
+    fn new(position: f64, angle: f64, offset: f64) -> PyResult<Self> {
+        let inner = ObsNoise { position, angle, offset };
+        inner.validate().py_err()?;
+        Ok(PyObsNoise { inner })
     }
 
     /// Std of image positions (px).
@@ -48,8 +52,10 @@ impl PyObsNoise {
 
     /// The same noise with every variance multiplied by `factor` (std by √factor); the
     /// paper's filter uses twice the true variance.
-    fn scaled_variance(&self, factor: f64) -> Self {
-        PyObsNoise { inner: self.inner.scaled_variance(factor) }
+    fn scaled_variance(&self, factor: f64) -> PyResult<Self> {
+        let inner = self.inner.scaled_variance(factor);
+        inner.validate().py_err()?;
+        Ok(PyObsNoise { inner })
     }
 
     fn __repr__(&self) -> String {
@@ -60,7 +66,7 @@ impl PyObsNoise {
 
 /// Per-frame white-acceleration noise std per pose group (DESIGN.md §3): each pose
 /// coordinate and its velocity receive `σ² [[1/4, 1/2], [1/2, 1]]`. Values are checked
-/// (≥ 0, finite) when a `Tracker` is built.
+/// (≥ 0, finite) here: a bad one raises HandfitValueError naming the field.
 ///
 /// Args:
 ///     translation: Wrist translation, px/frame² (default 1.0).
@@ -87,8 +93,10 @@ impl PyProcessNoise {
         ),
         text_signature = "(translation=1.0, quaternion=0.005, angle=0.02, shape=0.0, shape_floor=1e-10)"
     )]
-    fn new(translation: f64, quaternion: f64, angle: f64, shape: f64, shape_floor: f64) -> Self {
-        PyProcessNoise { inner: ProcessNoise { translation, quaternion, angle, shape, shape_floor } }
+    fn new(translation: f64, quaternion: f64, angle: f64, shape: f64, shape_floor: f64) -> PyResult<Self> {
+        let inner = ProcessNoise { translation, quaternion, angle, shape, shape_floor };
+        inner.validate().py_err()?;
+        Ok(PyProcessNoise { inner })
     }
 
     /// Translation acceleration std (px/frame²).

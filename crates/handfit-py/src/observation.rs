@@ -21,7 +21,8 @@ use crate::model::PyHandModel;
 ///         ρ in px.
 ///     palm_lines: The palm's long edges (α, ρ), shape (2, 2): e = 0 at z = −palm_w/2,
 ///         e = 1 at +palm_w/2, directed wrist → knuckles.
-///     wrist_std: Noise std of the wrist (px) overriding the tracker's ObsNoise, or None.
+///     wrist_std: Noise std of the wrist (px) overriding the tracker's ObsNoise, or None
+///         (a NaN is an error, not the default).
 ///     joints_std: Per-joint std, shape (F, 4), NaN = the tracker's default.
 ///     axes_std: Per-axis (std α, std ρ), shape (F, 4, 2), NaN = default.
 ///     palm_lines_std: Per-edge (std α, std ρ), shape (2, 2), NaN = default.
@@ -167,6 +168,13 @@ impl PyObservation {
         )?;
 
         let mut obs = Observation::empty();
+        if let Some(s) = wrist_std.filter(|s| s.is_nan()) {
+            // NaN marks "the default" inside the std arrays only; the scalar has None for that.
+            return Err(value_error(
+                "InvalidParameter",
+                format!("wrist_std: must be a positive finite std, or None for the tracker's default (got {s})"),
+            ));
+        }
         if let Some(w) = opt_fixed(wrist, "wrist", &[Some(2)])? {
             obs.wrist = point("wrist", w.values[0], w.values[1], wrist_std.unwrap_or(f64::NAN))?;
         }

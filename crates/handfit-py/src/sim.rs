@@ -161,6 +161,7 @@ impl PySimulator {
 /// A rough prior (paper §6–7): each shape entry at the centre of its constrained range
 /// with std = range/4 (entries without both bounds: the fallback shape with std 25 %),
 /// the pose from a given state with the given stds, velocities 0 (mean) with their stds.
+/// Every std must be positive and finite (a HandfitValueError naming the field otherwise).
 ///
 /// Args:
 ///     translation_std: Std of tx, ty (px).
@@ -208,15 +209,17 @@ impl PyRoughPrior {
         translation_velocity_std: f64,
         quaternion_velocity_std: f64,
         angle_velocity_std: f64,
-    ) -> Self {
-        PyRoughPrior {
+    ) -> PyResult<Self> {
+        let p = PyRoughPrior {
             translation_std,
             quaternion_std,
             angle_std,
             translation_velocity_std,
             quaternion_velocity_std,
             angle_velocity_std,
-        }
+        };
+        p.core().validate().py_err()?;
+        Ok(p)
     }
 
     /// Mean and diagonal covariance of the prior.
@@ -240,14 +243,7 @@ impl PyRoughPrior {
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let pose = vector(pose, "pose")?;
         let fallback = vector(fallback_shape, "fallback_shape")?;
-        let prior = RoughPrior {
-            translation_std: self.translation_std,
-            quaternion_std: self.quaternion_std,
-            angle_std: self.angle_std,
-            translation_velocity_std: self.translation_velocity_std,
-            quaternion_velocity_std: self.quaternion_velocity_std,
-            angle_velocity_std: self.angle_velocity_std,
-        };
+        let prior = self.core();
         let (mean, cov) =
             prior.build(&model.inner, &constraints.inner, pose.as_slice(), fallback.as_slice()).py_err()?;
         Ok((vec_out(py, mean.as_slice()).into_any(), mat_out(py, &cov).into_any()))
@@ -263,9 +259,26 @@ impl PyRoughPrior {
 
 /// The true shape of one of the paper's two hands: r_0_3 = 35 px or 40 px (the nearer
 /// of the two is taken), as (r_0_1, ..., r_1_3, palm_w, palm_h, palm_d), shape (9,).
+///
+/// Raises:
+///     HandfitValueError: `r03` is not finite.
 #[pyfunction]
-pub fn paper_hand_shape<'py>(py: Python<'py>, r03: f64) -> Bound<'py, PyAny> {
-    vec_out(py, &sim::paper_hand_shape(r03)).into_any()
+pub fn paper_hand_shape<'py>(py: Python<'py>, r03: f64) -> PyResult<Bound<'py, PyAny>> {
+    Ok(vec_out(py, &sim::paper_hand_shape(r03).py_err()?).into_any())
+}
+
+impl PyRoughPrior {
+    /// The core settings.
+    fn core(&self) -> RoughPrior {
+        RoughPrior {
+            translation_std: self.translation_std,
+            quaternion_std: self.quaternion_std,
+            angle_std: self.angle_std,
+            translation_velocity_std: self.translation_velocity_std,
+            quaternion_velocity_std: self.quaternion_velocity_std,
+            angle_velocity_std: self.angle_velocity_std,
+        }
+    }
 }
 
 /// Adds the simulation classes and functions to the module.

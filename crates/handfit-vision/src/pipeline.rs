@@ -14,7 +14,7 @@
 //! // A rendered two-finger sequence at 320 × 240 with a forearm.
 //! let model = HandModel::two_finger();
 //! let cons = ConstraintSet::paper_table1(&model.layout())?;
-//! let shape = paper_hand_shape(35.0);
+//! let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
 //! let motion = upright_motion(320, 240, &model, &shape, 65.0);
 //! let sim = Simulator::new(&model, &cons, &shape, SimConfig { motion, ..SimConfig::default() })?;
 //! let frames = SyntheticSequence::new(model.clone(), sim, SyntheticConfig::qvga())?;

@@ -11,7 +11,7 @@ use handfit_vision::VisionError;
 fn sequence() -> (HandModel, ConstraintSet, SyntheticSequence) {
     let model = HandModel::two_finger();
     let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
-    let shape = paper_hand_shape(35.0);
+    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
     let motion = upright_motion(320, 240, &model, &shape, 65.0);
     let sim =
         Simulator::new(&model, &cons, &shape, SimConfig { seed: 5, motion, ..SimConfig::default() }).expect("sim");
@@ -24,7 +24,7 @@ fn prior(
     cons: &ConstraintSet,
     truth: &nalgebra::DVector<f64>,
 ) -> (nalgebra::DVector<f64>, nalgebra::DMatrix<f64>) {
-    let shape = paper_hand_shape(35.0);
+    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
     RoughPrior::default().build(model, cons, truth.as_slice(), &shape).expect("prior")
 }
 

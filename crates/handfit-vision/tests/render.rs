@@ -84,7 +84,7 @@ fn a_symmetric_pose_renders_a_symmetric_mask() {
 fn simulated_states(frames: usize) -> (HandModel, Vec<nalgebra::DVector<f64>>) {
     let model = HandModel::two_finger();
     let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
-    let shape = paper_hand_shape(40.0);
+    let shape = paper_hand_shape(40.0).expect("a finite r_0_3");
     let motion = upright_motion(320, 240, &model, &shape, 65.0);
     let sim =
         Simulator::new(&model, &cons, &shape, SimConfig { seed: 3, motion, ..SimConfig::default() }).expect("sim");
@@ -185,7 +185,8 @@ fn sizes_above_the_decoders_limit_are_refused_before_any_allocation() {
     let edge = render_silhouette(&model, &x, MAX_WIDTH, 16).expect("a render at the width limit");
     assert_eq!((edge.width(), edge.height()), (MAX_WIDTH, 16));
     let cons = ConstraintSet::paper_table1(&model.layout()).unwrap();
-    let sim = Simulator::new(&model, &cons, &paper_hand_shape(35.0), SimConfig::default()).unwrap();
+    let sim =
+        Simulator::new(&model, &cons, &paper_hand_shape(35.0).expect("a finite r_0_3"), SimConfig::default()).unwrap();
     let huge = SyntheticConfig { width: MAX_WIDTH + 1, ..SyntheticConfig::qvga() };
     assert!(matches!(SyntheticSequence::new(model, sim, huge), Err(VisionError::SizeLimit { .. })));
 }

@@ -285,7 +285,7 @@ fn run(seq: &Sequence) -> Stats {
 
 fn two_finger(name: &'static str, damage: Option<Degradation>, thin: bool, seed: u64) -> Sequence {
     let mut model = HandModel::two_finger();
-    let shape = paper_hand_shape(35.0);
+    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
     let motion = upright_motion(320, 240, &model, &shape, 65.0);
     if thin {
         // 6, 5 and 4 px as seen.

@@ -71,24 +71,24 @@ impl ObsNoise {
         ObsNoise { position: self.position * k, angle: self.angle * k, offset: self.offset * k }
     }
     /// Checks that every std is positive and finite.
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidParameter`] naming the first bad field.
     pub fn validate(&self) -> Result<()> {
-        for (name, v) in
-            [("obs_noise.position", self.position), ("obs_noise.angle", self.angle), ("obs_noise.offset", self.offset)]
-        {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(CoreError::InvalidParameter {
-                    name: name.into(),
-                    reason: "must be positive and finite".into(),
-                    value: v,
-                });
-            }
-        }
-        Ok(())
+        crate::error::check_positive(&[
+            ("obs_noise.position", self.position),
+            ("obs_noise.angle", self.angle),
+            ("obs_noise.offset", self.offset),
+        ])
     }
 }
 
 impl ProcessNoise {
-    pub(crate) fn validate(&self) -> Result<()> {
+    /// Checks that every std is ≥ 0 and finite.
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidParameter`] naming the first bad field.
+    pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("process_noise.translation", self.translation),
             ("process_noise.quaternion", self.quaternion),

@@ -1075,11 +1075,12 @@ mod tests {
         let model = HandModel::two_finger();
         let l = model.layout();
         let cons = ConstraintSet::paper_table1(&l).unwrap();
-        let shape = paper_hand_shape(40.0);
+        let shape = paper_hand_shape(40.0).expect("a finite r_0_3");
         let mut sim = Simulator::new(&model, &cons, &shape, SimConfig { seed: 11, ..SimConfig::default() }).unwrap();
         let truth0 = sim.truth_at(0);
-        let (mean, cov) =
-            RoughPrior::default().build(&model, &cons, truth0.as_slice(), &paper_hand_shape(37.5)).unwrap();
+        let (mean, cov) = RoughPrior::default()
+            .build(&model, &cons, truth0.as_slice(), &paper_hand_shape(37.5).expect("a finite r_0_3"))
+            .unwrap();
         let config = TrackerConfig {
             process_noise: ProcessNoise { translation: 0.2, quaternion: 0.002, angle: 0.06, ..ProcessNoise::default() },
             ..TrackerConfig::default()
