@@ -957,3 +957,48 @@ fn signals_stop_track_and_synth_and_remove_their_temporaries() {
     assert_eq!(o.status.code(), Some(143), "synth: {}", stderr(&o));
     assert_eq!(std::fs::read_dir(work.path()).unwrap().count(), 0, "no partial output left by synth");
 }
+
+#[test]
+fn track_with_a_smoother_of_one_to_three_frames_runs_every_frame() {
+    // A window of one frame marginalises the only frame it holds: every lag from 1 up runs
+    // the whole sequence, each record with a finite mean and a positive std everywhere.
+    let seq = copy_frames("two_finger", 6);
+    let names = two_finger_names();
+    for lag in ["1", "2", "3"] {
+        let o = run(&["track", seq.path().to_str().unwrap(), "--out", "-", "--smooth", lag]);
+        assert_eq!(o.status.code(), Some(0), "--smooth {lag}: {}", stderr(&o));
+        let recs: Vec<Value> =
+            String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(recs.len(), 6, "--smooth {lag}");
+        for (i, r) in recs.iter().enumerate() {
+            check_record(r, i, &names, 2);
+            for n in &names {
+                let (m, s) = (r["mean"][n].as_f64().unwrap(), r["std"][n].as_f64().unwrap());
+                assert!(m.is_finite() && s.is_finite() && s > 0.0, "--smooth {lag}, frame {i}: {n} = {m} ± {s}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_model_above_the_finger_limit_is_refused_naming_the_limit() {
+    // One finger more than MAX_FINGERS: `track` and `synth` exit 1 with one line naming the
+    // file and the limit, before any frame is read or written.
+    use handfit::core::model::{FingerSpec, HandModel, MAX_FINGERS};
+    let n = MAX_FINGERS + 1;
+    let model = HandModel {
+        name: "too_many".into(),
+        fingers: (0..n).map(|f| FingerSpec::new(&format!("f{f}"), 1.0, f as f64 / n as f64 - 0.5)).collect(),
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let toml = tmp.path().join("too_many.toml");
+    std::fs::write(&toml, model.to_toml_string()).unwrap();
+    let limit = format!("MAX_FINGERS = {MAX_FINGERS}");
+    let out = tmp.path().join("t.jsonl");
+    let o = run(&["track", &fixture("two_finger"), "--model", toml.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_failure(&o, &["too_many.toml", &format!("{n} fingers"), &limit]);
+    assert!(!out.exists());
+    let seq = tmp.path().join("seq");
+    let o = run(&["synth", "--model", toml.to_str().unwrap(), "--frames", "2", "--out", seq.to_str().unwrap()]);
+    assert_failure(&o, &["too_many.toml", &limit]);
+}

@@ -144,8 +144,6 @@ def test_unknown_state_names(model, x) -> None:
         ({"prune_weight": 1.5}, "prune_weight"),
         ({"robust_threshold": -2.0}, "robust_threshold"),
         ({"pose_limits": "sometimes"}, "pose_limits"),
-        ({"obs_noise": handfit.ObsNoise(position=0.0)}, "obs_noise.position"),
-        ({"process_noise": handfit.ProcessNoise(angle=np.nan)}, "process_noise.angle"),
     ],
 )
 def test_invalid_settings(model, kw, match) -> None:
@@ -259,3 +257,73 @@ def test_no_input_reaches_a_panic(model, rng) -> None:
             t.step(handfit.Observation(obs.wrist, joints, obs.axes, obs.palm_lines))
         except handfit.HandfitError:
             pass
+
+
+def test_image_sizes_above_the_limit_are_value_errors(model, x) -> None:
+    """A render above MAX_IMAGE_WIDTH x MAX_IMAGE_HEIGHT (the PNG decoder's limit) is refused
+    before anything is allocated (a 1000000 x 1000000 render used to abort the interpreter);
+    at the limit it works."""
+    limit = f"{handfit.MAX_IMAGE_WIDTH}x{handfit.MAX_IMAGE_HEIGHT}"
+    for w, h in ((1_000_000, 1_000_000), (handfit.MAX_IMAGE_WIDTH + 1, 16), (16, handfit.MAX_IMAGE_HEIGHT + 1)):
+        with pytest.raises(ValueError, match=f"{w}x{h} px exceeds the limit of {limit}") as e:
+            handfit.render_silhouette(model, x, w, h)
+        assert isinstance(e.value, handfit.HandfitValueError) and e.value.kind == "SizeLimit"
+    edge = handfit.render_silhouette(model, x, handfit.MAX_IMAGE_WIDTH, 16)
+    assert edge.shape == (16, handfit.MAX_IMAGE_WIDTH)
+
+
+def test_finger_counts_above_the_limit_are_value_errors(model, x) -> None:
+    """An observation for more than MAX_FINGERS fingers (whose NaN arrays used to abort the
+    interpreter at 2**40) and a model of more fingers are refused, naming the limit."""
+    limit = f"MAX_FINGERS = {handfit.MAX_FINGERS}"
+    assert handfit.Observation.empty(handfit.MAX_FINGERS).joints.shape == (handfit.MAX_FINGERS, 4, 2)
+    for n in (handfit.MAX_FINGERS + 1, 2**40):
+        with pytest.raises(handfit.HandfitValueError, match=limit):
+            handfit.Observation.empty(n)
+        with pytest.raises(handfit.HandfitValueError, match=limit):
+            handfit.Observation(fingers=n)
+    n = handfit.MAX_FINGERS + 1
+    fingers = "".join(f'[[finger]]\nbx = 1.0\nbz = {f / n - 0.5}\n' for f in range(n))
+    with pytest.raises(ValueError, match=f"{n} fingers.*{limit}") as e:
+        handfit.HandModel.from_toml_str(fingers)
+    assert e.value.kind == "InvalidModel"
+    at = "".join(f'[[finger]]\nbx = 1.0\nbz = {f / 10 - 0.5}\n' for f in range(handfit.MAX_FINGERS))
+    assert handfit.HandModel.from_toml_str(at).finger_count == handfit.MAX_FINGERS
+
+
+def test_max_violation_refuses_a_state_with_nan(model, x) -> None:
+    """A NaN entry compares false with both bounds; it used to read as no violation (0.0)."""
+    cons = handfit.Constraints.paper_table1()
+    assert cons.max_violation(x) >= 0.0
+    for value in (np.nan, np.inf):
+        bad = x.copy()
+        bad[model.index("r_0_3")] = value
+        with pytest.raises(handfit.HandfitValueError, match=f"index {model.index('r_0_3')} is not finite") as e:
+            cons.max_violation(bad)
+        assert e.value.kind == "NonFinite"
+
+
+@pytest.mark.parametrize(
+    "make,field",
+    [
+        (lambda: handfit.ObsNoise(position=0.0), "obs_noise.position"),
+        (lambda: handfit.ObsNoise(angle=-0.01), "obs_noise.angle"),
+        (lambda: handfit.ObsNoise(offset=np.nan), "obs_noise.offset"),
+        (lambda: handfit.ObsNoise().scaled_variance(np.nan), "obs_noise.position"),
+        (lambda: handfit.ObsNoise().scaled_variance(-2.0), "obs_noise.position"),
+        (lambda: handfit.ProcessNoise(angle=np.nan), "process_noise.angle"),
+        (lambda: handfit.ProcessNoise(translation=-1.0), "process_noise.translation"),
+        (lambda: handfit.ProcessNoise(shape_floor=np.inf), "process_noise.shape_floor"),
+        (lambda: handfit.RoughPrior(translation_std=-3.0), "rough_prior.translation_std"),
+        (lambda: handfit.RoughPrior(angle_velocity_std=np.nan), "rough_prior.angle_velocity_std"),
+        (lambda: handfit.RoughPrior(quaternion_std=0.0), "rough_prior.quaternion_std"),
+        (lambda: handfit.paper_hand_shape(np.nan), "r03"),
+        (lambda: handfit.Observation(wrist=[1.0, 2.0], wrist_std=np.nan), "wrist_std"),
+    ],
+)
+def test_bad_settings_are_refused_at_construction(make, field) -> None:
+    """Negative or NaN noise, prior stds and hand choices used to be accepted here and
+    turn into NaN covariances later; each is refused where it is made, naming the field."""
+    with pytest.raises(handfit.HandfitValueError, match=field) as e:
+        make()
+    assert e.value.kind == "InvalidParameter"

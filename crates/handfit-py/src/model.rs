@@ -54,7 +54,8 @@ impl PyHandModel {
     ///
     /// Raises:
     ///     HandfitIOError: The file cannot be read.
-    ///     HandfitValueError: The document cannot be parsed or describes an invalid model.
+    ///     HandfitValueError: The document cannot be parsed or describes an invalid model
+    ///         (one of more than `MAX_FINGERS` fingers among them).
     #[staticmethod]
     fn from_toml(py: Python<'_>, path: std::path::PathBuf) -> PyResult<Self> {
         let inner = py.detach(|| HandModel::from_toml_file(&path)).py_err()?;
@@ -64,7 +65,8 @@ impl PyHandModel {
     /// Parses a model from TOML text (same format as `from_toml`).
     ///
     /// Raises:
-    ///     HandfitValueError: The text cannot be parsed or describes an invalid model.
+    ///     HandfitValueError: The text cannot be parsed or describes an invalid model
+    ///         (one of more than `MAX_FINGERS` fingers among them).
     #[staticmethod]
     fn from_toml_str(text: &str) -> PyResult<Self> {
         Ok(PyHandModel { inner: HandModel::from_toml_str(text).py_err()? })
@@ -378,6 +380,10 @@ impl PyConstraints {
     }
 
     /// Largest violation `max(l − φᵀx, φᵀx − u, 0)` at state `x`.
+    ///
+    /// Raises:
+    ///     HandfitValueError: `x` has the wrong size or a NaN or infinite entry (kind
+    ///         "NonFinite": a NaN form would otherwise read as no violation).
     fn max_violation(&self, x: &Bound<'_, PyAny>) -> PyResult<f64> {
         let x = vector(x, "x")?;
         if x.len() != self.inner.dim() {
@@ -386,7 +392,7 @@ impl PyConstraints {
                 format!("x: expected size {}, got {}", self.inner.dim(), x.len()),
             ));
         }
-        Ok(self.inner.max_violation(x.as_slice()))
+        self.inner.max_violation(x.as_slice()).py_err()
     }
 
     /// State dimension d.

@@ -21,19 +21,21 @@ use crate::model::PyHandModel;
 ///         ρ in px.
 ///     palm_lines: The palm's long edges (α, ρ), shape (2, 2): e = 0 at z = −palm_w/2,
 ///         e = 1 at +palm_w/2, directed wrist → knuckles.
-///     wrist_std: Noise std of the wrist (px) overriding the tracker's ObsNoise, or None.
+///     wrist_std: Noise std of the wrist (px) overriding the tracker's ObsNoise, or None
+///         (a NaN is an error, not the default).
 ///     joints_std: Per-joint std, shape (F, 4), NaN = the tracker's default.
 ///     axes_std: Per-axis (std α, std ρ), shape (F, 4, 2), NaN = default.
 ///     palm_lines_std: Per-edge (std α, std ρ), shape (2, 2), NaN = default.
 ///     fingers: F, needed only when both `joints` and `axes` are None (the getters
-///         then return NaN arrays of that many fingers; default 0).
+///         then return NaN arrays of that many fingers; default 0); at most
+///         `MAX_FINGERS`, as every F.
 ///
 /// An entry is missing when all its values are NaN; a half-missing entry (one of u, v
 /// NaN) is an error. The attributes return new arrays with NaN for missing entries.
 ///
 /// Raises:
-///     HandfitValueError: Wrong shapes, F disagreeing between arguments, infinite
-///         values, a half-missing entry, or a non-positive std.
+///     HandfitValueError: Wrong shapes, F disagreeing between arguments or above
+///         `MAX_FINGERS`, infinite values, a half-missing entry, or a non-positive std.
 #[pyclass(name = "Observation", module = "handfit", frozen, eq)]
 #[derive(Debug, Clone, PartialEq)]
 pub struct PyObservation {
@@ -166,6 +168,13 @@ impl PyObservation {
         )?;
 
         let mut obs = Observation::empty();
+        if let Some(s) = wrist_std.filter(|s| s.is_nan()) {
+            // NaN marks "the default" inside the std arrays only; the scalar has None for that.
+            return Err(value_error(
+                "InvalidParameter",
+                format!("wrist_std: must be a positive finite std, or None for the tracker's default (got {s})"),
+            ));
+        }
         if let Some(w) = opt_fixed(wrist, "wrist", &[Some(2)])? {
             obs.wrist = point("wrist", w.values[0], w.values[1], wrist_std.unwrap_or(f64::NAN))?;
         }
@@ -188,10 +197,18 @@ impl PyObservation {
     }
 
     /// An observation with nothing in it (a pure prediction step).
+    ///
+    /// Args:
+    ///     fingers: F of the (NaN) arrays, at most `MAX_FINGERS`.
+    ///
+    /// Raises:
+    ///     HandfitValueError: More than `MAX_FINGERS` fingers.
     #[staticmethod]
     #[pyo3(signature = (fingers=0))]
-    fn empty(fingers: usize) -> Self {
-        PyObservation { inner: Observation::empty(), fingers }
+    fn empty(fingers: usize) -> PyResult<Self> {
+        let inner = Observation::empty();
+        inner.validate(fingers).py_err()?;
+        Ok(PyObservation { inner, fingers })
     }
 
     /// Number of fingers F of the arrays.

@@ -513,7 +513,7 @@ mod tests {
         for (k, v) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
             x[layout.q(k)] = v;
         }
-        let shape = paper_hand_shape(35.0);
+        let shape = paper_hand_shape(35.0).expect("shape");
         for (i, v) in layout.shape().zip(shape) {
             x[i] = v;
         }
