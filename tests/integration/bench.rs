@@ -139,7 +139,13 @@ fn bench_with_the_truth_mirrored_gives_the_same_worst_error() {
         for k in ["final_worst_px", "final_mean_px", "coverage_2sigma"] {
             assert!((a[k].as_f64().unwrap() - b[k].as_f64().unwrap()).abs() < 1e-6, "{rule} {k}: {a} vs {b}");
         }
-        assert_ne!(a["labelling"], b["labelling"], "{rule}: the mirrored truth is matched the other way round");
+        // Where both labellings fit equally (a tie the rule breaks toward "identity" for both
+        // files) there is nothing to tell apart; otherwise the choice flips with the truth.
+        let tie =
+            (a["final_worst_px"].as_f64().unwrap() - a["other_labelling_worst_px"].as_f64().unwrap()).abs() < 1e-9;
+        if !tie {
+            assert_ne!(a["labelling"], b["labelling"], "{rule}: the mirrored truth is matched the other way round");
+        }
         let tips = |s: &Value| s["attribution"][1]["median_error"].as_f64();
         assert_eq!(tips(a).is_some(), tips(b).is_some());
         if let (Some(x), Some(y)) = (tips(a), tips(b)) {
