@@ -195,20 +195,24 @@ def test_track_pngs_with_a_short_smoothing_window(model: handfit.HandModel, tmp_
 
 
 def test_track_pngs_recovers_a_lost_track(model: handfit.HandModel, tmp_path: Path) -> None:
-    """A prior at 2.5x the scale and 40 px off misses the hand: with recovery (the default)
-    the pipeline restarts from a search of the frame and ends near the true scale; with
-    recover_below=0 and recover_drift_below=0 it stays lost. A threshold outside [0, 1] is a
-    ValueError."""
-    paths = write_upright_frames(model, tmp_path, 4)
+    """A prior at 2.5x the scale in the image's corner misses the hand. It is frame 0's
+    belief (kept, not replaced by a search: frame 0 is not the run without a prior), and with
+    recovery (the default) the pipeline restarts from a search of a later frame and ends
+    near the true scale; with recover_below=0 and recover_drift_below=0 it stays lost. A
+    threshold outside [0, 1] is a ValueError."""
+    paths = write_upright_frames(model, tmp_path, 6)
     cons = handfit.Constraints.paper_table1()
     off = upright_state(model)
     q = slice(model.index("q0"), model.index("q3") + 1)
     off[q] *= math.sqrt(2.5)
-    off[model.index("tx")] += 40.0
+    off[model.index("tx")] = 20.0
+    off[model.index("ty")] = 20.0
     prior = handfit.RoughPrior().build(model, cons, off, handfit.paper_hand_shape(35.0))
     recovered = handfit.track_pngs(paths, model, cons, prior=prior)
+    searched = handfit.track_pngs(paths, model, cons)
     lost = handfit.track_pngs(paths, model, cons, prior=prior, recover_below=0.0, recover_drift_below=0.0)
     ratio = lambda e: e.scale / 0.75  # noqa: E731
+    assert abs(recovered[0]["tx"] - searched[0]["tx"]) > 20.0, "the prior was replaced at frame 0"
     assert abs(ratio(recovered[-1]) - 1.0) < 0.3, ratio(recovered[-1])
     assert abs(ratio(lost[-1]) - 1.0) > 2 * abs(ratio(recovered[-1]) - 1.0), (ratio(lost[-1]), ratio(recovered[-1]))
     with pytest.raises(ValueError, match="recovery.min_iou"):
