@@ -44,6 +44,40 @@ pub(crate) fn rank_n_downdate_lower<const N: usize>(p: &mut DMatrix<f64>, b: [&[
     }
 }
 
+/// One entry of `A − (r gᵀ + g rᵀ)/σ + coef · g gᵀ` (see [`project_lower`]).
+#[inline]
+pub(crate) fn projected_entry(a: f64, gi: f64, gj: f64, ri: f64, rj: f64, sigma: f64, coef: f64) -> f64 {
+    a - (ri * gj + gi * rj) / sigma + coef * gi * gj
+}
+
+/// `P ← P − (r gᵀ + g rᵀ)/σ + coef · g gᵀ` on the lower triangle only (with `r = Pφ`,
+/// `σ = φᵀg` and `coef = φᵀr/σ²` this is `(I − gφᵀ/σ) P (I − φgᵀ/σ)`). Columns where both
+/// `g[j]` and `r[j]` are zero are skipped.
+pub(crate) fn project_lower(p: &mut DMatrix<f64>, g: &[f64], r: &[f64], sigma: f64, coef: f64) {
+    let d = p.nrows();
+    let data = p.as_mut_slice();
+    for j in 0..d {
+        if g[j] == 0.0 && r[j] == 0.0 {
+            continue;
+        }
+        for (i, pij) in data[j * d + j..(j + 1) * d].iter_mut().enumerate() {
+            let i = i + j;
+            *pij = projected_entry(*pij, g[i], g[j], r[i], r[j], sigma, coef);
+        }
+    }
+}
+
+/// Sets row and column `k` of `P`'s lower triangle to `factor · g`.
+pub(crate) fn pin_lower(p: &mut DMatrix<f64>, k: usize, factor: f64, g: &[f64]) {
+    let d = p.nrows();
+    for j in 0..k {
+        p[(k, j)] = factor * g[j];
+    }
+    for i in k..d {
+        p[(i, k)] = factor * g[i];
+    }
+}
+
 /// Copies the lower triangle onto the upper one, making `P` exactly symmetric.
 #[inline]
 pub(crate) fn mirror_lower(p: &mut DMatrix<f64>) {
