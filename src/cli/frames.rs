@@ -1,13 +1,9 @@
 //! Finding the frames of a sequence: a folder's PNGs in natural order, or the files given.
 
 use std::cmp::Ordering;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Result};
-
-/// The eight bytes every PNG starts with.
-const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
 
 /// Compares two strings in natural order: runs of digits compare by value
 /// (`frame_2` < `frame_10`), everything else character by character; ties (`07` vs `7`)
@@ -60,7 +56,8 @@ pub fn collect_frames(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
         for entry in entries {
             let entry = entry.map_err(|e| anyhow!("{}: cannot read folder: {e}", dir.display()))?;
             let path = entry.path();
-            if has_png_extension(&path) && path.is_file() {
+            // A `*.png` that is a broken link or a link loop is an error, not skipped.
+            if has_png_extension(&path) && follow(&path)?.is_file() {
                 frames.push(path);
             }
         }
@@ -71,10 +68,7 @@ pub fn collect_frames(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
         return Ok(frames);
     }
     for p in inputs {
-        if !p.exists() {
-            return Err(anyhow!("{}: no such file or folder", p.display()));
-        }
-        if p.is_dir() {
+        if follow(p)?.is_dir() {
             return Err(anyhow!("{}: is a folder; give one folder alone, or PNG files", p.display()));
         }
         if !has_png_extension(p) {
@@ -84,53 +78,60 @@ pub fn collect_frames(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     Ok(inputs.to_vec())
 }
 
-/// Width and height from a PNG's header (signature and IHDR), without decoding it.
+/// The metadata of `p`, following symbolic links.
 ///
 /// # Errors
-/// The file cannot be read, is shorter than a header, or is not a PNG.
-pub fn png_size(path: &Path) -> Result<(u32, u32)> {
-    let mut head = [0u8; 24];
-    let mut file = std::fs::File::open(path).map_err(|e| anyhow!("{}: cannot open: {e}", path.display()))?;
-    let mut got = 0;
-    while got < head.len() {
-        match file.read(&mut head[got..]) {
-            Ok(0) => break,
-            Ok(n) => got += n,
-            Err(e) => return Err(anyhow!("{}: cannot read: {e}", path.display())),
-        }
+/// A missing path; a symbolic link whose target does not exist, or that loops back on
+/// itself (each said as such, with the link's target, not as a missing file).
+fn follow(p: &Path) -> Result<std::fs::Metadata> {
+    let e = match std::fs::metadata(p) {
+        Ok(m) => return Ok(m),
+        Err(e) => e,
+    };
+    let is_link = std::fs::symlink_metadata(p).is_ok_and(|m| m.file_type().is_symlink());
+    if !is_link {
+        return Err(if e.kind() == std::io::ErrorKind::NotFound {
+            anyhow!("{}: no such file or folder", p.display())
+        } else {
+            anyhow!("{}: cannot read: {e}", p.display())
+        });
     }
-    if got == 0 {
-        return Err(anyhow!("{}: empty file (0 bytes), not a PNG", path.display()));
+    let target = std::fs::read_link(p).map(|t| t.display().to_string()).unwrap_or_else(|_| "?".into());
+    if link_loops(p) {
+        Err(anyhow!("{}: symbolic link loop (it points to {target}, which leads back to itself)", p.display()))
+    } else if e.kind() == std::io::ErrorKind::NotFound {
+        Err(anyhow!("{}: broken symbolic link (its target {target} does not exist)", p.display()))
+    } else {
+        Err(anyhow!("{}: cannot follow symbolic link to {target}: {e}", p.display()))
     }
-    if got < 8 || head[..8] != PNG_SIGNATURE {
-        return Err(anyhow!("{}: not a PNG file (no PNG signature; {} bytes read)", path.display(), got));
-    }
-    if got < 24 || &head[12..16] != b"IHDR" {
-        return Err(anyhow!("{}: truncated or malformed PNG header", path.display()));
-    }
-    let w = u32::from_be_bytes([head[16], head[17], head[18], head[19]]);
-    let h = u32::from_be_bytes([head[20], head[21], head[22], head[23]]);
-    Ok((w, h))
 }
 
-/// Checks that every frame is a PNG of the same size as the first; returns that size.
-pub fn check_frames(frames: &[PathBuf]) -> Result<(u32, u32)> {
-    let mut first: Option<(u32, u32, &Path)> = None;
-    for p in frames {
-        let (w, h) = png_size(p)?;
-        match first {
-            None => first = Some((w, h, p)),
-            Some((w0, h0, p0)) if (w, h) != (w0, h0) => {
-                return Err(anyhow!(
-                    "{}: frame is {w}x{h} but {} is {w0}x{h0}; all frames must have one size",
-                    p.display(),
-                    p0.display()
-                ));
-            }
-            Some(_) => {}
+/// Whether following the symbolic links from `p` comes back to a link already seen.
+fn link_loops(p: &Path) -> bool {
+    let mut seen = std::collections::HashSet::new();
+    let mut current = p.to_path_buf();
+    // More hops than any system follows (Linux stops at 40).
+    for _ in 0..64 {
+        let Ok(target) = std::fs::read_link(&current) else {
+            return false;
+        };
+        let next = match current.parent() {
+            Some(dir) if target.is_relative() => dir.join(&target),
+            _ => target,
+        };
+        if !seen.insert(current) {
+            return true;
         }
+        current = next;
     }
-    first.map(|(w, h, _)| (w, h)).ok_or_else(|| anyhow!("no frames"))
+    true
+}
+
+/// Checks, from their headers, that every frame is a PNG of the size of the first (the
+/// library's check, so its diagnosis of a file that is not a PNG — "looks like JPEG" — and
+/// its size message are the ones shown); returns that size.
+pub fn check_frames(frames: &[PathBuf]) -> Result<(u32, u32)> {
+    handfit_vision::check_frame_sizes(frames)?.ok_or_else(|| anyhow!("no frames"))
 }
 
 #[cfg(test)]

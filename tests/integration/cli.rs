@@ -481,3 +481,43 @@ fn track_with_a_smoother_reports_its_bands() {
     let o = go(&["--smooth", "0"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
+
+#[test]
+fn track_shows_what_a_renamed_image_looks_like() {
+    // The library's header check diagnoses the file; the CLI shows its diagnosis.
+    let dir = tempfile::tempdir().unwrap();
+    let gif = dir.path().join("anim.png");
+    std::fs::write(&gif, b"GIF89a\x01\x00\x01\x00\x00\x00\x00;").unwrap();
+    for (path, kind) in
+        [(fixture("bad/jpeg_renamed.png"), "looks like JPEG"), (gif.display().to_string(), "looks like GIF")]
+    {
+        assert_failure(&run(&["track", &path, "--out", "-"]), &[&path, "not a PNG", kind]);
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn track_reports_broken_links_and_link_loops() {
+    use std::os::unix::fs::symlink;
+    let seq = copy_frames("two_finger", 2);
+    let out = seq.path().join("t.jsonl");
+    let dir = seq.path().to_str().unwrap().to_string();
+    // A dangling `*.png` link in the folder is an error, not silently skipped.
+    let dangling = seq.path().join("frame_0001b.png");
+    symlink(seq.path().join("gone.png"), &dangling).unwrap();
+    assert_failure(
+        &run(&["track", &dir, "--out", out.to_str().unwrap()]),
+        &["frame_0001b.png", "broken symbolic link", "gone.png"],
+    );
+    assert_failure(&run(&["track", dangling.to_str().unwrap()]), &["frame_0001b.png", "broken symbolic link"]);
+    std::fs::remove_file(&dangling).unwrap();
+    // A loop, in the folder and given explicitly: said as a loop, not "no such file".
+    let (a, b) = (seq.path().join("loop_a.png"), seq.path().join("loop_b.png"));
+    symlink(&b, &a).unwrap();
+    symlink(&a, &b).unwrap();
+    assert_failure(&run(&["track", &dir, "--out", out.to_str().unwrap()]), &["symbolic link loop"]);
+    let o = run(&["track", a.to_str().unwrap()]);
+    assert_failure(&o, &["loop_a.png", "symbolic link loop"]);
+    assert!(!stderr(&o).contains("no such file"), "{}", stderr(&o));
+    assert!(!out.exists());
+}

@@ -171,6 +171,23 @@ def test_track_pngs_streams_files(model: handfit.HandModel, tmp_path: Path) -> N
     assert e.value.kind == "Io" and "missing.png" in str(e.value)
 
 
+def test_track_pngs_refuses_frames_of_different_sizes(model: handfit.HandModel, tmp_path: Path) -> None:
+    # As the CLI: the headers are checked before any frame is decoded, so a header that
+    # claims 8192 x 8192 px fails as a size mismatch, naming the file and both sizes.
+    paths = write_upright_frames(model, tmp_path, 2)
+    big = tmp_path / "frame_99.png"
+    ihdr = struct.pack(">IIBBBBB", 8192, 8192, 8, 0, 0, 0, 0)
+    crc = struct.pack(">I", zlib.crc32(b"IHDR" + ihdr) & 0xFFFFFFFF)
+    big.write_bytes(b"\x89PNG\r\n\x1a\n" + struct.pack(">I", len(ihdr)) + b"IHDR" + ihdr + crc)
+    for frames in (paths + [big], [paths[0], FIXTURES / "bad" / "all_black.png"]):
+        with pytest.raises(ValueError) as e:
+            handfit.track_pngs(frames, model)
+        message = str(e.value)
+        assert e.value.kind == "FrameSizeMismatch", message
+        assert frames[-1].name in message and "320x240" in message, message
+        assert ("8192x8192" if frames[-1] == big else "64x64") in message, message
+
+
 def write_upright_frames(model: handfit.HandModel, tmp_path: Path, count: int) -> list:
     """`count` rendered upright frames with a forearm, as PNG files in `tmp_path`."""
     paths = []

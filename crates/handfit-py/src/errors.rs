@@ -186,6 +186,7 @@ pub(crate) fn vision_err(e: VisionError) -> PyErr {
         VisionError::TooSmall { .. } => (Class::Io, "TooSmall"),
         VisionError::UnsupportedFormat { .. } => (Class::Io, "UnsupportedFormat"),
         VisionError::PlaneSize { .. } => (Class::Value, "PlaneSize"),
+        VisionError::FrameSizeMismatch { .. } => (Class::Value, "FrameSizeMismatch"),
         VisionError::ValueRange { .. } => (Class::Value, "ValueRange"),
         VisionError::NoForeground { .. } => (Class::Value, "NoForeground"),
         VisionError::AllForeground { .. } => (Class::Value, "AllForeground"),

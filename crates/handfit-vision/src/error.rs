@@ -115,6 +115,23 @@ pub enum VisionError {
         min_height: u32,
     },
 
+    /// A frame of a sequence whose size differs from the first frame's.
+    #[error("{origin}: frame is {width}x{height} px but {first} is {first_width}x{first_height} px; all frames must have one size")]
+    FrameSizeMismatch {
+        /// The frame that differs.
+        origin: String,
+        /// Its width, px.
+        width: u32,
+        /// Its height, px.
+        height: u32,
+        /// The sequence's first frame.
+        first: String,
+        /// The first frame's width, px.
+        first_width: u32,
+        /// The first frame's height, px.
+        first_height: u32,
+    },
+
     /// The decoder produced a pixel layout this crate does not handle.
     #[error("{origin}: unsupported pixel format {format}")]
     UnsupportedFormat {

@@ -98,7 +98,7 @@ pub use features::{
 };
 pub use fit::{fit_line, LineFit, LineParams};
 pub use load::{
-    decode_png, load_png, BitDepth, DecodedImage, MAX_ALLOC_BYTES, MAX_FILE_BYTES, MAX_HEIGHT, MAX_WIDTH,
-    MEMORY_ORIGIN, MIN_HEIGHT, MIN_WIDTH,
+    check_frame_sizes, decode_png, load_png, png_file_size, BitDepth, DecodedImage, MAX_ALLOC_BYTES, MAX_FILE_BYTES,
+    MAX_HEIGHT, MAX_WIDTH, MEMORY_ORIGIN, MIN_HEIGHT, MIN_WIDTH,
 };
 pub use mask::{load_silhouette, mask_from_image, Mask, MaskConfig};

@@ -164,6 +164,51 @@ pub fn load_png(path: impl AsRef<Path>) -> Result<DecodedImage> {
     decode_png_from(&bytes, path.display().to_string())
 }
 
+/// Width and height of a PNG file from its header (signature and IHDR), without decoding
+/// it: the first 24 bytes are read.
+///
+/// # Errors
+/// [`VisionError::Io`], and the header errors of [`decode_png`] ([`VisionError::EmptyFile`],
+/// [`VisionError::NotPng`] with what the file looks like instead, [`VisionError::Truncated`],
+/// [`VisionError::Corrupt`]), each naming the file.
+pub fn png_file_size(path: impl AsRef<Path>) -> Result<(u32, u32)> {
+    let path = path.as_ref();
+    let io_error = |source| VisionError::Io { path: path.to_path_buf(), source };
+    let mut head = Vec::with_capacity(24);
+    std::fs::File::open(path).map_err(io_error)?.take(24).read_to_end(&mut head).map_err(io_error)?;
+    header_size(&head, &path.display().to_string())
+}
+
+/// Checks, from their headers, that every frame of a sequence is a PNG of the size of the
+/// first; returns that size (`None` for no frames). The CLI and [`track_pngs`]
+/// (crate::pipeline::track_pngs) run it before any frame is decoded, so a sequence that
+/// changes size fails up front, naming the file and both sizes.
+///
+/// # Errors
+/// Those of [`png_file_size`], and [`VisionError::FrameSizeMismatch`].
+pub fn check_frame_sizes<P: AsRef<Path>>(paths: &[P]) -> Result<Option<(u32, u32)>> {
+    let mut first: Option<(u32, u32, &Path)> = None;
+    for p in paths {
+        let p = p.as_ref();
+        let (width, height) = png_file_size(p)?;
+        match first {
+            None => first = Some((width, height, p)),
+            Some((first_width, first_height, f)) if (width, height) != (first_width, first_height) => {
+                return Err(VisionError::FrameSizeMismatch {
+                    origin: p.display().to_string(),
+                    width,
+                    height,
+                    first: f.display().to_string(),
+                    first_width,
+                    first_height,
+                });
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(first.map(|(w, h, _)| (w, h)))
+}
+
 /// Decodes PNG bytes held in memory; errors name the origin [`MEMORY_ORIGIN`].
 ///
 /// # Errors

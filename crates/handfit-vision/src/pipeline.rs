@@ -678,8 +678,9 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
 /// frame's silhouette ([`InitConfig`]).
 ///
 /// # Errors
-/// The first frame's error, as [`Pipeline::step_png`] (the path is named by the loading
-/// errors; later errors carry the frame's own origin).
+/// Frames of different sizes ([`check_frame_sizes`](crate::load::check_frame_sizes), before
+/// any frame is decoded); then the first frame's error, as [`Pipeline::step_png`] (the path
+/// is named by the loading errors; later errors carry the frame's own origin).
 pub fn track_pngs<P: AsRef<Path>>(
     paths: impl IntoIterator<Item = P>,
     model: HandModel,
@@ -687,9 +688,11 @@ pub fn track_pngs<P: AsRef<Path>>(
     prior: Option<(DVector<f64>, DMatrix<f64>)>,
     config: PipelineConfig,
 ) -> Result<Vec<Estimate>> {
+    let paths: Vec<P> = paths.into_iter().collect();
+    crate::load::check_frame_sizes(&paths)?;
     let mut pipeline = match prior {
         Some((mean, cov)) => Pipeline::with_prior(model, constraints, mean, cov, config)?,
         None => Pipeline::new(model, constraints, config)?,
     };
-    paths.into_iter().map(|p| pipeline.step_png(p.as_ref()).map(|r| r.estimate)).collect()
+    paths.iter().map(|p| pipeline.step_png(p.as_ref()).map(|r| r.estimate)).collect()
 }
