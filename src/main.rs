@@ -60,7 +60,10 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", one_line(&e));
+            let line = one_line(&e);
+            // The library's setting names, said as the flags that set them.
+            let line = if matches!(cli.command, Command::Track(_)) { cli::flags::with_flag_names(&line) } else { line };
+            eprintln!("error: {line}");
             ExitCode::from(1)
         }
     }

@@ -1,6 +1,7 @@
 //! The `handfit` command line: subcommands and their shared pieces.
 
 pub mod eval;
+pub mod flags;
 pub mod frames;
 pub mod output;
 pub mod overlay;

@@ -167,15 +167,11 @@ fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out: &st
 
 /// Runs `handfit track`.
 pub fn run(args: &TrackArgs) -> Result<()> {
+    super::flags::check_track_flags(args)?;
     let frames = collect_frames(&args.inputs)?;
     let size = check_frames(&frames)?;
     let model = load_model(&args.model)?;
     let cons = load_constraints(&model, args.constraints.as_ref())?;
-    if let Some(s) = args.fixed_scale {
-        if !(s.is_finite() && s > 0.0) {
-            return Err(anyhow!("--fixed-scale {s}: must be positive"));
-        }
-    }
     let out_path = match &args.out {
         Some(p) => p.clone(),
         None => {

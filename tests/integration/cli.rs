@@ -441,13 +441,13 @@ fn track_recovers_from_an_initial_belief_that_misses_the_hand() {
     let o = go(&["--recover-below", "0", "--recover-drift-below", "0"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(restarted(&o).iter().all(|&x| !x));
-    // Outside [0, 1]: an error naming the setting.
+    // Outside [0, 1]: an error naming the flag.
     let o = go(&["--recover-below", "1.5"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("recovery.min_iou"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--recover-below 1.5"), "{}", stderr(&o));
     let o = go(&["--recover-drift-below", "1.5"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("recovery.min_prediction_ratio"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--recover-drift-below 1.5"), "{}", stderr(&o));
 }
 
 #[test]
@@ -520,4 +520,36 @@ fn track_reports_broken_links_and_link_loops() {
     assert_failure(&o, &["loop_a.png", "symbolic link loop"]);
     assert!(!stderr(&o).contains("no such file"), "{}", stderr(&o));
     assert!(!out.exists());
+}
+
+#[test]
+fn track_reports_bad_settings_against_their_flags_before_reading_frames() {
+    let seq = fixture("two_finger");
+    for (flags, needles) in [
+        (&["--fixed-scale", "1e308"][..], &["--fixed-scale 1e308", "at most 1e150"][..]),
+        (&["--fixed-scale", "inf"], &["--fixed-scale inf", "finite", "at most 1e150"]),
+        (&["--max-hypotheses", "0"], &["--max-hypotheses 0", "at least 1"]),
+        (&["--recover-below", "2"], &["--recover-below 2", "[0, 1]"]),
+        (&["--recover-drift-below=-0.5"], &["--recover-drift-below -0.5"]),
+    ] {
+        let mut args = vec!["track", seq.as_str(), "--out", "-"];
+        args.extend_from_slice(flags);
+        let o = run(&args);
+        assert_failure(&o, needles);
+        let err = stderr(&o);
+        assert!(!err.contains("frame_0000") && !err.contains("recovery.") && !err.contains("index 76"), "{err}");
+        assert!(err.len() < 200, "{err}");
+    }
+    // Checked before the frames: a missing folder is not reached.
+    assert_failure(&run(&["track", "/nonexistent/frames", "--max-hypotheses", "0"]), &["--max-hypotheses"]);
+}
+
+#[test]
+fn track_names_the_constraints_file_of_an_equality() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("equal.toml");
+    std::fs::write(&path, "[[constraint]]\nentry = \"r_0_1\"\nlower = 60.0\nupper = 60.0\n").unwrap();
+    let o = run(&["track", &fixture("two_finger"), "--constraints", path.to_str().unwrap(), "--out", "-"]);
+    assert_failure(&o, &["equal.toml", "r_0_1", "equality"]);
+    assert!(!stderr(&o).contains("frame_0000"), "{}", stderr(&o));
 }

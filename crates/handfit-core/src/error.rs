@@ -19,7 +19,7 @@ pub enum CoreError {
         got: usize,
     },
     /// A value that must be finite was NaN or infinite.
-    #[error("{what}: value at index {index} is not finite ({value})")]
+    #[error("{what}: value at index {index} is not finite ({})", format_number(*value))]
     NonFinite {
         /// What was being checked.
         what: String,
@@ -39,7 +39,7 @@ pub enum CoreError {
         example: String,
     },
     /// A constraint whose lower bound exceeds its upper bound.
-    #[error("constraint {label:?}: lower bound {lower} exceeds upper bound {upper}")]
+    #[error("constraint {label:?}: lower bound {} exceeds upper bound {}", format_number(*lower), format_number(*upper))]
     EmptyBounds {
         /// The constraint's label.
         label: String,
@@ -74,7 +74,7 @@ pub enum CoreError {
     #[error("invalid hand model: {0}")]
     InvalidModel(String),
     /// A configuration value out of its documented range.
-    #[error("invalid parameter {name}: {reason} (got {value})")]
+    #[error("invalid parameter {name}: {reason} (got {})", format_number(*value))]
     InvalidParameter {
         /// The parameter.
         name: String,
@@ -110,6 +110,24 @@ pub enum CoreError {
     },
 }
 
+/// Magnitude above which [`format_number`] switches to scientific notation.
+pub const SCIENTIFIC_ABOVE: f64 = 1e6;
+/// Non-zero magnitude below which [`format_number`] switches to scientific notation.
+pub const SCIENTIFIC_BELOW: f64 = 1e-4;
+
+/// A number as error messages print it: plainly (`0.25`, `-3`, `120000`) within
+/// [`SCIENTIFIC_BELOW`] ≤ |v| ≤ [`SCIENTIFIC_ABOVE`] (and for 0, ±∞ and NaN), in
+/// scientific notation beyond (`1e308`, `2.5e-7`), so no message prints a 300-digit
+/// number. Every error message of the handfit crates formats its numbers with it.
+pub fn format_number(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && v != 0.0 && !(SCIENTIFIC_BELOW..=SCIENTIFIC_ABOVE).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// Result alias of `handfit-core`.
 pub type Result<T> = std::result::Result<T, CoreError>;
 
@@ -124,5 +142,25 @@ pub(crate) fn check_finite(what: &str, values: &[f64]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(index) => Err(CoreError::NonFinite { what: what.to_string(), index, value: values[index] }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_print_no_long_numbers() {
+        for (v, want) in [(1e308, "1e308"), (-2.5e-7, "-2.5e-7"), (0.25, "0.25"), (120000.0, "120000"), (0.0, "0")] {
+            assert_eq!(format_number(v), want);
+        }
+        assert_eq!(format_number(f64::INFINITY), "inf");
+        let e = CoreError::InvalidParameter { name: "x".into(), reason: "r".into(), value: 1e308 };
+        let m = e.to_string();
+        assert!(m.contains("1e308") && m.len() < 60, "{m}");
+        let e = CoreError::EmptyBounds { label: "c".into(), lower: 3e300, upper: -1e-30 };
+        assert!(e.to_string().contains("3e300") && e.to_string().contains("-1e-30"), "{e}");
+        let e = CoreError::NonFinite { what: "w".into(), index: 2, value: f64::NAN };
+        assert!(e.to_string().ends_with("(NaN)"), "{e}");
     }
 }

@@ -156,3 +156,15 @@ fn toml_errors_are_clear() {
     let e = ConstraintSet::from_toml_file("/no/such/file.toml", &l).unwrap_err();
     assert!(matches!(e, CoreError::Io { .. }) && e.to_string().contains("/no/such/file.toml"));
 }
+
+#[test]
+fn an_equality_is_refused_when_the_file_is_read() {
+    let text = "[[constraint]]\nentry = \"r_0_1\"\nlower = 60.0\nupper = 60.0\n";
+    let e = ConstraintSet::from_toml_str(text, &l2()).unwrap_err().to_string();
+    assert!(e.contains("r_0_1") && e.contains("equality") && e.contains("60"), "{e}");
+    let path = std::env::temp_dir().join(format!("handfit-equality-{}-limits.toml", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    let e = ConstraintSet::from_toml_file(&path, &l2()).unwrap_err().to_string();
+    std::fs::remove_file(&path).ok();
+    assert!(e.contains("limits.toml") && e.contains("equality"), "{e}");
+}

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::ambiguity;
+use super::fixed_scale::FIXED_SCALE_REL_STD;
 use super::noise::{ObsNoise, ProcessNoise};
 use super::update::UpdateMethod;
 use crate::error::{CoreError, Result};
@@ -113,6 +114,12 @@ impl Default for TrackerConfig {
     }
 }
 
+/// Largest accepted [`TrackerConfig::fixed_scale`]: the fixed-scale projection leaves a
+/// variance of `(FIXED_SCALE_REL_STD · s)²` along the scale, which overflows f64 near
+/// s = 1.3e158 and, summed and propagated by the filter, earlier (measured: 1e154 runs,
+/// 1e160 does not); 1e150 keeps a margin. Real scales are near 1.
+pub const MAX_FIXED_SCALE: f64 = 1e150;
+
 impl TrackerConfig {
     pub(crate) fn validate(&self) -> Result<()> {
         self.process_noise.validate()?;
@@ -153,20 +160,70 @@ impl TrackerConfig {
             });
         }
         if let Some(s) = self.fixed_scale {
-            positive("fixed_scale", s)?;
+            if !(s.is_finite() && s > 0.0 && s <= MAX_FIXED_SCALE) {
+                return Err(CoreError::InvalidParameter {
+                    name: "fixed_scale".into(),
+                    reason: format!(
+                        "must be positive, finite and at most {} (its covariance, ({FIXED_SCALE_REL_STD} s)² per \
+                         entry, must stay finite through the filter)",
+                        crate::error::format_number(MAX_FIXED_SCALE)
+                    ),
+                    value: s,
+                });
+            }
         }
         if let Some(k) = self.robust_threshold {
             positive("robust_threshold", k)?;
         }
         if let UpdateMethod::Iterated { max_iterations, tolerance } = self.update {
-            if max_iterations == 0 || !(tolerance >= 0.0) {
+            if max_iterations == 0 {
                 return Err(CoreError::InvalidParameter {
-                    name: "update".into(),
-                    reason: "iterations ≥ 1 and tolerance ≥ 0".into(),
+                    name: "update.max_iterations".into(),
+                    reason: "must be at least 1".into(),
+                    value: 0.0,
+                });
+            }
+            if !(tolerance >= 0.0) {
+                return Err(CoreError::InvalidParameter {
+                    name: "update.tolerance".into(),
+                    reason: "must be ≥ 0".into(),
                     value: tolerance,
                 });
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn message(config: TrackerConfig) -> String {
+        config.validate().expect_err("invalid").to_string()
+    }
+
+    #[test]
+    fn fixed_scale_bound_is_checked_and_stated() {
+        for s in [1e308, f64::INFINITY, 1e151, 0.0, -1.0, f64::NAN] {
+            let m = message(TrackerConfig { fixed_scale: Some(s), ..TrackerConfig::default() });
+            assert!(m.contains("fixed_scale") && m.contains("at most 1e150"), "{s}: {m}");
+            assert!(m.len() < 200, "{m}");
+        }
+        assert!(TrackerConfig { fixed_scale: Some(1e150), ..TrackerConfig::default() }.validate().is_ok());
+    }
+
+    #[test]
+    fn each_iterated_setting_is_named_with_its_own_value() {
+        let m = message(TrackerConfig {
+            update: UpdateMethod::Iterated { max_iterations: 0, tolerance: 0.125 },
+            ..TrackerConfig::default()
+        });
+        assert!(m.contains("max_iterations") && m.contains("(got 0)") && !m.contains("0.125"), "{m}");
+        let m = message(TrackerConfig {
+            update: UpdateMethod::Iterated { max_iterations: 3, tolerance: -0.5 },
+            ..TrackerConfig::default()
+        });
+        assert!(m.contains("tolerance") && m.contains("-0.5"), "{m}");
     }
 }

@@ -23,7 +23,7 @@ mod update;
 
 use nalgebra::{DMatrix, DVector};
 
-pub use config::{LimitFeedback, TrackerConfig};
+pub use config::{LimitFeedback, TrackerConfig, MAX_FIXED_SCALE};
 pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, ScaleFreeLength, StepDiagnostics};
 pub use fixed_scale::FIXED_SCALE_REL_STD;
 pub use noise::{ObsNoise, ProcessNoise, SHAPE_VARIANCE_FLOOR};
