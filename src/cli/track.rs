@@ -159,6 +159,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         print!("{}", default_config_toml()?);
         return Ok(());
     }
+    super::flags::check_track_flags(&args.tracking)?;
     interrupt::install()?;
     let frames = collect_frames(&args.inputs)?;
     let size = check_frames(&frames)?;

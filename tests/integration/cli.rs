@@ -575,13 +575,13 @@ fn track_recovers_from_an_initial_belief_that_misses_the_hand() {
     let o = go(&["--recover-below", "0", "--recover-drift-below", "0"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(restarted(&o).iter().all(|&x| !x));
-    // Outside [0, 1]: an error naming the setting.
+    // Outside [0, 1]: an error naming the flag.
     let o = go(&["--recover-below", "1.5"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("recovery.min_iou"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--recover-below 1.5"), "{}", stderr(&o));
     let o = go(&["--recover-drift-below", "1.5"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("recovery.min_prediction_ratio"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--recover-drift-below 1.5"), "{}", stderr(&o));
 }
 
 #[test]
@@ -918,6 +918,19 @@ fn first_file_written(target: &Path) -> bool {
     non_empty(target) || partials(parent).iter().any(|n| non_empty(&parent.join(n)))
 }
 
+#[test]
+fn track_shows_what_a_renamed_image_looks_like() {
+    // The library's header check diagnoses the file; the CLI shows its diagnosis.
+    let dir = tempfile::tempdir().unwrap();
+    let gif = dir.path().join("anim.png");
+    std::fs::write(&gif, b"GIF89a\x01\x00\x01\x00\x00\x00\x00;").unwrap();
+    for (path, kind) in
+        [(fixture("bad/jpeg_renamed.png"), "looks like JPEG"), (gif.display().to_string(), "looks like GIF")]
+    {
+        assert_failure(&run(&["track", &path, "--out", "-"]), &[&path, "not a PNG", kind]);
+    }
+}
+
 #[cfg(unix)]
 #[test]
 fn signals_stop_track_and_synth_and_remove_their_temporaries() {
@@ -1001,4 +1014,63 @@ fn a_model_above_the_finger_limit_is_refused_naming_the_limit() {
     let seq = tmp.path().join("seq");
     let o = run(&["synth", "--model", toml.to_str().unwrap(), "--frames", "2", "--out", seq.to_str().unwrap()]);
     assert_failure(&o, &["too_many.toml", &limit]);
+}
+
+#[cfg(unix)]
+#[test]
+fn track_reports_broken_links_and_link_loops() {
+    use std::os::unix::fs::symlink;
+    let seq = copy_frames("two_finger", 2);
+    let out = seq.path().join("t.jsonl");
+    let dir = seq.path().to_str().unwrap().to_string();
+    // A dangling `*.png` link in the folder is an error, not silently skipped.
+    let dangling = seq.path().join("frame_0001b.png");
+    symlink(seq.path().join("gone.png"), &dangling).unwrap();
+    assert_failure(
+        &run(&["track", &dir, "--out", out.to_str().unwrap()]),
+        &["frame_0001b.png", "broken symbolic link", "gone.png"],
+    );
+    assert_failure(&run(&["track", dangling.to_str().unwrap()]), &["frame_0001b.png", "broken symbolic link"]);
+    std::fs::remove_file(&dangling).unwrap();
+    // A loop, in the folder and given explicitly: said as a loop, not "no such file".
+    let (a, b) = (seq.path().join("loop_a.png"), seq.path().join("loop_b.png"));
+    symlink(&b, &a).unwrap();
+    symlink(&a, &b).unwrap();
+    assert_failure(&run(&["track", &dir, "--out", out.to_str().unwrap()]), &["symbolic link loop"]);
+    let o = run(&["track", a.to_str().unwrap()]);
+    assert_failure(&o, &["loop_a.png", "symbolic link loop"]);
+    assert!(!stderr(&o).contains("no such file"), "{}", stderr(&o));
+    assert!(!out.exists());
+}
+
+#[test]
+fn track_reports_bad_settings_against_their_flags_before_reading_frames() {
+    let seq = fixture("two_finger");
+    for (flags, needles) in [
+        (&["--fixed-scale", "1e308"][..], &["--fixed-scale 1e308", "at most 1e150"][..]),
+        (&["--fixed-scale", "inf"], &["--fixed-scale inf", "finite", "at most 1e150"]),
+        (&["--max-hypotheses", "0"], &["--max-hypotheses 0", "at least 1"]),
+        (&["--recover-below", "2"], &["--recover-below 2", "[0, 1]"]),
+        (&["--recover-drift-below=-0.5"], &["--recover-drift-below -0.5"]),
+    ] {
+        let mut args = vec!["track", seq.as_str(), "--out", "-"];
+        args.extend_from_slice(flags);
+        let o = run(&args);
+        assert_failure(&o, needles);
+        let err = stderr(&o);
+        assert!(!err.contains("frame_0000") && !err.contains("recovery.") && !err.contains("index 76"), "{err}");
+        assert!(err.len() < 200, "{err}");
+    }
+    // Checked before the frames: a missing folder is not reached.
+    assert_failure(&run(&["track", "/nonexistent/frames", "--max-hypotheses", "0"]), &["--max-hypotheses"]);
+}
+
+#[test]
+fn track_names_the_constraints_file_of_an_equality() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("equal.toml");
+    std::fs::write(&path, "[[constraint]]\nentry = \"r_0_1\"\nlower = 60.0\nupper = 60.0\n").unwrap();
+    let o = run(&["track", &fixture("two_finger"), "--constraints", path.to_str().unwrap(), "--out", "-"]);
+    assert_failure(&o, &["equal.toml", "r_0_1", "equality"]);
+    assert!(!stderr(&o).contains("frame_0000"), "{}", stderr(&o));
 }
