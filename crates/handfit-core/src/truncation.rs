@@ -34,7 +34,7 @@ pub const MIN_FORM_RELATIVE_VARIANCE: f64 = 1e-24;
 
 /// Floor on the variance ratio v kept along φ after a cut: the smallest positive normal
 /// number, which only keeps it from being zero. The floor that keeps Q usable is
-/// relative to the bounds instead (see [`kept_variance_ratio`]): a floor relative to the
+/// relative to the bounds instead (DESIGN.md §6, "Scale"): a floor relative to the
 /// prior would break the uniform limit of a wide prior, and leave a correlated box's
 /// later cuts room to move the mean out of an earlier slab (by about `v` times the
 /// distance moved).

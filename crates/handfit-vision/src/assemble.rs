@@ -191,7 +191,7 @@ impl AssembleConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(VisionError::InvalidConfig {
                     field,
-                    value: v.to_string(),
+                    value: handfit_core::error::format_number(v),
                     reason: "must be finite and >= 0",
                 });
             }
@@ -200,7 +200,7 @@ impl AssembleConfig {
             if !(0.0..=1.0).contains(&iou) {
                 return Err(VisionError::InvalidConfig {
                     field: "unmatched_finger_min_iou",
-                    value: iou.to_string(),
+                    value: handfit_core::error::format_number(iou),
                     reason: "an IoU must be in [0, 1]",
                 });
             }
@@ -209,7 +209,11 @@ impl AssembleConfig {
         if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo < hi) {
             return Err(VisionError::InvalidConfig {
                 field: "limb_width_range",
-                value: format!("[{lo}, {hi}]"),
+                value: format!(
+                    "[{}, {}]",
+                    handfit_core::error::format_number(lo),
+                    handfit_core::error::format_number(hi)
+                ),
                 reason: "need 0 <= low < high, finite",
             });
         }
@@ -227,7 +231,7 @@ impl AssembleConfig {
                 if !(v.is_finite() && v > 0.0) {
                     return Err(VisionError::InvalidConfig {
                         field,
-                        value: v.to_string(),
+                        value: handfit_core::error::format_number(v),
                         reason: "must be finite and > 0",
                     });
                 }

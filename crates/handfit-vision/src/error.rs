@@ -211,7 +211,8 @@ pub enum VisionError {
         source: handfit_core::CoreError,
     },
 
-    /// A configuration value is out of its documented range.
+    /// A configuration value is out of its documented range (numbers in `value` formatted
+    /// with [`handfit_core::error::format_number`]).
     #[error("invalid configuration: {field} = {value}: {reason}")]
     InvalidConfig {
         /// The field's name.
@@ -225,3 +226,15 @@ pub enum VisionError {
 
 /// Shorthand for this crate's results.
 pub type Result<T> = std::result::Result<T, VisionError>;
+
+#[cfg(test)]
+mod tests {
+    use crate::FeatureConfig;
+
+    #[test]
+    fn configuration_messages_print_no_long_numbers() {
+        let config = FeatureConfig { palm_edge_start: 1e-7, palm_edge_end: 3e300, ..FeatureConfig::default() };
+        let m = config.validate().unwrap_err().to_string();
+        assert!(m.contains("1e-7, 3e300") && m.len() < 150, "{m}");
+    }
+}

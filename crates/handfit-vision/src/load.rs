@@ -180,9 +180,9 @@ pub fn png_file_size(path: impl AsRef<Path>) -> Result<(u32, u32)> {
 }
 
 /// Checks, from their headers, that every frame of a sequence is a PNG of the size of the
-/// first; returns that size (`None` for no frames). The CLI and [`track_pngs`]
-/// (crate::pipeline::track_pngs) run it before any frame is decoded, so a sequence that
-/// changes size fails up front, naming the file and both sizes.
+/// first; returns that size (`None` for no frames). The CLI and
+/// [`track_pngs`](crate::pipeline::track_pngs) run it before any frame is decoded, so a
+/// sequence that changes size fails up front, naming the file and both sizes.
 ///
 /// # Errors
 /// Those of [`png_file_size`], and [`VisionError::FrameSizeMismatch`].

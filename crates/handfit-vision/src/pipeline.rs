@@ -659,7 +659,11 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
         [("recovery.min_iou", recovery.min_iou), ("recovery.min_prediction_ratio", recovery.min_prediction_ratio)]
     {
         if !(0.0..=1.0).contains(&v) {
-            return Err(VisionError::InvalidConfig { field, value: v.to_string(), reason: "must be in [0, 1]" });
+            return Err(VisionError::InvalidConfig {
+                field,
+                value: handfit_core::error::format_number(v),
+                reason: "must be in [0, 1]",
+            });
         }
     }
     if config.init.rolls.is_empty() {

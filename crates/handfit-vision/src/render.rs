@@ -76,7 +76,7 @@ impl RenderConfig {
             if ok {
                 Ok(())
             } else {
-                Err(VisionError::InvalidConfig { field, value: value.to_string(), reason })
+                Err(VisionError::InvalidConfig { field, value: handfit_core::error::format_number(value), reason })
             }
         };
         check("width_scale", self.width_scale, self.width_scale.is_finite() && self.width_scale > 0.0, "must be > 0")?;

@@ -178,7 +178,11 @@ impl FeatureConfig {
         if !(0.0 <= self.palm_edge_start && self.palm_edge_start < self.palm_edge_end && self.palm_edge_end <= 2.0) {
             return Err(VisionError::InvalidConfig {
                 field: "palm_edge_start, palm_edge_end",
-                value: format!("{}, {}", self.palm_edge_start, self.palm_edge_end),
+                value: format!(
+                    "{}, {}",
+                    handfit_core::error::format_number(self.palm_edge_start),
+                    handfit_core::error::format_number(self.palm_edge_end)
+                ),
                 reason: "need 0 <= start < end <= 2",
             });
         }
@@ -187,7 +191,7 @@ impl FeatureConfig {
 }
 
 fn invalid(field: &'static str, value: f64, reason: &'static str) -> VisionError {
-    VisionError::InvalidConfig { field, value: value.to_string(), reason }
+    VisionError::InvalidConfig { field, value: handfit_core::error::format_number(value), reason }
 }
 
 /// Everything [`features_from_mask`] finds. Coordinates are continuous image

@@ -90,7 +90,7 @@ impl MaskConfig {
             if !(0.0..=1.0).contains(&level) {
                 return Err(VisionError::InvalidConfig {
                     field: "threshold.level",
-                    value: level.to_string(),
+                    value: handfit_core::error::format_number(level),
                     reason: "must be a fraction of full scale in [0, 1]",
                 });
             }

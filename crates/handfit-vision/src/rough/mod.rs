@@ -139,18 +139,22 @@ impl RoughConfig {
             ("tip_gate_px", self.tip_gate_px),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return bad(field, v.to_string(), "must be finite and >= 0");
+                return bad(field, handfit_core::error::format_number(v), "must be finite and >= 0");
             }
         }
         if !(self.refine_end > 0.0 && self.refine_end <= self.refine_start && self.refine_start.is_finite()) {
             return bad(
                 "refine_start, refine_end",
-                format!("{}, {}", self.refine_start, self.refine_end),
+                format!(
+                    "{}, {}",
+                    handfit_core::error::format_number(self.refine_start),
+                    handfit_core::error::format_number(self.refine_end)
+                ),
                 "need 0 < end <= start, finite",
             );
         }
         if !(0.0..=1.0).contains(&self.good_iou) {
-            return bad("good_iou", self.good_iou.to_string(), "must be in [0, 1]");
+            return bad("good_iou", handfit_core::error::format_number(self.good_iou), "must be in [0, 1]");
         }
         Ok(())
     }
