@@ -325,3 +325,40 @@ def test_timed_steps_is_the_same_loop_as_advance(estimate: bool) -> None:
     bad = handfit.Observation(joints=np.zeros((3, 4, 2)))
     with pytest.raises(handfit.HandfitValueError):
         b.timed_steps([bad])
+
+
+def test_one_tracker_stepped_from_two_threads_says_why_not() -> None:
+    # While one thread is inside a long call (timed_steps holds the tracker with the GIL
+    # released), another thread's step cannot borrow it: the error says that a Tracker is
+    # not shareable between threads and that copy() makes one, not "Already borrowed".
+    model = handfit.HandModel.two_finger()
+    cons = handfit.Constraints.paper_table1()
+    shape = handfit.paper_hand_shape(35.0)
+    sim = handfit.Simulator(model, cons, shape, seed=6)
+    mean, cov = handfit.RoughPrior().build(model, cons, sim.truth(0), shape)
+    observations = [obs for _, (_, obs) in zip(range(40), sim)]
+    tracker = handfit.Tracker(model, cons, mean, cov)
+    busy = threading.Event()
+    errors: list[BaseException] = []
+
+    def long_call() -> None:
+        busy.set()
+        for _ in range(50):
+            tracker.timed_steps(observations)
+
+    worker = threading.Thread(target=long_call)
+    worker.start()
+    busy.wait()
+    for obs in observations * 50:
+        try:
+            tracker.step(obs)
+        except RuntimeError as e:
+            errors.append(e)
+            break
+        if not worker.is_alive():
+            break
+    worker.join()
+    assert errors, "the two threads never met inside the tracker"
+    message = str(errors[0])
+    assert "not shareable between threads" in message and "copy()" in message, message
+    assert "Already borrowed" not in message, message

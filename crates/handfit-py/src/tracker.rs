@@ -39,6 +39,17 @@ fn update_method(update: &str, max_iterations: usize, tolerance: f64) -> PyResul
     }
 }
 
+/// What a second thread gets when it calls a mutating method of a Tracker that another
+/// thread is inside (pyo3's own message is "Already borrowed").
+pub(crate) const TRACKER_BUSY: &str = "this Tracker is in use by another thread: a Tracker is not shareable between \
+     threads; give each thread its own (Tracker.copy() makes an independent one)";
+
+/// `slf` borrowed for a mutating call, or a RuntimeError saying that a Tracker is not
+/// shareable between threads.
+fn exclusive<'py>(slf: &Bound<'py, PyTracker>) -> PyResult<PyRefMut<'py, PyTracker>> {
+    slf.try_borrow_mut().map_err(|_| pyo3::exceptions::PyRuntimeError::new_err(TRACKER_BUSY))
+}
+
 /// The constrained multiple-hypothesis EKF of Shimada et al. (DESIGN.md §6–7).
 ///
 /// Per frame and per hypothesis: predict (constant velocity) → truncate the prediction by
@@ -176,20 +187,24 @@ impl PyTracker {
     ///         unchanged).
     ///     NumericalError: Numerical breakdown.
     #[pyo3(signature = (obs=None))]
-    fn step(&mut self, py: Python<'_>, obs: Option<PyRef<'_, PyObservation>>) -> PyResult<PyEstimate> {
+    fn step(slf: &Bound<'_, Self>, py: Python<'_>, obs: Option<PyRef<'_, PyObservation>>) -> PyResult<PyEstimate> {
+        let mut guard = exclusive(slf)?;
+        let this = &mut *guard;
         let empty = Observation::empty();
         let o = obs.as_ref().map_or(&empty, |o| &o.inner);
-        let est = py.detach(|| self.inner.step(o)).py_err()?;
-        Ok(PyEstimate::new(est, self.inner.constraints()))
+        let est = py.detach(|| this.inner.step(o)).py_err()?;
+        Ok(PyEstimate::new(est, this.inner.constraints()))
     }
 
     /// Same as `step` without building an Estimate (cheaper when only the final
     /// estimate is needed).
     #[pyo3(signature = (obs=None))]
-    fn advance(&mut self, py: Python<'_>, obs: Option<PyRef<'_, PyObservation>>) -> PyResult<()> {
+    fn advance(slf: &Bound<'_, Self>, py: Python<'_>, obs: Option<PyRef<'_, PyObservation>>) -> PyResult<()> {
+        let mut guard = exclusive(slf)?;
+        let this = &mut *guard;
         let empty = Observation::empty();
         let o = obs.as_ref().map_or(&empty, |o| &o.inner);
-        py.detach(|| self.inner.advance(o)).py_err()
+        py.detach(|| this.inner.advance(o)).py_err()
     }
 
     /// Steps through `observations` inside Rust (`advance`, or `step` with `estimate=True`)
@@ -225,16 +240,20 @@ impl PyTracker {
     }
 
     /// Prediction of every hypothesis (x ← A x, P ← A P Aᵀ + U); increments `frame`.
-    fn predict(&mut self, py: Python<'_>) -> PyResult<()> {
-        py.detach(|| self.inner.predict()).py_err()
+    fn predict(slf: &Bound<'_, Self>, py: Python<'_>) -> PyResult<()> {
+        let mut guard = exclusive(slf)?;
+        let this = &mut *guard;
+        py.detach(|| this.inner.predict()).py_err()
     }
 
     /// Truncation of every hypothesis by the constraints.
     ///
     /// Raises:
     ///     NumericalError: A truncation kept no probability mass.
-    fn truncate(&mut self, py: Python<'_>) -> PyResult<()> {
-        py.detach(|| self.inner.truncate()).py_err()
+    fn truncate(slf: &Bound<'_, Self>, py: Python<'_>) -> PyResult<()> {
+        let mut guard = exclusive(slf)?;
+        let this = &mut *guard;
+        py.detach(|| this.inner.truncate()).py_err()
     }
 
     /// Measurement update of every hypothesis with the present entries of `obs`
@@ -244,9 +263,11 @@ impl PyTracker {
     ///     HandfitValueError: The observation does not fit the model (the tracker is left
     ///         unchanged).
     ///     NumericalError: Numerical breakdown.
-    fn update(&mut self, py: Python<'_>, obs: PyRef<'_, PyObservation>) -> PyResult<()> {
+    fn update(slf: &Bound<'_, Self>, py: Python<'_>, obs: PyRef<'_, PyObservation>) -> PyResult<()> {
+        let mut guard = exclusive(slf)?;
+        let this = &mut *guard;
         let o = &obs.inner;
-        py.detach(|| self.inner.update(o)).py_err()
+        py.detach(|| this.inner.update(o)).py_err()
     }
 
     /// The current estimate (most probable hypothesis, all hypotheses, diagnostics of
@@ -258,10 +279,12 @@ impl PyTracker {
 
     /// Replaces the belief by a single hypothesis N(mean, cov), validated as in the
     /// constructor.
-    fn reset(&mut self, py: Python<'_>, mean: &Bound<'_, PyAny>, cov: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn reset(slf: &Bound<'_, Self>, py: Python<'_>, mean: &Bound<'_, PyAny>, cov: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut guard = exclusive(slf)?;
+        let this = &mut *guard;
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
-        py.detach(|| self.inner.reset(mean, cov)).py_err()
+        py.detach(|| this.inner.reset(mean, cov)).py_err()
     }
 
     /// An independent copy of the tracker and its hypotheses.
