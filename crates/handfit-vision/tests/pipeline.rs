@@ -175,9 +175,10 @@ fn a_finger_without_protrusion_gets_its_axes_from_a_good_candidate_but_no_tip() 
     assert!(observation_from_features(&frame.mask, &features, &model, &rough, &bad).is_err());
 }
 
-/// A prediction that has left the hand (here: a prior at 2.5× the scale and 40 px off) is
-/// detected by the rough stage's IoU and the tracker restarts from a search of the frame;
-/// with recovery off the same frames stay lost. A bad threshold is a config error.
+/// A prediction that has left the hand (here: a prior at 2.5× the scale in the image's
+/// corner) is detected by the rough stage's IoU and the tracker restarts from a search of
+/// the frame; a given prior is frame 0's belief, so the restart comes at a later frame. With
+/// recovery off the same frames stay lost. A bad threshold is a config error.
 #[test]
 fn a_lost_track_is_detected_and_restarted_from_a_search() {
     let (model, cons, seq) = sequence();
@@ -188,7 +189,8 @@ fn a_lost_track_is_detected_and_restarted_from_a_search() {
     for i in l.quaternion() {
         mean[i] *= k;
     }
-    mean[l.tx()] += 40.0;
+    mean[l.tx()] = 20.0;
+    mean[l.ty()] = 20.0;
     let run = |min_iou: f64| {
         let mut config = PipelineConfig::default();
         config.recovery.min_iou = min_iou;
@@ -209,8 +211,8 @@ fn a_lost_track_is_detected_and_restarted_from_a_search() {
     let on = run(0.6);
     let off = run(0.0);
     assert!(off.iter().all(|o| !o.0), "recovery off never restarts: {off:?}");
-    // The given prior misses frame 0 already (IoU 0.10 without recovery).
-    assert!(on[0].0 && off[0].1 < 0.3, "restarted at the first frame: {on:?} / {off:?}");
+    // The given prior misses frame 0 already; it is kept there, and a later frame restarts.
+    assert!(!on[0].0 && off[0].1 < 0.3, "the prior kept at the first frame: {on:?} / {off:?}");
     assert_eq!(on.iter().filter(|o| o.0).count(), 1, "one restart, then followed: {on:?}");
     let (_, iou, ratio) = *on.last().expect("frames");
     assert!(iou > 0.8 && (ratio - 1.0).abs() < 0.3, "after the restart IoU {iou:.3}, scale ratio {ratio:.3}: {on:?}");
