@@ -210,9 +210,9 @@ pub struct InitConfig {
     pub flexion_steps: usize,
     /// Palm guesses (rolls × tilts, fingers straight) given the finger grid, best overlap
     /// first (default 72: all of the default 24 rolls × 3 tilts). The grid costs 48
-    /// renderings per finger and pass, about 1 s per search for two fingers on the CI
-    /// machine; 8 guesses cost a ninth of that but measured no better than no grid on the
-    /// own-renderer sequences (docs/findings/image-path.md).
+    /// renderings per finger and pass, 40–60 ms per search for two fingers and about 0.3 s
+    /// for five on an idle 2-vCPU machine; 8 guesses cost a ninth of that but measured no
+    /// better than no grid on the own-renderer sequences (docs/findings/image-path.md).
     pub grid_guesses: usize,
     /// Guesses refined by the rough stage after the finger grid (default 3).
     pub refine_guesses: usize,
