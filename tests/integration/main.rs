@@ -7,5 +7,6 @@ mod cli;
 mod common;
 mod consistency;
 mod paper;
+mod rollback;
 mod soak;
 mod vision_e2e;

@@ -17,6 +17,7 @@ mod estimate;
 mod fixed_scale;
 mod hypotheses;
 mod noise;
+mod rollback;
 pub mod smoother;
 mod state;
 mod update;
@@ -70,6 +71,8 @@ pub struct Tracker {
     upd_ws: update::UpdateWorkspace,
     events: Vec<HypothesisEvent>,
     last_obs: Observation,
+    /// The state before the running operation, put back if it fails ([`rollback`]).
+    saved: rollback::Snapshot,
 }
 
 impl Clone for Tracker {
@@ -98,6 +101,7 @@ impl Clone for Tracker {
             upd_ws,
             events: clone_with_capacity(&self.events),
             last_obs,
+            saved: self.saved.clone(),
         }
     }
 }
@@ -183,6 +187,7 @@ impl Tracker {
             upd_ws: update::UpdateWorkspace::default(),
             events: Vec::new(),
             last_obs: Observation::empty(),
+            saved: rollback::Snapshot::default(),
         };
         t.finish()?;
         Ok(t)
@@ -302,9 +307,15 @@ impl Tracker {
 
     /// Prediction of every hypothesis: `x ← A x`, `P ← A P Aᵀ + U` (and the fixed-scale
     /// projection when the scale is fixed). Increments the frame counter.
+    ///
+    /// # Errors
+    /// [`CoreError::Numerical`] if a reporting cut fails; the tracker is then left as it was
+    /// before the call (frame counter included).
     pub fn predict(&mut self) -> Result<()> {
-        self.predict_inner();
-        self.finish()
+        self.transaction(|t| {
+            t.predict_inner();
+            t.finish()
+        })
     }
 
     fn predict_inner(&mut self) {
@@ -322,9 +333,15 @@ impl Tracker {
 
     /// Truncation of every hypothesis by the constraints (DESIGN.md §6). The probability
     /// mass each cut keeps enters the hypothesis weight.
+    ///
+    /// # Errors
+    /// [`CoreError::Numerical`] if a cut keeps no probability mass; the tracker is then left
+    /// as it was before the call.
     pub fn truncate(&mut self) -> Result<()> {
-        self.truncate_inner()?;
-        self.finish()
+        self.transaction(|t| {
+            t.truncate_inner()?;
+            t.finish()
+        })
     }
 
     fn truncate_inner(&mut self) -> Result<()> {
@@ -357,9 +374,14 @@ impl Tracker {
     ///
     /// # Errors
     /// [`CoreError::DimensionMismatch`] / [`CoreError::NonFinite`] /
-    /// [`CoreError::InvalidParameter`] for a bad observation (the tracker is left
-    /// unchanged); [`CoreError::Numerical`] on numerical breakdown.
+    /// [`CoreError::InvalidParameter`] for a bad observation; [`CoreError::Numerical`] on
+    /// numerical breakdown. After any error the tracker is exactly as it was before the call.
     pub fn update(&mut self, obs: &Observation) -> Result<()> {
+        self.transaction(|t| t.update_in_place(obs))
+    }
+
+    /// [`update`](Self::update) without its transaction.
+    fn update_in_place(&mut self, obs: &Observation) -> Result<()> {
         obs.validate(self.model.finger_count())?;
         copy_observation(&mut self.last_obs, obs);
         for h in &mut self.hyps {
@@ -377,14 +399,25 @@ impl Tracker {
 
     /// One full step without building an [`Estimate`]: predict → truncate → update.
     /// Allocation free in steady state with one hypothesis.
+    ///
+    /// # Errors
+    /// Those of [`update`](Self::update) and [`truncate`](Self::truncate). After any error
+    /// the tracker is exactly as it was before the call: the frame counter, every
+    /// hypothesis (mean, covariance, weight), the hypothesis ids, the latest events and
+    /// observation, and so the estimate.
     pub fn advance(&mut self, obs: &Observation) -> Result<()> {
         obs.validate(self.model.finger_count())?;
-        self.predict_inner();
-        self.truncate_inner()?;
-        self.update(obs)
+        self.transaction(|t| {
+            t.predict_inner();
+            t.truncate_inner()?;
+            t.update(obs)
+        })
     }
 
     /// One full step (predict → truncate → update) returning the estimate.
+    ///
+    /// # Errors
+    /// Those of [`advance`](Self::advance); the tracker is then left as it was.
     pub fn step(&mut self, obs: &Observation) -> Result<Estimate> {
         self.advance(obs)?;
         Ok(self.estimate())
@@ -474,16 +507,25 @@ impl Tracker {
     }
 
     /// Replaces the belief by a single hypothesis N(mean, cov) (validated as in [`new`](Self::new)).
+    ///
+    /// # Errors
+    /// Those of [`validate_gaussian`]; [`CoreError::Numerical`] if a reporting cut of the
+    /// new belief fails. After an error the tracker is as it was before the call.
     pub fn reset(&mut self, mean: DVector<f64>, cov: DMatrix<f64>) -> Result<()> {
         let cov = validate_gaussian(&self.layout, &mean, &cov)?;
+        self.transaction(|t| t.reset_in_place(&mean, &cov))
+    }
+
+    /// [`reset`](Self::reset) of a validated belief, without its transaction.
+    fn reset_in_place(&mut self, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<()> {
         while self.hyps.len() > 1 {
             if let Some(h) = self.hyps.pop() {
                 self.spare.push(h);
             }
         }
         let h = &mut self.hyps[0];
-        h.mean.copy_from(&mean);
-        h.cov.copy_from(&cov);
+        h.mean.copy_from(mean);
+        h.cov.copy_from(cov);
         h.log_weight = 0.0;
         if let Some(s0) = self.config.fixed_scale {
             fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &self.layout, s0);

@@ -87,6 +87,13 @@ impl Hypothesis {
             log_likelihood: 0.0,
         }
     }
+    /// Makes `self` an exact copy of `other` (id, weights, buffers, diagnostics) in its own
+    /// buffers: no allocation once the lists have the capacity.
+    pub(crate) fn assign_from(&mut self, other: &Hypothesis) {
+        self.copy_from(other);
+        self.id = other.id;
+        self.acted_after.clone_from(&other.acted_after);
+    }
     pub(crate) fn copy_from(&mut self, other: &Hypothesis) {
         self.log_weight = other.log_weight;
         self.mean.copy_from(&other.mean);
