@@ -20,8 +20,11 @@ pub const MAX_ROW_NNZ: usize = 15;
 /// A projected segment shorter than this (px) has no direction; its axis entry is skipped.
 pub const MIN_LINE_LENGTH: f64 = 1e-9;
 
-type LocalJac = SMatrix<f64, 2, MAX_ROW_NNZ>;
-type LocalGrad = SMatrix<f64, 1, MAX_ROW_NNZ>;
+/// The Jacobian of an image point in a local column block of [`MAX_ROW_NNZ`] states (see
+/// [`LinearisedHand`]); a column map turns a row of it into a [`SparseRow`].
+pub type LocalJac = SMatrix<f64, 2, MAX_ROW_NNZ>;
+/// One row of a [`LocalJac`].
+pub type LocalGrad = SMatrix<f64, 1, MAX_ROW_NNZ>;
 /// (α, ρ) with their local gradients.
 type LineLin = [(f64, LocalGrad); 2];
 
@@ -45,7 +48,10 @@ pub struct SparseRow {
 }
 
 impl SparseRow {
-    fn from_local(grad: &LocalGrad, map: &[usize; MAX_ROW_NNZ]) -> Self {
+    /// The row of state indices `map[k]` with values `grad[k]`, zeros left out. `map` gives
+    /// the state index of each local column ([`LinearisedFinger::map`],
+    /// [`LinearisedHand::palm_map`]); its indices must be distinct where `grad` is non-zero.
+    pub fn from_local(grad: &LocalGrad, map: &[usize; MAX_ROW_NNZ]) -> Self {
         let mut row = SparseRow { len: 0, idx: [0; MAX_ROW_NNZ], val: [0.0; MAX_ROW_NNZ] };
         for (k, &g) in grad.iter().enumerate() {
             if g != 0.0 {
@@ -219,6 +225,118 @@ pub fn line_params(a: Vector2<f64>, b: Vector2<f64>) -> Option<(f64, f64)> {
     let z = b - a;
     let n = z.norm();
     (n > MIN_LINE_LENGTH).then(|| (z.y.atan2(z.x), (z.y * b.x - z.x * b.y) / n))
+}
+
+/// A projected model point and its Jacobian in a local column block.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinearisedPoint {
+    /// Image position (px).
+    pub p: Vector2<f64>,
+    /// `∂p/∂x` in the block's local columns.
+    pub jac: LocalJac,
+}
+
+/// One finger's projected joints `p_f0..p_f3` with their Jacobians.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearisedFinger {
+    /// Joints j = 0 (knuckle) ..3 (fingertip).
+    pub joints: [LinearisedPoint; 4],
+    /// State index of each local column: tx, ty, q0..q3, θ_f0..θ_f3, r_f1..r_f3, palm_w,
+    /// palm_h.
+    pub map: [usize; MAX_ROW_NNZ],
+}
+
+/// The model's projected points with their Jacobians at one state: the input of measurement
+/// functions outside this crate (the vision crate's silhouette outline) that are functions
+/// of these points. Each point's Jacobian is a dense 2 × [`MAX_ROW_NNZ`] block over the
+/// states it can depend on; [`SparseRow::from_local`] with the block's map gives a row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearisedHand {
+    /// Weak-perspective scale `s = |q|²`.
+    pub scale: f64,
+    /// `∂s/∂x` in the local columns (non-zero only at q0..q3, which every map places in
+    /// the same local columns).
+    pub scale_grad: LocalGrad,
+    /// Wrist image point `t` (in the columns of `palm_map`).
+    pub wrist: LinearisedPoint,
+    /// Every finger.
+    pub fingers: Vec<LinearisedFinger>,
+    /// The palm box's 8 corners, indexed as [`HandGeometry::palm_corners`](crate::geometry::HandGeometry::palm_corners).
+    pub palm_corners: [LinearisedPoint; 8],
+    /// Local column map of the wrist and the palm corners: tx, ty, q0..q3, palm_d (in the
+    /// first flexion column), palm_w, palm_h; the other columns are zero in their Jacobians.
+    pub palm_map: [usize; MAX_ROW_NNZ],
+}
+
+/// The [`LinearisedHand`] of state `x`.
+///
+/// # Errors
+/// [`CoreError::DimensionMismatch`] for a wrong state length, [`CoreError::NonFinite`] for a
+/// non-finite state.
+pub fn linearise_hand(model: &HandModel, x: &[f64]) -> Result<LinearisedHand> {
+    let layout = model.layout();
+    if x.len() != layout.dim() {
+        return Err(CoreError::dim("state vector", layout.dim(), x.len()));
+    }
+    crate::error::check_finite("state vector", x)?;
+    let cam = Camera::new(&layout, x);
+    let q = quaternion_of(&layout, x);
+    let mut scale_grad = LocalGrad::zeros();
+    for k in 0..4 {
+        scale_grad[L_Q + k] = 2.0 * q[k];
+    }
+    let fingers = (0..model.finger_count())
+        .map(|f| {
+            let fl = finger_lin(model, &layout, &cam, x, f);
+            let joints = [0, 1, 2, 3].map(|j| LinearisedPoint { p: fl.p[j], jac: fl.jac[j] });
+            LinearisedFinger { joints, map: fl.map }
+        })
+        .collect();
+    let mut palm_map = local_map(&layout, 0);
+    palm_map[L_THETA] = layout.palm_d();
+    for k in 1..4 {
+        palm_map[L_THETA + k] = layout.palm_d();
+    }
+    for k in 0..3 {
+        palm_map[L_R + k] = layout.palm_d();
+    }
+    let (w, h, d) = (x[layout.palm_w()], x[layout.palm_h()], x[layout.palm_d()]);
+    let palm_corners = std::array::from_fn(|i| {
+        let (ix, iy, iz) = (i & 4 != 0, i & 2 != 0, i & 1 != 0);
+        let (fx, fy, fz) = (f64::from(u8::from(ix)), if iy { 0.5 } else { -0.5 }, if iz { 0.5 } else { -0.5 });
+        let (p, mut jac) = cam.point(&Vector3::new(fx * h, fy * d, fz * w));
+        jac.set_column(L_THETA, &(cam.g * Vector3::new(0.0, fy, 0.0)));
+        jac.set_column(L_W, &(cam.g * Vector3::new(0.0, 0.0, fz)));
+        jac.set_column(L_H, &(cam.g * Vector3::new(fx, 0.0, 0.0)));
+        LinearisedPoint { p, jac }
+    });
+    let (_, mut wrist_jac) = cam.point(&Vector3::zeros());
+    for k in 0..4 {
+        wrist_jac.set_column(L_Q + k, &Vector2::zeros());
+    }
+    Ok(LinearisedHand {
+        scale: q.iter().map(|v| v * v).sum(),
+        scale_grad,
+        wrist: LinearisedPoint { p: cam.t, jac: wrist_jac },
+        fingers,
+        palm_corners,
+        palm_map,
+    })
+}
+
+/// Scalar measurements beyond an [`Observation`] record, given to the tracker's update
+/// ([`Tracker::update_with`](crate::tracker::Tracker::update_with)) as functions of the
+/// state: each call linearises them at `x` (the iterated update calls again at each new
+/// linearisation point). The vision crate's silhouette outline is one.
+pub trait Residuals {
+    /// Appends the residuals linearised at `x` to `out` (without clearing it). Each entry's
+    /// `id` should be [`EntryId::Residual`], its `std` set (the observation noise settings
+    /// do not cover these), `h` the prediction at `x`, `y` the measured value and `row`
+    /// `∂h/∂x`.
+    ///
+    /// # Errors
+    /// Whatever the implementation finds wrong with `x` or its data.
+    fn linearise_append(&self, model: &HandModel, x: &[f64], out: &mut Vec<ScalarEntry>) -> Result<()>;
 }
 
 fn palm_line_lin(layout: &StateLayout, cam: &Camera, x: &[f64], e: usize) -> Option<(LineLin, [usize; MAX_ROW_NNZ])> {

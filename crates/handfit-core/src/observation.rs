@@ -101,6 +101,9 @@ pub enum EntryId {
         /// 0 = α, 1 = ρ.
         c: u8,
     },
+    /// Scalar residual k of a measurement outside the record
+    /// ([`Residuals`](crate::measurement::Residuals)).
+    Residual(u32),
 }
 
 impl EntryId {
@@ -117,6 +120,7 @@ impl EntryId {
             EntryId::Joint { f, j, c } => format!("joint_{f}_{j}.{}", uv(c)),
             EntryId::Axis { f, j, c } => format!("axis_{f}_{j}.{}", ar(c)),
             EntryId::PalmLine { e, c } => format!("palm_line_{e}.{}", ar(c)),
+            EntryId::Residual(k) => format!("residual_{k}"),
         }
     }
 }

@@ -173,3 +173,61 @@ fn h_is_invariant_along_the_scale_direction() {
     let hy = predict_entries(&model, &y, &obs).unwrap();
     assert!((hx - hy).amax() < 1e-9);
 }
+
+/// Every point of [`linearise_hand`] and the scale: analytic Jacobian against central
+/// differences over every state entry, and the points against [`HandGeometry`].
+#[test]
+fn linearised_hand_matches_geometry_and_finite_differences() {
+    for model in [HandModel::two_finger(), HandModel::five_finger()] {
+        let mut rng = StdRng::seed_from_u64(41);
+        for _ in 0..5 {
+            let x = random_state(&model, &mut rng);
+            let lin = linearise_hand(&model, &x).unwrap();
+            let g = crate::geometry::HandGeometry::from_state(&model, &x).unwrap();
+            assert!((lin.scale - g.scale).abs() < 1e-12);
+            assert!((lin.wrist.p - g.wrist).norm() < 1e-12);
+            for (f, fl) in lin.fingers.iter().enumerate() {
+                for j in 0..4 {
+                    assert!((fl.joints[j].p - g.joints[f][j]).norm() < 1e-9);
+                }
+            }
+            for i in 0..8 {
+                assert!((lin.palm_corners[i].p - g.palm_corners[i]).norm() < 1e-9);
+            }
+            // Points as (value at x', Jacobian rows, column map).
+            let points = |y: &[f64]| -> Vec<(Vector2<f64>, LocalJac, [usize; MAX_ROW_NNZ])> {
+                let l = linearise_hand(&model, y).unwrap();
+                let mut v = vec![(l.wrist.p, l.wrist.jac, l.palm_map)];
+                v.extend(l.palm_corners.iter().map(|c| (c.p, c.jac, l.palm_map)));
+                for fl in &l.fingers {
+                    v.extend(fl.joints.iter().map(|p| (p.p, p.jac, fl.map)));
+                }
+                v
+            };
+            let at = points(&x);
+            for k in 0..x.len() {
+                let step = 1e-6 * x[k].abs().max(1.0);
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[k] += step;
+                xm[k] -= step;
+                let (pp, pm) = (points(&xp), points(&xm));
+                for (n, (_, jac, map)) in at.iter().enumerate() {
+                    for c in 0..2 {
+                        let row = SparseRow::from_local(&jac.row(c).into_owned(), map);
+                        let analytic: f64 = row.entries().filter(|&(i, _)| i == k).map(|(_, v)| v).sum();
+                        let fd = (pp[n].0[c] - pm[n].0[c]) / (2.0 * step);
+                        assert!(
+                            (analytic - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+                            "point {n} c {c} state {k}: {analytic} vs {fd}"
+                        );
+                    }
+                }
+                let ls = |y: &[f64]| linearise_hand(&model, y).unwrap().scale;
+                let fd = (ls(&xp) - ls(&xm)) / (2.0 * step);
+                let row = SparseRow::from_local(&lin.scale_grad, &lin.palm_map);
+                let analytic: f64 = row.entries().filter(|&(i, _)| i == k).map(|(_, v)| v).sum();
+                assert!((analytic - fd).abs() < 1e-6 * (1.0 + fd.abs()), "scale, state {k}");
+            }
+        }
+    }
+}

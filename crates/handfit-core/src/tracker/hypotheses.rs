@@ -4,6 +4,7 @@
 use super::ambiguity::{segment_ambiguity, SegmentAmbiguity, MIN_MIRROR_ANGLE};
 use super::{fixed_scale, update, Hypothesis, HypothesisEvent, LimitFeedback, Tracker};
 use crate::error::Result;
+use crate::measurement::Residuals;
 use crate::model::HandModel;
 use crate::observation::Observation;
 
@@ -60,7 +61,7 @@ impl Tracker {
         self.spare.push(h);
     }
 
-    pub(super) fn update_hypotheses(&mut self, obs: &Observation) -> Result<()> {
+    pub(super) fn update_hypotheses(&mut self, obs: &Observation, extra: Option<&dyn Residuals>) -> Result<()> {
         let cfg = self.config;
         let l = self.layout;
         if cfg.max_hypotheses > 1 {
@@ -98,6 +99,7 @@ impl Tracker {
             let out = update::ekf_update(
                 &self.model,
                 obs,
+                extra,
                 &cfg.obs_noise,
                 cfg.update,
                 cfg.robust_threshold,

@@ -34,6 +34,7 @@ pub use update::UpdateMethod;
 use crate::constraints::ConstraintSet;
 use crate::error::{CoreError, Result};
 use crate::layout::StateLayout;
+use crate::measurement::Residuals;
 use crate::model::HandModel;
 use crate::observation::Observation;
 use crate::truncation::{
@@ -360,6 +361,21 @@ impl Tracker {
     /// [`CoreError::InvalidParameter`] for a bad observation (the tracker is left
     /// unchanged); [`CoreError::Numerical`] on numerical breakdown.
     pub fn update(&mut self, obs: &Observation) -> Result<()> {
+        self.update_inner(obs, None)
+    }
+
+    /// [`update`](Self::update) with measurements beyond the record: `extra` is linearised
+    /// with the record's entries at every linearisation point of the (iterated) update. The
+    /// record alone decides hypothesis creation and the estimate's observation diagnostics
+    /// ([`Estimate`]'s NIS covers the record's entries only).
+    ///
+    /// # Errors
+    /// Those of [`update`](Self::update), and whatever `extra` reports.
+    pub fn update_with(&mut self, obs: &Observation, extra: &dyn Residuals) -> Result<()> {
+        self.update_inner(obs, Some(extra))
+    }
+
+    fn update_inner(&mut self, obs: &Observation, extra: Option<&dyn Residuals>) -> Result<()> {
         obs.validate(self.model.finger_count())?;
         copy_observation(&mut self.last_obs, obs);
         for h in &mut self.hyps {
@@ -369,8 +385,8 @@ impl Tracker {
             h.iterations = 0;
             h.log_likelihood = 0.0;
         }
-        if !obs.is_empty() {
-            self.update_hypotheses(obs)?;
+        if !obs.is_empty() || extra.is_some() {
+            self.update_hypotheses(obs, extra)?;
         }
         self.finish()
     }
@@ -384,9 +400,29 @@ impl Tracker {
         self.update(obs)
     }
 
+    /// [`advance`](Self::advance) with measurements beyond the record ([`update_with`](Self::update_with)).
+    ///
+    /// # Errors
+    /// Those of [`advance`](Self::advance), and whatever `extra` reports.
+    pub fn advance_with(&mut self, obs: &Observation, extra: &dyn Residuals) -> Result<()> {
+        obs.validate(self.model.finger_count())?;
+        self.predict_inner();
+        self.truncate_inner()?;
+        self.update_with(obs, extra)
+    }
+
     /// One full step (predict → truncate → update) returning the estimate.
     pub fn step(&mut self, obs: &Observation) -> Result<Estimate> {
         self.advance(obs)?;
+        Ok(self.estimate())
+    }
+
+    /// [`step`](Self::step) with measurements beyond the record ([`update_with`](Self::update_with)).
+    ///
+    /// # Errors
+    /// Those of [`step`](Self::step), and whatever `extra` reports.
+    pub fn step_with(&mut self, obs: &Observation, extra: &dyn Residuals) -> Result<Estimate> {
+        self.advance_with(obs, extra)?;
         Ok(self.estimate())
     }
 

@@ -285,8 +285,20 @@ fn observability_consistent_update_away_from_the_prior_mean_equals_the_dense_for
     let mut xs = x.clone();
     let mut ps = p.clone();
     let mut ws = super::update::UpdateWorkspace::default();
-    super::update::ekf_update(&model, &obs, &noise, UpdateMethod::Ekf, None, &x_lin, &mut xs, &mut ps, &mut ws, true)
-        .unwrap();
+    super::update::ekf_update(
+        &model,
+        &obs,
+        None,
+        &noise,
+        UpdateMethod::Ekf,
+        None,
+        &x_lin,
+        &mut xs,
+        &mut ps,
+        &mut ws,
+        true,
+    )
+    .unwrap();
     let mut h = jacobian(&model, x_lin.as_slice(), &obs).unwrap();
     let n = scale_null(&l, &x);
     for mut row in h.row_iter_mut() {
@@ -382,4 +394,58 @@ fn pose_limit_names_parse() {
         assert_eq!(LimitFeedback::parse(&m.name().replace('_', "-")).unwrap(), m);
     }
     assert!(matches!(LimitFeedback::parse("sometimes"), Err(CoreError::Parse { .. })));
+}
+
+/// An observation's own entries handed to the update as [`Residuals`] (with the record
+/// empty) give the same posterior as the record itself: `update_with` linearises the extra
+/// residuals at every linearisation point exactly as the record's.
+#[test]
+fn residuals_beyond_the_record_update_as_the_record_does() {
+    struct AsResiduals(Observation, ObsNoise);
+    impl crate::measurement::Residuals for AsResiduals {
+        fn linearise_append(
+            &self,
+            model: &HandModel,
+            x: &[f64],
+            out: &mut Vec<crate::measurement::ScalarEntry>,
+        ) -> crate::Result<()> {
+            let mut own = Vec::new();
+            crate::measurement::linearize_into(model, x, &self.0, &mut own)?;
+            for (k, mut e) in own.into_iter().enumerate() {
+                // The record's angles wrap; keep the residuals' innovations equal by
+                // unwrapping y to h's branch (the extra residuals are plain scalars).
+                if e.id.is_angle() {
+                    e.y = e.h + crate::observation::wrap_angle(e.y - e.h);
+                }
+                e.std = Some(e.std.unwrap_or_else(|| self.1.std_for(&e.id)));
+                e.id = crate::observation::EntryId::Residual(k as u32);
+                out.push(e);
+            }
+            Ok(())
+        }
+    }
+    let (model, x) = state();
+    let l = model.layout();
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let truth = {
+        let mut t = x.clone();
+        for f in 0..2 {
+            t[l.theta(f, 1)] += rng.random_range(-0.1..0.1);
+        }
+        t[l.tx()] += 2.0;
+        t
+    };
+    let obs = crate::measurement::project(&model, truth.as_slice()).unwrap();
+    let config = TrackerConfig::default();
+    let make =
+        || Tracker::new(model.clone(), ConstraintSet::new(l.dim()), x.clone(), prior_cov(l.dim()), config).unwrap();
+    let (mut a, mut b) = (make(), make());
+    a.step(&obs).unwrap();
+    b.step_with(&Observation::empty(), &AsResiduals(obs.clone(), config.obs_noise)).unwrap();
+    let (ma, mb) = (a.mean().clone(), b.mean().clone());
+    assert!((&ma - &mb).amax() < 1e-9 * (1.0 + ma.amax()), "means differ by {}", (&ma - &mb).amax());
+    assert!((a.cov() - b.cov()).amax() < 1e-9 * a.cov().amax());
+    // And the residuals moved the state at all (not a no-op on both sides).
+    assert!((&ma - &x).amax() > 1e-3);
 }

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use super::noise::ObsNoise;
 use crate::error::{CoreError, Result};
 use crate::layout::StateLayout;
-use crate::measurement::{linearize_into, ScalarEntry};
+use crate::measurement::{linearize_into, Residuals, ScalarEntry};
 use crate::model::HandModel;
 use crate::observation::{wrap_angle, Observation};
 
@@ -164,12 +164,14 @@ fn sequential_pass(
     Ok((nis, ll))
 }
 
-/// EKF (or iterated EKF) update of `(x, p)` in place with the entries present in `obs`,
-/// first linearised at `x_lin0` (then, when iterating, at the latest posterior mean).
+/// EKF (or iterated EKF) update of `(x, p)` in place with the entries present in `obs` and
+/// the `extra` residuals, first linearised at `x_lin0` (then, when iterating, at the latest
+/// posterior mean).
 #[allow(clippy::too_many_arguments)] // one call site; the inputs are all distinct roles
 pub(crate) fn ekf_update(
     model: &HandModel,
     obs: &Observation,
+    extra: Option<&dyn Residuals>,
     noise: &ObsNoise,
     method: UpdateMethod,
     huber: Option<f64>,
@@ -211,6 +213,9 @@ pub(crate) fn ekf_update(
             ws.x_lin.copy_from(x);
         }
         let skipped = linearize_into(model, ws.x_lin.as_slice(), obs, &mut ws.entries)?;
+        if let Some(r) = extra {
+            r.linearise_append(model, ws.x_lin.as_slice(), &mut ws.entries)?;
+        }
         if ws.entries.is_empty() {
             return Ok(out);
         }
