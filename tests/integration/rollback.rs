@@ -9,11 +9,13 @@
 use crate::common::*;
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::error::CoreError;
+use handfit::core::measurement::{Residuals, ScalarEntry};
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
 use handfit::core::sim::{paper_hand_shape, MotionConfig, RoughPrior, SimConfig, Simulator};
 use handfit::core::tracker::{FixedLagSmoother, SmootherConfig, Tracker, TrackerConfig};
 use nalgebra::{DMatrix, DVector};
+use std::cell::Cell;
 
 /// A std that validates (positive, finite) but whose square overflows.
 const OVERFLOWING_STD: f64 = 1e200;
@@ -149,4 +151,67 @@ fn a_smoother_step_that_fails_changes_nothing() {
         let (a, b) = (s.step(&obs).unwrap(), before.step(&obs).unwrap());
         assert_eq!(format!("{a:?}"), format!("{b:?}"), "the smoother's step after the failed one");
     }
+}
+
+/// Residuals that add nothing but fail from their `fail_at`-th linearisation on (counting
+/// from 0), so that the iterated update has already moved the belief with the record's
+/// entries when they fail at call 1.
+struct FailingResiduals {
+    fail_at: usize,
+    calls: Cell<usize>,
+}
+
+impl FailingResiduals {
+    fn new(fail_at: usize) -> Self {
+        FailingResiduals { fail_at, calls: Cell::new(0) }
+    }
+}
+
+impl Residuals for FailingResiduals {
+    fn linearise_append(
+        &self,
+        _model: &HandModel,
+        _x: &[f64],
+        _out: &mut Vec<ScalarEntry>,
+    ) -> handfit::core::error::Result<()> {
+        let k = self.calls.get();
+        self.calls.set(k + 1);
+        if k >= self.fail_at {
+            return Err(CoreError::Numerical { stage: "test residuals".into(), reason: format!("call {k}") });
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn the_with_variants_that_fail_leave_the_tracker_bit_for_bit_unchanged() {
+    let (mut t, mut sim) = facing_camera(4);
+    for _ in 0..5 {
+        t.step(&sim.next_frame().observation).unwrap();
+    }
+    let mut before = t.clone();
+    let obs = sim.next_frame().observation;
+    let is_ours = |e: &CoreError| matches!(e, CoreError::Numerical { stage, .. } if stage == "test residuals");
+    // Failing at the first linearisation: after the prediction and the truncation.
+    let e = t.step_with(&obs, &FailingResiduals::new(0)).unwrap_err();
+    assert!(is_ours(&e), "{e}");
+    assert_unchanged(&t, &before);
+    let e = t.advance_with(&obs, &FailingResiduals::new(0)).unwrap_err();
+    assert!(is_ours(&e), "{e}");
+    assert_unchanged(&t, &before);
+    // Failing at the second linearisation of the iterated update: the first pass has
+    // updated the belief with the record's entries by then.
+    let late = FailingResiduals::new(1);
+    let e = t.step_with(&obs, &late).unwrap_err();
+    assert!(is_ours(&e) && late.calls.get() >= 2, "{e}");
+    assert_unchanged(&t, &before);
+    let late = FailingResiduals::new(1);
+    let e = t.update_with(&obs, &late).unwrap_err();
+    assert!(is_ours(&e) && late.calls.get() >= 2, "{e}");
+    assert_unchanged(&t, &before);
+    // A poisoned record with residuals that never fail: the record's own failure.
+    let e = t.step_with(&poisoned(&obs), &FailingResiduals::new(usize::MAX)).unwrap_err();
+    assert!(matches!(e, CoreError::Numerical { .. }) && !is_ours(&e), "{e}");
+    assert_unchanged(&t, &before);
+    assert_continues_alike(&mut t, &mut before, &mut sim, 3);
 }

@@ -35,6 +35,7 @@ pub use update::UpdateMethod;
 use crate::constraints::ConstraintSet;
 use crate::error::{CoreError, Result};
 use crate::layout::StateLayout;
+use crate::measurement::Residuals;
 use crate::model::HandModel;
 use crate::observation::Observation;
 use crate::truncation::{
@@ -377,11 +378,23 @@ impl Tracker {
     /// [`CoreError::InvalidParameter`] for a bad observation; [`CoreError::Numerical`] on
     /// numerical breakdown. After any error the tracker is exactly as it was before the call.
     pub fn update(&mut self, obs: &Observation) -> Result<()> {
-        self.transaction(|t| t.update_in_place(obs))
+        self.transaction(|t| t.update_in_place(obs, None))
     }
 
-    /// [`update`](Self::update) without its transaction.
-    fn update_in_place(&mut self, obs: &Observation) -> Result<()> {
+    /// [`update`](Self::update) with measurements beyond the record: `extra` is linearised
+    /// with the record's entries at every linearisation point of the (iterated) update. The
+    /// record alone decides hypothesis creation and the estimate's observation diagnostics
+    /// ([`Estimate`]'s NIS covers the record's entries only).
+    ///
+    /// # Errors
+    /// Those of [`update`](Self::update), and whatever `extra` reports. After any error the
+    /// tracker is exactly as it was before the call.
+    pub fn update_with(&mut self, obs: &Observation, extra: &dyn Residuals) -> Result<()> {
+        self.transaction(|t| t.update_in_place(obs, Some(extra)))
+    }
+
+    /// [`update`](Self::update) / [`update_with`](Self::update_with) without the transaction.
+    fn update_in_place(&mut self, obs: &Observation, extra: Option<&dyn Residuals>) -> Result<()> {
         obs.validate(self.model.finger_count())?;
         copy_observation(&mut self.last_obs, obs);
         for h in &mut self.hyps {
@@ -391,8 +404,8 @@ impl Tracker {
             h.iterations = 0;
             h.log_likelihood = 0.0;
         }
-        if !obs.is_empty() {
-            self.update_hypotheses(obs)?;
+        if !obs.is_empty() || extra.is_some() {
+            self.update_hypotheses(obs, extra)?;
         }
         self.finish()
     }
@@ -406,12 +419,26 @@ impl Tracker {
     /// hypothesis (mean, covariance, weight), the hypothesis ids, the latest events and
     /// observation, and so the estimate.
     pub fn advance(&mut self, obs: &Observation) -> Result<()> {
+        self.advance_transaction(obs, None)
+    }
+
+    /// predict → truncate → update (with `extra`) as one transaction.
+    fn advance_transaction(&mut self, obs: &Observation, extra: Option<&dyn Residuals>) -> Result<()> {
         obs.validate(self.model.finger_count())?;
         self.transaction(|t| {
             t.predict_inner();
             t.truncate_inner()?;
-            t.update(obs)
+            t.update_in_place(obs, extra)
         })
+    }
+
+    /// [`advance`](Self::advance) with measurements beyond the record ([`update_with`](Self::update_with)).
+    ///
+    /// # Errors
+    /// Those of [`advance`](Self::advance), and whatever `extra` reports. After any error the
+    /// tracker is exactly as it was before the call.
+    pub fn advance_with(&mut self, obs: &Observation, extra: &dyn Residuals) -> Result<()> {
+        self.advance_transaction(obs, Some(extra))
     }
 
     /// One full step (predict → truncate → update) returning the estimate.
@@ -420,6 +447,16 @@ impl Tracker {
     /// Those of [`advance`](Self::advance); the tracker is then left as it was.
     pub fn step(&mut self, obs: &Observation) -> Result<Estimate> {
         self.advance(obs)?;
+        Ok(self.estimate())
+    }
+
+    /// [`step`](Self::step) with measurements beyond the record ([`update_with`](Self::update_with)).
+    ///
+    /// # Errors
+    /// Those of [`step`](Self::step), and whatever `extra` reports; the tracker is then left
+    /// as it was.
+    pub fn step_with(&mut self, obs: &Observation, extra: &dyn Residuals) -> Result<Estimate> {
+        self.advance_with(obs, extra)?;
         Ok(self.estimate())
     }
 

@@ -1,5 +1,5 @@
-//! Steps as transactions: a predict, truncate, update, step or reset that fails leaves the
-//! tracker exactly as it was before the call.
+//! Steps as transactions: a predict, truncate, update, advance, step or reset (and the
+//! `*_with` variants) that fails leaves the tracker exactly as it was before the call.
 //!
 //! Before such an operation the tracker copies its state — every hypothesis (means,
 //! covariances, weights, the latest step's diagnostics), the next hypothesis id, the frame
@@ -24,9 +24,6 @@ pub(crate) struct Snapshot {
     frame: usize,
     events: Vec<HypothesisEvent>,
     last_obs: Observation,
-    /// An operation is running: one it calls (`advance` calls `update`) keeps this
-    /// snapshot instead of taking its own.
-    open: bool,
 }
 
 impl Clone for Snapshot {
@@ -42,24 +39,17 @@ impl Clone for Snapshot {
             frame: self.frame,
             events: keep(&self.events),
             last_obs,
-            open: self.open,
         }
     }
 }
 
 impl Tracker {
     /// Runs `body` as a transaction: if it returns an error, the tracker's observable state
-    /// is restored to what it was before the call. Nested calls share the outermost
-    /// snapshot. (A panic inside `body` leaves the snapshot marked open, so later
-    /// operations on that tracker are no longer rolled back; a panic is a bug either way.)
+    /// is restored to what it was before the call. Transactions do not nest: every public
+    /// operation opens one and calls only the `*_inner` / `*_in_place` bodies of others.
     pub(super) fn transaction<T>(&mut self, body: impl FnOnce(&mut Tracker) -> Result<T>) -> Result<T> {
-        if self.saved.open {
-            return body(self);
-        }
         self.save();
-        self.saved.open = true;
         let out = body(self);
-        self.saved.open = false;
         if out.is_err() {
             self.restore();
         }
