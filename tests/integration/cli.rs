@@ -1074,3 +1074,25 @@ fn track_names_the_constraints_file_of_an_equality() {
     assert_failure(&o, &["equal.toml", "r_0_1", "equality"]);
     assert!(!stderr(&o).contains("frame_0000"), "{}", stderr(&o));
 }
+
+#[test]
+fn track_refuses_an_init_prior_beyond_the_magnitude_bound_naming_the_entry() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = handfit::core::model::HandModel::two_finger().layout().dim();
+    let far = dir.path().join("far.json");
+    std::fs::write(&far, r#"{"mean": {"tx": 1e308}}"#).unwrap();
+    let wide = dir.path().join("wide.json");
+    let rows: Vec<Vec<f64>> = (0..d).map(|i| (0..d).map(|j| if i == j { 1e300 } else { 0.0 }).collect()).collect();
+    std::fs::write(&wide, serde_json::json!({ "cov": rows }).to_string()).unwrap();
+    let wide_std = dir.path().join("wide_std.json");
+    std::fs::write(&wide_std, r#"{"std": {"palm_w": 1e150}}"#).unwrap();
+    for (init, expected) in [
+        (&far, &["far.json", "mean entry", "tx", "1e12", "1e308"][..]),
+        (&wide, &["wide.json", "covariance", "(tx)", "1e24", "1e300"]),
+        (&wide_std, &["wide_std.json", "covariance", "palm_w", "1e24"]),
+    ] {
+        let o = run(&["track", &fixture("two_finger"), "--init", init.to_str().unwrap(), "--out", "-"]);
+        assert_failure(&o, expected);
+        assert!(!stderr(&o).contains("frame_0000"), "{}", stderr(&o));
+    }
+}

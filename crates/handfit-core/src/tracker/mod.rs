@@ -107,14 +107,26 @@ impl Clone for Tracker {
     }
 }
 
-/// Checks a user-given mean and covariance for a model; returns the covariance made exactly
-/// symmetric.
+/// Checks a user-given mean and covariance for a model: the checks of
+/// [`check_gaussian`](crate::gaussian::check_gaussian) (sizes, finite, symmetric, positive
+/// definite) and the magnitude bound of
+/// [`check_prior_magnitudes`](crate::gaussian::check_prior_magnitudes) (every mean entry and
+/// std at most [`MAX_PRIOR_MAGNITUDE`](crate::gaussian::MAX_PRIOR_MAGNITUDE)); returns the
+/// covariance made exactly symmetric.
+///
+/// # Errors
+/// [`CoreError::DimensionMismatch`], [`CoreError::NonFinite`],
+/// [`CoreError::NotPositiveDefinite`], and [`CoreError::InvalidParameter`] naming an entry
+/// beyond the magnitude bound.
 pub fn validate_gaussian(layout: &StateLayout, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     let d = layout.dim();
     if mean.len() != d {
         return Err(CoreError::dim("initial mean", d, mean.len()));
     }
-    crate::gaussian::check_gaussian("initial", mean, cov, |i| layout.name(i).unwrap_or_default())
+    let name = |i: usize| layout.name(i).unwrap_or_default();
+    let cov = crate::gaussian::check_gaussian("initial", mean, cov, name)?;
+    crate::gaussian::check_prior_magnitudes("initial", mean, &cov, name)?;
+    Ok(cov)
 }
 
 impl Tracker {

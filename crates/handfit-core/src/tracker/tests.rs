@@ -449,3 +449,50 @@ fn residuals_beyond_the_record_update_as_the_record_does() {
     // And the residuals moved the state at all (not a no-op on both sides).
     assert!((&ma - &x).amax() > 1e-3);
 }
+
+/// Priors beyond the magnitude bound are refused by the constructor, `reset` and the
+/// smoothing window, naming the entry; the bound itself is accepted; a refused `reset`
+/// leaves the tracker as it was.
+#[test]
+fn priors_beyond_the_magnitude_bound_are_refused_naming_the_entry() {
+    use crate::gaussian::MAX_PRIOR_MAGNITUDE;
+    let (model, x) = state();
+    let l = model.layout();
+    let d = x.len();
+    let cons = || ConstraintSet::new(d);
+    let p = prior_cov(d);
+    let new = |m: &DVector<f64>, c: &DMatrix<f64>| {
+        Tracker::new(model.clone(), cons(), m.clone(), c.clone(), TrackerConfig::default())
+    };
+    // At the bound: accepted (mean entry and std both exactly MAX_PRIOR_MAGNITUDE).
+    let mut edge = x.clone();
+    edge[l.tx()] = -MAX_PRIOR_MAGNITUDE;
+    let mut edge_cov = p.clone();
+    edge_cov[(l.ty(), l.ty())] = MAX_PRIOR_MAGNITUDE * MAX_PRIOR_MAGNITUDE;
+    assert!(new(&edge, &edge_cov).is_ok());
+    for (big, name) in [(1e308, "tx"), (-1e13, "tx")] {
+        let mut m = x.clone();
+        m[l.tx()] = big;
+        let e = new(&m, &p).unwrap_err();
+        let s = e.to_string();
+        assert!(matches!(e, CoreError::InvalidParameter { .. }) && s.contains(name) && s.contains("1e12"), "{s}");
+    }
+    let huge = &p * 1e300;
+    let e = new(&x, &huge).unwrap_err().to_string();
+    assert!(e.contains("covariance diagonal entry 0 (tx)") && e.contains("1e24"), "{e}");
+    let mut one = p.clone();
+    let palm = l.palm_w();
+    one[(palm, palm)] = 1e25;
+    let e = new(&x, &one).unwrap_err().to_string();
+    assert!(e.contains("palm_w") && e.contains("1e25"), "{e}");
+    // reset refuses it and changes nothing.
+    let mut t = new(&x, &p).unwrap();
+    t.predict().unwrap();
+    let before = format!("{:?}", t.estimate());
+    assert!(matches!(t.reset(x.clone(), huge.clone()), Err(CoreError::InvalidParameter { .. })));
+    assert_eq!(t.frame(), 1);
+    assert_eq!(format!("{:?}", t.estimate()), before);
+    // The smoothing window's prior too.
+    let w = SmoothingWindow::new(model.clone(), &TrackerConfig::default(), SmootherConfig::default(), &x, &huge);
+    assert!(matches!(w, Err(CoreError::InvalidParameter { .. })));
+}
