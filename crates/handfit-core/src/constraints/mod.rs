@@ -113,7 +113,13 @@ impl ConstraintSet {
     }
 
     /// Adds a constraint after validating it: indices in range, finite non-zero
-    /// coefficients (duplicates summed), at least one bound, no NaN, lower ≤ upper.
+    /// coefficients (duplicates summed), at least one bound, no NaN, lower < upper.
+    ///
+    /// # Errors
+    /// [`CoreError::InvalidConstraint`] naming the constraint for a malformed one, and for
+    /// an equality (`lower == upper`, also `|a − b| ≤ 0`): a Gaussian belief cannot hold it
+    /// (its variance along the form would be zero, and the tracker's first covariance check
+    /// would fail far from the cause); [`CoreError::EmptyBounds`] for lower > upper.
     pub fn push(&mut self, c: Constraint) -> Result<()> {
         let invalid = |reason: String| CoreError::InvalidConstraint { label: c.label.clone(), reason };
         let mut terms: Vec<(usize, f64)> = Vec::with_capacity(c.terms.len());
@@ -146,6 +152,13 @@ impl ConstraintSet {
         }
         if lower > upper {
             return Err(CoreError::EmptyBounds { label: c.label, lower, upper });
+        }
+        if lower == upper {
+            return Err(invalid(format!(
+                "lower and upper bounds are both {}: an equality, which a Gaussian belief cannot hold (its variance \
+                 along the form would be zero); give a range",
+                crate::error::format_number(lower)
+            )));
         }
         terms.sort_by_key(|t| t.0);
         let start = self.indices.len();

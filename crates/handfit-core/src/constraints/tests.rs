@@ -187,3 +187,27 @@ fn an_equality_is_refused_when_the_file_is_read() {
     std::fs::remove_file(&path).ok();
     assert!(e.contains("limits.toml") && e.contains("equality"), "{e}");
 }
+
+#[test]
+fn push_refuses_an_equality_naming_the_constraint() {
+    let l = l2();
+    let mut s = ConstraintSet::for_layout(&l);
+    let equality = |e: CoreError, label: &str| match e {
+        CoreError::InvalidConstraint { label: got, reason } => {
+            assert_eq!(got, label);
+            assert!(reason.contains("equality"), "{reason}");
+        }
+        other => panic!("{label}: {other}"),
+    };
+    equality(s.bound(&l, "r_0_1", Some(60.0), Some(60.0)).unwrap_err(), "r_0_1");
+    equality(s.difference(&l, "r_0_1", "r_0_2", Some(-1e-300), Some(-1e-300)).unwrap_err(), "r_0_1 - r_0_2");
+    equality(s.abs_difference(&l, "theta_0_2", "theta_0_3", 0.0).unwrap_err(), "|theta_0_2 - theta_0_3|");
+    let e = s.linear(&l, "sum", &[("r_0_1", 1.0), ("r_0_2", 1.0)], Some(100.0), Some(100.0)).unwrap_err();
+    equality(e, "sum");
+    let e = s.push(Constraint { label: "raw".into(), terms: vec![(0, 2.0)], lower: Some(1.5), upper: Some(1.5) });
+    equality(e.unwrap_err(), "raw");
+    assert!(s.is_empty(), "a refused constraint is not added");
+    // The narrowest proper range is still a range.
+    s.bound(&l, "r_0_1", Some(60.0), Some(60.0 + 1e-9)).unwrap();
+    assert_eq!(s.len(), 1);
+}

@@ -69,7 +69,8 @@ impl ConstraintSet {
     /// Parses constraints from TOML text (format in the module docs of `toml_format`),
     /// resolving state names against `layout`, then checks them with
     /// [`check_feasible`](ConstraintSet::check_feasible). An equality (`lower == upper`) is
-    /// refused here, when the file is read, rather than when a tracker first uses it.
+    /// refused here, when the file is read ([`push`](ConstraintSet::push) refuses it), rather
+    /// than when a tracker first uses it.
     pub fn from_toml_str(text: &str, layout: &StateLayout) -> Result<Self> {
         let file: File = toml::from_str(text)
             .map_err(|e| CoreError::Parse { what: "constraint TOML".into(), message: e.to_string() })?;
@@ -119,18 +120,6 @@ impl ConstraintSet {
                     pick(&label, e.upper, e.upper_deg, "upper", angular)?,
                 )
             };
-            if let (Some(l), Some(u)) = (lower, upper) {
-                if l == u {
-                    return Err(invalid(
-                        &label,
-                        &format!(
-                            "lower and upper bounds are both {}: an equality, which a Gaussian belief cannot \
-                             hold (its variance along the form would be zero); give a range",
-                            crate::error::format_number(l)
-                        ),
-                    ));
-                }
-            }
             set.push(Constraint { label, terms: idx, lower, upper })?;
         }
         set.check_feasible()?;
