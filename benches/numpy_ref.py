@@ -29,7 +29,7 @@ FILTER_NOISE = tuple(s * math.sqrt(2.0) for s in TRUE_NOISE)  # twice the true v
 PROCESS_NOISE = (0.1, 0.001, 0.03)  # translation px, quaternion, angle rad (per frame²)
 SHAPE_FLOOR = 1e-10  # px² per frame, handfit's SHAPE_VARIANCE_FLOOR
 SKIP = 3.0  # c_skip
-MIN_FORM_VARIANCE = 1e-24
+MIN_FORM_VARIANCE = 1e-24  # relative: φᵀQφ against (Σ|φᵢ|√Qᵢᵢ)², after normalising the row
 MIN_VARIANCE_RATIO = 1e-12
 MIN_LINE_LENGTH = 1e-9
 FIVE_FINGER_SHAPE = [62, 40, 35, 66, 44, 38, 63, 41, 36, 52, 34, 28, 50, 35, 30, 80, 90, 20]
@@ -284,13 +284,33 @@ class ConstraintArrays:
         return ConstraintArrays(self.phi[keep], self.lower[keep], self.upper[keep])
 
 
+def normalised_row(f: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, float, float]:
+    """The row and its bounds divided by the power of two at or below the row's largest
+    coefficient (DESIGN.md §6): exact, so an ordinary row keeps every bit, and φᵀQφ and the
+    bounds neither over- nor underflow for rows scaled by 1e±150."""
+    top = float(np.max(np.abs(f)))
+    if not (top > 0.0 and math.isfinite(top)):
+        return f, lo, hi
+    k = math.ldexp(1.0, math.frexp(top)[1] - 1)  # top = m 2^e, m in [0.5, 1): k = 2^(e-1)
+    return f / k, lo / k, hi / k
+
+
+def known_exactly(f: np.ndarray, var: float, p: np.ndarray) -> bool:
+    """The form's variance is rounding residue only, relative to the row and Q's scale
+    (DESIGN.md §6: φᵀQφ ≤ 1e-24 (Σ|φᵢ|√Qᵢᵢ)²), not below an absolute floor."""
+    spread = float(np.abs(f) @ np.sqrt(np.maximum(np.diag(p), 0.0)))
+    return var <= MIN_FORM_VARIANCE * spread * spread
+
+
 def truncate(x, p, cons: ConstraintArrays, violated_only: bool = False):
-    """Sequential rank-one truncation: g = Qφ/σ, q ← q + νg, Q ← Q − (1 − v) g gᵀ."""
+    """Sequential rank-one truncation: g = Qφ/σ, q ← q + νg, Q ← Q − (1 − v) g gᵀ, each row
+    normalised first (scale free, as handfit's)."""
     x, p = x.copy(), p.copy()
     for f, lo, hi in zip(cons.phi, cons.lower, cons.upper):
+        f, lo, hi = normalised_row(f, lo, hi)
         pf = p @ f
         var = f @ pf
-        if var <= MIN_FORM_VARIANCE:
+        if known_exactly(f, var, p):
             continue
         s = math.sqrt(var)
         v = f @ x
@@ -310,8 +330,9 @@ def truncate_eigen(x, p, cons: ConstraintArrays):
     """The paper's eigendecomposition form (eq. 19–27), one constraint at a time."""
     d = len(x)
     for f, lo, hi in zip(cons.phi, cons.lower, cons.upper):
+        f, lo, hi = normalised_row(f, lo, hi)
         var = f @ p @ f
-        if var <= MIN_FORM_VARIANCE:
+        if known_exactly(f, var, p):
             continue
         s = math.sqrt(var)
         v = f @ x

@@ -84,3 +84,52 @@ def test_tracker_truncation_pulls_the_mean_inside(rng: np.random.Generator) -> N
     assert t.cov[i, i] < p[i, i]
     m, c = handfit.truncate_gaussian(x, p, *cons.to_arrays())
     assert m[i] > 0.0 and c[i, i] < p[i, i]
+
+
+def numpy_reference():
+    """benches/numpy_ref.py, the plain-numpy reference of benches/compare.py."""
+    import sys
+    from pathlib import Path
+
+    benches = str(Path(__file__).resolve().parents[2] / "benches")
+    if benches not in sys.path:
+        sys.path.insert(0, benches)
+    import numpy_ref
+
+    return numpy_ref
+
+
+@pytest.mark.parametrize("k", [1e-300, 1e-100, 1e-13, 1.0, 3.0, 1e100, 1e155, 1e300])
+def test_the_numpy_reference_truncation_is_scale_free_like_handfit(k: float) -> None:
+    # k·x ∈ [0, k] on N(0, 1) is x ∈ [0, 1] for every k: the reference (rank-one and the
+    # paper's eigendecomposition form) normalises each row as DESIGN.md §6 says, so it agrees
+    # with handfit's truncation instead of skipping tiny rows or overflowing on huge ones.
+    ref = numpy_reference()
+    phi, lower, upper = np.array([[k]]), np.array([0.0]), np.array([k])
+    expected = handfit.truncate_gaussian(np.zeros(1), np.eye(1), phi, lower, upper)
+    unit = handfit.truncate_gaussian(np.zeros(1), np.eye(1), np.eye(1), lower, np.ones(1))
+    for cut in (ref.truncate, ref.truncate_eigen):
+        x, p = cut(np.zeros(1), np.eye(1), ref.ConstraintArrays(phi, lower, upper))
+        np.testing.assert_allclose(x, expected[0], rtol=1e-9)
+        np.testing.assert_allclose(p, expected[1], rtol=1e-9)
+        np.testing.assert_allclose(x, unit[0], rtol=1e-9)
+
+
+def test_the_numpy_reference_cuts_scaled_rows_as_unit_rows(rng: np.random.Generator) -> None:
+    # Several rows on a correlated prior, each row and its bounds scaled by 10^U(−150, 150):
+    # the reference's result does not change, and ordinary rows keep every bit.
+    ref = numpy_reference()
+    d = 4
+    mean, cov = rng.normal(size=d), random_spd(rng, d)
+    phi = rng.normal(size=(3, d))
+    lower, upper = phi @ mean - 0.5, phi @ mean + 1.5
+    base = ref.truncate(mean, cov, ref.ConstraintArrays(phi, lower, upper))
+    for _ in range(20):
+        s = 10.0 ** rng.uniform(-150, 150, size=3)
+        scaled = ref.ConstraintArrays(phi * s[:, None], lower * s, upper * s)
+        x, p = ref.truncate(mean, cov, scaled)
+        np.testing.assert_allclose(x, base[0], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(p, base[1], rtol=1e-9, atol=1e-12)
+    twice = ref.ConstraintArrays(phi * 2.0, lower * 2.0, upper * 2.0)
+    x, p = ref.truncate(mean, cov, twice)
+    assert np.array_equal(x, base[0]) and np.array_equal(p, base[1])
