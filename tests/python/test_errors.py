@@ -327,3 +327,34 @@ def test_bad_settings_are_refused_at_construction(make, field) -> None:
     with pytest.raises(handfit.HandfitValueError, match=field) as e:
         make()
     assert e.value.kind == "InvalidParameter"
+
+
+def test_priors_beyond_the_magnitude_bound_are_value_errors(model: handfit.HandModel, x: np.ndarray) -> None:
+    # A mean entry or a std beyond 1e12 (MAX_PRIOR_MAGNITUDE) is refused, naming the entry,
+    # by the constructor and by reset (which then changes nothing).
+    far = x.copy()
+    far[0] = 1e308
+    with pytest.raises(handfit.HandfitValueError, match=r"mean entry 0 \(tx\).*1e12"):
+        tracker(model, mean=far)
+    wide = np.eye(D) * 0.01 * 1e300
+    with pytest.raises(handfit.HandfitValueError, match=r"covariance diagonal entry 0 \(tx\).*1e24"):
+        tracker(model, cov=wide)
+    t = tracker(model)
+    t.predict()
+    before = t.mean.copy()
+    with pytest.raises(handfit.HandfitValueError, match="covariance"):
+        t.reset(x, wide)
+    assert t.frame == 1
+    np.testing.assert_array_equal(t.mean, before)
+    edge = x.copy()
+    edge[0] = 1e12
+    tracker(model, mean=edge)  # the bound itself is accepted
+
+
+def test_an_equality_constraint_is_refused_naming_it(model: handfit.HandModel) -> None:
+    cons = handfit.Constraints.empty(model)
+    with pytest.raises(handfit.HandfitValueError, match=r"r_0_1.*equality"):
+        cons.add_bound("r_0_1", 60.0, 60.0)
+    with pytest.raises(handfit.HandfitValueError, match="equality"):
+        cons.add_difference("r_0_1", "r_0_2", 5.0, 5.0)
+    assert len(cons.to_arrays()[1]) == 0

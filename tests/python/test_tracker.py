@@ -362,3 +362,112 @@ def test_one_tracker_stepped_from_two_threads_says_why_not() -> None:
     message = str(errors[0])
     assert "not shareable between threads" in message and "copy()" in message, message
     assert "Already borrowed" not in message, message
+
+
+def simulated_run(frames: int, seed: int = 6):
+    model = handfit.HandModel.two_finger()
+    cons = handfit.Constraints.paper_table1()
+    shape = handfit.paper_hand_shape(35.0)
+    sim = handfit.Simulator(model, cons, shape, seed=seed)
+    mean, cov = handfit.RoughPrior().build(model, cons, sim.truth(0), shape)
+    observations = [obs for _, (_, obs) in zip(range(frames), sim)]
+    return handfit.Tracker(model, cons, mean, cov), observations
+
+
+def overflowing(obs: handfit.Observation) -> handfit.Observation:
+    """`obs` with a wrist std that is finite and positive (so it validates) but whose square
+    overflows: the update fails after the prediction and the truncation."""
+    assert not np.isnan(obs.wrist).any(), "the simulated frame observes the wrist"
+    return handfit.Observation(obs.wrist, obs.joints, obs.axes, obs.palm_lines, wrist_std=1e200)
+
+
+def test_a_step_that_raises_leaves_the_tracker_as_it_was() -> None:
+    tracker, observations = simulated_run(10)
+    for obs in observations[:5]:
+        tracker.step(obs)
+    before = tracker.copy()
+    bad = overflowing(observations[5])
+    for call in (tracker.step, tracker.advance, tracker.update):
+        with pytest.raises(handfit.NumericalError):
+            call(bad)
+        assert tracker.frame == before.frame == 5
+        assert tracker.hypothesis_count == before.hypothesis_count
+        np.testing.assert_array_equal(tracker.mean, before.mean)
+        np.testing.assert_array_equal(tracker.cov, before.cov)
+    # And it goes on as if the failed calls had not been made.
+    for obs in observations[5:]:
+        a, b = tracker.step(obs), before.step(obs)
+        assert a.frame == b.frame
+        np.testing.assert_array_equal(a.mean, b.mean)
+
+
+def met_while_busy(long_call, probes, rounds: int = 200) -> list[BaseException]:
+    """Runs `long_call` in a thread and calls each probe from this one until one raises
+    RuntimeError while the thread is inside; returns the errors met (one per probe at most)."""
+    busy = threading.Event()
+
+    def worker() -> None:
+        busy.set()
+        long_call()
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    busy.wait()
+    errors: dict[int, BaseException] = {}
+    for _ in range(rounds):
+        for k, probe in enumerate(probes):
+            if k in errors:
+                continue
+            try:
+                probe()
+            except RuntimeError as e:
+                errors[k] = e
+        if len(errors) == len(probes) or not thread.is_alive():
+            break
+    thread.join()
+    return [errors[k] for k in sorted(errors)]
+
+
+def assert_says_not_shareable(errors: list[BaseException], class_name: str) -> None:
+    assert errors, "the two threads never met inside the object"
+    for e in errors:
+        message = str(e)
+        assert f"a {class_name} is not shareable between threads" in message, message
+        assert f"{class_name}.copy()" in message and "borrowed" not in message, message
+
+
+def test_reading_a_tracker_another_thread_steps_says_why_not() -> None:
+    # Read-only methods and properties, and timed_steps itself, hit while another thread is
+    # inside timed_steps get the same message as the stepping methods.
+    tracker, observations = simulated_run(40)
+    probes = [
+        lambda: tracker.frame,
+        lambda: tracker.mean,
+        lambda: tracker.cov,
+        lambda: tracker.estimate(),
+        lambda: tracker.hypothesis_count,
+        lambda: tracker.config,
+        lambda: tracker.copy(),
+        lambda: repr(tracker),
+        lambda: tracker.timed_steps(observations[:1]),
+    ]
+    errors = met_while_busy(lambda: [tracker.timed_steps(observations) for _ in range(100)], probes)
+    assert len(errors) >= 3, f"only {len(errors)} of the probes met the other thread"
+    assert_says_not_shareable(errors, "Tracker")
+
+
+def test_a_smoother_used_from_two_threads_says_why_not() -> None:
+    tracker, observations = simulated_run(60)
+    smoother = handfit.FixedLagSmoother(tracker, tracker.mean, tracker.cov, lag=8)
+    probes = [
+        lambda: smoother.step(observations[0]),
+        lambda: smoother.window_len,
+        lambda: smoother.filter_estimate(),
+        lambda: smoother.copy(),
+    ]
+    errors = met_while_busy(lambda: [smoother.step(obs) for obs in observations], probes)
+    assert_says_not_shareable(errors, "FixedLagSmoother")
+    # copy() is an independent smoother that steps on its own.
+    twin = smoother.copy()
+    a, b = smoother.step(observations[-1]), twin.step(observations[-1])
+    np.testing.assert_array_equal(a.mean, b.mean)

@@ -39,15 +39,38 @@ fn update_method(update: &str, max_iterations: usize, tolerance: f64) -> PyResul
     }
 }
 
-/// What a second thread gets when it calls a mutating method of a Tracker that another
-/// thread is inside (pyo3's own message is "Already borrowed").
+/// What a second thread gets when it calls a method of a Tracker that another thread is
+/// inside (pyo3's own messages are "Already borrowed" and "Already mutably borrowed").
 pub(crate) const TRACKER_BUSY: &str = "this Tracker is in use by another thread: a Tracker is not shareable between \
      threads; give each thread its own (Tracker.copy() makes an independent one)";
+
+/// The same for a FixedLagSmoother.
+pub(crate) const SMOOTHER_BUSY: &str = "this FixedLagSmoother is in use by another thread: a FixedLagSmoother is not \
+     shareable between threads; give each thread its own (FixedLagSmoother.copy() makes an independent one)";
+
+fn busy(message: &'static str) -> PyErr {
+    pyo3::exceptions::PyRuntimeError::new_err(message)
+}
 
 /// `slf` borrowed for a mutating call, or a RuntimeError saying that a Tracker is not
 /// shareable between threads.
 fn exclusive<'py>(slf: &Bound<'py, PyTracker>) -> PyResult<PyRefMut<'py, PyTracker>> {
-    slf.try_borrow_mut().map_err(|_| pyo3::exceptions::PyRuntimeError::new_err(TRACKER_BUSY))
+    slf.try_borrow_mut().map_err(|_| busy(TRACKER_BUSY))
+}
+
+/// `slf` borrowed for reading (another thread may be stepping it), or the same RuntimeError.
+fn shared<'py>(slf: &Bound<'py, PyTracker>) -> PyResult<PyRef<'py, PyTracker>> {
+    slf.try_borrow().map_err(|_| busy(TRACKER_BUSY))
+}
+
+/// [`exclusive`] for a FixedLagSmoother.
+fn smoother_exclusive<'py>(slf: &Bound<'py, PyFixedLagSmoother>) -> PyResult<PyRefMut<'py, PyFixedLagSmoother>> {
+    slf.try_borrow_mut().map_err(|_| busy(SMOOTHER_BUSY))
+}
+
+/// [`shared`] for a FixedLagSmoother.
+fn smoother_shared<'py>(slf: &Bound<'py, PyFixedLagSmoother>) -> PyResult<PyRef<'py, PyFixedLagSmoother>> {
+    slf.try_borrow().map_err(|_| busy(SMOOTHER_BUSY))
 }
 
 /// The constrained multiple-hypothesis EKF of Shimada et al. (DESIGN.md §6–7).
@@ -59,8 +82,9 @@ fn exclusive<'py>(slf: &Bound<'py, PyTracker>) -> PyResult<PyRefMut<'py, PyTrack
 /// likelihood, merged and capped. The reported estimate is the most probable hypothesis.
 ///
 /// Every method that does real work releases the GIL, so trackers in different threads
-/// run in parallel. One tracker must not be used from two threads at once (the second
-/// call raises RuntimeError: already borrowed).
+/// run in parallel. One tracker must not be used from two threads at once: a call (any
+/// method or property) while another thread is inside a method raises RuntimeError saying
+/// that a Tracker is not shareable between threads; `copy()` gives each thread its own.
 ///
 /// Args:
 ///     model: The hand model.
@@ -185,7 +209,8 @@ impl PyTracker {
     /// Raises:
     ///     HandfitValueError: The observation does not fit the model (the tracker is left
     ///         unchanged).
-    ///     NumericalError: Numerical breakdown.
+    ///     NumericalError: Numerical breakdown; the tracker is then left exactly as it
+    ///         was before the call (frame counter included).
     #[pyo3(signature = (obs=None))]
     fn step(slf: &Bound<'_, Self>, py: Python<'_>, obs: Option<PyRef<'_, PyObservation>>) -> PyResult<PyEstimate> {
         let mut guard = exclusive(slf)?;
@@ -216,22 +241,25 @@ impl PyTracker {
     ///
     /// Raises:
     ///     HandfitValueError: An observation does not fit the model.
-    ///     NumericalError: Numerical breakdown.
+    ///     NumericalError: Numerical breakdown; the tracker is then left as it was after
+    ///         the last step that succeeded (the failed one changes nothing).
     #[pyo3(signature = (observations, estimate=false))]
     fn timed_steps(
-        &mut self,
+        slf: &Bound<'_, Self>,
         py: Python<'_>,
         observations: Vec<PyRef<'_, PyObservation>>,
         estimate: bool,
     ) -> PyResult<f64> {
+        let mut guard = exclusive(slf)?;
+        let this = &mut *guard;
         let obs: Vec<Observation> = observations.iter().map(|o| o.inner.clone()).collect();
         py.detach(|| -> handfit_core::error::Result<f64> {
             let start = std::time::Instant::now();
             for o in &obs {
                 if estimate {
-                    std::hint::black_box(self.inner.step(o)?);
+                    std::hint::black_box(this.inner.step(o)?);
                 } else {
-                    self.inner.advance(o)?;
+                    this.inner.advance(o)?;
                 }
             }
             Ok(start.elapsed().as_secs_f64())
@@ -249,7 +277,8 @@ impl PyTracker {
     /// Truncation of every hypothesis by the constraints.
     ///
     /// Raises:
-    ///     NumericalError: A truncation kept no probability mass.
+    ///     NumericalError: A truncation kept no probability mass; the tracker is then left
+    ///         as it was.
     fn truncate(slf: &Bound<'_, Self>, py: Python<'_>) -> PyResult<()> {
         let mut guard = exclusive(slf)?;
         let this = &mut *guard;
@@ -262,7 +291,8 @@ impl PyTracker {
     /// Raises:
     ///     HandfitValueError: The observation does not fit the model (the tracker is left
     ///         unchanged).
-    ///     NumericalError: Numerical breakdown.
+    ///     NumericalError: Numerical breakdown; the tracker is then left exactly as it
+    ///         was before the call (frame counter included).
     fn update(slf: &Bound<'_, Self>, py: Python<'_>, obs: PyRef<'_, PyObservation>) -> PyResult<()> {
         let mut guard = exclusive(slf)?;
         let this = &mut *guard;
@@ -272,9 +302,11 @@ impl PyTracker {
 
     /// The current estimate (most probable hypothesis, all hypotheses, diagnostics of
     /// the latest step).
-    fn estimate(&self, py: Python<'_>) -> PyEstimate {
-        let est = py.detach(|| self.inner.estimate());
-        PyEstimate::new(est, self.inner.constraints())
+    fn estimate(slf: &Bound<'_, Self>, py: Python<'_>) -> PyResult<PyEstimate> {
+        let guard = shared(slf)?;
+        let this = &*guard;
+        let est = py.detach(|| this.inner.estimate());
+        Ok(PyEstimate::new(est, this.inner.constraints()))
     }
 
     /// Replaces the belief by a single hypothesis N(mean, cov), validated as in the
@@ -288,50 +320,51 @@ impl PyTracker {
     }
 
     /// An independent copy of the tracker and its hypotheses.
-    fn copy(&self) -> Self {
-        self.clone()
+    fn copy(slf: &Bound<'_, Self>) -> PyResult<Self> {
+        Ok(shared(slf)?.clone())
     }
 
     /// Number of steps (predictions) taken.
     #[getter]
-    fn frame(&self) -> usize {
-        self.inner.frame()
+    fn frame(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(shared(slf)?.inner.frame())
     }
 
     /// Number of live hypotheses.
     #[getter]
-    fn hypothesis_count(&self) -> usize {
-        self.inner.hypothesis_count()
+    fn hypothesis_count(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(shared(slf)?.inner.hypothesis_count())
     }
 
     /// Mean of the most probable hypothesis, shape (d,).
     #[getter]
-    fn mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
-        vec_out(py, self.inner.mean().as_slice()).into_any()
+    fn mean<'py>(slf: &Bound<'py, Self>, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(vec_out(py, shared(slf)?.inner.mean().as_slice()).into_any())
     }
 
     /// Covariance of the most probable hypothesis, shape (d, d).
     #[getter]
-    fn cov<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
-        mat_out(py, &self.inner.cov()).into_any()
+    fn cov<'py>(slf: &Bound<'py, Self>, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        Ok(mat_out(py, &shared(slf)?.inner.cov()).into_any())
     }
 
     /// The model (a copy).
     #[getter]
-    fn model(&self) -> PyHandModel {
-        PyHandModel { inner: self.inner.model().clone() }
+    fn model(slf: &Bound<'_, Self>) -> PyResult<PyHandModel> {
+        Ok(PyHandModel { inner: shared(slf)?.inner.model().clone() })
     }
 
     /// The constraints (a copy).
     #[getter]
-    fn constraints(&self) -> PyConstraints {
-        PyConstraints::from_set(self.inner.constraints().clone())
+    fn constraints(slf: &Bound<'_, Self>) -> PyResult<PyConstraints> {
+        Ok(PyConstraints::from_set(shared(slf)?.inner.constraints().clone()))
     }
 
     /// The settings as a dict (keys as the constructor's keyword arguments).
     #[getter]
-    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let c = self.inner.config();
+    fn config<'py>(slf: &Bound<'py, Self>, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let guard = shared(slf)?;
+        let c = guard.inner.config();
         let d = PyDict::new(py);
         d.set_item("obs_noise", PyObsNoise { inner: c.obs_noise })?;
         d.set_item("process_noise", PyProcessNoise { inner: c.process_noise })?;
@@ -359,14 +392,15 @@ impl PyTracker {
         Ok(d)
     }
 
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
+        let this = shared(slf)?;
+        Ok(format!(
             "Tracker(model={:?}, frame={}, hypotheses={}, constraints={})",
-            self.inner.model().name,
-            self.inner.frame(),
-            self.inner.hypothesis_count(),
-            self.inner.constraints().len()
-        )
+            this.inner.model().name,
+            this.inner.frame(),
+            this.inner.hypothesis_count(),
+            this.inner.constraints().len()
+        ))
     }
 }
 
@@ -379,7 +413,9 @@ impl PyTracker {
 /// every frame relinearised), started from the filter's trajectory, and reports the latest
 /// state's MAP with its Laplace covariance; the frame leaving the window is marginalised.
 /// Milliseconds per frame where the filter takes microseconds. With the tracker's
-/// fixed_scale every window frame holds that scale.
+/// fixed_scale every window frame holds that scale. Like a Tracker, a smoother is not
+/// shareable between threads (a call while another thread is inside `step` raises
+/// RuntimeError saying so); `copy()` gives each thread its own.
 ///
 /// Args:
 ///     tracker: A Tracker whose model, constraints and settings are used (copied; its
@@ -450,47 +486,56 @@ impl PyFixedLagSmoother {
     /// Raises:
     ///     HandfitValueError: The observation does not fit the model (nothing changes).
     ///     NumericalError: A Gauss–Newton system is not positive definite.
-    fn step(&mut self, py: Python<'_>, obs: PyRef<'_, PyObservation>) -> PyResult<PyEstimate> {
+    fn step(slf: &Bound<'_, Self>, py: Python<'_>, obs: PyRef<'_, PyObservation>) -> PyResult<PyEstimate> {
+        let mut guard = smoother_exclusive(slf)?;
+        let this = &mut *guard;
         let o = &obs.inner;
-        let est = py.detach(|| self.inner.step(o)).py_err()?;
-        Ok(PyEstimate::new(est, self.inner.tracker().constraints()))
+        let est = py.detach(|| this.inner.step(o)).py_err()?;
+        Ok(PyEstimate::new(est, this.inner.tracker().constraints()))
+    }
+
+    /// An independent copy of the smoother: its filter, window and settings.
+    fn copy(slf: &Bound<'_, Self>) -> PyResult<Self> {
+        Ok(smoother_shared(slf)?.clone())
     }
 
     /// The wrapped filter's current estimate (the window's starting trajectory).
-    fn filter_estimate(&self) -> PyEstimate {
-        PyEstimate::new(self.inner.tracker().estimate(), self.inner.tracker().constraints())
+    fn filter_estimate(slf: &Bound<'_, Self>) -> PyResult<PyEstimate> {
+        let this = smoother_shared(slf)?;
+        Ok(PyEstimate::new(this.inner.tracker().estimate(), this.inner.tracker().constraints()))
     }
 
     /// Frames in the current window.
     #[getter]
-    fn window_len(&self) -> usize {
-        self.inner.window_len()
+    fn window_len(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(smoother_shared(slf)?.inner.window_len())
     }
 
     /// The window length setting.
     #[getter]
-    fn lag(&self) -> usize {
-        self.inner.config().lag
+    fn lag(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(smoother_shared(slf)?.inner.config().lag)
     }
 
     /// Gauss–Newton iterations of the latest window.
     #[getter]
-    fn last_iterations(&self) -> usize {
-        self.inner.last_iterations()
+    fn last_iterations(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(smoother_shared(slf)?.inner.last_iterations())
     }
 
     /// Frames at which the window could not be solved and restarted at the filter's belief.
     #[getter]
-    fn restarts(&self) -> usize {
-        self.inner.restarts()
+    fn restarts(slf: &Bound<'_, Self>) -> PyResult<usize> {
+        Ok(smoother_shared(slf)?.inner.restarts())
     }
 
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(slf: &Bound<'_, Self>) -> PyResult<String> {
+        let this = smoother_shared(slf)?;
+        Ok(format!(
             "FixedLagSmoother(lag={}, window={}, frame={})",
-            self.inner.config().lag,
-            self.inner.window_len(),
-            self.inner.tracker().frame()
-        )
+            this.inner.config().lag,
+            this.inner.window_len(),
+            this.inner.tracker().frame()
+        ))
     }
 }
