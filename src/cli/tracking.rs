@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use anyhow::{anyhow, Result};
 use clap::Args;
 use handfit::core::tracker::{LimitFeedback, SmootherConfig};
+use handfit::vision::outline::OutlineConfig;
 use handfit::vision::pipeline::PipelineConfig;
 
 /// Tracking flags. Each one given overrides the `--config` file's value; each one left out
@@ -14,7 +15,7 @@ use handfit::vision::pipeline::PipelineConfig;
 #[derive(Debug, Args)]
 pub struct TrackingArgs {
     /// Vision pipeline settings, TOML of the vision crate's PipelineConfig (`[mask]`,
-    /// `[observe.features]`, `[observe.rough]`, `[observe.assemble]`, `[tracker]`, `[init]`,
+    /// `[observe.features]`, `[observe.rough]`, `[observe.assemble]`, `[observe.outline]`, `[tracker]`, `[init]`,
     /// `[recovery]`, `[smoother]`); keys left out keep their defaults, unknown keys are
     /// errors. `handfit track --print-config` writes the defaults.
     #[arg(long, value_name = "FILE.toml")]
@@ -48,6 +49,12 @@ pub struct TrackingArgs {
     /// that scale.
     #[arg(long, value_name = "LAG", value_parser = clap::value_parser!(u32).range(1..))]
     pub smooth: Option<u32>,
+    /// Measure the whole silhouette outline in each update, both ways (model to silhouette
+    /// and silhouette to model), beside the feature record: fewer restarts and, on two-finger
+    /// hands, smaller final errors; narrower bands that cover the truth less often, and
+    /// slower. Settings under `[observe.outline]` in `--config`. Not with `--smooth`.
+    #[arg(long)]
+    pub outline: bool,
 }
 
 /// Reads a `--config` file: a partial or complete [`PipelineConfig`] as TOML.
@@ -98,6 +105,9 @@ impl TrackingArgs {
         }
         if let Some(lag) = self.smooth {
             config.smoother = Some(SmootherConfig { lag: lag as usize, ..config.smoother.unwrap_or_default() });
+        }
+        if self.outline && config.observe.outline.is_none() {
+            config.observe.outline = Some(OutlineConfig::default());
         }
         Ok(config)
     }

@@ -616,6 +616,37 @@ fn track_with_a_smoother_reports_its_bands() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
+#[test]
+fn track_with_the_outline_measures_it_and_refuses_the_smoother() {
+    let seq = copy_frames("two_finger", 6);
+    let go = |extra: &[&str]| {
+        let mut a = vec!["track", seq.path().to_str().unwrap(), "--out", "-"];
+        a.extend_from_slice(extra);
+        run(&a)
+    };
+    let records = |o: &std::process::Output| -> Vec<Value> {
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str::<Value>(l).unwrap()).collect()
+    };
+    let plain = go(&[]);
+    let outline = go(&["--outline"]);
+    assert!(plain.status.success() && outline.status.success(), "{}", stderr(&outline));
+    let (p, o) = (records(&plain), records(&outline));
+    assert_eq!((p.len(), o.len()), (6, 6));
+    let mean_of = |r: &Value, n: &str| r["mean"][n].as_f64().unwrap();
+    assert!((0..6).any(|k| (mean_of(&o[k], "r_0_3") - mean_of(&p[k], "r_0_3")).abs() > 1e-9), "the outline was used");
+    // The same through the configuration file, with a setting of its own.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("outline.toml");
+    std::fs::write(&cfg, "[observe.outline]\nspacing_px = 4.0\n").unwrap();
+    let file = go(&["--config", cfg.to_str().unwrap()]);
+    assert!(file.status.success(), "{}", stderr(&file));
+    let means = |r: &[Value]| r.iter().map(|r| r["mean"].clone()).collect::<Vec<_>>();
+    assert!(means(&records(&file)) == means(&o), "--outline is the default [observe.outline]");
+    let bad = go(&["--outline", "--smooth", "3"]);
+    assert!(!bad.status.success());
+    assert!(stderr(&bad).contains("smoother"), "{}", stderr(&bad));
+}
+
 // ---- Outputs and data loss: special files, outputs onto inputs, interrupted runs. ----
 
 /// Every entry of `dir` whose name ends in `.partial` (temporary files and folders).

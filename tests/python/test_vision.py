@@ -290,3 +290,23 @@ def test_load_silhouette_fixture_and_settings() -> None:
         handfit.load_silhouette(path, polarity="sideways")
     with pytest.raises(handfit.HandfitValueError):
         handfit.load_silhouette(path, threshold=2.0)
+
+
+def test_track_pngs_with_the_outline(model: handfit.HandModel, tmp_path: Path) -> None:
+    """outline=True measures the silhouette outline in each update: the same prior gives a
+    different, finite, SPD track that follows the hand; with a smoother it is a ValueError
+    naming both."""
+    paths = write_upright_frames(model, tmp_path, 5)
+    cons = handfit.Constraints.paper_table1()
+    prior = handfit.RoughPrior().build(model, cons, upright_state(model), handfit.paper_hand_shape(35.0))
+    plain = handfit.track_pngs(paths, model, cons, prior=prior)
+    outline = handfit.track_pngs(paths, model, cons, prior=prior, outline=True)
+    assert len(outline) == 5
+    assert any(not np.allclose(a.mean, b.mean, rtol=0, atol=1e-9) for a, b in zip(plain, outline))
+    truth = upright_state(model, 4)
+    assert abs(outline[-1]["tx"] - truth[0]) < 3.0 and abs(outline[-1]["ty"] - truth[1]) < 3.0
+    for e in outline:
+        assert np.all(np.isfinite(e.mean))
+        assert np.all(np.linalg.eigvalsh(e.cov) > 0)
+    with pytest.raises(ValueError, match="smoother"):
+        handfit.track_pngs(paths, model, cons, prior=prior, outline=True, smooth=3)

@@ -8,6 +8,7 @@
 use std::path::PathBuf;
 
 use handfit_core::tracker::{ObsNoise, ProcessNoise, SmootherConfig, TrackerConfig};
+use handfit_vision::outline::OutlineConfig;
 use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig};
 use handfit_vision::render::{render_silhouette_with, RenderConfig};
 use handfit_vision::{
@@ -368,6 +369,10 @@ pub fn observe(
 ///         tracker restarts around that match (default 0.6; 0 disables).
 ///     smooth: Report a fixed-lag smoother's estimates over the last `smooth` frames instead
 ///         of the filter's (see FixedLagSmoother), or None.
+///     outline: Measure the whole silhouette outline in each update, both ways, beside the
+///         feature record (the vision crate's `outline` module, default settings): fewer
+///         restarts and, on two-finger hands, smaller final errors; narrower bands that cover
+///         the truth less often, and slower. Not with `smooth`.
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.
@@ -383,10 +388,11 @@ pub fn observe(
         process_noise = None, max_hypotheses = TrackerConfig::default().max_hypotheses,
         recover_below = RecoveryConfig::default().min_iou,
         recover_drift_below = RecoveryConfig::default().min_prediction_ratio, smooth = None,
+        outline = false,
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
                       process_noise=None, max_hypotheses=4, recover_below=0.6, \
-                      recover_drift_below=0.6, smooth=None)"
+                      recover_drift_below=0.6, smooth=None, outline=False)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(
@@ -402,6 +408,7 @@ pub fn track_pngs(
     recover_below: f64,
     recover_drift_below: f64,
     smooth: Option<usize>,
+    outline: bool,
 ) -> PyResult<Vec<PyEstimate>> {
     use crate::errors::CoreResultExt;
     let set = match constraints {
@@ -427,6 +434,7 @@ pub fn track_pngs(
             ..RecoveryConfig::default()
         },
         smoother: smooth.map(|lag| SmootherConfig { lag, ..SmootherConfig::default() }),
+        observe: ObserveConfig { outline: outline.then(OutlineConfig::default), ..ObserveConfig::default() },
         ..PipelineConfig::default()
     };
     let (m, s) = (model.inner.clone(), set.clone());

@@ -87,6 +87,7 @@ pub mod geometry;
 pub mod guided;
 mod load;
 pub mod mask;
+pub mod outline;
 pub mod pipeline;
 pub mod render;
 pub mod rough;

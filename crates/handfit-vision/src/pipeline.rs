@@ -48,6 +48,7 @@ use crate::features::{features_from_mask, FeatureConfig, Features};
 use crate::guided::{gate_observation, observation_guided, GuidedConfig, SearchCentre};
 use crate::load::{decode_png, load_png, DecodedImage};
 use crate::mask::{mask_from_image, Mask, MaskConfig};
+use crate::outline::{OutlineConfig, OutlineResiduals, RecordUse, SilhouetteField};
 use crate::rough::{rough_pose, RoughConfig, RoughResult, RoughWorkspace};
 
 /// Settings of [`observe`]: features, rough stage, assembly.
@@ -72,6 +73,11 @@ pub struct ObserveConfig {
     /// projected wrist and joints, each with this std (px), wherever the measurement left
     /// that entry out (default `None`: no anchor).
     pub anchor_std_px: Option<f64>,
+    /// Measure the whole silhouette outline in the update ([`crate::outline`]): distance
+    /// residuals between the model's outline and the silhouette's boundary, both ways,
+    /// beside the record's entries that [`OutlineConfig::record`] keeps (default `None`:
+    /// the record alone).
+    pub outline: Option<OutlineConfig>,
 }
 
 impl ObserveConfig {
@@ -85,6 +91,9 @@ impl ObserveConfig {
         self.assemble.validate()?;
         if let Some(g) = &self.guided {
             g.validate()?;
+        }
+        if let Some(o) = &self.outline {
+            o.validate()?;
         }
         if let Some(p) = self.gate_probability {
             if !(p > 0.0 && p < 1.0) {
@@ -638,7 +647,21 @@ impl Pipeline {
         )?;
         timings.assemble = t.elapsed();
         let t = Instant::now();
-        tracker.update(&observation).map_err(|source| VisionError::Core { context: "pipeline: update", source })?;
+        let update = |e| VisionError::Core { context: "pipeline: update", source: e };
+        let observation = match &self.config.observe.outline {
+            None => {
+                tracker.update(&observation).map_err(update)?;
+                observation
+            }
+            Some(oc) => {
+                let observation = record_kept(observation, oc.record);
+                let field = SilhouetteField::from_mask(mask, oc.spacing_px);
+                let radii = OutlineResiduals::radii_of(&self.model, rough.best().state.as_slice(), rough.width_scale)?;
+                let residuals = OutlineResiduals::new(&field, radii, *oc);
+                tracker.update_with(&observation, &residuals).map_err(update)?;
+                observation
+            }
+        };
         let mut estimate = tracker.estimate();
         if let Some(w) = self.window.as_mut() {
             estimate = smooth(w, &observation, &estimate)?;
@@ -885,6 +908,24 @@ impl Pipeline {
     }
 }
 
+/// The entries of `obs` that `keep` keeps.
+fn record_kept(mut obs: Observation, keep: RecordUse) -> Observation {
+    match keep {
+        RecordUse::All => obs,
+        RecordUse::None => Observation::empty(),
+        RecordUse::WristAndTips => {
+            obs.axes.clear();
+            obs.palm_lines = [None, None];
+            for js in &mut obs.joints {
+                js[0] = None;
+                js[1] = None;
+                js[2] = None;
+            }
+            obs
+        }
+    }
+}
+
 fn no_tracker() -> VisionError {
     VisionError::InvalidConfig { field: "tracker", value: "none".into(), reason: "the pipeline has no tracker" }
 }
@@ -930,6 +971,13 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
     }
     config.mask.validate()?;
     config.observe.validate()?;
+    if let (Some(_), Some(_)) = (config.smoother, config.observe.outline) {
+        return Err(VisionError::InvalidConfig {
+            field: "observe.outline",
+            value: "set".into(),
+            reason: "the fixed-lag smoother replays observation records only, not the outline; use one or the other",
+        });
+    }
     if let Some(sc) = config.smoother {
         for (field, v) in [("smoother.lag", sc.lag), ("smoother.max_iterations", sc.max_iterations)] {
             if v == 0 {

@@ -1,0 +1,668 @@
+//! The silhouette outline as a measurement: distance residuals in both directions between the
+//! model's projected outline and the silhouette's boundary, linearised at every linearisation
+//! point of the tracker's (iterated) update ([`Residuals`]).
+//!
+//! Generative hand trackers measure a silhouette this way (de La Gorce et al. 2011;
+//! Tagliasacchi et al. 2015): instead of a few features matched to fingers by discrete
+//! choices, every stretch of the outline pulls the model.
+//!
+//! - **Model to data.** Points sampled along the model's outline (the two sides of every
+//!   link's capsule, the fingertip caps, the palm hull's edges) where it is the outline of the
+//!   union (not inside another shape of the model): the residual is the silhouette's signed
+//!   distance at the point, `h(x) = D(p(x))`, measured `0`. `D` is negative inside, positive
+//!   outside, bilinear between pixel centres; its row is `∇D(p)ᵀ ∂p/∂x`.
+//! - **Data to model.** Points sampled along the silhouette's boundary: each is matched to
+//!   the nearest model outline point (recomputed at every linearisation point, as ICP does),
+//!   and the residual is the boundary point's offset along that model point's outward
+//!   normal `n`: `h(x) = n·p(x)`, measured `n·b`.
+//!
+//! Only the model's points are functions of the state; the link radii are measured px for the
+//! frame ([`OutlineResiduals::new`]). Where the silhouette is cut by the image frame, or
+//! where the forearm joins the palm (the palm box's wrist face), there is no boundary to
+//! measure: those samples are left out. A residual beyond [`OutlineConfig::max_distance_px`]
+//! has no reliable correspondence and is left out too.
+//!
+//! **Noise.** Each residual's std is the boundary's position std
+//! ([`OutlineConfig::boundary_std_px`]) inflated for the correlation of neighbouring samples:
+//! the shape mismatch between the model's capsules and a real outline (tapering, rounded
+//! palms) is the same for samples closer than [`OutlineConfig::correlation_px`], so `L / Δ`
+//! samples spaced `Δ` apart carry about one sample's information: each variance is multiplied
+//! by `max(1, L / Δ)`. The two directions measure the same boundary where model and data
+//! agree, so each carries twice the variance (together they count once).
+
+use handfit_core::layout::{EntryKind, StateLayout};
+use handfit_core::measurement::{
+    linearise_hand, LinearisedHand, LocalGrad, LocalJac, Residuals, ScalarEntry, SparseRow, MAX_ROW_NNZ,
+};
+use handfit_core::model::HandModel;
+use handfit_core::observation::EntryId;
+use nalgebra::{Point2, Vector2};
+
+use crate::error::{Result, VisionError};
+use crate::mask::Mask;
+use crate::render::{Capsule, ConvexPolygon};
+
+/// The least cosine between a model outline point's outward normal and the silhouette's
+/// outward normal (the signed distance's gradient) for the two to be one boundary: cos 60°.
+/// Samples 4 px apart on a cap of a 4 px radius turn by about 57°, so a boundary within the
+/// same limb's sampling agrees; the far side of a finger, or a neighbour's edge met across a
+/// gap, faces the opposite way.
+pub const NORMAL_AGREEMENT: f64 = 0.5;
+
+/// Which entries of the feature record enter the update beside the outline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecordUse {
+    /// The whole record (default).
+    #[default]
+    All,
+    /// The wrist and the fingertips only (the features the paper finds reliably: the
+    /// silhouette's convex ends and the wrist).
+    WristAndTips,
+    /// The outline alone.
+    None,
+}
+
+/// Settings of the outline measurement ([`OutlineResiduals`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutlineConfig {
+    /// Spacing of the samples along the model's outline and along the silhouette's boundary
+    /// (px, default 4: a finger a dozen px wide gets several samples across its cap).
+    pub spacing_px: f64,
+    /// Std of a boundary position (px, default 1: the pixel grid's 1/√12 px and about a
+    /// pixel of a real edge's irregularity).
+    pub boundary_std_px: f64,
+    /// Length along the outline over which the model's shape mismatch is shared (px,
+    /// default 12, about a finger's width: a capsule's side differs from a tapering
+    /// finger's by one smooth offset over such a stretch).
+    pub correlation_px: f64,
+    /// Residuals larger than this (px) are left out (default 10): beyond it the nearest
+    /// boundary is seldom the same limb's, and the distance's linearisation has no basin.
+    pub max_distance_px: f64,
+    /// Include the data-to-model direction (default true).
+    pub data_to_model: bool,
+    /// The feature record's entries used beside the outline.
+    pub record: RecordUse,
+    /// Model-to-data residuals only where the model's outline lies outside the silhouette,
+    /// and data-to-model residuals only where the boundary point faces the model's outline
+    /// (default true). Where the model's outline lies inside the silhouette, the data's
+    /// boundary there may be merged with a neighbouring finger's or hidden, and the signed
+    /// distance measures the wrong edge; the data-to-model direction measures that case.
+    pub one_sided: bool,
+    /// Let the outline inform the shape (link lengths, palm size) as well as the pose
+    /// (default true). With `false` each row keeps only its pose columns: the outline
+    /// tracks the pose given the shape, and the shape is learnt from the record alone (the
+    /// model's capsules and box differ from a real hand's outline by a mismatch that does
+    /// not average out over frames).
+    pub shape: bool,
+}
+
+impl Default for OutlineConfig {
+    fn default() -> Self {
+        Self {
+            spacing_px: 4.0,
+            boundary_std_px: 1.0,
+            correlation_px: 12.0,
+            max_distance_px: 10.0,
+            data_to_model: true,
+            record: RecordUse::All,
+            one_sided: true,
+            shape: true,
+        }
+    }
+}
+
+impl OutlineConfig {
+    /// Checks the documented ranges.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        let positive = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(VisionError::InvalidConfig {
+                    field,
+                    value: handfit_core::error::format_number(v),
+                    reason: "must be finite and > 0",
+                })
+            }
+        };
+        positive("observe.outline.spacing_px", self.spacing_px)?;
+        positive("observe.outline.boundary_std_px", self.boundary_std_px)?;
+        positive("observe.outline.correlation_px", self.correlation_px)?;
+        positive("observe.outline.max_distance_px", self.max_distance_px)?;
+        if self.spacing_px < 0.5 {
+            return Err(VisionError::InvalidConfig {
+                field: "observe.outline.spacing_px",
+                value: handfit_core::error::format_number(self.spacing_px),
+                reason: "must be at least 0.5 (half a pixel; finer samples repeat the same pixels)",
+            });
+        }
+        Ok(())
+    }
+
+    /// Each residual's std: the boundary std inflated for correlated neighbours and for the
+    /// two directions measuring the same boundary (see the module docs).
+    pub fn residual_std(&self) -> f64 {
+        let correlated = (self.correlation_px / self.spacing_px).max(1.0);
+        let directions = if self.data_to_model { 2.0 } else { 1.0 };
+        self.boundary_std_px * (correlated * directions).sqrt()
+    }
+}
+
+/// The silhouette's signed distance to its boundary (px; negative inside) at every pixel
+/// centre, and points sampled along the boundary: what [`OutlineResiduals`] measures against.
+#[derive(Debug, Clone)]
+pub struct SilhouetteField {
+    width: usize,
+    height: usize,
+    signed: Vec<f64>,
+    boundary: Vec<Point2<f64>>,
+}
+
+impl SilhouetteField {
+    /// The field of `mask`, with boundary points about `spacing_px` apart.
+    ///
+    /// The boundary lies half way between a foreground pixel's centre and its background
+    /// 4-neighbour's; where the silhouette meets the image frame there is no boundary. The
+    /// signed distance at a pixel centre is its exact Euclidean distance to the nearest
+    /// centre of the other kind, less half a pixel (so that it is 0 on the boundary).
+    pub fn from_mask(mask: &Mask, spacing_px: f64) -> Self {
+        let (w, h) = (mask.width(), mask.height());
+        let fg =
+            image::GrayImage::from_fn(w, h, |i, j| image::Luma([if mask.get(i as i32, j as i32) { 255 } else { 0 }]));
+        let bg =
+            image::GrayImage::from_fn(w, h, |i, j| image::Luma([if mask.get(i as i32, j as i32) { 0 } else { 255 }]));
+        let to_fg = imageproc::distance_transform::euclidean_squared_distance_transform(&fg);
+        let to_bg = imageproc::distance_transform::euclidean_squared_distance_transform(&bg);
+        let (wu, hu) = (w as usize, h as usize);
+        let mut signed = vec![0.0; wu * hu];
+        let unbounded = (wu * wu + hu * hu) as f64;
+        for j in 0..h {
+            for i in 0..w {
+                let k = j as usize * wu + i as usize;
+                signed[k] = if mask.get(i as i32, j as i32) {
+                    let d2 = to_bg.get_pixel(i, j)[0];
+                    -(d2.min(unbounded).sqrt() - 0.5)
+                } else {
+                    let d2 = to_fg.get_pixel(i, j)[0];
+                    d2.min(unbounded).sqrt() - 0.5
+                };
+            }
+        }
+        // Boundary points on a grid of cells `spacing` wide: the first point found per cell.
+        let cell = spacing_px.max(0.5);
+        let (cw, ch) = ((f64::from(w) / cell).ceil() as usize + 1, (f64::from(h) / cell).ceil() as usize + 1);
+        let mut taken = vec![false; cw * ch];
+        let mut boundary = Vec::new();
+        for j in 0..h as i32 {
+            for i in 0..w as i32 {
+                if !mask.get(i, j) {
+                    continue;
+                }
+                for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    let (ni, nj) = (i + di, j + dj);
+                    let outside = ni < 0 || nj < 0 || ni >= w as i32 || nj >= h as i32;
+                    if outside || mask.get(ni, nj) {
+                        continue;
+                    }
+                    let p =
+                        Point2::new(f64::from(i) + 0.5 + 0.5 * f64::from(di), f64::from(j) + 0.5 + 0.5 * f64::from(dj));
+                    let c = (p.y / cell) as usize * cw + (p.x / cell) as usize;
+                    if !taken[c] {
+                        taken[c] = true;
+                        boundary.push(p);
+                    }
+                }
+            }
+        }
+        Self { width: wu, height: hu, signed, boundary }
+    }
+
+    /// The signed distance at image point `p` (bilinear between pixel centres) and its
+    /// gradient; `None` outside the image's centres.
+    pub fn signed_distance(&self, p: Point2<f64>) -> Option<(f64, Vector2<f64>)> {
+        let (u, v) = (p.x - 0.5, p.y - 0.5);
+        if !(u >= 0.0 && v >= 0.0) {
+            return None;
+        }
+        let (i0, j0) = (u.floor() as usize, v.floor() as usize);
+        if i0 + 1 >= self.width || j0 + 1 >= self.height {
+            return None;
+        }
+        let (fx, fy) = (u - i0 as f64, v - j0 as f64);
+        let at = |i: usize, j: usize| self.signed[j * self.width + i];
+        let (d00, d10, d01, d11) = (at(i0, j0), at(i0 + 1, j0), at(i0, j0 + 1), at(i0 + 1, j0 + 1));
+        let value = d00 * (1.0 - fx) * (1.0 - fy) + d10 * fx * (1.0 - fy) + d01 * (1.0 - fx) * fy + d11 * fx * fy;
+        let gx = (d10 - d00) * (1.0 - fy) + (d11 - d01) * fy;
+        let gy = (d01 - d00) * (1.0 - fx) + (d11 - d10) * fx;
+        Some((value, Vector2::new(gx, gy)))
+    }
+
+    /// The boundary points.
+    pub fn boundary(&self) -> &[Point2<f64>] {
+        &self.boundary
+    }
+
+    /// Whether `p` lies within `margin` px of the image frame (or beyond it).
+    fn near_frame(&self, p: Point2<f64>, margin: f64) -> bool {
+        p.x < margin || p.y < margin || p.x > self.width as f64 - margin || p.y > self.height as f64 - margin
+    }
+}
+
+/// A point of the model's outline: position, Jacobian in a local column block, outward
+/// normal.
+#[derive(Debug, Clone, Copy)]
+struct OutlinePoint {
+    p: Vector2<f64>,
+    jac: LocalJac,
+    map: [usize; MAX_ROW_NNZ],
+    normal: Vector2<f64>,
+    /// Which shape it lies on: `1 + 3 f + (k − 1)` for link k of finger f, 0 for the palm.
+    shape: usize,
+}
+
+/// The outline measurement of one frame: a [`SilhouetteField`] and the link radii (px) the
+/// model's capsules have in it.
+#[derive(Debug, Clone)]
+pub struct OutlineResiduals<'a> {
+    field: &'a SilhouetteField,
+    radii: Vec<[f64; 3]>,
+    config: OutlineConfig,
+}
+
+impl<'a> OutlineResiduals<'a> {
+    /// The measurement of `field` with link radii `radii[f][k − 1]` (px, held fixed while
+    /// the state moves: they are measured for the frame, e.g. from the rough stage's
+    /// rendering, [`OutlineResiduals::radii_of`]).
+    pub fn new(field: &'a SilhouetteField, radii: Vec<[f64; 3]>, config: OutlineConfig) -> Self {
+        Self { field, radii, config }
+    }
+
+    /// The link radii the renderer draws for state `x` with `width_scale` (half of
+    /// `s · widths[k − 1] · width_scale`, see [`crate::render`]).
+    ///
+    /// # Errors
+    /// [`VisionError::Core`] if `x` does not fit the model.
+    pub fn radii_of(model: &HandModel, x: &[f64], width_scale: f64) -> Result<Vec<[f64; 3]>> {
+        let lin = linearise_hand(model, x)
+            .map_err(|source| VisionError::Core { context: "outline: the state does not fit the model", source })?;
+        Ok(model.fingers.iter().map(|f| [0, 1, 2].map(|k| 0.5 * lin.scale * f.widths[k] * width_scale)).collect())
+    }
+
+    /// The model's outline points at the linearised hand `lin`, visible ones only.
+    fn outline(&self, lin: &LinearisedHand) -> Vec<OutlinePoint> {
+        let mut points = self.outline_all(lin);
+        self.retain_visible(lin, &mut points);
+        points
+    }
+
+    /// Every outline point of every shape, visible or not.
+    fn outline_all(&self, lin: &LinearisedHand) -> Vec<OutlinePoint> {
+        let spacing = self.config.spacing_px;
+        let capsules = self.capsules(lin);
+        let corners = lin.palm_corners.map(|c| Point2::from(c.p));
+        let mut points = Vec::new();
+        // Fingers: both sides of every link, and the cap beyond the fingertip.
+        for (f, fl) in lin.fingers.iter().enumerate() {
+            for k in 1..=3 {
+                let (a, b) = (&fl.joints[k - 1], &fl.joints[k]);
+                let r = capsules[3 * f + k - 1].radius;
+                let z = b.p - a.p;
+                let len = z.norm();
+                if !(len > 1e-6) || !(r > 0.0) {
+                    continue;
+                }
+                let d = z / len;
+                let n = Vector2::new(-d.y, d.x);
+                let dz = b.jac - a.jac;
+                // ∂d = (I − d dᵀ) ∂z / |z|, ∂n = perp(∂d).
+                let dd = (nalgebra::Matrix2::identity() - d * d.transpose()) * dz / len;
+                let mut dn = LocalJac::zeros();
+                dn.set_row(0, &(-dd.row(1)));
+                dn.set_row(1, &dd.row(0));
+                let stations = ((len / spacing).ceil() as usize).max(1);
+                for s in 0..stations {
+                    let t = (s as f64 + 0.5) / stations as f64;
+                    for side in [-1.0, 1.0] {
+                        let p = a.p + z * t + n * (side * r);
+                        let jac = a.jac + dz * t + dn * (side * r);
+                        points.push(OutlinePoint { p, jac, map: fl.map, normal: n * side, shape: 1 + 3 * f + k - 1 });
+                    }
+                }
+                if k == 3 {
+                    // The cap: a half circle of radius r beyond the tip, sampled at about the
+                    // same spacing.
+                    let arc = std::f64::consts::PI * r;
+                    let count = ((arc / spacing).ceil() as usize).max(1);
+                    for c in 0..count {
+                        let phi = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * (c as f64 + 0.5) / count as f64;
+                        let (sp, cp) = phi.sin_cos();
+                        let e = d * cp + n * sp;
+                        let jac = b.jac + (dd * cp + dn * sp) * r;
+                        points.push(OutlinePoint { p: b.p + e * r, jac, map: fl.map, normal: e, shape: 1 + 3 * f + 2 });
+                    }
+                }
+            }
+        }
+        // Palm: the hull's edges, but not those on the wrist face (corners with x = 0).
+        let centroid = corners.iter().fold(Vector2::zeros(), |acc, c| acc + c.coords) / 8.0;
+        for i in 0..8 {
+            for j in (i + 1)..8 {
+                if i & 4 == 0 && j & 4 == 0 {
+                    continue;
+                }
+                let (ci, cj) = (lin.palm_corners[i].p, lin.palm_corners[j].p);
+                let e = cj - ci;
+                let len = e.norm();
+                if !(len > 1e-6) {
+                    continue;
+                }
+                let mut n = Vector2::new(-e.y, e.x) / len;
+                if n.dot(&(centroid - ci)) > 0.0 {
+                    n = -n;
+                }
+                // A hull edge has every corner on its inner side.
+                let tol = 1e-9 * (1.0 + len);
+                if (0..8).any(|m| n.dot(&(lin.palm_corners[m].p - ci)) > tol) {
+                    continue;
+                }
+                let stations = ((len / spacing).ceil() as usize).max(1);
+                for s in 0..stations {
+                    let t = (s as f64 + 0.5) / stations as f64;
+                    let p = ci + e * t;
+                    let jac = lin.palm_corners[i].jac * (1.0 - t) + lin.palm_corners[j].jac * t;
+                    points.push(OutlinePoint { p, jac, map: lin.palm_map, normal: n, shape: 0 });
+                }
+            }
+        }
+        points
+    }
+
+    /// Keeps the points on the outline of the union: not inside another shape by more than
+    /// half a pixel, not at the image frame.
+    fn retain_visible(&self, lin: &LinearisedHand, points: &mut Vec<OutlinePoint>) {
+        let capsules = self.capsules(lin);
+        let palm = ConvexPolygon::hull(&lin.palm_corners.map(|c| Point2::from(c.p)));
+        let margin = 0.5;
+        points.retain(|o| {
+            let p = Point2::from(o.p);
+            if self.field.near_frame(p, 1.0) {
+                return false;
+            }
+            let in_palm = o.shape != 0 && palm.contains(p) && !palm_edge_within(&palm, p, margin);
+            let in_link = capsules
+                .iter()
+                .enumerate()
+                .any(|(c, cap)| 1 + c != o.shape && cap.segment_distance(p) < cap.radius - margin);
+            !(in_palm || in_link)
+        });
+    }
+
+    /// The links' capsules, finger-major.
+    fn capsules(&self, lin: &LinearisedHand) -> Vec<Capsule> {
+        let mut capsules = Vec::new();
+        for (f, fl) in lin.fingers.iter().enumerate() {
+            for k in 1..=3 {
+                let r = self.radii.get(f).map_or(0.0, |r| r[k - 1]);
+                capsules.push(Capsule {
+                    a: Point2::from(fl.joints[k - 1].p),
+                    b: Point2::from(fl.joints[k].p),
+                    radius: r,
+                });
+            }
+        }
+        capsules
+    }
+}
+
+/// Whether `p` (inside `palm`) lies within `margin` of its boundary.
+fn palm_edge_within(palm: &ConvexPolygon, p: Point2<f64>, margin: f64) -> bool {
+    let v = palm.vertices();
+    let n = v.len();
+    (0..n).any(|k| Capsule { a: v[k], b: v[(k + 1) % n], radius: 0.0 }.segment_distance(p) < margin)
+}
+
+/// The row of a local gradient; without the shape columns if `pose_only`.
+fn row_of(grad: &LocalGrad, map: &[usize; MAX_ROW_NNZ], layout: &StateLayout, pose_only: bool) -> SparseRow {
+    let mut row = SparseRow::from_local(grad, map);
+    if pose_only {
+        let mut kept = 0;
+        for k in 0..row.len {
+            if !matches!(layout.kind(row.idx[k]), Some(EntryKind::Length | EntryKind::Palm)) {
+                row.idx[kept] = row.idx[k];
+                row.val[kept] = row.val[k];
+                kept += 1;
+            }
+        }
+        row.len = kept;
+    }
+    row
+}
+
+impl Residuals for OutlineResiduals<'_> {
+    fn linearise_append(&self, model: &HandModel, x: &[f64], out: &mut Vec<ScalarEntry>) -> handfit_core::Result<()> {
+        let lin = linearise_hand(model, x)?;
+        let layout = model.layout();
+        let pose_only = !self.config.shape;
+        let outline = self.outline(&lin);
+        let std = Some(self.config.residual_std());
+        let gate = self.config.max_distance_px;
+        let mut k = 0u32;
+        // Model to data.
+        for o in &outline {
+            let Some((dist, grad)) = self.field.signed_distance(Point2::from(o.p)) else { continue };
+            if dist.abs() > gate || (self.config.one_sided && dist <= 0.0) {
+                continue;
+            }
+            // The nearest boundary must face the model's outline the same way: moving the
+            // point outward must move it away from the silhouette.
+            if self.config.one_sided && o.normal.dot(&grad) < NORMAL_AGREEMENT * grad.norm() {
+                continue;
+            }
+            let g: LocalGrad = grad.transpose() * o.jac;
+            out.push(ScalarEntry {
+                id: EntryId::Residual(k),
+                y: 0.0,
+                h: dist,
+                std,
+                row: row_of(&g, &o.map, &layout, pose_only),
+            });
+            k += 1;
+        }
+        // Data to model.
+        if self.config.data_to_model && !outline.is_empty() {
+            for b in self.field.boundary() {
+                if self.field.near_frame(*b, 1.0) {
+                    continue;
+                }
+                let Some((o, d2)) =
+                    outline.iter().map(|o| (o, (o.p - b.coords).norm_squared())).min_by(|a, c| a.1.total_cmp(&c.1))
+                else {
+                    continue;
+                };
+                if d2.sqrt() > gate {
+                    continue;
+                }
+                // A boundary point beyond the end of the model's sampled outline (past the
+                // palm's wrist face, past where a side goes hidden) has no counterpart on it:
+                // its offset along the outline exceeds the sample spacing.
+                if self.config.one_sided {
+                    let agree = self
+                        .field
+                        .signed_distance(*b)
+                        .is_some_and(|(_, g)| o.normal.dot(&g) >= NORMAL_AGREEMENT * g.norm());
+                    if !agree {
+                        continue;
+                    }
+                }
+                let tangent = Vector2::new(-o.normal.y, o.normal.x);
+                if self.config.one_sided && tangent.dot(&(b.coords - o.p)).abs() > self.config.spacing_px {
+                    continue;
+                }
+                let g: LocalGrad = o.normal.transpose() * o.jac;
+                out.push(ScalarEntry {
+                    id: EntryId::Residual(k),
+                    y: o.normal.dot(&b.coords),
+                    h: o.normal.dot(&o.p),
+                    std,
+                    row: row_of(&g, &o.map, &layout, pose_only),
+                });
+                k += 1;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::{render_silhouette_with, RenderConfig};
+    use crate::synthetic::upright_motion;
+    use handfit_core::sim::{SimConfig, Simulator};
+
+    /// True states of simulated motions of `model` fitted to 320 × 240.
+    fn states(model: &HandModel, seed: u64, frames: &[usize]) -> Vec<Vec<f64>> {
+        let cons = model.default_constraints().expect("constraints");
+        let l = model.layout();
+        let mid = |i: usize, fallback: f64| {
+            let (lo, hi) = cons.entry_bounds(i);
+            if lo.is_finite() && hi.is_finite() {
+                0.5 * (lo + hi)
+            } else {
+                fallback
+            }
+        };
+        let mut shape = Vec::new();
+        for f in 0..l.fingers() {
+            for k in 1..=3 {
+                shape.push(mid(l.r(f, k), 40.0));
+            }
+        }
+        shape.extend([mid(l.palm_w(), 80.0), mid(l.palm_h(), 90.0), mid(l.palm_d(), 20.0)]);
+        let motion = upright_motion(320, 240, model, &shape, 10.0);
+        let sim =
+            Simulator::new(model, &cons, &shape, SimConfig { seed, motion, ..SimConfig::default() }).expect("sim");
+        frames.iter().map(|&k| sim.truth_at(k).as_slice().to_vec()).collect()
+    }
+
+    fn entries(model: &HandModel, x: &[f64], field: &SilhouetteField, config: OutlineConfig) -> Vec<ScalarEntry> {
+        let radii = OutlineResiduals::radii_of(model, x, 1.0).expect("radii");
+        let res = OutlineResiduals::new(field, radii, config);
+        let mut out = Vec::new();
+        res.linearise_append(model, x, &mut out).expect("linearise");
+        out
+    }
+
+    #[test]
+    fn signed_distance_is_zero_on_the_boundary_and_negative_inside() {
+        // A 20 × 10 px block: pixels 10..30 × 20..30.
+        let mut mask = Mask::new(40, 40);
+        for j in 20..30 {
+            for i in 10..30 {
+                mask.set(i, j, true);
+            }
+        }
+        let field = SilhouetteField::from_mask(&mask, 1.0);
+        let at = |x: f64, y: f64| field.signed_distance(Point2::new(x, y)).expect("inside the image").0;
+        assert!(at(10.0, 25.0).abs() < 1e-12, "left edge");
+        assert!(at(30.0, 25.0).abs() < 1e-12, "right edge");
+        assert!(at(20.0, 20.0).abs() < 1e-12, "top edge");
+        assert!((at(20.0, 25.0) + 4.5).abs() < 1e-12, "inside: 4.5 px from the top and bottom edges");
+        assert!((at(5.5, 25.0) - 4.5).abs() < 1e-12, "outside: 4.5 px left of the block");
+        // The gradient points outward.
+        let (_, g) = field.signed_distance(Point2::new(10.2, 25.0)).expect("in");
+        assert!(g.x < -0.9 && g.y.abs() < 1e-9, "{g}");
+        // Boundary points lie on pixel edges between a foreground and a background pixel.
+        assert!(!field.boundary().is_empty());
+        for b in field.boundary() {
+            assert!(at(b.x, b.y).abs() < 0.5 + 1e-9, "{b}");
+        }
+    }
+
+    #[test]
+    fn outline_rows_match_finite_differences() {
+        for model in [HandModel::two_finger(), HandModel::five_finger()] {
+            let x = states(&model, 3, &[17]).remove(0);
+            let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::default()).expect("render");
+            let field = SilhouetteField::from_mask(&mask, 4.0);
+            let radii = OutlineResiduals::radii_of(&model, &x, 1.0).expect("radii");
+            // Model-to-data rows are ∇D·∂p/∂x of a bilinear field: compare the outline points'
+            // own Jacobians instead, through the data-to-model form n·p (radii fixed).
+            let config = OutlineConfig { max_distance_px: 1e9, ..OutlineConfig::default() };
+            let res = OutlineResiduals::new(&field, radii.clone(), config);
+            let lin = linearise_hand(&model, &x).expect("lin");
+            let pts = res.outline(&lin);
+            assert!(pts.len() > 50, "{}", pts.len());
+            let dim = x.len();
+            let mut worst: f64 = 0.0;
+            for i in 0..dim {
+                let h = 1e-5 * (1.0 + x[i].abs());
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[i] += h;
+                xm[i] -= h;
+                let (lp, lm) = (linearise_hand(&model, &xp).expect("lin"), linearise_hand(&model, &xm).expect("lin"));
+                // Recompute every point without the visibility test (the same order).
+                let all = |l: &LinearisedHand| {
+                    let r = OutlineResiduals::new(&field, radii.clone(), config);
+                    r.outline_all(l)
+                };
+                let (pp, pm, p0) = (all(&lp), all(&lm), all(&lin));
+                assert_eq!(pp.len(), p0.len());
+                for ((a, b), o) in pp.iter().zip(&pm).zip(&p0) {
+                    let fd = (a.p - b.p) / (2.0 * h);
+                    let mut an = Vector2::zeros();
+                    for (c, &col) in o.map.iter().enumerate() {
+                        if col == i {
+                            an += o.jac.column(c);
+                        }
+                    }
+                    worst = worst.max((fd - an).norm() / (1.0 + fd.norm()));
+                }
+            }
+            assert!(worst < 1e-5, "{}: worst relative Jacobian error {worst:e}", model.name);
+        }
+    }
+
+    #[test]
+    fn residuals_vanish_at_the_true_state_of_a_rendered_silhouette() {
+        for model in [HandModel::two_finger(), HandModel::five_finger()] {
+            for x in states(&model, 5, &[0, 11, 23, 37, 52]) {
+                let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::with_forearm()).expect("render");
+                let field = SilhouetteField::from_mask(&mask, 4.0);
+                let out = entries(&model, &x, &field, OutlineConfig::default());
+                assert!(out.len() > 60, "{} residuals", out.len());
+                let mut r: Vec<f64> = out.iter().map(|e| (e.y - e.h).abs()).collect();
+                r.sort_by(f64::total_cmp);
+                let median = r[r.len() / 2];
+                let p90 = r[r.len() * 9 / 10];
+                assert!(
+                    median < 0.5 && p90 < 1.5,
+                    "{}: median {median:.2}, p90 {p90:.2} px of {}",
+                    model.name,
+                    r.len()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn residuals_grow_with_a_displaced_state() {
+        let model = HandModel::two_finger();
+        let x = states(&model, 9, &[30]).remove(0);
+        let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::with_forearm()).expect("render");
+        let field = SilhouetteField::from_mask(&mask, 4.0);
+        let l = model.layout();
+        let mut moved = x.clone();
+        moved[l.tx()] += 3.0;
+        let out = entries(&model, &moved, &field, OutlineConfig::default());
+        // The whole outline moved 3 px right: the model-to-data residuals on near-vertical
+        // sides see it.
+        let rms = (out.iter().map(|e| (e.y - e.h).powi(2)).sum::<f64>() / out.len() as f64).sqrt();
+        assert!(rms > 1.0, "rms {rms:.2} px");
+    }
+}
