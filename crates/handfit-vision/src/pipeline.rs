@@ -436,6 +436,9 @@ pub struct Pipeline {
     frame: usize,
     /// Consecutive frames whose prediction fell below the drift ratio.
     drifting: usize,
+    /// The best IoU of the last full rough stage (not a reduced one,
+    /// [`RoughConfig::reduce_tracked`]); `None` before the first.
+    full_match: Option<f64>,
 }
 
 impl Pipeline {
@@ -456,6 +459,7 @@ impl Pipeline {
             workspace: RoughWorkspace::default(),
             frame: 0,
             drifting: 0,
+            full_match: None,
         })
     }
 
@@ -484,6 +488,7 @@ impl Pipeline {
             workspace: RoughWorkspace::default(),
             frame: 0,
             drifting: 0,
+            full_match: None,
         })
     }
 
@@ -603,8 +608,11 @@ impl Pipeline {
         let tracker = self.tracker.as_ref().ok_or_else(no_tracker)?;
         let t = Instant::now();
         let (mean, cov) = (tracker.mean().clone(), tracker.cov());
-        let mut rough =
-            rough_pose(mask, &features, &self.model, &mean, &cov, &self.config.observe.rough, &mut self.workspace)?;
+        let per_frame = self.tracked_rough(searched);
+        let mut rough = rough_pose(mask, &features, &self.model, &mean, &cov, &per_frame, &mut self.workspace)?;
+        if !rough.reduced {
+            self.full_match = Some(rough.best().score);
+        }
         let mut reinitialised = false;
         // Frame 0 is never restarted: it was searched, or its belief is a prior given by the
         // user, which is updated, not replaced (later frames may still recover).
@@ -619,7 +627,9 @@ impl Pipeline {
             }
         } else if may_restart && self.config.recovery.min_prediction_ratio > 0.0 {
             let predicted = self.workspace.iou_of(&self.model, mean.as_slice(), rough.width_scale);
-            let matched = rough.best().score;
+            // A reduced stage's match is the prediction itself: drift is judged against the
+            // last full stage's match, which the reduced stage's gate already did.
+            let matched = if rough.reduced { predicted.unwrap_or(0.0) } else { rough.best().score };
             let below = predicted.is_some_and(|iou| iou < self.config.recovery.min_prediction_ratio * matched);
             self.drifting = if below { self.drifting + 1 } else { 0 };
             if self.drifting >= self.config.recovery.drift_frames.max(1) {
@@ -629,6 +639,9 @@ impl Pipeline {
                 rough = self.restart(belief, mask, &features)?;
                 reinitialised = true;
             }
+        }
+        if reinitialised {
+            self.full_match = Some(rough.best().score);
         }
         timings.rough = t.elapsed();
         let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
@@ -683,6 +696,7 @@ impl Pipeline {
     ) -> Result<(RoughResult, (DVector<f64>, DMatrix<f64>))> {
         let layout = self.model.layout();
         let init = self.config.init.clone();
+        let full = self.full_rough();
         let core = |source| VisionError::Core { context: "pipeline: first-frame prior", source };
         let zero = DVector::zeros(layout.dim());
         // Shape: the constraints' range centres (RoughPrior), pose from the guesses below.
@@ -728,15 +742,7 @@ impl Pipeline {
                         // The first guess prepares the scorer for this mask and calibrates the
                         // link widths to the protrusions.
                         let cov = self.search_cov(&shape_cov, scale);
-                        let r = rough_pose(
-                            mask,
-                            features,
-                            &self.model,
-                            &mean,
-                            &cov,
-                            &self.config.observe.rough,
-                            &mut self.workspace,
-                        )?;
+                        let r = rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?;
                         *width_scale.insert(r.width_scale)
                     }
                 };
@@ -762,8 +768,7 @@ impl Pipeline {
         let mut best: Option<RoughResult> = None;
         for (_, mean, scale) in guesses.into_iter().take(refined) {
             let cov = self.search_cov(&shape_cov, scale);
-            let rough =
-                rough_pose(mask, features, &self.model, &mean, &cov, &self.config.observe.rough, &mut self.workspace)?;
+            let rough = rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?;
             if best.as_ref().is_none_or(|b| rough.best().cost < b.best().cost) {
                 best = Some(rough);
             }
@@ -853,7 +858,31 @@ impl Pipeline {
         let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
         tracker.reset(mean, cov).map_err(recovery)?;
         let (m, c) = (tracker.mean().clone(), tracker.cov());
-        rough_pose(mask, features, &self.model, &m, &c, &self.config.observe.rough, &mut self.workspace)
+        let full = self.full_rough();
+        rough_pose(mask, features, &self.model, &m, &c, &full, &mut self.workspace)
+    }
+
+    /// The rough stage's settings for a frame's own match: with
+    /// [`RoughConfig::reduce_tracked`], a tracked frame (not `searched`, after a full stage)
+    /// gets the reduced stage's gate from the last full stage's match (see there).
+    fn tracked_rough(&self, searched: bool) -> RoughConfig {
+        let rough = &self.config.observe.rough;
+        match (self.full_match, rough.reduce_tracked) {
+            (Some(full), Some(ratio)) if !searched => {
+                let gate = self.config.recovery.min_iou.max(ratio * full).min(1.0);
+                RoughConfig {
+                    prediction_iou: Some(rough.prediction_iou.map_or(gate, |t| t.max(gate))),
+                    ..rough.clone()
+                }
+            }
+            _ => rough.clone(),
+        }
+    }
+
+    /// The rough stage's settings without the reduced stage ([`RoughConfig::prediction_iou`]):
+    /// a search of the frame and a restart's first match run the full stage.
+    fn full_rough(&self) -> RoughConfig {
+        RoughConfig { prediction_iou: None, ..self.config.observe.rough.clone() }
     }
 
     /// `belief` with the tracker's shape kept ([`RecoveryConfig::keep_shape`]), if so set
@@ -1113,6 +1142,27 @@ mod tests {
             },
             PipelineConfig {
                 observe: ObserveConfig { anchor_std_px: Some(-1.0), ..ObserveConfig::default() },
+                ..PipelineConfig::default()
+            },
+            PipelineConfig {
+                observe: ObserveConfig {
+                    rough: RoughConfig { reduce_tracked: Some(f64::NAN), ..RoughConfig::default() },
+                    ..ObserveConfig::default()
+                },
+                ..PipelineConfig::default()
+            },
+            PipelineConfig {
+                observe: ObserveConfig {
+                    rough: RoughConfig { prediction_iou: Some(1.5), ..RoughConfig::default() },
+                    ..ObserveConfig::default()
+                },
+                ..PipelineConfig::default()
+            },
+            PipelineConfig {
+                observe: ObserveConfig {
+                    rough: RoughConfig { gated_refine_start: Some(0.0), ..RoughConfig::default() },
+                    ..ObserveConfig::default()
+                },
                 ..PipelineConfig::default()
             },
             PipelineConfig {

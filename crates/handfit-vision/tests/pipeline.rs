@@ -298,3 +298,50 @@ fn the_anchor_fills_what_the_measurement_left_out_with_the_rough_match() {
     assert_eq!(with.axes, obs.axes);
     assert_eq!(with.palm_lines, obs.palm_lines);
 }
+
+#[test]
+fn the_reduced_rough_stage_runs_exactly_where_its_gate_says_and_renders_only_the_prediction() {
+    let (model, cons, seq) = sequence();
+    let truth0 = seq.frame(0).expect("frame 0").truth;
+    let (mean, cov) = prior(&model, &cons, &truth0);
+    let frames: Vec<_> = (0..16).map(|k| seq.frame(k).expect("frame").mask).collect();
+    // Ratio 0.9 of the last full match (and the recovery's min_iou), and the full stage's
+    // figures for comparison.
+    let ratio = 0.9;
+    let reduced = |rough: handfit_vision::rough::RoughConfig| PipelineConfig {
+        observe: ObserveConfig { rough, ..ObserveConfig::default() },
+        ..PipelineConfig::default()
+    };
+    let on = reduced(handfit_vision::rough::RoughConfig { reduce_tracked: Some(ratio), ..Default::default() });
+    let min_iou = on.recovery.min_iou;
+    let mut p = Pipeline::with_prior(model.clone(), cons.clone(), mean.clone(), cov.clone(), on).expect("pipeline");
+    let mut full: Option<f64> = None;
+    let mut seen = 0;
+    for (k, mask) in frames.iter().enumerate() {
+        let r = p.step_mask(mask).expect("step");
+        let rough = &r.rough;
+        if !r.reinitialised {
+            // Frame 0 (no full match yet) runs the full stage; later frames are reduced
+            // exactly when the prediction reaches the gate.
+            let gate = full.map(|f| min_iou.max(ratio * f).min(1.0));
+            let want = gate.is_some_and(|g| rough.prediction_score >= g);
+            assert_eq!(rough.reduced, want, "frame {k}: prediction {} gate {gate:?}", rough.prediction_score);
+        }
+        if rough.reduced {
+            seen += 1;
+            // No candidates, no refinement: one rendering, the prediction's own match.
+            assert_eq!(rough.evaluations, 1, "frame {k}");
+            assert_eq!(rough.best().score, rough.prediction_score, "frame {k}");
+        } else {
+            assert!(rough.evaluations > 1, "frame {k}");
+            full = Some(rough.best().score);
+        }
+    }
+    assert!(seen > 0, "the gate never let the reduced stage run");
+    // Off (the default): every frame runs the full stage.
+    let mut p = Pipeline::with_prior(model, cons, mean, cov, PipelineConfig::default()).expect("pipeline");
+    for mask in &frames {
+        let r = p.step_mask(mask).expect("step");
+        assert!(!r.rough.reduced && r.rough.evaluations > 1);
+    }
+}

@@ -22,6 +22,10 @@
 //! 4. **Refinement** of the best candidates: a compass search along the principal axes,
 //!    steps from [`RoughConfig::refine_start`] σ halved down to [`RoughConfig::refine_end`] σ,
 //!    at most [`RoughConfig::max_evaluations`] renderings in all.
+//!
+//!    With [`RoughConfig::prediction_iou`] set, a prediction whose mean already matches
+//!    with at least that IoU skips step 3, and step 4 starts at
+//!    [`RoughConfig::gated_refine_start`] σ (or is skipped).
 //! 5. **Correspondence** of the best: a protrusion whose tip lies on a finger's rendered
 //!    links (within a gate, nearer to them than to the palm) can be that finger; one
 //!    protrusion per finger, least total cost; the finger's cut points are the
@@ -44,6 +48,14 @@ use crate::mask::Mask;
 use crate::render::{HandShapes, RenderConfig};
 pub(crate) use score::Scorer;
 use search::Basis;
+
+/// The fraction of the last full rough stage's best IoU a tracked frame's prediction must
+/// reach for the reduced stage ([`RoughConfig::reduce_tracked`]): 1, no worse than the
+/// search's last match. A prediction that fits as well as the last searched pose did is
+/// where the search would start and, on a silhouette that moved by the predicted motion,
+/// end; any loss of overlap means the prediction missed some motion, and the full stage
+/// runs.
+pub const REDUCED_MATCH_RATIO: f64 = 1.0;
 
 /// Settings of [`rough_pose`]. σ are the prediction's principal standard deviations.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -90,6 +102,27 @@ pub struct RoughConfig {
     /// Scale the model's link widths to the protrusions' measured widths (default true;
     /// real fingers are rarely as wide as a generic model's).
     pub adapt_widths: bool,
+    /// The reduced stage: when the prediction's mean itself matches the silhouette with at
+    /// least this IoU, no further candidates are generated and the refinement starts at
+    /// [`RoughConfig::gated_refine_start`] σ, or is skipped (default `None`: the full stage
+    /// on every call). The pipeline's first-frame search and its restarts always run the
+    /// full stage; in its tracked frames, [`RoughConfig::reduce_tracked`] may raise the gate.
+    pub prediction_iou: Option<f64>,
+    /// First compass step of the reduced stage, σ (default `None`: no refinement, the
+    /// prediction is the stage's match).
+    pub gated_refine_start: Option<f64>,
+    /// In a [`Pipeline`](crate::pipeline::Pipeline)'s tracked frames, run the reduced
+    /// stage when the prediction's mean matches with an IoU of at least this fraction of
+    /// the last full stage's best IoU, and at least the recovery's `min_iou`
+    /// ([`RecoveryConfig`](crate::pipeline::RecoveryConfig)); otherwise the full stage, as
+    /// without it (default `None`: the full stage on every frame; opt-in because the
+    /// only ratio with a reason that keeps the accuracy, [`REDUCED_MATCH_RATIO`], rarely
+    /// fires, see docs/findings/speed.md). At 1 the prediction must fit the silhouette no worse
+    /// than what the full search found last, so the search could only confirm it; the
+    /// last full match is the reference because the IoU a model reaches depends on the
+    /// silhouette's appearance (another renderer's tapering fingers fit less), which an
+    /// absolute threshold would have to guess.
+    pub reduce_tracked: Option<f64>,
 }
 
 impl Default for RoughConfig {
@@ -112,6 +145,9 @@ impl Default for RoughConfig {
             tip_gate: 1.5,
             tip_gate_px: 6.0,
             adapt_widths: true,
+            prediction_iou: None,
+            gated_refine_start: None,
+            reduce_tracked: None,
         }
     }
 }
@@ -156,6 +192,21 @@ impl RoughConfig {
         if !(0.0..=1.0).contains(&self.good_iou) {
             return bad("good_iou", handfit_core::error::format_number(self.good_iou), "must be in [0, 1]");
         }
+        if let Some(t) = self.prediction_iou {
+            if !(0.0..=1.0).contains(&t) {
+                return bad("prediction_iou", handfit_core::error::format_number(t), "must be in [0, 1]");
+            }
+        }
+        if let Some(q) = self.reduce_tracked {
+            if !(q.is_finite() && q >= 0.0) {
+                return bad("reduce_tracked", handfit_core::error::format_number(q), "must be finite and >= 0");
+            }
+        }
+        if let Some(s) = self.gated_refine_start {
+            if !(s.is_finite() && s > 0.0) {
+                return bad("gated_refine_start", handfit_core::error::format_number(s), "must be finite and > 0");
+            }
+        }
         Ok(())
     }
 }
@@ -186,6 +237,11 @@ pub struct RoughResult {
     pub width_scale: f64,
     /// Renderings made.
     pub evaluations: usize,
+    /// The reduced stage ran ([`RoughConfig::prediction_iou`]): the prediction's mean
+    /// matched well enough that no candidates were generated.
+    pub reduced: bool,
+    /// The IoU of the prediction's mean itself (the first candidate tried).
+    pub prediction_score: f64,
 }
 
 impl RoughResult {
@@ -276,8 +332,14 @@ pub fn rough_pose(
     // Candidates in order of prior probability.
     let mut x = mean.clone();
     search.try_state(&x);
+    // The reduced stage when the prediction already matches well.
+    let prediction_score = search.tried.first().map_or(0.0, |c| c.score);
+    let gated = config.prediction_iou.is_some_and(|t| !search.tried.is_empty() && prediction_score >= t);
     let n_dir = config.principal_directions.min(basis.len());
     'generate: {
+        if gated {
+            break 'generate;
+        }
         for k in 0..n_dir {
             for sign in [1.0, -1.0] {
                 if search.good() || search.exhausted() {
@@ -314,9 +376,12 @@ pub fn rough_pose(
 
     // Refinement of the best few.
     search.tried.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-    let starts: Vec<Candidate> = search.tried.iter().take(config.refine_candidates).cloned().collect();
-    for start in starts {
-        search.refine(start);
+    let first_step = if gated { config.gated_refine_start } else { Some(config.refine_start) };
+    if let Some(first_step) = first_step {
+        let starts: Vec<Candidate> = search.tried.iter().take(config.refine_candidates).cloned().collect();
+        for start in starts {
+            search.refine(start, first_step);
+        }
     }
     search.tried.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     search.tried.dedup_by(|a, b| a.state == b.state);
@@ -336,7 +401,14 @@ pub fn rough_pose(
         best.cost,
         fingers.iter().map(|f| f.protrusion).collect::<Vec<_>>()
     );
-    Ok(RoughResult { candidates, correspondence: Correspondence { fingers }, width_scale, evaluations })
+    Ok(RoughResult {
+        candidates,
+        correspondence: Correspondence { fingers },
+        width_scale,
+        evaluations,
+        reduced: gated,
+        prediction_score,
+    })
 }
 
 /// Median ratio of the matched protrusions' widths to the mean rendered link widths of their
@@ -428,12 +500,12 @@ impl Search<'_> {
         self.scorer.evaluations >= self.config.max_evaluations
     }
 
-    /// Compass search along the principal axes from `start`, with a pattern move (the
-    /// last sweep's total displacement, tried once more) after each improving sweep;
-    /// pushes the result.
-    fn refine(&mut self, start: Candidate) {
+    /// Compass search along the principal axes from `start`, steps from `first_step` σ
+    /// halved down to [`RoughConfig::refine_end`], with a pattern move (the last sweep's
+    /// total displacement, tried once more) after each improving sweep; pushes the result.
+    fn refine(&mut self, start: Candidate, first_step: f64) {
         let mut best = start;
-        let mut step = self.config.refine_start;
+        let mut step = first_step;
         let mut x = best.state.clone();
         let mut before = best.state.clone();
         'levels: while step >= self.config.refine_end {
