@@ -11,7 +11,13 @@
 //!   truncate) for the frame, with a reused workspace;
 //! - `pipeline/frame_320x240`: `Pipeline::step_png` on the frame's PNG bytes in memory:
 //!   decode, silhouette, features, predict + truncate, rough stage, assembly, update and
-//!   the estimate.
+//!   the estimate;
+//! - `pipeline/outline_frame_320x240`: the same with the outline measurement
+//!   (`observe.outline`, its defaults), tracked with it from the same prior;
+//! - `pipeline/foreign_frame_320x240`: the default pipeline (first frame searched, no
+//!   prior given) on a foreign sequence's frames read from [`FOREIGN`] (drawn by another
+//!   renderer): frames [`WARM_UP`].. [`WARM_UP`] + [`FRAMES`], each with the state before
+//!   it; a frame that restarts the track (a full search) is left out of the cycle.
 //!
 //! Inputs: the end-to-end test's sequence (`tests/integration/vision_e2e.rs`: two fingers,
 //! the paper's hand B, seed 7, roll 65°, a forearm leaving the bottom border) drawn with
@@ -27,13 +33,15 @@
 use std::hint::black_box;
 use std::path::PathBuf;
 
-use criterion::{BatchSize, Criterion};
+use criterion::measurement::WallTime;
+use criterion::{BatchSize, BenchmarkGroup, Criterion};
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::sim::Simulator;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig};
 use handfit::core::tracker::TrackerConfig;
-use handfit::vision::pipeline::{Pipeline, PipelineConfig};
+use handfit::vision::outline::OutlineConfig;
+use handfit::vision::pipeline::{ObserveConfig, Pipeline, PipelineConfig};
 use handfit::vision::rough::{rough_pose, RoughConfig, RoughWorkspace};
 use handfit::vision::sketch::Degradation;
 use handfit::vision::synthetic::{png_from_mask, upright_motion, SyntheticConfig, SyntheticSequence};
@@ -57,6 +65,10 @@ const SEED: u64 = 7;
 /// Palm roll of the sequence, degrees (as `vision_e2e`).
 const ROLL_DEG: f64 = 65.0;
 
+/// The foreign sequence of `pipeline/foreign_frame_320x240` (two fingers), below the
+/// repository root.
+const FOREIGN: &str = "fixtures/foreign/two_04";
+
 /// `vision/*` and `pipeline/*`.
 pub fn benches(c: &mut Criterion) {
     let features = FeatureConfig::default();
@@ -67,7 +79,7 @@ pub fn benches(c: &mut Criterion) {
             b.iter(|| features_from_mask(black_box(&mask), &features).expect("features"))
         });
     }
-    let frames = tracked_frames();
+    let frames = tracked_frames(PipelineConfig::default(), true);
     let mask_config = MaskConfig::default();
     let mut next = 0;
     group.bench_function("silhouette_320x240", |b| {
@@ -92,8 +104,21 @@ pub fn benches(c: &mut Criterion) {
     group.finish();
 
     let mut group = c.benchmark_group("pipeline");
+    bench_steps(&mut group, "frame_320x240", &frames);
+    let outline = PipelineConfig {
+        observe: ObserveConfig { outline: Some(OutlineConfig::default()), ..ObserveConfig::default() },
+        ..PipelineConfig::default()
+    };
+    bench_steps(&mut group, "outline_frame_320x240", &tracked_frames(outline, false));
+    bench_steps(&mut group, "foreign_frame_320x240", &foreign_frames());
+    group.finish();
+}
+
+/// `Pipeline::step_png` on `frames` in turn, each from the state before it.
+fn bench_steps(group: &mut BenchmarkGroup<'_, WallTime>, id: &str, frames: &[TrackedFrame]) {
+    assert!(!frames.is_empty(), "{id}: no frame to time");
     let mut next = 0;
-    group.bench_function("frame_320x240", |b| {
+    group.bench_function(id, |b| {
         b.iter_batched_ref(
             || {
                 let f = &frames[next % frames.len()];
@@ -104,7 +129,37 @@ pub fn benches(c: &mut Criterion) {
             BatchSize::SmallInput,
         )
     });
-    group.finish();
+}
+
+/// The default pipeline over [`FOREIGN`]'s first [`WARM_UP`] + [`FRAMES`] frames (read from
+/// the fixtures), keeping the last [`FRAMES`] that did not restart the track.
+fn foreign_frames() -> Vec<TrackedFrame> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(FOREIGN);
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("Table 1");
+    let mut pipeline = Pipeline::new(model, cons, PipelineConfig::default()).expect("pipeline");
+    let mut frames = Vec::with_capacity(FRAMES);
+    for k in 0..WARM_UP + FRAMES {
+        let path = dir.join(format!("frame_{k:04}.png"));
+        let png = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let before = pipeline.clone();
+        let result = before.clone().step_png(png.as_slice()).expect("pipeline step");
+        pipeline.step_png(png.as_slice()).expect("pipeline step");
+        if k >= WARM_UP && !result.reinitialised {
+            let mask = mask_from_image(&decode_png(&png).expect("decode"), &MaskConfig::default()).expect("silhouette");
+            let mut prediction = before.tracker().expect("tracker").clone();
+            prediction.predict().and_then(|()| prediction.truncate()).expect("prediction");
+            frames.push(TrackedFrame {
+                features: features_from_mask(&mask, &FeatureConfig::default()).expect("features"),
+                png,
+                mask,
+                mean: prediction.mean().clone(),
+                cov: prediction.cov().clone(),
+                pipeline: before,
+            });
+        }
+    }
+    frames
 }
 
 /// One timed frame and the state before it.
@@ -160,9 +215,10 @@ fn feature_mask(width: u32, height: u32) -> Mask {
     mask
 }
 
-/// The pipeline tracked over [`WARM_UP`] frames from PNG bytes, then the next [`FRAMES`]
-/// frames, each with the state before it.
-fn tracked_frames() -> Vec<TrackedFrame> {
+/// The pipeline (`config` with the benchmark's tracker settings) tracked over [`WARM_UP`]
+/// frames from PNG bytes, then the next [`FRAMES`] frames, each with the state before it;
+/// with `steady`, a restart anywhere is an error, else the frames that restart are left out.
+fn tracked_frames(config: PipelineConfig, steady: bool) -> Vec<TrackedFrame> {
     let seq = sequence(320, 240);
     let model = seq.model().clone();
     let l = model.layout();
@@ -180,12 +236,13 @@ fn tracked_frames() -> Vec<TrackedFrame> {
         obs_noise: TRUE_NOISE.scaled_variance(2.0),
         ..TrackerConfig::default()
     };
-    let config = PipelineConfig { tracker, ..PipelineConfig::default() };
+    let config = PipelineConfig { tracker, ..config };
     let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, config).expect("pipeline");
     let mut frames = Vec::with_capacity(FRAMES);
     for k in 0..WARM_UP + FRAMES {
         let (png, mask) = png_frame(&seq, k);
-        if k >= WARM_UP {
+        let restarts = !steady && pipeline.clone().step_png(png.as_slice()).expect("pipeline step").reinitialised;
+        if k >= WARM_UP && !restarts {
             let mut prediction = pipeline.tracker().expect("tracker").clone();
             prediction.predict().and_then(|()| prediction.truncate()).expect("prediction");
             let features = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
@@ -200,7 +257,7 @@ fn tracked_frames() -> Vec<TrackedFrame> {
         }
         let result = pipeline.step_png(png.as_slice()).expect("pipeline step");
         // The ids time steady-state frames: a track-loss restart (a full search) is not one.
-        assert!(!result.reinitialised, "frame {k} of the benchmark sequence restarted the track");
+        assert!(!steady || !result.reinitialised, "frame {k} of the benchmark sequence restarted the track");
     }
     frames
 }
