@@ -492,4 +492,5 @@ def track_pngs(
     recover_below: float = 0.6,
     recover_drift_below: float = 0.6,
     smooth: Optional[int] = None,
+    outline: bool = False,
 ) -> List[Estimate]: ...
