@@ -98,3 +98,24 @@ pub fn apply_init(model: &HandModel, path: &Path, mean: &mut DVector<f64>, cov: 
     }
     Ok(())
 }
+
+/// The initial belief of an `--init` file (`None` without one): RoughPrior around a pose
+/// at the image centre of frames of `size` (identity rotation, scale 1), overridden entry
+/// by entry by the file ([`apply_init`]).
+///
+/// # Errors
+/// The prior cannot be built, or the file cannot be read or does not fit the model.
+pub fn init_prior(
+    init: Option<&Path>,
+    model: &HandModel,
+    cons: &ConstraintSet,
+    size: (u32, u32),
+) -> Result<Option<(DVector<f64>, DMatrix<f64>)>> {
+    let Some(p) = init else { return Ok(None) };
+    let centre = super::stage::FrameStage::centre_pose(model, size);
+    let (mut mean, mut cov) = handfit::core::sim::RoughPrior::default()
+        .build(model, cons, centre.as_slice(), &fallback_shape(model))
+        .map_err(|e| anyhow!("initial prior: {e}"))?;
+    apply_init(model, p, &mut mean, &mut cov)?;
+    Ok(Some((mean, cov)))
+}

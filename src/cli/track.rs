@@ -6,19 +6,15 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Result};
 use clap::Args;
-use handfit::core::constraints::ConstraintSet;
-use handfit::core::model::HandModel;
-use handfit::core::sim::RoughPrior;
 use handfit::core::tracker::Estimate;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use nalgebra::{DMatrix, DVector};
 
 use super::frames::{check_frames, collect_frames};
 use super::interrupt;
 use super::output::{ensure_dir, refuse_input_folders, refuse_inputs, Sink, StagedDir};
 use super::overlay::overlay_png;
 use super::record::TrackRecord;
-use super::setup::{apply_init, fallback_shape, load_constraints, load_model};
+use super::setup::{init_prior, load_constraints, load_model};
 use super::stage::{FrameStage, StageOutput};
 use super::tracking::{default_config_toml, TrackingArgs};
 
@@ -102,23 +98,6 @@ fn default_out(inputs: &[PathBuf]) -> PathBuf {
     Path::new(DEFAULT_OUT_ROOT).join(name).join("track.jsonl")
 }
 
-/// The initial belief of `--init`: RoughPrior around a pose at the image centre (identity
-/// rotation, scale 1), overridden entry by entry by the file.
-fn init_prior(
-    args: &TrackArgs,
-    model: &HandModel,
-    cons: &ConstraintSet,
-    size: (u32, u32),
-) -> Result<Option<(DVector<f64>, DMatrix<f64>)>> {
-    let Some(p) = &args.init else { return Ok(None) };
-    let centre = FrameStage::centre_pose(model, size);
-    let (mut mean, mut cov) = RoughPrior::default()
-        .build(model, cons, centre.as_slice(), &fallback_shape(model))
-        .map_err(|e| anyhow!("initial prior: {e}"))?;
-    apply_init(model, p, &mut mean, &mut cov)?;
-    Ok(Some((mean, cov)))
-}
-
 fn progress(n: usize) -> ProgressBar {
     if std::io::stderr().is_terminal() {
         let bar = ProgressBar::with_draw_target(Some(n as u64), ProgressDrawTarget::stderr());
@@ -193,7 +172,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     let mut sink = Sink::open(&out_path)?;
     let overlays = args.overlay.as_deref().map(StagedDir::create).transpose()?;
     let config = args.tracking.pipeline_config()?;
-    let prior = init_prior(args, &model, &cons, size)?;
+    let prior = init_prior(args.init.as_deref(), &model, &cons, size)?;
     let mut stage = FrameStage::new(&model, &cons, config, size, prior).map_err(|e| match &args.init {
         Some(p) => anyhow!("{}: {e}", p.display()),
         None => e,

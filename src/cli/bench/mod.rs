@@ -17,7 +17,7 @@ use super::frames::natural_cmp;
 use super::tracking::TrackingArgs;
 use attribution::{attribution_table, Attribution, KindReport};
 use run::{run_sequence, SequenceRun};
-use score::{summarise, LabellingRule, LengthScore, ModelSummary, SummaryInput};
+use score::{summarise, EarlyAccuracy, LabellingRule, LengthScore, ModelSummary, SummaryInput};
 
 /// Track every sequence with truth below the given folders and score the tracks.
 ///
@@ -36,8 +36,13 @@ use score::{summarise, LabellingRule, LengthScore, ModelSummary, SummaryInput};
 /// with the smaller final worst error (or with `--labelling observations` the one the
 /// observed fingertips follow), used for every figure of that sequence.
 ///
+/// Early accuracy per sequence: the first frame of 0–5 at which every projected joint of
+/// the estimate (wrist, knuckles, finger joints, tips; DESIGN.md §4) lies within 10 px of
+/// the truth's projection, in the sequence's labelling ("-" if none).
+///
 /// Summary per model: median and mean final worst error, sequences within 3 px and
-/// beyond 10 px, pooled coverage, mean restarts per sequence, mean std ratio.
+/// beyond 10 px, pooled coverage, mean restarts per sequence, mean std ratio, sequences
+/// accurate at frame 0 and by frame 5.
 ///
 /// Example:
 ///   handfit bench fixtures/foreign
@@ -71,6 +76,11 @@ pub struct BenchArgs {
     /// opposite to the one the observations follow.
     #[arg(long, value_enum, default_value = "lengths")]
     pub labelling: LabellingRule,
+    /// Initial belief of every sequence instead of the first-frame search, as `handfit
+    /// track --init`: JSON {"mean": {name: value}, "std": {name: value}} (partial,
+    /// overriding RoughPrior around the image centre) or {"mean": …, "cov": [[…]]}.
+    #[arg(long, value_name = "PATH.json")]
+    pub init: Option<PathBuf>,
     #[command(flatten)]
     pub tracking: TrackingArgs,
 }
@@ -97,6 +107,9 @@ pub struct SequenceReport {
     pub seconds: f64,
     /// Frames per second.
     pub fps: f64,
+    /// How soon every projected joint is near the truth's.
+    #[serde(flatten)]
+    pub early: EarlyAccuracy,
     /// Observed entries against the truth's projection, per entry kind.
     pub attribution: Vec<KindReport>,
 }
@@ -188,7 +201,7 @@ fn run_all(seqs: &[SequenceDir], args: &BenchArgs, config: &PipelineConfig, jobs
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let Some(seq) = seqs.get(i) else { break };
-                let r = run_sequence(seq, &args.model, config, frames, args.labelling);
+                let r = run_sequence(seq, &args.model, config, frames, args.labelling, args.init.as_deref());
                 match &r {
                     Ok(run) => eprintln!(
                         "bench: {} ({}, {} frames): worst {:.2} px, {:.1} fps",
@@ -225,13 +238,14 @@ fn report(seq: &SequenceDir, run: &SequenceRun) -> SequenceReport {
         no_hand: run.records.iter().filter(|r| r.no_hand).count(),
         seconds: run.seconds,
         fps: run.fps(),
+        early: run.early.clone(),
         attribution: run.attribution.report(),
     }
 }
 
 fn tables(rep: &BenchReport) -> String {
     let mut s = format!(
-        "{:<24} {:<12} {:>6} {:<9} {:>8} {:>8} {:>8} {:>6} {:>7} {:>7} {:>6} {:>8} {:>7} {:>6}\n",
+        "{:<24} {:<12} {:>6} {:<9} {:>8} {:>8} {:>8} {:>6} {:>7} {:>7} {:>6} {:>8} {:>7} {:>6} {:>6} {:>6}\n",
         "sequence",
         "model",
         "frames",
@@ -245,12 +259,14 @@ fn tables(rep: &BenchReport) -> String {
         "ratio",
         "restarts",
         "no_hand",
-        "fps"
+        "fps",
+        "joint0",
+        "acc@"
     );
     for r in &rep.sequences {
         let l = &r.lengths;
         s += &format!(
-            "{:<24} {:<12} {:>6} {:<9} {:>8.2} {:>8.2} {:>8.2} {:>6.2} {:>7.2} {:>7.2} {:>6.2} {:>8} {:>7} {:>6.1}\n",
+            "{:<24} {:<12} {:>6} {:<9} {:>8.2} {:>8.2} {:>8.2} {:>6.2} {:>7.2} {:>7.2} {:>6.2} {:>8} {:>7} {:>6.1} {:>6.1} {:>6}\n",
             r.name,
             r.model,
             r.frames,
@@ -264,19 +280,32 @@ fn tables(rep: &BenchReport) -> String {
             l.std_ratio,
             r.restarts,
             r.no_hand,
-            r.fps
+            r.fps,
+            r.early.early_joint_px.first().copied().unwrap_or(f64::NAN),
+            r.early.accurate_frame.map_or_else(|| "-".to_string(), |k| k.to_string())
         );
     }
     s += "\nworst, mean: final |s·r − truth| over the link lengths r_f_k (px) in the chosen labelling; \
           other: worst in the other labelling; cov2σ: frames ≥ 10 (the second half if shorter than 20); \
-          std0, stdN: mean s·r std at the first and last frame (px)\n\n";
+          std0, stdN: mean s·r std at the first and last frame (px); joint0: frame 0's largest distance of a \
+          projected joint from the truth's (px); acc@: the first frame ≤ 5 with every joint within 10 px\n\n";
     s += &format!(
-        "{:<12} {:>5} {:>13} {:>11} {:>6} {:>6} {:>6} {:>13} {:>10}\n",
-        "model", "seqs", "median worst", "mean worst", "≤3px", ">10px", "cov2σ", "restarts/seq", "std ratio"
+        "{:<12} {:>5} {:>13} {:>11} {:>6} {:>6} {:>6} {:>13} {:>10} {:>6} {:>6}\n",
+        "model",
+        "seqs",
+        "median worst",
+        "mean worst",
+        "≤3px",
+        ">10px",
+        "cov2σ",
+        "restarts/seq",
+        "std ratio",
+        "acc@0",
+        "acc≤5"
     );
     for m in &rep.summary {
         s += &format!(
-            "{:<12} {:>5} {:>13.2} {:>11.2} {:>6} {:>6} {:>6.2} {:>13.2} {:>10.2}\n",
+            "{:<12} {:>5} {:>13.2} {:>11.2} {:>6} {:>6} {:>6.2} {:>13.2} {:>10.2} {:>6} {:>6}\n",
             m.model,
             m.sequences,
             m.median_worst_px,
@@ -285,7 +314,9 @@ fn tables(rep: &BenchReport) -> String {
             m.beyond_10px,
             m.coverage_2sigma,
             m.mean_restarts,
-            m.mean_std_ratio
+            m.mean_std_ratio,
+            m.accurate_at_frame_0,
+            m.accurate_by_frame_5
         );
     }
     for a in &rep.attribution {
@@ -297,8 +328,12 @@ fn tables(rep: &BenchReport) -> String {
     s
 }
 
-/// Runs `handfit bench`.
-pub fn run(args: &BenchArgs) -> Result<()> {
+/// Tracks and scores every sequence below `args.roots` (`handfit bench` without the output).
+///
+/// # Errors
+/// A root that is not a folder, no sequence found, a bad `--config` or `--init`, any
+/// sequence's failure.
+pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
     let mut seqs = Vec::new();
     for root in &args.roots {
         seqs.extend(find_sequences(root)?);
@@ -322,10 +357,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     for (seq, run) in &ok {
         let rep = report(seq, run);
-        by_model
-            .entry(run.model.name.clone())
-            .or_default()
-            .push(SummaryInput { lengths: &run.lengths, restarts: rep.restarts });
+        by_model.entry(run.model.name.clone()).or_default().push(SummaryInput {
+            lengths: &run.lengths,
+            restarts: rep.restarts,
+            accurate_frame: run.early.accurate_frame,
+        });
         let entry = pooled.entry(run.model.name.clone()).or_default();
         entry.0 += 1;
         entry.1.merge(&run.attribution);
@@ -334,7 +370,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let summary = by_model.iter().map(|(m, s)| summarise(m, s)).collect();
     let attribution =
         pooled.into_iter().map(|(model, (n, a))| ModelAttribution { model, sequences: n, kinds: a.report() }).collect();
-    let rep = BenchReport { labelling_rule: args.labelling, sequences, summary, attribution };
+    Ok(BenchReport { labelling_rule: args.labelling, sequences, summary, attribution })
+}
+
+/// Runs `handfit bench`.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let rep = bench(args)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {

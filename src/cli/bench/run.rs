@@ -13,12 +13,12 @@ use handfit::core::observation::Observation;
 use handfit::vision::pipeline::PipelineConfig;
 
 use super::attribution::Attribution;
-use super::score::{score_lengths, Labelling, LabellingRule, LengthScore};
+use super::score::{score_lengths, EarlyAccuracy, EarlyJoints, Labelling, LabellingRule, LengthScore};
 use super::SequenceDir;
 use crate::cli::frames::{check_frames, collect_frames};
 use crate::cli::output::read_json_lines;
 use crate::cli::record::{TrackRecord, TruthRecord};
-use crate::cli::setup::{load_constraints, load_model};
+use crate::cli::setup::{init_prior, load_constraints, load_model};
 use crate::cli::stage::FrameStage;
 
 /// One tracked sequence.
@@ -33,6 +33,8 @@ pub struct SequenceRun {
     pub lengths: LengthScore,
     /// Every observed entry against the truth's projection, in the chosen labelling.
     pub attribution: Attribution,
+    /// How soon every projected joint is near the truth's.
+    pub early: EarlyAccuracy,
 }
 
 impl SequenceRun {
@@ -63,18 +65,20 @@ fn sequence_model(spec: &str, truth: &TruthRecord, truth_path: &Path) -> Result<
     }
 }
 
-/// Tracks one sequence (at most `max_frames` frames), chooses its labelling by `rule` and
-/// scores it.
+/// Tracks one sequence (at most `max_frames` frames; from the `--init` file `init` if
+/// given, else from the pipeline's first-frame search), chooses its labelling by `rule`
+/// and scores it.
 ///
 /// # Errors
-/// Unreadable frames or truth, a frame without a truth record, a model that does not fit
-/// the truth, a pipeline failure.
+/// Unreadable frames, truth or `init`, a frame without a truth record, a model that does
+/// not fit the truth, a pipeline failure.
 pub fn run_sequence(
     seq: &SequenceDir,
     model_spec: &str,
     config: &PipelineConfig,
     max_frames: Option<usize>,
     rule: LabellingRule,
+    init: Option<&Path>,
 ) -> Result<SequenceRun> {
     let name = &seq.name;
     let mut frames = collect_frames(std::slice::from_ref(&seq.dir))?;
@@ -104,12 +108,18 @@ pub fn run_sequence(
         truth.push((*t).clone());
     }
     let cons = load_constraints(&model, None)?;
-    let mut stage = FrameStage::new(&model, &cons, config.clone(), size, None).map_err(|e| anyhow!("{name}: {e}"))?;
+    let prior = init_prior(init, &model, &cons, size)?;
+    let mut stage = FrameStage::new(&model, &cons, config.clone(), size, prior).map_err(|e| anyhow!("{name}: {e}"))?;
+    let mut early = EarlyJoints::default();
     let mut records = Vec::with_capacity(frames.len());
     let mut observations = Vec::with_capacity(frames.len());
     let started = Instant::now();
     for (i, path) in frames.iter().enumerate() {
         let out = stage.process(path)?;
+        let t = &truth[i];
+        early
+            .push(&model, out.estimate.mean.as_slice(), &truth_state(&model, t)?)
+            .map_err(|e| anyhow!("{}: frame {}: {e}", truth_path.display(), t.frame))?;
         records.push(TrackRecord::new(
             i,
             path.display().to_string(),
@@ -147,15 +157,22 @@ pub fn run_sequence(
         (Labelling::Mirrored, Some(m)) => m,
         _ => identity,
     };
-    Ok(SequenceRun { model, records, seconds, lengths, attribution })
+    let early = early.accuracy(lengths.labelling);
+    Ok(SequenceRun { model, records, seconds, lengths, attribution, early })
+}
+
+/// A truth record's state in the layout of `model`.
+fn truth_state(model: &HandModel, t: &TruthRecord) -> Result<Vec<f64>> {
+    let mut x = Vec::with_capacity(model.state_dim());
+    for name in model.state_names() {
+        x.push(*t.truth.get(&name).ok_or_else(|| anyhow!("frame {}: state {name:?} missing from the truth", t.frame))?);
+    }
+    Ok(x)
 }
 
 /// The projection (DESIGN.md §4) of a truth record's state in the track's labelling.
 fn truth_projection(model: &HandModel, t: &TruthRecord, labelling: Labelling) -> Result<Observation> {
-    let mut x = Vec::with_capacity(model.state_dim());
-    for name in model.state_names() {
-        x.push(*t.truth.get(&name).ok_or_else(|| anyhow!("state {name:?} missing from the truth"))?);
-    }
+    let mut x = truth_state(model, t)?;
     if labelling == Labelling::Mirrored {
         x = mirror_state(model, &x)?;
     }

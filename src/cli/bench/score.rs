@@ -2,8 +2,10 @@
 //! labelling (identity or mirrored truth, DESIGN.md §7), and the summary over a model's
 //! sequences.
 
-use handfit::core::mirror::mirror_pairing;
+use handfit::core::measurement::project;
+use handfit::core::mirror::{mirror_pairing, mirror_state};
 use handfit::core::model::HandModel;
+use handfit::core::observation::{Observation, PointObs};
 use serde::Serialize;
 
 use crate::cli::record::{TrackRecord, TruthRecord};
@@ -17,6 +19,18 @@ pub const GOOD_WORST_PX: f64 = 3.0;
 
 /// A final worst error beyond this (px) counts as "beyond" in the summary.
 pub const BAD_WORST_PX: f64 = 10.0;
+
+/// Every projected joint of the estimate (wrist, knuckles, finger joints, tips) within this
+/// distance (px) of the truth's projection counts as an accurate frame. The target it
+/// measures: the first-frame search puts every projected joint within 10 px of the truth
+/// (about a finger's width at the scales of the fixtures, so no joint is on a neighbouring
+/// finger or off the hand), or the track gets there within [`ACCURATE_BY_FRAME`] frames.
+pub const ACCURATE_JOINT_PX: f64 = 10.0;
+
+/// The last frame (0-based) at which an accurate frame still counts: the target allows the
+/// track five frames after the first-frame search to settle, fewer than the
+/// [`COVERAGE_FROM_FRAME`] of start-up transient the coverage leaves out.
+pub const ACCURATE_BY_FRAME: usize = 5;
 
 /// How the truth's fingers are matched with the track's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -207,6 +221,102 @@ pub fn quantile(v: &[f64], p: f64) -> f64 {
     s[lo] + (s[hi] - s[lo]) * (pos - lo as f64)
 }
 
+/// How soon a track is accurate: frames 0 to [`ACCURATE_BY_FRAME`] (as far as tracked)
+/// scored by the largest distance between a projected joint of the estimate and of the
+/// truth.
+#[derive(Debug, Clone, Serialize)]
+pub struct EarlyAccuracy {
+    /// The first of those frames at which every projected joint lies within
+    /// [`ACCURATE_JOINT_PX`] of the truth's projection; `None` if none does.
+    pub accurate_frame: Option<usize>,
+    /// Per frame from 0: the largest joint distance (px), in the sequence's labelling (the
+    /// one every other figure of the sequence uses, DESIGN.md §7).
+    pub early_joint_px: Vec<f64>,
+}
+
+impl EarlyAccuracy {
+    /// The figures of the per-frame largest joint distances `worst` (frame 0 first; only
+    /// frames up to [`ACCURATE_BY_FRAME`] are kept).
+    pub fn from_worst(worst: &[f64]) -> Self {
+        let early_joint_px: Vec<f64> = worst.iter().copied().take(ACCURATE_BY_FRAME + 1).collect();
+        let accurate_frame = early_joint_px.iter().position(|w| *w <= ACCURATE_JOINT_PX);
+        EarlyAccuracy { accurate_frame, early_joint_px }
+    }
+}
+
+/// The per-frame largest joint distances of the first frames of a track, in both
+/// labellings, before the sequence's labelling is chosen.
+#[derive(Debug, Clone, Default)]
+pub struct EarlyJoints {
+    /// Per frame: the largest joint distance against the truth as it is.
+    pub identity: Vec<f64>,
+    /// Per frame: the same against the mirrored truth (empty for a model without mirror).
+    pub mirrored: Vec<f64>,
+}
+
+impl EarlyJoints {
+    /// Adds one frame (only frames up to [`ACCURATE_BY_FRAME`] are kept): the estimate's
+    /// state `estimate` against the truth's state `truth`, both in the layout of `model`.
+    ///
+    /// # Errors
+    /// A state of the wrong size or one that cannot be projected.
+    pub fn push(&mut self, model: &HandModel, estimate: &[f64], truth: &[f64]) -> anyhow::Result<()> {
+        if self.identity.len() > ACCURATE_BY_FRAME {
+            return Ok(());
+        }
+        self.identity.push(joint_distance(model, estimate, truth, Labelling::Identity)?);
+        if mirror_pairing(model).is_some() {
+            self.mirrored.push(joint_distance(model, estimate, truth, Labelling::Mirrored)?);
+        }
+        Ok(())
+    }
+
+    /// The early accuracy in `labelling` (identity for a model without mirror).
+    pub fn accuracy(&self, labelling: Labelling) -> EarlyAccuracy {
+        match labelling {
+            Labelling::Mirrored if !self.mirrored.is_empty() => EarlyAccuracy::from_worst(&self.mirrored),
+            _ => EarlyAccuracy::from_worst(&self.identity),
+        }
+    }
+}
+
+/// The largest distance (px) between a projected joint (wrist, knuckles, finger joints,
+/// tips; DESIGN.md §4) of the state `estimate` and of the state `truth` in `labelling`
+/// (the truth mirrored with `handfit_core::mirror::mirror_state` for
+/// [`Labelling::Mirrored`]).
+///
+/// # Errors
+/// A state of the wrong size, a mirrored labelling for a model without mirror, a state
+/// that cannot be projected.
+pub fn joint_distance(model: &HandModel, estimate: &[f64], truth: &[f64], labelling: Labelling) -> anyhow::Result<f64> {
+    let truth = match labelling {
+        Labelling::Identity => truth.to_vec(),
+        Labelling::Mirrored => mirror_state(model, truth)?,
+    };
+    Ok(worst_joint_distance(&project(model, estimate)?, &project(model, &truth)?))
+}
+
+/// The largest distance (px) between corresponding projected points (wrist, every joint of
+/// every finger) of two projections of the same model; infinite if one lacks a point the
+/// other has.
+pub fn worst_joint_distance(a: &Observation, b: &Observation) -> f64 {
+    let dist = |p: Option<PointObs>, q: Option<PointObs>| match (p, q) {
+        (Some(p), Some(q)) => (p.u - q.u).hypot(p.v - q.v),
+        (None, None) => 0.0,
+        _ => f64::INFINITY,
+    };
+    let mut worst = dist(a.wrist, b.wrist);
+    for (ja, jb) in a.joints.iter().zip(&b.joints) {
+        for (p, q) in ja.iter().zip(jb) {
+            worst = worst.max(dist(*p, *q));
+        }
+    }
+    if a.joints.len() != b.joints.len() {
+        worst = f64::INFINITY;
+    }
+    worst
+}
+
 /// What the summary needs of one sequence.
 #[derive(Debug, Clone, Copy)]
 pub struct SummaryInput<'a> {
@@ -214,6 +324,8 @@ pub struct SummaryInput<'a> {
     pub lengths: &'a LengthScore,
     /// Frames with a restart.
     pub restarts: usize,
+    /// Its first accurate frame ([`EarlyAccuracy::accurate_frame`]).
+    pub accurate_frame: Option<usize>,
 }
 
 /// The figures of one model over its sequences.
@@ -237,6 +349,11 @@ pub struct ModelSummary {
     pub mean_restarts: f64,
     /// Mean over the sequences of the final/first std ratio.
     pub mean_std_ratio: f64,
+    /// Sequences whose frame 0 is accurate (every projected joint within
+    /// [`ACCURATE_JOINT_PX`] of the truth's).
+    pub accurate_at_frame_0: usize,
+    /// Sequences accurate at some frame up to [`ACCURATE_BY_FRAME`].
+    pub accurate_by_frame_5: usize,
 }
 
 /// Summarises the sequences of one model.
@@ -255,6 +372,8 @@ pub fn summarise(model: &str, seqs: &[SummaryInput<'_>]) -> ModelSummary {
         coverage_2sigma: covered as f64 / entries as f64,
         mean_restarts: seqs.iter().map(|s| s.restarts as f64).sum::<f64>() / n,
         mean_std_ratio: seqs.iter().map(|s| s.lengths.std_ratio).sum::<f64>() / n,
+        accurate_at_frame_0: seqs.iter().filter(|s| s.accurate_frame == Some(0)).count(),
+        accurate_by_frame_5: seqs.iter().filter(|s| s.accurate_frame.is_some()).count(),
     }
 }
 
@@ -268,5 +387,125 @@ mod tests {
         assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
         assert_eq!(quantile(&[0.0, 10.0], 0.95), 9.5);
         assert!(median(&[]).is_nan());
+    }
+
+    /// A two-finger state at the image centre, fingers bent differently so that the
+    /// mirrored labelling differs from the identity.
+    fn two_finger_state() -> (HandModel, Vec<f64>) {
+        let model = HandModel::two_finger();
+        let l = model.layout();
+        let mut x = vec![0.0; l.dim()];
+        x[l.tx()] = 160.0;
+        x[l.ty()] = 150.0;
+        x[l.q(0)] = 0.8f64.sqrt();
+        for (f, angles) in [(0, [0.2, 0.3, 0.5, 0.2]), (1, [-0.05, 0.9, 0.2, 0.6])] {
+            for (j, a) in angles.into_iter().enumerate() {
+                x[l.theta(f, j)] = a;
+            }
+        }
+        let shape = handfit::core::sim::paper_hand_shape(35.0).expect("shape");
+        for (i, v) in l.shape().zip(shape) {
+            x[i] = v;
+        }
+        (model, x)
+    }
+
+    #[test]
+    fn a_track_on_the_truth_is_accurate_at_frame_0_and_one_shifted_past_the_bound_never() {
+        let (model, truth) = two_finger_state();
+        let l = model.layout();
+        let shifted = |dx: f64, dy: f64| {
+            let mut x = truth.clone();
+            x[l.tx()] += dx;
+            x[l.ty()] += dy;
+            x
+        };
+        let mut on = EarlyJoints::default();
+        let mut off = EarlyJoints::default();
+        let mut near = EarlyJoints::default();
+        for _ in 0..=ACCURATE_BY_FRAME + 2 {
+            on.push(&model, &truth, &truth).expect("frame");
+            off.push(&model, &shifted(0.0, ACCURATE_JOINT_PX + 1.0), &truth).expect("frame");
+            near.push(&model, &shifted(0.6 * ACCURATE_JOINT_PX, 0.6 * ACCURATE_JOINT_PX), &truth).expect("frame");
+        }
+        let a = on.accuracy(Labelling::Identity);
+        assert_eq!(a.accurate_frame, Some(0));
+        assert_eq!(a.early_joint_px.len(), ACCURATE_BY_FRAME + 1, "frames beyond the last allowed are not kept");
+        assert!(a.early_joint_px.iter().all(|&w| w < 1e-9), "{:?}", a.early_joint_px);
+        // A shift moves every projected point by it: 11 px is out, 0.6·√2 of the bound in.
+        let a = off.accuracy(Labelling::Identity);
+        assert_eq!(a.accurate_frame, None);
+        assert!(a.early_joint_px.iter().all(|&w| (w - ACCURATE_JOINT_PX - 1.0).abs() < 1e-9));
+        assert_eq!(near.accuracy(Labelling::Identity).accurate_frame, Some(0));
+        // A track that gets there at frame 3 counts at frame 3; one that gets there after
+        // the last allowed frame does not count.
+        let mut late = EarlyJoints::default();
+        for k in 0..=ACCURATE_BY_FRAME + 1 {
+            let x = if k >= 3 { truth.clone() } else { shifted(3.0 * ACCURATE_JOINT_PX, 0.0) };
+            late.push(&model, &x, &truth).expect("frame");
+        }
+        assert_eq!(late.accuracy(Labelling::Identity).accurate_frame, Some(3));
+        let mut too_late = EarlyJoints::default();
+        for k in 0..=ACCURATE_BY_FRAME + 1 {
+            let x = if k > ACCURATE_BY_FRAME { truth.clone() } else { shifted(3.0 * ACCURATE_JOINT_PX, 0.0) };
+            too_late.push(&model, &x, &truth).expect("frame");
+        }
+        assert_eq!(too_late.accuracy(Labelling::Identity).accurate_frame, None);
+    }
+
+    #[test]
+    fn the_mirrored_truth_is_accurate_in_the_mirrored_labelling_only() {
+        let (model, truth) = two_finger_state();
+        let mirrored = mirror_state(&model, &truth).expect("mirror");
+        let mut early = EarlyJoints::default();
+        early.push(&model, &mirrored, &truth).expect("frame");
+        let same = early.accuracy(Labelling::Mirrored);
+        assert_eq!(same.accurate_frame, Some(0));
+        assert!(same.early_joint_px[0] < 1e-6, "{:?}", same.early_joint_px);
+        let other = early.accuracy(Labelling::Identity);
+        assert!(other.early_joint_px[0] > ACCURATE_JOINT_PX, "the fingers differ: {:?}", other.early_joint_px);
+        assert_eq!(other.accurate_frame, None);
+        // A model without mirror has one labelling; the mirrored one is refused.
+        let five = HandModel::five_finger();
+        let x = vec![0.0; five.layout().dim()];
+        assert!(joint_distance(&five, &x, &x, Labelling::Mirrored).is_err());
+    }
+
+    #[test]
+    fn the_summary_counts_sequences_accurate_at_frame_0_and_by_the_last_allowed_frame() {
+        let lengths = LengthScore {
+            labelling: Labelling::Identity,
+            final_worst_px: 1.0,
+            final_mean_px: 1.0,
+            other_labelling_worst_px: f64::NAN,
+            coverage_from_frame: COVERAGE_FROM_FRAME,
+            covered: 1,
+            coverage_entries: 1,
+            coverage_2sigma: 1.0,
+            std_first_px: 1.0,
+            std_last_px: 1.0,
+            std_ratio: 1.0,
+        };
+        let frames = [Some(0), Some(2), None, Some(0), Some(ACCURATE_BY_FRAME)];
+        let seqs: Vec<SummaryInput<'_>> = frames
+            .iter()
+            .map(|&accurate_frame| SummaryInput { lengths: &lengths, restarts: 0, accurate_frame })
+            .collect();
+        let m = summarise("two_finger", &seqs);
+        assert_eq!((m.accurate_at_frame_0, m.accurate_by_frame_5), (2, 4));
+    }
+
+    #[test]
+    fn the_first_frame_within_the_bound_counts_and_only_up_to_the_last_allowed() {
+        let bound = ACCURATE_JOINT_PX;
+        let a = EarlyAccuracy::from_worst(&[bound + 5.0, bound + 0.1, bound, 1.0]);
+        assert_eq!(a.accurate_frame, Some(2), "the bound itself is within");
+        assert_eq!(EarlyAccuracy::from_worst(&[1.0, 50.0]).accurate_frame, Some(0));
+        let mut late = vec![bound * 2.0; ACCURATE_BY_FRAME + 1];
+        late.push(0.0);
+        let a = EarlyAccuracy::from_worst(&late);
+        assert_eq!(a.accurate_frame, None, "a frame after the last allowed does not count");
+        assert_eq!(a.early_joint_px.len(), ACCURATE_BY_FRAME + 1);
+        assert_eq!(EarlyAccuracy::from_worst(&[f64::NAN]).accurate_frame, None);
     }
 }
