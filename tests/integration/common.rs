@@ -20,8 +20,12 @@ pub const TRUE_NOISE: ObsNoise = ObsNoise { position: 1.0, angle: 0.01, offset: 
 /// white-acceleration model with the same rms under-predicts the constant-velocity model's
 /// error; with 1× the pose, and through it the shape, become over-confident (measured: shape
 /// ±2σ coverage over frames 40–80 is 0.83 at 2× and 3×, 0.77 at 1× and 0.51 at 0.5×).
+///
+/// `PERTURB_NOISE=e` scales the angle noise by 1 + e: with e about 1e-13 a rounding-level
+/// change of the update, to measure how far a test's figures move with one.
 pub fn process_noise() -> ProcessNoise {
-    ProcessNoise { translation: 0.2, quaternion: 0.002, angle: 0.06, ..ProcessNoise::default() }
+    let perturb = std::env::var("PERTURB_NOISE").ok().and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
+    ProcessNoise { translation: 0.2, quaternion: 0.002, angle: 0.06 * (1.0 + perturb), ..ProcessNoise::default() }
 }
 
 /// One run of the experiment: estimates per frame and the truth per frame.

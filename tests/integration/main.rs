@@ -6,6 +6,7 @@ mod bench;
 mod cli;
 mod common;
 mod consistency;
+mod foreign;
 mod paper;
 mod soak;
 mod vision_e2e;

@@ -1,0 +1,191 @@
+//! The foreign silhouettes (`fixtures/foreign`: 10 two-finger and 4 five-finger sequences
+//! of 60 frames drawn by a renderer that is not the project's), scored by `handfit bench`
+//! once (`--jobs 2 --json`) and shared by every test here.
+//!
+//! Two kinds of test, per model:
+//! - regression guards (run in CI): the figures of the bench summary at today's level with
+//!   a margin wider than what a rounding-level change of the update moves them by, so an
+//!   improvement passes and a regression fails;
+//! - the image path's targets (ignored until met), each with the figure measured today.
+//!
+//! How far the figures move with a rounding-level change: `handfit bench fixtures/foreign
+//! --jobs 2 --json --config C.toml` with C one process-noise value changed by a relative
+//! 1e-13 (docs/findings/image-path.md, "Tests over many sequences").
+
+use std::sync::OnceLock;
+
+use serde_json::Value;
+
+use super::cli::{fixture, run, stderr};
+
+/// The bench report of the whole set.
+fn report() -> &'static Value {
+    static REPORT: OnceLock<Value> = OnceLock::new();
+    REPORT.get_or_init(|| {
+        let o = run(&["bench", &fixture("foreign"), "--jobs", "2", "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document")
+    })
+}
+
+/// The summary figures of `model` (`two_finger` or `five_finger`).
+fn summary(model: &str) -> &'static Value {
+    let m = report()["summary"].as_array().expect("summary").iter().find(|m| m["model"] == model);
+    m.unwrap_or_else(|| panic!("no summary of {model}: {}", report()["summary"]))
+}
+
+fn figure(model: &str, key: &str) -> f64 {
+    summary(model)[key].as_f64().unwrap_or_else(|| panic!("{model}: {key} missing: {}", summary(model)))
+}
+
+fn count(model: &str, key: &str) -> u64 {
+    summary(model)[key].as_u64().unwrap_or_else(|| panic!("{model}: {key} missing: {}", summary(model)))
+}
+
+/// Median over the sequences of `model` of frame 0's largest distance between a projected
+/// joint of the estimate and of the truth (px): how well the first-frame search places
+/// the hand.
+fn frame0_joint_median(model: &str) -> f64 {
+    let mut v: Vec<f64> = report()["sequences"]
+        .as_array()
+        .expect("sequences")
+        .iter()
+        .filter(|s| s["model"] == model)
+        .map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY))
+        .collect();
+    assert!(!v.is_empty(), "no {model} sequence");
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Today's level with margin, per model: what a regression must not cross.
+struct Guard {
+    model: &'static str,
+    /// Bound on the median final worst |s·r − truth| over the link lengths (px).
+    median_worst_px: f64,
+    /// Bound on the sequences beyond 10 px (`None`: no bound that rounding-level changes
+    /// leave short of the sequence count).
+    beyond_10px: Option<u64>,
+    /// Floor of the pooled ±2σ coverage of s·r over frames 10+.
+    coverage: f64,
+    /// Bound on the mean restarts per sequence.
+    restarts: f64,
+    /// Bound on the mean final/first s·r std ratio.
+    std_ratio: f64,
+    /// Bound on the median frame-0 largest joint distance (px).
+    frame0_joint_px: f64,
+}
+
+fn check(g: &Guard) {
+    let m = g.model;
+    println!("{m}: {}", summary(m));
+    let mut failures = Vec::new();
+    let (median, beyond) = (figure(m, "median_worst_px"), count(m, "beyond_10px"));
+    let (coverage, restarts, ratio) =
+        (figure(m, "coverage_2sigma"), figure(m, "mean_restarts"), figure(m, "mean_std_ratio"));
+    let frame0 = frame0_joint_median(m);
+    if !(median <= g.median_worst_px) {
+        failures.push(format!("median worst {median:.2} px > {}", g.median_worst_px));
+    }
+    if let Some(b) = g.beyond_10px.filter(|&b| beyond > b) {
+        failures.push(format!("{beyond} sequences beyond 10 px > {b}"));
+    }
+    if !(coverage >= g.coverage) {
+        failures.push(format!("coverage {coverage:.3} < {}", g.coverage));
+    }
+    if !(restarts <= g.restarts) {
+        failures.push(format!("{restarts:.2} restarts per sequence > {}", g.restarts));
+    }
+    if !(ratio <= g.std_ratio) {
+        failures.push(format!("std ratio {ratio:.2} > {}", g.std_ratio));
+    }
+    if !(frame0 <= g.frame0_joint_px) {
+        failures.push(format!("median frame-0 joint distance {frame0:.1} px > {}", g.frame0_joint_px));
+    }
+    assert!(failures.is_empty(), "{m} regressed on the foreign set: {failures:?}");
+}
+
+/// Guards of the two-finger sequences. Measured on 2026-12-24 (`handfit bench
+/// fixtures/foreign --jobs 2 --json`): median worst 6.77 px, 4 of 10 beyond 10 px,
+/// coverage 0.515, 3.80 restarts per sequence, std ratio 1.04, median frame-0 joint
+/// distance 43.9 px; over nine rounding-level changes of the process noise the figures
+/// ranged 6.8–13.0 px, 3–7, 0.44–0.60, 3.0–5.1, 0.99–1.61 and 42–49 px. Each bound lies
+/// beyond that range by about half of it or more.
+#[test]
+fn foreign_two_finger_does_not_regress() {
+    check(&Guard {
+        model: "two_finger",
+        median_worst_px: 20.0,
+        beyond_10px: Some(9),
+        coverage: 0.35,
+        restarts: 7.0,
+        std_ratio: 2.2,
+        frame0_joint_px: 65.0,
+    });
+}
+
+/// Guards of the five-finger sequences, as [`foreign_two_finger_does_not_regress`].
+/// Measured: median worst 7.17 px, 1 of 4 beyond 10 px, coverage 0.762, 3.25 restarts per
+/// sequence, std ratio 1.40, median frame-0 joint distance 44.0 px; under the same
+/// rounding-level changes 6.0–19.3 px, 0–3 of 4 (so no bound on it), 0.47–0.76, 3.25–5.25,
+/// 0.88–1.95 and 44.0 px.
+#[test]
+fn foreign_five_finger_does_not_regress() {
+    check(&Guard {
+        model: "five_finger",
+        median_worst_px: 30.0,
+        beyond_10px: None,
+        coverage: 0.3,
+        restarts: 7.5,
+        std_ratio: 2.8,
+        frame0_joint_px: 65.0,
+    });
+}
+
+/// Sequences of `model` accurate by frame 5 (every projected joint within 10 px of the
+/// truth at some frame 0–5) as a share at least the target's 12 of 14.
+fn early_target_met(model: &str) -> bool {
+    let (k, n) = (count(model, "accurate_by_frame_5"), count(model, "sequences"));
+    14 * k >= 12 * n
+}
+
+/// One ignored test per target and model.
+macro_rules! target {
+    ($name:ident, $model:literal, $reason:literal, $met:expr) => {
+        #[test]
+        #[ignore = $reason]
+        fn $name() {
+            let met: fn(&str) -> bool = $met;
+            assert!(met($model), "{}: target not met: {}", $model, summary($model));
+        }
+    };
+}
+
+target!(foreign_two_finger_median_worst_within_3px, "two_finger", "target not met: measured median worst 6.77 px on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "median_worst_px") <= 3.0);
+
+target!(foreign_two_finger_no_sequence_beyond_10px, "two_finger", "target not met: measured 4 of 10 sequences beyond 10 px on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| count(m, "beyond_10px") == 0);
+
+target!(foreign_two_finger_coverage_at_least_0_85, "two_finger", "target not met: measured coverage 0.515 on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "coverage_2sigma") >= 0.85);
+
+target!(foreign_two_finger_at_most_one_restart_per_sequence, "two_finger", "target not met: measured 3.80 restarts per sequence on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "mean_restarts") <= 1.0);
+
+target!(foreign_two_finger_bands_narrow_to_half, "two_finger", "target not met: measured std ratio 1.04 on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "mean_std_ratio") <= 0.5);
+
+target!(foreign_two_finger_accurate_by_frame_5_on_12_of_14, "two_finger", "target not met: measured accurate by frame 5 on 1 of 10 sequences on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| early_target_met(m));
+
+target!(foreign_five_finger_median_worst_within_3px, "five_finger", "target not met: measured median worst 7.17 px on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "median_worst_px") <= 3.0);
+
+target!(foreign_five_finger_no_sequence_beyond_10px, "five_finger", "target not met: measured 1 of 4 sequences beyond 10 px on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| count(m, "beyond_10px") == 0);
+
+target!(foreign_five_finger_coverage_at_least_0_85, "five_finger", "target not met: measured coverage 0.762 on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "coverage_2sigma") >= 0.85);
+
+target!(foreign_five_finger_at_most_one_restart_per_sequence, "five_finger", "target not met: measured 3.25 restarts per sequence on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "mean_restarts") <= 1.0);
+
+target!(foreign_five_finger_bands_narrow_to_half, "five_finger", "target not met: measured std ratio 1.40 on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "mean_std_ratio") <= 0.5);
+
+target!(foreign_five_finger_accurate_by_frame_5_on_12_of_14, "five_finger", "target not met: measured accurate by frame 5 on 0 of 4 sequences on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| early_target_met(m));
