@@ -215,3 +215,38 @@ fn bench_attribution_finds_the_project_renderer_tips_where_the_truth_projects_th
     let per_seq = &rep["sequences"][0]["attribution"];
     assert_eq!(per_seq.as_array().unwrap().len(), 7);
 }
+
+#[test]
+fn bench_reports_early_accuracy_and_uses_an_init_prior() {
+    let seqs = [fixture("foreign/two_00"), fixture("foreign/two_01")];
+    let rep = bench_json(&[&seqs[0], &seqs[1], "--frames", "3"]);
+    let sequences = rep["sequences"].as_array().unwrap();
+    let mut accurate = (0, 0);
+    for s in sequences {
+        let early: Vec<f64> = s["early_joint_px"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert_eq!(early.len(), 3, "one distance per tracked frame: {s}");
+        // The first frame whose every joint is within 10 px, if any.
+        let first = early.iter().position(|&w| w <= 10.0);
+        assert_eq!(s["accurate_frame"].as_u64().map(|k| k as usize), first, "{s}");
+        accurate.0 += usize::from(first == Some(0));
+        accurate.1 += usize::from(first.is_some());
+    }
+    let m = &rep["summary"][0];
+    assert_eq!(
+        (m["accurate_at_frame_0"].as_u64(), m["accurate_by_frame_5"].as_u64()),
+        (Some(accurate.0 as u64), Some(accurate.1 as u64))
+    );
+
+    // A prior in the image's corner is frame 0's belief: frame 0's joints are far off.
+    let dir = tempfile::tempdir().unwrap();
+    let init = dir.path().join("init.json");
+    std::fs::write(&init, r#"{"mean": {"tx": 20.0, "ty": 20.0}}"#).unwrap();
+    let with = bench_json(&[&seqs[0], "--frames", "1", "--init", init.to_str().unwrap()]);
+    let far = with["sequences"][0]["early_joint_px"][0].as_f64().unwrap();
+    let searched = sequences[0]["early_joint_px"][0].as_f64().unwrap();
+    assert!(far > searched + 50.0, "frame 0 from the --init prior {far:.1} px, from the search {searched:.1} px");
+    assert_failure(
+        &run(&["bench", &seqs[0], "--init", dir.path().join("missing.json").to_str().unwrap()]),
+        &["missing.json"],
+    );
+}

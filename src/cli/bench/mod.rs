@@ -343,6 +343,10 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
         return Err(anyhow!("{}: no sequence found (a folder with truth.jsonl and PNG frames)", roots.join(", ")));
     }
     let config = args.tracking.pipeline_config()?;
+    if let Some(p) = &args.init {
+        // Refused once here rather than once per sequence.
+        std::fs::metadata(p).map_err(|e| anyhow!("{}: cannot read: {e}", p.display()))?;
+    }
     let jobs = usize::try_from(args.jobs).unwrap_or(1);
     let runs = run_all(&seqs, args, &config, jobs);
     let mut sequences = Vec::new();
