@@ -4,27 +4,27 @@
 //! Table 1, the rough prior, process noise 0.2 / 0.002 / 0.06, observation noise twice the
 //! paper's variance for entries without their own std (the vision gives every entry one).
 //!
-//! After 60 frames every scale-free length `s·r_f_k` must be within 3 px of the truth with
-//! the scale free, and every `r_f_k` within 3 px with the scale fixed at its true value.
+//! The acceptance is a statistic over many sequences, not a single seed: the per-seed
+//! figures are chaotic (the rough stage's discrete choices feed on the tracker's
+//! prediction), so a rounding-level change of the update moves single seeds by tens of px
+//! (`PERTURB_NOISE=2e-13`: seed 9 scale free from 2.4 to 59.2 px, seed 14 from 41.4 to 3.0 px). Over seeds 1–20
+//! ([`SWEEP`]) the tests bound the median of the worst final link-length error and the
+//! seeds beyond 15 px, with the scale free, fixed, and fixed on degraded silhouettes; no
+//! seed loses the hand; drift recovery restarts. The bounds are today's level with margin
+//! (see the constants); the target, a median within 3 px over seeds 1–60, is an ignored
+//! test.
 //!
-//! `cargo test --test integration vision_e2e -- --nocapture` prints the final errors;
-//! `E2E_TRACE=1` adds one line per frame (estimate errors, observation errors);
-//! `E2E_SMOOTH=lag` runs the scale-free diagnostics with the fixed-lag smoother;
-//! `PERTURB_NOISE=1e-13` makes a rounding-level change of the update (`common::process_noise`).
+//! `cargo test --test integration vision_e2e -- --nocapture` prints every seed's worst
+//! error and restarts; `E2E_TRACE=1` adds one line per frame (estimate errors,
+//! observation errors); `E2E_SMOOTH=lag` runs the scale-free diagnostics with the
+//! fixed-lag smoother; `PERTURB_NOISE=1e-13` makes a rounding-level change of the update
+//! (`common::process_noise`).
 //!
-//! Measured (seed 7, default `pose_limits = WhenViolated`): scale free, every `s·r` within
-//! 2.30 px; scale fixed, every `r` within 1.12 px; degraded and fixed, within 0.90 px. Other
-//! seeds are not all there (`other_seeds`; `SWEEP_SEEDS=60` for seeds 1–60; largest |error|
-//! of the six lengths): scale free median 6.8 px, 9 of 60 within 3 px; scale fixed median
-//! 3.6 px, 24 of 60 within 3 px (with `EveryFrame`: 5.3 px, 11/60 and 3.7 px, 23/60 — not
-//! resolved). The middle segments end short (scale fixed, 20 seeds: median signed error of
-//! r_0_2 −1.6 px, of r_1_2 −1.4 px). These per-seed figures are
-//! chaotic: a change at rounding level (the truncation's order of floating-point
-//! operations) moved the medians by 1–1.5 px and single seeds by tens of px, because the
-//! rough stage's discrete choices feed on the tracker's prediction. Where a finger is
-//! straight or curled out of sight the record holds no joint position along it, so
-//! `palm_h`, `r_f1..3` and the flexion in depth trade off, and the vision's record is
-//! sparser than the simulator's.
+//! Measured over seeds 1–60 (`other_seeds` with `SWEEP_SEEDS=60`, largest |error| of the
+//! six lengths, 2026-12-24): scale free median 5.13 px, 14 of 60 within 3 px; scale fixed
+//! median 3.16 px, 28 of 60 within 3 px. Where a finger is straight or curled out of sight
+//! the record holds no joint position along it, so `palm_h`, `r_f1..3` and the flexion in
+//! depth trade off, and the vision's record is sparser than the simulator's.
 
 use crate::common::{lengths, process_noise, TRUE_NOISE};
 use handfit::core::constraints::ConstraintSet;
