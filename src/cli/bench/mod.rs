@@ -288,7 +288,8 @@ fn tables(rep: &BenchReport) -> String {
     s += "\nworst, mean: final |s·r − truth| over the link lengths r_f_k (px) in the chosen labelling; \
           other: worst in the other labelling; cov2σ: frames ≥ 10 (the second half if shorter than 20); \
           std0, stdN: mean s·r std at the first and last frame (px); joint0: frame 0's largest distance of a \
-          projected joint from the truth's (px); acc@: the first frame ≤ 5 with every joint within 10 px\n\n";
+          projected joint from the truth's (px); acc@: the first frame ≤ 5 with every joint within 10 px; \
+          acc@0, acc≤5: sequences so accurate at frame 0 and by frame 5, of the model's\n\n";
     s += &format!(
         "{:<12} {:>5} {:>13} {:>11} {:>6} {:>6} {:>6} {:>13} {:>10} {:>6} {:>6}\n",
         "model",
@@ -315,8 +316,8 @@ fn tables(rep: &BenchReport) -> String {
             m.coverage_2sigma,
             m.mean_restarts,
             m.mean_std_ratio,
-            m.accurate_at_frame_0,
-            m.accurate_by_frame_5
+            format!("{}/{}", m.accurate_at_frame_0, m.sequences),
+            format!("{}/{}", m.accurate_by_frame_5, m.sequences)
         );
     }
     for a in &rep.attribution {
