@@ -1,4 +1,4 @@
-//! The `handfit` binary end to end (issue 6): help, usage errors, synth → track → eval →
+//! The `handfit` binary end to end: help, usage errors, synth → track → eval →
 //! plot on the committed fixtures, and every bad input with its exit status and message.
 
 use std::path::{Path, PathBuf};
@@ -477,14 +477,14 @@ fn track_writes_to_stdout_with_dash() {
     assert_eq!(recs.len(), 2);
 }
 
-/// The acceptance of issue 6: track the two-finger fixture, evaluate, every scale-free
+/// The command line's acceptance criterion: track the two-finger fixture, evaluate, every scale-free
 /// link length `s·r_f_k` within 3 px of truth at the last frame (the palm's `s·palm_*`
 /// are reported by `eval` too but are not part of the acceptance).
 #[test]
-#[ignore = "open (issue 6): with the default pose_limits = when-violated the last frame's s·r_1_1 is +3.05 px and \
+#[ignore = "criterion not met on this fixture: with the default pose_limits = when-violated the last frame's s·r_1_1 is +3.05 px and \
             s·r_1_3 −3.28 px (the rest within 2.15 px; with every-frame all were within 2.10 px), although over all \
             40 frames the RMSE fell (s·r_0_3 4.78 → 2.72 px, s·r_1_3 3.20 → 2.28 px) and the ±2σ coverage rose \
-            (s·r_0_3 0.42 → 0.97); the vision sweep over 60 seeds does not tell the two modes apart (issue 3 notes)"]
+            (s·r_0_3 0.42 → 0.97); the vision sweep over 60 seeds does not tell the two modes apart"]
 fn track_then_eval_two_finger_fixture_reaches_scale_free_lengths() {
     let (recs, tmp, out) = track(&fixture("two_finger"), &[]);
     let truth_path = fixture("two_finger/truth.jsonl");

@@ -5,7 +5,7 @@
 //!
 //! Each frame's prediction is the truth perturbed by N(0, P) with P a tracker-like
 //! covariance (2 px, 0.01 per quaternion component, 3° per angle, 3 px per length), P
-//! given as the prediction's covariance. Thresholds (issue 5): median fingertip error
+//! given as the prediction's covariance. Thresholds: median fingertip error
 //! ≤ 1.5 px, median segment-axis angle error ≤ 1.5°, wrist error ≤ 3 px (median; the
 //! maximum is printed), finger correspondence right on ≥ 95 % of frames.
 //!
