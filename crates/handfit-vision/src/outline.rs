@@ -153,51 +153,63 @@ impl OutlineConfig {
     }
 }
 
-/// The silhouette's signed distance to its boundary (px; negative inside) at every pixel
-/// centre, and points sampled along the boundary: what [`OutlineResiduals`] measures against.
+/// The silhouette's boundary as unit pixel edges in a spatial grid, for exact signed
+/// distances (px; negative inside), and points sampled along it: what [`OutlineResiduals`]
+/// measures against.
+///
+/// Hand-written rather than imageproc's `euclidean_squared_distance_transform`: the
+/// residuals need the distance only within [`OutlineConfig::max_distance_px`] of the
+/// boundary and only at a few hundred points. With the two whole-frame transforms (inside
+/// and outside) building the field took 4.4 ms per 320 × 240 frame, against 0.36 ms for
+/// this grid of pixel edges; linearising the residuals takes 0.35 ms with it (0.14 ms with
+/// the transforms' lookups): `cargo run --release --example outline_cost`, on the 2-vCPU
+/// AMD EPYC under a load of 4–5. The distance to the pixel edges is also exact where the
+/// transform's pixel centres are half a pixel off the boundary.
 #[derive(Debug, Clone)]
 pub struct SilhouetteField {
-    width: usize,
-    height: usize,
-    signed: Vec<f64>,
+    width: u32,
+    height: u32,
+    /// Foreground per pixel, row-major.
+    inside: Vec<bool>,
+    /// Boundary edges: midpoint and direction (unit, along u or v), with the outward normal.
+    edges: Vec<BoundaryEdge>,
+    /// The edges by grid cell ([`GRID_CELL_PX`]): cell k holds `order[start[k]..start[k + 1]]`.
+    start: Vec<u32>,
+    order: Vec<u32>,
+    cells_u: usize,
+    cells_v: usize,
+    reach: f64,
     boundary: Vec<Point2<f64>>,
 }
 
+/// One unit pixel edge between a foreground pixel and a background 4-neighbour.
+#[derive(Debug, Clone, Copy)]
+struct BoundaryEdge {
+    mid: Point2<f64>,
+    /// Outward normal (from the foreground pixel to the background one).
+    normal: Vector2<f64>,
+}
+
+/// Side of the grid cells that index the boundary edges (px): about the sample spacing's
+/// double, so a search within the 10 px default reach visits 3 × 3 to 4 × 4 cells.
+const GRID_CELL_PX: f64 = 8.0;
+
 impl SilhouetteField {
-    /// The field of `mask`, with boundary points about `spacing_px` apart.
+    /// The field of `mask`, with boundary points about `spacing_px` apart; distances are
+    /// found within `reach_px` of the boundary ([`signed_distance`](Self::signed_distance)
+    /// is `None` farther away).
     ///
-    /// The boundary lies half way between a foreground pixel's centre and its background
-    /// 4-neighbour's; where the silhouette meets the image frame there is no boundary. The
-    /// signed distance at a pixel centre is its exact Euclidean distance to the nearest
-    /// centre of the other kind, less half a pixel (so that it is 0 on the boundary).
-    pub fn from_mask(mask: &Mask, spacing_px: f64) -> Self {
+    /// The boundary is made of the unit edges between a foreground pixel and a background
+    /// 4-neighbour; where the silhouette meets the image frame there is no boundary.
+    pub fn from_mask(mask: &Mask, spacing_px: f64, reach_px: f64) -> Self {
         let (w, h) = (mask.width(), mask.height());
-        let fg =
-            image::GrayImage::from_fn(w, h, |i, j| image::Luma([if mask.get(i as i32, j as i32) { 255 } else { 0 }]));
-        let bg =
-            image::GrayImage::from_fn(w, h, |i, j| image::Luma([if mask.get(i as i32, j as i32) { 0 } else { 255 }]));
-        let to_fg = imageproc::distance_transform::euclidean_squared_distance_transform(&fg);
-        let to_bg = imageproc::distance_transform::euclidean_squared_distance_transform(&bg);
-        let (wu, hu) = (w as usize, h as usize);
-        let mut signed = vec![0.0; wu * hu];
-        let unbounded = (wu * wu + hu * hu) as f64;
-        for j in 0..h {
-            for i in 0..w {
-                let k = j as usize * wu + i as usize;
-                signed[k] = if mask.get(i as i32, j as i32) {
-                    let d2 = to_bg.get_pixel(i, j)[0];
-                    -(d2.min(unbounded).sqrt() - 0.5)
-                } else {
-                    let d2 = to_fg.get_pixel(i, j)[0];
-                    d2.min(unbounded).sqrt() - 0.5
-                };
+        let mut inside = Vec::with_capacity(w as usize * h as usize);
+        for j in 0..h as i32 {
+            for i in 0..w as i32 {
+                inside.push(mask.get(i, j));
             }
         }
-        // Boundary points on a grid of cells `spacing` wide: the first point found per cell.
-        let cell = spacing_px.max(0.5);
-        let (cw, ch) = ((f64::from(w) / cell).ceil() as usize + 1, (f64::from(h) / cell).ceil() as usize + 1);
-        let mut taken = vec![false; cw * ch];
-        let mut boundary = Vec::new();
+        let mut edges = Vec::new();
         for j in 0..h as i32 {
             for i in 0..w as i32 {
                 if !mask.get(i, j) {
@@ -209,37 +221,85 @@ impl SilhouetteField {
                     if outside || mask.get(ni, nj) {
                         continue;
                     }
-                    let p =
-                        Point2::new(f64::from(i) + 0.5 + 0.5 * f64::from(di), f64::from(j) + 0.5 + 0.5 * f64::from(dj));
-                    let c = (p.y / cell) as usize * cw + (p.x / cell) as usize;
-                    if !taken[c] {
-                        taken[c] = true;
-                        boundary.push(p);
+                    let normal = Vector2::new(f64::from(di), f64::from(dj));
+                    let mid = Point2::new(f64::from(i) + 0.5, f64::from(j) + 0.5) + 0.5 * normal;
+                    edges.push(BoundaryEdge { mid, normal });
+                }
+            }
+        }
+        // Boundary samples: the first edge midpoint found per cell `spacing` wide.
+        let cell = spacing_px.max(0.5);
+        let (sw, sh) = ((f64::from(w) / cell).ceil() as usize + 1, (f64::from(h) / cell).ceil() as usize + 1);
+        let mut taken = vec![false; sw * sh];
+        let mut boundary = Vec::new();
+        for e in &edges {
+            let c = (e.mid.y / cell) as usize * sw + (e.mid.x / cell) as usize;
+            if !taken[c] {
+                taken[c] = true;
+                boundary.push(e.mid);
+            }
+        }
+        // The edges by grid cell (counting sort).
+        let cells_u = (f64::from(w) / GRID_CELL_PX).ceil() as usize + 1;
+        let cells_v = (f64::from(h) / GRID_CELL_PX).ceil() as usize + 1;
+        let cell_of = |p: Point2<f64>| (p.y / GRID_CELL_PX) as usize * cells_u + (p.x / GRID_CELL_PX) as usize;
+        let mut start = vec![0u32; cells_u * cells_v + 1];
+        for e in &edges {
+            start[cell_of(e.mid) + 1] += 1;
+        }
+        for k in 1..start.len() {
+            start[k] += start[k - 1];
+        }
+        let mut fill = start.clone();
+        let mut order = vec![0u32; edges.len()];
+        for (n, e) in edges.iter().enumerate() {
+            let c = cell_of(e.mid);
+            order[fill[c] as usize] = n as u32;
+            fill[c] += 1;
+        }
+        let reach = if reach_px.is_finite() { reach_px.max(0.0) } else { f64::from(w.max(h)) };
+        Self { width: w, height: h, inside, edges, start, order, cells_u, cells_v, reach, boundary }
+    }
+
+    /// The signed distance from image point `p` to the nearest boundary edge (negative
+    /// inside the silhouette) and its gradient (unit: away from the nearest boundary point,
+    /// outward on the boundary itself); `None` outside the image or beyond the reach.
+    pub fn signed_distance(&self, p: Point2<f64>) -> Option<(f64, Vector2<f64>)> {
+        if !(p.x >= 0.0 && p.y >= 0.0 && p.x < f64::from(self.width) && p.y < f64::from(self.height)) {
+            return None;
+        }
+        let r = self.reach + 0.5;
+        let lo_u = ((p.x - r) / GRID_CELL_PX).floor().max(0.0) as usize;
+        let lo_v = ((p.y - r) / GRID_CELL_PX).floor().max(0.0) as usize;
+        let hi_u = (((p.x + r) / GRID_CELL_PX).floor() as usize).min(self.cells_u - 1);
+        let hi_v = (((p.y + r) / GRID_CELL_PX).floor() as usize).min(self.cells_v - 1);
+        let mut best: Option<(f64, Vector2<f64>, Vector2<f64>)> = None;
+        for cv in lo_v..=hi_v {
+            for cu in lo_u..=hi_u {
+                let k = cv * self.cells_u + cu;
+                for &n in &self.order[self.start[k] as usize..self.start[k + 1] as usize] {
+                    let e = &self.edges[n as usize];
+                    // The edge runs ±0.5 px along the tangent from its midpoint.
+                    let t = Vector2::new(-e.normal.y, e.normal.x);
+                    let d = p - e.mid;
+                    let along = d.dot(&t).clamp(-0.5, 0.5);
+                    let offset = d - t * along;
+                    let dist2 = offset.norm_squared();
+                    if best.as_ref().is_none_or(|b| dist2 < b.0) {
+                        best = Some((dist2, offset, e.normal));
                     }
                 }
             }
         }
-        Self { width: wu, height: hu, signed, boundary }
-    }
-
-    /// The signed distance at image point `p` (bilinear between pixel centres) and its
-    /// gradient; `None` outside the image's centres.
-    pub fn signed_distance(&self, p: Point2<f64>) -> Option<(f64, Vector2<f64>)> {
-        let (u, v) = (p.x - 0.5, p.y - 0.5);
-        if !(u >= 0.0 && v >= 0.0) {
+        let (dist2, offset, normal) = best?;
+        let dist = dist2.sqrt();
+        if dist > self.reach {
             return None;
         }
-        let (i0, j0) = (u.floor() as usize, v.floor() as usize);
-        if i0 + 1 >= self.width || j0 + 1 >= self.height {
-            return None;
-        }
-        let (fx, fy) = (u - i0 as f64, v - j0 as f64);
-        let at = |i: usize, j: usize| self.signed[j * self.width + i];
-        let (d00, d10, d01, d11) = (at(i0, j0), at(i0 + 1, j0), at(i0, j0 + 1), at(i0 + 1, j0 + 1));
-        let value = d00 * (1.0 - fx) * (1.0 - fy) + d10 * fx * (1.0 - fy) + d01 * (1.0 - fx) * fy + d11 * fx * fy;
-        let gx = (d10 - d00) * (1.0 - fy) + (d11 - d01) * fy;
-        let gy = (d01 - d00) * (1.0 - fx) + (d11 - d10) * fx;
-        Some((value, Vector2::new(gx, gy)))
+        let inside = self.inside[p.y as usize * self.width as usize + p.x as usize];
+        let sign = if inside { -1.0 } else { 1.0 };
+        let grad = if dist > 1e-9 { offset * (sign / dist) } else { normal };
+        Some((sign * dist, grad))
     }
 
     /// The boundary points.
@@ -249,7 +309,7 @@ impl SilhouetteField {
 
     /// Whether `p` lies within `margin` px of the image frame (or beyond it).
     fn near_frame(&self, p: Point2<f64>, margin: f64) -> bool {
-        p.x < margin || p.y < margin || p.x > self.width as f64 - margin || p.y > self.height as f64 - margin
+        p.x < margin || p.y < margin || p.x > f64::from(self.width) - margin || p.y > f64::from(self.height) - margin
     }
 }
 
@@ -567,16 +627,25 @@ mod tests {
                 mask.set(i, j, true);
             }
         }
-        let field = SilhouetteField::from_mask(&mask, 1.0);
+        let field = SilhouetteField::from_mask(&mask, 1.0, 50.0);
         let at = |x: f64, y: f64| field.signed_distance(Point2::new(x, y)).expect("inside the image").0;
         assert!(at(10.0, 25.0).abs() < 1e-12, "left edge");
         assert!(at(30.0, 25.0).abs() < 1e-12, "right edge");
         assert!(at(20.0, 20.0).abs() < 1e-12, "top edge");
-        assert!((at(20.0, 25.0) + 4.5).abs() < 1e-12, "inside: 4.5 px from the top and bottom edges");
+        assert!((at(20.0, 25.0) + 5.0).abs() < 1e-12, "inside: 5 px from the top and bottom edges");
         assert!((at(5.5, 25.0) - 4.5).abs() < 1e-12, "outside: 4.5 px left of the block");
+        // Beyond a corner: the distance to the corner point.
+        assert!((at(7.0, 16.0) - 5.0).abs() < 1e-12, "3-4-5 from the corner (10, 20)");
+        // Beyond the reach: nothing.
+        assert!(field.signed_distance(Point2::new(39.5, 2.0)).is_some());
+        let near = SilhouetteField::from_mask(&mask, 1.0, 3.0);
+        assert!(near.signed_distance(Point2::new(5.5, 25.0)).is_none(), "4.5 px is beyond a 3 px reach");
+        assert!(near.signed_distance(Point2::new(8.0, 25.0)).is_some());
         // The gradient points outward.
         let (_, g) = field.signed_distance(Point2::new(10.2, 25.0)).expect("in");
         assert!(g.x < -0.9 && g.y.abs() < 1e-9, "{g}");
+        let (_, g) = field.signed_distance(Point2::new(10.0, 25.0)).expect("on the edge");
+        assert!((g.x + 1.0).abs() < 1e-12 && g.y.abs() < 1e-12, "outward on the boundary: {g}");
         // Boundary points lie on pixel edges between a foreground and a background pixel.
         assert!(!field.boundary().is_empty());
         for b in field.boundary() {
@@ -589,7 +658,7 @@ mod tests {
         for model in [HandModel::two_finger(), HandModel::five_finger()] {
             let x = states(&model, 3, &[17]).remove(0);
             let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::default()).expect("render");
-            let field = SilhouetteField::from_mask(&mask, 4.0);
+            let field = SilhouetteField::from_mask(&mask, 4.0, 10.0);
             let radii = OutlineResiduals::radii_of(&model, &x, 1.0).expect("radii");
             // Model-to-data rows are ∇D·∂p/∂x of a bilinear field: compare the outline points'
             // own Jacobians instead, through the data-to-model form n·p (radii fixed).
@@ -633,7 +702,7 @@ mod tests {
         for model in [HandModel::two_finger(), HandModel::five_finger()] {
             for x in states(&model, 5, &[0, 11, 23, 37, 52]) {
                 let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::with_forearm()).expect("render");
-                let field = SilhouetteField::from_mask(&mask, 4.0);
+                let field = SilhouetteField::from_mask(&mask, 4.0, 10.0);
                 let out = entries(&model, &x, &field, OutlineConfig::default());
                 assert!(out.len() > 60, "{} residuals", out.len());
                 let mut r: Vec<f64> = out.iter().map(|e| (e.y - e.h).abs()).collect();
@@ -655,7 +724,7 @@ mod tests {
         let model = HandModel::two_finger();
         let x = states(&model, 9, &[30]).remove(0);
         let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::with_forearm()).expect("render");
-        let field = SilhouetteField::from_mask(&mask, 4.0);
+        let field = SilhouetteField::from_mask(&mask, 4.0, 10.0);
         let l = model.layout();
         let mut moved = x.clone();
         moved[l.tx()] += 3.0;

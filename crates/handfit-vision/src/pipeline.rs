@@ -655,7 +655,7 @@ impl Pipeline {
             }
             Some(oc) => {
                 let observation = record_kept(observation, oc.record);
-                let field = SilhouetteField::from_mask(mask, oc.spacing_px);
+                let field = SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px);
                 let radii = OutlineResiduals::radii_of(&self.model, rough.best().state.as_slice(), rough.width_scale)?;
                 let residuals = OutlineResiduals::new(&field, radii, *oc);
                 tracker.update_with(&observation, &residuals).map_err(update)?;

@@ -92,7 +92,7 @@ fn the_outline_tracks_rendered_sequences_better_than_the_record_alone() {
     println!("record alone: median {mr:.2} px, {} > 10 px, {record_restarts} restarts", beyond(&record));
     println!("outline:      median {mo:.2} px, {} > 10 px, {outline_restarts} restarts", beyond(&outline));
     // Bounds with room for rounding-level changes (measured over these 12 sequences: a
-    // median of 1.7 px against the record's 6.0 px, none beyond 10 px, 1 restart against 6).
+    // median of 1.9 px against the record's 6.0 px, none beyond 10 px, no restart against 6).
     assert!(mo <= 4.5, "outline: median final worst {mo:.2} px over {n} sequences");
     assert!(mo <= 0.75 * mr, "outline: median {mo:.2} px, not clearly below the record's {mr:.2} px");
     assert!(beyond(&outline) <= 1, "outline: {} of {n} sequences beyond 10 px", beyond(&outline));
