@@ -32,7 +32,7 @@ pub fn check_track_flags(args: &TrackingArgs) -> Result<()> {
     if let Some(s) = args.fixed_scale {
         if !(s.is_finite() && s > 0.0 && s <= MAX_FIXED_SCALE) {
             return Err(anyhow!(
-                "--fixed-scale {}: must be a positive, finite scale of at most {} (its covariance must stay finite)",
+                "--fixed-scale {}: must be a positive, finite scale of at most {} (|q| = √s must stay within the prior bound 1e12)",
                 handfit::core::error::format_number(s),
                 handfit::core::error::format_number(MAX_FIXED_SCALE)
             ));

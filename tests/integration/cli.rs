@@ -1078,8 +1078,8 @@ fn track_reports_broken_links_and_link_loops() {
 fn track_reports_bad_settings_against_their_flags_before_reading_frames() {
     let seq = fixture("two_finger");
     for (flags, needles) in [
-        (&["--fixed-scale", "1e308"][..], &["--fixed-scale 1e308", "at most 1e150"][..]),
-        (&["--fixed-scale", "inf"], &["--fixed-scale inf", "finite", "at most 1e150"]),
+        (&["--fixed-scale", "1e308"][..], &["--fixed-scale 1e308", "at most 1e24"][..]),
+        (&["--fixed-scale", "inf"], &["--fixed-scale inf", "finite", "at most 1e24"]),
         (&["--max-hypotheses", "0"], &["--max-hypotheses 0", "at least 1"]),
         (&["--recover-below", "2"], &["--recover-below 2", "[0, 1]"]),
         (&["--recover-drift-below=-0.5"], &["--recover-drift-below -0.5"]),

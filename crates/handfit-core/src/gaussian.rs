@@ -22,9 +22,8 @@ pub const SYMMETRY_TOLERANCE: f64 = 1e-9;
 /// Jacobians times variances in the innovation variance) stay below about 1e100, far
 /// from f64's 1.8e308.
 ///
-/// A fixed scale above 1e24 (allowed up to
-/// [`MAX_FIXED_SCALE`](crate::tracker::MAX_FIXED_SCALE)) holds `|q|` beyond this bound, so
-/// such a tracker's own belief is refused when given back to
+/// [`MAX_FIXED_SCALE`](crate::tracker::MAX_FIXED_SCALE) = 1e24 follows from it: a fixed
+/// scale s holds `|q|` at √s ≤ 1e12, so a tracker's own belief can always be given back to
 /// [`Tracker::reset`](crate::tracker::Tracker::reset) or a smoothing window's restart.
 pub const MAX_PRIOR_MAGNITUDE: f64 = 1e12;
 

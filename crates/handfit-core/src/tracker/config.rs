@@ -114,11 +114,13 @@ impl Default for TrackerConfig {
     }
 }
 
-/// Largest accepted [`TrackerConfig::fixed_scale`]: the fixed-scale projection leaves a
-/// variance of `(FIXED_SCALE_REL_STD · s)²` along the scale, which overflows f64 near
-/// s = 1.3e158 and, summed and propagated by the filter, earlier (measured: 1e154 runs,
-/// 1e160 does not); 1e150 keeps a margin. Real scales are near 1.
-pub const MAX_FIXED_SCALE: f64 = 1e150;
+/// Largest accepted [`TrackerConfig::fixed_scale`]: a fixed scale s holds the quaternion's
+/// norm at √s, and a tracker's belief must stay within
+/// [`MAX_PRIOR_MAGNITUDE`](crate::gaussian::MAX_PRIOR_MAGNITUDE) = 1e12 to be given back to
+/// [`Tracker::reset`](crate::tracker::Tracker::reset) or a smoothing window's restart, so
+/// s ≤ 1e24. (Numerically the filter itself ran up to 1e154: the fixed-scale projection's
+/// variance `(FIXED_SCALE_REL_STD · s)²` overflows f64 near 1.3e158.) Real scales are near 1.
+pub const MAX_FIXED_SCALE: f64 = 1e24;
 
 impl TrackerConfig {
     pub(crate) fn validate(&self) -> Result<()> {
@@ -205,12 +207,12 @@ mod tests {
 
     #[test]
     fn fixed_scale_bound_is_checked_and_stated() {
-        for s in [1e308, f64::INFINITY, 1e151, 0.0, -1.0, f64::NAN] {
+        for s in [1e308, f64::INFINITY, 1e25, 0.0, -1.0, f64::NAN] {
             let m = message(TrackerConfig { fixed_scale: Some(s), ..TrackerConfig::default() });
-            assert!(m.contains("fixed_scale") && m.contains("at most 1e150"), "{s}: {m}");
+            assert!(m.contains("fixed_scale") && m.contains("at most 1e24"), "{s}: {m}");
             assert!(m.len() < 200, "{m}");
         }
-        assert!(TrackerConfig { fixed_scale: Some(1e150), ..TrackerConfig::default() }.validate().is_ok());
+        assert!(TrackerConfig { fixed_scale: Some(1e24), ..TrackerConfig::default() }.validate().is_ok());
     }
 
     #[test]
