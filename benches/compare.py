@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Side-by-side timing of handfit against plain numpy, filterpy and OpenCV (issue 7).
+"""Side-by-side timing of handfit against plain numpy, filterpy and OpenCV (the performance targets).
 
 In one run, on the same simulated data as the criterion benchmarks (the paper's
 experiment, seed 7, DESIGN.md §9):

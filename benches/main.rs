@@ -1,4 +1,4 @@
-//! Criterion benchmarks of handfit (issue 7), one binary with a module per area:
+//! Criterion benchmarks of handfit (the per-frame latency targets, BENCHMARKS.md), one binary with a module per area:
 //!
 //! | module | ids |
 //! |---|---|

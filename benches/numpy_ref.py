@@ -428,8 +428,8 @@ class NumpyFilter:
     def update(self, obs: dict) -> None:
         x_lin, _ = truncate(self.x, self.p, self.static)
         y, h, hmat, kind = linearize(self.model, x_lin, obs)
-        # Free scale (README "How it works"): each row is changed on its own support (entries
-        # above 1e-12 of its largest), by the least amount, to annihilate the prior mean's
+        # Free scale (docs/findings/consistency.md, "The scale symmetry"): each row is changed on
+        # its own support (entries above 1e-12 of its largest), by the least amount, to annihilate the prior mean's
         # symmetry direction N(x⁻)…
         null = self.scale_null(self.x)
         for row in hmat:

@@ -1,4 +1,4 @@
-//! The vision stages (issue 7) on rendered, degraded silhouettes:
+//! The vision stages (the latency targets, BENCHMARKS.md) on rendered, degraded silhouettes:
 //!
 //! - `vision/features_320x240`, `vision/features_640x480`: `features_from_mask` on a mask
 //!   decoded from a PNG (the decode and the silhouette extraction are outside the timing —

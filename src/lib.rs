@@ -29,6 +29,7 @@
 //! let est = last.unwrap();
 //! let r03 = est.get("r_0_3").unwrap();
 //! let sd = est.std_of("r_0_3").unwrap();
+//! println!("r_0_3 = {r03:.2} ± {:.2} px (2σ, truth 35)", 2.0 * sd);
 //! assert!((r03 - 35.0).abs() < 3.0 && sd < 2.0, "r_0_3 = {r03} ± {sd}");
 //! ```
 #![forbid(unsafe_code)]

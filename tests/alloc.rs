@@ -1,4 +1,4 @@
-//! `Tracker::advance` allocates nothing per step in steady state (issue 7).
+//! `Tracker::advance` allocates nothing per step in steady state (one of the performance targets, BENCHMARKS.md).
 //!
 //! A counting global allocator wraps [`System`]. Only allocations made by a thread while it
 //! is *armed* (between [`count_allocations`]'s start and end) are counted, and one test at a

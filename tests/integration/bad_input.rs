@@ -1,4 +1,4 @@
-//! Bad input: each a typed error, nothing panics (issue 3).
+//! Bad input: each a typed error, nothing panics.
 
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::error::CoreError;

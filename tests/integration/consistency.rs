@@ -1,4 +1,4 @@
-//! Consistency over many seeded sequences (issue 3): mean NEES of the shape block inside its
+//! Consistency over many seeded sequences, the consistency criterion: mean NEES of the shape block inside its
 //! two-sided 95 % χ² interval and ±2σ coverage of every shape entry ≥ 90 %.
 
 use crate::common::*;
@@ -118,7 +118,7 @@ pub fn measure_with(
     }
 }
 
-/// The issue's consistency test, on the fixed-lag smoother (default settings: lag 10, the
+/// The consistency criterion's test, on the fixed-lag smoother (default settings: lag 10, the
 /// scale orbit's marginal mode). Measured: mean NEES 9.09 in 7.24–10.95, ±2σ coverage 0.906
 /// (palm_w) … 1.00. The filter alone: NEES 12.65, coverage 0.83 (palm_w), 0.89 (r_0_2),
 /// 0.92–1.00 (the `baseline` line of `consistency_under_other_settings`); the smoother

@@ -64,7 +64,9 @@ fn fixed_scale_every_length_within_2px() {
 }
 
 #[test]
-#[ignore = "issue 3, criteria beyond the data: seed 7 (hands 35 / 40) has every r_f_k within 0.94 px, but r_0_2 \
+#[ignore = "the paper's single-draw fixed-scale criteria (every length within 2 px and covered on ≥ 95 %, \
+            all angles below 2°), beyond what the data hold: seed 7 (hands 35 / 40) has every r_f_k within \
+            0.94 px, but r_0_2 \
             inside ±2σ on 75 / 75 % of frames and r_1_2 on 59 / 43 %, one of the 1–3 draws in 20 below 95 % \
             (mean coverage over the 20 draws 0.97–1.00: fixed_scale_lengths_over_twenty_draws); RMSE of all \
             angles 2.97° / 2.87°, while the abduction's own rms std is 3.2° (all angles below 2° in 2–3 of 20 \
@@ -93,7 +95,8 @@ fn fixed_scale_every_length_within_2px_covered_and_all_angles_below_two_degrees(
 }
 
 #[test]
-#[ignore = "issue 3, criteria beyond the data: seed 7 has s·r_1_2 off by −1.45 / −1.51 px (2σ 1.7 px) and hand \
+#[ignore = "the paper's single-draw scale-free criteria (every s·r within 1 px, absolute lengths covered on \
+            ≥ 90 %), beyond what the data hold: seed 7 has s·r_1_2 off by −1.45 / −1.51 px (2σ 1.7 px) and hand \
             40's absolute r_0_2 / r_1_2 / r_1_3 covered on 61 / 12 / 84 % of frames. Over 20 draws every s·r is \
             within 1 px in 5–8 (filter) and 10–11 (smoother) while each s·r's mean z² is 0.34–0.98, and hand 40 lies \
             1.5–1.7σ along the scale from the exact posterior given the prior (paper_scale_free_over_draws)"]
@@ -128,7 +131,7 @@ fn scale_free_r03_converges_over_twenty_initial_pose_draws() {
     // The part of the scale-free acceptance that holds today (see the ignored test above),
     // over 20 initial-pose draws per hand instead of one: s·r_0_3 is within 1 px of the truth
     // in ≥ 90 % of runs and inside its own ±2σ in ≥ 95 %; the absolute length stays uncertain
-    // along the unobservable scale (its coverage depends on the draw: issue 3's open work).
+    // along the unobservable scale (its coverage depends on the draw: docs/findings/paper-experiment.md).
     let (mut runs, mut within_px, mut within_band) = (0, 0, 0);
     for r03 in [35.0, 40.0] {
         for (_, run) in draws(r03, false, 20, |_| {}) {

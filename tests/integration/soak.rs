@@ -1,4 +1,4 @@
-//! Soak: 10,000 frames of random motion (issue 3).
+//! Soak: 10,000 frames of random motion: the tracker stays finite and inside its constraints.
 
 use crate::common::*;
 use handfit::core::constraints::ConstraintSet;

@@ -4,7 +4,7 @@ tests/integration/paper.rs and its set-up in tests/integration/common.rs.
 Two fingers, Table 1, true noise 1 px / 0.01 rad / 1 px, filter variance twice the true
 one, the same rough initial shape for two hands whose r_0_3 is 35 and 40 px, 55 frames
 after the first. The thresholds are those of the Rust test; the two checks that the Rust
-test ignores as open (issue 3) are expected failures here, with the same reasons.
+test ignores as beyond what the data hold are expected failures here, with the same reasons.
 """
 
 from __future__ import annotations
@@ -36,10 +36,14 @@ COVERAGE_FREE = 0.90  # the same for the absolute lengths, free scale (r_0_3 hol
 MIN_SCALE_STD = 0.01  # with the scale free the absolute lengths stay uncertain along it
 
 OPEN_FIXED = (
-    "open (issue 3): the middle segments r_f_2 end about 1 px short at 2σ (coverage below 95 %); "
+    "single-draw fixed-scale criteria beyond the data (docs/findings/paper-experiment.md): "
+    "the middle segments r_f_2 end about 1 px short at 2σ (coverage below 95 %); "
     "abduction RMSE above 2° (unobservable while a finger points along the palm normal)"
 )
-OPEN_FREE = "open (issue 3): scale-free errors up to about −1.5 px (r_1_2); absolute-length coverage low for hand 40"
+OPEN_FREE = (
+    "single-draw scale-free criteria beyond the data (docs/findings/paper-experiment.md): "
+    "scale-free errors up to about −1.5 px (r_1_2); absolute-length coverage low for hand 40"
+)
 
 
 @dataclass
@@ -148,7 +152,8 @@ def test_scale_free_r03_tracks_its_truth(r03: float) -> None:
 
 
 OPEN_FREE_R03 = (
-    "open (issue 3): with the scale free, hand 40's absolute r_0_3 band covers the truth on "
+    "single-draw criterion beyond the data (docs/findings/paper-experiment.md): "
+    "with the scale free, hand 40's absolute r_0_3 band covers the truth on "
     "0–100 % of frames depending on the initial-pose draw (Rust's draw passes; 12 numpy draws: "
     "0, 0, 0, 0, 0, 22, 39, 92, 92, 98, 100, 100 %)"
 )

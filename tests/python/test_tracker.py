@@ -36,7 +36,7 @@ def noisy_observation(model, x, rng, noise=NOISE):
 
 
 def scale_transport(model: handfit.HandModel, x_prior: np.ndarray, x_post: np.ndarray) -> np.ndarray:
-    """T = I + (N(x⁺) − N(x⁻)) nᵀ for the scale symmetry (written from the README's formula)."""
+    """T = I + (N(x⁺) − N(x⁻)) nᵀ for the scale symmetry (docs/findings/consistency.md)."""
     names = model.state_names
     q = [names.index(f"q{k}") for k in range(4)]
     qd = [names.index(f"q{k}_dot") for k in range(4)]
@@ -93,7 +93,7 @@ def test_one_ekf_update_equals_filterpy(model: handfit.HandModel, rng: np.random
     np.testing.assert_allclose(est.mean, ekf.x.ravel(), rtol=1e-9, atol=1e-9)
     # With the scale free the tracker then moves the covariance's unobservable scale direction
     # N(x) = (q/2, q̇/2, −r, −palm) from N(x⁻) to N(x⁺): P ← T P Tᵀ, T = I + (N(x⁺) − N(x⁻)) nᵀ,
-    # n = 2q⁻/|q⁻|² on q (README, "How it works").
+    # n = 2q⁻/|q⁻|² on q (docs/findings/consistency.md, "The scale symmetry").
     p_ref = scale_transport(model, x0, ekf.x.ravel()) @ ekf.P @ scale_transport(model, x0, ekf.x.ravel()).T
     np.testing.assert_allclose(est.cov, p_ref, rtol=1e-9, atol=1e-9 * np.abs(p0).max())
 

@@ -405,8 +405,7 @@ impl PyTracker {
 }
 
 /// A fixed-lag smoother around the filter: the estimator whose uncertainty stays honest
-/// where the filter's frozen linearisations make it over-confident (README, "Consistent
-/// uncertainty").
+/// where the filter's frozen linearisations make it over-confident (docs/findings/consistency.md).
 ///
 /// Each step runs the filter's step, then solves the last `lag` frames jointly by
 /// Gauss–Newton (the window's first state and the constant-velocity model's accelerations,

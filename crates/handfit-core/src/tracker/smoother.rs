@@ -1,4 +1,4 @@
-//! Fixed-lag smoothing on top of the filter: the consistent estimator of the shape (issue 3).
+//! Fixed-lag smoothing on top of the filter: the consistent estimator of the shape.
 //!
 //! The filter's linearisation of each past frame is frozen at that frame's estimate. Where
 //! one view barely constrains a direction (the scale, an abduction pointing at the camera,
@@ -46,21 +46,12 @@
 //! frame of the window holds it by two tight pseudo-observations, `|q|² = s₀` and `q·q̇ = 0`
 //! (std 1e-5·s₀), and there is no orbit to move along. They stay out of the marginalised
 //! prior: linearised there, they would pin q along the leaving frame's radial direction for
-//! good, and as q turns that stale pin becomes a pinned rotation (measured: mean NEES 26.9,
-//! worse than the filter's 18.9; left out, 10.86 with every coverage ≥ 0.921 —
-//! `consistency::fixed_scale_smoother_is_consistent_where_the_filter_is_not`).
+//! good, and as q turns that stale pin becomes a pinned rotation.
 //!
-//! Measured with the defaults over those 20 sequences: mean NEES 8.82, inside the 95 %
-//! interval 7.24–10.95, and every shape entry's ±2σ coverage 0.921–1.000 (the issue's test,
-//! `consistency::shape_nees_and_coverage_over_twenty_sequences`; 9.00 and 0.918 without the
-//! kept constraints, 7.72 and 6.81 on seeds 3000–3019 without and with them). Without the
-//! constraints every absolute length's mean normalised error was +0.07…+0.17σ at lag 10 and
-//! +0.12…+0.26σ at lag 20. With the
-//! filter's absolute acceleration prior instead it drifted with the lag, +0.06…+0.17σ at lag
-//! 10 to −0.23…−0.41σ at lag 20 (palm_d +0.04σ; the accelerations' size, which the process noise only
-//! roughly matches, pulling the scale), with NEES 9.09 and coverage 0.906 at lag 10. A window whose Gauss–Newton
-//! system is not positive definite restarts at the filter's belief
-//! ([`SmoothingWindow::restart_at`]) instead of failing.
+//! Measured with the defaults over those 20 sequences: shape mean NEES 8.82, inside the 95 %
+//! interval 7.24–10.95 (the filter: 12.65); details in `docs/findings/consistency.md`.
+//! A window whose Gauss–Newton system is not positive definite restarts at the filter's
+//! belief ([`SmoothingWindow::restart_at`]) instead of failing.
 //!
 //! Cost: a dense Gauss–Newton system of `d + m (lag − 1)` variables (two fingers, lag 10:
 //! 244) per iteration, so milliseconds per frame where the filter takes microseconds; the
@@ -114,11 +105,9 @@ pub struct SmootherConfig {
     /// Report the moments of the window's Gaussian truncated by the kept constraints (the
     /// filter's kind of reported belief: [`truncate_sequential`](crate::truncation::truncate_sequential)
     /// with the tracker's skip distance) instead of the constrained MAP with the penalty-free
-    /// band. Only with [`constrained`](Self::constrained). Default `false`. Measured: the
-    /// bands tighter and closer to nominal (consistency NEES 9.52 against 8.82, with the
-    /// scale fixed 9.33 against 8.87, abduction std 3.6° against 10.9° for an RMSE of 3.9°),
-    /// the point estimate less accurate where the truth rides a bound (fixed-scale flexion
-    /// RMSE 1.71° / 1.61° against 1.47° / 1.38°).
+    /// band. Only with [`constrained`](Self::constrained). Default `false`. Measured: tighter
+    /// bands (consistency NEES 9.52 against 8.82), a less accurate point estimate where the
+    /// truth rides a bound (`docs/findings/consistency.md`).
     pub truncate_reported: bool,
 }
 
