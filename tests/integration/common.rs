@@ -258,3 +258,15 @@ pub fn coverage(run: &Run, i: usize, from: usize) -> f64 {
 pub fn lengths(l: StateLayout) -> impl Iterator<Item = (String, usize)> {
     (0..l.fingers()).flat_map(move |f| (1..=3).map(move |k| (format!("r_{f}_{k}"), l.r(f, k))))
 }
+
+/// The median of `v` (the mean of the middle two for an even count; NaN if empty).
+pub fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => s[n / 2],
+        _ => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+    }
+}

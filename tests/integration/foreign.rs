@@ -46,7 +46,7 @@ fn count(model: &str, key: &str) -> u64 {
 /// joint of the estimate and of the truth (px): how well the first-frame search places
 /// the hand.
 fn frame0_joint_median(model: &str) -> f64 {
-    let mut v: Vec<f64> = report()["sequences"]
+    let v: Vec<f64> = report()["sequences"]
         .as_array()
         .expect("sequences")
         .iter()
@@ -54,13 +54,7 @@ fn frame0_joint_median(model: &str) -> f64 {
         .map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY))
         .collect();
     assert!(!v.is_empty(), "no {model} sequence");
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    crate::common::median(&v)
 }
 
 /// Today's level with margin, per model: what a regression must not cross.

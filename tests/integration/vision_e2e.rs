@@ -258,10 +258,8 @@ struct SweepStats {
 }
 
 fn stats(runs: &[SeedRun], bound_px: f64) -> SweepStats {
-    let mut w: Vec<f64> = runs.iter().map(|r| r.worst_px).collect();
-    w.sort_by(f64::total_cmp);
-    let n = w.len();
-    let median_px = if n % 2 == 1 { w[n / 2] } else { 0.5 * (w[n / 2 - 1] + w[n / 2]) };
+    let w: Vec<f64> = runs.iter().map(|r| r.worst_px).collect();
+    let median_px = crate::common::median(&w);
     SweepStats {
         median_px,
         beyond: runs.iter().filter(|r| r.worst_px > bound_px).count(),

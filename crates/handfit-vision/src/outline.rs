@@ -180,6 +180,8 @@ pub struct SilhouetteField {
     cells_v: usize,
     reach: f64,
     boundary: Vec<Point2<f64>>,
+    /// The outward normal of each boundary point's pixel edge.
+    boundary_normals: Vec<Vector2<f64>>,
 }
 
 /// One unit pixel edge between a foreground pixel and a background 4-neighbour.
@@ -231,12 +233,13 @@ impl SilhouetteField {
         let cell = spacing_px.max(0.5);
         let (sw, sh) = ((f64::from(w) / cell).ceil() as usize + 1, (f64::from(h) / cell).ceil() as usize + 1);
         let mut taken = vec![false; sw * sh];
-        let mut boundary = Vec::new();
+        let (mut boundary, mut boundary_normals) = (Vec::new(), Vec::new());
         for e in &edges {
             let c = (e.mid.y / cell) as usize * sw + (e.mid.x / cell) as usize;
             if !taken[c] {
                 taken[c] = true;
                 boundary.push(e.mid);
+                boundary_normals.push(e.normal);
             }
         }
         // The edges by grid cell (counting sort).
@@ -258,7 +261,7 @@ impl SilhouetteField {
             fill[c] += 1;
         }
         let reach = if reach_px.is_finite() { reach_px.max(0.0) } else { f64::from(w.max(h)) };
-        Self { width: w, height: h, inside, edges, start, order, cells_u, cells_v, reach, boundary }
+        Self { width: w, height: h, inside, edges, start, order, cells_u, cells_v, reach, boundary, boundary_normals }
     }
 
     /// The signed distance from image point `p` to the nearest boundary edge (negative
@@ -305,6 +308,12 @@ impl SilhouetteField {
     /// The boundary points.
     pub fn boundary(&self) -> &[Point2<f64>] {
         &self.boundary
+    }
+
+    /// The outward normal at each boundary point (that of its pixel edge: the signed
+    /// distance's gradient there).
+    pub fn boundary_normals(&self) -> &[Vector2<f64>] {
+        &self.boundary_normals
     }
 
     /// Whether `p` lies within `margin` px of the image frame (or beyond it).
@@ -363,14 +372,13 @@ impl<'a> OutlineResiduals<'a> {
     /// Every outline point of every shape, visible or not.
     fn outline_all(&self, lin: &LinearisedHand) -> Vec<OutlinePoint> {
         let spacing = self.config.spacing_px;
-        let capsules = self.capsules(lin);
         let corners = lin.palm_corners.map(|c| Point2::from(c.p));
         let mut points = Vec::new();
         // Fingers: both sides of every link, and the cap beyond the fingertip.
         for (f, fl) in lin.fingers.iter().enumerate() {
             for k in 1..=3 {
                 let (a, b) = (&fl.joints[k - 1], &fl.joints[k]);
-                let r = capsules[3 * f + k - 1].radius;
+                let r = self.radii.get(f).map_or(0.0, |r| r[k - 1]);
                 let z = b.p - a.p;
                 let len = z.norm();
                 if !(len > 1e-6) || !(r > 0.0) {
@@ -535,7 +543,7 @@ impl Residuals for OutlineResiduals<'_> {
         }
         // Data to model.
         if self.config.data_to_model && !outline.is_empty() {
-            for b in self.field.boundary() {
+            for (b, b_normal) in self.field.boundary().iter().zip(self.field.boundary_normals()) {
                 if self.field.near_frame(*b, 1.0) {
                     continue;
                 }
@@ -547,18 +555,13 @@ impl Residuals for OutlineResiduals<'_> {
                 if d2.sqrt() > gate {
                     continue;
                 }
+                // The boundary must face the same way as the model's outline there.
+                if self.config.one_sided && o.normal.dot(b_normal) < NORMAL_AGREEMENT {
+                    continue;
+                }
                 // A boundary point beyond the end of the model's sampled outline (past the
                 // palm's wrist face, past where a side goes hidden) has no counterpart on it:
                 // its offset along the outline exceeds the sample spacing.
-                if self.config.one_sided {
-                    let agree = self
-                        .field
-                        .signed_distance(*b)
-                        .is_some_and(|(_, g)| o.normal.dot(&g) >= NORMAL_AGREEMENT * g.norm());
-                    if !agree {
-                        continue;
-                    }
-                }
                 let tangent = Vector2::new(-o.normal.y, o.normal.x);
                 if self.config.one_sided && tangent.dot(&(b.coords - o.p)).abs() > self.config.spacing_px {
                     continue;

@@ -5,6 +5,8 @@
 //! `cargo test --release -p handfit-vision --test outline -- --nocapture` prints every
 //! sequence's figures.
 
+mod common;
+
 use handfit_core::constraints::ConstraintSet;
 use handfit_core::model::HandModel;
 use handfit_core::sim::{paper_hand_shape, SimConfig, Simulator};
@@ -54,16 +56,6 @@ fn run(seed: u64, config: &PipelineConfig) -> (f64, usize) {
     (worst(false).min(worst(true)), restarts)
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 fn sweep(config: &PipelineConfig) -> (Vec<f64>, usize) {
     let (mut errors, mut restarts) = (Vec::new(), 0);
     for seed in SEEDS {
@@ -84,10 +76,10 @@ fn with_outline() -> PipelineConfig {
 
 #[test]
 fn the_outline_tracks_rendered_sequences_better_than_the_record_alone() {
-    let (mut record, record_restarts) = sweep(&PipelineConfig::default());
-    let (mut outline, outline_restarts) = sweep(&with_outline());
+    let (record, record_restarts) = sweep(&PipelineConfig::default());
+    let (outline, outline_restarts) = sweep(&with_outline());
     let n = record.len();
-    let (mr, mo) = (median(&mut record), median(&mut outline));
+    let (mr, mo) = (common::median(&record), common::median(&outline));
     let beyond = |v: &[f64]| v.iter().filter(|&&e| e > 10.0).count();
     println!("record alone: median {mr:.2} px, {} > 10 px, {record_restarts} restarts", beyond(&record));
     println!("outline:      median {mo:.2} px, {} > 10 px, {outline_restarts} restarts", beyond(&outline));
