@@ -2,11 +2,8 @@
 
 mod ambiguity;
 mod bad_input;
-mod bench;
-mod cli;
 mod common;
 mod consistency;
-mod foreign;
 mod paper;
 mod rollback;
 mod soak;

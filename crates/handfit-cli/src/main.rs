@@ -5,7 +5,20 @@
 //! cause), 2 on a usage error (clap's), 128 + the signal's number when SIGINT (130) or
 //! SIGTERM (143) stopped a run (its partial outputs removed).
 
-mod cli;
+mod bench;
+mod eval;
+mod flags;
+mod frames;
+mod interrupt;
+mod output;
+mod overlay;
+mod plot;
+mod record;
+mod setup;
+mod stage;
+mod synth;
+mod track;
+mod tracking;
 
 use std::process::ExitCode;
 
@@ -22,17 +35,35 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "handfit", version, verbatim_doc_comment)]
 struct Cli {
+    /// More log messages on standard error: -v the pipeline's progress notes (info), -vv
+    /// its decisions per frame (debug), -vvv everything (trace). Default: warnings only.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count, conflicts_with = "quiet")]
+    verbose: u8,
+    /// No log messages, not even warnings (errors are still reported).
+    #[arg(short, long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
 
+/// The log level that `-v`/`--quiet` ask for: warnings by default.
+fn log_level(verbose: u8, quiet: bool) -> log::LevelFilter {
+    match (quiet, verbose) {
+        (true, _) => log::LevelFilter::Off,
+        (false, 0) => log::LevelFilter::Warn,
+        (false, 1) => log::LevelFilter::Info,
+        (false, 2) => log::LevelFilter::Debug,
+        (false, _) => log::LevelFilter::Trace,
+    }
+}
+
 #[derive(Debug, Subcommand)]
 enum Command {
-    Track(cli::track::TrackArgs),
-    Bench(cli::bench::BenchArgs),
-    Synth(cli::synth::SynthArgs),
-    Eval(cli::eval::EvalArgs),
-    Plot(cli::plot::PlotArgs),
+    Track(track::TrackArgs),
+    Bench(bench::BenchArgs),
+    Synth(synth::SynthArgs),
+    Eval(eval::EvalArgs),
+    Plot(plot::PlotArgs),
 }
 
 /// The error chain as one line: causes joined by ": ", multi-line messages (a TOML
@@ -54,21 +85,27 @@ fn one_line(e: &anyhow::Error) -> String {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // The libraries log through `log`; only the binary decides where it goes (standard error).
+    env_logger::Builder::new()
+        .filter_level(log_level(cli.verbose, cli.quiet))
+        .format_target(false)
+        .format_timestamp(None)
+        .init();
     let result = match &cli.command {
-        Command::Bench(a) => cli::bench::run(a),
-        Command::Eval(a) => cli::eval::run(a),
-        Command::Plot(a) => cli::plot::run(a),
-        Command::Synth(a) => cli::synth::run(a),
-        Command::Track(a) => cli::track::run(a),
+        Command::Bench(a) => bench::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Plot(a) => plot::run(a),
+        Command::Synth(a) => synth::run(a),
+        Command::Track(a) => track::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             let line = one_line(&e);
             // The library's setting names, said as the flags that set them.
-            let line = if matches!(cli.command, Command::Track(_)) { cli::flags::with_flag_names(&line) } else { line };
+            let line = if matches!(cli.command, Command::Track(_)) { flags::with_flag_names(&line) } else { line };
             eprintln!("error: {line}");
-            match e.downcast_ref::<cli::interrupt::Interrupted>() {
+            match e.downcast_ref::<interrupt::Interrupted>() {
                 Some(stop) => ExitCode::from(stop.exit_status()),
                 None => ExitCode::from(1),
             }

@@ -16,7 +16,7 @@ use std::sync::OnceLock;
 
 use serde_json::Value;
 
-use super::cli::{fixture, run, stderr};
+use super::run::{fixture, run, stderr};
 
 /// The bench report of the whole set.
 fn report() -> &'static Value {
@@ -54,7 +54,7 @@ fn frame0_joint_median(model: &str) -> f64 {
         .map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY))
         .collect();
     assert!(!v.is_empty(), "no {model} sequence");
-    crate::common::median(&v)
+    super::run::median(&v)
 }
 
 /// Today's level with margin, per model: what a regression must not cross.

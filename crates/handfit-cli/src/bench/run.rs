@@ -15,11 +15,11 @@ use handfit::vision::pipeline::PipelineConfig;
 use super::attribution::Attribution;
 use super::score::{score_lengths, EarlyAccuracy, EarlyJoints, Labelling, LabellingRule, LengthScore};
 use super::SequenceDir;
-use crate::cli::frames::{check_frames, collect_frames};
-use crate::cli::output::read_json_lines;
-use crate::cli::record::{TrackRecord, TruthRecord};
-use crate::cli::setup::{init_prior, load_constraints, load_model};
-use crate::cli::stage::FrameStage;
+use crate::frames::{check_frames, collect_frames};
+use crate::output::read_json_lines;
+use crate::record::{TrackRecord, TruthRecord};
+use crate::setup::{init_prior, load_constraints, load_model};
+use crate::stage::FrameStage;
 
 /// One tracked sequence.
 pub struct SequenceRun {

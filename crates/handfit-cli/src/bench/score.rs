@@ -8,7 +8,7 @@ use handfit::core::model::HandModel;
 use handfit::core::observation::{Observation, PointObs};
 use serde::Serialize;
 
-use crate::cli::record::{TrackRecord, TruthRecord};
+use crate::record::{TrackRecord, TruthRecord};
 
 /// Frames before this index are left out of the ±2σ coverage (the start-up transient);
 /// a sequence of fewer than twice as many frames starts at its half instead.

@@ -131,7 +131,7 @@ fn link_loops(p: &Path) -> bool {
 /// library's check, so its diagnosis of a file that is not a PNG — "looks like JPEG" — and
 /// its size message are the ones shown); returns that size.
 pub fn check_frames(frames: &[PathBuf]) -> Result<(u32, u32)> {
-    handfit_vision::check_frame_sizes(frames)?.ok_or_else(|| anyhow!("no frames"))
+    handfit::vision::check_frame_sizes(frames)?.ok_or_else(|| anyhow!("no frames"))
 }
 
 #[cfg(test)]

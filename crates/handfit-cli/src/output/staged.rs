@@ -6,7 +6,7 @@ use anyhow::{anyhow, Context, Result};
 use tempfile::TempDir;
 
 use super::{parent_of, write_output};
-use crate::cli::interrupt::{self, Registered};
+use crate::interrupt::{self, Registered};
 
 /// Unix permissions of a finished output folder (rwxr-xr-x, as `create_dir` under the usual umask).
 #[cfg(unix)]

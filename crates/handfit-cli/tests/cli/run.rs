@@ -14,8 +14,10 @@ pub(crate) fn run(args: &[&str]) -> Output {
     handfit().args(args).output().expect("the handfit binary runs")
 }
 
+/// The repository's root (this crate is crates/handfit-cli).
 pub(crate) fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    root.canonicalize().unwrap_or(root)
 }
 
 pub(crate) fn fixture(rel: &str) -> String {
@@ -41,6 +43,18 @@ pub(crate) fn assert_failure(o: &Output, needles: &[&str]) {
 pub(crate) fn read_jsonl(path: &Path) -> Vec<Value> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     text.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+/// The median of `v` (the mean of the middle two for an even count; NaN if empty).
+pub(crate) fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => s[n / 2],
+        _ => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+    }
 }
 
 /// Copies the PNG frames of a fixture into a fresh folder (to add bad files to).

@@ -7,7 +7,7 @@ use handfit::core::mirror::mirror_state;
 use handfit::core::model::HandModel;
 use serde_json::Value;
 
-use super::cli::{assert_failure, fixture, read_jsonl, run, stderr};
+use super::run::{assert_failure, fixture, read_jsonl, run, stderr};
 
 fn synth(out: &Path, seed: &str, frames: &str) {
     let o = run(&["synth", "--frames", frames, "--seed", seed, "--out", out.to_str().unwrap()]);
