@@ -113,7 +113,7 @@ pub fn init_prior(
 ) -> Result<Option<(DVector<f64>, DMatrix<f64>)>> {
     let Some(p) = init else { return Ok(None) };
     let centre = super::stage::FrameStage::centre_pose(model, size);
-    let (mut mean, mut cov) = handfit::core::sim::RoughPrior::default()
+    let (mut mean, mut cov) = handfit::core::prior::RoughPrior::default()
         .build(model, cons, centre.as_slice(), &fallback_shape(model))
         .map_err(|e| anyhow!("initial prior: {e}"))?;
     apply_init(model, p, &mut mean, &mut cov)?;

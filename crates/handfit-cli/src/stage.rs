@@ -10,7 +10,7 @@ use anyhow::{anyhow, Result};
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
-use handfit::core::sim::RoughPrior;
+use handfit::core::prior::RoughPrior;
 use handfit::core::tracker::{Estimate, Tracker};
 use handfit::vision::pipeline::{Pipeline, PipelineConfig};
 use handfit::vision::{load_silhouette, Mask, VisionError};

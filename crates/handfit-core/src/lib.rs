@@ -67,9 +67,11 @@ pub mod measurement;
 pub mod mirror;
 pub mod model;
 pub mod observation;
+pub mod prior;
 pub mod sim;
 pub mod tracker;
 pub mod truncation;
 pub mod truncnorm;
+mod util;
 
 pub use error::{CoreError, Result};

@@ -113,7 +113,7 @@ fn single_entry_pin(c: &ConstraintRef<'_>, scale: f64, sigma: f64, v: f64) -> Op
 
 impl Clone for TruncationWorkspace {
     fn clone(&self) -> Self {
-        use crate::tracker::clone_with_capacity as keep;
+        use crate::util::clone_with_capacity as keep;
         TruncationWorkspace {
             g: keep(&self.g),
             r: keep(&self.r),

@@ -1,7 +1,8 @@
 //! Synthetic sequences for experiments and tests: `Simulator`, `RoughPrior`,
 //! `paper_hand_shape`.
 
-use handfit_core::sim::{self, MotionConfig, ObservedEntries, RoughPrior, SimConfig, Simulator};
+use handfit_core::prior::RoughPrior;
+use handfit_core::sim::{self, MotionConfig, ObservedEntries, SimConfig, Simulator};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 

@@ -497,7 +497,8 @@ fn mahalanobis2(entries: &[ScalarEntry], cov: &DMatrix<f64>, noise: &ObsNoise) -
 mod tests {
     use super::*;
     use handfit_core::constraints::ConstraintSet;
-    use handfit_core::sim::{paper_hand_shape, RoughPrior};
+    use handfit_core::prior::RoughPrior;
+    use handfit_core::sim::paper_hand_shape;
 
     fn straight_state(model: &HandModel) -> DVector<f64> {
         use nalgebra::{UnitQuaternion, Vector3};

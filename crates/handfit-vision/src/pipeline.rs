@@ -7,7 +7,8 @@
 //! ```
 //! use handfit_core::constraints::ConstraintSet;
 //! use handfit_core::model::HandModel;
-//! use handfit_core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
+//! use handfit_core::prior::RoughPrior;
+//! use handfit_core::sim::{paper_hand_shape, SimConfig, Simulator};
 //! use handfit_vision::pipeline::{Pipeline, PipelineConfig};
 //! use handfit_vision::synthetic::{png_from_mask, upright_motion, SyntheticConfig, SyntheticSequence};
 //!
@@ -38,7 +39,7 @@ use std::time::{Duration, Instant};
 use handfit_core::constraints::ConstraintSet;
 use handfit_core::model::HandModel;
 use handfit_core::observation::{Observation, PointObs};
-use handfit_core::sim::RoughPrior;
+use handfit_core::prior::RoughPrior;
 use handfit_core::tracker::{Estimate, ObsNoise, SmootherConfig, SmoothingWindow, Tracker, TrackerConfig};
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 

@@ -4,9 +4,10 @@ use serde::{Deserialize, Serialize};
 
 use super::ambiguity;
 use super::fixed_scale::FIXED_SCALE_REL_STD;
-use super::noise::{ObsNoise, ProcessNoise};
+use super::noise::ProcessNoise;
 use super::update::UpdateMethod;
 use crate::error::{CoreError, Result};
+use crate::observation::ObsNoise;
 use crate::truncation::DEFAULT_SKIP;
 
 /// Tracker settings. Every field has a documented default ([`TrackerConfig::default`]).

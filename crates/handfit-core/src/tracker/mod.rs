@@ -24,12 +24,14 @@ mod update;
 
 use nalgebra::{DMatrix, DVector};
 
+/// Defined beside the observation it describes; this path stays for the tracker's users.
+pub use crate::observation::ObsNoise;
 pub use config::{LimitFeedback, TrackerConfig, MAX_FIXED_SCALE};
 pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, ScaleFreeLength, StepDiagnostics};
 pub use fixed_scale::FIXED_SCALE_REL_STD;
-pub use noise::{ObsNoise, ProcessNoise, SHAPE_VARIANCE_FLOOR};
+pub use noise::{ProcessNoise, SHAPE_VARIANCE_FLOOR};
 pub use smoother::{FixedLagSmoother, SmootherConfig, SmoothingWindow};
-pub(crate) use state::{clone_with_capacity, Hypothesis, SplitSet};
+pub(crate) use state::{Hypothesis, SplitSet};
 pub use update::UpdateMethod;
 
 use crate::constraints::ConstraintSet;
@@ -41,6 +43,7 @@ use crate::observation::Observation;
 use crate::truncation::{
     truncate_mean, truncate_sequential, truncate_violated, would_act, ActedConstraint, TruncationWorkspace,
 };
+use crate::util::clone_with_capacity;
 
 pub use crate::gaussian::SYMMETRY_TOLERANCE;
 

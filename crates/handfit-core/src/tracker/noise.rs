@@ -5,7 +5,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{CoreError, Result};
 use crate::layout::{EntryKind, StateLayout};
-use crate::observation::EntryId;
 
 /// Variance (px² per frame) added to every shape entry on top of `ProcessNoise::shape²`,
 /// for numerical health only: it keeps the shape block from collapsing to a singular
@@ -35,51 +34,6 @@ pub struct ProcessNoise {
 impl Default for ProcessNoise {
     fn default() -> Self {
         ProcessNoise { translation: 1.0, quaternion: 0.005, angle: 0.02, shape: 0.0, shape_floor: SHAPE_VARIANCE_FLOOR }
-    }
-}
-
-/// Observation noise std per kind of entry (DESIGN.md §4).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ObsNoise {
-    /// Image positions (px).
-    pub position: f64,
-    /// Line angles α (rad).
-    pub angle: f64,
-    /// Line offsets ρ (px).
-    pub offset: f64,
-}
-
-impl Default for ObsNoise {
-    fn default() -> Self {
-        ObsNoise { position: 1.0, angle: 0.01, offset: 1.0 }
-    }
-}
-
-impl ObsNoise {
-    /// Std of an entry of this kind.
-    pub fn std_for(&self, id: &EntryId) -> f64 {
-        match id {
-            EntryId::Wrist(_) | EntryId::Joint { .. } => self.position,
-            EntryId::Axis { c: 0, .. } | EntryId::PalmLine { c: 0, .. } => self.angle,
-            _ => self.offset,
-        }
-    }
-    /// The same noise with every variance multiplied by `factor` (std by √factor).
-    pub fn scaled_variance(&self, factor: f64) -> Self {
-        let k = factor.sqrt();
-        ObsNoise { position: self.position * k, angle: self.angle * k, offset: self.offset * k }
-    }
-    /// Checks that every std is positive and finite.
-    ///
-    /// # Errors
-    /// [`CoreError::InvalidParameter`] naming the first bad field.
-    pub fn validate(&self) -> Result<()> {
-        crate::error::check_positive(&[
-            ("obs_noise.position", self.position),
-            ("obs_noise.angle", self.angle),
-            ("obs_noise.offset", self.offset),
-        ])
     }
 }
 

@@ -28,7 +28,7 @@ pub(crate) struct Snapshot {
 
 impl Clone for Snapshot {
     fn clone(&self) -> Self {
-        use super::clone_with_capacity as keep;
+        use crate::util::clone_with_capacity as keep;
         let mut last_obs = self.last_obs.clone();
         last_obs.joints = keep(&self.last_obs.joints);
         last_obs.axes = keep(&self.last_obs.axes);

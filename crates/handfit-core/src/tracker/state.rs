@@ -4,6 +4,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::constraints::ConstraintSet;
 use crate::truncation::ActedConstraint;
+use crate::util::clone_with_capacity;
 
 /// One hypothesis with its buffers (kept for reuse when it dies).
 #[derive(Debug)]
@@ -26,14 +27,6 @@ pub(crate) struct Hypothesis {
     pub skipped: usize,
     pub iterations: usize,
     pub log_likelihood: f64,
-}
-
-/// A copy of `v` with at least its capacity, so that a clone of a warmed-up tracker stays
-/// allocation free.
-pub(crate) fn clone_with_capacity<T: Clone>(v: &Vec<T>) -> Vec<T> {
-    let mut out = Vec::with_capacity(v.capacity());
-    out.extend_from_slice(v);
-    out
 }
 
 impl Clone for Hypothesis {

@@ -11,11 +11,11 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::noise::ObsNoise;
 use crate::error::{CoreError, Result};
 use crate::layout::StateLayout;
 use crate::measurement::{linearize_into, Residuals, ScalarEntry};
 use crate::model::HandModel;
+use crate::observation::ObsNoise;
 use crate::observation::{wrap_angle, Observation};
 
 /// How the measurement update linearises h.

@@ -3,37 +3,7 @@
 //! All passes are O(pixels) over flat buffers; labelling uses an explicit stack, no recursion.
 
 use super::runs::run_components;
-use super::{Mask, PixelRect};
-
-/// Pixel adjacency for connected components.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Connectivity {
-    /// Edge neighbours only (N, E, S, W).
-    Four,
-    /// Edge and corner neighbours (the default for foreground; background then uses four).
-    #[default]
-    Eight,
-}
-
-impl Connectivity {
-    /// The dual adjacency, used for the background so that foreground and background
-    /// components do not cross each other.
-    pub fn dual(self) -> Self {
-        match self {
-            Connectivity::Four => Connectivity::Eight,
-            Connectivity::Eight => Connectivity::Four,
-        }
-    }
-
-    #[cfg(test)]
-    fn offsets(self) -> &'static [(i32, i32)] {
-        match self {
-            Connectivity::Four => &[(1, 0), (-1, 0), (0, 1), (0, -1)],
-            Connectivity::Eight => &[(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1)],
-        }
-    }
-}
+use super::{Connectivity, Mask, PixelRect};
 
 /// Labels the components of pixels equal to `value`; returns (labels, sizes) with label
 /// 0 = "not of `value`" and component `k` having label `k + 1` (a per-pixel flood fill:

@@ -6,7 +6,7 @@ mod clean;
 mod runs;
 mod silhouette;
 
-pub use clean::{fill_holes, largest_component, open_close, Connectivity};
+pub use clean::{fill_holes, largest_component, open_close};
 pub use silhouette::{load_silhouette, mask_from_image, AlphaMode, MaskConfig, Polarity, Threshold};
 
 use nalgebra::Point2;
@@ -14,6 +14,36 @@ use nalgebra::Point2;
 use crate::error::{Result, VisionError};
 use crate::geometry::Pixel;
 use crate::load::MEMORY_ORIGIN;
+
+/// Pixel adjacency for connected components.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Connectivity {
+    /// Edge neighbours only (N, E, S, W).
+    Four,
+    /// Edge and corner neighbours (the default for foreground; background then uses four).
+    #[default]
+    Eight,
+}
+
+impl Connectivity {
+    /// The dual adjacency, used for the background so that foreground and background
+    /// components do not cross each other.
+    pub fn dual(self) -> Self {
+        match self {
+            Connectivity::Four => Connectivity::Eight,
+            Connectivity::Eight => Connectivity::Four,
+        }
+    }
+
+    #[cfg(test)]
+    fn offsets(self) -> &'static [(i32, i32)] {
+        match self {
+            Connectivity::Four => &[(1, 0), (-1, 0), (0, 1), (0, -1)],
+            Connectivity::Eight => &[(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1)],
+        }
+    }
+}
 
 /// A binary image: `true` = foreground (hand), row-major.
 ///

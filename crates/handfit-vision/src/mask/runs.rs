@@ -3,8 +3,7 @@
 //! a silhouette has a few runs per row, so this is far cheaper than a per-pixel flood
 //! fill or a full label image.
 
-use super::clean::Connectivity;
-use super::{Mask, PixelRect};
+use super::{Connectivity, Mask, PixelRect};
 
 /// A maximal run of equal pixels: columns `i0..=i1` of row `j`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

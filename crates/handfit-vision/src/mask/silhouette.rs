@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
-use super::clean::{fill_holes, largest_component, open_close, Connectivity};
-use super::Mask;
+use super::clean::{fill_holes, largest_component, open_close};
+use super::{Connectivity, Mask};
 use crate::error::{Result, VisionError};
 use crate::load::{load_png, BitDepth, DecodedImage};
 
