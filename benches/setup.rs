@@ -7,6 +7,7 @@
 //! stream consecutive frames through a tracker in steady state.
 
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
 use handfit::core::sim::{paper_hand_shape, MotionConfig, ObservedEntries, RoughPrior, SimConfig, Simulator};
@@ -115,7 +116,8 @@ pub fn scenario_with(hand: Hand, motion: MotionConfig, config: TrackerConfig) ->
         SimConfig { seed: SEED, motion, noise: TRUE_NOISE, observed: ObservedEntries::paper(), ..SimConfig::default() };
     let mut sim = Simulator::new(&model, &cons, &shape, sim_cfg).expect("simulator");
     let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).expect("prior");
+    let Gaussian { mut mean, cov } =
+        RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).expect("prior");
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i];
     }

@@ -7,6 +7,7 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, SamplingMode};
+use handfit::core::gaussian::Gaussian;
 use handfit::core::observation::Observation;
 use handfit::core::sim::{ObservedEntries, RoughPrior, SimConfig, Simulator};
 use handfit::core::tracker::{FixedLagSmoother, SmootherConfig, UpdateMethod};
@@ -24,7 +25,8 @@ fn warmed_up(hand: Hand) -> (FixedLagSmoother, Vec<Observation>) {
         SimConfig { seed: SEED, noise: TRUE_NOISE, observed: ObservedEntries::paper(), ..SimConfig::default() };
     let mut sim = Simulator::new(&model, &cons, &shape, sim_cfg).expect("simulator");
     let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).expect("prior");
+    let Gaussian { mut mean, cov } =
+        RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).expect("prior");
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i];
     }

@@ -36,6 +36,7 @@ use std::path::PathBuf;
 use criterion::measurement::WallTime;
 use criterion::{BatchSize, BenchmarkGroup, Criterion};
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::Simulator;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig};
@@ -225,7 +226,7 @@ fn tracked_frames(config: PipelineConfig, steady: bool) -> Vec<TrackedFrame> {
     let cons = ConstraintSet::paper_table1(&l).expect("Table 1");
     // The paper's rough prior (shape at the centre of Table 1's ranges), the pose of frame 0.
     let truth0 = seq.frame(0).expect("frame 0").truth;
-    let (mut mean, cov) = RoughPrior::default()
+    let Gaussian { mut mean, cov } = RoughPrior::default()
         .build(&model, &cons, truth0.as_slice(), &paper_hand_shape(35.0).expect("a finite r_0_3"))
         .expect("prior");
     for i in l.pose().chain(l.velocity()) {

@@ -4,6 +4,7 @@
 //! Run: `cargo run --release --example paper_experiment`
 
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
 use handfit::core::tracker::{ObsNoise, ProcessNoise, Tracker, TrackerConfig};
@@ -24,7 +25,8 @@ fn main() -> Result<(), handfit::core::CoreError> {
                 SimConfig { seed: 7, noise: truth_noise, ..SimConfig::default() },
             )?;
             let first = sim.next_frame();
-            let (mut mean, cov) = RoughPrior::default().build(&model, &cons, first.truth.as_slice(), &shape)?;
+            let Gaussian { mut mean, cov } =
+                RoughPrior::default().build(&model, &cons, first.truth.as_slice(), &shape)?;
             for i in l.velocity() {
                 mean[i] = first.truth[i];
             }

@@ -9,8 +9,10 @@
 //!
 //! ```
 //! use handfit::core::constraints::ConstraintSet;
+//! use handfit::core::gaussian::Gaussian;
 //! use handfit::core::model::HandModel;
-//! use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
+//! use handfit::core::prior::RoughPrior;
+//! use handfit::core::sim::{paper_hand_shape, SimConfig, Simulator};
 //! use handfit::core::tracker::{Tracker, TrackerConfig};
 //!
 //! let model = HandModel::two_finger();
@@ -19,7 +21,7 @@
 //! let mut sim = Simulator::new(&model, &cons, &shape, SimConfig::default()).unwrap();
 //! let first = sim.truth_at(0);
 //! // Rough prior: the centre of each Table 1 range, std = range / 4; pose from frame 0.
-//! let (mean, cov) = RoughPrior::default().build(&model, &cons, first.as_slice(), &shape).unwrap();
+//! let Gaussian { mean, cov } = RoughPrior::default().build(&model, &cons, first.as_slice(), &shape).unwrap();
 //! let config = TrackerConfig { fixed_scale: Some(1.0), ..TrackerConfig::default() };
 //! let mut tracker = Tracker::new(model, cons, mean, cov, config).unwrap();
 //! let mut last = None;

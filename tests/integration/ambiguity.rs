@@ -4,6 +4,7 @@
 
 use crate::common::*;
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, MotionConfig, RoughPrior, SimConfig, Simulator};
 use handfit::core::tracker::{HypothesisEvent, Tracker, TrackerConfig};
@@ -41,7 +42,7 @@ pub fn run_facing_camera(seed: u64, frames: usize, max_hypotheses: usize) -> (bo
         Simulator::new(&model, &cons, &shape, SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() })
             .unwrap();
     let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
+    let Gaussian { mut mean, cov } = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i];
     }

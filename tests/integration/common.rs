@@ -1,6 +1,7 @@
 //! Shared setup of the integration tests: the paper's experiment (§6–7).
 
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, ObservedEntries, RoughPrior, SimConfig, SimFrame, Simulator};
@@ -131,7 +132,7 @@ pub fn run(setup: &Setup) -> Run {
     let mut rng = StdRng::seed_from_u64(setup.seed ^ 0x5eed);
     let prior_cfg = RoughPrior::default();
     let fallback = paper_hand_shape(setup.r03).expect("a finite r_0_3");
-    let (mut mean, cov) = prior_cfg.build(&model, &cons, &vec![0.0; l.dim()], &fallback).unwrap();
+    let Gaussian { mut mean, cov } = prior_cfg.build(&model, &cons, &vec![0.0; l.dim()], &fallback).unwrap();
     let cons = filtered(&cons, &l, setup.shape_constraints);
     let shape: Vec<f64> = if setup.shape_from_prior {
         loop {
@@ -261,12 +262,5 @@ pub fn lengths(l: StateLayout) -> impl Iterator<Item = (String, usize)> {
 
 /// The median of `v` (the mean of the middle two for an even count; NaN if empty).
 pub fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    match n {
-        0 => f64::NAN,
-        _ if n % 2 == 1 => s[n / 2],
-        _ => 0.5 * (s[n / 2 - 1] + s[n / 2]),
-    }
+    handfit::core::stats::median(v).unwrap_or(f64::NAN)
 }

@@ -2,6 +2,7 @@
 
 mod ambiguity;
 mod bad_input;
+mod binding_defaults;
 mod common;
 mod consistency;
 mod paper;

@@ -9,6 +9,7 @@
 use crate::common::*;
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::error::CoreError;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::measurement::{Residuals, ScalarEntry};
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
@@ -60,7 +61,7 @@ fn facing_camera(max_hypotheses: usize) -> (Tracker, Simulator) {
         Simulator::new(&model, &cons, &shape, SimConfig { seed: 3, motion, noise: TRUE_NOISE, ..SimConfig::default() })
             .unwrap();
     let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
+    let Gaussian { mut mean, cov } = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i];
     }

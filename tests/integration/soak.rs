@@ -2,6 +2,7 @@
 
 use crate::common::*;
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
 use handfit::core::tracker::{Tracker, TrackerConfig};
@@ -16,7 +17,7 @@ fn ten_thousand_frames_stay_finite_spd_and_inside_the_bounds() {
         Simulator::new(&model, &cons, &shape, SimConfig { seed: 99, noise: TRUE_NOISE, ..SimConfig::default() })
             .unwrap();
     let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
+    let Gaussian { mut mean, cov } = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i];
     }

@@ -28,6 +28,7 @@
 
 use crate::common::{lengths, process_noise, TRUE_NOISE};
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
 use handfit::core::tracker::{Estimate, TrackerConfig};
@@ -75,7 +76,7 @@ fn run_with(
 
     // The paper's rough prior: shape at the centre of Table 1's ranges, pose near the truth.
     let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, &vec![0.0; l.dim()], &shape).unwrap();
+    let Gaussian { mut mean, cov } = RoughPrior::default().build(&model, &cons, &vec![0.0; l.dim()], &shape).unwrap();
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i] + Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
     }
@@ -500,7 +501,8 @@ fn same_motion_without_vision() {
         let mut sim = Simulator::new(&model, &cons, &shape, sim_cfg).unwrap();
         let truth0 = sim.truth_at(0);
         let mut rng = StdRng::seed_from_u64(7 ^ 0x5eed);
-        let (mut mean, cov) = RoughPrior::default().build(&model, &cons, &vec![0.0; l.dim()], &shape).unwrap();
+        let Gaussian { mut mean, cov } =
+            RoughPrior::default().build(&model, &cons, &vec![0.0; l.dim()], &shape).unwrap();
         for i in l.pose().chain(l.velocity()) {
             mean[i] = truth0[i] + Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
         }

@@ -4,8 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Result};
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use serde::Deserialize;
 
 use super::record::Named;
@@ -59,8 +60,9 @@ pub struct InitFile {
     pub cov: Option<Vec<Vec<f64>>>,
 }
 
-/// Applies an `--init` file to the default prior `(mean, cov)`.
-pub fn apply_init(model: &HandModel, path: &Path, mean: &mut DVector<f64>, cov: &mut DMatrix<f64>) -> Result<()> {
+/// Applies an `--init` file to the default prior.
+pub fn apply_init(model: &HandModel, path: &Path, prior: &mut Gaussian) -> Result<()> {
+    let Gaussian { mean, cov } = prior;
     let text = std::fs::read_to_string(path).map_err(|e| anyhow!("{}: cannot read: {e}", path.display()))?;
     let init: InitFile = serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     let l = model.layout();
@@ -110,12 +112,12 @@ pub fn init_prior(
     model: &HandModel,
     cons: &ConstraintSet,
     size: (u32, u32),
-) -> Result<Option<(DVector<f64>, DMatrix<f64>)>> {
+) -> Result<Option<Gaussian>> {
     let Some(p) = init else { return Ok(None) };
     let centre = super::stage::FrameStage::centre_pose(model, size);
-    let (mut mean, mut cov) = handfit::core::prior::RoughPrior::default()
+    let mut prior = handfit::core::prior::RoughPrior::default()
         .build(model, cons, centre.as_slice(), &fallback_shape(model))
         .map_err(|e| anyhow!("initial prior: {e}"))?;
-    apply_init(model, p, &mut mean, &mut cov)?;
-    Ok(Some((mean, cov)))
+    apply_init(model, p, &mut prior)?;
+    Ok(Some(prior))
 }

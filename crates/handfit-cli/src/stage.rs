@@ -8,13 +8,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
 use handfit::core::prior::RoughPrior;
 use handfit::core::tracker::{Estimate, Tracker};
 use handfit::vision::pipeline::{Pipeline, PipelineConfig};
 use handfit::vision::{load_silhouette, Mask, VisionError};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
 use super::record::TimingRecord;
 use super::setup::fallback_shape;
@@ -62,10 +63,12 @@ impl FrameStage {
         constraints: &ConstraintSet,
         config: PipelineConfig,
         size: (u32, u32),
-        prior: Option<(DVector<f64>, DMatrix<f64>)>,
+        prior: Option<Gaussian>,
     ) -> Result<Self> {
         let pipeline = match prior {
-            Some((mean, cov)) => Pipeline::with_prior(model.clone(), constraints.clone(), mean, cov, config.clone()),
+            Some(Gaussian { mean, cov }) => {
+                Pipeline::with_prior(model.clone(), constraints.clone(), mean, cov, config.clone())
+            }
             None => Pipeline::new(model.clone(), constraints.clone(), config.clone()),
         }
         .map_err(|e| anyhow!("cannot start the pipeline: {e}"))?;
@@ -158,7 +161,7 @@ impl FrameStage {
             return Ok(estimate);
         }
         let centre = Self::centre_pose(&self.model, self.size);
-        let (mean, cov) = RoughPrior::default()
+        let Gaussian { mean, cov } = RoughPrior::default()
             .build(&self.model, &self.constraints, centre.as_slice(), &fallback_shape(&self.model))
             .map_err(err)?;
         let t =

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Result};
 use clap::Args;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::geometry::HandGeometry;
 use handfit::core::model::HandModel;
 use handfit::core::prior::RoughPrior;
@@ -113,7 +114,7 @@ fn true_shape(model: &HandModel, cons: &handfit::core::constraints::ConstraintSe
     let l = model.layout();
     let mut pose = vec![0.0; l.dim()];
     pose[l.q(0)] = 1.0;
-    let (mean, _) = RoughPrior::default().build(model, cons, &pose, &fallback_shape(model))?;
+    let Gaussian { mean, cov: _ } = RoughPrior::default().build(model, cons, &pose, &fallback_shape(model))?;
     Ok(l.shape().map(|i| mean[i]).collect())
 }
 

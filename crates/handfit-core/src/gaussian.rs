@@ -1,8 +1,25 @@
-//! Validation of user-given Gaussians (any dimension).
+//! Gaussian beliefs (mean and covariance) and the validation of user-given ones (any
+//! dimension).
 
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{check_finite, CoreError, Result};
+
+/// A Gaussian: mean and covariance, in state order (or any order the two share).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gaussian {
+    /// Mean.
+    pub mean: DVector<f64>,
+    /// Covariance (symmetric positive semi-definite where a function returns it).
+    pub cov: DMatrix<f64>,
+}
+
+impl Gaussian {
+    /// The Gaussian of `mean` and `cov` (not checked; see [`check_gaussian`]).
+    pub fn new(mean: DVector<f64>, cov: DMatrix<f64>) -> Self {
+        Gaussian { mean, cov }
+    }
+}
 
 /// Relative asymmetry `max|P − Pᵀ| / max|P|` tolerated in a user-given covariance.
 pub const SYMMETRY_TOLERANCE: f64 = 1e-9;

@@ -23,7 +23,8 @@
 //! use handfit_core::constraints::ConstraintSet;
 //! use handfit_core::measurement::project;
 //! use handfit_core::model::HandModel;
-//! use handfit_core::truncation::{truncate_gaussian, DEFAULT_SKIP};
+//! use handfit_core::gaussian::Gaussian;
+//! use handfit_core::truncation::{truncate_gaussian, Truncated, DEFAULT_SKIP};
 //! use nalgebra::{DMatrix, DVector};
 //!
 //! let model = HandModel::two_finger();
@@ -50,7 +51,7 @@
 //! let mut cov = DMatrix::identity(l.dim(), l.dim());
 //! cov[(l.r(0, 3), l.r(0, 3))] = 15.0f64.powi(2);
 //! x[l.r(0, 3)] = 48.0;
-//! let (m, c, acted) = truncate_gaussian(&x, &cov, &cons, DEFAULT_SKIP).unwrap();
+//! let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted } = truncate_gaussian(&x, &cov, &cons, DEFAULT_SKIP).unwrap();
 //! assert!(!acted.is_empty());
 //! assert!(m[l.r(0, 3)] < 48.0 && c[(l.r(0, 3), l.r(0, 3))] < 15.0f64.powi(2));
 //! ```
@@ -69,6 +70,7 @@ pub mod model;
 pub mod observation;
 pub mod prior;
 pub mod sim;
+pub mod stats;
 pub mod tracker;
 pub mod truncation;
 pub mod truncnorm;

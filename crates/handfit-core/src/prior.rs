@@ -6,6 +6,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::constraints::ConstraintSet;
 use crate::error::{CoreError, Result};
+use crate::gaussian::Gaussian;
 use crate::model::HandModel;
 
 /// A rough prior (paper §6–7): shape at the centre of each constrained range with std =
@@ -64,7 +65,7 @@ impl RoughPrior {
         constraints: &ConstraintSet,
         pose: &[f64],
         fallback_shape: &[f64],
-    ) -> Result<(DVector<f64>, DMatrix<f64>)> {
+    ) -> Result<Gaussian> {
         self.validate()?;
         let l = model.layout();
         let d = l.dim();
@@ -96,6 +97,6 @@ impl RoughPrior {
                 var[i] = (0.25 * fallback_shape[k]).powi(2);
             }
         }
-        Ok((mean, DMatrix::from_diagonal(&var)))
+        Ok(Gaussian::new(mean, DMatrix::from_diagonal(&var)))
     }
 }

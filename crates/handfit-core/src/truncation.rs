@@ -17,6 +17,7 @@ use nalgebra::{DMatrix, DVector, SymmetricEigen};
 
 use crate::constraints::{ConstraintRef, ConstraintSet};
 use crate::error::{CoreError, Result};
+use crate::gaussian::Gaussian;
 use crate::truncnorm::truncnorm_moments;
 
 /// Default skip threshold c_skip: a constraint farther than this many standard
@@ -519,8 +520,18 @@ pub const MAX_SETTLE_PASSES: usize = 32;
 /// level of the mean is not one (a cut from there would move the mean by about 0.8 σ).
 pub const SETTLE_TOLERANCE: f64 = 1e-9;
 
+/// The result of [`truncate_gaussian`]: the truncated Gaussian's moment match and the
+/// constraints that acted.
+#[derive(Debug, Clone)]
+pub struct Truncated {
+    /// Mean and covariance after the truncation.
+    pub gaussian: Gaussian,
+    /// The cuts made: the first pass's, then the settling passes'.
+    pub acted: Vec<ActedConstraint>,
+}
+
 /// Convenience form of [`truncate_sequential`] that validates and copies its inputs and
-/// returns `(mean, cov, acted)`.
+/// returns the truncated Gaussian with the constraints that acted.
 ///
 /// A later constraint can move the mean out of an earlier one's slab (DESIGN.md §6), so
 /// the sequential pass is followed by [`truncate_violated`] passes until every constraint
@@ -532,12 +543,7 @@ pub const SETTLE_TOLERANCE: f64 = 1e-9;
 /// Besides those of [`truncate_sequential`]: a non-finite mean or covariance, or a
 /// covariance that is not symmetric positive definite (see
 /// [`check_gaussian`](crate::gaussian::check_gaussian)).
-pub fn truncate_gaussian(
-    mean: &DVector<f64>,
-    cov: &DMatrix<f64>,
-    set: &ConstraintSet,
-    skip: f64,
-) -> Result<(DVector<f64>, DMatrix<f64>, Vec<ActedConstraint>)> {
+pub fn truncate_gaussian(mean: &DVector<f64>, cov: &DMatrix<f64>, set: &ConstraintSet, skip: f64) -> Result<Truncated> {
     check_sizes(mean, cov, set.dim())?;
     let mut c = crate::gaussian::check_gaussian("truncation input", mean, cov, |i| format!("entry {i}"))?;
     let mut m = mean.clone();
@@ -552,19 +558,14 @@ pub fn truncate_gaussian(
         }
         acted.extend_from_slice(&more);
     }
-    Ok((m, c, acted))
+    Ok(Truncated { gaussian: Gaussian::new(m, c), acted })
 }
 
 /// The paper's eigendecomposition form (eq. 19–27), generalised to two-sided bounds:
 /// `TWTᵀ = Q`, a Householder reflection R with `R W^½ Tᵀ φ ∝ e₁`, the cut along the
 /// first axis of the whitened space, and the inverse transform. O(n³) per constraint;
 /// a reference for tests and the benchmark ratio, not for production use.
-pub fn truncate_reference(
-    mean: &DVector<f64>,
-    cov: &DMatrix<f64>,
-    set: &ConstraintSet,
-    skip: f64,
-) -> Result<(DVector<f64>, DMatrix<f64>)> {
+pub fn truncate_reference(mean: &DVector<f64>, cov: &DMatrix<f64>, set: &ConstraintSet, skip: f64) -> Result<Gaussian> {
     let d = set.dim();
     check_sizes(mean, cov, d)?;
     let mut q = mean.clone();
@@ -605,7 +606,7 @@ pub fn truncate_reference(
         q = &b * mu + q;
         qc = &b * s * b.transpose();
     }
-    Ok((q, qc))
+    Ok(Gaussian::new(q, qc))
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 //! `log_normal_mass`, `truncate_gaussian`.
 
 use handfit_core::constraints::ConstraintSet;
+use handfit_core::gaussian::check_gaussian;
 use handfit_core::truncation;
 use handfit_core::truncnorm;
 use nalgebra::{DMatrix, DVector};
@@ -11,10 +12,6 @@ use pyo3::prelude::*;
 
 use crate::convert::{array, array_out, mat_out, matrix, shape_str, vec_out, vector};
 use crate::errors::{value_error, CoreResultExt};
-
-/// Relative asymmetry `max|P − Pᵀ| / max|P|` tolerated in a covariance given to
-/// `truncate_gaussian` (the tracker's own tolerance, `handfit_core::tracker::SYMMETRY_TOLERANCE`).
-const SYMMETRY_TOLERANCE: f64 = handfit_core::tracker::SYMMETRY_TOLERANCE;
 
 /// Two array-likes broadcast against each other (numpy rules), read into flat vectors.
 struct Broadcast {
@@ -127,8 +124,9 @@ pub fn log_normal_mass<'py>(
     Ok(array_out(py, &bc.shape, out)?.into_any())
 }
 
-/// Checks a Gaussian of any dimension: square, matching, finite, symmetric, positive definite.
-fn check_gaussian(mean: &DVector<f64>, cov: &DMatrix<f64>) -> PyResult<DMatrix<f64>> {
+/// Checks a Gaussian of any dimension with core's [`check_gaussian`]: the shapes here (so
+/// that the message names the arguments), then finite, symmetric and positive definite.
+fn checked_cov(mean: &DVector<f64>, cov: &DMatrix<f64>) -> PyResult<DMatrix<f64>> {
     let d = mean.len();
     if cov.nrows() != d || cov.ncols() != d {
         return Err(value_error(
@@ -136,28 +134,7 @@ fn check_gaussian(mean: &DVector<f64>, cov: &DMatrix<f64>) -> PyResult<DMatrix<f
             format!("cov: expected shape ({d}, {d}) to match mean, got ({}, {})", cov.nrows(), cov.ncols()),
         ));
     }
-    if let Some(i) = mean.iter().position(|v| !v.is_finite()) {
-        return Err(value_error("NonFinite", format!("mean: value at index {i} is not finite ({})", mean[i])));
-    }
-    if let Some(i) = cov.iter().position(|v| !v.is_finite()) {
-        return Err(value_error("NonFinite", format!("cov: value at flat index {i} is not finite ({})", cov[i])));
-    }
-    let scale = cov.amax().max(f64::MIN_POSITIVE);
-    let asym = (cov - cov.transpose()).amax();
-    if asym > SYMMETRY_TOLERANCE * scale {
-        return Err(value_error(
-            "NotPositiveDefinite",
-            format!("cov is not symmetric positive definite: not symmetric (max |P - P^T| = {asym:.3e})"),
-        ));
-    }
-    let sym = (cov + cov.transpose()) * 0.5;
-    if sym.clone().cholesky().is_none() {
-        return Err(value_error(
-            "NotPositiveDefinite",
-            "cov is not symmetric positive definite: Cholesky factorisation failed",
-        ));
-    }
-    Ok(sym)
+    check_gaussian("truncate_gaussian", mean, cov, |i| format!("cov[{i}, {i}]")).py_err()
 }
 
 /// Truncates N(mean, cov) by `lower_k ≤ phi_kᵀ x ≤ upper_k`, one constraint after another
@@ -193,7 +170,7 @@ pub fn truncate_gaussian<'py>(
     skip: f64,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let mean = vector(mean, "mean")?;
-    let cov = check_gaussian(&mean, &matrix(cov, "cov")?)?;
+    let cov = checked_cov(&mean, &matrix(cov, "cov")?)?;
     let phi = matrix(phi, "phi")?;
     if phi.ncols() != mean.len() {
         return Err(value_error(
@@ -202,14 +179,14 @@ pub fn truncate_gaussian<'py>(
         ));
     }
     let (lower, upper) = (vector(lower, "lower")?, vector(upper, "upper")?);
-    let (m, c) = py
+    let truncated = py
         .detach(|| {
             let set = ConstraintSet::from_dense(&phi, lower.as_slice(), upper.as_slice())?;
             set.check_feasible()?;
-            truncation::truncate_gaussian(&mean, &cov, &set, skip).map(|(m, c, _)| (m, c))
+            truncation::truncate_gaussian(&mean, &cov, &set, skip).map(|t| t.gaussian)
         })
         .py_err()?;
-    Ok((vec_out(py, m.as_slice()).into_any(), mat_out(py, &c).into_any()))
+    Ok((vec_out(py, truncated.mean.as_slice()).into_any(), mat_out(py, &truncated.cov).into_any()))
 }
 
 /// Adds the functions to the module.

@@ -1,6 +1,7 @@
 //! Synthetic sequences for experiments and tests: `Simulator`, `RoughPrior`,
 //! `paper_hand_shape`.
 
+use handfit_core::gaussian::Gaussian;
 use handfit_core::prior::RoughPrior;
 use handfit_core::sim::{self, MotionConfig, ObservedEntries, SimConfig, Simulator};
 use pyo3::prelude::*;
@@ -245,7 +246,7 @@ impl PyRoughPrior {
         let pose = vector(pose, "pose")?;
         let fallback = vector(fallback_shape, "fallback_shape")?;
         let prior = self.core();
-        let (mean, cov) =
+        let Gaussian { mean, cov } =
             prior.build(&model.inner, &constraints.inner, pose.as_slice(), fallback.as_slice()).py_err()?;
         Ok((vec_out(py, mean.as_slice()).into_any(), mat_out(py, &cov).into_any()))
     }

@@ -7,6 +7,7 @@
 
 use std::path::PathBuf;
 
+use handfit_core::gaussian::Gaussian;
 use handfit_core::tracker::{ObsNoise, ProcessNoise, SmootherConfig, TrackerConfig};
 use handfit_vision::outline::OutlineConfig;
 use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig};
@@ -14,7 +15,7 @@ use handfit_vision::render::{render_silhouette_with, RenderConfig};
 use handfit_vision::{
     features_from_mask, load_silhouette as load_mask, FeatureConfig, Features, Mask, MaskConfig, Side, WristSource,
 };
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray2, PyArrayLike2};
 use pyo3::prelude::*;
@@ -293,16 +294,16 @@ impl PyCandidate {
     }
 }
 
-/// The prediction as (mean, cov): a Tracker's current belief or a pair of arrays.
-fn prediction_in(obj: &Bound<'_, PyAny>) -> PyResult<(DVector<f64>, DMatrix<f64>)> {
+/// The prediction: a Tracker's current belief or a pair (mean, cov) of arrays.
+fn prediction_in(obj: &Bound<'_, PyAny>) -> PyResult<Gaussian> {
     if let Ok(t) = obj.cast::<PyTracker>() {
         let t = t.borrow();
-        return Ok((t.inner.mean().clone(), t.inner.cov()));
+        return Ok(Gaussian::new(t.inner.mean().clone(), t.inner.cov()));
     }
     let (mean, cov): (Bound<'_, PyAny>, Bound<'_, PyAny>) = obj.extract().map_err(|_| {
         value_error("NotAnArray", "prediction: must be a Tracker or a pair (mean, cov) of arrays".to_string())
     })?;
-    Ok((vector(&mean, "prediction mean")?, matrix(&cov, "prediction cov")?))
+    Ok(Gaussian::new(vector(&mean, "prediction mean")?, matrix(&cov, "prediction cov")?))
 }
 
 /// The observation record of one silhouette, given the tracker's prediction: features,
@@ -329,7 +330,7 @@ pub fn observe(
     prediction: &Bound<'_, PyAny>,
 ) -> PyResult<(PyObservation, Vec<PyCandidate>)> {
     let mask = mask_in(mask)?;
-    let (mean, cov) = prediction_in(prediction)?;
+    let Gaussian { mean, cov } = prediction_in(prediction)?;
     let m = &model.inner;
     let (obs, rough) =
         py.detach(|| pipeline::observe(&mask, m, &mean, &cov, &ObserveConfig::default())).py_vision_err()?;

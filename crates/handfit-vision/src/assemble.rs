@@ -39,6 +39,7 @@
 use handfit_core::geometry::HandGeometry;
 use handfit_core::model::HandModel;
 use handfit_core::observation::{LineObs, Observation, PointObs};
+use handfit_core::stats::{mad, median, MAD_TO_STD};
 use nalgebra::{Point2, Vector2};
 
 use crate::error::{Result, VisionError};
@@ -533,11 +534,11 @@ fn tip_from_axis(
     if centres.len() < 3 {
         return None;
     }
-    let spread = mad(&mut centres);
-    let c = median(&centres);
+    let spread = mad(&centres).unwrap_or(0.0);
+    let c = median(&centres).unwrap_or(0.0);
     let q = mid + d * c;
     let std =
-        cfg.position_floor_px.hypot(1.4826 * spread / (centres.len() as f64).sqrt()).hypot(cfg.cap_uncertainty * r);
+        cfg.position_floor_px.hypot(MAD_TO_STD * spread / (centres.len() as f64).sqrt()).hypot(cfg.cap_uncertainty * r);
     Some(PointObs { u: q.x, v: q.y, std: Some(std) })
 }
 
@@ -562,23 +563,6 @@ fn ray_end(mask: &Mask, start: Point2<f64>, dir: Vector2<f64>, max_t: f64, max_g
             _ => return Some(exit),
         }
     }
-}
-
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let m = s.len() / 2;
-    if s.len() % 2 == 1 {
-        s[m]
-    } else {
-        0.5 * (s[m - 1] + s[m])
-    }
-}
-
-fn mad(v: &mut [f64]) -> f64 {
-    let m = median(v);
-    let dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
-    median(&dev)
 }
 
 /// Mean of the middle half (sorts `v`).
@@ -699,7 +683,7 @@ fn robust_line(pts: &[Point2<f64>], dir: Vector2<f64>) -> Option<LineFit> {
     let mut kept = pts.len();
     for _ in 0..2 {
         let residuals: Vec<f64> = pts.iter().map(|&p| line.params().signed_distance(p).abs()).collect();
-        let limit = (2.5 * 1.4826 * median(&residuals)).max(1.0);
+        let limit = (2.5 * MAD_TO_STD * median(&residuals).unwrap_or(0.0)).max(1.0);
         let next: Vec<Point2<f64>> = pts.iter().zip(&residuals).filter(|(_, &r)| r <= limit).map(|(&p, _)| p).collect();
         if next.len() < PALM_EDGE_MIN_POINTS || next.len() == kept {
             break;

@@ -528,7 +528,7 @@ mod tests {
     fn prior(model: &HandModel, x: &DVector<f64>) -> DMatrix<f64> {
         let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
         let shape: Vec<f64> = x.as_slice()[model.layout().shape()].to_vec();
-        RoughPrior::default().build(model, &cons, x.as_slice(), &shape).expect("prior").1
+        RoughPrior::default().build(model, &cons, x.as_slice(), &shape).expect("prior").cov
     }
 
     /// A silhouette of tapering fingers with round caps at every joint (not the project's

@@ -6,6 +6,7 @@
 //!
 //! ```
 //! use handfit_core::constraints::ConstraintSet;
+//! use handfit_core::gaussian::Gaussian;
 //! use handfit_core::model::HandModel;
 //! use handfit_core::prior::RoughPrior;
 //! use handfit_core::sim::{paper_hand_shape, SimConfig, Simulator};
@@ -22,7 +23,7 @@
 //!
 //! // The paper's rough prior around the first frame's pose.
 //! let first = frames.frame(0)?.truth;
-//! let (mean, cov) = RoughPrior::default().build(&model, &cons, first.as_slice(), &shape)?;
+//! let Gaussian { mean, cov } = RoughPrior::default().build(&model, &cons, first.as_slice(), &shape)?;
 //! let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, PipelineConfig::default())?;
 //! for frame in frames.frames(3) {
 //!     let png = png_from_mask(&frame?.mask)?;
@@ -37,6 +38,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use handfit_core::constraints::ConstraintSet;
+use handfit_core::gaussian::Gaussian;
 use handfit_core::model::HandModel;
 use handfit_core::observation::{Observation, PointObs};
 use handfit_core::prior::RoughPrior;
@@ -704,7 +706,7 @@ impl Pipeline {
         let fallback: Vec<f64> = (0..layout.shape_dim()).map(|_| 50.0).collect();
         let mut q_unit = DVector::zeros(layout.dim());
         q_unit[layout.q(0)] = 1.0;
-        let (shape_mean, shape_cov) =
+        let Gaussian { mean: shape_mean, cov: shape_cov } =
             RoughPrior::default().build(&self.model, &self.constraints, q_unit.as_slice(), &fallback).map_err(core)?;
         let (origin, toward) = match features.wrist {
             Some(w) => (w.point, w.direction),
@@ -934,7 +936,7 @@ impl Pipeline {
             ..RoughPrior::default()
         };
         let shape: Vec<f64> = state.as_slice()[self.model.layout().shape()].to_vec();
-        prior.build(&self.model, &self.constraints, state.as_slice(), &shape).map_err(core)
+        prior.build(&self.model, &self.constraints, state.as_slice(), &shape).map(|g| (g.mean, g.cov)).map_err(core)
     }
 }
 
@@ -1085,7 +1087,8 @@ mod tests {
         pose[layout.ty()] = 200.0;
         pose[layout.q(0)] = 0.8f64.sqrt();
         let shape = paper_hand_shape(35.0).expect("shape");
-        let (mut mean, mut cov) = RoughPrior::default().build(&model, &cons, pose.as_slice(), &shape).expect("prior");
+        let Gaussian { mut mean, mut cov } =
+            RoughPrior::default().build(&model, &cons, pose.as_slice(), &shape).expect("prior");
         // A learnt shape: the truth, narrowed well below the prior.
         for (i, v) in layout.shape().zip(&shape) {
             mean[i] = *v;

@@ -2,6 +2,7 @@
 //! with and without a prior, errors that leave the tracker untouched, `track_pngs`.
 
 use handfit_core::constraints::ConstraintSet;
+use handfit_core::gaussian::Gaussian;
 use handfit_core::model::HandModel;
 use handfit_core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
 use handfit_vision::pipeline::{observe, track_pngs, ObserveConfig, Pipeline, PipelineConfig};
@@ -19,11 +20,7 @@ fn sequence() -> (HandModel, ConstraintSet, SyntheticSequence) {
     (model, cons, seq)
 }
 
-fn prior(
-    model: &HandModel,
-    cons: &ConstraintSet,
-    truth: &nalgebra::DVector<f64>,
-) -> (nalgebra::DVector<f64>, nalgebra::DMatrix<f64>) {
+fn prior(model: &HandModel, cons: &ConstraintSet, truth: &nalgebra::DVector<f64>) -> Gaussian {
     let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
     RoughPrior::default().build(model, cons, truth.as_slice(), &shape).expect("prior")
 }
@@ -32,7 +29,7 @@ fn prior(
 fn observe_gives_a_record_the_tracker_accepts() {
     let (model, cons, seq) = sequence();
     let frame = seq.frame(30).expect("frame");
-    let (mean, cov) = prior(&model, &cons, &frame.truth);
+    let Gaussian { mean, cov } = prior(&model, &cons, &frame.truth);
     let (obs, rough) = observe(&frame.mask, &model, &mean, &cov, &ObserveConfig::default()).expect("observe");
     obs.validate(2).expect("a valid record");
     assert!(obs.wrist.is_some() && obs.palm_lines.iter().any(Option::is_some));
@@ -86,7 +83,7 @@ fn pipeline_from_files_and_bytes_with_and_without_a_prior() {
     assert!(second.timings.total >= second.timings.rough);
 
     // With a prior, through track_pngs.
-    let (mean, cov) = prior(&model, &cons, &truth0);
+    let Gaussian { mean, cov } = prior(&model, &cons, &truth0);
     let estimates = track_pngs(&paths, model, cons, Some((mean, cov)), PipelineConfig::default()).expect("track");
     assert_eq!(estimates.len(), paths.len());
     let last = estimates.last().expect("estimate");
@@ -104,7 +101,7 @@ fn a_skipped_frame_is_a_prediction_and_tracking_goes_on() {
     assert!(fresh.skip_frame().expect("skip").is_none());
     assert_eq!(fresh.frame(), 0);
 
-    let (mean, cov) = prior(&model, &cons, &seq.frame(0).expect("frame").truth);
+    let Gaussian { mean, cov } = prior(&model, &cons, &seq.frame(0).expect("frame").truth);
     let mut p = Pipeline::with_prior(model.clone(), cons, mean, cov, PipelineConfig::default()).expect("pipeline");
     for k in 0..3 {
         p.step_mask(&seq.frame(k).expect("frame").mask).expect("frame with hand");
@@ -139,7 +136,7 @@ fn a_finger_without_protrusion_gets_its_axes_from_a_good_candidate_but_no_tip() 
     let (frame, features, mut rough, matched, f) = (0..40)
         .find_map(|k| {
             let frame = seq.frame(k).expect("frame");
-            let (mean, cov) = prior(&model, &cons, &frame.truth);
+            let Gaussian { mean, cov } = prior(&model, &cons, &frame.truth);
             let features = features_from_mask(&frame.mask, &FeatureConfig::default()).expect("features");
             let mut ws = RoughWorkspace::default();
             let rough = rough_pose(&frame.mask, &features, &model, &mean, &cov, &RoughConfig::default(), &mut ws)
@@ -184,7 +181,7 @@ fn a_lost_track_is_detected_and_restarted_from_a_search() {
     let (model, cons, seq) = sequence();
     let l = model.layout();
     let frame0 = seq.frame(0).expect("frame");
-    let (mut mean, cov) = prior(&model, &cons, &frame0.truth);
+    let Gaussian { mut mean, cov } = prior(&model, &cons, &frame0.truth);
     let k = 2.5f64.sqrt();
     for i in l.quaternion() {
         mean[i] *= k;
@@ -236,7 +233,7 @@ fn a_smoother_reports_the_window_belief_and_follows_skipped_frames() {
     let (model, cons, seq) = sequence();
     let l = model.layout();
     let frame0 = seq.frame(0).expect("frame");
-    let (mean, cov) = prior(&model, &cons, &frame0.truth);
+    let Gaussian { mean, cov } = prior(&model, &cons, &frame0.truth);
     let config = PipelineConfig {
         smoother: Some(SmootherConfig { lag: 4, ..SmootherConfig::default() }),
         ..PipelineConfig::default()
@@ -276,7 +273,7 @@ fn a_smoother_reports_the_window_belief_and_follows_skipped_frames() {
 fn the_anchor_fills_what_the_measurement_left_out_with_the_rough_match() {
     let (model, cons, seq) = sequence();
     let frame = seq.frame(30).expect("frame");
-    let (mean, cov) = prior(&model, &cons, &frame.truth);
+    let Gaussian { mean, cov } = prior(&model, &cons, &frame.truth);
     let plain = ObserveConfig::default();
     let (obs, _) = observe(&frame.mask, &model, &mean, &cov, &plain).expect("observe");
     let anchored = ObserveConfig { anchor_std_px: Some(5.0), ..ObserveConfig::default() };
@@ -303,7 +300,7 @@ fn the_anchor_fills_what_the_measurement_left_out_with_the_rough_match() {
 fn the_reduced_rough_stage_runs_exactly_where_its_gate_says_and_renders_only_the_prediction() {
     let (model, cons, seq) = sequence();
     let truth0 = seq.frame(0).expect("frame 0").truth;
-    let (mean, cov) = prior(&model, &cons, &truth0);
+    let Gaussian { mean, cov } = prior(&model, &cons, &truth0);
     let frames: Vec<_> = (0..16).map(|k| seq.frame(k).expect("frame").mask).collect();
     // Ratio 0.9 of the last full match (and the recovery's min_iou), and the full stage's
     // figures for comparison.

@@ -47,14 +47,7 @@ pub(crate) fn read_jsonl(path: &Path) -> Vec<Value> {
 
 /// The median of `v` (the mean of the middle two for an even count; NaN if empty).
 pub(crate) fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    match n {
-        0 => f64::NAN,
-        _ if n % 2 == 1 => s[n / 2],
-        _ => 0.5 * (s[n / 2 - 1] + s[n / 2]),
-    }
+    handfit::core::stats::median(v).unwrap_or(f64::NAN)
 }
 
 /// Copies the PNG frames of a fixture into a fresh folder (to add bad files to).

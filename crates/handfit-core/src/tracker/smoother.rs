@@ -65,6 +65,7 @@ use super::estimate::{scale_quantities, Estimate, HypothesisSummary};
 use super::{Tracker, TrackerConfig};
 use crate::constraints::ConstraintSet;
 use crate::error::{CoreError, Result};
+use crate::gaussian::Gaussian;
 use crate::measurement::{linearize_into, ScalarEntry};
 use crate::model::HandModel;
 use crate::observation::{wrap_angle, Observation};
@@ -257,7 +258,7 @@ impl SmoothingWindow {
             .map(|c| {
                 let terms: Vec<(usize, f64)> = c.terms().collect();
                 let var: f64 = terms.iter().map(|&(i, a)| a * a * cov[(i, i)]).sum();
-                (terms, c.lower, c.upper, LIMIT_STD * var.sqrt().max(1e-12))
+                Limit { terms, lower: c.lower, upper: c.upper, std: LIMIT_STD * var.sqrt().max(1e-12) }
             })
             .collect();
     }
@@ -282,13 +283,13 @@ impl SmoothingWindow {
     ///
     /// # Errors
     /// Those of [`validate_gaussian`](super::validate_gaussian).
-    pub fn restart_at(&mut self, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<(DVector<f64>, DMatrix<f64>)> {
+    pub fn restart_at(&mut self, mean: &DVector<f64>, cov: &DMatrix<f64>) -> Result<Gaussian> {
         self.reset(mean, cov)?;
         self.restarts += 1;
         // The window is now that frame alone; its belief is the given one (reported as given,
         // without the orbit's volume factor of a one-frame window).
         self.push(&Observation::empty(), mean)?;
-        Ok((mean.clone(), super::validate_gaussian(&self.model.layout(), mean, cov)?))
+        Ok(Gaussian::new(mean.clone(), super::validate_gaussian(&self.model.layout(), mean, cov)?))
     }
 
     /// [`push`](Self::push) of a frame after the filter's step whose estimate is `filter`, as
@@ -299,12 +300,12 @@ impl SmoothingWindow {
     /// # Errors
     /// Those of [`push`](Self::push) other than a numerical breakdown.
     pub fn step(&mut self, obs: &Observation, filter: &Estimate) -> Result<Estimate> {
-        let (mean, cov) = match self.push(obs, &filter.mean) {
+        let belief = match self.push(obs, &filter.mean) {
             Ok(belief) => belief,
             Err(CoreError::Numerical { .. }) => self.restart_at(&filter.mean, &filter.cov)?,
             Err(e) => return Err(e),
         };
-        Ok(smoothed_estimate(filter, mean, cov))
+        Ok(smoothed_estimate(filter, belief.mean, belief.cov))
     }
 
     /// Windows restarted by [`restart_at`](Self::restart_at) so far.
@@ -340,14 +341,14 @@ impl SmoothingWindow {
 
     /// Adds a frame — what was observed (an empty observation for a frame without one) and
     /// the filter's mean after it, which starts the Gauss–Newton — solves the window, and,
-    /// when full, marginalises its first frame. Returns the latest frame's MAP state and
+    /// when full, marginalises its first frame. Returns the latest frame's MAP state (mean) and
     /// Laplace covariance.
     ///
     /// # Errors
     /// [`CoreError::DimensionMismatch`] / the observation's validation errors (nothing
     /// changes); [`CoreError::Numerical`] if a Gauss–Newton system is not positive definite
     /// (the frame stays in the window).
-    pub fn push(&mut self, obs: &Observation, filter_mean: &DVector<f64>) -> Result<(DVector<f64>, DMatrix<f64>)> {
+    pub fn push(&mut self, obs: &Observation, filter_mean: &DVector<f64>) -> Result<Gaussian> {
         let d = self.model.layout().dim();
         if filter_mean.len() != d {
             return Err(CoreError::dim("filter mean", d, filter_mean.len()));
@@ -379,7 +380,7 @@ impl SmoothingWindow {
         if self.frames.len() >= self.config.lag {
             self.marginalise_first()?;
         }
-        Ok((mean, cov))
+        Ok(Gaussian::new(mean, cov))
     }
 
     /// The mode of the window posterior's marginal along the scale orbit through the MAP:
@@ -921,9 +922,18 @@ fn add_row<I: Iterator<Item = (usize, f64)>>(info: &mut FrameInfo, row: impl Fn(
     }
 }
 
-/// A kept constraint: its terms (state index, coefficient), lower and upper bound (±∞ when
-/// absent) and its penalty's std.
-type Limit = (Vec<(usize, f64)>, f64, f64, f64);
+/// A kept constraint, penalised where a window state leaves it.
+#[derive(Debug, Clone)]
+struct Limit {
+    /// Its terms: (state index, coefficient).
+    terms: Vec<(usize, f64)>,
+    /// Lower bound (−∞ when absent).
+    lower: f64,
+    /// Upper bound (+∞ when absent).
+    upper: f64,
+    /// Std of its penalty (in the constraint form's units).
+    std: f64,
+}
 
 /// Std of a kept constraint's penalty, relative to the constraint form's std under the
 /// initial covariance.
@@ -932,19 +942,19 @@ const LIMIT_STD: f64 = 1e-3;
 /// The violated limits at one frame's state `x` as rows in the form of [`add_entries`].
 fn add_limits(limits: &[Limit], x: &DVector<f64>, mut info: Option<FrameInfo>) -> f64 {
     let mut cost = 0.0;
-    for (terms, lower, upper, sd) in limits {
-        let v: f64 = terms.iter().map(|&(i, a)| a * x[i]).sum();
-        let gap = if v > *upper {
-            upper - v
-        } else if v < *lower {
-            lower - v
+    for limit in limits {
+        let v: f64 = limit.terms.iter().map(|&(i, a)| a * x[i]).sum();
+        let gap = if v > limit.upper {
+            limit.upper - v
+        } else if v < limit.lower {
+            limit.lower - v
         } else {
             continue;
         };
-        let r = gap / sd;
+        let r = gap / limit.std;
         cost += r * r;
         if let Some(info) = info.as_mut() {
-            add_row(info, || terms.iter().copied(), r, *sd, 1.0);
+            add_row(info, || limit.terms.iter().copied(), r, limit.std, 1.0);
         }
     }
     cost
@@ -1067,7 +1077,7 @@ mod tests {
         let shape = paper_hand_shape(40.0).expect("a finite r_0_3");
         let mut sim = Simulator::new(&model, &cons, &shape, SimConfig { seed: 11, ..SimConfig::default() }).unwrap();
         let truth0 = sim.truth_at(0);
-        let (mean, cov) = RoughPrior::default()
+        let Gaussian { mean, cov } = RoughPrior::default()
             .build(&model, &cons, truth0.as_slice(), &paper_hand_shape(37.5).expect("a finite r_0_3"))
             .unwrap();
         let config = TrackerConfig {
@@ -1489,14 +1499,14 @@ mod tests {
         let mut w =
             SmoothingWindow::new(model, &config, SmootherConfig { lag: 3, ..SmootherConfig::default() }, &mean, &cov)
                 .unwrap();
-        let (m0, c0) = w.push(&obs[0], &mean).unwrap();
-        let (m, c) = w.restart_at(&m0, &c0).unwrap();
+        let Gaussian { mean: m0, cov: c0 } = w.push(&obs[0], &mean).unwrap();
+        let Gaussian { mean: m, cov: c } = w.restart_at(&m0, &c0).unwrap();
         assert_eq!((w.len(), w.restarts()), (1, 1));
         // One frame without an observation: the belief is the prior itself.
         assert!((&m - &m0).amax() < 1e-9 * m0.amax(), "mean");
         assert!((&c - &c0).amax() < 1e-9 * c0.amax(), "covariance");
         // And the window goes on from there.
-        let (m1, _) = w.push(&obs[1], &m0).unwrap();
+        let m1 = w.push(&obs[1], &m0).unwrap().mean;
         assert!(m1.iter().all(|v| v.is_finite()));
         assert_eq!(w.len(), 2);
         assert!(w.push(&obs[2], &DVector::zeros(3)).is_err(), "a filter mean of the wrong size");

@@ -360,7 +360,7 @@ fn pose_limits_every_frame_compound_the_same_cut() {
 fn pose_limits_when_violated_cut_the_reported_belief_once() {
     let (mut t, i, upper) = tracker_near_a_limit(LimitFeedback::WhenViolated);
     let (m0, p0) = (t.hyps[0].mean.clone(), t.hyps[0].cov.clone());
-    let (want_m, want_p, acted) =
+    let crate::truncation::Truncated { gaussian: crate::gaussian::Gaussian { mean: want_m, cov: want_p }, acted } =
         crate::truncation::truncate_gaussian(&m0, &p0, t.constraints(), t.config().skip).unwrap();
     assert_eq!(acted.len(), 1);
     for _ in 0..5 {

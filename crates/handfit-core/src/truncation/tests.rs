@@ -55,7 +55,7 @@ fn rank_one_equals_eigendecomposition_form() {
         let cov = random_spd(d, &mut rng);
         let set = random_set(d, rng.random_range(1..8), &mut rng);
         let (m1, c1, _) = sequential_pass(&mean, &cov, &set);
-        let (m2, c2) = truncate_reference(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+        let Gaussian { mean: m2, cov: c2 } = truncate_reference(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
         assert!((&m1 - &m2).amax() < 1e-9, "case {case}: mean differs by {}", (&m1 - &m2).amax());
         assert!((&c1 - &c2).amax() < 1e-9, "case {case}: cov differs by {}", (&c1 - &c2).amax());
         assert_spd(&c1);
@@ -73,7 +73,7 @@ fn many_acting_constraints_equal_the_reference() {
         let cov = random_spd(d, &mut rng);
         let set = random_set(d, rng.random_range(9..16), &mut rng);
         let (m1, c1, acted) = sequential_pass(&mean, &cov, &set);
-        let (m2, c2) = truncate_reference(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+        let Gaussian { mean: m2, cov: c2 } = truncate_reference(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
         assert!((&m1 - &m2).amax() < 1e-9, "case {case}: mean differs by {}", (&m1 - &m2).amax());
         assert!((&c1 - &c2).amax() < 1e-9, "case {case}: cov differs by {}", (&c1 - &c2).amax());
         assert_spd(&c1);
@@ -97,7 +97,8 @@ fn matches_monte_carlo_in_low_dimension() {
         upper: Some(1.5),
     })
     .unwrap();
-    let (m, c, acted) = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+    let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted } =
+        truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
     assert_eq!(acted.len(), 1);
     let chol = cov.clone().cholesky().unwrap();
     let l = chol.l();
@@ -129,14 +130,16 @@ fn far_constraint_changes_nothing_and_near_one_acts() {
     cov[(l.r(0, 2), l.r(0, 1))] = 1.0;
     let mut set = ConstraintSet::for_layout(&l);
     set.bound(&l, "r_0_1", Some(55.0), Some(70.0)).unwrap(); // ±3.75σ: far on both sides
-    let (m, c, acted) = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+    let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted } =
+        truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
     assert!(acted.is_empty());
     assert_eq!(m, mean);
     assert_eq!(c, cov);
     // With a larger variance it acts, shrinks the variance along r_0_1, keeps the mean
     // (symmetric interval), and moves the correlated r_0_2 variance too.
     cov[(l.r(0, 1), l.r(0, 1))] = 25.0;
-    let (m, c, acted) = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+    let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted } =
+        truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
     assert_eq!(acted.len(), 1);
     assert!((m[l.r(0, 1)] - 62.5).abs() < 1e-12);
     assert!(c[(l.r(0, 1), l.r(0, 1))] < 25.0 * 0.9);
@@ -149,7 +152,7 @@ fn far_constraint_changes_nothing_and_near_one_acts() {
 fn one_sided_violation_moves_mean_inside() {
     let mut set = ConstraintSet::new(1);
     set.push(Constraint { label: "x ≥ 0".into(), terms: vec![(0, 1.0)], lower: Some(0.0), upper: None }).unwrap();
-    let (m, c, acted) =
+    let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted } =
         truncate_gaussian(&DVector::from_vec(vec![-2.0]), &DMatrix::from_element(1, 1, 1.0), &set, DEFAULT_SKIP)
             .unwrap();
     assert_eq!(acted.len(), 1);
@@ -175,7 +178,7 @@ fn repeated_truncation_stays_spd_and_deep_tail_is_finite() {
     // A mean 30σ outside a bound is pulled onto it, not lost.
     let mut set = ConstraintSet::new(1);
     set.push(Constraint { label: "x ≤ 0".into(), terms: vec![(0, 1.0)], lower: None, upper: Some(0.0) }).unwrap();
-    let (m, c, _) =
+    let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted: _ } =
         truncate_gaussian(&DVector::from_vec(vec![30.0]), &DMatrix::from_element(1, 1, 1.0), &set, DEFAULT_SKIP)
             .unwrap();
     assert!(m[0] <= 0.0 && m[0] > -0.1, "{m}");
@@ -239,11 +242,13 @@ fn a_scaled_row_cuts_as_the_unit_row() {
     // N(0, 1) cut to [0, 1]: mean φ(0) − φ(1) over Φ(1) − Φ(0) = 0.4599, variance 0.0797,
     // whatever factor the row and its bounds carry.
     let (mean, cov) = (DVector::from_vec(vec![0.0]), DMatrix::from_element(1, 1, 1.0));
-    let (m1, c1, _) = truncate_gaussian(&mean, &cov, &one_row(1, vec![(0, 1.0)], Some(0.0), Some(1.0)), 3.0).unwrap();
+    let Truncated { gaussian: Gaussian { mean: m1, cov: c1 }, acted: _ } =
+        truncate_gaussian(&mean, &cov, &one_row(1, vec![(0, 1.0)], Some(0.0), Some(1.0)), 3.0).unwrap();
     assert!((m1[0] - 0.459_862).abs() < 1e-6 && (c1[(0, 0)] - 0.079_7).abs() < 1e-4, "{m1} {c1}");
     for k in [1e-300, 1e-200, 1e-13, 1e-12, 3e-7, 7.0, 1e155, 1e200, 1e300] {
         let set = one_row(1, vec![(0, k)], Some(0.0), Some(k));
-        let (m, c, acted) = truncate_gaussian(&mean, &cov, &set, 3.0).unwrap();
+        let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted } =
+            truncate_gaussian(&mean, &cov, &set, 3.0).unwrap();
         assert_eq!(acted.len(), 1, "k = {k:e}");
         assert!((m[0] - m1[0]).abs() < 1e-14, "k = {k:e}: mean {} vs {}", m[0], m1[0]);
         assert!((c[(0, 0)] - c1[(0, 0)]).abs() < 1e-14, "k = {k:e}: variance {} vs {}", c[(0, 0)], c1[(0, 0)]);
@@ -255,7 +260,7 @@ fn a_tiny_prior_far_outside_its_bounds_is_pulled_onto_them() {
     // N(5, 1e-24) cut to [−1, 1]: the mean is 4e12 σ above the upper bound.
     for var in [1e-24, 1e-30, 1e-60] {
         let set = one_row(1, vec![(0, 1.0)], Some(-1.0), Some(1.0));
-        let (m, c, acted) =
+        let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted } =
             truncate_gaussian(&DVector::from_vec(vec![5.0]), &DMatrix::from_element(1, 1, var), &set, 3.0).unwrap();
         assert_eq!(acted.len(), 1, "prior variance {var:e}");
         assert!(m[0] <= 1.0 && m[0] > 1.0 - 1e-9, "prior variance {var:e}: mean {}", m[0]);
@@ -269,7 +274,7 @@ fn a_huge_prior_variance_tends_to_the_uniform() {
     // 1/3 − O(1/s²).
     for var in [1e12, 3e15, 1e20, 7e40, 1e100, 1e300] {
         let set = one_row(1, vec![(0, 1.0)], Some(-1.0), Some(1.0));
-        let (m, c, _) =
+        let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted: _ } =
             truncate_gaussian(&DVector::from_vec(vec![0.25]), &DMatrix::from_element(1, 1, var), &set, 3.0).unwrap();
         assert!(m[0].abs() < 1e-9, "prior variance {var:e}: mean {}", m[0]);
         assert!((c[(0, 0)] - 1.0 / 3.0).abs() < 1e-9, "prior variance {var:e}: variance {}", c[(0, 0)]);
@@ -284,7 +289,8 @@ fn a_correlated_box_far_away_ends_inside_it() {
     let cov = DMatrix::from_row_slice(2, 2, &[1.0, 0.9, 0.9, 1.0]);
     for (far, sign) in [(1e8, 1.0), (1e8, -1.0), (1e4, 1.0), (1e12, 1.0)] {
         let mean = DVector::from_vec(vec![sign * far, -sign * 0.5 * far]);
-        let (m, c, _) = truncate_gaussian(&mean, &cov, &set, 3.0).unwrap();
+        let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted: _ } =
+            truncate_gaussian(&mean, &cov, &set, 3.0).unwrap();
         for i in 0..2 {
             assert!(m[i].abs() <= 1.0, "mean {far:e} away: x{i} = {}", m[i]);
         }
@@ -312,7 +318,8 @@ fn box_overshoot(cases: usize, rng: &mut StdRng) -> BoxFigures {
         }
         let over = |m: &DVector<f64>| m.iter().map(|x| (x.abs() - 1.0).max(0.0) / 2.0).fold(0.0, f64::max);
         let (m1, _, first) = sequential_pass(&mean, &cov, &set);
-        let (m, _, acted) = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+        let Truncated { gaussian: Gaussian { mean: m, cov: _ }, acted } =
+            truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
         f.one_pass = f.one_pass.max(over(&m1));
         f.violated += usize::from(over(&m1) > 0.0);
         f.settled = f.settled.max(over(&m));
@@ -397,8 +404,8 @@ proptest::proptest! {
         let cov = random_spd(d, &mut rng);
         let set = feasible(&random_set(d, rows, &mut rng));
         let scaled = scaled_row(&set, which % rows, 10f64.powf(log_factor));
-        let (m1, c1, _) = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
-        let (m2, c2, _) = truncate_gaussian(&mean, &cov, &scaled, DEFAULT_SKIP).unwrap();
+        let Truncated { gaussian: Gaussian { mean: m1, cov: c1 }, acted: _ } = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+        let Truncated { gaussian: Gaussian { mean: m2, cov: c2 }, acted: _ } = truncate_gaussian(&mean, &cov, &scaled, DEFAULT_SKIP).unwrap();
         // The scaled coefficients round differently (the factor is not a power of two); an
         // unnormalised row is off by far more, or not cut at all.
         proptest::prop_assert!((&m1 - &m2).amax() <= 1e-9 * (1.0 + m1.amax()), "{} vs {}", m1, m2);
@@ -432,7 +439,7 @@ proptest::proptest! {
             (false, false) => (None, Some(near)),
         };
         let set = one_row(d, terms, lower, upper);
-        let (m, c, _) = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
+        let Truncated { gaussian: Gaussian { mean: m, cov: c }, acted: _ } = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
         let got = row_value(&set, &m);
         let (l, u) = (lower.unwrap_or(f64::NEG_INFINITY), upper.unwrap_or(f64::INFINITY));
         // Inside up to the rounding of φᵀx itself.

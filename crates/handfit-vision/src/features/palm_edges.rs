@@ -1,12 +1,12 @@
 //! The palm's two long edges as lines, from the contour between the wrist and the knuckles.
 
+use handfit_core::stats::{median, MAD_TO_STD};
 use nalgebra::{Point2, Vector2};
 
 use super::axis::QUANTISATION_SIGMA_PX;
 use super::contour::Contour;
 use super::palm::Palm;
 use super::protrusion::Protrusion;
-use super::section::median;
 use super::wrist::Wrist;
 use super::FeatureConfig;
 use crate::fit::{fit_line, LineFit};
@@ -117,7 +117,7 @@ fn edge_from_points(side: Side, pts: &[Point2<f64>], d: Vector2<f64>, min_points
     // never tighter than 1 px: drops the thumb's web, finger roots and specks.
     for _ in 0..2 {
         let residuals: Vec<f64> = pts.iter().map(|&p| line.params().signed_distance(p).abs()).collect();
-        let limit = (2.5 * 1.4826 * median(&residuals)).max(1.0);
+        let limit = (2.5 * MAD_TO_STD * median(&residuals).unwrap_or(0.0)).max(1.0);
         let next: Vec<Point2<f64>> = pts.iter().zip(&residuals).filter(|(_, &r)| r <= limit).map(|(&p, _)| p).collect();
         if next.len() < min_points || next.len() == kept.len() {
             break;

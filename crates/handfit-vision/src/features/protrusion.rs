@@ -1,12 +1,13 @@
 //! Protrusions (finger candidates): radial maxima of the contour about the palm,
 //! each followed from its tip toward the palm by cross-sections until the silhouette widens.
 
+use handfit_core::stats::median;
 use nalgebra::{Point2, Vector2};
 
 use super::axis::{band_half_width, fit_axis_between, QUANTISATION_SIGMA_PX};
 use super::contour::Contour;
 use super::palm::Palm;
-use super::section::{cross_section, edge_distance, median, CrossSection};
+use super::section::{cross_section, edge_distance, CrossSection};
 use super::FeatureConfig;
 use crate::fit::{fit_line, LineFit};
 use crate::geometry::perp;
@@ -144,8 +145,8 @@ fn walk_from_tip(
         let wide = cs.clipped
             || cs.at_frame
             || (k >= 3 && {
-                let recent = median(&[samples[k - 2].width, samples[k - 1].width, cs.width]);
-                recent > cfg.base_width_factor * median(&accepted[accepted.len() / 2..])
+                let recent = median(&[samples[k - 2].width, samples[k - 1].width, cs.width]).unwrap_or(0.0);
+                recent > cfg.base_width_factor * median(&accepted[accepted.len() / 2..]).unwrap_or(0.0)
             });
         centre = cs.centre;
         samples.push(cs);
@@ -167,7 +168,7 @@ fn walk_from_tip(
     }
     let mut base = samples.len().saturating_sub(1 + exceed);
     // The 3-sample median lets the first wide sample through; step back over it.
-    let reference = median(&accepted[accepted.len() / 2..]);
+    let reference = median(&accepted[accepted.len() / 2..]).unwrap_or(0.0);
     while base > 0 && samples[base].width > cfg.base_width_factor * reference {
         base -= 1;
     }
@@ -237,9 +238,9 @@ fn protrusion_from_tip(
         return None;
     }
     let body = &samples[..=base_idx];
-    let w0 = median(&body.iter().map(|s| s.width).collect::<Vec<_>>());
+    let w0 = median(&body.iter().map(|s| s.width).collect::<Vec<_>>()).unwrap_or(0.0);
     let beyond_cap: Vec<f64> = body.iter().filter(|s| s.s >= 0.5 * w0).map(|s| s.width).collect();
-    let width = if beyond_cap.is_empty() { w0 } else { median(&beyond_cap) };
+    let width = if beyond_cap.is_empty() { w0 } else { median(&beyond_cap).unwrap_or(0.0) };
     if !(width >= 1.0 && width <= cfg.max_width * radius) {
         return None;
     }

@@ -1,6 +1,7 @@
 //! Cross-sections: the silhouette's extent along a line through a point, to sub-pixel
 //! precision, and the centre line they trace.
 
+use handfit_core::stats::median;
 use nalgebra::{Point2, Vector2};
 
 use crate::mask::Mask;
@@ -104,25 +105,12 @@ pub(crate) fn cross_section(
     })
 }
 
-/// Median of a non-empty slice (mean of the middle two for even lengths); 0 if empty.
-pub(crate) fn median(values: &[f64]) -> f64 {
-    if values.is_empty() {
-        return 0.0;
-    }
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let m = v.len() / 2;
-    if v.len() % 2 == 1 {
-        v[m]
-    } else {
-        0.5 * (v[m - 1] + v[m])
-    }
-}
-
 /// Running median of `values` over a centred window of `window` samples (shrunk at the ends).
 pub(crate) fn running_median(values: &[f64], window: usize) -> Vec<f64> {
     let half = window / 2;
-    (0..values.len()).map(|k| median(&values[k.saturating_sub(half)..(k + half + 1).min(values.len())])).collect()
+    (0..values.len())
+        .map(|k| median(&values[k.saturating_sub(half)..(k + half + 1).min(values.len())]).unwrap_or(0.0))
+        .collect()
 }
 
 #[cfg(test)]
@@ -157,10 +145,7 @@ mod tests {
     }
 
     #[test]
-    fn medians() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
-        assert_eq!(median(&[]), 0.0);
+    fn running_medians_shrink_their_window_at_the_ends() {
         assert_eq!(running_median(&[1.0, 9.0, 2.0, 3.0, 8.0], 3), vec![5.0, 2.0, 3.0, 3.0, 5.5]);
     }
 }

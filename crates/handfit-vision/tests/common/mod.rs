@@ -141,17 +141,7 @@ pub fn evaluate(sketch: &HandSketch, truth: &SketchTruth, f: &Features) -> Frame
 }
 
 pub fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    let m = s.len() / 2;
-    if s.len() % 2 == 1 {
-        s[m]
-    } else {
-        0.5 * (s[m - 1] + s[m])
-    }
+    handfit_core::stats::median(v).unwrap_or(f64::NAN)
 }
 
 pub fn max(v: &[f64]) -> f64 {
