@@ -57,6 +57,9 @@
 //! ```
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
+// Library code returns errors and logs through `log`; unit tests may unwrap and print.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
+#![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout))]
 
 pub mod constraints;
 pub mod error;

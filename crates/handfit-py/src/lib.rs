@@ -10,6 +10,9 @@
 //! (`load_silhouette`, `extract_features`, `render_silhouette`, `observe`, `track_pngs`)
 //! in `vision::register`, top-level `handfit.` names through `python/handfit/__init__.py`.
 #![deny(missing_docs)]
+// Library code returns errors and logs through `log`; unit tests may unwrap and print.
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
+#![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout))]
 #![forbid(unsafe_code)]
 
 mod convert;
