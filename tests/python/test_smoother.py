@@ -1,5 +1,5 @@
 """FixedLagSmoother from Python: settings as errors, the window, and the consistency gain over
-the filter on seeded sequences (mirrors crates/handfit-core/src/tracker/smoother.rs and
+the filter on seeded sequences (mirrors crates/handfit-core/src/tracker/smoother/ and
 tests/integration/consistency.rs)."""
 
 from __future__ import annotations

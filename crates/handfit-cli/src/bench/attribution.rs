@@ -8,7 +8,7 @@
 //! 1.18), α and ρ by their own marginal stds (median 0.67 for a consistent entry).
 
 use handfit::core::observation::{wrap_angle, LineObs, Observation, PointObs};
-use handfit::core::tracker::ObsNoise;
+use handfit::core::observation::ObsNoise;
 use serde::Serialize;
 
 use super::score::quantile;

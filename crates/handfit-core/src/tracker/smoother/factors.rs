@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::measurement::ScalarEntry;
 use crate::observation::wrap_angle;
-use crate::tracker::ObsNoise;
+use crate::observation::ObsNoise;
 
 /// Adds linearised entries: returns the sum of their robust losses and, with `info = Some((h,
 /// g, used))`, adds their state-space information `Σ w hᵀh / s²` to `h`, `Σ w h r / s` to `g`
