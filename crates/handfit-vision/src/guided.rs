@@ -37,8 +37,7 @@
 
 use handfit_core::measurement::{linearize_into, project, ScalarEntry};
 use handfit_core::model::HandModel;
-use handfit_core::observation::{wrap_angle, LineObs, Observation, PointObs};
-use handfit_core::observation::ObsNoise;
+use handfit_core::observation::{wrap_angle, LineObs, ObsNoise, Observation, PointObs};
 use nalgebra::{DMatrix, DVector, Point2, Vector2};
 
 use crate::error::{Result, VisionError};

@@ -7,8 +7,7 @@
 //! distance by its per-coordinate std (a consistent point gives a Rayleigh radius, median
 //! 1.18), α and ρ by their own marginal stds (median 0.67 for a consistent entry).
 
-use handfit::core::observation::{wrap_angle, LineObs, Observation, PointObs};
-use handfit::core::observation::ObsNoise;
+use handfit::core::observation::{wrap_angle, LineObs, ObsNoise, Observation, PointObs};
 use serde::Serialize;
 
 use super::score::quantile;

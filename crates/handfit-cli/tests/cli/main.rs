@@ -3,4 +3,5 @@
 
 mod bench;
 mod foreign;
+mod logging;
 mod run;
