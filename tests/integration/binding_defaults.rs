@@ -179,7 +179,7 @@ fn default_after(text: &str, anchor: &str, file: &str) -> f64 {
     let at = text.find(anchor).unwrap_or_else(|| panic!("{file}: {anchor:?} not found"));
     let rest = &text[at..];
     let d = rest.find("default ").unwrap_or_else(|| panic!("{file}: no default after {anchor:?}")) + "default ".len();
-    let number: String = rest[d..].chars().take_while(|c| c.is_ascii_digit() || *c == '.').collect();
+    let number: String = rest[d..].chars().take_while(|c| c.is_ascii_digit() || matches!(c, '.' | 'e' | '-')).collect();
     number.parse().unwrap_or_else(|e| panic!("{file}: default after {anchor:?} = {number:?}: {e}"))
 }
 
@@ -187,14 +187,26 @@ fn default_after(text: &str, anchor: &str, file: &str) -> f64 {
 fn help_texts_and_docstrings_show_the_rust_defaults() {
     let recovery = RecoveryConfig::default();
     let max_hypotheses = TrackerConfig::default().max_hypotheses as f64;
+    let (obs, process) = (ObsNoise::default(), ProcessNoise::default());
     let cli = "crates/handfit-cli/src/tracking.rs";
     let py = "crates/handfit-py/src/vision.rs";
+    let noise = "crates/handfit-py/src/noise.rs";
+    let sim = "crates/handfit-py/src/sim.rs";
     for (file, anchor, rust) in [
         (cli, "/// Track-loss recovery:", recovery.min_iou),
         (cli, "/// Drift recovery:", recovery.min_prediction_ratio),
         (cli, "/// Maximum number of depth hypotheses", max_hypotheses),
         (py, "///     recover_below:", recovery.min_iou),
         (py, "///     recover_drift_below:", recovery.min_prediction_ratio),
+        (noise, "///     position: Image positions", obs.position),
+        (noise, "///     angle: Line angles", obs.angle),
+        (noise, "///     offset: Line offsets", obs.offset),
+        (noise, "///     translation: Wrist translation", process.translation),
+        (noise, "///     quaternion: Quaternion components", process.quaternion),
+        (noise, "///     angle: Joint angles", process.angle),
+        (noise, "///     shape: Shape random walk", process.shape),
+        (noise, "///     shape_floor:", process.shape_floor),
+        (sim, "///     translation_amplitude:", MotionConfig::default().translation_amplitude),
     ] {
         let shown = default_after(&source(file), anchor, file);
         assert_eq!(shown, rust, "{file}: {anchor:?} shows default {shown}, the Rust default is {rust}");
