@@ -339,6 +339,11 @@ pub trait Residuals {
     fn linearise_append(&self, model: &HandModel, x: &[f64], out: &mut Vec<ScalarEntry>) -> Result<()>;
 }
 
+/// Residuals a [`SmoothingWindow`](crate::tracker::SmoothingWindow) keeps with their frame and
+/// re-linearises at every Gauss–Newton iterate of every window that holds the frame: shared,
+/// so that the frame's data are held once.
+pub type SharedResiduals = std::sync::Arc<dyn Residuals + Send + Sync>;
+
 fn palm_line_lin(layout: &StateLayout, cam: &Camera, x: &[f64], e: usize) -> Option<(LineLin, [usize; MAX_ROW_NNZ])> {
     let w = x[layout.palm_w()];
     let h = x[layout.palm_h()];

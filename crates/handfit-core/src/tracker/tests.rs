@@ -396,34 +396,38 @@ fn pose_limit_names_parse() {
     assert!(matches!(LimitFeedback::parse("sometimes"), Err(CoreError::Parse { .. })));
 }
 
+/// An observation's own entries as plain [`Residuals`](crate::measurement::Residuals): the
+/// record's angles unwrapped to the prediction's branch, each entry's std from the record or
+/// the noise settings (shared with the smoother's tests).
+pub(crate) struct AsResiduals(pub(crate) Observation, pub(crate) ObsNoise);
+impl crate::measurement::Residuals for AsResiduals {
+    fn linearise_append(
+        &self,
+        model: &HandModel,
+        x: &[f64],
+        out: &mut Vec<crate::measurement::ScalarEntry>,
+    ) -> crate::Result<()> {
+        let mut own = Vec::new();
+        crate::measurement::linearize_into(model, x, &self.0, &mut own)?;
+        for (k, mut e) in own.into_iter().enumerate() {
+            // The record's angles wrap; keep the residuals' innovations equal by
+            // unwrapping y to h's branch (the extra residuals are plain scalars).
+            if e.id.is_angle() {
+                e.y = e.h + crate::observation::wrap_angle(e.y - e.h);
+            }
+            e.std = Some(e.std.unwrap_or_else(|| self.1.std_for(&e.id)));
+            e.id = crate::observation::EntryId::Residual(k as u32);
+            out.push(e);
+        }
+        Ok(())
+    }
+}
+
 /// An observation's own entries handed to the update as [`Residuals`] (with the record
 /// empty) give the same posterior as the record itself: `update_with` linearises the extra
 /// residuals at every linearisation point exactly as the record's.
 #[test]
 fn residuals_beyond_the_record_update_as_the_record_does() {
-    struct AsResiduals(Observation, ObsNoise);
-    impl crate::measurement::Residuals for AsResiduals {
-        fn linearise_append(
-            &self,
-            model: &HandModel,
-            x: &[f64],
-            out: &mut Vec<crate::measurement::ScalarEntry>,
-        ) -> crate::Result<()> {
-            let mut own = Vec::new();
-            crate::measurement::linearize_into(model, x, &self.0, &mut own)?;
-            for (k, mut e) in own.into_iter().enumerate() {
-                // The record's angles wrap; keep the residuals' innovations equal by
-                // unwrapping y to h's branch (the extra residuals are plain scalars).
-                if e.id.is_angle() {
-                    e.y = e.h + crate::observation::wrap_angle(e.y - e.h);
-                }
-                e.std = Some(e.std.unwrap_or_else(|| self.1.std_for(&e.id)));
-                e.id = crate::observation::EntryId::Residual(k as u32);
-                out.push(e);
-            }
-            Ok(())
-        }
-    }
     let (model, x) = state();
     let l = model.layout();
     use rand::{Rng, SeedableRng};

@@ -14,7 +14,9 @@
 //! - the cost is the prior on the first state, the accelerations' prior (the quaternion's
 //!   relative to the scale, [`SmootherConfig::scale_invariant_motion`]) and every frame's
 //!   observation entries (their noise from the tracker's [`ObsNoise`](super::ObsNoise) or the
-//!   entry's own std) under the filter's robust loss (Huber beyond
+//!   entry's own std), with any residuals the frame came with
+//!   ([`SmoothingWindow::push_with`]: the vision crate's silhouette outline, kept with its
+//!   frame and re-linearised like the record), under the filter's robust loss (Huber beyond
 //!   [`TrackerConfig::robust_threshold`](super::TrackerConfig::robust_threshold) normalised
 //!   units: a line whose direction flips while its segment is seen end-on otherwise puts
 //!   hundreds of σ into its offset ρ and takes the whole window with it), minimised by

@@ -6,7 +6,6 @@ use nalgebra::{DMatrix, DVector};
 use super::factors::{add_entries, add_fixed_scale, add_limits, state_columns};
 use super::window::SmoothingWindow;
 use crate::error::{CoreError, Result};
-use crate::measurement::linearize_into;
 
 impl SmoothingWindow {
     /// The priors' part of the window cost (the first state's prior and the accelerations').
@@ -124,7 +123,7 @@ impl SmoothingWindow {
                 let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
                 cost += add_limits(&self.limits, &x, info);
             }
-            if linearize_into(&self.model, x.as_slice(), &self.frames[k].observation, &mut entries).is_ok() {
+            if self.frames[k].linearise(&self.model, x.as_slice(), &mut entries) {
                 let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
                 cost += add_entries(&entries, &noise, huber_k, info);
             }
@@ -251,7 +250,7 @@ impl SmoothingWindow {
         // here they would pin q along this frame's radial direction for good, and as q turns
         // that stale pin becomes a pinned rotation (the trap the filter's fixed-scale
         // projection avoids). Every frame in the window holds the scale itself.
-        if linearize_into(&self.model, x0.as_slice(), &self.frames[0].observation, &mut entries).is_ok() {
+        if self.frames[0].linearise(&self.model, x0.as_slice(), &mut entries) {
             add_entries(&entries, &self.obs_noise, self.robust_threshold, Some((&mut hk, &mut gk, &mut used)));
         }
         let mut top = a.view_mut((0, 0), (d, d));

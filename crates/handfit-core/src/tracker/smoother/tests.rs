@@ -461,3 +461,36 @@ fn reported_covariances_are_symmetric_positive_definite() {
     }
     assert_eq!(s.tracker().frame(), 11, "the filter stepped every frame after the first");
 }
+
+/// A frame's entries handed to the window as residuals beside an empty record (as the
+/// vision pipeline's outline is) give the same beliefs as the record itself, before and after
+/// the window is full: every Gauss–Newton iterate and the marginalised frame's factor
+/// re-linearise them exactly as the record's.
+#[test]
+fn residuals_beside_the_record_smooth_as_the_record_does() {
+    use crate::tracker::tests::AsResiduals;
+    use crate::tracker::Tracker;
+    let (model, cons, mean, cov, config, obs) = setup(9);
+    let sc = SmootherConfig { lag: 4, ..SmootherConfig::default() };
+    let mut filter = Tracker::new(model.clone(), cons, mean.clone(), cov.clone(), config).unwrap();
+    let mut record = SmoothingWindow::new(model.clone(), &config, sc, &mean, &cov).unwrap();
+    let mut residuals = SmoothingWindow::new(model, &config, sc, &mean, &cov).unwrap();
+    for (k, o) in obs.iter().enumerate() {
+        if k > 0 {
+            filter.predict().unwrap();
+        }
+        filter.update(o).unwrap();
+        let fm = filter.mean().clone();
+        let a = record.push(o, &fm).unwrap();
+        let extra: crate::measurement::SharedResiduals = std::sync::Arc::new(AsResiduals(o.clone(), config.obs_noise));
+        let b = residuals.push_with(&Observation::empty(), extra, &fm).unwrap();
+        let scale = 1.0 + a.mean.amax();
+        assert!((&a.mean - &b.mean).amax() < 1e-7 * scale, "frame {k}: means differ by {}", (&a.mean - &b.mean).amax());
+        assert!((&a.cov - &b.cov).amax() < 1e-7 * a.cov.amax(), "frame {k}: covariances differ");
+        if k == 0 {
+            // The data moved the belief (the comparison is not of two priors).
+            assert!((&a.mean - &mean).amax() > 1e-3);
+        }
+    }
+    assert!(record.len() < obs.len(), "frames were marginalised: {} in the window", record.len());
+}

@@ -11,17 +11,47 @@ use super::solve::information;
 use crate::constraints::ConstraintSet;
 use crate::error::{CoreError, Result};
 use crate::gaussian::Gaussian;
-use crate::measurement::ScalarEntry;
+use crate::measurement::{linearize_into, ScalarEntry, SharedResiduals};
 use crate::model::HandModel;
 use crate::observation::Observation;
 use crate::tracker::estimate::{scale_quantities, Estimate, HypothesisSummary};
 use crate::tracker::{ObsNoise, TrackerConfig};
 
-/// Per frame of the window: what was observed and the filter's mean after it.
-#[derive(Debug, Clone)]
+/// Per frame of the window: what was observed (the record and any residuals beside it) and
+/// the filter's mean after it.
+#[derive(Clone)]
 pub(super) struct Frame {
     pub(super) observation: Observation,
+    pub(super) extra: Option<SharedResiduals>,
     pub(super) filter_mean: DVector<f64>,
+}
+
+impl std::fmt::Debug for Frame {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Frame")
+            .field("observation", &self.observation)
+            .field("extra", &self.extra.as_ref().map(|_| "residuals"))
+            .field("filter_mean", &self.filter_mean)
+            .finish()
+    }
+}
+
+impl Frame {
+    /// The frame's entries linearised at `x` into `out` (cleared first): the record's, then
+    /// the residuals'. `false` if the record cannot be linearised there (nothing to add); a
+    /// failure of the residuals leaves the record's entries alone.
+    pub(super) fn linearise(&self, model: &HandModel, x: &[f64], out: &mut Vec<ScalarEntry>) -> bool {
+        if linearize_into(model, x, &self.observation, out).is_err() {
+            return false;
+        }
+        if let Some(extra) = &self.extra {
+            let n = out.len();
+            if extra.linearise_append(model, x, out).is_err() {
+                out.truncate(n);
+            }
+        }
+        true
+    }
 }
 
 /// The smoothing window on its own: the last `lag` frames' observations and the filter's
@@ -192,7 +222,26 @@ impl SmoothingWindow {
     /// # Errors
     /// Those of [`push`](Self::push) other than a numerical breakdown.
     pub fn step(&mut self, obs: &Observation, filter: &Estimate) -> Result<Estimate> {
-        let belief = match self.push(obs, &filter.mean) {
+        self.step_shared(obs, None, filter)
+    }
+
+    /// [`step`](Self::step) with residuals beside the record (as the filter's
+    /// [`Tracker::update_with`](crate::tracker::Tracker::update_with) took them): the window
+    /// keeps them with the frame and re-linearises them with its record at every iterate.
+    ///
+    /// # Errors
+    /// As [`step`](Self::step).
+    pub fn step_with(&mut self, obs: &Observation, extra: SharedResiduals, filter: &Estimate) -> Result<Estimate> {
+        self.step_shared(obs, Some(extra), filter)
+    }
+
+    fn step_shared(
+        &mut self,
+        obs: &Observation,
+        extra: Option<SharedResiduals>,
+        filter: &Estimate,
+    ) -> Result<Estimate> {
+        let belief = match self.push_shared(obs, extra, &filter.mean) {
             Ok(belief) => belief,
             Err(CoreError::Numerical { .. }) => self.restart_at(&filter.mean, &filter.cov)?,
             Err(e) => return Err(e),
@@ -241,12 +290,35 @@ impl SmoothingWindow {
     /// changes); [`CoreError::Numerical`] if a Gauss–Newton system is not positive definite
     /// (the frame stays in the window).
     pub fn push(&mut self, obs: &Observation, filter_mean: &DVector<f64>) -> Result<Gaussian> {
+        self.push_shared(obs, None, filter_mean)
+    }
+
+    /// [`push`](Self::push) with residuals beside the record, kept with the frame (see
+    /// [`step_with`](Self::step_with)).
+    ///
+    /// # Errors
+    /// As [`push`](Self::push).
+    pub fn push_with(
+        &mut self,
+        obs: &Observation,
+        extra: SharedResiduals,
+        filter_mean: &DVector<f64>,
+    ) -> Result<Gaussian> {
+        self.push_shared(obs, Some(extra), filter_mean)
+    }
+
+    fn push_shared(
+        &mut self,
+        obs: &Observation,
+        extra: Option<SharedResiduals>,
+        filter_mean: &DVector<f64>,
+    ) -> Result<Gaussian> {
         let d = self.model.layout().dim();
         if filter_mean.len() != d {
             return Err(CoreError::dim("filter mean", d, filter_mean.len()));
         }
         obs.validate(self.model.finger_count())?;
-        self.frames.push_back(Frame { observation: obs.clone(), filter_mean: filter_mean.clone() });
+        self.frames.push_back(Frame { observation: obs.clone(), extra, filter_mean: filter_mean.clone() });
         self.solve()?;
         let last = self.frames.len() - 1;
         let mut mean = self.state(&self.theta, last);
