@@ -43,8 +43,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::hint::black_box(SilhouetteField::from_mask(&mask, config.spacing_px, config.max_distance_px));
     }
     let field_ms = t.elapsed().as_secs_f64() * 1e3 / n as f64;
-    let field = SilhouetteField::from_mask(&mask, config.spacing_px, config.max_distance_px);
-    let res = OutlineResiduals::new(&field, OutlineResiduals::radii_of(&model, &x, 1.0)?, config);
+    let field = std::sync::Arc::new(SilhouetteField::from_mask(&mask, config.spacing_px, config.max_distance_px));
+    let res =
+        OutlineResiduals::new(std::sync::Arc::clone(&field), OutlineResiduals::radii_of(&model, &x, 1.0)?, config);
     let mut out: Vec<ScalarEntry> = Vec::new();
     let t = Instant::now();
     for _ in 0..n {

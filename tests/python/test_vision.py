@@ -308,5 +308,11 @@ def test_track_pngs_with_the_outline(model: handfit.HandModel, tmp_path: Path) -
     for e in outline:
         assert np.all(np.isfinite(e.mean))
         assert np.all(np.linalg.eigvalsh(e.cov) > 0)
-    with pytest.raises(ValueError, match="smoother"):
-        handfit.track_pngs(paths, model, cons, prior=prior, outline=True, smooth=3)
+    # With the smoother the window keeps each frame's outline: other estimates, still finite
+    # and positive definite.
+    both = handfit.track_pngs(paths, model, cons, prior=prior, outline=True, smooth=3)
+    assert len(both) == 5
+    assert any(not np.allclose(a.mean, b.mean, rtol=0, atol=1e-9) for a, b in zip(outline, both))
+    for e in both:
+        assert np.all(np.isfinite(e.mean))
+        assert np.all(np.linalg.eigvalsh(e.cov) > 0)

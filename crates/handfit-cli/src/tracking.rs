@@ -52,7 +52,8 @@ pub struct TrackingArgs {
     /// Measure the whole silhouette outline in each update, both ways (model to silhouette
     /// and silhouette to model), beside the feature record: fewer restarts and, on two-finger
     /// hands, smaller final errors; narrower bands that cover the truth less often, and
-    /// slower. Settings under `[observe.outline]` in `--config`. Not with `--smooth`.
+    /// slower. Settings under `[observe.outline]` in `--config`. With `--smooth` the window
+    /// keeps each frame's outline (wider, better-covering bands at about 0.1 s per frame).
     #[arg(long)]
     pub outline: bool,
 }

@@ -373,7 +373,8 @@ pub fn observe(
 ///     outline: Measure the whole silhouette outline in each update, both ways, beside the
 ///         feature record (the vision crate's `outline` module, default settings): fewer
 ///         restarts and, on two-finger hands, smaller final errors; narrower bands that cover
-///         the truth less often, and slower. Not with `smooth`.
+///         the truth less often, and slower. With `smooth` the window keeps each frame's
+///         outline (wider, better-covering bands at about 0.1 s per frame).
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.

@@ -36,6 +36,8 @@ use handfit_core::measurement::{
 };
 use handfit_core::model::HandModel;
 use handfit_core::observation::EntryId;
+use std::sync::Arc;
+
 use nalgebra::{Point2, Vector2};
 
 use crate::error::{Result, VisionError};
@@ -337,17 +339,17 @@ struct OutlinePoint {
 /// The outline measurement of one frame: a [`SilhouetteField`] and the link radii (px) the
 /// model's capsules have in it.
 #[derive(Debug, Clone)]
-pub struct OutlineResiduals<'a> {
-    field: &'a SilhouetteField,
+pub struct OutlineResiduals {
+    field: Arc<SilhouetteField>,
     radii: Vec<[f64; 3]>,
     config: OutlineConfig,
 }
 
-impl<'a> OutlineResiduals<'a> {
+impl OutlineResiduals {
     /// The measurement of `field` with link radii `radii[f][k − 1]` (px, held fixed while
     /// the state moves: they are measured for the frame, e.g. from the rough stage's
     /// rendering, [`OutlineResiduals::radii_of`]).
-    pub fn new(field: &'a SilhouetteField, radii: Vec<[f64; 3]>, config: OutlineConfig) -> Self {
+    pub fn new(field: Arc<SilhouetteField>, radii: Vec<[f64; 3]>, config: OutlineConfig) -> Self {
         Self { field, radii, config }
     }
 
@@ -511,7 +513,7 @@ fn row_of(grad: &LocalGrad, map: &[usize; MAX_ROW_NNZ], layout: &StateLayout, po
     row
 }
 
-impl Residuals for OutlineResiduals<'_> {
+impl Residuals for OutlineResiduals {
     fn linearise_append(&self, model: &HandModel, x: &[f64], out: &mut Vec<ScalarEntry>) -> handfit_core::Result<()> {
         let lin = linearise_hand(model, x)?;
         let layout = model.layout();
@@ -613,9 +615,9 @@ mod tests {
         frames.iter().map(|&k| sim.truth_at(k).as_slice().to_vec()).collect()
     }
 
-    fn entries(model: &HandModel, x: &[f64], field: &SilhouetteField, config: OutlineConfig) -> Vec<ScalarEntry> {
+    fn entries(model: &HandModel, x: &[f64], field: &Arc<SilhouetteField>, config: OutlineConfig) -> Vec<ScalarEntry> {
         let radii = OutlineResiduals::radii_of(model, x, 1.0).expect("radii");
-        let res = OutlineResiduals::new(field, radii, config);
+        let res = OutlineResiduals::new(Arc::clone(field), radii, config);
         let mut out = Vec::new();
         res.linearise_append(model, x, &mut out).expect("linearise");
         out
@@ -661,12 +663,12 @@ mod tests {
         for model in [HandModel::two_finger(), HandModel::five_finger()] {
             let x = states(&model, 3, &[17]).remove(0);
             let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::default()).expect("render");
-            let field = SilhouetteField::from_mask(&mask, 4.0, 10.0);
+            let field = Arc::new(SilhouetteField::from_mask(&mask, 4.0, 10.0));
             let radii = OutlineResiduals::radii_of(&model, &x, 1.0).expect("radii");
             // Model-to-data rows are ∇D·∂p/∂x of a bilinear field: compare the outline points'
             // own Jacobians instead, through the data-to-model form n·p (radii fixed).
             let config = OutlineConfig { max_distance_px: 1e9, ..OutlineConfig::default() };
-            let res = OutlineResiduals::new(&field, radii.clone(), config);
+            let res = OutlineResiduals::new(Arc::clone(&field), radii.clone(), config);
             let lin = linearise_hand(&model, &x).expect("lin");
             let pts = res.outline(&lin);
             assert!(pts.len() > 50, "{}", pts.len());
@@ -680,7 +682,7 @@ mod tests {
                 let (lp, lm) = (linearise_hand(&model, &xp).expect("lin"), linearise_hand(&model, &xm).expect("lin"));
                 // Recompute every point without the visibility test (the same order).
                 let all = |l: &LinearisedHand| {
-                    let r = OutlineResiduals::new(&field, radii.clone(), config);
+                    let r = OutlineResiduals::new(Arc::clone(&field), radii.clone(), config);
                     r.outline_all(l)
                 };
                 let (pp, pm, p0) = (all(&lp), all(&lm), all(&lin));
@@ -705,7 +707,7 @@ mod tests {
         for model in [HandModel::two_finger(), HandModel::five_finger()] {
             for x in states(&model, 5, &[0, 11, 23, 37, 52]) {
                 let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::with_forearm()).expect("render");
-                let field = SilhouetteField::from_mask(&mask, 4.0, 10.0);
+                let field = Arc::new(SilhouetteField::from_mask(&mask, 4.0, 10.0));
                 let out = entries(&model, &x, &field, OutlineConfig::default());
                 assert!(out.len() > 60, "{} residuals", out.len());
                 let mut r: Vec<f64> = out.iter().map(|e| (e.y - e.h).abs()).collect();
@@ -727,7 +729,7 @@ mod tests {
         let model = HandModel::two_finger();
         let x = states(&model, 9, &[30]).remove(0);
         let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::with_forearm()).expect("render");
-        let field = SilhouetteField::from_mask(&mask, 4.0, 10.0);
+        let field = Arc::new(SilhouetteField::from_mask(&mask, 4.0, 10.0));
         let l = model.layout();
         let mut moved = x.clone();
         moved[l.tx()] += 3.0;

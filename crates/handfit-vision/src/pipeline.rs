@@ -35,10 +35,12 @@
 //! ```
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use handfit_core::constraints::ConstraintSet;
 use handfit_core::gaussian::Gaussian;
+use handfit_core::measurement::SharedResiduals;
 use handfit_core::model::HandModel;
 use handfit_core::observation::{Observation, PointObs};
 use handfit_core::prior::RoughPrior;
@@ -542,7 +544,7 @@ impl Pipeline {
         self.frame += 1;
         let estimate = tracker.estimate();
         Ok(Some(match self.window.as_mut() {
-            Some(w) => smooth(w, &Observation::empty(), &estimate)?,
+            Some(w) => smooth(w, &Observation::empty(), None, &estimate)?,
             None => estimate,
         }))
     }
@@ -664,23 +666,23 @@ impl Pipeline {
         timings.assemble = t.elapsed();
         let t = Instant::now();
         let update = |e| VisionError::Core { context: "pipeline: update", source: e };
-        let observation = match &self.config.observe.outline {
+        let (observation, outline) = match &self.config.observe.outline {
             None => {
                 tracker.update(&observation).map_err(update)?;
-                observation
+                (observation, None)
             }
             Some(oc) => {
                 let observation = record_kept(observation, oc.record);
-                let field = SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px);
+                let field = Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px));
                 let radii = OutlineResiduals::radii_of(&self.model, rough.best().state.as_slice(), rough.width_scale)?;
-                let residuals = OutlineResiduals::new(&field, radii, *oc);
-                tracker.update_with(&observation, &residuals).map_err(update)?;
-                observation
+                let residuals = Arc::new(OutlineResiduals::new(field, radii, *oc));
+                tracker.update_with(&observation, residuals.as_ref()).map_err(update)?;
+                (observation, Some(residuals))
             }
         };
         let mut estimate = tracker.estimate();
         if let Some(w) = self.window.as_mut() {
-            estimate = smooth(w, &observation, &estimate)?;
+            estimate = smooth(w, &observation, outline.map(|r| r as SharedResiduals), &estimate)?;
         }
         timings.update = t.elapsed();
         timings.total = start.elapsed();
@@ -964,9 +966,18 @@ fn no_tracker() -> VisionError {
 
 /// One frame into the smoothing window ([`SmoothingWindow::step`]); a restart at the
 /// filter's belief is logged.
-fn smooth(w: &mut SmoothingWindow, obs: &Observation, filter: &Estimate) -> Result<Estimate> {
+fn smooth(
+    w: &mut SmoothingWindow,
+    obs: &Observation,
+    extra: Option<SharedResiduals>,
+    filter: &Estimate,
+) -> Result<Estimate> {
     let restarts = w.restarts();
-    let estimate = w.step(obs, filter).map_err(|source| VisionError::Core { context: "pipeline: smoother", source })?;
+    let smoothed = match extra {
+        Some(extra) => w.step_with(obs, extra, filter),
+        None => w.step(obs, filter),
+    };
+    let estimate = smoothed.map_err(|source| VisionError::Core { context: "pipeline: smoother", source })?;
     if w.restarts() > restarts {
         log::warn!("frame {}: smoothing window restarted at the filter's belief", filter.frame);
     }
@@ -1003,13 +1014,6 @@ fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineCon
     }
     config.mask.validate()?;
     config.observe.validate()?;
-    if let (Some(_), Some(_)) = (config.smoother, config.observe.outline) {
-        return Err(VisionError::InvalidConfig {
-            field: "observe.outline",
-            value: "set".into(),
-            reason: "the fixed-lag smoother replays observation records only, not the outline; use one or the other",
-        });
-    }
     if let Some(sc) = config.smoother {
         for (field, v) in [("smoother.lag", sc.lag), ("smoother.max_iterations", sc.max_iterations)] {
             if v == 0 {

@@ -92,7 +92,7 @@ fn the_outline_tracks_rendered_sequences_better_than_the_record_alone() {
 }
 
 #[test]
-fn outline_settings_are_validated_and_refused_with_the_smoother() {
+fn outline_settings_are_validated() {
     let model = HandModel::two_finger();
     let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
     let mut config = with_outline();
@@ -102,7 +102,7 @@ fn outline_settings_are_validated_and_refused_with_the_smoother() {
     config.observe.outline = Some(OutlineConfig { max_distance_px: f64::NAN, ..OutlineConfig::default() });
     let err = Pipeline::new(model.clone(), cons.clone(), config.clone()).expect_err("NaN gate");
     assert!(err.to_string().contains("max_distance_px"), "{err}");
+    // With the smoother: accepted (the window keeps each frame's outline).
     let config = PipelineConfig { smoother: Some(SmootherConfig::default()), ..with_outline() };
-    let err = Pipeline::new(model, cons, config).expect_err("outline with the smoother");
-    assert!(err.to_string().contains("smoother"), "{err}");
+    assert!(Pipeline::new(model, cons, config).is_ok());
 }

@@ -624,7 +624,7 @@ fn track_with_a_smoother_reports_its_bands() {
 }
 
 #[test]
-fn track_with_the_outline_measures_it_and_refuses_the_smoother() {
+fn track_with_the_outline_measures_it_with_or_without_the_smoother() {
     let seq = copy_frames("two_finger", 6);
     let go = |extra: &[&str]| {
         let mut a = vec!["track", seq.path().to_str().unwrap(), "--out", "-"];
@@ -649,9 +649,15 @@ fn track_with_the_outline_measures_it_and_refuses_the_smoother() {
     assert!(file.status.success(), "{}", stderr(&file));
     let means = |r: &[Value]| r.iter().map(|r| r["mean"].clone()).collect::<Vec<_>>();
     assert!(means(&records(&file)) == means(&o), "--outline is the default [observe.outline]");
-    let bad = go(&["--outline", "--smooth", "3"]);
-    assert!(!bad.status.success());
-    assert!(stderr(&bad).contains("smoother"), "{}", stderr(&bad));
+    // The smoother keeps each frame's outline in its window: its estimates differ from the
+    // filter's and from the smoother's on the records alone.
+    let both = go(&["--outline", "--smooth", "3"]);
+    let smoothed = go(&["--smooth", "3"]);
+    assert!(both.status.success() && smoothed.status.success(), "{}", stderr(&both));
+    let (b, s) = (records(&both), records(&smoothed));
+    assert_eq!(b.len(), 6);
+    assert!((1..6).any(|k| (mean_of(&b[k], "r_0_3") - mean_of(&o[k], "r_0_3")).abs() > 1e-9), "the window smoothed");
+    assert!((1..6).any(|k| (mean_of(&b[k], "r_0_3") - mean_of(&s[k], "r_0_3")).abs() > 1e-9), "the outline was kept");
 }
 
 // ---- Outputs and data loss: special files, outputs onto inputs, interrupted runs. ----
