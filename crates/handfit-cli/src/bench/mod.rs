@@ -16,7 +16,7 @@ use serde::Serialize;
 use super::frames::natural_cmp;
 use super::tracking::TrackingArgs;
 use attribution::{attribution_table, Attribution, KindReport};
-use run::{run_sequence, SequenceRun};
+use run::{run_sequence, SequenceRun, Start};
 use score::{summarise, EarlyAccuracy, LabellingRule, LengthScore, ModelSummary, SummaryInput};
 
 /// Track every sequence with truth below the given folders and score the tracks.
@@ -81,9 +81,31 @@ pub struct BenchArgs {
     /// overriding RoughPrior around the image centre) or {"mean": …, "cov": [[…]]}.
     #[arg(long, value_name = "PATH.json")]
     pub init: Option<PathBuf>,
+    /// Start every sequence from its own truth instead of the first-frame search: `pose`,
+    /// the truth's first pose with the first-frame prior's stds and the shape at the prior
+    /// (what tracking and shape learning lose, given a right start); `all`, the first pose
+    /// and the true shape ([`TRUTH_START_SHAPE_REL_STD`] of each entry: what tracking loses
+    /// of a shape already right). Measures where the errors come from; not with `--init`.
+    #[arg(long, value_enum, value_name = "WHAT", conflicts_with = "init")]
+    pub start_from_truth: Option<TruthStart>,
     #[command(flatten)]
     pub tracking: TrackingArgs,
 }
+
+/// What `--start-from-truth` takes from the truth's first record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TruthStart {
+    /// The pose (velocities zero); the shape at the prior, as after the first-frame search.
+    Pose,
+    /// The pose and the shape.
+    All,
+}
+
+/// Relative std of each shape entry under `--start-from-truth all` (1 %: half a pixel on a
+/// 50 px link, well inside what a frame measures, so the start is right and held loosely
+/// enough for the data to move it).
+pub const TRUTH_START_SHAPE_REL_STD: f64 = 0.01;
 
 /// One sequence's figures.
 #[derive(Debug, Clone, Serialize)]
@@ -201,7 +223,12 @@ fn run_all(seqs: &[SequenceDir], args: &BenchArgs, config: &PipelineConfig, jobs
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 let Some(seq) = seqs.get(i) else { break };
-                let r = run_sequence(seq, &args.model, config, frames, args.labelling, args.init.as_deref());
+                let start = match (&args.init, args.start_from_truth) {
+                    (_, Some(t)) => Start::Truth(t),
+                    (Some(p), None) => Start::Init(p),
+                    (None, None) => Start::Search,
+                };
+                let r = run_sequence(seq, &args.model, config, frames, args.labelling, start);
                 match &r {
                     Ok(run) => eprintln!(
                         "bench: {} ({}, {} frames): worst {:.2} px, {:.1} fps",
@@ -336,8 +363,15 @@ fn tables(rep: &BenchReport) -> String {
 /// sequence's failure.
 pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
     let mut seqs = Vec::new();
+    let mut seen = std::collections::HashSet::new();
     for root in &args.roots {
-        seqs.extend(find_sequences(root)?);
+        // Overlapping roots (a folder and one below it, or the same one twice) name some
+        // sequences twice: each is tracked and counted once.
+        for seq in find_sequences(root)? {
+            if seen.insert(std::fs::canonicalize(&seq.dir).unwrap_or_else(|_| seq.dir.clone())) {
+                seqs.push(seq);
+            }
+        }
     }
     if seqs.is_empty() {
         let roots: Vec<String> = args.roots.iter().map(|r| r.display().to_string()).collect();

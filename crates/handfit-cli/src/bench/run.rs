@@ -6,19 +6,22 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
+use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::measurement::project;
 use handfit::core::mirror::{mirror_pairing, mirror_state};
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
+use handfit::core::prior::RoughPrior;
 use handfit::vision::pipeline::PipelineConfig;
 
 use super::attribution::Attribution;
 use super::score::{score_lengths, EarlyAccuracy, EarlyJoints, Labelling, LabellingRule, LengthScore};
-use super::SequenceDir;
+use super::{SequenceDir, TruthStart, TRUTH_START_SHAPE_REL_STD};
 use crate::frames::{check_frames, collect_frames};
 use crate::output::read_json_lines;
 use crate::record::{TrackRecord, TruthRecord};
-use crate::setup::{init_prior, load_constraints, load_model};
+use crate::setup::{fallback_shape, init_prior, load_constraints, load_model};
 use crate::stage::FrameStage;
 
 /// One tracked sequence.
@@ -65,9 +68,19 @@ fn sequence_model(spec: &str, truth: &TruthRecord, truth_path: &Path) -> Result<
     }
 }
 
-/// Tracks one sequence (at most `max_frames` frames; from the `--init` file `init` if
-/// given, else from the pipeline's first-frame search), chooses its labelling by `rule`
-/// and scores it.
+/// Where a sequence's track starts.
+#[derive(Debug, Clone, Copy)]
+pub enum Start<'a> {
+    /// The pipeline's first-frame search.
+    Search,
+    /// The `--init` file's belief.
+    Init(&'a Path),
+    /// The truth's first record (`--start-from-truth`).
+    Truth(TruthStart),
+}
+
+/// Tracks one sequence (at most `max_frames` frames; from `start`), chooses its labelling
+/// by `rule` and scores it.
 ///
 /// # Errors
 /// Unreadable frames, truth or `init`, a frame without a truth record, a model that does
@@ -78,7 +91,7 @@ pub fn run_sequence(
     config: &PipelineConfig,
     max_frames: Option<usize>,
     rule: LabellingRule,
-    init: Option<&Path>,
+    start: Start<'_>,
 ) -> Result<SequenceRun> {
     let name = &seq.name;
     let mut frames = collect_frames(std::slice::from_ref(&seq.dir))?;
@@ -108,7 +121,11 @@ pub fn run_sequence(
         truth.push((*t).clone());
     }
     let cons = load_constraints(&model, None)?;
-    let prior = init_prior(init, &model, &cons, size)?;
+    let prior = match start {
+        Start::Search => None,
+        Start::Init(p) => init_prior(Some(p), &model, &cons, size)?,
+        Start::Truth(what) => Some(truth_start(&model, &cons, &truth[0], what)?),
+    };
     let mut stage = FrameStage::new(&model, &cons, config.clone(), size, prior).map_err(|e| anyhow!("{name}: {e}"))?;
     let mut early = EarlyJoints::default();
     let mut records = Vec::with_capacity(frames.len());
@@ -162,6 +179,32 @@ pub fn run_sequence(
 }
 
 /// A truth record's state in the layout of `model`.
+/// The `--start-from-truth` belief of a sequence from its first truth record `t`: the
+/// first-frame prior ([`RoughPrior`]'s stds) around the truth's pose, velocities zero, and
+/// the prior's shape or ([`TruthStart::All`]) the true shape at
+/// [`TRUTH_START_SHAPE_REL_STD`].
+fn truth_start(model: &HandModel, cons: &ConstraintSet, t: &TruthRecord, what: TruthStart) -> Result<Gaussian> {
+    let l = model.layout();
+    let mut x = truth_state(model, t)?;
+    for i in l.velocity() {
+        x[i] = 0.0;
+    }
+    let shape = match what {
+        TruthStart::Pose => fallback_shape(model),
+        TruthStart::All => x[l.shape()].to_vec(),
+    };
+    let mut prior = RoughPrior::default().build(model, cons, &x, &shape).map_err(|e| anyhow!("truth start: {e}"))?;
+    if what == TruthStart::All {
+        for i in l.shape() {
+            for j in l.shape() {
+                prior.cov[(i, j)] = 0.0;
+            }
+            prior.cov[(i, i)] = (TRUTH_START_SHAPE_REL_STD * x[i]).powi(2);
+        }
+    }
+    Ok(prior)
+}
+
 fn truth_state(model: &HandModel, t: &TruthRecord) -> Result<Vec<f64>> {
     let mut x = Vec::with_capacity(model.state_dim());
     for name in model.state_names() {

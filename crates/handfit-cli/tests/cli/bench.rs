@@ -92,6 +92,13 @@ fn bench_scores_every_sequence_below_a_root_and_summarises() {
     // Parallel sequences give the serial figures.
     let parallel = bench_json(&[root, "--jobs", "2"]);
     assert_eq!(figures(&rep), figures(&parallel));
+
+    // Overlapping roots (the root again, a sequence below it with a trailing slash) count
+    // each sequence once.
+    let nested = format!("{}/", dir.path().join("nested").join("b").display());
+    let overlapping = bench_json(&[root, &nested, root]);
+    assert_eq!(overlapping["sequences"].as_array().unwrap().len(), 2);
+    assert_eq!(overlapping["summary"][0]["sequences"], 2);
 }
 
 #[test]
@@ -249,4 +256,30 @@ fn bench_reports_early_accuracy_and_uses_an_init_prior() {
         &run(&["bench", &seqs[0], "--init", dir.path().join("missing.json").to_str().unwrap()]),
         &["missing.json"],
     );
+}
+
+/// `--start-from-truth`: `all` starts at the truth (frame 0's joints within a few px, the
+/// shape's first std about 1 % of a length); `pose` keeps the prior's shape (a wider first
+/// band); neither goes with `--init`.
+#[test]
+fn bench_starts_from_the_truth_when_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir.path().join("s");
+    synth(&seq, "3", "4");
+    let seq = seq.to_str().unwrap();
+    // The two fingers' true lengths are close, so the length rule may score against the
+    // mirrored truth; the observations rule follows the fingertips.
+    let all = bench_json(&[seq, "--start-from-truth", "all", "--labelling", "observations"]);
+    let pose = bench_json(&[seq, "--start-from-truth", "pose", "--labelling", "observations"]);
+    let (a, p) = (&all["sequences"][0], &pose["sequences"][0]);
+    let joint0 = |s: &Value| s["early_joint_px"][0].as_f64().unwrap();
+    assert!(joint0(a) < 3.0, "frame 0 from the true pose and shape: {:.2} px", joint0(a));
+    assert_eq!(a["accurate_frame"], 0);
+    let std0 = |s: &Value| s["std_first_px"].as_f64().unwrap();
+    assert!(std0(a) < 1.0, "the true shape's band: {:.2} px", std0(a));
+    assert!(std0(p) > 2.0 * std0(a), "the prior's shape band {:.2} px against the truth's {:.2}", std0(p), std0(a));
+    let init = dir.path().join("init.json");
+    std::fs::write(&init, r#"{"mean": {"tx": 20.0}}"#).unwrap();
+    let both = run(&["bench", seq, "--start-from-truth", "pose", "--init", init.to_str().unwrap()]);
+    assert_eq!(both.status.code(), Some(2), "{}", stderr(&both));
 }
