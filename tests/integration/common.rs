@@ -7,7 +7,7 @@ use handfit::core::sim::{paper_hand_shape, ObservedEntries, RoughPrior, SimConfi
 use handfit::core::tracker::{
     Estimate, FixedLagSmoother, ObsNoise, ProcessNoise, SmootherConfig, Tracker, TrackerConfig,
 };
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
@@ -20,12 +20,8 @@ pub const TRUE_NOISE: ObsNoise = ObsNoise { position: 1.0, angle: 0.01, offset: 
 /// white-acceleration model with the same rms under-predicts the constant-velocity model's
 /// error; with 1× the pose, and through it the shape, become over-confident (measured: shape
 /// ±2σ coverage over frames 40–80 is 0.83 at 2× and 3×, 0.77 at 1× and 0.51 at 0.5×).
-///
-/// `PERTURB_NOISE=e` scales the angle noise by 1 + e: with e about 1e-13 a rounding-level
-/// change of the update, to measure how far a test's figures move with one.
 pub fn process_noise() -> ProcessNoise {
-    let perturb = std::env::var("PERTURB_NOISE").ok().and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
-    ProcessNoise { translation: 0.2, quaternion: 0.002, angle: 0.06 * (1.0 + perturb), ..ProcessNoise::default() }
+    ProcessNoise { translation: 0.2, quaternion: 0.002, angle: 0.06, ..ProcessNoise::default() }
 }
 
 /// One run of the experiment: estimates per frame and the truth per frame.
@@ -34,11 +30,14 @@ pub struct Run {
     pub truths: Vec<DVector<f64>>,
     pub tracker: Tracker,
     /// The observation of each frame.
+    #[allow(dead_code, reason = "read by the experiments in examples/ (the batch MAP)")]
     pub observations: Vec<handfit::core::observation::Observation>,
     /// The tracker's initial mean and covariance.
-    pub prior: (DVector<f64>, nalgebra::DMatrix<f64>),
+    #[allow(dead_code, reason = "read by the experiments in examples/ (the batch MAP, the orbit oracle)")]
+    pub prior: (DVector<f64>, DMatrix<f64>),
 }
 
+/// One run's settings: the paper's experiment by default ([`Setup::paper`]).
 pub struct Setup {
     pub r03: f64,
     pub seed: u64,
@@ -53,54 +52,9 @@ pub struct Setup {
     pub process_noise: ProcessNoise,
     /// Entries the simulator observes (default: the paper's set).
     pub observed: ObservedEntries,
-    /// Diagnostics: start the filter at the true shape with this std (px) and the scale fixed
-    /// at the truth, so that only the pose is estimated (`None`: the rough prior).
-    pub known_shape_std: Option<f64>,
-    /// Diagnostics: true and filter observation variance both multiplied by this (default 1).
-    pub noise_variance_scale: f64,
-    /// Diagnostics: which shape constraints of Table 1 the truth and the tracker obey
-    /// (`All`; the prior is always built from the whole table).
-    pub shape_constraints: ShapeConstraints,
-    /// Diagnostics: the true pose follows the filter's own constant-velocity model with its
-    /// process noise (white acceleration, drawn per frame; trajectories that leave the
-    /// constraints are redrawn), starting at rest at the simulator's first pose.
-    pub cv_truth: bool,
     /// Estimate with a fixed-lag smoother wrapping the filter (`None`: the filter's own
     /// estimates).
     pub smoother: Option<SmootherConfig>,
-}
-
-/// Which of Table 1's constraints on the shape are kept (diagnostics).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ShapeConstraints {
-    /// The whole table.
-    All,
-    /// Single-entry bounds only (no couplings between lengths).
-    BoundsOnly,
-    /// None: only the pose constraints.
-    None,
-}
-
-fn filtered(cons: &ConstraintSet, l: &StateLayout, keep: ShapeConstraints) -> ConstraintSet {
-    let mut out = ConstraintSet::for_layout(l);
-    for c in cons.iter() {
-        let shape = c.indices.iter().any(|&i| i >= 2 * l.pose_dim());
-        let keep = match keep {
-            ShapeConstraints::All => true,
-            ShapeConstraints::BoundsOnly => !shape || c.indices.len() == 1,
-            ShapeConstraints::None => !shape,
-        };
-        if keep {
-            out.push(handfit::core::constraints::Constraint {
-                label: c.label.to_string(),
-                terms: c.terms().collect(),
-                lower: c.lower.is_finite().then_some(c.lower),
-                upper: c.upper.is_finite().then_some(c.upper),
-            })
-            .unwrap();
-        }
-    }
-    out
 }
 
 impl Setup {
@@ -115,16 +69,46 @@ impl Setup {
             config: TrackerConfig::default(),
             process_noise: process_noise(),
             observed: ObservedEntries::paper(),
-            known_shape_std: None,
-            noise_variance_scale: 1.0,
-            shape_constraints: ShapeConstraints::All,
-            cv_truth: false,
             smoother: None,
         }
     }
 }
 
-pub fn run(setup: &Setup) -> Run {
+/// A run before its first frame: the truth's simulator, the filter's prior and settings, and
+/// the random stream the prior was drawn from (the experiments in `examples/` change these
+/// before [`finish`]).
+pub struct Prepared {
+    pub model: HandModel,
+    pub cons: ConstraintSet,
+    pub sim: Simulator,
+    #[allow(dead_code, reason = "read by the experiments in examples/")]
+    pub sim_config: SimConfig,
+    /// The true shape.
+    #[allow(dead_code, reason = "read by the experiments in examples/")]
+    pub shape: Vec<f64>,
+    pub mean: DVector<f64>,
+    pub cov: DMatrix<f64>,
+    pub config: TrackerConfig,
+    #[allow(dead_code, reason = "read by the experiments in examples/")]
+    pub rng: StdRng,
+    /// Per-frame truths that replace the simulator's (observed through it); `None`: the
+    /// simulator's own motion.
+    pub truths: Option<Vec<DVector<f64>>>,
+}
+
+/// [`prepare_with`] under Table 1 and the paper's true noise [`TRUE_NOISE`].
+pub fn prepare(setup: &Setup) -> Prepared {
+    prepare_with(setup, |c| c, TRUE_NOISE)
+}
+
+/// Draws a run's truth and prior: the rough prior built under the whole of Table 1, then the
+/// truth and the filter obey `constraints(Table 1)`; the simulator observes with `true_noise`
+/// and the filter assumes `variance_factor` times its variance.
+pub fn prepare_with(
+    setup: &Setup,
+    constraints: impl FnOnce(ConstraintSet) -> ConstraintSet,
+    true_noise: ObsNoise,
+) -> Prepared {
     let model = HandModel::two_finger();
     let l = model.layout();
     let cons = ConstraintSet::paper_table1(&l).unwrap();
@@ -132,7 +116,7 @@ pub fn run(setup: &Setup) -> Run {
     let prior_cfg = RoughPrior::default();
     let fallback = paper_hand_shape(setup.r03).expect("a finite r_0_3");
     let (mut mean, cov) = prior_cfg.build(&model, &cons, &vec![0.0; l.dim()], &fallback).unwrap();
-    let cons = filtered(&cons, &l, setup.shape_constraints);
+    let cons = constraints(cons);
     let shape: Vec<f64> = if setup.shape_from_prior {
         loop {
             let mut x = mean.clone();
@@ -146,74 +130,30 @@ pub fn run(setup: &Setup) -> Run {
     } else {
         paper_hand_shape(setup.r03).expect("a finite r_0_3")
     };
-    let true_noise = TRUE_NOISE.scaled_variance(setup.noise_variance_scale);
-    let sim_cfg = SimConfig { seed: setup.seed, noise: true_noise, observed: setup.observed, ..SimConfig::default() };
-    let mut sim = Simulator::new(&model, &cons, &shape, sim_cfg).unwrap();
+    let sim_config =
+        SimConfig { seed: setup.seed, noise: true_noise, observed: setup.observed, ..SimConfig::default() };
+    let sim = Simulator::new(&model, &cons, &shape, sim_config).unwrap();
     let truth0 = sim.truth_at(0);
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i] + Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
-    }
-    let mut cov = cov;
-    if let Some(sd) = setup.known_shape_std {
-        for (n, i) in l.shape().enumerate() {
-            mean[i] = shape[n];
-            for j in 0..l.dim() {
-                cov[(i, j)] = 0.0;
-                cov[(j, i)] = 0.0;
-            }
-            cov[(i, i)] = sd * sd;
-        }
     }
     let mut config = setup.config;
     config.process_noise = setup.process_noise;
     config.obs_noise = true_noise.scaled_variance(setup.variance_factor);
     if setup.fixed_scale {
-        config.fixed_scale = Some(sim_cfg.motion.scale);
+        config.fixed_scale = Some(sim_config.motion.scale);
     }
-    let cv_truths = setup.cv_truth.then(|| {
-        let m = l.pose_dim();
-        let std_of = |i: usize| setup.process_noise.pose_std(&l, i);
-        let mut draws = 0;
-        'draw: loop {
-            draws += 1;
-            assert!(
-                draws <= 10_000,
-                "cv_truth: no trajectory of {} frames inside the constraints in 10000 draws",
-                setup.frames
-            );
-            let mut x = truth0.clone();
-            for i in l.velocity() {
-                x[i] = 0.0;
-            }
-            let mut out = vec![x.clone()];
-            for _ in 1..setup.frames {
-                for i in 0..m {
-                    let a = Normal::new(0.0, std_of(i)).unwrap().sample(&mut rng);
-                    x[i] += x[i + m] + 0.5 * a;
-                    x[i + m] += a;
-                }
-                if setup.fixed_scale {
-                    // Keep |q|² at the scale held fixed, and q̇ tangent to that sphere.
-                    let s0 = sim_cfg.motion.scale;
-                    let n2: f64 = l.quaternion().map(|i| x[i] * x[i]).sum();
-                    let k = (s0 / n2).sqrt();
-                    l.quaternion().for_each(|i| x[i] *= k);
-                    let dot: f64 = l.quaternion().map(|i| x[i] * x[i + m]).sum();
-                    l.quaternion().for_each(|i| x[i + m] -= dot / s0 * x[i]);
-                }
-                if cons.max_violation(x.as_slice()).unwrap() > 0.0 {
-                    continue 'draw;
-                }
-                out.push(x.clone());
-            }
-            break out;
-        }
-    });
-    if let Some(t) = &cv_truths {
-        for i in l.velocity() {
-            mean[i] = t[0][i] + Normal::new(0.0, cov[(i, i)].sqrt()).unwrap().sample(&mut rng);
-        }
-    }
+    Prepared { model, cons, sim, sim_config, shape, mean, cov, config, rng, truths: None }
+}
+
+/// Runs `setup` ([`prepare`], then [`finish`]).
+pub fn run(setup: &Setup) -> Run {
+    finish(setup, prepare(setup))
+}
+
+/// Tracks a prepared run over `setup.frames` frames (with `setup.smoother` if given).
+pub fn finish(setup: &Setup, p: Prepared) -> Run {
+    let Prepared { model, cons, mut sim, mean, cov, config, truths: replaced, .. } = p;
     let prior = (mean.clone(), cov.clone());
     let mut smoother = setup
         .smoother
@@ -224,7 +164,7 @@ pub fn run(setup: &Setup) -> Run {
     let mut observations = Vec::new();
     for k in 0..setup.frames {
         let SimFrame { mut truth, mut observation, .. } = sim.next_frame();
-        if let Some(t) = &cv_truths {
+        if let Some(t) = &replaced {
             truth = t[k].clone();
             observation = sim.observe(&truth);
         }
@@ -269,4 +209,147 @@ pub fn median(v: &[f64]) -> f64 {
         _ if n % 2 == 1 => s[n / 2],
         _ => 0.5 * (s[n / 2 - 1] + s[n / 2]),
     }
+}
+
+/// Squared normalised error of `mean`'s entries `range` against `truth` under `cov` (∞ when
+/// that block of `cov` is not positive definite).
+pub fn block_nees(mean: &DVector<f64>, cov: &DMatrix<f64>, truth: &DVector<f64>, range: std::ops::Range<usize>) -> f64 {
+    let n = range.len();
+    let err = DVector::from_iterator(n, range.clone().map(|i| mean[i] - truth[i]));
+    let p = DMatrix::from_fn(n, n, |a, b| cov[(range.start + a, range.start + b)]);
+    p.cholesky().map(|c| err.dot(&c.solve(&err))).unwrap_or(f64::INFINITY)
+}
+
+/// The consistency figures of a set of runs ([`measure`]).
+pub struct Consistency {
+    /// Mean and median of the shape block's NEES at the final frame, and the two-sided 95 %
+    /// interval of that mean for a consistent filter.
+    pub mean_nees: f64,
+    pub median_nees: f64,
+    pub interval: (f64, f64),
+    pub coverage: Vec<f64>,
+    /// ±2σ coverage of the scale s and of each scale-free length s·r.
+    pub scale_coverage: f64,
+    pub scale_free_coverage: Vec<f64>,
+}
+
+/// Shape-block NEES at the final frame over `seeds` sequences of `frames` frames, with the
+/// true shape drawn from the prior and the filter using the true noise.
+pub fn measure(seeds: u64, frames: usize, fixed_scale: bool, variance_factor: f64) -> Consistency {
+    measure_with(seeds, frames, fixed_scale, variance_factor, |_| {})
+}
+
+/// [`measure`] with the setup adjusted by `adjust` before each run.
+pub fn measure_with(
+    seeds: u64,
+    frames: usize,
+    fixed_scale: bool,
+    variance_factor: f64,
+    adjust: impl Fn(&mut Setup),
+) -> Consistency {
+    measure_by(seeds, frames, fixed_scale, variance_factor, adjust, run)
+}
+
+/// [`measure_with`] with each adjusted setup run by `runner` instead of [`run`].
+pub fn measure_by(
+    seeds: u64,
+    frames: usize,
+    fixed_scale: bool,
+    variance_factor: f64,
+    adjust: impl Fn(&mut Setup),
+    mut runner: impl FnMut(&Setup) -> Run,
+) -> Consistency {
+    let mut nees = Vec::new();
+    let mut cover = [0.0; 9];
+    let mut count = 0.0;
+    let mut scale_in = 0.0;
+    let mut sf_in = [0.0; 9];
+    for seed in 0..seeds {
+        let mut s = Setup::paper(37.5, fixed_scale);
+        s.seed = 1000 + seed;
+        s.frames = frames;
+        s.variance_factor = variance_factor;
+        s.shape_from_prior = true;
+        adjust(&mut s);
+        let run = runner(&s);
+        let l = run.tracker.layout();
+        let sh = l.shape();
+        let e = run.estimates.last().unwrap();
+        let t = run.truths.last().unwrap();
+        nees.push(block_nees(&e.mean, &e.cov, t, sh.clone()));
+        for k in 5..frames {
+            for (n, i) in sh.clone().enumerate() {
+                let (m, v) = (run.estimates[k].mean[i], run.estimates[k].cov[(i, i)]);
+                if (m - run.truths[k][i]).abs() <= 2.0 * v.sqrt() {
+                    cover[n] += 1.0;
+                }
+            }
+            count += 1.0;
+            let e = &run.estimates[k];
+            let t = &run.truths[k];
+            let st: f64 = l.quaternion().map(|q| t[q] * t[q]).sum();
+            scale_in += ((e.scale - st).abs() <= 2.0 * e.scale_std) as u8 as f64;
+            for (n, i) in sh.clone().enumerate() {
+                let sf = &e.scale_free[n];
+                sf_in[n] += ((sf.value - st * t[i]).abs() <= 2.0 * sf.std) as u8 as f64;
+            }
+        }
+    }
+    let n = seeds as f64;
+    let dof = 9.0 * n;
+    // Wilson–Hilferty approximation of the χ² quantiles.
+    let q = |z: f64| dof * (1.0 - 2.0 / (9.0 * dof) + z * (2.0 / (9.0 * dof)).sqrt()).powi(3) / n;
+    let mut sorted = nees.clone();
+    sorted.sort_by(f64::total_cmp);
+    Consistency {
+        mean_nees: nees.iter().sum::<f64>() / n,
+        median_nees: sorted[sorted.len() / 2],
+        interval: (q(-1.959964), q(1.959964)),
+        coverage: cover.iter().map(|c| c / count).collect(),
+        scale_coverage: scale_in / count,
+        scale_free_coverage: sf_in.iter().map(|c| c / count).collect(),
+    }
+}
+
+/// The true scale `s = |q|²` of a state.
+pub fn s_true(l: &StateLayout, truth: &DVector<f64>) -> f64 {
+    l.quaternion().map(|q| truth[q] * truth[q]).sum()
+}
+
+/// RMSE (degrees) over frames 10.. of both fingers' angles `theta_f_j`, j in `joints`.
+pub fn angle_rmse_deg(run: &Run, joints: std::ops::Range<usize>) -> f64 {
+    let l = run.tracker.layout();
+    let (mut se, mut n) = (0.0, 0.0);
+    for k in 10..run.estimates.len() {
+        for f in 0..2 {
+            for j in joints.clone() {
+                let i = l.theta(f, j);
+                se += (run.estimates[k].mean[i] - run.truths[k][i]).powi(2);
+                n += 1.0;
+            }
+        }
+    }
+    (se / n).sqrt().to_degrees()
+}
+
+/// The paper runs of one hand over draws `7..7 + n` (initial pose and noise), scale fixed or
+/// free, each setup passed through `adjust` first (which sees the seed already set).
+pub fn draws(r03: f64, fixed_scale: bool, n: u64, adjust: impl Fn(&mut Setup)) -> impl Iterator<Item = (u64, Run)> {
+    draws_by(r03, fixed_scale, n, adjust, run)
+}
+
+/// [`draws`] with each adjusted setup run by `runner` instead of [`run`].
+pub fn draws_by(
+    r03: f64,
+    fixed_scale: bool,
+    n: u64,
+    adjust: impl Fn(&mut Setup),
+    runner: impl Fn(&Setup) -> Run,
+) -> impl Iterator<Item = (u64, Run)> {
+    (7..7 + n).map(move |seed| {
+        let mut setup = Setup::paper(r03, fixed_scale);
+        setup.seed = seed;
+        adjust(&mut setup);
+        (seed, runner(&setup))
+    })
 }

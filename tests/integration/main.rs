@@ -11,3 +11,4 @@ mod paper;
 mod rollback;
 mod soak;
 mod vision_e2e;
+mod vision_setup;
