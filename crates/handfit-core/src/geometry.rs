@@ -171,20 +171,10 @@ mod tests {
 
     #[test]
     fn identity_pose_maps_x_to_u_and_y_to_v() {
-        let model = HandModel::two_finger();
+        let (model, mut x) = crate::testing::straight_two_finger();
         let l = model.layout();
-        let mut x = vec![0.0; l.dim()];
         x[l.tx()] = 100.0;
         x[l.ty()] = 50.0;
-        x[l.q(0)] = 1.0;
-        for f in 0..2 {
-            x[l.r(f, 1)] = 60.0;
-            x[l.r(f, 2)] = 40.0;
-            x[l.r(f, 3)] = 35.0;
-        }
-        x[l.palm_w()] = 80.0;
-        x[l.palm_h()] = 90.0;
-        x[l.palm_d()] = 20.0;
         // Straight fingers: the tip of finger 0 is at u = 100 + 90 + 135, v = 50.
         let g = HandGeometry::from_state(&model, &x).unwrap();
         assert!((g.joints[0][3] - Vector2::new(325.0, 50.0)).norm() < 1e-12);

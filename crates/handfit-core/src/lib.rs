@@ -68,6 +68,8 @@ pub mod mirror;
 pub mod model;
 pub mod observation;
 pub mod sim;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 pub mod tracker;
 pub mod truncation;
 pub mod truncnorm;

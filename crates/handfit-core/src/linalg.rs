@@ -95,9 +95,9 @@ mod tests {
 
     #[test]
     fn lower_triangle_kernels_equal_dense_formulas() {
+        use rand::SeedableRng;
         let d = 7;
-        let a = DMatrix::from_fn(d, d, |i, j| ((i * 3 + j * 5) % 7) as f64 - 3.0);
-        let p0 = &a * a.transpose() + DMatrix::identity(d, d);
+        let p0 = crate::testing::random_spd(d, &mut rand::rngs::StdRng::seed_from_u64(7));
         let b: Vec<f64> = (0..d).map(|i| if i == 2 { 0.0 } else { 0.3 * i as f64 - 1.0 }).collect();
         let bv = nalgebra::DVector::from_column_slice(&b);
         let expected = &p0 - &bv * bv.transpose() * 0.25;
@@ -121,9 +121,9 @@ mod tests {
 
     #[test]
     fn rank_n_downdate_equals_the_dense_sum() {
+        use rand::SeedableRng;
         let d = 9;
-        let a = DMatrix::from_fn(d, d, |i, j| ((i * 7 + j * 3) % 11) as f64 - 5.0);
-        let p0 = &a * a.transpose() + DMatrix::identity(d, d);
+        let p0 = crate::testing::random_spd(d, &mut rand::rngs::StdRng::seed_from_u64(9));
         let vecs: Vec<Vec<f64>> =
             (0..4).map(|n| (0..d).map(|i| if i == n { 0.0 } else { (i as f64 - n as f64) * 0.37 }).collect()).collect();
         let w = [0.5, 0.0, 1.25, 0.1];

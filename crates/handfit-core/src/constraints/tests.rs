@@ -34,15 +34,7 @@ fn table1_has_the_papers_rows() {
 fn values_and_violation() {
     let l = l2();
     let s = ConstraintSet::paper_table1(&l).unwrap();
-    let mut x = vec![0.0; l.dim()];
-    for f in 0..2 {
-        x[l.r(f, 1)] = 60.0;
-        x[l.r(f, 2)] = 40.0;
-        x[l.r(f, 3)] = 35.0;
-    }
-    x[l.palm_w()] = 80.0;
-    x[l.palm_h()] = 90.0;
-    x[l.palm_d()] = 20.0;
+    let (_, mut x) = crate::testing::straight_two_finger();
     assert_eq!(s.max_violation(&x).unwrap(), 0.0);
     x[l.r(0, 3)] = 52.0; // violates r ≤ 50 by 2 and |r_0_2 − r_0_3| ≤ 10 by 2, |r_0_3 − r_1_3| ≤ 5 by 12
     assert!((s.max_violation(&x).unwrap() - 12.0).abs() < 1e-12);

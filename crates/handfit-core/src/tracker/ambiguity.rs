@@ -76,20 +76,12 @@ mod tests {
 
     fn palm_facing_camera(model: &HandModel, theta1: f64) -> Vec<f64> {
         let l = model.layout();
-        let mut x = vec![0.0; l.dim()];
+        let mut x = crate::testing::straight_state(model);
         // Rotation by 90° about hand x: hand y (palm normal) → camera depth.
         let h = std::f64::consts::FRAC_PI_4;
         x[l.q(0)] = h.cos();
         x[l.q(1)] = h.sin();
-        for f in 0..model.finger_count() {
-            x[l.r(f, 1)] = 60.0;
-            x[l.r(f, 2)] = 40.0;
-            x[l.r(f, 3)] = 35.0;
-        }
         x[l.theta(0, 1)] = theta1;
-        x[l.palm_w()] = 80.0;
-        x[l.palm_h()] = 90.0;
-        x[l.palm_d()] = 20.0;
         x
     }
 

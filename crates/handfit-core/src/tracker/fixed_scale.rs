@@ -106,9 +106,10 @@ mod tests {
     use super::*;
     use crate::model::HandModel;
 
+    /// A random covariance of a tracker's size (entries about 0.01).
     fn spd(d: usize, seed: u64) -> DMatrix<f64> {
-        let a = DMatrix::from_fn(d, d, |i, j| (((i * 31 + j * 17 + seed as usize * 7) % 23) as f64 - 11.0) / 11.0);
-        &a * a.transpose() * 0.01 + DMatrix::identity(d, d) * 1e-3
+        use rand::SeedableRng;
+        crate::testing::random_spd(d, &mut rand::rngs::StdRng::seed_from_u64(seed)) * 0.02
     }
 
     fn state(l: &StateLayout) -> DVector<f64> {

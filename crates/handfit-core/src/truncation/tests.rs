@@ -1,14 +1,10 @@
 use super::*;
 use crate::constraints::Constraint;
 use crate::layout::StateLayout;
+use crate::testing::random_spd;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
-
-fn random_spd(d: usize, rng: &mut StdRng) -> DMatrix<f64> {
-    let a = DMatrix::from_fn(d, d, |_, _| rng.sample::<f64, _>(StandardNormal));
-    &a * a.transpose() / d as f64 + DMatrix::identity(d, d) * 0.05
-}
 
 fn random_set(d: usize, k: usize, rng: &mut StdRng) -> ConstraintSet {
     let mut s = ConstraintSet::new(d);

@@ -114,8 +114,8 @@ mod tests {
         let layout = StateLayout::new(2);
         let d = layout.dim();
         let mean = DVector::from_fn(d, |i, _| (i as f64 * 0.37).sin());
-        let a = DMatrix::from_fn(d, d, |i, j| ((i * 7 + j * 3) % 11) as f64 / 11.0 - 0.4);
-        let cov = &a * a.transpose() + DMatrix::identity(d, d) * 0.1;
+        let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(3);
+        let cov = handfit_core::testing::random_spd(d, &mut rng);
         let basis = Basis::new(&layout, &mean, &cov, true);
         let mut x = mean.clone();
         for k in 0..basis.len() {
