@@ -11,6 +11,7 @@ use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
+use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 /// The paper's true observation noise: 1 px / 0.01 rad / 1 px.
 pub const TRUE_NOISE: ObsNoise = ObsNoise { position: 1.0, angle: 0.01, offset: 1.0 };
@@ -296,15 +297,15 @@ pub fn measure_by(
         }
     }
     let n = seeds as f64;
-    let dof = 9.0 * n;
-    // Wilson–Hilferty approximation of the χ² quantiles.
-    let q = |z: f64| dof * (1.0 - 2.0 / (9.0 * dof) + z * (2.0 / (9.0 * dof)).sqrt()).powi(3) / n;
+    // A consistent filter's summed NEES is χ² with 9 degrees of freedom per sequence.
+    let sum = ChiSquared::new(9.0 * n).unwrap();
+    let q = |p: f64| sum.inverse_cdf(p) / n;
     let mut sorted = nees.clone();
     sorted.sort_by(f64::total_cmp);
     Consistency {
         mean_nees: nees.iter().sum::<f64>() / n,
         median_nees: sorted[sorted.len() / 2],
-        interval: (q(-1.959964), q(1.959964)),
+        interval: (q(0.025), q(0.975)),
         coverage: cover.iter().map(|c| c / count).collect(),
         scale_coverage: scale_in / count,
         scale_free_coverage: sf_in.iter().map(|c| c / count).collect(),

@@ -3,6 +3,7 @@
 //! for two hands whose `r_0_3` is 35 and 40 px, 55 frames after the first.
 
 use crate::common::*;
+use statrs::distribution::{ChiSquared, ContinuousCDF, Normal};
 
 #[test]
 fn fixed_scale_r03_converges_to_each_hands_own_truth() {
@@ -68,9 +69,11 @@ fn scale_free_r03_converges_over_twenty_initial_pose_draws() {
     assert!(within_band * 20 >= runs * 19, "{within_band}/{runs} inside ±2σ");
 }
 
-/// χ²(20) / 20 at 97.5 %: the largest mean of 20 squared normalised errors an honest std
-/// gives in 39 of 40 runs.
-const MEAN_Z2_UPPER_20: f64 = 34.17 / 20.0;
+/// χ²(20) / 20 at 97.5 % (34.17 / 20): the largest mean of 20 squared normalised errors an
+/// honest std gives in 39 of 40 runs.
+fn mean_z2_upper_20() -> f64 {
+    ChiSquared::new(20.0).unwrap().inverse_cdf(0.975) / 20.0
+}
 
 #[test]
 fn fixed_scale_lengths_over_twenty_draws() {
@@ -112,7 +115,8 @@ fn scale_free_lengths_honest_over_twenty_draws() {
     // (Hand 40 lies 1.5–1.7σ from the exact posterior along the scale given the prior —
     // `cargo run --release --example paper_draws -- scale-free` — so its band covers it less
     // often, and should.)
-    let bias_bound = 2.58 / 20f64.sqrt();
+    // The standard normal's 99.5 % point (2.576) over √20.
+    let bias_bound = Normal::new(0.0, 1.0).unwrap().inverse_cdf(0.995) / 20f64.sqrt();
     for r03 in [35.0, 40.0] {
         let (mut z, mut z2, mut cover) = ([0.0; 6], [0.0; 6], [0.0; 6]);
         for (_, run) in draws(r03, false, 20, |_| {}) {
@@ -128,7 +132,7 @@ fn scale_free_lengths_honest_over_twenty_draws() {
         }
         println!("hand {r03}: s·r mean z {z:+.2?}, mean z² {z2:.2?}, absolute coverage {cover:.2?}");
         assert!(z.iter().all(|v| v.abs() < bias_bound), "hand {r03}: s·r mean z {z:+.2?}");
-        assert!(z2.iter().all(|&v| v < MEAN_Z2_UPPER_20), "hand {r03}: s·r mean z² {z2:.2?}");
+        assert!(z2.iter().all(|&v| v < mean_z2_upper_20()), "hand {r03}: s·r mean z² {z2:.2?}");
         if r03 == 35.0 {
             assert!(cover.iter().all(|&c| c >= 0.9), "hand {r03}: absolute coverage {cover:.2?}");
         }

@@ -608,10 +608,14 @@ mod tests {
 
     #[test]
     fn chi2_quantile_with_two_degrees_is_exact() {
-        // P(χ²₂ ≤ q) = 1 − exp(−q/2).
+        // P(χ²₂ ≤ q) = 1 − exp(−q/2); and statrs' general quantile agrees (the closed form
+        // is kept: exact and dependency-free in the library).
+        use statrs::distribution::{ChiSquared, ContinuousCDF};
+        let chi2 = ChiSquared::new(2.0).unwrap();
         for p in [0.5, 0.9, 0.99, 0.999] {
             let q = chi2_2_quantile(p);
             assert!((1.0 - (-q / 2.0).exp() - p).abs() < 1e-12);
+            assert!((chi2.inverse_cdf(p) - q).abs() < 1e-9 * q, "p {p}: statrs {} vs {q}", chi2.inverse_cdf(p));
         }
     }
 }

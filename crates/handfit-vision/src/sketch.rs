@@ -236,7 +236,18 @@ impl Default for Degradation {
     }
 }
 
-/// A small deterministic generator (SplitMix64).
+/// A small deterministic generator (SplitMix64, Steele, Lea & Flood 2014), the stream of
+/// every seeded degradation and noisy gray image here.
+///
+/// Kept rather than `rand`'s: the committed benchmark silhouettes (`fixtures/bench`, checked
+/// pixel for pixel against [`degrade`]'s output by the benchmark's setup) and the golden
+/// fixtures (`fixtures/vision`, drawn by [`degrade`] and [`gray_from_mask`]) are this stream's
+/// products, and `rand`'s `StdRng` and `SmallRng` are documented as not reproducible across
+/// `rand` releases, so they could not back stored files; the reproducible generator `rand`
+/// recommends instead (`rand_chacha`'s) would redraw every degraded frame and so every one of
+/// those fixtures.
+/// Criterion: `sketch::tests::split_mix64_is_the_reference_stream` (the reference
+/// algorithm's first outputs for seed 0).
 #[derive(Debug, Clone)]
 pub struct SplitMix64(u64);
 
@@ -340,4 +351,23 @@ pub fn gray_from_mask(mask: &Mask, fg: u8, bg: u8, noise: u8, seed: u64) -> Resu
         })
         .collect();
     DecodedImage::from_gray8(MEMORY_ORIGIN, mask.width(), mask.height(), &data)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_mix64_is_the_reference_stream() {
+        // The reference implementation's (splitmix64.c) first outputs from state 0.
+        let mut rng = SplitMix64::new(0);
+        assert_eq!(
+            [rng.next_u64(), rng.next_u64(), rng.next_u64()],
+            [0xE220_A839_7B1D_CDAF, 0x6E78_9E6A_A1B9_65F4, 0x06C4_5D18_8009_454F]
+        );
+        // Uniforms are the top 53 bits.
+        let mut a = SplitMix64::new(7);
+        let mut b = SplitMix64::new(7);
+        assert_eq!(a.next_f64(), (b.next_u64() >> 11) as f64 / (1u64 << 53) as f64);
+    }
 }

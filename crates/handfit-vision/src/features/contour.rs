@@ -1,4 +1,11 @@
 //! Outer-border following (Suzuki & Abe's step 3) on one 8-connected component.
+//!
+//! Hand-written rather than imageproc's `find_contours` (equal, pixel for pixel up to start
+//! and direction, on a framed copy of the mask:
+//! `features::contour::tests::outer_contour_equals_imageproc_find_contours_on_random_masks`):
+//! it follows the one border the features need, where `find_contours` traces every border of
+//! the image and starts no outer border in column 0; on the benchmark's silhouettes it is
+//! 35–900× faster (docs/findings/library-or-reason.md).
 
 use nalgebra::Point2;
 
@@ -147,6 +154,51 @@ mod tests {
         assert_eq!(tail, 2, "the one-pixel tail is walked down and up");
         assert!(outer.pixels().contains(&Pixel::new(4, 7)));
         assert!(!outer.pixels().iter().any(|p| p.j == 3 && (3..=6).contains(&p.i)));
+    }
+
+    /// Whether `a` is `b` up to the starting pixel and the direction.
+    fn same_cycle(a: &[Pixel], b: &[Pixel]) -> bool {
+        let n = a.len();
+        let rev: Vec<Pixel> = b.iter().rev().copied().collect();
+        n == b.len()
+            && (0..n).any(|s| (0..n).all(|k| a[k] == b[(k + s) % n]) || (0..n).all(|k| a[k] == rev[(k + s) % n]))
+    }
+
+    /// The criterion for following borders by hand: on random masks, every component's outer
+    /// contour (seeded at each of its pixels on a few rows) is imageproc's `find_contours`
+    /// outer border of that component, pixel for pixel up to start and direction, once the
+    /// mask is framed by a background pixel (imageproc starts no outer border in column 0:
+    /// unframed, a component touching the left edge comes out as a hole border or not at
+    /// all). Measured (`cargo run --release -p handfit-vision --example library_calls`):
+    /// imageproc traces every border of the image, so on the benchmark's 320 × 240
+    /// silhouette it takes tens of times as long as this one border.
+    #[test]
+    fn outer_contour_equals_imageproc_find_contours_on_random_masks() {
+        use imageproc::contours::{find_contours, BorderType};
+        let mut compared = 0;
+        for (k, m) in crate::mask::tests::random_masks().iter().enumerate() {
+            let framed = image::GrayImage::from_fn(m.width() + 2, m.height() + 2, |i, j| {
+                image::Luma([if m.get(i as i32 - 1, j as i32 - 1) { 255 } else { 0 }])
+            });
+            let borders: Vec<Vec<Pixel>> = find_contours::<i32>(&framed)
+                .into_iter()
+                .filter(|c| c.border_type == BorderType::Outer)
+                .map(|c| c.points.iter().map(|p| Pixel::new(p.x - 1, p.y - 1)).collect())
+                .collect();
+            for j in (0..m.height() as i32).step_by(3) {
+                for i in 0..m.width() as i32 {
+                    let Some(c) = outer_contour_from_mask(m, Pixel::new(i, j)) else { continue };
+                    let theirs = borders.iter().find(|b| b.contains(&c.pixels()[0]));
+                    assert!(
+                        theirs.is_some_and(|b| same_cycle(c.pixels(), b)),
+                        "mask {k}, seed ({i}, {j}): {:?} vs {theirs:?}",
+                        c.pixels()
+                    );
+                    compared += 1;
+                }
+            }
+        }
+        assert!(compared > 1000, "{compared} contours compared");
     }
 
     #[test]

@@ -1,4 +1,10 @@
 //! Exact Euclidean distance transform of a mask's inside.
+//!
+//! Hand-written rather than imageproc's `euclidean_squared_distance_transform` (the same
+//! algorithm, equal pixel for pixel: `features::distance::tests::matches_imageproc_on_random_masks`):
+//! this one works in the mask's bounding box and treats the image's outside as background,
+//! where imageproc needs an inverted, framed copy of the whole image; on the benchmark's
+//! silhouettes it is 3–45× faster (docs/findings/library-or-reason.md).
 
 use crate::geometry::Pixel;
 use crate::mask::Mask;
@@ -176,21 +182,21 @@ mod tests {
         (0..h).flat_map(|j| (0..w).map(move |i| (i, j))).map(|(i, j)| d.get_pixel(i + 1, j + 1)[0]).collect()
     }
 
+    /// The criterion for the hand-written transform: equal, pixel for pixel, to imageproc's
+    /// `euclidean_squared_distance_transform` (which needs the inverted, framed copy of
+    /// [`reference`]). Measured (`cargo run --release -p handfit-vision --example
+    /// library_calls`): on the benchmark's silhouettes this one is 3–45× faster (it works in
+    /// the mask's bounding box; imageproc's over the whole framed image).
     #[test]
-    fn matches_imageproc_on_irregular_masks() {
-        let mut state = 12345u64;
-        for trial in 0..6 {
-            let mask = Mask::from_fn(37, 29, |i, j| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                let blob = (f64::from(i) - 18.0).powi(2) / 150.0 + (f64::from(j) - 14.0).powi(2) / 60.0 < 1.0;
-                blob ^ ((state >> 33) % (5 + trial) == 0) || (trial == 5 && i == 0)
-            });
-            let dist = inside_distance_from_mask(&mask);
-            let want = reference(&mask);
-            for j in 0..29 {
-                for i in 0..37 {
-                    let got = dist.squared(i, j);
-                    assert_eq!(got, want[(j * 37 + i) as usize], "trial {trial} at ({i}, {j})");
+    fn matches_imageproc_on_random_masks() {
+        for (k, mask) in crate::mask::tests::random_masks().iter().enumerate() {
+            let (w, h) = (mask.width(), mask.height());
+            let dist = inside_distance_from_mask(mask);
+            let want = reference(mask);
+            for j in 0..h {
+                for i in 0..w {
+                    let got = dist.squared(i as i32, j as i32);
+                    assert_eq!(got, want[(j * w + i) as usize], "mask {k} at ({i}, {j})");
                 }
             }
         }

@@ -1,6 +1,6 @@
 //! Mask clean-up: morphological open/close, the largest connected component, hole filling.
 //!
-//! All passes are O(pixels) over flat buffers; labelling uses an explicit stack, no recursion.
+//! All passes are O(pixels) over flat buffers; the components come from runs (`runs.rs`).
 
 use super::runs::run_components;
 use super::{Mask, PixelRect};
@@ -25,51 +25,6 @@ impl Connectivity {
             Connectivity::Eight => Connectivity::Four,
         }
     }
-
-    #[cfg(test)]
-    fn offsets(self) -> &'static [(i32, i32)] {
-        match self {
-            Connectivity::Four => &[(1, 0), (-1, 0), (0, 1), (0, -1)],
-            Connectivity::Eight => &[(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, 1), (1, -1), (-1, -1)],
-        }
-    }
-}
-
-/// Labels the components of pixels equal to `value`; returns (labels, sizes) with label
-/// 0 = "not of `value`" and component `k` having label `k + 1` (a per-pixel flood fill:
-/// the reference for the run-based passes).
-#[cfg(test)]
-fn label(mask: &Mask, value: bool, connectivity: Connectivity) -> (Vec<u32>, Vec<usize>) {
-    let (w, h) = (mask.width() as i32, mask.height() as i32);
-    let data = mask.as_slice();
-    let mut labels = vec![0u32; data.len()];
-    let mut sizes = Vec::new();
-    let mut stack: Vec<(i32, i32)> = Vec::new();
-    for start in 0..data.len() {
-        if data[start] != value || labels[start] != 0 {
-            continue;
-        }
-        let id = sizes.len() as u32 + 1;
-        let mut size = 0usize;
-        labels[start] = id;
-        stack.push(((start % w as usize) as i32, (start / w as usize) as i32));
-        while let Some((i, j)) = stack.pop() {
-            size += 1;
-            for &(di, dj) in connectivity.offsets() {
-                let (ni, nj) = (i + di, j + dj);
-                if ni < 0 || nj < 0 || ni >= w || nj >= h {
-                    continue;
-                }
-                let k = nj as usize * w as usize + ni as usize;
-                if data[k] == value && labels[k] == 0 {
-                    labels[k] = id;
-                    stack.push((ni, nj));
-                }
-            }
-        }
-        sizes.push(size);
-    }
-    (labels, sizes)
 }
 
 /// The largest connected foreground component (ties: the first in row-major order);
@@ -188,6 +143,7 @@ fn cross_step(src: &[bool], dst: &mut [bool], w: usize, h: usize, erode: bool) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mask::tests::random_masks;
 
     #[test]
     fn largest_component_respects_connectivity() {
@@ -228,6 +184,36 @@ mod tests {
         let edge = Mask::from_fn(20, 20, |i, _| i < 6);
         assert_eq!(open_close(&edge, 1), edge);
         assert_eq!(open_close(&m, 0), m);
+    }
+
+    /// imageproc's labelling (`connected_components`) of the pixels equal to `value`:
+    /// (labels, sizes), label 0 = "not of `value`", component `k` (in the row-major order of
+    /// its first pixel) labelled `k + 1`. The reference for the run-based passes.
+    fn label(mask: &Mask, value: bool, connectivity: Connectivity) -> (Vec<u32>, Vec<usize>) {
+        use imageproc::region_labelling::{connected_components, Connectivity as Conn};
+        let image = Mask::from_fn(mask.width(), mask.height(), |i, j| mask.get(i as i32, j as i32) == value);
+        let conn = match connectivity {
+            Connectivity::Four => Conn::Four,
+            Connectivity::Eight => Conn::Eight,
+        };
+        let raw = connected_components(&image.to_gray_image(), conn, image::Luma([0u8]));
+        let mut order: Vec<u32> = Vec::new();
+        let mut rename = std::collections::HashMap::new();
+        let labels: Vec<u32> = raw
+            .pixels()
+            .map(|p| match p[0] {
+                0 => 0,
+                l => *rename.entry(l).or_insert_with(|| {
+                    order.push(l);
+                    order.len() as u32
+                }),
+            })
+            .collect();
+        let mut sizes = vec![0usize; order.len()];
+        for &l in labels.iter().filter(|&&l| l > 0) {
+            sizes[l as usize - 1] += 1;
+        }
+        (labels, sizes)
     }
 
     /// imageproc's morphology: the reference for [`open_close`].
@@ -285,29 +271,6 @@ mod tests {
         let tie = Mask::from_rows(&["...##", "##.##", "##..."]);
         assert!(largest_component(&tie, Connectivity::Four).get(3, 0));
         assert_eq!(largest_component(&tie, Connectivity::Four), largest_by_labels(&tie, Connectivity::Four));
-    }
-
-    /// Random masks: blobs with noise of several densities, some touching the frame.
-    fn random_masks() -> Vec<Mask> {
-        let mut state = 2024u64;
-        let mut next = move || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            state >> 33
-        };
-        let mut masks = Vec::new();
-        for trial in 0..24u64 {
-            let (w, h) = (1 + (next() % 40) as u32, 1 + (next() % 30) as u32);
-            let density = 1 + trial % 6;
-            let (cx, cy, rx) = (next() % 40, next() % 30, 3 + next() % 15);
-            let mask = Mask::from_fn(w, h, |i, j| {
-                let d = (i64::from(i) - cx as i64).pow(2) + 2 * (i64::from(j) - cy as i64).pow(2);
-                (d < (rx * rx) as i64) ^ (next() % (density + 1) == 0)
-            });
-            masks.push(mask);
-        }
-        masks.push(Mask::new(7, 5));
-        masks.push(Mask::from_fn(7, 5, |_, _| true));
-        masks
     }
 
     #[test]

@@ -2,6 +2,12 @@
 //! touching runs of the row above by union-find. O(pixels) for the scan, then O(runs) —
 //! a silhouette has a few runs per row, so this is far cheaper than a per-pixel flood
 //! fill or a full label image.
+//!
+//! Hand-written rather than imageproc's `connected_components` (the same components:
+//! `mask::clean::tests::largest_component_equals_labelling_on_random_masks` and
+//! `fill_holes_equals_labelling_on_random_masks` take imageproc's labels as the reference):
+//! on the benchmark's silhouettes the largest component is 4–50× and the hole filling
+//! 20–160× faster than through imageproc's label image (docs/findings/library-or-reason.md).
 
 use super::clean::Connectivity;
 use super::{Mask, PixelRect};
