@@ -134,17 +134,14 @@ fn entry_biases(degrade: bool, dump_dir: Option<&std::path::Path>) {
             for j in 1..=3 {
                 if let Some(a) = obs.axes[f][j] {
                     let truth_line = LineParams::through(nalgebra::Point2::from(p[j]), p[j] - p[j - 1]);
-                    push(
-                        format!("axis{j} alpha"),
-                        wrap_angle(a.alpha - truth_line.alpha).to_degrees(),
-                        a.std_alpha.unwrap().to_degrees(),
-                    );
-                    let line = LineParams { alpha: a.alpha, rho: a.rho };
-                    push(
-                        format!("axis{j} offset@p{j}"),
-                        line.signed_distance(nalgebra::Point2::from(p[j])),
-                        a.std_rho.unwrap(),
-                    );
+                    let at = nalgebra::Point2::from(p[j]);
+                    for (k, e, std) in line_errors(&a, &truth_line, at) {
+                        push(
+                            format!("axis{j} {}", if k == 0 { "alpha".into() } else { format!("offset@p{j}") }),
+                            e,
+                            std,
+                        );
+                    }
                 }
             }
         }
@@ -152,17 +149,9 @@ fn entry_biases(degrade: bool, dump_dir: Option<&std::path::Path>) {
             if let Some(pl) = obs.palm_lines[e] {
                 let [a, b] = g.palm_edges[e];
                 let truth_line = LineParams::through(nalgebra::Point2::from(a), b - a);
-                push(
-                    format!("palm{e} alpha"),
-                    wrap_angle(pl.alpha - truth_line.alpha).to_degrees(),
-                    pl.std_alpha.unwrap().to_degrees(),
-                );
-                let line = LineParams { alpha: pl.alpha, rho: pl.rho };
-                push(
-                    format!("palm{e} offset@mid"),
-                    line.signed_distance(nalgebra::Point2::from((a + b) * 0.5)),
-                    pl.std_rho.unwrap(),
-                );
+                for (k, err, std) in line_errors(&pl, &truth_line, nalgebra::Point2::from((a + b) * 0.5)) {
+                    push(format!("palm{e} {}", if k == 0 { "alpha" } else { "offset@mid" }), err, std);
+                }
             }
         }
     }
@@ -174,4 +163,18 @@ fn entry_biases(degrade: bool, dump_dir: Option<&std::path::Path>) {
         let zmean = v.iter().map(|x| x.1).sum::<f64>() / n;
         println!("{k:<18} n {:3}  mean {mean:+.3}  rms {rms:.3}  z mean {zmean:+.2} z rms {zrms:.2}", v.len());
     }
+}
+
+/// A line observation's errors against the true line with their stds: (0, angle error°,
+/// std°) and (1, signed offset at `at` px, std px).
+fn line_errors(
+    obs: &handfit_core::observation::LineObs,
+    truth: &handfit_vision::fit::LineParams,
+    at: nalgebra::Point2<f64>,
+) -> [(usize, f64, f64); 2] {
+    let line = handfit_vision::fit::LineParams { alpha: obs.alpha, rho: obs.rho };
+    [
+        (0, wrap_angle(obs.alpha - truth.alpha).to_degrees(), obs.std_alpha.unwrap().to_degrees()),
+        (1, line.signed_distance(at), obs.std_rho.unwrap()),
+    ]
 }
