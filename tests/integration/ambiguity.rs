@@ -3,9 +3,7 @@
 //! on the true one (the joint limits decide).
 
 use crate::common::*;
-use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
-use handfit::core::sim::{paper_hand_shape, MotionConfig, RoughPrior, SimConfig, Simulator};
 use handfit::core::tracker::{HypothesisEvent, Tracker, TrackerConfig};
 
 /// Whether every segment clearly out of the image plane (|depth component of its unit
@@ -27,31 +25,9 @@ fn same_depth_branch(model: &HandModel, est: &nalgebra::DVector<f64>, truth: &na
 
 /// (branched, final worst flexion error in degrees, right depth branch) for one seed.
 pub fn run_facing_camera(seed: u64, frames: usize, max_hypotheses: usize) -> (bool, f64, bool) {
-    let model = HandModel::two_finger();
+    let AtTruth { model, cons, mut sim, mean, cov, config } = start_at_truth(seed, facing_camera_motion());
     let l = model.layout();
-    let cons = ConstraintSet::paper_table1(&l).unwrap();
-    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
-    let h = std::f64::consts::FRAC_PI_4;
-    let motion = MotionConfig {
-        base_rotation: [h.cos(), h.sin(), 0.0, 0.0],
-        rotation_amplitude: [0.05, 0.05, 0.05],
-        ..MotionConfig::default()
-    };
-    let mut sim =
-        Simulator::new(&model, &cons, &shape, SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() })
-            .unwrap();
-    let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
-    for i in l.pose().chain(l.velocity()) {
-        mean[i] = truth0[i];
-    }
-    let config = TrackerConfig {
-        obs_noise: TRUE_NOISE.scaled_variance(2.0),
-        process_noise: process_noise(),
-        fixed_scale: Some(1.0),
-        max_hypotheses,
-        ..TrackerConfig::default()
-    };
+    let config = TrackerConfig { fixed_scale: Some(1.0), max_hypotheses, ..config };
     let mut t = Tracker::new(model, cons, mean, cov, config).unwrap();
     let mut branched = false;
     let mut last = None;

@@ -3,7 +3,7 @@
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
-use handfit::core::sim::{paper_hand_shape, ObservedEntries, RoughPrior, SimConfig, SimFrame, Simulator};
+use handfit::core::sim::{paper_hand_shape, MotionConfig, ObservedEntries, RoughPrior, SimConfig, SimFrame, Simulator};
 use handfit::core::tracker::{
     Estimate, FixedLagSmoother, ObsNoise, ProcessNoise, SmootherConfig, Tracker, TrackerConfig,
 };
@@ -353,4 +353,50 @@ pub fn draws_by(
         adjust(&mut setup);
         (seed, runner(&setup))
     })
+}
+
+/// The palm facing the camera (the simulator's default motion turned 90° about the hand's x
+/// axis, small rotations about it): where depth-ambiguous segments spawn mirrored hypotheses.
+pub fn facing_camera_motion() -> MotionConfig {
+    let h = std::f64::consts::FRAC_PI_4;
+    MotionConfig {
+        base_rotation: [h.cos(), h.sin(), 0.0, 0.0],
+        rotation_amplitude: [0.05, 0.05, 0.05],
+        ..MotionConfig::default()
+    }
+}
+
+/// A run started at the truth: the paper's hand of `r_0_3` = 35 px under Table 1, simulated
+/// from `seed` on `motion` with [`TRUE_NOISE`], the rough prior's covariance around the first
+/// true state with the pose and velocity at the truth, and the tracker's settings (filter
+/// variance twice the true one, [`process_noise`]).
+pub struct AtTruth {
+    pub model: HandModel,
+    pub cons: ConstraintSet,
+    pub sim: Simulator,
+    pub mean: DVector<f64>,
+    pub cov: DMatrix<f64>,
+    pub config: TrackerConfig,
+}
+
+/// [`AtTruth`] of `seed` on `motion`.
+pub fn start_at_truth(seed: u64, motion: MotionConfig) -> AtTruth {
+    let model = HandModel::two_finger();
+    let l = model.layout();
+    let cons = ConstraintSet::paper_table1(&l).unwrap();
+    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
+    let sim =
+        Simulator::new(&model, &cons, &shape, SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() })
+            .unwrap();
+    let truth0 = sim.truth_at(0);
+    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
+    for i in l.pose().chain(l.velocity()) {
+        mean[i] = truth0[i];
+    }
+    let config = TrackerConfig {
+        obs_noise: TRUE_NOISE.scaled_variance(2.0),
+        process_noise: process_noise(),
+        ..TrackerConfig::default()
+    };
+    AtTruth { model, cons, sim, mean, cov, config }
 }

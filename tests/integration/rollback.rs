@@ -7,12 +7,11 @@
 //! the entries before it have changed the belief.
 
 use crate::common::*;
-use handfit::core::constraints::ConstraintSet;
 use handfit::core::error::CoreError;
 use handfit::core::measurement::{Residuals, ScalarEntry};
 use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
-use handfit::core::sim::{paper_hand_shape, MotionConfig, RoughPrior, SimConfig, Simulator};
+use handfit::core::sim::Simulator;
 use handfit::core::tracker::{FixedLagSmoother, SmootherConfig, Tracker, TrackerConfig};
 use nalgebra::{DMatrix, DVector};
 use std::cell::Cell;
@@ -46,30 +45,8 @@ fn vbits(v: &DVector<f64>) -> Vec<u64> {
 /// A tracker and simulator with the palm facing the camera (where the depth-ambiguous
 /// segments spawn mirrored hypotheses), as in the ambiguity test.
 fn facing_camera(max_hypotheses: usize) -> (Tracker, Simulator) {
-    let model = HandModel::two_finger();
-    let l = model.layout();
-    let cons = ConstraintSet::paper_table1(&l).unwrap();
-    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
-    let h = std::f64::consts::FRAC_PI_4;
-    let motion = MotionConfig {
-        base_rotation: [h.cos(), h.sin(), 0.0, 0.0],
-        rotation_amplitude: [0.05, 0.05, 0.05],
-        ..MotionConfig::default()
-    };
-    let sim =
-        Simulator::new(&model, &cons, &shape, SimConfig { seed: 3, motion, noise: TRUE_NOISE, ..SimConfig::default() })
-            .unwrap();
-    let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
-    for i in l.pose().chain(l.velocity()) {
-        mean[i] = truth0[i];
-    }
-    let config = TrackerConfig {
-        obs_noise: TRUE_NOISE.scaled_variance(2.0),
-        process_noise: process_noise(),
-        max_hypotheses,
-        ..TrackerConfig::default()
-    };
+    let AtTruth { model, cons, sim, mean, cov, config } = start_at_truth(3, facing_camera_motion());
+    let config = TrackerConfig { max_hypotheses, ..config };
     (Tracker::new(model, cons, mean, cov, config).unwrap(), sim)
 }
 

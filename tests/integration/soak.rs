@@ -1,30 +1,13 @@
 //! Soak: 10,000 frames of random motion: the tracker stays finite and inside its constraints.
 
 use crate::common::*;
-use handfit::core::constraints::ConstraintSet;
-use handfit::core::model::HandModel;
-use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
-use handfit::core::tracker::{Tracker, TrackerConfig};
+use handfit::core::sim::MotionConfig;
+use handfit::core::tracker::Tracker;
 
 #[test]
 fn ten_thousand_frames_stay_finite_spd_and_inside_the_bounds() {
-    let model = HandModel::two_finger();
+    let AtTruth { model, cons, mut sim, mean, cov, config } = start_at_truth(99, MotionConfig::default());
     let l = model.layout();
-    let cons = ConstraintSet::paper_table1(&l).unwrap();
-    let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
-    let mut sim =
-        Simulator::new(&model, &cons, &shape, SimConfig { seed: 99, noise: TRUE_NOISE, ..SimConfig::default() })
-            .unwrap();
-    let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
-    for i in l.pose().chain(l.velocity()) {
-        mean[i] = truth0[i];
-    }
-    let config = TrackerConfig {
-        obs_noise: TRUE_NOISE.scaled_variance(2.0),
-        process_noise: process_noise(),
-        ..TrackerConfig::default()
-    };
     let mut tracker = Tracker::new(model, cons.clone(), mean, cov, config).unwrap();
     let mut worst_outside: f64 = 0.0;
     for k in 0..10_000 {
