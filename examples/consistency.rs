@@ -430,7 +430,7 @@ fn batch_map(run: &Run, frames: usize) -> BatchMap {
     let t = &run.tracker;
     // The plain MAP (not the orbit's marginal mode): the reference as measured before.
     let config = SmootherConfig { lag: frames + 1, orbit_mean: false, constrained: false, ..SmootherConfig::default() };
-    let (mean, cov) = run.prior.clone();
+    let handfit::core::gaussian::Gaussian { mean, cov } = run.prior.clone();
     let mut s =
         FixedLagSmoother::new(t.model().clone(), t.constraints().clone(), mean, cov, *t.config(), config).unwrap();
     let mut last = None;

@@ -191,7 +191,7 @@ fn angle_rmse_deg_one(run: &Run, f: usize, j: usize) -> f64 {
 
 fn orbit_oracle(run: &Run) -> Vec<(f64, f64)> {
     let l = run.tracker.layout();
-    let (mean, cov) = &run.prior;
+    let handfit::core::gaussian::Gaussian { mean, cov } = &run.prior;
     let info = cov.clone().cholesky().unwrap().inverse();
     let truth = &run.truths[0];
     let cons = run.tracker.constraints();

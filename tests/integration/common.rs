@@ -1,6 +1,7 @@
 //! Shared setup of the integration tests: the paper's experiment (§6–7).
 
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, MotionConfig, ObservedEntries, RoughPrior, SimConfig, SimFrame, Simulator};
@@ -35,7 +36,7 @@ pub struct Run {
     pub observations: Vec<handfit::core::observation::Observation>,
     /// The tracker's initial mean and covariance.
     #[allow(dead_code, reason = "read by the experiments in examples/ (the batch MAP, the orbit oracle)")]
-    pub prior: (DVector<f64>, DMatrix<f64>),
+    pub prior: Gaussian,
 }
 
 /// One run's settings: the paper's experiment by default ([`Setup::paper`]).
@@ -116,7 +117,7 @@ pub fn prepare_with(
     let mut rng = StdRng::seed_from_u64(setup.seed ^ 0x5eed);
     let prior_cfg = RoughPrior::default();
     let fallback = paper_hand_shape(setup.r03).expect("a finite r_0_3");
-    let (mut mean, cov) = prior_cfg.build(&model, &cons, &vec![0.0; l.dim()], &fallback).unwrap();
+    let Gaussian { mut mean, cov } = prior_cfg.build(&model, &cons, &vec![0.0; l.dim()], &fallback).unwrap();
     let cons = constraints(cons);
     let shape: Vec<f64> = if setup.shape_from_prior {
         loop {
@@ -155,7 +156,7 @@ pub fn run(setup: &Setup) -> Run {
 /// Tracks a prepared run over `setup.frames` frames (with `setup.smoother` if given).
 pub fn finish(setup: &Setup, p: Prepared) -> Run {
     let Prepared { model, cons, mut sim, mean, cov, config, truths: replaced, .. } = p;
-    let prior = (mean.clone(), cov.clone());
+    let prior = Gaussian { mean: mean.clone(), cov: cov.clone() };
     let mut smoother = setup
         .smoother
         .map(|c| FixedLagSmoother::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config, c).unwrap());
@@ -202,14 +203,7 @@ pub fn lengths(l: StateLayout) -> impl Iterator<Item = (String, usize)> {
 
 /// The median of `v` (the mean of the middle two for an even count; NaN if empty).
 pub fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    match n {
-        0 => f64::NAN,
-        _ if n % 2 == 1 => s[n / 2],
-        _ => 0.5 * (s[n / 2 - 1] + s[n / 2]),
-    }
+    handfit::core::stats::median(v).unwrap_or(f64::NAN)
 }
 
 /// Squared normalised error of `mean`'s entries `range` against `truth` under `cov` (∞ when
@@ -389,7 +383,7 @@ pub fn start_at_truth(seed: u64, motion: MotionConfig) -> AtTruth {
         Simulator::new(&model, &cons, &shape, SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() })
             .unwrap();
     let truth0 = sim.truth_at(0);
-    let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
+    let Gaussian { mut mean, cov } = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
     for i in l.pose().chain(l.velocity()) {
         mean[i] = truth0[i];
     }

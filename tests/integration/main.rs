@@ -2,11 +2,9 @@
 
 mod ambiguity;
 mod bad_input;
-mod bench;
-mod cli;
+mod binding_defaults;
 mod common;
 mod consistency;
-mod foreign;
 mod paper;
 mod rollback;
 mod soak;

@@ -3,29 +3,7 @@
 //! All passes are O(pixels) over flat buffers; the components come from runs (`runs.rs`).
 
 use super::runs::run_components;
-use super::{Mask, PixelRect};
-
-/// Pixel adjacency for connected components.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Connectivity {
-    /// Edge neighbours only (N, E, S, W).
-    Four,
-    /// Edge and corner neighbours (the default for foreground; background then uses four).
-    #[default]
-    Eight,
-}
-
-impl Connectivity {
-    /// The dual adjacency, used for the background so that foreground and background
-    /// components do not cross each other.
-    pub fn dual(self) -> Self {
-        match self {
-            Connectivity::Four => Connectivity::Eight,
-            Connectivity::Eight => Connectivity::Four,
-        }
-    }
-}
+use super::{Connectivity, Mask, PixelRect};
 
 /// The largest connected foreground component (ties: the first in row-major order);
 /// an empty mask stays empty. Run-based (`run_components`).

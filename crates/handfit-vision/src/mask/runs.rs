@@ -9,8 +9,7 @@
 //! on the benchmark's silhouettes the largest component is 4–50× and the hole filling
 //! 20–160× faster than through imageproc's label image (docs/findings/library-or-reason.md).
 
-use super::clean::Connectivity;
-use super::{Mask, PixelRect};
+use super::{Connectivity, Mask, PixelRect};
 
 /// A maximal run of equal pixels: columns `i0..=i1` of row `j`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
