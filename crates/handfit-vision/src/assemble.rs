@@ -124,10 +124,10 @@ pub struct AssembleConfig {
     pub unmatched_finger_min_iou: Option<f64>,
     /// Report each fitted line's α–ρ covariance (`LineObs::cov_alpha_rho`), so the tracker
     /// uses the offset at the segment rather than at the image origin (default false).
-    /// Measured once on the end-to-end sequences, seeds 1–20 (`vision_e2e::other_seeds`):
-    /// with it, the scale-free worst |error| had median 3.66 px instead of 4.59 and at most
-    /// 14 px instead of 543, but seed 7 and the bundled fixture ended at 3.62 and 4.47 px
-    /// instead of 1.59 and 2.15. Those sweeps move by 1–1.5 px in median with rounding-level
+    /// Measured once on the end-to-end sequences, seeds 1–20 (today `cargo run --release
+    /// --example vision_sweep`): with it, the scale-free worst |error| had median 3.66 px
+    /// instead of 4.59 and at most 14 px instead of 543, but seed 7 and the bundled fixture
+    /// ended at 3.62 and 4.47 px instead of 1.59 and 2.15. Those sweeps move by 1–1.5 px in median with rounding-level
     /// changes elsewhere, so this is weak evidence either way; off until a larger sweep
     /// settles it.
     pub line_covariance: bool,
