@@ -9,3 +9,4 @@ mod paper;
 mod rollback;
 mod soak;
 mod vision_e2e;
+mod vision_setup;

@@ -74,6 +74,8 @@ pub mod observation;
 pub mod prior;
 pub mod sim;
 pub mod stats;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 pub mod tracker;
 pub mod truncation;
 pub mod truncnorm;
