@@ -418,7 +418,7 @@ pub fn track_pngs(
         None => model.inner.default_constraints().py_err()?,
     };
     let prior = match prior {
-        Some((mean, cov)) => Some((vector(&mean, "prior mean")?, matrix(&cov, "prior cov")?)),
+        Some((mean, cov)) => Some(Gaussian::new(vector(&mean, "prior mean")?, matrix(&cov, "prior cov")?)),
         None => None,
     };
     let tracker = TrackerConfig {

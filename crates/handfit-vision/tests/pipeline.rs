@@ -84,7 +84,8 @@ fn pipeline_from_files_and_bytes_with_and_without_a_prior() {
 
     // With a prior, through track_pngs.
     let Gaussian { mean, cov } = prior(&model, &cons, &truth0);
-    let estimates = track_pngs(&paths, model, cons, Some((mean, cov)), PipelineConfig::default()).expect("track");
+    let estimates =
+        track_pngs(&paths, model, cons, Some(Gaussian::new(mean, cov)), PipelineConfig::default()).expect("track");
     assert_eq!(estimates.len(), paths.len());
     let last = estimates.last().expect("estimate");
     let truth = seq.frame(paths.len() - 1).expect("frame").truth;

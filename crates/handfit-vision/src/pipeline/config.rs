@@ -1,0 +1,283 @@
+//! The pipeline's settings: what it observes in a frame ([`ObserveConfig`]), how it starts
+//! ([`InitConfig`]) and recovers ([`RecoveryConfig`]), all of it ([`PipelineConfig`]), and
+//! their validation.
+
+use handfit_core::constraints::ConstraintSet;
+use handfit_core::model::HandModel;
+use handfit_core::prior::RoughPrior;
+use handfit_core::tracker::{SmootherConfig, TrackerConfig};
+
+use crate::assemble::AssembleConfig;
+use crate::error::{Result, VisionError};
+use crate::features::FeatureConfig;
+use crate::guided::GuidedConfig;
+use crate::mask::MaskConfig;
+use crate::outline::OutlineConfig;
+use crate::rough::RoughConfig;
+
+/// Settings of [`observe`](super::observe): features, rough stage, assembly.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObserveConfig {
+    /// Feature extraction.
+    pub features: FeatureConfig,
+    /// Rough pose stage.
+    pub rough: RoughConfig,
+    /// Observation assembly.
+    pub assemble: AssembleConfig,
+    /// Measure the fingers along the prediction ([`observation_guided`](crate::guided::observation_guided)) instead of from
+    /// the rough stage's correspondence (default `None`: the feature path). The wrist and
+    /// palm lines still come from the feature path.
+    pub guided: Option<GuidedConfig>,
+    /// Drop every entry block whose innovation at the prediction lies beyond the χ²₂
+    /// quantile of this probability ([`gate_observation`](crate::guided::gate_observation); default `None`: no gate).
+    pub gate_probability: Option<f64>,
+    /// A whole-silhouette anchor: the rough stage's best match (the pose whose rendering
+    /// overlaps the silhouette best near the prediction) enters the record as its
+    /// projected wrist and joints, each with this std (px), wherever the measurement left
+    /// that entry out (default `None`: no anchor).
+    pub anchor_std_px: Option<f64>,
+    /// Measure the whole silhouette outline in the update ([`crate::outline`]): distance
+    /// residuals between the model's outline and the silhouette's boundary, both ways,
+    /// beside the record's entries that [`OutlineConfig::record`] keeps (default `None`:
+    /// the record alone).
+    pub outline: Option<OutlineConfig>,
+}
+
+impl ObserveConfig {
+    /// Checks the documented ranges of every part.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        self.features.validate()?;
+        self.rough.validate()?;
+        self.assemble.validate()?;
+        if let Some(g) = &self.guided {
+            g.validate()?;
+        }
+        if let Some(o) = &self.outline {
+            o.validate()?;
+        }
+        if let Some(p) = self.gate_probability {
+            if !(p > 0.0 && p < 1.0) {
+                return Err(VisionError::InvalidConfig {
+                    field: "observe.gate_probability",
+                    value: p.to_string(),
+                    reason: "must be in (0, 1)",
+                });
+            }
+        }
+        if let Some(s) = self.anchor_std_px {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(VisionError::InvalidConfig {
+                    field: "observe.anchor_std_px",
+                    value: s.to_string(),
+                    reason: "must be finite and > 0",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// How the first frame's belief is made when no prior is given ([`Pipeline::new`](super::Pipeline::new)).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InitConfig {
+    /// Palm rolls about the hand's long axis tried, rad (default −165°, −150°, …, 180°
+    /// in 15° steps; 0° puts the flexion plane in the image plane, ±90° the palm facing
+    /// or turned away from the camera). Near the edge-on view the silhouette's width
+    /// changes fast with the roll and with it the scale guessed from the palm's width, so
+    /// 30° steps can leave every guess outside the rough stage's reach (measured on
+    /// `fixtures/two_finger`: best IoU 0.64 at 30° steps, 0.83 at 15°).
+    pub rolls: Vec<f64>,
+    /// Tilts of the hand's long axis toward (+) or away from the camera tried with each
+    /// roll, rad (default −30°, 0°, 30°): motions start from arbitrary poses, and a palm
+    /// pointing at the camera shortens in the image by cos(tilt) — 13 % at 30°, which the
+    /// rough stage's scale search still reaches; the steps leave no tilt in [−45°, 45°]
+    /// farther than 15° from a guess.
+    pub pitches: Vec<f64>,
+    /// Finger configurations tried with each roll and tilt: every finger's flexions and
+    /// abduction on a grid over its joint ranges ([`InitConfig::flexion_steps`] values of
+    /// the proximal flexion × as many of the two distal ones, held equal, × 3 abductions),
+    /// one finger at a time, twice over the fingers, and the best
+    /// [`InitConfig::refine_guesses`] of all rolls and tilts refined by the rough stage
+    /// (default true; false: every roll and tilt refined by the rough stage from the
+    /// joints' range centres). The rough stage's own search moves each joint by its std
+    /// about the prior's range centre, which does not reach a finger bent far from it.
+    /// Measured over 14 foreign and 32 own-renderer sequences (docs/findings/image-path.md):
+    /// the median final worst s·r error fell in all four model × renderer groups and the
+    /// restarts per two-finger sequence halved.
+    pub finger_grid: bool,
+    /// Values per flexion range in the finger grid (default 4: 0°, 30°, 60°, 90° on the
+    /// 0–90° ranges, so no flexion is more than 15° from a grid value, within the rough
+    /// stage's refinement).
+    pub flexion_steps: usize,
+    /// Palm guesses (rolls × tilts, fingers straight) given the finger grid, best overlap
+    /// first (default 72: all of the default 24 rolls × 3 tilts). The grid costs 48
+    /// renderings per finger and pass, 40–60 ms per search for two fingers and about 0.3 s
+    /// for five on an idle 2-vCPU machine; 8 guesses cost a ninth of that but measured no
+    /// better than no grid on the own-renderer sequences (docs/findings/image-path.md).
+    pub grid_guesses: usize,
+    /// Guesses refined by the rough stage after the finger grid (default 3).
+    pub refine_guesses: usize,
+    /// Std of the wrist position in the search, px (default 8).
+    pub search_translation_std: f64,
+    /// Std of each quaternion component in the search (default 0.08).
+    pub search_quaternion_std: f64,
+    /// Std of each joint angle in the search, rad (default 25°).
+    pub search_angle_std: f64,
+    /// The tracker's prior around the chosen pose (default [`RoughPrior::default`]'s stds).
+    pub translation_std: f64,
+    /// See [`InitConfig::translation_std`].
+    pub quaternion_std: f64,
+    /// See [`InitConfig::translation_std`], rad.
+    pub angle_std: f64,
+}
+
+impl Default for InitConfig {
+    fn default() -> Self {
+        let p = RoughPrior::default();
+        Self {
+            rolls: (-11..=12).map(|k| f64::from(k * 15).to_radians()).collect(),
+            pitches: [-30.0f64, 0.0, 30.0].iter().map(|d| d.to_radians()).collect(),
+            finger_grid: true,
+            flexion_steps: 4,
+            grid_guesses: 72,
+            refine_guesses: 3,
+            search_translation_std: 8.0,
+            search_quaternion_std: 0.08,
+            search_angle_std: 25f64.to_radians(),
+            translation_std: p.translation_std,
+            quaternion_std: p.quaternion_std,
+            angle_std: p.angle_std,
+        }
+    }
+}
+
+/// Track-loss detection and recovery.
+///
+/// The rough stage matches candidates around the tracker's prediction; when even its best
+/// candidate overlaps the silhouette by less than `min_iou`, the prediction has left the
+/// hand (typically after one bad update, the constant-velocity model carries the scale or
+/// the pose away while few features are observed). The pipeline then searches the frame as
+/// it does the first one ([`InitConfig`]) and restarts the tracker from the result (pose
+/// and shape, as at the first frame) if it matches better than the lost prediction. A
+/// lost track's shape is not trusted: a run that lost the hand had also pushed palm_w to
+/// its bound. A given prior that misses the first frame is caught the same way.
+///
+/// A track can also drift while the rough stage still finds the hand: with few features
+/// observed (fingers bent out of view, only the palm edges), the filter's scale and
+/// out-of-plane rotation trade off, and the constant-velocity model carries the scale
+/// away while the rough search, free to move from the prediction, keeps matching the
+/// silhouette. So the tracker's own prediction is scored too: when it overlaps the
+/// silhouette far less than the rough stage's best match does (`min_prediction_ratio`)
+/// for `drift_frames` frames in a row, the tracker restarts around the rough stage's best
+/// candidate's pose, with the first frame's prior (shape from the constraints' ranges, as
+/// after a lost track).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecoveryConfig {
+    /// IoU of the rough stage's best candidate below which the track counts as lost
+    /// (default 0.6; 0 disables recovery). Measured on the rendered two-finger sequences
+    /// of the end-to-end tests, a followed hand matches with IoU 0.83–0.95.
+    pub min_iou: f64,
+    /// The track counts as drifting when its prediction (the mean, rendered with the rough
+    /// stage's widths) overlaps the silhouette by less than this fraction of the rough
+    /// stage's best match's IoU (default 0.6; 0 disables). Relative, so that a frame every
+    /// candidate fits poorly does not count. Measured on the end-to-end tests' rendered
+    /// two-finger sequences: followed tracks' predictions reach 0.68–1.0 of the rough
+    /// match (seeds 3 and 7, but for one frame of seed 3 at 0.51), seed 1's drifting one
+    /// 0.43–0.56 over its last 17 frames.
+    pub min_prediction_ratio: f64,
+    /// Consecutive frames below `min_prediction_ratio` before a drifting track restarts
+    /// (default 3, at least 1): a prediction can dip for a frame or two and come back by
+    /// itself (the bundled fixture's frames 31–32 at 0.49 and 0.54, back at 0.66 and 0.79),
+    /// while a drift stays down.
+    pub drift_frames: usize,
+    /// A restart keeps the tracker's shape belief instead of resetting it to the prior:
+    /// the scale-free lengths `s·r` are kept (the absolute lengths rescaled to the
+    /// restart's scale) and the shape covariance is inflated by this factor, each variance
+    /// capped at the prior's (default `None`: the prior's shape, as at the first frame).
+    /// The shape is time-invariant, so what earlier frames measured stays true after the
+    /// pose was lost — unless bad measurements had gone into it.
+    pub keep_shape: Option<f64>,
+}
+
+impl Default for RecoveryConfig {
+    fn default() -> Self {
+        RecoveryConfig { min_iou: 0.6, min_prediction_ratio: 0.6, drift_frames: 3, keep_shape: None }
+    }
+}
+
+/// Settings of a [`Pipeline`](super::Pipeline).
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// Silhouette extraction.
+    pub mask: MaskConfig,
+    /// Features, rough stage, assembly.
+    pub observe: ObserveConfig,
+    /// The tracker.
+    pub tracker: TrackerConfig,
+    /// First-frame initialisation (when no prior is given), also used to recover a lost track.
+    pub init: InitConfig,
+    /// Track-loss detection and recovery.
+    pub recovery: RecoveryConfig,
+    /// Report a fixed-lag smoother's estimate ([`SmoothingWindow`](handfit_core::tracker::SmoothingWindow), fed with the tracker's
+    /// steps) instead of the tracker's: honest uncertainty at milliseconds per frame.
+    /// `None` (the default): the tracker's estimate. With a fixed scale every window frame
+    /// holds it.
+    pub smoother: Option<SmootherConfig>,
+}
+
+pub(super) fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineConfig) -> Result<()> {
+    let core = |source| VisionError::Core { context: "pipeline: model and constraints", source };
+    model.validate().map_err(core)?;
+    if constraints.dim() != model.state_dim() {
+        return Err(core(handfit_core::CoreError::DimensionMismatch {
+            what: "constraint set".into(),
+            expected: model.state_dim(),
+            got: constraints.dim(),
+        }));
+    }
+    config.mask.validate()?;
+    config.observe.validate()?;
+    if let Some(sc) = config.smoother {
+        for (field, v) in [("smoother.lag", sc.lag), ("smoother.max_iterations", sc.max_iterations)] {
+            if v == 0 {
+                return Err(VisionError::InvalidConfig { field, value: "0".into(), reason: "must be at least 1" });
+            }
+        }
+    }
+    let recovery = config.recovery;
+    if let Some(k) = recovery.keep_shape {
+        if !(k.is_finite() && k >= 1.0) {
+            return Err(VisionError::InvalidConfig {
+                field: "recovery.keep_shape",
+                value: k.to_string(),
+                reason: "must be finite and >= 1 (an inflation of the shape covariance)",
+            });
+        }
+    }
+    for (field, v) in
+        [("recovery.min_iou", recovery.min_iou), ("recovery.min_prediction_ratio", recovery.min_prediction_ratio)]
+    {
+        if !(0.0..=1.0).contains(&v) {
+            return Err(VisionError::InvalidConfig {
+                field,
+                value: handfit_core::error::format_number(v),
+                reason: "must be in [0, 1]",
+            });
+        }
+    }
+    if config.init.rolls.is_empty() {
+        return Err(VisionError::InvalidConfig {
+            field: "init.rolls",
+            value: "[]".into(),
+            reason: "at least one roll is needed to initialise from a frame",
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,524 @@
+//! The whole path per frame: PNG → mask → features → rough pose → observation record →
+//! constrained EKF step ([`Pipeline`]), and the single-image part of it ([`observe`]).
+//!
+//! Frames are streamed: the pipeline holds its settings, the tracker and reusable
+//! buffers, never past frames, so memory stays flat over a sequence of any length.
+//!
+//! ```
+//! use handfit_core::constraints::ConstraintSet;
+//! use handfit_core::gaussian::Gaussian;
+//! use handfit_core::model::HandModel;
+//! use handfit_core::prior::RoughPrior;
+//! use handfit_core::sim::{paper_hand_shape, SimConfig, Simulator};
+//! use handfit_vision::pipeline::{Pipeline, PipelineConfig};
+//! use handfit_vision::synthetic::{png_from_mask, upright_motion, SyntheticConfig, SyntheticSequence};
+//!
+//! // A rendered two-finger sequence at 320 × 240 with a forearm.
+//! let model = HandModel::two_finger();
+//! let cons = ConstraintSet::paper_table1(&model.layout())?;
+//! let shape = paper_hand_shape(35.0).expect("a finite r_0_3");
+//! let motion = upright_motion(320, 240, &model, &shape, 65.0);
+//! let sim = Simulator::new(&model, &cons, &shape, SimConfig { motion, ..SimConfig::default() })?;
+//! let frames = SyntheticSequence::new(model.clone(), sim, SyntheticConfig::qvga())?;
+//!
+//! // The paper's rough prior around the first frame's pose.
+//! let first = frames.frame(0)?.truth;
+//! let Gaussian { mean, cov } = RoughPrior::default().build(&model, &cons, first.as_slice(), &shape)?;
+//! let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, PipelineConfig::default())?;
+//! for frame in frames.frames(3) {
+//!     let png = png_from_mask(&frame?.mask)?;
+//!     let result = pipeline.step_png(&png)?;
+//!     assert!(result.observation.wrist.is_some());
+//! }
+//! assert_eq!(pipeline.frame(), 3);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+mod config;
+mod init;
+mod observe;
+mod recovery;
+
+pub use config::{InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig};
+pub use observe::observe;
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use handfit_core::constraints::ConstraintSet;
+use handfit_core::gaussian::Gaussian;
+use handfit_core::measurement::SharedResiduals;
+use handfit_core::model::HandModel;
+use handfit_core::observation::Observation;
+use handfit_core::tracker::{Estimate, SmoothingWindow, Tracker};
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::{Result, VisionError};
+use crate::features::{features_from_mask, Features};
+use crate::load::{decode_png, load_png, DecodedImage};
+use crate::mask::{mask_from_image, Mask};
+use crate::outline::{OutlineResiduals, RecordUse, SilhouetteField};
+use crate::rough::{rough_pose, RoughConfig, RoughResult, RoughWorkspace};
+
+use config::validate;
+use observe::measure;
+
+/// Wall-clock time of each stage of one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Timings {
+    /// PNG decoding (zero for a mask given directly).
+    pub decode: Duration,
+    /// Threshold and clean-up.
+    pub mask: Duration,
+    /// Feature extraction.
+    pub features: Duration,
+    /// Tracker prediction and truncation (or the first frame's initialisation).
+    pub predict: Duration,
+    /// Rough pose stage.
+    pub rough: Duration,
+    /// Observation assembly.
+    pub assemble: Duration,
+    /// Tracker update.
+    pub update: Duration,
+    /// Everything.
+    pub total: Duration,
+}
+
+/// What one [`Pipeline`] step produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameResult {
+    /// Frame index (0 for the first frame).
+    pub frame: usize,
+    /// The tracker's estimate after this frame.
+    pub estimate: Estimate,
+    /// The observation record given to the tracker.
+    pub observation: Observation,
+    /// The rough stage's result.
+    pub rough: RoughResult,
+    /// The silhouette's features.
+    pub features: Features,
+    /// Stage timings.
+    pub timings: Timings,
+    /// The tracker restarted at this frame ([`RecoveryConfig`]): the track was lost (the
+    /// rough stage's best match below `min_iou`, restarted from a search of the frame) or
+    /// drifting (its prediction's IoU below `min_prediction_ratio` of the rough match's,
+    /// restarted around the rough stage's best match).
+    pub reinitialised: bool,
+}
+
+/// A PNG given as a file or as bytes.
+#[derive(Debug, Clone, Copy)]
+pub enum PngInput<'a> {
+    /// A file.
+    Path(&'a Path),
+    /// Encoded bytes.
+    Bytes(&'a [u8]),
+}
+
+impl<'a> From<&'a Path> for PngInput<'a> {
+    fn from(p: &'a Path) -> Self {
+        PngInput::Path(p)
+    }
+}
+
+impl<'a> From<&'a std::path::PathBuf> for PngInput<'a> {
+    fn from(p: &'a std::path::PathBuf) -> Self {
+        PngInput::Path(p.as_path())
+    }
+}
+
+impl<'a> From<&'a str> for PngInput<'a> {
+    fn from(p: &'a str) -> Self {
+        PngInput::Path(Path::new(p))
+    }
+}
+
+impl<'a> From<&'a [u8]> for PngInput<'a> {
+    fn from(b: &'a [u8]) -> Self {
+        PngInput::Bytes(b)
+    }
+}
+
+impl<'a> From<&'a Vec<u8>> for PngInput<'a> {
+    fn from(b: &'a Vec<u8>) -> Self {
+        PngInput::Bytes(b)
+    }
+}
+
+/// The streaming pipeline: one call per frame.
+///
+/// Frame 0 updates the prior (given, or made from the first silhouette — see
+/// [`InitConfig`]); every later frame predicts and truncates, runs the rough stage at the
+/// prediction and updates with the assembled record. If a frame fails after its
+/// prediction (the rough stage or assembly), the tracker keeps that prediction — the
+/// frame counts as one without observation — and the error is returned; decoding,
+/// silhouette and feature errors leave the tracker untouched.
+///
+/// A clone carries the tracker and the warmed-up buffers, so it continues the sequence
+/// independently of the original.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    model: HandModel,
+    constraints: ConstraintSet,
+    config: PipelineConfig,
+    prior: Option<Gaussian>,
+    tracker: Option<Tracker>,
+    window: Option<SmoothingWindow>,
+    workspace: RoughWorkspace,
+    frame: usize,
+    /// Consecutive frames whose prediction fell below the drift ratio.
+    drifting: usize,
+    /// The best IoU of the last full rough stage (not a reduced one,
+    /// [`RoughConfig::reduce_tracked`]); `None` before the first.
+    full_match: Option<f64>,
+}
+
+impl Pipeline {
+    /// A pipeline whose prior is made from the first frame's silhouette.
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] for bad vision settings; [`VisionError::Core`] for a
+    /// bad model, constraints of the wrong dimension or a bad tracker setting.
+    pub fn new(model: HandModel, constraints: ConstraintSet, config: PipelineConfig) -> Result<Self> {
+        validate(&model, &constraints, &config)?;
+        Ok(Self {
+            model,
+            constraints,
+            config,
+            prior: None,
+            tracker: None,
+            window: None,
+            workspace: RoughWorkspace::default(),
+            frame: 0,
+            drifting: 0,
+            full_match: None,
+        })
+    }
+
+    /// A pipeline with a given prior N(`mean`, `cov`) over the full state.
+    ///
+    /// # Errors
+    /// As [`Pipeline::new`], and [`VisionError::Core`] for a prior the tracker rejects.
+    pub fn with_prior(
+        model: HandModel,
+        constraints: ConstraintSet,
+        mean: DVector<f64>,
+        cov: DMatrix<f64>,
+        config: PipelineConfig,
+    ) -> Result<Self> {
+        validate(&model, &constraints, &config)?;
+        let window = new_window(&model, &constraints, &config, &mean, &cov)?;
+        let tracker = Tracker::new(model.clone(), constraints.clone(), mean, cov, config.tracker)
+            .map_err(|source| VisionError::Core { context: "pipeline: tracker", source })?;
+        Ok(Self {
+            model,
+            constraints,
+            config,
+            prior: None,
+            tracker: Some(tracker),
+            window,
+            workspace: RoughWorkspace::default(),
+            frame: 0,
+            drifting: 0,
+            full_match: None,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &HandModel {
+        &self.model
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    /// The tracker (`None` before the first frame of a pipeline without a prior).
+    pub fn tracker(&self) -> Option<&Tracker> {
+        self.tracker.as_ref()
+    }
+
+    /// Frames processed.
+    pub fn frame(&self) -> usize {
+        self.frame
+    }
+
+    /// The prior made from the first frame, once it has been made.
+    pub fn initial_prior(&self) -> Option<&Gaussian> {
+        self.prior.as_ref()
+    }
+
+    /// A frame without observation — no hand found in it, or a frame to drop: the belief
+    /// is predicted (and truncated) to this frame and reported as it is, and the frame
+    /// counts, so the next frame predicts from here. Depth hypotheses are kept.
+    ///
+    /// Returns the prediction, or `None` before the first frame of a pipeline without a
+    /// prior (there is no belief yet; the frame is not counted and the pipeline still
+    /// initialises from the first frame with a hand).
+    ///
+    /// # Errors
+    /// [`VisionError::Core`] if the prediction fails (a numerical breakdown).
+    pub fn skip_frame(&mut self) -> Result<Option<Estimate>> {
+        let frame = self.frame;
+        let Some(tracker) = self.tracker.as_mut() else { return Ok(None) };
+        if frame > 0 {
+            tracker
+                .predict()
+                .and_then(|()| tracker.truncate())
+                .map_err(|source| VisionError::Core { context: "pipeline: prediction of a skipped frame", source })?;
+        }
+        self.frame += 1;
+        let estimate = tracker.estimate();
+        Ok(Some(match self.window.as_mut() {
+            Some(w) => smooth(w, &Observation::empty(), None, &estimate)?,
+            None => estimate,
+        }))
+    }
+
+    /// One frame from a PNG file or PNG bytes.
+    ///
+    /// # Errors
+    /// The loading and silhouette errors ([`load_png`], [`decode_png`], [`mask_from_image`]),
+    /// and those of [`Pipeline::step_mask`].
+    pub fn step_png<'a>(&mut self, input: impl Into<PngInput<'a>>) -> Result<FrameResult> {
+        let t0 = Instant::now();
+        let image: DecodedImage = match input.into() {
+            PngInput::Path(p) => load_png(p)?,
+            PngInput::Bytes(b) => decode_png(b)?,
+        };
+        let decode = t0.elapsed();
+        let t1 = Instant::now();
+        let mask = mask_from_image(&image, &self.config.mask)?;
+        let mask_time = t1.elapsed();
+        drop(image);
+        let mut result = self.step_mask(&mask)?;
+        result.timings.decode = decode;
+        result.timings.mask = mask_time;
+        result.timings.total += decode + mask_time;
+        Ok(result)
+    }
+
+    /// One frame from a silhouette mask.
+    ///
+    /// # Errors
+    /// [`features_from_mask`]'s errors (the tracker untouched); [`VisionError::Core`] if
+    /// the tracker fails (a numerical breakdown) or the first frame's prior cannot be made.
+    pub fn step_mask(&mut self, mask: &Mask) -> Result<FrameResult> {
+        let start = Instant::now();
+        let mut timings = Timings::default();
+        let t = Instant::now();
+        let features = features_from_mask(mask, &self.config.observe.features)?;
+        timings.features = t.elapsed();
+
+        let t = Instant::now();
+        let searched = self.tracker.is_none();
+        if searched {
+            let (_, Gaussian { mean, cov }) = self.search_frame(mask, &features)?;
+            let tracker = Tracker::new(
+                self.model.clone(),
+                self.constraints.clone(),
+                mean.clone(),
+                cov.clone(),
+                self.config.tracker,
+            )
+            .map_err(|source| VisionError::Core { context: "pipeline: tracker from the first frame", source })?;
+            self.window = new_window(&self.model, &self.constraints, &self.config, &mean, &cov)?;
+            self.prior = Some(Gaussian::new(mean, cov));
+            self.tracker = Some(tracker);
+        } else if self.frame > 0 {
+            let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
+            tracker
+                .predict()
+                .and_then(|()| tracker.truncate())
+                .map_err(|source| VisionError::Core { context: "pipeline: prediction", source })?;
+        }
+        timings.predict = t.elapsed();
+        let frame = self.frame;
+        self.frame += 1;
+
+        let tracker = self.tracker.as_ref().ok_or_else(no_tracker)?;
+        let t = Instant::now();
+        let (mean, cov) = (tracker.mean().clone(), tracker.cov());
+        let per_frame = self.tracked_rough(searched);
+        let mut rough = rough_pose(mask, &features, &self.model, &mean, &cov, &per_frame, &mut self.workspace)?;
+        if !rough.reduced {
+            self.full_match = Some(rough.best().score);
+        }
+        let mut reinitialised = false;
+        // Frame 0 is never restarted: it was searched, or its belief is a prior given by the
+        // user, which is updated, not replaced (later frames may still recover).
+        let may_restart = frame > 0 && !searched;
+        if may_restart && rough.best().score < self.config.recovery.min_iou {
+            let (search, restart) = self.search_frame(mask, &features)?;
+            if search.best().score > rough.best().score {
+                let restart = self.keep_shape(restart);
+                rough = self.restart(restart, mask, &features)?;
+                reinitialised = true;
+                self.drifting = 0;
+            }
+        } else if may_restart && self.config.recovery.min_prediction_ratio > 0.0 {
+            let predicted = self.workspace.iou_of(&self.model, mean.as_slice(), rough.width_scale);
+            // A reduced stage's match is the prediction itself: drift is judged against the
+            // last full stage's match, which the reduced stage's gate already did.
+            let matched = if rough.reduced { predicted.unwrap_or(0.0) } else { rough.best().score };
+            let below = predicted.is_some_and(|iou| iou < self.config.recovery.min_prediction_ratio * matched);
+            self.drifting = if below { self.drifting + 1 } else { 0 };
+            if self.drifting >= self.config.recovery.drift_frames.max(1) {
+                self.drifting = 0;
+                let belief = self.belief_around(&rough.best().state)?;
+                let belief = self.keep_shape(belief);
+                rough = self.restart(belief, mask, &features)?;
+                reinitialised = true;
+            }
+        }
+        if reinitialised {
+            self.full_match = Some(rough.best().score);
+        }
+        timings.rough = t.elapsed();
+        let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
+        let t = Instant::now();
+        // After a restart the prediction is the restarted belief.
+        let (mean, cov) = if reinitialised { (tracker.mean().clone(), tracker.cov()) } else { (mean, cov) };
+        let observation = measure(
+            mask,
+            &features,
+            &self.model,
+            &rough,
+            &mean,
+            &cov,
+            &self.config.observe,
+            &self.config.tracker.obs_noise,
+        )?;
+        timings.assemble = t.elapsed();
+        let t = Instant::now();
+        let update = |e| VisionError::Core { context: "pipeline: update", source: e };
+        let (observation, outline) = match &self.config.observe.outline {
+            None => {
+                tracker.update(&observation).map_err(update)?;
+                (observation, None)
+            }
+            Some(oc) => {
+                let observation = record_kept(observation, oc.record);
+                let field = Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px));
+                let radii = OutlineResiduals::radii_of(&self.model, rough.best().state.as_slice(), rough.width_scale)?;
+                let residuals = Arc::new(OutlineResiduals::new(field, radii, *oc));
+                tracker.update_with(&observation, residuals.as_ref()).map_err(update)?;
+                (observation, Some(residuals))
+            }
+        };
+        let mut estimate = tracker.estimate();
+        if let Some(w) = self.window.as_mut() {
+            estimate = smooth(w, &observation, outline.map(|r| r as SharedResiduals), &estimate)?;
+        }
+        timings.update = t.elapsed();
+        timings.total = start.elapsed();
+        Ok(FrameResult { frame, estimate, observation, rough, features, timings, reinitialised })
+    }
+
+    /// The rough stage's settings for a frame's own match: with
+    /// [`RoughConfig::reduce_tracked`], a tracked frame (not `searched`, after a full stage)
+    /// gets the reduced stage's gate from the last full stage's match (see there).
+    fn tracked_rough(&self, searched: bool) -> RoughConfig {
+        let rough = &self.config.observe.rough;
+        match (self.full_match, rough.reduce_tracked) {
+            (Some(full), Some(ratio)) if !searched => {
+                let gate = self.config.recovery.min_iou.max(ratio * full).min(1.0);
+                RoughConfig {
+                    prediction_iou: Some(rough.prediction_iou.map_or(gate, |t| t.max(gate))),
+                    ..rough.clone()
+                }
+            }
+            _ => rough.clone(),
+        }
+    }
+}
+
+/// The entries of `obs` that `keep` keeps.
+fn record_kept(mut obs: Observation, keep: RecordUse) -> Observation {
+    match keep {
+        RecordUse::All => obs,
+        RecordUse::None => Observation::empty(),
+        RecordUse::WristAndTips => {
+            obs.axes.clear();
+            obs.palm_lines = [None, None];
+            for js in &mut obs.joints {
+                js[0] = None;
+                js[1] = None;
+                js[2] = None;
+            }
+            obs
+        }
+    }
+}
+
+fn no_tracker() -> VisionError {
+    VisionError::InvalidConfig { field: "tracker", value: "none".into(), reason: "the pipeline has no tracker" }
+}
+
+/// One frame into the smoothing window ([`SmoothingWindow::step`]); a restart at the
+/// filter's belief is logged.
+fn smooth(
+    w: &mut SmoothingWindow,
+    obs: &Observation,
+    extra: Option<SharedResiduals>,
+    filter: &Estimate,
+) -> Result<Estimate> {
+    let restarts = w.restarts();
+    let smoothed = match extra {
+        Some(extra) => w.step_with(obs, extra, filter),
+        None => w.step(obs, filter),
+    };
+    let estimate = smoothed.map_err(|source| VisionError::Core { context: "pipeline: smoother", source })?;
+    if w.restarts() > restarts {
+        log::warn!("frame {}: smoothing window restarted at the filter's belief", filter.frame);
+    }
+    Ok(estimate)
+}
+
+/// The smoothing window of `config.smoother` with the prior `(mean, cov)` (`None` without a
+/// smoother).
+fn new_window(
+    model: &HandModel,
+    constraints: &ConstraintSet,
+    config: &PipelineConfig,
+    mean: &DVector<f64>,
+    cov: &DMatrix<f64>,
+) -> Result<Option<SmoothingWindow>> {
+    let Some(sc) = config.smoother else { return Ok(None) };
+    let mut w = SmoothingWindow::new(model.clone(), &config.tracker, sc, mean, cov)
+        .map_err(|source| VisionError::Core { context: "pipeline: smoother", source })?;
+    if sc.constrained {
+        w.keep_constraints(constraints, cov);
+    }
+    Ok(Some(w))
+}
+
+/// Tracks a sequence of PNG files: the estimates after each frame.
+///
+/// `prior`: the belief before the first frame, or `None` to make it from the first
+/// frame's silhouette ([`InitConfig`]).
+///
+/// # Errors
+/// Frames of different sizes ([`check_frame_sizes`](crate::load::check_frame_sizes), before
+/// any frame is decoded); then the first frame's error, as [`Pipeline::step_png`] (the path
+/// is named by the loading errors; later errors carry the frame's own origin).
+pub fn track_pngs<P: AsRef<Path>>(
+    paths: impl IntoIterator<Item = P>,
+    model: HandModel,
+    constraints: ConstraintSet,
+    prior: Option<Gaussian>,
+    config: PipelineConfig,
+) -> Result<Vec<Estimate>> {
+    let paths: Vec<P> = paths.into_iter().collect();
+    crate::load::check_frame_sizes(&paths)?;
+    let mut pipeline = match prior {
+        Some(Gaussian { mean, cov }) => Pipeline::with_prior(model, constraints, mean, cov, config)?,
+        None => Pipeline::new(model, constraints, config)?,
+    };
+    paths.iter().map(|p| pipeline.step_png(p.as_ref()).map(|r| r.estimate)).collect()
+}
+
+#[cfg(test)]
+mod tests;
