@@ -62,6 +62,12 @@ pub struct BenchArgs {
     /// Track only the first N frames of each sequence.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     pub frames: Option<u64>,
+    /// Track each sequence once from each of these frames (comma-separated indices into its
+    /// frames, default 0): a later start is another start from an arbitrary pose, so a set
+    /// gives more runs for its statistics. A run from frame N > 0 is named `NAME@N`; `--frames`
+    /// counts from its start.
+    #[arg(long, value_name = "N,…", value_delimiter = ',', default_value = "0")]
+    pub starts: Vec<usize>,
     /// Sequences tracked at once (threads). The figures do not depend on it; the frame
     /// rates do (default 1, for comparable timing).
     #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
@@ -167,6 +173,8 @@ pub struct SequenceDir {
     pub name: String,
     /// Folder.
     pub dir: PathBuf,
+    /// The frame (index into the folder's frames) the run starts from.
+    pub start: usize,
 }
 
 fn has_png(dir: &Path) -> bool {
@@ -207,7 +215,7 @@ pub fn find_sequences(root: &Path) -> Result<Vec<SequenceDir>> {
         .map(|dir| {
             let rel = dir.strip_prefix(root).map(|r| r.display().to_string()).unwrap_or_default();
             let name = if rel.is_empty() { root_name.clone() } else { rel };
-            SequenceDir { name, dir }
+            SequenceDir { name, dir, start: 0 }
         })
         .collect())
 }
@@ -373,6 +381,19 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
             }
         }
     }
+    let mut starts = args.starts.clone();
+    starts.sort_unstable();
+    starts.dedup();
+    let seqs: Vec<SequenceDir> = seqs
+        .into_iter()
+        .flat_map(|seq| {
+            starts.iter().map(move |&start| SequenceDir {
+                name: if start == 0 { seq.name.clone() } else { format!("{}@{start}", seq.name) },
+                dir: seq.dir.clone(),
+                start,
+            })
+        })
+        .collect();
     if seqs.is_empty() {
         let roots: Vec<String> = args.roots.iter().map(|r| r.display().to_string()).collect();
         return Err(anyhow!("{}: no sequence found (a folder with truth.jsonl and PNG frames)", roots.join(", ")));

@@ -95,6 +95,10 @@ pub fn run_sequence(
 ) -> Result<SequenceRun> {
     let name = &seq.name;
     let mut frames = collect_frames(std::slice::from_ref(&seq.dir))?;
+    if seq.start >= frames.len() {
+        return Err(anyhow!("{name}: start frame {} but the sequence has {} frames", seq.start, frames.len()));
+    }
+    frames.drain(..seq.start);
     if let Some(n) = max_frames {
         frames.truncate(n);
     }

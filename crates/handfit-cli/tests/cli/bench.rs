@@ -283,3 +283,24 @@ fn bench_starts_from_the_truth_when_asked() {
     let both = run(&["bench", seq, "--start-from-truth", "pose", "--init", init.to_str().unwrap()]);
     assert_eq!(both.status.code(), Some(2), "{}", stderr(&both));
 }
+
+/// `--starts`: one run per start frame, the later ones named `NAME@N` with the frames from
+/// there on; the run from frame 0 is the plain run; a start past the end is an error.
+#[test]
+fn bench_runs_each_sequence_from_each_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = dir.path().join("s");
+    synth(&seq, "4", "8");
+    let seq = seq.to_str().unwrap();
+    let plain = bench_json(&[seq]);
+    let rep = bench_json(&[seq, "--starts", "0,5"]);
+    let runs = rep["sequences"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert_eq!((runs[0]["name"].as_str(), runs[1]["name"].as_str()), (Some("s"), Some("s@5")));
+    assert_eq!((runs[0]["frames"].as_u64(), runs[1]["frames"].as_u64()), (Some(8), Some(3)));
+    assert_eq!(figures(&plain)[0], figures(&rep)[0], "the run from frame 0 is the plain run");
+    assert_eq!(rep["summary"][0]["sequences"], 2);
+    let past = run(&["bench", seq, "--starts", "8"]);
+    assert!(!past.status.success());
+    assert!(stderr(&past).contains("start frame 8 but the sequence has 8 frames"), "{}", stderr(&past));
+}
