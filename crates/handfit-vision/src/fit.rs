@@ -40,11 +40,6 @@ impl LineParams {
 /// 2026-12-24, the vision crate on core's loses seed 13 of
 /// `vision_e2e::lost_tracks_are_recovered` (131 px, no restart), and core on this one
 /// breaks the bench's mirror invariance (`bench_with_the_truth_mirrored_gives_the_same_worst_error`).
-/// Over many runs the vision crate on core's also tracked worse by default: `handfit bench
-/// fixtures/foreign --starts 0,10,20`, two-finger median 6.98 → 10.63 px (12 → 15 of 30
-/// beyond 10 px); 64 own-renderer sequences, 4.35 → 5.01 px two-finger, 7.41 → 8.43 px
-/// five-finger. One wrapping waits for a measurement of how far rounding alone moves those
-/// medians.
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
     let mut w = a.rem_euclid(two_pi);
