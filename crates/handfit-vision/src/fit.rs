@@ -33,21 +33,7 @@ impl LineParams {
     }
 }
 
-/// Wraps an angle to (−π, π].
-///
-/// Not yet [`handfit_core::observation::wrap_angle`], which returns an angle already in
-/// (−π, π) exactly where this one rounds a negative one through +2π: measured on
-/// 2026-12-24, the vision crate on core's loses seed 13 of
-/// `vision_e2e::lost_tracks_are_recovered` (131 px, no restart), and core on this one
-/// breaks the bench's mirror invariance (`bench_with_the_truth_mirrored_gives_the_same_worst_error`).
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut w = a.rem_euclid(two_pi);
-    if w > std::f64::consts::PI {
-        w -= two_pi;
-    }
-    w
-}
+pub use handfit_core::observation::wrap_angle;
 
 /// A total-least-squares line fit with its uncertainty.
 ///
