@@ -80,7 +80,8 @@ impl Hand {
 
 /// Process noise matched to the simulator's default motion (as in the integration tests).
 pub fn process_noise() -> ProcessNoise {
-    ProcessNoise { translation: 0.1, quaternion: 0.001, angle: 0.03, ..ProcessNoise::default() }
+    // No shape random walk: the scenario of benches/numpy_ref.py, which has none.
+    ProcessNoise { translation: 0.1, quaternion: 0.001, angle: 0.03, shape: 0.0, ..ProcessNoise::default() }
 }
 
 /// The tracker settings of the step benchmarks: the paper's filter noise (twice the true

@@ -154,7 +154,7 @@ class ProcessNoise:
         translation: float = 1.0,
         quaternion: float = 0.005,
         angle: float = 0.02,
-        shape: float = 0.0,
+        shape: float = 0.01,
         shape_floor: float = 1e-10,
     ) -> ProcessNoise: ...
     @property

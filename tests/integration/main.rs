@@ -7,6 +7,7 @@ mod cli;
 mod common;
 mod consistency;
 mod foreign;
+mod long_run;
 mod paper;
 mod rollback;
 mod soak;

@@ -72,7 +72,8 @@ impl PyObsNoise {
 ///     translation: Wrist translation, px/frame² (default 1.0).
 ///     quaternion: Quaternion components, 1/frame² (default 0.005).
 ///     angle: Joint angles, rad/frame² (default 0.02).
-///     shape: Shape random walk, px/frame (default 0: shape is time-invariant).
+///     shape: Shape random walk, px/frame (default 0.01: the true shape is time-invariant;
+///         the walk stands for the filter's own systematic errors over long runs).
 ///     shape_floor: Extra shape variance per frame for numerical health, px² (default 1e-10).
 #[pyclass(name = "ProcessNoise", module = "handfit", frozen, eq)]
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,7 +92,7 @@ impl PyProcessNoise {
             shape = ProcessNoise::default().shape,
             shape_floor = ProcessNoise::default().shape_floor,
         ),
-        text_signature = "(translation=1.0, quaternion=0.005, angle=0.02, shape=0.0, shape_floor=1e-10)"
+        text_signature = "(translation=1.0, quaternion=0.005, angle=0.02, shape=0.01, shape_floor=1e-10)"
     )]
     fn new(translation: f64, quaternion: f64, angle: f64, shape: f64, shape_floor: f64) -> PyResult<Self> {
         let inner = ProcessNoise { translation, quaternion, angle, shape, shape_floor };

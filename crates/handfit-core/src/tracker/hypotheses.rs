@@ -131,6 +131,8 @@ impl Tracker {
                     cfg.skip,
                     &mut self.trunc_ws,
                     &mut self.scratch_acted,
+                    cfg.fixed_scale.is_none().then_some(&l),
+                    &mut self.upd_ws,
                 )?;
                 for a in &h.acted_after {
                     h.log_weight += crate::truncnorm::log_normal_mass(a.alpha, a.beta);

@@ -16,6 +16,7 @@ mod config;
 mod estimate;
 mod fixed_scale;
 mod hypotheses;
+mod nees;
 mod noise;
 mod rollback;
 pub mod smoother;
@@ -27,7 +28,7 @@ use nalgebra::{DMatrix, DVector};
 pub use config::{LimitFeedback, TrackerConfig, MAX_FIXED_SCALE};
 pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, ScaleFreeLength, StepDiagnostics};
 pub use fixed_scale::FIXED_SCALE_REL_STD;
-pub use noise::{ObsNoise, ProcessNoise, SHAPE_VARIANCE_FLOOR};
+pub use noise::{ObsNoise, ProcessNoise, DEFAULT_SHAPE_NOISE, SHAPE_VARIANCE_FLOOR};
 pub use smoother::{FixedLagSmoother, SmootherConfig, SmoothingWindow};
 pub(crate) use state::{clone_with_capacity, Hypothesis, SplitSet};
 pub use update::UpdateMethod;
@@ -359,6 +360,7 @@ impl Tracker {
 
     fn truncate_inner(&mut self) -> Result<()> {
         let single = self.hyps.len() == 1;
+        let free = self.config.fixed_scale.is_none().then_some(&self.layout);
         for h in &mut self.hyps {
             cut_recursion(
                 h,
@@ -368,6 +370,8 @@ impl Tracker {
                 self.config.skip,
                 &mut self.trunc_ws,
                 &mut self.scratch_acted,
+                free,
+                &mut self.upd_ws,
             )?;
             // Weights only matter relative to other hypotheses (a spawned child starts from its
             // parent's weight), so with one hypothesis the constraint masses are not needed.
@@ -587,6 +591,8 @@ impl Tracker {
 /// Cuts a hypothesis' recursive belief: every time by `every`, then (if given) by the
 /// constraints of `violated` its mean violates. The cuts that acted, in the user's
 /// numbering, go to `h.acted` (a prediction's) or `h.acted_after` (a survivor's, `after`).
+/// With the scale free (`free_scale` given) the covariance's scale direction follows the
+/// mean ([`update::with_scale_transport`]; `upd` is its scratch).
 #[allow(clippy::too_many_arguments)] // disjoint fields of the tracker, borrowed separately
 fn cut_recursion(
     h: &mut Hypothesis,
@@ -596,18 +602,22 @@ fn cut_recursion(
     skip: f64,
     ws: &mut TruncationWorkspace,
     scratch: &mut Vec<ActedConstraint>,
+    free_scale: Option<&StateLayout>,
+    upd: &mut update::UpdateWorkspace,
 ) -> Result<()> {
     let acted = if after { &mut h.acted_after } else { &mut h.acted };
-    truncate_sequential(&mut h.mean, &mut h.cov, &every.set, skip, ws, acted)?;
-    every.renumber(acted);
-    if let Some(violated) = violated {
-        truncate_violated(&mut h.mean, &mut h.cov, &violated.set, skip, ws, scratch)?;
-        violated.renumber(scratch);
-        // Room for every constraint, so later frames never grow the list.
-        acted.reserve(every.set.len() + violated.set.len());
-        acted.extend_from_slice(scratch);
-    }
-    Ok(())
+    update::with_scale_transport(free_scale, upd, &mut h.mean, &mut h.cov, |mean, cov| {
+        truncate_sequential(mean, cov, &every.set, skip, ws, acted)?;
+        every.renumber(acted);
+        if let Some(violated) = violated {
+            truncate_violated(mean, cov, &violated.set, skip, ws, scratch)?;
+            violated.renumber(scratch);
+            // Room for every constraint, so later frames never grow the list.
+            acted.reserve(every.set.len() + violated.set.len());
+            acted.extend_from_slice(scratch);
+        }
+        Ok(())
+    })
 }
 
 fn copy_observation(dst: &mut Observation, src: &Observation) {

@@ -14,6 +14,21 @@ use crate::observation::EntryId;
 /// [`ProcessNoise::shape_floor`].
 pub const SHAPE_VARIANCE_FLOOR: f64 = 1e-10;
 
+/// Default shape random-walk std (px per frame), [`ProcessNoise::shape`].
+///
+/// The true shape does not change, but the filter's own per-frame errors in what it learns
+/// about the shape are not white: the iterated linearisation and the constant-velocity
+/// motion model leave a small bias in every frame's contribution, the same sign frame after
+/// frame. A static shape then converges on that bias while its std shrinks like 1/√t, and
+/// over long runs the band stops covering the truth (after 20,000 frames of the paper's
+/// experiment the ratios between lengths were known to 0.01–0.03 px and off by 0.1–0.3 px;
+/// NEES of (scale, every length) 35–230 with the scale fixed, 10 dimensions). A random walk
+/// of 0.01 px per frame bounds what the filter claims at what those errors can support: the
+/// same NEES is 4–22 over 20 seeds (99 % interval 2.2–25.2) with the scale free, its mean
+/// 9.1 for 10 dimensions; over an 80-frame sequence it adds 0.008 px² to a variance of
+/// about 0.3 px² (`cargo run --release --example long_run`).
+pub const DEFAULT_SHAPE_NOISE: f64 = 0.01;
+
 /// Per-frame white-acceleration noise std per pose group (DESIGN.md §3).
 ///
 /// Each pose coordinate and its velocity receive `σ² [[1/4, 1/2], [1/2, 1]]`.
@@ -26,7 +41,8 @@ pub struct ProcessNoise {
     pub quaternion: f64,
     /// Joint angle acceleration std (rad / frame²).
     pub angle: f64,
-    /// Shape random-walk std (px / frame); 0 by default: shape is time-invariant.
+    /// Shape random-walk std (px / frame); [`DEFAULT_SHAPE_NOISE`] by default. The true shape
+    /// is time-invariant; the random walk stands for the filter's own systematic errors.
     pub shape: f64,
     /// Extra shape variance per frame (px²), see [`SHAPE_VARIANCE_FLOOR`].
     pub shape_floor: f64,
@@ -34,7 +50,13 @@ pub struct ProcessNoise {
 
 impl Default for ProcessNoise {
     fn default() -> Self {
-        ProcessNoise { translation: 1.0, quaternion: 0.005, angle: 0.02, shape: 0.0, shape_floor: SHAPE_VARIANCE_FLOOR }
+        ProcessNoise {
+            translation: 1.0,
+            quaternion: 0.005,
+            angle: 0.02,
+            shape: DEFAULT_SHAPE_NOISE,
+            shape_floor: SHAPE_VARIANCE_FLOOR,
+        }
     }
 }
 

@@ -40,7 +40,8 @@
 //! rests on (it is the conservative side: a truncated posterior would be narrower). The
 //! marginalised frame's factor leaves the penalties out, and the orbit move after the MAP
 //! ignores them, so a reported mean may lie slightly outside a bound. The shape is constant
-//! within the window (the filter's tiny shape variance floor is not modelled).
+//! within the window; the filter's shape random walk (and its floor) enters once per
+//! marginalised frame, so over a long run the shape gets the filter's variance per frame.
 //!
 //! With a fixed scale ([`TrackerConfig::fixed_scale`](super::TrackerConfig::fixed_scale)) every
 //! frame of the window holds it by two tight pseudo-observations, `|q|² = s₀` and `q·q̇ = 0`
@@ -155,6 +156,8 @@ pub struct SmoothingWindow {
     penalize: bool,
     /// Acceleration std per pose coordinate.
     accel_std: Vec<f64>,
+    /// Shape variance added per marginalised frame (px²): the filter's random walk and floor.
+    shape_var: f64,
     /// Belief on the window's first state: mean and information (inverse covariance).
     prior_mean: DVector<f64>,
     prior_info: DMatrix<f64>,
@@ -225,6 +228,7 @@ impl SmoothingWindow {
             cut: None,
             penalize: false,
             accel_std,
+            shape_var: tracker_config.process_noise.shape.powi(2) + tracker_config.process_noise.shape_floor,
             prior_mean: DVector::zeros(0),
             prior_info: DMatrix::zeros(0, 0),
             frames: VecDeque::new(),
@@ -761,7 +765,10 @@ impl SmoothingWindow {
             b[(m + i, d + i)] = 1.0;
         }
         let cov = &b * cov0 * b.transpose();
-        let cov = (&cov + cov.transpose()) * 0.5;
+        let mut cov = (&cov + cov.transpose()) * 0.5;
+        for i in self.model.layout().shape() {
+            cov[(i, i)] += self.shape_var;
+        }
         let new_mean = &b * mean0;
         self.prior_info = information(cov, "marginalised prior")?;
         self.prior_mean = new_mean;

@@ -345,6 +345,35 @@ pub(crate) fn transport_scale_direction(
     crate::linalg::mirror_lower(p);
 }
 
+/// Runs `cut` on `(x, p)` and then, with the scale free (`layout` given), moves the
+/// covariance's scale direction from `N(x)` before the cut to `N(x)` after it
+/// ([`transport_scale_direction`]), as the update does for its own step.
+///
+/// A cut along a form φ with `φ·N(x) = 0` (a joint limit: the angles do not move along the
+/// symmetry) adds information along φ only, so the information along `N(x⁻)` is unchanged; but
+/// it moves the mean along φ's correlations, scale and lengths included, so without the
+/// transport the next frame sees the old information along a direction that is no longer the
+/// symmetry's. Over long runs these small turns pile up into information nobody measured.
+pub(crate) fn with_scale_transport<T>(
+    layout: Option<&StateLayout>,
+    ws: &mut UpdateWorkspace,
+    x: &mut DVector<f64>,
+    p: &mut DMatrix<f64>,
+    cut: impl FnOnce(&mut DVector<f64>, &mut DMatrix<f64>) -> Result<T>,
+) -> Result<T> {
+    let Some(layout) = layout else {
+        return cut(x, p);
+    };
+    ensure_shapes(ws, x.len());
+    ws.x_prior.copy_from(x);
+    scale_null_into(layout, x, &mut ws.null);
+    let out = cut(x, p)?;
+    if ws.x_prior != *x {
+        transport_scale_direction(layout, &ws.x_prior, &ws.null, x, p, &mut ws.delta, &mut ws.b);
+    }
+    Ok(out)
+}
+
 /// `Σ ((y − h)/r)²` of linearised entries at their linearisation point.
 fn normalised_residual(entries: &[ScalarEntry], noise: &ObsNoise) -> f64 {
     entries

@@ -1,0 +1,228 @@
+//! How honest are the pose bands where one view cannot tell flexion toward the camera from
+//! flexion away from it?
+//!
+//! The sequences are the tracker tests' depth-ambiguity setup: the two-finger model with the
+//! palm facing the camera (the hand turned 90° about its x axis, turning only slightly) while
+//! the fingers flex through their range, so flexion moves the fingertips in depth; the scale
+//! fixed, the paper's noise (the filter's variance twice the true one) and the tests' process
+//! noise, the rough prior around the first true pose. A frame is *ambiguous* when some true
+//! finger segment points out of the image plane by more than 10°: there the depth branch
+//! shows. Over those frames of every sequence it reports, for the filter and for the
+//! fixed-lag smoother:
+//! - per flexion angle `theta_f_j` (j = 1..3): the mean (e/σ)², the ±2σ coverage and the RMSE;
+//! - the whole-state NEES per dimension (each sequence's mean over its ambiguous frames, then
+//!   the median over the sequences);
+//! - the branch fraction: ambiguous frames whose every out-of-plane segment points to the
+//!   true side in depth.
+//!
+//! With `--elsewhere` the same runs use the simulator's default motion (random two-finger
+//! sequences, the palm turned 40°) and report over every frame.
+//!
+//! Run: `cargo run --release --example depth_ambiguity -- --sequences 20`
+
+use clap::Parser;
+use handfit::core::constraints::ConstraintSet;
+use handfit::core::geometry::HandGeometry;
+use handfit::core::layout::StateLayout;
+use handfit::core::model::HandModel;
+use handfit::core::sim::{paper_hand_shape, MotionConfig, RoughPrior, SimConfig, Simulator};
+use handfit::core::tracker::{
+    Estimate, FixedLagSmoother, ObsNoise, ProcessNoise, SmootherConfig, Tracker, TrackerConfig, UpdateMethod,
+};
+use nalgebra::DVector;
+
+#[derive(Parser)]
+struct Args {
+    /// Sequences (seeds 0..N).
+    #[arg(long, default_value_t = 20)]
+    sequences: u64,
+    /// Frames per sequence.
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    /// The smoother's lag (frames).
+    #[arg(long, default_value_t = 10)]
+    lag: usize,
+    /// Filter only (the smoother costs most of the run).
+    #[arg(long)]
+    no_smoother: bool,
+    /// The simulator's default motion instead of the palm facing the camera; every frame counts.
+    #[arg(long)]
+    elsewhere: bool,
+    /// Diagnostics: the plain EKF update instead of the iterated one.
+    #[arg(long)]
+    ekf: bool,
+}
+
+/// The paper's true observation noise (px, rad, px).
+const TRUE_NOISE: ObsNoise = ObsNoise { position: 1.0, angle: 0.01, offset: 1.0 };
+
+/// The integration tests' process noise for the simulator's motion (`tests/integration/common.rs`).
+fn process_noise() -> ProcessNoise {
+    ProcessNoise { translation: 0.2, quaternion: 0.002, angle: 0.06, ..ProcessNoise::default() }
+}
+
+/// The sine of the out-of-plane angle beyond which a segment's depth side counts.
+const OUT_OF_PLANE: f64 = 0.173_648_177_666_930_35; // sin 10°
+
+/// The depth side of every true segment clearly out of the image plane: `None` if none is,
+/// else whether `est` puts each of them on the same side.
+fn branch(model: &HandModel, est: &DVector<f64>, truth: &DVector<f64>) -> Option<bool> {
+    let ge = HandGeometry::from_state(model, est.as_slice()).ok()?;
+    let gt = HandGeometry::from_state(model, truth.as_slice()).ok()?;
+    let mut any = false;
+    let mut all = true;
+    for f in 0..model.finger_count() {
+        for j in 1..4 {
+            let dt = gt.joints_camera[f][j] - gt.joints_camera[f][j - 1];
+            let de = ge.joints_camera[f][j] - ge.joints_camera[f][j - 1];
+            if (dt.z / dt.norm()).abs() > OUT_OF_PLANE {
+                any = true;
+                all &= dt.z.signum() == de.z.signum();
+            }
+        }
+    }
+    any.then_some(all)
+}
+
+/// Sums over the counted frames of one method.
+#[derive(Default)]
+struct Tally {
+    /// Per flexion angle: Σ (e/σ)², Σ [|e| ≤ 2σ], Σ e².
+    z2: Vec<f64>,
+    covered: Vec<f64>,
+    e2: Vec<f64>,
+    frames: usize,
+    right_branch: usize,
+    /// Each sequence's mean NEES per dimension.
+    nees: Vec<f64>,
+}
+
+impl Tally {
+    fn add_sequence(&mut self, l: &StateLayout, model: &HandModel, run: &[(Estimate, DVector<f64>)], all: bool) {
+        let angles = flexion_angles(l);
+        self.z2.resize(angles.len(), 0.0);
+        self.covered.resize(angles.len(), 0.0);
+        self.e2.resize(angles.len(), 0.0);
+        let (mut nees, mut n) = (0.0, 0);
+        for (est, truth) in run {
+            let side = branch(model, &est.mean, truth);
+            if !all && side.is_none() {
+                continue;
+            }
+            self.frames += 1;
+            self.right_branch += usize::from(side.unwrap_or(true));
+            for (a, &i) in angles.iter().enumerate() {
+                let e = est.mean[i] - truth[i];
+                let var = est.cov[(i, i)];
+                self.z2[a] += e * e / var;
+                self.covered[a] += f64::from(u8::from(e.abs() <= 2.0 * var.sqrt()));
+                self.e2[a] += e * e;
+            }
+            let e = &est.mean - truth;
+            if let Some(c) = est.cov.clone().cholesky() {
+                nees += e.dot(&c.solve(&e)) / l.dim() as f64;
+                n += 1;
+            }
+        }
+        if n > 0 {
+            self.nees.push(nees / n as f64);
+        }
+    }
+
+    fn print(&self, name: &str, l: &StateLayout) {
+        let n = self.frames.max(1) as f64;
+        println!("{name}: {} counted frames", self.frames);
+        println!("  angle      mean (e/σ)²   ±2σ coverage   RMSE (deg)");
+        for (a, &i) in flexion_angles(l).iter().enumerate() {
+            println!(
+                "  {:<9} {:>12.2} {:>14.3} {:>12.2}",
+                l.name(i).unwrap_or_default(),
+                self.z2[a] / n,
+                self.covered[a] / n,
+                (self.e2[a] / n).sqrt().to_degrees()
+            );
+        }
+        let mut nees = self.nees.clone();
+        nees.sort_by(f64::total_cmp);
+        let median = if nees.is_empty() { f64::NAN } else { nees[nees.len() / 2] };
+        let range = nees.first().zip(nees.last()).map_or((f64::NAN, f64::NAN), |(a, b)| (*a, *b));
+        println!(
+            "  whole-state NEES per dimension: median {median:.3e} over {} sequences (range {:.3e} to {:.3e})",
+            nees.len(),
+            range.0,
+            range.1
+        );
+        println!("  branch fraction: {:.3}", self.right_branch as f64 / n);
+    }
+}
+
+fn flexion_angles(l: &StateLayout) -> Vec<usize> {
+    (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect()
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = Args::parse();
+    let model = HandModel::two_finger();
+    let l = model.layout();
+    let cons = ConstraintSet::paper_table1(&l)?;
+    let shape = paper_hand_shape(35.0)?;
+    let h = std::f64::consts::FRAC_PI_4;
+    let motion = if args.elsewhere {
+        MotionConfig::default()
+    } else {
+        MotionConfig {
+            base_rotation: [h.cos(), h.sin(), 0.0, 0.0],
+            rotation_amplitude: [0.05, 0.05, 0.05],
+            ..MotionConfig::default()
+        }
+    };
+    let mut config = TrackerConfig {
+        obs_noise: TRUE_NOISE.scaled_variance(2.0),
+        process_noise: process_noise(),
+        fixed_scale: Some(1.0),
+        ..TrackerConfig::default()
+    };
+    if args.ekf {
+        config.update = UpdateMethod::Ekf;
+    }
+    let (mut filter, mut smoothed) = (Tally::default(), Tally::default());
+    for seed in 0..args.sequences {
+        let mut sim = Simulator::new(
+            &model,
+            &cons,
+            &shape,
+            SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() },
+        )?;
+        let truth0 = sim.truth_at(0);
+        let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape)?;
+        for i in l.pose().chain(l.velocity()) {
+            mean[i] = truth0[i];
+        }
+        let mut tracker = Tracker::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config)?;
+        let sc = SmootherConfig { lag: args.lag, ..SmootherConfig::default() };
+        let mut smoother = (!args.no_smoother)
+            .then(|| FixedLagSmoother::new(model.clone(), cons.clone(), mean, cov, config, sc))
+            .transpose()?;
+        let (mut fr, mut sr) = (Vec::new(), Vec::new());
+        for k in 0..args.frames {
+            let f = sim.next_frame();
+            let est = if k == 0 {
+                tracker.update(&f.observation)?;
+                tracker.estimate()
+            } else {
+                tracker.step(&f.observation)?
+            };
+            fr.push((est, f.truth.clone()));
+            if let Some(s) = smoother.as_mut() {
+                sr.push((s.step(&f.observation)?, f.truth));
+            }
+        }
+        filter.add_sequence(&l, &model, &fr, args.elsewhere);
+        smoothed.add_sequence(&l, &model, &sr, args.elsewhere);
+    }
+    filter.print("filter", &l);
+    if !args.no_smoother {
+        smoothed.print(&format!("fixed-lag smoother (lag {})", args.lag), &l);
+    }
+    Ok(())
+}
