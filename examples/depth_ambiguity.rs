@@ -22,6 +22,7 @@
 
 use clap::Parser;
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::geometry::HandGeometry;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
@@ -194,7 +195,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() },
         )?;
         let truth0 = sim.truth_at(0);
-        let (mut mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape)?;
+        let Gaussian { mut mean, cov } = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape)?;
         for i in l.pose().chain(l.velocity()) {
             mean[i] = truth0[i];
         }

@@ -13,6 +13,7 @@
 
 use clap::Parser;
 use handfit::core::constraints::{Constraint, ConstraintSet};
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
 use handfit::core::tracker::{Tracker, TrackerConfig, UpdateMethod};
@@ -120,7 +121,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &seed in &args.seeds {
         let mut sim = Simulator::new(&model, &cons, &shape, SimConfig { seed, ..SimConfig::default() })?;
         let truth0 = sim.truth_at(0);
-        let (mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape)?;
+        let Gaussian { mean, cov } = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape)?;
         let mut tracker = Tracker::new(model.clone(), tracker_cons.clone(), mean, cov, args.config())?;
         for k in 1..=args.frames {
             let f = sim.next_frame();

@@ -2,6 +2,7 @@
 //! honest (the long version: `cargo run --release --example long_run`, 20,000 frames).
 
 use handfit::core::constraints::ConstraintSet;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
 use handfit::core::tracker::{Tracker, TrackerConfig};
@@ -16,7 +17,7 @@ fn last_frame_nees(seed: u64, frames: usize) -> f64 {
     let shape = paper_hand_shape(35.0).unwrap();
     let mut sim = Simulator::new(&model, &cons, &shape, SimConfig { seed, ..SimConfig::default() }).unwrap();
     let truth0 = sim.truth_at(0);
-    let (mean, cov) = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
+    let Gaussian { mean, cov } = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape).unwrap();
     let mut tracker = Tracker::new(model, cons, mean, cov, TrackerConfig::default()).unwrap();
     let mut truth = truth0;
     for _ in 0..frames {
