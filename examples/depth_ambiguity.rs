@@ -52,6 +52,13 @@ struct Args {
     /// Diagnostics: the plain EKF update instead of the iterated one.
     #[arg(long)]
     ekf: bool,
+    /// Report every pose entry, not only the flexion angles.
+    #[arg(long)]
+    all_pose: bool,
+    /// Candidate: inflate each entry's noise by the curvature of h over the prior's spread
+    /// (`TrackerConfig::curvature_inflation`).
+    #[arg(long)]
+    curvature: bool,
 }
 
 /// The paper's true observation noise (px, rad, px).
@@ -86,8 +93,9 @@ fn branch(model: &HandModel, est: &DVector<f64>, truth: &DVector<f64>) -> Option
 }
 
 /// Sums over the counted frames of one method.
-#[derive(Default)]
 struct Tally {
+    /// The entries reported one by one.
+    angles: Vec<usize>,
     /// Per flexion angle: Σ (e/σ)², Σ [|e| ≤ 2σ], Σ e².
     z2: Vec<f64>,
     covered: Vec<f64>,
@@ -96,15 +104,69 @@ struct Tally {
     right_branch: usize,
     /// Each sequence's mean NEES per dimension.
     nees: Vec<f64>,
+    /// Each sequence's mean NEES per dimension of the pose, velocity and shape blocks alone,
+    /// and of the whole state without the fixed scale's two radial directions.
+    blocks: [Vec<f64>; 4],
+}
+
+/// NEES per dimension of `e` under `cov` in the subspace orthogonal to the gradients of the
+/// fixed scale's two conditions, `|q|² = s₀` and `q·q̇ = 0`, at `mean` (the filter and the
+/// smoother hold them with a placeholder variance, 1e-4 and 1e-5 of s₀).
+fn tangent_nees(l: &StateLayout, mean: &DVector<f64>, e: &DVector<f64>, cov: &nalgebra::DMatrix<f64>) -> Option<f64> {
+    let d = l.dim();
+    let m = l.pose_dim();
+    let mut proj = nalgebra::DMatrix::<f64>::identity(d, d);
+    let mut g1 = DVector::<f64>::zeros(d);
+    let mut g2 = DVector::<f64>::zeros(d);
+    for i in l.quaternion() {
+        g1[i] = mean[i];
+        g2[i] = mean[i + m];
+        g2[i + m] = mean[i];
+    }
+    let g1 = g1.normalize();
+    let g2 = &g2 - &g1 * g1.dot(&g2);
+    proj -= &g1 * g1.transpose();
+    if g2.norm() > 0.0 {
+        let g2 = g2.normalize();
+        proj -= &g2 * g2.transpose();
+    }
+    let eig = proj.symmetric_eigen();
+    let keep: Vec<usize> = (0..d).filter(|&i| eig.eigenvalues[i] > 0.5).collect();
+    let b = eig.eigenvectors.select_columns(&keep);
+    let c = b.transpose() * cov * &b;
+    let eb = b.transpose() * e;
+    c.cholesky().map(|ch| eb.dot(&ch.solve(&eb)) / keep.len() as f64)
+}
+
+/// NEES per dimension of the entries `idx` of `e` under `cov` (None if not positive definite).
+fn block_nees(e: &DVector<f64>, cov: &nalgebra::DMatrix<f64>, idx: &[usize]) -> Option<f64> {
+    let c = cov.select_rows(idx).select_columns(idx);
+    let eb = DVector::from_iterator(idx.len(), idx.iter().map(|&i| e[i]));
+    c.cholesky().map(|ch| eb.dot(&ch.solve(&eb)) / idx.len() as f64)
 }
 
 impl Tally {
+    fn new(angles: Vec<usize>) -> Self {
+        Tally {
+            angles,
+            z2: Vec::new(),
+            covered: Vec::new(),
+            e2: Vec::new(),
+            frames: 0,
+            right_branch: 0,
+            nees: Vec::new(),
+            blocks: Default::default(),
+        }
+    }
+
     fn add_sequence(&mut self, l: &StateLayout, model: &HandModel, run: &[(Estimate, DVector<f64>)], all: bool) {
-        let angles = flexion_angles(l);
+        let angles = self.angles.clone();
         self.z2.resize(angles.len(), 0.0);
         self.covered.resize(angles.len(), 0.0);
         self.e2.resize(angles.len(), 0.0);
         let (mut nees, mut n) = (0.0, 0);
+        let groups: [Vec<usize>; 3] = [l.pose().collect(), l.velocity().collect(), l.shape().collect()];
+        let mut sums = [(0.0, 0usize); 4];
         for (est, truth) in run {
             let side = branch(model, &est.mean, truth);
             if !all && side.is_none() {
@@ -120,6 +182,16 @@ impl Tally {
                 self.e2[a] += e * e;
             }
             let e = &est.mean - truth;
+            for (g, idx) in groups.iter().enumerate() {
+                if let Some(v) = block_nees(&e, &est.cov, idx) {
+                    sums[g].0 += v;
+                    sums[g].1 += 1;
+                }
+            }
+            if let Some(v) = tangent_nees(l, &est.mean, &e, &est.cov) {
+                sums[3].0 += v;
+                sums[3].1 += 1;
+            }
             if let Some(c) = est.cov.clone().cholesky() {
                 nees += e.dot(&c.solve(&e)) / l.dim() as f64;
                 n += 1;
@@ -128,19 +200,24 @@ impl Tally {
         if n > 0 {
             self.nees.push(nees / n as f64);
         }
+        for (g, (s, c)) in sums.iter().enumerate() {
+            if *c > 0 {
+                self.blocks[g].push(s / *c as f64);
+            }
+        }
     }
 
     fn print(&self, name: &str, l: &StateLayout) {
         let n = self.frames.max(1) as f64;
         println!("{name}: {} counted frames", self.frames);
-        println!("  angle      mean (e/σ)²   ±2σ coverage   RMSE (deg)");
-        for (a, &i) in flexion_angles(l).iter().enumerate() {
+        println!("  entry      mean (e/σ)²   ±2σ coverage   RMSE (° for angles)");
+        for (a, &i) in self.angles.iter().enumerate() {
             println!(
                 "  {:<9} {:>12.2} {:>14.3} {:>12.2}",
                 l.name(i).unwrap_or_default(),
                 self.z2[a] / n,
                 self.covered[a] / n,
-                (self.e2[a] / n).sqrt().to_degrees()
+                if l.is_angular(i) { (self.e2[a] / n).sqrt().to_degrees() } else { (self.e2[a] / n).sqrt() }
             );
         }
         let mut nees = self.nees.clone();
@@ -153,11 +230,25 @@ impl Tally {
             range.0,
             range.1
         );
+        for (g, name) in
+            ["pose block alone", "velocity block alone", "shape block alone", "without the fixed scale's 2 directions"]
+                .iter()
+                .enumerate()
+        {
+            let mut v = self.blocks[g].clone();
+            v.sort_by(f64::total_cmp);
+            let median = if v.is_empty() { f64::NAN } else { v[v.len() / 2] };
+            println!("    {name}: median {median:.3e}");
+        }
         println!("  branch fraction: {:.3}", self.right_branch as f64 / n);
     }
 }
 
-fn flexion_angles(l: &StateLayout) -> Vec<usize> {
+/// The entries reported one by one: the flexion angles, or with `all_pose` every pose entry.
+fn reported_entries(l: &StateLayout, all_pose: bool) -> Vec<usize> {
+    if all_pose {
+        return l.pose().collect();
+    }
     (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect()
 }
 
@@ -186,7 +277,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if args.ekf {
         config.update = UpdateMethod::Ekf;
     }
-    let (mut filter, mut smoothed) = (Tally::default(), Tally::default());
+    config.curvature_inflation = args.curvature;
+    let angles = reported_entries(&l, args.all_pose);
+    let (mut filter, mut smoothed) = (Tally::new(angles.clone()), Tally::new(angles));
     for seed in 0..args.sequences {
         let mut sim = Simulator::new(
             &model,

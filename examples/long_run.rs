@@ -16,7 +16,7 @@ use handfit::core::constraints::{Constraint, ConstraintSet};
 use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
-use handfit::core::tracker::{Tracker, TrackerConfig, UpdateMethod};
+use handfit::core::tracker::{FixedLagSmoother, SmootherConfig, Tracker, TrackerConfig, UpdateMethod};
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 #[derive(Parser)]
@@ -33,6 +33,9 @@ struct Args {
     /// Print a line every this many frames (0: only the last).
     #[arg(long, default_value_t = 0)]
     every: usize,
+    /// Report the fixed-lag smoother's estimate (lag 10) instead of the filter's.
+    #[arg(long)]
+    smoother: bool,
     /// Also print every length's z, absolute and scale-free.
     #[arg(long)]
     detail: bool,
@@ -122,14 +125,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut sim = Simulator::new(&model, &cons, &shape, SimConfig { seed, ..SimConfig::default() })?;
         let truth0 = sim.truth_at(0);
         let Gaussian { mean, cov } = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape)?;
+        let mut smoother = args
+            .smoother
+            .then(|| {
+                let (c, m, p) = (tracker_cons.clone(), mean.clone(), cov.clone());
+                FixedLagSmoother::new(model.clone(), c, m, p, args.config(), SmootherConfig::default())
+            })
+            .transpose()?;
         let mut tracker = Tracker::new(model.clone(), tracker_cons.clone(), mean, cov, args.config())?;
         for k in 1..=args.frames {
             let f = sim.next_frame();
-            tracker.advance(&f.observation)?;
+            let est = match smoother.as_mut() {
+                Some(s) => Some(s.step(&f.observation)?),
+                None => {
+                    tracker.advance(&f.observation)?;
+                    None
+                }
+            };
             if k != args.frames && (args.every == 0 || k % args.every != 0) {
                 continue;
             }
-            let est = tracker.estimate();
+            let est = est.unwrap_or_else(|| tracker.estimate());
             let nees = est.scale_length_nees(&f.truth)?;
             let s_true: f64 = l.quaternion().map(|i| f.truth[i] * f.truth[i]).sum();
             let z = |v: f64, truth: f64, std: f64| (v - truth) / std;

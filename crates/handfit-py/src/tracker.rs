@@ -192,6 +192,8 @@ impl PyTracker {
                     ),
                 )
             })?,
+            // The opt-in curvature inflation is a Rust-side experiment (docs/findings/honest-bands.md).
+            ..TrackerConfig::default()
         };
         let (model, constraints) = (model.inner.clone(), constraints.inner.clone());
         let inner = py.detach(|| Tracker::new(model, constraints, mean, cov, config)).py_err()?;

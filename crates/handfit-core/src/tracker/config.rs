@@ -43,6 +43,10 @@ pub struct TrackerConfig {
     /// How the pose constraints (joint limits) enter the recursion (default
     /// [`LimitFeedback::WhenViolated`]; the paper's is [`LimitFeedback::EveryFrame`]).
     pub pose_limits: LimitFeedback,
+    /// Inflate each entry's noise variance by the second-order term of h over the prior's
+    /// spread (default off; see `docs/findings/honest-bands.md` for what it does and does
+    /// not fix).
+    pub curvature_inflation: bool,
 }
 
 /// How the constraints on pose entries (joint limits, the ones that move with the hand)
@@ -111,6 +115,7 @@ impl Default for TrackerConfig {
             update: UpdateMethod::default(),
             robust_threshold: Some(4.0),
             pose_limits: LimitFeedback::default(),
+            curvature_inflation: false,
         }
     }
 }

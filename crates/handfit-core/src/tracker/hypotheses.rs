@@ -108,6 +108,7 @@ impl Tracker {
                 &mut h.cov,
                 &mut self.upd_ws,
                 cfg.fixed_scale.is_none(),
+                cfg.curvature_inflation,
             )?;
             if let Some(s0) = cfg.fixed_scale {
                 fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &l, s0);

@@ -13,6 +13,7 @@
 
 pub mod ambiguity;
 mod config;
+mod curvature;
 mod estimate;
 mod fixed_scale;
 mod hypotheses;

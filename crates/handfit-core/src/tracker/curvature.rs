@@ -1,0 +1,143 @@
+//! Curvature inflation of the update's noise (opt-in, [`TrackerConfig::curvature_inflation`]).
+//!
+//! Where h bends strongly within the prior's spread (a segment's projected length
+//! `L cos θ` near a fold, the scale against the out-of-plane tilt), the linearised update
+//! takes a step along a direction the view barely constrains and keeps its information as if
+//! it had been measured. The second-order filter adds `½ tr(Hᵢ P Hᵢ P)` (Hᵢ the Hessian of
+//! entry i) to each entry's noise variance. Here it is estimated along P's principal
+//! directions `uₐ = √λₐ vₐ`: the central second difference `cᵢₐ = h(x + uₐ) + h(x − uₐ) −
+//! 2 h(x)` is `uₐᵀ Hᵢ uₐ` for a quadratic h, and `½ Σₐ cᵢₐ²` is the diagonal part of the
+//! trace in P's eigenbasis (the cross terms are left out). Differences at ±1σ rather than
+//! infinitesimal ones are the secant curvature over the prior's spread, which is what a
+//! statistical linearisation would see.
+//!
+//! [`TrackerConfig::curvature_inflation`]: super::TrackerConfig::curvature_inflation
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::Result;
+use crate::measurement::{linearize_into, ScalarEntry};
+use crate::model::HandModel;
+use crate::observation::{wrap_angle, ObsNoise, Observation};
+
+/// Principal directions whose variance is below this fraction of the largest are left out
+/// (they cannot bend h measurably).
+const MIN_RELATIVE_VARIANCE: f64 = 1e-12;
+
+/// Sets each record entry's std to `√(r² + ½ Σₐ cᵢₐ²)` (see the module docs), with P = `p`
+/// the prior covariance and the differences taken about `x_lin`. Entries beyond the
+/// record (`Residual`) and entries whose perturbed linearisation is missing keep their noise.
+pub(crate) fn inflate_by_curvature(
+    model: &HandModel,
+    obs: &Observation,
+    noise: &ObsNoise,
+    x_lin: &DVector<f64>,
+    p: &DMatrix<f64>,
+    entries: &mut [ScalarEntry],
+) -> Result<()> {
+    let eig = p.clone().symmetric_eigen();
+    let top = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
+    let mut acc = vec![0.0; entries.len()];
+    let (mut plus, mut minus) = (Vec::new(), Vec::new());
+    for (a, &lambda) in eig.eigenvalues.iter().enumerate() {
+        if !(lambda > MIN_RELATIVE_VARIANCE * top) {
+            continue;
+        }
+        let u = eig.eigenvectors.column(a) * lambda.sqrt();
+        let xp = x_lin + &u;
+        let xm = x_lin - &u;
+        if linearize_into(model, xp.as_slice(), obs, &mut plus).is_err()
+            || linearize_into(model, xm.as_slice(), obs, &mut minus).is_err()
+        {
+            continue;
+        }
+        let (mut ip, mut im) = (0, 0);
+        for (n, e) in entries.iter().enumerate() {
+            while ip < plus.len() && plus[ip].id != e.id {
+                ip += 1;
+            }
+            while im < minus.len() && minus[im].id != e.id {
+                im += 1;
+            }
+            if ip >= plus.len() || im >= minus.len() {
+                break;
+            }
+            let (dp, dm) = (plus[ip].h - e.h, minus[im].h - e.h);
+            let c = if e.id.is_angle() { wrap_angle(dp) + wrap_angle(dm) } else { dp + dm };
+            acc[n] += c * c;
+        }
+    }
+    for (e, extra) in entries.iter_mut().zip(acc) {
+        if extra > 0.0 {
+            let r = e.std.unwrap_or_else(|| noise.std_for(&e.id));
+            e.std = Some((r * r + 0.5 * extra).sqrt());
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::measurement::project;
+
+    fn state(model: &HandModel) -> DVector<f64> {
+        let l = model.layout();
+        let mut x = DVector::zeros(l.dim());
+        x[l.q(0)] = 1.0;
+        x[l.tx()] = 40.0;
+        x[l.ty()] = 120.0;
+        for f in 0..2 {
+            x[l.r(f, 1)] = 60.0;
+            x[l.r(f, 2)] = 40.0;
+            x[l.r(f, 3)] = 35.0;
+            x[l.theta(f, 1)] = 0.3;
+            x[l.theta(f, 2)] = 0.4;
+        }
+        x[l.palm_w()] = 80.0;
+        x[l.palm_h()] = 90.0;
+        x[l.palm_d()] = 20.0;
+        x
+    }
+
+    /// With P of rank one along a flexion angle (std σ), each entry's added variance is
+    /// `½ (h(x + σe) + h(x − σe) − 2h(x))²`, and for small σ that is `½ (σ² ∂²h/∂θ²)²`.
+    #[test]
+    fn added_variance_is_half_the_squared_second_difference_along_the_prior() {
+        let model = HandModel::two_finger();
+        let l = model.layout();
+        let x = state(&model);
+        let obs = project(&model, x.as_slice()).expect("a valid state");
+        let noise = ObsNoise::default();
+        let k = l.theta(0, 2);
+        let sigma = 0.05;
+        let mut p = DMatrix::identity(l.dim(), l.dim()) * 1e-30;
+        p[(k, k)] = sigma * sigma;
+        let mut entries = Vec::new();
+        linearize_into(&model, x.as_slice(), &obs, &mut entries).expect("linearised");
+        let plain: Vec<f64> = entries.iter().map(|e| noise.std_for(&e.id)).collect();
+        inflate_by_curvature(&model, &obs, &noise, &x, &p, &mut entries).expect("inflated");
+        let h = |dt: f64| {
+            let mut y = x.clone();
+            y[k] += dt;
+            let mut out = Vec::new();
+            linearize_into(&model, y.as_slice(), &obs, &mut out).expect("linearised");
+            out
+        };
+        let eps = 1e-3;
+        let (hp, hm) = (h(eps), h(-eps));
+        let mut bent = 0;
+        for (n, e) in entries.iter().enumerate() {
+            let second = (hp[n].h + hm[n].h - 2.0 * e.h) / (eps * eps);
+            let expected = 0.5 * (sigma * sigma * second).powi(2);
+            let added = e.std.map_or(0.0, |s| s * s - plain[n] * plain[n]);
+            assert!(
+                (added - expected).abs() <= 0.05 * expected + 1e-12 * plain[n] * plain[n],
+                "{}: added {added:e}, expected {expected:e}",
+                e.id.label()
+            );
+            bent += usize::from(expected > 1e-6 * plain[n] * plain[n]);
+        }
+        assert!(bent > 0, "the flexion bends some entry");
+    }
+}
