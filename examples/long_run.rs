@@ -12,7 +12,7 @@
 //! (the diagnostics flags change one setting at a time).
 
 use clap::Parser;
-use handfit::core::constraints::{Constraint, ConstraintSet};
+use handfit::core::constraints::ConstraintSet;
 use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
@@ -51,10 +51,6 @@ struct Args {
     /// Diagnostics: most hypotheses kept.
     #[arg(long, default_value_t = 4)]
     max_hypotheses: usize,
-    /// Diagnostics: the tracker gets only the pose constraints of Table 1 (the prior is still
-    /// built from the whole table).
-    #[arg(long)]
-    pose_constraints_only: bool,
     /// Diagnostics: the shape's random-walk std (px per frame; default the tracker's).
     #[arg(long)]
     shape_noise: Option<f64>,
@@ -94,28 +90,12 @@ impl Args {
     }
 }
 
-/// The constraints of `all` that touch the pose.
-fn pose_constraints(all: &ConstraintSet, shape_start: usize) -> Result<ConstraintSet, handfit::core::CoreError> {
-    let mut out = ConstraintSet::new(all.dim());
-    for c in all.iter().filter(|c| c.indices.iter().any(|&i| i < shape_start)) {
-        out.push(Constraint {
-            label: c.label.to_string(),
-            terms: c.terms().collect(),
-            lower: c.lower.is_finite().then_some(c.lower),
-            upper: c.upper.is_finite().then_some(c.upper),
-        })?;
-    }
-    Ok(out)
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let model = HandModel::two_finger();
     let l = model.layout();
     let cons = ConstraintSet::paper_table1(&l)?;
     let shape = paper_hand_shape(35.0)?;
-    let tracker_cons =
-        if args.pose_constraints_only { pose_constraints(&cons, l.shape().start)? } else { cons.clone() };
     let dim = 1 + l.shape_dim();
     let chi = ChiSquared::new(dim as f64)?;
     let (lo, hi) = (chi.inverse_cdf(0.005), chi.inverse_cdf(0.995));
@@ -128,11 +108,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut smoother = args
             .smoother
             .then(|| {
-                let (c, m, p) = (tracker_cons.clone(), mean.clone(), cov.clone());
+                let (c, m, p) = (cons.clone(), mean.clone(), cov.clone());
                 FixedLagSmoother::new(model.clone(), c, m, p, args.config(), SmootherConfig::default())
             })
             .transpose()?;
-        let mut tracker = Tracker::new(model.clone(), tracker_cons.clone(), mean, cov, args.config())?;
+        let mut tracker = Tracker::new(model.clone(), cons.clone(), mean, cov, args.config())?;
         for k in 1..=args.frames {
             let f = sim.next_frame();
             let est = match smoother.as_mut() {

@@ -81,32 +81,12 @@ mod tests {
     use super::*;
     use crate::measurement::project;
 
-    fn state(model: &HandModel) -> DVector<f64> {
-        let l = model.layout();
-        let mut x = DVector::zeros(l.dim());
-        x[l.q(0)] = 1.0;
-        x[l.tx()] = 40.0;
-        x[l.ty()] = 120.0;
-        for f in 0..2 {
-            x[l.r(f, 1)] = 60.0;
-            x[l.r(f, 2)] = 40.0;
-            x[l.r(f, 3)] = 35.0;
-            x[l.theta(f, 1)] = 0.3;
-            x[l.theta(f, 2)] = 0.4;
-        }
-        x[l.palm_w()] = 80.0;
-        x[l.palm_h()] = 90.0;
-        x[l.palm_d()] = 20.0;
-        x
-    }
-
     /// With P of rank one along a flexion angle (std σ), each entry's added variance is
     /// `½ (h(x + σe) + h(x − σe) − 2h(x))²`, and for small σ that is `½ (σ² ∂²h/∂θ²)²`.
     #[test]
     fn added_variance_is_half_the_squared_second_difference_along_the_prior() {
-        let model = HandModel::two_finger();
+        let (model, x) = crate::tracker::tests::state();
         let l = model.layout();
-        let x = state(&model);
         let obs = project(&model, x.as_slice()).expect("a valid state");
         let noise = ObsNoise::default();
         let k = l.theta(0, 2);

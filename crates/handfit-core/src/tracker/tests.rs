@@ -3,7 +3,8 @@ use crate::measurement::{jacobian, observed_entries, predict_entries, project};
 use crate::observation::wrap_angle;
 use nalgebra::{DMatrix, DVector};
 
-fn state() -> (HandModel, DVector<f64>) {
+/// A two-finger state with bent fingers and a turned palm (also for the tracker's other rooms' tests).
+pub(super) fn state() -> (HandModel, DVector<f64>) {
     let model = HandModel::two_finger();
     let l = model.layout();
     let mut x = DVector::zeros(l.dim());
