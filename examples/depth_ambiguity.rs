@@ -18,6 +18,10 @@
 //! With `--elsewhere` the same runs use the simulator's default motion (random two-finger
 //! sequences, the palm turned 40°) and report over every frame.
 //!
+//! The candidates for a band that does not over-claim are flags: `--curvature`
+//! (`TrackerConfig::curvature_inflation`) and `--mixture` (the moments of all the filter's
+//! hypotheses as its band). Figures: `docs/findings/honest-bands.md`.
+//!
 //! Run: `cargo run --release --example depth_ambiguity -- --sequences 20`
 
 use clap::Parser;
@@ -55,6 +59,10 @@ struct Args {
     /// Report every pose entry, not only the flexion angles.
     #[arg(long)]
     all_pose: bool,
+    /// Candidate: report the filter's band as the moments of the mixture of all its
+    /// hypotheses (weights, means, covariances) instead of the most probable one's.
+    #[arg(long)]
+    mixture: bool,
     /// Candidate: inflate each entry's noise by the curvature of h over the prior's spread
     /// (`TrackerConfig::curvature_inflation`).
     #[arg(long)]
@@ -252,6 +260,26 @@ fn reported_entries(l: &StateLayout, all_pose: bool) -> Vec<usize> {
     (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect()
 }
 
+/// `est` with its mean and covariance replaced by the moments of the mixture of its hypotheses.
+fn mixture_moments(mut est: Estimate) -> Estimate {
+    if est.hypotheses.len() < 2 {
+        return est;
+    }
+    let d = est.mean.len();
+    let mut mean = DVector::<f64>::zeros(d);
+    for h in &est.hypotheses {
+        mean += &h.mean * h.weight;
+    }
+    let mut cov = nalgebra::DMatrix::<f64>::zeros(d, d);
+    for h in &est.hypotheses {
+        let dx = &h.mean - &mean;
+        cov += (&h.cov + &dx * dx.transpose()) * h.weight;
+    }
+    est.mean = mean;
+    est.cov = cov;
+    est
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let model = HandModel::two_finger();
@@ -306,7 +334,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             } else {
                 tracker.step(&f.observation)?
             };
-            fr.push((est, f.truth.clone()));
+            fr.push((if args.mixture { mixture_moments(est) } else { est }, f.truth.clone()));
             if let Some(s) = smoother.as_mut() {
                 sr.push((s.step(&f.observation)?, f.truth));
             }
