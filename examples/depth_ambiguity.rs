@@ -24,17 +24,16 @@
 //!
 //! Run: `cargo run --release --example depth_ambiguity -- --sequences 20`
 
+mod setup;
+
 use clap::Parser;
-use handfit::core::constraints::ConstraintSet;
-use handfit::core::gaussian::Gaussian;
 use handfit::core::geometry::HandGeometry;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
-use handfit::core::sim::{paper_hand_shape, MotionConfig, RoughPrior, SimConfig, Simulator};
-use handfit::core::tracker::{
-    Estimate, FixedLagSmoother, ObsNoise, ProcessNoise, SmootherConfig, Tracker, TrackerConfig, UpdateMethod,
-};
+use handfit::core::sim::MotionConfig;
+use handfit::core::tracker::{Estimate, FixedLagSmoother, SmootherConfig, Tracker, UpdateMethod};
 use nalgebra::DVector;
+use setup::common::{facing_camera_motion, start_at_truth, AtTruth};
 
 #[derive(Parser)]
 struct Args {
@@ -67,14 +66,6 @@ struct Args {
     /// (`TrackerConfig::curvature_inflation`).
     #[arg(long)]
     curvature: bool,
-}
-
-/// The paper's true observation noise (px, rad, px).
-const TRUE_NOISE: ObsNoise = ObsNoise { position: 1.0, angle: 0.01, offset: 1.0 };
-
-/// The integration tests' process noise for the simulator's motion (`tests/integration/common.rs`).
-fn process_noise() -> ProcessNoise {
-    ProcessNoise { translation: 0.2, quaternion: 0.002, angle: 0.06, ..ProcessNoise::default() }
 }
 
 /// The sine of the out-of-plane angle beyond which a segment's depth side counts.
@@ -282,44 +273,18 @@ fn mixture_moments(mut est: Estimate) -> Estimate {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
+    let motion = if args.elsewhere { MotionConfig::default() } else { facing_camera_motion() };
     let model = HandModel::two_finger();
     let l = model.layout();
-    let cons = ConstraintSet::paper_table1(&l)?;
-    let shape = paper_hand_shape(35.0)?;
-    let h = std::f64::consts::FRAC_PI_4;
-    let motion = if args.elsewhere {
-        MotionConfig::default()
-    } else {
-        MotionConfig {
-            base_rotation: [h.cos(), h.sin(), 0.0, 0.0],
-            rotation_amplitude: [0.05, 0.05, 0.05],
-            ..MotionConfig::default()
-        }
-    };
-    let mut config = TrackerConfig {
-        obs_noise: TRUE_NOISE.scaled_variance(2.0),
-        process_noise: process_noise(),
-        fixed_scale: Some(1.0),
-        ..TrackerConfig::default()
-    };
-    if args.ekf {
-        config.update = UpdateMethod::Ekf;
-    }
-    config.curvature_inflation = args.curvature;
     let angles = reported_entries(&l, args.all_pose);
     let (mut filter, mut smoothed) = (Tally::new(angles.clone()), Tally::new(angles));
     for seed in 0..args.sequences {
-        let mut sim = Simulator::new(
-            &model,
-            &cons,
-            &shape,
-            SimConfig { seed, motion, noise: TRUE_NOISE, ..SimConfig::default() },
-        )?;
-        let truth0 = sim.truth_at(0);
-        let Gaussian { mut mean, cov } = RoughPrior::default().build(&model, &cons, truth0.as_slice(), &shape)?;
-        for i in l.pose().chain(l.velocity()) {
-            mean[i] = truth0[i];
+        let AtTruth { model, cons, mut sim, mean, cov, mut config } = start_at_truth(seed, motion);
+        config.fixed_scale = Some(1.0);
+        if args.ekf {
+            config.update = UpdateMethod::Ekf;
         }
+        config.curvature_inflation = args.curvature;
         let mut tracker = Tracker::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config)?;
         let sc = SmootherConfig { lag: args.lag, ..SmootherConfig::default() };
         let mut smoother = (!args.no_smoother)
