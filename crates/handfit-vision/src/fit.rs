@@ -33,15 +33,7 @@ impl LineParams {
     }
 }
 
-/// Wraps an angle to (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut w = a.rem_euclid(two_pi);
-    if w > std::f64::consts::PI {
-        w -= two_pi;
-    }
-    w
-}
+pub use handfit_core::observation::wrap_angle;
 
 /// A total-least-squares line fit with its uncertainty.
 ///
