@@ -108,6 +108,7 @@ impl Tracker {
                 &mut h.cov,
                 &mut self.upd_ws,
                 cfg.fixed_scale.is_none(),
+                cfg.curvature_inflation,
             )?;
             if let Some(s0) = cfg.fixed_scale {
                 fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &l, s0);
@@ -131,6 +132,8 @@ impl Tracker {
                     cfg.skip,
                     &mut self.trunc_ws,
                     &mut self.scratch_acted,
+                    cfg.fixed_scale.is_none().then_some(&l),
+                    &mut self.upd_ws,
                 )?;
                 for a in &h.acted_after {
                     h.log_weight += crate::truncnorm::log_normal_mass(a.alpha, a.beta);

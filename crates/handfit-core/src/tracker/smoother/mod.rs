@@ -42,7 +42,8 @@
 //! rests on (it is the conservative side: a truncated posterior would be narrower). The
 //! marginalised frame's factor leaves the penalties out, and the orbit move after the MAP
 //! ignores them, so a reported mean may lie slightly outside a bound. The shape is constant
-//! within the window (the filter's tiny shape variance floor is not modelled).
+//! within the window; the filter's shape random walk (and its floor) enters once per
+//! marginalised frame, so over a long run the shape gets the filter's variance per frame.
 //!
 //! With a fixed scale ([`TrackerConfig::fixed_scale`](super::TrackerConfig::fixed_scale)) every
 //! frame of the window holds it by two tight pseudo-observations, `|q|² = s₀` and `q·q̇ = 0`

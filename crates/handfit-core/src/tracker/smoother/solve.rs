@@ -273,7 +273,10 @@ impl SmoothingWindow {
             b[(m + i, d + i)] = 1.0;
         }
         let cov = &b * cov0 * b.transpose();
-        let cov = (&cov + cov.transpose()) * 0.5;
+        let mut cov = (&cov + cov.transpose()) * 0.5;
+        for i in self.model.layout().shape() {
+            cov[(i, i)] += self.shape_var;
+        }
         let new_mean = &b * mean0;
         self.prior_info = information(cov, "marginalised prior")?;
         self.prior_mean = new_mean;

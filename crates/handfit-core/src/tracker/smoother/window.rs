@@ -78,6 +78,8 @@ pub struct SmoothingWindow {
     pub(super) penalize: bool,
     /// Acceleration std per pose coordinate.
     pub(super) accel_std: Vec<f64>,
+    /// Shape variance added per marginalised frame (px²): the filter's random walk and floor.
+    pub(super) shape_var: f64,
     /// Belief on the window's first state: mean and information (inverse covariance).
     pub(super) prior_mean: DVector<f64>,
     pub(super) prior_info: DMatrix<f64>,
@@ -148,6 +150,7 @@ impl SmoothingWindow {
             cut: None,
             penalize: false,
             accel_std,
+            shape_var: tracker_config.process_noise.shape.powi(2) + tracker_config.process_noise.shape_floor,
             prior_mean: DVector::zeros(0),
             prior_info: DMatrix::zeros(0, 0),
             frames: VecDeque::new(),

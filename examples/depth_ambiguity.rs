@@ -1,0 +1,315 @@
+//! How honest are the pose bands where one view cannot tell flexion toward the camera from
+//! flexion away from it?
+//!
+//! The sequences are the tracker tests' depth-ambiguity setup: the two-finger model with the
+//! palm facing the camera (the hand turned 90° about its x axis, turning only slightly) while
+//! the fingers flex through their range, so flexion moves the fingertips in depth; the scale
+//! fixed, the paper's noise (the filter's variance twice the true one) and the tests' process
+//! noise, the rough prior around the first true pose. A frame is *ambiguous* when some true
+//! finger segment points out of the image plane by more than 10°: there the depth branch
+//! shows. Over those frames of every sequence it reports, for the filter and for the
+//! fixed-lag smoother:
+//! - per flexion angle `theta_f_j` (j = 1..3): the mean (e/σ)², the ±2σ coverage and the RMSE;
+//! - the whole-state NEES per dimension (each sequence's mean over its ambiguous frames, then
+//!   the median over the sequences);
+//! - the branch fraction: ambiguous frames whose every out-of-plane segment points to the
+//!   true side in depth.
+//!
+//! With `--elsewhere` the same runs use the simulator's default motion (random two-finger
+//! sequences, the palm turned 40°) and report over every frame.
+//!
+//! The candidates for a band that does not over-claim are flags: `--curvature`
+//! (`TrackerConfig::curvature_inflation`) and `--mixture` (the moments of all the filter's
+//! hypotheses as its band). Figures: `docs/findings/honest-bands.md`.
+//!
+//! Run: `cargo run --release --example depth_ambiguity -- --sequences 20`
+
+mod setup;
+
+use clap::Parser;
+use handfit::core::geometry::HandGeometry;
+use handfit::core::layout::StateLayout;
+use handfit::core::model::HandModel;
+use handfit::core::sim::MotionConfig;
+use handfit::core::tracker::{Estimate, FixedLagSmoother, SmootherConfig, Tracker, UpdateMethod};
+use nalgebra::DVector;
+use setup::common::{facing_camera_motion, start_at_truth, AtTruth};
+
+#[derive(Parser)]
+struct Args {
+    /// Sequences (seeds 0..N).
+    #[arg(long, default_value_t = 20)]
+    sequences: u64,
+    /// Frames per sequence.
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    /// The smoother's lag (frames).
+    #[arg(long, default_value_t = 10)]
+    lag: usize,
+    /// Filter only (the smoother costs most of the run).
+    #[arg(long)]
+    no_smoother: bool,
+    /// The simulator's default motion instead of the palm facing the camera; every frame counts.
+    #[arg(long)]
+    elsewhere: bool,
+    /// Diagnostics: the plain EKF update instead of the iterated one.
+    #[arg(long)]
+    ekf: bool,
+    /// Report every pose entry, not only the flexion angles.
+    #[arg(long)]
+    all_pose: bool,
+    /// Candidate: report the filter's band as the moments of the mixture of all its
+    /// hypotheses (weights, means, covariances) instead of the most probable one's.
+    #[arg(long)]
+    mixture: bool,
+    /// Candidate: inflate each entry's noise by the curvature of h over the prior's spread
+    /// (`TrackerConfig::curvature_inflation`).
+    #[arg(long)]
+    curvature: bool,
+}
+
+/// The sine of the out-of-plane angle beyond which a segment's depth side counts.
+const OUT_OF_PLANE: f64 = 0.173_648_177_666_930_35; // sin 10°
+
+/// The depth side of every true segment clearly out of the image plane: `None` if none is,
+/// else whether `est` puts each of them on the same side.
+fn branch(model: &HandModel, est: &DVector<f64>, truth: &DVector<f64>) -> Option<bool> {
+    let ge = HandGeometry::from_state(model, est.as_slice()).ok()?;
+    let gt = HandGeometry::from_state(model, truth.as_slice()).ok()?;
+    let mut any = false;
+    let mut all = true;
+    for f in 0..model.finger_count() {
+        for j in 1..4 {
+            let dt = gt.joints_camera[f][j] - gt.joints_camera[f][j - 1];
+            let de = ge.joints_camera[f][j] - ge.joints_camera[f][j - 1];
+            if (dt.z / dt.norm()).abs() > OUT_OF_PLANE {
+                any = true;
+                all &= dt.z.signum() == de.z.signum();
+            }
+        }
+    }
+    any.then_some(all)
+}
+
+/// Sums over the counted frames of one method.
+struct Tally {
+    /// The entries reported one by one.
+    angles: Vec<usize>,
+    /// Per flexion angle: Σ (e/σ)², Σ [|e| ≤ 2σ], Σ e².
+    z2: Vec<f64>,
+    covered: Vec<f64>,
+    e2: Vec<f64>,
+    frames: usize,
+    right_branch: usize,
+    /// Each sequence's mean NEES per dimension.
+    nees: Vec<f64>,
+    /// Each sequence's mean NEES per dimension of the pose, velocity and shape blocks alone,
+    /// and of the whole state without the fixed scale's two radial directions.
+    blocks: [Vec<f64>; 4],
+}
+
+/// NEES per dimension of `e` under `cov` in the subspace orthogonal to the gradients of the
+/// fixed scale's two conditions, `|q|² = s₀` and `q·q̇ = 0`, at `mean` (the filter and the
+/// smoother hold them with a placeholder variance, 1e-4 and 1e-5 of s₀).
+fn tangent_nees(l: &StateLayout, mean: &DVector<f64>, e: &DVector<f64>, cov: &nalgebra::DMatrix<f64>) -> Option<f64> {
+    let d = l.dim();
+    let m = l.pose_dim();
+    let mut proj = nalgebra::DMatrix::<f64>::identity(d, d);
+    let mut g1 = DVector::<f64>::zeros(d);
+    let mut g2 = DVector::<f64>::zeros(d);
+    for i in l.quaternion() {
+        g1[i] = mean[i];
+        g2[i] = mean[i + m];
+        g2[i + m] = mean[i];
+    }
+    let g1 = g1.normalize();
+    let g2 = &g2 - &g1 * g1.dot(&g2);
+    proj -= &g1 * g1.transpose();
+    if g2.norm() > 0.0 {
+        let g2 = g2.normalize();
+        proj -= &g2 * g2.transpose();
+    }
+    let eig = proj.symmetric_eigen();
+    let keep: Vec<usize> = (0..d).filter(|&i| eig.eigenvalues[i] > 0.5).collect();
+    let b = eig.eigenvectors.select_columns(&keep);
+    let c = b.transpose() * cov * &b;
+    let eb = b.transpose() * e;
+    c.cholesky().map(|ch| eb.dot(&ch.solve(&eb)) / keep.len() as f64)
+}
+
+/// NEES per dimension of the entries `idx` of `e` under `cov` (None if not positive definite).
+fn block_nees(e: &DVector<f64>, cov: &nalgebra::DMatrix<f64>, idx: &[usize]) -> Option<f64> {
+    let c = cov.select_rows(idx).select_columns(idx);
+    let eb = DVector::from_iterator(idx.len(), idx.iter().map(|&i| e[i]));
+    c.cholesky().map(|ch| eb.dot(&ch.solve(&eb)) / idx.len() as f64)
+}
+
+impl Tally {
+    fn new(angles: Vec<usize>) -> Self {
+        Tally {
+            angles,
+            z2: Vec::new(),
+            covered: Vec::new(),
+            e2: Vec::new(),
+            frames: 0,
+            right_branch: 0,
+            nees: Vec::new(),
+            blocks: Default::default(),
+        }
+    }
+
+    fn add_sequence(&mut self, l: &StateLayout, model: &HandModel, run: &[(Estimate, DVector<f64>)], all: bool) {
+        let angles = self.angles.clone();
+        self.z2.resize(angles.len(), 0.0);
+        self.covered.resize(angles.len(), 0.0);
+        self.e2.resize(angles.len(), 0.0);
+        let (mut nees, mut n) = (0.0, 0);
+        let groups: [Vec<usize>; 3] = [l.pose().collect(), l.velocity().collect(), l.shape().collect()];
+        let mut sums = [(0.0, 0usize); 4];
+        for (est, truth) in run {
+            let side = branch(model, &est.mean, truth);
+            if !all && side.is_none() {
+                continue;
+            }
+            self.frames += 1;
+            self.right_branch += usize::from(side.unwrap_or(true));
+            for (a, &i) in angles.iter().enumerate() {
+                let e = est.mean[i] - truth[i];
+                let var = est.cov[(i, i)];
+                self.z2[a] += e * e / var;
+                self.covered[a] += f64::from(u8::from(e.abs() <= 2.0 * var.sqrt()));
+                self.e2[a] += e * e;
+            }
+            let e = &est.mean - truth;
+            for (g, idx) in groups.iter().enumerate() {
+                if let Some(v) = block_nees(&e, &est.cov, idx) {
+                    sums[g].0 += v;
+                    sums[g].1 += 1;
+                }
+            }
+            if let Some(v) = tangent_nees(l, &est.mean, &e, &est.cov) {
+                sums[3].0 += v;
+                sums[3].1 += 1;
+            }
+            if let Some(c) = est.cov.clone().cholesky() {
+                nees += e.dot(&c.solve(&e)) / l.dim() as f64;
+                n += 1;
+            }
+        }
+        if n > 0 {
+            self.nees.push(nees / n as f64);
+        }
+        for (g, (s, c)) in sums.iter().enumerate() {
+            if *c > 0 {
+                self.blocks[g].push(s / *c as f64);
+            }
+        }
+    }
+
+    fn print(&self, name: &str, l: &StateLayout) {
+        let n = self.frames.max(1) as f64;
+        println!("{name}: {} counted frames", self.frames);
+        println!("  entry      mean (e/σ)²   ±2σ coverage   RMSE (° for angles)");
+        for (a, &i) in self.angles.iter().enumerate() {
+            println!(
+                "  {:<9} {:>12.2} {:>14.3} {:>12.2}",
+                l.name(i).unwrap_or_default(),
+                self.z2[a] / n,
+                self.covered[a] / n,
+                if l.is_angular(i) { (self.e2[a] / n).sqrt().to_degrees() } else { (self.e2[a] / n).sqrt() }
+            );
+        }
+        let mut nees = self.nees.clone();
+        nees.sort_by(f64::total_cmp);
+        let median = if nees.is_empty() { f64::NAN } else { nees[nees.len() / 2] };
+        let range = nees.first().zip(nees.last()).map_or((f64::NAN, f64::NAN), |(a, b)| (*a, *b));
+        println!(
+            "  whole-state NEES per dimension: median {median:.3e} over {} sequences (range {:.3e} to {:.3e})",
+            nees.len(),
+            range.0,
+            range.1
+        );
+        for (g, name) in
+            ["pose block alone", "velocity block alone", "shape block alone", "without the fixed scale's 2 directions"]
+                .iter()
+                .enumerate()
+        {
+            let mut v = self.blocks[g].clone();
+            v.sort_by(f64::total_cmp);
+            let median = if v.is_empty() { f64::NAN } else { v[v.len() / 2] };
+            println!("    {name}: median {median:.3e}");
+        }
+        println!("  branch fraction: {:.3}", self.right_branch as f64 / n);
+    }
+}
+
+/// The entries reported one by one: the flexion angles, or with `all_pose` every pose entry.
+fn reported_entries(l: &StateLayout, all_pose: bool) -> Vec<usize> {
+    if all_pose {
+        return l.pose().collect();
+    }
+    (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect()
+}
+
+/// `est` with its mean and covariance replaced by the moments of the mixture of its hypotheses.
+fn mixture_moments(mut est: Estimate) -> Estimate {
+    if est.hypotheses.len() < 2 {
+        return est;
+    }
+    let d = est.mean.len();
+    let mut mean = DVector::<f64>::zeros(d);
+    for h in &est.hypotheses {
+        mean += &h.mean * h.weight;
+    }
+    let mut cov = nalgebra::DMatrix::<f64>::zeros(d, d);
+    for h in &est.hypotheses {
+        let dx = &h.mean - &mean;
+        cov += (&h.cov + &dx * dx.transpose()) * h.weight;
+    }
+    est.mean = mean;
+    est.cov = cov;
+    est
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = Args::parse();
+    let motion = if args.elsewhere { MotionConfig::default() } else { facing_camera_motion() };
+    let model = HandModel::two_finger();
+    let l = model.layout();
+    let angles = reported_entries(&l, args.all_pose);
+    let (mut filter, mut smoothed) = (Tally::new(angles.clone()), Tally::new(angles));
+    for seed in 0..args.sequences {
+        let AtTruth { model, cons, mut sim, mean, cov, mut config } = start_at_truth(seed, motion);
+        config.fixed_scale = Some(1.0);
+        if args.ekf {
+            config.update = UpdateMethod::Ekf;
+        }
+        config.curvature_inflation = args.curvature;
+        let mut tracker = Tracker::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config)?;
+        let sc = SmootherConfig { lag: args.lag, ..SmootherConfig::default() };
+        let mut smoother = (!args.no_smoother)
+            .then(|| FixedLagSmoother::new(model.clone(), cons.clone(), mean, cov, config, sc))
+            .transpose()?;
+        let (mut fr, mut sr) = (Vec::new(), Vec::new());
+        for k in 0..args.frames {
+            let f = sim.next_frame();
+            let est = if k == 0 {
+                tracker.update(&f.observation)?;
+                tracker.estimate()
+            } else {
+                tracker.step(&f.observation)?
+            };
+            fr.push((if args.mixture { mixture_moments(est) } else { est }, f.truth.clone()));
+            if let Some(s) = smoother.as_mut() {
+                sr.push((s.step(&f.observation)?, f.truth));
+            }
+        }
+        filter.add_sequence(&l, &model, &fr, args.elsewhere);
+        smoothed.add_sequence(&l, &model, &sr, args.elsewhere);
+    }
+    filter.print("filter", &l);
+    if !args.no_smoother {
+        smoothed.print(&format!("fixed-lag smoother (lag {})", args.lag), &l);
+    }
+    Ok(())
+}
