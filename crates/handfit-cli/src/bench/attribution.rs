@@ -277,9 +277,9 @@ mod tests {
     /// A two-finger state with the fingers spread apart (abductions ±0.3, bent a little),
     /// the palm facing the camera (a quarter turn about the hand's x axis).
     fn spread_state() -> Vec<f64> {
-        let model = HandModel::two_finger();
+        // The shared straight hand (its links and palm), placed, turned and bent.
+        let (model, mut x) = handfit::core::testing::straight_two_finger();
         let l = model.layout();
-        let mut x = vec![0.0; l.dim()];
         x[l.tx()] = 160.0;
         x[l.ty()] = 200.0;
         x[l.q(0)] = 0.55;
@@ -287,13 +287,7 @@ mod tests {
         for (f, a) in [(0, -0.3), (1, 0.3)] {
             x[l.theta(f, 0)] = a;
             x[l.theta(f, 1)] = 0.2;
-            x[l.r(f, 1)] = 60.0;
-            x[l.r(f, 2)] = 40.0;
-            x[l.r(f, 3)] = 35.0;
         }
-        x[l.palm_w()] = 80.0;
-        x[l.palm_h()] = 90.0;
-        x[l.palm_d()] = 20.0;
         x
     }
 

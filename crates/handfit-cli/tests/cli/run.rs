@@ -474,14 +474,24 @@ fn track_goes_on_through_a_frame_without_hand_and_sorts_naturally() {
     }
 }
 
+/// `handfit track DIR --out - EXTRA…`: the records go to standard output.
+fn track_stdout(dir: &Path, extra: &[&str]) -> Output {
+    let mut a = vec!["track", dir.to_str().unwrap(), "--out", "-"];
+    a.extend_from_slice(extra);
+    run(&a)
+}
+
+/// The JSON Lines records a run wrote to standard output.
+fn stdout_records(o: &Output) -> Vec<Value> {
+    String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str::<Value>(l).unwrap()).collect()
+}
+
 #[test]
 fn track_writes_to_stdout_with_dash() {
     let seq = copy_frames("two_finger", 2);
-    let o = run(&["track", seq.path().to_str().unwrap(), "--out", "-"]);
+    let o = track_stdout(seq.path(), &[]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let text = String::from_utf8_lossy(&o.stdout);
-    let recs: Vec<Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    assert_eq!(recs.len(), 2);
+    assert_eq!(stdout_records(&o).len(), 2);
 }
 
 /// Track the two-finger fixture, evaluate it and plot a length with its truth: a record per
@@ -590,14 +600,8 @@ fn track_recovers_from_an_initial_belief_that_misses_the_hand() {
 #[test]
 fn track_with_a_smoother_reports_its_bands() {
     let seq = copy_frames("two_finger", 6);
-    let go = |extra: &[&str]| {
-        let mut a = vec!["track", seq.path().to_str().unwrap(), "--out", "-"];
-        a.extend_from_slice(extra);
-        run(&a)
-    };
-    let records = |o: &std::process::Output| -> Vec<Value> {
-        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str::<Value>(l).unwrap()).collect()
-    };
+    let go = |extra: &[&str]| track_stdout(seq.path(), extra);
+    let records = stdout_records;
     let plain = go(&[]);
     let smooth = go(&["--smooth", "4"]);
     assert!(plain.status.success() && smooth.status.success(), "{}", stderr(&smooth));
@@ -622,14 +626,8 @@ fn track_with_a_smoother_reports_its_bands() {
 #[test]
 fn track_with_the_outline_measures_it_with_or_without_the_smoother() {
     let seq = copy_frames("two_finger", 6);
-    let go = |extra: &[&str]| {
-        let mut a = vec!["track", seq.path().to_str().unwrap(), "--out", "-"];
-        a.extend_from_slice(extra);
-        run(&a)
-    };
-    let records = |o: &std::process::Output| -> Vec<Value> {
-        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str::<Value>(l).unwrap()).collect()
-    };
+    let go = |extra: &[&str]| track_stdout(seq.path(), extra);
+    let records = stdout_records;
     let plain = go(&[]);
     let outline = go(&["--outline"]);
     assert!(plain.status.success() && outline.status.success(), "{}", stderr(&outline));
