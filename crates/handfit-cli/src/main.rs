@@ -2,7 +2,8 @@
 //! sequences, evaluate tracks against truth, plot estimates with their ±2σ bands.
 //!
 //! Exit status: 0 on success, 1 on a failure (the one-line message names the file and the
-//! cause), 2 on a usage error (clap's), 128 + the signal's number when SIGINT (130) or
+//! cause), 2 on a usage error (clap's), 3 when the PNG stream of `handfit track -` ends
+//! inside a frame (the track of the whole frames before it is written), 128 + the signal's number when SIGINT (130) or
 //! SIGTERM (143) stopped a run (its partial outputs removed).
 
 mod bench;
@@ -105,9 +106,12 @@ fn main() -> ExitCode {
             // The library's setting names, said as the flags that set them.
             let line = if matches!(cli.command, Command::Track(_)) { flags::with_flag_names(&line) } else { line };
             eprintln!("error: {line}");
-            match e.downcast_ref::<interrupt::Interrupted>() {
-                Some(stop) => ExitCode::from(stop.exit_status()),
-                None => ExitCode::from(1),
+            if let Some(stop) = e.downcast_ref::<interrupt::Interrupted>() {
+                ExitCode::from(stop.exit_status())
+            } else if e.downcast_ref::<track::StreamCut>().is_some() {
+                ExitCode::from(track::StreamCut::EXIT_STATUS)
+            } else {
+                ExitCode::from(1)
             }
         }
     }

@@ -3,7 +3,6 @@
 //! it: frames without a hand become pure predictions, and the silhouette is kept for
 //! overlays.
 
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
@@ -13,8 +12,8 @@ use handfit::core::model::HandModel;
 use handfit::core::observation::Observation;
 use handfit::core::prior::RoughPrior;
 use handfit::core::tracker::{Estimate, Tracker};
-use handfit::vision::pipeline::{Pipeline, PipelineConfig};
-use handfit::vision::{load_silhouette, Mask, VisionError};
+use handfit::vision::pipeline::{Pipeline, PipelineConfig, PngInput};
+use handfit::vision::{decode_png, load_silhouette, mask_from_image, Mask, VisionError};
 use nalgebra::DVector;
 
 use super::record::TimingRecord;
@@ -86,17 +85,22 @@ impl FrameStage {
     }
 
     /// The silhouette of a frame (for overlays); `None` if it has none.
-    pub fn silhouette(&self, path: &Path) -> Option<Mask> {
-        load_silhouette(path, &self.config.mask).ok()
+    pub fn silhouette(&self, input: PngInput<'_>) -> Option<Mask> {
+        match input {
+            PngInput::Path(path) => load_silhouette(path, &self.config.mask).ok(),
+            PngInput::Bytes(bytes) => decode_png(bytes).and_then(|i| mask_from_image(&i, &self.config.mask)).ok(),
+            PngInput::Frame(f) => f.decode().and_then(|i| mask_from_image(&i, &self.config.mask)).ok(),
+        }
     }
 
-    /// Processes one frame.
+    /// Processes one frame; `label` names it in messages (its path, or the stream frame's
+    /// origin).
     ///
     /// # Errors
     /// A file that cannot be read or decoded, or a numerical breakdown of the tracker.
-    pub fn process(&mut self, path: &Path) -> Result<StageOutput> {
+    pub fn process(&mut self, input: PngInput<'_>, label: &str) -> Result<StageOutput> {
         let frame_before = self.pipeline.frame();
-        match self.pipeline.step_png(path) {
+        match self.pipeline.step_png(input) {
             Ok(r) => {
                 let t = &r.timings;
                 let timing = TimingRecord {
@@ -130,8 +134,7 @@ impl FrameStage {
             // The rough stage or the assembly failed after the prediction: the pipeline's
             // tracker holds that prediction (a frame without observation).
             Err(e) if self.pipeline.frame() > frame_before && !matches!(e, VisionError::Core { .. }) => {
-                let estimate =
-                    self.pipeline.tracker().map(Tracker::estimate).ok_or_else(|| anyhow!("{}: {e}", path.display()))?;
+                let estimate = self.pipeline.tracker().map(Tracker::estimate).ok_or_else(|| anyhow!("{label}: {e}"))?;
                 Ok(StageOutput {
                     estimate,
                     observation: Observation::empty(),
@@ -143,8 +146,7 @@ impl FrameStage {
             }
             Err(e) => {
                 let msg = e.to_string();
-                let p = path.display().to_string();
-                Err(if msg.contains(&p) { anyhow!("{msg}") } else { anyhow!("{p}: {msg}") })
+                Err(if msg.contains(label) { anyhow!("{msg}") } else { anyhow!("{label}: {msg}") })
             }
         }
     }

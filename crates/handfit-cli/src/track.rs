@@ -6,7 +6,12 @@ use std::time::Instant;
 
 use anyhow::{anyhow, Result};
 use clap::Args;
+use handfit::core::constraints::ConstraintSet;
+use handfit::core::model::HandModel;
 use handfit::core::tracker::Estimate;
+use handfit::vision::pipeline::{PipelineConfig, PngInput};
+use handfit::vision::stream::PngStream;
+use handfit::vision::VisionError;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use super::frames::{check_frames, collect_frames};
@@ -25,8 +30,10 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 /// Track hand pose and shape through a sequence of silhouette PNGs.
 ///
 /// Frames: one folder (its *.png files in natural order, frame_2.png before
-/// frame_10.png; other files are ignored) or PNG files in the order given. All frames
-/// must be PNGs of one size. Each frame: PNG → silhouette mask → features → rough pose
+/// frame_10.png; other files are ignored), PNG files in the order given, or `-`: a
+/// stream of concatenated PNGs on standard input (what `ffmpeg -i video.mp4 -f image2pipe
+/// -vcodec png -` writes), each frame tracked as it arrives and its record flushed. All
+/// frames must be PNGs of one size. Each frame: PNG → silhouette mask → features → rough pose
 /// → observation → constrained EKF step. A frame where no hand is found is a pure
 /// prediction recorded with "no_hand": true, and tracking goes on.
 ///
@@ -37,7 +44,10 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 /// FIFO is written straight into, record by record. An output that is one of the inputs
 /// (or an overlay folder that holds them) is refused before anything is written.
 /// SIGINT or SIGTERM stops the run after the current frame, removes the temporaries and
-/// exits with 130 or 143. A summary (frames, fps, final shape ±2σ)
+/// exits with 130 or 143. A stream on standard input that ends inside a frame keeps
+/// the track of the whole frames before it (the output is completed), names the cut
+/// frame's index and byte offset, and exits with 3. Stream records name their frame
+/// `<stdin> frame N (byte OFFSET)`; the default output is handfit-out/stdin/track.jsonl. A summary (frames, fps, final shape ±2σ)
 /// goes to standard error, with a progress bar when that is a terminal.
 ///
 /// Initial belief (default): made by the vision pipeline from the first frame with a
@@ -51,11 +61,12 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 ///   handfit track fixtures/two_finger
 ///   handfit track frames/ --model five-finger --out run.jsonl --overlay run_overlays
 ///   handfit track a.png b.png c.png --fixed-scale 0.8 --out -
+///   ffmpeg -i video.mp4 -f image2pipe -vcodec png - | handfit track - --out run.jsonl
 #[derive(Debug, Args)]
 #[command(verbatim_doc_comment)]
 pub struct TrackArgs {
-    /// A folder of PNG frames, or PNG files.
-    #[arg(required_unless_present = "print_config", value_name = "DIR | FILE...")]
+    /// A folder of PNG frames, PNG files, or `-` (a PNG stream on standard input).
+    #[arg(required_unless_present = "print_config", value_name = "DIR | FILE... | -")]
     pub inputs: Vec<PathBuf>,
     /// Model: `two-finger`, `five-finger` or a model TOML file.
     #[arg(long, default_value = "two-finger")]
@@ -132,6 +143,155 @@ fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out: &st
     s
 }
 
+/// `handfit track -`: the stream ended inside a frame. The records of the whole frames
+/// before it were written (the output committed); the command exits with
+/// [`StreamCut::EXIT_STATUS`].
+#[derive(Debug)]
+pub struct StreamCut {
+    /// The stream's message: the frame's index, its byte offset, the bytes that arrived.
+    pub message: String,
+    /// Whole frames tracked and written.
+    pub frames: usize,
+    /// Where the records went.
+    pub out: String,
+}
+
+impl StreamCut {
+    /// The exit status of a run whose input stream was cut (3; 1 is a failure with nothing
+    /// written, 2 a usage error).
+    pub const EXIT_STATUS: u8 = 3;
+}
+
+impl std::fmt::Display for StreamCut {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}; the track of the {} whole frames before it is written to {}",
+            self.message, self.frames, self.out
+        )
+    }
+}
+
+impl std::error::Error for StreamCut {}
+
+/// The name of standard input among the inputs, and in messages.
+pub const STDIN_INPUT: &str = "-";
+/// Standard input's name in messages and records (`<stdin> frame 3 (byte 7128)`).
+pub const STDIN_NAME: &str = "<stdin>";
+
+/// The frame loop of one sequence: each frame through the stage, its record into the
+/// output (and its overlay), notes on standard error.
+pub struct FrameLoop<'a> {
+    model: &'a HandModel,
+    size: (u32, u32),
+    stage: FrameStage,
+    sink: Sink,
+    overlays: Option<StagedDir>,
+    bar: ProgressBar,
+    /// Flush the output after every record (a stream's records leave as its frames arrive).
+    flush_each: bool,
+    frames: usize,
+    no_hand: usize,
+    last: Option<Estimate>,
+    started: Instant,
+}
+
+/// What a finished [`FrameLoop`] tracked.
+pub struct LoopSummary {
+    /// The last frame's estimate.
+    pub estimate: Estimate,
+    /// Frames tracked.
+    pub frames: usize,
+    /// Frames without hand.
+    pub no_hand: usize,
+    /// Wall-clock seconds from the loop's start.
+    pub seconds: f64,
+    /// Where the records went.
+    pub out: String,
+}
+
+impl<'a> FrameLoop<'a> {
+    /// A loop for frames of `size` through `stage`, writing into `sink` (and `overlays`).
+    pub fn new(
+        model: &'a HandModel,
+        stage: FrameStage,
+        size: (u32, u32),
+        sink: Sink,
+        overlays: Option<StagedDir>,
+        bar: ProgressBar,
+    ) -> Self {
+        FrameLoop {
+            model,
+            size,
+            stage,
+            sink,
+            overlays,
+            bar,
+            flush_each: false,
+            frames: 0,
+            no_hand: 0,
+            last: None,
+            started: Instant::now(),
+        }
+    }
+
+    /// Tracks one frame, named `label` in messages and records, `overlay` in the overlay folder.
+    ///
+    /// # Errors
+    /// A SIGINT or SIGTERM, a frame that cannot be decoded, a tracker failure, an output
+    /// that cannot be written.
+    pub fn push(&mut self, input: PngInput<'_>, label: &str, overlay: &Path) -> Result<()> {
+        interrupt::check()?;
+        let i = self.frames;
+        let StageOutput { estimate: est, observation: obs, no_hand, no_hand_reason, reinitialised, timing } =
+            self.stage.process(input, label)?;
+        if let Some(reason) = no_hand_reason {
+            self.bar.suspend(|| eprintln!("note: {label}: no hand found, prediction only ({reason})"));
+        }
+        if reinitialised {
+            self.bar.suspend(|| eprintln!("note: {label}: track lost or drifting, restarted from this frame"));
+        }
+        self.no_hand += usize::from(no_hand);
+        let rec = TrackRecord::new(i, label.to_string(), &est, &obs, no_hand, reinitialised, timing);
+        if let Some(dir) = &self.overlays {
+            let others: Vec<&[f64]> = est.hypotheses.iter().skip(1).map(|h| h.mean.as_slice()).collect();
+            let mask = self.stage.silhouette(input);
+            let png = overlay_png(mask.as_ref(), self.size, self.model, est.mean.as_slice(), &others, &rec.observed)
+                .map_err(|e| anyhow!("{}: {e}", dir.target().join(overlay).display()))?;
+            dir.write(overlay, &png)?;
+        }
+        self.sink.write_json_line(&rec)?;
+        if self.flush_each {
+            self.sink.flush()?;
+        }
+        self.bar.inc(1);
+        self.frames += 1;
+        self.last = Some(est);
+        Ok(())
+    }
+
+    /// Commits the overlays and the output.
+    ///
+    /// # Errors
+    /// No frame was tracked; the outputs cannot be finished (or a signal arrived).
+    pub fn finish(self) -> Result<LoopSummary> {
+        self.bar.finish_and_clear();
+        let out = self.sink.describe();
+        if let Some(dir) = self.overlays {
+            dir.commit()?;
+        }
+        self.sink.commit()?;
+        let estimate = self.last.ok_or_else(|| anyhow!("no frames"))?;
+        let seconds = self.started.elapsed().as_secs_f64();
+        Ok(LoopSummary { estimate, frames: self.frames, no_hand: self.no_hand, seconds, out })
+    }
+}
+
+/// The overlay file name of a frame: the frame's own file name, else `frame_NNNN.png`.
+fn overlay_name(path: Option<&Path>, i: usize) -> PathBuf {
+    path.and_then(Path::file_name).map(PathBuf::from).unwrap_or_else(|| format!("frame_{i:04}.png").into())
+}
+
 /// Runs `handfit track`.
 pub fn run(args: &TrackArgs) -> Result<()> {
     if args.print_config {
@@ -140,12 +300,16 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     }
     super::flags::check_track_flags(&args.tracking)?;
     interrupt::install()?;
-    let frames = collect_frames(&args.inputs)?;
-    let size = check_frames(&frames)?;
+    let from_stdin = args.inputs.iter().any(|p| p.as_os_str() == STDIN_INPUT);
+    if from_stdin && args.inputs.len() > 1 {
+        return Err(anyhow!("`-` (frames on standard input) must be the only input"));
+    }
+    let frames = if from_stdin { Vec::new() } else { collect_frames(&args.inputs)? };
+    let size = if from_stdin { None } else { Some(check_frames(&frames)?) };
     let model = load_model(&args.model)?;
     let cons = load_constraints(&model, args.constraints.as_ref())?;
-    let inputs: Vec<&Path> = args
-        .inputs
+    let files = if from_stdin { &[][..] } else { &args.inputs[..] };
+    let inputs: Vec<&Path> = files
         .iter()
         .chain(&frames)
         .chain(&args.init)
@@ -155,6 +319,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         .collect();
     let out_path = match &args.out {
         Some(p) => p.clone(),
+        None if from_stdin => Path::new(DEFAULT_OUT_ROOT).join("stdin").join("track.jsonl"),
         None => default_out(&args.inputs),
     };
     if out_path.as_os_str() != "-" {
@@ -169,52 +334,109 @@ pub fn run(args: &TrackArgs) -> Result<()> {
             ensure_dir(dir)?;
         }
     }
-    let mut sink = Sink::open(&out_path)?;
+    let sink = Sink::open(&out_path)?;
     let overlays = args.overlay.as_deref().map(StagedDir::create).transpose()?;
     let config = args.tracking.pipeline_config()?;
-    let prior = init_prior(args.init.as_deref(), &model, &cons, size)?;
-    let mut stage = FrameStage::new(&model, &cons, config, size, prior).map_err(|e| match &args.init {
-        Some(p) => anyhow!("{}: {e}", p.display()),
-        None => e,
-    })?;
-    let bar = progress(frames.len());
-    let started = Instant::now();
-    let mut last = None;
-    let mut no_hand_count = 0;
-    for (i, path) in frames.iter().enumerate() {
-        interrupt::check()?;
-        let StageOutput { estimate: est, observation: obs, no_hand, no_hand_reason, reinitialised, timing } =
-            stage.process(path)?;
-        if let Some(reason) = no_hand_reason {
-            bar.suspend(|| eprintln!("note: {}: no hand found, prediction only ({reason})", path.display()));
+    let summary = match size {
+        Some(size) => {
+            let stage = new_stage(args, &model, &cons, config, size)?;
+            let mut lp = FrameLoop::new(&model, stage, size, sink, overlays, progress(frames.len()));
+            for (i, path) in frames.iter().enumerate() {
+                lp.push(path.into(), &path.display().to_string(), &overlay_name(Some(path), i))?;
+            }
+            lp.finish()?
         }
-        if reinitialised {
-            bar.suspend(|| eprintln!("note: {}: track lost or drifting, restarted from this frame", path.display()));
-        }
-        no_hand_count += usize::from(no_hand);
-        let rec = TrackRecord::new(i, path.display().to_string(), &est, &obs, no_hand, reinitialised, timing);
-        if let Some(dir) = &overlays {
-            let others: Vec<&[f64]> = est.hypotheses.iter().skip(1).map(|h| h.mean.as_slice()).collect();
-            let name = path.file_name().map(PathBuf::from).unwrap_or_else(|| format!("frame_{i:04}.png").into());
-            let mask = stage.silhouette(path);
-            let png = overlay_png(mask.as_ref(), size, &model, est.mean.as_slice(), &others, &rec.observed)
-                .map_err(|e| anyhow!("{}: {e}", dir.target().join(&name).display()))?;
-            dir.write(&name, &png)?;
-        }
-        sink.write_json_line(&rec)?;
-        bar.inc(1);
-        last = Some(est);
-    }
-    bar.finish_and_clear();
-    let out = sink.describe();
-    if let Some(dir) = overlays {
-        dir.commit()?;
-    }
-    sink.commit()?;
-    let est = last.ok_or_else(|| anyhow!("no frames"))?;
-    eprintln!("{}", summary(&est, frames.len(), no_hand_count, started.elapsed().as_secs_f64(), &out));
+        None => track_stream(args, &model, &cons, config, sink, overlays)?,
+    };
+    let LoopSummary { estimate, frames, no_hand, seconds, out } = &summary;
+    eprintln!("{}", self::summary(estimate, *frames, *no_hand, *seconds, out));
     if let Some(dir) = &args.overlay {
         eprintln!("overlays written to {}", dir.display());
     }
     Ok(())
+}
+
+/// The stage of a sequence of frames of `size`, from `--init` or the first-frame search.
+fn new_stage(
+    args: &TrackArgs,
+    model: &HandModel,
+    cons: &ConstraintSet,
+    config: PipelineConfig,
+    size: (u32, u32),
+) -> Result<FrameStage> {
+    let prior = init_prior(args.init.as_deref(), model, cons, size)?;
+    FrameStage::new(model, cons, config, size, prior).map_err(|e| match &args.init {
+        Some(p) => anyhow!("{}: {e}", p.display()),
+        None => e,
+    })
+}
+
+/// `handfit track -`: frames from a PNG stream on standard input, each tracked as it
+/// arrives, every record flushed. A stream cut inside a frame keeps (commits) the track of
+/// the whole frames and returns [`StreamCut`].
+fn track_stream(
+    args: &TrackArgs,
+    model: &HandModel,
+    cons: &ConstraintSet,
+    config: PipelineConfig,
+    sink: Sink,
+    overlays: Option<StagedDir>,
+) -> Result<LoopSummary> {
+    let stdin = std::io::stdin().lock();
+    let mut stream = PngStream::new(stdin, STDIN_NAME);
+    let mut outputs = Some((sink, overlays, config));
+    let mut lp: Option<FrameLoop<'_>> = None;
+    let mut first: Option<(String, u32, u32)> = None;
+    let cut = loop {
+        interrupt::check()?;
+        let frame = match stream.next_frame() {
+            Ok(Some(f)) => f,
+            Ok(None) => break None,
+            Err(e @ VisionError::StreamTruncated { .. }) => break Some(e),
+            Err(e) => return Err(e.into()),
+        };
+        match &first {
+            None => first = Some((frame.origin.to_string(), frame.width, frame.height)),
+            Some((origin, w, h)) if (frame.width, frame.height) != (*w, *h) => {
+                return Err(VisionError::FrameSizeMismatch {
+                    origin: frame.origin.to_string(),
+                    width: frame.width,
+                    height: frame.height,
+                    first: origin.clone(),
+                    first_width: *w,
+                    first_height: *h,
+                }
+                .into());
+            }
+            Some(_) => {}
+        }
+        if let Some((sink, overlays, config)) = outputs.take() {
+            let size = (frame.width, frame.height);
+            let stage = new_stage(args, model, cons, config, size)?;
+            let mut l = FrameLoop::new(model, stage, size, sink, overlays, ProgressBar::hidden());
+            l.flush_each = true;
+            lp = Some(l);
+        }
+        if let Some(l) = lp.as_mut() {
+            let label = frame.origin.to_string();
+            l.push(frame.into(), &label, &overlay_name(None, frame.index))?;
+        }
+    };
+    let Some(lp) = lp else {
+        return Err(match cut {
+            Some(e) => anyhow!("{e}; no whole frame arrived, nothing written"),
+            None => anyhow!("{STDIN_NAME}: no frames (the stream is empty); nothing written"),
+        });
+    };
+    let summary = lp.finish()?;
+    match cut {
+        None => Ok(summary),
+        Some(e) => {
+            eprintln!(
+                "{}",
+                self::summary(&summary.estimate, summary.frames, summary.no_hand, summary.seconds, &summary.out)
+            );
+            Err(StreamCut { message: e.to_string(), frames: summary.frames, out: summary.out }.into())
+        }
+    }
 }

@@ -59,6 +59,32 @@ pub enum VisionError {
         message: String,
     },
 
+    /// A stream of concatenated PNGs ([`PngStream`](crate::stream::PngStream)) ends inside a
+    /// frame: the frames before it are whole, this one is not.
+    #[error("{origin}: the stream ends inside frame {frame}, which starts at byte {offset}: {len} bytes of it arrived ({message})")]
+    StreamTruncated {
+        /// The stream's name (`<stdin>`).
+        origin: String,
+        /// The frame's index (0-based; the number of whole frames before it).
+        frame: usize,
+        /// Byte offset of the frame's first byte in the stream.
+        offset: u64,
+        /// The frame's bytes that arrived.
+        len: usize,
+        /// Where in the frame the stream ended.
+        message: String,
+    },
+
+    /// A frame of a PNG stream is larger than [`MAX_FILE_BYTES`](crate::MAX_FILE_BYTES), the
+    /// limit of a PNG file; it was not read whole.
+    #[error("{origin}: frame is larger than the limit of {limit} bytes")]
+    StreamFrameTooLarge {
+        /// The frame (stream name, index and byte offset).
+        origin: String,
+        /// The limit in bytes.
+        limit: u64,
+    },
+
     /// The PNG stream is malformed (bad chunk, CRC, zlib data, header field…).
     #[error("{origin}: corrupt PNG: {message}")]
     Corrupt {

@@ -95,6 +95,7 @@ pub mod pipeline;
 pub mod render;
 pub mod rough;
 pub mod sketch;
+pub mod stream;
 pub mod synthetic;
 
 pub use error::{Result, VisionError};

@@ -43,7 +43,7 @@ pub const MIN_HEIGHT: u32 = 16;
 /// The `origin` of images and masks that do not come from a file.
 pub const MEMORY_ORIGIN: &str = "<memory>";
 
-const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
+pub(crate) const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n'];
 
 /// Bit depth of a [`DecodedImage`]'s planes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -233,7 +233,7 @@ pub fn decode_png(bytes: &[u8]) -> Result<DecodedImage> {
     decode_png_from(bytes, MEMORY_ORIGIN.to_string())
 }
 
-fn decode_png_from(bytes: &[u8], origin: String) -> Result<DecodedImage> {
+pub(crate) fn decode_png_from(bytes: &[u8], origin: String) -> Result<DecodedImage> {
     let (width, height) = header_size(bytes, &origin)?;
     check_size(&origin, width, height)?;
     let mut reader = ImageReader::with_format(Cursor::new(bytes), ImageFormat::Png);
@@ -247,7 +247,7 @@ fn decode_png_from(bytes: &[u8], origin: String) -> Result<DecodedImage> {
 }
 
 /// The size claimed by the IHDR chunk, after checking the signature.
-fn header_size(bytes: &[u8], origin: &str) -> Result<(u32, u32)> {
+pub(crate) fn header_size(bytes: &[u8], origin: &str) -> Result<(u32, u32)> {
     if bytes.is_empty() {
         return Err(VisionError::EmptyFile { origin: origin.to_string() });
     }
@@ -289,7 +289,7 @@ fn header_size(bytes: &[u8], origin: &str) -> Result<(u32, u32)> {
     Ok((width, height))
 }
 
-fn check_size(origin: &str, width: u32, height: u32) -> Result<()> {
+pub(crate) fn check_size(origin: &str, width: u32, height: u32) -> Result<()> {
     if width > MAX_WIDTH || height > MAX_HEIGHT {
         return Err(VisionError::TooLarge {
             origin: origin.to_string(),

@@ -136,7 +136,7 @@ pub fn run_sequence(
     let mut observations = Vec::with_capacity(frames.len());
     let started = Instant::now();
     for (i, path) in frames.iter().enumerate() {
-        let out = stage.process(path)?;
+        let out = stage.process(path.into(), &path.display().to_string())?;
         let t = &truth[i];
         early
             .push(&model, out.estimate.mean.as_slice(), &truth_state(&model, t)?)

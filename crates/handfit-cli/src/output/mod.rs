@@ -200,6 +200,17 @@ impl Sink {
             Sink::Stdout(s) => write_json_line(s, value).context("standard output"),
         }
     }
+    /// Hands the records written so far on: to standard output, a device or a FIFO (a
+    /// regular file's temporary is flushed, and still renamed only by [`Sink::commit`]).
+    pub fn flush(&mut self) -> Result<()> {
+        match self {
+            Sink::File(f) => {
+                let path = f.path.display().to_string();
+                f.writer().flush().context(path)
+            }
+            Sink::Stdout(s) => s.flush().context("standard output"),
+        }
+    }
     /// Finishes the output: flushes, and renames a file to its final name.
     pub fn commit(self) -> Result<()> {
         match self {

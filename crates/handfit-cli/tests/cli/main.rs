@@ -5,3 +5,4 @@ mod bench;
 mod foreign;
 mod logging;
 mod run;
+mod stream;

@@ -482,7 +482,7 @@ fn track_stdout(dir: &Path, extra: &[&str]) -> Output {
 }
 
 /// The JSON Lines records a run wrote to standard output.
-fn stdout_records(o: &Output) -> Vec<Value> {
+pub(crate) fn stdout_records(o: &Output) -> Vec<Value> {
     String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str::<Value>(l).unwrap()).collect()
 }
 

@@ -114,6 +114,14 @@ pub enum PngInput<'a> {
     Path(&'a Path),
     /// Encoded bytes.
     Bytes(&'a [u8]),
+    /// A frame of a PNG stream (its errors name the frame).
+    Frame(crate::stream::StreamFrame<'a>),
+}
+
+impl<'a> From<crate::stream::StreamFrame<'a>> for PngInput<'a> {
+    fn from(f: crate::stream::StreamFrame<'a>) -> Self {
+        PngInput::Frame(f)
+    }
 }
 
 impl<'a> From<&'a Path> for PngInput<'a> {
@@ -277,7 +285,7 @@ impl Pipeline {
         }))
     }
 
-    /// One frame from a PNG file or PNG bytes.
+    /// One frame from a PNG file, PNG bytes or a frame of a PNG stream.
     ///
     /// # Errors
     /// The loading and silhouette errors ([`load_png`], [`decode_png`], [`mask_from_image`]),
@@ -287,6 +295,7 @@ impl Pipeline {
         let image: DecodedImage = match input.into() {
             PngInput::Path(p) => load_png(p)?,
             PngInput::Bytes(b) => decode_png(b)?,
+            PngInput::Frame(f) => f.decode()?,
         };
         let decode = t0.elapsed();
         let t1 = Instant::now();

@@ -1,0 +1,153 @@
+//! `handfit track -`: frames as a PNG stream on standard input (the committed streams of
+//! fixtures/stream, cut ones, bad ones), tracked as they arrive.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::PathBuf;
+use std::process::{Output, Stdio};
+use std::time::Duration;
+
+use serde_json::Value;
+
+use super::run::{assert_failure, fixture, handfit, read_jsonl, stderr, stdout_records};
+
+/// The two-finger fixture's frames in frame order.
+fn frame_files() -> Vec<PathBuf> {
+    let mut frames: Vec<PathBuf> = std::fs::read_dir(fixture("two_finger"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .collect();
+    frames.sort();
+    frames
+}
+
+fn frame_bytes() -> Vec<Vec<u8>> {
+    frame_files().iter().map(|p| std::fs::read(p).unwrap()).collect()
+}
+
+/// `handfit track - ARGS…` with `input` on standard input.
+fn track_stdin(input: &[u8], args: &[&str]) -> Output {
+    let mut child = handfit()
+        .args(["track", "-"])
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let bytes = input.to_vec();
+    // A writer thread, so a full stdout pipe cannot block the write.
+    let writer = std::thread::spawn(move || {
+        let _ = stdin.write_all(&bytes);
+    });
+    let o = child.wait_with_output().unwrap();
+    writer.join().unwrap();
+    o
+}
+
+/// The records' estimates (everything but the frame's name and the timings).
+fn estimates(records: &[Value]) -> Vec<(Value, Value)> {
+    records.iter().map(|r| (r["mean"].clone(), r["std"].clone())).collect()
+}
+
+#[test]
+fn the_committed_streams_are_the_fixture_frames_concatenated() {
+    let frames = frame_bytes();
+    assert_eq!(frames.len(), 40);
+    let stream = std::fs::read(fixture("stream/two_finger.pngs")).unwrap();
+    assert_eq!(stream, frames.concat(), "regenerate with bash fixtures/stream/make.sh");
+    let cut = std::fs::read(fixture("stream/two_finger_cut.pngs")).unwrap();
+    let mut want = frames[..12].concat();
+    want.extend_from_slice(&frames[12][..1000]);
+    assert_eq!(cut, want, "regenerate with bash fixtures/stream/make.sh");
+}
+
+#[test]
+fn a_stream_on_stdin_tracks_as_the_folder_does() {
+    let stream = std::fs::read(fixture("stream/two_finger.pngs")).unwrap();
+    let o = track_stdin(&stream, &["--out", "-"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let from_stdin = stdout_records(&o);
+    let folder = handfit().args(["track", &fixture("two_finger"), "--out", "-"]).output().unwrap();
+    assert!(folder.status.success(), "{}", stderr(&folder));
+    let from_folder = stdout_records(&folder);
+    assert_eq!(from_stdin.len(), 40);
+    assert_eq!(estimates(&from_stdin), estimates(&from_folder));
+    let mut offset = 0;
+    for (i, (rec, bytes)) in from_stdin.iter().zip(frame_bytes()).enumerate() {
+        assert_eq!(rec["frame"], i);
+        assert_eq!(rec["file"], format!("<stdin> frame {i} (byte {offset})"));
+        offset += bytes.len();
+    }
+}
+
+#[test]
+fn a_cut_stream_keeps_the_track_of_its_whole_frames_and_exits_3() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cut.jsonl");
+    let cut = std::fs::read(fixture("stream/two_finger_cut.pngs")).unwrap();
+    let o = track_stdin(&cut, &["--out", out.to_str().unwrap()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    let offset: usize = frame_bytes()[..12].iter().map(Vec::len).sum();
+    for needle in ["frame 12", &format!("byte {offset}"), "1000 bytes of it arrived", "12 whole frames", "cut.jsonl"] {
+        assert!(err.contains(needle), "{needle:?} in {err}");
+    }
+    let kept = read_jsonl(&out);
+    assert_eq!(kept.len(), 12);
+    let whole = std::fs::read(fixture("stream/two_finger.pngs")).unwrap();
+    let full = track_stdin(&whole, &["--out", "-"]);
+    assert_eq!(estimates(&kept), estimates(&stdout_records(&full)[..12]));
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(left, ["cut.jsonl"], "no temporaries left");
+}
+
+#[test]
+fn records_leave_as_their_frames_arrive() {
+    let frames = frame_bytes();
+    let mut child = handfit()
+        .args(["track", "-", "--out", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let stdout = child.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            if tx.send(line.unwrap()).is_err() {
+                break;
+            }
+        }
+    });
+    // Frame k's record arrives while the stream is still open (frame k + 1 not yet sent).
+    for (k, f) in frames.iter().take(3).enumerate() {
+        stdin.write_all(f).unwrap();
+        stdin.flush().unwrap();
+        let line = rx.recv_timeout(Duration::from_secs(60)).expect("a record before the stream ends");
+        let rec: Value = serde_json::from_str(&line).unwrap();
+        assert_eq!(rec["frame"], k);
+    }
+    drop(stdin);
+    assert!(child.wait().unwrap().success());
+    assert!(rx.recv_timeout(Duration::from_secs(5)).is_err(), "no records beyond the frames sent");
+}
+
+#[test]
+fn bad_streams_name_the_frame() {
+    let frames = frame_bytes();
+    let garbage = [&frames[0][..], b"GIF89a and then some"].concat();
+    assert_failure(&track_stdin(&garbage, &["--out", "-"]), &["<stdin> frame 1 (byte", "not a PNG", "GIF"]);
+    let empty = track_stdin(&[], &["--out", "-"]);
+    assert_failure(&empty, &["no frames"]);
+    let early_cut = track_stdin(&frames[0][..100], &["--out", "-"]);
+    assert_failure(&early_cut, &["frame 0", "no whole frame arrived, nothing written"]);
+    let other = std::fs::read(fixture("bench/mask_640x480.png")).unwrap();
+    let sizes = track_stdin(&[&frames[0][..], &other[..]].concat(), &["--out", "-"]);
+    assert_failure(&sizes, &["frame 1", "640x480", "320x240"]);
+    let mixed = handfit().args(["track", "-", &fixture("two_finger")]).output().unwrap();
+    assert_failure(&mixed, &["must be the only input"]);
+}
