@@ -6,6 +6,7 @@
 //! inside a frame (the track of the whole frames before it is written), 128 + the signal's number when SIGINT (130) or
 //! SIGTERM (143) stopped a run (its partial outputs removed).
 
+mod batch;
 mod bench;
 mod eval;
 mod flags;
@@ -15,6 +16,7 @@ mod output;
 mod overlay;
 mod plot;
 mod record;
+mod sequences;
 mod setup;
 mod stage;
 mod synth;
@@ -33,6 +35,8 @@ use clap::{Parser, Subcommand};
 ///   handfit plot handfit-out/two_finger/track.jsonl --param r_0_3 --truth fixtures/two_finger/truth.jsonl --out r03.png
 ///   handfit synth --model two-finger --frames 40 --out my_seq
 ///   handfit bench fixtures/foreign                      # every sequence with truth below a folder, scored
+///   handfit batch recordings/ --jobs 2 --out-dir tracks # every sequence below a folder, in parallel
+///   ffmpeg -i video.mp4 -f image2pipe -vcodec png - | handfit track - --out run.jsonl
 #[derive(Debug, Parser)]
 #[command(name = "handfit", version, verbatim_doc_comment)]
 struct Cli {
@@ -61,6 +65,7 @@ fn log_level(verbose: u8, quiet: bool) -> log::LevelFilter {
 #[derive(Debug, Subcommand)]
 enum Command {
     Track(track::TrackArgs),
+    Batch(batch::BatchArgs),
     Bench(bench::BenchArgs),
     Synth(synth::SynthArgs),
     Eval(eval::EvalArgs),
@@ -93,6 +98,7 @@ fn main() -> ExitCode {
         .format_timestamp(None)
         .init();
     let result = match &cli.command {
+        Command::Batch(a) => batch::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Plot(a) => plot::run(a),
@@ -104,7 +110,11 @@ fn main() -> ExitCode {
         Err(e) => {
             let line = one_line(&e);
             // The library's setting names, said as the flags that set them.
-            let line = if matches!(cli.command, Command::Track(_)) { flags::with_flag_names(&line) } else { line };
+            let line = if matches!(cli.command, Command::Track(_) | Command::Batch(_)) {
+                flags::with_flag_names(&line)
+            } else {
+                line
+            };
             eprintln!("error: {line}");
             if let Some(stop) = e.downcast_ref::<interrupt::Interrupted>() {
                 ExitCode::from(stop.exit_status())

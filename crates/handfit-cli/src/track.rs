@@ -288,7 +288,7 @@ impl<'a> FrameLoop<'a> {
 }
 
 /// The overlay file name of a frame: the frame's own file name, else `frame_NNNN.png`.
-fn overlay_name(path: Option<&Path>, i: usize) -> PathBuf {
+pub fn overlay_name(path: Option<&Path>, i: usize) -> PathBuf {
     path.and_then(Path::file_name).map(PathBuf::from).unwrap_or_else(|| format!("frame_{i:04}.png").into())
 }
 
@@ -339,7 +339,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     let config = args.tracking.pipeline_config()?;
     let summary = match size {
         Some(size) => {
-            let stage = new_stage(args, &model, &cons, config, size)?;
+            let stage = new_stage(args.init.as_deref(), &model, &cons, config, size)?;
             let mut lp = FrameLoop::new(&model, stage, size, sink, overlays, progress(frames.len()));
             for (i, path) in frames.iter().enumerate() {
                 lp.push(path.into(), &path.display().to_string(), &overlay_name(Some(path), i))?;
@@ -356,16 +356,20 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     Ok(())
 }
 
-/// The stage of a sequence of frames of `size`, from `--init` or the first-frame search.
-fn new_stage(
-    args: &TrackArgs,
+/// The stage of a sequence of frames of `size`, from an `--init` file or the first-frame
+/// search.
+///
+/// # Errors
+/// An unreadable or unfitting `init` file; a pipeline that cannot start.
+pub fn new_stage(
+    init: Option<&Path>,
     model: &HandModel,
     cons: &ConstraintSet,
     config: PipelineConfig,
     size: (u32, u32),
 ) -> Result<FrameStage> {
-    let prior = init_prior(args.init.as_deref(), model, cons, size)?;
-    FrameStage::new(model, cons, config, size, prior).map_err(|e| match &args.init {
+    let prior = init_prior(init, model, cons, size)?;
+    FrameStage::new(model, cons, config, size, prior).map_err(|e| match init {
         Some(p) => anyhow!("{}: {e}", p.display()),
         None => e,
     })
@@ -412,7 +416,7 @@ fn track_stream(
         }
         if let Some((sink, overlays, config)) = outputs.take() {
             let size = (frame.width, frame.height);
-            let stage = new_stage(args, model, cons, config, size)?;
+            let stage = new_stage(args.init.as_deref(), model, cons, config, size)?;
             let mut l = FrameLoop::new(model, stage, size, sink, overlays, ProgressBar::hidden());
             l.flush_each = true;
             lp = Some(l);

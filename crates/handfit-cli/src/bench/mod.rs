@@ -6,14 +6,14 @@ mod run;
 pub mod score;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{anyhow, Result};
 use clap::Args;
 use handfit::vision::pipeline::PipelineConfig;
 use serde::Serialize;
 
-use super::frames::natural_cmp;
+use super::sequences::{find_sequences, run_parallel, SequenceDir, SequenceKind};
 use super::tracking::TrackingArgs;
 use attribution::{attribution_table, Attribution, KindReport};
 use run::{run_sequence, SequenceRun, Start};
@@ -166,100 +166,34 @@ pub struct ModelAttribution {
     pub kinds: Vec<KindReport>,
 }
 
-/// A sequence found below a root.
-#[derive(Debug, Clone)]
-pub struct SequenceDir {
-    /// Display name.
-    pub name: String,
-    /// Folder.
-    pub dir: PathBuf,
-    /// The frame (index into the folder's frames) the run starts from.
-    pub start: usize,
-}
-
-fn has_png(dir: &Path) -> bool {
-    std::fs::read_dir(dir).is_ok_and(|entries| {
-        entries.flatten().any(|e| e.path().extension().is_some_and(|x| x.eq_ignore_ascii_case("png")))
-    })
-}
-
-/// Every sequence folder at or below `root`, in natural path order.
-///
-/// # Errors
-/// A root that is not a folder or a folder that cannot be read.
-pub fn find_sequences(root: &Path) -> Result<Vec<SequenceDir>> {
-    if !root.is_dir() {
-        return Err(anyhow!("{}: not a folder", root.display()));
-    }
-    let mut found = Vec::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        if dir.join("truth.jsonl").is_file() && has_png(&dir) {
-            found.push(dir.clone());
-        }
-        let entries = std::fs::read_dir(&dir).map_err(|e| anyhow!("{}: cannot read folder: {e}", dir.display()))?;
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            }
-        }
-    }
-    found.sort_by(|a, b| natural_cmp(&a.to_string_lossy(), &b.to_string_lossy()));
-    let root_name = std::fs::canonicalize(root)
-        .ok()
-        .and_then(|r| r.file_name().map(|n| n.to_string_lossy().into_owned()))
-        .unwrap_or_else(|| root.display().to_string());
-    Ok(found
-        .into_iter()
-        .map(|dir| {
-            let rel = dir.strip_prefix(root).map(|r| r.display().to_string()).unwrap_or_default();
-            let name = if rel.is_empty() { root_name.clone() } else { rel };
-            SequenceDir { name, dir, start: 0 }
-        })
-        .collect())
-}
-
 /// Runs the sequences on `jobs` threads; results in the order of `seqs`.
-fn run_all(seqs: &[SequenceDir], args: &BenchArgs, config: &PipelineConfig, jobs: usize) -> Vec<Result<SequenceRun>> {
+fn run_all(
+    seqs: &[SequenceDir],
+    args: &BenchArgs,
+    config: &PipelineConfig,
+    jobs: usize,
+) -> Result<Vec<Result<SequenceRun>>> {
     let frames = args.frames.map(|n| usize::try_from(n).unwrap_or(usize::MAX));
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: std::sync::Mutex<Vec<Option<Result<SequenceRun>>>> =
-        std::sync::Mutex::new(seqs.iter().map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..jobs.clamp(1, seqs.len().max(1)) {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(seq) = seqs.get(i) else { break };
-                let start = match (&args.init, args.start_from_truth) {
-                    (_, Some(t)) => Start::Truth(t),
-                    (Some(p), None) => Start::Init(p),
-                    (None, None) => Start::Search,
-                };
-                let r = run_sequence(seq, &args.model, config, frames, args.labelling, start);
-                match &r {
-                    Ok(run) => eprintln!(
-                        "bench: {} ({}, {} frames): worst {:.2} px, {:.1} fps",
-                        seq.name,
-                        run.model.name,
-                        run.records.len(),
-                        run.lengths.final_worst_px,
-                        run.fps()
-                    ),
-                    Err(e) => eprintln!("bench: {}: failed: {e}", seq.name),
-                }
-                if let Ok(mut slots) = results.lock() {
-                    slots[i] = Some(r);
-                }
-            });
+    run_parallel(seqs, jobs, |seq| {
+        let start = match (&args.init, args.start_from_truth) {
+            (_, Some(t)) => Start::Truth(t),
+            (Some(p), None) => Start::Init(p),
+            (None, None) => Start::Search,
+        };
+        let r = run_sequence(seq, &args.model, config, frames, args.labelling, start);
+        match &r {
+            Ok(run) => eprintln!(
+                "bench: {} ({}, {} frames): worst {:.2} px, {:.1} fps",
+                seq.name,
+                run.model.name,
+                run.records.len(),
+                run.lengths.final_worst_px,
+                run.fps()
+            ),
+            Err(e) => eprintln!("bench: {}: failed: {e}", seq.name),
         }
-    });
-    results
-        .into_inner()
-        .unwrap_or_default()
-        .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(anyhow!("a worker thread stopped"))))
-        .collect()
+        r
+    })
 }
 
 fn report(seq: &SequenceDir, run: &SequenceRun) -> SequenceReport {
@@ -370,17 +304,7 @@ fn tables(rep: &BenchReport) -> String {
 /// A root that is not a folder, no sequence found, a bad `--config` or `--init`, any
 /// sequence's failure.
 pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
-    let mut seqs = Vec::new();
-    let mut seen = std::collections::HashSet::new();
-    for root in &args.roots {
-        // Overlapping roots (a folder and one below it, or the same one twice) name some
-        // sequences twice: each is tracked and counted once.
-        for seq in find_sequences(root)? {
-            if seen.insert(std::fs::canonicalize(&seq.dir).unwrap_or_else(|_| seq.dir.clone())) {
-                seqs.push(seq);
-            }
-        }
-    }
+    let seqs = find_sequences(&args.roots, SequenceKind::WithTruth)?;
     let mut starts = args.starts.clone();
     starts.sort_unstable();
     starts.dedup();
@@ -404,7 +328,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchReport> {
         std::fs::metadata(p).map_err(|e| anyhow!("{}: cannot read: {e}", p.display()))?;
     }
     let jobs = usize::try_from(args.jobs).unwrap_or(1);
-    let runs = run_all(&seqs, args, &config, jobs);
+    let runs = run_all(&seqs, args, &config, jobs)?;
     let mut sequences = Vec::new();
     let mut by_model: BTreeMap<String, Vec<SummaryInput<'_>>> = BTreeMap::new();
     let mut pooled: BTreeMap<String, (usize, Attribution)> = BTreeMap::new();

@@ -17,10 +17,11 @@ use handfit::vision::pipeline::PipelineConfig;
 
 use super::attribution::Attribution;
 use super::score::{score_lengths, EarlyAccuracy, EarlyJoints, Labelling, LabellingRule, LengthScore};
-use super::{SequenceDir, TruthStart, TRUTH_START_SHAPE_REL_STD};
+use super::{TruthStart, TRUTH_START_SHAPE_REL_STD};
 use crate::frames::{check_frames, collect_frames};
 use crate::output::read_json_lines;
 use crate::record::{TrackRecord, TruthRecord};
+use crate::sequences::SequenceDir;
 use crate::setup::{fallback_shape, init_prior, load_constraints, load_model};
 use crate::stage::FrameStage;
 

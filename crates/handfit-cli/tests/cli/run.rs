@@ -74,7 +74,7 @@ fn help_explains_every_subcommand() {
     let top = run(&["--help"]);
     assert!(top.status.success());
     let text = String::from_utf8_lossy(&top.stdout);
-    for sub in ["track", "synth", "eval", "plot", "bench"] {
+    for sub in ["track", "batch", "synth", "eval", "plot", "bench"] {
         assert!(text.contains(sub), "top-level help lists {sub}");
         let o = run(&[sub, "--help"]);
         assert!(o.status.success(), "{sub} --help");
