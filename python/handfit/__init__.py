@@ -5,7 +5,8 @@ exact truncated-normal moments, Gaussian truncation, the constrained multiple-hy
 EKF tracker, a synthetic-sequence simulator and the silhouette pipeline
 (``load_silhouette``, ``extract_features``, ``render_silhouette``, ``observe``,
 ``track_pngs``). Every call that does real work releases
-the GIL, so trackers in different threads run in parallel.
+the GIL, so trackers in different threads run in parallel: ``track_many`` tracks many
+sequence folders on a thread pool (``handfit.batch``).
 
 Units: pixels for lengths, radians for angles, frames for time. Arrays are float64
 numpy arrays in and out (any array-like is accepted); NaN marks a missing observation
@@ -63,6 +64,7 @@ from ._handfit import (
     truncate_gaussian,
     truncnorm_moments,
 )
+from .batch import FolderResult, sequence_frames, track_many
 
 __all__ = [
     "MAX_FINGERS",
@@ -74,6 +76,7 @@ __all__ = [
     "Estimate",
     "Features",
     "FixedLagSmoother",
+    "FolderResult",
     "HandModel",
     "HandfitError",
     "HandfitIOError",
@@ -101,6 +104,8 @@ __all__ = [
     "predict_entries",
     "project",
     "render_silhouette",
+    "sequence_frames",
+    "track_many",
     "track_pngs",
     "truncate_gaussian",
     "truncnorm_moments",

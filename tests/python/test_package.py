@@ -11,10 +11,12 @@ import pytest
 
 import handfit
 import handfit._handfit as native
+import handfit.batch
 
 
 def test_all_names_are_exported_and_documented() -> None:
-    assert sorted(handfit.__all__) == sorted(native.__all__)
+    # The native module's names, and the Python layer's (handfit.batch).
+    assert sorted(handfit.__all__) == sorted(native.__all__ + handfit.batch.__all__)
     for name in handfit.__all__:
         obj = getattr(handfit, name)
         if name != "__version__":
