@@ -16,7 +16,7 @@ use super::frames::{check_frames, collect_frames};
 use super::interrupt::{self, Interrupted};
 use super::output::{ensure_dir, Sink};
 use super::sequences::{find_sequences, run_parallel, SequenceKind};
-use super::setup::{load_constraints, load_model};
+use super::setup::{load_constraints, load_model, ModelArgs};
 use super::track::{new_stage, overlay_name, FrameLoop, LoopSummary};
 use super::tracking::TrackingArgs;
 
@@ -61,15 +61,8 @@ pub struct BatchArgs {
     /// Sequences tracked at once (threads; default: the number of CPUs).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     pub jobs: Option<u64>,
-    /// Model: `two-finger`, `five-finger` or a model TOML file.
-    #[arg(long, default_value = "two-finger")]
-    pub model: String,
-    /// Constraints TOML (default: the model's own set).
-    #[arg(long)]
-    pub constraints: Option<PathBuf>,
-    /// Initial belief of every sequence, as `handfit track --init`.
-    #[arg(long, value_name = "PATH.json")]
-    pub init: Option<PathBuf>,
+    #[command(flatten)]
+    pub setup: ModelArgs,
     #[command(flatten)]
     pub tracking: TrackingArgs,
 }
@@ -156,14 +149,14 @@ pub fn run(args: &BatchArgs) -> Result<()> {
     super::flags::check_track_flags(&args.tracking)?;
     interrupt::install()?;
     let seqs = plan(&args.roots, &args.out_dir)?;
-    let model = load_model(&args.model)?;
-    let constraints = load_constraints(&model, args.constraints.as_ref())?;
+    let model = load_model(&args.setup.model)?;
+    let constraints = load_constraints(&model, args.setup.constraints.as_ref())?;
     let config = args.tracking.pipeline_config()?;
-    if let Some(p) = &args.init {
+    if let Some(p) = &args.setup.init {
         // Refused once here rather than once per sequence.
         std::fs::metadata(p).map_err(|e| anyhow!("{}: cannot read: {e}", p.display()))?;
     }
-    let setup = Setup { model, constraints, config, init: args.init.as_deref() };
+    let setup = Setup { model, constraints, config, init: args.setup.init.as_deref() };
     let jobs = match args.jobs {
         Some(n) => usize::try_from(n).unwrap_or(usize::MAX),
         None => std::thread::available_parallelism().map_or(1, usize::from),

@@ -11,6 +11,21 @@ use serde::Deserialize;
 
 use super::record::Named;
 
+/// The model flags of `track` and `batch`: the model, its constraints and the initial belief.
+#[derive(Debug, clap::Args)]
+pub struct ModelArgs {
+    /// Model: `two-finger`, `five-finger` or a model TOML file.
+    #[arg(long, default_value = "two-finger")]
+    pub model: String,
+    /// Constraints TOML (default: the model's own set, Table 1 for two fingers).
+    #[arg(long)]
+    pub constraints: Option<PathBuf>,
+    /// Initial belief, JSON: {"mean": {name: value}, "std": {name: value}} (partial,
+    /// overriding the default prior) or {"mean": …, "cov": [[…]]} (full, state order).
+    #[arg(long, value_name = "PATH.json")]
+    pub init: Option<PathBuf>,
+}
+
 /// Parses `--model`: a preset name (`two-finger`, `five-finger`) or a model TOML file.
 pub fn load_model(spec: &str) -> Result<HandModel> {
     if let Some(m) = HandModel::preset(spec) {

@@ -19,7 +19,7 @@ use super::interrupt;
 use super::output::{ensure_dir, refuse_input_folders, refuse_inputs, Sink, StagedDir};
 use super::overlay::overlay_png;
 use super::record::TrackRecord;
-use super::setup::{init_prior, load_constraints, load_model};
+use super::setup::{init_prior, load_constraints, load_model, ModelArgs};
 use super::stage::{FrameStage, StageOutput};
 use super::tracking::{default_config_toml, TrackingArgs};
 
@@ -68,16 +68,8 @@ pub struct TrackArgs {
     /// A folder of PNG frames, PNG files, or `-` (a PNG stream on standard input).
     #[arg(required_unless_present = "print_config", value_name = "DIR | FILE... | -")]
     pub inputs: Vec<PathBuf>,
-    /// Model: `two-finger`, `five-finger` or a model TOML file.
-    #[arg(long, default_value = "two-finger")]
-    pub model: String,
-    /// Constraints TOML (default: the model's own set, Table 1 for two fingers).
-    #[arg(long)]
-    pub constraints: Option<PathBuf>,
-    /// Initial belief, JSON: {"mean": {name: value}, "std": {name: value}} (partial,
-    /// overriding the default prior) or {"mean": …, "cov": [[…]]} (full, state order).
-    #[arg(long, value_name = "PATH.json")]
-    pub init: Option<PathBuf>,
+    #[command(flatten)]
+    pub setup: ModelArgs,
     /// Output JSON Lines file, `-` for standard output.
     #[arg(long, value_name = "PATH")]
     pub out: Option<PathBuf>,
@@ -306,16 +298,16 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     }
     let frames = if from_stdin { Vec::new() } else { collect_frames(&args.inputs)? };
     let size = if from_stdin { None } else { Some(check_frames(&frames)?) };
-    let model = load_model(&args.model)?;
-    let cons = load_constraints(&model, args.constraints.as_ref())?;
+    let model = load_model(&args.setup.model)?;
+    let cons = load_constraints(&model, args.setup.constraints.as_ref())?;
     let files = if from_stdin { &[][..] } else { &args.inputs[..] };
     let inputs: Vec<&Path> = files
         .iter()
         .chain(&frames)
-        .chain(&args.init)
-        .chain(&args.constraints)
+        .chain(&args.setup.init)
+        .chain(&args.setup.constraints)
         .map(PathBuf::as_path)
-        .chain(std::iter::once(Path::new(&args.model)))
+        .chain(std::iter::once(Path::new(&args.setup.model)))
         .collect();
     let out_path = match &args.out {
         Some(p) => p.clone(),
@@ -339,7 +331,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     let config = args.tracking.pipeline_config()?;
     let summary = match size {
         Some(size) => {
-            let stage = new_stage(args.init.as_deref(), &model, &cons, config, size)?;
+            let stage = new_stage(args.setup.init.as_deref(), &model, &cons, config, size)?;
             let mut lp = FrameLoop::new(&model, stage, size, sink, overlays, progress(frames.len()));
             for (i, path) in frames.iter().enumerate() {
                 lp.push(path.into(), &path.display().to_string(), &overlay_name(Some(path), i))?;
@@ -416,7 +408,7 @@ fn track_stream(
         }
         if let Some((sink, overlays, config)) = outputs.take() {
             let size = (frame.width, frame.height);
-            let stage = new_stage(args.init.as_deref(), model, cons, config, size)?;
+            let stage = new_stage(args.setup.init.as_deref(), model, cons, config, size)?;
             let mut l = FrameLoop::new(model, stage, size, sink, overlays, ProgressBar::hidden());
             l.flush_each = true;
             lp = Some(l);

@@ -1,26 +1,12 @@
 //! `handfit batch`: sequence folders below roots tracked in parallel, one output per
 //! folder named by its relative path, a bad folder reported without stopping the others.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
 use serde_json::Value;
 
-use super::run::{assert_failure, fixture, read_jsonl, run, stderr, stdout_records};
-
-/// Copies the first `count` frames of a fixture into `dir` (created).
-fn frames_into(dir: &Path, fixture_dir: &str, count: usize) {
-    std::fs::create_dir_all(dir).unwrap();
-    let mut frames: Vec<PathBuf> = std::fs::read_dir(fixture(fixture_dir))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "png"))
-        .collect();
-    frames.sort();
-    for p in frames.iter().take(count) {
-        std::fs::copy(p, dir.join(p.file_name().unwrap())).unwrap();
-    }
-}
+use super::run::{assert_failure, copy_frames_into, fixture, read_jsonl, run, stderr, stdout_records};
 
 fn batch(args: &[&str]) -> Output {
     let mut a = vec!["batch"];
@@ -45,10 +31,10 @@ fn tracked(dir: &Path, extra: &[&str]) -> Vec<Value> {
 fn every_folder_is_tracked_into_its_relative_path_and_a_bad_one_does_not_stop_the_others() {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().join("data");
-    frames_into(&root.join("a/seq"), "two_finger", 6);
-    frames_into(&root.join("b/seq"), "two_finger", 9);
-    frames_into(&root.join("b/seq/deeper"), "two_finger", 4);
-    frames_into(&root.join("bad"), "two_finger", 5);
+    copy_frames_into(&root.join("a/seq"), "two_finger", 6);
+    copy_frames_into(&root.join("b/seq"), "two_finger", 9);
+    copy_frames_into(&root.join("b/seq/deeper"), "two_finger", 4);
+    copy_frames_into(&root.join("bad"), "two_finger", 5);
     std::fs::write(root.join("bad/frame_0002.png"), b"not a png").unwrap();
     std::fs::create_dir_all(root.join("no_frames")).unwrap();
     let out = tmp.path().join("out");
@@ -78,8 +64,8 @@ fn every_folder_is_tracked_into_its_relative_path_and_a_bad_one_does_not_stop_th
 fn the_same_relative_path_under_two_roots_is_refused_before_any_tracking() {
     let tmp = tempfile::tempdir().unwrap();
     let (x, y) = (tmp.path().join("x/runs"), tmp.path().join("y/runs"));
-    frames_into(&x.join("seq"), "two_finger", 3);
-    frames_into(&y.join("seq"), "two_finger", 3);
+    copy_frames_into(&x.join("seq"), "two_finger", 3);
+    copy_frames_into(&y.join("seq"), "two_finger", 3);
     let out = tmp.path().join("out");
     let o = batch(&[x.to_str().unwrap(), y.to_str().unwrap(), "--out-dir", out.to_str().unwrap()]);
     assert_failure(&o, &["x/runs/seq", "y/runs/seq", "would both write", "nothing tracked"]);
@@ -95,7 +81,7 @@ fn the_same_relative_path_under_two_roots_is_refused_before_any_tracking() {
 fn a_root_that_is_a_sequence_writes_under_its_name_and_its_background_is_no_frame() {
     let tmp = tempfile::tempdir().unwrap();
     let seq = tmp.path().join("take_1");
-    frames_into(&seq, "two_finger", 4);
+    copy_frames_into(&seq, "two_finger", 4);
     std::fs::copy(fixture("two_finger/frame_0000.png"), seq.join("background.png")).unwrap();
     let out = tmp.path().join("out");
     let o = batch(&[seq.to_str().unwrap(), "--out-dir", out.to_str().unwrap(), "--fixed-scale", "0.8"]);
@@ -117,7 +103,7 @@ fn bad_roots_and_flags_fail_up_front() {
     let missing = tmp.path().join("missing");
     assert_failure(&batch(&[missing.to_str().unwrap(), "--out-dir", out.to_str().unwrap()]), &["not a folder"]);
     assert_failure(&batch(&[tmp.path().to_str().unwrap(), "--out-dir", out.to_str().unwrap()]), &["no sequence found"]);
-    frames_into(&tmp.path().join("s"), "two_finger", 2);
+    copy_frames_into(&tmp.path().join("s"), "two_finger", 2);
     let flag = batch(&[tmp.path().to_str().unwrap(), "--out-dir", out.to_str().unwrap(), "--recover-below", "2"]);
     assert_failure(&flag, &["--recover-below 2"]);
     assert_eq!(batch(&[tmp.path().to_str().unwrap()]).status.code(), Some(2), "--out-dir is required");

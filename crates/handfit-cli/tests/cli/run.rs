@@ -50,18 +50,29 @@ pub(crate) fn median(v: &[f64]) -> f64 {
     handfit::core::stats::median(v).unwrap_or(f64::NAN)
 }
 
-/// Copies the PNG frames of a fixture into a fresh folder (to add bad files to).
-fn copy_frames(fixture_dir: &str, count: usize) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
+/// The PNG frames of a fixture, in file name order.
+pub(crate) fn fixture_frames(fixture_dir: &str) -> Vec<PathBuf> {
     let mut frames: Vec<PathBuf> = std::fs::read_dir(fixture(fixture_dir))
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "png"))
         .collect();
     frames.sort();
-    for p in frames.iter().take(count) {
-        std::fs::copy(p, dir.path().join(p.file_name().unwrap())).unwrap();
+    frames
+}
+
+/// Copies the first `count` PNG frames of a fixture into `dir` (created).
+pub(crate) fn copy_frames_into(dir: &Path, fixture_dir: &str, count: usize) {
+    std::fs::create_dir_all(dir).unwrap();
+    for p in fixture_frames(fixture_dir).iter().take(count) {
+        std::fs::copy(p, dir.join(p.file_name().unwrap())).unwrap();
     }
+}
+
+/// Copies the PNG frames of a fixture into a fresh folder (to add bad files to).
+fn copy_frames(fixture_dir: &str, count: usize) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    copy_frames_into(dir.path(), fixture_dir, count);
     dir
 }
 

@@ -2,39 +2,32 @@
 //! fixtures/stream, cut ones, bad ones), tracked as they arrive.
 
 use std::io::{BufRead, BufReader, Write};
-use std::path::PathBuf;
-use std::process::{Output, Stdio};
+use std::process::{Child, Output, Stdio};
 use std::time::Duration;
 
 use serde_json::Value;
 
-use super::run::{assert_failure, fixture, handfit, read_jsonl, stderr, stdout_records};
-
-/// The two-finger fixture's frames in frame order.
-fn frame_files() -> Vec<PathBuf> {
-    let mut frames: Vec<PathBuf> = std::fs::read_dir(fixture("two_finger"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "png"))
-        .collect();
-    frames.sort();
-    frames
-}
+use super::run::{assert_failure, fixture, fixture_frames, handfit, read_jsonl, stderr, stdout_records};
 
 fn frame_bytes() -> Vec<Vec<u8>> {
-    frame_files().iter().map(|p| std::fs::read(p).unwrap()).collect()
+    fixture_frames("two_finger").iter().map(|p| std::fs::read(p).unwrap()).collect()
 }
 
-/// `handfit track - ARGS…` with `input` on standard input.
-fn track_stdin(input: &[u8], args: &[&str]) -> Output {
-    let mut child = handfit()
+/// `handfit track - ARGS…` started with piped standard input and output.
+fn spawn_track_stdin(args: &[&str], stderr: Stdio) -> Child {
+    handfit()
         .args(["track", "-"])
         .args(args)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+        .stderr(stderr)
         .spawn()
-        .unwrap();
+        .unwrap()
+}
+
+/// `handfit track - ARGS…` with `input` on standard input.
+fn track_stdin(input: &[u8], args: &[&str]) -> Output {
+    let mut child = spawn_track_stdin(args, Stdio::piped());
     let mut stdin = child.stdin.take().unwrap();
     let bytes = input.to_vec();
     // A writer thread, so a full stdout pipe cannot block the write.
@@ -106,13 +99,7 @@ fn a_cut_stream_keeps_the_track_of_its_whole_frames_and_exits_3() {
 #[test]
 fn records_leave_as_their_frames_arrive() {
     let frames = frame_bytes();
-    let mut child = handfit()
-        .args(["track", "-", "--out", "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_track_stdin(&["--out", "-"], Stdio::null());
     let mut stdin = child.stdin.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
     let stdout = child.stdout.take().unwrap();
