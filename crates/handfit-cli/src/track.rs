@@ -32,7 +32,8 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 /// Frames: one folder (its *.png files in natural order, frame_2.png before
 /// frame_10.png; other files are ignored), PNG files in the order given, or `-`: a
 /// stream of concatenated PNGs on standard input (what `ffmpeg -i video.mp4 -f image2pipe
-/// -vcodec png -` writes), each frame tracked as it arrives and its record flushed. All
+/// -vcodec png -` writes), each frame tracked as it arrives and its record flushed (to
+/// standard output, a FIFO or a device as it comes; a file still appears whole). All
 /// frames must be PNGs of one size. Each frame: PNG → silhouette mask → features → rough pose
 /// → observation → constrained EKF step. A frame where no hand is found is a pure
 /// prediction recorded with "no_hand": true, and tracking goes on.

@@ -181,6 +181,8 @@ pub(crate) fn vision_err(e: VisionError) -> PyErr {
         VisionError::EmptyFile { .. } => (Class::Io, "EmptyFile"),
         VisionError::NotPng { .. } => (Class::Io, "NotPng"),
         VisionError::Truncated { .. } => (Class::Io, "Truncated"),
+        VisionError::StreamTruncated { .. } => (Class::Io, "StreamTruncated"),
+        VisionError::StreamFrameTooLarge { .. } => (Class::Io, "StreamFrameTooLarge"),
         VisionError::Corrupt { .. } => (Class::Io, "Corrupt"),
         VisionError::TooLarge { .. } => (Class::Io, "TooLarge"),
         VisionError::AllocationLimit { .. } => (Class::Io, "AllocationLimit"),
