@@ -62,3 +62,16 @@ def test_sequences_run_as_dask_tasks_on_a_local_cluster(dask_batch, model: handf
     with pytest.raises(ValueError, match="would both write"):
         copy_frames(tmp_path / "other" / "a" / "seq", 1)
         dask_batch.find_sequences([root, tmp_path / "other"])
+
+
+def test_the_command_line_reports_a_failed_folder_in_its_exit_status(
+    dask_batch, tmp_path: Path, capsys: pytest.CaptureFixture[str]  # type: ignore[no-untyped-def]
+) -> None:
+    root = tmp_path / "data"
+    copy_frames(root / "seq", 3)
+    (copy_frames(root / "bad", 2) / FRAMES[0].name).write_bytes(b"")
+    out = tmp_path / "out"
+    assert dask_batch.main([str(root), "--out-dir", str(out), "--workers", "1", "--max-hypotheses", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "bad: failed" in err and "1 of 2 sequences tracked" in err and "1 failed" in err, err
+    assert len((out / "seq" / "track.jsonl").read_text().splitlines()) == 3
