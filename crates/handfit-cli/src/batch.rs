@@ -122,6 +122,8 @@ struct Setup<'a> {
 
 /// Tracks one sequence into its output.
 fn track_sequence(seq: &BatchSequence, setup: &Setup<'_>) -> Result<LoopSummary> {
+    // After a signal the sequences not yet started do not start (no output folder made).
+    interrupt::check()?;
     let mut frames = collect_frames(std::slice::from_ref(&seq.dir))?;
     frames.retain(|p| Some(p) != seq.background.as_ref());
     if frames.is_empty() {

@@ -6,7 +6,10 @@ use std::process::Output;
 
 use serde_json::Value;
 
-use super::run::{assert_failure, copy_frames_into, fixture, read_jsonl, run, stderr, stdout_records};
+use super::run::{
+    assert_failure, copy_frames_into, fixture, handfit, partials, read_jsonl, run, send_signal, stderr, stdout_records,
+    wait_for,
+};
 
 fn batch(args: &[&str]) -> Output {
     let mut a = vec!["batch"];
@@ -108,4 +111,30 @@ fn bad_roots_and_flags_fail_up_front() {
     assert_failure(&flag, &["--recover-below 2"]);
     assert_eq!(batch(&[tmp.path().to_str().unwrap()]).status.code(), Some(2), "--out-dir is required");
     assert!(!out.exists());
+}
+
+#[test]
+fn a_signal_keeps_the_finished_sequences_and_starts_no_more() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("data");
+    copy_frames_into(&root.join("a_short"), "two_finger", 3);
+    let long = root.join("b_long");
+    let o = run(&["synth", "--frames", "1500", "--size", "96x72", "--out", long.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    copy_frames_into(&root.join("c_after"), "two_finger", 3);
+    let out = tmp.path().join("out");
+    let child = handfit()
+        .args(["batch", root.to_str().unwrap(), "--jobs", "1", "--out-dir", out.to_str().unwrap()])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for("the long sequence's temporary", || {
+        out.join("b_long").is_dir() && !partials(&out.join("b_long")).is_empty()
+    });
+    send_signal(&child, "INT");
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert_eq!(read_jsonl(&out.join("a_short/track.jsonl")).len(), 3, "a finished sequence is kept");
+    assert_eq!(std::fs::read_dir(out.join("b_long")).unwrap().count(), 0, "no partial output");
+    assert!(!out.join("c_after").exists(), "no sequence starts after the signal");
 }

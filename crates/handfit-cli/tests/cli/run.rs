@@ -668,7 +668,7 @@ fn track_with_the_outline_measures_it_with_or_without_the_smoother() {
 // ---- Outputs and data loss: special files, outputs onto inputs, interrupted runs. ----
 
 /// Every entry of `dir` whose name ends in `.partial` (temporary files and folders).
-fn partials(dir: &Path) -> Vec<String> {
+pub(crate) fn partials(dir: &Path) -> Vec<String> {
     std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -945,7 +945,7 @@ fn a_failed_track_leaves_no_overlays_and_keeps_the_old_ones() {
 }
 
 /// Polls until `ready` holds (10 ms steps, 60 s at most).
-fn wait_for(what: &str, ready: impl Fn() -> bool) {
+pub(crate) fn wait_for(what: &str, ready: impl Fn() -> bool) {
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     while !ready() {
         assert!(std::time::Instant::now() < deadline, "timed out waiting for {what}");
@@ -954,7 +954,7 @@ fn wait_for(what: &str, ready: impl Fn() -> bool) {
 }
 
 /// Sends `signal` (`INT`, `TERM`) to `child` with `kill`.
-fn send_signal(child: &std::process::Child, signal: &str) {
+pub(crate) fn send_signal(child: &std::process::Child, signal: &str) {
     let o = Command::new("kill").arg(format!("-{signal}")).arg(child.id().to_string()).output().expect("kill runs");
     assert!(o.status.success(), "kill -{signal}: {}", stderr(&o));
 }
