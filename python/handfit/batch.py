@@ -106,7 +106,7 @@ def _track_folder(
 
 def track_many(
     folders: Iterable[Union[str, "os.PathLike[str]"]],
-    model: HandModel,
+    model: Optional[HandModel] = None,
     constraints: Optional[Constraints] = None,
     *,
     workers: Optional[int] = None,
@@ -121,8 +121,9 @@ def track_many(
     folder that fails does not stop the others: its result carries the error.
 
     Args:
-        folders: Sequence folders.
-        model: The hand model of every sequence.
+        folders: Sequence folders (a list, not one path).
+        model: The hand model of every sequence (default: ``HandModel.two_finger()``, as the
+            CLI's ``--model`` default).
         constraints: Their constraints (default: the model's own set).
         workers: Threads (default: the number of CPUs). The figures do not depend on it.
         raise_on_error: Once every folder has run, raise the first failed folder's error
@@ -134,18 +135,22 @@ def track_many(
 
     Raises:
         ValueError: ``workers`` below 1.
-        TypeError: A keyword that ``track_pngs`` does not take (raised before any tracking).
+        TypeError: A keyword that ``track_pngs`` does not take, or ``folders`` given as one
+            path (raised before any tracking).
         HandfitError, OSError: With ``raise_on_error``, the first failed folder's error.
     """
+    if isinstance(folders, (str, bytes, os.PathLike)):
+        raise TypeError(f"track_many: folders must be a list of folders, not one path ({folders!r})")
     if workers is not None and workers < 1:
         raise ValueError(f"workers = {workers}: must be at least 1")
     unknown = sorted(set(track_options) - _TRACK_OPTIONS)
     if unknown:
         raise TypeError(f"track_many: track_pngs takes no keyword {', '.join(map(repr, unknown))}")
     paths = [Path(f) for f in folders]
+    hand = model if model is not None else HandModel.two_finger()
     n = workers if workers is not None else (os.cpu_count() or 1)
     with ThreadPoolExecutor(max_workers=max(1, min(n, len(paths) or 1))) as pool:
-        results = list(pool.map(lambda p: _track_folder(p, model, constraints, track_options), paths))
+        results = list(pool.map(lambda p: _track_folder(p, hand, constraints, track_options), paths))
     if raise_on_error:
         for r in results:
             if r.error is not None:

@@ -65,4 +65,14 @@ def test_track_many_refuses_bad_arguments_before_tracking(model: handfit.HandMod
         handfit.track_many([tmp_path], model, max_hypothesis=2)
     with pytest.raises(ValueError, match="workers"):
         handfit.track_many([tmp_path], model, workers=0)
+    with pytest.raises(TypeError, match="list of folders"):
+        handfit.track_many(tmp_path, model)  # type: ignore[arg-type]
     assert handfit.track_many([], model) == []
+
+
+def test_track_many_defaults_to_the_two_finger_model(model: handfit.HandModel, tmp_path: Path) -> None:
+    folder = copy_frames(tmp_path / "seq", 3)
+    (default,) = handfit.track_many([folder], workers=1, max_hypotheses=1)
+    (given,) = handfit.track_many([folder], model, workers=1, max_hypotheses=1)
+    assert default.estimates is not None and given.estimates is not None
+    np.testing.assert_array_equal(default.estimates[-1].mean, given.estimates[-1].mean)
