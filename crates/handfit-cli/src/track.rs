@@ -297,6 +297,11 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     if from_stdin && args.inputs.len() > 1 {
         return Err(anyhow!("`-` (frames on standard input) must be the only input"));
     }
+    if from_stdin && std::io::stdin().is_terminal() {
+        return Err(anyhow!(
+            "`-`: standard input is a terminal; pipe a PNG stream into it (ffmpeg -i video.mp4 -f image2pipe -vcodec png - | handfit track -)"
+        ));
+    }
     let frames = if from_stdin { Vec::new() } else { collect_frames(&args.inputs)? };
     let size = if from_stdin { None } else { Some(check_frames(&frames)?) };
     let model = load_model(&args.setup.model)?;
