@@ -81,6 +81,10 @@ pub struct LengthScore {
     pub final_worst_px: f64,
     /// Mean of the same.
     pub final_mean_px: f64,
+    /// The signed errors s·r − truth s·r at the last frame, link by link (`r_0_1`, `r_0_2`,
+    /// `r_0_3`, `r_1_1`, …; the truth's fingers relabelled as `labelling` says): where
+    /// the worst error is a bias of one kind of link, the sign shows it.
+    pub final_signed_px: Vec<f64>,
     /// The final worst error under the labelling not chosen (NaN for a model without
     /// mirror): close to `final_worst_px` when the truth's mirrored fingers have nearly the
     /// same lengths, and then the choice says little about which finger is which.
@@ -116,7 +120,7 @@ fn truth_sf(t: &TruthRecord, name: &str) -> Option<f64> {
     t.scale_free.get(name).copied()
 }
 
-/// Final-frame errors |s·r − truth| of every link under `labelling`.
+/// Final-frame signed errors s·r − truth of every link under `labelling`, finger by finger.
 fn final_errors(
     model: &HandModel,
     pair: Option<&[usize]>,
@@ -129,7 +133,7 @@ fn final_errors(
     for f in 0..model.finger_count() {
         let g = labelling.truth_finger(f, pair);
         for k in 1..=3 {
-            out.push((sf_of(rec, &link(f, k))?[0] - truth_sf(t, &link(g, k))?).abs());
+            out.push(sf_of(rec, &link(f, k))?[0] - truth_sf(t, &link(g, k))?);
         }
     }
     Some(out)
@@ -146,7 +150,7 @@ pub fn score_lengths(
 ) -> Option<LengthScore> {
     let pair = mirror_pairing(model);
     let pair = pair.as_deref();
-    let worst = |e: &[f64]| e.iter().copied().fold(0.0, f64::max);
+    let worst = |e: &[f64]| e.iter().map(|v| v.abs()).fold(0.0, f64::max);
     let mut labelling = Labelling::Identity;
     let mut errors = final_errors(model, pair, track, truth, Labelling::Identity)?;
     let mut other_labelling_worst_px = f64::NAN;
@@ -192,7 +196,8 @@ pub fn score_lengths(
     Some(LengthScore {
         labelling,
         final_worst_px: worst(&errors),
-        final_mean_px: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
+        final_mean_px: errors.iter().map(|v| v.abs()).sum::<f64>() / errors.len().max(1) as f64,
+        final_signed_px: errors,
         other_labelling_worst_px,
         coverage_from_frame,
         covered,
@@ -477,6 +482,7 @@ mod tests {
             labelling: Labelling::Identity,
             final_worst_px: 1.0,
             final_mean_px: 1.0,
+            final_signed_px: vec![1.0],
             other_labelling_worst_px: f64::NAN,
             coverage_from_frame: COVERAGE_FROM_FRAME,
             covered: 1,

@@ -75,6 +75,14 @@ fn bench_scores_every_sequence_below_a_root_and_summarises() {
             assert!(s[k].as_f64().is_some_and(f64::is_finite), "{k}: {s}");
         }
         assert!(s["final_mean_px"].as_f64() <= s["final_worst_px"].as_f64());
+        // One signed error per link (two fingers × three links): the worst is the largest
+        // magnitude, the mean the mean magnitude.
+        let signed: Vec<f64> = s["final_signed_px"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert_eq!(signed.len(), 6, "{s}");
+        let worst = signed.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let mean = signed.iter().map(|v| v.abs()).sum::<f64>() / 6.0;
+        assert!((worst - s["final_worst_px"].as_f64().unwrap()).abs() < 1e-12, "{signed:?}");
+        assert!((mean - s["final_mean_px"].as_f64().unwrap()).abs() < 1e-12, "{signed:?}");
         assert!(["identity", "mirrored"].contains(&s["labelling"].as_str().unwrap()));
         assert!(s["restarts"].is_u64() && s["no_hand"].is_u64());
     }
