@@ -98,6 +98,11 @@ pub struct OutlineConfig {
     /// model's capsules and box differ from a real hand's outline by a mismatch that does
     /// not average out over frames).
     pub shape: bool,
+    /// Measure each link's radius at both its ends from the silhouette across the predicted
+    /// link ([`measure_radii`]): the outline's fingers then taper as the silhouette's do.
+    /// With `false` (default) every link has the rough stage's calibrated width, one scale
+    /// for the whole hand, and a tapering finger's cap lies beyond its tip by the taper.
+    pub measured_radii: bool,
 }
 
 impl Default for OutlineConfig {
@@ -111,6 +116,7 @@ impl Default for OutlineConfig {
             record: RecordUse::All,
             one_sided: true,
             shape: true,
+            measured_radii: false,
         }
     }
 }
@@ -318,6 +324,15 @@ impl SilhouetteField {
         &self.boundary_normals
     }
 
+    /// Whether image point `p` lies in a foreground pixel (false outside the image).
+    pub fn is_inside(&self, p: Point2<f64>) -> bool {
+        p.x >= 0.0
+            && p.y >= 0.0
+            && p.x < f64::from(self.width)
+            && p.y < f64::from(self.height)
+            && self.inside[p.y as usize * self.width as usize + p.x as usize]
+    }
+
     /// Whether `p` lies within `margin` px of the image frame (or beyond it).
     fn near_frame(&self, p: Point2<f64>, margin: f64) -> bool {
         p.x < margin || p.y < margin || p.x > f64::from(self.width) - margin || p.y > f64::from(self.height) - margin
@@ -336,12 +351,16 @@ struct OutlinePoint {
     shape: usize,
 }
 
+/// The radii of one link at its two ends (px): `[at joint k − 1, at joint k]`.
+pub type LinkRadii = [f64; 2];
+
 /// The outline measurement of one frame: a [`SilhouetteField`] and the link radii (px) the
 /// model's capsules have in it.
 #[derive(Debug, Clone)]
 pub struct OutlineResiduals {
     field: Arc<SilhouetteField>,
-    radii: Vec<[f64; 3]>,
+    /// `radii[f][k − 1]`: link k of finger f at its two ends.
+    radii: Vec<[LinkRadii; 3]>,
     config: OutlineConfig,
 }
 
@@ -350,6 +369,14 @@ impl OutlineResiduals {
     /// the state moves: they are measured for the frame, e.g. from the rough stage's
     /// rendering, [`OutlineResiduals::radii_of`]).
     pub fn new(field: Arc<SilhouetteField>, radii: Vec<[f64; 3]>, config: OutlineConfig) -> Self {
+        let radii = radii.into_iter().map(|r| r.map(|r| [r, r])).collect();
+        Self { field, radii, config }
+    }
+
+    /// The measurement of `field` with tapering links: `radii[f][k − 1]` holds link k's
+    /// radius at its proximal and its distal end (px, e.g. from [`measure_radii`]); between
+    /// them the radius is linear along the link.
+    pub fn tapered(field: Arc<SilhouetteField>, radii: Vec<[LinkRadii; 3]>, config: OutlineConfig) -> Self {
         Self { field, radii, config }
     }
 
@@ -362,6 +389,10 @@ impl OutlineResiduals {
         let lin = linearise_hand(model, x)
             .map_err(|source| VisionError::Core { context: "outline: the state does not fit the model", source })?;
         Ok(model.fingers.iter().map(|f| [0, 1, 2].map(|k| 0.5 * lin.scale * f.widths[k] * width_scale)).collect())
+    }
+
+    fn link_radii(&self, f: usize, k: usize) -> LinkRadii {
+        self.radii.get(f).map_or([0.0, 0.0], |r| r[k - 1])
     }
 
     /// The model's outline points at the linearised hand `lin`, visible ones only.
@@ -380,10 +411,10 @@ impl OutlineResiduals {
         for (f, fl) in lin.fingers.iter().enumerate() {
             for k in 1..=3 {
                 let (a, b) = (&fl.joints[k - 1], &fl.joints[k]);
-                let r = self.radii.get(f).map_or(0.0, |r| r[k - 1]);
+                let [ra, rb] = self.link_radii(f, k);
                 let z = b.p - a.p;
                 let len = z.norm();
-                if !(len > 1e-6) || !(r > 0.0) {
+                if !(len > 1e-6 && ra > 0.0 && rb > 0.0) {
                     continue;
                 }
                 let d = z / len;
@@ -397,6 +428,8 @@ impl OutlineResiduals {
                 let stations = ((len / spacing).ceil() as usize).max(1);
                 for s in 0..stations {
                     let t = (s as f64 + 0.5) / stations as f64;
+                    // The radius is held fixed while the state moves, so ∂p has no radius term.
+                    let r = ra + (rb - ra) * t;
                     for side in [-1.0, 1.0] {
                         let p = a.p + z * t + n * (side * r);
                         let jac = a.jac + dz * t + dn * (side * r);
@@ -404,8 +437,9 @@ impl OutlineResiduals {
                     }
                 }
                 if k == 3 {
-                    // The cap: a half circle of radius r beyond the tip, sampled at about the
-                    // same spacing.
+                    // The cap: a half circle of the tip's radius beyond the tip, sampled at
+                    // about the same spacing.
+                    let r = rb;
                     let arc = std::f64::consts::PI * r;
                     let count = ((arc / spacing).ceil() as usize).max(1);
                     for c in 0..count {
@@ -464,25 +498,19 @@ impl OutlineResiduals {
                 return false;
             }
             let in_palm = o.shape != 0 && palm.contains(p) && !palm_edge_within(&palm, p, margin);
-            let in_link = capsules
-                .iter()
-                .enumerate()
-                .any(|(c, cap)| 1 + c != o.shape && cap.segment_distance(p) < cap.radius - margin);
+            let in_link =
+                capsules.iter().enumerate().any(|(c, cap)| 1 + c != o.shape && cap.signed_distance(p) < -margin);
             !(in_palm || in_link)
         });
     }
 
-    /// The links' capsules, finger-major.
-    fn capsules(&self, lin: &LinearisedHand) -> Vec<Capsule> {
+    /// The links' (tapered) capsules, finger-major.
+    fn capsules(&self, lin: &LinearisedHand) -> Vec<Tapered> {
         let mut capsules = Vec::new();
         for (f, fl) in lin.fingers.iter().enumerate() {
             for k in 1..=3 {
-                let r = self.radii.get(f).map_or(0.0, |r| r[k - 1]);
-                capsules.push(Capsule {
-                    a: Point2::from(fl.joints[k - 1].p),
-                    b: Point2::from(fl.joints[k].p),
-                    radius: r,
-                });
+                let [ra, rb] = self.link_radii(f, k);
+                capsules.push(Tapered { a: Point2::from(fl.joints[k - 1].p), b: Point2::from(fl.joints[k].p), ra, rb });
             }
         }
         capsules
@@ -494,6 +522,142 @@ fn palm_edge_within(palm: &ConvexPolygon, p: Point2<f64>, margin: f64) -> bool {
     let v = palm.vertices();
     let n = v.len();
     (0..n).any(|k| Capsule { a: v[k], b: v[(k + 1) % n], radius: 0.0 }.segment_distance(p) < margin)
+}
+
+/// A link's tapered capsule: the union of the discs whose radius runs linearly from `ra`
+/// at `a` to `rb` at `b` along the segment.
+#[derive(Debug, Clone, Copy)]
+struct Tapered {
+    a: Point2<f64>,
+    b: Point2<f64>,
+    ra: f64,
+    rb: f64,
+}
+
+impl Tapered {
+    /// About the signed distance of `p` from the capsule's outline (negative inside): the
+    /// distance to the nearest point of the segment less the radius there.
+    fn signed_distance(&self, p: Point2<f64>) -> f64 {
+        let ab = self.b - self.a;
+        let l2 = ab.norm_squared();
+        let t = if l2 > 0.0 { ((p - self.a).dot(&ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
+        (p - (self.a + ab * t)).norm() - (self.ra + (self.rb - self.ra) * t)
+    }
+}
+
+/// Where along a link its width is measured ([`measure_radii`]), as fractions of its
+/// length: away from the joints, where the neighbouring links' caps and the palm overlap it.
+const WIDTH_STATIONS: [f64; 5] = [0.2, 0.35, 0.5, 0.65, 0.8];
+
+/// How far a measured radius may lie from the calibrated one, as a factor either way: a
+/// finger's width differs from the hand's calibrated width by less than a factor of two,
+/// so a boundary farther out belongs to a merged neighbour or another limb.
+const WIDTH_FACTOR: f64 = 2.0;
+
+/// Step of the walk across a link to the silhouette's boundary (px): a quarter pixel, so
+/// the walk's own error is below the pixel grid's.
+const WIDTH_STEP_PX: f64 = 0.25;
+
+/// Each link's radius at both its ends, measured from the silhouette across the links of
+/// state `x` (the frame's best pose, e.g. the rough stage's): at [`WIDTH_STATIONS`] along
+/// each link, half the silhouette's width across it, walking from the link's axis to the
+/// boundary on both sides (the sum of the two distances does not depend on where across the
+/// finger the axis lies), then a straight line fitted along the link through those
+/// half-widths.
+///
+/// A station is left out where its axis point is not in the silhouette or lies in another
+/// link or the palm, or where either walk ends beyond [`WIDTH_FACTOR`] times the calibrated
+/// radius `calibrated[f][k − 1]` or inside another link (the boundary there is not this
+/// link's). A link with fewer than three stations takes their mean; every end is held
+/// within [`WIDTH_FACTOR`] of the calibrated radius. A link with none (merged with its
+/// neighbour, hidden, folded) takes its calibrated radius scaled as its finger's measured
+/// links are on average, or, with none measured on the finger, as the hand's are.
+///
+/// # Errors
+/// [`VisionError::Core`] if `x` does not fit the model.
+pub fn measure_radii(
+    model: &HandModel,
+    x: &[f64],
+    field: &SilhouetteField,
+    calibrated: &[[f64; 3]],
+) -> Result<Vec<[LinkRadii; 3]>> {
+    let lin = linearise_hand(model, x)
+        .map_err(|source| VisionError::Core { context: "outline: the state does not fit the model", source })?;
+    let palm = ConvexPolygon::hull(&lin.palm_corners.map(|c| Point2::from(c.p)));
+    let mut links = Vec::new();
+    for (f, fl) in lin.fingers.iter().enumerate() {
+        for k in 1..=3 {
+            let r = calibrated.get(f).map_or(0.0, |r| r[k - 1]);
+            links.push(Tapered { a: Point2::from(fl.joints[k - 1].p), b: Point2::from(fl.joints[k].p), ra: r, rb: r });
+        }
+    }
+    // Per link: the measured radii at its two ends, where any station was measured.
+    let mut measured: Vec<Option<LinkRadii>> = Vec::with_capacity(links.len());
+    for (me, link) in links.iter().enumerate() {
+        let r0 = link.ra;
+        let z = link.b - link.a;
+        let len = z.norm();
+        if !(len > 1e-6 && r0 > 0.0) {
+            measured.push(None);
+            continue;
+        }
+        let n = Vector2::new(-z.y, z.x) / len;
+        let in_other = |p: Point2<f64>| links.iter().enumerate().any(|(c, l)| c != me && l.signed_distance(p) < 0.0);
+        let reach = WIDTH_FACTOR * r0;
+        let steps = (reach / WIDTH_STEP_PX).ceil() as usize;
+        let mut samples: Vec<(f64, f64)> = Vec::with_capacity(WIDTH_STATIONS.len());
+        for &t in &WIDTH_STATIONS {
+            let c = link.a + z * t;
+            if !field.is_inside(c) || in_other(c) || palm.contains(c) {
+                continue;
+            }
+            // The distance to the first background point, half a step back; none where the
+            // walk ends beyond the reach or the boundary lies against another link.
+            let walk = |dir: Vector2<f64>| -> Option<f64> {
+                let d = (1..=steps).map(|m| m as f64 * WIDTH_STEP_PX).find(|&d| !field.is_inside(c + dir * d))?;
+                let d = d - 0.5 * WIDTH_STEP_PX;
+                (!in_other(c + dir * (d + 1.0))).then_some(d)
+            };
+            if let (Some(dp), Some(dm)) = (walk(n), walk(-n)) {
+                samples.push((t, 0.5 * (dp + dm)));
+            }
+        }
+        let clamp = |v: f64| v.clamp(r0 / WIDTH_FACTOR, r0 * WIDTH_FACTOR);
+        measured.push(match samples.len() {
+            0 => None,
+            1 | 2 => {
+                let m = samples.iter().map(|s| s.1).sum::<f64>() / samples.len() as f64;
+                Some([clamp(m), clamp(m)])
+            }
+            cnt => {
+                let cnt = cnt as f64;
+                let tm = samples.iter().map(|s| s.0).sum::<f64>() / cnt;
+                let rm = samples.iter().map(|s| s.1).sum::<f64>() / cnt;
+                let stt = samples.iter().map(|s| (s.0 - tm).powi(2)).sum::<f64>();
+                let slope = samples.iter().map(|s| (s.0 - tm) * (s.1 - rm)).sum::<f64>() / stt;
+                Some([clamp(rm - slope * tm), clamp(rm + slope * (1.0 - tm))])
+            }
+        });
+    }
+    // A link without a measurement keeps its calibrated radius scaled by the ratio of
+    // measured to calibrated radius of its finger's measured links, or else of the hand's.
+    let ratio = |range: std::ops::Range<usize>| -> Option<f64> {
+        let r: Vec<f64> = range
+            .filter_map(|c| measured[c].map(|m| 0.5 * (m[0] + m[1]) / links[c].ra))
+            .filter(|r| r.is_finite())
+            .collect();
+        (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
+    };
+    let hand = ratio(0..links.len()).unwrap_or(1.0);
+    let mut out = Vec::with_capacity(lin.fingers.len());
+    for f in 0..lin.fingers.len() {
+        let finger = ratio(3 * f..3 * f + 3).unwrap_or(hand);
+        out.push([0, 1, 2].map(|k| {
+            let c = 3 * f + k;
+            measured[c].unwrap_or([links[c].ra * finger, links[c].rb * finger])
+        }));
+    }
+    Ok(out)
 }
 
 /// The row of a local gradient; without the shape columns if `pose_only`.
@@ -621,6 +785,101 @@ mod tests {
         let mut out = Vec::new();
         res.linearise_append(model, x, &mut out).expect("linearise");
         out
+    }
+
+    /// A silhouette of state `x` drawn with tapering links (`radii[f][k − 1]` at the link's
+    /// two ends) and the palm box's hull.
+    fn tapered_mask(model: &HandModel, x: &[f64], radii: &[[LinkRadii; 3]]) -> Mask {
+        let lin = linearise_hand(model, x).expect("lin");
+        let palm = ConvexPolygon::hull(&lin.palm_corners.map(|c| Point2::from(c.p)));
+        let links: Vec<Tapered> = lin
+            .fingers
+            .iter()
+            .zip(radii)
+            .flat_map(|(fl, r)| {
+                (1..=3).map(move |k| Tapered {
+                    a: Point2::from(fl.joints[k - 1].p),
+                    b: Point2::from(fl.joints[k].p),
+                    ra: r[k - 1][0],
+                    rb: r[k - 1][1],
+                })
+            })
+            .collect();
+        let mut mask = Mask::new(320, 240);
+        for j in 0..240u32 {
+            for i in 0..320u32 {
+                let p = Point2::new(f64::from(i) + 0.5, f64::from(j) + 0.5);
+                if palm.contains(p) || links.iter().any(|l| l.signed_distance(p) <= 0.0) {
+                    mask.set(i, j, true);
+                }
+            }
+        }
+        mask
+    }
+
+    /// A taper like a real finger's: the radius falls to 0.6 of the knuckle's at the tip.
+    fn tapering(calibrated: &[[f64; 3]]) -> Vec<[LinkRadii; 3]> {
+        let at = [1.0, 0.88, 0.75, 0.6];
+        calibrated.iter().map(|r| [0, 1, 2].map(|k| [r[0] * at[k], r[0] * at[k + 1]])).collect()
+    }
+
+    #[test]
+    fn measured_radii_follow_a_tapering_finger() {
+        // The calibration is 30 % wide; the measurement must find the drawn taper anyway.
+        let (mut errors, mut calibration_errors) = (Vec::new(), Vec::new());
+        for model in [HandModel::two_finger(), HandModel::five_finger()] {
+            for x in states(&model, 7, &[0, 9, 21, 33, 47, 58]) {
+                let truth = tapering(&OutlineResiduals::radii_of(&model, &x, 1.0).expect("radii"));
+                let mask = tapered_mask(&model, &x, &truth);
+                let field = SilhouetteField::from_mask(&mask, 4.0, 10.0);
+                let wide = OutlineResiduals::radii_of(&model, &x, 1.3).expect("radii");
+                let measured = measure_radii(&model, &x, &field, &wide).expect("measure");
+                for ((m, t), w) in measured.iter().zip(&truth).zip(&wide) {
+                    for k in 0..3 {
+                        for end in 0..2 {
+                            errors.push((m[k][end] - t[k][end]).abs());
+                            calibration_errors.push((w[k] - t[k][end]).abs());
+                        }
+                    }
+                }
+            }
+        }
+        let median = |v: &[f64]| handfit_core::stats::median(v).expect("links measured");
+        let (e, c) = (median(&errors), median(&calibration_errors));
+        let within = errors.iter().filter(|e| **e <= 1.0).count() as f64 / errors.len() as f64;
+        assert!(e < 0.5 && within > 0.8, "median error {e:.2} px, {within:.2} within 1 px (calibration {c:.2} px)");
+        assert!(c > 2.0 * e, "the calibration alone is off by {c:.2} px, the measurement by {e:.2}");
+    }
+
+    #[test]
+    fn a_tapered_outline_fits_a_tapering_silhouette() {
+        // The 90th percentile of |residual| at the true state, with the drawn taper and with
+        // one radius per link (the knuckle's), over both models and several poses.
+        let (mut tapered, mut constant) = (Vec::new(), Vec::new());
+        for model in [HandModel::two_finger(), HandModel::five_finger()] {
+            for x in states(&model, 2, &[3, 19, 41]) {
+                let truth = tapering(&OutlineResiduals::radii_of(&model, &x, 1.0).expect("radii"));
+                let field = Arc::new(SilhouetteField::from_mask(&tapered_mask(&model, &x, &truth), 4.0, 10.0));
+                let knuckle: Vec<[f64; 3]> = truth.iter().map(|r| [r[0][0]; 3]).collect();
+                for (res, into) in [
+                    (
+                        OutlineResiduals::tapered(Arc::clone(&field), truth.clone(), OutlineConfig::default()),
+                        &mut tapered,
+                    ),
+                    (OutlineResiduals::new(Arc::clone(&field), knuckle, OutlineConfig::default()), &mut constant),
+                ] {
+                    let mut out = Vec::new();
+                    res.linearise_append(&model, &x, &mut out).expect("linearise");
+                    into.extend(out.iter().map(|e| (e.y - e.h).abs()));
+                }
+            }
+        }
+        let p90 = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() * 9 / 10]
+        };
+        let (t, c) = (p90(&mut tapered), p90(&mut constant));
+        assert!(t < 1.0 && c > t + 0.5, "90th percentile {t:.2} px tapered, {c:.2} px with the knuckle's radius");
     }
 
     #[test]

@@ -58,7 +58,7 @@ use crate::error::{Result, VisionError};
 use crate::features::{features_from_mask, Features};
 use crate::load::{decode_png, load_png, DecodedImage};
 use crate::mask::{mask_from_image, Mask};
-use crate::outline::{OutlineResiduals, RecordUse, SilhouetteField};
+use crate::outline::{measure_radii, OutlineResiduals, RecordUse, SilhouetteField};
 use crate::rough::{rough_pose, RoughConfig, RoughResult, RoughWorkspace};
 
 use config::validate;
@@ -402,8 +402,14 @@ impl Pipeline {
             Some(oc) => {
                 let observation = record_kept(observation, oc.record);
                 let field = Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px));
-                let radii = OutlineResiduals::radii_of(&self.model, rough.best().state.as_slice(), rough.width_scale)?;
-                let residuals = Arc::new(OutlineResiduals::new(field, radii, *oc));
+                let best = rough.best().state.as_slice();
+                let radii = OutlineResiduals::radii_of(&self.model, best, rough.width_scale)?;
+                let residuals = Arc::new(if oc.measured_radii {
+                    let tapered = measure_radii(&self.model, best, &field, &radii)?;
+                    OutlineResiduals::tapered(field, tapered, *oc)
+                } else {
+                    OutlineResiduals::new(field, radii, *oc)
+                });
                 tracker.update_with(&observation, residuals.as_ref()).map_err(update)?;
                 (observation, Some(residuals))
             }
