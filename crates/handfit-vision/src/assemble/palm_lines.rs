@@ -3,11 +3,11 @@
 
 use handfit_core::geometry::HandGeometry;
 use handfit_core::observation::LineObs;
-use handfit_core::stats::{median, MAD_TO_STD};
 use nalgebra::{Point2, Vector2};
 
+use crate::features::palm_edges::{trimmed_line, TrimmedLine};
 use crate::features::Features;
-use crate::fit::{wrap_angle, LineFit, LineParams};
+use crate::fit::{wrap_angle, LineParams};
 use crate::geometry::perp;
 use crate::render::Capsule;
 
@@ -63,8 +63,8 @@ pub(super) const PALM_EDGE_MIN_COVER: f64 = 0.3;
 /// [`AssembleConfig::palm_line_gate_px`] of its outline edge, between 10 % and 90 % of the
 /// edge's length, off the image frame and clear of every candidate finger by
 /// [`AssembleConfig::occlusion_clearance_px`] (a finger lying along the palm's side is
-/// not the palm); a total-least-squares line through them, refitted twice without the
-/// points beyond 2.5 robust standard deviations (at least 1 px). Contour pixels' centres
+/// not the palm); a line through them with the far ones trimmed, as the features' palm
+/// edges are ([`trimmed_line`]). Contour pixels' centres
 /// lie inside the outline by half a pixel's extent across it, (|u_x| + |u_y|)/2; the line
 /// is moved out by that, then in onto the mid-plane by the candidate's outline offset.
 pub(super) fn palm_lines(
@@ -95,7 +95,7 @@ pub(super) fn palm_lines(
         if pts.len() < PALM_EDGE_MIN_POINTS {
             continue;
         }
-        let Some(fit) = robust_line(&pts, u) else { continue };
+        let Some(TrimmedLine { line: fit, .. }) = trimmed_line(&pts, u, PALM_EDGE_MIN_POINTS) else { continue };
         if wrap_angle(fit.alpha - c.outline.alpha).abs() > cfg.palm_line_gate
             || fit.spread * 12f64.sqrt() < PALM_EDGE_MIN_COVER * len
         {
@@ -118,23 +118,4 @@ pub(super) fn palm_lines(
         out[e] = Some(line);
     }
     out
-}
-
-/// Total-least-squares line through `pts` directed along `dir`, refitted twice without the
-/// points farther than 2.5 robust standard deviations (1.4826 · median |residual|, at
-/// least 1 px).
-pub(super) fn robust_line(pts: &[Point2<f64>], dir: Vector2<f64>) -> Option<LineFit> {
-    let mut line = crate::fit::fit_line(pts, crate::features::QUANTISATION_SIGMA_PX)?.oriented(dir);
-    let mut kept = pts.len();
-    for _ in 0..2 {
-        let residuals: Vec<f64> = pts.iter().map(|&p| line.params().signed_distance(p).abs()).collect();
-        let limit = (2.5 * MAD_TO_STD * median(&residuals).unwrap_or(0.0)).max(1.0);
-        let next: Vec<Point2<f64>> = pts.iter().zip(&residuals).filter(|(_, &r)| r <= limit).map(|(&p, _)| p).collect();
-        if next.len() < PALM_EDGE_MIN_POINTS || next.len() == kept {
-            break;
-        }
-        kept = next.len();
-        line = crate::fit::fit_line(&next, crate::features::QUANTISATION_SIGMA_PX)?.oriented(dir);
-    }
-    Some(line)
 }

@@ -22,7 +22,7 @@ mod axis;
 mod contour;
 mod distance;
 mod palm;
-mod palm_edges;
+pub(crate) mod palm_edges;
 mod protrusion;
 pub(crate) mod section;
 mod wrist;

@@ -111,25 +111,53 @@ fn edge_from_points(side: Side, pts: &[Point2<f64>], d: Vector2<f64>, min_points
     if pts.len() < min_points {
         return None;
     }
-    let mut line = fit_line(pts, QUANTISATION_SIGMA_PX)?.oriented(d);
+    // The trimming drops the thumb's web, finger roots and specks.
+    let TrimmedLine { line, kept } = trimmed_line(pts, d, min_points)?;
+    let (lo, hi) =
+        kept.iter().map(|&p| line.along(p)).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| (a.min(t), b.max(t)));
+    let dir = line.direction();
+    Some(PalmEdge { side, line, from: line.centroid + dir * lo, to: line.centroid + dir * hi })
+}
+
+/// Points farther from a line than this many robust standard deviations (1.4826 · median
+/// |residual|) are trimmed by [`trimmed_line`].
+pub(crate) const TRIM_STDS: f64 = 2.5;
+/// [`trimmed_line`]'s trimming distance is never tighter than this (px).
+pub(crate) const TRIM_FLOOR_PX: f64 = 1.0;
+/// Refits [`trimmed_line`] makes at most.
+const TRIM_ROUNDS: usize = 2;
+
+/// A line fitted through the points that [`trimmed_line`] kept.
+pub(crate) struct TrimmedLine {
+    /// The last line fitted.
+    pub(crate) line: LineFit,
+    /// The points it was fitted through.
+    pub(crate) kept: Vec<Point2<f64>>,
+}
+
+/// Total-least-squares line through `pts` (residual std floored at
+/// [`QUANTISATION_SIGMA_PX`]), directed along `dir`, refitted up to twice through the points
+/// of `pts` within [`TRIM_STDS`] robust standard deviations of the current line (at least
+/// [`TRIM_FLOOR_PX`]). The refits stop when fewer than `min_points` would be kept, when none
+/// would be dropped, or when a refit fails (the previous line stays). The palm's edges
+/// (features) and the palm lines (assembly) trim their contour points this way.
+///
+/// Returns `None` when the first fit fails ([`fit_line`]).
+pub(crate) fn trimmed_line(pts: &[Point2<f64>], dir: Vector2<f64>, min_points: usize) -> Option<TrimmedLine> {
+    let mut line = fit_line(pts, QUANTISATION_SIGMA_PX)?.oriented(dir);
     let mut kept: Vec<Point2<f64>> = pts.to_vec();
-    // Two rounds of trimming at 2.5 robust standard deviations (1.4826 · median |residual|),
-    // never tighter than 1 px: drops the thumb's web, finger roots and specks.
-    for _ in 0..2 {
+    for _ in 0..TRIM_ROUNDS {
         let residuals: Vec<f64> = pts.iter().map(|&p| line.params().signed_distance(p).abs()).collect();
-        let limit = (2.5 * MAD_TO_STD * median(&residuals).unwrap_or(0.0)).max(1.0);
+        let limit = (TRIM_STDS * MAD_TO_STD * median(&residuals).unwrap_or(0.0)).max(TRIM_FLOOR_PX);
         let next: Vec<Point2<f64>> = pts.iter().zip(&residuals).filter(|(_, &r)| r <= limit).map(|(&p, _)| p).collect();
         if next.len() < min_points || next.len() == kept.len() {
             break;
         }
         match fit_line(&next, QUANTISATION_SIGMA_PX) {
-            Some(l) => line = l.oriented(d),
+            Some(l) => line = l.oriented(dir),
             None => break,
         }
         kept = next;
     }
-    let (lo, hi) =
-        kept.iter().map(|&p| line.along(p)).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| (a.min(t), b.max(t)));
-    let dir = line.direction();
-    Some(PalmEdge { side, line, from: line.centroid + dir * lo, to: line.centroid + dir * hi })
+    Some(TrimmedLine { line, kept })
 }
