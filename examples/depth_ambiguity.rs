@@ -27,6 +27,7 @@
 mod setup;
 
 use clap::Parser;
+use handfit::core::gaussian::Gaussian;
 use handfit::core::geometry::HandGeometry;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
@@ -251,21 +252,10 @@ fn reported_entries(l: &StateLayout, all_pose: bool) -> Vec<usize> {
     (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect()
 }
 
-/// `est` with its mean and covariance replaced by the moments of the mixture of its hypotheses.
+/// `est` with its mean and covariance replaced by the moments of the mixture of its
+/// hypotheses ([`Estimate::mixture`]).
 fn mixture_moments(mut est: Estimate) -> Estimate {
-    if est.hypotheses.len() < 2 {
-        return est;
-    }
-    let d = est.mean.len();
-    let mut mean = DVector::<f64>::zeros(d);
-    for h in &est.hypotheses {
-        mean += &h.mean * h.weight;
-    }
-    let mut cov = nalgebra::DMatrix::<f64>::zeros(d, d);
-    for h in &est.hypotheses {
-        let dx = &h.mean - &mean;
-        cov += (&h.cov + &dx * dx.transpose()) * h.weight;
-    }
+    let Gaussian { mean, cov } = est.mixture();
     est.mean = mean;
     est.cov = cov;
     est

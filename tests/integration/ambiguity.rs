@@ -62,3 +62,40 @@ fn palm_facing_camera_branches_and_ends_on_the_true_one() {
     assert!(branched_runs >= 10, "hypotheses were created in only {branched_runs} of 20 runs");
     assert!(good >= 19, "ended on the true branch in {good} of 20 runs");
 }
+
+/// While both depth branches are carried the estimate says its band is one component's of a
+/// mixture, and the mixture's flexion bands span the branches; with one hypothesis the
+/// mixture is the reported band itself.
+#[test]
+fn a_carried_branch_flags_the_mixture_and_widens_its_angle_bands() {
+    let (mut flagged_runs, mut flagged_frames) = (0, 0);
+    for seed in 0..10 {
+        let AtTruth { model, cons, mut sim, mean, cov, config } = start_at_truth(seed, facing_camera_motion());
+        let l = model.layout();
+        let mut t = Tracker::new(model, cons, mean, cov, TrackerConfig { fixed_scale: Some(1.0), ..config }).unwrap();
+        let mut flagged = false;
+        for _ in 0..40 {
+            let e = t.step(&sim.next_frame().observation).unwrap();
+            let m = e.mixture();
+            assert_eq!(e.is_mixture(), e.hypotheses.len() > 1 && e.hypotheses.iter().all(|h| h.weight > 0.0));
+            if !e.is_mixture() {
+                assert_eq!((&m.mean, &m.cov), (&e.mean, &e.cov));
+                continue;
+            }
+            flagged = true;
+            flagged_frames += 1;
+            for band in e.mixture_angles() {
+                let i = l.require(&band.name).unwrap();
+                // Every carried branch lies within the mixture's band: (mᵢ − μ)² wᵢ ≤ σ².
+                for h in &e.hypotheses {
+                    assert!((h.mean[i] - band.mean).powi(2) * h.weight <= band.std.powi(2) * (1.0 + 1e-9));
+                }
+                let within: f64 = e.hypotheses.iter().map(|h| h.weight * h.cov[(i, i)]).sum();
+                assert!(band.std.powi(2) >= within * (1.0 - 1e-9), "{}: {} < {}", band.name, band.std, within.sqrt());
+            }
+        }
+        flagged_runs += flagged as usize;
+    }
+    println!("the mixture flag was set on {flagged_frames} frames of {flagged_runs} of 10 runs");
+    assert!(flagged_runs >= 5, "the mixture flag was set in only {flagged_runs} of 10 runs");
+}

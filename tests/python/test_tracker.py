@@ -182,6 +182,56 @@ def test_step_without_observation_only_predicts(model: handfit.HandModel, rng: n
     assert est2.frame == 2
 
 
+def facing_camera_tracker(model: handfit.HandModel, max_hypotheses: int) -> tuple[handfit.Tracker, np.ndarray]:
+    """A tracker at a hand whose palm faces the camera, finger 0's first segment 0.2 rad
+    out of the image plane (ambiguous in depth), without constraints (so the mirrored
+    branch survives), and that hand."""
+    x = generic_state(model)
+    h = np.pi / 4
+    x[model.index("q0") : model.index("q3") + 1] = (np.cos(h), np.sin(h), 0.0, 0.0)
+    for f in range(2):
+        for j, a in zip((1, 2, 3), (0.2, 0.0, 0.0)):
+            x[model.index(f"theta_{f}_{j}")] = a
+    x[model.velocity_slice] = 0.0
+    p0 = np.diag(np.full(model.state_dim, 1e-4))
+    t = handfit.Tracker(model, handfit.Constraints.empty(model), x, p0, obs_noise=NOISE, max_hypotheses=max_hypotheses)
+    return t, x
+
+
+def test_a_mixture_is_flagged_and_its_angle_bands_span_every_hypothesis(model: handfit.HandModel) -> None:
+    t, x = facing_camera_tracker(model, max_hypotheses=4)
+    e = t.step(handfit.project(model, x))
+    weights = np.array([h.weight for h in e.hypotheses])
+    assert len(weights) >= 2 and (weights > 0).sum() >= 2
+    assert e.mixture is True
+    # The weighted moments, computed here from the hypotheses.
+    means = np.array([h.mean for h in e.hypotheses])
+    mu = weights @ means
+    cov = sum(w * (h.cov + np.outer(h.mean - mu, h.mean - mu)) for w, h in zip(weights, e.hypotheses))
+    np.testing.assert_allclose(e.mixture_mean, mu, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(e.mixture_cov, cov, rtol=1e-12, atol=1e-15)
+    angles = e.mixture_angles
+    assert list(angles) == [f"theta_{f}_{j}" for f in range(2) for j in range(4)]
+    for name, (mean, std) in angles.items():
+        i = model.index(name)
+        assert mean == pytest.approx(mu[i], abs=1e-12) and std == pytest.approx(np.sqrt(cov[i, i]), rel=1e-12)
+    # The mirrored branch turns one flexion: its band spans both branches, while the main
+    # band stays the most probable hypothesis' own.
+    np.testing.assert_array_equal(e.mean, e.hypotheses[0].mean)
+    np.testing.assert_array_equal(e.std, np.sqrt(np.diag(e.hypotheses[0].cov)))
+    turned = max(angles, key=lambda n: abs(means[1][model.index(n)] - means[0][model.index(n)]))
+    assert angles[turned][1] > 2 * e.std_of(turned)
+
+
+def test_one_hypothesis_is_no_mixture(model: handfit.HandModel) -> None:
+    t, x = facing_camera_tracker(model, max_hypotheses=1)
+    e = t.step(handfit.project(model, x))
+    assert len(e.hypotheses) == 1 and e.mixture is False
+    np.testing.assert_array_equal(e.mixture_mean, e.mean)
+    np.testing.assert_array_equal(e.mixture_cov, e.cov)
+    assert e.mixture_angles["theta_0_1"] == (e["theta_0_1"], e.std_of("theta_0_1"))
+
+
 def test_estimate_views(model: handfit.HandModel, rng: np.random.Generator) -> None:
     x0 = generic_state(model, rng)
     t = handfit.Tracker(model, handfit.Constraints.paper_table1(), x0, state_cov(model, rng) * 0.1, obs_noise=NOISE)

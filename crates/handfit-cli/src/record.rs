@@ -168,8 +168,10 @@ pub struct TimingRecord {
 }
 
 /// The schema version `track` writes: 2 added `schema` itself and the observed entries'
-/// stds ([`ObservedRecord`]); records without `schema` are version 1.
-pub const TRACK_SCHEMA: u32 = 2;
+/// stds ([`ObservedRecord`]); 3 added the mixture flag and the mixture's angle bands
+/// ([`TrackRecord::mixture`], [`TrackRecord::mixture_angles`]); records without `schema` are
+/// version 1.
+pub const TRACK_SCHEMA: u32 = 3;
 
 fn schema_1() -> u32 {
     1
@@ -195,6 +197,16 @@ pub struct TrackRecord {
     pub scale_free: Named<[f64; 2]>,
     /// Every hypothesis, most probable first.
     pub hypotheses: Vec<HypothesisRecord>,
+    /// True when more than one hypothesis carries weight: `mean` and `std` are then the
+    /// most probable component's band of a mixture, and `mixture_angles` the whole
+    /// mixture's ([`Estimate::is_mixture`]). False in records before schema 3.
+    #[serde(default)]
+    pub mixture: bool,
+    /// Every joint angle's `[mean, std]` (rad) from the moments of the mixture of all the
+    /// hypotheses ([`Estimate::mixture_angles`]); equal to `mean` and `std` when `mixture`
+    /// is false. Empty in records before schema 3.
+    #[serde(default)]
+    pub mixture_angles: Named<[f64; 2]>,
     /// What the vision stage observed (all null when no hand was found).
     pub observed: ObservedRecord,
     /// True when no hand was found: the estimate is a pure prediction.
@@ -232,6 +244,8 @@ impl TrackRecord {
                 .iter()
                 .map(|h| HypothesisRecord { weight: h.weight, mean: Named::from_state(l, &h.mean) })
                 .collect(),
+            mixture: est.is_mixture(),
+            mixture_angles: Named(est.mixture_angles().into_iter().map(|b| (b.name, [b.mean, b.std])).collect()),
             observed: ObservedRecord::from_observation(obs, l.fingers()),
             no_hand,
             reinitialised,
@@ -264,4 +278,48 @@ pub struct TruthRecord {
     pub scale_free: Named<f64>,
     /// Projected wrist and fingertips.
     pub projected: ProjectedRecord,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use handfit::core::constraints::ConstraintSet;
+    use handfit::core::tracker::{HypothesisSummary, Tracker, TrackerConfig};
+    use nalgebra::{DMatrix, DVector};
+
+    #[test]
+    fn a_record_of_two_weighted_hypotheses_flags_the_mixture_and_gives_its_angle_bands() {
+        let (model, x) = handfit::core::testing::straight_two_finger();
+        let l = model.layout();
+        let (mean, cov) = (DVector::from_vec(x), DMatrix::identity(l.dim(), l.dim()) * 0.01);
+        let cons = ConstraintSet::for_layout(&l);
+        let tracker = Tracker::new(model, cons, mean, cov, TrackerConfig::default()).unwrap();
+        let mut est = tracker.estimate();
+        let mut other = est.hypotheses[0].clone();
+        let i = l.theta(1, 2);
+        other.mean[i] += 0.5;
+        est.hypotheses = vec![
+            HypothesisSummary { weight: 0.75, ..est.hypotheses[0].clone() },
+            HypothesisSummary { id: 1, weight: 0.25, ..other },
+        ];
+        let record = |est: &Estimate| {
+            let r =
+                TrackRecord::new(0, "f.png".into(), est, &Observation::empty(), false, false, TimingRecord::default());
+            serde_json::to_value(&r).unwrap()
+        };
+        let r = record(&est);
+        assert_eq!(r["schema"], TRACK_SCHEMA);
+        assert_eq!(r["mixture"], true);
+        // The main band stays the most probable hypothesis'; the mixture's spans both.
+        assert_eq!(r["std"]["theta_1_2"], 0.1);
+        let band = r["mixture_angles"]["theta_1_2"].as_array().unwrap();
+        let (mu, var) = (0.25 * 0.5, 0.01 + 0.75 * 0.25 * 0.5f64.powi(2));
+        assert!(
+            (band[0].as_f64().unwrap() - mu).abs() < 1e-12 && (band[1].as_f64().unwrap() - var.sqrt()).abs() < 1e-12
+        );
+        assert_eq!(r["mixture_angles"]["theta_0_2"], serde_json::json!([0.0, 0.1]));
+        // One hypothesis: no mixture.
+        est.hypotheses.truncate(1);
+        assert_eq!(record(&est)["mixture"], false);
+    }
 }

@@ -269,6 +269,35 @@ impl PyEstimate {
     fn hypotheses(&self) -> Vec<PyHypothesis> {
         self.inner.hypotheses.iter().map(|h| PyHypothesis { inner: h.clone() }).collect()
     }
+    /// True when more than one hypothesis carries weight: `mean`, `cov` and `std` are then
+    /// the most probable component's band of a mixture, and `mixture_mean`, `mixture_cov`
+    /// and `mixture_angles` the whole mixture's.
+    #[getter]
+    fn mixture(&self) -> bool {
+        self.inner.is_mixture()
+    }
+    /// Mean of the mixture of all hypotheses, Σ wᵢ mᵢ, shape (d,); `mean` when `mixture` is
+    /// false.
+    #[getter]
+    fn mixture_mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        vec_out(py, self.inner.mixture().mean.as_slice()).into_any()
+    }
+    /// Covariance of the mixture of all hypotheses, Σ wᵢ (Pᵢ + (mᵢ − μ)(mᵢ − μ)ᵀ), shape
+    /// (d, d); `cov` when `mixture` is false.
+    #[getter]
+    fn mixture_cov<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+        mat_out(py, &self.inner.mixture().cov).into_any()
+    }
+    /// Every joint angle's band from the mixture's moments: dict name → (mean, std), rad,
+    /// in state order (the record's `mixture_angles`).
+    #[getter]
+    fn mixture_angles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for b in self.inner.mixture_angles() {
+            d.set_item(&b.name, (b.mean, b.std))?;
+        }
+        Ok(d)
+    }
     /// Diagnostics of the step.
     #[getter]
     fn diagnostics(&self) -> PyStepDiagnostics {
@@ -294,9 +323,10 @@ impl PyEstimate {
     }
     fn __repr__(&self) -> String {
         format!(
-            "Estimate(frame={}, hypotheses={}, scale={:.4})",
+            "Estimate(frame={}, hypotheses={}, mixture={}, scale={:.4})",
             self.inner.frame,
             self.inner.hypotheses.len(),
+            if self.inner.is_mixture() { "True" } else { "False" },
             self.inner.scale
         )
     }

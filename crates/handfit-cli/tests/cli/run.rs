@@ -261,7 +261,7 @@ fn eval_refuses_a_negative_std() {
 }
 
 #[test]
-fn track_records_schema_2_with_the_observed_stds_and_eval_reads_both_schemas() {
+fn track_records_schema_3_with_the_observed_stds_and_the_mixture_and_eval_reads_older_schemas() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("track.jsonl");
     let frames: Vec<String> = (0..6).map(|i| fixture(&format!("two_finger/frame_{i:04}.png"))).collect();
@@ -273,7 +273,17 @@ fn track_records_schema_2_with_the_observed_stds_and_eval_reads_both_schemas() {
     let recs = read_jsonl(&out);
     let mut stds_seen = 0;
     for r in &recs {
-        assert_eq!(r["schema"], 2);
+        assert_eq!(r["schema"], 3);
+        // One hypothesis on these frames: no mixture, and its angle bands are the main band.
+        assert_eq!(r["hypotheses"].as_array().unwrap().len(), 1);
+        assert_eq!(r["mixture"], false);
+        let angles = r["mixture_angles"].as_object().unwrap();
+        assert_eq!(angles.len(), 8);
+        for (name, band) in angles {
+            assert!(name.starts_with("theta_"), "{name}");
+            assert_eq!(band[0], r["mean"][name]);
+            assert_eq!(band[1], r["std"][name]);
+        }
         let obs = &r["observed"];
         for (vals, stds) in [("joints", "joints_std"), ("axes", "axes_std")] {
             let (v, s) = (obs[vals].as_array().unwrap(), obs[stds].as_array().unwrap());
@@ -294,15 +304,17 @@ fn track_records_schema_2_with_the_observed_stds_and_eval_reads_both_schemas() {
     let truth = fixture("two_finger/truth.jsonl");
     let direct = run(&["eval", out.to_str().unwrap(), &truth]);
     assert!(direct.status.success(), "{}", stderr(&direct));
-    // The same records without the schema-2 fields are schema 1, and read the same (both
-    // rewritten through serde_json values, whose float parsing may move the last digit).
+    // The same records without the schema-2 and -3 fields are schema 1, and read the same
+    // (both rewritten through serde_json values, whose float parsing may move the last digit).
     let a = eval_of(&recs, &truth);
     assert!(a.status.success(), "{}", stderr(&a));
     let old: Vec<Value> = recs
         .iter()
         .map(|r| {
             let mut r = r.clone();
-            r.as_object_mut().unwrap().remove("schema");
+            for k in ["schema", "mixture", "mixture_angles"] {
+                r.as_object_mut().unwrap().remove(k);
+            }
             let obs = r["observed"].as_object_mut().unwrap();
             for k in ["wrist_std", "joints_std", "axes_std", "palm_lines_std"] {
                 obs.remove(k);

@@ -2,6 +2,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::gaussian::Gaussian;
 use crate::layout::StateLayout;
 use crate::observation::EntryId;
 use crate::truncation::ActedConstraint;
@@ -14,6 +15,18 @@ pub struct ScaleFreeLength {
     /// `s · value` (px).
     pub value: f64,
     /// Its standard deviation (px), by first-order propagation.
+    pub std: f64,
+}
+
+/// One state entry's band from the moments of the hypotheses' mixture
+/// ([`Estimate::mixture_angles`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MixtureBand {
+    /// State name of the entry (`theta_0_1`, …).
+    pub name: String,
+    /// The mixture's mean of the entry.
+    pub mean: f64,
+    /// The mixture's standard deviation of the entry.
     pub std: f64,
 }
 
@@ -132,6 +145,64 @@ impl Estimate {
     pub fn scale_free_of(&self, name: &str) -> Option<&ScaleFreeLength> {
         self.scale_free.iter().find(|s| s.name == name)
     }
+
+    /// Whether more than one hypothesis carries weight (a normalised weight above 0): then
+    /// [`mean`](Self::mean) and [`cov`](Self::cov) are the most probable component's, and
+    /// [`mixture`](Self::mixture) gives the band of the whole mixture.
+    pub fn is_mixture(&self) -> bool {
+        self.hypotheses.iter().filter(|h| h.weight > 0.0).count() > 1
+    }
+
+    /// The moments of the mixture of every hypothesis the tracker carries (at most
+    /// `max_hypotheses`, each with its normalised weight): `μ = Σ wᵢ mᵢ` and
+    /// `Σ wᵢ (Pᵢ + (mᵢ − μ)(mᵢ − μ)ᵀ)`. With one hypothesis (or none) these are
+    /// [`mean`](Self::mean) and [`cov`](Self::cov) themselves. The hypotheses are the
+    /// depth-mirrored segment poses of DESIGN.md §7; the two-finger model's relabelling mirror
+    /// is not carried as a hypothesis, so it never enters.
+    pub fn mixture(&self) -> Gaussian {
+        mixture_moments(&self.hypotheses).unwrap_or_else(|| Gaussian::new(self.mean.clone(), self.cov.clone()))
+    }
+
+    /// Every joint angle's (`theta_f_j`, rad) mean and std from [`mixture`](Self::mixture), in
+    /// state order.
+    pub fn mixture_angles(&self) -> Vec<MixtureBand> {
+        let m = self.mixture();
+        (0..self.layout.fingers())
+            .flat_map(|f| (0..4).map(move |j| (f, j)))
+            .map(|(f, j)| {
+                let i = self.layout.theta(f, j);
+                MixtureBand {
+                    name: self.layout.name(i).unwrap_or_default(),
+                    mean: m.mean[i],
+                    std: m.cov[(i, i)].max(0.0).sqrt(),
+                }
+            })
+            .collect()
+    }
+}
+
+/// The moments of the mixture of `hypotheses` with their weights as given (a tracker's
+/// normalised weights sum to 1), or `None` for fewer than two hypotheses or hypotheses of
+/// different dimensions.
+fn mixture_moments(hypotheses: &[HypothesisSummary]) -> Option<Gaussian> {
+    let first = hypotheses.first()?;
+    if hypotheses.len() < 2 {
+        return None;
+    }
+    let d = first.mean.len();
+    if hypotheses.iter().any(|h| h.mean.len() != d || h.cov.shape() != (d, d)) {
+        return None;
+    }
+    let mut mean = DVector::<f64>::zeros(d);
+    for h in hypotheses {
+        mean += &h.mean * h.weight;
+    }
+    let mut cov = DMatrix::<f64>::zeros(d, d);
+    for h in hypotheses {
+        let dx = &h.mean - &mean;
+        cov += (&h.cov + &dx * dx.transpose()) * h.weight;
+    }
+    Some(Gaussian { mean, cov })
 }
 
 /// Scale, its std, and the scale-free lengths for `(mean, cov)`.
@@ -164,4 +235,108 @@ pub(crate) fn scale_quantities(
         })
         .collect();
     (s, var_s.max(0.0).sqrt(), lengths)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::gaussian;
+    use proptest::prelude::*;
+
+    /// An estimate of the two-finger layout whose hypotheses are `parts` with `weights`,
+    /// reporting the first.
+    fn estimate_of(parts: &[Gaussian], weights: &[f64]) -> Estimate {
+        let layout = crate::model::HandModel::two_finger().layout();
+        let hypotheses = parts
+            .iter()
+            .zip(weights)
+            .enumerate()
+            .map(|(i, (g, &weight))| HypothesisSummary {
+                id: i as u64,
+                weight,
+                mean: g.mean.clone(),
+                cov: g.cov.clone(),
+            })
+            .collect();
+        let (scale, scale_std, scale_free) = scale_quantities(&layout, &parts[0].mean, &parts[0].cov);
+        Estimate {
+            frame: 1,
+            layout,
+            mean: parts[0].mean.clone(),
+            cov: parts[0].cov.clone(),
+            scale,
+            scale_std,
+            scale_free,
+            hypotheses,
+            diagnostics: StepDiagnostics::default(),
+        }
+    }
+
+    const D: usize = 37;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+
+        /// The mixture's moments are the weighted moments, here as `E[x xᵀ] − μ μᵀ` with
+        /// `E[x xᵀ] = Σ wᵢ (Pᵢ + mᵢ mᵢᵀ)` (another way to the same covariance).
+        #[test]
+        fn the_mixture_has_the_weighted_moments(
+            parts in prop::collection::vec(gaussian(D), 2..5),
+            raw in prop::collection::vec(0.01..1.0f64, 4),
+        ) {
+            let total: f64 = raw[..parts.len()].iter().sum();
+            let weights: Vec<f64> = raw[..parts.len()].iter().map(|w| w / total).collect();
+            let est = estimate_of(&parts, &weights);
+            let m = est.mixture();
+            let mut mean = DVector::zeros(D);
+            let mut second = DMatrix::zeros(D, D);
+            for (g, w) in parts.iter().zip(&weights) {
+                mean += &g.mean * *w;
+                second += (&g.cov + &g.mean * g.mean.transpose()) * *w;
+            }
+            let cov = second - &mean * mean.transpose();
+            prop_assert!((&m.mean - &mean).amax() <= 1e-12, "{} vs {}", m.mean, mean);
+            prop_assert!((&m.cov - &cov).amax() <= 1e-11, "{} vs {}", m.cov, cov);
+            prop_assert!(est.is_mixture());
+            for b in est.mixture_angles() {
+                let i = est.layout.require(&b.name).unwrap();
+                prop_assert_eq!(b.mean, m.mean[i]);
+                prop_assert_eq!(b.std, m.cov[(i, i)].sqrt());
+            }
+        }
+
+        /// The flag is set exactly when more than one hypothesis carries weight; without a
+        /// second weighted hypothesis the mixture is the reported component itself.
+        #[test]
+        fn the_mixture_flag_counts_the_weighted_hypotheses(
+            a in gaussian(D), b in gaussian(D), w in 0.01..0.99f64,
+        ) {
+            let one = estimate_of(std::slice::from_ref(&a), &[1.0]);
+            prop_assert!(!one.is_mixture());
+            prop_assert_eq!(one.mixture(), a.clone());
+            let unweighted = estimate_of(&[a.clone(), b.clone()], &[1.0, 0.0]);
+            prop_assert!(!unweighted.is_mixture());
+            prop_assert_eq!(&unweighted.mixture().mean, &a.mean);
+            let two = estimate_of(&[a.clone(), b], &[1.0 - w, w]);
+            prop_assert!(two.is_mixture());
+            // Its angle bands are those of all the hypotheses: wider than a's alone where the
+            // means differ.
+            let l = two.layout;
+            let i = l.theta(0, 1);
+            let spread = two.mixture_angles()[1].std.powi(2);
+            let within = (1.0 - w) * a.cov[(i, i)] + w * two.hypotheses[1].cov[(i, i)];
+            prop_assert!(spread >= within * (1.0 - 1e-12), "{} < {}", spread, within);
+        }
+    }
+
+    #[test]
+    fn the_mixture_bands_name_every_joint_angle_in_state_order() {
+        use rand::SeedableRng;
+        let cov = crate::testing::random_spd(D, &mut rand::rngs::StdRng::seed_from_u64(3));
+        let g = Gaussian::new(DVector::from_element(D, 0.5), cov);
+        let est = estimate_of(std::slice::from_ref(&g), &[1.0]);
+        let names: Vec<String> = est.mixture_angles().into_iter().map(|b| b.name).collect();
+        let expect: Vec<String> = (0..2).flat_map(|f| (0..4).map(move |j| format!("theta_{f}_{j}"))).collect();
+        assert_eq!(names, expect);
+    }
 }
