@@ -96,7 +96,6 @@ mod tests {
     use super::*;
     use crate::geometry::quat_scale_matrix;
     use crate::measurement::project;
-    use crate::measurement::tests::random_state;
     use crate::observation::{LineObs, PointObs};
     use rand::{Rng, SeedableRng};
 
@@ -130,30 +129,40 @@ mod tests {
         }
     }
 
-    #[test]
-    fn mirrored_two_finger_state_projects_onto_the_swapped_observation() {
-        let model = HandModel::two_finger();
-        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
-        for _ in 0..200 {
-            let x = random_state(&model, &mut rng);
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+
+        /// On states inside Table 1: the mirror projects onto the swapped observation, stays
+        /// inside Table 1, and is an involution.
+        #[test]
+        fn mirrored_two_finger_state_projects_onto_the_swapped_observation(
+            x in crate::testing::state_within(&HandModel::two_finger(), &table1()).unwrap(),
+        ) {
+            let model = HandModel::two_finger();
             let y = mirror_state(&model, &x).unwrap();
             let a = project(&model, &x).unwrap();
             let b = project(&model, &y).unwrap();
-            assert!(point_close(&a.wrist, &b.wrist));
+            proptest::prop_assert!(point_close(&a.wrist, &b.wrist));
             for (f, g) in [(0, 1), (1, 0)] {
                 for j in 0..4 {
-                    assert!(point_close(&a.joints[f][j], &b.joints[g][j]), "joint {f} {j}");
-                    assert!(line_close(&a.axes[f][j], &b.axes[g][j]), "axis {f} {j}");
+                    proptest::prop_assert!(point_close(&a.joints[f][j], &b.joints[g][j]), "joint {} {}", f, j);
+                    proptest::prop_assert!(line_close(&a.axes[f][j], &b.axes[g][j]), "axis {} {}", f, j);
                 }
             }
-            assert!(line_close(&a.palm_lines[0], &b.palm_lines[1]));
-            assert!(line_close(&a.palm_lines[1], &b.palm_lines[0]));
+            proptest::prop_assert!(line_close(&a.palm_lines[0], &b.palm_lines[1]));
+            proptest::prop_assert!(line_close(&a.palm_lines[1], &b.palm_lines[0]));
             // Not the identity (the check above would pass trivially for a symmetric pose).
-            assert!(x.iter().zip(&y).any(|(p, q)| (p - q).abs() > 1e-6));
+            proptest::prop_assert!(x.iter().zip(&y).any(|(p, q)| (p - q).abs() > 1e-6));
+            // Table 1 is symmetric under the relabelling.
+            proptest::prop_assert!(table1().max_violation(&y).unwrap() <= 1e-12);
             // An involution.
             let back = mirror_state(&model, &y).unwrap();
-            assert!(x.iter().zip(&back).all(|(p, q)| (p - q).abs() < 1e-15));
+            proptest::prop_assert!(x.iter().zip(&back).all(|(p, q)| (p - q).abs() < 1e-15));
         }
+    }
+
+    fn table1() -> crate::constraints::ConstraintSet {
+        crate::constraints::ConstraintSet::paper_table1(&HandModel::two_finger().layout()).unwrap()
     }
 
     #[test]

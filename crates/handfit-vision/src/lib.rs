@@ -96,6 +96,10 @@ pub mod render;
 pub mod rough;
 pub mod sketch;
 pub mod synthetic;
+// The mask strategies of this crate's tests (also included by `tests/properties.rs`).
+#[cfg(test)]
+#[allow(dead_code)]
+mod testing;
 
 pub use error::{Result, VisionError};
 pub use features::{

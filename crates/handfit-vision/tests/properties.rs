@@ -8,63 +8,10 @@ use handfit_vision::{
 use nalgebra::Point2;
 use proptest::prelude::*;
 
-/// A blob: an ellipse (centre, semi-axes, angle) or a thick segment.
-#[derive(Debug, Clone)]
-enum Shape {
-    Ellipse { c: (f64, f64), a: f64, b: f64, angle: f64 },
-    Bar { p: (f64, f64), q: (f64, f64), half_width: f64 },
-}
-
-impl Shape {
-    fn contains(&self, u: f64, v: f64) -> bool {
-        match *self {
-            Shape::Ellipse { c, a, b, angle } => {
-                let (s, co) = angle.sin_cos();
-                let (du, dv) = (u - c.0, v - c.1);
-                let (x, y) = (co * du + s * dv, -s * du + co * dv);
-                (x / a).powi(2) + (y / b).powi(2) <= 1.0
-            }
-            Shape::Bar { p, q, half_width } => {
-                let (dx, dy) = (q.0 - p.0, q.1 - p.1);
-                let len2 = (dx * dx + dy * dy).max(1e-9);
-                let t = (((u - p.0) * dx + (v - p.1) * dy) / len2).clamp(0.0, 1.0);
-                let (ex, ey) = (u - p.0 - t * dx, v - p.1 - t * dy);
-                ex * ex + ey * ey <= half_width * half_width
-            }
-        }
-    }
-}
-
-fn shape(w: f64, h: f64) -> impl Strategy<Value = Shape> {
-    prop_oneof![
-        (0.0..w, 0.0..h, 1.0..w / 2.0, 1.0..h / 2.0, -3.2..3.2f64).prop_map(|(u, v, a, b, angle)| Shape::Ellipse {
-            c: (u, v),
-            a,
-            b,
-            angle
-        }),
-        (0.0..w, 0.0..h, 0.0..w, 0.0..h, 0.5..6.0f64).prop_map(|(pu, pv, qu, qv, half_width)| Shape::Bar {
-            p: (pu, pv),
-            q: (qu, qv),
-            half_width
-        }),
-    ]
-}
-
-/// Random masks: 1–6 blobs on a 16–96 px image, plus salt-and-pepper noise.
-fn random_mask() -> impl Strategy<Value = Mask> {
-    (16u32..96, 16u32..96)
-        .prop_flat_map(|(w, h)| {
-            (Just((w, h)), prop::collection::vec(shape(f64::from(w), f64::from(h)), 1..6), 0.0..0.08f64, any::<u64>())
-        })
-        .prop_map(|((w, h), shapes, noise, seed)| {
-            let mut rng = handfit_vision::sketch::SplitMix64::new(seed);
-            Mask::from_fn(w, h, |i, j| {
-                let (u, v) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
-                shapes.iter().any(|s| s.contains(u, v)) ^ (rng.next_f64() < noise)
-            })
-        })
-}
+// The mask strategies, shared with the crate's unit tests.
+#[path = "../src/testing.rs"]
+#[allow(dead_code)]
+mod testing;
 
 fn finite(p: Point2<f64>) -> bool {
     p.x.is_finite() && p.y.is_finite()
@@ -74,7 +21,7 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 160, ..ProptestConfig::default() })]
 
     #[test]
-    fn features_of_random_masks_keep_their_invariants(mask in random_mask()) {
+    fn features_of_random_masks_keep_their_invariants(mask in testing::masks(testing::MaskSpace::scenes())) {
         let (w, h) = (f64::from(mask.width()), f64::from(mask.height()));
         match features_from_mask(&mask, &FeatureConfig::default()) {
             Err(VisionError::NoForeground { .. } | VisionError::PalmTooSmall { .. }) => {}

@@ -1,7 +1,7 @@
 use super::*;
 use crate::constraints::Constraint;
 use crate::layout::StateLayout;
-use crate::testing::random_spd;
+use crate::testing::{gaussian_of_dim, random_spd};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -392,12 +392,11 @@ proptest::proptest! {
 
     #[test]
     fn scaling_a_row_and_its_bounds_changes_nothing(
-        seed in 0u64..u64::MAX, rows in 1usize..4, which in 0usize..3, log_factor in -150.0..150.0f64,
+        Gaussian { mean, cov } in gaussian_of_dim(2..5), seed in 0u64..u64::MAX, rows in 1usize..4,
+        which in 0usize..3, log_factor in -150.0..150.0f64,
     ) {
         let mut rng = StdRng::seed_from_u64(seed);
-        let d = rng.random_range(2..5);
-        let mean = DVector::from_fn(d, |_, _| rng.sample::<f64, _>(StandardNormal));
-        let cov = random_spd(d, &mut rng);
+        let d = mean.len();
         let set = feasible(&random_set(d, rows, &mut rng));
         let scaled = scaled_row(&set, which % rows, 10f64.powf(log_factor));
         let Truncated { gaussian: Gaussian { mean: m1, cov: c1 }, acted: _ } = truncate_gaussian(&mean, &cov, &set, DEFAULT_SKIP).unwrap();
@@ -410,14 +409,15 @@ proptest::proptest! {
 
     #[test]
     fn one_constraint_lands_inside_its_bounds_and_narrows(
-        seed in 0u64..u64::MAX, log_var in -30.0..30.0f64, log_far in -1.0..8.0f64,
-        log_coef in -100.0..100.0f64, log_width in -6.0..2.0f64, two_sided in proptest::bool::ANY,
+        unit in gaussian_of_dim(1..4), seed in 0u64..u64::MAX, log_var in -30.0..30.0f64,
+        log_far in -1.0..8.0f64, log_coef in -100.0..100.0f64, log_width in -6.0..2.0f64,
+        two_sided in proptest::bool::ANY,
     ) {
         let mut rng = StdRng::seed_from_u64(seed);
-        let d = rng.random_range(1..4);
-        let cov = random_spd(d, &mut rng) * 10f64.powf(log_var);
+        let d = unit.mean.len();
+        let cov = unit.cov * 10f64.powf(log_var);
         let sd = 10f64.powf(log_var / 2.0);
-        let mean = DVector::from_fn(d, |_, _| rng.sample::<f64, _>(StandardNormal) * sd);
+        let mean = unit.mean * sd;
         let k = 10f64.powf(log_coef);
         let mut terms = vec![(0, k * rng.random_range(0.5..2.0))];
         if d > 1 && rng.random_bool(0.5) {

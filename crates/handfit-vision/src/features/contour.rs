@@ -164,19 +164,20 @@ mod tests {
             && (0..n).any(|s| (0..n).all(|k| a[k] == b[(k + s) % n]) || (0..n).all(|k| a[k] == rev[(k + s) % n]))
     }
 
-    /// The criterion for following borders by hand: on random masks, every component's outer
-    /// contour (seeded at each of its pixels on a few rows) is imageproc's `find_contours`
-    /// outer border of that component, pixel for pixel up to start and direction, once the
-    /// mask is framed by a background pixel (imageproc starts no outer border in column 0:
-    /// unframed, a component touching the left edge comes out as a hole border or not at
-    /// all). Measured (`cargo run --release -p handfit-vision --example library_calls`):
-    /// imageproc traces every border of the image, so on the benchmark's 320 × 240
-    /// silhouette it takes tens of times as long as this one border.
-    #[test]
-    fn outer_contour_equals_imageproc_find_contours_on_random_masks() {
-        use imageproc::contours::{find_contours, BorderType};
-        let mut compared = 0;
-        for (k, m) in crate::mask::tests::random_masks().iter().enumerate() {
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(96))]
+
+        /// The criterion for following borders by hand: on random masks, every component's outer
+        /// contour (seeded at each of its pixels on a few rows) is imageproc's `find_contours`
+        /// outer border of that component, pixel for pixel up to start and direction, once the
+        /// mask is framed by a background pixel (imageproc starts no outer border in column 0:
+        /// unframed, a component touching the left edge comes out as a hole border or not at
+        /// all). Measured (`cargo run --release -p handfit-vision --example library_calls`):
+        /// imageproc traces every border of the image, so on the benchmark's 320 × 240
+        /// silhouette it takes tens of times as long as this one border.
+        #[test]
+        fn outer_contour_equals_imageproc_find_contours_on_random_masks(m in crate::testing::small_masks()) {
+            use imageproc::contours::{find_contours, BorderType};
             let framed = image::GrayImage::from_fn(m.width() + 2, m.height() + 2, |i, j| {
                 image::Luma([if m.get(i as i32 - 1, j as i32 - 1) { 255 } else { 0 }])
             });
@@ -185,20 +186,23 @@ mod tests {
                 .filter(|c| c.border_type == BorderType::Outer)
                 .map(|c| c.points.iter().map(|p| Pixel::new(p.x - 1, p.y - 1)).collect())
                 .collect();
+            let (mut seeds, mut compared) = (0, 0);
             for j in (0..m.height() as i32).step_by(3) {
                 for i in 0..m.width() as i32 {
-                    let Some(c) = outer_contour_from_mask(m, Pixel::new(i, j)) else { continue };
+                    seeds += usize::from(m.get(i, j));
+                    let Some(c) = outer_contour_from_mask(&m, Pixel::new(i, j)) else { continue };
                     let theirs = borders.iter().find(|b| b.contains(&c.pixels()[0]));
-                    assert!(
+                    proptest::prop_assert!(
                         theirs.is_some_and(|b| same_cycle(c.pixels(), b)),
-                        "mask {k}, seed ({i}, {j}): {:?} vs {theirs:?}",
-                        c.pixels()
+                        "seed ({}, {}): {:?} vs {:?}",
+                        i, j, c.pixels(), theirs
                     );
                     compared += 1;
                 }
             }
+            // Every foreground seed gives a contour to compare.
+            proptest::prop_assert_eq!(compared, seeds);
         }
-        assert!(compared > 1000, "{compared} contours compared");
     }
 
     #[test]

@@ -182,21 +182,23 @@ mod tests {
         (0..h).flat_map(|j| (0..w).map(move |i| (i, j))).map(|(i, j)| d.get_pixel(i + 1, j + 1)[0]).collect()
     }
 
-    /// The criterion for the hand-written transform: equal, pixel for pixel, to imageproc's
-    /// `euclidean_squared_distance_transform` (which needs the inverted, framed copy of
-    /// [`reference`]). Measured (`cargo run --release -p handfit-vision --example
-    /// library_calls`): on the benchmark's silhouettes this one is 3–45× faster (it works in
-    /// the mask's bounding box; imageproc's over the whole framed image).
-    #[test]
-    fn matches_imageproc_on_random_masks() {
-        for (k, mask) in crate::mask::tests::random_masks().iter().enumerate() {
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(96))]
+
+        /// The criterion for the hand-written transform: equal, pixel for pixel, to imageproc's
+        /// `euclidean_squared_distance_transform` (which needs the inverted, framed copy of
+        /// [`reference`]). Measured (`cargo run --release -p handfit-vision --example
+        /// library_calls`): on the benchmark's silhouettes this one is 3–45× faster (it works in
+        /// the mask's bounding box; imageproc's over the whole framed image).
+        #[test]
+        fn matches_imageproc_on_random_masks(mask in crate::testing::small_masks()) {
             let (w, h) = (mask.width(), mask.height());
-            let dist = inside_distance_from_mask(mask);
-            let want = reference(mask);
+            let dist = inside_distance_from_mask(&mask);
+            let want = reference(&mask);
             for j in 0..h {
                 for i in 0..w {
                     let got = dist.squared(i as i32, j as i32);
-                    assert_eq!(got, want[(j * w + i) as usize], "mask {k} at ({i}, {j})");
+                    proptest::prop_assert_eq!(got, want[(j * w + i) as usize], "at ({}, {})", i, j);
                 }
             }
         }

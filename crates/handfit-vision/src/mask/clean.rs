@@ -121,7 +121,8 @@ fn cross_step(src: &[bool], dst: &mut [bool], w: usize, h: usize, erode: bool) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mask::tests::random_masks;
+    use crate::testing::small_masks;
+    use proptest::prelude::*;
 
     #[test]
     fn largest_component_respects_connectivity() {
@@ -239,32 +240,34 @@ mod tests {
     }
 
     #[test]
-    fn largest_component_equals_labelling_on_random_masks() {
-        for (k, m) in random_masks().iter().enumerate() {
-            for c in [Connectivity::Eight, Connectivity::Four] {
-                assert_eq!(largest_component(m, c), largest_by_labels(m, c), "mask {k}, {c:?}");
-            }
-        }
-        // Ties go to the component whose first pixel comes first in row-major order.
+    fn ties_go_to_the_component_whose_first_pixel_comes_first() {
+        // Row-major order of the components' first pixels.
         let tie = Mask::from_rows(&["...##", "##.##", "##..."]);
         assert!(largest_component(&tie, Connectivity::Four).get(3, 0));
         assert_eq!(largest_component(&tie, Connectivity::Four), largest_by_labels(&tie, Connectivity::Four));
     }
 
-    #[test]
-    fn open_close_equals_imageproc_morphology_on_random_masks() {
-        for (k, m) in random_masks().iter().enumerate() {
-            for radius in 1..=3 {
-                assert_eq!(open_close(m, radius), open_close_imageproc(m, radius), "mask {k}, radius {radius}");
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+
+        #[test]
+        fn largest_component_equals_labelling_on_random_masks(m in small_masks()) {
+            for c in [Connectivity::Eight, Connectivity::Four] {
+                prop_assert_eq!(largest_component(&m, c), largest_by_labels(&m, c), "{:?}", c);
             }
         }
-    }
 
-    #[test]
-    fn fill_holes_equals_labelling_on_random_masks() {
-        for (k, m) in random_masks().iter().enumerate() {
+        #[test]
+        fn open_close_equals_imageproc_morphology_on_random_masks(m in small_masks()) {
+            for radius in 1..=3 {
+                prop_assert_eq!(open_close(&m, radius), open_close_imageproc(&m, radius), "radius {}", radius);
+            }
+        }
+
+        #[test]
+        fn fill_holes_equals_labelling_on_random_masks(m in small_masks()) {
             for c in [Connectivity::Eight, Connectivity::Four] {
-                assert_eq!(fill_holes(m, c), fill_holes_by_labels(m, c), "mask {k}, {c:?}");
+                prop_assert_eq!(fill_holes(&m, c), fill_holes_by_labels(&m, c), "{:?}", c);
             }
         }
     }

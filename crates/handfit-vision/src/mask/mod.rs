@@ -208,29 +208,8 @@ impl Mask {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
-
-    /// Random masks for the passes' tests: an elliptic blob, possibly beyond the frame, with
-    /// salt-and-pepper noise of several densities, on 1–40 × 1–30 px; and an empty and a
-    /// full mask.
-    pub(crate) fn random_masks() -> Vec<Mask> {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand::rngs::StdRng::seed_from_u64(2024);
-        let mut masks = Vec::new();
-        for trial in 0..24u32 {
-            let (w, h) = (rng.random_range(1..=40u32), rng.random_range(1..=30u32));
-            let noise = 1.0 / f64::from(2 + trial % 6);
-            let (cx, cy, rx) = (rng.random_range(0..40i64), rng.random_range(0..30i64), rng.random_range(3..18i64));
-            masks.push(Mask::from_fn(w, h, |i, j| {
-                let d = (i64::from(i) - cx).pow(2) + 2 * (i64::from(j) - cy).pow(2);
-                (d < rx * rx) ^ rng.random_bool(noise)
-            }));
-        }
-        masks.push(Mask::new(7, 5));
-        masks.push(Mask::from_fn(7, 5, |_, _| true));
-        masks
-    }
 
     #[test]
     fn indexing_and_bounds() {
