@@ -14,16 +14,9 @@ pub const ROTATION_TOLERANCE: f64 = 1e-9;
 /// [`Observation::validate`](crate::observation::Observation::validate) an observation for more.
 ///
 /// A real hand has 5 fingers; 10 leaves room for research models (two hands' worth, extra
-/// digits) while the tracker's step stays near a millisecond. Its dense covariance work grows
-/// as the cube of the state dimension (`15 + 11 F`): 100 fingers would cost some 700 times
-/// as much per step. Measured at 10 fingers (125 states) on the shared 2-core
-/// development machine (load average about 5), `m10.toml` being ten fingers at `bx = 1`,
-/// `bz` from −0.45 to 0.45, three runs of
-/// `handfit synth --model m10.toml --frames 20 --size 640x480 --out s10` then
-/// `handfit track s10 --model m10.toml --out s10.jsonl`: the tracker step
-/// (`timing_us.filter`) 0.53–0.65 ms median over frames 1–19 (at most 5.0 ms), the first
-/// frame's update from the rough prior 1.2–2.3 s, the rough stage 63–75 ms median; the whole
-/// pipeline 3.3–5.0 frames per second.
+/// digits) while the tracker's step stays near a millisecond (measured at 10 fingers in
+/// `docs/findings/settings.md`). Its dense covariance work grows as the cube of the state
+/// dimension (`15 + 11 F`): 100 fingers would cost some 700 times as much per step.
 pub const MAX_FINGERS: usize = 10;
 
 /// Most states a model may have: [`MAX_FINGERS`] fingers' layout (`15 + 11 F`).

@@ -22,15 +22,12 @@
 //! * **Mills ratio** for `x ≥ 0`: below `MILLS_CF_FROM`, a Taylor series about the
 //!   nearest entry of a table of `M`, `M'`, `M''` (the series follows from the ODE
 //!   `M' = xM − 1`); from there on, Laplace's continued fraction. `statrs` is not
-//!   used: its `erf`/`erfc` (0.19.1) are off by up to 1e-10 relative (measured in
-//!   the tests below), a hundred times the error budget here.
+//!   used: its `erf`/`erfc` miss the error budget here a hundredfold
+//!   (`docs/findings/library-or-reason.md`).
 //!
-//! Accuracy over `α, β ∈ [−40, 40] ∪ {±∞}`, measured against 60-digit mpmath
-//! references (`fixtures/truncnorm/`, checked by the tests below): mean within
-//! 1e-15 of `max(|mean|, std)`, variance within 1e-14 relative, `ln Z` within
-//! 1e-15 relative, `M` within 1.2 ulp. No allocation; the only loop with a
-//! data-dependent length is a continued fraction that stops at convergence
-//! (at most 28 terms). About 0.1–0.2 µs per call.
+//! Accuracy over `α, β ∈ [−40, 40] ∪ {±∞}`: near machine precision against 60-digit
+//! mpmath references (`fixtures/truncnorm/`, checked by the tests below; the figures are in
+//! the same findings file). No allocation; about 0.1–0.2 µs per call.
 //!
 //! ```
 //! use handfit_core::truncnorm::{log_normal_mass, truncnorm_moments};

@@ -8,13 +8,9 @@
 //! back along the two radial directions so that the covariance stays positive definite.
 //!
 //! Why not condition on a pseudo-measurement `|q|² = s₀` with a tiny noise (the first
-//! version of this module): conditioning pins the radial direction at the current q, but
-//! the covariance still remembers the near-zero variance along the radial direction of
-//! the earlier frames. As q turns, the old and the new pinned directions together pin a
-//! rotation direction, a little more every frame: information nobody measured, the
-//! EKF-SLAM inconsistency in miniature. Measured over 20 seeded 80-frame sequences (true
-//! initial shape, motion inside the joint limits): the palm width's squared normalised
-//! error averaged 16.8 instead of 1 and its ±2σ band covered the truth on 36 % of frames.
+//! version of this module): the covariance remembers every earlier frame's pinned radial
+//! direction, and as q turns those pins together pin a rotation, information nobody
+//! measured (`docs/findings/consistency.md#the-scale-symmetry`).
 //! The projection has no memory of earlier radial directions, so nothing accumulates.
 
 use nalgebra::{DMatrix, DVector};

@@ -16,16 +16,11 @@ pub const SHAPE_VARIANCE_FLOOR: f64 = 1e-10;
 /// Default shape random-walk std (px per frame), [`ProcessNoise::shape`].
 ///
 /// The true shape does not change, but the filter's own per-frame errors in what it learns
-/// about the shape are not white: the iterated linearisation and the constant-velocity
-/// motion model leave a small bias in every frame's contribution, the same sign frame after
-/// frame. A static shape then converges on that bias while its std shrinks like 1/√t, and
-/// over long runs the band stops covering the truth (after 20,000 frames of the paper's
-/// experiment the ratios between lengths were known to 0.01–0.03 px and off by 0.1–0.3 px;
-/// NEES of (scale, every length) 35–230 with the scale fixed, 10 dimensions). A random walk
-/// of 0.01 px per frame bounds what the filter claims at what those errors can support: the
-/// same NEES is 4–22 over 20 seeds (99 % interval 2.2–25.2) with the scale free, its mean
-/// 9.1 for 10 dimensions; over an 80-frame sequence it adds 0.008 px² to a variance of
-/// about 0.3 px² (`cargo run --release --example long_run`).
+/// about the shape are not white (the same small bias frame after frame), so a static shape
+/// converges on that bias and over long runs its band stops covering the truth. A random walk
+/// of 0.01 px per frame bounds what the filter claims at what those errors support, with
+/// the long runs' NEES inside its 99 % interval (`docs/findings/honest-bands.md`,
+/// `cargo run --release --example long_run`).
 pub const DEFAULT_SHAPE_NOISE: f64 = 0.01;
 
 /// Per-frame white-acceleration noise std per pose group (DESIGN.md §3).

@@ -39,14 +39,12 @@ pub struct AssembleConfig {
     /// Fraction of the candidate's narrowing-to-wrist correction applied (default 0). The
     /// correction comes from the tracker's own belief (the prediction's palm slant): applied
     /// in full, an error in that belief moves the wrist observation with it, which then
-    /// confirms the belief — measured in the end-to-end test, a slant error fed back this
-    /// way let the wrist drift by 8 px. By default the silhouette's narrowing is reported as
-    /// it is and the correction only widens its std.
+    /// confirms the belief (`docs/findings/settings.md`). By default the silhouette's
+    /// narrowing is reported as it is and the correction only widens its std.
     pub wrist_correction: f64,
     /// Std added per px of the candidate's correction (default 1: the narrowing reported
-    /// uncorrected lies about the whole correction off `t`, always toward the forearm; at
-    /// 0.5 that offset was 2σ on every frame of the upright test sequences, measured
-    /// +2.5 px along the hand axis, and pulled the fixed-scale lengths 3–5 px long).
+    /// uncorrected lies about the whole correction off `t`, always toward the forearm; 0.5
+    /// claimed too little, `docs/findings/settings.md`).
     pub wrist_correction_uncertainty: f64,
     /// Largest narrowing-to-wrist correction, × the wrist's width; a larger one leaves the
     /// wrist out (default 0.2).
@@ -74,13 +72,9 @@ pub struct AssembleConfig {
     /// gives no fingertip (no protrusion shows where it ends).
     pub unmatched_finger_min_iou: Option<f64>,
     /// Report each fitted line's α–ρ covariance (`LineObs::cov_alpha_rho`), so the tracker
-    /// uses the offset at the segment rather than at the image origin (default false).
-    /// Measured once on the end-to-end sequences, seeds 1–20 (today `cargo run --release
-    /// --example vision_sweep`): with it, the scale-free worst |error| had median 3.66 px
-    /// instead of 4.59 and at most 14 px instead of 543, but seed 7 and the bundled fixture
-    /// ended at 3.62 and 4.47 px instead of 1.59 and 2.15. Those sweeps move by 1–1.5 px in median with rounding-level
-    /// changes elsewhere, so this is weak evidence either way; off until a larger sweep
-    /// settles it.
+    /// uses the offset at the segment rather than at the image origin (default false). One
+    /// sweep measured it better and worse by turns, within the rounding spread
+    /// (`docs/findings/settings.md`); off until a larger sweep settles it.
     pub line_covariance: bool,
 }
 

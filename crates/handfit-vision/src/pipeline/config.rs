@@ -89,8 +89,8 @@ pub struct InitConfig {
     /// in 15° steps; 0° puts the flexion plane in the image plane, ±90° the palm facing
     /// or turned away from the camera). Near the edge-on view the silhouette's width
     /// changes fast with the roll and with it the scale guessed from the palm's width, so
-    /// 30° steps can leave every guess outside the rough stage's reach (measured on
-    /// `fixtures/two_finger`: best IoU 0.64 at 30° steps, 0.83 at 15°).
+    /// 30° steps can leave every guess outside the rough stage's reach
+    /// (`docs/findings/settings.md`).
     pub rolls: Vec<f64>,
     /// Tilts of the hand's long axis toward (+) or away from the camera tried with each
     /// roll, rad (default −30°, 0°, 30°): motions start from arbitrary poses, and a palm
@@ -105,10 +105,8 @@ pub struct InitConfig {
     /// [`InitConfig::refine_guesses`] of all rolls and tilts refined by the rough stage
     /// (default true; false: every roll and tilt refined by the rough stage from the
     /// joints' range centres). The rough stage's own search moves each joint by its std
-    /// about the prior's range centre, which does not reach a finger bent far from it.
-    /// Measured over 14 foreign and 32 own-renderer sequences (docs/findings/image-path.md):
-    /// the median final worst s·r error fell in all four model × renderer groups and the
-    /// restarts per two-finger sequence halved.
+    /// about the prior's range centre, which does not reach a finger bent far from it
+    /// (measured in `docs/findings/settings.md`).
     pub finger_grid: bool,
     /// Values per flexion range in the finger grid (default 4: 0°, 30°, 60°, 90° on the
     /// 0–90° ranges, so no flexion is more than 15° from a grid value, within the rough
@@ -116,9 +114,8 @@ pub struct InitConfig {
     pub flexion_steps: usize,
     /// Palm guesses (rolls × tilts, fingers straight) given the finger grid, best overlap
     /// first (default 72: all of the default 24 rolls × 3 tilts). The grid costs 48
-    /// renderings per finger and pass, 40–60 ms per search for two fingers and about 0.3 s
-    /// for five on an idle 2-vCPU machine; 8 guesses cost a ninth of that but measured no
-    /// better than no grid on the own-renderer sequences (docs/findings/image-path.md).
+    /// renderings per finger and pass; fewer guesses measured no better than no grid
+    /// (`docs/findings/settings.md`).
     pub grid_guesses: usize,
     /// Guesses refined by the rough stage after the finger grid (default 3).
     pub refine_guesses: usize,
@@ -180,16 +177,14 @@ impl Default for InitConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct RecoveryConfig {
     /// IoU of the rough stage's best candidate below which the track counts as lost
-    /// (default 0.6; 0 disables recovery). Measured on the rendered two-finger sequences
-    /// of the end-to-end tests, a followed hand matches with IoU 0.83–0.95.
+    /// (default 0.6; 0 disables recovery), well below a followed hand's match
+    /// (`docs/findings/settings.md`).
     pub min_iou: f64,
     /// The track counts as drifting when its prediction (the mean, rendered with the rough
     /// stage's widths) overlaps the silhouette by less than this fraction of the rough
     /// stage's best match's IoU (default 0.6; 0 disables). Relative, so that a frame every
-    /// candidate fits poorly does not count. Measured on the end-to-end tests' rendered
-    /// two-finger sequences: followed tracks' predictions reach 0.68–1.0 of the rough
-    /// match (seeds 3 and 7, but for one frame of seed 3 at 0.51), seed 1's drifting one
-    /// 0.43–0.56 over its last 17 frames.
+    /// candidate fits poorly does not count. The default lies between followed and drifting
+    /// tracks' ratios (`docs/findings/settings.md`).
     pub min_prediction_ratio: f64,
     /// Consecutive frames below `min_prediction_ratio` before a drifting track restarts
     /// (default 3, at least 1): a prediction can dip for a frame or two and come back by
