@@ -547,16 +547,16 @@ impl Tapered {
 
 /// Where along a link its width is measured ([`measure_radii`]), as fractions of its
 /// length: away from the joints, where the neighbouring links' caps and the palm overlap it.
-const WIDTH_STATIONS: [f64; 5] = [0.2, 0.35, 0.5, 0.65, 0.8];
+pub const WIDTH_STATIONS: [f64; 5] = [0.2, 0.35, 0.5, 0.65, 0.8];
 
 /// How far a measured radius may lie from the calibrated one, as a factor either way: a
 /// finger's width differs from the hand's calibrated width by less than a factor of two,
 /// so a boundary farther out belongs to a merged neighbour or another limb.
-const WIDTH_FACTOR: f64 = 2.0;
+pub const WIDTH_FACTOR: f64 = 2.0;
 
 /// Step of the walk across a link to the silhouette's boundary (px): a quarter pixel, so
 /// the walk's own error is below the pixel grid's.
-const WIDTH_STEP_PX: f64 = 0.25;
+pub const WIDTH_STEP_PX: f64 = 0.25;
 
 /// Each link's radius at both its ends, measured from the silhouette across the links of
 /// state `x` (the frame's best pose, e.g. the rough stage's): at [`WIDTH_STATIONS`] along
