@@ -2,11 +2,11 @@
 //! of 60 frames drawn by a renderer that is not the project's), scored by `handfit bench`
 //! once (`--jobs 2 --json`) and shared by every test here.
 //!
-//! Two kinds of test, per model:
-//! - regression guards (run in CI): the figures of the bench summary at today's level with
-//!   a margin wider than what a rounding-level change of the update moves them by, so an
-//!   improvement passes and a regression fails;
-//! - the image path's targets (ignored until met), each with the figure measured today.
+//! Regression guards, per model: the figures of the bench summary at today's level with a
+//! margin wider than what a rounding-level change of the update moves them by, so an
+//! improvement passes and a regression fails. The image path's targets, which the set does
+//! not meet today, are measured results in docs/findings/image-path.md ("The targets,
+//! measured"), not tests.
 //!
 //! How far the figures move with a rounding-level change: `handfit bench fixtures/foreign
 //! --jobs 2 --json --config C.toml` with C one process-noise value changed by a relative
@@ -140,46 +140,3 @@ fn foreign_five_finger_does_not_regress() {
         frame0_joint_px: 65.0,
     });
 }
-
-/// Sequences of `model` accurate by frame 5 (every projected joint within 10 px of the
-/// truth at some frame 0–5) as a share at least the target's 12 of 14.
-fn early_target_met(model: &str) -> bool {
-    let (k, n) = (count(model, "accurate_by_frame_5"), count(model, "sequences"));
-    14 * k >= 12 * n
-}
-
-/// One ignored test per target and model.
-macro_rules! target {
-    ($name:ident, $model:literal, $reason:literal, $met:expr) => {
-        #[test]
-        #[ignore = $reason]
-        fn $name() {
-            let met: fn(&str) -> bool = $met;
-            assert!(met($model), "{}: target not met: {}", $model, summary($model));
-        }
-    };
-}
-
-target!(foreign_two_finger_median_worst_within_3px, "two_finger", "target not met: measured median worst 6.77 px on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "median_worst_px") <= 3.0);
-
-target!(foreign_two_finger_no_sequence_beyond_10px, "two_finger", "target not met: measured 4 of 10 sequences beyond 10 px on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| count(m, "beyond_10px") == 0);
-
-target!(foreign_two_finger_coverage_at_least_0_85, "two_finger", "target not met: measured coverage 0.515 on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "coverage_2sigma") >= 0.85);
-
-target!(foreign_two_finger_at_most_one_restart_per_sequence, "two_finger", "target not met: measured 3.80 restarts per sequence on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "mean_restarts") <= 1.0);
-
-target!(foreign_two_finger_bands_narrow_to_half, "two_finger", "target not met: measured std ratio 1.04 on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "mean_std_ratio") <= 0.5);
-
-target!(foreign_two_finger_accurate_by_frame_5_on_12_of_14, "two_finger", "target not met: measured accurate by frame 5 on 1 of 10 sequences on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| early_target_met(m));
-
-target!(foreign_five_finger_median_worst_within_3px, "five_finger", "target not met: measured median worst 7.17 px on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "median_worst_px") <= 3.0);
-
-target!(foreign_five_finger_no_sequence_beyond_10px, "five_finger", "target not met: measured 1 of 4 sequences beyond 10 px on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| count(m, "beyond_10px") == 0);
-
-target!(foreign_five_finger_coverage_at_least_0_85, "five_finger", "target not met: measured coverage 0.762 on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "coverage_2sigma") >= 0.85);
-
-target!(foreign_five_finger_at_most_one_restart_per_sequence, "five_finger", "target not met: measured 3.25 restarts per sequence on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "mean_restarts") <= 1.0);
-
-target!(foreign_five_finger_bands_narrow_to_half, "five_finger", "target not met: measured std ratio 1.40 on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| figure(m, "mean_std_ratio") <= 0.5);
-
-target!(foreign_five_finger_accurate_by_frame_5_on_12_of_14, "five_finger", "target not met: measured accurate by frame 5 on 0 of 4 sequences on 2026-12-24 with `cargo run --release -- bench fixtures/foreign --jobs 2 --json`", |m| early_target_met(m));
