@@ -5,7 +5,9 @@
 //! distance truncated at the gate), with each state's link radii measured from the
 //! silhouette across its own links. Where the track fits better than the truth, the
 //! outline measurement prefers a wrong hand (the model's shapes differ from the
-//! silhouette's); where the truth fits better, the tracker missed a better optimum.
+//! silhouette's); where the truth fits better, the tracker missed a better optimum. With
+//! `--frames`, each frame's figures and the IoU of each state's rendered silhouette (capsule
+//! links at `--width-scale`, no forearm) with the silhouette.
 //!
 //!   handfit track fixtures/foreign/two_05 --model two-finger --outline > /tmp/t.jsonl
 //!   cargo run --release --example outline_at_truth -- fixtures/foreign/two_05 /tmp/t.jsonl
@@ -14,7 +16,8 @@ use clap::Parser;
 use handfit::core::measurement::{Residuals, ScalarEntry};
 use handfit::core::model::HandModel;
 use handfit::vision::outline::{measure_radii, OutlineConfig, OutlineResiduals, SilhouetteField};
-use handfit::vision::{load_silhouette, MaskConfig};
+use handfit::vision::render::{render_silhouette_with, RenderConfig};
+use handfit::vision::{load_silhouette, Mask, MaskConfig};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -41,6 +44,19 @@ struct Args {
 }
 
 type Json = serde_json::Value;
+
+/// The IoU of two masks of the same size.
+fn overlap(a: &Mask, b: &Mask) -> f64 {
+    let (mut inter, mut union) = (0usize, 0usize);
+    for j in 0..a.height() as i32 {
+        for i in 0..a.width() as i32 {
+            let (p, q) = (a.get(i, j), b.get(i, j));
+            inter += usize::from(p && q);
+            union += usize::from(p || q);
+        }
+    }
+    inter as f64 / union.max(1) as f64
+}
 
 fn state_of(model: &HandModel, named: &Json) -> Option<Vec<f64>> {
     model.layout().names().iter().map(|n| named.get(n)?.as_f64()).collect()
@@ -78,12 +94,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Ok(out.iter().map(|e| (e.y - e.h).abs().min(args.gate).powi(2)).sum::<f64>() / n)
         };
         let (ct, ce) = (fit(xt)?, fit(&xe)?);
+        let iou = |x: &[f64]| -> Result<f64, Box<dyn std::error::Error>> {
+            let config = RenderConfig { width_scale: args.width_scale, ..RenderConfig::default() };
+            Ok(overlap(&mask, &render_silhouette_with(&model, x, mask.width(), mask.height(), &config)?))
+        };
+        let (it, ie) = (iou(xt)?, iou(&xe)?);
         frames += 1;
         better_truth += usize::from(ct < ce);
         sum_truth += ct;
         sum_track += ce;
         if args.frames {
-            println!("{file} truth {ct:.2} track {ce:.2} px²");
+            println!("{file} truth {ct:.2} track {ce:.2} px², IoU truth {it:.3} track {ie:.3}");
         }
     }
     let n = frames.max(1) as f64;
