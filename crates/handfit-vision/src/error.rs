@@ -240,6 +240,51 @@ pub enum VisionError {
         /// The documented range.
         reason: &'static str,
     },
+
+    /// The background frame of background-difference segmentation could not be loaded.
+    #[error("background {}: {source}", path.display())]
+    BackgroundUnreadable {
+        /// The background file as given.
+        path: PathBuf,
+        /// Why it could not be loaded (read or decoding error).
+        #[source]
+        source: Box<VisionError>,
+    },
+
+    /// A frame's size differs from its background's.
+    #[error("{origin}: frame is {width}x{height} but the background ({background}) is {background_width}x{background_height}")]
+    BackgroundSizeMismatch {
+        /// The frame.
+        origin: String,
+        /// The frame's width, px.
+        width: u32,
+        /// The frame's height, px.
+        height: u32,
+        /// Where the background came from (its file, or the frames of its median).
+        background: String,
+        /// The background's width, px.
+        background_width: u32,
+        /// The background's height, px.
+        background_height: u32,
+    },
+
+    /// The background is to be the per-pixel median of the first `needed` frames, but the
+    /// sequence has only `got`.
+    #[error("background from the median of the first {needed} frames, but there are only {got}")]
+    TooFewBackgroundFrames {
+        /// Frames asked for.
+        needed: usize,
+        /// Frames available.
+        got: usize,
+    },
+
+    /// Background-difference segmentation was asked for with no background: none was
+    /// configured (a file, or a number of frames for the median) nor set.
+    #[error("{origin}: background segmentation needs a background (a background frame, or the median of the first frames)")]
+    NoBackground {
+        /// The frame.
+        origin: String,
+    },
 }
 
 /// Shorthand for this crate's results.

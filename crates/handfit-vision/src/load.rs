@@ -2,7 +2,8 @@
 //!
 //! Every PNG colour type the `image` crate decodes is accepted — gray, gray + alpha, RGB,
 //! RGBA, palette (expanded by the decoder), 8 and 16 bit — and reduced to one luminance
-//! plane (Rec. 709 weights, as the `image` crate uses) and an optional alpha plane, both
+//! plane (Rec. 709 weights, as the `image` crate uses), an optional alpha plane and, for
+//! colour files, the RGB values (for colour segmentation, [`crate::mask::Segmenter`]), all
 //! at the file's own bit depth. The header's size is checked against [`MAX_WIDTH`] ×
 //! [`MAX_HEIGHT`] *before* the decoder runs, so a header that lies about its size is an
 //! error, never an allocation; the decoder itself runs under [`image::Limits`] as a
@@ -85,6 +86,7 @@ pub struct DecodedImage {
     bit_depth: BitDepth,
     luma: Vec<u16>,
     alpha: Option<Vec<u16>>,
+    rgb: Option<Vec<[u16; 3]>>,
 }
 
 impl DecodedImage {
@@ -117,7 +119,36 @@ impl DecodedImage {
                 return Err(VisionError::ValueRange { origin, value, index, bits: bit_depth.bits() });
             }
         }
-        Ok(Self { origin, width, height, bit_depth, luma, alpha })
+        Ok(Self { origin, width, height, bit_depth, luma, alpha, rgb: None })
+    }
+
+    /// A colour image from row-major RGB values made in memory; the luminance plane is their
+    /// Rec. 709 luma, as for a decoded RGB file.
+    ///
+    /// # Errors
+    /// As [`DecodedImage::new`] (the RGB plane is checked like the others).
+    pub fn from_rgb(
+        origin: impl Into<String>,
+        width: u32,
+        height: u32,
+        bit_depth: BitDepth,
+        rgb: Vec<[u16; 3]>,
+        alpha: Option<Vec<u16>>,
+    ) -> Result<Self> {
+        let origin = origin.into();
+        check_size(&origin, width, height)?;
+        let expected = u64::from(width) * u64::from(height);
+        if rgb.len() as u64 != expected {
+            return Err(VisionError::PlaneSize { origin, plane: "rgb", width, height, len: rgb.len(), expected });
+        }
+        let max = bit_depth.max_value();
+        if let Some((index, &value)) = rgb.iter().flatten().enumerate().find(|(_, &v)| v > max) {
+            return Err(VisionError::ValueRange { origin, value, index: index / 3, bits: bit_depth.bits() });
+        }
+        let luma = rgb.iter().map(|&[r, g, b]| luma709(r, g, b)).collect();
+        let mut image = Self::new(origin, width, height, bit_depth, luma, alpha)?;
+        image.rgb = Some(rgb);
+        Ok(image)
     }
 
     /// An 8-bit gray image from a row-major `u8` plane (a convenience over [`DecodedImage::new`]).
@@ -157,6 +188,12 @@ impl DecodedImage {
     /// Alpha (opacity), if the file has an alpha channel; same layout as [`DecodedImage::luma`].
     pub fn alpha(&self) -> Option<&[u16]> {
         self.alpha.as_deref()
+    }
+
+    /// The red, green and blue values of a colour file (`None` for gray files and planes
+    /// made with [`DecodedImage::new`]); same layout and depth as [`DecodedImage::luma`].
+    pub fn rgb(&self) -> Option<&[[u16; 3]]> {
+        self.rgb.as_deref()
     }
 }
 
@@ -344,25 +381,27 @@ fn planes_from_dynamic(image: DynamicImage, origin: String) -> Result<DecodedIma
             Some(img.pixels().map(|p| u16::from(p[1])).collect()),
         ),
         DynamicImage::ImageRgb8(img) => {
-            (BitDepth::Eight, img.pixels().map(|p| luma709(p[0].into(), p[1].into(), p[2].into())).collect(), None)
+            let rgb = img.pixels().map(|p| [p[0].into(), p[1].into(), p[2].into()]).collect();
+            return DecodedImage::from_rgb(origin, width, height, BitDepth::Eight, rgb, None);
         }
-        DynamicImage::ImageRgba8(img) => (
-            BitDepth::Eight,
-            img.pixels().map(|p| luma709(p[0].into(), p[1].into(), p[2].into())).collect(),
-            Some(img.pixels().map(|p| u16::from(p[3])).collect()),
-        ),
+        DynamicImage::ImageRgba8(img) => {
+            let rgb = img.pixels().map(|p| [p[0].into(), p[1].into(), p[2].into()]).collect();
+            let alpha = Some(img.pixels().map(|p| u16::from(p[3])).collect());
+            return DecodedImage::from_rgb(origin, width, height, BitDepth::Eight, rgb, alpha);
+        }
         DynamicImage::ImageLuma16(img) => (BitDepth::Sixteen, img.pixels().map(|p| p[0]).collect(), None),
         DynamicImage::ImageLumaA16(img) => {
             (BitDepth::Sixteen, img.pixels().map(|p| p[0]).collect(), Some(img.pixels().map(|p| p[1]).collect()))
         }
         DynamicImage::ImageRgb16(img) => {
-            (BitDepth::Sixteen, img.pixels().map(|p| luma709(p[0], p[1], p[2])).collect(), None)
+            let rgb = img.pixels().map(|p| [p[0], p[1], p[2]]).collect();
+            return DecodedImage::from_rgb(origin, width, height, BitDepth::Sixteen, rgb, None);
         }
-        DynamicImage::ImageRgba16(img) => (
-            BitDepth::Sixteen,
-            img.pixels().map(|p| luma709(p[0], p[1], p[2])).collect(),
-            Some(img.pixels().map(|p| p[3]).collect()),
-        ),
+        DynamicImage::ImageRgba16(img) => {
+            let rgb = img.pixels().map(|p| [p[0], p[1], p[2]]).collect();
+            let alpha = Some(img.pixels().map(|p| p[3]).collect());
+            return DecodedImage::from_rgb(origin, width, height, BitDepth::Sixteen, rgb, alpha);
+        }
         other => {
             return Err(VisionError::UnsupportedFormat { origin, format: format!("{:?}", other.color()) });
         }
@@ -405,6 +444,7 @@ mod tests {
             assert_eq!((decoded.width(), decoded.height()), (w, h), "{color:?}");
             assert_eq!(decoded.bit_depth(), depth, "{color:?}");
             assert_eq!(decoded.alpha().is_some(), has_alpha, "{color:?}");
+            assert_eq!(decoded.rgb().is_some(), color.has_color(), "{color:?}");
             let scale = if depth == BitDepth::Eight { 1 } else { 257 };
             for j in 0..h {
                 for i in 0..w {

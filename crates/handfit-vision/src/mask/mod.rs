@@ -1,13 +1,25 @@
-//! Binary silhouette masks: the [`Mask`] type, and thresholding a [`DecodedImage`] into one.
+//! Binary silhouette masks: the [`Mask`] type, and segmenting a [`DecodedImage`] into one —
+//! a threshold for silhouettes, background difference ([`BackgroundConfig`]) or skin colour
+//! ([`SkinConfig`]) for colour frames, chosen by [`Segment`] and carried over a sequence by
+//! a [`Segmenter`].
 //!
 //! [`DecodedImage`]: crate::DecodedImage
 
+mod background;
 mod clean;
 mod runs;
+mod segment;
 mod silhouette;
+mod skin;
 
-pub use clean::{fill_holes, largest_component, open_close};
+pub use background::{BackgroundConfig, BackgroundModel, DEFAULT_FALSE_ALARM, DEFAULT_SHADOW_RATIO, MIN_NOISE_LEVEL};
+pub use clean::{erode, fill_holes, largest_component, open_close};
+pub use segment::{Method, Segment, Segmenter};
 pub use silhouette::{load_silhouette, mask_from_image, AlphaMode, MaskConfig, Polarity, Threshold};
+pub use skin::{
+    chroma_601, SkinConfig, SkinModel, ADAPT_EROSION_PX, DEFAULT_FORGETTING, DEFAULT_SKIN_COV, DEFAULT_SKIN_MEAN,
+    DEFAULT_SKIN_PROBABILITY, MIN_ADAPT_PIXELS, MIN_CHROMA_STD,
+};
 
 use nalgebra::Point2;
 

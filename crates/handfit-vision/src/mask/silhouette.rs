@@ -2,7 +2,10 @@
 
 use std::path::Path;
 
+use super::background::BackgroundConfig;
 use super::clean::{fill_holes, largest_component, open_close};
+use super::segment::{Segment, Segmenter};
+use super::skin::SkinConfig;
 use super::{Connectivity, Mask};
 use crate::error::{Result, VisionError};
 use crate::load::{load_png, BitDepth, DecodedImage};
@@ -48,7 +51,9 @@ pub enum AlphaMode {
     Ignore,
 }
 
-/// Settings of [`mask_from_image`]. The defaults suit a hand on a plain background.
+/// Settings of [`mask_from_image`] and of a [`Segmenter`]. The defaults suit a silhouette,
+/// or a hand on a plain background; colour frames from a camera take
+/// [`Segment::Background`] or [`Segment::Skin`] (DESIGN.md §8).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MaskConfig {
@@ -65,6 +70,13 @@ pub struct MaskConfig {
     pub connectivity: Connectivity,
     /// Fill background regions that do not reach the image frame (default true).
     pub fill_holes: bool,
+    /// How the hand is told from the rest (default [`Segment::Auto`]: the luminance
+    /// threshold above, or background difference when a background is configured).
+    pub segment: Segment,
+    /// Background-difference settings ([`Segment::Background`]).
+    pub background: BackgroundConfig,
+    /// Skin-colour settings ([`Segment::Skin`]).
+    pub skin: SkinConfig,
 }
 
 impl Default for MaskConfig {
@@ -76,6 +88,9 @@ impl Default for MaskConfig {
             cleanup_radius: 1,
             connectivity: Connectivity::Eight,
             fill_holes: true,
+            segment: Segment::Auto,
+            background: BackgroundConfig::default(),
+            skin: SkinConfig::default(),
         }
     }
 }
@@ -84,8 +99,12 @@ impl MaskConfig {
     /// Checks the documented ranges.
     ///
     /// # Errors
-    /// [`VisionError::InvalidConfig`] for a level outside [0, 1] or not finite.
+    /// [`VisionError::InvalidConfig`] for a level outside [0, 1] or not finite, and for the
+    /// background and skin settings out of range ([`BackgroundConfig::validate`],
+    /// [`SkinConfig::validate`]).
     pub fn validate(&self) -> Result<()> {
+        self.background.validate()?;
+        self.skin.validate()?;
         if let Threshold::Level(level) = self.threshold {
             if !(0.0..=1.0).contains(&level) {
                 return Err(VisionError::InvalidConfig {
@@ -99,20 +118,26 @@ impl MaskConfig {
     }
 }
 
-/// Thresholds `image` and cleans the result into one silhouette.
+/// Segments `image` and cleans the result into one silhouette.
 ///
-/// Steps: alpha or luminance threshold (see [`MaskConfig`]), open-then-close clean-up,
-/// the largest connected component, hole filling.
+/// Steps: the raw foreground of [`MaskConfig::segment`] — alpha or luminance threshold,
+/// background difference or skin colour — then the open-then-close clean-up, the largest
+/// connected component, hole filling. One image on its own: a background from the median
+/// of frames, and skin adaptation, need a [`Segmenter`] that sees the sequence.
 ///
 /// # Errors
 /// [`VisionError::InvalidConfig`] (see [`MaskConfig::validate`]);
 /// [`VisionError::NoForeground`] if nothing is foreground after thresholding or after
 /// clean-up; [`VisionError::AllForeground`] if everything is. Both name the image's origin
-/// and say which threshold and value range were found.
+/// and say which threshold and value range were found. Background difference: those of
+/// [`Segmenter::new`] and [`Segmenter::mask`].
 pub fn mask_from_image(image: &DecodedImage, config: &MaskConfig) -> Result<Mask> {
-    config.validate()?;
+    Segmenter::new(config)?.mask(image)
+}
+
+/// The luminance (or alpha) threshold of [`MaskConfig`], cleaned: today's silhouette path.
+pub(crate) fn mask_by_threshold(image: &DecodedImage, config: &MaskConfig) -> Result<Mask> {
     let (w, h) = (image.width(), image.height());
-    let origin = image.origin();
     let (raw, detail) = match image.alpha().filter(|a| config.alpha == AlphaMode::Auto && !is_constant(a)) {
         Some(alpha) => {
             let half = image.bit_depth().max_value() / 2;
@@ -121,8 +146,14 @@ pub fn mask_from_image(image: &DecodedImage, config: &MaskConfig) -> Result<Mask
         }
         None => threshold_luma(image, config),
     };
-    let raw = Mask::from_vec(w, h, raw)?;
-    check_extremes(&raw, origin, &detail)?;
+    clean_silhouette(Mask::from_vec(w, h, raw)?, config, image.origin(), &detail)
+}
+
+/// The clean-up every segmentation shares: a raw foreground that is neither empty nor
+/// everything, the open-then-close, the largest component and (if configured) hole
+/// filling, and the same check after them. `detail` says how `raw` was made, for errors.
+pub(crate) fn clean_silhouette(raw: Mask, config: &MaskConfig, origin: &str, detail: &str) -> Result<Mask> {
+    check_extremes(&raw, origin, detail)?;
     let mut mask = open_close(&raw, config.cleanup_radius);
     mask = largest_component(&mask, config.connectivity);
     if config.fill_holes {
