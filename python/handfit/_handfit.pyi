@@ -493,4 +493,7 @@ def track_pngs(
     recover_drift_below: float = 0.6,
     smooth: Optional[int] = None,
     outline: bool = False,
+    segment: str = "auto",
+    background: Optional[_Path] = None,
+    background_frames: int = 0,
 ) -> List[Estimate]: ...

@@ -37,13 +37,17 @@ pub fn natural_cmp(a: &str, b: &str) -> Ordering {
     }
 }
 
+/// The file name of a sequence's background frame (the scene without the hand): in a folder
+/// of frames it is not a frame.
+pub const BACKGROUND_FILE: &str = "background.png";
+
 fn has_png_extension(p: &Path) -> bool {
     p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"))
 }
 
-/// The frames named by the command line: one folder (its `*.png` files, natural order;
-/// other files such as `truth.jsonl` are ignored) or a list of PNG files (kept in the
-/// order given).
+/// The frames named by the command line: one folder (its `*.png` files but
+/// [`BACKGROUND_FILE`], natural order; other files such as `truth.jsonl` are ignored) or a
+/// list of PNG files (kept in the order given).
 ///
 /// # Errors
 /// A missing path, a folder without PNGs, a folder among several inputs, a file without
@@ -57,7 +61,8 @@ pub fn collect_frames(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
             let entry = entry.map_err(|e| anyhow!("{}: cannot read folder: {e}", dir.display()))?;
             let path = entry.path();
             // A `*.png` that is a broken link or a link loop is an error, not skipped.
-            if has_png_extension(&path) && follow(&path)?.is_file() {
+            let background = path.file_name().is_some_and(|n| n == BACKGROUND_FILE);
+            if has_png_extension(&path) && !background && follow(&path)?.is_file() {
                 frames.push(path);
             }
         }

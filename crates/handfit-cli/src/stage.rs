@@ -14,7 +14,7 @@ use handfit::core::observation::Observation;
 use handfit::core::prior::RoughPrior;
 use handfit::core::tracker::{Estimate, Tracker};
 use handfit::vision::pipeline::{Pipeline, PipelineConfig};
-use handfit::vision::{load_silhouette, Mask, VisionError};
+use handfit::vision::{Mask, VisionError};
 use nalgebra::DVector;
 
 use super::record::TimingRecord;
@@ -85,9 +85,18 @@ impl FrameStage {
         x
     }
 
-    /// The silhouette of a frame (for overlays); `None` if it has none.
-    pub fn silhouette(&self, path: &Path) -> Option<Mask> {
-        load_silhouette(path, &self.config.mask).ok()
+    /// The silhouette the last frame gave (for overlays and `--masks`); `None` if it had none.
+    pub fn silhouette(&self) -> Option<&Mask> {
+        self.pipeline.last_mask()
+    }
+
+    /// Makes the background from the median of the first frames, if the settings ask for
+    /// one (`--background-frames`).
+    ///
+    /// # Errors
+    /// Too few frames, an unreadable frame, frames of another size.
+    pub fn prepare_background(&mut self, frames: &[std::path::PathBuf]) -> Result<()> {
+        self.pipeline.prepare_background(frames).map_err(|e| anyhow!("background: {e}"))
     }
 
     /// Processes one frame.

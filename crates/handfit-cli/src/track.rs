@@ -7,9 +7,10 @@ use std::time::Instant;
 use anyhow::{anyhow, Result};
 use clap::Args;
 use handfit::core::tracker::Estimate;
+use handfit::vision::Mask;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use super::frames::{check_frames, collect_frames};
+use super::frames::{check_frames, collect_frames, BACKGROUND_FILE};
 use super::interrupt;
 use super::output::{ensure_dir, refuse_input_folders, refuse_inputs, Sink, StagedDir};
 use super::overlay::overlay_png;
@@ -27,7 +28,12 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 /// Frames: one folder (its *.png files in natural order, frame_2.png before
 /// frame_10.png; other files are ignored) or PNG files in the order given. All frames
 /// must be PNGs of one size. Each frame: PNG → silhouette mask → features → rough pose
-/// → observation → constrained EKF step. A frame where no hand is found is a pure
+/// → observation → constrained EKF step.
+///
+/// Colour frames from a camera: --segment background with --background PATH.png (a frame
+/// of the scene without the hand; a folder's background.png is taken as such and is not
+/// a frame) or --background-frames N (the median of the first N frames), or --segment skin
+/// (skin colour, adapted to the tracked hand). --masks DIR writes the silhouettes used. A frame where no hand is found is a pure
 /// prediction recorded with "no_hand": true, and tracking goes on.
 ///
 /// Output: JSON Lines, one record per frame (see the README for the fields), to --out
@@ -51,6 +57,7 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 ///   handfit track fixtures/two_finger
 ///   handfit track frames/ --model five-finger --out run.jsonl --overlay run_overlays
 ///   handfit track a.png b.png c.png --fixed-scale 0.8 --out -
+///   handfit track camera/ --segment background --background empty_scene.png --masks run_masks
 #[derive(Debug, Args)]
 #[command(verbatim_doc_comment)]
 pub struct TrackArgs {
@@ -77,6 +84,15 @@ pub struct TrackArgs {
     /// leaves the folder as it was. It may not be the folder of the input frames.
     #[arg(long, value_name = "DIR")]
     pub overlay: Option<PathBuf>,
+    /// Background difference against this frame of the scene without the hand (implies
+    /// `--segment background` under `auto`).
+    #[arg(long, value_name = "PATH.png")]
+    pub background: Option<PathBuf>,
+    /// Write the silhouette used for each frame into this folder (PNG, white hand, one per
+    /// frame with the frame's name; all black where no hand was found), staged like
+    /// `--overlay`. It may not be the folder of the input frames.
+    #[arg(long, value_name = "DIR")]
+    pub masks: Option<PathBuf>,
     /// Write the default pipeline configuration (the `--config` format) as TOML to
     /// standard output and exit.
     #[arg(long)]
@@ -150,6 +166,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         .chain(&frames)
         .chain(&args.init)
         .chain(&args.constraints)
+        .chain(&args.background)
         .map(PathBuf::as_path)
         .chain(std::iter::once(Path::new(&args.model)))
         .collect();
@@ -160,9 +177,10 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     if out_path.as_os_str() != "-" {
         refuse_inputs("--out", &out_path, inputs.iter().copied())?;
     }
-    if let Some(dir) = &args.overlay {
-        refuse_inputs("--overlay", dir, inputs.iter().copied())?;
-        refuse_input_folders("--overlay", dir, frames.iter().map(PathBuf::as_path))?;
+    for (flag, dir) in [("--overlay", &args.overlay), ("--masks", &args.masks)] {
+        let Some(dir) = dir else { continue };
+        refuse_inputs(flag, dir, inputs.iter().copied())?;
+        refuse_input_folders(flag, dir, frames.iter().map(PathBuf::as_path))?;
     }
     if args.out.is_none() {
         if let Some(dir) = out_path.parent() {
@@ -171,12 +189,24 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     }
     let mut sink = Sink::open(&out_path)?;
     let overlays = args.overlay.as_deref().map(StagedDir::create).transpose()?;
-    let config = args.tracking.pipeline_config()?;
+    let masks = args.masks.as_deref().map(StagedDir::create).transpose()?;
+    let mut config = args.tracking.pipeline_config()?;
+    if let Some(p) = &args.background {
+        config.mask.background.path = Some(p.clone());
+    }
+    if let [dir] = args.inputs.as_slice() {
+        let beside = dir.join(BACKGROUND_FILE);
+        if dir.is_dir() && !config.mask.background.is_configured() && beside.is_file() {
+            log::info!("background difference against {}", beside.display());
+            config.mask.background.path = Some(beside);
+        }
+    }
     let prior = init_prior(args.init.as_deref(), &model, &cons, size)?;
     let mut stage = FrameStage::new(&model, &cons, config, size, prior).map_err(|e| match &args.init {
         Some(p) => anyhow!("{}: {e}", p.display()),
         None => e,
     })?;
+    stage.prepare_background(&frames)?;
     let bar = progress(frames.len());
     let started = Instant::now();
     let mut last = None;
@@ -193,11 +223,18 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         }
         no_hand_count += usize::from(no_hand);
         let rec = TrackRecord::new(i, path.display().to_string(), &est, &obs, no_hand, reinitialised, timing);
+        let name = path.file_name().map(PathBuf::from).unwrap_or_else(|| format!("frame_{i:04}.png").into());
         if let Some(dir) = &overlays {
             let others: Vec<&[f64]> = est.hypotheses.iter().skip(1).map(|h| h.mean.as_slice()).collect();
-            let name = path.file_name().map(PathBuf::from).unwrap_or_else(|| format!("frame_{i:04}.png").into());
-            let mask = stage.silhouette(path);
-            let png = overlay_png(mask.as_ref(), size, &model, est.mean.as_slice(), &others, &rec.observed)
+            let png = overlay_png(stage.silhouette(), size, &model, est.mean.as_slice(), &others, &rec.observed)
+                .map_err(|e| anyhow!("{}: {e}", dir.target().join(&name).display()))?;
+            dir.write(&name, &png)?;
+        }
+        if let Some(dir) = &masks {
+            let mask = stage.silhouette().cloned().unwrap_or_else(|| Mask::new(size.0, size.1));
+            let mut png = Vec::new();
+            mask.to_gray_image()
+                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
                 .map_err(|e| anyhow!("{}: {e}", dir.target().join(&name).display()))?;
             dir.write(&name, &png)?;
         }
@@ -207,7 +244,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let out = sink.describe();
-    if let Some(dir) = overlays {
+    for dir in [overlays, masks].into_iter().flatten() {
         dir.commit()?;
     }
     sink.commit()?;
@@ -215,6 +252,9 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     eprintln!("{}", summary(&est, frames.len(), no_hand_count, started.elapsed().as_secs_f64(), &out));
     if let Some(dir) = &args.overlay {
         eprintln!("overlays written to {}", dir.display());
+    }
+    if let Some(dir) = &args.masks {
+        eprintln!("masks written to {}", dir.display());
     }
     Ok(())
 }

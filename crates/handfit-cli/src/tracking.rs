@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use anyhow::{anyhow, Result};
 use clap::Args;
 use handfit::core::tracker::{LimitFeedback, SmootherConfig};
+use handfit::vision::mask::Segment;
 use handfit::vision::outline::OutlineConfig;
 use handfit::vision::pipeline::PipelineConfig;
 
@@ -56,6 +57,19 @@ pub struct TrackingArgs {
     /// keeps each frame's outline (wider, better-covering bands at about 0.1 s per frame).
     #[arg(long)]
     pub outline: bool,
+    /// How the hand is told from the rest of each frame: `threshold` (luminance or alpha;
+    /// silhouettes, a hand on a plain background), `background` (difference from a frame
+    /// without the hand: `--background` (track), the median of `--background-frames`, or a
+    /// `background.png` beside the frames (bench); a fixed camera, any background), `skin`
+    /// (skin colour, adapted to the tracked hand; a background without skin-coloured
+    /// regions) or `auto` (the default: 2-level images are silhouettes; background difference
+    /// when a background is given; else the threshold).
+    #[arg(long, value_parser = Segment::NAMES)]
+    pub segment: Option<String>,
+    /// Background difference against the per-pixel median of the first N frames (they are
+    /// tracked too; the hand must leave each pixel free in more than half of them).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub background_frames: Option<u64>,
 }
 
 /// Reads a `--config` file: a partial or complete [`PipelineConfig`] as TOML.
@@ -109,6 +123,12 @@ impl TrackingArgs {
         }
         if self.outline && config.observe.outline.is_none() {
             config.observe.outline = Some(OutlineConfig::default());
+        }
+        if let Some(segment) = &self.segment {
+            config.mask.segment = Segment::parse(segment)?;
+        }
+        if let Some(n) = self.background_frames {
+            config.mask.background.frames = usize::try_from(n).unwrap_or(usize::MAX);
         }
         Ok(config)
     }

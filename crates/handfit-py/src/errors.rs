@@ -194,6 +194,10 @@ pub(crate) fn vision_err(e: VisionError) -> PyErr {
         VisionError::AllForeground { .. } => (Class::Value, "AllForeground"),
         VisionError::PalmTooSmall { .. } => (Class::Value, "PalmTooSmall"),
         VisionError::InvalidConfig { .. } => (Class::Value, "InvalidConfig"),
+        VisionError::BackgroundUnreadable { .. } => (Class::Io, "BackgroundUnreadable"),
+        VisionError::BackgroundSizeMismatch { .. } => (Class::Value, "BackgroundSizeMismatch"),
+        VisionError::TooFewBackgroundFrames { .. } => (Class::Value, "TooFewBackgroundFrames"),
+        VisionError::NoBackground { .. } => (Class::Value, "NoBackground"),
         VisionError::Core { source, .. } => core_class(source),
         _ => (Class::Value, "Vision"),
     };

@@ -9,6 +9,7 @@ use std::path::PathBuf;
 
 use handfit_core::gaussian::Gaussian;
 use handfit_core::tracker::{ObsNoise, ProcessNoise, SmootherConfig, TrackerConfig};
+use handfit_vision::mask::{BackgroundConfig, Segment};
 use handfit_vision::outline::OutlineConfig;
 use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig};
 use handfit_vision::render::{render_silhouette_with, RenderConfig};
@@ -375,13 +376,22 @@ pub fn observe(
 ///         restarts and, on two-finger hands, smaller final errors; narrower bands that cover
 ///         the truth less often, and slower. With `smooth` the window keeps each frame's
 ///         outline (wider, better-covering bands at about 0.1 s per frame).
+///     segment: How the hand is told from the rest of a colour frame: "threshold"
+///         (luminance or alpha), "background" (difference from `background` or from the
+///         median of the first `background_frames` frames), "skin" (skin colour, adapted to
+///         the tracked hand) or "auto" (2-level images are silhouettes; background
+///         difference when a background is given; else the threshold).
+///     background: A PNG of the scene without the hand, for background difference.
+///     background_frames: Background difference against the per-pixel median of the first
+///         this many frames (0: none).
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.
 ///
 /// Raises:
 ///     HandfitIOError: A file that cannot be read or decoded.
-///     HandfitValueError: A silhouette without a hand, or bad arguments.
+///     HandfitValueError: A silhouette without a hand, bad arguments, a background of
+///         another size than the frames, fewer frames than `background_frames`.
 ///     NumericalError: Numerical breakdown in the filter.
 #[pyfunction]
 #[pyo3(
@@ -390,11 +400,12 @@ pub fn observe(
         process_noise = None, max_hypotheses = TrackerConfig::default().max_hypotheses,
         recover_below = RecoveryConfig::default().min_iou,
         recover_drift_below = RecoveryConfig::default().min_prediction_ratio, smooth = None,
-        outline = false,
+        outline = false, segment = "auto", background = None, background_frames = 0,
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
                       process_noise=None, max_hypotheses=4, recover_below=0.6, \
-                      recover_drift_below=0.6, smooth=None, outline=False)"
+                      recover_drift_below=0.6, smooth=None, outline=False, segment='auto', \
+                      background=None, background_frames=0)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(
@@ -411,6 +422,9 @@ pub fn track_pngs(
     recover_drift_below: f64,
     smooth: Option<usize>,
     outline: bool,
+    segment: &str,
+    background: Option<PathBuf>,
+    background_frames: usize,
 ) -> PyResult<Vec<PyEstimate>> {
     use crate::errors::CoreResultExt;
     let set = match constraints {
@@ -437,6 +451,11 @@ pub fn track_pngs(
         },
         smoother: smooth.map(|lag| SmootherConfig { lag, ..SmootherConfig::default() }),
         observe: ObserveConfig { outline: outline.then(OutlineConfig::default), ..ObserveConfig::default() },
+        mask: MaskConfig {
+            segment: Segment::parse(segment).py_vision_err()?,
+            background: BackgroundConfig { path: background, frames: background_frames, ..BackgroundConfig::default() },
+            ..MaskConfig::default()
+        },
         ..PipelineConfig::default()
     };
     let (m, s) = (model.inner.clone(), set.clone());

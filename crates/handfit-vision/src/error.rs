@@ -280,7 +280,9 @@ pub enum VisionError {
 
     /// Background-difference segmentation was asked for with no background: none was
     /// configured (a file, or a number of frames for the median) nor set.
-    #[error("{origin}: background segmentation needs a background (a background frame, or the median of the first frames)")]
+    #[error(
+        "{origin}: background segmentation needs a background (a background frame, or the median of the first frames)"
+    )]
     NoBackground {
         /// The frame.
         origin: String,

@@ -18,7 +18,7 @@ use handfit::vision::pipeline::PipelineConfig;
 use super::attribution::Attribution;
 use super::score::{score_lengths, EarlyAccuracy, EarlyJoints, Labelling, LabellingRule, LengthScore};
 use super::{SequenceDir, TruthStart, TRUTH_START_SHAPE_REL_STD};
-use crate::frames::{check_frames, collect_frames};
+use crate::frames::{check_frames, collect_frames, BACKGROUND_FILE};
 use crate::output::read_json_lines;
 use crate::record::{TrackRecord, TruthRecord};
 use crate::setup::{fallback_shape, init_prior, load_constraints, load_model};
@@ -80,7 +80,9 @@ pub enum Start<'a> {
 }
 
 /// Tracks one sequence (at most `max_frames` frames; from `start`), chooses its labelling
-/// by `rule` and scores it.
+/// by `rule` and scores it. A [`BACKGROUND_FILE`] in the sequence's folder is its
+/// background unless the settings name a file (a median of the first frames is asked for
+/// the sequences without one).
 ///
 /// # Errors
 /// Unreadable frames, truth or `init`, a frame without a truth record, a model that does
@@ -130,7 +132,14 @@ pub fn run_sequence(
         Start::Init(p) => init_prior(Some(p), &model, &cons, size)?,
         Start::Truth(what) => Some(truth_start(&model, &cons, &truth[0], what)?),
     };
+    let mut config = config.clone();
+    let background = seq.dir.join(BACKGROUND_FILE);
+    if config.mask.background.path.is_none() && background.is_file() {
+        config.mask.background.path = Some(background);
+    }
+    let config = &config;
     let mut stage = FrameStage::new(&model, &cons, config.clone(), size, prior).map_err(|e| anyhow!("{name}: {e}"))?;
+    stage.prepare_background(&frames).map_err(|e| anyhow!("{name}: {e}"))?;
     let mut early = EarlyJoints::default();
     let mut records = Vec::with_capacity(frames.len());
     let mut observations = Vec::with_capacity(frames.len());

@@ -14,7 +14,7 @@ fn synth(out: &Path, seed: &str, frames: &str) {
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
-fn bench_json(args: &[&str]) -> Value {
+pub(crate) fn bench_json(args: &[&str]) -> Value {
     let mut all = vec!["bench", "--json"];
     all.extend_from_slice(args);
     let o = run(&all);

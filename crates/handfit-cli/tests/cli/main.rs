@@ -1,7 +1,9 @@
 //! Tests of the `handfit` binary (one test crate, one module per area): the commands end
-//! to end, `bench` and its scores, and the foreign fixtures' regression guards.
+//! to end, `bench` and its scores, colour frames from a camera, and the foreign fixtures'
+//! regression guards.
 
 mod bench;
+mod camera;
 mod foreign;
 mod logging;
 mod run;

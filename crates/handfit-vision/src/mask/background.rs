@@ -211,12 +211,8 @@ pub(crate) fn foreground_by_difference(
         handfit_core::stats::median(values).map_or(MIN_NOISE_LEVEL, |m| (m / RAYLEIGH_MEDIAN).max(MIN_NOISE_LEVEL))
     };
     let first = noise_of(&chromatic);
-    let kept: Vec<f64> = chromatic
-        .iter()
-        .zip(&tested)
-        .filter(|(_, &r2)| r2 <= first * first * quantile)
-        .map(|(&c, _)| c)
-        .collect();
+    let kept: Vec<f64> =
+        chromatic.iter().zip(&tested).filter(|(_, &r2)| r2 <= first * first * quantile).map(|(&c, _)| c).collect();
     let sigma = noise_of(&kept);
     let limit = sigma * sigma * quantile;
     let raw = Mask::from_vec(image.width(), image.height(), tested.iter().map(|&r2| r2 > limit).collect())?;

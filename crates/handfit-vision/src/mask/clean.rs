@@ -95,22 +95,6 @@ pub fn open_close(mask: &Mask, radius: u8) -> Mask {
     out
 }
 
-/// Erosion by a diamond of the given radius (the first half of [`open_close`]'s opening):
-/// a pixel stays foreground when every pixel within L1 distance `radius` is foreground or
-/// outside the image. `radius == 0` returns the mask unchanged.
-pub fn erode(mask: &Mask, radius: u8) -> Mask {
-    let (w, h) = (mask.width() as usize, mask.height() as usize);
-    let mut a = mask.as_slice().to_vec();
-    let mut b = vec![false; a.len()];
-    for _ in 0..radius {
-        cross_step(&a, &mut b, w, h, true);
-        std::mem::swap(&mut a, &mut b);
-    }
-    let mut out = Mask::new(mask.width(), mask.height());
-    out.data_mut().copy_from_slice(&a);
-    out
-}
-
 /// One erosion (`erode`) or dilation of `src` by the 4-neighbour cross into `dst`
 /// (`w × h`, row-major); neighbours outside the image are ignored.
 fn cross_step(src: &[bool], dst: &mut [bool], w: usize, h: usize, erode: bool) {
@@ -178,10 +162,6 @@ mod tests {
         let edge = Mask::from_fn(20, 20, |i, _| i < 6);
         assert_eq!(open_close(&edge, 1), edge);
         assert_eq!(open_close(&m, 0), m);
-        // Erosion by 1 takes the square's border off; by 0 it changes nothing.
-        let square = Mask::from_fn(20, 20, |i, j| (4..16).contains(&i) && (4..16).contains(&j));
-        assert_eq!(erode(&square, 1).count(), 100);
-        assert_eq!(erode(&square, 0), square);
     }
 
     /// imageproc's labelling (`connected_components`) of the pixels equal to `value`:

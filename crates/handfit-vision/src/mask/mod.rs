@@ -13,12 +13,12 @@ mod silhouette;
 mod skin;
 
 pub use background::{BackgroundConfig, BackgroundModel, DEFAULT_FALSE_ALARM, DEFAULT_SHADOW_RATIO, MIN_NOISE_LEVEL};
-pub use clean::{erode, fill_holes, largest_component, open_close};
+pub use clean::{fill_holes, largest_component, open_close};
 pub use segment::{Method, Segment, Segmenter};
 pub use silhouette::{load_silhouette, mask_from_image, AlphaMode, MaskConfig, Polarity, Threshold};
 pub use skin::{
-    chroma_601, SkinConfig, SkinModel, ADAPT_EROSION_PX, DEFAULT_FORGETTING, DEFAULT_SKIN_COV, DEFAULT_SKIN_MEAN,
-    DEFAULT_SKIN_PROBABILITY, MIN_ADAPT_PIXELS, MIN_CHROMA_STD,
+    chroma_601, SkinConfig, SkinModel, DEFAULT_FORGETTING, DEFAULT_SKIN_COV, DEFAULT_SKIN_MEAN,
+    DEFAULT_SKIN_PROBABILITY, MIN_ADAPT_PIXELS, MIN_CHROMA_STD, TRIM_PROBABILITY, TRIM_STEPS,
 };
 
 use nalgebra::Point2;

@@ -31,6 +31,30 @@ pub enum Segment {
     Skin,
 }
 
+impl Segment {
+    /// The names the CLI and the Python binding take: `auto`, `threshold`, `background`,
+    /// `skin` (the serde names).
+    pub const NAMES: [&'static str; 4] = ["auto", "threshold", "background", "skin"];
+
+    /// The segmentation of one of [`Segment::NAMES`].
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] for any other name.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "auto" => Ok(Segment::Auto),
+            "threshold" => Ok(Segment::Threshold),
+            "background" => Ok(Segment::Background),
+            "skin" => Ok(Segment::Skin),
+            other => Err(VisionError::InvalidConfig {
+                field: "mask.segment",
+                value: other.to_string(),
+                reason: "must be auto, threshold, background or skin",
+            }),
+        }
+    }
+}
+
 /// The method a [`Segmenter`] used for a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Method {
@@ -204,6 +228,15 @@ mod tests {
     }
 
     #[test]
+    fn names_parse_as_serde_writes_them() {
+        for name in Segment::NAMES {
+            let parsed = Segment::parse(name).unwrap();
+            assert_eq!(serde_json::to_string(&parsed).unwrap(), format!("\"{name}\""));
+        }
+        assert!(Segment::parse("colour").unwrap_err().to_string().contains("mask.segment"));
+    }
+
+    #[test]
     fn auto_thresholds_silhouettes_and_uses_a_configured_background() {
         let two_level = disc([255; 3], [0; 3], false);
         assert!(is_silhouette(&two_level));
@@ -228,7 +261,8 @@ mod tests {
         let mut seg = Segmenter::new(&cfg).unwrap();
         let e = seg.mask(&disc([200, 150, 120], [40, 60, 90], true)).unwrap_err();
         assert!(matches!(e, VisionError::NoBackground { .. }), "{e}");
-        let frames = MaskConfig { background: super::super::BackgroundConfig { frames: 3, ..Default::default() }, ..cfg };
+        let frames =
+            MaskConfig { background: super::super::BackgroundConfig { frames: 3, ..Default::default() }, ..cfg };
         assert_eq!(Segmenter::new(&frames).unwrap().background_frames_needed(), 3);
 
         let skin = MaskConfig { segment: Segment::Skin, ..MaskConfig::default() };
@@ -236,10 +270,11 @@ mod tests {
         let image = disc([200, 150, 120], [40, 60, 90], true);
         let m = seg.mask(&image).unwrap();
         assert!(m.get(20, 16) && !m.get(0, 0));
-        assert!(!seg.adapt(&image, &m), "a disc of 250 px eroded by 2 is below the minimum");
+        let before = *seg.skin();
+        assert!(seg.adapt(&image, &m) && *seg.skin() != before, "the disc's tone is learnt");
         let off = MaskConfig { skin: super::super::SkinConfig { adapt: false, ..Default::default() }, ..skin };
         let mut seg = Segmenter::new(&off).unwrap();
         seg.mask(&image).unwrap();
-        assert!(!seg.adapts());
+        assert!(!seg.adapts() && !seg.adapt(&image, &m));
     }
 }

@@ -15,7 +15,7 @@
 use nalgebra::{Matrix2, Vector2};
 
 use super::background::rgb_255;
-use super::{erode, Mask};
+use super::Mask;
 use crate::error::{Result, VisionError};
 use crate::guided::chi2_2_quantile;
 use crate::load::DecodedImage;
@@ -24,18 +24,22 @@ use crate::load::DecodedImage;
 pub const DEFAULT_SKIN_MEAN: [f64; 2] = [102.0, 153.0];
 /// Default [`SkinConfig::cov`]: the box's half-widths as 2σ (module docs).
 pub const DEFAULT_SKIN_COV: [[f64; 2]; 2] = [[12.5 * 12.5, 0.0], [0.0, 10.0 * 10.0]];
-/// Default [`SkinConfig::probability`].
-pub const DEFAULT_SKIN_PROBABILITY: f64 = 0.95;
+/// Default [`SkinConfig::probability`]: a skin pixel under the model is missed once in a
+/// hundred (isolated misses inside the hand are filled as holes).
+pub const DEFAULT_SKIN_PROBABILITY: f64 = 0.99;
 /// Default [`SkinConfig::forgetting`]: each tracked frame's estimate weighs 0.2 against the
 /// model so far, a memory of about five frames — a skin tone that drifts with the lighting
 /// is followed within a few frames, one frame's misplaced silhouette moves it by a fifth.
 pub const DEFAULT_FORGETTING: f64 = 0.2;
-/// Pixels of the tracked silhouette's border left out of the re-estimate, px: the
-/// silhouette of a track a pixel or two off would otherwise bring in the background.
-pub const ADAPT_EROSION_PX: u8 = 2;
 /// Fewest pixels a re-estimate needs (a 15 × 15 patch); a smaller silhouette leaves the
 /// model as it is.
 pub const MIN_ADAPT_PIXELS: usize = 225;
+/// Concentration steps of [`SkinModel::estimate`] after its median start: two take a
+/// minority of background pixels out (each step keeps the samples near the last estimate).
+pub const TRIM_STEPS: usize = 2;
+/// Mass of the Gaussian that a concentration step keeps ([`SkinModel::estimate`]): 0.99, so
+/// a skin pixel is dropped once in a hundred.
+pub const TRIM_PROBABILITY: f64 = 0.99;
 /// Smallest chroma std of an estimated model, levels: the rounding of 8-bit RGB alone
 /// spreads the chroma by about this, so a flat-coloured hand does not give a model that
 /// rejects its own noise.
@@ -155,30 +159,62 @@ impl SkinModel {
         Ok((Mask::from_vec(image.width(), image.height(), raw)?, detail))
     }
 
-    /// The Gaussian of the chroma of `image`'s pixels inside `inside` (eroded by
-    /// [`ADAPT_EROSION_PX`]), its stds floored at [`MIN_CHROMA_STD`]; `None` with fewer than
-    /// [`MIN_ADAPT_PIXELS`] pixels or for masks of another size.
+    /// The Gaussian of the chroma of `image`'s pixels inside `inside`, estimated robustly,
+    /// its stds floored at [`MIN_CHROMA_STD`]; `None` with fewer than [`MIN_ADAPT_PIXELS`]
+    /// pixels or for masks of another size.
+    ///
+    /// A tracked silhouette a few pixels off takes in some background (and eroding it would
+    /// leave out the hand's darker rim, whose chroma is smaller: the model would then miss
+    /// it), so the estimate starts from the coordinate-wise median and MAD and then takes [`TRIM_STEPS`]
+    /// concentration steps: the mean and covariance of the samples within the χ²₂ quantile
+    /// of [`TRIM_PROBABILITY`] of the last estimate, the covariance divided by that
+    /// truncation's consistency factor `P(χ²₄ ≤ q) / P(χ²₂ ≤ q)` (exact for Gaussian samples).
     pub fn estimate(image: &DecodedImage, inside: &Mask) -> Option<Self> {
         if (inside.width(), inside.height()) != (image.width(), image.height()) {
             return None;
         }
-        let core = erode(inside, ADAPT_EROSION_PX);
         let samples: Vec<Vector2<f64>> = rgb_255(image)
             .into_iter()
-            .zip(core.as_slice())
+            .zip(inside.as_slice())
             .filter(|(_, &keep)| keep)
             .map(|(p, _)| chroma_601(p))
             .collect();
         if samples.len() < MIN_ADAPT_PIXELS {
             return None;
         }
-        let n = samples.len() as f64;
-        let mean = samples.iter().sum::<Vector2<f64>>() / n;
-        let mut cov = samples.iter().map(|s| (s - mean) * (s - mean).transpose()).sum::<Matrix2<f64>>() / n;
-        for k in 0..2 {
-            cov[(k, k)] = cov[(k, k)].max(MIN_CHROMA_STD * MIN_CHROMA_STD);
+        let (cb, cr): (Vec<f64>, Vec<f64>) = samples.iter().map(|s| (s.x, s.y)).unzip();
+        let robust = |v: &[f64]| {
+            let m = handfit_core::stats::median(v).unwrap_or(0.0);
+            let s = handfit_core::stats::mad(v).unwrap_or(0.0) * handfit_core::stats::MAD_TO_STD;
+            (m, s.max(MIN_CHROMA_STD))
+        };
+        let ((mb, sb), (mr, sr)) = (robust(&cb), robust(&cr));
+        let mut model = Self { mean: Vector2::new(mb, mr), cov: Matrix2::new(sb * sb, 0.0, 0.0, sr * sr) };
+        let q = chi2_2_quantile(TRIM_PROBABILITY);
+        // P(χ²₄ ≤ q) = 1 − e^(−q/2)(1 + q/2); P(χ²₂ ≤ q) = TRIM_PROBABILITY.
+        let consistency = (1.0 - (-q / 2.0).exp() * (1.0 + q / 2.0)) / TRIM_PROBABILITY;
+        for _ in 0..TRIM_STEPS {
+            let Some(info) = model.cov.try_inverse() else { break };
+            let kept: Vec<&Vector2<f64>> = samples
+                .iter()
+                .filter(|s| {
+                    let d = *s - model.mean;
+                    d.dot(&(info * d)) <= q
+                })
+                .collect();
+            if kept.len() < MIN_ADAPT_PIXELS {
+                break;
+            }
+            let n = kept.len() as f64;
+            let mean = kept.iter().copied().sum::<Vector2<f64>>() / n;
+            let mut cov =
+                kept.iter().map(|s| (*s - mean) * (*s - mean).transpose()).sum::<Matrix2<f64>>() / (n * consistency);
+            for k in 0..2 {
+                cov[(k, k)] = cov[(k, k)].max(MIN_CHROMA_STD * MIN_CHROMA_STD);
+            }
+            model = Self { mean, cov };
         }
-        Some(Self { mean, cov })
+        Some(model)
     }
 
     /// The model blended with a frame's estimate `new` of weight `forgetting`: the moments

@@ -57,8 +57,9 @@ use nalgebra::{DMatrix, DVector};
 use crate::error::{Result, VisionError};
 use crate::features::{features_from_mask, Features};
 use crate::load::{decode_png, load_png, DecodedImage};
-use crate::mask::{mask_from_image, Mask};
+use crate::mask::{BackgroundModel, Mask, Segmenter};
 use crate::outline::{OutlineResiduals, RecordUse, SilhouetteField};
+use crate::render::{render_silhouette_with, RenderConfig};
 use crate::rough::{rough_pose, RoughConfig, RoughResult, RoughWorkspace};
 
 use config::validate;
@@ -172,6 +173,10 @@ pub struct Pipeline {
     /// The best IoU of the last full rough stage (not a reduced one,
     /// [`RoughConfig::reduce_tracked`]); `None` before the first.
     full_match: Option<f64>,
+    /// Segmentation state: the background, the skin model.
+    segmenter: Segmenter,
+    /// The silhouette of the last PNG frame, `None` if it had none.
+    last_mask: Option<Mask>,
 }
 
 impl Pipeline {
@@ -179,9 +184,11 @@ impl Pipeline {
     ///
     /// # Errors
     /// [`VisionError::InvalidConfig`] for bad vision settings; [`VisionError::Core`] for a
-    /// bad model, constraints of the wrong dimension or a bad tracker setting.
+    /// bad model, constraints of the wrong dimension or a bad tracker setting;
+    /// [`VisionError::BackgroundUnreadable`] for a background file that cannot be loaded.
     pub fn new(model: HandModel, constraints: ConstraintSet, config: PipelineConfig) -> Result<Self> {
         validate(&model, &constraints, &config)?;
+        let segmenter = Segmenter::new(&config.mask)?;
         Ok(Self {
             model,
             constraints,
@@ -193,6 +200,8 @@ impl Pipeline {
             frame: 0,
             drifting: 0,
             full_match: None,
+            segmenter,
+            last_mask: None,
         })
     }
 
@@ -208,6 +217,7 @@ impl Pipeline {
         config: PipelineConfig,
     ) -> Result<Self> {
         validate(&model, &constraints, &config)?;
+        let segmenter = Segmenter::new(&config.mask)?;
         let window = new_window(&model, &constraints, &config, &mean, &cov)?;
         let tracker = Tracker::new(model.clone(), constraints.clone(), mean, cov, config.tracker)
             .map_err(|source| VisionError::Core { context: "pipeline: tracker", source })?;
@@ -222,6 +232,8 @@ impl Pipeline {
             frame: 0,
             drifting: 0,
             full_match: None,
+            segmenter,
+            last_mask: None,
         })
     }
 
@@ -243,6 +255,49 @@ impl Pipeline {
     /// Frames processed.
     pub fn frame(&self) -> usize {
         self.frame
+    }
+
+    /// The segmentation state (background, skin model, the last method used).
+    pub fn segmenter(&self) -> &Segmenter {
+        &self.segmenter
+    }
+
+    /// The segmentation state, to set a background made elsewhere
+    /// ([`Segmenter::set_background`]).
+    pub fn segmenter_mut(&mut self) -> &mut Segmenter {
+        &mut self.segmenter
+    }
+
+    /// The silhouette the last PNG frame gave ([`Pipeline::step_png`]), `None` before the
+    /// first or when segmentation found no hand.
+    pub fn last_mask(&self) -> Option<&Mask> {
+        self.last_mask.as_ref()
+    }
+
+    /// Makes the background from the median of the first frames of `frames`, if the
+    /// settings ask for one ([`BackgroundConfig::frames`](crate::mask::BackgroundConfig::frames))
+    /// and none is known yet; otherwise does nothing. The frames are decoded here and again
+    /// when they are tracked.
+    ///
+    /// # Errors
+    /// [`VisionError::TooFewBackgroundFrames`] if `frames` holds fewer than asked for; the
+    /// frames' loading errors; [`VisionError::BackgroundSizeMismatch`].
+    pub fn prepare_background<'a, I>(&mut self, frames: I) -> Result<()>
+    where
+        I: IntoIterator,
+        I::Item: Into<PngInput<'a>>,
+    {
+        let needed = self.segmenter.background_frames_needed();
+        if needed == 0 {
+            return Ok(());
+        }
+        let images: Vec<DecodedImage> =
+            frames.into_iter().take(needed).map(|f| decode(f.into())).collect::<Result<_>>()?;
+        if images.len() < needed {
+            return Err(VisionError::TooFewBackgroundFrames { needed, got: images.len() });
+        }
+        self.segmenter.set_background(BackgroundModel::median_of(&images)?);
+        Ok(())
     }
 
     /// The prior made from the first frame, once it has been made.
@@ -277,27 +332,67 @@ impl Pipeline {
         }))
     }
 
-    /// One frame from a PNG file or PNG bytes.
+    /// One frame from a PNG file or PNG bytes: segmented by the pipeline's [`Segmenter`]
+    /// ([`MaskConfig::segment`](crate::mask::MaskConfig::segment)), then
+    /// [`Pipeline::step_mask`]. After a tracked frame segmented by skin colour the skin
+    /// model is re-estimated inside the estimate's rendered silhouette
+    /// ([`Segmenter::adapt`]).
     ///
     /// # Errors
-    /// The loading and silhouette errors ([`load_png`], [`decode_png`], [`mask_from_image`]),
-    /// and those of [`Pipeline::step_mask`].
+    /// The loading and segmentation errors ([`load_png`], [`decode_png`],
+    /// [`Segmenter::mask`]), and those of [`Pipeline::step_mask`].
     pub fn step_png<'a>(&mut self, input: impl Into<PngInput<'a>>) -> Result<FrameResult> {
         let t0 = Instant::now();
-        let image: DecodedImage = match input.into() {
-            PngInput::Path(p) => load_png(p)?,
-            PngInput::Bytes(b) => decode_png(b)?,
-        };
+        self.last_mask = None;
+        let image = decode(input.into())?;
         let decode = t0.elapsed();
         let t1 = Instant::now();
-        let mask = mask_from_image(&image, &self.config.mask)?;
+        let mask = self.segmenter.mask(&image)?;
         let mask_time = t1.elapsed();
-        drop(image);
-        let mut result = self.step_mask(&mask)?;
+        let result = self.step_mask(&mask);
+        self.last_mask = Some(mask);
+        let mut result = result?;
+        if self.segmenter.adapts() {
+            self.adapt_skin(&image, &result);
+        }
         result.timings.decode = decode;
         result.timings.mask = mask_time;
         result.timings.total += decode + mask_time;
         Ok(result)
+    }
+
+    /// Re-estimates the skin model inside the estimate's silhouette (rendered as the rough
+    /// stage rendered, without forearm), on a frame whose track is followed: not restarted,
+    /// and the estimate overlapping the frame's silhouette by at least
+    /// [`RecoveryConfig::min_iou`] (the pipeline's own test of a followed hand), so that a
+    /// lost track does not teach the model the background.
+    fn adapt_skin(&mut self, image: &DecodedImage, result: &FrameResult) {
+        let (x, width_scale) = (result.estimate.mean.as_slice(), result.rough.width_scale);
+        let iou = self.workspace.iou_of(&self.model, x, width_scale).unwrap_or(0.0);
+        if result.reinitialised || iou < self.config.recovery.min_iou {
+            log::debug!(
+                "frame {}: skin model kept (estimate's IoU {iou:.2}, restarted: {})",
+                result.frame,
+                result.reinitialised
+            );
+            return;
+        }
+        let render = RenderConfig { forearm: None, width_scale };
+        match render_silhouette_with(&self.model, x, image.width(), image.height(), &render) {
+            Ok(tracked) if self.segmenter.adapt(image, &tracked) => {
+                let skin = self.segmenter.skin();
+                log::debug!(
+                    "frame {}: skin model (Cb, Cr) = ({:.1}, {:.1}), std ({:.1}, {:.1})",
+                    result.frame,
+                    skin.mean.x,
+                    skin.mean.y,
+                    skin.cov[(0, 0)].sqrt(),
+                    skin.cov[(1, 1)].sqrt()
+                );
+            }
+            Ok(_) => {}
+            Err(e) => log::warn!("frame {}: skin model not adapted: {e}", result.frame),
+        }
     }
 
     /// One frame from a silhouette mask.
@@ -435,6 +530,13 @@ impl Pipeline {
     }
 }
 
+fn decode(input: PngInput<'_>) -> Result<DecodedImage> {
+    match input {
+        PngInput::Path(p) => load_png(p),
+        PngInput::Bytes(b) => decode_png(b),
+    }
+}
+
 /// The entries of `obs` that `keep` keeps.
 fn record_kept(mut obs: Observation, keep: RecordUse) -> Observation {
     match keep {
@@ -500,10 +602,14 @@ fn new_window(
 /// `prior`: the belief before the first frame, or `None` to make it from the first
 /// frame's silhouette ([`InitConfig`]).
 ///
+/// A background from the median of the first frames ([`Pipeline::prepare_background`]) is
+/// made before the first frame is tracked.
+///
 /// # Errors
 /// Frames of different sizes ([`check_frame_sizes`](crate::load::check_frame_sizes), before
-/// any frame is decoded); then the first frame's error, as [`Pipeline::step_png`] (the path
-/// is named by the loading errors; later errors carry the frame's own origin).
+/// any frame is decoded); those of [`Pipeline::prepare_background`]; then the first frame's
+/// error, as [`Pipeline::step_png`] (the path is named by the loading errors; later errors
+/// carry the frame's own origin).
 pub fn track_pngs<P: AsRef<Path>>(
     paths: impl IntoIterator<Item = P>,
     model: HandModel,
@@ -517,6 +623,7 @@ pub fn track_pngs<P: AsRef<Path>>(
         Some(Gaussian { mean, cov }) => Pipeline::with_prior(model, constraints, mean, cov, config)?,
         None => Pipeline::new(model, constraints, config)?,
     };
+    pipeline.prepare_background(paths.iter().map(|p| PngInput::Path(p.as_ref())))?;
     paths.iter().map(|p| pipeline.step_png(p.as_ref()).map(|r| r.estimate)).collect()
 }
 
