@@ -316,3 +316,32 @@ def test_track_pngs_with_the_outline(model: handfit.HandModel, tmp_path: Path) -
     for e in both:
         assert np.all(np.isfinite(e.mean))
         assert np.all(np.linalg.eigvalsh(e.cov) > 0)
+
+
+CAMERA = FIXTURES / "camera"
+
+
+def test_track_pngs_segments_colour_frames(model: handfit.HandModel) -> None:
+    """Colour frames with their background track as their rendered silhouettes do (the
+    masks agree to a few pixels); skin colour finds the same hand; the background's errors
+    are typed: a missing file is an OSError, a size mismatch or too few frames for the
+    median a ValueError, and so is an unknown method."""
+    seq = CAMERA / "skin_brick"
+    frames = sorted(seq.glob("frame_*.png"))[:6]
+    masks = [seq / "masks" / p.name for p in frames]
+    cons = handfit.Constraints.paper_table1()
+    binary = handfit.track_pngs(masks, model, cons)
+    by_background = handfit.track_pngs(frames, model, cons, segment="background", background=seq / "background.png")
+    by_skin = handfit.track_pngs(frames, model, cons, segment="skin")
+    for track in (by_background, by_skin):
+        assert len(track) == 6
+        assert abs(track[-1]["tx"] - binary[-1]["tx"]) < 3.0, (track[-1]["tx"], binary[-1]["tx"])
+        assert abs(track[-1].scale / binary[-1].scale - 1.0) < 0.05
+    with pytest.raises(OSError, match="nothing.png"):
+        handfit.track_pngs(frames, model, cons, background=seq / "nothing.png")
+    with pytest.raises(ValueError, match="background"):
+        handfit.track_pngs(frames, model, cons, background=FIXTURES / "bad" / "all_black.png")
+    with pytest.raises(ValueError, match="only 6"):
+        handfit.track_pngs(frames, model, cons, segment="background", background_frames=10)
+    with pytest.raises(ValueError, match="mask.segment"):
+        handfit.track_pngs(frames, model, cons, segment="colour")
