@@ -11,6 +11,7 @@ use handfit::core::prior::RoughPrior;
 use handfit::core::sim::{MotionConfig, SimConfig};
 use handfit::core::tracker::{ProcessNoise, SmootherConfig, TrackerConfig, UpdateMethod};
 use handfit::core::truncation::DEFAULT_SKIP;
+use handfit::vision::mask::{BackgroundConfig, Segment};
 use handfit::vision::pipeline::RecoveryConfig;
 
 fn source(rel: &str) -> String {
@@ -142,6 +143,8 @@ fn rust_defaults() -> Vec<(&'static str, &'static str, Shown)> {
         ("paths,model,constraints", "recover_below", n(recovery.min_iou)),
         ("paths,model,constraints", "recover_drift_below", n(recovery.min_prediction_ratio)),
         ("paths,model,constraints", "outline", Shown::Bool(false)),
+        ("paths,model,constraints", "segment", Shown::Text(Segment::default().name().to_string())),
+        ("paths,model,constraints", "background_frames", n(BackgroundConfig::default().frames as f64)),
     ]
 }
 

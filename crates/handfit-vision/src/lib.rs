@@ -8,8 +8,10 @@
 //!    huge image is an error before anything is allocated) and a minimum size
 //!    ([`MIN_WIDTH`] × [`MIN_HEIGHT`]).
 //! 2. [`mask_from_image`]: threshold (Otsu or a given level; alpha when it carries the
-//!    mask; bright, dark or automatic polarity), clean-up, the largest connected
-//!    component, holes filled → a [`Mask`]. [`load_silhouette`] does 1 and 2.
+//!    mask; bright, dark or automatic polarity) or, for colour frames, background
+//!    difference or skin colour ([`mask::Segment`]; a [`mask::Segmenter`] carries the
+//!    background and the adapting skin model over a sequence), clean-up, the largest
+//!    connected component, holes filled → a [`Mask`]. [`load_silhouette`] does 1 and 2.
 //! 3. [`features_from_mask`]: the outer [`Contour`](features::Contour), the palm
 //!    ([`Palm`], the largest inscribed circle), the [`Wrist`] (the narrowing between palm
 //!    and forearm where a forearm enters the image, else a documented fallback), the

@@ -36,6 +36,16 @@ impl Segment {
     /// `skin` (the serde names).
     pub const NAMES: [&'static str; 4] = ["auto", "threshold", "background", "skin"];
 
+    /// This segmentation's name (one of [`Segment::NAMES`]).
+    pub fn name(self) -> &'static str {
+        match self {
+            Segment::Auto => "auto",
+            Segment::Threshold => "threshold",
+            Segment::Background => "background",
+            Segment::Skin => "skin",
+        }
+    }
+
     /// The segmentation of one of [`Segment::NAMES`].
     ///
     /// # Errors
@@ -231,6 +241,7 @@ mod tests {
     fn names_parse_as_serde_writes_them() {
         for name in Segment::NAMES {
             let parsed = Segment::parse(name).unwrap();
+            assert_eq!(parsed.name(), name);
             assert_eq!(serde_json::to_string(&parsed).unwrap(), format!("\"{name}\""));
         }
         assert!(Segment::parse("colour").unwrap_err().to_string().contains("mask.segment"));
