@@ -23,7 +23,8 @@ use score::{summarise, EarlyAccuracy, LabellingRule, LengthScore, ModelSummary, 
 ///
 /// A sequence is any folder at or below ROOT that holds a `truth.jsonl` (the `handfit
 /// synth` format) beside PNG frames; frames are matched with their truth record by file
-/// name. Each runs through the same pipeline as `handfit track` (in this process, with the
+/// name. A `background.png` in the folder is the sequence's background for background
+/// difference (`--segment`), not a frame. Each runs through the same pipeline as `handfit track` (in this process, with the
 /// same tracking flags and `--config`), starting from the pipeline's own first-frame
 /// initialisation.
 ///
