@@ -12,26 +12,25 @@ use handfit::core::model::HandModel;
 use handfit::vision::pipeline::PipelineConfig;
 use indicatif::ProgressBar;
 
-use super::frames::{check_frames, collect_frames};
+use super::frames::{check_frames, collect_frames, BACKGROUND_FILE};
 use super::interrupt::{self, Interrupted};
 use super::output::{ensure_dir, Sink};
 use super::sequences::{find_sequences, run_parallel, SequenceKind};
 use super::setup::{load_constraints, load_model, ModelArgs};
-use super::track::{new_stage, overlay_name, FrameLoop, LoopSummary};
+use super::track::{new_stage, overlay_name, FrameLoop, LoopSummary, Outputs};
 use super::tracking::TrackingArgs;
 
 /// The file name of each sequence's output in its folder under `--out-dir`.
 pub const OUTPUT_NAME: &str = "track.jsonl";
-/// A sequence's background frame (the hand absent), beside its frames: not tracked.
-pub const BACKGROUND_NAME: &str = "background.png";
 
 /// Track every sequence folder below the roots, in parallel, one output per folder.
 ///
 /// A sequence is any folder at or below a ROOT that holds PNG frames; its frames are its
-/// *.png files in natural order, as `handfit track DIR` takes them, except a
-/// `background.png` (the sequence's background, which is not a frame). Each runs through
-/// the same pipeline as `handfit track` with the same tracking flags, `--model`,
-/// `--constraints` and `--init` for every sequence.
+/// *.png files in natural order, as `handfit track DIR` takes them: a `background.png`
+/// is not a frame but the sequence's background for `--segment background` (unless
+/// `--background-frames` or the `--config` file names one for all). Each runs through the same
+/// pipeline as `handfit track` with the same tracking flags, `--model`, `--constraints` and
+/// `--init` for every sequence.
 ///
 /// Output: OUT/<the folder's path relative to its root>/track.jsonl (`handfit track`'s
 /// records), so `a/seq` and `b/seq` below one root do not collide; a root that is itself
@@ -77,9 +76,8 @@ pub struct BatchSequence {
     /// Its output file.
     pub out: PathBuf,
     /// The sequence's `background.png` beside its frames, if it has one: never tracked as
-    /// a frame. This is the hook for the colour segmentation's background difference: the
-    /// file becomes this sequence's background in its pipeline configuration (the mask
-    /// settings), which today are every sequence's own copy of the flags' configuration.
+    /// a frame, and its background for `--segment background` unless `--background-frames`
+    /// (or the `--config` file) names one for every sequence.
     pub background: Option<PathBuf>,
 }
 
@@ -106,7 +104,7 @@ pub fn plan(roots: &[PathBuf], out_dir: &Path) -> Result<Vec<BatchSequence>> {
                 out.display()
             ));
         }
-        let background = Some(seq.dir.join(BACKGROUND_NAME)).filter(|p| p.is_file());
+        let background = Some(seq.dir.join(BACKGROUND_FILE)).filter(|p| p.is_file());
         seqs.push(BatchSequence { name: seq.name.clone(), dir: seq.dir.clone(), out, background });
     }
     Ok(seqs)
@@ -124,18 +122,21 @@ struct Setup<'a> {
 fn track_sequence(seq: &BatchSequence, setup: &Setup<'_>) -> Result<LoopSummary> {
     // After a signal the sequences not yet started do not start (no output folder made).
     interrupt::check()?;
-    let mut frames = collect_frames(std::slice::from_ref(&seq.dir))?;
-    frames.retain(|p| Some(p) != seq.background.as_ref());
-    if frames.is_empty() {
-        return Err(anyhow!("{}: folder has no PNG frames besides {BACKGROUND_NAME}", seq.dir.display()));
-    }
+    let frames = collect_frames(std::slice::from_ref(&seq.dir))?;
     let size = check_frames(&frames)?;
+    let mut config = setup.config.clone();
+    if let Some(background) = &seq.background {
+        if !config.mask.background.is_configured() {
+            config.mask.background.path = Some(background.clone());
+        }
+    }
     if let Some(dir) = seq.out.parent() {
         ensure_dir(dir)?;
     }
     let sink = Sink::open(&seq.out)?;
-    let stage = new_stage(setup.init, &setup.model, &setup.constraints, setup.config.clone(), size)?;
-    let mut lp = FrameLoop::new(&setup.model, stage, size, sink, None, ProgressBar::hidden());
+    let mut stage = new_stage(setup.init, &setup.model, &setup.constraints, config, size)?;
+    stage.prepare_background(&frames)?;
+    let mut lp = FrameLoop::new(&setup.model, stage, size, Outputs::records(sink), ProgressBar::hidden());
     for (i, path) in frames.iter().enumerate() {
         lp.push(path.into(), &path.display().to_string(), &overlay_name(Some(path), i))?;
     }

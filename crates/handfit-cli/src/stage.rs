@@ -13,7 +13,7 @@ use handfit::core::observation::Observation;
 use handfit::core::prior::RoughPrior;
 use handfit::core::tracker::{Estimate, Tracker};
 use handfit::vision::pipeline::{Pipeline, PipelineConfig, PngInput};
-use handfit::vision::{decode_png, load_silhouette, mask_from_image, Mask, VisionError};
+use handfit::vision::{Mask, VisionError};
 use nalgebra::DVector;
 
 use super::record::TimingRecord;
@@ -84,13 +84,22 @@ impl FrameStage {
         x
     }
 
-    /// The silhouette of a frame (for overlays); `None` if it has none.
-    pub fn silhouette(&self, input: PngInput<'_>) -> Option<Mask> {
-        match input {
-            PngInput::Path(path) => load_silhouette(path, &self.config.mask).ok(),
-            PngInput::Bytes(bytes) => decode_png(bytes).and_then(|i| mask_from_image(&i, &self.config.mask)).ok(),
-            PngInput::Frame(f) => f.decode().and_then(|i| mask_from_image(&i, &self.config.mask)).ok(),
-        }
+    /// The silhouette the last frame gave (for overlays and `--masks`); `None` if it had none.
+    pub fn silhouette(&self) -> Option<&Mask> {
+        self.pipeline.last_mask()
+    }
+
+    /// Makes the background from the median of the first frames, if the settings ask for
+    /// one (`--background-frames`).
+    ///
+    /// # Errors
+    /// Too few frames, an unreadable frame, frames of another size.
+    pub fn prepare_background<'a, I>(&mut self, frames: I) -> Result<()>
+    where
+        I: IntoIterator,
+        I::Item: Into<PngInput<'a>>,
+    {
+        self.pipeline.prepare_background(frames).map_err(|e| anyhow!("background: {e}"))
     }
 
     /// Processes one frame; `label` names it in messages (its path, or the stream frame's

@@ -11,10 +11,11 @@ use handfit::core::model::HandModel;
 use handfit::core::tracker::Estimate;
 use handfit::vision::pipeline::{PipelineConfig, PngInput};
 use handfit::vision::stream::PngStream;
+use handfit::vision::Mask;
 use handfit::vision::VisionError;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use super::frames::{check_frames, collect_frames};
+use super::frames::{check_frames, collect_frames, BACKGROUND_FILE};
 use super::interrupt;
 use super::output::{ensure_dir, refuse_input_folders, refuse_inputs, Sink, StagedDir};
 use super::overlay::overlay_png;
@@ -30,12 +31,17 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 /// Track hand pose and shape through a sequence of silhouette PNGs.
 ///
 /// Frames: one folder (its *.png files in natural order, frame_2.png before
-/// frame_10.png; other files are ignored), PNG files in the order given, or `-`: a
-/// stream of concatenated PNGs on standard input (what `ffmpeg -i video.mp4 -f image2pipe
-/// -vcodec png -` writes), each frame tracked as it arrives and its record flushed (to
-/// standard output, a FIFO or a device as it comes; a file still appears whole). All
-/// frames must be PNGs of one size. Each frame: PNG → silhouette mask → features → rough pose
-/// → observation → constrained EKF step. A frame where no hand is found is a pure
+/// frame_10.png; other files and a background.png are ignored), PNG files in the order
+/// given, or `-`: a stream of concatenated PNGs on standard input (what `ffmpeg -i
+/// video.mp4 -f image2pipe -vcodec png -` writes), each frame tracked as it arrives and its
+/// record flushed (to standard output, a FIFO or a device as it comes; a file still appears
+/// whole). All frames must be PNGs of one size. Each frame: PNG → silhouette mask →
+/// features → rough pose → observation → constrained EKF step.
+///
+/// Colour frames from a camera: --segment background with --background PATH.png (a frame
+/// of the scene without the hand; a folder's background.png is taken as such and is not
+/// a frame) or --background-frames N (the median of the first N frames), or --segment skin
+/// (skin colour, adapted to the tracked hand). --masks DIR writes the silhouettes used. A frame where no hand is found is a pure
 /// prediction recorded with "no_hand": true, and tracking goes on.
 ///
 /// Output: JSON Lines, one record per frame (see the README for the fields), to --out
@@ -47,7 +53,8 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 /// SIGINT or SIGTERM stops the run after the current frame, removes the temporaries and
 /// exits with 130 or 143. A stream on standard input that ends inside a frame keeps
 /// the track of the whole frames before it (the output is completed), names the cut
-/// frame's index and byte offset, and exits with 3. Stream records name their frame
+/// frame's index and byte offset, and exits with 3. With --background-frames N the
+/// stream's first N frames make the background (they are held until then, and tracked). Stream records name their frame
 /// `<stdin> frame N (byte OFFSET)`; the default output is handfit-out/stdin/track.jsonl. A summary (frames, fps, final shape ±2σ)
 /// goes to standard error, with a progress bar when that is a terminal.
 ///
@@ -63,6 +70,7 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 ///   handfit track frames/ --model five-finger --out run.jsonl --overlay run_overlays
 ///   handfit track a.png b.png c.png --fixed-scale 0.8 --out -
 ///   ffmpeg -i video.mp4 -f image2pipe -vcodec png - | handfit track - --out run.jsonl
+///   handfit track camera/ --segment background --background empty_scene.png --masks run_masks
 #[derive(Debug, Args)]
 #[command(verbatim_doc_comment)]
 pub struct TrackArgs {
@@ -81,6 +89,15 @@ pub struct TrackArgs {
     /// leaves the folder as it was. It may not be the folder of the input frames.
     #[arg(long, value_name = "DIR")]
     pub overlay: Option<PathBuf>,
+    /// Background difference against this frame of the scene without the hand (implies
+    /// `--segment background` under `auto`).
+    #[arg(long, value_name = "PATH.png")]
+    pub background: Option<PathBuf>,
+    /// Write the silhouette used for each frame into this folder (PNG, white hand, one per
+    /// frame with the frame's name; all black where no hand was found), staged like
+    /// `--overlay`. It may not be the folder of the input frames.
+    #[arg(long, value_name = "DIR")]
+    pub masks: Option<PathBuf>,
     /// Write the default pipeline configuration (the `--config` format) as TOML to
     /// standard output and exit.
     #[arg(long)]
@@ -178,8 +195,7 @@ pub struct FrameLoop<'a> {
     model: &'a HandModel,
     size: (u32, u32),
     stage: FrameStage,
-    sink: Sink,
-    overlays: Option<StagedDir>,
+    outputs: Outputs,
     bar: ProgressBar,
     /// Flush the output after every record (a stream's records leave as its frames arrive).
     flush_each: bool,
@@ -187,6 +203,23 @@ pub struct FrameLoop<'a> {
     no_hand: usize,
     last: Option<Estimate>,
     started: Instant,
+}
+
+/// Where a [`FrameLoop`] writes: the records, and the overlays and masks if asked for.
+pub struct Outputs {
+    /// The records.
+    pub sink: Sink,
+    /// One overlay PNG per frame (`--overlay`).
+    pub overlays: Option<StagedDir>,
+    /// The silhouette used, one PNG per frame (`--masks`).
+    pub masks: Option<StagedDir>,
+}
+
+impl Outputs {
+    /// Records only.
+    pub fn records(sink: Sink) -> Self {
+        Outputs { sink, overlays: None, masks: None }
+    }
 }
 
 /// What a finished [`FrameLoop`] tracked.
@@ -204,21 +237,13 @@ pub struct LoopSummary {
 }
 
 impl<'a> FrameLoop<'a> {
-    /// A loop for frames of `size` through `stage`, writing into `sink` (and `overlays`).
-    pub fn new(
-        model: &'a HandModel,
-        stage: FrameStage,
-        size: (u32, u32),
-        sink: Sink,
-        overlays: Option<StagedDir>,
-        bar: ProgressBar,
-    ) -> Self {
+    /// A loop for frames of `size` through `stage`, writing into `outputs`.
+    pub fn new(model: &'a HandModel, stage: FrameStage, size: (u32, u32), outputs: Outputs, bar: ProgressBar) -> Self {
         FrameLoop {
             model,
             size,
             stage,
-            sink,
-            overlays,
+            outputs,
             bar,
             flush_each: false,
             frames: 0,
@@ -228,12 +253,13 @@ impl<'a> FrameLoop<'a> {
         }
     }
 
-    /// Tracks one frame, named `label` in messages and records, `overlay` in the overlay folder.
+    /// Tracks one frame, named `label` in messages and records, `name` in the overlay and
+    /// mask folders.
     ///
     /// # Errors
     /// A SIGINT or SIGTERM, a frame that cannot be decoded, a tracker failure, an output
     /// that cannot be written.
-    pub fn push(&mut self, input: PngInput<'_>, label: &str, overlay: &Path) -> Result<()> {
+    pub fn push(&mut self, input: PngInput<'_>, label: &str, name: &Path) -> Result<()> {
         interrupt::check()?;
         let i = self.frames;
         let StageOutput { estimate: est, observation: obs, no_hand, no_hand_reason, reinitialised, timing } =
@@ -246,16 +272,30 @@ impl<'a> FrameLoop<'a> {
         }
         self.no_hand += usize::from(no_hand);
         let rec = TrackRecord::new(i, label.to_string(), &est, &obs, no_hand, reinitialised, timing);
-        if let Some(dir) = &self.overlays {
+        if let Some(dir) = &self.outputs.overlays {
             let others: Vec<&[f64]> = est.hypotheses.iter().skip(1).map(|h| h.mean.as_slice()).collect();
-            let mask = self.stage.silhouette(input);
-            let png = overlay_png(mask.as_ref(), self.size, self.model, est.mean.as_slice(), &others, &rec.observed)
-                .map_err(|e| anyhow!("{}: {e}", dir.target().join(overlay).display()))?;
-            dir.write(overlay, &png)?;
+            let png = overlay_png(
+                self.stage.silhouette(),
+                self.size,
+                self.model,
+                est.mean.as_slice(),
+                &others,
+                &rec.observed,
+            )
+            .map_err(|e| anyhow!("{}: {e}", dir.target().join(name).display()))?;
+            dir.write(name, &png)?;
         }
-        self.sink.write_json_line(&rec)?;
+        if let Some(dir) = &self.outputs.masks {
+            let mask = self.stage.silhouette().cloned().unwrap_or_else(|| Mask::new(self.size.0, self.size.1));
+            let mut png = Vec::new();
+            mask.to_gray_image()
+                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+                .map_err(|e| anyhow!("{}: {e}", dir.target().join(name).display()))?;
+            dir.write(name, &png)?;
+        }
+        self.outputs.sink.write_json_line(&rec)?;
         if self.flush_each {
-            self.sink.flush()?;
+            self.outputs.sink.flush()?;
         }
         self.bar.inc(1);
         self.frames += 1;
@@ -263,17 +303,18 @@ impl<'a> FrameLoop<'a> {
         Ok(())
     }
 
-    /// Commits the overlays and the output.
+    /// Commits the overlays, the masks and the output.
     ///
     /// # Errors
     /// No frame was tracked; the outputs cannot be finished (or a signal arrived).
     pub fn finish(self) -> Result<LoopSummary> {
         self.bar.finish_and_clear();
-        let out = self.sink.describe();
-        if let Some(dir) = self.overlays {
+        let Outputs { sink, overlays, masks } = self.outputs;
+        let out = sink.describe();
+        for dir in [overlays, masks].into_iter().flatten() {
             dir.commit()?;
         }
-        self.sink.commit()?;
+        sink.commit()?;
         let estimate = self.last.ok_or_else(|| anyhow!("no frames"))?;
         let seconds = self.started.elapsed().as_secs_f64();
         Ok(LoopSummary { estimate, frames: self.frames, no_hand: self.no_hand, seconds, out })
@@ -312,6 +353,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         .chain(&frames)
         .chain(&args.setup.init)
         .chain(&args.setup.constraints)
+        .chain(&args.background)
         .map(PathBuf::as_path)
         .chain(std::iter::once(Path::new(&args.setup.model)))
         .collect();
@@ -323,9 +365,10 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     if out_path.as_os_str() != "-" {
         refuse_inputs("--out", &out_path, inputs.iter().copied())?;
     }
-    if let Some(dir) = &args.overlay {
-        refuse_inputs("--overlay", dir, inputs.iter().copied())?;
-        refuse_input_folders("--overlay", dir, frames.iter().map(PathBuf::as_path))?;
+    for (flag, dir) in [("--overlay", &args.overlay), ("--masks", &args.masks)] {
+        let Some(dir) = dir else { continue };
+        refuse_inputs(flag, dir, inputs.iter().copied())?;
+        refuse_input_folders(flag, dir, frames.iter().map(PathBuf::as_path))?;
     }
     if args.out.is_none() {
         if let Some(dir) = out_path.parent() {
@@ -334,22 +377,38 @@ pub fn run(args: &TrackArgs) -> Result<()> {
     }
     let sink = Sink::open(&out_path)?;
     let overlays = args.overlay.as_deref().map(StagedDir::create).transpose()?;
-    let config = args.tracking.pipeline_config()?;
+    let masks = args.masks.as_deref().map(StagedDir::create).transpose()?;
+    let mut config = args.tracking.pipeline_config()?;
+    if let Some(p) = &args.background {
+        config.mask.background.path = Some(p.clone());
+    }
+    if let [dir] = args.inputs.as_slice() {
+        let beside = dir.join(BACKGROUND_FILE);
+        if dir.is_dir() && !config.mask.background.is_configured() && beside.is_file() {
+            log::info!("background difference against {}", beside.display());
+            config.mask.background.path = Some(beside);
+        }
+    }
+    let outputs = Outputs { sink, overlays, masks };
     let summary = match size {
         Some(size) => {
-            let stage = new_stage(args.setup.init.as_deref(), &model, &cons, config, size)?;
-            let mut lp = FrameLoop::new(&model, stage, size, sink, overlays, progress(frames.len()));
+            let mut stage = new_stage(args.setup.init.as_deref(), &model, &cons, config, size)?;
+            stage.prepare_background(&frames)?;
+            let mut lp = FrameLoop::new(&model, stage, size, outputs, progress(frames.len()));
             for (i, path) in frames.iter().enumerate() {
                 lp.push(path.into(), &path.display().to_string(), &overlay_name(Some(path), i))?;
             }
             lp.finish()?
         }
-        None => track_stream(args, &model, &cons, config, sink, overlays)?,
+        None => track_stream(args, &model, &cons, config, outputs)?,
     };
     let LoopSummary { estimate, frames, no_hand, seconds, out } = &summary;
     eprintln!("{}", self::summary(estimate, *frames, *no_hand, *seconds, out));
     if let Some(dir) = &args.overlay {
         eprintln!("overlays written to {}", dir.display());
+    }
+    if let Some(dir) = &args.masks {
+        eprintln!("masks written to {}", dir.display());
     }
     Ok(())
 }
@@ -381,12 +440,15 @@ fn track_stream(
     model: &HandModel,
     cons: &ConstraintSet,
     config: PipelineConfig,
-    sink: Sink,
-    overlays: Option<StagedDir>,
+    outputs: Outputs,
 ) -> Result<LoopSummary> {
     let stdin = std::io::stdin().lock();
     let mut stream = PngStream::new(stdin, STDIN_NAME);
-    let mut outputs = Some((sink, overlays, config));
+    // `--background-frames N` without a background file: the first N frames are held (their
+    // bytes, with their names) until the background is made of them, then tracked.
+    let needed = if config.mask.background.path.is_some() { 0 } else { config.mask.background.frames };
+    let mut held: Vec<(String, Vec<u8>)> = Vec::new();
+    let mut outputs = Some((outputs, config));
     let mut lp: Option<FrameLoop<'_>> = None;
     let mut first: Option<(String, u32, u32)> = None;
     let cut = loop {
@@ -412,12 +474,29 @@ fn track_stream(
             }
             Some(_) => {}
         }
-        if let Some((sink, overlays, config)) = outputs.take() {
+        if lp.is_none() && held.len() < needed {
+            held.push((frame.origin.to_string(), frame.bytes.to_vec()));
+            if held.len() < needed {
+                continue;
+            }
+        }
+        if let Some((outputs, config)) = outputs.take() {
             let size = (frame.width, frame.height);
-            let stage = new_stage(args.setup.init.as_deref(), model, cons, config, size)?;
-            let mut l = FrameLoop::new(model, stage, size, sink, overlays, ProgressBar::hidden());
+            let mut stage = new_stage(args.setup.init.as_deref(), model, cons, config, size)?;
+            if !held.is_empty() {
+                stage.prepare_background(held.iter().map(|(_, bytes)| PngInput::Bytes(bytes)))?;
+            }
+            let mut l = FrameLoop::new(model, stage, size, outputs, ProgressBar::hidden());
             l.flush_each = true;
+            for (k, (label, bytes)) in held.iter().enumerate() {
+                l.push(PngInput::Bytes(bytes), label, &overlay_name(None, k))?;
+            }
+            let current_was_held = !held.is_empty();
+            held = Vec::new();
             lp = Some(l);
+            if current_was_held {
+                continue;
+            }
         }
         if let Some(l) = lp.as_mut() {
             let label = frame.origin.to_string();
@@ -426,6 +505,10 @@ fn track_stream(
     };
     let Some(lp) = lp else {
         return Err(match cut {
+            _ if !held.is_empty() => anyhow!(
+                "{STDIN_NAME}: the stream ended after {} whole frames, but --background-frames asks for {needed}; nothing written",
+                held.len()
+            ),
             Some(e) => anyhow!("{e}; no whole frame arrived, nothing written"),
             None => anyhow!("{STDIN_NAME}: no frames (the stream is empty); nothing written"),
         });

@@ -138,3 +138,19 @@ fn a_signal_keeps_the_finished_sequences_and_starts_no_more() {
     assert_eq!(std::fs::read_dir(out.join("b_long")).unwrap().count(), 0, "no partial output");
     assert!(!out.join("c_after").exists(), "no sequence starts after the signal");
 }
+
+#[test]
+fn a_background_png_beside_the_frames_is_each_sequences_background() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    // The fixture's frames and background.png (not its masks/ folder, a sequence of its own).
+    let seq = tmp.path().join("data/bg_astronaut");
+    copy_frames_into(&seq, "camera/bg_astronaut", usize::MAX);
+    assert!(seq.join("background.png").is_file());
+    let o = batch(&[seq.to_str().unwrap(), "--out-dir", out.to_str().unwrap(), "--segment", "background"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let records = read_jsonl(&out.join("bg_astronaut/track.jsonl"));
+    assert_eq!(records.len(), 12, "background.png is no frame");
+    assert_eq!(estimates(&records), estimates(&tracked(&seq, &["--segment", "background"])));
+    assert!(records.iter().all(|r| !r["no_hand"].as_bool().unwrap()), "every frame segmented");
+}
