@@ -13,14 +13,14 @@
 //!   cargo run --release --example outline_at_truth -- fixtures/foreign/two_05 /tmp/t.jsonl
 
 use clap::Parser;
-use handfit::core::measurement::{Residuals, ScalarEntry};
+mod outline_fit;
+
 use handfit::core::model::HandModel;
-use handfit::vision::outline::{measure_radii, OutlineConfig, OutlineResiduals, SilhouetteField};
 use handfit::vision::render::{render_silhouette_with, RenderConfig};
 use handfit::vision::{load_silhouette, Mask, MaskConfig};
+use outline_fit::outline_fit;
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::Arc;
 
 #[derive(Parser)]
 struct Args {
@@ -76,23 +76,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             truth.insert(file, x);
         }
     }
-    let config = OutlineConfig { one_sided: false, max_distance_px: 1e9, ..OutlineConfig::default() };
     let (mut better_truth, mut frames, mut sum_truth, mut sum_track) = (0usize, 0usize, 0.0, 0.0);
     for line in std::fs::read_to_string(&args.track)?.lines() {
         let r: Json = serde_json::from_str(line)?;
         let file = r["file"].as_str().unwrap_or_default().rsplit('/').next().unwrap_or_default().to_string();
         let (Some(xt), Some(xe)) = (truth.get(&file), state_of(&model, &r["mean"])) else { continue };
         let mask = load_silhouette(args.seq.join(&file), &MaskConfig::default())?;
-        let field = Arc::new(SilhouetteField::from_mask(&mask, config.spacing_px, 3.0 * args.gate));
-        let fit = |x: &[f64]| -> Result<f64, Box<dyn std::error::Error>> {
-            let calibrated = OutlineResiduals::radii_of(&model, x, args.width_scale)?;
-            let radii = measure_radii(&model, x, &field, &calibrated)?;
-            let res = OutlineResiduals::tapered(Arc::clone(&field), radii, config);
-            let mut out: Vec<ScalarEntry> = Vec::new();
-            res.linearise_append(&model, x, &mut out)?;
-            let n = out.len().max(1) as f64;
-            Ok(out.iter().map(|e| (e.y - e.h).abs().min(args.gate).powi(2)).sum::<f64>() / n)
-        };
+        let fit = |x: &[f64]| outline_fit(&model, &mask, x, args.width_scale, args.gate);
         let (ct, ce) = (fit(xt)?, fit(&xe)?);
         let iou = |x: &[f64]| -> Result<f64, Box<dyn std::error::Error>> {
             let config = RenderConfig { width_scale: args.width_scale, ..RenderConfig::default() };
