@@ -21,6 +21,8 @@ use handfit::vision::outline::OutlineConfig;
 use handfit::vision::pipeline::{Pipeline, PipelineConfig};
 use handfit::vision::{load_silhouette, MaskConfig};
 use outline_fit::outline_fit;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -44,6 +46,18 @@ struct Args {
     /// Start each track at this frame (later frames only).
     #[arg(long, default_value_t = 0)]
     start: usize,
+    /// Where the tracks differ: `noise`, the process noise × (1 ± 1e-13) (the rounding
+    /// spread); `draws`, run 0's first-frame prior with its mean drawn from itself (seeded),
+    /// the same settings for all.
+    #[arg(long, value_enum, default_value_t = Diversity::Noise)]
+    diversity: Diversity,
+}
+
+/// Where the tracks of one sequence differ (`--diversity`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Diversity {
+    Noise,
+    Draws,
 }
 
 type Json = serde_json::Value;
@@ -109,8 +123,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         frames.sort();
         let frames = &frames[args.start.min(frames.len())..];
         let mut per_run = Vec::new();
+        let mut first_prior: Option<handfit::core::gaussian::Gaussian> = None;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(17);
         for k in 0..runs {
-            let mut pipeline = Pipeline::new(model.clone(), constraints.clone(), config_of(k))?;
+            let mut pipeline = match (args.diversity, first_prior.as_ref()) {
+                (Diversity::Draws, Some(g)) if k > 0 => {
+                    let l = g.cov.clone().cholesky().ok_or("a prior that is not positive definite")?.l();
+                    let z = nalgebra::DVector::from_fn(g.mean.len(), |_, _| rng.sample::<f64, _>(StandardNormal));
+                    let mean = &g.mean + l * z;
+                    Pipeline::with_prior(model.clone(), constraints.clone(), mean, g.cov.clone(), config_of(0))?
+                }
+                (Diversity::Draws, _) => Pipeline::new(model.clone(), constraints.clone(), config_of(0))?,
+                (Diversity::Noise, _) => Pipeline::new(model.clone(), constraints.clone(), config_of(k))?,
+            };
             let (mut fit_sum, mut n, mut last) = (0.0, 0usize, None);
             for path in frames {
                 let r = pipeline.step_png(path.as_path())?;
@@ -118,6 +143,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 fit_sum += outline_fit(&model, &mask, r.estimate.mean.as_slice(), args.width_scale, args.gate)?;
                 n += 1;
                 last = Some((path.clone(), r.estimate));
+                if first_prior.is_none() {
+                    first_prior = pipeline.initial_prior().cloned();
+                }
             }
             let Some((path, est)) = last else { continue };
             let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
