@@ -57,6 +57,12 @@ pub struct TrackingArgs {
     /// keeps each frame's outline (wider, better-covering bands at about 0.1 s per frame).
     #[arg(long)]
     pub outline: bool,
+    /// Track the sequence K times from different starts (the first frame's prior, and K − 1
+    /// starts drawn from it) and report at each frame the track whose outline has fitted the
+    /// silhouettes best so far: a track that lost a finger falls behind. K times the cost.
+    /// Settings under `[tracks]` in `--config` (`count`, `seed`).
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub tracks: Option<u32>,
     /// How the hand is told from the rest of each frame: `threshold` (luminance or alpha;
     /// silhouettes, a hand on a plain background), `background` (difference from a frame
     /// without the hand: `--background` (track), the median of `--background-frames`, or a
@@ -120,6 +126,9 @@ impl TrackingArgs {
         }
         if let Some(lag) = self.smooth {
             config.smoother = Some(SmootherConfig { lag: lag as usize, ..config.smoother.unwrap_or_default() });
+        }
+        if let Some(k) = self.tracks {
+            config.tracks.count = k as usize;
         }
         if self.outline && config.observe.outline.is_none() {
             config.observe.outline = Some(OutlineConfig::default());

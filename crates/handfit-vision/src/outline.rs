@@ -524,6 +524,39 @@ fn palm_edge_within(palm: &ConvexPolygon, p: Point2<f64>, margin: f64) -> bool {
     (0..n).any(|k| Capsule { a: v[k], b: v[(k + 1) % n], radius: 0.0 }.segment_distance(p) < margin)
 }
 
+/// How well state `x`'s model outline fits the silhouette of `field` (px²): the mean of the
+/// squared distances, model to silhouette (every visible outline point) and silhouette to
+/// model (every boundary point), without the one-sided selection and each truncated at
+/// `gate` px. The link radii are measured from the silhouette across the state's links
+/// ([`measure_radii`], calibrated at `width_scale`). Zero where model and silhouette agree;
+/// a lost limb adds up to `gate²` per point it leaves unexplained. `None` where no point
+/// could be measured. A model point farther from the silhouette than `field` reaches
+/// ([`SilhouetteField::from_mask`]) is left out, so the field should reach well beyond
+/// `gate`.
+///
+/// # Errors
+/// [`VisionError::Core`] if `x` does not fit the model.
+pub fn outline_fit(
+    model: &HandModel,
+    field: &Arc<SilhouetteField>,
+    x: &[f64],
+    width_scale: f64,
+    gate: f64,
+) -> Result<Option<f64>> {
+    let config = OutlineConfig { one_sided: false, max_distance_px: f64::INFINITY, ..OutlineConfig::default() };
+    let calibrated = OutlineResiduals::radii_of(model, x, width_scale)?;
+    let radii = measure_radii(model, x, field, &calibrated)?;
+    let res = OutlineResiduals::tapered(Arc::clone(field), radii, config);
+    let mut out: Vec<ScalarEntry> = Vec::new();
+    res.linearise_append(model, x, &mut out)
+        .map_err(|source| VisionError::Core { context: "outline fit: the state does not fit the model", source })?;
+    if out.is_empty() {
+        return Ok(None);
+    }
+    let sum: f64 = out.iter().map(|e| (e.y - e.h).abs().min(gate).powi(2)).sum();
+    Ok(Some(sum / out.len() as f64))
+}
+
 /// A link's tapered capsule: the union of the discs whose radius runs linearly from `ra`
 /// at `a` to `rb` at `b` along the segment.
 #[derive(Debug, Clone, Copy)]
@@ -880,6 +913,25 @@ mod tests {
         };
         let (t, c) = (p90(&mut tapered), p90(&mut constant));
         assert!(t < 1.0 && c > t + 0.5, "90th percentile {t:.2} px tapered, {c:.2} px with the knuckle's radius");
+    }
+
+    #[test]
+    fn the_outline_fit_is_small_at_the_truth_and_grows_with_a_lost_finger() {
+        let model = HandModel::two_finger();
+        let l = model.layout();
+        for x in states(&model, 6, &[8, 30, 52]) {
+            let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::default()).expect("render");
+            let field = Arc::new(SilhouetteField::from_mask(&mask, 4.0, 30.0));
+            let at_truth = outline_fit(&model, &field, &x, 1.0, 10.0).expect("fit").expect("points");
+            // Finger 1 folded back over the palm: its silhouette is left unexplained.
+            let mut folded = x.clone();
+            folded[l.theta(1, 1)] = -folded[l.theta(1, 1)] - 2.5;
+            let lost = outline_fit(&model, &field, &folded, 1.0, 10.0).expect("fit").expect("points");
+            // At the truth only the palm's wrist face (no model outline there) and the pixel
+            // grid leave distances.
+            assert!(at_truth < 4.0, "at the truth {at_truth:.2} px²");
+            assert!(lost > 3.0 * at_truth, "lost finger {lost:.2} px² against {at_truth:.2}");
+        }
     }
 
     #[test]

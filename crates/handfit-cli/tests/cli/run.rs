@@ -1157,3 +1157,24 @@ fn track_refuses_an_init_prior_beyond_the_magnitude_bound_naming_the_entry() {
         assert!(!stderr(&o).contains("frame_0000"), "{}", stderr(&o));
     }
 }
+
+#[test]
+fn track_with_several_tracks_runs_and_refuses_a_bad_count() {
+    let seq = copy_frames("two_finger", 5);
+    let o = track_stdout(seq.path(), &["--tracks", "3", "--outline"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let records = stdout_records(&o);
+    assert_eq!(records.len(), 5);
+    assert!(records.iter().all(|r| r["mean"]["r_0_3"].as_f64().is_some_and(f64::is_finite)));
+    for bad in ["0", "17"] {
+        let o = track_stdout(seq.path(), &["--tracks", bad]);
+        assert_eq!(o.status.code(), Some(2), "--tracks {bad}: {}", stderr(&o));
+    }
+    // Through the configuration file, the pipeline's own check names the setting.
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tracks.toml");
+    std::fs::write(&config, "[tracks]\ncount = 0\n").unwrap();
+    let o = track_stdout(seq.path(), &["--config", config.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("tracks.count"), "{}", stderr(&o));
+}

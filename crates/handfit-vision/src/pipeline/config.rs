@@ -225,6 +225,35 @@ pub struct PipelineConfig {
     /// `None` (the default): the tracker's estimate. With a fixed scale every window frame
     /// holds it.
     pub smoother: Option<SmootherConfig>,
+    /// Several tracks of the sequence from different starts, the output the best-fitting
+    /// one's (default: one track).
+    pub tracks: TracksConfig,
+}
+
+/// The most tracks a pipeline runs ([`TracksConfig::count`]): each costs a whole track.
+pub const MAX_TRACKS: usize = 16;
+
+/// Several tracks of one sequence ([`PipelineConfig::tracks`]). The image loop settles in
+/// one optimum and seldom leaves it, and which one depends on where it starts: track 0
+/// starts from the first frame's prior (the search's, or the one given), every other track
+/// from the same prior with its mean drawn from the prior itself (seeded). Every track takes
+/// every frame; each frame reports the track with the least mean outline fit so far
+/// ([`outline_fit`](crate::outline::outline_fit) at its estimate: how much of the silhouette
+/// its model leaves unexplained and how much of its model lies off the silhouette), which
+/// needs no truth and is lowest where a track has not lost a limb.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TracksConfig {
+    /// Tracks (default 1, at most [`MAX_TRACKS`]).
+    pub count: usize,
+    /// Seed of the drawn starts (default 0).
+    pub seed: u64,
+}
+
+impl Default for TracksConfig {
+    fn default() -> Self {
+        Self { count: 1, seed: 0 }
+    }
 }
 
 pub(super) fn validate(model: &HandModel, constraints: &ConstraintSet, config: &PipelineConfig) -> Result<()> {
@@ -239,6 +268,13 @@ pub(super) fn validate(model: &HandModel, constraints: &ConstraintSet, config: &
     }
     config.mask.validate()?;
     config.observe.validate()?;
+    if !(1..=MAX_TRACKS).contains(&config.tracks.count) {
+        return Err(VisionError::InvalidConfig {
+            field: "tracks.count",
+            value: config.tracks.count.to_string(),
+            reason: "must be 1 to MAX_TRACKS (16)",
+        });
+    }
     if let Some(sc) = config.smoother {
         for (field, v) in [("smoother.lag", sc.lag), ("smoother.max_iterations", sc.max_iterations)] {
             if v == 0 {

@@ -38,8 +38,9 @@ mod config;
 mod init;
 mod observe;
 mod recovery;
+mod tracks;
 
-pub use config::{InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig};
+pub use config::{InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TracksConfig, MAX_TRACKS};
 pub use observe::observe;
 
 use std::path::Path;
@@ -106,6 +107,8 @@ pub struct FrameResult {
     /// drifting (its prediction's IoU below `min_prediction_ratio` of the rough match's,
     /// restarted around the rough stage's best match).
     pub reinitialised: bool,
+    /// Which track the result is (0 with one track, [`PipelineConfig::tracks`]).
+    pub track: usize,
 }
 
 /// A PNG given as a file or as bytes.
@@ -185,6 +188,12 @@ pub struct Pipeline {
     segmenter: Segmenter,
     /// The silhouette of the last PNG frame, `None` if it had none.
     last_mask: Option<Mask>,
+    /// The belief the first frame started from: the given prior, or the search's.
+    start: Option<Gaussian>,
+    /// The other tracks ([`PipelineConfig::tracks`]), made at the first frame.
+    others: Vec<Pipeline>,
+    /// Per track (this pipeline's own first): the summed outline fit and the frames summed.
+    fits: Vec<(f64, usize)>,
 }
 
 impl Pipeline {
@@ -210,6 +219,9 @@ impl Pipeline {
             full_match: None,
             segmenter,
             last_mask: None,
+            start: None,
+            others: Vec::new(),
+            fits: Vec::new(),
         })
     }
 
@@ -227,6 +239,7 @@ impl Pipeline {
         validate(&model, &constraints, &config)?;
         let segmenter = Segmenter::new(&config.mask)?;
         let window = new_window(&model, &constraints, &config, &mean, &cov)?;
+        let start = Gaussian::new(mean.clone(), cov.clone());
         let tracker = Tracker::new(model.clone(), constraints.clone(), mean, cov, config.tracker)
             .map_err(|source| VisionError::Core { context: "pipeline: tracker", source })?;
         Ok(Self {
@@ -242,6 +255,9 @@ impl Pipeline {
             full_match: None,
             segmenter,
             last_mask: None,
+            start: Some(start),
+            others: Vec::new(),
+            fits: Vec::new(),
         })
     }
 
@@ -334,10 +350,11 @@ impl Pipeline {
         }
         self.frame += 1;
         let estimate = tracker.estimate();
-        Ok(Some(match self.window.as_mut() {
+        let own = match self.window.as_mut() {
             Some(w) => smooth(w, &Observation::empty(), None, &estimate)?,
             None => estimate,
-        }))
+        };
+        self.skip_tracks(own).map(Some)
     }
 
     /// One frame from a PNG file, PNG bytes or a frame of a PNG stream: segmented by the pipeline's [`Segmenter`]
@@ -403,12 +420,23 @@ impl Pipeline {
         }
     }
 
-    /// One frame from a silhouette mask.
+    /// One frame from a silhouette mask. With several tracks ([`PipelineConfig::tracks`])
+    /// every track takes the frame and the result is that of the track whose outline has
+    /// fitted the silhouettes best so far ([`FrameResult::track`]).
     ///
     /// # Errors
     /// [`features_from_mask`]'s errors (the tracker untouched); [`VisionError::Core`] if
     /// the tracker fails (a numerical breakdown) or the first frame's prior cannot be made.
     pub fn step_mask(&mut self, mask: &Mask) -> Result<FrameResult> {
+        if self.config.tracks.count > 1 {
+            self.step_tracks(mask)
+        } else {
+            self.step_one(mask)
+        }
+    }
+
+    /// One frame of this track alone.
+    fn step_one(&mut self, mask: &Mask) -> Result<FrameResult> {
         let start = Instant::now();
         let mut timings = Timings::default();
         let t = Instant::now();
@@ -429,6 +457,7 @@ impl Pipeline {
             .map_err(|source| VisionError::Core { context: "pipeline: tracker from the first frame", source })?;
             self.window = new_window(&self.model, &self.constraints, &self.config, &mean, &cov)?;
             self.prior = Some(Gaussian::new(mean, cov));
+            self.start.clone_from(&self.prior);
             self.tracker = Some(tracker);
         } else if self.frame > 0 {
             let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
@@ -523,7 +552,7 @@ impl Pipeline {
         }
         timings.update = t.elapsed();
         timings.total = start.elapsed();
-        Ok(FrameResult { frame, estimate, observation, rough, features, timings, reinitialised })
+        Ok(FrameResult { frame, estimate, observation, rough, features, timings, reinitialised, track: 0 })
     }
 
     /// The rough stage's settings for a frame's own match: with

@@ -117,3 +117,75 @@ fn recovery_and_observe_settings_are_validated() {
         assert!(matches!(e, VisionError::InvalidConfig { .. }), "{e}");
     }
 }
+
+/// Masks of a rendered two-finger motion (320 × 240, forearm).
+fn rendered_masks(seed: u64, frames: usize) -> Vec<Mask> {
+    use crate::synthetic::{upright_motion, SyntheticConfig, SyntheticSequence};
+    use handfit_core::sim::{SimConfig, Simulator};
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+    let shape = paper_hand_shape(35.0).expect("shape");
+    let motion = upright_motion(320, 240, &model, &shape, 10.0);
+    let sim = Simulator::new(&model, &cons, &shape, SimConfig { seed, motion, ..SimConfig::default() }).expect("sim");
+    let seq = SyntheticSequence::new(model, sim, SyntheticConfig::qvga()).expect("sequence");
+    seq.frames(frames).map(|f| f.expect("frame").mask).collect()
+}
+
+#[test]
+fn several_tracks_report_the_best_fitting_one_and_repeat_exactly() {
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+    let config = PipelineConfig {
+        observe: ObserveConfig { outline: Some(crate::outline::OutlineConfig::default()), ..ObserveConfig::default() },
+        tracks: TracksConfig { count: 3, seed: 5 },
+        ..PipelineConfig::default()
+    };
+    let masks = rendered_masks(4, 8);
+    let run = || {
+        let mut p = Pipeline::new(model.clone(), cons.clone(), config.clone()).expect("pipeline");
+        let results: Vec<FrameResult> = masks.iter().map(|m| p.step_mask(m).expect("frame")).collect();
+        (p, results)
+    };
+    let (p, results) = run();
+    assert_eq!(p.others.len(), 2, "two more tracks");
+    assert_eq!(p.fits.len(), 3);
+    // The other tracks start from different draws of the first frame's prior.
+    let start = p.start.as_ref().expect("start").mean.clone();
+    for o in &p.others {
+        let m = &o.start.as_ref().expect("start").mean;
+        assert!((m - &start).norm() > 1e-6, "a drawn start equals the prior's mean");
+    }
+    // The last frame reports the track with the least mean fit, and its estimate is that
+    // track's own.
+    let last = results.last().expect("frames");
+    let mean_fit = |&(sum, n): &(f64, usize)| sum / n as f64;
+    let least = (0..3).min_by(|&a, &b| mean_fit(&p.fits[a]).total_cmp(&mean_fit(&p.fits[b]))).expect("tracks");
+    assert_eq!(last.track, least);
+    let chosen = if least == 0 { p.tracker() } else { p.others[least - 1].tracker() };
+    let own = chosen.expect("tracker").estimate();
+    assert!((&own.mean - &last.estimate.mean).norm() < 1e-12, "the reported estimate is the chosen track's");
+    // Seeded: a second run repeats every frame.
+    let (_, again) = run();
+    for (a, b) in results.iter().zip(&again) {
+        assert_eq!(a.track, b.track);
+        assert_eq!(a.estimate.mean, b.estimate.mean);
+    }
+    // One track: none other is made and every frame is track 0.
+    let mut single =
+        Pipeline::new(model, cons, PipelineConfig { tracks: TracksConfig::default(), ..config }).expect("pipeline");
+    for m in &masks {
+        assert_eq!(single.step_mask(m).expect("frame").track, 0);
+    }
+    assert!(single.others.is_empty());
+}
+
+#[test]
+fn the_number_of_tracks_is_validated() {
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+    for count in [0, MAX_TRACKS + 1] {
+        let config = PipelineConfig { tracks: TracksConfig { count, seed: 0 }, ..PipelineConfig::default() };
+        let e = Pipeline::new(model.clone(), cons.clone(), config).expect_err("refused");
+        assert!(matches!(e, VisionError::InvalidConfig { field: "tracks.count", .. }), "{e}");
+    }
+}
