@@ -12,19 +12,19 @@
 //!   cargo run --release --example fit_selection -- fixtures/foreign/two_0* --model two-finger
 //!   cargo run --release --example fit_selection -- fixtures/foreign/five_0* --model five-finger
 
-mod outline_fit;
-
 use clap::Parser;
 use handfit::core::mirror::mirror_pairing;
 use handfit::core::model::HandModel;
 use handfit::vision::outline::OutlineConfig;
+use handfit::vision::outline::{outline_fit, SilhouetteField};
 use handfit::vision::pipeline::{Pipeline, PipelineConfig};
+use handfit::vision::Mask;
 use handfit::vision::{load_silhouette, MaskConfig};
-use outline_fit::outline_fit;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 #[derive(Parser)]
 struct Args {
@@ -61,6 +61,19 @@ enum Diversity {
 }
 
 type Json = serde_json::Value;
+
+/// The outline's fit of state `x` to `mask` ([`outline_fit`]), distances found within three
+/// gates (px²; infinite where nothing could be measured).
+fn fit_of(
+    model: &HandModel,
+    mask: &Mask,
+    x: &[f64],
+    width_scale: f64,
+    gate: f64,
+) -> Result<f64, Box<dyn std::error::Error>> {
+    let field = Arc::new(SilhouetteField::from_mask(mask, 4.0, 3.0 * gate));
+    Ok(outline_fit(model, &field, x, width_scale, gate)?.unwrap_or(f64::INFINITY))
+}
 
 /// The truth's scale-free lengths by frame file name.
 fn truth_of(seq: &Path) -> Result<HashMap<String, HashMap<String, f64>>, Box<dyn std::error::Error>> {
@@ -140,7 +153,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             for path in frames {
                 let r = pipeline.step_png(path.as_path())?;
                 let mask = load_silhouette(path, &MaskConfig::default())?;
-                fit_sum += outline_fit(&model, &mask, r.estimate.mean.as_slice(), args.width_scale, args.gate)?;
+                fit_sum += fit_of(&model, &mask, r.estimate.mean.as_slice(), args.width_scale, args.gate)?;
                 n += 1;
                 last = Some((path.clone(), r.estimate));
                 if first_prior.is_none() {

@@ -13,14 +13,13 @@
 //!   cargo run --release --example outline_at_truth -- fixtures/foreign/two_05 /tmp/t.jsonl
 
 use clap::Parser;
-mod outline_fit;
-
 use handfit::core::model::HandModel;
+use handfit::vision::outline::{outline_fit, SilhouetteField};
 use handfit::vision::render::{render_silhouette_with, RenderConfig};
 use handfit::vision::{load_silhouette, Mask, MaskConfig};
-use outline_fit::outline_fit;
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 #[derive(Parser)]
 struct Args {
@@ -44,6 +43,19 @@ struct Args {
 }
 
 type Json = serde_json::Value;
+
+/// The outline's fit of state `x` to `mask` ([`outline_fit`]), distances found within three
+/// gates (px²; infinite where nothing could be measured).
+fn fit_of(
+    model: &HandModel,
+    mask: &Mask,
+    x: &[f64],
+    width_scale: f64,
+    gate: f64,
+) -> Result<f64, Box<dyn std::error::Error>> {
+    let field = Arc::new(SilhouetteField::from_mask(mask, 4.0, 3.0 * gate));
+    Ok(outline_fit(model, &field, x, width_scale, gate)?.unwrap_or(f64::INFINITY))
+}
 
 /// The IoU of two masks of the same size.
 fn overlap(a: &Mask, b: &Mask) -> f64 {
@@ -82,7 +94,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let file = r["file"].as_str().unwrap_or_default().rsplit('/').next().unwrap_or_default().to_string();
         let (Some(xt), Some(xe)) = (truth.get(&file), state_of(&model, &r["mean"])) else { continue };
         let mask = load_silhouette(args.seq.join(&file), &MaskConfig::default())?;
-        let fit = |x: &[f64]| outline_fit(&model, &mask, x, args.width_scale, args.gate);
+        let fit = |x: &[f64]| fit_of(&model, &mask, x, args.width_scale, args.gate);
         let (ct, ce) = (fit(xt)?, fit(&xe)?);
         let iou = |x: &[f64]| -> Result<f64, Box<dyn std::error::Error>> {
             let config = RenderConfig { width_scale: args.width_scale, ..RenderConfig::default() };
