@@ -15,8 +15,8 @@
 use clap::Parser;
 use handfit::core::mirror::mirror_pairing;
 use handfit::core::model::HandModel;
+use handfit::vision::outline::outline_fit_on_mask;
 use handfit::vision::outline::OutlineConfig;
-use handfit::vision::outline::{outline_fit, SilhouetteField};
 use handfit::vision::pipeline::{Pipeline, PipelineConfig};
 use handfit::vision::Mask;
 use handfit::vision::{load_silhouette, MaskConfig};
@@ -24,7 +24,6 @@ use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 #[derive(Parser)]
 struct Args {
@@ -62,8 +61,7 @@ enum Diversity {
 
 type Json = serde_json::Value;
 
-/// The outline's fit of state `x` to `mask` ([`outline_fit`]), distances found within three
-/// gates (px²; infinite where nothing could be measured).
+/// The outline's fit of state `x` to `mask` (px²; infinite where nothing could be measured).
 fn fit_of(
     model: &HandModel,
     mask: &Mask,
@@ -71,8 +69,7 @@ fn fit_of(
     width_scale: f64,
     gate: f64,
 ) -> Result<f64, Box<dyn std::error::Error>> {
-    let field = Arc::new(SilhouetteField::from_mask(mask, 4.0, 3.0 * gate));
-    Ok(outline_fit(model, &field, x, width_scale, gate)?.unwrap_or(f64::INFINITY))
+    Ok(outline_fit_on_mask(model, mask, x, width_scale, gate)?.unwrap_or(f64::INFINITY))
 }
 
 /// The truth's scale-free lengths by frame file name.

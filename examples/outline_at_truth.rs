@@ -14,12 +14,11 @@
 
 use clap::Parser;
 use handfit::core::model::HandModel;
-use handfit::vision::outline::{outline_fit, SilhouetteField};
+use handfit::vision::outline::outline_fit_on_mask;
 use handfit::vision::render::{render_silhouette_with, RenderConfig};
 use handfit::vision::{load_silhouette, Mask, MaskConfig};
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::Arc;
 
 #[derive(Parser)]
 struct Args {
@@ -44,8 +43,7 @@ struct Args {
 
 type Json = serde_json::Value;
 
-/// The outline's fit of state `x` to `mask` ([`outline_fit`]), distances found within three
-/// gates (px²; infinite where nothing could be measured).
+/// The outline's fit of state `x` to `mask` (px²; infinite where nothing could be measured).
 fn fit_of(
     model: &HandModel,
     mask: &Mask,
@@ -53,8 +51,7 @@ fn fit_of(
     width_scale: f64,
     gate: f64,
 ) -> Result<f64, Box<dyn std::error::Error>> {
-    let field = Arc::new(SilhouetteField::from_mask(mask, 4.0, 3.0 * gate));
-    Ok(outline_fit(model, &field, x, width_scale, gate)?.unwrap_or(f64::INFINITY))
+    Ok(outline_fit_on_mask(model, mask, x, width_scale, gate)?.unwrap_or(f64::INFINITY))
 }
 
 /// The IoU of two masks of the same size.

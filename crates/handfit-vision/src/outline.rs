@@ -557,6 +557,31 @@ pub fn outline_fit(
     Ok(Some(sum / out.len() as f64))
 }
 
+/// How far beyond its gate [`outline_fit`]'s field should find distances, as a multiple of
+/// the gate: a model point farther from the silhouette than the field reaches is left out of
+/// the fit rather than counted at the gate, so the field must reach past where a lost limb's
+/// points lie (a finger's length beyond the silhouette, about three gates of 10 px on a
+/// 320 × 240 hand).
+pub const OUTLINE_FIT_REACH: f64 = 3.0;
+
+/// [`outline_fit`] of state `x` on `mask`, its field built here (reaching
+/// [`OUTLINE_FIT_REACH`] gates): for one state; several states of one frame share one
+/// field with [`outline_fit`].
+///
+/// # Errors
+/// As [`outline_fit`].
+pub fn outline_fit_on_mask(
+    model: &HandModel,
+    mask: &Mask,
+    x: &[f64],
+    width_scale: f64,
+    gate: f64,
+) -> Result<Option<f64>> {
+    let field =
+        Arc::new(SilhouetteField::from_mask(mask, OutlineConfig::default().spacing_px, OUTLINE_FIT_REACH * gate));
+    outline_fit(model, &field, x, width_scale, gate)
+}
+
 /// A link's tapered capsule: the union of the discs whose radius runs linearly from `ra`
 /// at `a` to `rb` at `b` along the segment.
 #[derive(Debug, Clone, Copy)]

@@ -12,16 +12,9 @@ use rand_distr::StandardNormal;
 
 use crate::error::{Result, VisionError};
 use crate::mask::Mask;
-use crate::outline::{outline_fit, OutlineConfig, SilhouetteField};
+use crate::outline::{outline_fit, OutlineConfig, SilhouetteField, OUTLINE_FIT_REACH};
 
 use super::{FrameResult, Pipeline, TracksConfig};
-
-/// How far beyond the fit's gate the field finds distances, as a multiple of the gate: a
-/// model point farther from the silhouette than the field reaches is left out of the fit
-/// rather than counted at the gate, so the field must reach past where a lost limb's points
-/// lie (a finger's length beyond the silhouette is about 3 gates of 10 px on a 320 × 240
-/// hand).
-const FIT_REACH: f64 = 3.0;
 
 impl Pipeline {
     /// One frame of every track; the result of the best-fitting one.
@@ -48,7 +41,8 @@ impl Pipeline {
             }
         }
         let gate = OutlineConfig::default().max_distance_px;
-        let field = Arc::new(SilhouetteField::from_mask(mask, OutlineConfig::default().spacing_px, FIT_REACH * gate));
+        let field =
+            Arc::new(SilhouetteField::from_mask(mask, OutlineConfig::default().spacing_px, OUTLINE_FIT_REACH * gate));
         for (r, fit) in results.iter().zip(self.fits.iter_mut()) {
             if let Some(f) = outline_fit(&self.model, &field, r.estimate.mean.as_slice(), r.rough.width_scale, gate)? {
                 fit.0 += f;
