@@ -504,4 +504,5 @@ def track_pngs(
     segment: str = "auto",
     background: Optional[_Path] = None,
     background_frames: int = 0,
+    tracks: int = 1,
 ) -> List[Estimate]: ...

@@ -292,6 +292,21 @@ def test_load_silhouette_fixture_and_settings() -> None:
         handfit.load_silhouette(path, threshold=2.0)
 
 
+def test_track_pngs_with_several_tracks(model: handfit.HandModel, tmp_path: Path) -> None:
+    """tracks=3 runs three tracks and returns one estimate per frame, finite and SPD, the same
+    on a second call (the starts are seeded); tracks=0 is a ValueError naming the setting."""
+    paths = write_upright_frames(model, tmp_path, 4)
+    several = handfit.track_pngs(paths, model, outline=True, tracks=3)
+    again = handfit.track_pngs(paths, model, outline=True, tracks=3)
+    assert len(several) == 4
+    for a, b in zip(several, again):
+        assert np.array_equal(a.mean, b.mean)
+        assert np.all(np.isfinite(a.mean))
+        assert np.all(np.linalg.eigvalsh(a.cov) > 0)
+    with pytest.raises(ValueError, match="tracks.count"):
+        handfit.track_pngs(paths, model, tracks=0)
+
+
 def test_track_pngs_with_the_outline(model: handfit.HandModel, tmp_path: Path) -> None:
     """outline=True measures the silhouette outline in each update: the same prior gives a
     different, finite, SPD track that follows the hand; with a smoother it is a ValueError

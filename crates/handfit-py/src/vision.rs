@@ -11,7 +11,7 @@ use handfit_core::gaussian::Gaussian;
 use handfit_core::tracker::{ObsNoise, ProcessNoise, SmootherConfig, TrackerConfig};
 use handfit_vision::mask::{BackgroundConfig, Segment};
 use handfit_vision::outline::OutlineConfig;
-use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig};
+use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig, TracksConfig};
 use handfit_vision::render::{render_silhouette_with, RenderConfig};
 use handfit_vision::{
     features_from_mask, load_silhouette as load_mask, FeatureConfig, Features, Mask, MaskConfig, Side, WristSource,
@@ -384,6 +384,10 @@ pub fn observe(
 ///     background: A PNG of the scene without the hand, for background difference.
 ///     background_frames: Background difference against the per-pixel median of the first
 ///         this many frames (0: none).
+///     tracks: Track the sequence this many times from different starts (the first
+///         frame's prior, and starts drawn from it) and return, at each frame, the track whose
+///         outline has fitted the silhouettes best so far (1 to 16; the cost of that many
+///         tracks).
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.
@@ -401,11 +405,12 @@ pub fn observe(
         recover_below = RecoveryConfig::default().min_iou,
         recover_drift_below = RecoveryConfig::default().min_prediction_ratio, smooth = None,
         outline = false, segment = "auto", background = None, background_frames = 0,
+        tracks = TracksConfig::default().count,
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
                       process_noise=None, max_hypotheses=4, recover_below=0.6, \
                       recover_drift_below=0.6, smooth=None, outline=False, segment='auto', \
-                      background=None, background_frames=0)"
+                      background=None, background_frames=0, tracks=1)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(
@@ -425,6 +430,7 @@ pub fn track_pngs(
     segment: &str,
     background: Option<PathBuf>,
     background_frames: usize,
+    tracks: usize,
 ) -> PyResult<Vec<PyEstimate>> {
     use crate::errors::CoreResultExt;
     let set = match constraints {
@@ -456,6 +462,7 @@ pub fn track_pngs(
             background: BackgroundConfig { path: background, frames: background_frames, ..BackgroundConfig::default() },
             ..MaskConfig::default()
         },
+        tracks: TracksConfig { count: tracks, ..TracksConfig::default() },
         ..PipelineConfig::default()
     };
     let (m, s) = (model.inner.clone(), set.clone());

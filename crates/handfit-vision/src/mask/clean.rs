@@ -247,11 +247,28 @@ mod tests {
         assert_eq!(largest_component(&tie, Connectivity::Four), largest_by_labels(&tie, Connectivity::Four));
     }
 
+    #[test]
+    fn one_pixel_masks_are_left_as_they_are() {
+        for value in [false, true] {
+            let m = Mask::from_fn(1, 1, |_, _| value);
+            for c in [Connectivity::Eight, Connectivity::Four] {
+                assert_eq!(largest_component(&m, c), m, "{c:?}");
+                assert_eq!(fill_holes(&m, c), m, "{c:?}");
+            }
+            for radius in 1..=3 {
+                assert_eq!(open_close(&m, radius), m, "radius {radius}");
+            }
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(96))]
 
         #[test]
         fn largest_component_equals_labelling_on_random_masks(m in small_masks()) {
+            // imageproc's labelling panics on a 1 × 1 foreground image (its union-find);
+            // `one_pixel_masks_are_left_as_they_are` covers that size.
+            prop_assume!(m.width() * m.height() > 1);
             for c in [Connectivity::Eight, Connectivity::Four] {
                 prop_assert_eq!(largest_component(&m, c), largest_by_labels(&m, c), "{:?}", c);
             }
@@ -260,12 +277,20 @@ mod tests {
         #[test]
         fn open_close_equals_imageproc_morphology_on_random_masks(m in small_masks()) {
             for radius in 1..=3 {
-                prop_assert_eq!(open_close(&m, radius), open_close_imageproc(&m, radius), "radius {}", radius);
+                if m.count() == m.width() as usize * m.height() as usize {
+                    // No background to erode from: the mask stays as it is. (imageproc's
+                    // distance transform empties an all-foreground image smaller than the
+                    // radius, e.g. 1 × 1 at radius 2, so it is no reference here.)
+                    prop_assert_eq!(open_close(&m, radius), m.clone(), "radius {}", radius);
+                } else {
+                    prop_assert_eq!(open_close(&m, radius), open_close_imageproc(&m, radius), "radius {}", radius);
+                }
             }
         }
 
         #[test]
         fn fill_holes_equals_labelling_on_random_masks(m in small_masks()) {
+            prop_assume!(m.width() * m.height() > 1);
             for c in [Connectivity::Eight, Connectivity::Four] {
                 prop_assert_eq!(fill_holes(&m, c), fill_holes_by_labels(&m, c), "{:?}", c);
             }
