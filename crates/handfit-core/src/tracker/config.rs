@@ -60,10 +60,9 @@ pub struct TrackerConfig {
 /// linearisation point and the reported belief instead (the shape-only constraints have
 /// always been handled so).
 ///
-/// Measured over the 20 seeded 80-frame sequences of the consistency test (shape-block
-/// NEES, 9 dimensions, interval 7.2–11.0): 23.1 with `EveryFrame`, 12.7 with
-/// `WhenViolated`. Over 60 rendered sequences through the vision pipeline the two are not
-/// told apart (that loop's outcome moves as much with rounding-level changes).
+/// On the consistency test's sequences `EveryFrame` about doubles the shape block's NEES;
+/// through the vision pipeline the two are not told apart (docs/findings/consistency.md,
+/// "What the filter gets wrong").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LimitFeedback {
