@@ -18,7 +18,6 @@ use handfit::core::model::HandModel;
 use handfit::vision::outline::outline_fit_on_mask;
 use handfit::vision::outline::OutlineConfig;
 use handfit::vision::pipeline::{Pipeline, PipelineConfig};
-use handfit::vision::Mask;
 use handfit::vision::{load_silhouette, MaskConfig};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -60,17 +59,6 @@ enum Diversity {
 }
 
 type Json = serde_json::Value;
-
-/// The outline's fit of state `x` to `mask` (px²; infinite where nothing could be measured).
-fn fit_of(
-    model: &HandModel,
-    mask: &Mask,
-    x: &[f64],
-    width_scale: f64,
-    gate: f64,
-) -> Result<f64, Box<dyn std::error::Error>> {
-    Ok(outline_fit_on_mask(model, mask, x, width_scale, gate)?.unwrap_or(f64::INFINITY))
-}
 
 /// The truth's scale-free lengths by frame file name.
 fn truth_of(seq: &Path) -> Result<HashMap<String, HashMap<String, f64>>, Box<dyn std::error::Error>> {
@@ -150,7 +138,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             for path in frames {
                 let r = pipeline.step_png(path.as_path())?;
                 let mask = load_silhouette(path, &MaskConfig::default())?;
-                fit_sum += fit_of(&model, &mask, r.estimate.mean.as_slice(), args.width_scale, args.gate)?;
+                fit_sum += outline_fit_on_mask(&model, &mask, r.estimate.mean.as_slice(), args.width_scale, args.gate)?
+                    .unwrap_or(f64::INFINITY);
                 n += 1;
                 last = Some((path.clone(), r.estimate));
                 if first_prior.is_none() {

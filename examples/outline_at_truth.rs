@@ -43,17 +43,6 @@ struct Args {
 
 type Json = serde_json::Value;
 
-/// The outline's fit of state `x` to `mask` (px²; infinite where nothing could be measured).
-fn fit_of(
-    model: &HandModel,
-    mask: &Mask,
-    x: &[f64],
-    width_scale: f64,
-    gate: f64,
-) -> Result<f64, Box<dyn std::error::Error>> {
-    Ok(outline_fit_on_mask(model, mask, x, width_scale, gate)?.unwrap_or(f64::INFINITY))
-}
-
 /// The IoU of two masks of the same size.
 fn overlap(a: &Mask, b: &Mask) -> f64 {
     let (mut inter, mut union) = (0usize, 0usize);
@@ -91,7 +80,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let file = r["file"].as_str().unwrap_or_default().rsplit('/').next().unwrap_or_default().to_string();
         let (Some(xt), Some(xe)) = (truth.get(&file), state_of(&model, &r["mean"])) else { continue };
         let mask = load_silhouette(args.seq.join(&file), &MaskConfig::default())?;
-        let fit = |x: &[f64]| fit_of(&model, &mask, x, args.width_scale, args.gate);
+        let fit = |x: &[f64]| {
+            outline_fit_on_mask(&model, &mask, x, args.width_scale, args.gate).map(|f| f.unwrap_or(f64::INFINITY))
+        };
         let (ct, ce) = (fit(xt)?, fit(&xe)?);
         let iou = |x: &[f64]| -> Result<f64, Box<dyn std::error::Error>> {
             let config = RenderConfig { width_scale: args.width_scale, ..RenderConfig::default() };

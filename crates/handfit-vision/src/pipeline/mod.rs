@@ -236,29 +236,13 @@ impl Pipeline {
         cov: DMatrix<f64>,
         config: PipelineConfig,
     ) -> Result<Self> {
-        validate(&model, &constraints, &config)?;
-        let segmenter = Segmenter::new(&config.mask)?;
-        let window = new_window(&model, &constraints, &config, &mean, &cov)?;
-        let start = Gaussian::new(mean.clone(), cov.clone());
-        let tracker = Tracker::new(model.clone(), constraints.clone(), mean, cov, config.tracker)
+        let mut p = Self::new(model, constraints, config)?;
+        p.window = new_window(&p.model, &p.constraints, &p.config, &mean, &cov)?;
+        p.start = Some(Gaussian::new(mean.clone(), cov.clone()));
+        let tracker = Tracker::new(p.model.clone(), p.constraints.clone(), mean, cov, p.config.tracker)
             .map_err(|source| VisionError::Core { context: "pipeline: tracker", source })?;
-        Ok(Self {
-            model,
-            constraints,
-            config,
-            prior: None,
-            tracker: Some(tracker),
-            window,
-            workspace: RoughWorkspace::default(),
-            frame: 0,
-            drifting: 0,
-            full_match: None,
-            segmenter,
-            last_mask: None,
-            start: Some(start),
-            others: Vec::new(),
-            fits: Vec::new(),
-        })
+        p.tracker = Some(tracker);
+        Ok(p)
     }
 
     /// The model.
