@@ -20,7 +20,8 @@
 //!
 //! The candidates for a band that does not over-claim are flags: `--curvature`
 //! (`TrackerConfig::curvature_inflation`) and `--mixture` (the moments of all the filter's
-//! hypotheses as its band). Figures: `docs/findings/honest-bands.md`.
+//! hypotheses as its band); the smoother's earlier forms: `--scale-pins`
+//! (`SmootherConfig::fixed_scale_pins`) and `--smoother-no-curvature`. Figures: `docs/findings/honest-bands.md`.
 //!
 //! Run: `cargo run --release --example depth_ambiguity -- --sequences 20`
 
@@ -67,6 +68,14 @@ struct Args {
     /// (`TrackerConfig::curvature_inflation`).
     #[arg(long)]
     curvature: bool,
+    /// The smoother's earlier fixed-scale form: pins at every window frame
+    /// (`SmootherConfig::fixed_scale_pins`) instead of the projection.
+    #[arg(long)]
+    scale_pins: bool,
+    /// The smoother without its curvature inflation (`SmootherConfig::curvature_inflation`,
+    /// default on): each frame's entries inflated by their curvature over the filter's belief.
+    #[arg(long)]
+    smoother_no_curvature: bool,
 }
 
 /// The sine of the out-of-plane angle beyond which a segment's depth side counts.
@@ -276,7 +285,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         config.curvature_inflation = args.curvature;
         let mut tracker = Tracker::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config)?;
-        let sc = SmootherConfig { lag: args.lag, ..SmootherConfig::default() };
+        let sc = SmootherConfig {
+            lag: args.lag,
+            fixed_scale_pins: args.scale_pins,
+            curvature_inflation: !args.smoother_no_curvature,
+            ..SmootherConfig::default()
+        };
         let mut smoother = (!args.no_smoother)
             .then(|| FixedLagSmoother::new(model.clone(), cons.clone(), mean, cov, config, sc))
             .transpose()?;

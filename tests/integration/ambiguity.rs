@@ -99,3 +99,55 @@ fn a_carried_branch_flags_the_mixture_and_widens_its_angle_bands() {
     println!("the mixture flag was set on {flagged_frames} frames of {flagged_runs} of 10 runs");
     assert!(flagged_runs >= 5, "the mixture flag was set in only {flagged_runs} of 10 runs");
 }
+
+/// Whether some segment of `truth` points out of the image plane by more than 10° (the frame
+/// shows its depth branch; `examples/depth_ambiguity.rs` counts the same frames).
+fn shows_depth(model: &HandModel, truth: &nalgebra::DVector<f64>) -> bool {
+    let g = handfit::core::geometry::HandGeometry::from_state(model, truth.as_slice()).unwrap();
+    let min = 10f64.to_radians().sin();
+    (0..model.finger_count()).any(|f| {
+        (1..4).any(|j| {
+            let d = g.joints_camera[f][j] - g.joints_camera[f][j - 1];
+            (d.z / d.norm()).abs() > min
+        })
+    })
+}
+
+#[test]
+fn the_smoothers_flexion_bands_are_honest_while_the_palm_faces_the_camera() {
+    // The targets over the 20 sequences of `examples/depth_ambiguity.rs` (fixed scale, 60
+    // frames, lag 10): each flexion angle's mean (e/σ)² ≤ 3 and ±2σ coverage ≥ 0.85 over the
+    // frames that show a depth branch. Measured with the defaults (the fixed scale projected,
+    // the curvature inflation): mean (e/σ)² 0.89-1.55, coverage ≥ 0.959; with the earlier
+    // per-frame scale pins and no inflation θ_1_3's was 3.44.
+    use handfit::core::tracker::{FixedLagSmoother, SmootherConfig};
+    let model = HandModel::two_finger();
+    let l = model.layout();
+    let angles: Vec<usize> = (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect();
+    let (mut z2, mut covered, mut frames) = (vec![0.0; angles.len()], vec![0.0; angles.len()], 0usize);
+    for seed in 0..20 {
+        let AtTruth { model, cons, mut sim, mean, cov, config } = start_at_truth(seed, facing_camera_motion());
+        let config = TrackerConfig { fixed_scale: Some(1.0), ..config };
+        let mut s = FixedLagSmoother::new(model.clone(), cons, mean, cov, config, SmootherConfig::default()).unwrap();
+        for _ in 0..60 {
+            let f = sim.next_frame();
+            let e = s.step(&f.observation).unwrap();
+            if !shows_depth(&model, &f.truth) {
+                continue;
+            }
+            frames += 1;
+            for (a, &i) in angles.iter().enumerate() {
+                let (err, var) = (e.mean[i] - f.truth[i], e.cov[(i, i)]);
+                z2[a] += err * err / var;
+                covered[a] += f64::from(u8::from(err.abs() <= 2.0 * var.sqrt()));
+            }
+        }
+    }
+    let n = frames as f64;
+    let z2: Vec<f64> = z2.iter().map(|v| v / n).collect();
+    let covered: Vec<f64> = covered.iter().map(|v| v / n).collect();
+    println!("smoother over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {covered:.3?}");
+    assert!(frames > 1000, "{frames} frames show a depth branch");
+    assert!(z2.iter().all(|&v| v <= 3.0), "mean (e/σ)² {z2:.2?}");
+    assert!(covered.iter().all(|&c| c >= 0.85), "coverage {covered:.3?}");
+}

@@ -40,6 +40,23 @@ pub struct SmootherConfig {
     /// bands (consistency NEES 9.52 against 8.82), a less accurate point estimate where the
     /// truth rides a bound (`docs/findings/consistency.md`).
     pub truncate_reported: bool,
+    /// With a fixed scale ([`TrackerConfig::fixed_scale`](crate::tracker::TrackerConfig::fixed_scale)):
+    /// hold it by two tight pseudo-observations at every window frame, `|q|² = s₀` and
+    /// `q·q̇ = 0` (std 1e-5·s₀; the earlier form), instead of projecting. Default `false`: each
+    /// frame's entries see the quaternion projected onto `|q|² = s₀`, so they carry no
+    /// information along its radial direction, and the reported belief and the marginalised
+    /// prior are projected as the filter's are. The pins of the window's earlier frames,
+    /// under a motion model linear in q, pinned rotation directions of the latest frame
+    /// (`docs/findings/honest-bands.md`).
+    pub fixed_scale_pins: bool,
+    /// Add to each frame's record entries the variance of their curvature over the filter's
+    /// belief at that frame (the filter's [`TrackerConfig::curvature_inflation`](crate::tracker::TrackerConfig::curvature_inflation),
+    /// computed once when the frame joins the window, with the filter's covariance): a segment
+    /// the window's estimate sees nearly end-on otherwise gives its line angle an
+    /// information of 1/(projected length)² that holds only within a fraction of a pixel.
+    /// Frames pushed without the filter's covariance ([`SmoothingWindow::push`](super::SmoothingWindow::push)) get none.
+    /// Default `false`.
+    pub curvature_inflation: bool,
 }
 
 impl Default for SmootherConfig {
@@ -51,6 +68,8 @@ impl Default for SmootherConfig {
             scale_invariant_motion: true,
             constrained: true,
             truncate_reported: false,
+            fixed_scale_pins: false,
+            curvature_inflation: true,
         }
     }
 }

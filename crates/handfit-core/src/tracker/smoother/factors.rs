@@ -3,6 +3,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::layout::StateLayout;
 use crate::measurement::ScalarEntry;
 use crate::observation::wrap_angle;
 use crate::observation::ObsNoise;
@@ -93,7 +94,8 @@ pub(super) fn add_limits(limits: &[Limit], x: &DVector<f64>, mut info: Option<Fr
     cost
 }
 
-/// Relative std of the fixed scale's two pseudo-observations per frame (of `s₀`): tight
+/// Relative std of the fixed scale's two pseudo-observations per frame (of `s₀`; with
+/// [`SmootherConfig::fixed_scale_pins`](super::SmootherConfig::fixed_scale_pins)): tight
 /// enough that the lengths move by 1e-5 of themselves at most, loose enough that the
 /// Gauss–Newton matrix stays well conditioned after its Jacobi scaling.
 pub(super) const FIXED_SCALE_STD: f64 = 1e-5;
@@ -101,12 +103,7 @@ pub(super) const FIXED_SCALE_STD: f64 = 1e-5;
 /// The fixed scale held at one frame's state `x`, as two pseudo-observations in the form of
 /// [`add_entries`]: `|q|² = s₀` and `q·q̇ = 0` (the filter's projection,
 /// `tracker/fixed_scale.rs`), each with std `FIXED_SCALE_STD · s₀`. Returns their cost.
-pub(super) fn add_fixed_scale(
-    l: &crate::layout::StateLayout,
-    x: &DVector<f64>,
-    s0: f64,
-    info: Option<FrameInfo>,
-) -> f64 {
+pub(super) fn add_fixed_scale(l: &StateLayout, x: &DVector<f64>, s0: f64, info: Option<FrameInfo>) -> f64 {
     let sd = FIXED_SCALE_STD * s0;
     let q = l.quaternion();
     let norm = q.clone().map(|i| x[i] * x[i]).sum::<f64>();
@@ -117,6 +114,56 @@ pub(super) fn add_fixed_scale(
         add_row(&mut info, || q.clone().flat_map(|i| [(i, x[l.vel(i)]), (l.vel(i), x[i])]), r_tangent, sd, 1.0);
     }
     r_norm * r_norm + r_tangent * r_tangent
+}
+
+/// The fixed scale held exactly, without a pin: `x`'s quaternion is replaced by its projection
+/// `π(q) = √s₀ q/|q|` onto `|q|² = s₀` (the frame's entries are linearised there), and
+/// `J = ∂π/∂q = (√s₀/|q|)(I − u uᵀ)`, `u = q/|q|`, is returned, to chain the entries' rows
+/// with ([`chain_projection`]). `None` (and `x` unchanged) for a zero quaternion.
+pub(super) fn project_quaternion(l: &StateLayout, x: &mut DVector<f64>, s0: f64) -> Option<[[f64; 4]; 4]> {
+    let q0 = l.quaternion().start;
+    let n2: f64 = (0..4).map(|a| x[q0 + a] * x[q0 + a]).sum();
+    if !(n2 > 0.0 && n2.is_finite()) {
+        return None;
+    }
+    let n = n2.sqrt();
+    let u: [f64; 4] = std::array::from_fn(|a| x[q0 + a] / n);
+    let k = s0.sqrt() / n;
+    for (a, ua) in u.iter().enumerate() {
+        x[q0 + a] = s0.sqrt() * ua;
+    }
+    Some(std::array::from_fn(|a| std::array::from_fn(|c| k * (f64::from(u8::from(a == c)) - u[a] * u[c]))))
+}
+
+/// A frame's state-space information chained through the projection of
+/// [`project_quaternion`]: `H ← Tᵀ H T`, `g ← Tᵀ g`, with `T` the identity but `J` on the
+/// quaternion block (`J` is symmetric). The quaternion's entries join `used` when any is there.
+pub(super) fn chain_projection(info: FrameInfo, q0: usize, j: &[[f64; 4]; 4]) {
+    let (h, g, used) = info;
+    if !(q0..q0 + 4).any(|i| used.contains(&i)) {
+        return;
+    }
+    for i in q0..q0 + 4 {
+        if !used.contains(&i) {
+            used.push(i);
+        }
+    }
+    for &c in used.iter() {
+        let old: [f64; 4] = std::array::from_fn(|b| h[(q0 + b, c)]);
+        for a in 0..4 {
+            h[(q0 + a, c)] = (0..4).map(|b| j[a][b] * old[b]).sum();
+        }
+    }
+    for &r in used.iter() {
+        let old: [f64; 4] = std::array::from_fn(|b| h[(r, q0 + b)]);
+        for a in 0..4 {
+            h[(r, q0 + a)] = (0..4).map(|b| old[b] * j[b][a]).sum();
+        }
+    }
+    let old: [f64; 4] = std::array::from_fn(|b| g[q0 + b]);
+    for a in 0..4 {
+        g[q0 + a] = (0..4).map(|b| j[a][b] * old[b]).sum();
+    }
 }
 
 /// The window variables state `i` of local frame `k` depends on, with `∂x_k[i]/∂θ_c`: a pose

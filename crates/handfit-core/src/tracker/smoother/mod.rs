@@ -46,10 +46,20 @@
 //! marginalised frame, so over a long run the shape gets the filter's variance per frame.
 //!
 //! With a fixed scale ([`TrackerConfig::fixed_scale`](super::TrackerConfig::fixed_scale)) every
-//! frame of the window holds it by two tight pseudo-observations, `|q|² = s₀` and `q·q̇ = 0`
-//! (std 1e-5·s₀), and there is no orbit to move along. They stay out of the marginalised
-//! prior: linearised there, they would pin q along the leaving frame's radial direction for
-//! good, and as q turns that stale pin becomes a pinned rotation.
+//! frame's entries see its quaternion projected onto `|q|² = s₀` (`√s₀ q/|q|`, rows chained
+//! through the projection's Jacobian), so they carry no information along its radial
+//! direction; the reported belief and the marginalised prior are projected as the filter's
+//! are (`tracker/fixed_scale.rs`), and there is no orbit to move along. The earlier form,
+//! two tight pseudo-observations `|q|² = s₀` and `q·q̇ = 0` at every frame
+//! ([`SmootherConfig::fixed_scale_pins`]), pinned rotation directions of the latest frame
+//! through the pins of the earlier ones under the motion model, which is linear in q.
+//!
+//! The reported covariance's information inflates each record entry by its curvature over
+//! ±1σ of the filter's belief at that frame ([`SmootherConfig::curvature_inflation`], default
+//! on; the window MAP itself is not inflated): a segment that the window's estimate sees
+//! nearly end-on gives its line angle an information of 1/(projected length)² that holds
+//! only within a fraction of a pixel. Measured on the depth-ambiguity sequences of
+//! `examples/depth_ambiguity.rs` in `docs/findings/honest-bands.md`.
 //!
 //! Measured with the defaults over those 20 sequences: shape mean NEES 8.82, inside the 95 %
 //! interval 7.24–10.95 (the filter: 12.65); details in `docs/findings/consistency.md`.

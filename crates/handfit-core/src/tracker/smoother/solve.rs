@@ -3,9 +3,10 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::factors::{add_entries, add_fixed_scale, add_limits, state_columns};
+use super::factors::{add_entries, add_fixed_scale, add_limits, chain_projection, project_quaternion, state_columns};
 use super::window::SmoothingWindow;
 use crate::error::{CoreError, Result};
+use crate::tracker::fixed_scale::enforce_fixed_scale;
 
 impl SmoothingWindow {
     /// The priors' part of the window cost (the first state's prior and the accelerations').
@@ -112,20 +113,32 @@ impl SmoothingWindow {
             hk = DMatrix::zeros(d, d);
             gk = DVector::zeros(d);
         }
+        let l = self.model.layout();
         for k in 0..len {
-            let x = self.state(theta, k);
+            let mut x = self.state(theta, k);
             used.clear();
-            if let Some(s0) = self.fixed_scale {
-                let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
-                cost += add_fixed_scale(&self.model.layout(), &x, s0, info);
-            }
             if self.penalize {
                 let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
                 cost += add_limits(&self.limits, &x, info);
             }
+            let projection = match self.fixed_scale {
+                Some(s0) if self.config.fixed_scale_pins => {
+                    let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
+                    cost += add_fixed_scale(&l, &x, s0, info);
+                    None
+                }
+                Some(s0) => project_quaternion(&l, &mut x, s0),
+                None => None,
+            };
             if self.frames[k].linearise(&self.model, x.as_slice(), &mut entries) {
+                if self.inflate {
+                    self.frames[k].inflate(&self.model, &noise, &x, &mut entries);
+                }
                 let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
                 cost += add_entries(&entries, &noise, huber_k, info);
+            }
+            if let (Some(j), true) = (projection, normal.is_some()) {
+                chain_projection((&mut hk, &mut gk, &mut used), l.quaternion().start, &j);
             }
             let Some((a, g)) = normal.as_mut() else { continue };
             for &p in &used {
@@ -162,12 +175,15 @@ impl SmoothingWindow {
         let out = self.solve_inner();
         self.penalize = false;
         out?;
-        if !self.limits.is_empty() {
-            // The covariance from the information of the data and priors alone.
+        if !self.limits.is_empty() || self.config.curvature_inflation {
+            // The covariance from the information of the data and priors alone, with the
+            // entries inflated by their curvature where asked.
             let theta = self.theta.clone();
             let mut a = DMatrix::zeros(theta.len(), theta.len());
             let mut g = DVector::zeros(theta.len());
+            self.inflate = self.config.curvature_inflation;
             self.evaluate(&theta, Some((&mut a, &mut g)));
+            self.inflate = false;
             self.information = a;
         }
         Ok(())
@@ -249,9 +265,22 @@ impl SmoothingWindow {
         // The fixed scale's pseudo-observations stay out of the marginalised factor: linearised
         // here they would pin q along this frame's radial direction for good, and as q turns
         // that stale pin becomes a pinned rotation (the trap the filter's fixed-scale
-        // projection avoids). Every frame in the window holds the scale itself.
-        if self.frames[0].linearise(&self.model, x0.as_slice(), &mut entries) {
+        // projection avoids). Every frame in the window holds the scale itself: pinned, or
+        // its entries projected (then the new prior is projected below, as the filter's).
+        let l = self.model.layout();
+        let mut xl = x0.clone();
+        let projection = match self.fixed_scale {
+            Some(s0) if !self.config.fixed_scale_pins => project_quaternion(&l, &mut xl, s0),
+            _ => None,
+        };
+        if self.frames[0].linearise(&self.model, xl.as_slice(), &mut entries) {
+            if self.config.curvature_inflation {
+                self.frames[0].inflate(&self.model, &self.obs_noise, &xl, &mut entries);
+            }
             add_entries(&entries, &self.obs_noise, self.robust_threshold, Some((&mut hk, &mut gk, &mut used)));
+        }
+        if let Some(j) = projection {
+            chain_projection((&mut hk, &mut gk, &mut used), l.quaternion().start, &j);
         }
         let mut top = a.view_mut((0, 0), (d, d));
         top += &hk;
@@ -277,7 +306,10 @@ impl SmoothingWindow {
         for i in self.model.layout().shape() {
             cov[(i, i)] += self.shape_var;
         }
-        let new_mean = &b * mean0;
+        let mut new_mean = &b * mean0;
+        if let (Some(s0), false) = (self.fixed_scale, self.config.fixed_scale_pins) {
+            enforce_fixed_scale(&mut new_mean, &mut cov, &l, s0);
+        }
         self.prior_info = information(cov, "marginalised prior")?;
         self.prior_mean = new_mean;
         self.frames.pop_front();

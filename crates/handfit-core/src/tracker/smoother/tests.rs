@@ -70,8 +70,9 @@ fn bad_settings_and_observations_are_errors() {
 
 #[test]
 fn a_fixed_scale_holds_in_every_reported_frame_and_the_window_keeps_moving() {
-    // Every reported state has |q|² = s₀ and q·q̇ = 0 to the pseudo-observations' std, the
-    // reported band has no width left along the radial q direction, and the window goes
+    // Every reported state has |q|² = s₀ and q·q̇ = 0, the reported band has no width left
+    // along the radial q direction but the filter's placeholder (`FIXED_SCALE_REL_STD`, as the
+    // filter's projection leaves it; the pinned form's 1e-5), and the window goes
     // on solving after marginalisations (a stale radial pin left in the marginalised
     // prior would instead pin the rotation: the shape band collapses; see the
     // integration test `consistency::fixed_scale_smoother_*`).
@@ -91,8 +92,9 @@ fn a_fixed_scale_holds_in_every_reported_frame_and_the_window_keeps_moving() {
         // Variance of |q|² to first order: 4 qᵀ P_qq q.
         let var: f64 =
             q.iter().map(|&i| q.iter().map(|&j| 4.0 * e.mean[i] * e.cov[(i, j)] * e.mean[j]).sum::<f64>()).sum();
-        assert!(var.sqrt() < 1e-4 * s0, "std of |q|² {}", var.sqrt());
-        assert!(e.scale_std < 1e-4 && (e.scale - s0).abs() < 1e-4);
+        let placeholder = crate::tracker::FIXED_SCALE_REL_STD * s0 * (1.0 + 1e-6);
+        assert!(var.sqrt() <= placeholder, "std of |q|² {}", var.sqrt());
+        assert!(e.scale_std <= placeholder && (e.scale - s0).abs() < 1e-4);
         assert!(l.shape().all(|i| e.cov[(i, i)] > 0.01), "the shape keeps a band");
     }
     assert_eq!(s.restarts(), 0);
@@ -249,7 +251,7 @@ fn a_one_frame_window_is_an_iterated_filter() {
     // prediction of the previous frame's belief, and marginalising the frame is the
     // constant-velocity prediction of the reported belief (`noise::predict_in_place`,
     // the filter's). Plain settings (no orbit move, no kept constraints, the absolute
-    // acceleration prior) and no constraints: the filter's own model. On this
+    // acceleration prior, no curvature inflation) and no constraints: the filter's own model. On this
     // well-observed sequence the estimate then stays inside the filter's ±2σ band
     // (measured: within 0.55σ on the shape, 0.89σ on the pose).
     let (model, _, mean, cov, config, obs) = setup(14);
@@ -259,6 +261,7 @@ fn a_one_frame_window_is_an_iterated_filter() {
         orbit_mean: false,
         scale_invariant_motion: false,
         constrained: false,
+        curvature_inflation: false,
         ..SmootherConfig::default()
     };
     let mut s = FixedLagSmoother::new(model, none, mean, cov, config, plain).unwrap();

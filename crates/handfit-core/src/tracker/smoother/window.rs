@@ -13,7 +13,7 @@ use crate::error::{CoreError, Result};
 use crate::gaussian::Gaussian;
 use crate::measurement::{linearize_into, ScalarEntry, SharedResiduals};
 use crate::model::HandModel;
-use crate::observation::Observation;
+use crate::observation::{EntryId, Observation};
 use crate::tracker::estimate::{scale_quantities, Estimate, HypothesisSummary};
 use crate::tracker::{ObsNoise, TrackerConfig};
 
@@ -24,6 +24,9 @@ pub(super) struct Frame {
     pub(super) observation: Observation,
     pub(super) extra: Option<SharedResiduals>,
     pub(super) filter_mean: DVector<f64>,
+    /// The filter's covariance after the frame, kept for
+    /// [`SmootherConfig::curvature_inflation`] (`None` without it, or when not given).
+    pub(super) filter_cov: Option<DMatrix<f64>>,
 }
 
 impl std::fmt::Debug for Frame {
@@ -32,6 +35,7 @@ impl std::fmt::Debug for Frame {
             .field("observation", &self.observation)
             .field("extra", &self.extra.as_ref().map(|_| "residuals"))
             .field("filter_mean", &self.filter_mean)
+            .field("filter_cov", &self.filter_cov)
             .finish()
     }
 }
@@ -51,6 +55,25 @@ impl Frame {
             }
         }
         true
+    }
+
+    /// Inflates the record's entries in `entries` (linearised at `x`) by their curvature over
+    /// ±1σ of the filter's covariance at the frame (`tracker/curvature.rs`); unchanged without
+    /// a covariance or where the inflation fails.
+    pub(super) fn inflate(&self, model: &HandModel, noise: &ObsNoise, x: &DVector<f64>, entries: &mut [ScalarEntry]) {
+        if let Some(cov) = &self.filter_cov {
+            let n = entries.len();
+            let record = n - entries.iter().rev().take_while(|e| matches!(e.id, EntryId::Residual(_))).count();
+            // A failure leaves the entries as linearised: the curvature only adds variance.
+            let _ = crate::tracker::curvature::inflate_by_curvature(
+                model,
+                &self.observation,
+                noise,
+                x,
+                cov,
+                &mut entries[..record],
+            );
+        }
     }
 }
 
@@ -73,6 +96,9 @@ pub struct SmoothingWindow {
     /// The kept constraints, to cut the reported belief with (with `skip`;
     /// [`SmootherConfig::truncate_reported`]).
     pub(super) cut: Option<ConstraintSet>,
+    /// Whether `evaluate` inflates the entries by their curvature (the covariance's
+    /// information with [`SmootherConfig::curvature_inflation`]).
+    pub(super) inflate: bool,
     /// Whether `evaluate` adds the limits' penalties (the solve's iterations) or not (the
     /// information the covariance is read from).
     pub(super) penalize: bool,
@@ -149,6 +175,7 @@ impl SmoothingWindow {
             limits: Vec::new(),
             cut: None,
             penalize: false,
+            inflate: false,
             accel_std,
             shape_var: tracker_config.process_noise.shape.powi(2) + tracker_config.process_noise.shape_floor,
             prior_mean: DVector::zeros(0),
@@ -213,7 +240,7 @@ impl SmoothingWindow {
         self.restarts += 1;
         // The window is now that frame alone; its belief is the given one (reported as given,
         // without the orbit's volume factor of a one-frame window).
-        self.push(&Observation::empty(), mean)?;
+        self.push_shared(&Observation::empty(), None, mean, None)?;
         Ok(Gaussian::new(mean.clone(), crate::tracker::validate_gaussian(&self.model.layout(), mean, cov)?))
     }
 
@@ -244,7 +271,7 @@ impl SmoothingWindow {
         extra: Option<SharedResiduals>,
         filter: &Estimate,
     ) -> Result<Estimate> {
-        let belief = match self.push_shared(obs, extra, &filter.mean) {
+        let belief = match self.push_shared(obs, extra, &filter.mean, Some(&filter.cov)) {
             Ok(belief) => belief,
             Err(CoreError::Numerical { .. }) => self.restart_at(&filter.mean, &filter.cov)?,
             Err(e) => return Err(e),
@@ -293,7 +320,7 @@ impl SmoothingWindow {
     /// changes); [`CoreError::Numerical`] if a Gauss–Newton system is not positive definite
     /// (the frame stays in the window).
     pub fn push(&mut self, obs: &Observation, filter_mean: &DVector<f64>) -> Result<Gaussian> {
-        self.push_shared(obs, None, filter_mean)
+        self.push_shared(obs, None, filter_mean, None)
     }
 
     /// [`push`](Self::push) with residuals beside the record, kept with the frame (see
@@ -307,7 +334,7 @@ impl SmoothingWindow {
         extra: SharedResiduals,
         filter_mean: &DVector<f64>,
     ) -> Result<Gaussian> {
-        self.push_shared(obs, Some(extra), filter_mean)
+        self.push_shared(obs, Some(extra), filter_mean, None)
     }
 
     fn push_shared(
@@ -315,17 +342,22 @@ impl SmoothingWindow {
         obs: &Observation,
         extra: Option<SharedResiduals>,
         filter_mean: &DVector<f64>,
+        filter_cov: Option<&DMatrix<f64>>,
     ) -> Result<Gaussian> {
         let d = self.model.layout().dim();
         if filter_mean.len() != d {
             return Err(CoreError::dim("filter mean", d, filter_mean.len()));
         }
         obs.validate(self.model.finger_count())?;
-        self.frames.push_back(Frame { observation: obs.clone(), extra, filter_mean: filter_mean.clone() });
+        let filter_cov = filter_cov.filter(|_| self.config.curvature_inflation).cloned();
+        self.frames.push_back(Frame { observation: obs.clone(), extra, filter_mean: filter_mean.clone(), filter_cov });
         self.solve()?;
         let last = self.frames.len() - 1;
         let mut mean = self.state(&self.theta, last);
         let mut cov = self.marginal_cov(last)?;
+        if let (Some(s0), false) = (self.fixed_scale, self.config.fixed_scale_pins) {
+            crate::tracker::fixed_scale::enforce_fixed_scale(&mut mean, &mut cov, &self.model.layout(), s0);
+        }
         if self.config.orbit_mean && self.fixed_scale.is_none() {
             let c = self.orbit_mode();
             mean = self.state(&self.orbit(&self.theta, c), last);
