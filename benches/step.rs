@@ -6,14 +6,16 @@
 //! - `step_estimate/*`: `Tracker::step`, i.e. `step/*` plus building the `Estimate` (what
 //!   the Python `Tracker.step` wraps);
 //! - `step_hyp/two_finger`: two live hypotheses (palm facing the camera, see
-//!   [`two_hypothesis_steps`]).
+//!   [`two_hypothesis_steps`]);
+//! - `step_curvature/{off,full,fingers}`: `step/two_finger`'s update with each form of
+//!   `TrackerConfig::curvature_inflation`, the palm facing the camera.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{BatchSize, Bencher, Criterion, SamplingMode};
 use handfit::core::observation::Observation;
-use handfit::core::tracker::{Tracker, UpdateMethod};
+use handfit::core::tracker::{CurvatureInflation, Tracker, TrackerConfig, UpdateMethod};
 
 use crate::setup::{palm_facing_camera, scenario, scenario_with, tracker_config, Hand, Scenario};
 
@@ -26,7 +28,7 @@ enum Call {
     Step,
 }
 
-/// `step/*`, `step_ekf/*`, `step_estimate/*`, `step_hyp/two_finger`.
+/// `step/*`, `step_ekf/*`, `step_estimate/*`, `step_curvature/*`, `step_hyp/two_finger`.
 pub fn benches(c: &mut Criterion) {
     let groups = [
         ("step", UpdateMethod::default(), Call::Advance),
@@ -44,6 +46,19 @@ pub fn benches(c: &mut Criterion) {
         }
         group.finish();
     }
+
+    // The curvature inflation's forms on the palm-facing-camera sequence, in one group so
+    // that their ratio comes from one run.
+    let mut group = c.benchmark_group("step_curvature");
+    group.sampling_mode(SamplingMode::Flat);
+    for (id, form) in
+        [("off", CurvatureInflation::Off), ("full", CurvatureInflation::Full), ("fingers", CurvatureInflation::Fingers)]
+    {
+        let config = TrackerConfig { curvature_inflation: form, ..tracker_config(UpdateMethod::default(), 4) };
+        let s = scenario_with(Hand::Two, palm_facing_camera(), config);
+        group.bench_function(id, |b| stream_steps(b, &s, Call::Advance));
+    }
+    group.finish();
 
     let steps = two_hypothesis_steps();
     let mut group = c.benchmark_group("step_hyp");

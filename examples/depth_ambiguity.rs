@@ -33,7 +33,7 @@ use handfit::core::geometry::HandGeometry;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
 use handfit::core::sim::MotionConfig;
-use handfit::core::tracker::{Estimate, FixedLagSmoother, SmootherConfig, Tracker, UpdateMethod};
+use handfit::core::tracker::{CurvatureInflation, Estimate, FixedLagSmoother, SmootherConfig, Tracker, UpdateMethod};
 use nalgebra::DVector;
 use setup::common::{facing_camera_motion, start_at_truth, AtTruth};
 
@@ -68,6 +68,10 @@ struct Args {
     /// (`TrackerConfig::curvature_inflation`).
     #[arg(long)]
     curvature: bool,
+    /// Candidate: the same, each finger's entries along its joint angles' block only
+    /// (`CurvatureInflation::Fingers`).
+    #[arg(long)]
+    finger_curvature: bool,
     /// The smoother's earlier fixed-scale form: pins at every window frame
     /// (`SmootherConfig::fixed_scale_pins`) instead of the projection.
     #[arg(long)]
@@ -283,7 +287,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if args.ekf {
             config.update = UpdateMethod::Ekf;
         }
-        config.curvature_inflation = args.curvature;
+        config.curvature_inflation = match (args.curvature, args.finger_curvature) {
+            (true, _) => CurvatureInflation::Full,
+            (false, true) => CurvatureInflation::Fingers,
+            (false, false) => CurvatureInflation::Off,
+        };
         let mut tracker = Tracker::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config)?;
         let sc = SmootherConfig {
             lag: args.lag,

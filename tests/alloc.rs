@@ -22,8 +22,9 @@ use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use handfit::core::tracker::UpdateMethod;
-use setup::{scenario, Hand};
+use handfit::core::sim::MotionConfig;
+use handfit::core::tracker::{CurvatureInflation, TrackerConfig, UpdateMethod};
+use setup::{scenario_with, tracker_config, Hand};
 
 /// Allocations (alloc, alloc_zeroed, realloc) made by armed threads.
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
@@ -98,9 +99,10 @@ fn count_allocations(f: impl FnOnce()) -> usize {
 const COUNTED_FRAMES: usize = 200;
 
 /// Streams `COUNTED_FRAMES` frames through a warmed-up single-hypothesis tracker (default
-/// update) and asserts that no step allocated.
-fn assert_steady_state_allocation_free(hand: Hand) {
-    let s = scenario(hand, UpdateMethod::default(), 1);
+/// update, with the curvature inflation `curvature`) and asserts that no step allocated.
+fn assert_steady_state_allocation_free(hand: Hand, curvature: CurvatureInflation) {
+    let config = TrackerConfig { curvature_inflation: curvature, ..tracker_config(UpdateMethod::default(), 1) };
+    let s = scenario_with(hand, MotionConfig::default(), config);
     assert!(s.frames.len() >= COUNTED_FRAMES);
     let mut tracker = s.tracker.clone();
     let mut per_frame = [0usize; COUNTED_FRAMES];
@@ -139,10 +141,15 @@ fn the_counter_sees_allocations() {
 
 #[test]
 fn advance_two_finger_allocates_nothing_in_steady_state() {
-    assert_steady_state_allocation_free(Hand::Two);
+    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::Off);
 }
 
 #[test]
 fn advance_five_finger_allocates_nothing_in_steady_state() {
-    assert_steady_state_allocation_free(Hand::Five);
+    assert_steady_state_allocation_free(Hand::Five, CurvatureInflation::Off);
+}
+
+#[test]
+fn advance_with_the_finger_blocks_curvature_allocates_nothing_in_steady_state() {
+    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::Fingers);
 }

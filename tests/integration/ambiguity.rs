@@ -4,7 +4,8 @@
 
 use crate::common::*;
 use handfit::core::model::HandModel;
-use handfit::core::tracker::{HypothesisEvent, Tracker, TrackerConfig};
+use handfit::core::observation::Observation;
+use handfit::core::tracker::{Estimate, HypothesisEvent, Tracker, TrackerConfig};
 
 /// Whether every segment clearly out of the image plane (|depth component of its unit
 /// direction| > sin 10°) points to the same side in depth in `est` as in `truth`.
@@ -113,41 +114,100 @@ fn shows_depth(model: &HandModel, truth: &nalgebra::DVector<f64>) -> bool {
     })
 }
 
-#[test]
-fn the_smoothers_flexion_bands_are_honest_while_the_palm_faces_the_camera() {
-    // The targets over the 20 sequences of `examples/depth_ambiguity.rs` (fixed scale, 60
-    // frames, lag 10): each flexion angle's mean (e/σ)² ≤ 3 and ±2σ coverage ≥ 0.85 over the
-    // frames that show a depth branch. Measured with the defaults (the fixed scale projected,
-    // the curvature inflation): mean (e/σ)² 0.89-1.55, coverage ≥ 0.959; with the earlier
-    // per-frame scale pins and no inflation θ_1_3's was 3.44.
-    use handfit::core::tracker::{FixedLagSmoother, SmootherConfig};
+/// Over the frames that show a depth branch: each flexion angle's mean (e/σ)² and ±2σ
+/// coverage, and the branch fraction.
+struct FlexionBands {
+    z2: Vec<f64>,
+    coverage: Vec<f64>,
+    branch: f64,
+    frames: usize,
+}
+
+/// [`FlexionBands`] of the 20 sequences of `examples/depth_ambiguity.rs` (fixed scale, 60
+/// frames), each by an estimator that `make` builds from the sequence's start and `step`
+/// steps with the frame's index and observation.
+fn flexion_bands<E>(
+    make: impl Fn(&AtTruth) -> E,
+    step: impl Fn(&mut E, usize, &Observation) -> Estimate,
+) -> FlexionBands {
     let model = HandModel::two_finger();
     let l = model.layout();
     let angles: Vec<usize> = (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect();
-    let (mut z2, mut covered, mut frames) = (vec![0.0; angles.len()], vec![0.0; angles.len()], 0usize);
+    let (mut z2, mut coverage) = (vec![0.0; angles.len()], vec![0.0; angles.len()]);
+    let (mut frames, mut right) = (0usize, 0usize);
     for seed in 0..20 {
-        let AtTruth { model, cons, mut sim, mean, cov, config } = start_at_truth(seed, facing_camera_motion());
-        let config = TrackerConfig { fixed_scale: Some(1.0), ..config };
-        let mut s = FixedLagSmoother::new(model.clone(), cons, mean, cov, config, SmootherConfig::default()).unwrap();
-        for _ in 0..60 {
+        let mut at = start_at_truth(seed, facing_camera_motion());
+        at.config.fixed_scale = Some(1.0);
+        let mut estimator = make(&at);
+        let mut sim = at.sim;
+        for k in 0..60 {
             let f = sim.next_frame();
-            let e = s.step(&f.observation).unwrap();
+            let e = step(&mut estimator, k, &f.observation);
             if !shows_depth(&model, &f.truth) {
                 continue;
             }
             frames += 1;
+            right += usize::from(same_depth_branch(&model, &e.mean, &f.truth));
             for (a, &i) in angles.iter().enumerate() {
                 let (err, var) = (e.mean[i] - f.truth[i], e.cov[(i, i)]);
                 z2[a] += err * err / var;
-                covered[a] += f64::from(u8::from(err.abs() <= 2.0 * var.sqrt()));
+                coverage[a] += f64::from(u8::from(err.abs() <= 2.0 * var.sqrt()));
             }
         }
     }
     let n = frames as f64;
-    let z2: Vec<f64> = z2.iter().map(|v| v / n).collect();
-    let covered: Vec<f64> = covered.iter().map(|v| v / n).collect();
-    println!("smoother over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {covered:.3?}");
-    assert!(frames > 1000, "{frames} frames show a depth branch");
-    assert!(z2.iter().all(|&v| v <= 3.0), "mean (e/σ)² {z2:.2?}");
-    assert!(covered.iter().all(|&c| c >= 0.85), "coverage {covered:.3?}");
+    FlexionBands {
+        z2: z2.iter().map(|v| v / n).collect(),
+        coverage: coverage.iter().map(|v| v / n).collect(),
+        branch: right as f64 / n,
+        frames,
+    }
+}
+
+impl FlexionBands {
+    /// Asserts the targets: mean (e/σ)² ≤ 3 and coverage ≥ 0.85 for every flexion angle,
+    /// the branch fraction ≥ 0.95.
+    fn assert_targets(&self, what: &str) {
+        let FlexionBands { z2, coverage, branch, frames } = self;
+        println!("{what} over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {coverage:.3?}, branch {branch:.3}");
+        assert!(*frames > 1000, "{frames} frames show a depth branch");
+        assert!(z2.iter().all(|&v| v <= 3.0), "{what}: mean (e/σ)² {z2:.2?}");
+        assert!(coverage.iter().all(|&c| c >= 0.85), "{what}: coverage {coverage:.3?}");
+        assert!(*branch >= 0.95, "{what}: branch fraction {branch:.3}");
+    }
+}
+
+#[test]
+fn the_smoothers_flexion_bands_are_honest_while_the_palm_faces_the_camera() {
+    // The targets over the 20 sequences of `examples/depth_ambiguity.rs` (lag 10). Measured
+    // with the defaults (the fixed scale projected, the curvature inflation): mean (e/σ)²
+    // 0.89-1.55, coverage ≥ 0.959, branch 0.972; with the earlier per-frame scale pins and no
+    // inflation θ_1_3's mean (e/σ)² was 3.44.
+    use handfit::core::tracker::{FixedLagSmoother, SmootherConfig};
+    let make = |at: &AtTruth| {
+        let (model, cons, mean, cov) = (at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone());
+        FixedLagSmoother::new(model, cons, mean, cov, at.config, SmootherConfig::default()).unwrap()
+    };
+    flexion_bands(make, |s, _, obs| s.step(obs).unwrap()).assert_targets("smoother");
+}
+
+#[test]
+fn the_filters_finger_block_curvature_gives_honest_flexion_bands_while_the_palm_faces_the_camera() {
+    // The same targets for the filter with `CurvatureInflation::Fingers` (opt-in). Measured:
+    // mean (e/σ)² 1.85-2.48, coverage ≥ 0.853, branch 0.953; without an inflation 4.4-63,
+    // 0.796, 0.945.
+    use handfit::core::tracker::CurvatureInflation;
+    let make = |at: &AtTruth| {
+        let config = TrackerConfig { curvature_inflation: CurvatureInflation::Fingers, ..at.config };
+        Tracker::new(at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone(), config).unwrap()
+    };
+    let step = |t: &mut Tracker, k: usize, obs: &Observation| {
+        if k == 0 {
+            t.update(obs).unwrap();
+            t.estimate()
+        } else {
+            t.step(obs).unwrap()
+        }
+    };
+    flexion_bands(make, step).assert_targets("filter (finger blocks)");
 }

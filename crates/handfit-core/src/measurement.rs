@@ -200,6 +200,28 @@ fn finger_lin(model: &HandModel, layout: &StateLayout, cam: &Camera, x: &[f64], 
     FingerLin { p, jac, map: local_map(layout, f) }
 }
 
+/// Finger `f`'s four joint points at `x` with its joint angles replaced by `angles`, in the
+/// camera frame relative to the wrist: `M(q) P_fj`, so that `t` plus the first two
+/// coordinates is the projected point (no Jacobians; the curvature inflation's secants,
+/// `tracker/curvature.rs`).
+pub(crate) fn finger_points(model: &HandModel, x: &[f64], f: usize, angles: [f64; 4]) -> [Vector3<f64>; 4] {
+    let layout = model.layout();
+    let g = quat_scale_matrix(quaternion_of(&layout, x));
+    let spec = &model.fingers[f];
+    let c = spec.rest_matrix() * abduction_matrix(angles[0]);
+    let base = Vector3::new(spec.bx * x[layout.palm_h()], 0.0, spec.bz * x[layout.palm_w()]);
+    let (mut d, mut phi) = (Vector3::zeros(), 0.0);
+    let mut p = [Vector3::zeros(); 4];
+    for (j, pj) in p.iter_mut().enumerate() {
+        if j > 0 {
+            phi += angles[j];
+            d += x[layout.r(f, j)] * Vector3::new(phi.cos(), phi.sin(), 0.0);
+        }
+        *pj = g * (base + c * d);
+    }
+    p
+}
+
 /// `(α, ρ)` of the directed line from `a` to `b` (ρ through b) and their gradients.
 fn line_lin(pa: &Vector2<f64>, ja: &LocalJac, pb: &Vector2<f64>, jb: &LocalJac) -> Option<[(f64, LocalGrad); 2]> {
     let z = pb - pa;

@@ -43,10 +43,29 @@ pub struct TrackerConfig {
     /// How the pose constraints (joint limits) enter the recursion (default
     /// [`LimitFeedback::WhenViolated`]; the paper's is [`LimitFeedback::EveryFrame`]).
     pub pose_limits: LimitFeedback,
-    /// Inflate each entry's noise variance by the second-order term of h over the prior's
-    /// spread (default off; see `docs/findings/honest-bands.md` for what it does and does
-    /// not fix).
-    pub curvature_inflation: bool,
+    /// Inflate entries' noise variance by the second-order term of h over the prior's
+    /// spread (default [`CurvatureInflation::Off`]; see `docs/findings/honest-bands.md` for
+    /// what each form does and does not fix).
+    pub curvature_inflation: CurvatureInflation,
+}
+
+/// Which entries the update inflates by their curvature over the prior's spread, and along
+/// which directions (`tracker/curvature.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CurvatureInflation {
+    /// None: the plain (iterated) EKF update.
+    #[default]
+    Off,
+    /// Every record entry along every principal direction of the prior: an
+    /// eigendecomposition of P and 2·d linearisations per linearisation point (about 8× the
+    /// step's cost; allocates).
+    Full,
+    /// Each finger's joint and axis entries along the principal directions of the prior's
+    /// block over that finger's four joint angles (where a flexion near ±90° out of the image
+    /// plane bends h): a 4 × 4 eigendecomposition and 8 projections of the finger per finger;
+    /// no allocation.
+    Fingers,
 }
 
 /// How the constraints on pose entries (joint limits, the ones that move with the hand)
@@ -114,7 +133,7 @@ impl Default for TrackerConfig {
             update: UpdateMethod::default(),
             robust_threshold: Some(4.0),
             pose_limits: LimitFeedback::default(),
-            curvature_inflation: false,
+            curvature_inflation: CurvatureInflation::Off,
         }
     }
 }

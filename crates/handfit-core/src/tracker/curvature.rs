@@ -1,4 +1,5 @@
-//! Curvature inflation of the update's noise (opt-in, [`TrackerConfig::curvature_inflation`]).
+//! Curvature inflation of the update's noise (opt-in, [`TrackerConfig::curvature_inflation`]:
+//! every entry along every direction, or the finger blocks alone).
 //!
 //! Where h bends strongly within the prior's spread (a segment's projected length
 //! `L cos θ` near a fold, the scale against the out-of-plane tilt), the linearised update
@@ -13,12 +14,12 @@
 //!
 //! [`TrackerConfig::curvature_inflation`]: super::TrackerConfig::curvature_inflation
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix4, Vector2, Vector3};
 
 use crate::error::Result;
-use crate::measurement::{linearize_into, ScalarEntry};
+use crate::measurement::{finger_points, line_params, linearize_into, ScalarEntry};
 use crate::model::HandModel;
-use crate::observation::{wrap_angle, ObsNoise, Observation};
+use crate::observation::{wrap_angle, EntryId, ObsNoise, Observation};
 
 /// Principal directions whose variance is below this fraction of the largest are left out
 /// (they cannot bend h measurably).
@@ -76,6 +77,83 @@ pub(crate) fn inflate_by_curvature(
     Ok(())
 }
 
+/// The values of finger `f`'s record entries at projected joint points `p` (wrist at `t`):
+/// joint j coordinate c at `2j + c`, axis j's (α, ρ) at `8 + 2j + c` (NaN for a degenerate
+/// line).
+fn finger_values(camera: &[Vector3<f64>; 4], t: Vector2<f64>) -> [f64; 16] {
+    let p: [Vector2<f64>; 4] = std::array::from_fn(|j| camera[j].xy() + t);
+    let mut v = [f64::NAN; 16];
+    for j in 0..4 {
+        v[2 * j] = p[j].x;
+        v[2 * j + 1] = p[j].y;
+        let from = if j == 0 { t } else { p[j - 1] };
+        if let Some((alpha, rho)) = line_params(from, p[j]) {
+            v[8 + 2 * j] = alpha;
+            v[9 + 2 * j] = rho;
+        }
+    }
+    v
+}
+
+/// The finger-block form ([`CurvatureInflation::Fingers`]): for each finger, the principal
+/// directions `uₐ = √λₐ vₐ` of P's 4 × 4 block over its joint angles, and the secants
+/// `cᵢₐ = h(x + uₐ) + h(x − uₐ) − 2 h(x)` of that finger's joint and axis entries only (its
+/// angles move no other entry); each such entry's std becomes `√(r² + ½ Σₐ cᵢₐ²)`, as in
+/// [`inflate_by_curvature`]. The rotation, the palm and the other blocks' directions are left
+/// out. No allocation.
+///
+/// [`CurvatureInflation::Fingers`]: super::CurvatureInflation::Fingers
+pub(crate) fn inflate_finger_blocks(
+    model: &HandModel,
+    noise: &ObsNoise,
+    x_lin: &DVector<f64>,
+    p: &DMatrix<f64>,
+    entries: &mut [ScalarEntry],
+) {
+    let l = model.layout();
+    let x = x_lin.as_slice();
+    let t = Vector2::new(x[l.tx()], x[l.ty()]);
+    for f in 0..model.finger_count() {
+        let idx: [usize; 4] = std::array::from_fn(|j| l.theta(f, j));
+        let eig = Matrix4::from_fn(|a, b| p[(idx[a], idx[b])]).symmetric_eigen();
+        let top = eig.eigenvalues.max();
+        let angles: [f64; 4] = std::array::from_fn(|j| x[idx[j]]);
+        // Finger f's entries at x ± uₐ (None: a direction too narrow to bend h).
+        let mut moved = [None::<[[f64; 16]; 2]>; 4];
+        for (a, slot) in moved.iter_mut().enumerate() {
+            let lambda = eig.eigenvalues[a];
+            if !(lambda > MIN_RELATIVE_VARIANCE * top) {
+                continue;
+            }
+            let u = eig.eigenvectors.column(a) * lambda.sqrt();
+            let at = |sign: f64| {
+                let pts = finger_points(model, x, f, std::array::from_fn(|j| angles[j] + sign * u[j]));
+                finger_values(&pts, t)
+            };
+            *slot = Some([at(1.0), at(-1.0)]);
+        }
+        for e in entries.iter_mut() {
+            let k = match e.id {
+                EntryId::Joint { f: ef, j, c } if usize::from(ef) == f => 2 * usize::from(j) + usize::from(c),
+                EntryId::Axis { f: ef, j, c } if usize::from(ef) == f => 8 + 2 * usize::from(j) + usize::from(c),
+                _ => continue,
+            };
+            let mut extra = 0.0;
+            for [plus, minus] in moved.iter().flatten() {
+                let (dp, dm) = (plus[k] - e.h, minus[k] - e.h);
+                let c = if e.id.is_angle() { wrap_angle(dp) + wrap_angle(dm) } else { dp + dm };
+                if c.is_finite() {
+                    extra += c * c;
+                }
+            }
+            if extra > 0.0 {
+                let r = e.std.unwrap_or_else(|| noise.std_for(&e.id));
+                e.std = Some((r * r + 0.5 * extra).sqrt());
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,5 +197,35 @@ mod tests {
             bent += usize::from(expected > 1e-6 * plain[n] * plain[n]);
         }
         assert!(bent > 0, "the flexion bends some entry");
+    }
+
+    /// Along a prior of rank one in a finger's angles the finger-block form takes the same
+    /// secants as the full one: the same added variances, entry by entry.
+    #[test]
+    fn the_finger_blocks_agree_with_the_full_form_along_a_flexion() {
+        let (model, x) = crate::tracker::tests::state();
+        let l = model.layout();
+        let obs = project(&model, x.as_slice()).expect("a valid state");
+        let noise = ObsNoise::default();
+        let mut p = DMatrix::identity(l.dim(), l.dim()) * 1e-30;
+        let (a, b) = (l.theta(1, 1), l.theta(1, 2));
+        let (sa, sb, rho) = (0.08, 0.05, 0.6);
+        p[(a, a)] = sa * sa;
+        p[(b, b)] = sb * sb;
+        p[(a, b)] = rho * sa * sb;
+        p[(b, a)] = rho * sa * sb;
+        let mut full = Vec::new();
+        linearize_into(&model, x.as_slice(), &obs, &mut full).expect("linearised");
+        let mut fingers = full.clone();
+        inflate_by_curvature(&model, &obs, &noise, &x, &p, &mut full).expect("inflated");
+        inflate_finger_blocks(&model, &noise, &x, &p, &mut fingers);
+        let mut bent = 0;
+        for (f, b) in full.iter().zip(&fingers) {
+            let (sf, sb) =
+                (f.std.unwrap_or_else(|| noise.std_for(&f.id)), b.std.unwrap_or_else(|| noise.std_for(&b.id)));
+            assert!((sf - sb).abs() <= 1e-9 * sf, "{}: full {sf}, finger block {sb}", f.id.label());
+            bent += usize::from(b.std.is_some());
+        }
+        assert!(bent > 0, "the flexions bend some entry");
     }
 }

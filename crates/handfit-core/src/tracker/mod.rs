@@ -28,7 +28,7 @@ use nalgebra::{DMatrix, DVector};
 
 /// Defined beside the observation it describes; this path stays for the tracker's users.
 pub use crate::observation::ObsNoise;
-pub use config::{LimitFeedback, TrackerConfig, MAX_FIXED_SCALE};
+pub use config::{CurvatureInflation, LimitFeedback, TrackerConfig, MAX_FIXED_SCALE};
 pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, MixtureBand, ScaleFreeLength, StepDiagnostics};
 pub use fixed_scale::FIXED_SCALE_REL_STD;
 pub use noise::{ProcessNoise, DEFAULT_SHAPE_NOISE, SHAPE_VARIANCE_FLOOR};

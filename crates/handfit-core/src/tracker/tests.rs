@@ -298,7 +298,7 @@ fn observability_consistent_update_away_from_the_prior_mean_equals_the_dense_for
         &mut ps,
         &mut ws,
         true,
-        false,
+        crate::tracker::CurvatureInflation::Off,
     )
     .unwrap();
     let mut h = jacobian(&model, x_lin.as_slice(), &obs).unwrap();

@@ -180,7 +180,7 @@ pub(crate) fn ekf_update(
     p: &mut DMatrix<f64>,
     ws: &mut UpdateWorkspace,
     free_scale: bool,
-    curvature: bool,
+    curvature: super::CurvatureInflation,
 ) -> Result<UpdateOutcome> {
     let d = x.len();
     ensure_shapes(ws, d);
@@ -214,9 +214,15 @@ pub(crate) fn ekf_update(
             ws.x_lin.copy_from(x);
         }
         let skipped = linearize_into(model, ws.x_lin.as_slice(), obs, &mut ws.entries)?;
-        if curvature {
-            let prior_p = if it == 0 { &*p } else { &ws.p_prior };
-            super::curvature::inflate_by_curvature(model, obs, noise, &ws.x_lin, prior_p, &mut ws.entries)?;
+        let prior_p = if it == 0 { &*p } else { &ws.p_prior };
+        match curvature {
+            super::CurvatureInflation::Off => {}
+            super::CurvatureInflation::Full => {
+                super::curvature::inflate_by_curvature(model, obs, noise, &ws.x_lin, prior_p, &mut ws.entries)?;
+            }
+            super::CurvatureInflation::Fingers => {
+                super::curvature::inflate_finger_blocks(model, noise, &ws.x_lin, prior_p, &mut ws.entries);
+            }
         }
         if let Some(r) = extra {
             r.linearise_append(model, ws.x_lin.as_slice(), &mut ws.entries)?;
