@@ -18,8 +18,8 @@
 //! With `--elsewhere` the same runs use the simulator's default motion (random two-finger
 //! sequences, the palm turned 40°) and report over every frame.
 //!
-//! The candidates for a band that does not over-claim are flags: `--curvature`
-//! (`TrackerConfig::curvature_inflation`) and `--mixture` (the moments of all the filter's
+//! The candidates for a band that does not over-claim are flags: `--curvature` and
+//! `--finger-curvature` (`TrackerConfig::curvature_inflation`) and `--mixture` (the moments of all the filter's
 //! hypotheses as its band); the smoother's earlier forms: `--scale-pins`
 //! (`SmootherConfig::fixed_scale_pins`) and `--smoother-no-curvature`. Figures: `docs/findings/honest-bands.md`.
 //!
@@ -45,6 +45,9 @@ struct Args {
     /// Frames per sequence.
     #[arg(long, default_value_t = 60)]
     frames: usize,
+    /// Leave each sequence's first N frames out of the figures (the start from the rough prior).
+    #[arg(long, default_value_t = 0)]
+    skip: usize,
     /// The smoother's lag (frames).
     #[arg(long, default_value_t = 10)]
     lag: usize,
@@ -118,8 +121,9 @@ struct Tally {
     /// Each sequence's mean NEES per dimension.
     nees: Vec<f64>,
     /// Each sequence's mean NEES per dimension of the pose, velocity and shape blocks alone,
-    /// and of the whole state without the fixed scale's two radial directions.
-    blocks: [Vec<f64>; 4],
+    /// of the whole state without the fixed scale's two radial directions, and of the whole
+    /// state with their second-order error's variance added ([`with_radial_second_moments`]).
+    blocks: [Vec<f64>; 5],
 }
 
 /// NEES per dimension of `e` under `cov` in the subspace orthogonal to the gradients of the
@@ -151,6 +155,40 @@ fn tangent_nees(l: &StateLayout, mean: &DVector<f64>, e: &DVector<f64>, cov: &na
     c.cholesky().map(|ch| eb.dot(&ch.solve(&eb)) / keep.len() as f64)
 }
 
+/// `cov` with the variance of the fixed scale's second-order error added along its two radial
+/// directions at `mean` (a diagnostic; neither the filter nor the smoother reports it): the
+/// mean and the truth both satisfy `|q|² = s₀` and `q·q̇ = 0`, so along the mean's radial unit
+/// `u` the error is `|e_t|²/(2√s₀)` in q and `e_t·e_q̇/√s₀` in q̇ (e_t the tangential q
+/// error), whose second moments under `cov` are `((tr Pₜ)² + 2 tr Pₜ²)/(4 s₀)` and
+/// `((tr Cₜᵥ)² + tr(Pₜ P_q̇) + tr(Cₜᵥ Cₜᵥ))/s₀` (Isserlis), Pₜ the tangential block of q,
+/// Cₜᵥ its cross block with q̇.
+fn with_radial_second_moments(
+    l: &StateLayout,
+    mean: &DVector<f64>,
+    cov: &nalgebra::DMatrix<f64>,
+) -> nalgebra::DMatrix<f64> {
+    use nalgebra::{Matrix4, Vector4};
+    let (q0, m) = (l.quaternion().start, l.pose_dim());
+    let q = Vector4::from_fn(|a, _| mean[q0 + a]);
+    let s0 = q.norm_squared();
+    let u = q / s0.sqrt();
+    let proj = Matrix4::identity() - u * u.transpose();
+    let block = |r: usize, c: usize| Matrix4::from_fn(|a, b| cov[(r + a, c + b)]);
+    let pt = proj * block(q0, q0) * proj;
+    let ctv = proj * block(q0, q0 + m);
+    let pv = block(q0 + m, q0 + m);
+    let vq = (pt.trace().powi(2) + 2.0 * (pt * pt).trace()) / (4.0 * s0);
+    let vv = (ctv.trace().powi(2) + (pt * pv).trace() + (ctv * ctv).trace()) / s0;
+    let mut out = cov.clone();
+    for a in 0..4 {
+        for b in 0..4 {
+            out[(q0 + a, q0 + b)] += vq * u[a] * u[b];
+            out[(q0 + m + a, q0 + m + b)] += vv * u[a] * u[b];
+        }
+    }
+    out
+}
+
 /// NEES per dimension of the entries `idx` of `e` under `cov` (None if not positive definite).
 fn block_nees(e: &DVector<f64>, cov: &nalgebra::DMatrix<f64>, idx: &[usize]) -> Option<f64> {
     let c = cov.select_rows(idx).select_columns(idx);
@@ -179,7 +217,7 @@ impl Tally {
         self.e2.resize(angles.len(), 0.0);
         let (mut nees, mut n) = (0.0, 0);
         let groups: [Vec<usize>; 3] = [l.pose().collect(), l.velocity().collect(), l.shape().collect()];
-        let mut sums = [(0.0, 0usize); 4];
+        let mut sums = [(0.0, 0usize); 5];
         for (est, truth) in run {
             let side = branch(model, &est.mean, truth);
             if !all && side.is_none() {
@@ -204,6 +242,11 @@ impl Tally {
             if let Some(v) = tangent_nees(l, &est.mean, &e, &est.cov) {
                 sums[3].0 += v;
                 sums[3].1 += 1;
+            }
+            let wide = with_radial_second_moments(l, &est.mean, &est.cov);
+            if let Some(c) = wide.cholesky() {
+                sums[4].0 += e.dot(&c.solve(&e)) / l.dim() as f64;
+                sums[4].1 += 1;
             }
             if let Some(c) = est.cov.clone().cholesky() {
                 nees += e.dot(&c.solve(&e)) / l.dim() as f64;
@@ -243,10 +286,15 @@ impl Tally {
             range.0,
             range.1
         );
-        for (g, name) in
-            ["pose block alone", "velocity block alone", "shape block alone", "without the fixed scale's 2 directions"]
-                .iter()
-                .enumerate()
+        for (g, name) in [
+            "pose block alone",
+            "velocity block alone",
+            "shape block alone",
+            "without the fixed scale's 2 directions",
+            "with their second-order error's variance",
+        ]
+        .iter()
+        .enumerate()
         {
             let mut v = self.blocks[g].clone();
             v.sort_by(f64::total_cmp);
@@ -316,8 +364,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 sr.push((s.step(&f.observation)?, f.truth));
             }
         }
-        filter.add_sequence(&l, &model, &fr, args.elsewhere);
-        smoothed.add_sequence(&l, &model, &sr, args.elsewhere);
+        filter.add_sequence(&l, &model, fr.get(args.skip..).unwrap_or_default(), args.elsewhere);
+        smoothed.add_sequence(&l, &model, sr.get(args.skip..).unwrap_or_default(), args.elsewhere);
     }
     filter.print("filter", &l);
     if !args.no_smoother {
