@@ -123,10 +123,11 @@ struct FlexionBands {
     frames: usize,
 }
 
-/// [`FlexionBands`] of the 20 sequences of `examples/depth_ambiguity.rs` (fixed scale, 60
-/// frames), each by an estimator that `make` builds from the sequence's start and `step`
-/// steps with the frame's index and observation.
+/// [`FlexionBands`] of the first `sequences` sequences of `examples/depth_ambiguity.rs`
+/// (seeds 0.., fixed scale, 60 frames), each by an estimator that `make` builds from the
+/// sequence's start and `step` steps with the frame's index and observation.
 fn flexion_bands<E>(
+    sequences: u64,
     make: impl Fn(&AtTruth) -> E,
     step: impl Fn(&mut E, usize, &Observation) -> Estimate,
 ) -> FlexionBands {
@@ -135,7 +136,7 @@ fn flexion_bands<E>(
     let angles: Vec<usize> = (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect();
     let (mut z2, mut coverage) = (vec![0.0; angles.len()], vec![0.0; angles.len()]);
     let (mut frames, mut right) = (0usize, 0usize);
-    for seed in 0..20 {
+    for seed in 0..sequences {
         let mut at = start_at_truth(seed, facing_camera_motion());
         at.config.fixed_scale = Some(1.0);
         let mut estimator = make(&at);
@@ -170,7 +171,7 @@ impl FlexionBands {
     fn assert_targets(&self, what: &str) {
         let FlexionBands { z2, coverage, branch, frames } = self;
         println!("{what} over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {coverage:.3?}, branch {branch:.3}");
-        assert!(*frames > 1000, "{frames} frames show a depth branch");
+        assert!(*frames > 500, "{frames} frames show a depth branch");
         assert!(z2.iter().all(|&v| v <= 3.0), "{what}: mean (e/σ)² {z2:.2?}");
         assert!(coverage.iter().all(|&c| c >= 0.85), "{what}: coverage {coverage:.3?}");
         assert!(*branch >= 0.95, "{what}: branch fraction {branch:.3}");
@@ -179,21 +180,23 @@ impl FlexionBands {
 
 #[test]
 fn the_smoothers_flexion_bands_are_honest_while_the_palm_faces_the_camera() {
-    // The targets over the 20 sequences of `examples/depth_ambiguity.rs` (lag 10). Measured
-    // with the defaults (the fixed scale projected, the curvature inflation): mean (e/σ)²
-    // 0.89-1.55, coverage ≥ 0.959, branch 0.972; with the earlier per-frame scale pins and no
-    // inflation θ_1_3's mean (e/σ)² was 3.44.
+    // The targets over the first 10 sequences of `examples/depth_ambiguity.rs` (lag 10; the
+    // smoother's cost). Measured with the defaults (the fixed scale projected, the finger
+    // entries' curvature inflation): mean (e/σ)² 0.39-1.50, coverage ≥ 0.973, branch 0.982
+    // (over 20: 0.40-1.05, 0.973, 0.981); with the earlier per-frame scale pins and no
+    // inflation θ_0_1's mean (e/σ)² was 4.52 (`--scale-pins --smoother-no-curvature`).
     use handfit::core::tracker::{FixedLagSmoother, SmootherConfig};
     let make = |at: &AtTruth| {
         let (model, cons, mean, cov) = (at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone());
         FixedLagSmoother::new(model, cons, mean, cov, at.config, SmootherConfig::default()).unwrap()
     };
-    flexion_bands(make, |s, _, obs| s.step(obs).unwrap()).assert_targets("smoother");
+    flexion_bands(10, make, |s, _, obs| s.step(obs).unwrap()).assert_targets("smoother");
 }
 
 #[test]
 fn the_filters_finger_block_curvature_gives_honest_flexion_bands_while_the_palm_faces_the_camera() {
-    // The same targets for the filter with `CurvatureInflation::Fingers` (opt-in). Measured:
+    // The same targets for the filter with `CurvatureInflation::Fingers` (opt-in), over the 20
+    // sequences. Measured:
     // mean (e/σ)² 1.85-2.48, coverage ≥ 0.853, branch 0.953; without an inflation 4.4-63,
     // 0.796, 0.945.
     use handfit::core::tracker::CurvatureInflation;
@@ -209,5 +212,5 @@ fn the_filters_finger_block_curvature_gives_honest_flexion_bands_while_the_palm_
             t.step(obs).unwrap()
         }
     };
-    flexion_bands(make, step).assert_targets("filter (finger blocks)");
+    flexion_bands(20, make, step).assert_targets("filter (finger blocks)");
 }

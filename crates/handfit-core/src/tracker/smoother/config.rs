@@ -49,13 +49,14 @@ pub struct SmootherConfig {
     /// under a motion model linear in q, pinned rotation directions of the latest frame
     /// (`docs/findings/honest-bands.md`).
     pub fixed_scale_pins: bool,
-    /// Add to each frame's record entries the variance of their curvature over the filter's
-    /// belief at that frame (the filter's [`TrackerConfig::curvature_inflation`](crate::tracker::TrackerConfig::curvature_inflation),
-    /// computed once when the frame joins the window, with the filter's covariance): a segment
-    /// the window's estimate sees nearly end-on otherwise gives its line angle an
+    /// Inflate each frame's finger entries, wherever the window linearises them (the MAP's
+    /// iterations, the covariance, the marginalised frame), by their curvature over ±1σ of the
+    /// filter's covariance at that frame along each finger's joint angles (the filter's
+    /// [`CurvatureInflation::Fingers`](crate::tracker::CurvatureInflation::Fingers)): a
+    /// segment the window's estimate sees nearly end-on otherwise gives its line angle an
     /// information of 1/(projected length)² that holds only within a fraction of a pixel.
-    /// Frames pushed without the filter's covariance ([`SmoothingWindow::push`](super::SmoothingWindow::push)) get none.
-    /// Default `false`.
+    /// Frames pushed without the filter's covariance
+    /// ([`SmoothingWindow::push`](super::SmoothingWindow::push)) get none. Default `true`.
     pub curvature_inflation: bool,
 }
 

@@ -54,11 +54,11 @@
 //! ([`SmootherConfig::fixed_scale_pins`]), pinned rotation directions of the latest frame
 //! through the pins of the earlier ones under the motion model, which is linear in q.
 //!
-//! The reported covariance's information inflates each record entry by its curvature over
-//! ±1σ of the filter's belief at that frame ([`SmootherConfig::curvature_inflation`], default
-//! on; the window MAP itself is not inflated): a segment that the window's estimate sees
-//! nearly end-on gives its line angle an information of 1/(projected length)² that holds
-//! only within a fraction of a pixel. Measured on the depth-ambiguity sequences of
+//! Each frame's finger entries are inflated by their curvature over ±1σ of the filter's
+//! belief at that frame along each finger's joint angles, wherever the window linearises them
+//! ([`SmootherConfig::curvature_inflation`], default on): a segment that the window's
+//! estimate sees nearly end-on gives its line angle an information of 1/(projected length)²
+//! that holds only within a fraction of a pixel. Measured on the depth-ambiguity sequences of
 //! `examples/depth_ambiguity.rs` in `docs/findings/honest-bands.md`.
 //!
 //! Measured with the defaults over those 20 sequences: shape mean NEES 8.82, inside the 95 %

@@ -131,7 +131,7 @@ impl SmoothingWindow {
                 None => None,
             };
             if self.frames[k].linearise(&self.model, x.as_slice(), &mut entries) {
-                if self.inflate {
+                if self.config.curvature_inflation {
                     self.frames[k].inflate(&self.model, &noise, &x, &mut entries);
                 }
                 let info = normal.is_some().then_some((&mut hk, &mut gk, &mut used));
@@ -175,15 +175,12 @@ impl SmoothingWindow {
         let out = self.solve_inner();
         self.penalize = false;
         out?;
-        if !self.limits.is_empty() || self.config.curvature_inflation {
-            // The covariance from the information of the data and priors alone, with the
-            // entries inflated by their curvature where asked.
+        if !self.limits.is_empty() {
+            // The covariance from the information of the data and priors alone.
             let theta = self.theta.clone();
             let mut a = DMatrix::zeros(theta.len(), theta.len());
             let mut g = DVector::zeros(theta.len());
-            self.inflate = self.config.curvature_inflation;
             self.evaluate(&theta, Some((&mut a, &mut g)));
-            self.inflate = false;
             self.information = a;
         }
         Ok(())

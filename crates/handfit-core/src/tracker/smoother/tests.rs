@@ -155,8 +155,11 @@ fn each_window_ends_at_a_minimum_of_its_cost() {
     // A wrong normal-equation build (a Jacobian entry of the acceleration map, a sign of
     // the gradient) stops Gauss–Newton short of the minimum. (A window longer than the
     // sequence: the solved window is the current one.)
-    // Unconstrained: a kept constraint's penalty is not part of the cost evaluated here.
-    let (mut s, obs) = smoother_with(SmootherConfig { lag: 20, constrained: false, ..SmootherConfig::default() }, 9);
+    // Unconstrained: a kept constraint's penalty is not part of the cost evaluated here. No
+    // curvature inflation: its variances depend on the iterate, so the iterations end at a
+    // fixed point of the reweighting rather than at the minimum of one cost.
+    let plain = SmootherConfig { lag: 20, constrained: false, curvature_inflation: false, ..SmootherConfig::default() };
+    let (mut s, obs) = smoother_with(plain, 9);
     for o in &obs {
         s.step(o).unwrap();
         let theta = s.window.theta.clone();
@@ -339,9 +342,15 @@ fn with_absolute_motion_the_orbit_mode_is_the_map_at_four_frames_and_a_larger_sc
     // marginal mode is the MAP itself; with more frames it favours a larger scale
     // (q × √c, lengths × 1/c): the lengths reported shrink.
     let frames = 9;
-    // Unconstrained, so that the MAP is stationary along the orbit.
-    let absolute =
-        SmootherConfig { lag: 20, scale_invariant_motion: false, constrained: false, ..SmootherConfig::default() };
+    // Unconstrained and without the curvature inflation, so that the MAP is stationary along
+    // the orbit (the inflation's iterations end at a fixed point of the reweighting).
+    let absolute = SmootherConfig {
+        lag: 20,
+        scale_invariant_motion: false,
+        constrained: false,
+        curvature_inflation: false,
+        ..SmootherConfig::default()
+    };
     let (mut orbit, obs) = smoother_with(absolute, frames);
     let (mut map, _) = smoother_with(SmootherConfig { orbit_mean: false, ..absolute }, frames);
     for (k, o) in obs.iter().enumerate() {

@@ -13,7 +13,7 @@ use crate::error::{CoreError, Result};
 use crate::gaussian::Gaussian;
 use crate::measurement::{linearize_into, ScalarEntry, SharedResiduals};
 use crate::model::HandModel;
-use crate::observation::{EntryId, Observation};
+use crate::observation::Observation;
 use crate::tracker::estimate::{scale_quantities, Estimate, HypothesisSummary};
 use crate::tracker::{ObsNoise, TrackerConfig};
 
@@ -57,22 +57,13 @@ impl Frame {
         true
     }
 
-    /// Inflates the record's entries in `entries` (linearised at `x`) by their curvature over
-    /// ±1σ of the filter's covariance at the frame (`tracker/curvature.rs`); unchanged without
-    /// a covariance or where the inflation fails.
+    /// Inflates the record's finger entries in `entries` (linearised at `x`) by their
+    /// curvature over ±1σ of the filter's covariance at the frame, along each finger's joint
+    /// angles (the filter's [`CurvatureInflation::Fingers`](crate::tracker::CurvatureInflation::Fingers),
+    /// `tracker/curvature.rs`); unchanged without a covariance.
     pub(super) fn inflate(&self, model: &HandModel, noise: &ObsNoise, x: &DVector<f64>, entries: &mut [ScalarEntry]) {
         if let Some(cov) = &self.filter_cov {
-            let n = entries.len();
-            let record = n - entries.iter().rev().take_while(|e| matches!(e.id, EntryId::Residual(_))).count();
-            // A failure leaves the entries as linearised: the curvature only adds variance.
-            let _ = crate::tracker::curvature::inflate_by_curvature(
-                model,
-                &self.observation,
-                noise,
-                x,
-                cov,
-                &mut entries[..record],
-            );
+            crate::tracker::curvature::inflate_finger_blocks(model, noise, x, cov, entries);
         }
     }
 }
@@ -96,9 +87,6 @@ pub struct SmoothingWindow {
     /// The kept constraints, to cut the reported belief with (with `skip`;
     /// [`SmootherConfig::truncate_reported`]).
     pub(super) cut: Option<ConstraintSet>,
-    /// Whether `evaluate` inflates the entries by their curvature (the covariance's
-    /// information with [`SmootherConfig::curvature_inflation`]).
-    pub(super) inflate: bool,
     /// Whether `evaluate` adds the limits' penalties (the solve's iterations) or not (the
     /// information the covariance is read from).
     pub(super) penalize: bool,
@@ -175,7 +163,6 @@ impl SmoothingWindow {
             limits: Vec::new(),
             cut: None,
             penalize: false,
-            inflate: false,
             accel_std,
             shape_var: tracker_config.process_noise.shape.powi(2) + tracker_config.process_noise.shape_floor,
             prior_mean: DVector::zeros(0),
