@@ -169,9 +169,9 @@ pub struct TimingRecord {
 
 /// The schema version `track` writes: 2 added `schema` itself and the observed entries'
 /// stds ([`ObservedRecord`]); 3 added the mixture flag and the mixture's angle bands
-/// ([`TrackRecord::mixture`], [`TrackRecord::mixture_angles`]); records without `schema` are
-/// version 1.
-pub const TRACK_SCHEMA: u32 = 3;
+/// ([`TrackRecord::mixture`], [`TrackRecord::mixture_angles`]); 4 added which of several
+/// tracks a frame reports ([`TrackRecord::track`]); records without `schema` are version 1.
+pub const TRACK_SCHEMA: u32 = 4;
 
 fn schema_1() -> u32 {
     1
@@ -215,8 +215,23 @@ pub struct TrackRecord {
     /// drifting (the vision pipeline's recovery); absent in records of older versions.
     #[serde(default)]
     pub reinitialised: bool,
+    /// Which of several tracks (`--tracks K`) the estimate is: 0 to K − 1, the track whose
+    /// outline has fitted best so far; 0 with one track and in records before schema 4.
+    #[serde(default)]
+    pub track: usize,
     /// Stage timings.
     pub timing_us: TimingRecord,
+}
+
+/// What a frame's record says beside the estimate and the observation.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FrameFlags {
+    /// No hand was found ([`TrackRecord::no_hand`]).
+    pub no_hand: bool,
+    /// The track restarted at this frame ([`TrackRecord::reinitialised`]).
+    pub reinitialised: bool,
+    /// The track reported ([`TrackRecord::track`]).
+    pub track: usize,
 }
 
 impl TrackRecord {
@@ -226,8 +241,7 @@ impl TrackRecord {
         file: String,
         est: &Estimate,
         obs: &Observation,
-        no_hand: bool,
-        reinitialised: bool,
+        FrameFlags { no_hand, reinitialised, track }: FrameFlags,
         timing_us: TimingRecord,
     ) -> Self {
         let l = &est.layout;
@@ -249,6 +263,7 @@ impl TrackRecord {
             observed: ObservedRecord::from_observation(obs, l.fingers()),
             no_hand,
             reinitialised,
+            track,
             timing_us,
         }
     }
@@ -303,8 +318,14 @@ mod tests {
             HypothesisSummary { id: 1, weight: 0.25, ..other },
         ];
         let record = |est: &Estimate| {
-            let r =
-                TrackRecord::new(0, "f.png".into(), est, &Observation::empty(), false, false, TimingRecord::default());
+            let r = TrackRecord::new(
+                0,
+                "f.png".into(),
+                est,
+                &Observation::empty(),
+                FrameFlags::default(),
+                TimingRecord::default(),
+            );
             serde_json::to_value(&r).unwrap()
         };
         let r = record(&est);

@@ -31,6 +31,8 @@ pub struct StageOutput {
     pub no_hand_reason: Option<String>,
     /// The track was lost and restarted from a search of this frame.
     pub reinitialised: bool,
+    /// Which of several tracks the estimate is ([`Pipeline::reported_track`]; 0 with one).
+    pub track: usize,
     /// Stage timings.
     pub timing: TimingRecord,
 }
@@ -124,6 +126,7 @@ impl FrameStage {
                     no_hand: false,
                     no_hand_reason: None,
                     reinitialised: r.reinitialised,
+                    track: r.track,
                     timing,
                 })
             }
@@ -137,6 +140,7 @@ impl FrameStage {
                     no_hand: true,
                     no_hand_reason: Some(e.to_string()),
                     reinitialised: false,
+                    track: self.pipeline.reported_track(),
                     timing,
                 })
             }
@@ -150,6 +154,8 @@ impl FrameStage {
                     no_hand: true,
                     no_hand_reason: Some(e.to_string()),
                     reinitialised: false,
+                    // The frame's prediction is this pipeline's own track's.
+                    track: 0,
                     timing: TimingRecord::default(),
                 })
             }

@@ -19,7 +19,7 @@ use super::frames::{check_frames, collect_frames, BACKGROUND_FILE};
 use super::interrupt;
 use super::output::{ensure_dir, refuse_input_folders, refuse_inputs, Sink, StagedDir};
 use super::overlay::overlay_png;
-use super::record::TrackRecord;
+use super::record::{FrameFlags, TrackRecord};
 use super::setup::{init_prior, load_constraints, load_model, ModelArgs};
 use super::stage::{FrameStage, StageOutput};
 use super::tracking::{default_config_toml, TrackingArgs};
@@ -262,7 +262,7 @@ impl<'a> FrameLoop<'a> {
     pub fn push(&mut self, input: PngInput<'_>, label: &str, name: &Path) -> Result<()> {
         interrupt::check()?;
         let i = self.frames;
-        let StageOutput { estimate: est, observation: obs, no_hand, no_hand_reason, reinitialised, timing } =
+        let StageOutput { estimate: est, observation: obs, no_hand, no_hand_reason, reinitialised, track, timing } =
             self.stage.process(input, label)?;
         if let Some(reason) = no_hand_reason {
             self.bar.suspend(|| eprintln!("note: {label}: no hand found, prediction only ({reason})"));
@@ -271,7 +271,8 @@ impl<'a> FrameLoop<'a> {
             self.bar.suspend(|| eprintln!("note: {label}: track lost or drifting, restarted from this frame"));
         }
         self.no_hand += usize::from(no_hand);
-        let rec = TrackRecord::new(i, label.to_string(), &est, &obs, no_hand, reinitialised, timing);
+        let rec =
+            TrackRecord::new(i, label.to_string(), &est, &obs, FrameFlags { no_hand, reinitialised, track }, timing);
         if let Some(dir) = &self.outputs.overlays {
             let others: Vec<&[f64]> = est.hypotheses.iter().skip(1).map(|h| h.mean.as_slice()).collect();
             let png = overlay_png(

@@ -20,7 +20,7 @@ use super::score::{score_lengths, EarlyAccuracy, EarlyJoints, Labelling, Labelli
 use super::{TruthStart, TRUTH_START_SHAPE_REL_STD};
 use crate::frames::{check_frames, collect_frames, BACKGROUND_FILE};
 use crate::output::read_json_lines;
-use crate::record::{TrackRecord, TruthRecord};
+use crate::record::{FrameFlags, TrackRecord, TruthRecord};
 use crate::sequences::SequenceDir;
 use crate::setup::{fallback_shape, init_prior, load_constraints, load_model};
 use crate::stage::FrameStage;
@@ -156,8 +156,7 @@ pub fn run_sequence(
             path.display().to_string(),
             &out.estimate,
             &out.observation,
-            out.no_hand,
-            out.reinitialised,
+            FrameFlags { no_hand: out.no_hand, reinitialised: out.reinitialised, track: out.track },
             out.timing,
         ));
         observations.push(out.observation);

@@ -272,7 +272,7 @@ fn eval_refuses_a_negative_std() {
 }
 
 #[test]
-fn track_records_schema_3_with_the_observed_stds_and_the_mixture_and_eval_reads_older_schemas() {
+fn track_records_schema_4_with_the_observed_stds_and_the_mixture_and_eval_reads_older_schemas() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("track.jsonl");
     let frames: Vec<String> = (0..6).map(|i| fixture(&format!("two_finger/frame_{i:04}.png"))).collect();
@@ -284,7 +284,8 @@ fn track_records_schema_3_with_the_observed_stds_and_the_mixture_and_eval_reads_
     let recs = read_jsonl(&out);
     let mut stds_seen = 0;
     for r in &recs {
-        assert_eq!(r["schema"], 3);
+        assert_eq!(r["schema"], 4);
+        assert_eq!(r["track"], 0, "one track");
         // One hypothesis on these frames: no mixture, and its angle bands are the main band.
         assert_eq!(r["hypotheses"].as_array().unwrap().len(), 1);
         assert_eq!(r["mixture"], false);
@@ -315,7 +316,7 @@ fn track_records_schema_3_with_the_observed_stds_and_the_mixture_and_eval_reads_
     let truth = fixture("two_finger/truth.jsonl");
     let direct = run(&["eval", out.to_str().unwrap(), &truth]);
     assert!(direct.status.success(), "{}", stderr(&direct));
-    // The same records without the schema-2 and -3 fields are schema 1, and read the same
+    // The same records without the schema-2, -3 and -4 fields are schema 1, and read the same
     // (both rewritten through serde_json values, whose float parsing may move the last digit).
     let a = eval_of(&recs, &truth);
     assert!(a.status.success(), "{}", stderr(&a));
@@ -323,7 +324,7 @@ fn track_records_schema_3_with_the_observed_stds_and_the_mixture_and_eval_reads_
         .iter()
         .map(|r| {
             let mut r = r.clone();
-            for k in ["schema", "mixture", "mixture_angles"] {
+            for k in ["schema", "mixture", "mixture_angles", "track"] {
                 r.as_object_mut().unwrap().remove(k);
             }
             let obs = r["observed"].as_object_mut().unwrap();
@@ -1166,6 +1167,7 @@ fn track_with_several_tracks_runs_and_refuses_a_bad_count() {
     let records = stdout_records(&o);
     assert_eq!(records.len(), 5);
     assert!(records.iter().all(|r| r["mean"]["r_0_3"].as_f64().is_some_and(f64::is_finite)));
+    assert!(records.iter().all(|r| r["track"].as_u64().is_some_and(|k| k < 3)), "each record names its track");
     for bad in ["0", "17"] {
         let o = track_stdout(seq.path(), &["--tracks", bad]);
         assert_eq!(o.status.code(), Some(2), "--tracks {bad}: {}", stderr(&o));

@@ -235,8 +235,12 @@ pub const MAX_TRACKS: usize = 16;
 
 /// Several tracks of one sequence ([`PipelineConfig::tracks`]). The image loop settles in
 /// one optimum and seldom leaves it, and which one depends on where it starts: track 0
-/// starts from the first frame's prior (the search's, or the one given), every other track
-/// from the same prior with its mean drawn from the prior itself (seeded). Every track takes
+/// starts from the first frame's prior (the search's, or the one given). Every other track
+/// starts from the first frame search's next-best refined guess, as many refined as there
+/// are tracks ([`InitConfig::refine_guesses`] at least), each with the prior's spread
+/// around it: other palm tilts and rolls, which is where the search errs. With a given
+/// prior, or fewer guesses than tracks, the rest start from the prior with their means drawn
+/// from the prior itself (seeded). Every track takes
 /// every frame; each frame reports the track with the least mean outline fit so far
 /// ([`outline_fit`](crate::outline::outline_fit) at its estimate: how much of the silhouette
 /// its model leaves unexplained and how much of its model lies off the silhouette), which
@@ -246,7 +250,7 @@ pub const MAX_TRACKS: usize = 16;
 pub struct TracksConfig {
     /// Tracks (default 1, at most [`MAX_TRACKS`]).
     pub count: usize,
-    /// Seed of the drawn starts (default 0).
+    /// Seed of the drawn starts (default 0; the search's guesses are not drawn).
     pub seed: u64,
 }
 

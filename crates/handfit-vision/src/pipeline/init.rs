@@ -83,26 +83,33 @@ impl Pipeline {
                 g.0 = self.finger_grid(&mut g.1, ws);
             }
         }
+        // Several tracks start from the search's best distinct guesses: as many refined as
+        // there are tracks.
+        let tracks = self.config.tracks.count;
         let refined = if init.finger_grid {
             guesses.sort_by(|a, b| b.0.total_cmp(&a.0));
-            init.refine_guesses.max(1)
+            init.refine_guesses.max(tracks).max(1)
         } else {
             guesses.len()
         };
-        let mut best: Option<RoughResult> = None;
+        let mut results: Vec<RoughResult> = Vec::new();
         for (_, mean, scale) in guesses.into_iter().take(refined) {
             let cov = self.search_cov(&shape_cov, scale);
-            let rough = rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?;
-            if best.as_ref().is_none_or(|b| rough.best().cost < b.best().cost) {
-                best = Some(rough);
-            }
+            results.push(rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?);
         }
-        let best = best.ok_or(VisionError::InvalidConfig {
+        // Stable: of equal costs the first guess wins, as it did.
+        results.sort_by(|a, b| a.best().cost.total_cmp(&b.best().cost));
+        let mut results = results.into_iter();
+        let best = results.next().ok_or(VisionError::InvalidConfig {
             field: "init.rolls",
             value: "[]".into(),
             reason: "at least one roll is needed to initialise from a frame",
         })?;
         let belief = self.belief_around(&best.best().state)?;
+        if tracks > 1 && self.start.is_none() {
+            self.candidates =
+                results.take(tracks - 1).map(|r| self.belief_around(&r.best().state)).collect::<Result<Vec<_>>>()?;
+        }
         Ok((best, belief))
     }
 

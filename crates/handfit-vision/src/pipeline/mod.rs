@@ -194,6 +194,9 @@ pub struct Pipeline {
     others: Vec<Pipeline>,
     /// Per track (this pipeline's own first): the summed outline fit and the frames summed.
     fits: Vec<(f64, usize)>,
+    /// The first frame's search's next-best beliefs, best first: where the other tracks
+    /// start ([`TracksConfig`]).
+    candidates: Vec<Gaussian>,
 }
 
 impl Pipeline {
@@ -222,6 +225,7 @@ impl Pipeline {
             start: None,
             others: Vec::new(),
             fits: Vec::new(),
+            candidates: Vec::new(),
         })
     }
 
@@ -306,6 +310,12 @@ impl Pipeline {
         }
         self.segmenter.set_background(BackgroundModel::median_of(&images)?);
         Ok(())
+    }
+
+    /// The track whose estimate the last frame reported ([`FrameResult::track`]; 0 with
+    /// one track): the one whose outline has fitted best so far.
+    pub fn reported_track(&self) -> usize {
+        self.best_track()
     }
 
     /// The prior made from the first frame, once it has been made.

@@ -149,12 +149,25 @@ fn several_tracks_report_the_best_fitting_one_and_repeat_exactly() {
     let (p, results) = run();
     assert_eq!(p.others.len(), 2, "two more tracks");
     assert_eq!(p.fits.len(), 3);
-    // The other tracks start from different draws of the first frame's prior.
-    let start = p.start.as_ref().expect("start").mean.clone();
-    for o in &p.others {
-        let m = &o.start.as_ref().expect("start").mean;
-        assert!((m - &start).norm() > 1e-6, "a drawn start equals the prior's mean");
+    // The other tracks start from the search's next-best guesses: other poses, each
+    // with the first frame's prior spread around it.
+    let start = p.start.as_ref().expect("start").clone();
+    let layout = p.model.layout();
+    for (k, o) in p.others.iter().enumerate() {
+        let s = o.start.as_ref().expect("start");
+        let pose = |m: &nalgebra::DVector<f64>| {
+            nalgebra::DVector::from_iterator(layout.pose_dim(), layout.pose().map(|i| m[i]))
+        };
+        assert!((pose(&s.mean) - pose(&start.mean)).norm() > 1e-6, "track {} starts where track 0 does", k + 1);
+        // A search's guess keeps the shape the search started from and is at rest; a draw
+        // from the prior would move both.
+        for i in layout.shape().chain(layout.velocity()) {
+            assert_eq!(s.mean[i], start.mean[i], "track {}: entry {i} is not a search's guess", k + 1);
+        }
+        let want = p.belief_around(&s.mean).expect("belief");
+        assert!((&s.cov - &want.cov).amax() < 1e-9, "track {} is not started from a search's guess", k + 1);
     }
+    assert!(p.candidates.is_empty(), "the candidates are used up");
     // The last frame reports the track with the least mean fit, and its estimate is that
     // track's own.
     let last = results.last().expect("frames");

@@ -1,6 +1,7 @@
 //! Several tracks of one sequence ([`TracksConfig`](super::TracksConfig)): the other tracks
-//! start from drawn means of the first frame's prior, every track takes every frame, and the
-//! frame reports the track whose outline has fitted best so far.
+//! start from the first frame's search's next-best guesses (or from drawn means of the first
+//! frame's prior), every track takes every frame, and the frame reports the track whose
+//! outline has fitted best so far.
 
 use std::sync::Arc;
 
@@ -69,13 +70,15 @@ impl Pipeline {
     }
 
     /// The track with the least mean fit so far (0 before any).
-    fn best_track(&self) -> usize {
+    pub(super) fn best_track(&self) -> usize {
         let mean_fit = |&(sum, n): &(f64, usize)| if n > 0 { sum / n as f64 } else { f64::INFINITY };
         (0..self.fits.len()).min_by(|&a, &b| mean_fit(&self.fits[a]).total_cmp(&mean_fit(&self.fits[b]))).unwrap_or(0)
     }
 
     /// Makes the other tracks, after this track's first frame: each a pipeline of one
-    /// track with the first frame's prior, its mean drawn from the prior.
+    /// track, started from the first frame's search's next-best belief (`candidates`), or,
+    /// without one (a given prior, or fewer refined guesses than tracks), from the first
+    /// frame's prior with its mean drawn from that prior.
     fn start_tracks(&mut self) -> Result<()> {
         let Some(Gaussian { mean, cov }) = self.start.clone() else { return Ok(()) };
         let TracksConfig { count, seed } = self.config.tracks;
@@ -87,16 +90,16 @@ impl Pipeline {
         let l = chol.l();
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let config = super::PipelineConfig { tracks: TracksConfig::default(), ..self.config.clone() };
+        let mut candidates = std::mem::take(&mut self.candidates).into_iter();
         for _ in 1..count {
-            let z = DVector::from_fn(mean.len(), |_, _| rng.sample::<f64, _>(StandardNormal));
-            let drawn = &mean + &l * z;
-            self.others.push(Pipeline::with_prior(
-                self.model.clone(),
-                self.constraints.clone(),
-                drawn,
-                cov.clone(),
-                config.clone(),
-            )?);
+            let Gaussian { mean: m, cov: c } = match candidates.next() {
+                Some(g) => g,
+                None => {
+                    let z = DVector::from_fn(mean.len(), |_, _| rng.sample::<f64, _>(StandardNormal));
+                    Gaussian::new(&mean + &l * z, cov.clone())
+                }
+            };
+            self.others.push(Pipeline::with_prior(self.model.clone(), self.constraints.clone(), m, c, config.clone())?);
         }
         Ok(())
     }
