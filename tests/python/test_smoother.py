@@ -136,7 +136,9 @@ def test_a_fixed_scale_holds_in_the_window() -> None:
     for _ in range(8):
         _, obs = sim.next()
         e = s.step(obs)
-        assert abs(e.scale - 1.0) < 1e-4 and e.scale_std < 1e-4
+        # The radial width left is the filter's placeholder, FIXED_SCALE_REL_STD = 1e-4 of the
+        # scale (the window's belief is projected as the filter's is).
+        assert abs(e.scale - 1.0) < 1e-4 and e.scale_std <= 1e-4 * (1 + 1e-6)
         assert np.all(np.linalg.eigvalsh(e.cov) > 0)
 
 

@@ -199,8 +199,8 @@ mod tests {
         assert!(bent > 0, "the flexion bends some entry");
     }
 
-    /// Along a prior of rank one in a finger's angles the finger-block form takes the same
-    /// secants as the full one: the same added variances, entry by entry.
+    /// With a prior whose only spread is in one finger's angles the finger-block form takes
+    /// the same secants as the full one: the same added variances, entry by entry.
     #[test]
     fn the_finger_blocks_agree_with_the_full_form_along_a_flexion() {
         let (model, x) = crate::tracker::tests::state();
