@@ -7,8 +7,8 @@ use std::process::Output;
 use serde_json::Value;
 
 use super::run::{
-    assert_failure, copy_frames_into, fixture, handfit, partials, read_jsonl, run, send_signal, stderr, stdout_records,
-    wait_for,
+    assert_failure, copy_frames_into, fixture, fixture_frames, handfit, partials, read_jsonl, run, send_signal, stderr,
+    stdout_records, wait_for,
 };
 
 fn batch(args: &[&str]) -> Output {
@@ -144,13 +144,17 @@ fn a_background_png_beside_the_frames_is_each_sequences_background() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     // The fixture's frames and background.png (not its masks/ folder, a sequence of its own).
-    let seq = tmp.path().join("data/bg_astronaut");
-    copy_frames_into(&seq, "camera/bg_astronaut", usize::MAX);
+    let seq = tmp.path().join("data/bg_coffee");
+    copy_frames_into(&seq, "camera/bg_coffee", usize::MAX);
     assert!(seq.join("background.png").is_file());
     let o = batch(&[seq.to_str().unwrap(), "--out-dir", out.to_str().unwrap(), "--segment", "background"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let records = read_jsonl(&out.join("bg_astronaut/track.jsonl"));
-    assert_eq!(records.len(), 12, "background.png is no frame");
+    let records = read_jsonl(&out.join("bg_coffee/track.jsonl"));
+    let frames = fixture_frames("camera/bg_coffee")
+        .iter()
+        .filter(|p| p.file_name().is_some_and(|n| n != "background.png"))
+        .count();
+    assert_eq!(records.len(), frames, "background.png is no frame");
     assert_eq!(estimates(&records), estimates(&tracked(&seq, &["--segment", "background"])));
     assert!(records.iter().all(|r| !r["no_hand"].as_bool().unwrap()), "every frame segmented");
 }

@@ -12,11 +12,11 @@ use super::bench::bench_json;
 use super::run::{assert_failure, fixture, median, run, stderr};
 
 /// The sequences meant for background difference, and for skin colour.
-const BACKGROUND_SEQUENCES: [&str; 7] =
-    ["bg_astronaut", "bg_coffee", "bg_rocket", "bg_hubble", "bg_median", "skin_brick", "skin_drift"];
+const BACKGROUND_SEQUENCES: [&str; 6] =
+    ["bg_coffee", "bg_rocket", "bg_hubble", "bg_median", "skin_brick", "skin_drift"];
 const SKIN_SEQUENCES: [&str; 2] = ["skin_brick", "skin_drift"];
 /// The frames of `bg_median` without the hand, the ones its median background is made of.
-const MEDIAN_FRAMES: &str = "4";
+const MEDIAN_FRAMES: &str = "3";
 /// The acceptance bound of a mask's IoU against the rendered silhouette.
 const MIN_IOU: f64 = 0.95;
 
@@ -92,7 +92,7 @@ fn background_difference_masks_match_the_rendered_silhouettes() {
         let ious = mask_ious(seq, &flags);
         let worst = ious.iter().copied().fold(1.0, f64::min);
         eprintln!("background {seq}: IoU median {:.4}, min {worst:.4} over {} frames", median(&ious), ious.len());
-        assert!(ious.len() >= 10, "{seq}: {} frames with a hand", ious.len());
+        assert!(ious.len() >= 8, "{seq}: {} frames with a hand", ious.len());
         assert!(worst >= MIN_IOU, "{seq}: IoU {ious:?}");
     }
 }

@@ -142,7 +142,7 @@ fn bad_streams_name_the_frame() {
 #[test]
 fn background_frames_on_a_stream_are_its_first_frames() {
     let frames: Vec<Vec<u8>> = fixture_frames("camera/bg_median").iter().map(|p| std::fs::read(p).unwrap()).collect();
-    let flags = ["--segment", "background", "--background-frames", "4", "--out", "-"];
+    let flags = ["--segment", "background", "--background-frames", "3", "--out", "-"];
     let o = track_stdin(&frames.concat(), &flags);
     assert!(o.status.success(), "{}", stderr(&o));
     let folder = handfit().args(["track", &fixture("camera/bg_median")]).args(flags).output().unwrap();
@@ -151,5 +151,5 @@ fn background_frames_on_a_stream_are_its_first_frames() {
     assert_eq!(from_stdin.len(), frames.len());
     assert_eq!(estimates(&from_stdin), estimates(&from_folder), "the held frames are tracked too, in order");
     let few = track_stdin(&frames[..2].concat(), &flags);
-    assert_failure(&few, &["ended after 2 whole frames", "--background-frames asks for 4"]);
+    assert_failure(&few, &["ended after 2 whole frames", "--background-frames asks for 3"]);
 }
