@@ -9,15 +9,22 @@
 //! 128 + the signal's number (130 for SIGINT, 143 for SIGTERM), as a shell reports a
 //! process the signal killed.
 //!
+//! A stream on standard input takes the first signal as the end of its input instead
+//! ([`keep_outputs`]): the frames tracked so far are the user's data, so their outputs are
+//! committed, and the exit status is the same.
+//!
 //! SIGHUP keeps its default action, so `nohup` still protects a run. A run started with
 //! SIGINT ignored (a background job of a non-interactive shell) does react to it.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
 /// The signal received (its number), 0 for none yet.
 static RECEIVED: AtomicI32 = AtomicI32::new(0);
+
+/// Set by [`keep_outputs`]: the signal received ends the input, it no longer fails [`check`].
+static KEEP_OUTPUTS: AtomicBool = AtomicBool::new(false);
 
 /// Temporaries (files or folders) to remove on a second signal, with a key each.
 static TEMPORARIES: Mutex<Vec<(u64, PathBuf)>> = Mutex::new(Vec::new());
@@ -36,6 +43,11 @@ impl Interrupted {
     /// The exit status a shell gives a process killed by the signal: 128 + its number.
     pub fn exit_status(&self) -> u8 {
         u8::try_from(128 + self.signal).unwrap_or(u8::MAX)
+    }
+
+    /// The signal's name: `SIGINT`, `SIGTERM` or `signal N`.
+    pub fn signal_name(&self) -> String {
+        signal_name(self.signal)
     }
 }
 
@@ -104,12 +116,21 @@ pub fn install() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `Err(Interrupted)` once a signal has been received, else `Ok(())`.
+/// `Err(Interrupted)` once a signal has been received (and not taken by [`keep_outputs`]),
+/// else `Ok(())`.
 pub fn check() -> Result<(), Interrupted> {
     match RECEIVED.load(Ordering::SeqCst) {
         0 => Ok(()),
+        _ if KEEP_OUTPUTS.load(Ordering::SeqCst) => Ok(()),
         signal => Err(Interrupted { signal }),
     }
+}
+
+/// Takes the signal received as the end of the input: later [`check`]s pass, so that the
+/// outputs of the work done so far can be committed. A second signal still removes the
+/// temporaries and exits at once.
+pub fn keep_outputs() {
+    KEEP_OUTPUTS.store(true, Ordering::SeqCst);
 }
 
 fn remove_all_temporaries() {

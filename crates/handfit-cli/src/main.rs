@@ -19,6 +19,7 @@ mod record;
 mod sequences;
 mod setup;
 mod stage;
+mod stream;
 mod synth;
 mod track;
 mod tracking;
@@ -118,8 +119,10 @@ fn main() -> ExitCode {
             eprintln!("error: {line}");
             if let Some(stop) = e.downcast_ref::<interrupt::Interrupted>() {
                 ExitCode::from(stop.exit_status())
-            } else if e.downcast_ref::<track::StreamCut>().is_some() {
-                ExitCode::from(track::StreamCut::EXIT_STATUS)
+            } else if let Some(stopped) = e.downcast_ref::<stream::StreamStopped>() {
+                ExitCode::from(stopped.stop.exit_status())
+            } else if e.downcast_ref::<stream::StreamCut>().is_some() {
+                ExitCode::from(stream::StreamCut::EXIT_STATUS)
             } else {
                 ExitCode::from(1)
             }

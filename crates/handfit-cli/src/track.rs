@@ -10,9 +10,7 @@ use handfit::core::constraints::ConstraintSet;
 use handfit::core::model::HandModel;
 use handfit::core::tracker::Estimate;
 use handfit::vision::pipeline::{PipelineConfig, PngInput};
-use handfit::vision::stream::PngStream;
 use handfit::vision::Mask;
-use handfit::vision::VisionError;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use super::frames::{check_frames, collect_frames, BACKGROUND_FILE};
@@ -22,6 +20,7 @@ use super::overlay::overlay_png;
 use super::record::TrackRecord;
 use super::setup::{init_prior, load_constraints, load_model, ModelArgs};
 use super::stage::{FrameStage, StageOutput};
+use super::stream::track_stream;
 use super::tracking::{default_config_toml, TrackingArgs};
 
 /// Folder (under the current directory) of the default output: `handfit-out/<NAME>/track.jsonl`
@@ -51,7 +50,10 @@ pub const DEFAULT_OUT_ROOT: &str = "handfit-out";
 /// FIFO is written straight into, record by record. An output that is one of the inputs
 /// (or an overlay folder that holds them) is refused before anything is written.
 /// SIGINT or SIGTERM stops the run after the current frame, removes the temporaries and
-/// exits with 130 or 143. A stream on standard input that ends inside a frame keeps
+/// exits with 130 or 143; on a stream (`-`) it ends the input instead: the frame being
+/// read is dropped, the records of the frames tracked so far are kept (the outputs are
+/// completed), their number is reported, and the exit status is the same. A stream on
+/// standard input that ends inside a frame keeps
 /// the track of the whole frames before it (the output is completed), names the cut
 /// frame's index and byte offset, and exits with 3. With --background-frames N the
 /// stream's first N frames make the background (they are held until then, and tracked). Stream records name their frame
@@ -131,7 +133,9 @@ fn progress(n: usize) -> ProgressBar {
     }
 }
 
-fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out: &str) -> String {
+/// The run's summary for standard error: frames, frame rate, the final shape ±2σ, where
+/// the records went.
+pub fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out: &str) -> String {
     let mut s = format!(
         "tracked {frames} frames ({no_hand} without hand) in {seconds:.2} s, {:.1} fps\n",
         frames as f64 / seconds.max(1e-9)
@@ -152,37 +156,6 @@ fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out: &st
     s += &format!("records written to {out}");
     s
 }
-
-/// `handfit track -`: the stream ended inside a frame. The records of the whole frames
-/// before it were written (the output committed); the command exits with
-/// [`StreamCut::EXIT_STATUS`].
-#[derive(Debug)]
-pub struct StreamCut {
-    /// The stream's message: the frame's index, its byte offset, the bytes that arrived.
-    pub message: String,
-    /// Whole frames tracked and written.
-    pub frames: usize,
-    /// Where the records went.
-    pub out: String,
-}
-
-impl StreamCut {
-    /// The exit status of a run whose input stream was cut (3; 1 is a failure with nothing
-    /// written, 2 a usage error).
-    pub const EXIT_STATUS: u8 = 3;
-}
-
-impl std::fmt::Display for StreamCut {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{}; the track of the {} whole frames before it is written to {}",
-            self.message, self.frames, self.out
-        )
-    }
-}
-
-impl std::error::Error for StreamCut {}
 
 /// The name of standard input among the inputs, and in messages.
 pub const STDIN_INPUT: &str = "-";
@@ -251,6 +224,13 @@ impl<'a> FrameLoop<'a> {
             last: None,
             started: Instant::now(),
         }
+    }
+
+    /// Flushes the output after every record, so that a stream's records leave as its frames
+    /// arrive.
+    pub fn flushing_each_record(mut self) -> Self {
+        self.flush_each = true;
+        self
     }
 
     /// Tracks one frame, named `label` in messages and records, `name` in the overlay and
@@ -430,98 +410,4 @@ pub fn new_stage(
         Some(p) => anyhow!("{}: {e}", p.display()),
         None => e,
     })
-}
-
-/// `handfit track -`: frames from a PNG stream on standard input, each tracked as it
-/// arrives, every record flushed. A stream cut inside a frame keeps (commits) the track of
-/// the whole frames and returns [`StreamCut`].
-fn track_stream(
-    args: &TrackArgs,
-    model: &HandModel,
-    cons: &ConstraintSet,
-    config: PipelineConfig,
-    outputs: Outputs,
-) -> Result<LoopSummary> {
-    let stdin = std::io::stdin().lock();
-    let mut stream = PngStream::new(stdin, STDIN_NAME);
-    // `--background-frames N` without a background file: the first N frames are held (their
-    // bytes, with their names) until the background is made of them, then tracked.
-    let needed = if config.mask.background.path.is_some() { 0 } else { config.mask.background.frames };
-    let mut held: Vec<(String, Vec<u8>)> = Vec::new();
-    let mut outputs = Some((outputs, config));
-    let mut lp: Option<FrameLoop<'_>> = None;
-    let mut first: Option<(String, u32, u32)> = None;
-    let cut = loop {
-        interrupt::check()?;
-        let frame = match stream.next_frame() {
-            Ok(Some(f)) => f,
-            Ok(None) => break None,
-            Err(e @ VisionError::StreamTruncated { .. }) => break Some(e),
-            Err(e) => return Err(e.into()),
-        };
-        match &first {
-            None => first = Some((frame.origin.to_string(), frame.width, frame.height)),
-            Some((origin, w, h)) if (frame.width, frame.height) != (*w, *h) => {
-                return Err(VisionError::FrameSizeMismatch {
-                    origin: frame.origin.to_string(),
-                    width: frame.width,
-                    height: frame.height,
-                    first: origin.clone(),
-                    first_width: *w,
-                    first_height: *h,
-                }
-                .into());
-            }
-            Some(_) => {}
-        }
-        if lp.is_none() && held.len() < needed {
-            held.push((frame.origin.to_string(), frame.bytes.to_vec()));
-            if held.len() < needed {
-                continue;
-            }
-        }
-        if let Some((outputs, config)) = outputs.take() {
-            let size = (frame.width, frame.height);
-            let mut stage = new_stage(args.setup.init.as_deref(), model, cons, config, size)?;
-            if !held.is_empty() {
-                stage.prepare_background(held.iter().map(|(_, bytes)| PngInput::Bytes(bytes)))?;
-            }
-            let mut l = FrameLoop::new(model, stage, size, outputs, ProgressBar::hidden());
-            l.flush_each = true;
-            for (k, (label, bytes)) in held.iter().enumerate() {
-                l.push(PngInput::Bytes(bytes), label, &overlay_name(None, k))?;
-            }
-            let current_was_held = !held.is_empty();
-            held = Vec::new();
-            lp = Some(l);
-            if current_was_held {
-                continue;
-            }
-        }
-        if let Some(l) = lp.as_mut() {
-            let label = frame.origin.to_string();
-            l.push(frame.into(), &label, &overlay_name(None, frame.index))?;
-        }
-    };
-    let Some(lp) = lp else {
-        return Err(match cut {
-            _ if !held.is_empty() => anyhow!(
-                "{STDIN_NAME}: the stream ended after {} whole frames, but --background-frames asks for {needed}; nothing written",
-                held.len()
-            ),
-            Some(e) => anyhow!("{e}; no whole frame arrived, nothing written"),
-            None => anyhow!("{STDIN_NAME}: no frames (the stream is empty); nothing written"),
-        });
-    };
-    let summary = lp.finish()?;
-    match cut {
-        None => Ok(summary),
-        Some(e) => {
-            eprintln!(
-                "{}",
-                self::summary(&summary.estimate, summary.frames, summary.no_hand, summary.seconds, &summary.out)
-            );
-            Err(StreamCut { message: e.to_string(), frames: summary.frames, out: summary.out }.into())
-        }
-    }
 }

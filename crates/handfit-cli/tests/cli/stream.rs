@@ -7,7 +7,10 @@ use std::time::Duration;
 
 use serde_json::Value;
 
-use super::run::{assert_failure, fixture, fixture_frames, handfit, read_jsonl, stderr, stdout_records};
+use super::run::{
+    assert_failure, fixture, fixture_frames, handfit, partials, read_jsonl, send_signal, stderr, stdout_records,
+    wait_for,
+};
 
 fn frame_bytes() -> Vec<Vec<u8>> {
     fixture_frames("two_finger").iter().map(|p| std::fs::read(p).unwrap()).collect()
@@ -121,6 +124,46 @@ fn records_leave_as_their_frames_arrive() {
     drop(stdin);
     assert!(child.wait().unwrap().success());
     assert!(rx.recv_timeout(Duration::from_secs(5)).is_err(), "no records beyond the frames sent");
+}
+
+/// Records (lines) in the staged outputs (`.NAME.*.partial`) of the folder `dir`.
+fn staged_records(dir: &std::path::Path) -> usize {
+    partials(dir)
+        .iter()
+        .map(|n| std::fs::read(dir.join(n)).map_or(0, |b| b.iter().filter(|&&c| c == b'\n').count()))
+        .sum()
+}
+
+#[test]
+fn a_signal_on_a_live_stream_keeps_the_track_so_far_and_exits_130() {
+    let frames = frame_bytes();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("live.jsonl");
+    let mut child = spawn_track_stdin(&["--out", out.to_str().unwrap()], Stdio::piped());
+    let mut stdin = child.stdin.take().unwrap();
+    // A live stream: three frames, then half of the fourth, and the pipe stays open.
+    let sent = 3;
+    for f in &frames[..sent] {
+        stdin.write_all(f).unwrap();
+    }
+    stdin.write_all(&frames[sent][..frames[sent].len() / 2]).unwrap();
+    stdin.flush().unwrap();
+    wait_for("the records of the frames sent", || staged_records(dir.path()) >= sent);
+    send_signal(&child, "INT");
+    let o = child.wait_with_output().unwrap();
+    drop(stdin);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    for needle in ["interrupted by SIGINT", &format!("the {sent} frames tracked before it are kept"), "live.jsonl"] {
+        assert!(err.contains(needle), "{needle:?} in {err}");
+    }
+    let kept = read_jsonl(&out);
+    assert!(kept.len() >= sent, "{} records kept of {sent} frames seen", kept.len());
+    assert_eq!(kept.len(), sent, "the half frame is dropped");
+    let whole = std::fs::read(fixture("stream/two_finger.pngs")).unwrap();
+    assert_eq!(estimates(&kept), estimates(&stdout_records(&track_stdin(&whole, &["--out", "-"]))[..sent]));
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(left, ["live.jsonl"], "no temporaries left");
 }
 
 #[test]
