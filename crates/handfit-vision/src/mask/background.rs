@@ -16,10 +16,13 @@
 //! `σ √(2 ln 2)`; `σ` is that median over the image, then again over the pixels the first
 //! pass kept as background. A pixel is hand where `r² > σ² χ²₂(1 − p)` with the false-alarm
 //! probability `p` per pixel ([`BackgroundConfig::false_alarm`]; 1e-4, about 8 stray pixels
-//! in a 320 × 240 frame, which the clean-up removes).
+//! in a 320 × 240 frame, which the clean-up removes). The pixels along the mask's edge are
+//! then tested again by how much of each is hand ([`super::edge`]): a soft edge does not
+//! grow a rim of pixels that only differ beyond the noise.
 
 use std::path::PathBuf;
 
+use super::edge::refine_soft_edges;
 use super::Mask;
 use crate::error::{Result, VisionError};
 use crate::guided::chi2_2_quantile;
@@ -215,11 +218,15 @@ pub(crate) fn foreground_by_difference(
         chromatic.iter().zip(&tested).filter(|(_, &r2)| r2 <= first * first * quantile).map(|(&c, _)| c).collect();
     let sigma = noise_of(&kept);
     let limit = sigma * sigma * quantile;
-    let raw = Mask::from_vec(image.width(), image.height(), tested.iter().map(|&r2| r2 > limit).collect())?;
+    let mut raw = Mask::from_vec(image.width(), image.height(), tested.iter().map(|&r2| r2 > limit).collect())?;
+    let edges = refine_soft_edges(&mut raw, &frame, &background.rgb, &ratios, limit.sqrt());
     let detail = format!(
-        "background difference against {}: noise {sigma:.2} levels, gain {gain:.3}, residual above {:.1} levels",
+        "background difference against {}: noise {sigma:.2} levels, gain {gain:.3}, residual above {:.1} levels, \
+         {} of {} edge pixels less than half hand",
         background.origin,
-        limit.sqrt()
+        limit.sqrt(),
+        edges.dropped,
+        edges.band
     );
     Ok((raw, detail))
 }

@@ -7,6 +7,7 @@
 
 mod background;
 mod clean;
+mod edge;
 mod runs;
 mod segment;
 mod silhouette;
@@ -14,6 +15,7 @@ mod skin;
 
 pub use background::{BackgroundConfig, BackgroundModel, DEFAULT_FALSE_ALARM, DEFAULT_SHADOW_RATIO, MIN_NOISE_LEVEL};
 pub use clean::{fill_holes, largest_component, open_close};
+pub use edge::{EDGE_BAND, EDGE_WINDOW, MIN_HAND_PIXELS, MIXED_HAND_FRACTION, RIM_SHADING};
 pub use segment::{Method, Segment, Segmenter};
 pub use silhouette::{load_silhouette, mask_from_image, AlphaMode, MaskConfig, Polarity, Threshold};
 pub use skin::{
