@@ -14,10 +14,17 @@
 //!   the estimate;
 //! - `pipeline/outline_frame_320x240`: the same with the outline measurement
 //!   (`observe.outline`, its defaults), tracked with it from the same prior;
-//! - `pipeline/foreign_frame_320x240`: the default pipeline (first frame searched, no
-//!   prior given) on a foreign sequence's frames read from [`FOREIGN`] (drawn by another
+//! - `pipeline/foreign_frame_320x240`, `pipeline/foreign_five_frame_320x240`: the default
+//!   pipeline (first frame searched, no prior given) on a foreign sequence's frames read
+//!   from [`FOREIGN`] (two fingers) and [`FOREIGN_FIVE`] (five fingers; drawn by another
 //!   renderer): frames [`WARM_UP`].. [`WARM_UP`] + [`FRAMES`], each with the state before
-//!   it; a frame that restarts the track (a full search) is left out of the cycle.
+//!   it; a frame that restarts the track (a full search) is left out of the cycle;
+//! - `pipeline/when_needed_frame_320x240`, `pipeline/when_needed_outline_frame_320x240`,
+//!   `pipeline/when_needed_foreign_frame_320x240`: `frame_320x240`, `outline_frame_320x240`
+//!   and `foreign_frame_320x240` with the rough stage's search only where needed
+//!   (`observe.rough.every = "when_needed"`), tracked so from the start (frames that
+//!   restart left out): the cycle holds the frames that search and those that pass the
+//!   prediction on, in the proportion the schedule gives them.
 //!
 //! Inputs: the end-to-end test's sequence (`tests/integration/vision_e2e.rs`: two fingers,
 //! the paper's hand B, seed 7, roll 65°, a forearm leaving the bottom border) drawn with
@@ -43,7 +50,7 @@ use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig};
 use handfit::core::tracker::TrackerConfig;
 use handfit::vision::outline::OutlineConfig;
 use handfit::vision::pipeline::{ObserveConfig, Pipeline, PipelineConfig};
-use handfit::vision::rough::{rough_pose, RoughConfig, RoughWorkspace};
+use handfit::vision::rough::{rough_pose, RoughConfig, RoughEvery, RoughWorkspace};
 use handfit::vision::sketch::Degradation;
 use handfit::vision::synthetic::{png_from_mask, upright_motion, SyntheticConfig, SyntheticSequence};
 use handfit::vision::{decode_png, features_from_mask, mask_from_image, FeatureConfig, Features, Mask, MaskConfig};
@@ -69,6 +76,9 @@ const ROLL_DEG: f64 = 65.0;
 /// The foreign sequence of `pipeline/foreign_frame_320x240` (two fingers), below the
 /// repository root.
 const FOREIGN: &str = "fixtures/foreign/two_04";
+
+/// The foreign sequence of `pipeline/foreign_five_frame_320x240` (five fingers).
+const FOREIGN_FIVE: &str = "fixtures/foreign/five_00";
 
 /// `vision/*` and `pipeline/*`.
 pub fn benches(c: &mut Criterion) {
@@ -110,8 +120,29 @@ pub fn benches(c: &mut Criterion) {
         observe: ObserveConfig { outline: Some(OutlineConfig::default()), ..ObserveConfig::default() },
         ..PipelineConfig::default()
     };
-    bench_steps(&mut group, "outline_frame_320x240", &tracked_frames(outline, false));
-    bench_steps(&mut group, "foreign_frame_320x240", &foreign_frames());
+    bench_steps(&mut group, "outline_frame_320x240", &tracked_frames(outline.clone(), false));
+    bench_steps(&mut group, "foreign_frame_320x240", &foreign_frames(FOREIGN, HandModel::two_finger(), false));
+    bench_steps(
+        &mut group,
+        "foreign_five_frame_320x240",
+        &foreign_frames(FOREIGN_FIVE, HandModel::five_finger(), false),
+    );
+    let when_needed = |config: PipelineConfig| {
+        let mut config = config;
+        config.observe.rough.every = RoughEvery::WhenNeeded;
+        config
+    };
+    bench_steps(
+        &mut group,
+        "when_needed_frame_320x240",
+        &tracked_frames(when_needed(PipelineConfig::default()), false),
+    );
+    bench_steps(&mut group, "when_needed_outline_frame_320x240", &tracked_frames(when_needed(outline), false));
+    bench_steps(
+        &mut group,
+        "when_needed_foreign_frame_320x240",
+        &foreign_frames(FOREIGN, HandModel::two_finger(), true),
+    );
     group.finish();
 }
 
@@ -132,13 +163,17 @@ fn bench_steps(group: &mut BenchmarkGroup<'_, WallTime>, id: &str, frames: &[Tra
     });
 }
 
-/// The default pipeline over [`FOREIGN`]'s first [`WARM_UP`] + [`FRAMES`] frames (read from
-/// the fixtures), keeping the last [`FRAMES`] that did not restart the track.
-fn foreign_frames() -> Vec<TrackedFrame> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(FOREIGN);
-    let model = HandModel::two_finger();
-    let cons = ConstraintSet::paper_table1(&model.layout()).expect("Table 1");
-    let mut pipeline = Pipeline::new(model, cons, PipelineConfig::default()).expect("pipeline");
+/// The default pipeline (with `when_needed`, the rough stage's search only where needed)
+/// over the first [`WARM_UP`] + [`FRAMES`] frames of the foreign sequence `sequence` (read
+/// from the fixtures), keeping the last [`FRAMES`] that did not restart the track.
+fn foreign_frames(sequence: &str, model: HandModel, when_needed: bool) -> Vec<TrackedFrame> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(sequence);
+    let cons = model.default_constraints().expect("the model's constraints");
+    let mut config = PipelineConfig::default();
+    if when_needed {
+        config.observe.rough.every = RoughEvery::WhenNeeded;
+    }
+    let mut pipeline = Pipeline::new(model, cons, config).expect("pipeline");
     let mut frames = Vec::with_capacity(FRAMES);
     for k in 0..WARM_UP + FRAMES {
         let path = dir.join(format!("frame_{k:04}.png"));

@@ -463,7 +463,7 @@ pub fn gate_observation(
 }
 
 /// `νᵀ (H P Hᵀ + R)⁻¹ ν` of a block of linearised entries (`None` if S is not positive definite).
-fn mahalanobis2(entries: &[ScalarEntry], cov: &DMatrix<f64>, noise: &ObsNoise) -> Option<f64> {
+pub(crate) fn mahalanobis2(entries: &[ScalarEntry], cov: &DMatrix<f64>, noise: &ObsNoise) -> Option<f64> {
     let m = entries.len();
     let d = cov.nrows();
     let mut ph = DMatrix::<f64>::zeros(d, m);

@@ -298,48 +298,93 @@ fn the_anchor_fills_what_the_measurement_left_out_with_the_rough_match() {
 }
 
 #[test]
-fn the_reduced_rough_stage_runs_exactly_where_its_gate_says_and_renders_only_the_prediction() {
+fn the_rough_schedule_searches_where_its_triggers_say_and_passes_the_prediction_on_otherwise() {
+    use handfit_vision::rough::{RoughConfig, RoughEvery};
     let (model, cons, seq) = sequence();
     let truth0 = seq.frame(0).expect("frame 0").truth;
     let Gaussian { mean, cov } = prior(&model, &cons, &truth0);
     let frames: Vec<_> = (0..16).map(|k| seq.frame(k).expect("frame").mask).collect();
-    // Ratio 0.9 of the last full match (and the recovery's min_iou), and the full stage's
-    // figures for comparison.
-    let ratio = 0.9;
-    let reduced = |rough: handfit_vision::rough::RoughConfig| PipelineConfig {
+    let scheduled = |rough: RoughConfig| PipelineConfig {
         observe: ObserveConfig { rough, ..ObserveConfig::default() },
         ..PipelineConfig::default()
     };
-    let on = reduced(handfit_vision::rough::RoughConfig { reduce_tracked: Some(ratio), ..Default::default() });
-    let min_iou = on.recovery.min_iou;
+    let budget = 3;
+    let on = scheduled(RoughConfig { every: RoughEvery::WhenNeeded, budget_frames: budget, ..RoughConfig::default() });
+    let recovery = on.recovery;
     let mut p = Pipeline::with_prior(model.clone(), cons.clone(), mean.clone(), cov.clone(), on).expect("pipeline");
-    let mut full: Option<f64> = None;
-    let mut seen = 0;
+    let (mut last_search, mut passed_in_a_row, mut passed) = (None::<f64>, 0, 0);
     for (k, mask) in frames.iter().enumerate() {
+        let mut prediction = p.tracker().expect("tracker").clone();
+        if k > 0 {
+            prediction.predict().and_then(|()| prediction.truncate()).expect("prediction");
+        }
         let r = p.step_mask(mask).expect("step");
         let rough = &r.rough;
-        if !r.reinitialised {
-            // Frame 0 (no full match yet) runs the full stage; later frames are reduced
-            // exactly when the prediction reaches the gate.
-            let gate = full.map(|f| min_iou.max(ratio * f).min(1.0));
-            let want = gate.is_some_and(|g| rough.prediction_score >= g);
-            assert_eq!(rough.reduced, want, "frame {k}: prediction {} gate {gate:?}", rough.prediction_score);
-        }
         if rough.reduced {
-            seen += 1;
-            // No candidates, no refinement: one rendering, the prediction's own match.
+            assert!(k > 0, "frame 0 searches");
+            passed += 1;
+            passed_in_a_row += 1;
+            assert!(passed_in_a_row < budget, "frame {k}: more than {budget} frames without a search");
+            // One rendering: the prediction itself is the match.
             assert_eq!(rough.evaluations, 1, "frame {k}");
+            assert_eq!(rough.candidates.len(), 1, "frame {k}");
+            assert_eq!(&rough.best().state, prediction.mean(), "frame {k}");
             assert_eq!(rough.best().score, rough.prediction_score, "frame {k}");
+            // The overlap trigger let it pass: not lost, not drifting against the last search.
+            let last = last_search.expect("a search before");
+            let gate = recovery.min_iou.max(recovery.min_prediction_ratio * last);
+            assert!(rough.prediction_score >= gate, "frame {k}: IoU {} below {gate}", rough.prediction_score);
         } else {
             assert!(rough.evaluations > 1, "frame {k}");
-            full = Some(rough.best().score);
+            last_search = Some(rough.best().score);
+            passed_in_a_row = 0;
         }
     }
-    assert!(seen > 0, "the gate never let the reduced stage run");
-    // Off (the default): every frame runs the full stage.
+    assert!(passed > 0, "no frame passed the prediction on");
+    // A χ² test at a vanishing probability fails every record: every frame searches.
+    let strict = scheduled(RoughConfig {
+        every: RoughEvery::WhenNeeded,
+        innovation_probability: 1e-9,
+        ..RoughConfig::default()
+    });
+    let mut p = Pipeline::with_prior(model.clone(), cons.clone(), mean.clone(), cov.clone(), strict).expect("pipeline");
+    for (k, mask) in frames.iter().enumerate() {
+        let r = p.step_mask(mask).expect("step");
+        assert!(!r.rough.reduced, "frame {k} passed the prediction on");
+    }
+    // Always (the default): every frame searches.
     let mut p = Pipeline::with_prior(model, cons, mean, cov, PipelineConfig::default()).expect("pipeline");
     for mask in &frames {
         let r = p.step_mask(mask).expect("step");
         assert!(!r.rough.reduced && r.rough.evaluations > 1);
     }
+}
+
+#[test]
+fn the_prediction_match_is_the_reduced_rough_stage_without_a_search() {
+    use handfit_vision::rough::{prediction_match, rough_pose, RoughConfig, RoughWorkspace};
+    use handfit_vision::{features_from_mask, FeatureConfig};
+    let (model, cons, seq) = sequence();
+    let reduced = RoughConfig { prediction_iou: Some(0.0), gated_refine_start: None, ..RoughConfig::default() };
+    let mut ws = RoughWorkspace::default();
+    for k in [0, 9, 23] {
+        let frame = seq.frame(k).expect("frame");
+        // A prediction off the truth, so that the match is not the best the image allows.
+        let mut truth = frame.truth.clone();
+        truth[model.layout().tx()] += 4.0;
+        let Gaussian { mean, cov } = prior(&model, &cons, &truth);
+        let features = features_from_mask(&frame.mask, &FeatureConfig::default()).expect("features");
+        let gated = rough_pose(&frame.mask, &features, &model, &mean, &cov, &reduced, &mut ws).expect("rough");
+        let passed =
+            prediction_match(&frame.mask, &features, &model, &mean, &RoughConfig::default(), &mut ws).expect("match");
+        assert!(gated.reduced && passed.reduced);
+        assert_eq!(passed, gated, "frame {k}");
+        assert_eq!((passed.evaluations, passed.candidates.len()), (1, 1));
+    }
+    // A mean of the wrong size is an error.
+    let frame = seq.frame(0).expect("frame");
+    let features = features_from_mask(&frame.mask, &FeatureConfig::default()).expect("features");
+    let short = nalgebra::DVector::zeros(5);
+    let err = prediction_match(&frame.mask, &features, &model, &short, &RoughConfig::default(), &mut ws);
+    assert!(matches!(err, Err(VisionError::Core { .. })));
 }

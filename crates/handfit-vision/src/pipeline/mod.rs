@@ -38,6 +38,7 @@ mod config;
 mod init;
 mod observe;
 mod recovery;
+mod schedule;
 mod tracks;
 
 pub use config::{InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TracksConfig, MAX_TRACKS};
@@ -61,7 +62,7 @@ use crate::load::{decode_png, load_png, DecodedImage};
 use crate::mask::{BackgroundModel, Mask, Segmenter};
 use crate::outline::{measure_radii, OutlineResiduals, RecordUse, SilhouetteField};
 use crate::render::{render_silhouette_with, RenderConfig};
-use crate::rough::{rough_pose, RoughConfig, RoughResult, RoughWorkspace};
+use crate::rough::{RoughResult, RoughWorkspace};
 
 use config::validate;
 use observe::measure;
@@ -181,9 +182,13 @@ pub struct Pipeline {
     frame: usize,
     /// Consecutive frames whose prediction fell below the drift ratio.
     drifting: usize,
-    /// The best IoU of the last full rough stage (not a reduced one,
-    /// [`RoughConfig::reduce_tracked`]); `None` before the first.
+    /// The best IoU of the last rough stage that searched (not a reduced one,
+    /// [`RoughConfig::every`](crate::rough::RoughConfig::every)); `None` before the first.
     full_match: Option<f64>,
+    /// Tracked frames since the last search ([`RoughConfig::budget_frames`](crate::rough::RoughConfig::budget_frames)).
+    since_search: usize,
+    /// Scratch of the record's innovation test ([`RoughEvery::WhenNeeded`](crate::rough::RoughEvery::WhenNeeded)).
+    innovation_entries: Vec<handfit_core::measurement::ScalarEntry>,
     /// Segmentation state: the background, the skin model.
     segmenter: Segmenter,
     /// The silhouette of the last PNG frame, `None` if it had none.
@@ -217,6 +222,8 @@ impl Pipeline {
             frame: 0,
             drifting: 0,
             full_match: None,
+            since_search: 0,
+            innovation_entries: Vec::new(),
             segmenter,
             last_mask: None,
             start: None,
@@ -457,15 +464,12 @@ impl Pipeline {
         let tracker = self.tracker.as_ref().ok_or_else(no_tracker)?;
         let t = Instant::now();
         let (mean, cov) = (tracker.mean().clone(), tracker.cov());
-        let per_frame = self.tracked_rough(searched);
-        let mut rough = rough_pose(mask, &features, &self.model, &mean, &cov, &per_frame, &mut self.workspace)?;
-        if !rough.reduced {
-            self.full_match = Some(rough.best().score);
-        }
-        let mut reinitialised = false;
         // Frame 0 is never restarted: it was searched, or its belief is a prior given by the
         // user, which is updated, not replaced (later frames may still recover).
         let may_restart = frame > 0 && !searched;
+        let scheduled = self.scheduled_rough(mask, &features, &mean, &cov, may_restart)?;
+        let (mut rough, mut observation) = (scheduled.rough, scheduled.observation);
+        let mut reinitialised = false;
         if may_restart && rough.best().score < self.config.recovery.min_iou {
             let (search, restart) = self.search_frame(mask, &features)?;
             if search.best().score > rough.best().score {
@@ -477,7 +481,7 @@ impl Pipeline {
         } else if may_restart && self.config.recovery.min_prediction_ratio > 0.0 {
             let predicted = self.workspace.iou_of(&self.model, mean.as_slice(), rough.width_scale);
             // A reduced stage's match is the prediction itself: drift is judged against the
-            // last full stage's match, which the reduced stage's gate already did.
+            // last search's match, which the schedule's overlap test already did.
             let matched = if rough.reduced { predicted.unwrap_or(0.0) } else { rough.best().score };
             let below = predicted.is_some_and(|iou| iou < self.config.recovery.min_prediction_ratio * matched);
             self.drifting = if below { self.drifting + 1 } else { 0 };
@@ -491,22 +495,27 @@ impl Pipeline {
         }
         if reinitialised {
             self.full_match = Some(rough.best().score);
+            self.since_search = 0;
+            observation = None;
         }
         timings.rough = t.elapsed();
         let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
         let t = Instant::now();
         // After a restart the prediction is the restarted belief.
         let (mean, cov) = if reinitialised { (tracker.mean().clone(), tracker.cov()) } else { (mean, cov) };
-        let observation = measure(
-            mask,
-            &features,
-            &self.model,
-            &rough,
-            &mean,
-            &cov,
-            &self.config.observe,
-            &self.config.tracker.obs_noise,
-        )?;
+        let observation = match observation {
+            Some(passed) => passed,
+            None => measure(
+                mask,
+                &features,
+                &self.model,
+                &rough,
+                &mean,
+                &cov,
+                &self.config.observe,
+                &self.config.tracker.obs_noise,
+            )?,
+        };
         timings.assemble = t.elapsed();
         let t = Instant::now();
         let update = |e| VisionError::Core { context: "pipeline: update", source: e };
@@ -537,23 +546,6 @@ impl Pipeline {
         timings.update = t.elapsed();
         timings.total = start.elapsed();
         Ok(FrameResult { frame, estimate, observation, rough, features, timings, reinitialised, track: 0 })
-    }
-
-    /// The rough stage's settings for a frame's own match: with
-    /// [`RoughConfig::reduce_tracked`], a tracked frame (not `searched`, after a full stage)
-    /// gets the reduced stage's gate from the last full stage's match (see there).
-    fn tracked_rough(&self, searched: bool) -> RoughConfig {
-        let rough = &self.config.observe.rough;
-        match (self.full_match, rough.reduce_tracked) {
-            (Some(full), Some(ratio)) if !searched => {
-                let gate = self.config.recovery.min_iou.max(ratio * full).min(1.0);
-                RoughConfig {
-                    prediction_iou: Some(rough.prediction_iou.map_or(gate, |t| t.max(gate))),
-                    ..rough.clone()
-                }
-            }
-            _ => rough.clone(),
-        }
     }
 }
 

@@ -83,7 +83,14 @@ fn recovery_and_observe_settings_are_validated() {
         },
         PipelineConfig {
             observe: ObserveConfig {
-                rough: RoughConfig { reduce_tracked: Some(f64::NAN), ..RoughConfig::default() },
+                rough: RoughConfig { budget_frames: 0, ..RoughConfig::default() },
+                ..ObserveConfig::default()
+            },
+            ..PipelineConfig::default()
+        },
+        PipelineConfig {
+            observe: ObserveConfig {
+                rough: RoughConfig { innovation_probability: 1.0, ..RoughConfig::default() },
                 ..ObserveConfig::default()
             },
             ..PipelineConfig::default()

@@ -25,7 +25,9 @@
 //!
 //!    With [`RoughConfig::prediction_iou`] set, a prediction whose mean already matches
 //!    with at least that IoU skips step 3, and step 4 starts at
-//!    [`RoughConfig::gated_refine_start`] σ (or is skipped).
+//!    [`RoughConfig::gated_refine_start`] σ (or is skipped). [`prediction_match`] is the
+//!    stage with no search at all (the mean is the match), what a pipeline's tracked frame
+//!    passes on when its schedule ([`RoughConfig::every`]) does not ask for a search.
 //! 5. **Correspondence** of the best: a protrusion whose tip lies on a finger's rendered
 //!    links (within a gate, nearer to them than to the palm) can be that finger; one
 //!    protrusion per finger, least total cost; the finger's cut points are the
@@ -49,13 +51,37 @@ use crate::render::{HandShapes, RenderConfig};
 pub(crate) use score::Scorer;
 use search::Basis;
 
-/// The fraction of the last full rough stage's best IoU a tracked frame's prediction must
-/// reach for the reduced stage ([`RoughConfig::reduce_tracked`]): 1, no worse than the
-/// search's last match. A prediction that fits as well as the last searched pose did is
-/// where the search would start and, on a silhouette that moved by the predicted motion,
-/// end; any loss of overlap means the prediction missed some motion, and the full stage
-/// runs.
-pub const REDUCED_MATCH_RATIO: f64 = 1.0;
+/// When a [`Pipeline`](crate::pipeline::Pipeline)'s tracked frames run the rough stage's
+/// search ([`RoughConfig::every`]). The first frame's search and every restart always run
+/// it in full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RoughEvery {
+    /// Every frame searches (the default).
+    #[default]
+    Always,
+    /// A tracked frame first matches the prediction's mean alone (one rendering; its
+    /// correspondence and the record assembled from it) and searches only when the track's
+    /// own evidence says the prediction is poor, or the budget is spent:
+    /// - the prediction's overlap would count as lost or drifting: its IoU below
+    ///   [`RecoveryConfig::min_iou`](crate::pipeline::RecoveryConfig::min_iou), or below
+    ///   [`RecoveryConfig::min_prediction_ratio`](crate::pipeline::RecoveryConfig::min_prediction_ratio)
+    ///   × the last search's best IoU (the recovery's own criteria, which need a search's
+    ///   match to act on);
+    /// - the last search found the prediction drifting (the recovery counts drifting frames
+    ///   in a row, so each of them searches);
+    /// - the record's innovation at the prediction, `νᵀ S⁻¹ ν` over all its scalar entries
+    ///   (m of them, `S = H P Hᵀ + R`), lies beyond the χ²ₘ quantile of
+    ///   [`RoughConfig::innovation_probability`]: the measurements disagree with the
+    ///   prediction by more than its covariance and their claimed noise allow; or the
+    ///   record is empty (nothing confirms the prediction);
+    /// - [`RoughConfig::budget_frames`] frames have passed since the last search.
+    ///
+    /// A frame that does not search passes the prediction on as the stage's match
+    /// ([`RoughResult::reduced`]): the correspondence, the recovery's checks and the
+    /// outline's widths use the prediction's own pose.
+    WhenNeeded,
+}
 
 /// Settings of [`rough_pose`]. σ are the prediction's principal standard deviations.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -106,23 +132,24 @@ pub struct RoughConfig {
     /// least this IoU, no further candidates are generated and the refinement starts at
     /// [`RoughConfig::gated_refine_start`] σ, or is skipped (default `None`: the full stage
     /// on every call). The pipeline's first-frame search and its restarts always run the
-    /// full stage; in its tracked frames, [`RoughConfig::reduce_tracked`] may raise the gate.
+    /// full stage; [`RoughConfig::every`] decides its tracked frames.
     pub prediction_iou: Option<f64>,
     /// First compass step of the reduced stage, σ (default `None`: no refinement, the
     /// prediction is the stage's match).
     pub gated_refine_start: Option<f64>,
-    /// In a [`Pipeline`](crate::pipeline::Pipeline)'s tracked frames, run the reduced
-    /// stage when the prediction's mean matches with an IoU of at least this fraction of
-    /// the last full stage's best IoU, and at least the recovery's `min_iou`
-    /// ([`RecoveryConfig`](crate::pipeline::RecoveryConfig)); otherwise the full stage, as
-    /// without it (default `None`: the full stage on every frame; opt-in because the
-    /// only ratio with a reason that keeps the accuracy, [`REDUCED_MATCH_RATIO`], rarely
-    /// fires, see docs/findings/speed.md). At 1 the prediction must fit the silhouette no worse
-    /// than what the full search found last, so the search could only confirm it; the
-    /// last full match is the reference because the IoU a model reaches depends on the
-    /// silhouette's appearance (another renderer's tapering fingers fit less), which an
-    /// absolute threshold would have to guess.
-    pub reduce_tracked: Option<f64>,
+    /// When a pipeline's tracked frames search ([`RoughEvery`]; default
+    /// [`RoughEvery::Always`]). TOML: `every = "when_needed"`.
+    pub every: RoughEvery,
+    /// With [`RoughEvery::WhenNeeded`], a tracked frame searches at the latest this many
+    /// frames after the last search (default 4, at least 1; 1 searches every frame). A
+    /// budget: the search costs about three quarters of a two-finger frame
+    /// (docs/findings/speed.md), so one search in 4 frames brings its share down to a
+    /// fifth, and a drift the triggers missed is looked for within 4 frames.
+    pub budget_frames: usize,
+    /// With [`RoughEvery::WhenNeeded`], the probability of the χ² quantile the record's
+    /// innovation is tested against (default 0.99: a prediction that is right is
+    /// searched anyway on 1 % of the frames).
+    pub innovation_probability: f64,
 }
 
 impl Default for RoughConfig {
@@ -147,7 +174,9 @@ impl Default for RoughConfig {
             adapt_widths: true,
             prediction_iou: None,
             gated_refine_start: None,
-            reduce_tracked: None,
+            every: RoughEvery::Always,
+            budget_frames: 4,
+            innovation_probability: 0.99,
         }
     }
 }
@@ -197,10 +226,12 @@ impl RoughConfig {
                 return bad("prediction_iou", handfit_core::error::format_number(t), "must be in [0, 1]");
             }
         }
-        if let Some(q) = self.reduce_tracked {
-            if !(q.is_finite() && q >= 0.0) {
-                return bad("reduce_tracked", handfit_core::error::format_number(q), "must be finite and >= 0");
-            }
+        if self.budget_frames == 0 {
+            return bad("budget_frames", "0".into(), "must be at least 1");
+        }
+        let p = self.innovation_probability;
+        if !(p > 0.0 && p < 1.0) {
+            return bad("innovation_probability", handfit_core::error::format_number(p), "must be in (0, 1)");
         }
         if let Some(s) = self.gated_refine_start {
             if !(s.is_finite() && s > 0.0) {
@@ -301,31 +332,13 @@ pub fn rough_pose(
             },
         });
     }
-    let first = HandGeometry::from_state(model, mean.as_slice())
-        .map_err(|source| VisionError::Core { context: "rough pose: the prediction mean", source })?;
     if let Some((index, value)) = cov.iter().enumerate().find(|(_, v)| !v.is_finite()) {
         return Err(VisionError::Core {
             context: "rough pose: the prediction covariance",
             source: handfit_core::CoreError::NonFinite { what: "covariance".into(), index, value: *value },
         });
     }
-    let cut = features
-        .wrist
-        .filter(|w| matches!(w.source, WristSource::ForearmNarrowing | WristSource::BorderCut))
-        .map(|w| (w.point, w.direction));
-    let scorer = match workspace.scorer.take() {
-        Some(mut s) => {
-            s.reset(mask, cut);
-            workspace.scorer.insert(s)
-        }
-        None => workspace.scorer.insert(Scorer::new(mask, cut)),
-    };
-    let unit = RenderConfig::default();
-    let shapes0 = HandShapes::from_geometry(model, first, &unit);
-    let mut views = correspond::finger_views(model, &shapes0);
-    correspond::correspond(&mut views, &shapes0.palm, features, config);
-    let width_scale = if config.adapt_widths { width_scale(&views, features) } else { 1.0 };
-    let render = RenderConfig { forearm: None, width_scale };
+    let Prepared { scorer, views, render } = prepare(mask, features, model, mean, config, workspace)?;
     let basis = Basis::new(&layout, mean, cov, config.search_shape);
     let mut search = Search { model, basis: &basis, scorer, render, config, tried: Vec::new() };
 
@@ -388,6 +401,100 @@ pub fn rough_pose(
     let evaluations = search.scorer.evaluations;
     let mut candidates = std::mem::take(&mut search.tried);
     candidates.truncate(config.keep);
+    finish(model, features, config, candidates, render, evaluations, gated, prediction_score)
+}
+
+/// The rough stage without its search: the prediction's mean is the only candidate and the
+/// match (one rendering). The same result as [`rough_pose`] with
+/// [`RoughConfig::prediction_iou`] `Some(0.0)` and [`RoughConfig::gated_refine_start`]
+/// `None`, without building the search space; what a pipeline's tracked frame passes on
+/// when it does not search ([`RoughEvery::WhenNeeded`]). The covariance is not needed:
+/// the mean's prior distance is 0.
+///
+/// # Errors
+/// [`VisionError::InvalidConfig`] for a bad `config`; [`VisionError::Core`] if `mean` does
+/// not fit the model or has no geometry.
+pub fn prediction_match(
+    mask: &Mask,
+    features: &Features,
+    model: &HandModel,
+    mean: &DVector<f64>,
+    config: &RoughConfig,
+    workspace: &mut RoughWorkspace,
+) -> Result<RoughResult> {
+    config.validate()?;
+    let d = model.layout().dim();
+    if mean.len() != d {
+        return Err(VisionError::Core {
+            context: "rough pose: the prediction does not fit the model",
+            source: handfit_core::CoreError::DimensionMismatch {
+                what: format!("prediction mean ({})", mean.len()),
+                expected: d,
+                got: mean.len(),
+            },
+        });
+    }
+    let Prepared { scorer, render, .. } = prepare(mask, features, model, mean, config, workspace)?;
+    let geometry = HandGeometry::from_state(model, mean.as_slice())
+        .map_err(|source| VisionError::Core { context: "rough pose: the prediction mean", source })?;
+    let matched = scorer.evaluate_shapes(&HandShapes::from_geometry(model, geometry, &render));
+    // The mean's own prior distance is 0, so its cost is its symmetric difference.
+    let cost = f64::from(matched.xor);
+    let candidate = Candidate { state: mean.clone(), score: matched.iou(), cost, prior_distance2: 0.0, matched };
+    let score = candidate.score;
+    finish(model, features, config, vec![candidate], render, scorer.evaluations, true, score)
+}
+
+/// What both entry points set up: the scorer re-targeted at `mask`, the prediction's
+/// correspondence at the model's widths and the rendering with the widths adapted to it.
+struct Prepared<'w> {
+    scorer: &'w mut Scorer,
+    views: Vec<FingerMatch>,
+    render: RenderConfig,
+}
+
+fn prepare<'w>(
+    mask: &Mask,
+    features: &Features,
+    model: &HandModel,
+    mean: &DVector<f64>,
+    config: &RoughConfig,
+    workspace: &'w mut RoughWorkspace,
+) -> Result<Prepared<'w>> {
+    let first = HandGeometry::from_state(model, mean.as_slice())
+        .map_err(|source| VisionError::Core { context: "rough pose: the prediction mean", source })?;
+    let cut = features
+        .wrist
+        .filter(|w| matches!(w.source, WristSource::ForearmNarrowing | WristSource::BorderCut))
+        .map(|w| (w.point, w.direction));
+    let scorer = match workspace.scorer.take() {
+        Some(mut s) => {
+            s.reset(mask, cut);
+            workspace.scorer.insert(s)
+        }
+        None => workspace.scorer.insert(Scorer::new(mask, cut)),
+    };
+    let unit = RenderConfig::default();
+    let shapes0 = HandShapes::from_geometry(model, first, &unit);
+    let mut views = correspond::finger_views(model, &shapes0);
+    correspond::correspond(&mut views, &shapes0.palm, features, config);
+    let width_scale = if config.adapt_widths { width_scale(&views, features) } else { 1.0 };
+    Ok(Prepared { scorer, views, render: RenderConfig { forearm: None, width_scale } })
+}
+
+/// The result from the kept candidates (best first, never empty): the best one's
+/// correspondence at the adapted widths.
+#[allow(clippy::too_many_arguments)] // the parts of one result, from two entry points
+fn finish(
+    model: &HandModel,
+    features: &Features,
+    config: &RoughConfig,
+    candidates: Vec<Candidate>,
+    render: RenderConfig,
+    evaluations: usize,
+    reduced: bool,
+    prediction_score: f64,
+) -> Result<RoughResult> {
     let best = &candidates[0];
     let best_geometry = HandGeometry::from_state(model, best.state.as_slice())
         .map_err(|source| VisionError::Core { context: "rough pose: the best candidate", source })?;
@@ -404,9 +511,9 @@ pub fn rough_pose(
     Ok(RoughResult {
         candidates,
         correspondence: Correspondence { fingers },
-        width_scale,
+        width_scale: render.width_scale,
         evaluations,
-        reduced: gated,
+        reduced,
         prediction_score,
     })
 }
