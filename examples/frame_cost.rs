@@ -77,7 +77,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let m = median(timings.iter().map(|t| stage(t).as_secs_f64()).collect());
         print!(" {name} {:.3} ms ({:.0} %)", m * 1e3, 100.0 * m / total);
     }
-    println!("; renderings {:.0}", median(renderings));
+    let parts = median(
+        timings
+            .iter()
+            .map(|t| {
+                (t.total - t.decode - t.mask - t.features - t.predict - t.rough - t.assemble - t.update).as_secs_f64()
+            })
+            .collect(),
+    );
+    println!("; untimed {:.3} ms; renderings {:.0}", parts * 1e3, median(renderings));
     Ok(())
 }
 
