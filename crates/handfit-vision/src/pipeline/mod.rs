@@ -199,6 +199,9 @@ pub struct Pipeline {
     others: Vec<Pipeline>,
     /// Per track (this pipeline's own first): the summed outline fit and the frames summed.
     fits: Vec<(f64, usize)>,
+    /// The first frame's search's next-best beliefs, best first: where the other tracks
+    /// start ([`TracksConfig`]).
+    candidates: Vec<Gaussian>,
 }
 
 impl Pipeline {
@@ -229,6 +232,7 @@ impl Pipeline {
             start: None,
             others: Vec::new(),
             fits: Vec::new(),
+            candidates: Vec::new(),
         })
     }
 
@@ -313,6 +317,12 @@ impl Pipeline {
         }
         self.segmenter.set_background(BackgroundModel::median_of(&images)?);
         Ok(())
+    }
+
+    /// The track whose estimate the last frame reported ([`FrameResult::track`]; 0 with
+    /// one track): the one whose outline has fitted best so far.
+    pub fn reported_track(&self) -> usize {
+        self.best_track()
     }
 
     /// The prior made from the first frame, once it has been made.
