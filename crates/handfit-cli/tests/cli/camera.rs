@@ -192,11 +192,11 @@ fn tracks_from_colour_frames_end_near_tracks_from_the_silhouettes() {
         "colour vs silhouettes: |Δ final worst s·r| median {m:.2} px, max {max:.2} px ({colour:.2?}); \
          the same number of random boundary pixels: median {own_median:.2} px, max {own_max:.2} px ({own:.2?})"
     );
-    // The acceptance bounds (median 1 px, none beyond 3 px), or where it is larger the
-    // track's own spread under silhouette errors of the same size at random places: the
-    // colour path's errors must cost no more than random ones.
-    assert!(m <= own_median.max(1.0), "median |Δ| {m:.2} px, own spread {own_median:.2} px: {colour:?}");
-    assert!(max <= own_max.max(3.0), "largest |Δ| {max:.2} px, own spread {own_max:.2} px: {colour:?}");
+    // The acceptance bounds: median 1 px, none beyond 3 px. The track's own spread under
+    // silhouette errors of the same size at random places is in the message, to tell a
+    // colour-path fault from the tracker's own sensitivity.
+    assert!(m <= 1.0, "median |Δ| {m:.2} px, own spread {own_median:.2} px: {colour:?}");
+    assert!(max <= 3.0, "largest |Δ| {max:.2} px, own spread {own_max:.2} px: {colour:?}");
 }
 
 #[test]
