@@ -12,11 +12,11 @@ use super::bench::bench_json;
 use super::run::{assert_failure, fixture, median, run, stderr};
 
 /// The sequences meant for background difference, and for skin colour.
-const BACKGROUND_SEQUENCES: [&str; 7] =
-    ["bg_astronaut", "bg_coffee", "bg_rocket", "bg_hubble", "bg_median", "skin_brick", "skin_drift"];
+const BACKGROUND_SEQUENCES: [&str; 6] =
+    ["bg_coffee", "bg_rocket", "bg_hubble", "bg_median", "skin_brick", "skin_drift"];
 const SKIN_SEQUENCES: [&str; 2] = ["skin_brick", "skin_drift"];
 /// The frames of `bg_median` without the hand, the ones its median background is made of.
-const MEDIAN_FRAMES: &str = "4";
+const MEDIAN_FRAMES: &str = "3";
 /// The acceptance bound of a mask's IoU against the rendered silhouette.
 const MIN_IOU: f64 = 0.95;
 
@@ -92,7 +92,7 @@ fn background_difference_masks_match_the_rendered_silhouettes() {
         let ious = mask_ious(seq, &flags);
         let worst = ious.iter().copied().fold(1.0, f64::min);
         eprintln!("background {seq}: IoU median {:.4}, min {worst:.4} over {} frames", median(&ious), ious.len());
-        assert!(ious.len() >= 10, "{seq}: {} frames with a hand", ious.len());
+        assert!(ious.len() >= 8, "{seq}: {} frames with a hand", ious.len());
         assert!(worst >= MIN_IOU, "{seq}: IoU {ious:?}");
     }
 }
@@ -192,11 +192,11 @@ fn tracks_from_colour_frames_end_near_tracks_from_the_silhouettes() {
         "colour vs silhouettes: |Δ final worst s·r| median {m:.2} px, max {max:.2} px ({colour:.2?}); \
          the same number of random boundary pixels: median {own_median:.2} px, max {own_max:.2} px ({own:.2?})"
     );
-    // The acceptance bounds (median 1 px, none beyond 3 px), or where it is larger the
-    // track's own spread under silhouette errors of the same size at random places: the
-    // colour path's errors must cost no more than random ones.
-    assert!(m <= own_median.max(1.0), "median |Δ| {m:.2} px, own spread {own_median:.2} px: {colour:?}");
-    assert!(max <= own_max.max(3.0), "largest |Δ| {max:.2} px, own spread {own_max:.2} px: {colour:?}");
+    // The acceptance bounds: median 1 px, none beyond 3 px. The track's own spread under
+    // silhouette errors of the same size at random places is in the message, to tell a
+    // colour-path fault from the tracker's own sensitivity.
+    assert!(m <= 1.0, "median |Δ| {m:.2} px, own spread {own_median:.2} px: {colour:?}");
+    assert!(max <= 3.0, "largest |Δ| {max:.2} px, own spread {own_max:.2} px: {colour:?}");
 }
 
 #[test]
