@@ -150,6 +150,15 @@ fn a_signal_on_a_live_stream_keeps_the_track_so_far_and_exits_130() {
     stdin.flush().unwrap();
     wait_for("the records of the frames sent", || staged_records(dir.path()) >= sent);
     send_signal(&child, "INT");
+    // A regression that ignores the signal while the pipe stays open must fail, not hang.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while child.try_wait().unwrap().is_none() {
+        if std::time::Instant::now() > deadline {
+            child.kill().ok();
+            panic!("handfit did not stop within 60 s of SIGINT on a live stream");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let o = child.wait_with_output().unwrap();
     drop(stdin);
     let err = stderr(&o);
