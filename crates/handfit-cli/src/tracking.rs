@@ -57,8 +57,9 @@ pub struct TrackingArgs {
     /// keeps each frame's outline (wider, better-covering bands at about 0.1 s per frame).
     #[arg(long)]
     pub outline: bool,
-    /// Track the sequence K times from different starts (the first frame's prior, and K − 1
-    /// starts drawn from it) and report at each frame the track whose outline has fitted the
+    /// Track the sequence K times from different starts (the first frame's search's K best
+    /// guesses; with `--init`, its prior and K − 1 starts drawn from it) and report at each
+    /// frame the track whose outline has fitted the
     /// silhouettes best so far: a track that lost a finger falls behind. K times the cost.
     /// Settings under `[tracks]` in `--config` (`count`, `seed`).
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..=16))]

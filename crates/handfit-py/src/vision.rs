@@ -385,7 +385,8 @@ pub fn observe(
 ///     background_frames: Background difference against the per-pixel median of the first
 ///         this many frames (0: none).
 ///     tracks: Track the sequence this many times from different starts (the first
-///         frame's prior, and starts drawn from it) and return, at each frame, the track whose
+///         frame's search's best guesses; with a given prior, starts drawn from it) and
+///         return, at each frame, the track whose
 ///         outline has fitted the silhouettes best so far (1 to 16; the cost of that many
 ///         tracks).
 ///
