@@ -118,7 +118,10 @@ pub(crate) fn inflate_finger_blocks(
         let eig = Matrix4::from_fn(|a, b| p[(idx[a], idx[b])]).symmetric_eigen();
         let top = eig.eigenvalues.max();
         let angles: [f64; 4] = std::array::from_fn(|j| x[idx[j]]);
-        // Finger f's entries at x ± uₐ (None: a direction too narrow to bend h).
+        // Finger f's entries at x, and at x ± uₐ (None: a direction too narrow to bend h).
+        // A line's offset is centred on its own value at x, not the entry's `h`: an entry
+        // decorrelated from its angle (`LineObs::cov_alpha_rho`) carries ρ − kα there.
+        let at_x = finger_values(&finger_points(model, x, f, angles), t);
         let mut moved = [None::<[[f64; 16]; 2]>; 4];
         for (a, slot) in moved.iter_mut().enumerate() {
             let lambda = eig.eigenvalues[a];
@@ -138,9 +141,10 @@ pub(crate) fn inflate_finger_blocks(
                 EntryId::Axis { f: ef, j, c } if usize::from(ef) == f => 8 + 2 * usize::from(j) + usize::from(c),
                 _ => continue,
             };
+            let centre = if matches!(e.id, EntryId::Axis { c: 1, .. }) { at_x[k] } else { e.h };
             let mut extra = 0.0;
             for [plus, minus] in moved.iter().flatten() {
-                let (dp, dm) = (plus[k] - e.h, minus[k] - e.h);
+                let (dp, dm) = (plus[k] - centre, minus[k] - centre);
                 let c = if e.id.is_angle() { wrap_angle(dp) + wrap_angle(dm) } else { dp + dm };
                 if c.is_finite() {
                     extra += c * c;

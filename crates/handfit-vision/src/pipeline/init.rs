@@ -83,7 +83,7 @@ impl Pipeline {
                 g.0 = self.finger_grid(&mut g.1, ws);
             }
         }
-        // Several tracks start from the search's best distinct guesses: as many refined as
+        // Several tracks start from the search's next-best guesses: as many refined as
         // there are tracks.
         let tracks = self.config.tracks.count;
         let refined = if init.finger_grid {
