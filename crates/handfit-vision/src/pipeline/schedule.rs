@@ -51,16 +51,22 @@ impl Pipeline {
         let config = &self.config.observe.rough;
         let last_search = self.full_match.filter(|_| tracked && config.every == RoughEvery::WhenNeeded);
         if let Some(last) = last_search {
-            let passed = prediction_match(mask, features, &self.model, mean, config, &mut self.workspace)?;
-            match self.search_reason(&passed, last, mask, features, mean, cov)? {
-                Ok(observation) => {
-                    self.since_search += 1;
-                    return Ok(Scheduled { rough: passed, observation: Some(observation) });
+            // The triggers that need no match are tested before one is made.
+            let reason = if self.since_search + 1 >= config.budget_frames {
+                SearchReason::Budget
+            } else if self.drifting > 0 {
+                SearchReason::Drifting
+            } else {
+                let passed = prediction_match(mask, features, &self.model, mean, config, &mut self.workspace)?;
+                match self.search_reason(&passed, last, mask, features, mean, cov)? {
+                    Ok(observation) => {
+                        self.since_search += 1;
+                        return Ok(Scheduled { rough: passed, observation: Some(observation) });
+                    }
+                    Err(reason) => reason,
                 }
-                Err(reason) => {
-                    log::debug!("frame {}: the rough stage searches: {reason}", self.frame.saturating_sub(1))
-                }
-            }
+            };
+            log::debug!("frame {}: the rough stage searches: {reason}", self.frame.saturating_sub(1));
         }
         let rough =
             rough_pose(mask, features, &self.model, mean, cov, &self.config.observe.rough, &mut self.workspace)?;
@@ -73,7 +79,8 @@ impl Pipeline {
 
     /// `Ok(record)` when the prediction `passed` on may stand for the search (the record
     /// assembled from it), else why the frame searches ([`RoughEvery::WhenNeeded`]'s
-    /// triggers, cheapest first). `last` is the last search's best IoU.
+    /// triggers that need the match, cheapest first; the budget and the drift are tested
+    /// before the match is made). `last` is the last search's best IoU.
     fn search_reason(
         &mut self,
         passed: &RoughResult,
@@ -83,13 +90,7 @@ impl Pipeline {
         mean: &DVector<f64>,
         cov: &DMatrix<f64>,
     ) -> Result<std::result::Result<Observation, SearchReason>> {
-        let (rough, recovery) = (&self.config.observe.rough, &self.config.recovery);
-        if self.since_search + 1 >= rough.budget_frames {
-            return Ok(Err(SearchReason::Budget));
-        }
-        if self.drifting > 0 {
-            return Ok(Err(SearchReason::Drifting));
-        }
+        let recovery = &self.config.recovery;
         let iou = passed.prediction_score;
         if iou < recovery.min_iou.max(recovery.min_prediction_ratio * last) {
             return Ok(Err(SearchReason::Overlap(iou)));
@@ -102,7 +103,7 @@ impl Pipeline {
         if entries.is_empty() {
             return Ok(Err(SearchReason::Unobserved));
         }
-        let quantile = chi2_quantile(entries.len(), rough.innovation_probability);
+        let quantile = chi2_quantile(entries.len(), self.config.observe.rough.innovation_probability);
         match (mahalanobis2(entries, cov, noise), quantile) {
             (Some(d2), Some(q)) if d2 <= q => Ok(Ok(obs)),
             // A test that cannot be made (S not positive definite) searches.
