@@ -79,6 +79,31 @@ impl HandGeometry {
     /// [`CoreError::DimensionMismatch`] if `x` has the wrong length,
     /// [`CoreError::NonFinite`] if it holds NaN or infinity.
     pub fn from_state(model: &HandModel, x: &[f64]) -> Result<Self> {
+        let mut g = Self::empty();
+        g.set_from_state(model, x)?;
+        Ok(g)
+    }
+
+    /// A geometry of no finger at the origin, to be filled by [`HandGeometry::set_from_state`].
+    pub fn empty() -> Self {
+        HandGeometry {
+            scale: 0.0,
+            wrist: Vector2::zeros(),
+            joints_hand: Vec::new(),
+            joints_camera: Vec::new(),
+            joints: Vec::new(),
+            palm_corners: [Vector2::zeros(); 8],
+            palm_edges: [[Vector2::zeros(); 2]; 2],
+        }
+    }
+
+    /// [`HandGeometry::from_state`] into `self`, reusing its buffers: once they hold the
+    /// model's fingers, no allocation. The same values, bit for bit. On error `self` is left
+    /// as it was.
+    ///
+    /// # Errors
+    /// As [`HandGeometry::from_state`].
+    pub fn set_from_state(&mut self, model: &HandModel, x: &[f64]) -> Result<()> {
         let layout = model.layout();
         if x.len() != layout.dim() {
             return Err(CoreError::dim("state vector", layout.dim(), x.len()));
@@ -94,7 +119,9 @@ impl HandGeometry {
             let c = m * p;
             Vector2::new(c.x, c.y) + t
         };
-        let mut joints_hand = Vec::with_capacity(model.finger_count());
+        self.joints_hand.clear();
+        self.joints_camera.clear();
+        self.joints.clear();
         for (f, spec) in model.fingers.iter().enumerate() {
             let theta = |j| x[layout.theta(f, j)];
             let r = |k| x[layout.r(f, k)];
@@ -108,28 +135,21 @@ impl HandGeometry {
                 dsum += r(j) * Vector3::new(phi.cos(), phi.sin(), 0.0);
                 pts[j] = base + c * dsum;
             }
-            joints_hand.push(pts);
+            self.joints_hand.push(pts);
+            self.joints_camera.push(pts.map(|p| m * p));
+            self.joints.push(pts.map(|p| project(&p)));
         }
-        let joints_camera: Vec<[Vector3<f64>; 4]> = joints_hand.iter().map(|pts| pts.map(|p| m * p)).collect();
-        let joints = joints_hand.iter().map(|pts| pts.map(|p| project(&p))).collect();
-        let mut palm_corners = [Vector2::zeros(); 8];
-        for (i, corner) in palm_corners.iter_mut().enumerate() {
+        for (i, corner) in self.palm_corners.iter_mut().enumerate() {
             let px = if i & 4 != 0 { h } else { 0.0 };
             let py = if i & 2 != 0 { d / 2.0 } else { -d / 2.0 };
             let pz = if i & 1 != 0 { w / 2.0 } else { -w / 2.0 };
             *corner = project(&Vector3::new(px, py, pz));
         }
         let edge = |z: f64| [project(&Vector3::new(0.0, 0.0, z)), project(&Vector3::new(h, 0.0, z))];
-        let palm_edges = [edge(-w / 2.0), edge(w / 2.0)];
-        Ok(HandGeometry {
-            scale: q.iter().map(|v| v * v).sum(),
-            wrist: t,
-            joints_hand,
-            joints_camera,
-            joints,
-            palm_corners,
-            palm_edges,
-        })
+        self.palm_edges = [edge(-w / 2.0), edge(w / 2.0)];
+        self.scale = q.iter().map(|v| v * v).sum();
+        self.wrist = t;
+        Ok(())
     }
 }
 
@@ -190,6 +210,23 @@ mod tests {
         let off2 = g2.joints[1][3] - g2.wrist;
         assert!((off2 - 2.0 * off1).norm() < 1e-9);
         assert!((g2.scale - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn set_from_state_reuses_the_buffers_and_gives_the_same_geometry() {
+        let (model, mut x) = crate::testing::straight_two_finger();
+        let l = model.layout();
+        let mut g = HandGeometry::from_state(&HandModel::five_finger(), &vec![0.5; 70]).unwrap();
+        for k in 0..3 {
+            x[l.tx()] = 100.0 + 7.0 * f64::from(k);
+            x[l.theta(1, 2)] = 0.2 * f64::from(k);
+            x[l.q(2)] = 0.1 * f64::from(k);
+            g.set_from_state(&model, &x).unwrap();
+            assert_eq!(g, HandGeometry::from_state(&model, &x).unwrap());
+        }
+        let before = g.clone();
+        assert!(g.set_from_state(&model, &[0.0; 3]).is_err());
+        assert_eq!(g, before, "left as it was on error");
     }
 
     #[test]

@@ -388,3 +388,29 @@ fn the_prediction_match_is_the_reduced_rough_stage_without_a_search() {
     let err = prediction_match(&frame.mask, &features, &model, &short, &RoughConfig::default(), &mut ws);
     assert!(matches!(err, Err(VisionError::Core { .. })));
 }
+
+/// The drift check reads the prediction's IoU from the rough stage's result instead of
+/// rendering the mean again: the two agree bit for bit, searched or not.
+#[test]
+fn the_rough_stage_reports_the_predictions_own_iou() {
+    use handfit_vision::rough::{prediction_match, rough_pose, RoughConfig, RoughWorkspace};
+    use handfit_vision::{features_from_mask, FeatureConfig};
+    let (model, cons, seq) = sequence();
+    let mut ws = RoughWorkspace::default();
+    for k in [3, 17] {
+        let frame = seq.frame(k).expect("frame");
+        let mut truth = frame.truth.clone();
+        truth[model.layout().tx()] += 6.0;
+        let Gaussian { mean, cov } = prior(&model, &cons, &truth);
+        let features = features_from_mask(&frame.mask, &FeatureConfig::default()).expect("features");
+        let searched =
+            rough_pose(&frame.mask, &features, &model, &mean, &cov, &RoughConfig::default(), &mut ws).expect("rough");
+        let rendered = ws.iou_of(&model, mean.as_slice(), searched.width_scale).expect("an IoU");
+        assert!(searched.best().score > searched.prediction_score, "frame {k}: the search improved on the mean");
+        assert_eq!(searched.prediction_score.to_bits(), rendered.to_bits(), "frame {k}");
+        let passed =
+            prediction_match(&frame.mask, &features, &model, &mean, &RoughConfig::default(), &mut ws).expect("match");
+        let rendered = ws.iou_of(&model, mean.as_slice(), passed.width_scale).expect("an IoU");
+        assert_eq!(passed.prediction_score.to_bits(), rendered.to_bits(), "frame {k}");
+    }
+}

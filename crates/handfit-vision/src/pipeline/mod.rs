@@ -489,11 +489,13 @@ impl Pipeline {
                 self.drifting = 0;
             }
         } else if may_restart && self.config.recovery.min_prediction_ratio > 0.0 {
-            let predicted = self.workspace.iou_of(&self.model, mean.as_slice(), rough.width_scale);
+            // The prediction's IoU: the rough stage matched this frame's mean first, rendered
+            // as it rendered every candidate (not rendered again here).
+            let predicted = rough.prediction_score;
             // A reduced stage's match is the prediction itself: drift is judged against the
             // last search's match, which the schedule's overlap test already did.
-            let matched = if rough.reduced { predicted.unwrap_or(0.0) } else { rough.best().score };
-            let below = predicted.is_some_and(|iou| iou < self.config.recovery.min_prediction_ratio * matched);
+            let matched = if rough.reduced { predicted } else { rough.best().score };
+            let below = predicted < self.config.recovery.min_prediction_ratio * matched;
             self.drifting = if below { self.drifting + 1 } else { 0 };
             if self.drifting >= self.config.recovery.drift_frames.max(1) {
                 self.drifting = 0;

@@ -226,23 +226,51 @@ impl HandShapes {
 
     /// The shapes of an already computed geometry (`config` assumed valid).
     pub fn from_geometry(model: &HandModel, geometry: HandGeometry, config: &RenderConfig) -> Self {
+        let mut shapes = Self { geometry, ..Self::empty() };
+        shapes.shapes_from_geometry(model, config);
+        shapes
+    }
+
+    /// No shapes (an empty palm, no link), to be filled by [`HandShapes::set_from_state`].
+    pub fn empty() -> Self {
+        Self {
+            palm: ConvexPolygon::from_convex(&[]),
+            links: Vec::new(),
+            forearm: None,
+            geometry: HandGeometry::empty(),
+        }
+    }
+
+    /// The shapes of state `x` of `model` into `self`, reusing its buffers (`config` assumed
+    /// valid, as [`HandShapes::from_geometry`]): once they hold the model's fingers, no
+    /// allocation. The same shapes as [`HandShapes::new`], bit for bit.
+    ///
+    /// # Errors
+    /// [`VisionError::Core`] if `x` does not fit the model (wrong length, not finite); `self`
+    /// is then left as it was.
+    pub fn set_from_state(&mut self, model: &HandModel, x: &[f64], config: &RenderConfig) -> Result<()> {
+        self.geometry
+            .set_from_state(model, x)
+            .map_err(|source| VisionError::Core { context: "render: the state does not fit the model", source })?;
+        self.shapes_from_geometry(model, config);
+        Ok(())
+    }
+
+    /// The palm, links and forearm of `self.geometry`.
+    fn shapes_from_geometry(&mut self, model: &HandModel, config: &RenderConfig) {
+        let geometry = &self.geometry;
         let s = geometry.scale;
-        let palm = ConvexPolygon::hull(&geometry.palm_corners.map(Point2::from));
-        let links = model
-            .fingers
-            .iter()
-            .zip(&geometry.joints)
-            .map(|(spec, p)| {
-                let cap = |k: usize| Capsule {
-                    a: Point2::from(p[k - 1]),
-                    b: Point2::from(p[k]),
-                    radius: 0.5 * s * spec.widths[k - 1] * config.width_scale,
-                };
-                [cap(1), cap(2), cap(3)]
-            })
-            .collect();
-        let forearm = config.forearm.map(|f| forearm_band(&geometry, &f));
-        Self { palm, links, forearm, geometry }
+        self.palm = ConvexPolygon::hull(&geometry.palm_corners.map(Point2::from));
+        self.links.clear();
+        self.links.extend(model.fingers.iter().zip(&geometry.joints).map(|(spec, p)| {
+            let cap = |k: usize| Capsule {
+                a: Point2::from(p[k - 1]),
+                b: Point2::from(p[k]),
+                radius: 0.5 * s * spec.widths[k - 1] * config.width_scale,
+            };
+            [cap(1), cap(2), cap(3)]
+        }));
+        self.forearm = config.forearm.map(|f| forearm_band(geometry, &f));
     }
 
     /// Whether the point `p` is drawn.

@@ -1,7 +1,6 @@
 //! Silhouette matching: the symmetric difference between a rendered candidate and the
 //! input, counted over the region that the model can explain.
 
-use handfit_core::geometry::HandGeometry;
 use handfit_core::model::HandModel;
 use nalgebra::{Point2, Vector2};
 
@@ -56,6 +55,9 @@ pub(crate) struct Scorer {
     spans: Vec<(u32, u32)>,
     span_count: Vec<u32>,
     span_stride: usize,
+    /// The shapes of the last candidate [`Scorer::evaluate`] rendered: their buffers are
+    /// reused, so a comparison allocates nothing once they hold the model's fingers.
+    shapes: HandShapes,
     /// Number of comparisons made.
     pub evaluations: usize,
 }
@@ -73,6 +75,7 @@ impl Scorer {
             spans: Vec::new(),
             span_count: Vec::new(),
             span_stride: 0,
+            shapes: HandShapes::empty(),
             evaluations: 0,
         };
         s.reset(image, cut);
@@ -122,9 +125,10 @@ impl Scorer {
 
     /// Renders `x` and compares; `None` if `x` does not fit the model.
     pub fn evaluate(&mut self, model: &HandModel, x: &[f64], render: &RenderConfig) -> Option<Match> {
-        let geometry = HandGeometry::from_state(model, x).ok()?;
-        let shapes = HandShapes::from_geometry(model, geometry, render);
-        Some(self.evaluate_shapes(&shapes))
+        let mut shapes = std::mem::replace(&mut self.shapes, HandShapes::empty());
+        let matched = shapes.set_from_state(model, x, render).ok().map(|()| self.evaluate_shapes(&shapes));
+        self.shapes = shapes;
+        matched
     }
 
     /// Compares already built shapes.
