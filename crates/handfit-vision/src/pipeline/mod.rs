@@ -182,9 +182,9 @@ pub struct Pipeline {
     frame: usize,
     /// Consecutive frames whose prediction fell below the drift ratio.
     drifting: usize,
-    /// The best IoU of the last rough stage that searched (not a reduced one,
+    /// The best match of the last rough stage that searched (not a reduced one,
     /// [`RoughConfig::every`](crate::rough::RoughConfig::every)); `None` before the first.
-    full_match: Option<f64>,
+    full_match: Option<schedule::SearchMatch>,
     /// Tracked frames since the last search ([`RoughConfig::budget_frames`](crate::rough::RoughConfig::budget_frames)).
     since_search: usize,
     /// Scratch of the record's innovation test ([`RoughEvery::WhenNeeded`](crate::rough::RoughEvery::WhenNeeded)).
@@ -479,10 +479,19 @@ impl Pipeline {
         let may_restart = frame > 0 && !searched;
         let scheduled = self.scheduled_rough(mask, &features, &mean, &cov, may_restart)?;
         let (mut rough, mut observation) = (scheduled.rough, scheduled.observation);
+        if may_restart {
+            log::debug!(
+                "frame {frame}: prediction IoU {:.3}, best {:.3} ({})",
+                rough.prediction_score,
+                rough.best().score,
+                if rough.reduced { "passed on" } else { "searched" }
+            );
+        }
         let mut reinitialised = false;
         if may_restart && rough.best().score < self.config.recovery.min_iou {
             let (search, restart) = self.search_frame(mask, &features)?;
             if search.best().score > rough.best().score {
+                log::debug!("frame {frame}: restart: lost (best IoU {:.3})", rough.best().score);
                 let restart = self.keep_shape(restart);
                 rough = self.restart(restart, mask, &features)?;
                 reinitialised = true;
@@ -498,6 +507,7 @@ impl Pipeline {
             let below = predicted < self.config.recovery.min_prediction_ratio * matched;
             self.drifting = if below { self.drifting + 1 } else { 0 };
             if self.drifting >= self.config.recovery.drift_frames.max(1) {
+                log::debug!("frame {frame}: restart: drifting ({} frames)", self.drifting);
                 self.drifting = 0;
                 let belief = self.belief_around(&rough.best().state)?;
                 let belief = self.keep_shape(belief);
@@ -506,7 +516,7 @@ impl Pipeline {
             }
         }
         if reinitialised {
-            self.full_match = Some(rough.best().score);
+            self.full_match = Some(schedule::SearchMatch::of(&rough, &features));
             self.since_search = 0;
             observation = None;
         }

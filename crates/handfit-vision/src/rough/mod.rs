@@ -68,6 +68,15 @@ pub enum RoughEvery {
     ///   [`RecoveryConfig::min_prediction_ratio`](crate::pipeline::RecoveryConfig::min_prediction_ratio)
     ///   × the last search's best IoU (the recovery's own criteria, which need a search's
     ///   match to act on);
+    /// - the prediction's outline lies farther from the silhouette's than the last search's
+    ///   best did by more than the position noise the tracker assumes
+    ///   ([`ObsNoise::position`](handfit_core::observation::ObsNoise::position)), the
+    ///   distance being the mean one, the symmetric difference over the silhouette's contour
+    ///   length: a prediction within the measurement noise of what a search found cuts the
+    ///   fingers where the search would, up to that noise; one farther off gives up the
+    ///   search's correction (on the default path the search moves the prediction's outline
+    ///   by 1.3–2.7 px median, with the outline measurement by 0.3–0.8 px:
+    ///   docs/findings/speed.md);
     /// - the last search found the prediction drifting (the recovery counts drifting frames
     ///   in a row, so each of them searches);
     /// - the record's innovation at the prediction, `νᵀ S⁻¹ ν` over all its scalar entries
