@@ -380,6 +380,13 @@ impl OutlineResiduals {
         Self { field, radii, config }
     }
 
+    /// The same measurement with another boundary std
+    /// ([`OutlineConfig::boundary_std_px`], px; e.g. as the noise adaptation learnt it).
+    pub fn with_boundary_std(mut self, std_px: f64) -> Self {
+        self.config.boundary_std_px = std_px;
+        self
+    }
+
     /// The link radii the renderer draws for state `x` with `width_scale` (half of
     /// `s · widths[k − 1] · width_scale`, see [`crate::render`]).
     ///

@@ -140,3 +140,41 @@ fn foreign_five_finger_does_not_regress() {
         frame0_joint_px: 65.0,
     });
 }
+
+/// The pooled median of `|error| / claimed std` of an entry kind against the truth's
+/// projection, per model, from a `--labelling observations` bench report.
+fn normalised(rep: &Value, model: &str, kind: &str) -> f64 {
+    let m = rep["attribution"].as_array().expect("attribution").iter().find(|m| m["model"] == model).expect("model");
+    let k = m["kinds"].as_array().expect("kinds").iter().find(|k| k["kind"] == kind).expect("kind");
+    k["median_normalised"].as_f64().unwrap_or_else(|| panic!("{model} {kind}: no entries: {k}"))
+}
+
+/// On the foreign silhouettes the palm lines err about twice what the record claims (the
+/// project's box palm against a rounded one); the noise adaptation learns that from the
+/// innovations and scales the claimed stds, so the records come out calibrated where the
+/// assembled ones are not.
+#[test]
+fn the_noise_adaptation_calibrates_the_palm_lines_of_foreign_silhouettes() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("adapt.toml");
+    std::fs::write(&config, "[observe.noise_adaptation]\n").unwrap();
+    let bench = |extra: &[&str]| {
+        let mut args = vec!["bench", "--json", "--jobs", "2", "--labelling", "observations"];
+        let root = fixture("foreign");
+        args.push(&root);
+        args.extend_from_slice(extra);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_slice::<Value>(&o.stdout).expect("bench --json prints one JSON document")
+    };
+    let plain = bench(&[]);
+    let adapted = bench(&["--config", config.to_str().unwrap()]);
+    for model in ["two_finger", "five_finger"] {
+        for kind in ["palm_alpha", "palm_rho"] {
+            let (before, after) = (normalised(&plain, model, kind), normalised(&adapted, model, kind));
+            // A calibrated Gaussian entry has a median |z| of 0.67.
+            assert!(before > 1.5, "{model} {kind}: the assembled record is calibrated already ({before:.2})");
+            assert!(after < 0.65 * before, "{model} {kind}: median |e|/σ {before:.2} → {after:.2}");
+        }
+    }
+}

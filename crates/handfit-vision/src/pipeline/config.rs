@@ -15,6 +15,8 @@ use crate::mask::MaskConfig;
 use crate::outline::OutlineConfig;
 use crate::rough::RoughConfig;
 
+use super::NoiseAdaptationConfig;
+
 /// Settings of [`observe`](super::observe): features, rough stage, assembly.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -42,6 +44,10 @@ pub struct ObserveConfig {
     /// beside the record's entries that [`OutlineConfig::record`] keeps (default `None`:
     /// the record alone).
     pub outline: Option<OutlineConfig>,
+    /// Learn each entry kind's noise from the sequence's own innovations at the prediction
+    /// and scale the record's stds by it ([`NoiseAdaptationConfig`]; default `None`: the
+    /// record's stds as assembled).
+    pub noise_adaptation: Option<NoiseAdaptationConfig>,
 }
 
 impl ObserveConfig {
@@ -58,6 +64,9 @@ impl ObserveConfig {
         }
         if let Some(o) = &self.outline {
             o.validate()?;
+        }
+        if let Some(n) = &self.noise_adaptation {
+            n.validate()?;
         }
         if let Some(p) = self.gate_probability {
             if !(p > 0.0 && p < 1.0) {

@@ -36,12 +36,14 @@
 
 mod config;
 mod init;
+mod noise;
 mod observe;
 mod recovery;
 mod schedule;
 mod tracks;
 
 pub use config::{InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TracksConfig, MAX_TRACKS};
+pub use noise::NoiseAdaptationConfig;
 pub use observe::observe;
 
 use std::path::Path;
@@ -202,6 +204,8 @@ pub struct Pipeline {
     /// The first frame's search's next-best beliefs, best first: where the other tracks
     /// start ([`TracksConfig`]).
     candidates: Vec<Gaussian>,
+    /// The record's noise learnt from the innovations ([`ObserveConfig::noise_adaptation`]).
+    noise: Option<noise::NoiseAdaptation>,
 }
 
 impl Pipeline {
@@ -214,6 +218,7 @@ impl Pipeline {
     pub fn new(model: HandModel, constraints: ConstraintSet, config: PipelineConfig) -> Result<Self> {
         validate(&model, &constraints, &config)?;
         let segmenter = Segmenter::new(&config.mask)?;
+        let noise = config.observe.noise_adaptation.map(noise::NoiseAdaptation::new);
         Ok(Self {
             model,
             constraints,
@@ -233,6 +238,7 @@ impl Pipeline {
             others: Vec::new(),
             fits: Vec::new(),
             candidates: Vec::new(),
+            noise,
         })
     }
 
@@ -509,7 +515,7 @@ impl Pipeline {
             observation = None;
         }
         timings.rough = t.elapsed();
-        let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
+        let tracker = self.tracker.as_ref().ok_or_else(no_tracker)?;
         let t = Instant::now();
         // After a restart the prediction is the restarted belief.
         let (mean, cov) = if reinitialised { (tracker.mean().clone(), tracker.cov()) } else { (mean, cov) };
@@ -526,6 +532,19 @@ impl Pipeline {
                 &self.config.tracker.obs_noise,
             )?,
         };
+        // The noise is learnt from tracked frames only: the first frame's and a restarted
+        // frame's prediction is a search's or a prior's, not the recursion's.
+        let observation = match self.noise.as_mut() {
+            Some(n) => {
+                let noise = &self.config.tracker.obs_noise;
+                if frame > 0 && !searched && !reinitialised {
+                    n.learn(&self.model, &mean, &cov, &observation, noise)?;
+                }
+                n.apply(observation, noise)
+            }
+            None => observation,
+        };
+        let tracker = self.tracker.as_mut().ok_or_else(no_tracker)?;
         timings.assemble = t.elapsed();
         let t = Instant::now();
         let update = |e| VisionError::Core { context: "pipeline: update", source: e };
@@ -539,12 +558,22 @@ impl Pipeline {
                 let field = Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px));
                 let best = rough.best().state.as_slice();
                 let radii = OutlineResiduals::radii_of(&self.model, best, rough.width_scale)?;
-                let residuals = Arc::new(if oc.measured_radii {
+                let mut residuals = if oc.measured_radii {
                     let tapered = measure_radii(&self.model, best, &field, &radii)?;
                     OutlineResiduals::tapered(field, tapered, *oc)
                 } else {
                     OutlineResiduals::new(field, radii, *oc)
-                });
+                };
+                if let Some(n) = self.noise.as_mut() {
+                    if frame > 0 && !reinitialised {
+                        n.learn_residuals(&self.model, &mean, &cov, &residuals, oc.boundary_std_px)?;
+                    }
+                    let f = n.factor(noise::EntryKind::Outline);
+                    if f > 1.0 {
+                        residuals = residuals.with_boundary_std(oc.boundary_std_px * f.sqrt());
+                    }
+                }
+                let residuals = Arc::new(residuals);
                 tracker.update_with(&observation, residuals.as_ref()).map_err(update)?;
                 (observation, Some(residuals))
             }

@@ -83,6 +83,20 @@ fn recovery_and_observe_settings_are_validated() {
         },
         PipelineConfig {
             observe: ObserveConfig {
+                noise_adaptation: Some(NoiseAdaptationConfig { samples: 8, min_samples: 16 }),
+                ..ObserveConfig::default()
+            },
+            ..PipelineConfig::default()
+        },
+        PipelineConfig {
+            observe: ObserveConfig {
+                noise_adaptation: Some(NoiseAdaptationConfig { samples: 8, min_samples: 0 }),
+                ..ObserveConfig::default()
+            },
+            ..PipelineConfig::default()
+        },
+        PipelineConfig {
+            observe: ObserveConfig {
                 rough: RoughConfig { budget_frames: 0, ..RoughConfig::default() },
                 ..ObserveConfig::default()
             },
