@@ -21,7 +21,7 @@ use handfit::vision::VisionError;
 use indicatif::ProgressBar;
 
 use super::interrupt::{self, Interrupted};
-use super::track::{new_stage, overlay_name, summary, FrameLoop, LoopSummary, Outputs, TrackArgs, STDIN_NAME};
+use super::track::{new_stage, overlay_name, FrameLoop, LoopSummary, Outputs, TrackArgs, STDIN_NAME};
 
 /// How often waiting for the next frame looks for a signal: short against a frame's
 /// tracking time (milliseconds to a second), long against the cost of a look.
@@ -269,15 +269,14 @@ pub fn track_stream(
         interrupt::keep_outputs();
     }
     let done = lp.finish()?;
-    let report = |done: &LoopSummary| summary(&done.estimate, done.frames, done.no_hand, done.seconds, &done.out);
     match end {
         End::Finished => Ok(done),
         End::Cut(e) => {
-            eprintln!("{}", report(&done));
+            eprintln!("{}", done.report());
             Err(StreamCut { message: e.to_string(), frames: done.frames, out: done.out }.into())
         }
         End::Signal(stop) => {
-            eprintln!("{}", report(&done));
+            eprintln!("{}", done.report());
             Err(StreamStopped { stop, frames: done.frames, out: done.out }.into())
         }
     }

@@ -209,6 +209,13 @@ pub struct LoopSummary {
     pub out: String,
 }
 
+impl LoopSummary {
+    /// The summary printed to standard error: frames, fps, the final shape ±2σ ([`summary`]).
+    pub fn report(&self) -> String {
+        summary(&self.estimate, self.frames, self.no_hand, self.seconds, &self.out)
+    }
+}
+
 impl<'a> FrameLoop<'a> {
     /// A loop for frames of `size` through `stage`, writing into `outputs`.
     pub fn new(model: &'a HandModel, stage: FrameStage, size: (u32, u32), outputs: Outputs, bar: ProgressBar) -> Self {
@@ -383,8 +390,7 @@ pub fn run(args: &TrackArgs) -> Result<()> {
         }
         None => track_stream(args, &model, &cons, config, outputs)?,
     };
-    let LoopSummary { estimate, frames, no_hand, seconds, out } = &summary;
-    eprintln!("{}", self::summary(estimate, *frames, *no_hand, *seconds, out));
+    eprintln!("{}", summary.report());
     if let Some(dir) = &args.overlay {
         eprintln!("overlays written to {}", dir.display());
     }
