@@ -83,12 +83,13 @@ impl Pipeline {
                 g.0 = self.finger_grid(&mut g.1, ws);
             }
         }
-        // Several tracks start from the search's next-best guesses: as many refined as
-        // there are tracks.
+        // Several tracks start from the first frame's next-best guesses: as many refined as
+        // there are tracks. A restart's search (the start is set) wants its best only.
         let tracks = self.config.tracks.count;
+        let wanted = if self.start.is_none() { tracks } else { 1 };
         let refined = if init.finger_grid {
             guesses.sort_by(|a, b| b.0.total_cmp(&a.0));
-            init.refine_guesses.max(tracks).max(1)
+            init.refine_guesses.max(wanted).max(1)
         } else {
             guesses.len()
         };
