@@ -7,6 +7,7 @@
 //!   cargo run --release --example vision_sweep -- --variants --perturb-noise 1e-13
 //!   cargo run --release --example vision_sweep -- one-seed --seed 9 --trace
 //!   cargo run --release --example vision_sweep -- no-vision
+//!   cargo run --release --example vision_sweep -- --to 60 --outline --tracks 5
 
 mod setup;
 
@@ -42,6 +43,12 @@ struct Args {
     /// With the scale free, estimate with a fixed-lag smoother of this lag.
     #[arg(long, value_name = "LAG", global = true)]
     smoother: Option<usize>,
+    /// Measure the silhouette outline in the update (`observe.outline`, its defaults).
+    #[arg(long, global = true)]
+    outline: bool,
+    /// Several tracks (`tracks.count`), reported by their outline fit.
+    #[arg(long, value_name = "K", default_value_t = 1, global = true)]
+    tracks: usize,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -77,6 +84,10 @@ impl Args {
         if let Some(v) = self.drift_ratio {
             c.recovery.min_prediction_ratio = v;
         }
+        if self.outline {
+            c.observe.outline = Some(handfit::vision::outline::OutlineConfig::default());
+        }
+        c.tracks.count = self.tracks;
         if let Some(lag) = self.smoother.filter(|_| c.tracker.fixed_scale.is_none()) {
             c.smoother = Some(handfit::core::tracker::SmootherConfig { lag, ..Default::default() });
         }

@@ -12,8 +12,9 @@
 //! median of the worst final link-length error and the seeds beyond 15 px, with the scale
 //! free, fixed, and fixed on degraded silhouettes; no seed loses the hand; drift recovery
 //! restarts. The bounds are today's level with margin (see the constants); the target, a
-//! median within 3 px over seeds 1–60, is not met today (docs/findings/image-path.md, "How
-//! far a rounding-level change moves the figures").
+//! median within 3 px over seeds 1–60, is not met by the default path
+//! (docs/findings/image-path.md, "How far a rounding-level change moves the figures"); with
+//! the outline measurement it is, and a test holds it.
 //!
 //! `cargo test --release --test integration vision_e2e -- --nocapture` prints every seed's
 //! worst error and restarts. The experiments on this setup are the `vision_sweep` example
@@ -145,4 +146,34 @@ fn drifting_tracks_are_restarted() {
         on.beyond,
         off.beyond
     );
+}
+
+/// The target of the own-renderer sweep: a median worst error within 3 px with the scale
+/// free and with it fixed. The default path misses it (module docs); the outline
+/// measurement (`observe.outline`, opt-in) meets it: over seeds 1–60 (`vision_sweep -- --to
+/// 60 --outline`) 1.27 px free (55 of 60 within 3 px) and 1.40 px fixed (50 of 60).
+const TARGET_MEDIAN_PX: f64 = 3.0;
+
+/// Seeds of one outline sweep allowed beyond [`FAR_PX`]: none of the 120 runs of seeds 1–60
+/// was, but the worst came within 0.1 px of it (14.94 px, scale free), so a rounding-level
+/// change may send one across (docs/findings/image-path.md, "The own renderer's sweep with
+/// the outline").
+const OUTLINE_FAR_MAX: usize = 1;
+
+/// With the outline measurement the own renderer's sweep reaches the target, with the
+/// scale free and fixed, and no seed loses the hand.
+#[test]
+fn own_renderer_sweep_with_the_outline_reaches_3px() {
+    let outline = |c: &mut handfit::vision::pipeline::PipelineConfig| {
+        c.observe.outline = Some(handfit::vision::outline::OutlineConfig::default());
+    };
+    for fixed in [false, true] {
+        let runs = sweep(SWEEP, fixed, |_| None, outline);
+        let s = stats(&runs, FAR_PX);
+        let label = if fixed { "scale fixed" } else { "scale free" };
+        println!("outline, {label}: median worst {:.2} px, {} beyond {FAR_PX} px", s.median_px, s.beyond);
+        assert!(s.median_px <= TARGET_MEDIAN_PX, "{label}: median worst {:.2} px > {TARGET_MEDIAN_PX}", s.median_px);
+        assert!(s.beyond <= OUTLINE_FAR_MAX, "{label}: {} seeds beyond {FAR_PX} px: {runs:?}", s.beyond);
+        assert_eq!(stats(&runs, LOST_PX).beyond, 0, "{label}: a seed lost the hand: {runs:?}");
+    }
 }
