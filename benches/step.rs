@@ -51,9 +51,12 @@ pub fn benches(c: &mut Criterion) {
     // that their ratio comes from one run.
     let mut group = c.benchmark_group("step_curvature");
     group.sampling_mode(SamplingMode::Flat);
-    for (id, form) in
-        [("off", CurvatureInflation::Off), ("full", CurvatureInflation::Full), ("fingers", CurvatureInflation::Fingers)]
-    {
+    for (id, form) in [
+        ("off", CurvatureInflation::Off),
+        ("full", CurvatureInflation::Full),
+        ("fingers", CurvatureInflation::Fingers),
+        ("fingers_damped", CurvatureInflation::FingersDamped),
+    ] {
         let config = TrackerConfig { curvature_inflation: form, ..tracker_config(UpdateMethod::default(), 4) };
         let s = scenario_with(Hand::Two, palm_facing_camera(), config);
         group.bench_function(id, |b| stream_steps(b, &s, Call::Advance));

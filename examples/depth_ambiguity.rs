@@ -13,13 +13,15 @@
 //! - the whole-state NEES per dimension (each sequence's mean over its ambiguous frames, then
 //!   the median over the sequences);
 //! - the branch fraction: ambiguous frames whose every out-of-plane segment points to the
-//!   true side in depth.
+//!   true side in depth;
+//! - the seed spread of the angles' RMSE: each sequence's RMSE, their mean, sd and the
+//!   standard error of the mean.
 //!
 //! With `--elsewhere` the same runs use the simulator's default motion (random two-finger
 //! sequences, the palm turned 40°) and report over every frame.
 //!
-//! The candidates for a band that does not over-claim are flags: `--curvature` and
-//! `--finger-curvature` (`TrackerConfig::curvature_inflation`) and `--mixture` (the moments of all the filter's
+//! The candidates for a band that does not over-claim are flags: `--curvature`,
+//! `--finger-curvature` and `--finger-curvature-damped` (`TrackerConfig::curvature_inflation`) and `--mixture` (the moments of all the filter's
 //! hypotheses as its band); the smoother's earlier forms: `--scale-pins`
 //! (`SmootherConfig::fixed_scale_pins`) and `--smoother-no-curvature`. Figures: `docs/findings/honest-bands.md`.
 //!
@@ -75,6 +77,10 @@ struct Args {
     /// (`CurvatureInflation::Fingers`).
     #[arg(long)]
     finger_curvature: bool,
+    /// Candidate: the finger blocks with each direction's secant over the spread the entry's
+    /// own update leaves (`CurvatureInflation::FingersDamped`).
+    #[arg(long)]
+    finger_curvature_damped: bool,
     /// The smoother's earlier fixed-scale form: pins at every window frame
     /// (`SmootherConfig::fixed_scale_pins`) instead of the projection.
     #[arg(long)]
@@ -120,6 +126,8 @@ struct Tally {
     right_branch: usize,
     /// Each sequence's mean NEES per dimension.
     nees: Vec<f64>,
+    /// Each sequence's RMSE of the reported angles over its counted frames (rad).
+    rmse: Vec<f64>,
     /// Each sequence's mean NEES per dimension of the pose, velocity and shape blocks alone,
     /// of the whole state without the fixed scale's two radial directions, and of the whole
     /// state with their second-order error's variance added ([`with_radial_second_moments`]).
@@ -206,6 +214,7 @@ impl Tally {
             frames: 0,
             right_branch: 0,
             nees: Vec::new(),
+            rmse: Vec::new(),
             blocks: Default::default(),
         }
     }
@@ -218,6 +227,7 @@ impl Tally {
         let (mut nees, mut n) = (0.0, 0);
         let groups: [Vec<usize>; 3] = [l.pose().collect(), l.velocity().collect(), l.shape().collect()];
         let mut sums = [(0.0, 0usize); 5];
+        let (mut se, mut counted) = (0.0, 0usize);
         for (est, truth) in run {
             let side = branch(model, &est.mean, truth);
             if !all && side.is_none() {
@@ -231,6 +241,10 @@ impl Tally {
                 self.z2[a] += e * e / var;
                 self.covered[a] += f64::from(u8::from(e.abs() <= 2.0 * var.sqrt()));
                 self.e2[a] += e * e;
+                if l.is_angular(i) {
+                    se += e * e;
+                    counted += 1;
+                }
             }
             let e = &est.mean - truth;
             for (g, idx) in groups.iter().enumerate() {
@@ -255,6 +269,9 @@ impl Tally {
         }
         if n > 0 {
             self.nees.push(nees / n as f64);
+        }
+        if counted > 0 {
+            self.rmse.push((se / counted as f64).sqrt());
         }
         for (g, (s, c)) in sums.iter().enumerate() {
             if *c > 0 {
@@ -302,6 +319,16 @@ impl Tally {
             println!("    {name}: median {median:.3e}");
         }
         println!("  branch fraction: {:.3}", self.right_branch as f64 / n);
+        // The seed spread: how far the mean of the sequences' RMSEs moves between seed sets.
+        let k = self.rmse.len() as f64;
+        let mean = self.rmse.iter().sum::<f64>() / k;
+        let sd = (self.rmse.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (k - 1.0)).sqrt();
+        println!(
+            "  the sequences' RMSE over the angles above: mean {:.3}, sd {:.3}, standard error of the mean {:.3} (°)",
+            mean.to_degrees(),
+            sd.to_degrees(),
+            (sd / k.sqrt()).to_degrees()
+        );
     }
 }
 
@@ -335,10 +362,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if args.ekf {
             config.update = UpdateMethod::Ekf;
         }
-        config.curvature_inflation = match (args.curvature, args.finger_curvature) {
-            (true, _) => CurvatureInflation::Full,
-            (false, true) => CurvatureInflation::Fingers,
-            (false, false) => CurvatureInflation::Off,
+        config.curvature_inflation = match (args.curvature, args.finger_curvature, args.finger_curvature_damped) {
+            (true, _, _) => CurvatureInflation::Full,
+            (false, true, _) => CurvatureInflation::Fingers,
+            (false, false, true) => CurvatureInflation::FingersDamped,
+            (false, false, false) => CurvatureInflation::Off,
         };
         let mut tracker = Tracker::new(model.clone(), cons.clone(), mean.clone(), cov.clone(), config)?;
         let sc = SmootherConfig {

@@ -153,3 +153,8 @@ fn advance_five_finger_allocates_nothing_in_steady_state() {
 fn advance_with_the_finger_blocks_curvature_allocates_nothing_in_steady_state() {
     assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::Fingers);
 }
+
+#[test]
+fn advance_with_the_damped_finger_blocks_curvature_allocates_nothing_in_steady_state() {
+    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::FingersDamped);
+}

@@ -66,6 +66,11 @@ pub enum CurvatureInflation {
     /// plane bends h): a 4 × 4 eigendecomposition and 8 projections of the finger per finger;
     /// no allocation.
     Fingers,
+    /// [`Fingers`](Self::Fingers) with each direction's secant taken over the spread the
+    /// entry's own update leaves along it instead of the prior's: nearly nothing where h is
+    /// measured and nearly linear (off the folds), the same as `Fingers` where the entry
+    /// hardly sees the direction or bends as much as it moves. The same cost; no allocation.
+    FingersDamped,
 }
 
 /// How the constraints on pose entries (joint limits, the ones that move with the hand)

@@ -1,5 +1,6 @@
 //! Curvature inflation of the update's noise (opt-in, [`TrackerConfig::curvature_inflation`]:
-//! every entry along every direction, or the finger blocks alone).
+//! every entry along every direction, or the finger blocks alone, over the prior's spread or
+//! damped to the spread each entry's update leaves).
 //!
 //! Where h bends strongly within the prior's spread (a segment's projected length
 //! `L cos θ` near a fold, the scale against the out-of-plane tilt), the linearised update
@@ -95,20 +96,34 @@ fn finger_values(camera: &[Vector3<f64>; 4], t: Vector2<f64>) -> [f64; 16] {
     v
 }
 
-/// The finger-block form ([`CurvatureInflation::Fingers`]): for each finger, the principal
-/// directions `uₐ = √λₐ vₐ` of P's 4 × 4 block over its joint angles, and the secants
-/// `cᵢₐ = h(x + uₐ) + h(x − uₐ) − 2 h(x)` of that finger's joint and axis entries only (its
-/// angles move no other entry); each such entry's std becomes `√(r² + ½ Σₐ cᵢₐ²)`, as in
-/// [`inflate_by_curvature`]. The rotation, the palm and the other blocks' directions are left
-/// out. No allocation.
+/// The finger-block forms ([`CurvatureInflation::Fingers`], [`CurvatureInflation::FingersDamped`]):
+/// for each finger, the principal directions `uₐ = √λₐ vₐ` of P's 4 × 4 block over its joint
+/// angles, and the secants `cᵢₐ = h(x + uₐ) + h(x − uₐ) − 2 h(x)` of that finger's joint and
+/// axis entries only (its angles move no other entry).
+///
+/// Undamped, each such entry's std becomes `√(r² + Ωᵢ)`, `Ωᵢ = ½ Σₐ cᵢₐ²`, as in
+/// [`inflate_by_curvature`]. Damped (`damped`), each direction's secant is taken over the
+/// spread the entry's own update leaves along it rather than over the prior's: with
+/// `sᵢₐ = (h(x + uₐ) − h(x − uₐ))/2` the entry's first-order change over ±1σ, its update with
+/// the undamped noise `r² + Ωᵢ` leaves the share `wᵢₐ = (r² + Ωᵢ)/(sᵢₐ² + r² + Ωᵢ)` of the
+/// variance along `uₐ`, a secant scales with the variance it is taken over, and the entry's
+/// std becomes `√(r² + ½ Σₐ (wᵢₐ cᵢₐ)²)`. Where h is nearly linear and measured
+/// (`sᵢₐ² ≫ r²`, off the folds) the iterated update relinearises within that narrow spread and
+/// the term nearly vanishes; where the entry hardly sees the direction (`sᵢₐ → 0`, at a fold)
+/// or bends as much as it moves (`cᵢₐ² ≳ sᵢₐ²`) it stays the undamped one. `wᵢₐ` uses the
+/// undamped noise, so it bounds from above the share the damped update leaves.
+///
+/// The rotation, the palm and the other blocks' directions are left out. No allocation.
 ///
 /// [`CurvatureInflation::Fingers`]: super::CurvatureInflation::Fingers
+/// [`CurvatureInflation::FingersDamped`]: super::CurvatureInflation::FingersDamped
 pub(crate) fn inflate_finger_blocks(
     model: &HandModel,
     noise: &ObsNoise,
     x_lin: &DVector<f64>,
     p: &DMatrix<f64>,
     entries: &mut [ScalarEntry],
+    damped: bool,
 ) {
     let l = model.layout();
     let x = x_lin.as_slice();
@@ -142,18 +157,38 @@ pub(crate) fn inflate_finger_blocks(
                 _ => continue,
             };
             let centre = if matches!(e.id, EntryId::Axis { c: 1, .. }) { at_x[k] } else { e.h };
-            let mut extra = 0.0;
-            for [plus, minus] in moved.iter().flatten() {
+            // Per direction: the secant c and the squared first-order change s² over ±1σ.
+            let mut secants = [None::<(f64, f64)>; 4];
+            for (slot, [plus, minus]) in secants.iter_mut().zip(moved.iter()).filter_map(|(s, m)| m.map(|m| (s, m))) {
                 let (dp, dm) = (plus[k] - centre, minus[k] - centre);
-                let c = if e.id.is_angle() { wrap_angle(dp) + wrap_angle(dm) } else { dp + dm };
-                if c.is_finite() {
-                    extra += c * c;
+                let (c, s) = if e.id.is_angle() {
+                    (wrap_angle(dp) + wrap_angle(dm), 0.5 * (wrap_angle(dp) - wrap_angle(dm)))
+                } else {
+                    (dp + dm, 0.5 * (dp - dm))
+                };
+                if c.is_finite() && s.is_finite() {
+                    *slot = Some((c, s * s));
                 }
             }
-            if extra > 0.0 {
-                let r = e.std.unwrap_or_else(|| noise.std_for(&e.id));
-                e.std = Some((r * r + 0.5 * extra).sqrt());
+            let undamped = 0.5 * secants.iter().flatten().map(|(c, _)| c * c).sum::<f64>();
+            if !(undamped > 0.0) {
+                continue;
             }
+            let r = e.std.unwrap_or_else(|| noise.std_for(&e.id));
+            let extra = if damped {
+                let v = r * r + undamped;
+                0.5 * secants
+                    .iter()
+                    .flatten()
+                    .map(|&(c, s2)| {
+                        let w = v / (s2 + v);
+                        (w * c).powi(2)
+                    })
+                    .sum::<f64>()
+            } else {
+                undamped
+            };
+            e.std = Some((r * r + extra).sqrt());
         }
     }
 }
@@ -222,7 +257,7 @@ mod tests {
         linearize_into(&model, x.as_slice(), &obs, &mut full).expect("linearised");
         let mut fingers = full.clone();
         inflate_by_curvature(&model, &obs, &noise, &x, &p, &mut full).expect("inflated");
-        inflate_finger_blocks(&model, &noise, &x, &p, &mut fingers);
+        inflate_finger_blocks(&model, &noise, &x, &p, &mut fingers, false);
         let mut bent = 0;
         for (f, b) in full.iter().zip(&fingers) {
             let (sf, sb) =
@@ -231,5 +266,61 @@ mod tests {
             bent += usize::from(b.std.is_some());
         }
         assert!(bent > 0, "the flexions bend some entry");
+    }
+
+    /// Along a prior of rank one in a flexion angle (std σ) the damped form adds
+    /// `½ (w c)²`, `c = h(x + σe) + h(x − σe) − 2h(x)`, `w = (r² + ½c²)/(s² + r² + ½c²)`,
+    /// `s = (h(x + σe) − h(x − σe))/2`: never more than the undamped form, much less for an
+    /// entry that measures the angle nearly linearly, and the same for one that does not see it.
+    #[test]
+    fn the_damped_finger_blocks_take_the_secant_over_the_spread_the_entry_leaves() {
+        let (model, x) = crate::tracker::tests::state();
+        let l = model.layout();
+        let obs = project(&model, x.as_slice()).expect("a valid state");
+        let noise = ObsNoise::default();
+        let k = l.theta(0, 1);
+        let sigma = 0.1;
+        let mut p = DMatrix::identity(l.dim(), l.dim()) * 1e-30;
+        p[(k, k)] = sigma * sigma;
+        let mut plain = Vec::new();
+        linearize_into(&model, x.as_slice(), &obs, &mut plain).expect("linearised");
+        let (mut undamped, mut damped) = (plain.clone(), plain.clone());
+        inflate_finger_blocks(&model, &noise, &x, &p, &mut undamped, false);
+        inflate_finger_blocks(&model, &noise, &x, &p, &mut damped, true);
+        let h = |dt: f64| {
+            let mut y = x.clone();
+            y[k] += dt;
+            let mut out = Vec::new();
+            linearize_into(&model, y.as_slice(), &obs, &mut out).expect("linearised");
+            out
+        };
+        let (hp, hm) = (h(sigma), h(-sigma));
+        let (mut checked, mut much_less) = (0, 0);
+        for n in 0..plain.len() {
+            let id = plain[n].id;
+            if !matches!(id, EntryId::Joint { f: 0, .. } | EntryId::Axis { f: 0, .. }) {
+                continue;
+            }
+            let diff = |a: f64, b: f64| if id.is_angle() { wrap_angle(a - b) } else { a - b };
+            // An axis offset is centred on the finger's own line (the entries here carry no
+            // decorrelation, so that is `h`).
+            let (dp, dm) = (diff(hp[n].h, plain[n].h), diff(hm[n].h, plain[n].h));
+            let (c, s) = (dp + dm, 0.5 * (dp - dm));
+            let r2 = noise.std_for(&id).powi(2);
+            let w = (r2 + 0.5 * c * c) / (s * s + r2 + 0.5 * c * c);
+            let expected = 0.5 * (w * c).powi(2);
+            let added = |e: &ScalarEntry| e.std.map_or(0.0, |v| v * v - r2);
+            let (a_damped, a_undamped) = (added(&damped[n]), added(&undamped[n]));
+            assert!(
+                (a_damped - expected).abs() <= 1e-9 * expected.max(r2),
+                "{}: damped adds {a_damped:e}, expected {expected:e}",
+                id.label()
+            );
+            assert!(a_damped <= a_undamped * (1.0 + 1e-12), "{}: {a_damped:e} > {a_undamped:e}", id.label());
+            checked += 1;
+            much_less += usize::from(a_damped < 0.1 * a_undamped);
+        }
+        assert!(checked > 0, "finger 0 has entries");
+        assert!(much_less > 0, "some entry measures the flexion nearly linearly");
     }
 }

@@ -221,7 +221,10 @@ pub(crate) fn ekf_update(
                 super::curvature::inflate_by_curvature(model, obs, noise, &ws.x_lin, prior_p, &mut ws.entries)?;
             }
             super::CurvatureInflation::Fingers => {
-                super::curvature::inflate_finger_blocks(model, noise, &ws.x_lin, prior_p, &mut ws.entries);
+                super::curvature::inflate_finger_blocks(model, noise, &ws.x_lin, prior_p, &mut ws.entries, false);
+            }
+            super::CurvatureInflation::FingersDamped => {
+                super::curvature::inflate_finger_blocks(model, noise, &ws.x_lin, prior_p, &mut ws.entries, true);
             }
         }
         if let Some(r) = extra {

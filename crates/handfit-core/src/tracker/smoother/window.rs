@@ -63,7 +63,7 @@ impl Frame {
     /// `tracker/curvature.rs`); unchanged without a covariance.
     pub(super) fn inflate(&self, model: &HandModel, noise: &ObsNoise, x: &DVector<f64>, entries: &mut [ScalarEntry]) {
         if let Some(cov) = &self.filter_cov {
-            crate::tracker::curvature::inflate_finger_blocks(model, noise, x, cov, entries);
+            crate::tracker::curvature::inflate_finger_blocks(model, noise, x, cov, entries, false);
         }
     }
 }
