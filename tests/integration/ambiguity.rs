@@ -200,19 +200,25 @@ fn the_filters_finger_block_curvature_gives_honest_flexion_bands_while_the_palm_
     // mean (e/σ)² 1.85-2.48, coverage ≥ 0.853, branch 0.953; without an inflation 4.4-63,
     // 0.796, 0.945.
     use handfit::core::tracker::CurvatureInflation;
-    let make = |at: &AtTruth| {
-        let config = TrackerConfig { curvature_inflation: CurvatureInflation::Fingers, ..at.config };
-        Tracker::new(at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone(), config).unwrap()
-    };
-    let step = |t: &mut Tracker, k: usize, obs: &Observation| {
-        if k == 0 {
-            t.update(obs).unwrap();
-            t.estimate()
-        } else {
-            t.step(obs).unwrap()
-        }
-    };
-    flexion_bands(20, make, step).assert_targets("filter (finger blocks)");
+    let make = |at: &AtTruth| filter_with(at, CurvatureInflation::Fingers);
+    flexion_bands(20, make, filter_step).assert_targets("filter (finger blocks)");
+}
+
+/// The filter of a sequence's start with the curvature inflation `form`.
+fn filter_with(at: &AtTruth, form: handfit::core::tracker::CurvatureInflation) -> Tracker {
+    let config = TrackerConfig { curvature_inflation: form, ..at.config };
+    Tracker::new(at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone(), config).unwrap()
+}
+
+/// The filter's estimate after frame `k`: the first frame updates the prior (it is the
+/// prior's frame), every later one is a step.
+fn filter_step(t: &mut Tracker, k: usize, obs: &Observation) -> Estimate {
+    if k == 0 {
+        t.update(obs).unwrap();
+        t.estimate()
+    } else {
+        t.step(obs).unwrap()
+    }
 }
 
 #[test]
@@ -224,19 +230,8 @@ fn the_filters_damped_finger_block_curvature_keeps_its_flexion_means_honest_at_n
     // within that mean's standard error over the seeds (0.118°); `Fingers` 1.812°.
     use handfit::core::sim::MotionConfig;
     use handfit::core::tracker::CurvatureInflation;
-    let damped = |at: &AtTruth| {
-        let config = TrackerConfig { curvature_inflation: CurvatureInflation::FingersDamped, ..at.config };
-        Tracker::new(at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone(), config).unwrap()
-    };
-    let step = |t: &mut Tracker, k: usize, obs: &Observation| {
-        if k == 0 {
-            t.update(obs).unwrap();
-            t.estimate()
-        } else {
-            t.step(obs).unwrap()
-        }
-    };
-    let bands = flexion_bands(20, damped, step);
+    let damped = |at: &AtTruth| filter_with(at, CurvatureInflation::FingersDamped);
+    let bands = flexion_bands(20, damped, filter_step);
     let FlexionBands { z2, coverage, branch, frames } = &bands;
     println!("filter (damped finger blocks) over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {coverage:.3?}, branch {branch:.3}");
     assert!(*frames > 500, "{frames} frames show a depth branch");
@@ -250,14 +245,12 @@ fn the_filters_damped_finger_block_curvature_keeps_its_flexion_means_honest_at_n
             .map(|seed| {
                 let mut at = start_at_truth(seed, MotionConfig::default());
                 at.config.fixed_scale = Some(1.0);
-                at.config.curvature_inflation = form;
                 let l = at.model.layout();
-                let mut t = Tracker::new(at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone(), at.config)
-                    .unwrap();
+                let mut t = filter_with(&at, form);
                 let (mut se, mut n) = (0.0, 0.0);
                 for k in 0..60 {
                     let f = at.sim.next_frame();
-                    let e = step(&mut t, k, &f.observation);
+                    let e = filter_step(&mut t, k, &f.observation);
                     for i in (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))) {
                         se += (e.mean[i] - f.truth[i]).powi(2);
                         n += 1.0;

@@ -198,31 +198,49 @@ mod tests {
     use super::*;
     use crate::measurement::project;
 
+    /// The test state's noise-free record, with a prior of rank one along flexion angle
+    /// `theta_0_j` (std σ).
+    struct AlongOneAngle {
+        model: HandModel,
+        x: DVector<f64>,
+        obs: Observation,
+        noise: ObsNoise,
+        p: DMatrix<f64>,
+        k: usize,
+    }
+
+    impl AlongOneAngle {
+        fn new(j: usize, sigma: f64) -> Self {
+            let (model, x) = crate::tracker::tests::state();
+            let l = model.layout();
+            let obs = project(&model, x.as_slice()).expect("a valid state");
+            let k = l.theta(0, j);
+            let mut p = DMatrix::identity(l.dim(), l.dim()) * 1e-30;
+            p[(k, k)] = sigma * sigma;
+            AlongOneAngle { model, x, obs, noise: ObsNoise::default(), p, k }
+        }
+        /// The record's entries linearised with the angle moved by `dt`.
+        fn entries(&self, dt: f64) -> Vec<ScalarEntry> {
+            let mut y = self.x.clone();
+            y[self.k] += dt;
+            let mut out = Vec::new();
+            linearize_into(&self.model, y.as_slice(), &self.obs, &mut out).expect("linearised");
+            out
+        }
+    }
+
     /// With P of rank one along a flexion angle (std σ), each entry's added variance is
     /// `½ (h(x + σe) + h(x − σe) − 2h(x))²`, and for small σ that is `½ (σ² ∂²h/∂θ²)²`.
     #[test]
     fn added_variance_is_half_the_squared_second_difference_along_the_prior() {
-        let (model, x) = crate::tracker::tests::state();
-        let l = model.layout();
-        let obs = project(&model, x.as_slice()).expect("a valid state");
-        let noise = ObsNoise::default();
-        let k = l.theta(0, 2);
         let sigma = 0.05;
-        let mut p = DMatrix::identity(l.dim(), l.dim()) * 1e-30;
-        p[(k, k)] = sigma * sigma;
-        let mut entries = Vec::new();
-        linearize_into(&model, x.as_slice(), &obs, &mut entries).expect("linearised");
+        let setup = AlongOneAngle::new(2, sigma);
+        let AlongOneAngle { model, x, obs, noise, p, .. } = &setup;
+        let mut entries = setup.entries(0.0);
         let plain: Vec<f64> = entries.iter().map(|e| noise.std_for(&e.id)).collect();
-        inflate_by_curvature(&model, &obs, &noise, &x, &p, &mut entries).expect("inflated");
-        let h = |dt: f64| {
-            let mut y = x.clone();
-            y[k] += dt;
-            let mut out = Vec::new();
-            linearize_into(&model, y.as_slice(), &obs, &mut out).expect("linearised");
-            out
-        };
+        inflate_by_curvature(model, obs, noise, x, p, &mut entries).expect("inflated");
         let eps = 1e-3;
-        let (hp, hm) = (h(eps), h(-eps));
+        let (hp, hm) = (setup.entries(eps), setup.entries(-eps));
         let mut bent = 0;
         for (n, e) in entries.iter().enumerate() {
             let second = (hp[n].h + hm[n].h - 2.0 * e.h) / (eps * eps);
@@ -274,27 +292,14 @@ mod tests {
     /// entry that measures the angle nearly linearly, and the same for one that does not see it.
     #[test]
     fn the_damped_finger_blocks_take_the_secant_over_the_spread_the_entry_leaves() {
-        let (model, x) = crate::tracker::tests::state();
-        let l = model.layout();
-        let obs = project(&model, x.as_slice()).expect("a valid state");
-        let noise = ObsNoise::default();
-        let k = l.theta(0, 1);
         let sigma = 0.1;
-        let mut p = DMatrix::identity(l.dim(), l.dim()) * 1e-30;
-        p[(k, k)] = sigma * sigma;
-        let mut plain = Vec::new();
-        linearize_into(&model, x.as_slice(), &obs, &mut plain).expect("linearised");
+        let setup = AlongOneAngle::new(1, sigma);
+        let AlongOneAngle { model, x, noise, p, .. } = &setup;
+        let plain = setup.entries(0.0);
         let (mut undamped, mut damped) = (plain.clone(), plain.clone());
-        inflate_finger_blocks(&model, &noise, &x, &p, &mut undamped, false);
-        inflate_finger_blocks(&model, &noise, &x, &p, &mut damped, true);
-        let h = |dt: f64| {
-            let mut y = x.clone();
-            y[k] += dt;
-            let mut out = Vec::new();
-            linearize_into(&model, y.as_slice(), &obs, &mut out).expect("linearised");
-            out
-        };
-        let (hp, hm) = (h(sigma), h(-sigma));
+        inflate_finger_blocks(model, noise, x, p, &mut undamped, false);
+        inflate_finger_blocks(model, noise, x, p, &mut damped, true);
+        let (hp, hm) = (setup.entries(sigma), setup.entries(-sigma));
         let (mut checked, mut much_less) = (0, 0);
         for n in 0..plain.len() {
             let id = plain[n].id;
