@@ -30,6 +30,7 @@
 //! by `max(1, L / Δ)`. The two directions measure the same boundary where model and data
 //! agree, so each carries twice the variance (together they count once).
 
+use handfit_core::geometry::HandGeometry;
 use handfit_core::layout::{EntryKind, StateLayout};
 use handfit_core::measurement::{
     linearise_hand, LinearisedHand, LocalGrad, LocalJac, Residuals, ScalarEntry, SparseRow, MAX_ROW_NNZ,
@@ -38,7 +39,7 @@ use handfit_core::model::HandModel;
 use handfit_core::observation::EntryId;
 use std::sync::Arc;
 
-use nalgebra::{Point2, Vector2};
+use nalgebra::{DMatrix, DVector, Point2, Vector2};
 
 use crate::error::{Result, VisionError};
 use crate::mask::Mask;
@@ -103,6 +104,12 @@ pub struct OutlineConfig {
     /// With `false` (default) every link has the rough stage's calibrated width, one scale
     /// for the whole hand, and a tapering finger's cap lies beyond its tip by the taper.
     pub measured_radii: bool,
+    /// Add to each residual's variance the second-order change of its model point over ±1σ
+    /// of the prediction's finger angles (default false; [`OutlineResiduals::with_curvature`]).
+    /// Near a fold a link's outline moves with its length to first order and hardly with its
+    /// flexion, so the linearised update takes a length change for what a flexion does; the
+    /// added variance is what that first-order model leaves out.
+    pub curvature: bool,
 }
 
 impl Default for OutlineConfig {
@@ -117,6 +124,7 @@ impl Default for OutlineConfig {
             one_sided: true,
             shape: true,
             measured_radii: false,
+            curvature: false,
         }
     }
 }
@@ -349,6 +357,53 @@ struct OutlinePoint {
     normal: Vector2<f64>,
     /// Which shape it lies on: `1 + 3 f + (k − 1)` for link k of finger f, 0 for the palm.
     shape: usize,
+    /// Where on its shape, to place it again at another state.
+    at: PointAt,
+}
+
+/// Where an [`OutlinePoint`] lies on its shape.
+#[derive(Debug, Clone, Copy)]
+enum PointAt {
+    /// On link `k` of finger `f`, at `t` of the way from joint `k − 1` to joint `k`, `offset`
+    /// px along the link's left normal.
+    Side { f: usize, k: usize, t: f64, offset: f64 },
+    /// On finger `f`'s fingertip cap of radius `r`, at angle `phi` from the last link's
+    /// direction toward its left normal.
+    Cap { f: usize, phi: f64, r: f64 },
+    /// On the palm (it does not move with the finger angles).
+    Palm,
+}
+
+impl PointAt {
+    /// The finger whose angles move the point.
+    fn finger(&self) -> Option<usize> {
+        match *self {
+            PointAt::Side { f, .. } | PointAt::Cap { f, .. } => Some(f),
+            PointAt::Palm => None,
+        }
+    }
+
+    /// The point on hand geometry `g`.
+    fn position(&self, g: &HandGeometry) -> Vector2<f64> {
+        let frame = |a: Vector2<f64>, b: Vector2<f64>| {
+            let z = b - a;
+            let d = z.try_normalize(1e-12).unwrap_or(Vector2::new(1.0, 0.0));
+            (z, d, Vector2::new(-d.y, d.x))
+        };
+        match *self {
+            PointAt::Side { f, k, t, offset } => {
+                let (a, b) = (g.joints[f][k - 1], g.joints[f][k]);
+                let (z, _, n) = frame(a, b);
+                a + z * t + n * offset
+            }
+            PointAt::Cap { f, phi, r } => {
+                let (a, b) = (g.joints[f][2], g.joints[f][3]);
+                let (_, d, n) = frame(a, b);
+                b + (d * phi.cos() + n * phi.sin()) * r
+            }
+            PointAt::Palm => Vector2::zeros(),
+        }
+    }
 }
 
 /// The radii of one link at its two ends (px): `[at joint k − 1, at joint k]`.
@@ -362,6 +417,9 @@ pub struct OutlineResiduals {
     /// `radii[f][k − 1]`: link k of finger f at its two ends.
     radii: Vec<[LinkRadii; 3]>,
     config: OutlineConfig,
+    /// Per finger, its angles' principal directions over ±1σ (full-state vectors; empty:
+    /// no curvature term, [`OutlineResiduals::with_curvature`]).
+    directions: Vec<(usize, DVector<f64>)>,
 }
 
 impl OutlineResiduals {
@@ -370,14 +428,72 @@ impl OutlineResiduals {
     /// rendering, [`OutlineResiduals::radii_of`]).
     pub fn new(field: Arc<SilhouetteField>, radii: Vec<[f64; 3]>, config: OutlineConfig) -> Self {
         let radii = radii.into_iter().map(|r| r.map(|r| [r, r])).collect();
-        Self { field, radii, config }
+        Self { field, radii, config, directions: Vec::new() }
     }
 
     /// The measurement of `field` with tapering links: `radii[f][k − 1]` holds link k's
     /// radius at its proximal and its distal end (px, e.g. from [`measure_radii`]); between
     /// them the radius is linear along the link.
     pub fn tapered(field: Arc<SilhouetteField>, radii: Vec<[LinkRadii; 3]>, config: OutlineConfig) -> Self {
-        Self { field, radii, config }
+        Self { field, radii, config, directions: Vec::new() }
+    }
+
+    /// The same measurement with each residual's variance raised by its model point's
+    /// second-order change over the finger angles' spread in `cov` (the prediction's
+    /// covariance): along each principal direction `u` of a finger's 4 × 4 angle block
+    /// (scaled to ±1σ), the point's second difference `p(x + u) + p(x − u) − 2 p(x)` along
+    /// its normal, `c`, adds `½ Σ c²` to the boundary variance (the diagonal part of the
+    /// second-order filter's `½ tr(H P H P)`, as the tracker's curvature inflation takes it).
+    /// Directions whose variance is not positive are left out.
+    pub fn with_curvature(mut self, model: &HandModel, cov: &DMatrix<f64>) -> Self {
+        let layout = model.layout();
+        self.directions.clear();
+        if cov.nrows() != layout.dim() || cov.ncols() != layout.dim() {
+            return self;
+        }
+        for f in 0..layout.fingers() {
+            let idx = [0, 1, 2, 3].map(|j| layout.theta(f, j));
+            let block = nalgebra::Matrix4::from_fn(|a, b| cov[(idx[a], idx[b])]);
+            let eig = block.symmetric_eigen();
+            for (a, &lambda) in eig.eigenvalues.iter().enumerate() {
+                if !(lambda > 0.0 && lambda.is_finite()) {
+                    continue;
+                }
+                let mut u = DVector::zeros(layout.dim());
+                for (j, &i) in idx.iter().enumerate() {
+                    u[i] = eig.eigenvectors[(j, a)] * lambda.sqrt();
+                }
+                self.directions.push((f, u));
+            }
+        }
+        self
+    }
+
+    /// Per outline point, the variance its curvature over the directions adds (px²; zeros
+    /// without directions, or where a perturbed state leaves the model).
+    fn curvature_variance(&self, model: &HandModel, x: &[f64], outline: &[OutlinePoint]) -> Vec<f64> {
+        let mut var = vec![0.0; outline.len()];
+        if self.directions.is_empty() {
+            return var;
+        }
+        let Ok(g0) = HandGeometry::from_state(model, x) else { return var };
+        let xv = DVector::from_column_slice(x);
+        for (f, u) in &self.directions {
+            let (Ok(gp), Ok(gm)) = (
+                HandGeometry::from_state(model, (&xv + u).as_slice()),
+                HandGeometry::from_state(model, (&xv - u).as_slice()),
+            ) else {
+                continue;
+            };
+            for (v, o) in var.iter_mut().zip(outline) {
+                if o.at.finger() != Some(*f) {
+                    continue;
+                }
+                let c = o.at.position(&gp) + o.at.position(&gm) - 2.0 * o.at.position(&g0);
+                *v += 0.5 * o.normal.dot(&c).powi(2);
+            }
+        }
+        var
     }
 
     /// The same measurement with another boundary std
@@ -440,7 +556,15 @@ impl OutlineResiduals {
                     for side in [-1.0, 1.0] {
                         let p = a.p + z * t + n * (side * r);
                         let jac = a.jac + dz * t + dn * (side * r);
-                        points.push(OutlinePoint { p, jac, map: fl.map, normal: n * side, shape: 1 + 3 * f + k - 1 });
+                        let at = PointAt::Side { f, k, t, offset: side * r };
+                        points.push(OutlinePoint {
+                            p,
+                            jac,
+                            map: fl.map,
+                            normal: n * side,
+                            shape: 1 + 3 * f + k - 1,
+                            at,
+                        });
                     }
                 }
                 if k == 3 {
@@ -454,7 +578,15 @@ impl OutlineResiduals {
                         let (sp, cp) = phi.sin_cos();
                         let e = d * cp + n * sp;
                         let jac = b.jac + (dd * cp + dn * sp) * r;
-                        points.push(OutlinePoint { p: b.p + e * r, jac, map: fl.map, normal: e, shape: 1 + 3 * f + 2 });
+                        let at = PointAt::Cap { f, phi, r };
+                        points.push(OutlinePoint {
+                            p: b.p + e * r,
+                            jac,
+                            map: fl.map,
+                            normal: e,
+                            shape: 1 + 3 * f + 2,
+                            at,
+                        });
                     }
                 }
             }
@@ -486,7 +618,7 @@ impl OutlineResiduals {
                     let t = (s as f64 + 0.5) / stations as f64;
                     let p = ci + e * t;
                     let jac = lin.palm_corners[i].jac * (1.0 - t) + lin.palm_corners[j].jac * t;
-                    points.push(OutlinePoint { p, jac, map: lin.palm_map, normal: n, shape: 0 });
+                    points.push(OutlinePoint { p, jac, map: lin.palm_map, normal: n, shape: 0, at: PointAt::Palm });
                 }
             }
         }
@@ -748,11 +880,16 @@ impl Residuals for OutlineResiduals {
         let layout = model.layout();
         let pose_only = !self.config.shape;
         let outline = self.outline(&lin);
-        let std = Some(self.config.residual_std());
+        let extra = self.curvature_variance(model, x, &outline);
+        // Each residual's std: its boundary variance plus its point's curvature, inflated for
+        // the correlated neighbours as the boundary std is ([`OutlineConfig::residual_std`]).
+        let inflation = self.config.residual_std() / self.config.boundary_std_px;
+        let b2 = self.config.boundary_std_px * self.config.boundary_std_px;
+        let std_of = |i: usize| Some((b2 + extra[i]).sqrt() * inflation);
         let gate = self.config.max_distance_px;
         let mut k = 0u32;
         // Model to data.
-        for o in &outline {
+        for (i, o) in outline.iter().enumerate() {
             let Some((dist, grad)) = self.field.signed_distance(Point2::from(o.p)) else { continue };
             if dist.abs() > gate || (self.config.one_sided && dist <= 0.0) {
                 continue;
@@ -767,7 +904,7 @@ impl Residuals for OutlineResiduals {
                 id: EntryId::Residual(k),
                 y: 0.0,
                 h: dist,
-                std,
+                std: std_of(i),
                 row: row_of(&g, &o.map, &layout, pose_only),
             });
             k += 1;
@@ -778,8 +915,11 @@ impl Residuals for OutlineResiduals {
                 if self.field.near_frame(*b, 1.0) {
                     continue;
                 }
-                let Some((o, d2)) =
-                    outline.iter().map(|o| (o, (o.p - b.coords).norm_squared())).min_by(|a, c| a.1.total_cmp(&c.1))
+                let Some((i, o, d2)) = outline
+                    .iter()
+                    .enumerate()
+                    .map(|(i, o)| (i, o, (o.p - b.coords).norm_squared()))
+                    .min_by(|a, c| a.2.total_cmp(&c.2))
                 else {
                     continue;
                 };
@@ -802,7 +942,7 @@ impl Residuals for OutlineResiduals {
                     id: EntryId::Residual(k),
                     y: o.normal.dot(&b.coords),
                     h: o.normal.dot(&o.p),
-                    std,
+                    std: std_of(i),
                     row: row_of(&g, &o.map, &layout, pose_only),
                 });
                 k += 1;
@@ -945,6 +1085,65 @@ mod tests {
         };
         let (t, c) = (p90(&mut tapered), p90(&mut constant));
         assert!(t < 1.0 && c > t + 0.5, "90th percentile {t:.2} px tapered, {c:.2} px with the knuckle's radius");
+    }
+
+    #[test]
+    fn the_curvature_term_is_second_order_and_only_on_the_spread_fingers_residuals() {
+        let model = HandModel::two_finger();
+        let l = model.layout();
+        let mut x = states(&model, 4, &[12]).remove(0);
+        // Finger 0 straight (a fold of every flexion), drawn a little off so that its
+        // residuals are not all zero.
+        for j in 1..4 {
+            x[l.theta(0, j)] = 0.0;
+        }
+        let mut drawn = x.clone();
+        drawn[l.tx()] += 2.0;
+        drawn[l.theta(0, 1)] = 0.15;
+        let mask = render_silhouette_with(&model, &drawn, 320, 240, &RenderConfig::default()).expect("render");
+        let field = Arc::new(SilhouetteField::from_mask(&mask, 4.0, 10.0));
+        let radii = OutlineResiduals::radii_of(&model, &x, 1.0).expect("radii");
+        let plain = OutlineResiduals::new(Arc::clone(&field), radii, OutlineConfig::default());
+        let linearise = |r: &OutlineResiduals| {
+            let mut out = Vec::new();
+            r.linearise_append(&model, &x, &mut out).expect("linearise");
+            out
+        };
+        let base = linearise(&plain);
+        let std0 = OutlineConfig::default().residual_std();
+        assert!(base.iter().all(|e| e.std == Some(std0)));
+        // Spread on finger 0's flexions only.
+        let spread = |sigma: f64| {
+            let mut cov = DMatrix::<f64>::zeros(l.dim(), l.dim());
+            for j in 1..4 {
+                cov[(l.theta(0, j), l.theta(0, j))] = sigma * sigma;
+            }
+            linearise(&plain.clone().with_curvature(&model, &cov))
+        };
+        let on_finger = |e: &ScalarEntry, f: usize| e.row.entries().any(|(i, _)| (0..4).any(|j| i == l.theta(f, j)));
+        let added = |entries: &[ScalarEntry]| -> f64 {
+            entries.iter().map(|e| (e.std.expect("std") / std0).powi(2) - 1.0).sum::<f64>()
+        };
+        let (wide, narrow) = (spread(0.2), spread(0.1));
+        for entries in [&wide, &narrow] {
+            // The same residuals, only their stds change, and only on finger 0.
+            assert_eq!(entries.len(), base.len());
+            for (e, b) in entries.iter().zip(&base) {
+                assert_eq!((e.y, e.h, e.row), (b.y, b.h, b.row));
+                if !on_finger(e, 0) {
+                    assert_eq!(e.std, b.std, "a residual off finger 0 changed: {:?}", e.id);
+                }
+            }
+        }
+        let (a_wide, a_narrow) = (added(&wide), added(&narrow));
+        assert!(a_wide > 0.0, "no curvature at a straight finger");
+        // The second difference grows with σ², its square with σ⁴: halving σ divides the
+        // added variance by about 16 (a first-order term would give 4).
+        let ratio = a_wide / a_narrow;
+        assert!(ratio > 10.0 && ratio < 20.0, "halving σ divides the added variance by {ratio:.2}");
+        // No spread, no change.
+        let none = linearise(&plain.clone().with_curvature(&model, &DMatrix::zeros(l.dim(), l.dim())));
+        assert_eq!(none, base);
     }
 
     #[test]

@@ -573,6 +573,9 @@ impl Pipeline {
                         residuals = residuals.with_boundary_std(oc.boundary_std_px * f.sqrt());
                     }
                 }
+                if oc.curvature {
+                    residuals = residuals.with_curvature(&self.model, &cov);
+                }
                 let residuals = Arc::new(residuals);
                 tracker.update_with(&observation, residuals.as_ref()).map_err(update)?;
                 (observation, Some(residuals))
