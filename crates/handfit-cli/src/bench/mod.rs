@@ -39,7 +39,8 @@ use score::{summarise, EarlyAccuracy, LabellingRule, LengthScore, ModelSummary, 
 ///
 /// Early accuracy per sequence: the first frame of 0–5 at which every projected joint of
 /// the estimate (wrist, knuckles, finger joints, tips; DESIGN.md §4) lies within 10 px of
-/// the truth's projection, in the sequence's labelling ("-" if none).
+/// the truth's projection ("-" if none), each frame up to the mirror relabelling on its own
+/// (the labelling nearer the estimate at that frame).
 ///
 /// Summary per model: median and mean final worst error, sequences within 3 px and
 /// beyond 10 px, pooled coverage, mean restarts per sequence, mean std ratio, sequences

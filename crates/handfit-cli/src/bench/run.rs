@@ -187,7 +187,7 @@ pub fn run_sequence(
         (Labelling::Mirrored, Some(m)) => m,
         _ => identity,
     };
-    let early = early.accuracy(lengths.labelling);
+    let early = early.accuracy();
     Ok(SequenceRun { model, records, seconds, lengths, attribution, early })
 }
 

@@ -234,8 +234,8 @@ pub struct EarlyAccuracy {
     /// The first of those frames at which every projected joint lies within
     /// [`ACCURATE_JOINT_PX`] of the truth's projection; `None` if none does.
     pub accurate_frame: Option<usize>,
-    /// Per frame from 0: the largest joint distance (px), in the sequence's labelling (the
-    /// one every other figure of the sequence uses, DESIGN.md §7).
+    /// Per frame from 0: the largest joint distance (px), in the labelling nearer the
+    /// estimate at that frame (DESIGN.md §7: each silhouette is explained exactly by either).
     pub early_joint_px: Vec<f64>,
 }
 
@@ -276,12 +276,17 @@ impl EarlyJoints {
         Ok(())
     }
 
-    /// The early accuracy in `labelling` (identity for a model without mirror).
-    pub fn accuracy(&self, labelling: Labelling) -> EarlyAccuracy {
-        match labelling {
-            Labelling::Mirrored if !self.mirrored.is_empty() => EarlyAccuracy::from_worst(&self.mirrored),
-            _ => EarlyAccuracy::from_worst(&self.identity),
+    /// The early accuracy, each frame in the labelling nearer the estimate there (identity
+    /// for a model without mirror). Not the sequence's labelling, which the final frame
+    /// chooses: a track may settle on the other one later (through a restart or a jump),
+    /// and where the two fingers' lengths are alike the final lengths choose it arbitrarily,
+    /// while how soon the first frames found the hand is a property of those frames.
+    pub fn accuracy(&self) -> EarlyAccuracy {
+        if self.mirrored.is_empty() {
+            return EarlyAccuracy::from_worst(&self.identity);
         }
+        let nearer: Vec<f64> = self.identity.iter().zip(&self.mirrored).map(|(a, b)| a.min(*b)).collect();
+        EarlyAccuracy::from_worst(&nearer)
     }
 }
 
@@ -433,15 +438,15 @@ mod tests {
             off.push(&model, &shifted(0.0, ACCURATE_JOINT_PX + 1.0), &truth).expect("frame");
             near.push(&model, &shifted(0.6 * ACCURATE_JOINT_PX, 0.6 * ACCURATE_JOINT_PX), &truth).expect("frame");
         }
-        let a = on.accuracy(Labelling::Identity);
+        let a = on.accuracy();
         assert_eq!(a.accurate_frame, Some(0));
         assert_eq!(a.early_joint_px.len(), ACCURATE_BY_FRAME + 1, "frames beyond the last allowed are not kept");
         assert!(a.early_joint_px.iter().all(|&w| w < 1e-9), "{:?}", a.early_joint_px);
         // A shift moves every projected point by it: 11 px is out, 0.6·√2 of the bound in.
-        let a = off.accuracy(Labelling::Identity);
+        let a = off.accuracy();
         assert_eq!(a.accurate_frame, None);
         assert!(a.early_joint_px.iter().all(|&w| (w - ACCURATE_JOINT_PX - 1.0).abs() < 1e-9));
-        assert_eq!(near.accuracy(Labelling::Identity).accurate_frame, Some(0));
+        assert_eq!(near.accuracy().accurate_frame, Some(0));
         // A track that gets there at frame 3 counts at frame 3; one that gets there after
         // the last allowed frame does not count.
         let mut late = EarlyJoints::default();
@@ -449,27 +454,34 @@ mod tests {
             let x = if k >= 3 { truth.clone() } else { shifted(3.0 * ACCURATE_JOINT_PX, 0.0) };
             late.push(&model, &x, &truth).expect("frame");
         }
-        assert_eq!(late.accuracy(Labelling::Identity).accurate_frame, Some(3));
+        assert_eq!(late.accuracy().accurate_frame, Some(3));
         let mut too_late = EarlyJoints::default();
         for k in 0..=ACCURATE_BY_FRAME + 1 {
             let x = if k > ACCURATE_BY_FRAME { truth.clone() } else { shifted(3.0 * ACCURATE_JOINT_PX, 0.0) };
             too_late.push(&model, &x, &truth).expect("frame");
         }
-        assert_eq!(too_late.accuracy(Labelling::Identity).accurate_frame, None);
+        assert_eq!(too_late.accuracy().accurate_frame, None);
     }
 
     #[test]
-    fn the_mirrored_truth_is_accurate_in_the_mirrored_labelling_only() {
+    fn each_early_frame_is_scored_in_the_labelling_nearer_the_estimate() {
         let (model, truth) = two_finger_state();
         let mirrored = mirror_state(&model, &truth).expect("mirror");
+        // Frame 0 on the mirrored truth, frame 1 on the truth itself: both accurate.
         let mut early = EarlyJoints::default();
         early.push(&model, &mirrored, &truth).expect("frame");
-        let same = early.accuracy(Labelling::Mirrored);
-        assert_eq!(same.accurate_frame, Some(0));
-        assert!(same.early_joint_px[0] < 1e-6, "{:?}", same.early_joint_px);
-        let other = early.accuracy(Labelling::Identity);
-        assert!(other.early_joint_px[0] > ACCURATE_JOINT_PX, "the fingers differ: {:?}", other.early_joint_px);
-        assert_eq!(other.accurate_frame, None);
+        early.push(&model, &truth, &truth).expect("frame");
+        assert!(early.identity[0] > ACCURATE_JOINT_PX, "the fingers differ: {:?}", early.identity);
+        assert!(early.mirrored[1] > ACCURATE_JOINT_PX, "the fingers differ: {:?}", early.mirrored);
+        let a = early.accuracy();
+        assert_eq!(a.accurate_frame, Some(0));
+        assert!(a.early_joint_px.iter().all(|d| *d < 1e-6), "{:?}", a.early_joint_px);
+        // Off by more than the bound in both labellings is not accurate.
+        let mut shifted = mirrored.clone();
+        shifted[model.layout().tx()] += 2.0 * ACCURATE_JOINT_PX;
+        let mut off = EarlyJoints::default();
+        off.push(&model, &shifted, &truth).expect("frame");
+        assert_eq!(off.accuracy().accurate_frame, None);
         // A model without mirror has one labelling; the mirrored one is refused.
         let five = HandModel::five_finger();
         let x = vec![0.0; five.layout().dim()];
