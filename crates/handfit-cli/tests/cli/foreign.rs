@@ -178,3 +178,35 @@ fn the_noise_adaptation_calibrates_the_palm_lines_of_foreign_silhouettes() {
         }
     }
 }
+
+/// Two-finger sequences of the set whose track, with the outline and five tracks started
+/// from the search's best guesses, has every projected joint within 10 px of the truth by
+/// frame 5 (each frame up to the mirror relabelling), at least: 7 of 10 under the defaults
+/// and with the angle process noise × (1 ± 1e-13); one track gives 2. The target is 12 of
+/// the 14 sequences of both models; the five-finger ones reach it on none today
+/// (docs/findings/image-path.md, "The targets, measured").
+const FIRST_FRAMES_TWO_FINGER_MIN: u64 = 5;
+
+/// The first frames, counted: how many sequences the first-frame search and the first five
+/// frames place within 10 px, with several tracks.
+#[test]
+fn several_tracks_find_most_two_finger_hands_within_five_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tracks.toml");
+    std::fs::write(&config, "[observe.outline]\n[tracks]\ncount = 5\n").unwrap();
+    let o = run(&["bench", &fixture("foreign"), "--jobs", "2", "--json", "--config", config.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rep: Value = serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document");
+    let counts: Vec<(String, u64, u64)> = rep["summary"]
+        .as_array()
+        .expect("summary")
+        .iter()
+        .map(|m| {
+            let n = |k: &str| m[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {m}"));
+            (m["model"].as_str().unwrap_or("?").to_string(), n("accurate_by_frame_5"), n("sequences"))
+        })
+        .collect();
+    println!("accurate by frame 5 (model, count, sequences): {counts:?}; target 12 of 14");
+    let two = counts.iter().find(|c| c.0 == "two_finger").expect("two-finger summary");
+    assert!(two.1 >= FIRST_FRAMES_TWO_FINGER_MIN, "two-finger accurate by frame 5: {} of {}", two.1, two.2);
+}
