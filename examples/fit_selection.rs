@@ -46,7 +46,9 @@ struct Args {
     start: usize,
     /// Where the tracks differ: `noise`, the process noise × (1 ± 1e-13) (the rounding
     /// spread); `draws`, run 0's first-frame prior with its mean drawn from itself (seeded),
-    /// the same settings for all.
+    /// the same settings for all; `guesses`, one pipeline of `runs` tracks
+    /// (`tracks.count`), started from the first frame's search's best guesses, "picked"
+    /// being the track it reports.
     #[arg(long, value_enum, default_value_t = Diversity::Noise)]
     diversity: Diversity,
 }
@@ -56,6 +58,7 @@ struct Args {
 enum Diversity {
     Noise,
     Draws,
+    Guesses,
 }
 
 type Json = serde_json::Value;
@@ -121,6 +124,42 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         frames.sort();
         let frames = &frames[args.start.min(frames.len())..];
         let mut per_run = Vec::new();
+        if args.diversity == Diversity::Guesses {
+            let mut c = config_of(0);
+            c.tracks.count = runs;
+            let mut pipeline = Pipeline::new(model.clone(), constraints.clone(), c)?;
+            let mut reported = 0;
+            let mut last_name = String::new();
+            for path in frames {
+                reported = pipeline.step_png(path.as_path())?.track;
+                last_name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+            }
+            let t = truth.get(&last_name).ok_or("a frame without truth")?;
+            for (k, est) in pipeline.track_estimates().iter().enumerate() {
+                let worst = |perm: &dyn Fn(usize) -> usize| -> f64 {
+                    let mut w: f64 = 0.0;
+                    for f in 0..fingers {
+                        for j in 1..=3 {
+                            let e = est.scale_free_of(&format!("r_{f}_{j}")).map_or(f64::NAN, |s| s.value);
+                            let x = t.get(&format!("r_{}_{j}", perm(f))).copied().unwrap_or(f64::NAN);
+                            w = w.max((e - x).abs());
+                        }
+                    }
+                    w
+                };
+                let mut w = worst(&|f| f);
+                if let Some(p) = pair.as_ref() {
+                    w = w.min(worst(&|f| p[f]));
+                }
+                // The reported track gets the least "fit", so the pick below is it.
+                per_run.push((w, if k == reported { 0.0 } else { 1.0 }));
+            }
+            let name = seq.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+            let cells: Vec<String> = per_run.iter().map(|(w, _)| format!("{w:.2} px")).collect();
+            println!("{name}: reported track {reported}; {}", cells.join(", "));
+            table.push((name, per_run));
+            continue;
+        }
         let mut first_prior: Option<handfit::core::gaussian::Gaussian> = None;
         let mut rng = rand::rngs::StdRng::seed_from_u64(17);
         for k in 0..runs {
@@ -132,7 +171,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     Pipeline::with_prior(model.clone(), constraints.clone(), mean, g.cov.clone(), config_of(0))?
                 }
                 (Diversity::Draws, _) => Pipeline::new(model.clone(), constraints.clone(), config_of(0))?,
-                (Diversity::Noise, _) => Pipeline::new(model.clone(), constraints.clone(), config_of(k))?,
+                (Diversity::Noise | Diversity::Guesses, _) => {
+                    Pipeline::new(model.clone(), constraints.clone(), config_of(k))?
+                }
             };
             let (mut fit_sum, mut n, mut last) = (0.0, 0usize, None);
             for path in frames {

@@ -69,6 +69,12 @@ impl Pipeline {
         Ok(estimates.swap_remove(best))
     }
 
+    /// Every track's current estimate, this pipeline's own first and the others in their
+    /// order (the index a record's `track` names), for a track that has a tracker.
+    pub fn track_estimates(&self) -> Vec<Estimate> {
+        std::iter::once(self).chain(self.others.iter()).filter_map(|p| p.tracker().map(|t| t.estimate())).collect()
+    }
+
     /// The track with the least mean fit so far (0 before any).
     pub(super) fn best_track(&self) -> usize {
         let mean_fit = |&(sum, n): &(f64, usize)| if n > 0 { sum / n as f64 } else { f64::INFINITY };
