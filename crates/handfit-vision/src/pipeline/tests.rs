@@ -198,6 +198,10 @@ fn several_tracks_report_the_best_fitting_one_and_repeat_exactly() {
     let chosen = if least == 0 { p.tracker() } else { p.others[least - 1].tracker() };
     let own = chosen.expect("tracker").estimate();
     assert!((&own.mean - &last.estimate.mean).norm() < 1e-12, "the reported estimate is the chosen track's");
+    // Every track's estimate, in the order `track` names them.
+    let all = p.track_estimates();
+    assert_eq!(all.len(), 3);
+    assert!((&all[least].mean - &last.estimate.mean).norm() < 1e-12, "track_estimates()[track] is the reported one");
     // Seeded: a second run repeats every frame.
     let (_, again) = run();
     for (a, b) in results.iter().zip(&again) {
