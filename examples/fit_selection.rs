@@ -92,6 +92,29 @@ fn config_of(k: usize) -> PipelineConfig {
     c
 }
 
+/// The worst |s·r − truth| over the link lengths of `est` against the truth's scale-free
+/// lengths `t`, up to the mirror relabelling `pair` where the model has one.
+fn final_worst(
+    est: &handfit::core::tracker::Estimate,
+    t: &HashMap<String, f64>,
+    fingers: usize,
+    pair: Option<&Vec<usize>>,
+) -> f64 {
+    let worst = |perm: &dyn Fn(usize) -> usize| -> f64 {
+        let mut w: f64 = 0.0;
+        for f in 0..fingers {
+            for j in 1..=3 {
+                let e = est.scale_free_of(&format!("r_{f}_{j}")).map_or(f64::NAN, |s| s.value);
+                let x = t.get(&format!("r_{}_{j}", perm(f))).copied().unwrap_or(f64::NAN);
+                w = w.max((e - x).abs());
+            }
+        }
+        w
+    };
+    let w = worst(&|f| f);
+    pair.map_or(w, |p| w.min(worst(&|f| p[f])))
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     if v.is_empty() {
@@ -136,21 +159,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             let t = truth.get(&last_name).ok_or("a frame without truth")?;
             for (k, est) in pipeline.track_estimates().iter().enumerate() {
-                let worst = |perm: &dyn Fn(usize) -> usize| -> f64 {
-                    let mut w: f64 = 0.0;
-                    for f in 0..fingers {
-                        for j in 1..=3 {
-                            let e = est.scale_free_of(&format!("r_{f}_{j}")).map_or(f64::NAN, |s| s.value);
-                            let x = t.get(&format!("r_{}_{j}", perm(f))).copied().unwrap_or(f64::NAN);
-                            w = w.max((e - x).abs());
-                        }
-                    }
-                    w
-                };
-                let mut w = worst(&|f| f);
-                if let Some(p) = pair.as_ref() {
-                    w = w.min(worst(&|f| p[f]));
-                }
+                let w = final_worst(est, t, fingers, pair.as_ref());
                 // The reported track gets the least "fit", so the pick below is it.
                 per_run.push((w, if k == reported { 0.0 } else { 1.0 }));
             }
@@ -190,21 +199,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let Some((path, est)) = last else { continue };
             let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
             let t = truth.get(&name).ok_or("a frame without truth")?;
-            let worst = |perm: &dyn Fn(usize) -> usize| -> f64 {
-                let mut w: f64 = 0.0;
-                for f in 0..fingers {
-                    for j in 1..=3 {
-                        let e = est.scale_free_of(&format!("r_{f}_{j}")).map_or(f64::NAN, |s| s.value);
-                        let x = t.get(&format!("r_{}_{j}", perm(f))).copied().unwrap_or(f64::NAN);
-                        w = w.max((e - x).abs());
-                    }
-                }
-                w
-            };
-            let mut w = worst(&|f| f);
-            if let Some(p) = pair.as_ref() {
-                w = w.min(worst(&|f| p[f]));
-            }
+            let w = final_worst(&est, t, fingers, pair.as_ref());
             per_run.push((w, fit_sum / n.max(1) as f64));
         }
         let name = seq.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();

@@ -477,14 +477,16 @@ impl OutlineResiduals {
             return var;
         }
         let Ok(g0) = HandGeometry::from_state(model, x) else { return var };
-        let xv = DVector::from_column_slice(x);
+        // One geometry and one state per side, filled in place for every direction.
+        let (mut gp, mut gm) = (HandGeometry::empty(), HandGeometry::empty());
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
         for (f, u) in &self.directions {
-            let (Ok(gp), Ok(gm)) = (
-                HandGeometry::from_state(model, (&xv + u).as_slice()),
-                HandGeometry::from_state(model, (&xv - u).as_slice()),
-            ) else {
+            for (i, ((p, m), &xi)) in xp.iter_mut().zip(xm.iter_mut()).zip(x).enumerate() {
+                (*p, *m) = (xi + u[i], xi - u[i]);
+            }
+            if gp.set_from_state(model, &xp).is_err() || gm.set_from_state(model, &xm).is_err() {
                 continue;
-            };
+            }
             for (v, o) in var.iter_mut().zip(outline) {
                 if o.at.finger() != Some(*f) {
                     continue;
