@@ -102,7 +102,7 @@ fn a_carried_branch_flags_the_mixture_and_widens_its_angle_bands() {
 }
 
 /// Whether some segment of `truth` points out of the image plane by more than 10° (the frame
-/// shows its depth branch; `examples/depth_ambiguity.rs` counts the same frames).
+/// shows its depth branch; `examples/depth_ambiguity/main.rs` counts the same frames).
 fn shows_depth(model: &HandModel, truth: &nalgebra::DVector<f64>) -> bool {
     let g = handfit::core::geometry::HandGeometry::from_state(model, truth.as_slice()).unwrap();
     let min = 10f64.to_radians().sin();
@@ -123,7 +123,7 @@ struct FlexionBands {
     frames: usize,
 }
 
-/// [`FlexionBands`] of the first `sequences` sequences of `examples/depth_ambiguity.rs`
+/// [`FlexionBands`] of the first `sequences` sequences of `examples/depth_ambiguity/main.rs`
 /// (seeds 0.., fixed scale, 60 frames), each by an estimator that `make` builds from the
 /// sequence's start and `step` steps with the frame's index and observation.
 fn flexion_bands<E>(
@@ -180,7 +180,7 @@ impl FlexionBands {
 
 #[test]
 fn the_smoothers_flexion_bands_are_honest_while_the_palm_faces_the_camera() {
-    // The targets over the first 10 sequences of `examples/depth_ambiguity.rs` (lag 10; the
+    // The targets over the first 10 sequences of `examples/depth_ambiguity/main.rs` (lag 10; the
     // smoother's cost). Measured with the defaults (the fixed scale projected, the finger
     // entries' curvature inflation): mean (e/σ)² 0.39-1.50, coverage ≥ 0.973, branch 0.982
     // (over 20: 0.40-1.05, 0.973, 0.981); with the earlier per-frame scale pins and no

@@ -59,7 +59,7 @@
 //! ([`SmootherConfig::curvature_inflation`], default on): a segment that the window's
 //! estimate sees nearly end-on gives its line angle an information of 1/(projected length)²
 //! that holds only within a fraction of a pixel. Measured on the depth-ambiguity sequences of
-//! `examples/depth_ambiguity.rs` in `docs/findings/honest-bands.md`.
+//! `examples/depth_ambiguity/` in `docs/findings/honest-bands.md`.
 //!
 //! Measured with the defaults over those 20 sequences: shape mean NEES 8.82, inside the 95 %
 //! interval 7.24–10.95 (the filter: 12.65); details in `docs/findings/consistency.md`.

@@ -27,6 +27,8 @@
 //!
 //! Run: `cargo run --release --example depth_ambiguity -- --sequences 20`
 
+mod limits;
+#[path = "../setup/mod.rs"]
 mod setup;
 
 use clap::Parser;
@@ -36,6 +38,7 @@ use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
 use handfit::core::sim::MotionConfig;
 use handfit::core::tracker::{CurvatureInflation, Estimate, FixedLagSmoother, SmootherConfig, Tracker, UpdateMethod};
+use limits::LimitBands;
 use nalgebra::DVector;
 use setup::common::{facing_camera_motion, start_at_truth, AtTruth};
 
@@ -89,6 +92,11 @@ struct Args {
     /// default on): each frame's entries inflated by their curvature over the filter's belief.
     #[arg(long)]
     smoother_no_curvature: bool,
+    /// Diagnostics: the filter's bands by where the truth lies against the joint limits
+    /// (`limits.rs`): ±2σ, the truncated marginal's central and highest-density 95 % intervals,
+    /// and the prediction's band.
+    #[arg(long)]
+    limits: bool,
 }
 
 /// The sine of the out-of-plane angle beyond which a segment's depth side counts.
@@ -355,7 +363,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let model = HandModel::two_finger();
     let l = model.layout();
     let angles = reported_entries(&l, args.all_pose);
-    let (mut filter, mut smoothed) = (Tally::new(angles.clone()), Tally::new(angles));
+    let (mut filter, mut smoothed) = (Tally::new(angles.clone()), Tally::new(angles.clone()));
+    let mut limits = LimitBands::new(angles);
     for seed in 0..args.sequences {
         let AtTruth { model, cons, mut sim, mean, cov, mut config } = start_at_truth(seed, motion);
         config.fixed_scale = Some(1.0);
@@ -381,12 +390,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (mut fr, mut sr) = (Vec::new(), Vec::new());
         for k in 0..args.frames {
             let f = sim.next_frame();
+            // The prediction's band, from a copy (the step itself stays the one the figures use).
+            let prior = (args.limits && k > 0)
+                .then(|| {
+                    let mut probe = tracker.clone();
+                    probe.predict().and_then(|()| probe.truncate()).map(|()| probe.estimate())
+                })
+                .transpose()?;
             let est = if k == 0 {
                 tracker.update(&f.observation)?;
                 tracker.estimate()
             } else {
                 tracker.step(&f.observation)?
             };
+            if let Some(prior) = &prior {
+                if k >= args.skip && (args.elsewhere || branch(&model, &est.mean, &f.truth).is_some()) {
+                    limits.add(&cons, prior, &est, &f.truth);
+                }
+            }
             fr.push((if args.mixture { mixture_moments(est) } else { est }, f.truth.clone()));
             if let Some(s) = smoother.as_mut() {
                 sr.push((s.step(&f.observation)?, f.truth));
@@ -396,6 +417,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         smoothed.add_sequence(&l, &model, sr.get(args.skip..).unwrap_or_default(), args.elsewhere);
     }
     filter.print("filter", &l);
+    if args.limits {
+        limits.print(&l);
+    }
     if !args.no_smoother {
         smoothed.print(&format!("fixed-lag smoother (lag {})", args.lag), &l);
     }
