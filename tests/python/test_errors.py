@@ -144,6 +144,7 @@ def test_unknown_state_names(model, x) -> None:
         ({"prune_weight": 1.5}, "prune_weight"),
         ({"robust_threshold": -2.0}, "robust_threshold"),
         ({"pose_limits": "sometimes"}, "pose_limits"),
+        ({"curvature_inflation": "some"}, "curvature_inflation"),
     ],
 )
 def test_invalid_settings(model, kw, match) -> None:

@@ -150,3 +150,14 @@ def test_truncate_reported_is_off_by_default_and_narrows_the_band() -> None:
     assert np.trace(b.cov) < np.trace(a.cov)
     assert np.trace(b.cov[sh, sh]) <= np.trace(a.cov[sh, sh]) * (1 + 1e-12)
     assert np.all(np.linalg.eigvalsh(b.cov) > 0)
+
+
+def test_curvature_inflation_is_the_default_and_can_be_turned_off() -> None:
+    # Without it the window's finger entries keep their plain noise, so the same frames give
+    # another MAP (its iterations reweight the entries) and narrower flexion bands.
+    a, b, c = default_on_and_off("curvature_inflation")
+    np.testing.assert_array_equal(a.mean, b.mean)
+    assert not np.array_equal(a.mean, c.mean)
+    model = handfit.HandModel.two_finger()
+    flex = [model.index(f"theta_{f}_{j}") for f in range(2) for j in range(1, 4)]
+    assert sum(a.cov[i, i] for i in flex) > sum(c.cov[i, i] for i in flex)

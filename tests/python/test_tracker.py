@@ -355,6 +355,35 @@ def test_pose_limits_modes(model: handfit.HandModel, rng: np.random.Generator, m
         np.testing.assert_allclose(variances, variances[0], rtol=1e-12)
 
 
+def test_curvature_inflation_forms_widen_the_update_in_order(model: handfit.HandModel, rng: np.random.Generator) -> None:
+    # One plain EKF update from the same prior and linearisation point: each form only adds
+    # noise variance to entries (the damped form less than the undamped per entry), so the
+    # posteriors are ordered off ≤ fingers_damped ≤ fingers and off ≤ full (compared on the
+    # flexion block, which the scale transport after the update leaves alone).
+    x0 = generic_state(model, rng)
+    p0 = state_cov(model, rng)
+    obs = noisy_observation(model, x0, rng)
+    cons = handfit.Constraints.empty(model)
+    flex = [model.index(f"theta_{f}_{j}") for f in range(2) for j in range(1, 4)]
+    post = {}
+    for form in ["off", "full", "fingers", "fingers_damped"]:
+        t = handfit.Tracker(
+            model, cons, x0, p0, max_hypotheses=1, update="ekf", robust_threshold=None, curvature_inflation=form
+        )
+        assert t.config["curvature_inflation"] == form
+        t.update(obs)
+        post[form] = t.cov[np.ix_(flex, flex)]
+    assert handfit.Tracker(model, cons, x0, p0).config["curvature_inflation"] == "off"
+
+    def at_most(a: np.ndarray, b: np.ndarray) -> bool:
+        return bool(np.linalg.eigvalsh(b - a).min() >= -1e-9 * np.abs(b).max())
+
+    assert at_most(post["off"], post["fingers_damped"])
+    assert at_most(post["fingers_damped"], post["fingers"])
+    assert at_most(post["off"], post["full"])
+    assert (np.diag(post["fingers"]) / np.diag(post["off"])).max() > 1.01
+
+
 @pytest.mark.parametrize("estimate", [False, True])
 def test_timed_steps_is_the_same_loop_as_advance(estimate: bool) -> None:
     model = handfit.HandModel.two_finger()

@@ -1,7 +1,9 @@
 //! `Tracker`: the constrained multiple-hypothesis EKF.
 
 use handfit_core::observation::Observation;
-use handfit_core::tracker::{FixedLagSmoother, LimitFeedback, SmootherConfig, Tracker, TrackerConfig, UpdateMethod};
+use handfit_core::tracker::{
+    CurvatureInflation, FixedLagSmoother, LimitFeedback, SmootherConfig, Tracker, TrackerConfig, UpdateMethod,
+};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -112,6 +114,12 @@ fn smoother_shared<'py>(slf: &Bound<'py, PyFixedLagSmoother>) -> PyResult<PyRef<
 ///         when its mean leaves the limits; the limits always shape the linearisation
 ///         point and the reported estimate) or "every_frame" (the paper's: cut every
 ///         prediction, which compounds the same cut frame after frame).
+///     curvature_inflation: Whether the update inflates entries' noise by the curvature of
+///         the observation over the prior's spread: "off" (the plain update), "full" (every
+///         entry along every principal direction of the prior; about 8× the step's cost),
+///         "fingers" (each finger's entries along its joint angles' block) or
+///         "fingers_damped" (the same, each direction's curvature taken over the spread the
+///         entry's own update leaves). docs/findings/honest-bands.md gives what each meets.
 ///
 /// Raises:
 ///     HandfitValueError: Wrong sizes, NaN, a covariance that is not symmetric positive
@@ -142,11 +150,12 @@ impl PyTracker {
             prune_weight = TrackerConfig::default().prune_weight,
             robust_threshold = TrackerConfig::default().robust_threshold,
             pose_limits = TrackerConfig::default().pose_limits.name(),
+            curvature_inflation = TrackerConfig::default().curvature_inflation.name(),
         ),
         text_signature = "(model, constraints, mean, cov, *, obs_noise=None, process_noise=None, skip=3.0, max_hypotheses=4, \
                           fixed_scale=None, update='iterated', max_iterations=3, tolerance=0.1, ambiguity_threshold=0.25, \
                           reject_threshold=3.0, merge_distance=1.0, prune_weight=0.001, robust_threshold=4.0, \
-                          pose_limits='when_violated')"
+                          pose_limits='when_violated', curvature_inflation='off')"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -169,6 +178,7 @@ impl PyTracker {
         prune_weight: f64,
         robust_threshold: Option<f64>,
         pose_limits: &str,
+        curvature_inflation: &str,
     ) -> PyResult<Self> {
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
@@ -192,8 +202,15 @@ impl PyTracker {
                     ),
                 )
             })?,
-            // The opt-in curvature inflation is a Rust-side experiment (docs/findings/honest-bands.md).
-            ..TrackerConfig::default()
+            curvature_inflation: CurvatureInflation::parse(curvature_inflation).map_err(|_| {
+                value_error(
+                    "InvalidParameter",
+                    format!(
+                        "invalid parameter curvature_inflation: must be \"off\", \"full\", \"fingers\" or \
+                         \"fingers_damped\" (got {curvature_inflation:?})"
+                    ),
+                )
+            })?,
         };
         let (model, constraints) = (model.inner.clone(), constraints.inner.clone());
         let inner = py.detach(|| Tracker::new(model, constraints, mean, cov, config)).py_err()?;
@@ -391,6 +408,7 @@ impl PyTracker {
         d.set_item("prune_weight", c.prune_weight)?;
         d.set_item("robust_threshold", c.robust_threshold)?;
         d.set_item("pose_limits", c.pose_limits.name())?;
+        d.set_item("curvature_inflation", c.curvature_inflation.name())?;
         Ok(d)
     }
 
@@ -433,6 +451,9 @@ impl PyTracker {
 ///         stays the data's and priors' alone.
 ///     truncate_reported: Report the window's Gaussian cut by those constraints (truncated
 ///         moments, like the filter's reported belief) instead; tighter bands (default False).
+///     curvature_inflation: Inflate each window frame's finger entries by their curvature
+///         over ±1σ of the filter's covariance at that frame along each finger's joint angles
+///         (default True; False for the projection alone, docs/findings/honest-bands.md).
 ///
 /// Raises:
 ///     HandfitValueError: A lag or iteration count of 0, a zero acceleration std, or a bad
@@ -451,8 +472,10 @@ impl PyFixedLagSmoother {
                      max_iterations = SmootherConfig::default().max_iterations,
                      scale_invariant_motion = SmootherConfig::default().scale_invariant_motion,
                      constrained = SmootherConfig::default().constrained,
-                     truncate_reported = SmootherConfig::default().truncate_reported),
-        text_signature = "(tracker, mean, cov, *, lag=10, max_iterations=30, scale_invariant_motion=True, constrained=True, truncate_reported=False)"
+                     truncate_reported = SmootherConfig::default().truncate_reported,
+                     curvature_inflation = SmootherConfig::default().curvature_inflation),
+        text_signature = "(tracker, mean, cov, *, lag=10, max_iterations=30, scale_invariant_motion=True, constrained=True, \
+                          truncate_reported=False, curvature_inflation=True)"
     )]
     #[allow(clippy::too_many_arguments)] // Python keyword arguments, one Rust parameter each
     fn new(
@@ -465,6 +488,7 @@ impl PyFixedLagSmoother {
         scale_invariant_motion: bool,
         constrained: bool,
         truncate_reported: bool,
+        curvature_inflation: bool,
     ) -> PyResult<Self> {
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
@@ -476,6 +500,7 @@ impl PyFixedLagSmoother {
             scale_invariant_motion,
             constrained,
             truncate_reported,
+            curvature_inflation,
             ..SmootherConfig::default()
         };
         let inner = py.detach(|| FixedLagSmoother::new(model, constraints, mean, cov, config, sc)).py_err()?;

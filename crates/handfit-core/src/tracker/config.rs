@@ -73,6 +73,37 @@ pub enum CurvatureInflation {
     FingersDamped,
 }
 
+impl CurvatureInflation {
+    /// Every form, in the order of the enum.
+    pub const ALL: [CurvatureInflation; 4] = [
+        CurvatureInflation::Off,
+        CurvatureInflation::Full,
+        CurvatureInflation::Fingers,
+        CurvatureInflation::FingersDamped,
+    ];
+
+    /// Parses `"off"`, `"full"`, `"fingers"` or `"fingers_damped"` (also with `-`).
+    ///
+    /// # Errors
+    /// [`CoreError::Parse`] for another name.
+    pub fn parse(name: &str) -> Result<Self> {
+        let key = name.replace('-', "_");
+        Self::ALL.into_iter().find(|c| c.name() == key).ok_or_else(|| CoreError::Parse {
+            what: "curvature_inflation".into(),
+            message: format!("{name:?} is none of \"off\", \"full\", \"fingers\", \"fingers_damped\""),
+        })
+    }
+    /// The name [`parse`](Self::parse) accepts (the serde name too).
+    pub fn name(self) -> &'static str {
+        match self {
+            CurvatureInflation::Off => "off",
+            CurvatureInflation::Full => "full",
+            CurvatureInflation::Fingers => "fingers",
+            CurvatureInflation::FingersDamped => "fingers_damped",
+        }
+    }
+}
+
 /// How the constraints on pose entries (joint limits, the ones that move with the hand)
 /// act on the recursive belief. Shape-only constraints always act as in
 /// [`LimitFeedback::WhenViolated`].

@@ -398,6 +398,16 @@ fn pose_limit_names_parse() {
     assert!(matches!(LimitFeedback::parse("sometimes"), Err(CoreError::Parse { .. })));
 }
 
+#[test]
+fn curvature_inflation_names_round_trip_and_match_serde() {
+    for c in CurvatureInflation::ALL {
+        assert_eq!(CurvatureInflation::parse(c.name()).unwrap(), c);
+        assert_eq!(CurvatureInflation::parse(&c.name().replace('_', "-")).unwrap(), c);
+        assert_eq!(serde_json::to_string(&c).unwrap(), format!("\"{}\"", c.name()));
+    }
+    assert!(matches!(CurvatureInflation::parse("some"), Err(CoreError::Parse { .. })));
+}
+
 /// An observation's own entries as plain [`Residuals`](crate::measurement::Residuals): the
 /// record's angles unwrapped to the prediction's branch, each entry's std from the record or
 /// the noise settings (shared with the smoother's tests).
