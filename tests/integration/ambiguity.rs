@@ -225,7 +225,8 @@ fn filter_step(t: &mut Tracker, k: usize, obs: &Observation) -> Estimate {
 fn the_filters_damped_finger_block_curvature_keeps_its_flexion_means_honest_at_no_cost_elsewhere() {
     // `CurvatureInflation::FingersDamped` (opt-in) over the 20 sequences. Measured: mean (e/σ)²
     // 1.93-2.84, branch 0.963, but θ_0_1's ±2σ coverage 0.823 (the target 0.85 is not met;
-    // `Fingers` 0.853, none 0.796). Elsewhere (the simulator's default motion, every frame)
+    // `Fingers` 0.853, none 0.796; the shortfall is at the joint limits, where the prediction is
+    // already off: `--limits`, docs/findings/honest-bands.md). Elsewhere (the simulator's default motion, every frame)
     // the sequences' flexion RMSE is a mean 1.668° against 1.652° without an inflation,
     // within that mean's standard error over the seeds (0.118°); `Fingers` 1.812°.
     use handfit::core::sim::MotionConfig;
