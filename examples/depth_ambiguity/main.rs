@@ -97,6 +97,10 @@ struct Args {
     /// and the prediction's band.
     #[arg(long)]
     limits: bool,
+    /// The filter's joint-angle process noise (`ProcessNoise::angle`, rad/frame²) instead of
+    /// the tests' 0.06 (the simulated flexions' acceleration RMS is 0.013).
+    #[arg(long)]
+    angle_noise: Option<f64>,
 }
 
 /// The sine of the out-of-plane angle beyond which a segment's depth side counts.
@@ -368,6 +372,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for seed in 0..args.sequences {
         let AtTruth { model, cons, mut sim, mean, cov, mut config } = start_at_truth(seed, motion);
         config.fixed_scale = Some(1.0);
+        if let Some(a) = args.angle_noise {
+            config.process_noise.angle = a;
+        }
         if args.ekf {
             config.update = UpdateMethod::Ekf;
         }
