@@ -9,7 +9,7 @@ use clap::Args;
 use handfit::core::tracker::{LimitFeedback, SmootherConfig};
 use handfit::vision::mask::Segment;
 use handfit::vision::outline::OutlineConfig;
-use handfit::vision::pipeline::PipelineConfig;
+use handfit::vision::pipeline::{PipelineConfig, TrackReport};
 
 /// Tracking flags. Each one given overrides the `--config` file's value; each one left out
 /// keeps the file's (or the default) value.
@@ -64,6 +64,12 @@ pub struct TrackingArgs {
     /// Settings under `[tracks]` in `--config` (`count`, `seed`).
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..=16))]
     pub tracks: Option<u32>,
+    /// What a frame of several tracks reports: `best_fit` (the default: the best-fitting
+    /// track's estimate) or `mixture` (that track's pose, with the lengths, scale and
+    /// hypotheses of all tracks' equal-weight mixture: the spread between tracks enters the
+    /// bands).
+    #[arg(long, value_parser = TrackReport::NAMES)]
+    pub track_report: Option<String>,
     /// How the hand is told from the rest of each frame: `threshold` (luminance or alpha;
     /// silhouettes, a hand on a plain background), `background` (difference from a frame
     /// without the hand: `--background` (track), the median of `--background-frames`, or a
@@ -130,6 +136,9 @@ impl TrackingArgs {
         }
         if let Some(k) = self.tracks {
             config.tracks.count = k as usize;
+        }
+        if let Some(report) = &self.track_report {
+            config.tracks.report = TrackReport::parse(report)?;
         }
         if self.outline && config.observe.outline.is_none() {
             config.observe.outline = Some(OutlineConfig::default());

@@ -11,7 +11,7 @@ use handfit_core::gaussian::Gaussian;
 use handfit_core::tracker::{ObsNoise, ProcessNoise, SmootherConfig, TrackerConfig};
 use handfit_vision::mask::{BackgroundConfig, Segment};
 use handfit_vision::outline::OutlineConfig;
-use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig, TracksConfig};
+use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig};
 use handfit_vision::render::{render_silhouette_with, RenderConfig};
 use handfit_vision::{
     features_from_mask, load_silhouette as load_mask, FeatureConfig, Features, Mask, MaskConfig, Side, WristSource,
@@ -389,6 +389,10 @@ pub fn observe(
 ///         return, at each frame, the track whose
 ///         outline has fitted the silhouettes best so far (1 to 16; the cost of that many
 ///         tracks).
+///     track_report: What a frame of several tracks returns: "best_fit" (that track's
+///         estimate) or "mixture" (its pose, with the scale-free lengths, scale and
+///         hypotheses of all tracks' equal-weight mixture, so the spread between tracks
+///         enters the bands).
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.
@@ -406,12 +410,12 @@ pub fn observe(
         recover_below = RecoveryConfig::default().min_iou,
         recover_drift_below = RecoveryConfig::default().min_prediction_ratio, smooth = None,
         outline = false, segment = "auto", background = None, background_frames = 0,
-        tracks = TracksConfig::default().count,
+        tracks = TracksConfig::default().count, track_report = "best_fit",
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
                       process_noise=None, max_hypotheses=4, recover_below=0.6, \
                       recover_drift_below=0.6, smooth=None, outline=False, segment='auto', \
-                      background=None, background_frames=0, tracks=1)"
+                      background=None, background_frames=0, tracks=1, track_report='best_fit')"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(
@@ -432,6 +436,7 @@ pub fn track_pngs(
     background: Option<PathBuf>,
     background_frames: usize,
     tracks: usize,
+    track_report: &str,
 ) -> PyResult<Vec<PyEstimate>> {
     use crate::errors::CoreResultExt;
     let set = match constraints {
@@ -463,7 +468,11 @@ pub fn track_pngs(
             background: BackgroundConfig { path: background, frames: background_frames, ..BackgroundConfig::default() },
             ..MaskConfig::default()
         },
-        tracks: TracksConfig { count: tracks, ..TracksConfig::default() },
+        tracks: TracksConfig {
+            count: tracks,
+            report: TrackReport::parse(track_report).py_vision_err()?,
+            ..TracksConfig::default()
+        },
         ..PipelineConfig::default()
     };
     let (m, s) = (model.inner.clone(), set.clone());

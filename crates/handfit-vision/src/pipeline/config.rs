@@ -261,11 +261,53 @@ pub struct TracksConfig {
     pub count: usize,
     /// Seed of the drawn starts (default 0; the search's guesses are not drawn).
     pub seed: u64,
+    /// What a frame reports of its tracks (default [`TrackReport::BestFit`]).
+    pub report: TrackReport,
 }
 
 impl Default for TracksConfig {
     fn default() -> Self {
-        Self { count: 1, seed: 0 }
+        Self { count: 1, seed: 0, report: TrackReport::default() }
+    }
+}
+
+/// What a frame of several tracks reports ([`TracksConfig::report`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackReport {
+    /// The estimate of the track with the least mean outline fit so far.
+    #[default]
+    BestFit,
+    /// The best-fitting track's pose (`mean`, `cov`), with the shape answer of all tracks:
+    /// `scale`, `scale_std` and `scale_free` are the moments of the tracks' equal-weight
+    /// mixture, and `hypotheses` lists the tracks (so [`Estimate::mixture`] is their
+    /// mixture). Every track estimates the same time-invariant shape from the same frames,
+    /// and where the outline fit cannot tell which track is right their spread is
+    /// uncertainty the pick would hide. Each track is first put in the best track's finger
+    /// labelling (the two-finger mirror, DESIGN §7) and quaternion sign.
+    ///
+    /// [`Estimate::mixture`]: handfit_core::tracker::Estimate::mixture
+    Mixture,
+}
+
+impl TrackReport {
+    /// The names [`TrackReport::parse`] takes, as in a configuration file.
+    pub const NAMES: [&'static str; 2] = ["best_fit", "mixture"];
+
+    /// The report of one of [`TrackReport::NAMES`].
+    ///
+    /// # Errors
+    /// [`VisionError::InvalidConfig`] for any other name.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "best_fit" => Ok(TrackReport::BestFit),
+            "mixture" => Ok(TrackReport::Mixture),
+            other => Err(VisionError::InvalidConfig {
+                field: "tracks.report",
+                value: other.to_string(),
+                reason: "must be best_fit or mixture",
+            }),
+        }
     }
 }
 

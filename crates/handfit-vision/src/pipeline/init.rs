@@ -12,6 +12,11 @@ use crate::rough::{rough_pose, RoughConfig, RoughResult};
 
 use super::Pipeline;
 
+/// How many times the plain search's refined guesses the first frame may refine to find a
+/// distinct start for every track ([`TracksConfig`](super::TracksConfig)): it bounds the
+/// first frame's cost at that multiple of a one-track search's refinements.
+const DISTINCT_SEARCH_FACTOR: usize = 2;
+
 impl Pipeline {
     /// The search of a frame without a usable prediction (the first frame, or a lost
     /// track's): a pose guessed from the features (wrist, direction, palm size) for each
@@ -94,24 +99,47 @@ impl Pipeline {
             guesses.len()
         };
         let mut results: Vec<RoughResult> = Vec::new();
-        for (_, mean, scale) in guesses.into_iter().take(refined) {
+        let mut guesses = guesses.into_iter();
+        for (_, mean, scale) in guesses.by_ref().take(refined) {
             let cov = self.search_cov(&shape_cov, scale);
             results.push(rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?);
         }
         // Stable: of equal costs the first guess wins, as it did.
         results.sort_by(|a, b| a.best().cost.total_cmp(&b.best().cost));
-        let mut results = results.into_iter();
-        let best = results.next().ok_or(VisionError::InvalidConfig {
+        // The other tracks need distinct starts: refined guesses whose beliefs project onto
+        // one pose (or its mirror) would be one track run twice. Further guesses are refined,
+        // up to DISTINCT_SEARCH_FACTOR times the plain search's, until there are enough.
+        let mut beliefs =
+            results.iter().map(|r| self.belief_around(&r.best().state)).collect::<Result<Vec<Gaussian>>>()?;
+        let mut distinct = self.distinct_states(beliefs.iter().map(|b| &b.mean))?;
+        if wanted > 1 && init.finger_grid {
+            let mut budget = refined * (DISTINCT_SEARCH_FACTOR - 1);
+            while distinct.len() < wanted && budget > 0 {
+                let Some((_, mean, scale)) = guesses.next() else { break };
+                budget -= 1;
+                let cov = self.search_cov(&shape_cov, scale);
+                let r = rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?;
+                let belief = self.belief_around(&r.best().state)?;
+                let kept: Vec<&DVector<f64>> = distinct.iter().map(|&k| &beliefs[k].mean).collect();
+                if self.is_distinct(&belief.mean, &kept)? {
+                    distinct.push(results.len());
+                }
+                results.push(r);
+                beliefs.push(belief);
+            }
+        }
+        let best_index = distinct.first().copied().ok_or(VisionError::InvalidConfig {
             field: "init.rolls",
             value: "[]".into(),
             reason: "at least one roll is needed to initialise from a frame",
         })?;
-        let belief = self.belief_around(&best.best().state)?;
         if tracks > 1 && self.start.is_none() {
-            self.candidates =
-                results.take(tracks - 1).map(|r| self.belief_around(&r.best().state)).collect::<Result<Vec<_>>>()?;
+            // The best distinct ones, in order of cost.
+            let mut others: Vec<usize> = distinct[1..].to_vec();
+            others.sort_by(|&a, &b| results[a].best().cost.total_cmp(&results[b].best().cost));
+            self.candidates = others.into_iter().take(tracks - 1).map(|k| beliefs[k].clone()).collect();
         }
-        Ok((best, belief))
+        Ok((results.swap_remove(best_index), beliefs.swap_remove(best_index)))
     }
 
     /// The search covariance of [`InitConfig`] around a guess of scale `scale`: its pose

@@ -158,7 +158,7 @@ fn several_tracks_report_the_best_fitting_one_and_repeat_exactly() {
     let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
     let config = PipelineConfig {
         observe: ObserveConfig { outline: Some(crate::outline::OutlineConfig::default()), ..ObserveConfig::default() },
-        tracks: TracksConfig { count: 3, seed: 5 },
+        tracks: TracksConfig { count: 3, seed: 5, ..TracksConfig::default() },
         ..PipelineConfig::default()
     };
     let masks = rendered_masks(4, 8);
@@ -174,21 +174,37 @@ fn several_tracks_report_the_best_fitting_one_and_repeat_exactly() {
     // with the first frame's prior spread around it.
     let start = p.start.as_ref().expect("start").clone();
     let layout = p.model.layout();
+    // A track started from a search's guess keeps the shape the search started from and is
+    // at rest; a draw from the prior (fewer distinct guesses than tracks) moves both.
+    let guessed = |s: &Gaussian| layout.shape().chain(layout.velocity()).all(|i| s.mean[i] == start.mean[i]);
+    let mut from_guesses = 0;
     for (k, o) in p.others.iter().enumerate() {
         let s = o.start.as_ref().expect("start");
         let pose = |m: &nalgebra::DVector<f64>| {
             nalgebra::DVector::from_iterator(layout.pose_dim(), layout.pose().map(|i| m[i]))
         };
         assert!((pose(&s.mean) - pose(&start.mean)).norm() > 1e-6, "track {} starts where track 0 does", k + 1);
-        // A search's guess keeps the shape the search started from and is at rest; a draw
-        // from the prior would move both.
-        for i in layout.shape().chain(layout.velocity()) {
-            assert_eq!(s.mean[i], start.mean[i], "track {}: entry {i} is not a search's guess", k + 1);
+        if guessed(s) {
+            from_guesses += 1;
+            let want = p.belief_around(&s.mean).expect("belief");
+            assert!((&s.cov - &want.cov).amax() < 1e-9, "track {} is not started from a search's guess", k + 1);
+        } else {
+            assert!((&s.cov - &start.cov).amax() < 1e-12, "track {}: a draw keeps the prior's spread", k + 1);
         }
-        let want = p.belief_around(&s.mean).expect("belief");
-        assert!((&s.cov - &want.cov).amax() < 1e-9, "track {} is not started from a search's guess", k + 1);
     }
+    log::debug!("{from_guesses} of 2 tracks start from a search's guess");
     assert!(p.candidates.is_empty(), "the candidates are used up");
+    // The starts are distinct hypotheses: no two project within the outline's gate of
+    // each other, up to the mirror relabelling.
+    let starts: Vec<&nalgebra::DVector<f64>> = std::iter::once(&start.mean)
+        .chain(p.others.iter().filter_map(|o| o.start.as_ref().filter(|s| guessed(s)).map(|s| &s.mean)))
+        .collect();
+    for a in 0..starts.len() {
+        for b in a + 1..starts.len() {
+            let d = super::tracks::projected_distance(&p.model, starts[a], starts[b]).expect("distance");
+            assert!(d > p.distinct_px(), "tracks {a} and {b} start {d:.2} px apart");
+        }
+    }
     // The last frame reports the track with the least mean fit, and its estimate is that
     // track's own.
     let last = results.last().expect("frames");
@@ -222,8 +238,67 @@ fn the_number_of_tracks_is_validated() {
     let model = HandModel::two_finger();
     let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
     for count in [0, MAX_TRACKS + 1] {
-        let config = PipelineConfig { tracks: TracksConfig { count, seed: 0 }, ..PipelineConfig::default() };
+        let config =
+            PipelineConfig { tracks: TracksConfig { count, ..TracksConfig::default() }, ..PipelineConfig::default() };
         let e = Pipeline::new(model.clone(), cons.clone(), config).expect_err("refused");
         assert!(matches!(e, VisionError::InvalidConfig { field: "tracks.count", .. }), "{e}");
+    }
+}
+
+#[test]
+fn the_mixture_report_keeps_the_best_tracks_pose_and_mixes_the_tracks_shape() {
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+    let tracks = |report| TracksConfig { count: 3, seed: 5, report };
+    let config = |report| PipelineConfig {
+        observe: ObserveConfig { outline: Some(crate::outline::OutlineConfig::default()), ..ObserveConfig::default() },
+        tracks: tracks(report),
+        ..PipelineConfig::default()
+    };
+    let masks = rendered_masks(4, 8);
+    let mut best = Pipeline::new(model.clone(), cons.clone(), config(TrackReport::BestFit)).expect("pipeline");
+    let mut mixed = Pipeline::new(model.clone(), cons.clone(), config(TrackReport::Mixture)).expect("pipeline");
+    let pair = handfit_core::mirror::mirror_pairing(&model).expect("two-finger mirror");
+    for m in &masks {
+        let b = best.step_mask(m).expect("frame");
+        let x = mixed.step_mask(m).expect("frame");
+        // The report changes nothing the tracks do: the same track, the same pose.
+        assert_eq!(b.track, x.track);
+        assert_eq!(b.estimate.mean, x.estimate.mean);
+        assert_eq!(b.estimate.cov, x.estimate.cov);
+        // One hypothesis per track, equal weights.
+        assert_eq!(x.estimate.hypotheses.len(), 3);
+        assert!(x.estimate.is_mixture());
+        assert!(x.estimate.hypotheses.iter().all(|h| (h.weight - 1.0 / 3.0).abs() < 1e-15));
+        // Each length is the mean of the tracks' lengths in the reported track's labelling
+        // (the labelling nearer in the image), and its variance is the tracks' mean variance
+        // plus their spread.
+        let all = mixed.track_estimates();
+        let reference = &all[x.track];
+        for s in x.estimate.scale_free.iter() {
+            let of = |e: &Estimate| {
+                let plain = super::tracks::projected_distance(&model, &e.mean, &reference.mean).expect("distance");
+                let direct = super::tracks::joint_distance(&model, &e.mean, &reference.mean).expect("distance");
+                // Mirrored where the plain labelling is not the nearer one.
+                let name = &s.name;
+                let source = if direct > plain {
+                    let layout = model.layout();
+                    let i = layout.index_of(name).expect("name");
+                    match (0..2).flat_map(|f| (1..=3).map(move |j| (f, j))).find(|&(f, j)| layout.r(f, j) == i) {
+                        Some((f, j)) => format!("r_{}_{j}", pair[f]),
+                        None => name.clone(),
+                    }
+                } else {
+                    name.clone()
+                };
+                let l = e.scale_free_of(&source).expect("length");
+                (l.value, l.std)
+            };
+            let v: Vec<(f64, f64)> = all.iter().map(of).collect();
+            let m = v.iter().map(|x| x.0).sum::<f64>() / 3.0;
+            let var = v.iter().map(|x| x.1 * x.1 + (x.0 - m).powi(2)).sum::<f64>() / 3.0;
+            assert!((s.value - m).abs() < 1e-9, "{}: {} against {m}", s.name, s.value);
+            assert!((s.std - var.sqrt()).abs() < 1e-9, "{}: std {} against {}", s.name, s.std, var.sqrt());
+        }
     }
 }

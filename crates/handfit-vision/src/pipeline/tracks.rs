@@ -6,16 +6,19 @@
 use std::sync::Arc;
 
 use handfit_core::gaussian::Gaussian;
-use handfit_core::tracker::Estimate;
-use nalgebra::DVector;
+use handfit_core::tracker::{Estimate, HypothesisSummary, ScaleFreeLength};
+use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
 use crate::error::{Result, VisionError};
 use crate::mask::Mask;
 use crate::outline::{outline_fit, OutlineConfig, SilhouetteField, OUTLINE_FIT_REACH};
+use handfit_core::geometry::HandGeometry;
+use handfit_core::mirror::mirror_pairing;
+use handfit_core::model::HandModel;
 
-use super::{FrameResult, Pipeline, TracksConfig};
+use super::{FrameResult, Pipeline, TrackReport, TracksConfig};
 
 impl Pipeline {
     /// One frame of every track; the result of the best-fitting one.
@@ -51,8 +54,12 @@ impl Pipeline {
             }
         }
         let best = self.best_track().min(results.len() - 1);
+        let mixture = self.reported_mixture(results.iter().map(|r| &r.estimate), best)?;
         let mut result = results.swap_remove(best);
         result.track = best;
+        if let Some(m) = mixture {
+            result.estimate = m;
+        }
         Ok(result)
     }
 
@@ -66,7 +73,8 @@ impl Pipeline {
             }
         }
         let best = self.best_track().min(estimates.len() - 1);
-        Ok(estimates.swap_remove(best))
+        let mixture = self.reported_mixture(estimates.iter(), best)?;
+        Ok(mixture.unwrap_or_else(|| estimates.swap_remove(best)))
     }
 
     /// Every track's current estimate, this pipeline's own first and the others in their
@@ -75,10 +83,64 @@ impl Pipeline {
         std::iter::once(self).chain(self.others.iter()).filter_map(|p| p.tracker().map(|t| t.estimate())).collect()
     }
 
+    /// The estimate a frame reports with [`TrackReport::Mixture`]: the estimate of track
+    /// `best` with the tracks' mixture as its shape answer and hypotheses; `None` for
+    /// [`TrackReport::BestFit`] (the best track's estimate as it is) or a single track.
+    fn reported_mixture<'a>(
+        &self,
+        estimates: impl Iterator<Item = &'a Estimate>,
+        best: usize,
+    ) -> Result<Option<Estimate>> {
+        if self.config.tracks.report != TrackReport::Mixture {
+            return Ok(None);
+        }
+        let estimates: Vec<&Estimate> = estimates.collect();
+        let Some(&reference) = estimates.get(best) else { return Ok(None) };
+        if estimates.len() < 2 {
+            return Ok(None);
+        }
+        let aligned = estimates.iter().map(|e| aligned_to(&self.model, e, reference)).collect::<Result<Vec<_>>>()?;
+        Ok(Some(track_mixture(reference, &aligned)))
+    }
+
     /// The track with the least mean fit so far (0 before any).
     pub(super) fn best_track(&self) -> usize {
         let mean_fit = |&(sum, n): &(f64, usize)| if n > 0 { sum / n as f64 } else { f64::INFINITY };
         (0..self.fits.len()).min_by(|&a, &b| mean_fit(&self.fits[a]).total_cmp(&mean_fit(&self.fits[b]))).unwrap_or(0)
+    }
+
+    /// The bound beyond which two states are distinct hypotheses, px: the outline's gate
+    /// ([`OutlineConfig::max_distance_px`]). Two states whose every projected joint lies
+    /// within it of the other's see the same silhouette boundary points and are drawn to
+    /// the same optimum.
+    pub(super) fn distinct_px(&self) -> f64 {
+        self.config.observe.outline.unwrap_or_default().max_distance_px
+    }
+
+    /// Whether `state` is a distinct hypothesis from every state of `kept`
+    /// ([`Pipeline::distinct_px`], [`projected_distance`]).
+    pub(super) fn is_distinct(&self, state: &DVector<f64>, kept: &[&DVector<f64>]) -> Result<bool> {
+        let bound = self.distinct_px();
+        for k in kept {
+            if projected_distance(&self.model, state, k)? <= bound {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    /// The indices of `states` distinct from every earlier one kept ([`Pipeline::is_distinct`]),
+    /// in order.
+    pub(super) fn distinct_states<'a>(&self, states: impl IntoIterator<Item = &'a DVector<f64>>) -> Result<Vec<usize>> {
+        let mut kept: Vec<&DVector<f64>> = Vec::new();
+        let mut out = Vec::new();
+        for (k, s) in states.into_iter().enumerate() {
+            if self.is_distinct(s, &kept)? {
+                kept.push(s);
+                out.push(k);
+            }
+        }
+        Ok(out)
     }
 
     /// Makes the other tracks, after this track's first frame: each a pipeline of one
@@ -87,7 +149,7 @@ impl Pipeline {
     /// frame's prior with its mean drawn from that prior.
     fn start_tracks(&mut self) -> Result<()> {
         let Some(Gaussian { mean, cov }) = self.start.clone() else { return Ok(()) };
-        let TracksConfig { count, seed } = self.config.tracks;
+        let TracksConfig { count, seed, .. } = self.config.tracks;
         let chol = cov.clone().cholesky().ok_or(VisionError::InvalidConfig {
             field: "tracks.count",
             value: count.to_string(),
@@ -108,5 +170,238 @@ impl Pipeline {
             self.others.push(Pipeline::with_prior(self.model.clone(), self.constraints.clone(), m, c, config.clone())?);
         }
         Ok(())
+    }
+}
+
+/// The largest image distance between the projected wrist and joints of `a` and `b`, px,
+/// up to the mirror relabelling of the fingers where the model has one (a mirrored state
+/// projects as the state itself, DESIGN §7).
+pub(super) fn projected_distance(model: &HandModel, a: &DVector<f64>, b: &DVector<f64>) -> Result<f64> {
+    let core = |source| VisionError::Core { context: "pipeline: tracks' projections", source };
+    let ga = HandGeometry::from_state(model, a.as_slice()).map_err(core)?;
+    let gb = HandGeometry::from_state(model, b.as_slice()).map_err(core)?;
+    let plain = geometry_distance(&ga, &gb, &|f| f);
+    Ok(match mirror_pairing(model) {
+        Some(pair) => plain.min(geometry_distance(&ga, &gb, &|f| pair[f])),
+        None => plain,
+    })
+}
+
+/// One track's estimate put in the finger labelling and quaternion sign of `reference`: its
+/// mean and covariance (of the most probable hypothesis), its scale and std, and its
+/// scale-free lengths, relabelled where the mirrored state projects nearer the reference's
+/// (the two-finger mirror, DESIGN §7) and with the quaternion (and its velocity) negated
+/// where it points away from the reference's (`q` and `−q` are one rotation and scale).
+struct AlignedTrack {
+    mean: DVector<f64>,
+    cov: DMatrix<f64>,
+    scale: f64,
+    scale_std: f64,
+    scale_free: Vec<ScaleFreeLength>,
+}
+
+fn aligned_to(model: &HandModel, e: &Estimate, reference: &Estimate) -> Result<AlignedTrack> {
+    let core = |source| VisionError::Core { context: "pipeline: tracks' mixture", source };
+    let layout = model.layout();
+    let d = layout.dim();
+    // The signed permutation taking e's state to the reported labelling and sign.
+    let mut map = DMatrix::<f64>::identity(d, d);
+    let mut scale_free = e.scale_free.clone();
+    if let Some(pair) = mirror_pairing(model) {
+        let mirrored = DVector::from_vec(handfit_core::mirror::mirror_state(model, e.mean.as_slice()).map_err(core)?);
+        let plain = joint_distance(model, &e.mean, &reference.mean)?;
+        if joint_distance(model, &mirrored, &reference.mean)? < plain {
+            for i in 0..d {
+                let mut unit = vec![0.0; d];
+                unit[i] = 1.0;
+                let column = handfit_core::mirror::mirror_state(model, &unit).map_err(core)?;
+                map.set_column(i, &DVector::from_vec(column));
+            }
+            for (f, &g) in pair.iter().enumerate() {
+                for k in 1..=3 {
+                    let i = layout.r(f, k) - layout.shape().start;
+                    scale_free[layout.r(g, k) - layout.shape().start] = ScaleFreeLength {
+                        name: layout.name(layout.r(g, k)).unwrap_or_default(),
+                        ..e.scale_free[i].clone()
+                    };
+                }
+            }
+        }
+    }
+    let mut mean = &map * &e.mean;
+    let dot: f64 = layout.quaternion().map(|i| mean[i] * reference.mean[i]).sum();
+    if dot < 0.0 {
+        let mut flip = DMatrix::<f64>::identity(d, d);
+        for block in [0, layout.pose_dim()] {
+            for k in 0..4 {
+                flip[(block + layout.q(k), block + layout.q(k))] = -1.0;
+            }
+        }
+        map = &flip * map;
+        mean = &map * &e.mean;
+    }
+    let cov = &map * &e.cov * map.transpose();
+    Ok(AlignedTrack { mean, cov, scale: e.scale, scale_std: e.scale_std, scale_free })
+}
+
+/// The reported estimate of [`TrackReport::Mixture`]: `reference`'s, with the scale and
+/// scale-free lengths replaced by the equal-weight mixture moments of `tracks`
+/// (`m = Σ mᵢ / n`, `σ² = Σ (σᵢ² + (mᵢ − m)²) / n`) and one hypothesis per track (weight
+/// 1/n, id the track's index).
+fn track_mixture(reference: &Estimate, tracks: &[AlignedTrack]) -> Estimate {
+    let n = tracks.len() as f64;
+    let moments = |values: &mut dyn Iterator<Item = (f64, f64)>| {
+        let v: Vec<(f64, f64)> = values.collect();
+        let m = v.iter().map(|x| x.0).sum::<f64>() / n;
+        let var = v.iter().map(|x| x.1 * x.1 + (x.0 - m).powi(2)).sum::<f64>() / n;
+        (m, var.max(0.0).sqrt())
+    };
+    let (scale, scale_std) = moments(&mut tracks.iter().map(|t| (t.scale, t.scale_std)));
+    let scale_free = reference
+        .scale_free
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            let (value, std) = moments(&mut tracks.iter().map(|t| (t.scale_free[k].value, t.scale_free[k].std)));
+            ScaleFreeLength { name: s.name.clone(), value, std }
+        })
+        .collect();
+    let hypotheses = tracks
+        .iter()
+        .enumerate()
+        .map(|(k, t)| HypothesisSummary { id: k as u64, weight: 1.0 / n, mean: t.mean.clone(), cov: t.cov.clone() })
+        .collect();
+    Estimate { scale, scale_std, scale_free, hypotheses, ..reference.clone() }
+}
+
+/// The largest image distance between the projected wrist and joints of `a` and `b` in
+/// their own labellings, px.
+pub(super) fn joint_distance(model: &HandModel, a: &DVector<f64>, b: &DVector<f64>) -> Result<f64> {
+    let core = |source| VisionError::Core { context: "pipeline: tracks' projections", source };
+    let ga = HandGeometry::from_state(model, a.as_slice()).map_err(core)?;
+    let gb = HandGeometry::from_state(model, b.as_slice()).map_err(core)?;
+    Ok(geometry_distance(&ga, &gb, &|f| f))
+}
+
+/// The largest distance between the wrist and joints of `a` and those of `b`, finger `f`
+/// of `a` against finger `pair(f)` of `b`.
+fn geometry_distance(a: &HandGeometry, b: &HandGeometry, pair: &dyn Fn(usize) -> usize) -> f64 {
+    let mut d = (a.wrist - b.wrist).norm();
+    for (f, js) in a.joints.iter().enumerate() {
+        for (p, q) in js.iter().zip(&b.joints[pair(f)]) {
+            d = d.max((p - q).norm());
+        }
+    }
+    d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use handfit_core::constraints::ConstraintSet;
+    use handfit_core::mirror::mirror_state;
+    use handfit_core::prior::RoughPrior;
+    use handfit_core::sim::paper_hand_shape;
+    use handfit_core::tracker::{Tracker, TrackerConfig};
+
+    /// The estimate of a tracker started at mean `x` with the rough prior's covariance at
+    /// `x`, mirrored where `mirror` is set (`M P Mᵀ`, the mirror map `M` being linear).
+    fn estimate_at(model: &HandModel, x: &[f64], mirror: bool) -> Estimate {
+        let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+        let Gaussian { cov, .. } = RoughPrior::default().build(model, &cons, x, &[50.0; 9]).expect("prior");
+        let d = x.len();
+        let (mean, cov) = if mirror {
+            let map = DMatrix::from_fn(d, d, |i, j| {
+                let mut unit = vec![0.0; d];
+                unit[j] = 1.0;
+                mirror_state(model, &unit).expect("mirror")[i]
+            });
+            (&map * DVector::from_column_slice(x), &map * cov * map.transpose())
+        } else {
+            (DVector::from_column_slice(x), cov)
+        };
+        Tracker::new(model.clone(), cons, mean, cov, TrackerConfig::default()).expect("tracker").estimate()
+    }
+
+    /// A two-finger state with unequal fingers, tilted so that the mirror is not the identity.
+    fn state(model: &HandModel) -> Vec<f64> {
+        let layout = model.layout();
+        let shape = paper_hand_shape(35.0).expect("shape");
+        let mut x = vec![0.0; layout.dim()];
+        x[layout.tx()] = 160.0;
+        x[layout.ty()] = 150.0;
+        let q = nalgebra::UnitQuaternion::from_euler_angles(0.4, -0.3, 0.2).into_inner() * 0.8;
+        for (k, v) in [q.w, q.i, q.j, q.k].into_iter().enumerate() {
+            x[layout.q(k)] = v;
+        }
+        for (i, v) in layout.shape().zip(&shape) {
+            x[i] = *v;
+        }
+        x[layout.r(0, 1)] += 6.0;
+        x[layout.theta(0, 1)] = 0.5;
+        x[layout.theta(1, 0)] = 0.1;
+        x
+    }
+
+    #[test]
+    fn a_mirrored_or_negated_track_aligns_to_the_reference() {
+        let model = HandModel::two_finger();
+        let x = state(&model);
+        let reference = estimate_at(&model, &x, false);
+        let mirrored = estimate_at(&model, &x, true);
+        let mut negated_x = x.clone();
+        for k in 0..4 {
+            negated_x[model.layout().q(k)] *= -1.0;
+        }
+        let negated = estimate_at(&model, &negated_x, false);
+        for (what, e) in [("mirrored", &mirrored), ("negated", &negated), ("itself", &reference)] {
+            let a = aligned_to(&model, e, &reference).expect("aligned");
+            assert!((&a.mean - &reference.mean).amax() < 1e-9, "{what}: mean");
+            assert!((&a.cov - &reference.cov).amax() < 1e-9, "{what}: cov");
+            for (s, r) in a.scale_free.iter().zip(&reference.scale_free) {
+                assert_eq!(s.name, r.name);
+                assert!((s.value - r.value).abs() < 1e-9 && (s.std - r.std).abs() < 1e-9, "{what}: {}", s.name);
+            }
+        }
+        // The mirror is not the identity here: unaligned, the lengths differ.
+        let differ =
+            mirrored.scale_free.iter().zip(&reference.scale_free).any(|(s, r)| (s.value - r.value).abs() > 0.1);
+        assert!(differ, "the test state is mirror-symmetric");
+    }
+
+    #[test]
+    fn the_mixture_of_equal_tracks_is_the_track_and_spread_widens_it() {
+        let model = HandModel::two_finger();
+        let x = state(&model);
+        let reference = estimate_at(&model, &x, false);
+        let one = aligned_to(&model, &reference, &reference).expect("aligned");
+        let twice = track_mixture(&reference, &[aligned_to(&model, &reference, &reference).expect("aligned"), one]);
+        for (s, r) in twice.scale_free.iter().zip(&reference.scale_free) {
+            assert!((s.value - r.value).abs() < 1e-12 && (s.std - r.std).abs() < 1e-12, "{}", s.name);
+        }
+        assert!((twice.scale - reference.scale).abs() < 1e-12 && (twice.scale_std - reference.scale_std).abs() < 1e-12);
+        // Two tracks whose r_0_1 differ by 2d: the mixture's mean is midway and its variance
+        // is the tracks' mean variance plus d².
+        let mut longer = x.clone();
+        longer[model.layout().r(0, 1)] += 4.0;
+        let other = estimate_at(&model, &longer, false);
+        let name = "r_0_1";
+        let (a, b) = (reference.scale_free_of(name).expect("a"), other.scale_free_of(name).expect("b"));
+        let mix = track_mixture(
+            &reference,
+            &[
+                aligned_to(&model, &reference, &reference).expect("aligned"),
+                aligned_to(&model, &other, &reference).expect("aligned"),
+            ],
+        );
+        let m = mix.scale_free_of(name).expect("mixture");
+        let d = 0.5 * (b.value - a.value);
+        assert!(d > 0.1, "the lengths differ by {d}");
+        assert!((m.value - 0.5 * (a.value + b.value)).abs() < 1e-9);
+        let var = 0.5 * (a.std * a.std + b.std * b.std) + d * d;
+        assert!((m.std - var.sqrt()).abs() < 1e-9, "{} against {}", m.std, var.sqrt());
+        assert_eq!(mix.hypotheses.len(), 2);
+        assert!(mix.is_mixture());
+        assert_eq!(mix.mean, reference.mean, "the pose is the reference's");
     }
 }
