@@ -102,7 +102,7 @@ fn a_carried_branch_flags_the_mixture_and_widens_its_angle_bands() {
 }
 
 /// Whether some segment of `truth` points out of the image plane by more than 10° (the frame
-/// shows its depth branch; `examples/depth_ambiguity.rs` counts the same frames).
+/// shows its depth branch; `examples/depth_ambiguity/main.rs` counts the same frames).
 fn shows_depth(model: &HandModel, truth: &nalgebra::DVector<f64>) -> bool {
     let g = handfit::core::geometry::HandGeometry::from_state(model, truth.as_slice()).unwrap();
     let min = 10f64.to_radians().sin();
@@ -123,7 +123,7 @@ struct FlexionBands {
     frames: usize,
 }
 
-/// [`FlexionBands`] of the first `sequences` sequences of `examples/depth_ambiguity.rs`
+/// [`FlexionBands`] of the first `sequences` sequences of `examples/depth_ambiguity/main.rs`
 /// (seeds 0.., fixed scale, 60 frames), each by an estimator that `make` builds from the
 /// sequence's start and `step` steps with the frame's index and observation.
 fn flexion_bands<E>(
@@ -180,7 +180,7 @@ impl FlexionBands {
 
 #[test]
 fn the_smoothers_flexion_bands_are_honest_while_the_palm_faces_the_camera() {
-    // The targets over the first 10 sequences of `examples/depth_ambiguity.rs` (lag 10; the
+    // The targets over the first 10 sequences of `examples/depth_ambiguity/main.rs` (lag 10; the
     // smoother's cost). Measured with the defaults (the fixed scale projected, the finger
     // entries' curvature inflation): mean (e/σ)² 0.39-1.50, coverage ≥ 0.973, branch 0.982
     // (over 20: 0.40-1.05, 0.973, 0.981); with the earlier per-frame scale pins and no
@@ -225,7 +225,8 @@ fn filter_step(t: &mut Tracker, k: usize, obs: &Observation) -> Estimate {
 fn the_filters_damped_finger_block_curvature_keeps_its_flexion_means_honest_at_no_cost_elsewhere() {
     // `CurvatureInflation::FingersDamped` (opt-in) over the 20 sequences. Measured: mean (e/σ)²
     // 1.93-2.84, branch 0.963, but θ_0_1's ±2σ coverage 0.823 (the target 0.85 is not met;
-    // `Fingers` 0.853, none 0.796). Elsewhere (the simulator's default motion, every frame)
+    // `Fingers` 0.853, none 0.796; the shortfall is at the joint limits, where the prediction is
+    // already off: `--limits`, docs/findings/honest-bands.md). Elsewhere (the simulator's default motion, every frame)
     // the sequences' flexion RMSE is a mean 1.668° against 1.652° without an inflation,
     // within that mean's standard error over the seeds (0.118°); `Fingers` 1.812°.
     use handfit::core::sim::MotionConfig;
