@@ -308,20 +308,20 @@ def test_track_pngs_with_several_tracks(model: handfit.HandModel, tmp_path: Path
 
 
 def test_track_pngs_reports_the_tracks_mixture(model: handfit.HandModel, tmp_path: Path) -> None:
-    """track_report="mixture" keeps the best-fitting track's pose and returns the tracks'
-    mixture: one hypothesis per track with equal weights, and finite lengths with positive
+    """The default track_report="mixture" keeps the best-fitting track's pose (that of
+    track_report="best_fit") and returns the tracks' mixture: one hypothesis per track with equal weights, and finite lengths with positive
     stds; an unknown report is a ValueError naming the setting."""
     paths = write_upright_frames(model, tmp_path, 4)
-    best = handfit.track_pngs(paths, model, outline=True, tracks=3)
-    mixed = handfit.track_pngs(paths, model, outline=True, tracks=3, track_report="mixture")
+    best = handfit.track_pngs(paths, model, outline=True, tracks=3, track_report="best_fit")
+    mixed = handfit.track_pngs(paths, model, outline=True, tracks=3)
     for b, m in zip(best, mixed):
         assert np.array_equal(b.mean, m.mean)
         assert m.mixture and len(m.hypotheses) == 3
         assert all(abs(h.weight - 1.0 / 3.0) < 1e-12 for h in m.hypotheses)
         for name, (value, std) in m.scale_free.items():
             assert np.isfinite(value) and std > 0.0, name
-    last = mixed[-1]
-    assert last.scale_free.keys() == best[-1].scale_free.keys()
+    assert not best[-1].mixture
+    assert mixed[-1].scale_free.keys() == best[-1].scale_free.keys()
     with pytest.raises(ValueError, match="tracks.report"):
         handfit.track_pngs(paths, model, tracks=2, track_report="average")
 

@@ -187,13 +187,21 @@ fn the_noise_adaptation_calibrates_the_palm_lines_of_foreign_silhouettes() {
 /// (docs/findings/image-path.md, "The targets, measured").
 const FIRST_FRAMES_TWO_FINGER_MIN: u64 = 5;
 
+/// The s·r coverage target: the share of ±2σ bands over frames 10+ that hold the truth, per
+/// model. The tracks' mixture report reaches 0.86–0.88 on the two-finger sequences from
+/// frame 0 and 0.97–0.98 on the five-finger ones, under the defaults and rounding-level
+/// changes (the best-fitting track alone: 0.26 and 0.31).
+const COVERAGE_MIN: f64 = 0.85;
+
 /// The first frames, counted: how many sequences the first-frame search and the first five
-/// frames place within 10 px, with several tracks.
+/// frames place within 10 px, with several tracks; and the bands of the tracks' mixture
+/// (the mixture report changes the lengths' answer, not the pose, so the first frames are
+/// the best-fitting track's as before).
 #[test]
-fn several_tracks_find_most_two_finger_hands_within_five_frames() {
+fn several_tracks_find_the_hand_early_and_their_mixture_covers_the_lengths() {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("tracks.toml");
-    std::fs::write(&config, "[observe.outline]\n[tracks]\ncount = 5\n").unwrap();
+    std::fs::write(&config, "[observe.outline]\n[tracks]\ncount = 5\nreport = \"mixture\"\n").unwrap();
     let o = run(&["bench", &fixture("foreign"), "--jobs", "2", "--json", "--config", config.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let rep: Value = serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document");
@@ -209,4 +217,9 @@ fn several_tracks_find_most_two_finger_hands_within_five_frames() {
     println!("accurate by frame 5 (model, count, sequences): {counts:?}; target 12 of 14");
     let two = counts.iter().find(|c| c.0 == "two_finger").expect("two-finger summary");
     assert!(two.1 >= FIRST_FRAMES_TWO_FINGER_MIN, "two-finger accurate by frame 5: {} of {}", two.1, two.2);
+    for m in rep["summary"].as_array().expect("summary") {
+        let coverage = m["coverage_2sigma"].as_f64().expect("coverage");
+        println!("{}: s·r coverage {coverage:.3} (target {COVERAGE_MIN})", m["model"]);
+        assert!(coverage >= COVERAGE_MIN, "{}: the mixture's bands cover {coverage:.3}", m["model"]);
+    }
 }

@@ -249,11 +249,15 @@ pub const MAX_TRACKS: usize = 16;
 /// are tracks ([`InitConfig::refine_guesses`] at least), each with the prior's spread
 /// around it: other palm tilts and rolls, which is where the search errs. With a given
 /// prior, or fewer guesses than tracks, the rest start from the prior with their means drawn
-/// from the prior itself (seeded). Every track takes
-/// every frame; each frame reports the track with the least mean outline fit so far
+/// from the prior itself (seeded). The starts are distinct: a guess whose belief projects
+/// within the outline's gate of a kept one's is passed over. Every track takes every frame;
+/// the best-fitting track is the one with the least mean outline fit so far
 /// ([`outline_fit`](crate::outline::outline_fit) at its estimate: how much of the silhouette
 /// its model leaves unexplained and how much of its model lies off the silhouette), which
-/// needs no truth and is lowest where a track has not lost a limb.
+/// needs no truth and is lowest where a track has not lost a limb; each frame reports its
+/// pose, and the tracks' mixture or that track's own shape ([`TracksConfig::report`]). A
+/// track that merges with another (projected within the record's position noise) restarts
+/// from a search of the frame for a distinct pose, at most once per ten frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TracksConfig {
@@ -261,7 +265,7 @@ pub struct TracksConfig {
     pub count: usize,
     /// Seed of the drawn starts (default 0; the search's guesses are not drawn).
     pub seed: u64,
-    /// What a frame reports of its tracks (default [`TrackReport::BestFit`]).
+    /// What a frame reports of its tracks (default [`TrackReport::Mixture`]).
     pub report: TrackReport,
 }
 
@@ -276,7 +280,6 @@ impl Default for TracksConfig {
 #[serde(rename_all = "snake_case")]
 pub enum TrackReport {
     /// The estimate of the track with the least mean outline fit so far.
-    #[default]
     BestFit,
     /// The best-fitting track's pose (`mean`, `cov`), with the shape answer of all tracks:
     /// `scale`, `scale_std` and `scale_free` are the moments of the tracks' equal-weight
@@ -284,9 +287,14 @@ pub enum TrackReport {
     /// mixture). Every track estimates the same time-invariant shape from the same frames,
     /// and where the outline fit cannot tell which track is right their spread is
     /// uncertainty the pick would hide. Each track is first put in the best track's finger
-    /// labelling (the two-finger mirror, DESIGN §7) and quaternion sign.
+    /// labelling (the two-finger mirror, DESIGN §7) and quaternion sign. The default: on
+    /// foreign silhouettes its bands cover the truth (s·r coverage 0.85–0.98 against
+    /// 0.28–0.36 for the best-fitting track) and its lengths are no worse; on the project's
+    /// own renderer, where the fit does pick the right track more often, its median is
+    /// larger (docs/findings/image-path.md).
     ///
     /// [`Estimate::mixture`]: handfit_core::tracker::Estimate::mixture
+    #[default]
     Mixture,
 }
 

@@ -23,6 +23,22 @@ impl Pipeline {
     /// configured roll, refined by the rough stage with broad stds; the best match, and the
     /// [`RoughPrior`] made around its pose (shape from the constraints' ranges).
     pub(super) fn search_frame(&mut self, mask: &Mask, features: &Features) -> Result<(RoughResult, Gaussian)> {
+        self.search_avoiding(mask, features, &[])?.ok_or(VisionError::InvalidConfig {
+            field: "init.rolls",
+            value: "[]".into(),
+            reason: "at least one roll is needed to initialise from a frame",
+        })
+    }
+
+    /// [`Pipeline::search_frame`] for a belief distinct ([`Pipeline::is_distinct`]) from
+    /// every state of `avoid`: the best refined guess that is, refining further guesses as
+    /// for the other tracks' starts; `None` if none is.
+    pub(super) fn search_avoiding(
+        &mut self,
+        mask: &Mask,
+        features: &Features,
+        avoid: &[&DVector<f64>],
+    ) -> Result<Option<(RoughResult, Gaussian)>> {
         let layout = self.model.layout();
         let init = self.config.init.clone();
         let full = self.full_rough();
@@ -111,8 +127,8 @@ impl Pipeline {
         // up to DISTINCT_SEARCH_FACTOR times the plain search's, until there are enough.
         let mut beliefs =
             results.iter().map(|r| self.belief_around(&r.best().state)).collect::<Result<Vec<Gaussian>>>()?;
-        let mut distinct = self.distinct_states(beliefs.iter().map(|b| &b.mean))?;
-        if wanted > 1 && init.finger_grid {
+        let mut distinct = self.distinct_states(beliefs.iter().map(|b| &b.mean), avoid)?;
+        if (wanted > 1 || !avoid.is_empty()) && init.finger_grid {
             let mut budget = refined * (DISTINCT_SEARCH_FACTOR - 1);
             while distinct.len() < wanted && budget > 0 {
                 let Some((_, mean, scale)) = guesses.next() else { break };
@@ -120,7 +136,8 @@ impl Pipeline {
                 let cov = self.search_cov(&shape_cov, scale);
                 let r = rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?;
                 let belief = self.belief_around(&r.best().state)?;
-                let kept: Vec<&DVector<f64>> = distinct.iter().map(|&k| &beliefs[k].mean).collect();
+                let kept: Vec<&DVector<f64>> =
+                    avoid.iter().copied().chain(distinct.iter().map(|&k| &beliefs[k].mean)).collect();
                 if self.is_distinct(&belief.mean, &kept)? {
                     distinct.push(results.len());
                 }
@@ -128,18 +145,14 @@ impl Pipeline {
                 beliefs.push(belief);
             }
         }
-        let best_index = distinct.first().copied().ok_or(VisionError::InvalidConfig {
-            field: "init.rolls",
-            value: "[]".into(),
-            reason: "at least one roll is needed to initialise from a frame",
-        })?;
+        let Some(best_index) = distinct.first().copied() else { return Ok(None) };
         if tracks > 1 && self.start.is_none() {
             // The best distinct ones, in order of cost.
             let mut others: Vec<usize> = distinct[1..].to_vec();
             others.sort_by(|&a, &b| results[a].best().cost.total_cmp(&results[b].best().cost));
             self.candidates = others.into_iter().take(tracks - 1).map(|k| beliefs[k].clone()).collect();
         }
-        Ok((results.swap_remove(best_index), beliefs.swap_remove(best_index)))
+        Ok(Some((results.swap_remove(best_index), beliefs.swap_remove(best_index))))
     }
 
     /// The search covariance of [`InitConfig`] around a guess of scale `scale`: its pose

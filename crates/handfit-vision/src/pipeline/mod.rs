@@ -206,6 +206,9 @@ pub struct Pipeline {
     candidates: Vec<Gaussian>,
     /// The record's noise learnt from the innovations ([`ObserveConfig::noise_adaptation`]).
     noise: Option<noise::NoiseAdaptation>,
+    /// The frame count at the last search for a merged track
+    /// ([`tracks::MERGE_SEARCH_FRAMES`]).
+    last_merge_search: usize,
 }
 
 impl Pipeline {
@@ -239,6 +242,7 @@ impl Pipeline {
             fits: Vec::new(),
             candidates: Vec::new(),
             noise,
+            last_merge_search: 0,
         })
     }
 

@@ -302,3 +302,50 @@ fn the_mixture_report_keeps_the_best_tracks_pose_and_mixes_the_tracks_shape() {
         }
     }
 }
+
+/// The silhouettes of the first `frames` frames of a foreign sequence in `fixtures/foreign`.
+fn foreign_masks(sequence: &str, frames: usize) -> Vec<Mask> {
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/foreign").join(sequence);
+    (0..frames)
+        .map(|k| {
+            let path = dir.join(format!("frame_{k:04}.png"));
+            crate::load_silhouette(&path, &crate::MaskConfig::default()).expect("foreign frame")
+        })
+        .collect()
+}
+
+#[test]
+fn a_track_that_merges_with_another_restarts_at_a_distinct_pose() {
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+    let config = PipelineConfig {
+        observe: ObserveConfig { outline: Some(crate::outline::OutlineConfig::default()), ..ObserveConfig::default() },
+        tracks: TracksConfig { count: 2, ..TracksConfig::default() },
+        ..PipelineConfig::default()
+    };
+    let masks = foreign_masks("two_00", super::tracks::MERGE_SEARCH_FRAMES + 2);
+    let mut p = Pipeline::new(model.clone(), cons, config).expect("pipeline");
+    p.step_mask(&masks[0]).expect("frame 0");
+    // Track 1 made a copy of track 0: one hypothesis carried twice.
+    let mut twin = p.clone();
+    twin.others.clear();
+    twin.fits.clear();
+    twin.config.tracks = TracksConfig::default();
+    p.others[0] = twin;
+    p.fits[1] = p.fits[0];
+    let distance = |p: &Pipeline| {
+        let all = p.track_estimates();
+        super::tracks::projected_distance(&model, &all[0].mean, &all[1].mean).expect("distance")
+    };
+    let bound = p.config.tracker.obs_noise.position;
+    for (k, m) in masks.iter().enumerate().skip(1) {
+        p.step_mask(m).expect("frame");
+        if p.frame() < super::tracks::MERGE_SEARCH_FRAMES {
+            assert!(distance(&p) < 1e-9, "frame {k}: the twins stay one track until the search");
+        }
+    }
+    assert_eq!(p.last_merge_search, super::tracks::MERGE_SEARCH_FRAMES, "the merge was searched once");
+    let d = distance(&p);
+    assert!(d > bound, "after the search the tracks are {d:.3} px apart");
+    assert_eq!(p.others[0].frame(), p.frame(), "the restarted track counts the sequence's frames");
+}

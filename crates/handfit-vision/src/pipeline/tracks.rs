@@ -20,6 +20,11 @@ use handfit_core::model::HandModel;
 
 use super::{FrameResult, Pipeline, TrackReport, TracksConfig};
 
+/// Frames between two searches for a merged track ([`Pipeline::respawn_merged`]): a search
+/// costs about a restart, so this bounds the searches' added cost at a tenth of a restart
+/// per frame, and it lets a new track settle before it is judged merged again.
+pub(super) const MERGE_SEARCH_FRAMES: usize = 10;
+
 impl Pipeline {
     /// One frame of every track; the result of the best-fitting one.
     pub(super) fn step_tracks(&mut self, mask: &Mask) -> Result<FrameResult> {
@@ -53,6 +58,7 @@ impl Pipeline {
                 fit.1 += 1;
             }
         }
+        self.respawn_merged(mask, &field, &mut results)?;
         let best = self.best_track().min(results.len() - 1);
         let mixture = self.reported_mixture(results.iter().map(|r| &r.estimate), best)?;
         let mut result = results.swap_remove(best);
@@ -83,6 +89,53 @@ impl Pipeline {
         std::iter::once(self).chain(self.others.iter()).filter_map(|p| p.tracker().map(|t| t.estimate())).collect()
     }
 
+    /// Restarts one track that has merged with another (every projected joint of one within
+    /// the record's position noise of the other's, up to the mirror: the data cannot tell
+    /// them apart, and they carry one hypothesis twice) from a search of this frame for a
+    /// pose distinct from every track's ([`Pipeline::search_avoiding`]). Of the pair, the one
+    /// with the larger mean fit restarts (never track 0, this pipeline's own); its fit starts
+    /// again from this frame. At most one search per [`MERGE_SEARCH_FRAMES`] frames.
+    fn respawn_merged(&mut self, mask: &Mask, field: &Arc<SilhouetteField>, results: &mut [FrameResult]) -> Result<()> {
+        if self.frame < self.last_merge_search + MERGE_SEARCH_FRAMES || results.len() != 1 + self.others.len() {
+            return Ok(());
+        }
+        let bound = self.config.tracker.obs_noise.position;
+        let mean_fit = |&(sum, n): &(f64, usize)| if n > 0 { sum / n as f64 } else { f64::INFINITY };
+        let mut merged = None;
+        'pairs: for a in 0..results.len() {
+            for b in a + 1..results.len() {
+                if projected_distance(&self.model, &results[a].estimate.mean, &results[b].estimate.mean)? < bound {
+                    let worse = if a > 0 && mean_fit(&self.fits[a]) > mean_fit(&self.fits[b]) { a } else { b };
+                    merged = Some(worse);
+                    break 'pairs;
+                }
+            }
+        }
+        let Some(k) = merged else { return Ok(()) };
+        self.last_merge_search = self.frame;
+        let features = results[0].features.clone();
+        let avoid: Vec<DVector<f64>> = results.iter().map(|r| r.estimate.mean.clone()).collect();
+        let avoid: Vec<&DVector<f64>> = avoid.iter().collect();
+        let Some((_, Gaussian { mean, cov })) = self.search_avoiding(mask, &features, &avoid)? else {
+            log::debug!("frame {}: track {k} merged; no distinct pose found", self.frame.saturating_sub(1));
+            return Ok(());
+        };
+        log::debug!("frame {}: track {k} merged; restarted at a distinct pose", self.frame.saturating_sub(1));
+        let config = super::PipelineConfig { tracks: TracksConfig::default(), ..self.config.clone() };
+        let mut track = Pipeline::with_prior(self.model.clone(), self.constraints.clone(), mean, cov, config)?;
+        // The new track's first frame is this one: its prior updated with this frame.
+        let mut result = track.step_one(mask)?;
+        track.frame = self.frame;
+        result.frame = results[k].frame;
+        result.reinitialised = true;
+        let gate = OutlineConfig::default().max_distance_px;
+        let fit = outline_fit(&self.model, field, result.estimate.mean.as_slice(), result.rough.width_scale, gate)?;
+        self.fits[k] = fit.map_or((0.0, 0), |f| (f, 1));
+        self.others[k - 1] = track;
+        results[k] = result;
+        Ok(())
+    }
+
     /// The estimate a frame reports with [`TrackReport::Mixture`]: the estimate of track
     /// `best` with the tracks' mixture as its shape answer and hypotheses; `None` for
     /// [`TrackReport::BestFit`] (the best track's estimate as it is) or a single track.
@@ -103,10 +156,17 @@ impl Pipeline {
         Ok(Some(track_mixture(reference, &aligned)))
     }
 
-    /// The track with the least mean fit so far (0 before any).
+    /// The track with the least mean fit so far (0 before any). A track restarted for a merge
+    /// ([`Pipeline::respawn_merged`]) is a candidate once it has fitted
+    /// [`MERGE_SEARCH_FRAMES`] frames: a mean over its first few frames is no match for the
+    /// others' longer ones.
     pub(super) fn best_track(&self) -> usize {
         let mean_fit = |&(sum, n): &(f64, usize)| if n > 0 { sum / n as f64 } else { f64::INFINITY };
-        (0..self.fits.len()).min_by(|&a, &b| mean_fit(&self.fits[a]).total_cmp(&mean_fit(&self.fits[b]))).unwrap_or(0)
+        let settled = self.fits.first().map_or(0, |f| f.1.min(MERGE_SEARCH_FRAMES));
+        (0..self.fits.len())
+            .filter(|&k| k == 0 || self.fits[k].1 >= settled)
+            .min_by(|&a, &b| mean_fit(&self.fits[a]).total_cmp(&mean_fit(&self.fits[b])))
+            .unwrap_or(0)
     }
 
     /// The bound beyond which two states are distinct hypotheses, px: the outline's gate
@@ -129,10 +189,14 @@ impl Pipeline {
         Ok(true)
     }
 
-    /// The indices of `states` distinct from every earlier one kept ([`Pipeline::is_distinct`]),
-    /// in order.
-    pub(super) fn distinct_states<'a>(&self, states: impl IntoIterator<Item = &'a DVector<f64>>) -> Result<Vec<usize>> {
-        let mut kept: Vec<&DVector<f64>> = Vec::new();
+    /// The indices of `states` distinct ([`Pipeline::is_distinct`]) from every state of
+    /// `avoid` and every earlier one kept, in order.
+    pub(super) fn distinct_states<'a>(
+        &self,
+        states: impl IntoIterator<Item = &'a DVector<f64>>,
+        avoid: &[&'a DVector<f64>],
+    ) -> Result<Vec<usize>> {
+        let mut kept: Vec<&DVector<f64>> = avoid.to_vec();
         let mut out = Vec::new();
         for (k, s) in states.into_iter().enumerate() {
             if self.is_distinct(s, &kept)? {
