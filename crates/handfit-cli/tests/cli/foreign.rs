@@ -210,3 +210,44 @@ fn several_tracks_find_most_two_finger_hands_within_five_frames() {
     let two = counts.iter().find(|c| c.0 == "two_finger").expect("two-finger summary");
     assert!(two.1 >= FIRST_FRAMES_TWO_FINGER_MIN, "two-finger accurate by frame 5: {} of {}", two.1, two.2);
 }
+
+/// Bound on the median frame-0 largest joint distance of the five-finger runs with the
+/// outline-scored finger grid (px): measured 45.3 px, the same with the angle process noise
+/// × (1 + 1e-13) (frame 0 is searched before the process noise acts); the bound lies a third
+/// above, as the default's guard (65 against 44 px) does.
+const FIVE_FINGER_OUTLINE_GRID_FRAME0_PX: f64 = 60.0;
+
+/// The five-finger first frames with the finger grid scored by the outline fit
+/// (`[init] grid_score = "outline"`), counted over 24 runs: the four sequences from frames
+/// 0, 10, …, 50, six frames each, with the outline and five tracks. The outline score is no
+/// gain over the overlap here (docs/findings/image-path.md, "First frames: five fingers"):
+/// accurate by frame 5 on 1 of 24 (0 with the angle process noise × (1 + 1e-13)) against 0
+/// of 24 with the overlap; median frame-0 largest joint distance 45.3 px against 33.8 px.
+/// So this counts and guards the switch (the median stays below
+/// [`FIVE_FINGER_OUTLINE_GRID_FRAME0_PX`]) rather than asserting a gain the data do not
+/// show.
+#[test]
+fn the_outline_scored_finger_grid_is_counted_on_five_finger_first_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("grid.toml");
+    std::fs::write(&config, "[observe.outline]\n[tracks]\ncount = 5\n[init]\ngrid_score = \"outline\"\n").unwrap();
+    let mut args = vec!["bench".to_string()];
+    args.extend(["five_00", "five_01", "five_02", "five_03"].map(|s| fixture(&format!("foreign/{s}"))));
+    args.extend(
+        ["--frames", "6", "--starts", "0,10,20,30,40,50", "--jobs", "2", "--json", "--config"].map(String::from),
+    );
+    args.push(config.to_string_lossy().into_owned());
+    let o = run(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rep: Value = serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document");
+    let runs = rep["sequences"].as_array().expect("sequences");
+    assert_eq!(runs.len(), 24, "four sequences from six starts");
+    let frame0: Vec<f64> = runs.iter().map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY)).collect();
+    let accurate = runs.iter().filter(|s| s["accurate_frame"].as_u64().is_some_and(|f| f <= 5)).count();
+    let median = super::run::median(&frame0);
+    println!("five-finger, outline-scored grid: accurate by frame 5 on {accurate} of 24, median frame-0 joint {median:.1} px");
+    assert!(
+        median <= FIVE_FINGER_OUTLINE_GRID_FRAME0_PX,
+        "median frame-0 joint distance {median:.1} px > {FIVE_FINGER_OUTLINE_GRID_FRAME0_PX}"
+    );
+}

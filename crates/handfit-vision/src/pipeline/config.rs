@@ -128,6 +128,18 @@ pub struct InitConfig {
     pub grid_guesses: usize,
     /// Guesses refined by the rough stage after the finger grid (default 3).
     pub refine_guesses: usize,
+    /// How the finger grid scores a configuration ([`GridScore`]; default
+    /// [`GridScore::Overlap`]).
+    pub grid_score: GridScore,
+    /// After the finger grid, on the guesses the rough stage refines
+    /// ([`InitConfig::refine_guesses`], at least one per track): each pair of neighbouring
+    /// fingers set jointly to the pair of grid configurations that best overlaps the
+    /// silhouette, once over the pairs (default false). One finger at a time cannot swap two
+    /// fingers that each sit on the other's silhouette finger: moving either alone uncovers
+    /// pixels the other does not cover. Costs (48)² = 2304 renderings per pair and refined
+    /// guess with the default grid (four pairs for five fingers), against 480 per guess of
+    /// the finger grid.
+    pub grid_pairs: bool,
     /// Std of the wrist position in the search, px (default 8).
     pub search_translation_std: f64,
     /// Std of each quaternion component in the search (default 0.08).
@@ -152,6 +164,8 @@ impl Default for InitConfig {
             flexion_steps: 4,
             grid_guesses: 72,
             refine_guesses: 3,
+            grid_score: GridScore::Overlap,
+            grid_pairs: false,
             search_translation_std: 8.0,
             search_quaternion_std: 0.08,
             search_angle_std: 25f64.to_radians(),
@@ -160,6 +174,34 @@ impl Default for InitConfig {
             angle_std: p.angle_std,
         }
     }
+}
+
+/// How the first-frame finger grid ([`InitConfig::finger_grid`]) scores a finger
+/// configuration.
+///
+/// The overlap counts a silhouette pixel as explained by whichever model shape covers it.
+/// Neighbouring fingers overlap in the image, so a finger laid over its neighbour's pixels
+/// (or the palm's) costs the overlap almost nothing, and the grid, moving one finger at a
+/// time, can leave it there. The outline fit ([`outline_fit`](crate::outline::outline_fit))
+/// also counts every stretch of the model's visible outline that lies off the silhouette's
+/// boundary, and every boundary stretch no model outline explains: a finger inside its
+/// neighbour's silhouette puts its sides inside the silhouette and leaves its own finger's
+/// boundary unexplained, which costs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GridScore {
+    /// The grid on every palm guess by the overlap (IoU) of the whole rendering (default).
+    #[default]
+    Overlap,
+    /// The grid by the overlap as [`GridScore::Overlap`]; then every palm guess ranked by
+    /// the outline fit of its grid configuration (gated at
+    /// [`OutlineConfig::max_distance_px`](crate::outline::OutlineConfig::max_distance_px)'s
+    /// default, as the tracks' fit), and on the best as many as the rough stage refines
+    /// ([`InitConfig::refine_guesses`], at least one per track) the grid again from there,
+    /// scored by the outline fit, twice over the fingers. One outline fit costs about as
+    /// much as 15–30 of the scorer's overlaps (0.12–0.26 ms against about 8 µs), so only
+    /// the refined guesses are searched with it: 480 fits per guess for five fingers.
+    Outline,
 }
 
 /// Track-loss detection and recovery.

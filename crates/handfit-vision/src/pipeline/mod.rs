@@ -42,7 +42,7 @@ mod recovery;
 mod schedule;
 mod tracks;
 
-pub use config::{InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TracksConfig, MAX_TRACKS};
+pub use config::{GridScore, InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TracksConfig, MAX_TRACKS};
 pub use noise::NoiseAdaptationConfig;
 pub use observe::observe;
 
