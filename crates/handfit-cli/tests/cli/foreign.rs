@@ -179,6 +179,20 @@ fn the_noise_adaptation_calibrates_the_palm_lines_of_foreign_silhouettes() {
     }
 }
 
+/// The `handfit bench --json` report of `args` (roots and flags) with the settings `toml`.
+fn bench_with_config(toml: &str, args: &[&str]) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("config.toml");
+    std::fs::write(&config, toml).unwrap();
+    let config = config.to_string_lossy().into_owned();
+    let mut all = vec!["bench"];
+    all.extend_from_slice(args);
+    all.extend(["--json", "--config", &config]);
+    let o = run(&all);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document")
+}
+
 /// Two-finger sequences of the set whose track, with the outline and five tracks started
 /// from the search's best guesses, has every projected joint within 10 px of the truth by
 /// frame 5 (each frame up to the mirror relabelling), at least: 7 of 10 under the defaults
@@ -191,12 +205,7 @@ const FIRST_FRAMES_TWO_FINGER_MIN: u64 = 5;
 /// frames place within 10 px, with several tracks.
 #[test]
 fn several_tracks_find_most_two_finger_hands_within_five_frames() {
-    let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("tracks.toml");
-    std::fs::write(&config, "[observe.outline]\n[tracks]\ncount = 5\n").unwrap();
-    let o = run(&["bench", &fixture("foreign"), "--jobs", "2", "--json", "--config", config.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let rep: Value = serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document");
+    let rep = bench_with_config("[observe.outline]\n[tracks]\ncount = 5\n", &[&fixture("foreign"), "--jobs", "2"]);
     let counts: Vec<(String, u64, u64)> = rep["summary"]
         .as_array()
         .expect("summary")
@@ -228,18 +237,10 @@ const FIVE_FINGER_OUTLINE_GRID_FRAME0_PX: f64 = 60.0;
 /// show.
 #[test]
 fn the_outline_scored_finger_grid_is_counted_on_five_finger_first_frames() {
-    let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("grid.toml");
-    std::fs::write(&config, "[observe.outline]\n[tracks]\ncount = 5\n[init]\ngrid_score = \"outline\"\n").unwrap();
-    let mut args = vec!["bench".to_string()];
-    args.extend(["five_00", "five_01", "five_02", "five_03"].map(|s| fixture(&format!("foreign/{s}"))));
-    args.extend(
-        ["--frames", "6", "--starts", "0,10,20,30,40,50", "--jobs", "2", "--json", "--config"].map(String::from),
-    );
-    args.push(config.to_string_lossy().into_owned());
-    let o = run(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    assert!(o.status.success(), "{}", stderr(&o));
-    let rep: Value = serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document");
+    let roots = ["five_00", "five_01", "five_02", "five_03"].map(|s| fixture(&format!("foreign/{s}")));
+    let mut args: Vec<&str> = roots.iter().map(String::as_str).collect();
+    args.extend(["--frames", "6", "--starts", "0,10,20,30,40,50", "--jobs", "2"]);
+    let rep = bench_with_config("[observe.outline]\n[tracks]\ncount = 5\n[init]\ngrid_score = \"outline\"\n", &args);
     let runs = rep["sequences"].as_array().expect("sequences");
     assert_eq!(runs.len(), 24, "four sequences from six starts");
     let frame0: Vec<f64> = runs.iter().map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY)).collect();
