@@ -507,5 +507,5 @@ def track_pngs(
     background: Optional[_Path] = None,
     background_frames: int = 0,
     tracks: int = 1,
-    track_report: str = "mixture",
+    track_report: str = "best_fit",
 ) -> List[Estimate]: ...

@@ -308,12 +308,12 @@ def test_track_pngs_with_several_tracks(model: handfit.HandModel, tmp_path: Path
 
 
 def test_track_pngs_reports_the_tracks_mixture(model: handfit.HandModel, tmp_path: Path) -> None:
-    """The default track_report="mixture" keeps the best-fitting track's pose (that of
-    track_report="best_fit") and returns the tracks' mixture: one hypothesis per track with equal weights, and finite lengths with positive
+    """track_report="mixture" keeps the best-fitting track's pose (the default report's,
+    "best_fit") and returns the tracks' mixture: one hypothesis per track with equal weights, and finite lengths with positive
     stds; an unknown report is a ValueError naming the setting."""
     paths = write_upright_frames(model, tmp_path, 4)
-    best = handfit.track_pngs(paths, model, outline=True, tracks=3, track_report="best_fit")
-    mixed = handfit.track_pngs(paths, model, outline=True, tracks=3)
+    best = handfit.track_pngs(paths, model, outline=True, tracks=3)
+    mixed = handfit.track_pngs(paths, model, outline=True, tracks=3, track_report="mixture")
     for b, m in zip(best, mixed):
         assert np.array_equal(b.mean, m.mean)
         assert m.mixture and len(m.hypotheses) == 3

@@ -297,7 +297,7 @@ pub const MAX_TRACKS: usize = 16;
 /// ([`outline_fit`](crate::outline::outline_fit) at its estimate: how much of the silhouette
 /// its model leaves unexplained and how much of its model lies off the silhouette), which
 /// needs no truth and is lowest where a track has not lost a limb; each frame reports its
-/// pose, and the tracks' mixture or that track's own shape ([`TracksConfig::report`]). A
+/// estimate, or its pose with the tracks' mixture as the shape ([`TracksConfig::report`]). A
 /// track that merges with another (projected within the record's position noise) restarts
 /// from a search of the frame for a distinct pose, at most once per ten frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -307,7 +307,7 @@ pub struct TracksConfig {
     pub count: usize,
     /// Seed of the drawn starts (default 0; the search's guesses are not drawn).
     pub seed: u64,
-    /// What a frame reports of its tracks (default [`TrackReport::Mixture`]).
+    /// What a frame reports of its tracks (default [`TrackReport::BestFit`]).
     pub report: TrackReport,
 }
 
@@ -322,6 +322,7 @@ impl Default for TracksConfig {
 #[serde(rename_all = "snake_case")]
 pub enum TrackReport {
     /// The estimate of the track with the least mean outline fit so far.
+    #[default]
     BestFit,
     /// The best-fitting track's pose (`mean`, `cov`), with the shape answer of all tracks:
     /// `scale`, `scale_std` and `scale_free` are the moments of the tracks' equal-weight
@@ -329,14 +330,15 @@ pub enum TrackReport {
     /// mixture). Every track estimates the same time-invariant shape from the same frames,
     /// and where the outline fit cannot tell which track is right their spread is
     /// uncertainty the pick would hide. Each track is first put in the best track's finger
-    /// labelling (the two-finger mirror, DESIGN §7) and quaternion sign. The default: on
-    /// foreign silhouettes its bands cover the truth (s·r coverage 0.85–0.98 against
-    /// 0.28–0.36 for the best-fitting track) and its lengths are no worse; on the project's
-    /// own renderer, where the fit does pick the right track more often, its median is
-    /// larger (docs/findings/image-path.md).
+    /// labelling (the two-finger mirror, DESIGN §7) and quaternion sign. On foreign
+    /// silhouettes its bands cover the truth (s·r coverage 0.85–0.98 against 0.28–0.36 for
+    /// the best-fitting track) and its lengths are no worse. Not the default: equal weights
+    /// give a lost track as much say as the others, and the outline fit does not flag one
+    /// whose lengths are off in depth (on the bundled two-finger fixture one of five tracks
+    /// ends 45 px off and the mixture 11 px, against the pick's 1.6;
+    /// docs/findings/image-path.md).
     ///
     /// [`Estimate::mixture`]: handfit_core::tracker::Estimate::mixture
-    #[default]
     Mixture,
 }
 
