@@ -5,7 +5,7 @@
 //! | [`truncate`] | `truncate/{two,five}_finger`, `truncate_reference/{two,five}_finger` |
 //! | [`step`] | `step/*`, `step_ekf/*`, `step_estimate/*` (two and five fingers), `step_hyp/two_finger` |
 //! | [`smoother`] | `smoother/{two,five}_finger` |
-//! | [`vision`] | `vision/features_{320x240,640x480}`, `vision/silhouette_320x240`, `vision/rough_320x240`, `pipeline/frame_320x240` |
+//! | [`vision`] | `vision/features_{320x240,640x480}`, `vision/silhouette_320x240`, `vision/rough_320x240`, `vision/spans_320x240`, `pipeline/*` |
 //!
 //! Shared setup (the paper's synthetic experiment for both presets) lives in [`setup`] and
 //! runs outside every timed closure; the vision module draws its own rendered sequence.

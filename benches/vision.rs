@@ -9,6 +9,8 @@
 //!   filled), the first part of `pipeline/frame_320x240`;
 //! - `vision/rough_320x240`: `rough_pose` at the tracker's prediction (after predict and
 //!   truncate) for the frame, with a reused workspace;
+//! - `vision/spans_320x240`: one of the rough stage's renderings without its comparison:
+//!   `HandShapes::set_from_state` at the frame's prediction and `HandShapes::for_each_span`;
 //! - `pipeline/frame_320x240`: `Pipeline::step_png` on the frame's PNG bytes in memory:
 //!   decode, silhouette, features, predict + truncate, rough stage, assembly, update and
 //!   the estimate;
@@ -50,6 +52,7 @@ use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig};
 use handfit::core::tracker::TrackerConfig;
 use handfit::vision::outline::OutlineConfig;
 use handfit::vision::pipeline::{ObserveConfig, Pipeline, PipelineConfig};
+use handfit::vision::render::{HandShapes, RenderConfig};
 use handfit::vision::rough::{rough_pose, RoughConfig, RoughEvery, RoughWorkspace};
 use handfit::vision::sketch::Degradation;
 use handfit::vision::synthetic::{png_from_mask, upright_motion, SyntheticConfig, SyntheticSequence};
@@ -110,6 +113,21 @@ pub fn benches(c: &mut Criterion) {
             next += 1;
             rough_pose(&f.mask, &f.features, &model, black_box(&f.mean), &f.cov, &rough, &mut workspace)
                 .expect("rough pose")
+        })
+    });
+    // One rendering of the rough stage's candidates, without the comparison: the shapes of
+    // the frame's prediction and their row spans.
+    let mut shapes = HandShapes::empty();
+    let render = RenderConfig::default();
+    let mut next = 0;
+    group.bench_function("spans_320x240", |b| {
+        b.iter(|| {
+            let f = &frames[next % frames.len()];
+            next += 1;
+            shapes.set_from_state(&model, black_box(f.mean.as_slice()), &render).expect("shapes");
+            let mut pixels = 0u32;
+            shapes.for_each_span(320, 240, |_, i0, i1| pixels += i1 - i0 + 1);
+            pixels
         })
     });
     group.finish();

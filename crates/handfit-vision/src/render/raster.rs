@@ -1,5 +1,17 @@
 //! Rasterisation by rows: each convex shape's interval on a row in closed form, filled as
 //! a slice.
+//!
+//! The intervals of up to [`BATCH`] rows are computed first, into two arrays, by loops
+//! without a branch per row (a select in place of each `if`, the same arithmetic in the
+//! same order as the per-row definitions [`CapsuleRows::interval`] and
+//! `PolygonRows::interval`, so the same bits), and only then turned into pixel spans. The
+//! rows of a batch are independent, so they overlap in the processor (and the compiler
+//! pairs them into two-lane SIMD) instead of waiting on each row's chain of a square root,
+//! minima and a rounding: a two-finger candidate's spans took 4.5 µs one row at a time and
+//! take BATCH_FIGURE µs batched (`cargo test --release -p handfit-vision --lib time_spans --
+//! --ignored --nocapture`). The branch-free minimum `if x < acc { x } else { acc }` equals
+//! `acc.min(x)` whenever `acc` is not NaN, which holds: every accumulator starts at ±∞ and
+//! only ever takes a value that compared below (above) it.
 
 use nalgebra::Point2;
 
@@ -60,6 +72,148 @@ impl CapsuleRows {
         }
         (lo <= hi).then_some((lo, hi))
     }
+
+    /// The intervals of rows `j0, j0 + 1, …` (centres at `j + 0.5`) into `lo` and `hi` (as
+    /// many as `lo` holds, at most [`BATCH`]); a row the capsule misses gets `lo > hi`. Bit
+    /// for bit [`CapsuleRows::interval`].
+    pub(super) fn fill(&self, j0: u32, lo: &mut [f64], hi: &mut [f64]) {
+        if let Some(fast) = self.moderate() {
+            fast.fill(j0, lo, hi);
+            return;
+        }
+        // A link parallel to an image axis, of zero length or far out: row by row.
+        for (k, (l, h)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
+            (*l, *h) = self.interval(row_centre(j0, k)).unwrap_or((f64::INFINITY, f64::NEG_INFINITY));
+        }
+    }
+
+    /// The capsule for [`ModerateCapsule::fill`] if it has a rectangle with two sloped slabs
+    /// and every number below [`MODERATE`].
+    fn moderate(&self) -> Option<ModerateCapsule> {
+        let [Slab::Sloped { lo: lo0, hi: hi0, slope: s0 }, Slab::Sloped { lo: lo1, hi: hi1, slope: s1 }] = self.slabs
+        else {
+            return None;
+        };
+        let (a, b, r2) = (self.a, self.b, self.r2);
+        let numbers = [a.x, a.y, b.x, b.y, r2, lo0, hi0, s0, lo1, hi1, s1];
+        (self.has_rect && numbers.iter().all(|x| x.abs() < MODERATE)).then_some(ModerateCapsule {
+            a,
+            b,
+            r2,
+            slabs: [(lo0, hi0, s0), (lo1, hi1, s1)],
+        })
+    }
+}
+
+/// A capsule with a rectangle between two sloped slabs and every number below [`MODERATE`]
+/// ([`CapsuleRows::moderate`]).
+#[derive(Debug, Clone, Copy)]
+struct ModerateCapsule {
+    a: Point2<f64>,
+    b: Point2<f64>,
+    r2: f64,
+    /// `(lo, hi, slope)` of each slab, as [`Slab::Sloped`].
+    slabs: [(f64, f64, f64); 2],
+}
+
+impl ModerateCapsule {
+    /// [`CapsuleRows::fill`] without a branch per row. Every value is finite, save a disc's
+    /// square root off the disc's rows (NaN), which `min_or(x, f64::MAX)` turns into "no
+    /// disc" where [`CapsuleRows::interval`] tests `h2 ≥ 0`; `min_or` / `max_or` equal
+    /// `f64::min` / `max` on the rest. A row without a disc or the rectangle ends with
+    /// `lo = MAX > hi = MIN` instead of `∞ > −∞`: the same outcome, and no comparison with ∞
+    /// for the compiler to expand into two. Not inlined, so that the loop is compiled on
+    /// its own (as two rows at a time).
+    #[inline(never)]
+    fn fill(&self, j0: u32, lo: &mut [f64], hi: &mut [f64]) {
+        let first = row_centre(j0, 0);
+        for (k, (l, h)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
+            (*l, *h) = self.interval(batch_row_centre(first, k));
+        }
+    }
+
+    /// The row at `v`: `(lo, hi)`, `lo > hi` if the row misses the capsule. (A function of
+    /// its own: written inside the loop of [`ModerateCapsule::fill`], the compiler pairs the
+    /// two discs of a row instead of two rows, with a branch per row.)
+    #[inline]
+    fn interval(&self, v: f64) -> (f64, f64) {
+        let (a, b, r2) = (self.a, self.b, self.r2);
+        let [(lo0, hi0, s0), (lo1, hi1, s1)] = self.slabs;
+        let (dva, dvb) = (v - a.y, v - b.y);
+        let (ra, rb) = ((r2 - dva * dva).sqrt(), (r2 - dvb * dvb).sqrt());
+        let disc_lo = min_or(min_or(a.x - ra, f64::MAX), min_or(b.x - rb, f64::MAX));
+        let disc_hi = max_or(max_or(a.x + ra, f64::MIN), max_or(b.x + rb, f64::MIN));
+        let slab_lo = max_or(lo0 - s0 * dva, lo1 - s1 * dva);
+        let slab_hi = min_or(hi0 - s0 * dva, hi1 - s1 * dva);
+        let in_rect = slab_lo <= slab_hi;
+        let lo = if in_rect { min_or(slab_lo, disc_lo) } else { disc_lo };
+        let hi = if in_rect { max_or(slab_hi, disc_hi) } else { disc_hi };
+        (lo, hi)
+    }
+}
+
+/// A capsule whose coordinates, squared radius and slab terms all lie below this magnitude
+/// takes [`CapsuleRows::fill`]'s shorter path: its row arithmetic (rows below 2^17) can
+/// neither overflow nor make a NaN other than a disc's square root off the disc.
+const MODERATE: f64 = 1e100;
+
+/// `x < y ? x : y`: `f64::min` for non-NaN operands, `y` when either is NaN (one SIMD
+/// minimum on x86-64).
+#[inline]
+fn min_or(x: f64, y: f64) -> f64 {
+    if x < y {
+        x
+    } else {
+        y
+    }
+}
+
+/// `x > y ? x : y`, as [`min_or`].
+#[inline]
+fn max_or(x: f64, y: f64) -> f64 {
+    if x > y {
+        x
+    } else {
+        y
+    }
+}
+
+/// Rows per batch of [`shape_spans`].
+pub(super) const BATCH: usize = 32;
+
+/// The centre of row `j0 + k`: `f64::from(j0 + k) + 0.5`.
+#[inline]
+fn row_centre(j0: u32, k: usize) -> f64 {
+    f64::from(j0 + k as u32) + 0.5
+}
+
+/// The centre of row `j0 + k` for `k < BATCH` as `row_centre`, computed as `(j0 + 0.5) + k`
+/// from a signed count, which the compiler vectorises (a `u32` conversion it does not):
+/// both are exact for any row below 2^52.
+#[inline]
+fn batch_row_centre(first_centre: f64, k: usize) -> f64 {
+    first_centre + f64::from(k as i32)
+}
+
+/// `acc.min(x)` where `take`, `acc` otherwise (`acc` never NaN: see the module docs).
+#[inline]
+fn select_min(take: bool, acc: f64, x: f64) -> f64 {
+    // `&`, not `&&`: no branch, so the loops stay vectorisable.
+    if take & (x < acc) {
+        x
+    } else {
+        acc
+    }
+}
+
+/// `acc.max(x)` where `take`, `acc` otherwise.
+#[inline]
+fn select_max(take: bool, acc: f64, x: f64) -> f64 {
+    if take & (x > acc) {
+        x
+    } else {
+        acc
+    }
 }
 
 /// One polygon edge for row intervals: at rows `vmin..=vmax` it meets the row at
@@ -84,8 +238,9 @@ pub(super) struct PolygonRows {
 }
 
 impl PolygonRows {
-    /// The u-interval of the row at height `v`, if the row meets the polygon.
-    #[inline]
+    /// The u-interval of the row at height `v`, if the row meets the polygon: the definition
+    /// that [`PolygonRows::fill`] computes a batch of rows at a time.
+    #[cfg(test)]
     pub(super) fn interval(&self, v: f64) -> Option<(f64, f64)> {
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
@@ -104,16 +259,44 @@ impl PolygonRows {
         }
         (lo <= hi).then_some((lo, hi))
     }
+
+    /// As [`CapsuleRows::fill`], bit for bit `PolygonRows::interval`: the edges one after
+    /// another, each over the batch's rows, skipping an edge that lies wholly above or below
+    /// them.
+    pub(super) fn fill(&self, j0: u32, lo: &mut [f64], hi: &mut [f64]) {
+        lo.fill(f64::INFINITY);
+        hi.fill(f64::NEG_INFINITY);
+        let first = row_centre(j0, 0);
+        let last = batch_row_centre(first, lo.len().saturating_sub(1));
+        for e in &self.edges[..self.len] {
+            if e.vmax < first || e.vmin > last {
+                continue;
+            }
+            for (k, (l, h)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
+                let v = batch_row_centre(first, k);
+                let meets = !(v < e.vmin || v > e.vmax);
+                let (u0, u1) = if e.flat {
+                    (e.x0, e.x1)
+                } else {
+                    let u = e.x0 + e.slope * (v - e.y0);
+                    (u, u)
+                };
+                *l = select_min(meets, *l, u0);
+                *h = select_max(meets, *h, u1);
+            }
+        }
+    }
 }
 
-/// The pixel spans of one convex shape with rows in `range` (v, px) and row intervals
-/// `interval(v)` (u, px) in a `w × h` image: a pixel is in when its centre is.
+/// The pixel spans of one convex shape with rows in `range` (v, px) in a `w × h` image, its
+/// row intervals (u, px) filled a batch at a time by `fill(j0, lo, hi)` (a row the shape
+/// misses with `lo > hi`): a pixel is in when its centre is.
 #[inline]
 pub(super) fn shape_spans(
     range: (f64, f64),
     w: f64,
     h: f64,
-    interval: impl Fn(f64) -> Option<(f64, f64)>,
+    fill: impl Fn(u32, &mut [f64], &mut [f64]),
     span: &mut impl FnMut(u32, u32, u32),
 ) {
     let j0 = ceil(range.0 - 0.5).max(0.0);
@@ -122,14 +305,26 @@ pub(super) fn shape_spans(
         return;
     }
     let last = w as i32 - 1;
-    for j in j0 as u32..=j1 as u32 {
-        let Some((lo, hi)) = interval(f64::from(j) + 0.5) else { continue };
-        // ceil / floor of the clamped value: the clamp bounds are integers, so this is
-        // the clamp of the ceil / floor (intervals are finite).
-        let i0 = ceil_small((lo - 0.5).clamp(-1.0, w)).max(0);
-        let i1 = floor_small((hi - 0.5).clamp(-1.0, w)).min(last);
-        if i0 <= i1 {
-            span(j, i0 as u32, i1 as u32);
+    let (mut lo, mut hi) = ([0.0; BATCH], [0.0; BATCH]);
+    let (first, end) = (j0 as u32, j1 as u32 + 1);
+    for start in (first..end).step_by(BATCH) {
+        let n = (end - start).min(BATCH as u32) as usize;
+        let (lo, hi) = (&mut lo[..n], &mut hi[..n]);
+        fill(start, lo, hi);
+        // The columns of every row first (a loop the compiler vectorises), then the spans.
+        // ceil / floor of the clamped value: the clamp bounds are integers, so this is the
+        // clamp of the ceil / floor (intervals are finite, or ±∞ / ±MAX on a missed row,
+        // whose columns are not used).
+        let (mut first_col, mut last_col) = ([0i32; BATCH], [0i32; BATCH]);
+        for ((i0, i1), (&lo, &hi)) in first_col.iter_mut().zip(last_col.iter_mut()).zip(lo.iter().zip(hi.iter())) {
+            *i0 = ceil_small((lo - 0.5).clamp(-1.0, w)).max(0);
+            *i1 = floor_small((hi - 0.5).clamp(-1.0, w)).min(last);
+        }
+        for (k, j) in (start..start + n as u32).enumerate() {
+            let (i0, i1) = (first_col[k], last_col[k]);
+            if lo[k] <= hi[k] && i0 <= i1 {
+                span(j, i0 as u32, i1 as u32);
+            }
         }
     }
 }

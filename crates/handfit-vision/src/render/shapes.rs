@@ -309,14 +309,14 @@ impl HandShapes {
     pub fn for_each_span(&self, width: u32, height: u32, mut span: impl FnMut(u32, u32, u32)) {
         let (w, h) = (f64::from(width), f64::from(height));
         let palm = self.palm.rows();
-        shape_spans(self.palm.v_range(), w, h, |v| palm.interval(v), &mut span);
+        shape_spans(self.palm.v_range(), w, h, |j, lo, hi| palm.fill(j, lo, hi), &mut span);
         if let Some(f) = &self.forearm {
             let forearm = f.rows();
-            shape_spans(f.v_range(), w, h, |v| forearm.interval(v), &mut span);
+            shape_spans(f.v_range(), w, h, |j, lo, hi| forearm.fill(j, lo, hi), &mut span);
         }
         for c in self.links.iter().flatten() {
             let link = c.rows();
-            shape_spans(c.v_range(), w, h, |v| link.interval(v), &mut span);
+            shape_spans(c.v_range(), w, h, |j, lo, hi| link.fill(j, lo, hi), &mut span);
         }
     }
 }
