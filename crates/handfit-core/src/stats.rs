@@ -7,21 +7,32 @@ pub const MAD_TO_STD: f64 = 1.4826;
 /// The median of `values`: the middle value of the sorted samples, the mean of the middle
 /// two for an even count; `None` when `values` is empty. NaNs sort by [`f64::total_cmp`].
 pub fn median(values: &[f64]) -> Option<f64> {
+    median_in_place(&mut values.to_vec())
+}
+
+/// [`median`] without the copy: `values` is reordered (partly sorted) instead. The same
+/// value to the bit: the middle sample is the one a sort puts there (samples equal under
+/// [`f64::total_cmp`] are equal bits), found by `select_nth_unstable_by` in O(n), and for
+/// an even count its lower neighbour is the largest of the samples below it.
+pub fn median_in_place(values: &mut [f64]) -> Option<f64> {
     if values.is_empty() {
         return None;
     }
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let m = v.len() / 2;
-    Some(if v.len() % 2 == 1 { v[m] } else { 0.5 * (v[m - 1] + v[m]) })
+    let n = values.len();
+    let (below, &mut middle, _) = values.select_nth_unstable_by(n / 2, f64::total_cmp);
+    if n % 2 == 1 {
+        return Some(middle);
+    }
+    let lower = below.iter().copied().max_by(f64::total_cmp)?;
+    Some(0.5 * (lower + middle))
 }
 
 /// The median absolute deviation from the median of `values` (unscaled: times
 /// [`MAD_TO_STD`] it estimates a normal standard deviation); `None` when `values` is empty.
 pub fn mad(values: &[f64]) -> Option<f64> {
     let m = median(values)?;
-    let deviations: Vec<f64> = values.iter().map(|x| (x - m).abs()).collect();
-    median(&deviations)
+    let mut deviations: Vec<f64> = values.iter().map(|x| (x - m).abs()).collect();
+    median_in_place(&mut deviations)
 }
 
 #[cfg(test)]
@@ -35,5 +46,40 @@ mod tests {
         assert_eq!(median(&[]), None);
         assert_eq!(mad(&[1.0, 2.0, 3.0, 4.0, 100.0]), Some(1.0));
         assert_eq!(mad(&[]), None);
+    }
+
+    /// The sorted definition of the median, as `median` computed it before it selected.
+    fn sorted_median(values: &[f64]) -> Option<f64> {
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let m = v.len() / 2;
+        (!v.is_empty()).then(|| if v.len() % 2 == 1 { v[m] } else { 0.5 * (v[m - 1] + v[m]) })
+    }
+
+    #[test]
+    fn selected_medians_are_the_sorted_ones_to_the_bit() {
+        let mut state = 11u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state >> 11
+        };
+        for trial in 0..5000 {
+            let n = (next() % 40) as usize;
+            // Few distinct values (ties), signed zeros, infinities and NaNs among them.
+            let values: Vec<f64> = (0..n)
+                .map(|_| match next() % 12 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    2 => f64::INFINITY,
+                    3 if trial % 5 == 0 => f64::NAN,
+                    4 => (next() % 4) as f64,
+                    _ => (next() as f64 / (1u64 << 53) as f64 - 0.5) * 1e3,
+                })
+                .collect();
+            let want = sorted_median(&values);
+            let got = median_in_place(&mut values.clone());
+            assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "{values:?}");
+            assert_eq!(median(&values).map(f64::to_bits), want.map(f64::to_bits));
+        }
     }
 }

@@ -1,6 +1,6 @@
 //! The palm's two long edges as lines, from the contour between the wrist and the knuckles.
 
-use handfit_core::stats::{median, MAD_TO_STD};
+use handfit_core::stats::{median_in_place, MAD_TO_STD};
 use nalgebra::{Point2, Vector2};
 
 use super::axis::QUANTISATION_SIGMA_PX;
@@ -146,9 +146,14 @@ pub(crate) struct TrimmedLine {
 pub(crate) fn trimmed_line(pts: &[Point2<f64>], dir: Vector2<f64>, min_points: usize) -> Option<TrimmedLine> {
     let mut line = fit_line(pts, QUANTISATION_SIGMA_PX)?.oriented(dir);
     let mut kept: Vec<Point2<f64>> = pts.to_vec();
+    // The residuals in the points' order, and a copy of them that their median reorders.
+    let (mut residuals, mut scratch) = (Vec::with_capacity(pts.len()), Vec::with_capacity(pts.len()));
     for _ in 0..TRIM_ROUNDS {
-        let residuals: Vec<f64> = pts.iter().map(|&p| line.params().signed_distance(p).abs()).collect();
-        let limit = (TRIM_STDS * MAD_TO_STD * median(&residuals).unwrap_or(0.0)).max(TRIM_FLOOR_PX);
+        residuals.clear();
+        residuals.extend(pts.iter().map(|&p| line.params().signed_distance(p).abs()));
+        scratch.clear();
+        scratch.extend_from_slice(&residuals);
+        let limit = (TRIM_STDS * MAD_TO_STD * median_in_place(&mut scratch).unwrap_or(0.0)).max(TRIM_FLOOR_PX);
         let next: Vec<Point2<f64>> = pts.iter().zip(&residuals).filter(|(_, &r)| r <= limit).map(|(&p, _)| p).collect();
         if next.len() < min_points || next.len() == kept.len() {
             break;

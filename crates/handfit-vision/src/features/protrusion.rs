@@ -1,7 +1,7 @@
 //! Protrusions (finger candidates): radial maxima of the contour about the palm,
 //! each followed from its tip toward the palm by cross-sections until the silhouette widens.
 
-use handfit_core::stats::median;
+use handfit_core::stats::median_in_place;
 use nalgebra::{Point2, Vector2};
 
 use super::axis::{band_half_width, fit_axis_between, QUANTISATION_SIGMA_PX};
@@ -127,6 +127,13 @@ fn walk_from_tip(
     let mut d = d0;
     let mut samples: Vec<CrossSection> = Vec::new();
     let mut accepted: Vec<f64> = Vec::new();
+    // The latter half of `accepted`, copied here for its median.
+    let mut scratch: Vec<f64> = Vec::new();
+    let mut latter_half_median = |accepted: &[f64]| {
+        scratch.clear();
+        scratch.extend_from_slice(&accepted[accepted.len() / 2..]);
+        median_in_place(&mut scratch).unwrap_or(0.0)
+    };
     let mut scatter = Scatter::default();
     let mut exceed = 0usize;
     let mut centre = tip;
@@ -145,8 +152,9 @@ fn walk_from_tip(
         let wide = cs.clipped
             || cs.at_frame
             || (k >= 3 && {
-                let recent = median(&[samples[k - 2].width, samples[k - 1].width, cs.width]).unwrap_or(0.0);
-                recent > cfg.base_width_factor * median(&accepted[accepted.len() / 2..]).unwrap_or(0.0)
+                let recent =
+                    median_in_place(&mut [samples[k - 2].width, samples[k - 1].width, cs.width]).unwrap_or(0.0);
+                recent > cfg.base_width_factor * latter_half_median(&accepted)
             });
         centre = cs.centre;
         samples.push(cs);
@@ -168,7 +176,7 @@ fn walk_from_tip(
     }
     let mut base = samples.len().saturating_sub(1 + exceed);
     // The 3-sample median lets the first wide sample through; step back over it.
-    let reference = median(&accepted[accepted.len() / 2..]).unwrap_or(0.0);
+    let reference = latter_half_median(&accepted);
     while base > 0 && samples[base].width > cfg.base_width_factor * reference {
         base -= 1;
     }
@@ -238,9 +246,9 @@ fn protrusion_from_tip(
         return None;
     }
     let body = &samples[..=base_idx];
-    let w0 = median(&body.iter().map(|s| s.width).collect::<Vec<_>>()).unwrap_or(0.0);
-    let beyond_cap: Vec<f64> = body.iter().filter(|s| s.s >= 0.5 * w0).map(|s| s.width).collect();
-    let width = if beyond_cap.is_empty() { w0 } else { median(&beyond_cap).unwrap_or(0.0) };
+    let w0 = median_in_place(&mut body.iter().map(|s| s.width).collect::<Vec<_>>()).unwrap_or(0.0);
+    let mut beyond_cap: Vec<f64> = body.iter().filter(|s| s.s >= 0.5 * w0).map(|s| s.width).collect();
+    let width = if beyond_cap.is_empty() { w0 } else { median_in_place(&mut beyond_cap).unwrap_or(0.0) };
     if !(width >= 1.0 && width <= cfg.max_width * radius) {
         return None;
     }

@@ -1,7 +1,7 @@
 //! Cross-sections: the silhouette's extent along a line through a point, to sub-pixel
 //! precision, and the centre line they trace.
 
-use handfit_core::stats::median;
+use handfit_core::stats::median_in_place;
 use nalgebra::{Point2, Vector2};
 
 use crate::mask::Mask;
@@ -108,8 +108,14 @@ pub(crate) fn cross_section(
 /// Running median of `values` over a centred window of `window` samples (shrunk at the ends).
 pub(crate) fn running_median(values: &[f64], window: usize) -> Vec<f64> {
     let half = window / 2;
+    // Each window is copied into one reused buffer and its median selected there.
+    let mut scratch = Vec::with_capacity((2 * half + 1).min(values.len()));
     (0..values.len())
-        .map(|k| median(&values[k.saturating_sub(half)..(k + half + 1).min(values.len())]).unwrap_or(0.0))
+        .map(|k| {
+            scratch.clear();
+            scratch.extend_from_slice(&values[k.saturating_sub(half)..(k + half + 1).min(values.len())]);
+            median_in_place(&mut scratch).unwrap_or(0.0)
+        })
         .collect()
 }
 
