@@ -2,16 +2,22 @@
 //! a slice.
 //!
 //! The intervals of up to [`BATCH`] rows are computed first, into two arrays, by loops
-//! without a branch per row (a select in place of each `if`, the same arithmetic in the
-//! same order as the per-row definitions [`CapsuleRows::interval`] and
-//! `PolygonRows::interval`, so the same bits), and only then turned into pixel spans. The
-//! rows of a batch are independent, so they overlap in the processor (and the compiler
-//! pairs them into two-lane SIMD) instead of waiting on each row's chain of a square root,
-//! minima and a rounding: a two-finger candidate's spans took 4.5 µs one row at a time and
-//! take BATCH_FIGURE µs batched (`cargo test --release -p handfit-vision --lib time_spans --
-//! --ignored --nocapture`). The branch-free minimum `if x < acc { x } else { acc }` equals
-//! `acc.min(x)` whenever `acc` is not NaN, which holds: every accumulator starts at ±∞ and
-//! only ever takes a value that compared below (above) it.
+//! without a branch per row, and only then turned into pixel columns and handed on a batch
+//! at a time (`shape_spans`). Each loop computes its rows' intervals bit for bit as the
+//! per-row definitions [`CapsuleRows::interval`] and `PolygonRows::interval` do (the same
+//! arithmetic in the same order; a select in place of each `if`; the tests compare every
+//! row and every span with them). The rows of a batch are independent, so the processor
+//! overlaps them and the compiler pairs two rows in one SIMD register, instead of waiting
+//! on each row's chain of a square root, minima and a rounding. This is hand-written
+//! rather than taken from a rasteriser crate (`imageproc::drawing` fills polygons and
+//! circles into an image): the scorer needs the spans, not pixels, bit-identical to the
+//! renderer's, for thousands of candidates per frame. Measured one candidate at a time
+//! (`vision/spans_320x240`, and `rough_320x240`, `pipeline/frame_320x240`): BENCHMARKS.md,
+//! "Pipeline ids".
+//!
+//! The branch-free minimum `if x < acc { x } else { acc }` equals `acc.min(x)` whenever
+//! `acc` is not NaN, which holds: every accumulator starts at ±∞ and only ever takes a value
+//! that compared below (above) it.
 
 use nalgebra::Point2;
 
@@ -290,14 +296,16 @@ impl PolygonRows {
 
 /// The pixel spans of one convex shape with rows in `range` (v, px) in a `w × h` image, its
 /// row intervals (u, px) filled a batch at a time by `fill(j0, lo, hi)` (a row the shape
-/// misses with `lo > hi`): a pixel is in when its centre is.
+/// misses with `lo > hi`): a pixel is in when its centre is. Passes each batch of rows
+/// `j0, j0 + 1, …` to `batch(j0, first, last)`: row `j0 + k` holds pixels
+/// `first[k]..=last[k]`, none where `first[k] > last[k]`.
 #[inline]
 pub(super) fn shape_spans(
     range: (f64, f64),
     w: f64,
     h: f64,
     fill: impl Fn(u32, &mut [f64], &mut [f64]),
-    span: &mut impl FnMut(u32, u32, u32),
+    batch: &mut impl FnMut(u32, &[i32], &[i32]),
 ) {
     let j0 = ceil(range.0 - 0.5).max(0.0);
     let j1 = floor(range.1 - 0.5).min(h - 1.0);
@@ -306,26 +314,22 @@ pub(super) fn shape_spans(
     }
     let last = w as i32 - 1;
     let (mut lo, mut hi) = ([0.0; BATCH], [0.0; BATCH]);
+    let (mut first_col, mut last_col) = ([0i32; BATCH], [0i32; BATCH]);
     let (first, end) = (j0 as u32, j1 as u32 + 1);
     for start in (first..end).step_by(BATCH) {
         let n = (end - start).min(BATCH as u32) as usize;
         let (lo, hi) = (&mut lo[..n], &mut hi[..n]);
         fill(start, lo, hi);
-        // The columns of every row first (a loop the compiler vectorises), then the spans.
         // ceil / floor of the clamped value: the clamp bounds are integers, so this is the
-        // clamp of the ceil / floor (intervals are finite, or ±∞ / ±MAX on a missed row,
-        // whose columns are not used).
-        let (mut first_col, mut last_col) = ([0i32; BATCH], [0i32; BATCH]);
+        // clamp of the ceil / floor (intervals are finite, or ±∞ / ±MAX on a missed row).
+        // A missed row (`lo > hi`) gets `first > last`: the clamp keeps the order, and
+        // `ceil(x) > floor(y)` for `x > y`; where both clamp to −1 or to `w`, the `max(0)`
+        // or the `min(last)` parts them.
         for ((i0, i1), (&lo, &hi)) in first_col.iter_mut().zip(last_col.iter_mut()).zip(lo.iter().zip(hi.iter())) {
             *i0 = ceil_small((lo - 0.5).clamp(-1.0, w)).max(0);
             *i1 = floor_small((hi - 0.5).clamp(-1.0, w)).min(last);
         }
-        for (k, j) in (start..start + n as u32).enumerate() {
-            let (i0, i1) = (first_col[k], last_col[k]);
-            if lo[k] <= hi[k] && i0 <= i1 {
-                span(j, i0 as u32, i1 as u32);
-            }
-        }
+        batch(start, &first_col[..n], &last_col[..n]);
     }
 }
 

@@ -307,16 +307,30 @@ impl HandShapes {
     /// shape. Exactly the pixels [`HandShapes::draw`] sets, shape by shape (palm, forearm,
     /// links), so intervals of different shapes may overlap.
     pub fn for_each_span(&self, width: u32, height: u32, mut span: impl FnMut(u32, u32, u32)) {
+        self.for_each_row_batch(width, height, |j0, first, last| {
+            for ((j, &i0), &i1) in (j0..).zip(first).zip(last) {
+                if i0 <= i1 {
+                    span(j, i0 as u32, i1 as u32);
+                }
+            }
+        });
+    }
+
+    /// [`HandShapes::for_each_span`] by batches of rows, shape by shape:
+    /// `batch(j0, first, last)` for rows `j0, j0 + 1, …` of one shape, row `j0 + k` with
+    /// pixels `first[k]..=last[k]` (none where `first[k] > last[k]`). What the scorer takes,
+    /// so that its per-row bookkeeping is hoisted out of the row loop.
+    pub(crate) fn for_each_row_batch(&self, width: u32, height: u32, mut batch: impl FnMut(u32, &[i32], &[i32])) {
         let (w, h) = (f64::from(width), f64::from(height));
         let palm = self.palm.rows();
-        shape_spans(self.palm.v_range(), w, h, |j, lo, hi| palm.fill(j, lo, hi), &mut span);
+        shape_spans(self.palm.v_range(), w, h, |j, lo, hi| palm.fill(j, lo, hi), &mut batch);
         if let Some(f) = &self.forearm {
             let forearm = f.rows();
-            shape_spans(f.v_range(), w, h, |j, lo, hi| forearm.fill(j, lo, hi), &mut span);
+            shape_spans(f.v_range(), w, h, |j, lo, hi| forearm.fill(j, lo, hi), &mut batch);
         }
         for c in self.links.iter().flatten() {
             let link = c.rows();
-            shape_spans(c.v_range(), w, h, |j, lo, hi| link.fill(j, lo, hi), &mut span);
+            shape_spans(c.v_range(), w, h, |j, lo, hi| link.fill(j, lo, hi), &mut batch);
         }
     }
 }

@@ -37,7 +37,7 @@ impl Match {
 /// Pixels behind the wrist line (the forearm side of the line through the wrist
 /// perpendicular to its direction, when a forearm was found) are left out of both masks:
 /// the forearm is not part of the model. A candidate's shapes are rasterised into row
-/// spans ([`HandShapes::for_each_span`], the pixels [`HandShapes::draw`] would set),
+/// spans (`HandShapes::for_each_row_batch`, the pixels [`HandShapes::draw`] would set),
 /// collected per row; each row's union of spans is counted against the input's per-row
 /// prefix sums. So one comparison costs O(rows × shapes), not O(pixels), and writes no
 /// image.
@@ -143,12 +143,19 @@ impl Scorer {
         let stride = self.span_stride;
         let (spans, count) = (&mut self.spans, &mut self.span_count);
         let (mut j_min, mut j_max) = (u32::MAX, 0);
-        shapes.for_each_span(self.width, self.height, |j, i0, i1| {
-            let n = &mut count[j as usize];
-            spans[j as usize * stride + *n as usize] = (i0, i1);
-            *n += 1;
-            j_min = j_min.min(j);
-            j_max = j_max.max(j);
+        shapes.for_each_row_batch(self.width, self.height, |j0, first, last| {
+            let (start, n) = (j0 as usize, first.len());
+            let counts = &mut count[start..start + n];
+            let rows = &mut spans[start * stride..(start + n) * stride];
+            for (((&i0, &i1), c), row) in first.iter().zip(last).zip(counts).zip(rows.chunks_exact_mut(stride)) {
+                if i0 <= i1 {
+                    row[*c as usize] = (i0 as u32, i1 as u32);
+                    *c += 1;
+                }
+            }
+            // The batch's rows, drawn or not: the count loop below skips empty rows.
+            j_min = j_min.min(j0);
+            j_max = j_max.max(j0 + n as u32 - 1);
         });
         let mut m = Match { observed: self.observed, ..Match::default() };
         if j_min > j_max {
