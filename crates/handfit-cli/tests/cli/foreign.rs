@@ -179,6 +179,20 @@ fn the_noise_adaptation_calibrates_the_palm_lines_of_foreign_silhouettes() {
     }
 }
 
+/// The `handfit bench --json` report of `args` (roots and flags) with the settings `toml`.
+fn bench_with_config(toml: &str, args: &[&str]) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("config.toml");
+    std::fs::write(&config, toml).unwrap();
+    let config = config.to_string_lossy().into_owned();
+    let mut all = vec!["bench"];
+    all.extend_from_slice(args);
+    all.extend(["--json", "--config", &config]);
+    let o = run(&all);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document")
+}
+
 /// Two-finger sequences of the set whose track, with the outline and five tracks started
 /// from the search's best guesses, has every projected joint within 10 px of the truth by
 /// frame 5 (each frame up to the mirror relabelling), at least: 7 of 10 under the defaults
@@ -187,16 +201,22 @@ fn the_noise_adaptation_calibrates_the_palm_lines_of_foreign_silhouettes() {
 /// (docs/findings/image-path.md, "The targets, measured").
 const FIRST_FRAMES_TWO_FINGER_MIN: u64 = 5;
 
+/// The s·r coverage target: the share of ±2σ bands over frames 10+ that hold the truth, per
+/// model. The tracks' mixture report reaches 0.86–0.88 on the two-finger sequences from
+/// frame 0 and 0.97–0.98 on the five-finger ones, under the defaults and rounding-level
+/// changes (the best-fitting track alone: 0.26 and 0.31).
+const COVERAGE_MIN: f64 = 0.85;
+
 /// The first frames, counted: how many sequences the first-frame search and the first five
-/// frames place within 10 px, with several tracks.
+/// frames place within 10 px, with several tracks; and the bands of the tracks' mixture
+/// (the mixture report changes the lengths' answer, not the pose, so the first frames are
+/// the best-fitting track's as before).
 #[test]
-fn several_tracks_find_most_two_finger_hands_within_five_frames() {
-    let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("tracks.toml");
-    std::fs::write(&config, "[observe.outline]\n[tracks]\ncount = 5\n").unwrap();
-    let o = run(&["bench", &fixture("foreign"), "--jobs", "2", "--json", "--config", config.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let rep: Value = serde_json::from_slice(&o.stdout).expect("bench --json prints one JSON document");
+fn several_tracks_find_the_hand_early_and_their_mixture_covers_the_lengths() {
+    let rep = bench_with_config(
+        "[observe.outline]\n[tracks]\ncount = 5\nreport = \"mixture\"\n",
+        &[&fixture("foreign"), "--jobs", "2"],
+    );
     let counts: Vec<(String, u64, u64)> = rep["summary"]
         .as_array()
         .expect("summary")
@@ -209,4 +229,42 @@ fn several_tracks_find_most_two_finger_hands_within_five_frames() {
     println!("accurate by frame 5 (model, count, sequences): {counts:?}; target 12 of 14");
     let two = counts.iter().find(|c| c.0 == "two_finger").expect("two-finger summary");
     assert!(two.1 >= FIRST_FRAMES_TWO_FINGER_MIN, "two-finger accurate by frame 5: {} of {}", two.1, two.2);
+    for m in rep["summary"].as_array().expect("summary") {
+        let coverage = m["coverage_2sigma"].as_f64().expect("coverage");
+        println!("{}: s·r coverage {coverage:.3} (target {COVERAGE_MIN})", m["model"]);
+        assert!(coverage >= COVERAGE_MIN, "{}: the mixture's bands cover {coverage:.3}", m["model"]);
+    }
+}
+
+/// Bound on the median frame-0 largest joint distance of the five-finger runs with the
+/// outline-scored finger grid (px): measured 45.3 px, the same with the angle process noise
+/// × (1 + 1e-13) (frame 0 is searched before the process noise acts); the bound lies a third
+/// above, as the default's guard (65 against 44 px) does.
+const FIVE_FINGER_OUTLINE_GRID_FRAME0_PX: f64 = 60.0;
+
+/// The five-finger first frames with the finger grid scored by the outline fit
+/// (`[init] grid_score = "outline"`), counted over 24 runs: the four sequences from frames
+/// 0, 10, …, 50, six frames each, with the outline and five tracks. The outline score is no
+/// gain over the overlap here (docs/findings/image-path.md, "First frames: five fingers"):
+/// accurate by frame 5 on 1 of 24 (0 with the angle process noise × (1 + 1e-13)) against 0
+/// of 24 with the overlap; median frame-0 largest joint distance 45.3 px against 33.8 px.
+/// So this counts and guards the switch (the median stays below
+/// [`FIVE_FINGER_OUTLINE_GRID_FRAME0_PX`]) rather than asserting a gain the data do not
+/// show.
+#[test]
+fn the_outline_scored_finger_grid_is_counted_on_five_finger_first_frames() {
+    let roots = ["five_00", "five_01", "five_02", "five_03"].map(|s| fixture(&format!("foreign/{s}")));
+    let mut args: Vec<&str> = roots.iter().map(String::as_str).collect();
+    args.extend(["--frames", "6", "--starts", "0,10,20,30,40,50", "--jobs", "2"]);
+    let rep = bench_with_config("[observe.outline]\n[tracks]\ncount = 5\n[init]\ngrid_score = \"outline\"\n", &args);
+    let runs = rep["sequences"].as_array().expect("sequences");
+    assert_eq!(runs.len(), 24, "four sequences from six starts");
+    let frame0: Vec<f64> = runs.iter().map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY)).collect();
+    let accurate = runs.iter().filter(|s| s["accurate_frame"].as_u64().is_some_and(|f| f <= 5)).count();
+    let median = super::run::median(&frame0);
+    println!("five-finger, outline-scored grid: accurate by frame 5 on {accurate} of 24, median frame-0 joint {median:.1} px");
+    assert!(
+        median <= FIVE_FINGER_OUTLINE_GRID_FRAME0_PX,
+        "median frame-0 joint distance {median:.1} px > {FIVE_FINGER_OUTLINE_GRID_FRAME0_PX}"
+    );
 }

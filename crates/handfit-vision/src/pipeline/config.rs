@@ -128,6 +128,18 @@ pub struct InitConfig {
     pub grid_guesses: usize,
     /// Guesses refined by the rough stage after the finger grid (default 3).
     pub refine_guesses: usize,
+    /// How the finger grid scores a configuration ([`GridScore`]; default
+    /// [`GridScore::Overlap`]).
+    pub grid_score: GridScore,
+    /// After the finger grid, on the guesses the rough stage refines
+    /// ([`InitConfig::refine_guesses`], at least one per track): each pair of neighbouring
+    /// fingers set jointly to the pair of grid configurations that best overlaps the
+    /// silhouette, once over the pairs (default false). One finger at a time cannot swap two
+    /// fingers that each sit on the other's silhouette finger: moving either alone uncovers
+    /// pixels the other does not cover. Costs (48)² = 2304 renderings per pair and refined
+    /// guess with the default grid (four pairs for five fingers), against 480 per guess of
+    /// the finger grid.
+    pub grid_pairs: bool,
     /// Std of the wrist position in the search, px (default 8).
     pub search_translation_std: f64,
     /// Std of each quaternion component in the search (default 0.08).
@@ -152,6 +164,8 @@ impl Default for InitConfig {
             flexion_steps: 4,
             grid_guesses: 72,
             refine_guesses: 3,
+            grid_score: GridScore::Overlap,
+            grid_pairs: false,
             search_translation_std: 8.0,
             search_quaternion_std: 0.08,
             search_angle_std: 25f64.to_radians(),
@@ -160,6 +174,34 @@ impl Default for InitConfig {
             angle_std: p.angle_std,
         }
     }
+}
+
+/// How the first-frame finger grid ([`InitConfig::finger_grid`]) scores a finger
+/// configuration.
+///
+/// The overlap counts a silhouette pixel as explained by whichever model shape covers it.
+/// Neighbouring fingers overlap in the image, so a finger laid over its neighbour's pixels
+/// (or the palm's) costs the overlap almost nothing, and the grid, moving one finger at a
+/// time, can leave it there. The outline fit ([`outline_fit`](crate::outline::outline_fit))
+/// also counts every stretch of the model's visible outline that lies off the silhouette's
+/// boundary, and every boundary stretch no model outline explains: a finger inside its
+/// neighbour's silhouette puts its sides inside the silhouette and leaves its own finger's
+/// boundary unexplained, which costs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GridScore {
+    /// The grid on every palm guess by the overlap (IoU) of the whole rendering (default).
+    #[default]
+    Overlap,
+    /// The grid by the overlap as [`GridScore::Overlap`]; then every palm guess ranked by
+    /// the outline fit of its grid configuration (gated at
+    /// [`OutlineConfig::max_distance_px`](crate::outline::OutlineConfig::max_distance_px)'s
+    /// default, as the tracks' fit), and on the best as many as the rough stage refines
+    /// ([`InitConfig::refine_guesses`], at least one per track) the grid again from there,
+    /// scored by the outline fit, twice over the fingers. One outline fit costs about as
+    /// much as 15–30 of the scorer's overlaps (0.12–0.26 ms against about 8 µs), so only
+    /// the refined guesses are searched with it: 480 fits per guess for five fingers.
+    Outline,
 }
 
 /// Track-loss detection and recovery.
@@ -249,11 +291,15 @@ pub const MAX_TRACKS: usize = 16;
 /// are tracks ([`InitConfig::refine_guesses`] at least), each with the prior's spread
 /// around it: other palm tilts and rolls, which is where the search errs. With a given
 /// prior, or fewer guesses than tracks, the rest start from the prior with their means drawn
-/// from the prior itself (seeded). Every track takes
-/// every frame; each frame reports the track with the least mean outline fit so far
+/// from the prior itself (seeded). The starts are distinct: a guess whose belief projects
+/// within the outline's gate of a kept one's is passed over. Every track takes every frame;
+/// the best-fitting track is the one with the least mean outline fit so far
 /// ([`outline_fit`](crate::outline::outline_fit) at its estimate: how much of the silhouette
 /// its model leaves unexplained and how much of its model lies off the silhouette), which
-/// needs no truth and is lowest where a track has not lost a limb.
+/// needs no truth and is lowest where a track has not lost a limb; each frame reports its
+/// pose, and the tracks' mixture or that track's own shape ([`TracksConfig::report`]). A
+/// track that merges with another (projected within the record's position noise) restarts
+/// from a search of the frame for a distinct pose, at most once per ten frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TracksConfig {
@@ -261,7 +307,7 @@ pub struct TracksConfig {
     pub count: usize,
     /// Seed of the drawn starts (default 0; the search's guesses are not drawn).
     pub seed: u64,
-    /// What a frame reports of its tracks (default [`TrackReport::BestFit`]).
+    /// What a frame reports of its tracks (default [`TrackReport::Mixture`]).
     pub report: TrackReport,
 }
 
@@ -276,7 +322,6 @@ impl Default for TracksConfig {
 #[serde(rename_all = "snake_case")]
 pub enum TrackReport {
     /// The estimate of the track with the least mean outline fit so far.
-    #[default]
     BestFit,
     /// The best-fitting track's pose (`mean`, `cov`), with the shape answer of all tracks:
     /// `scale`, `scale_std` and `scale_free` are the moments of the tracks' equal-weight
@@ -284,9 +329,14 @@ pub enum TrackReport {
     /// mixture). Every track estimates the same time-invariant shape from the same frames,
     /// and where the outline fit cannot tell which track is right their spread is
     /// uncertainty the pick would hide. Each track is first put in the best track's finger
-    /// labelling (the two-finger mirror, DESIGN §7) and quaternion sign.
+    /// labelling (the two-finger mirror, DESIGN §7) and quaternion sign. The default: on
+    /// foreign silhouettes its bands cover the truth (s·r coverage 0.85–0.98 against
+    /// 0.28–0.36 for the best-fitting track) and its lengths are no worse; on the project's
+    /// own renderer, where the fit does pick the right track more often, its median is
+    /// larger (docs/findings/image-path.md).
     ///
     /// [`Estimate::mixture`]: handfit_core::tracker::Estimate::mixture
+    #[default]
     Mixture,
 }
 

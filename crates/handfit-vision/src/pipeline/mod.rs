@@ -42,7 +42,9 @@ mod recovery;
 mod schedule;
 mod tracks;
 
-pub use config::{InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig, MAX_TRACKS};
+pub use config::{
+    GridScore, InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig, MAX_TRACKS,
+};
 pub use noise::NoiseAdaptationConfig;
 pub use observe::observe;
 
@@ -206,6 +208,9 @@ pub struct Pipeline {
     candidates: Vec<Gaussian>,
     /// The record's noise learnt from the innovations ([`ObserveConfig::noise_adaptation`]).
     noise: Option<noise::NoiseAdaptation>,
+    /// The frame count at the last search for a merged track
+    /// ([`tracks::MERGE_SEARCH_FRAMES`]).
+    last_merge_search: usize,
 }
 
 impl Pipeline {
@@ -239,6 +244,7 @@ impl Pipeline {
             fits: Vec::new(),
             candidates: Vec::new(),
             noise,
+            last_merge_search: 0,
         })
     }
 
