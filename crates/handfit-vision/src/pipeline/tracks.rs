@@ -52,10 +52,10 @@ impl Pipeline {
         let gate = OutlineConfig::default().max_distance_px;
         let field =
             Arc::new(SilhouetteField::from_mask(mask, OutlineConfig::default().spacing_px, OUTLINE_FIT_REACH * gate));
-        for (r, fit) in results.iter().zip(self.fits.iter_mut()) {
-            if let Some(f) = outline_fit(&self.model, &field, r.estimate.mean.as_slice(), r.rough.width_scale, gate)? {
-                fit.0 += f;
-                fit.1 += 1;
+        for (k, r) in results.iter().enumerate() {
+            if let Some(f) = self.fit_of(&field, r)? {
+                self.fits[k].0 += f;
+                self.fits[k].1 += 1;
             }
         }
         self.respawn_merged(mask, &field, &mut results)?;
@@ -100,7 +100,6 @@ impl Pipeline {
             return Ok(());
         }
         let bound = self.config.tracker.obs_noise.position;
-        let mean_fit = |&(sum, n): &(f64, usize)| if n > 0 { sum / n as f64 } else { f64::INFINITY };
         let mut merged = None;
         'pairs: for a in 0..results.len() {
             for b in a + 1..results.len() {
@@ -113,27 +112,35 @@ impl Pipeline {
         }
         let Some(k) = merged else { return Ok(()) };
         self.last_merge_search = self.frame;
-        let features = results[0].features.clone();
-        let avoid: Vec<DVector<f64>> = results.iter().map(|r| r.estimate.mean.clone()).collect();
-        let avoid: Vec<&DVector<f64>> = avoid.iter().collect();
-        let Some((_, Gaussian { mean, cov })) = self.search_avoiding(mask, &features, &avoid)? else {
+        let avoid: Vec<&DVector<f64>> = results.iter().map(|r| &r.estimate.mean).collect();
+        let Some((_, Gaussian { mean, cov })) = self.search_avoiding(mask, &results[0].features, &avoid)? else {
             log::debug!("frame {}: track {k} merged; no distinct pose found", self.frame.saturating_sub(1));
             return Ok(());
         };
         log::debug!("frame {}: track {k} merged; restarted at a distinct pose", self.frame.saturating_sub(1));
-        let config = super::PipelineConfig { tracks: TracksConfig::default(), ..self.config.clone() };
-        let mut track = Pipeline::with_prior(self.model.clone(), self.constraints.clone(), mean, cov, config)?;
+        let mut track = self.single_track(mean, cov)?;
         // The new track's first frame is this one: its prior updated with this frame.
         let mut result = track.step_one(mask)?;
         track.frame = self.frame;
         result.frame = results[k].frame;
         result.reinitialised = true;
-        let gate = OutlineConfig::default().max_distance_px;
-        let fit = outline_fit(&self.model, field, result.estimate.mean.as_slice(), result.rough.width_scale, gate)?;
-        self.fits[k] = fit.map_or((0.0, 0), |f| (f, 1));
+        self.fits[k] = self.fit_of(field, &result)?.map_or((0.0, 0), |f| (f, 1));
         self.others[k - 1] = track;
         results[k] = result;
         Ok(())
+    }
+
+    /// One frame's outline fit of a track's result ([`outline_fit`] at its estimate, with
+    /// its own width scale), `None` where the outline has no sample.
+    fn fit_of(&self, field: &Arc<SilhouetteField>, r: &FrameResult) -> Result<Option<f64>> {
+        let gate = OutlineConfig::default().max_distance_px;
+        outline_fit(&self.model, field, r.estimate.mean.as_slice(), r.rough.width_scale, gate)
+    }
+
+    /// A pipeline of one track with this one's settings, started from N(`mean`, `cov`).
+    fn single_track(&self, mean: DVector<f64>, cov: DMatrix<f64>) -> Result<Pipeline> {
+        let config = super::PipelineConfig { tracks: TracksConfig::default(), ..self.config.clone() };
+        Pipeline::with_prior(self.model.clone(), self.constraints.clone(), mean, cov, config)
     }
 
     /// The estimate a frame reports with [`TrackReport::Mixture`]: the estimate of track
@@ -152,7 +159,9 @@ impl Pipeline {
         if estimates.len() < 2 {
             return Ok(None);
         }
-        let aligned = estimates.iter().map(|e| aligned_to(&self.model, e, reference)).collect::<Result<Vec<_>>>()?;
+        let at = geometry_of(&self.model, &reference.mean)?;
+        let aligned =
+            estimates.iter().map(|e| aligned_to(&self.model, e, reference, &at)).collect::<Result<Vec<_>>>()?;
         Ok(Some(track_mixture(reference, &aligned)))
     }
 
@@ -161,7 +170,6 @@ impl Pipeline {
     /// [`MERGE_SEARCH_FRAMES`] frames: a mean over its first few frames is no match for the
     /// others' longer ones.
     pub(super) fn best_track(&self) -> usize {
-        let mean_fit = |&(sum, n): &(f64, usize)| if n > 0 { sum / n as f64 } else { f64::INFINITY };
         let settled = self.fits.first().map_or(0, |f| f.1.min(MERGE_SEARCH_FRAMES));
         (0..self.fits.len())
             .filter(|&k| k == 0 || self.fits[k].1 >= settled)
@@ -221,7 +229,6 @@ impl Pipeline {
         })?;
         let l = chol.l();
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-        let config = super::PipelineConfig { tracks: TracksConfig::default(), ..self.config.clone() };
         let mut candidates = std::mem::take(&mut self.candidates).into_iter();
         for _ in 1..count {
             let Gaussian { mean: m, cov: c } = match candidates.next() {
@@ -231,7 +238,7 @@ impl Pipeline {
                     Gaussian::new(&mean + &l * z, cov.clone())
                 }
             };
-            self.others.push(Pipeline::with_prior(self.model.clone(), self.constraints.clone(), m, c, config.clone())?);
+            self.others.push(self.single_track(m, c)?);
         }
         Ok(())
     }
@@ -241,14 +248,21 @@ impl Pipeline {
 /// up to the mirror relabelling of the fingers where the model has one (a mirrored state
 /// projects as the state itself, DESIGN §7).
 pub(super) fn projected_distance(model: &HandModel, a: &DVector<f64>, b: &DVector<f64>) -> Result<f64> {
-    let core = |source| VisionError::Core { context: "pipeline: tracks' projections", source };
-    let ga = HandGeometry::from_state(model, a.as_slice()).map_err(core)?;
-    let gb = HandGeometry::from_state(model, b.as_slice()).map_err(core)?;
+    let (ga, gb) = (geometry_of(model, a)?, geometry_of(model, b)?);
     let plain = geometry_distance(&ga, &gb, &|f| f);
     Ok(match mirror_pairing(model) {
         Some(pair) => plain.min(geometry_distance(&ga, &gb, &|f| pair[f])),
         None => plain,
     })
+}
+
+/// The mean outline fit of a track's `(sum, frames)`, infinite before any frame.
+fn mean_fit(&(sum, n): &(f64, usize)) -> f64 {
+    if n > 0 {
+        sum / n as f64
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// One track's estimate put in the finger labelling and quaternion sign of `reference`: its
@@ -264,7 +278,7 @@ struct AlignedTrack {
     scale_free: Vec<ScaleFreeLength>,
 }
 
-fn aligned_to(model: &HandModel, e: &Estimate, reference: &Estimate) -> Result<AlignedTrack> {
+fn aligned_to(model: &HandModel, e: &Estimate, reference: &Estimate, at: &HandGeometry) -> Result<AlignedTrack> {
     let core = |source| VisionError::Core { context: "pipeline: tracks' mixture", source };
     let layout = model.layout();
     let d = layout.dim();
@@ -272,9 +286,10 @@ fn aligned_to(model: &HandModel, e: &Estimate, reference: &Estimate) -> Result<A
     let mut map = DMatrix::<f64>::identity(d, d);
     let mut scale_free = e.scale_free.clone();
     if let Some(pair) = mirror_pairing(model) {
-        let mirrored = DVector::from_vec(handfit_core::mirror::mirror_state(model, e.mean.as_slice()).map_err(core)?);
-        let plain = joint_distance(model, &e.mean, &reference.mean)?;
-        if joint_distance(model, &mirrored, &reference.mean)? < plain {
+        // The mirrored state projects as the state with its fingers relabelled, so its
+        // distance from the reference is the state's in the paired labelling.
+        let g = geometry_of(model, &e.mean)?;
+        if geometry_distance(&g, at, &|f| pair[f]) < geometry_distance(&g, at, &|f| f) {
             for i in 0..d {
                 let mut unit = vec![0.0; d];
                 unit[i] = 1.0;
@@ -340,11 +355,15 @@ fn track_mixture(reference: &Estimate, tracks: &[AlignedTrack]) -> Estimate {
 
 /// The largest image distance between the projected wrist and joints of `a` and `b` in
 /// their own labellings, px.
+#[cfg(test)]
 pub(super) fn joint_distance(model: &HandModel, a: &DVector<f64>, b: &DVector<f64>) -> Result<f64> {
-    let core = |source| VisionError::Core { context: "pipeline: tracks' projections", source };
-    let ga = HandGeometry::from_state(model, a.as_slice()).map_err(core)?;
-    let gb = HandGeometry::from_state(model, b.as_slice()).map_err(core)?;
-    Ok(geometry_distance(&ga, &gb, &|f| f))
+    Ok(geometry_distance(&geometry_of(model, a)?, &geometry_of(model, b)?, &|f| f))
+}
+
+/// The geometry (projected wrist and joints) of state `x`.
+fn geometry_of(model: &HandModel, x: &DVector<f64>) -> Result<HandGeometry> {
+    HandGeometry::from_state(model, x.as_slice())
+        .map_err(|source| VisionError::Core { context: "pipeline: tracks' projections", source })
 }
 
 /// The largest distance between the wrist and joints of `a` and those of `b`, finger `f`
@@ -367,6 +386,12 @@ mod tests {
     use handfit_core::prior::RoughPrior;
     use handfit_core::sim::paper_hand_shape;
     use handfit_core::tracker::{Tracker, TrackerConfig};
+
+    /// [`aligned_to`] at the reference's own geometry.
+    fn aligned(model: &HandModel, e: &Estimate, reference: &Estimate) -> AlignedTrack {
+        let at = geometry_of(model, &reference.mean).expect("geometry");
+        aligned_to(model, e, reference, &at).expect("aligned")
+    }
 
     /// The estimate of a tracker started at mean `x` with the rough prior's covariance at
     /// `x`, mirrored where `mirror` is set (`M P Mᵀ`, the mirror map `M` being linear).
@@ -419,7 +444,7 @@ mod tests {
         }
         let negated = estimate_at(&model, &negated_x, false);
         for (what, e) in [("mirrored", &mirrored), ("negated", &negated), ("itself", &reference)] {
-            let a = aligned_to(&model, e, &reference).expect("aligned");
+            let a = aligned(&model, e, &reference);
             assert!((&a.mean - &reference.mean).amax() < 1e-9, "{what}: mean");
             assert!((&a.cov - &reference.cov).amax() < 1e-9, "{what}: cov");
             for (s, r) in a.scale_free.iter().zip(&reference.scale_free) {
@@ -438,8 +463,8 @@ mod tests {
         let model = HandModel::two_finger();
         let x = state(&model);
         let reference = estimate_at(&model, &x, false);
-        let one = aligned_to(&model, &reference, &reference).expect("aligned");
-        let twice = track_mixture(&reference, &[aligned_to(&model, &reference, &reference).expect("aligned"), one]);
+        let one = aligned(&model, &reference, &reference);
+        let twice = track_mixture(&reference, &[aligned(&model, &reference, &reference), one]);
         for (s, r) in twice.scale_free.iter().zip(&reference.scale_free) {
             assert!((s.value - r.value).abs() < 1e-12 && (s.std - r.std).abs() < 1e-12, "{}", s.name);
         }
@@ -451,13 +476,8 @@ mod tests {
         let other = estimate_at(&model, &longer, false);
         let name = "r_0_1";
         let (a, b) = (reference.scale_free_of(name).expect("a"), other.scale_free_of(name).expect("b"));
-        let mix = track_mixture(
-            &reference,
-            &[
-                aligned_to(&model, &reference, &reference).expect("aligned"),
-                aligned_to(&model, &other, &reference).expect("aligned"),
-            ],
-        );
+        let mix =
+            track_mixture(&reference, &[aligned(&model, &reference, &reference), aligned(&model, &other, &reference)]);
         let m = mix.scale_free_of(name).expect("mixture");
         let d = 0.5 * (b.value - a.value);
         assert!(d > 0.1, "the lengths differ by {d}");
