@@ -140,6 +140,17 @@ pub struct InitConfig {
     /// guess with the default grid (four pairs for five fingers), against 480 per guess of
     /// the finger grid.
     pub grid_pairs: bool,
+    /// After the finger grid (and the opt-in searches above), on the guesses the rough
+    /// stage refines ([`InitConfig::refine_guesses`], at least one per track): coordinate
+    /// moves of the palm's rotation (about the camera's axis and the hand's three), the
+    /// scale, the palm's width, length and thickness and the fingers' lengths (one finger
+    /// and all together), each kept where it raises the grid's score ([`GridScore`]) without
+    /// pushing the shape out of the constraints, in three rounds of halving steps (7.5° and
+    /// 10 % first), the finger grid again after each (default false). The guesses hold the
+    /// shape at the constraints' range centres and take the scale from the palm circle
+    /// under that shape, so a palm longer, narrower or thinner than the centres is guessed
+    /// at a wrong scale and roll. Costs about three finger grids per refined guess.
+    pub palm_search: bool,
     /// Std of the wrist position in the search, px (default 8).
     pub search_translation_std: f64,
     /// Std of each quaternion component in the search (default 0.08).
@@ -166,6 +177,7 @@ impl Default for InitConfig {
             refine_guesses: 3,
             grid_score: GridScore::Overlap,
             grid_pairs: false,
+            palm_search: false,
             search_translation_std: 8.0,
             search_quaternion_std: 0.08,
             search_angle_std: 25f64.to_radians(),

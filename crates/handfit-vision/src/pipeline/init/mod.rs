@@ -2,6 +2,7 @@
 //! around the chosen pose.
 
 mod grid;
+mod palm;
 
 use std::sync::Arc;
 
@@ -17,6 +18,7 @@ use crate::rough::{rough_pose, RoughConfig, RoughResult};
 
 use super::{GridScore, Pipeline};
 use grid::FingerGrid;
+use palm::{PalmSearch, PALM_ROUNDS};
 
 /// How many times the plain search's refined guesses the first frame may refine to find a
 /// distinct start for every track ([`TracksConfig`](super::TracksConfig)): it bounds the
@@ -130,20 +132,26 @@ impl Pipeline {
             }
             guesses[..first].sort_by(|a, b| b.0.total_cmp(&a.0));
         }
-        if init.finger_grid && init.grid_score == GridScore::Outline {
-            let gate = OutlineConfig::default().max_distance_px;
-            let field = Arc::new(SilhouetteField::from_mask(
-                mask,
-                OutlineConfig::default().spacing_px,
-                OUTLINE_FIT_REACH * gate,
-            ));
+        let gate = OutlineConfig::default().max_distance_px;
+        let field = (init.finger_grid && init.grid_score == GridScore::Outline).then(|| {
+            Arc::new(SilhouetteField::from_mask(mask, OutlineConfig::default().spacing_px, OUTLINE_FIT_REACH * gate))
+        });
+        if let Some(field) = &field {
             let ws = width_scale.unwrap_or(1.0);
             for g in &mut guesses {
-                g.0 = -outline_fit(&self.model, &field, g.1.as_slice(), ws, gate)?.unwrap_or(f64::INFINITY);
+                g.0 = -outline_fit(&self.model, field, g.1.as_slice(), ws, gate)?.unwrap_or(f64::INFINITY);
             }
             guesses.sort_by(|a, b| b.0.total_cmp(&a.0));
             for g in &mut guesses[..first] {
-                g.0 = -self.finger_grid_outline(&mut g.1, &field, ws);
+                g.0 = -self.finger_grid_outline(&mut g.1, field, ws);
+            }
+            guesses[..first].sort_by(|a, b| b.0.total_cmp(&a.0));
+        }
+        if init.finger_grid && init.palm_search {
+            let ws = width_scale.unwrap_or(1.0);
+            for g in &mut guesses[..first] {
+                g.0 = self.palm_search(&mut g.1, field.as_ref(), ws)?;
+                g.2 = (layout.quaternion().map(|i| g.1[i] * g.1[i]).sum::<f64>()).clamp(0.05, 20.0);
             }
             guesses[..first].sort_by(|a, b| b.0.total_cmp(&a.0));
         }
@@ -240,6 +248,36 @@ impl Pipeline {
         let gate = OutlineConfig::default().max_distance_px;
         let fit = |x: &[f64]| outline_fit(&self.model, field, x, width_scale, gate).ok().flatten();
         -grid.search(x, |x| fit(x).map_or(f64::NEG_INFINITY, |f| -f))
+    }
+
+    /// [`InitConfig::palm_search`] on `x`: [`PALM_ROUNDS`] rounds of the palm's coordinate
+    /// moves, each followed by the finger grid from the moved palm, scored as the grid is
+    /// ([`GridScore`]: the overlap of the last rough-stage call's silhouette, or, with
+    /// `field`, minus the outline fit). Returns the final score.
+    pub(super) fn palm_search(
+        &mut self,
+        x: &mut DVector<f64>,
+        field: Option<&Arc<SilhouetteField>>,
+        width_scale: f64,
+    ) -> Result<f64> {
+        let gate = OutlineConfig::default().max_distance_px;
+        let mut best = f64::NEG_INFINITY;
+        for round in 0..PALM_ROUNDS {
+            let search = PalmSearch { layout: self.model.layout(), constraints: &self.constraints };
+            match field {
+                Some(field) => {
+                    let fit = |x: &[f64]| outline_fit(&self.model, field, x, width_scale, gate).ok().flatten();
+                    search.round(x, round, |x| fit(x).map_or(f64::NEG_INFINITY, |f| -f))?;
+                    best = -self.finger_grid_outline(x, field, width_scale);
+                }
+                None => {
+                    let Self { model, workspace, .. } = self;
+                    search.round(x, round, |x| workspace.iou_of(model, x, width_scale).unwrap_or(0.0))?;
+                    best = self.finger_grid(x, width_scale);
+                }
+            }
+        }
+        Ok(best)
     }
 
     /// The rough stage's settings without the reduced stage ([`RoughConfig::prediction_iou`]):
