@@ -268,3 +268,44 @@ fn the_outline_scored_finger_grid_is_counted_on_five_finger_first_frames() {
         "median frame-0 joint distance {median:.1} px > {FIVE_FINGER_OUTLINE_GRID_FRAME0_PX}"
     );
 }
+
+/// Two-finger runs of the palm search's count below that every projected joint is within
+/// 10 px of the truth by frame 5, at least: measured 21 of 30 with the switch (20 of 30
+/// without, the same with the angle process noise × (1 + 1e-13)); the bound lies 30 % below,
+/// as [`FIRST_FRAMES_TWO_FINGER_MIN`] (5) does below its 7 of 10.
+const PALM_SEARCH_TWO_FINGER_ACCURATE_MIN: usize = 15;
+
+/// Bound on the median frame-0 largest joint distance of the palm search's two-finger runs
+/// (px): measured 14.7 px (15.4 px without the switch); the bound lies a third above, as
+/// [`FIVE_FINGER_OUTLINE_GRID_FRAME0_PX`] does.
+const PALM_SEARCH_TWO_FINGER_FRAME0_PX: f64 = 20.0;
+
+/// The two-finger first frames with the palm search (`[init] palm_search = true`), counted
+/// over 30 runs: the ten sequences from frames 0, 20 and 40, six frames each, with the
+/// outline and five tracks. The palm search is no gain over the guesses it starts from
+/// (docs/findings/image-path.md, "First frames: the palm"): over the 60 runs from frames 0,
+/// 10, …, 50 accurate at frame 0 on 23 against 22 and by frame 5 on 44 against 42, the
+/// median frame-0 joint distance 13.2 px against 11.7 px; on the 24 five-finger runs 1
+/// against 0 by frame 5. So this counts and guards the switch rather than asserting a gain
+/// the data do not show.
+#[test]
+fn the_palm_search_is_counted_on_two_finger_first_frames() {
+    let roots: Vec<String> = (0..10).map(|k| fixture(&format!("foreign/two_{k:02}"))).collect();
+    let mut args: Vec<&str> = roots.iter().map(String::as_str).collect();
+    args.extend(["--frames", "6", "--starts", "0,20,40", "--jobs", "2"]);
+    let rep = bench_with_config("[observe.outline]\n[tracks]\ncount = 5\n[init]\npalm_search = true\n", &args);
+    let runs = rep["sequences"].as_array().expect("sequences");
+    assert_eq!(runs.len(), 30, "ten sequences from three starts");
+    let frame0: Vec<f64> = runs.iter().map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY)).collect();
+    let accurate = runs.iter().filter(|s| s["accurate_frame"].as_u64().is_some_and(|f| f <= 5)).count();
+    let median = super::run::median(&frame0);
+    println!("two-finger, palm search: accurate by frame 5 on {accurate} of 30, median frame-0 joint {median:.1} px");
+    assert!(
+        accurate >= PALM_SEARCH_TWO_FINGER_ACCURATE_MIN,
+        "accurate by frame 5 on {accurate} of 30 < {PALM_SEARCH_TWO_FINGER_ACCURATE_MIN}"
+    );
+    assert!(
+        median <= PALM_SEARCH_TWO_FINGER_FRAME0_PX,
+        "median frame-0 joint distance {median:.1} px > {PALM_SEARCH_TWO_FINGER_FRAME0_PX}"
+    );
+}

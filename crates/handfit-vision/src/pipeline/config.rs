@@ -149,7 +149,8 @@ pub struct InitConfig {
     /// 10 % first), the finger grid again after each (default false). The guesses hold the
     /// shape at the constraints' range centres and take the scale from the palm circle
     /// under that shape, so a palm longer, narrower or thinner than the centres is guessed
-    /// at a wrong scale and roll. Costs about three finger grids per refined guess.
+    /// at a wrong scale and roll. Costs about three finger grids per refined guess; no gain
+    /// on the foreign first frames, so off (`docs/findings/settings.md`).
     pub palm_search: bool,
     /// Std of the wrist position in the search, px (default 8).
     pub search_translation_std: f64,
