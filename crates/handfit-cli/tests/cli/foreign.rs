@@ -236,6 +236,17 @@ fn several_tracks_find_the_hand_early_and_their_mixture_covers_the_lengths() {
     }
 }
 
+/// The first frames of the `count` runs of bench report `rep`: how many have every projected
+/// joint within 10 px of the truth by frame 5, and the median frame-0 largest joint
+/// distance (px; a run without a frame-0 figure counts as infinitely far).
+fn first_frames(rep: &Value, count: usize) -> (usize, f64) {
+    let runs = rep["sequences"].as_array().expect("sequences");
+    assert_eq!(runs.len(), count, "runs of the bench");
+    let frame0: Vec<f64> = runs.iter().map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY)).collect();
+    let accurate = runs.iter().filter(|s| s["accurate_frame"].as_u64().is_some_and(|f| f <= 5)).count();
+    (accurate, super::run::median(&frame0))
+}
+
 /// Bound on the median frame-0 largest joint distance of the five-finger runs with the
 /// outline-scored finger grid (px): measured 45.3 px, the same with the angle process noise
 /// × (1 + 1e-13) (frame 0 is searched before the process noise acts); the bound lies a third
@@ -257,11 +268,7 @@ fn the_outline_scored_finger_grid_is_counted_on_five_finger_first_frames() {
     let mut args: Vec<&str> = roots.iter().map(String::as_str).collect();
     args.extend(["--frames", "6", "--starts", "0,10,20,30,40,50", "--jobs", "2"]);
     let rep = bench_with_config("[observe.outline]\n[tracks]\ncount = 5\n[init]\ngrid_score = \"outline\"\n", &args);
-    let runs = rep["sequences"].as_array().expect("sequences");
-    assert_eq!(runs.len(), 24, "four sequences from six starts");
-    let frame0: Vec<f64> = runs.iter().map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY)).collect();
-    let accurate = runs.iter().filter(|s| s["accurate_frame"].as_u64().is_some_and(|f| f <= 5)).count();
-    let median = super::run::median(&frame0);
+    let (accurate, median) = first_frames(&rep, 24);
     println!("five-finger, outline-scored grid: accurate by frame 5 on {accurate} of 24, median frame-0 joint {median:.1} px");
     assert!(
         median <= FIVE_FINGER_OUTLINE_GRID_FRAME0_PX,
@@ -294,11 +301,7 @@ fn the_palm_search_is_counted_on_two_finger_first_frames() {
     let mut args: Vec<&str> = roots.iter().map(String::as_str).collect();
     args.extend(["--frames", "6", "--starts", "0,20,40", "--jobs", "2"]);
     let rep = bench_with_config("[observe.outline]\n[tracks]\ncount = 5\n[init]\npalm_search = true\n", &args);
-    let runs = rep["sequences"].as_array().expect("sequences");
-    assert_eq!(runs.len(), 30, "ten sequences from three starts");
-    let frame0: Vec<f64> = runs.iter().map(|s| s["early_joint_px"][0].as_f64().unwrap_or(f64::INFINITY)).collect();
-    let accurate = runs.iter().filter(|s| s["accurate_frame"].as_u64().is_some_and(|f| f <= 5)).count();
-    let median = super::run::median(&frame0);
+    let (accurate, median) = first_frames(&rep, 30);
     println!("two-finger, palm search: accurate by frame 5 on {accurate} of 30, median frame-0 joint {median:.1} px");
     assert!(
         accurate >= PALM_SEARCH_TWO_FINGER_ACCURATE_MIN,
