@@ -22,8 +22,9 @@ use crate::error::{Result, VisionError};
 pub(super) const PALM_ANGLE_STEP: f64 = 7.5 * std::f64::consts::PI / 180.0;
 
 /// The first round's factor step on the scale, the palm's sizes and the fingers' lengths
-/// (10 %): about the palm circle's radius error, ±1 px on the 10–40 px radii it measures,
-/// that sets the guessed scale.
+/// (10 %): a step the score resolves, as a 10 % larger palm moves its outline by a tenth of
+/// its radius, 2–4 px on 20–40 px palm circles, beyond a pixel's quantisation of the
+/// boundary; the later rounds go below that, to the rough stage's refinement.
 pub(super) const PALM_FACTOR_STEP: f64 = 1.1;
 
 /// Rounds of moves, each halving the steps (the factor's in the log): 7.5°, 3.75°, 1.9° and
@@ -31,9 +32,9 @@ pub(super) const PALM_FACTOR_STEP: f64 = 1.1;
 pub(super) const PALM_ROUNDS: usize = 3;
 
 /// Steps one move may take in one direction within a round: with
-/// [`PALM_FACTOR_STEP`], up to 1.1⁴ = 1.46 in the first round, the width of the
-/// constraints' palm ranges about their centres (40–120 px about 80 px); with
-/// [`PALM_ANGLE_STEP`], 30°, a tilt guess's spacing twice over.
+/// [`PALM_FACTOR_STEP`], up to 1.1⁴ = 1.46 in the first round, the half-width of the
+/// constraints' palm ranges about their centres (40–120 px about 80 px: × 1.5); with
+/// [`PALM_ANGLE_STEP`], 30°, the spacing of the tilt guesses.
 pub(super) const PALM_MAX_STEPS: usize = 4;
 
 /// One coordinate of the palm search.
