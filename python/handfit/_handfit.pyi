@@ -507,5 +507,5 @@ def track_pngs(
     background: Optional[_Path] = None,
     background_frames: int = 0,
     tracks: int = 1,
-    track_report: str = "best_fit",
+    track_report: str = "median",
 ) -> List[Estimate]: ...

@@ -148,6 +148,7 @@ fn rust_defaults() -> Vec<(&'static str, &'static str, Shown)> {
         ("paths,model,constraints", "segment", Shown::Text(Segment::default().name().to_string())),
         ("paths,model,constraints", "background_frames", n(BackgroundConfig::default().frames as f64)),
         ("paths,model,constraints", "tracks", n(TracksConfig::default().count as f64)),
+        ("paths,model,constraints", "track_report", Shown::Text(TracksConfig::default().report.name().to_string())),
     ]
 }
 

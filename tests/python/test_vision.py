@@ -307,13 +307,15 @@ def test_track_pngs_with_several_tracks(model: handfit.HandModel, tmp_path: Path
         handfit.track_pngs(paths, model, tracks=0)
 
 
-def test_track_pngs_reports_the_tracks_mixture(model: handfit.HandModel, tmp_path: Path) -> None:
-    """track_report="mixture" keeps the best-fitting track's pose (the default report's,
-    "best_fit") and returns the tracks' mixture: one hypothesis per track with equal weights, and finite lengths with positive
-    stds; an unknown report is a ValueError naming the setting."""
+@pytest.mark.parametrize("report", ["mixture", "median"])
+def test_track_pngs_reports_the_tracks_mixture(model: handfit.HandModel, tmp_path: Path, report: str) -> None:
+    """track_report="mixture" or "median" keeps the best-fitting track's pose (the
+    "best_fit" report's) and returns the tracks' summary: one hypothesis per track with
+    equal weights, and finite lengths with positive stds; an unknown report is a ValueError
+    naming the setting."""
     paths = write_upright_frames(model, tmp_path, 4)
-    best = handfit.track_pngs(paths, model, outline=True, tracks=3)
-    mixed = handfit.track_pngs(paths, model, outline=True, tracks=3, track_report="mixture")
+    best = handfit.track_pngs(paths, model, outline=True, tracks=3, track_report="best_fit")
+    mixed = handfit.track_pngs(paths, model, outline=True, tracks=3, track_report=report)
     for b, m in zip(best, mixed):
         assert np.array_equal(b.mean, m.mean)
         assert m.mixture and len(m.hypotheses) == 3

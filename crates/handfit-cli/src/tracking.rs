@@ -59,16 +59,18 @@ pub struct TrackingArgs {
     pub outline: bool,
     /// Track the sequence K times from different starts (the first frame's search's K best
     /// distinct guesses; with `--init`, its prior and K − 1 starts drawn from it) and report
-    /// at each frame the track whose outline has fitted the silhouettes best so far (a track
-    /// that lost a finger falls behind), or its pose with the lengths of all tracks' mixture
-    /// (`--track-report mixture`). K times the cost. Settings under `[tracks]` in `--config`
+    /// at each frame the pose of the track whose outline has fitted the silhouettes best so
+    /// far (a track that lost a finger falls behind), with the tracks' median lengths
+    /// (`--track-report`). K times the cost. Settings under `[tracks]` in `--config`
     /// (`count`, `seed`, `report`).
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..=16))]
     pub tracks: Option<u32>,
-    /// What a frame of several tracks reports: `best_fit` (the default: the best-fitting
-    /// track's estimate) or `mixture` (that track's pose, with the lengths, scale and
-    /// hypotheses of all tracks' equal-weight mixture, so the spread between tracks enters
-    /// the bands; a lost track counts as much as the others).
+    /// What a frame of several tracks reports: `median` (the default: the best-fitting
+    /// track's pose, with each length and the scale the tracks' median and a band that
+    /// holds their spread, unmoved by a minority of lost tracks), `mixture` (the same pose,
+    /// with the tracks' equal-weight mixture: wider bands, and a lost track counts as much
+    /// as the others) or `best_fit` (the best-fitting track's estimate, with its own,
+    /// narrower bands).
     #[arg(long, value_parser = TrackReport::NAMES)]
     pub track_report: Option<String>,
     /// How the hand is told from the rest of each frame: `threshold` (luminance or alpha;

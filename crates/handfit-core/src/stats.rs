@@ -35,6 +35,20 @@ pub fn mad(values: &[f64]) -> Option<f64> {
     median_in_place(&mut deviations)
 }
 
+/// The finite-sample correction `b_n` of [`MAD_TO_STD`] for `n` samples (Croux & Rousseeuw
+/// 1992, as in LIBRA's `madc`): `b_n · MAD_TO_STD · mad` is unbiased for a normal standard
+/// deviation, where the asymptotic factor alone underestimates it by up to a third for a
+/// handful of samples. Tabulated for n = 2…9, `n / (n − 0.8)` beyond; 1 for fewer than two
+/// samples (no spread is measured).
+pub fn mad_small_sample_factor(n: usize) -> f64 {
+    const TABLE: [f64; 8] = [1.196, 1.495, 1.363, 1.206, 1.200, 1.140, 1.129, 1.107];
+    match n {
+        0 | 1 => 1.0,
+        2..=9 => TABLE[n - 2],
+        _ => n as f64 / (n as f64 - 0.8),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -81,5 +95,32 @@ mod tests {
             assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "{values:?}");
             assert_eq!(median(&values).map(f64::to_bits), want.map(f64::to_bits));
         }
+    }
+
+    #[test]
+    fn the_small_sample_factor_makes_the_mad_unbiased_for_a_normal_std() {
+        // Normal draws by Box–Muller from a seeded LCG; the mean of b_n · 1.4826 · MAD over
+        // many samples of n is σ = 1 within the Monte-Carlo error, where the asymptotic
+        // factor alone falls short for small n.
+        let mut state = 7u64;
+        let mut uniform = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let mut normal = move || (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
+        for n in [2usize, 3, 5, 9, 15] {
+            let trials = 40_000;
+            let (mut plain, mut corrected) = (0.0, 0.0);
+            for _ in 0..trials {
+                let x: Vec<f64> = (0..n).map(|_| normal()).collect();
+                let m = MAD_TO_STD * mad(&x).unwrap_or(f64::NAN);
+                plain += m / trials as f64;
+                corrected += mad_small_sample_factor(n) * m / trials as f64;
+            }
+            assert!((corrected - 1.0).abs() < 0.02, "n = {n}: corrected mean {corrected}");
+            assert!(plain < 0.97 * corrected, "n = {n}: the asymptotic factor alone gives {plain}");
+        }
+        assert_eq!(mad_small_sample_factor(1), 1.0);
+        assert!((mad_small_sample_factor(20) - 20.0 / 19.2).abs() < 1e-15);
     }
 }

@@ -386,12 +386,15 @@ pub fn observe(
 ///         this many frames (0: none).
 ///     tracks: Track the sequence this many times from different starts (the first
 ///         frame's search's best distinct guesses; with a given prior, starts drawn from
-///         it) and return, at each frame, the track whose outline has fitted the silhouettes
-///         best so far (1 to 16; the cost of that many tracks).
-///     track_report: What a frame of several tracks returns: "best_fit" (the default: the
-///         best-fitting track's estimate) or "mixture" (its pose, with the scale-free
-///         lengths, scale and hypotheses of all tracks' equal-weight mixture, so the spread
-///         between tracks enters the bands; a lost track counts as much as the others).
+///         it) and return, at each frame, the pose of the track whose outline has fitted
+///         the silhouettes best so far, with the lengths `track_report` says (1 to 16; the
+///         cost of that many tracks).
+///     track_report: What a frame of several tracks returns: "median" (the default: the
+///         best-fitting track's pose, with each scale-free length and the scale the
+///         tracks' median and a band that holds their spread, unmoved by a minority of lost
+///         tracks), "mixture" (the same pose with the tracks' equal-weight mixture: wider
+///         bands, and a lost track counts as much as the others) or "best_fit" (the
+///         best-fitting track's estimate, with its own, narrower bands).
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.
@@ -409,12 +412,12 @@ pub fn observe(
         recover_below = RecoveryConfig::default().min_iou,
         recover_drift_below = RecoveryConfig::default().min_prediction_ratio, smooth = None,
         outline = false, segment = "auto", background = None, background_frames = 0,
-        tracks = TracksConfig::default().count, track_report = "best_fit",
+        tracks = TracksConfig::default().count, track_report = "median",
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
                       process_noise=None, max_hypotheses=4, recover_below=0.6, \
                       recover_drift_below=0.6, smooth=None, outline=False, segment='auto', \
-                      background=None, background_frames=0, tracks=1, track_report='best_fit')"
+                      background=None, background_frames=0, tracks=1, track_report='median')"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(

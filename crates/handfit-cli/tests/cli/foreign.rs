@@ -207,32 +207,51 @@ const FIRST_FRAMES_TWO_FINGER_MIN: u64 = 5;
 /// changes (the best-fitting track alone: 0.26 and 0.31).
 const COVERAGE_MIN: f64 = 0.85;
 
-/// The first frames, counted: how many sequences the first-frame search and the first five
-/// frames place within 10 px, with several tracks; and the bands of the tracks' mixture
-/// (the mixture report changes the lengths' answer, not the pose, so the first frames are
-/// the best-fitting track's as before).
-#[test]
-fn several_tracks_find_the_hand_early_and_their_mixture_covers_the_lengths() {
-    let rep = bench_with_config(
-        "[observe.outline]\n[tracks]\ncount = 5\nreport = \"mixture\"\n",
-        &[&fixture("foreign"), "--jobs", "2"],
-    );
-    let counts: Vec<(String, u64, u64)> = rep["summary"]
+/// Floor of the s·r coverage of the tracks' median report (the default with several
+/// tracks), per model: measured 0.80–0.84 on the two-finger sequences from frame 0 and
+/// 0.93–0.94 on the five-finger ones, under the defaults and the angle process noise ×
+/// (1 + 1e-13); the floor lies below by about the rounding spread, and far above the
+/// best-fitting track's 0.26–0.31.
+const MEDIAN_COVERAGE_MIN: f64 = 0.7;
+
+/// The per-model summaries of a bench report: (model, accurate by frame 5, sequences,
+/// coverage).
+fn tracks_summary(rep: &Value) -> Vec<(String, u64, u64, f64)> {
+    rep["summary"]
         .as_array()
         .expect("summary")
         .iter()
         .map(|m| {
             let n = |k: &str| m[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {m}"));
-            (m["model"].as_str().unwrap_or("?").to_string(), n("accurate_by_frame_5"), n("sequences"))
+            let coverage = m["coverage_2sigma"].as_f64().expect("coverage");
+            (m["model"].as_str().unwrap_or("?").to_string(), n("accurate_by_frame_5"), n("sequences"), coverage)
         })
-        .collect();
-    println!("accurate by frame 5 (model, count, sequences): {counts:?}; target 12 of 14");
-    let two = counts.iter().find(|c| c.0 == "two_finger").expect("two-finger summary");
+        .collect()
+}
+
+/// The first frames, counted: how many sequences the first-frame search and the first five
+/// frames place within 10 px, with several tracks; and the bands of the tracks' median (the
+/// default report) and mixture. The report changes the lengths' answer, not the pose, so
+/// the first frames are the best-fitting track's with either.
+#[test]
+fn several_tracks_find_the_hand_early_and_their_median_and_mixture_cover_the_lengths() {
+    let median = tracks_summary(&bench_with_config(
+        "[observe.outline]\n[tracks]\ncount = 5\n",
+        &[&fixture("foreign"), "--jobs", "2"],
+    ));
+    println!("median report (model, accurate by frame 5, sequences, coverage): {median:?}; target 12 of 14");
+    let two = median.iter().find(|c| c.0 == "two_finger").expect("two-finger summary");
     assert!(two.1 >= FIRST_FRAMES_TWO_FINGER_MIN, "two-finger accurate by frame 5: {} of {}", two.1, two.2);
-    for m in rep["summary"].as_array().expect("summary") {
-        let coverage = m["coverage_2sigma"].as_f64().expect("coverage");
-        println!("{}: s·r coverage {coverage:.3} (target {COVERAGE_MIN})", m["model"]);
-        assert!(coverage >= COVERAGE_MIN, "{}: the mixture's bands cover {coverage:.3}", m["model"]);
+    for (model, _, _, coverage) in &median {
+        assert!(*coverage >= MEDIAN_COVERAGE_MIN, "{model}: the median's bands cover {coverage:.3}");
+    }
+    let mixture = tracks_summary(&bench_with_config(
+        "[observe.outline]\n[tracks]\ncount = 5\nreport = \"mixture\"\n",
+        &[&fixture("foreign"), "--jobs", "2"],
+    ));
+    println!("mixture report: {mixture:?} (coverage target {COVERAGE_MIN})");
+    for (model, _, _, coverage) in &mixture {
+        assert!(*coverage >= COVERAGE_MIN, "{model}: the mixture's bands cover {coverage:.3}");
     }
 }
 

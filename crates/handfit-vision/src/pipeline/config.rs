@@ -321,8 +321,9 @@ impl Default for TracksConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TrackReport {
-    /// The estimate of the track with the least mean outline fit so far.
-    #[default]
+    /// The estimate of the track with the least mean outline fit so far. On foreign
+    /// silhouettes its bands are its own and cover the truth's lengths a third of the time
+    /// (s·r coverage 0.28–0.36), where the tracks end apart.
     BestFit,
     /// The best-fitting track's pose (`mean`, `cov`), with the shape answer of all tracks:
     /// `scale`, `scale_std` and `scale_free` are the moments of the tracks' equal-weight
@@ -330,21 +331,37 @@ pub enum TrackReport {
     /// mixture). Every track estimates the same time-invariant shape from the same frames,
     /// and where the outline fit cannot tell which track is right their spread is
     /// uncertainty the pick would hide. Each track is first put in the best track's finger
-    /// labelling (the two-finger mirror, DESIGN §7) and quaternion sign. On foreign
-    /// silhouettes its bands cover the truth (s·r coverage 0.85–0.98 against 0.28–0.36 for
-    /// the best-fitting track) and its lengths are no worse. Not the default: equal weights
-    /// give a lost track as much say as the others, and the outline fit does not flag one
-    /// whose lengths are off in depth (on the bundled two-finger fixture one of five tracks
-    /// ends 45 px off and the mixture 11 px, against the pick's 1.6;
-    /// docs/findings/image-path.md).
+    /// labelling (the two-finger mirror, DESIGN §7) and quaternion sign. Equal weights give
+    /// a lost track as much say as the others, and the outline fit does not flag one whose
+    /// lengths are off in depth (on the bundled two-finger fixture one of five tracks ends
+    /// 45 px off and the mixture 11 px; docs/findings/image-path.md).
     ///
     /// [`Estimate::mixture`]: handfit_core::tracker::Estimate::mixture
     Mixture,
+    /// As [`TrackReport::Mixture`], with robust moments (the default): each of `scale` and
+    /// `scale_free` is the tracks' median, and its std combines the tracks' median variance
+    /// with their spread measured by the median absolute deviation (corrected for the
+    /// number of tracks). A minority of lost tracks moves neither, however far they end,
+    /// where each lost track moves the mixture's mean by its share of the error. Over 42
+    /// foreign and 64 own runs with 5 tracks its lengths are as accurate as the mixture's
+    /// or better, and its bands cover 0.83–0.93 of the truths, a little less than the
+    /// mixture's and narrower (docs/findings/image-path.md, seventh round).
+    #[default]
+    Median,
 }
 
 impl TrackReport {
     /// The names [`TrackReport::parse`] takes, as in a configuration file.
-    pub const NAMES: [&'static str; 2] = ["best_fit", "mixture"];
+    pub const NAMES: [&'static str; 3] = ["best_fit", "mixture", "median"];
+
+    /// This report's name, as [`TrackReport::parse`] takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackReport::BestFit => "best_fit",
+            TrackReport::Mixture => "mixture",
+            TrackReport::Median => "median",
+        }
+    }
 
     /// The report of one of [`TrackReport::NAMES`].
     ///
@@ -354,10 +371,11 @@ impl TrackReport {
         match name {
             "best_fit" => Ok(TrackReport::BestFit),
             "mixture" => Ok(TrackReport::Mixture),
+            "median" => Ok(TrackReport::Median),
             other => Err(VisionError::InvalidConfig {
                 field: "tracks.report",
                 value: other.to_string(),
-                reason: "must be best_fit or mixture",
+                reason: "must be best_fit, mixture or median",
             }),
         }
     }

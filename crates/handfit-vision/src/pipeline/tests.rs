@@ -246,7 +246,7 @@ fn the_number_of_tracks_is_validated() {
 }
 
 #[test]
-fn the_mixture_report_keeps_the_best_tracks_pose_and_mixes_the_tracks_shape() {
+fn the_mixture_and_median_reports_keep_the_best_tracks_pose_and_summarise_the_tracks_shape() {
     let model = HandModel::two_finger();
     let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
     let tracks = |report| TracksConfig { count: 3, seed: 5, report };
@@ -258,10 +258,14 @@ fn the_mixture_report_keeps_the_best_tracks_pose_and_mixes_the_tracks_shape() {
     let masks = rendered_masks(4, 8);
     let mut best = Pipeline::new(model.clone(), cons.clone(), config(TrackReport::BestFit)).expect("pipeline");
     let mut mixed = Pipeline::new(model.clone(), cons.clone(), config(TrackReport::Mixture)).expect("pipeline");
+    let mut median = Pipeline::new(model.clone(), cons.clone(), config(TrackReport::Median)).expect("pipeline");
     let pair = handfit_core::mirror::mirror_pairing(&model).expect("two-finger mirror");
     for m in &masks {
         let b = best.step_mask(m).expect("frame");
         let x = mixed.step_mask(m).expect("frame");
+        let d = median.step_mask(m).expect("frame");
+        assert_eq!((b.track, &b.estimate.mean, &b.estimate.cov), (d.track, &d.estimate.mean, &d.estimate.cov));
+        assert_eq!(d.estimate.hypotheses.len(), 3);
         // The report changes nothing the tracks do: the same track, the same pose.
         assert_eq!(b.track, x.track);
         assert_eq!(b.estimate.mean, x.estimate.mean);
@@ -299,6 +303,20 @@ fn the_mixture_report_keeps_the_best_tracks_pose_and_mixes_the_tracks_shape() {
             let var = v.iter().map(|x| x.1 * x.1 + (x.0 - m).powi(2)).sum::<f64>() / 3.0;
             assert!((s.value - m).abs() < 1e-9, "{}: {} against {m}", s.name, s.value);
             assert!((s.std - var.sqrt()).abs() < 1e-9, "{}: std {} against {}", s.name, s.std, var.sqrt());
+            // The median report: the middle track's length, and its band the median variance
+            // plus the tracks' spread by the small-sample MAD (the same tracks: the report
+            // changes nothing the tracks do).
+            let r = d.estimate.scale_free_of(&s.name).expect("median's length");
+            let mut values: Vec<f64> = v.iter().map(|x| x.0).collect();
+            values.sort_by(f64::total_cmp);
+            let mut variances: Vec<f64> = v.iter().map(|x| x.1 * x.1).collect();
+            variances.sort_by(f64::total_cmp);
+            let mut deviations: Vec<f64> = values.iter().map(|x| (x - values[1]).abs()).collect();
+            deviations.sort_by(f64::total_cmp);
+            let spread = 1.495 * 1.4826 * deviations[1];
+            assert!((r.value - values[1]).abs() < 1e-9, "{}: median {} against {}", s.name, r.value, values[1]);
+            let want = (variances[1] + spread * spread).sqrt();
+            assert!((r.std - want).abs() < 1e-9, "{}: median's std {} against {want}", s.name, r.std);
         }
     }
 }
@@ -348,4 +366,17 @@ fn a_track_that_merges_with_another_restarts_at_a_distinct_pose() {
     let d = distance(&p);
     assert!(d > bound, "after the search the tracks are {d:.3} px apart");
     assert_eq!(p.others[0].frame(), p.frame(), "the restarted track counts the sequence's frames");
+}
+
+#[test]
+fn track_reports_parse_their_names_and_refuse_others() {
+    for name in TrackReport::NAMES {
+        let r = TrackReport::parse(name).expect("a listed name");
+        assert_eq!(r.name(), name);
+        let read: TracksConfig = serde_json::from_str(&format!("{{\"report\": \"{name}\"}}")).expect("json");
+        assert_eq!(read.report, r, "serde and parse agree on {name}");
+    }
+    assert_eq!(TracksConfig::default().report, TrackReport::Median);
+    let e = TrackReport::parse("average").expect_err("unknown");
+    assert!(matches!(e, VisionError::InvalidConfig { field: "tracks.report", .. }), "{e}");
 }

@@ -6,6 +6,7 @@
 use std::sync::Arc;
 
 use handfit_core::gaussian::Gaussian;
+use handfit_core::stats;
 use handfit_core::tracker::{Estimate, HypothesisSummary, ScaleFreeLength};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
@@ -143,15 +144,16 @@ impl Pipeline {
         Pipeline::with_prior(self.model.clone(), self.constraints.clone(), mean, cov, config)
     }
 
-    /// The estimate a frame reports with [`TrackReport::Mixture`]: the estimate of track
-    /// `best` with the tracks' mixture as its shape answer and hypotheses; `None` for
+    /// The estimate a frame reports with [`TrackReport::Mixture`] or
+    /// [`TrackReport::Median`]: the estimate of track `best` with the tracks' mixture or
+    /// median as its shape answer, and the tracks as its hypotheses; `None` for
     /// [`TrackReport::BestFit`] (the best track's estimate as it is) or a single track.
     fn reported_mixture<'a>(
         &self,
         estimates: impl Iterator<Item = &'a Estimate>,
         best: usize,
     ) -> Result<Option<Estimate>> {
-        if self.config.tracks.report != TrackReport::Mixture {
+        if self.config.tracks.report == TrackReport::BestFit {
             return Ok(None);
         }
         let estimates: Vec<&Estimate> = estimates.collect();
@@ -162,7 +164,11 @@ impl Pipeline {
         let at = geometry_of(&self.model, &reference.mean)?;
         let aligned =
             estimates.iter().map(|e| aligned_to(&self.model, e, reference, &at)).collect::<Result<Vec<_>>>()?;
-        Ok(Some(track_mixture(reference, &aligned)))
+        let summary = match self.config.tracks.report {
+            TrackReport::Median => median_moments,
+            _ => mixture_moments,
+        };
+        Ok(Some(track_summary(reference, &aligned, summary)))
     }
 
     /// The track with the least mean fit so far (0 before any). A track restarted for a merge
@@ -323,25 +329,24 @@ fn aligned_to(model: &HandModel, e: &Estimate, reference: &Estimate, at: &HandGe
     Ok(AlignedTrack { mean, cov, scale: e.scale, scale_std: e.scale_std, scale_free })
 }
 
-/// The reported estimate of [`TrackReport::Mixture`]: `reference`'s, with the scale and
-/// scale-free lengths replaced by the equal-weight mixture moments of `tracks`
-/// (`m = Σ mᵢ / n`, `σ² = Σ (σᵢ² + (mᵢ − m)²) / n`) and one hypothesis per track (weight
-/// 1/n, id the track's index).
-fn track_mixture(reference: &Estimate, tracks: &[AlignedTrack]) -> Estimate {
+/// How the tracks' (value, std) pairs of one entry are summarised: (value, std).
+type Summary = fn(&[(f64, f64)]) -> (f64, f64);
+
+/// The reported estimate of several tracks: `reference`'s, with the scale and each
+/// scale-free length replaced by `summary` of the tracks' (value, std) pairs, and one
+/// hypothesis per track (weight 1/n, id the track's index).
+fn track_summary(reference: &Estimate, tracks: &[AlignedTrack], summary: Summary) -> Estimate {
     let n = tracks.len() as f64;
-    let moments = |values: &mut dyn Iterator<Item = (f64, f64)>| {
-        let v: Vec<(f64, f64)> = values.collect();
-        let m = v.iter().map(|x| x.0).sum::<f64>() / n;
-        let var = v.iter().map(|x| x.1 * x.1 + (x.0 - m).powi(2)).sum::<f64>() / n;
-        (m, var.max(0.0).sqrt())
-    };
-    let (scale, scale_std) = moments(&mut tracks.iter().map(|t| (t.scale, t.scale_std)));
+    let mut pairs: Vec<(f64, f64)> = tracks.iter().map(|t| (t.scale, t.scale_std)).collect();
+    let (scale, scale_std) = summary(&pairs);
     let scale_free = reference
         .scale_free
         .iter()
         .enumerate()
         .map(|(k, s)| {
-            let (value, std) = moments(&mut tracks.iter().map(|t| (t.scale_free[k].value, t.scale_free[k].std)));
+            pairs.clear();
+            pairs.extend(tracks.iter().map(|t| (t.scale_free[k].value, t.scale_free[k].std)));
+            let (value, std) = summary(&pairs);
             ScaleFreeLength { name: s.name.clone(), value, std }
         })
         .collect();
@@ -351,6 +356,33 @@ fn track_mixture(reference: &Estimate, tracks: &[AlignedTrack]) -> Estimate {
         .map(|(k, t)| HypothesisSummary { id: k as u64, weight: 1.0 / n, mean: t.mean.clone(), cov: t.cov.clone() })
         .collect();
     Estimate { scale, scale_std, scale_free, hypotheses, ..reference.clone() }
+}
+
+/// The equal-weight mixture moments of (value, std) pairs ([`TrackReport::Mixture`]):
+/// `m = Σ mᵢ / n`, `σ² = Σ (σᵢ² + (mᵢ − m)²) / n`.
+fn mixture_moments(v: &[(f64, f64)]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().map(|x| x.0).sum::<f64>() / n;
+    let var = v.iter().map(|x| x.1 * x.1 + (x.0 - m).powi(2)).sum::<f64>() / n;
+    (m, var.max(0.0).sqrt())
+}
+
+/// The robust counterpart of [`mixture_moments`] ([`TrackReport::Median`]): the median of
+/// the values, and `σ² = med σᵢ² + (b_n · 1.4826 · MAD)²`, the tracks' median variance (the
+/// mixture's within-track term) plus the spread between them measured by the median
+/// absolute deviation from the median, corrected for n samples
+/// ([`stats::mad_small_sample_factor`]). With fewer than half the tracks lost, none of the
+/// three moves far however far those tracks end, where one lost track of n moves the
+/// mixture's mean by 1/n of its error.
+fn median_moments(v: &[(f64, f64)]) -> (f64, f64) {
+    let values: Vec<f64> = v.iter().map(|x| x.0).collect();
+    let variances: Vec<f64> = v.iter().map(|x| x.1 * x.1).collect();
+    let (Some(m), Some(mad), Some(within)) = (stats::median(&values), stats::mad(&values), stats::median(&variances))
+    else {
+        return (f64::NAN, f64::NAN);
+    };
+    let between = stats::mad_small_sample_factor(v.len()) * stats::MAD_TO_STD * mad;
+    (m, (within + between * between).max(0.0).sqrt())
 }
 
 /// The largest image distance between the projected wrist and joints of `a` and `b` in
@@ -464,7 +496,7 @@ mod tests {
         let x = state(&model);
         let reference = estimate_at(&model, &x, false);
         let one = aligned(&model, &reference, &reference);
-        let twice = track_mixture(&reference, &[aligned(&model, &reference, &reference), one]);
+        let twice = track_summary(&reference, &[aligned(&model, &reference, &reference), one], mixture_moments);
         for (s, r) in twice.scale_free.iter().zip(&reference.scale_free) {
             assert!((s.value - r.value).abs() < 1e-12 && (s.std - r.std).abs() < 1e-12, "{}", s.name);
         }
@@ -476,8 +508,8 @@ mod tests {
         let other = estimate_at(&model, &longer, false);
         let name = "r_0_1";
         let (a, b) = (reference.scale_free_of(name).expect("a"), other.scale_free_of(name).expect("b"));
-        let mix =
-            track_mixture(&reference, &[aligned(&model, &reference, &reference), aligned(&model, &other, &reference)]);
+        let pair = [aligned(&model, &reference, &reference), aligned(&model, &other, &reference)];
+        let mix = track_summary(&reference, &pair, mixture_moments);
         let m = mix.scale_free_of(name).expect("mixture");
         let d = 0.5 * (b.value - a.value);
         assert!(d > 0.1, "the lengths differ by {d}");
@@ -487,5 +519,56 @@ mod tests {
         assert_eq!(mix.hypotheses.len(), 2);
         assert!(mix.is_mixture());
         assert_eq!(mix.mean, reference.mean, "the pose is the reference's");
+    }
+
+    #[test]
+    fn the_median_of_tracks_ignores_a_lost_minority_and_widens_with_their_spread() {
+        // Five tracks of r_0_1 = base + offsets, one of them far off: the median is the
+        // middle track's, however far the lost one ends; its band is the median variance
+        // plus the small-sample MAD's spread; the mixture is pulled by a fifth of the outlier.
+        let model = HandModel::two_finger();
+        let x = state(&model);
+        let name = "r_0_1";
+        let reference = estimate_at(&model, &x, false);
+        let k = model.layout().r(0, 1) - model.layout().shape().start;
+        // The tracks' s·r of r_0_1 at the offsets (px), each with its own std.
+        let tracks_at = |far: f64| -> Vec<AlignedTrack> {
+            [0.0, 1.0, -1.0, 2.0, far]
+                .iter()
+                .enumerate()
+                .map(|(i, d)| {
+                    let mut t = aligned(&model, &reference, &reference);
+                    t.scale_free[k].value += d;
+                    t.scale_free[k].std *= 1.0 + 0.1 * i as f64;
+                    t
+                })
+                .collect()
+        };
+        let (near, far) = (tracks_at(3.0), tracks_at(60.0));
+        let values: Vec<(f64, f64)> = near
+            .iter()
+            .map(|t| {
+                let s = &t.scale_free[k];
+                assert_eq!(s.name, name);
+                (s.value, s.std)
+            })
+            .collect();
+        let (m_near, m_far) =
+            (track_summary(&reference, &near, median_moments), track_summary(&reference, &far, median_moments));
+        let (a, b) = (m_near.scale_free_of(name).expect("a"), m_far.scale_free_of(name).expect("b"));
+        let mut sorted: Vec<f64> = values.iter().map(|v| v.0).collect();
+        sorted.sort_by(f64::total_cmp);
+        assert!((a.value - sorted[2]).abs() < 1e-12, "the median track's value");
+        assert!((a.value - b.value).abs() < 1e-12 && (a.std - b.std).abs() < 1e-12, "a far outlier moves nothing");
+        let mad = stats::mad(&sorted).expect("mad");
+        assert!(mad > 0.1, "the tracks spread by {mad}");
+        let within = stats::median(&values.iter().map(|v| v.1 * v.1).collect::<Vec<_>>()).expect("variances");
+        let between = stats::mad_small_sample_factor(5) * stats::MAD_TO_STD * mad;
+        assert!((a.std - (within + between * between).sqrt()).abs() < 1e-9, "{} against the formula", a.std);
+        let mixed = track_summary(&reference, &far, mixture_moments);
+        let pulled = mixed.scale_free_of(name).expect("mixture").value - a.value;
+        assert!(pulled > 5.0, "the mixture moves toward the lost track by {pulled}");
+        assert_eq!(m_far.hypotheses.len(), 5);
+        assert_eq!(m_far.mean, reference.mean, "the pose is the reference's");
     }
 }
