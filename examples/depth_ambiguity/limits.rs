@@ -110,20 +110,64 @@ struct Bucket {
     narrowing: f64,
 }
 
+/// Sums of one angle's frames at one limit, with the truth moving toward it or away: what the
+/// prediction's velocity and the segment's length say there.
+#[derive(Default, Clone, Copy)]
+struct Motion {
+    frames: f64,
+    /// Σ the truth's velocity (rad/frame).
+    truth_vel: f64,
+    /// Σ the predicted velocity's error (rad/frame) and Σ its (e/σ).
+    vel_e: f64,
+    vel_z: f64,
+    /// Σ the predicted angle's (e/σ) (the reported prediction).
+    angle_z: f64,
+    /// Σ the predicted next angle's (e/σ), `θ + θ̇` against the truth's next angle.
+    next_z: f64,
+    /// Σ the segment's length's (e/σ) (the prediction's).
+    length_z: f64,
+}
+
 /// The `--limits` tally over the counted frames.
 pub struct LimitBands {
     angles: Vec<usize>,
     buckets: Vec<[Bucket; 3]>,
+    /// Per angle: [lower limit toward, lower away, upper toward, upper away].
+    motion: Vec<[Motion; 4]>,
 }
 
 impl LimitBands {
     pub fn new(angles: Vec<usize>) -> Self {
         let buckets = vec![[Bucket::default(); 3]; angles.len()];
-        LimitBands { angles, buckets }
+        let motion = vec![[Motion::default(); 4]; angles.len()];
+        LimitBands { angles, buckets, motion }
     }
 
     /// Adds one frame: `prior` the prediction's estimate (before the update), `post` the step's.
     pub fn add(&mut self, cons: &ConstraintSet, prior: &Estimate, post: &Estimate, truth: &DVector<f64>) {
+        let l = prior.layout;
+        for (&i, motion) in self.angles.iter().zip(&mut self.motion) {
+            let t = truth[i];
+            let (v, tv) = (l.vel(i), truth[l.vel(i)]);
+            let slot = match (t < LOW, t > HIGH) {
+                (true, _) => usize::from(tv > 0.0),
+                (_, true) => 2 + usize::from(tv < 0.0),
+                _ => continue,
+            };
+            let m = &mut motion[slot];
+            let z = |k: usize| (prior.mean[k] - truth[k]) / prior.cov[(k, k)].sqrt();
+            m.frames += 1.0;
+            m.truth_vel += tv;
+            m.vel_e += prior.mean[v] - tv;
+            m.vel_z += z(v);
+            m.angle_z += z(i);
+            let next_var = prior.cov[(i, i)] + 2.0 * prior.cov[(i, v)] + prior.cov[(v, v)];
+            m.next_z += (prior.mean[i] + prior.mean[v] - t - tv) / next_var.sqrt();
+            let (f, j) = ((i - l.theta(0, 0)) / 4, (i - l.theta(0, 0)) % 4);
+            if j > 0 {
+                m.length_z += z(l.r(f, j));
+            }
+        }
         for (&i, buckets) in self.angles.iter().zip(&mut self.buckets) {
             let t = truth[i];
             let (mean, std) = (post.mean[i], post.cov[(i, i)].sqrt());
@@ -173,6 +217,27 @@ impl LimitBands {
                     b.prior_z / n,
                     b.inside / n,
                     b.narrowing / n
+                );
+            }
+        }
+        println!("  the prediction by the truth's motion at the limits (mean (e/σ); velocities in °/frame):");
+        println!(
+            "  entry     limit  truth     frames  truth θ̇   θ̇ error  θ̇ (e/σ)  θ (e/σ)  θ + θ̇ (e/σ)  segment length (e/σ)"
+        );
+        for (&i, motion) in self.angles.iter().zip(&self.motion) {
+            for (m, name) in motion.iter().zip(["< 5°  toward", "< 5°  away", "> 85° toward", "> 85° away"]) {
+                let n = m.frames.max(1.0);
+                println!(
+                    "  {:<9} {:<14} {:>7} {:>9.2} {:>9.2} {:>9.2} {:>8.2} {:>12.2} {:>20.2}",
+                    l.name(i).unwrap_or_default(),
+                    name,
+                    m.frames,
+                    (m.truth_vel / n).to_degrees(),
+                    (m.vel_e / n).to_degrees(),
+                    m.vel_z / n,
+                    m.angle_z / n,
+                    m.next_z / n,
+                    m.length_z / n
                 );
             }
         }

@@ -101,7 +101,19 @@ struct Args {
     /// the tests' 0.06 (the simulated flexions' acceleration RMS is 0.013).
     #[arg(long)]
     angle_noise: Option<f64>,
+    /// Diagnostics: the prior's shape at the truth with a std of 0.01 px and no correlation
+    /// with the rest, so that a segment's projected length `r cos θ` tells the flexion alone.
+    #[arg(long)]
+    known_shape: bool,
+    /// Candidate: each flexion near a joint limit gets its exact posterior's moments along the
+    /// update's regression line (`TrackerConfig::fold_correction`).
+    #[arg(long)]
+    fold: bool,
 }
+
+/// The prior's shape std with `--known-shape` (px): well below any length's effect on a
+/// projection.
+const KNOWN_SHAPE_STD: f64 = 0.01;
 
 /// The sine of the out-of-plane angle beyond which a segment's depth side counts.
 const OUT_OF_PLANE: f64 = 0.173_648_177_666_930_35; // sin 10°
@@ -370,7 +382,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut filter, mut smoothed) = (Tally::new(angles.clone()), Tally::new(angles.clone()));
     let mut limits = LimitBands::new(angles);
     for seed in 0..args.sequences {
-        let AtTruth { model, cons, mut sim, mean, cov, mut config } = start_at_truth(seed, motion);
+        let AtTruth { model, cons, mut sim, mut mean, mut cov, mut config } = start_at_truth(seed, motion);
+        if args.known_shape {
+            let truth0 = sim.truth_at(0);
+            for i in l.shape() {
+                mean[i] = truth0[i];
+                for k in 0..l.dim() {
+                    cov[(i, k)] = 0.0;
+                    cov[(k, i)] = 0.0;
+                }
+                cov[(i, i)] = KNOWN_SHAPE_STD * KNOWN_SHAPE_STD;
+            }
+        }
         config.fixed_scale = Some(1.0);
         if let Some(a) = args.angle_noise {
             config.process_noise.angle = a;
@@ -378,6 +401,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if args.ekf {
             config.update = UpdateMethod::Ekf;
         }
+        config.fold_correction = args.fold;
         config.curvature_inflation = match (args.curvature, args.finger_curvature, args.finger_curvature_damped) {
             (true, _, _) => CurvatureInflation::Full,
             (false, true, _) => CurvatureInflation::Fingers,

@@ -229,7 +229,6 @@ fn the_filters_damped_finger_block_curvature_keeps_its_flexion_means_honest_at_n
     // already off: `--limits`, docs/findings/honest-bands.md). Elsewhere (the simulator's default motion, every frame)
     // the sequences' flexion RMSE is a mean 1.668° against 1.652° without an inflation,
     // within that mean's standard error over the seeds (0.118°); `Fingers` 1.812°.
-    use handfit::core::sim::MotionConfig;
     use handfit::core::tracker::CurvatureInflation;
     let damped = |at: &AtTruth| filter_with(at, CurvatureInflation::FingersDamped);
     let bands = flexion_bands(20, damped, filter_step);
@@ -240,31 +239,55 @@ fn the_filters_damped_finger_block_curvature_keeps_its_flexion_means_honest_at_n
     assert!(coverage.iter().all(|&c| c >= 0.8), "coverage {coverage:.3?}");
     assert!(*branch >= 0.95, "branch fraction {branch:.3}");
 
-    // Elsewhere: each sequence's RMSE of the six flexion angles over its 60 frames.
-    let rmse = |form: CurvatureInflation| -> Vec<f64> {
-        (0..20)
-            .map(|seed| {
-                let mut at = start_at_truth(seed, MotionConfig::default());
-                at.config.fixed_scale = Some(1.0);
-                let l = at.model.layout();
-                let mut t = filter_with(&at, form);
-                let (mut se, mut n) = (0.0, 0.0);
-                for k in 0..60 {
-                    let f = at.sim.next_frame();
-                    let e = filter_step(&mut t, k, &f.observation);
-                    for i in (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))) {
-                        se += (e.mean[i] - f.truth[i]).powi(2);
-                        n += 1.0;
-                    }
+    assert_no_worse_elsewhere(damped);
+}
+
+/// Each of the 20 sequences' RMSE (°) of the six flexion angles over its 60 frames, on the
+/// simulator's default motion (every frame counted), by the filter `make` builds.
+fn rmse_elsewhere(make: impl Fn(&AtTruth) -> Tracker) -> Vec<f64> {
+    use handfit::core::sim::MotionConfig;
+    (0..20)
+        .map(|seed| {
+            let mut at = start_at_truth(seed, MotionConfig::default());
+            at.config.fixed_scale = Some(1.0);
+            let l = at.model.layout();
+            let mut t = make(&at);
+            let (mut se, mut n) = (0.0, 0.0);
+            for k in 0..60 {
+                let f = at.sim.next_frame();
+                let e = filter_step(&mut t, k, &f.observation);
+                for i in (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))) {
+                    se += (e.mean[i] - f.truth[i]).powi(2);
+                    n += 1.0;
                 }
-                (se / n).sqrt().to_degrees()
-            })
-            .collect()
-    };
-    let (off, with) = (rmse(CurvatureInflation::Off), rmse(CurvatureInflation::FingersDamped));
+            }
+            (se / n).sqrt().to_degrees()
+        })
+        .collect()
+}
+
+/// Asserts that elsewhere ([`rmse_elsewhere`]) the sequences' mean flexion RMSE of the filter
+/// `make` builds is within one standard error (over the seeds) of the plain filter's.
+fn assert_no_worse_elsewhere(make: impl Fn(&AtTruth) -> Tracker) {
+    use handfit::core::tracker::CurvatureInflation;
+    let (off, with) = (rmse_elsewhere(|at| filter_with(at, CurvatureInflation::Off)), rmse_elsewhere(make));
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let (m_off, m_with) = (mean(&off), mean(&with));
     let se = (off.iter().map(|r| (r - m_off).powi(2)).sum::<f64>() / 19.0 / 20.0).sqrt();
     println!("elsewhere: flexion RMSE {m_with:.3}° against {m_off:.3}° without (standard error {se:.3}°)");
     assert!(m_with <= m_off + se, "elsewhere: flexion RMSE {m_with:.3}° against {m_off:.3}° ± {se:.3}°");
+}
+
+#[test]
+fn the_filters_fold_correction_gives_honest_flexion_bands_at_the_joint_limits_at_no_cost_elsewhere() {
+    // `TrackerConfig::fold_correction` (opt-in) over the 20 sequences. Measured: mean (e/σ)²
+    // 1.65-2.86, ±2σ coverage ≥ 0.886, branch 0.986 (θ_0_1 where its truth lies below 5°: 0.856
+    // against 0.680 without). Elsewhere the sequences' mean flexion RMSE is 1.588° against
+    // 1.652° without (standard error 0.118°).
+    let fold = |at: &AtTruth| {
+        let config = TrackerConfig { fold_correction: true, ..at.config };
+        Tracker::new(at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone(), config).unwrap()
+    };
+    flexion_bands(20, fold, filter_step).assert_targets("filter (fold correction)");
+    assert_no_worse_elsewhere(fold);
 }

@@ -116,6 +116,7 @@ fn rust_defaults() -> Vec<(&'static str, &'static str, Shown)> {
         (t, "robust_threshold", n(tracker.robust_threshold.unwrap_or(f64::NAN))),
         (t, "pose_limits", Shown::Text(tracker.pose_limits.name().to_string())),
         (t, "curvature_inflation", Shown::Text(tracker.curvature_inflation.name().to_string())),
+        (t, "fold_correction", Shown::Bool(tracker.fold_correction)),
         ("tracker,mean,cov", "lag", n(smoother.lag as f64)),
         ("tracker,mean,cov", "max_iterations", n(smoother.max_iterations as f64)),
         ("tracker,mean,cov", "scale_invariant_motion", Shown::Bool(smoother.scale_invariant_motion)),

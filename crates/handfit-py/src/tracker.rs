@@ -120,6 +120,12 @@ fn smoother_shared<'py>(slf: &Bound<'py, PyFixedLagSmoother>) -> PyResult<PyRef<
 ///         "fingers" (each finger's entries along its joint angles' block) or
 ///         "fingers_damped" (the same, each direction's curvature taken over the spread the
 ///         entry's own update leaves). docs/findings/honest-bands.md gives what each meets.
+///     fold_correction: After the update, give each flexion angle within skip std of a
+///         joint limit the mean and variance of its exact posterior along the update's
+///         regression line on it (where a segment lies in the image plane the view holds
+///         the flexion only to second order and the linearised update misplaces it; up to
+///         41 linearisations per such angle and frame). docs/findings/honest-bands.md,
+///         "At the joint limits", gives its figures.
 ///
 /// Raises:
 ///     HandfitValueError: Wrong sizes, NaN, a covariance that is not symmetric positive
@@ -151,11 +157,12 @@ impl PyTracker {
             robust_threshold = TrackerConfig::default().robust_threshold,
             pose_limits = TrackerConfig::default().pose_limits.name(),
             curvature_inflation = TrackerConfig::default().curvature_inflation.name(),
+            fold_correction = TrackerConfig::default().fold_correction,
         ),
         text_signature = "(model, constraints, mean, cov, *, obs_noise=None, process_noise=None, skip=3.0, max_hypotheses=4, \
                           fixed_scale=None, update='iterated', max_iterations=3, tolerance=0.1, ambiguity_threshold=0.25, \
                           reject_threshold=3.0, merge_distance=1.0, prune_weight=0.001, robust_threshold=4.0, \
-                          pose_limits='when_violated', curvature_inflation='off')"
+                          pose_limits='when_violated', curvature_inflation='off', fold_correction=False)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -179,6 +186,7 @@ impl PyTracker {
         robust_threshold: Option<f64>,
         pose_limits: &str,
         curvature_inflation: &str,
+        fold_correction: bool,
     ) -> PyResult<Self> {
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
@@ -211,6 +219,7 @@ impl PyTracker {
                     ),
                 )
             })?,
+            fold_correction,
         };
         let (model, constraints) = (model.inner.clone(), constraints.inner.clone());
         let inner = py.detach(|| Tracker::new(model, constraints, mean, cov, config)).py_err()?;
@@ -409,6 +418,7 @@ impl PyTracker {
         d.set_item("robust_threshold", c.robust_threshold)?;
         d.set_item("pose_limits", c.pose_limits.name())?;
         d.set_item("curvature_inflation", c.curvature_inflation.name())?;
+        d.set_item("fold_correction", c.fold_correction)?;
         Ok(d)
     }
 

@@ -47,6 +47,11 @@ pub struct TrackerConfig {
     /// spread (default [`CurvatureInflation::Off`]; see `docs/findings/honest-bands.md` for
     /// what each form does and does not fix).
     pub curvature_inflation: CurvatureInflation,
+    /// After the update, give each flexion angle whose posterior lies within `skip` of its
+    /// std of a joint limit the moments of its exact posterior along the update's regression
+    /// line on it (default off; `tracker/fold.rs`, `docs/findings/honest-bands.md`, "At the
+    /// joint limits"). Up to 41 linearisations per such angle and frame.
+    pub fold_correction: bool,
 }
 
 /// Which entries the update inflates by their curvature over the prior's spread, and along
@@ -170,6 +175,7 @@ impl Default for TrackerConfig {
             robust_threshold: Some(4.0),
             pose_limits: LimitFeedback::default(),
             curvature_inflation: CurvatureInflation::Off,
+            fold_correction: false,
         }
     }
 }

@@ -109,6 +109,8 @@ impl Tracker {
                 &mut self.upd_ws,
                 cfg.fixed_scale.is_none(),
                 cfg.curvature_inflation,
+                &self.folds,
+                cfg.skip,
             )?;
             if let Some(s0) = cfg.fixed_scale {
                 fixed_scale::enforce_fixed_scale(&mut h.mean, &mut h.cov, &l, s0);

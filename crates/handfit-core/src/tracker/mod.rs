@@ -16,6 +16,7 @@ mod config;
 mod curvature;
 mod estimate;
 mod fixed_scale;
+mod fold;
 mod hypotheses;
 mod nees;
 mod noise;
@@ -67,6 +68,9 @@ pub struct Tracker {
     /// Applied once per frame to the linearisation point and the reported belief.
     report: SplitSet,
     config: TrackerConfig,
+    /// The flexion angles and their limits, for [`TrackerConfig::fold_correction`] (empty
+    /// when off).
+    folds: Vec<fold::FlexionBound>,
     lin_mean: DVector<f64>,
     scratch_acted: Vec<ActedConstraint>,
     hyps: Vec<Hypothesis>,
@@ -85,6 +89,7 @@ impl Clone for Tracker {
     fn clone(&self) -> Self {
         let mut upd_ws = self.upd_ws.clone();
         upd_ws.entries = clone_with_capacity(&self.upd_ws.entries);
+        upd_ws.fold.at_point = clone_with_capacity(&self.upd_ws.fold.at_point);
         let mut last_obs = self.last_obs.clone();
         last_obs.joints = clone_with_capacity(&self.last_obs.joints);
         last_obs.axes = clone_with_capacity(&self.last_obs.axes);
@@ -97,6 +102,7 @@ impl Clone for Tracker {
             violated: self.violated.clone(),
             report: self.report.clone(),
             config: self.config,
+            folds: self.folds.clone(),
             lin_mean: self.lin_mean.clone(),
             scratch_acted: clone_with_capacity(&self.scratch_acted),
             hyps: clone_with_capacity(&self.hyps),
@@ -185,6 +191,18 @@ impl Tracker {
                 (SplitSet::from_filter(&constraints, |_| false), all.clone(), all)
             }
         };
+        let folds = if config.fold_correction {
+            (0..model.finger_count())
+                .flat_map(|f| (1..4).map(move |j| layout.theta(f, j)))
+                .map(|index| {
+                    let (lower, upper) = constraints.entry_bounds(index);
+                    fold::FlexionBound { index, lower, upper }
+                })
+                .filter(|b| b.lower.is_finite() || b.upper.is_finite())
+                .collect()
+        } else {
+            Vec::new()
+        };
         let d = layout.dim();
         let mut t = Tracker {
             model,
@@ -195,6 +213,7 @@ impl Tracker {
             violated,
             report,
             config,
+            folds,
             lin_mean: DVector::zeros(d),
             scratch_acted: Vec::new(),
             hyps,

@@ -299,6 +299,8 @@ fn observability_consistent_update_away_from_the_prior_mean_equals_the_dense_for
         &mut ws,
         true,
         crate::tracker::CurvatureInflation::Off,
+        &[],
+        0.0,
     )
     .unwrap();
     let mut h = jacobian(&model, x_lin.as_slice(), &obs).unwrap();

@@ -55,6 +55,7 @@ pub(crate) struct UpdateWorkspace {
     pub p_best: DMatrix<f64>,
     pub null: DVector<f64>,
     pub delta: DVector<f64>,
+    pub fold: super::fold::FoldWorkspace,
 }
 
 /// Result of one update.
@@ -181,6 +182,8 @@ pub(crate) fn ekf_update(
     ws: &mut UpdateWorkspace,
     free_scale: bool,
     curvature: super::CurvatureInflation,
+    folds: &[super::fold::FlexionBound],
+    fold_reach: f64,
 ) -> Result<UpdateOutcome> {
     let d = x.len();
     ensure_shapes(ws, d);
@@ -209,6 +212,8 @@ pub(crate) fn ekf_update(
     let mut out = UpdateOutcome::default();
     let mut last_residual = f64::INFINITY;
     let mut best = out;
+    // Whether `ws.entries` are the linearisation of the result (not of a rejected pass).
+    let mut entries_of_result = true;
     for it in 0..iterations {
         if it > 0 {
             ws.x_lin.copy_from(x);
@@ -246,6 +251,7 @@ pub(crate) fn ekf_update(
                     std::mem::swap(p, &mut ws.p_best);
                     out = best;
                 }
+                entries_of_result = false;
                 break;
             }
             last_residual = residual;
@@ -270,6 +276,21 @@ pub(crate) fn ekf_update(
                 break;
             }
         }
+    }
+    if !folds.is_empty() && entries_of_result {
+        super::fold::correct_folds(
+            model,
+            obs,
+            noise,
+            huber,
+            folds,
+            fold_reach,
+            &ws.entries,
+            &ws.x_lin,
+            x,
+            p,
+            &mut ws.fold,
+        )?;
     }
     if oc {
         transport_scale_direction(&layout, &ws.x_prior, &ws.null, x, p, &mut ws.delta, &mut ws.b);
