@@ -550,3 +550,44 @@ def test_a_smoother_used_from_two_threads_says_why_not() -> None:
     twin = smoother.copy()
     a, b = smoother.step(observations[-1]), twin.step(observations[-1])
     np.testing.assert_array_equal(a.mean, b.mean)
+
+
+def test_fold_correction_moves_a_flexion_at_its_limit_toward_its_exact_posterior(model: handfit.HandModel) -> None:
+    # The palm facing the camera (90° about the hand's x axis) and theta_0_1 on its lower limit:
+    # segment 1 lies in the image plane, where the view holds its flexion only to second order.
+    # From a prior 1.5σ inside the limit the plain update keeps the mean about that far from
+    # the truth in its own std; the corrected one brings it nearer. With no limit on the angle
+    # (constraints without bounds) the option changes nothing.
+    x = generic_state(model)
+    x[model.index("q0") : model.index("q3") + 1] = [np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0]
+    k = model.index("theta_0_1")
+    x[k] = 0.0
+    obs = handfit.project(model, x)
+    prior = x.copy()
+    prior[k] = 0.15
+    p0 = np.eye(model.state_dim) * 1e-6
+    p0[k, k] = 0.1**2
+    z = {}
+    for fold in (False, True):
+        t = handfit.Tracker(
+            model,
+            handfit.Constraints.paper_table1(),
+            prior,
+            p0,
+            max_hypotheses=1,
+            update="ekf",
+            robust_threshold=None,
+            fold_correction=fold,
+        )
+        assert t.config["fold_correction"] is fold
+        t.update(obs)
+        z[fold] = t.mean[k] / np.sqrt(t.cov[k, k])
+    assert z[True] < z[False] - 0.5, z
+    assert handfit.Tracker(model, handfit.Constraints.paper_table1(), prior, p0).config["fold_correction"] is False
+
+    means = []
+    for fold in (False, True):
+        t = handfit.Tracker(model, handfit.Constraints.empty(model), prior, p0, max_hypotheses=1, fold_correction=fold)
+        t.update(obs)
+        means.append(t.mean)
+    np.testing.assert_array_equal(means[0], means[1])
