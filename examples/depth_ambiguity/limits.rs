@@ -6,7 +6,8 @@
 //! its 95 % highest-density interval (HDI); this tally scores all three, per angle and per
 //! truth bucket (below [`LOW`], between, above [`HIGH`]), and beside them the prediction's ±2σ
 //! band, so a shortfall at a limit can be told apart as the band's convention, the prediction's
-//! or the update's.
+//! or the update's. A second table splits the frames at each limit by whether the truth moves
+//! toward it or away, with the prediction's velocity error and the segment length's error.
 
 use handfit::core::constraints::ConstraintSet;
 use handfit::core::layout::StateLayout;

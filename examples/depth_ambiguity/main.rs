@@ -21,8 +21,9 @@
 //! sequences, the palm turned 40°) and report over every frame.
 //!
 //! The candidates for a band that does not over-claim are flags: `--curvature`,
-//! `--finger-curvature` and `--finger-curvature-damped` (`TrackerConfig::curvature_inflation`) and `--mixture` (the moments of all the filter's
-//! hypotheses as its band); the smoother's earlier forms: `--scale-pins`
+//! `--finger-curvature` and `--finger-curvature-damped` (`TrackerConfig::curvature_inflation`), `--fold`
+//! (`TrackerConfig::fold_correction`) and `--mixture` (the moments of all the filter's
+//! hypotheses as its band); `--known-shape` starts from the true shape (a diagnostic); the smoother's earlier forms: `--scale-pins`
 //! (`SmootherConfig::fixed_scale_pins`) and `--smoother-no-curvature`. Figures: `docs/findings/honest-bands.md`.
 //!
 //! Run: `cargo run --release --example depth_ambiguity -- --sequences 20`
