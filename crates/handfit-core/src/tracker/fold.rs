@@ -119,16 +119,8 @@ pub(crate) fn correct_folds(
         if !top.is_finite() {
             continue;
         }
-        let (mut w_sum, mut t_sum, mut t2_sum) = (0.0, 0.0, 0.0);
-        for (n, &lw) in ws.log_weight.iter().enumerate() {
-            let t = -GRID_REACH + step * n as f64;
-            let w = (lw - top).exp();
-            w_sum += w;
-            t_sum += w * t;
-            t2_sum += w * t * t;
-        }
-        let mean_t = t_sum / w_sum;
-        let var_t = t2_sum / w_sum - mean_t * mean_t;
+        let grid = ws.log_weight.iter().enumerate().map(|(n, &lw)| (-GRID_REACH + step * n as f64, lw));
+        let (mean_t, var_t) = grid_moments(grid, top);
         if !(mean_t.is_finite() && var_t >= MIN_GRID_VARIANCE) {
             continue;
         }
@@ -145,6 +137,20 @@ pub(crate) fn correct_folds(
         corrected += 1;
     }
     Ok(corrected)
+}
+
+/// The mean and variance of the grid points `(t, log w)`, the weights taken relative to `top`
+/// (their largest log weight).
+fn grid_moments(points: impl Iterator<Item = (f64, f64)>, top: f64) -> (f64, f64) {
+    let (mut w_sum, mut t_sum, mut t2_sum) = (0.0, 0.0, 0.0);
+    for (t, lw) in points {
+        let w = (lw - top).exp();
+        w_sum += w;
+        t_sum += w * t;
+        t2_sum += w * t * t;
+    }
+    let mean = t_sum / w_sum;
+    (mean, t2_sum / w_sum - mean * mean)
 }
 
 /// `log L(x) − log L_lin(x)` over the record's entries of `lin` found at `x` (`at`).
@@ -240,7 +246,6 @@ mod tests {
         let (mean, var) = update(&bounds);
 
         // The exact posterior along θ_0_1: the prior times the record's likelihood.
-        let (mut w_sum, mut t_sum, mut t2_sum) = (0.0, 0.0, 0.0);
         let mut entries = Vec::new();
         let (mut x, n) = (prior.clone(), 4001);
         let log_post: Vec<(f64, f64)> = (0..n)
@@ -254,14 +259,7 @@ mod tests {
             })
             .collect();
         let top = log_post.iter().map(|&(_, v)| v).fold(f64::NEG_INFINITY, f64::max);
-        for &(t, v) in &log_post {
-            let w = (v - top).exp();
-            w_sum += w;
-            t_sum += w * t;
-            t2_sum += w * t * t;
-        }
-        let exact_mean = t_sum / w_sum;
-        let exact_var = t2_sum / w_sum - exact_mean * exact_mean;
+        let (exact_mean, exact_var) = grid_moments(log_post.iter().copied(), top);
         let exact_std = exact_var.sqrt();
         println!(
             "plain EKF {plain_mean:.4} ± {:.4}, corrected {mean:.4} ± {:.4}, exact {exact_mean:.4} ± {exact_std:.4}",
