@@ -188,7 +188,6 @@ fn log_ratio(
 mod tests {
     use super::*;
     use crate::measurement::project;
-    use crate::tracker::update::{ekf_update, UpdateMethod, UpdateWorkspace};
 
     /// The straight two-finger hand turned to face the camera (90° about its x axis), so that
     /// flexion moves the fingertips in depth and θ_0_1 = 0 is a fold; its noise-free record.
@@ -221,25 +220,8 @@ mod tests {
         let noise = ObsNoise::default();
         let bounds = [FlexionBound { index: k, lower: 0.0, upper: std::f64::consts::FRAC_PI_2 }];
         let update = |folds: &[FlexionBound]| {
-            let (mut x, mut cov) = (prior.clone(), p.clone());
-            let mut ws = UpdateWorkspace::default();
-            ekf_update(
-                &model,
-                &obs,
-                None,
-                &noise,
-                UpdateMethod::Ekf,
-                None,
-                &prior,
-                &mut x,
-                &mut cov,
-                &mut ws,
-                false,
-                crate::tracker::CurvatureInflation::Off,
-                folds,
-                3.0,
-            )
-            .expect("updated");
+            let (x, cov) =
+                crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, folds);
             (x[k], cov[(k, k)])
         };
         let (plain_mean, plain_var) = update(&[]);

@@ -283,26 +283,7 @@ fn observability_consistent_update_away_from_the_prior_mean_equals_the_dense_for
     truth[l.r(1, 2)] += 1.0;
     let obs = project(&model, truth.as_slice()).unwrap();
     let noise = ObsNoise::default();
-    let mut xs = x.clone();
-    let mut ps = p.clone();
-    let mut ws = super::update::UpdateWorkspace::default();
-    super::update::ekf_update(
-        &model,
-        &obs,
-        None,
-        &noise,
-        UpdateMethod::Ekf,
-        None,
-        &x_lin,
-        &mut xs,
-        &mut ps,
-        &mut ws,
-        true,
-        crate::tracker::CurvatureInflation::Off,
-        &[],
-        0.0,
-    )
-    .unwrap();
+    let (xs, ps) = plain_ekf_update(&model, &obs, &noise, &x_lin, &x, &p, true, &[]);
     let mut h = jacobian(&model, x_lin.as_slice(), &obs).unwrap();
     let n = scale_null(&l, &x);
     for mut row in h.row_iter_mut() {
@@ -513,4 +494,39 @@ fn priors_beyond_the_magnitude_bound_are_refused_naming_the_entry() {
     // The smoothing window's prior too.
     let w = SmoothingWindow::new(model.clone(), &TrackerConfig::default(), SmootherConfig::default(), &x, &huge);
     assert!(matches!(w, Err(CoreError::InvalidParameter { .. })));
+}
+
+/// One plain EKF update (no Huber weighting, no inflation) of `(x, p)` linearised at `x_lin`,
+/// with the scale transport when `free_scale` and the fold correction over `folds` (reach 3σ).
+#[allow(clippy::too_many_arguments)] // the update's own inputs
+pub(crate) fn plain_ekf_update(
+    model: &HandModel,
+    obs: &Observation,
+    noise: &ObsNoise,
+    x_lin: &DVector<f64>,
+    x: &DVector<f64>,
+    p: &DMatrix<f64>,
+    free_scale: bool,
+    folds: &[super::fold::FlexionBound],
+) -> (DVector<f64>, DMatrix<f64>) {
+    let (mut x, mut p) = (x.clone(), p.clone());
+    let mut ws = super::update::UpdateWorkspace::default();
+    super::update::ekf_update(
+        model,
+        obs,
+        None,
+        noise,
+        UpdateMethod::Ekf,
+        None,
+        x_lin,
+        &mut x,
+        &mut p,
+        &mut ws,
+        free_scale,
+        crate::tracker::CurvatureInflation::Off,
+        folds,
+        3.0,
+    )
+    .expect("updated");
+    (x, p)
 }
