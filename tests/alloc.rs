@@ -99,9 +99,14 @@ fn count_allocations(f: impl FnOnce()) -> usize {
 const COUNTED_FRAMES: usize = 200;
 
 /// Streams `COUNTED_FRAMES` frames through a warmed-up single-hypothesis tracker (default
-/// update, with the curvature inflation `curvature`) and asserts that no step allocated.
-fn assert_steady_state_allocation_free(hand: Hand, curvature: CurvatureInflation) {
-    let config = TrackerConfig { curvature_inflation: curvature, ..tracker_config(UpdateMethod::default(), 1) };
+/// update, with the curvature inflation `curvature` and the fold correction if `fold`) and
+/// asserts that no step allocated.
+fn assert_steady_state_allocation_free(hand: Hand, curvature: CurvatureInflation, fold: bool) {
+    let config = TrackerConfig {
+        curvature_inflation: curvature,
+        fold_correction: fold,
+        ..tracker_config(UpdateMethod::default(), 1)
+    };
     let s = scenario_with(hand, MotionConfig::default(), config);
     assert!(s.frames.len() >= COUNTED_FRAMES);
     let mut tracker = s.tracker.clone();
@@ -141,20 +146,25 @@ fn the_counter_sees_allocations() {
 
 #[test]
 fn advance_two_finger_allocates_nothing_in_steady_state() {
-    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::Off);
+    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::Off, false);
 }
 
 #[test]
 fn advance_five_finger_allocates_nothing_in_steady_state() {
-    assert_steady_state_allocation_free(Hand::Five, CurvatureInflation::Off);
+    assert_steady_state_allocation_free(Hand::Five, CurvatureInflation::Off, false);
 }
 
 #[test]
 fn advance_with_the_finger_blocks_curvature_allocates_nothing_in_steady_state() {
-    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::Fingers);
+    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::Fingers, false);
 }
 
 #[test]
 fn advance_with_the_damped_finger_blocks_curvature_allocates_nothing_in_steady_state() {
-    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::FingersDamped);
+    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::FingersDamped, false);
+}
+
+#[test]
+fn advance_with_the_fold_correction_allocates_nothing_in_steady_state() {
+    assert_steady_state_allocation_free(Hand::Two, CurvatureInflation::Off, true);
 }
