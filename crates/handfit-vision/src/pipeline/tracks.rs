@@ -375,12 +375,13 @@ fn mixture_moments(v: &[(f64, f64)]) -> (f64, f64) {
 /// three moves far however far those tracks end, where one lost track of n moves the
 /// mixture's mean by 1/n of its error.
 fn median_moments(v: &[(f64, f64)]) -> (f64, f64) {
-    let values: Vec<f64> = v.iter().map(|x| x.0).collect();
-    let variances: Vec<f64> = v.iter().map(|x| x.1 * x.1).collect();
-    let (Some(m), Some(mad), Some(within)) = (stats::median(&values), stats::mad(&values), stats::median(&variances))
-    else {
-        return (f64::NAN, f64::NAN);
-    };
+    // One buffer for the three medians (values, their deviations, the variances).
+    let mut buf: Vec<f64> = v.iter().map(|x| x.0).collect();
+    let Some(m) = stats::median_in_place(&mut buf) else { return (f64::NAN, f64::NAN) };
+    buf.iter_mut().zip(v).for_each(|(b, x)| *b = (x.0 - m).abs());
+    let mad = stats::median_in_place(&mut buf).unwrap_or(f64::NAN);
+    buf.iter_mut().zip(v).for_each(|(b, x)| *b = x.1 * x.1);
+    let within = stats::median_in_place(&mut buf).unwrap_or(f64::NAN);
     let between = stats::mad_small_sample_factor(v.len()) * stats::MAD_TO_STD * mad;
     (m, (within + between * between).max(0.0).sqrt())
 }
