@@ -331,3 +331,43 @@ fn the_palm_search_is_counted_on_two_finger_first_frames() {
         "median frame-0 joint distance {median:.1} px > {PALM_SEARCH_TWO_FINGER_FRAME0_PX}"
     );
 }
+
+/// Two-finger runs of the shape-from-silhouette prior's count below that every projected
+/// joint is within 10 px of the truth by frame 5, at least: measured 16 of 30 with the switch
+/// (20 of 30 without); the bound lies 30 % below, as [`PALM_SEARCH_TWO_FINGER_ACCURATE_MIN`]
+/// does.
+const SILHOUETTE_SHAPE_TWO_FINGER_ACCURATE_MIN: usize = 11;
+
+/// Bound on the median frame-0 largest joint distance of the shape-from-silhouette prior's
+/// two-finger runs (px): measured 16.3 px (15.4 px without the switch); the bound lies a
+/// third above, as [`PALM_SEARCH_TWO_FINGER_FRAME0_PX`] does.
+const SILHOUETTE_SHAPE_TWO_FINGER_FRAME0_PX: f64 = 22.0;
+
+/// The two-finger first frames with the shape prior cut by the silhouette's sizes (`[init]
+/// shape_from_silhouette = true`), counted over 30 runs: the ten sequences from frames 0, 20
+/// and 40, six frames each, with the outline and five tracks. The cut is no gain
+/// (docs/findings/image-path.md, "First frames: the shape measured from the silhouette"): its
+/// bounds hold the truth on every foreign first frame but are one-sided, and the one that
+/// binds (the palm's length from above) pulls `palm_h` further from the truth, which lies
+/// above the range centre. So this counts and guards the switch rather than asserting a gain
+/// the data do not show.
+#[test]
+fn the_silhouette_shape_prior_is_counted_on_two_finger_first_frames() {
+    let roots: Vec<String> = (0..10).map(|k| fixture(&format!("foreign/two_{k:02}"))).collect();
+    let mut args: Vec<&str> = roots.iter().map(String::as_str).collect();
+    args.extend(["--frames", "6", "--starts", "0,20,40", "--jobs", "2"]);
+    let rep =
+        bench_with_config("[observe.outline]\n[tracks]\ncount = 5\n[init]\nshape_from_silhouette = true\n", &args);
+    let (accurate, median) = first_frames(&rep, 30);
+    println!(
+        "two-finger, silhouette shape: accurate by frame 5 on {accurate} of 30, median frame-0 joint {median:.1} px"
+    );
+    assert!(
+        accurate >= SILHOUETTE_SHAPE_TWO_FINGER_ACCURATE_MIN,
+        "accurate by frame 5 on {accurate} of 30 < {SILHOUETTE_SHAPE_TWO_FINGER_ACCURATE_MIN}"
+    );
+    assert!(
+        median <= SILHOUETTE_SHAPE_TWO_FINGER_FRAME0_PX,
+        "median frame-0 joint distance {median:.1} px > {SILHOUETTE_SHAPE_TWO_FINGER_FRAME0_PX}"
+    );
+}

@@ -152,6 +152,18 @@ pub struct InitConfig {
     /// at a wrong scale and roll. Costs about three finger grids per refined guess; no gain
     /// on the foreign first frames, so off (`docs/findings/settings.md`).
     pub palm_search: bool,
+    /// On the first frame only (restarts keep their shape as before): the guesses' shape, the
+    /// rough stage's refinement of them and the tracker's initial belief take the constraints'
+    /// range-centre prior cut by the sizes the silhouette shows at each guess's scale (default
+    /// false). The palm's length (wrist to the finger bases) bounds `palm_h` from above (by
+    /// the largest tilt of [`InitConfig::pitches`] and the knuckle's cap) and, with the
+    /// protrusions' lengths, from below (by the longest finger the constraints allow), and
+    /// straight protrusions bound the fingers' lengths from below (foreshortening and flexion
+    /// toward the camera only shorten them); each bound widened by twice the length's own
+    /// noise, the constraints still applied (`pipeline/init/shape.rs`). The bounds hold the
+    /// truth on every foreign first frame but are one-sided, and no gain, so off
+    /// (`docs/findings/image-path.md`).
+    pub shape_from_silhouette: bool,
     /// Std of the wrist position in the search, px (default 8).
     pub search_translation_std: f64,
     /// Std of each quaternion component in the search (default 0.08).
@@ -179,6 +191,7 @@ impl Default for InitConfig {
             grid_score: GridScore::Overlap,
             grid_pairs: false,
             palm_search: false,
+            shape_from_silhouette: false,
             search_translation_std: 8.0,
             search_quaternion_std: 0.08,
             search_angle_std: 25f64.to_radians(),

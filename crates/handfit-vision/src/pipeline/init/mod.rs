@@ -3,6 +3,7 @@
 
 mod grid;
 mod palm;
+mod shape;
 
 use std::sync::Arc;
 
@@ -11,7 +12,7 @@ use handfit_core::prior::RoughPrior;
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 
 use crate::error::{Result, VisionError};
-use crate::features::Features;
+use crate::features::{hand_sizes_from_features, Features};
 use crate::mask::Mask;
 use crate::outline::{outline_fit, OutlineConfig, SilhouetteField, OUTLINE_FIT_REACH};
 use crate::rough::{rough_pose, RoughConfig, RoughResult};
@@ -19,6 +20,7 @@ use crate::rough::{rough_pose, RoughConfig, RoughResult};
 use super::{GridScore, Pipeline};
 use grid::FingerGrid;
 use palm::{PalmSearch, PALM_ROUNDS};
+use shape::SilhouetteBounds;
 
 /// How many times the plain search's refined guesses the first frame may refine to find a
 /// distinct start for every track ([`TracksConfig`](super::TracksConfig)): it bounds the
@@ -56,8 +58,26 @@ impl Pipeline {
         let fallback: Vec<f64> = (0..layout.shape_dim()).map(|_| 50.0).collect();
         let mut q_unit = DVector::zeros(layout.dim());
         q_unit[layout.q(0)] = 1.0;
-        let Gaussian { mean: shape_mean, cov: shape_cov } =
+        let centres =
             RoughPrior::default().build(&self.model, &self.constraints, q_unit.as_slice(), &fallback).map_err(core)?;
+        // The opt-in shape prior cut by the silhouette's sizes: the first frame's search only
+        // (a restart's start is set, and its shape stays as it was).
+        let bounds = (init.shape_from_silhouette && self.start.is_none()).then(|| {
+            let max_tilt = init.pitches.iter().fold(0.0f64, |m, p| m.max(p.abs()));
+            let sizes = hand_sizes_from_features(
+                mask,
+                features,
+                shape::base_fraction(&self.model),
+                shape::off_line(&self.model),
+            );
+            SilhouetteBounds::new(&self.model, &sizes, max_tilt)
+        });
+        let (model, constraints) = (self.model.clone(), self.constraints.clone());
+        let shape_at = |scale: f64| match &bounds {
+            Some(b) => b.cut(&model, &constraints, &centres, scale),
+            None => centres.clone(),
+        };
+        let shape_mean = &centres.mean;
         let (origin, toward) = match features.wrist {
             Some(w) => (w.point, w.direction),
             None => (features.palm.centre, nalgebra::Vector2::new(0.0, -1.0)),
@@ -76,7 +96,7 @@ impl Pipeline {
                     * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), pitch)
                     * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), roll);
                 let q = rot.quaternion() * scale.sqrt();
-                let mut mean = shape_mean.clone();
+                let mut mean = if bounds.is_some() { shape_at(scale).mean } else { shape_mean.clone() };
                 for i in layout.pose().chain(layout.velocity()) {
                     mean[i] = zero[i];
                 }
@@ -94,7 +114,7 @@ impl Pipeline {
                     None => {
                         // The first guess prepares the scorer for this mask and calibrates the
                         // link widths to the protrusions.
-                        let cov = self.search_cov(&shape_cov, scale);
+                        let cov = self.search_cov(&shape_at(scale).cov, scale);
                         let r = rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?;
                         *width_scale.insert(r.width_scale)
                     }
@@ -158,7 +178,7 @@ impl Pipeline {
         let mut results: Vec<RoughResult> = Vec::new();
         let mut guesses = guesses.into_iter();
         for (_, mean, scale) in guesses.by_ref().take(refined) {
-            let cov = self.search_cov(&shape_cov, scale);
+            let cov = self.search_cov(&shape_at(scale).cov, scale);
             results.push(rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?);
         }
         // Stable: of equal costs the first guess wins, as it did.
@@ -166,17 +186,19 @@ impl Pipeline {
         // The other tracks need distinct starts: refined guesses whose beliefs project onto
         // one pose (or its mirror) would be one track run twice. Further guesses are refined,
         // up to DISTINCT_SEARCH_FACTOR times the plain search's, until there are enough.
-        let mut beliefs =
-            results.iter().map(|r| self.belief_around(&r.best().state)).collect::<Result<Vec<Gaussian>>>()?;
+        let mut beliefs = results
+            .iter()
+            .map(|r| self.first_belief(&r.best().state, bounds.as_ref()))
+            .collect::<Result<Vec<Gaussian>>>()?;
         let mut distinct = self.distinct_states(beliefs.iter().map(|b| &b.mean), avoid)?;
         if (wanted > 1 || !avoid.is_empty()) && init.finger_grid {
             let mut budget = refined * (DISTINCT_SEARCH_FACTOR - 1);
             while distinct.len() < wanted && budget > 0 {
                 let Some((_, mean, scale)) = guesses.next() else { break };
                 budget -= 1;
-                let cov = self.search_cov(&shape_cov, scale);
+                let cov = self.search_cov(&shape_at(scale).cov, scale);
                 let r = rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?;
-                let belief = self.belief_around(&r.best().state)?;
+                let belief = self.first_belief(&r.best().state, bounds.as_ref())?;
                 let kept: Vec<&DVector<f64>> =
                     avoid.iter().copied().chain(distinct.iter().map(|&k| &beliefs[k].mean)).collect();
                 if self.is_distinct(&belief.mean, &kept)? {
@@ -194,6 +216,20 @@ impl Pipeline {
             self.candidates = others.into_iter().take(tracks - 1).map(|k| beliefs[k].clone()).collect();
         }
         Ok(Some((results.swap_remove(best_index), beliefs.swap_remove(best_index))))
+    }
+
+    /// [`Pipeline::belief_around`] `state`; with `bounds` (the first frame's opt-in
+    /// [`InitConfig::shape_from_silhouette`]) its shape cut by the silhouette's sizes at
+    /// `state`'s scale.
+    fn first_belief(&self, state: &DVector<f64>, bounds: Option<&SilhouetteBounds>) -> Result<Gaussian> {
+        let belief = self.belief_around(state)?;
+        Ok(match bounds {
+            Some(b) => {
+                let scale: f64 = self.model.layout().quaternion().map(|i| state[i] * state[i]).sum();
+                b.cut(&self.model, &self.constraints, &belief, scale)
+            }
+            None => belief,
+        })
     }
 
     /// The search covariance of [`InitConfig`] around a guess of scale `scale`: its pose
