@@ -12,7 +12,7 @@
 //! heaviest bulge beyond the first narrowing ([`palm_levels`]).
 //!
 //! Cost: one inside distance transform and one geodesic walk (Dijkstra on the 8-connected
-//! foreground) per frame with a forearm, linear-logarithmic in the silhouette's pixels.
+//! foreground, with a bucket queue) per frame with a forearm, linear in the silhouette's pixels.
 
 use super::distance::InsideDistance;
 use super::palm::{palm_from_peak, Palm};
@@ -52,37 +52,58 @@ fn cut_pixels<'a>(mask: &'a Mask, contour: &'a Contour, forearm: &Forearm) -> im
 
 /// Geodesic distance from the cut to every foreground pixel of the palm's component, in
 /// px (chamfer 5–7), row-major over the whole image; `u32::MAX` where not reached.
+///
+/// Dijkstra's walk with a bucket queue (Dial's algorithm) instead of a binary heap: the
+/// steps weigh 5 or 7, so every distance waiting in the queue lies within 7 of the one
+/// being taken, and [`BUCKETS`] buckets indexed by distance modulo their count hold them
+/// in order. The distances are the same as the heap's (shortest paths are unique as
+/// numbers, whatever order ties are taken in); the walk is linear in the pixels instead of
+/// linear-logarithmic: a tracked frame of `fixtures/two_finger` takes 2.2 % fewer
+/// instructions (38.27 → 37.43 M, `python3 benches/instructions.py`; records identical).
 fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Vec<u32> {
     let (w, h) = (mask.width() as usize, mask.height() as usize);
     let mut dist = vec![u32::MAX; w * h];
-    let mut heap = std::collections::BinaryHeap::new();
+    let mut buckets: [Vec<usize>; BUCKETS] = Default::default();
+    let mut waiting = 0usize;
     for p in cut_pixels(mask, contour, forearm) {
         let at = p.j as usize * w + p.i as usize;
         if dist[at] != 0 {
             dist[at] = 0;
-            heap.push(std::cmp::Reverse((0u32, at)));
+            buckets[0].push(at);
+            waiting += 1;
         }
     }
-    while let Some(std::cmp::Reverse((d, at))) = heap.pop() {
-        if d > dist[at] {
-            continue;
-        }
-        let (i, j) = ((at % w) as i32, (at / w) as i32);
-        for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
-            let (qi, qj) = (i + di, j + dj);
-            if !mask.get(qi, qj) {
-                continue;
+    let mut d = 0u32;
+    while waiting > 0 {
+        let slot = d as usize % BUCKETS;
+        while let Some(at) = buckets[slot].pop() {
+            waiting -= 1;
+            if dist[at] != d {
+                continue; // reached more cheaply since it was queued
             }
-            let q = qj as usize * w + qi as usize;
-            let nd = d + if di != 0 && dj != 0 { STEP_DIAGONAL } else { STEP_AXIS };
-            if nd < dist[q] {
-                dist[q] = nd;
-                heap.push(std::cmp::Reverse((nd, q)));
+            let (i, j) = ((at % w) as i32, (at / w) as i32);
+            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                let (qi, qj) = (i + di, j + dj);
+                if !mask.get(qi, qj) {
+                    continue;
+                }
+                let q = qj as usize * w + qi as usize;
+                let nd = d + if di != 0 && dj != 0 { STEP_DIAGONAL } else { STEP_AXIS };
+                if nd < dist[q] {
+                    dist[q] = nd;
+                    buckets[nd as usize % BUCKETS].push(q);
+                    waiting += 1;
+                }
             }
         }
+        d += 1;
     }
     dist
 }
+
+/// The bucket queue's length: one more than the longest step, so that the distances
+/// waiting (all within [`STEP_DIAGONAL`] of the one being taken) fall in distinct buckets.
+const BUCKETS: usize = STEP_DIAGONAL as usize + 1;
 
 /// Whether the largest circle's centre can be near the cut in the sense of
 /// [`palm_beyond_forearm`], from a lower bound of its geodesic distance: a chamfer 5–7 path
@@ -302,5 +323,71 @@ mod tests {
             }
             assert!(skipped > 20, "the bound skips too little to matter ({skipped})");
         }
+    }
+
+    /// The binary-heap Dijkstra the bucket queue replaced, as the reference.
+    fn geodesic_by_heap(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Vec<u32> {
+        let (w, h) = (mask.width() as usize, mask.height() as usize);
+        let mut dist = vec![u32::MAX; w * h];
+        let mut heap = std::collections::BinaryHeap::new();
+        for p in cut_pixels(mask, contour, forearm) {
+            let at = p.j as usize * w + p.i as usize;
+            dist[at] = 0;
+            heap.push(std::cmp::Reverse((0u32, at)));
+        }
+        while let Some(std::cmp::Reverse((d, at))) = heap.pop() {
+            if d > dist[at] {
+                continue;
+            }
+            let (i, j) = ((at % w) as i32, (at / w) as i32);
+            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                if !mask.get(i + di, j + dj) {
+                    continue;
+                }
+                let q = (j + dj) as usize * w + (i + di) as usize;
+                let nd = d + if di != 0 && dj != 0 { STEP_DIAGONAL } else { STEP_AXIS };
+                if nd < dist[q] {
+                    dist[q] = nd;
+                    heap.push(std::cmp::Reverse((nd, q)));
+                }
+            }
+        }
+        dist
+    }
+
+    #[test]
+    fn the_bucket_queue_walks_the_same_distances_as_a_heap() {
+        // Side views with holes punched by a seeded generator: paths around obstacles,
+        // ties between axis and diagonal routes, pixels the walk never reaches.
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut compared = 0;
+        for trial in 0..12 {
+            let base = side_view(if trial % 2 == 0 { 14.0 } else { 24.0 });
+            let holes: Vec<(f64, f64, f64)> = (0..6 + trial)
+                .map(|_| {
+                    let u = 20.0 + (next() % 170) as f64;
+                    let v = 60.0 + (next() % 40) as f64;
+                    (u, v, 1.0 + (next() % 5) as f64)
+                })
+                .collect();
+            let mask = Mask::from_fn(240, 160, |i, j| {
+                let (u, v) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
+                base.get(i as i32, j as i32) && holes.iter().all(|&(hu, hv, r)| (u - hu).hypot(v - hv) > r)
+            });
+            let Ok(f) = features_from_mask(&mask, &FeatureConfig::default()) else { continue };
+            let Some(forearm) = f.forearm.as_ref() else { continue };
+            let got = geodesic_from_cut(&mask, &f.contour, forearm);
+            let want = geodesic_by_heap(&mask, &f.contour, forearm);
+            assert_eq!(got, want, "trial {trial}");
+            assert!(got.iter().filter(|&&g| g != u32::MAX).count() > 1000, "trial {trial}: too little walked");
+            compared += 1;
+        }
+        assert!(compared >= 8, "only {compared} masks had a forearm");
     }
 }
