@@ -313,6 +313,11 @@ pub const MAX_TRACKS: usize = 16;
 /// estimate, or its pose with the tracks' mixture as the shape ([`TracksConfig::report`]). A
 /// track that merges with another (projected within the record's position noise) restarts
 /// from a search of the frame for a distinct pose, at most once per ten frames.
+///
+/// Tracks 1.. take each frame in parallel on the calling rayon pool (the global pool, or
+/// the one a caller installs; `RAYON_NUM_THREADS` sets the global pool's size) after track
+/// 0: every track steps its own state on the shared mask, so the results do not depend on
+/// the number of threads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TracksConfig {

@@ -162,12 +162,17 @@ fn several_tracks_report_the_best_fitting_one_and_repeat_exactly() {
         ..PipelineConfig::default()
     };
     let masks = rendered_masks(4, 8);
-    let run = || {
-        let mut p = Pipeline::new(model.clone(), cons.clone(), config.clone()).expect("pipeline");
-        let results: Vec<FrameResult> = masks.iter().map(|m| p.step_mask(m).expect("frame")).collect();
-        (p, results)
+    // The other tracks step in parallel on the calling rayon pool: one run on three
+    // threads, and below one on a single thread, which steps them one after another.
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+        pool.install(|| {
+            let mut p = Pipeline::new(model.clone(), cons.clone(), config.clone()).expect("pipeline");
+            let results: Vec<FrameResult> = masks.iter().map(|m| p.step_mask(m).expect("frame")).collect();
+            (p, results)
+        })
     };
-    let (p, results) = run();
+    let (p, results) = run(3);
     assert_eq!(p.others.len(), 2, "two more tracks");
     assert_eq!(p.fits.len(), 3);
     // The other tracks start from the search's next-best guesses: other poses, each
@@ -218,11 +223,13 @@ fn several_tracks_report_the_best_fitting_one_and_repeat_exactly() {
     let all = p.track_estimates();
     assert_eq!(all.len(), 3);
     assert!((&all[least].mean - &last.estimate.mean).norm() < 1e-12, "track_estimates()[track] is the reported one");
-    // Seeded: a second run repeats every frame.
-    let (_, again) = run();
+    // Seeded: a second run repeats every frame, whether the tracks step in parallel or
+    // one after another.
+    let (_, again) = run(1);
     for (a, b) in results.iter().zip(&again) {
         assert_eq!(a.track, b.track);
         assert_eq!(a.estimate.mean, b.estimate.mean);
+        assert_eq!(a.estimate.cov, b.estimate.cov);
     }
     // One track: none other is made and every frame is track 0.
     let mut single =

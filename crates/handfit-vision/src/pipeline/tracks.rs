@@ -11,6 +11,7 @@ use handfit_core::tracker::{Estimate, HypothesisSummary, ScaleFreeLength};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
+use rayon::prelude::*;
 
 use crate::error::{Result, VisionError};
 use crate::mask::Mask;
@@ -34,11 +35,15 @@ impl Pipeline {
             self.start_tracks()?;
             self.fits = vec![(0.0, 0); 1 + self.others.len()];
         }
-        // A track that fails is dropped (with its fit); the first is this pipeline's own,
-        // whose errors are the frame's.
+        // The other tracks take the frame in parallel (rayon, the calling pool: the CLI's
+        // `--jobs` pool or the global one): each steps its own pipeline on the shared mask,
+        // so the results are those of stepping them one after another. A track that fails
+        // is dropped (with its fit); the first is this pipeline's own, whose errors are the
+        // frame's.
+        let stepped: Vec<Result<FrameResult>> = self.others.par_iter_mut().map(|o| o.step_one(mask)).collect();
         let mut k = 0;
-        while k < self.others.len() {
-            match self.others[k].step_one(mask) {
+        for r in stepped {
+            match r {
                 Ok(r) => {
                     results.push(r);
                     k += 1;
