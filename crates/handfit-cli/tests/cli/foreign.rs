@@ -295,6 +295,19 @@ fn the_outline_scored_finger_grid_is_counted_on_five_finger_first_frames() {
     );
 }
 
+/// The ten two-finger sequences from frames 0, 20 and 40 (30 six-frame runs) with the outline,
+/// five tracks and the `[init]` line `init`: how many are accurate by frame 5 and the median
+/// frame-0 largest joint distance (px), printed under `label`.
+fn two_finger_first_frames_with(init: &str, label: &str) -> (usize, f64) {
+    let roots: Vec<String> = (0..10).map(|k| fixture(&format!("foreign/two_{k:02}"))).collect();
+    let mut args: Vec<&str> = roots.iter().map(String::as_str).collect();
+    args.extend(["--frames", "6", "--starts", "0,20,40", "--jobs", "2"]);
+    let rep = bench_with_config(&format!("[observe.outline]\n[tracks]\ncount = 5\n[init]\n{init}\n"), &args);
+    let (accurate, median) = first_frames(&rep, 30);
+    println!("two-finger, {label}: accurate by frame 5 on {accurate} of 30, median frame-0 joint {median:.1} px");
+    (accurate, median)
+}
+
 /// Two-finger runs of the palm search's count below that every projected joint is within
 /// 10 px of the truth by frame 5, at least: measured 21 of 30 with the switch (20 of 30
 /// without, the same with the angle process noise × (1 + 1e-13)); the bound lies 30 % below,
@@ -316,12 +329,7 @@ const PALM_SEARCH_TWO_FINGER_FRAME0_PX: f64 = 20.0;
 /// the data do not show.
 #[test]
 fn the_palm_search_is_counted_on_two_finger_first_frames() {
-    let roots: Vec<String> = (0..10).map(|k| fixture(&format!("foreign/two_{k:02}"))).collect();
-    let mut args: Vec<&str> = roots.iter().map(String::as_str).collect();
-    args.extend(["--frames", "6", "--starts", "0,20,40", "--jobs", "2"]);
-    let rep = bench_with_config("[observe.outline]\n[tracks]\ncount = 5\n[init]\npalm_search = true\n", &args);
-    let (accurate, median) = first_frames(&rep, 30);
-    println!("two-finger, palm search: accurate by frame 5 on {accurate} of 30, median frame-0 joint {median:.1} px");
+    let (accurate, median) = two_finger_first_frames_with("palm_search = true", "palm search");
     assert!(
         accurate >= PALM_SEARCH_TWO_FINGER_ACCURATE_MIN,
         "accurate by frame 5 on {accurate} of 30 < {PALM_SEARCH_TWO_FINGER_ACCURATE_MIN}"
@@ -353,15 +361,7 @@ const SILHOUETTE_SHAPE_TWO_FINGER_FRAME0_PX: f64 = 22.0;
 /// the data do not show.
 #[test]
 fn the_silhouette_shape_prior_is_counted_on_two_finger_first_frames() {
-    let roots: Vec<String> = (0..10).map(|k| fixture(&format!("foreign/two_{k:02}"))).collect();
-    let mut args: Vec<&str> = roots.iter().map(String::as_str).collect();
-    args.extend(["--frames", "6", "--starts", "0,20,40", "--jobs", "2"]);
-    let rep =
-        bench_with_config("[observe.outline]\n[tracks]\ncount = 5\n[init]\nshape_from_silhouette = true\n", &args);
-    let (accurate, median) = first_frames(&rep, 30);
-    println!(
-        "two-finger, silhouette shape: accurate by frame 5 on {accurate} of 30, median frame-0 joint {median:.1} px"
-    );
+    let (accurate, median) = two_finger_first_frames_with("shape_from_silhouette = true", "silhouette shape");
     assert!(
         accurate >= SILHOUETTE_SHAPE_TWO_FINGER_ACCURATE_MIN,
         "accurate by frame 5 on {accurate} of 30 < {SILHOUETTE_SHAPE_TWO_FINGER_ACCURATE_MIN}"
