@@ -5,6 +5,7 @@ mod bad_input;
 mod binding_defaults;
 mod common;
 mod consistency;
+mod gap;
 mod long_run;
 mod paper;
 mod rollback;

@@ -333,10 +333,11 @@ def test_simulator_is_seeded(model: handfit.HandModel) -> None:
     np.testing.assert_allclose(o.joints, handfit.project(model, ta).joints, atol=1e-6)
 
 
-@pytest.mark.parametrize("mode", ["every_frame", "when_violated"])
+@pytest.mark.parametrize("mode", ["every_frame", "when_violated", "when_mostly_outside"])
 def test_pose_limits_modes(model: handfit.HandModel, rng: np.random.Generator, mode: str) -> None:
     # A joint limit 0.5σ above a feasible mean: the paper's form cuts the same tail again on
-    # every truncation, the default cuts the reported belief once and leaves it there.
+    # every truncation, the default cuts the reported belief once and leaves it there (and so
+    # does "when_mostly_outside": a bound on one side that holds most of the belief).
     x0 = generic_state(model, rng)
     p0 = state_cov(model, rng)
     i = model.index("theta_0_1")

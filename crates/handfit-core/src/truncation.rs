@@ -242,7 +242,7 @@ pub fn truncate_sequential(
     ws: &mut TruncationWorkspace,
     acted: &mut Vec<ActedConstraint>,
 ) -> Result<()> {
-    truncate_with(mean, cov, set, skip, None, ws, acted)
+    truncate_with(mean, cov, set, skip, None, f64::NEG_INFINITY, ws, acted)
 }
 
 /// Like [`truncate_sequential`], but only constraints whose bounds the mean violates
@@ -257,15 +257,35 @@ pub fn truncate_violated(
     ws: &mut TruncationWorkspace,
     acted: &mut Vec<ActedConstraint>,
 ) -> Result<()> {
-    truncate_with(mean, cov, set, skip, Some(0.0), ws, acted)
+    truncate_with(mean, cov, set, skip, Some(0.0), f64::NEG_INFINITY, ws, acted)
 }
 
+/// Like [`truncate_violated`], and constraints that hold less than half the belief's mass
+/// act too (with the mean inside, a range cut at both ends that the belief's band spans);
+/// for a bound on one side only the two rules agree. The tracker's recursion under
+/// [`LimitFeedback::WhenMostlyOutside`](crate::tracker::LimitFeedback::WhenMostlyOutside).
+///
+/// # Errors
+/// As [`truncate_sequential`].
+pub fn truncate_mostly_outside(
+    mean: &mut DVector<f64>,
+    cov: &mut DMatrix<f64>,
+    set: &ConstraintSet,
+    skip: f64,
+    ws: &mut TruncationWorkspace,
+    acted: &mut Vec<ActedConstraint>,
+) -> Result<()> {
+    truncate_with(mean, cov, set, skip, Some(0.0), -std::f64::consts::LN_2, ws, acted)
+}
+
+#[allow(clippy::too_many_arguments)] // the three public forms' one body
 fn truncate_with(
     mean: &mut DVector<f64>,
     cov: &mut DMatrix<f64>,
     set: &ConstraintSet,
     skip: f64,
     violated_beyond: Option<f64>,
+    min_log_mass: f64,
     ws: &mut TruncationWorkspace,
     acted: &mut Vec<ActedConstraint>,
 ) -> Result<()> {
@@ -279,7 +299,13 @@ fn truncate_with(
     for k in 0..set.len() {
         let f = normalised_bounds(set, k, mean.as_slice(), cov);
         let (alpha, beta) = (f.alpha, f.beta);
-        let holds = violated_beyond.is_some_and(|tol| alpha <= tol && beta >= -tol);
+        // A bound the mean holds is left alone, unless the range keeps less than
+        // `min_log_mass` of the belief (then the cut is what the range says, not a tail).
+        let holds = violated_beyond.is_some_and(|tol| {
+            alpha <= tol
+                && beta >= -tol
+                && (min_log_mass == f64::NEG_INFINITY || crate::truncnorm::log_normal_mass(alpha, beta) >= min_log_mass)
+        });
         if f.exact || is_far(alpha, beta, skip) || holds {
             continue;
         }
@@ -552,7 +578,7 @@ pub fn truncate_gaussian(mean: &DVector<f64>, cov: &DMatrix<f64>, set: &Constrai
     truncate_sequential(&mut m, &mut c, set, skip, &mut ws, &mut acted)?;
     let mut more = Vec::new();
     for _ in 0..MAX_SETTLE_PASSES {
-        truncate_with(&mut m, &mut c, set, skip, Some(SETTLE_TOLERANCE), &mut ws, &mut more)?;
+        truncate_with(&mut m, &mut c, set, skip, Some(SETTLE_TOLERANCE), f64::NEG_INFINITY, &mut ws, &mut more)?;
         if more.is_empty() {
             break;
         }

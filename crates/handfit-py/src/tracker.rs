@@ -112,8 +112,10 @@ fn smoother_shared<'py>(slf: &Bound<'py, PyFixedLagSmoother>) -> PyResult<PyRef<
 ///         entry is down-weighted; None for the plain Gaussian update.
 ///     pose_limits: How joint limits act on the recursion: "when_violated" (cut it only
 ///         when its mean leaves the limits; the limits always shape the linearisation
-///         point and the reported estimate) or "every_frame" (the paper's: cut every
-///         prediction, which compounds the same cut frame after frame).
+///         point and the reported estimate), "when_mostly_outside" (also when a limit's
+///         range holds less than half the belief, as after frames without entries) or
+///         "every_frame" (the paper's: cut every prediction, which compounds the same cut
+///         frame after frame).
 ///     curvature_inflation: Whether the update inflates entries' noise by the curvature of
 ///         the observation over the prior's spread: "off" (the plain update), "full" (every
 ///         entry along every principal direction of the prior; about 8× the step's cost),
@@ -206,7 +208,7 @@ impl PyTracker {
                 value_error(
                     "InvalidParameter",
                     format!(
-                        "invalid parameter pose_limits: must be \"when_violated\" or \"every_frame\" (got {pose_limits:?})"
+                        "invalid parameter pose_limits: must be \"when_violated\", \"when_mostly_outside\" or \"every_frame\" (got {pose_limits:?})"
                     ),
                 )
             })?,

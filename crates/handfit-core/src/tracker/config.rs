@@ -133,6 +133,18 @@ pub enum LimitFeedback {
     /// applied to the linearisation point and the reported belief, once per frame.
     #[default]
     WhenViolated,
+    /// [`WhenViolated`](LimitFeedback::WhenViolated), and the recursion is also cut by every
+    /// constraint that holds less than half its mass with the mean inside: a belief whose
+    /// band spans the whole range (for a range cut at both ends, wider than about 0.74 of
+    /// the range as a std). For a bound on one side only that is the same rule, so
+    /// `WhenViolated` and this differ only where a belief has grown wider than its range,
+    /// on predictions alone (a run of frames without entries): the Gaussian then puts most
+    /// of its mass outside the range, and an update linearised there can take its mean
+    /// dozens of its narrowed stds beyond the limits, where the reported cuts move every
+    /// correlated entry, scale included (`docs/findings/honest-bands.md`, "Frames without
+    /// entries"). Cutting it once adds what the limits say, and the cut belief (about a
+    /// uniform's std over the range) is not cut again until it has grown past the rule.
+    WhenMostlyOutside,
 }
 
 impl LimitFeedback {
@@ -144,9 +156,10 @@ impl LimitFeedback {
         match name.replace('-', "_").as_str() {
             "every_frame" => Ok(LimitFeedback::EveryFrame),
             "when_violated" => Ok(LimitFeedback::WhenViolated),
+            "when_mostly_outside" => Ok(LimitFeedback::WhenMostlyOutside),
             _ => Err(CoreError::Parse {
                 what: "pose_limits".into(),
-                message: format!("{name:?} is neither \"every_frame\" nor \"when_violated\""),
+                message: format!("{name:?} is none of \"every_frame\", \"when_violated\", \"when_mostly_outside\""),
             }),
         }
     }
@@ -155,6 +168,7 @@ impl LimitFeedback {
         match self {
             LimitFeedback::EveryFrame => "every_frame",
             LimitFeedback::WhenViolated => "when_violated",
+            LimitFeedback::WhenMostlyOutside => "when_mostly_outside",
         }
     }
 }

@@ -125,12 +125,13 @@ impl Tracker {
             for h in &mut self.hyps {
                 // Survivors are cut like predictions: every frame by `every`, and by the
                 // constraints their mean violates.
-                let violated = (cfg.pose_limits == LimitFeedback::WhenViolated).then_some(&self.violated);
+                let violated = (cfg.pose_limits != LimitFeedback::EveryFrame).then_some(&self.violated);
                 super::cut_recursion(
                     h,
                     true,
                     &self.every,
                     violated,
+                    cfg.pose_limits == LimitFeedback::WhenMostlyOutside,
                     cfg.skip,
                     &mut self.trunc_ws,
                     &mut self.scratch_acted,

@@ -44,7 +44,8 @@ use crate::measurement::Residuals;
 use crate::model::HandModel;
 use crate::observation::Observation;
 use crate::truncation::{
-    truncate_mean, truncate_sequential, truncate_violated, would_act, ActedConstraint, TruncationWorkspace,
+    truncate_mean, truncate_mostly_outside, truncate_sequential, truncate_violated, would_act, ActedConstraint,
+    TruncationWorkspace,
 };
 use crate::util::clone_with_capacity;
 
@@ -186,7 +187,7 @@ impl Tracker {
         let static_ = SplitSet::from_filter(&constraints, |c| !is_pose(c));
         let (every, violated, report) = match config.pose_limits {
             LimitFeedback::EveryFrame => (dynamic.clone(), static_.clone(), static_),
-            LimitFeedback::WhenViolated => {
+            LimitFeedback::WhenViolated | LimitFeedback::WhenMostlyOutside => {
                 let all = SplitSet::from_filter(&constraints, |_| true);
                 (SplitSet::from_filter(&constraints, |_| false), all.clone(), all)
             }
@@ -390,6 +391,7 @@ impl Tracker {
                 false,
                 &self.every,
                 Some(&self.violated),
+                self.config.pose_limits == LimitFeedback::WhenMostlyOutside,
                 self.config.skip,
                 &mut self.trunc_ws,
                 &mut self.scratch_acted,
@@ -612,7 +614,8 @@ impl Tracker {
 }
 
 /// Cuts a hypothesis' recursive belief: every time by `every`, then (if given) by the
-/// constraints of `violated` its mean violates. The cuts that acted, in the user's
+/// constraints of `violated` its mean violates (with `mostly_outside`, also by those that
+/// hold less than half its mass, [`truncate_mostly_outside`]). The cuts that acted, in the user's
 /// numbering, go to `h.acted` (a prediction's) or `h.acted_after` (a survivor's, `after`).
 /// With the scale free (`free_scale` given) the covariance's scale direction follows the
 /// mean ([`update::with_scale_transport`]; `upd` is its scratch).
@@ -622,6 +625,7 @@ fn cut_recursion(
     after: bool,
     every: &SplitSet,
     violated: Option<&SplitSet>,
+    mostly_outside: bool,
     skip: f64,
     ws: &mut TruncationWorkspace,
     scratch: &mut Vec<ActedConstraint>,
@@ -633,7 +637,11 @@ fn cut_recursion(
         truncate_sequential(mean, cov, &every.set, skip, ws, acted)?;
         every.renumber(acted);
         if let Some(violated) = violated {
-            truncate_violated(mean, cov, &violated.set, skip, ws, scratch)?;
+            if mostly_outside {
+                truncate_mostly_outside(mean, cov, &violated.set, skip, ws, scratch)?;
+            } else {
+                truncate_violated(mean, cov, &violated.set, skip, ws, scratch)?;
+            }
             violated.renumber(scratch);
             // Room for every constraint, so later frames never grow the list.
             acted.reserve(every.set.len() + violated.set.len());

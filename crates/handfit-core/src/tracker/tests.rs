@@ -372,9 +372,51 @@ fn pose_limits_when_violated_pull_a_violating_mean_back() {
     assert_eq!(d.acted.iter().filter(|a| a.index == 0).count(), 1, "acted listed once: {:?}", d.acted);
 }
 
+/// A tracker whose `θ_0_1` is bounded on both sides by a range of `width` of its std,
+/// centred on its mean (inside) when `two_sided`, else only from above at half that width.
+fn tracker_in_a_range(pose_limits: LimitFeedback, width: f64, two_sided: bool) -> (Tracker, usize) {
+    let (model, x) = state();
+    let l = model.layout();
+    let d = x.len();
+    let p = prior_cov(d);
+    let i = l.theta(0, 1);
+    let half = 0.5 * width * p[(i, i)].sqrt();
+    let mut cons = ConstraintSet::new(d);
+    cons.bound(&l, "theta_0_1", two_sided.then_some(x[i] - half), Some(x[i] + half)).unwrap();
+    let config = TrackerConfig { max_hypotheses: 1, pose_limits, ..TrackerConfig::default() };
+    (Tracker::new(model, cons, x, p, config).unwrap(), i)
+}
+
+#[test]
+fn pose_limits_when_mostly_outside_cut_a_belief_wider_than_its_range_once() {
+    // A range of 1σ about the mean holds 38 % of the belief: cut, to about a uniform's std
+    // over the range, and not again (the cut belief's range holds more than half of it).
+    let (mut t, i) = tracker_in_a_range(LimitFeedback::WhenMostlyOutside, 1.0, true);
+    let v0 = t.hyps[0].cov[(i, i)];
+    t.truncate().unwrap();
+    let v1 = t.hyps[0].cov[(i, i)];
+    assert!(v1 < 0.2 * v0, "the recursion's variance {v1} against {v0} before");
+    t.truncate().unwrap();
+    assert_eq!(t.hyps[0].cov[(i, i)], v1, "cut again");
+    // `WhenViolated` leaves that recursion alone (its mean holds both bounds).
+    let (mut t, i) = tracker_in_a_range(LimitFeedback::WhenViolated, 1.0, true);
+    let (m0, p0) = (t.hyps[0].mean.clone(), t.hyps[0].cov.clone());
+    t.truncate().unwrap();
+    assert_eq!((&t.hyps[0].mean, &t.hyps[0].cov[(i, i)]), (&m0, &p0[(i, i)]));
+    // A range of 2σ holds 68 %, and a bound on one side half-way holds 69 %: left alone by both.
+    for (width, two_sided) in [(2.0, true), (1.0, false)] {
+        for mode in [LimitFeedback::WhenViolated, LimitFeedback::WhenMostlyOutside] {
+            let (mut t, _) = tracker_in_a_range(mode, width, two_sided);
+            let (m0, p0) = (t.hyps[0].mean.clone(), t.hyps[0].cov.clone());
+            t.truncate().unwrap();
+            assert_eq!((&t.hyps[0].mean, &t.hyps[0].cov), (&m0, &p0), "{mode:?}, width {width}, {two_sided}");
+        }
+    }
+}
+
 #[test]
 fn pose_limit_names_parse() {
-    for m in [LimitFeedback::EveryFrame, LimitFeedback::WhenViolated] {
+    for m in [LimitFeedback::EveryFrame, LimitFeedback::WhenViolated, LimitFeedback::WhenMostlyOutside] {
         assert_eq!(LimitFeedback::parse(m.name()).unwrap(), m);
         assert_eq!(LimitFeedback::parse(&m.name().replace('_', "-")).unwrap(), m);
     }
