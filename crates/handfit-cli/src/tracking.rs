@@ -29,8 +29,10 @@ pub struct TrackingArgs {
     pub max_hypotheses: Option<usize>,
     /// How joint limits act on the recursion: `when-violated` (the default: cut it only when
     /// its mean leaves the limits; the limits always shape the linearisation point and the
-    /// output) or `every-frame` (the paper's: cut every prediction).
-    #[arg(long, value_parser = ["when-violated", "every-frame"])]
+    /// output), `every-frame` (the paper's: cut every prediction) or `when-mostly-outside`
+    /// (also cut when a limit's range holds less than half the belief: a belief grown wider
+    /// than a joint's range over frames without entries; opt-in).
+    #[arg(long, value_parser = ["when-violated", "every-frame", "when-mostly-outside"])]
     pub pose_limits: Option<String>,
     /// Track-loss recovery: when the rough stage's best match of the prediction overlaps
     /// the silhouette by less than this IoU, the tracker restarts from a search of the

@@ -562,10 +562,10 @@ fn track_then_eval_and_plot_the_two_finger_fixture() {
 }
 
 #[test]
-fn track_accepts_both_pose_limit_modes_and_rejects_others() {
+fn track_accepts_the_pose_limit_modes_and_rejects_others() {
     let seq = copy_frames("two_finger", 3);
     let mut finals = Vec::new();
-    for mode in ["every-frame", "when-violated"] {
+    for mode in ["every-frame", "when-violated", "when-mostly-outside"] {
         let o = run(&["track", seq.path().to_str().unwrap(), "--out", "-", "--pose-limits", mode]);
         assert!(o.status.success(), "{mode}: {}", stderr(&o));
         finals.push(String::from_utf8_lossy(&o.stdout).lines().last().unwrap().to_string());
