@@ -450,11 +450,42 @@ impl Pipeline {
 
     /// One frame of this track alone.
     fn step_one(&mut self, mask: &Mask) -> Result<FrameResult> {
-        let start = Instant::now();
-        let mut timings = Timings::default();
+        let inputs = self.frame_inputs(mask)?;
+        self.step_one_with(mask, inputs)
+    }
+
+    /// What this track's step derives from the mask before it looks at its own state: the
+    /// features and, with the outline, the silhouette's distance field. Tracks with the
+    /// same settings derive the same, so several tracks share one ([`FrameInputs::fits`]).
+    ///
+    /// # Errors
+    /// [`features_from_mask`]'s.
+    fn frame_inputs(&self, mask: &Mask) -> Result<FrameInputs> {
         let t = Instant::now();
         let features = features_from_mask(mask, &self.config.observe.features)?;
-        timings.features = t.elapsed();
+        let field = self
+            .config
+            .observe
+            .outline
+            .as_ref()
+            .map(|oc| Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px)));
+        Ok(FrameInputs {
+            features,
+            field,
+            features_config: self.config.observe.features.clone(),
+            field_settings: outline_field_settings(self),
+            elapsed: t.elapsed(),
+        })
+    }
+
+    /// One frame of this track from the mask's `inputs` ([`Pipeline::frame_inputs`] with
+    /// this track's settings).
+    fn step_one_with(&mut self, mask: &Mask, inputs: FrameInputs) -> Result<FrameResult> {
+        let start = Instant::now();
+        let mut timings = Timings::default();
+        let FrameInputs { features, field: shared_field, elapsed, .. } = inputs;
+        // The derivation's own time, also where another track derived them for this one.
+        timings.features = elapsed;
 
         let t = Instant::now();
         let searched = self.tracker.is_none();
@@ -573,7 +604,10 @@ impl Pipeline {
             }
             Some(oc) => {
                 let observation = record_kept(observation, oc.record);
-                let field = Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px));
+                let field = match shared_field {
+                    Some(f) => f,
+                    None => Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px)),
+                };
                 let best = rough.best().state.as_slice();
                 let radii = OutlineResiduals::radii_of(&self.model, best, rough.width_scale)?;
                 let mut residuals = if oc.measured_radii {
@@ -604,9 +638,36 @@ impl Pipeline {
             estimate = smooth(w, &observation, outline.map(|r| r as SharedResiduals), &estimate)?;
         }
         timings.update = t.elapsed();
-        timings.total = start.elapsed();
+        timings.total = start.elapsed() + elapsed;
         Ok(FrameResult { frame, estimate, observation, rough, features, timings, reinitialised, track: 0 })
     }
+}
+
+/// A mask's features and outline field ([`Pipeline::frame_inputs`]), with the settings
+/// they were derived under.
+#[derive(Clone)]
+struct FrameInputs {
+    features: Features,
+    /// The silhouette's distance field, where the outline is measured.
+    field: Option<Arc<SilhouetteField>>,
+    features_config: crate::features::FeatureConfig,
+    /// The field's sample spacing and reach, px ([`outline_field_settings`]).
+    field_settings: Option<(f64, f64)>,
+    /// Time taken to derive them.
+    elapsed: Duration,
+}
+
+impl FrameInputs {
+    /// Whether these are what `track` would derive from the same mask: the same feature
+    /// settings and the same outline field's settings.
+    fn fits(&self, track: &Pipeline) -> bool {
+        self.features_config == track.config.observe.features && self.field_settings == outline_field_settings(track)
+    }
+}
+
+/// The sample spacing and reach of the outline field `track` measures with, px.
+fn outline_field_settings(track: &Pipeline) -> Option<(f64, f64)> {
+    track.config.observe.outline.map(|oc| (oc.spacing_px, oc.max_distance_px))
 }
 
 fn decode(input: PngInput<'_>) -> Result<DecodedImage> {

@@ -387,3 +387,31 @@ fn track_reports_parse_their_names_and_refuse_others() {
     let e = TrackReport::parse("average").expect_err("unknown");
     assert!(matches!(e, VisionError::InvalidConfig { field: "tracks.report", .. }), "{e}");
 }
+
+#[test]
+fn tracks_share_a_frames_features_and_field_only_under_the_same_settings() {
+    use crate::outline::OutlineConfig;
+    let masks = rendered_masks(4, 1);
+    let outline = |spacing_px| ObserveConfig {
+        outline: Some(OutlineConfig { spacing_px, ..OutlineConfig::default() }),
+        ..ObserveConfig::default()
+    };
+    let (with, _) = pipeline(PipelineConfig { observe: outline(4.0), ..PipelineConfig::default() });
+    let inputs = with.frame_inputs(&masks[0]).expect("inputs");
+    // Derived again by a track of the same settings: the same features and field samples.
+    let (same, _) = pipeline(PipelineConfig { observe: outline(4.0), ..PipelineConfig::default() });
+    assert!(inputs.fits(&same));
+    let again = same.frame_inputs(&masks[0]).expect("inputs");
+    assert_eq!(inputs.features, again.features);
+    let (a, b) = (inputs.field.as_ref().expect("field"), again.field.as_ref().expect("field"));
+    assert_eq!(a.boundary(), b.boundary());
+    // Other outline spacing, no outline, other feature thresholds: derived by the track itself.
+    let (spaced, _) = pipeline(PipelineConfig { observe: outline(6.0), ..PipelineConfig::default() });
+    assert!(!inputs.fits(&spaced));
+    let (plain, _) = pipeline(PipelineConfig::default());
+    assert!(!inputs.fits(&plain));
+    let mut observe = outline(4.0);
+    observe.features.min_palm_radius_px += 1.0;
+    let (other, _) = pipeline(PipelineConfig { observe, ..PipelineConfig::default() });
+    assert!(!inputs.fits(&other));
+}

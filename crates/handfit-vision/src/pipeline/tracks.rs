@@ -30,7 +30,10 @@ pub(super) const MERGE_SEARCH_FRAMES: usize = 10;
 impl Pipeline {
     /// One frame of every track; the result of the best-fitting one.
     pub(super) fn step_tracks(&mut self, mask: &Mask) -> Result<FrameResult> {
-        let mut results = vec![self.step_one(mask)?];
+        // The mask's features and outline field, derived once for every track with the
+        // same settings (all tracks of one pipeline have them).
+        let inputs = self.frame_inputs(mask)?;
+        let mut results = vec![self.step_one_with(mask, inputs.clone())?];
         if self.others.is_empty() && self.fits.is_empty() {
             self.start_tracks()?;
             self.fits = vec![(0.0, 0); 1 + self.others.len()];
@@ -40,7 +43,14 @@ impl Pipeline {
         // so the results are those of stepping them one after another. A track that fails
         // is dropped (with its fit); the first is this pipeline's own, whose errors are the
         // frame's.
-        let stepped: Vec<Result<FrameResult>> = self.others.par_iter_mut().map(|o| o.step_one(mask)).collect();
+        let stepped: Vec<Result<FrameResult>> = self
+            .others
+            .par_iter_mut()
+            .map(|o| {
+                let own = if inputs.fits(o) { inputs.clone() } else { o.frame_inputs(mask)? };
+                o.step_one_with(mask, own)
+            })
+            .collect();
         let mut k = 0;
         for r in stepped {
             match r {
