@@ -14,7 +14,7 @@ With `--top K` it also prints the K functions with the most instructions of thei
     python3 benches/instructions.py target/release/handfit fixtures/foreign/five_00 \\
         --model five-finger --top 15 -- --outline
 
-Arguments after `--` go to `handfit track` (e.g. `--outline`, `--config FILE`). A
+Arguments after `--` (the last of the command line) go to `handfit track` (e.g. `--outline`, `--config FILE`). A
 restart between the two counts runs the whole search on that frame and is reported:
 the figure then is not a steady-state frame's. Needs valgrind (callgrind) and
 callgrind_annotate on the PATH; a valgrind run is about 50x slower than the binary.
@@ -97,8 +97,10 @@ def main():
     ap.add_argument("--frames", type=int, default=40, help="frames in all (default 40)")
     ap.add_argument("--compare", help="a second binary, counted the same way; prints the ratio second / first")
     ap.add_argument("--top", type=int, default=0, help="print the K functions with most own instructions")
-    ap.add_argument("extra", nargs="*", help="after --: arguments for `handfit track`")
-    args = ap.parse_args()
+    argv = sys.argv[1:]
+    cut = argv.index("--") if "--" in argv else len(argv)
+    args = ap.parse_args(argv[:cut])
+    args.extra = argv[cut + 1:]
     with tempfile.TemporaryDirectory() as tmp:
         workdir = pathlib.Path(tmp)
         results = []
