@@ -162,8 +162,9 @@ fn several_tracks_report_the_best_fitting_one_and_repeat_exactly() {
         ..PipelineConfig::default()
     };
     let masks = rendered_masks(4, 8);
-    // The other tracks step in parallel on the calling rayon pool: one run on three
-    // threads, and below one on a single thread, which steps them one after another.
+    // The other tracks, and the first frame's finger grids, run in parallel on the calling
+    // rayon pool: one run on three threads, and below one on a single thread, which takes
+    // them one after another.
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
         pool.install(|| {

@@ -15,7 +15,8 @@ use crate::error::{Result, VisionError};
 use crate::features::{hand_sizes_from_features, Features};
 use crate::mask::Mask;
 use crate::outline::{outline_fit, OutlineConfig, SilhouetteField, OUTLINE_FIT_REACH};
-use crate::rough::{rough_pose, RoughConfig, RoughResult};
+use crate::rough::{rough_pose, RoughConfig, RoughResult, RoughWorkspace};
+use rayon::prelude::*;
 
 use super::{GridScore, Pipeline};
 use grid::FingerGrid;
@@ -127,10 +128,7 @@ impl Pipeline {
             // The palm's pose decides most of the overlap: the grid refines the best few.
             guesses.sort_by(|a, b| b.0.total_cmp(&a.0));
             guesses.truncate(init.grid_guesses.max(1));
-            let ws = width_scale.unwrap_or(1.0);
-            for g in &mut guesses {
-                g.0 = self.finger_grid(&mut g.1, ws);
-            }
+            self.finger_grids(&mut guesses, width_scale.unwrap_or(1.0));
         }
         // Several tracks start from the first frame's next-best guesses: as many refined as
         // there are tracks. A restart's search (the start is set) wants its best only.
@@ -256,6 +254,21 @@ impl Pipeline {
         let Self { model, constraints, config, workspace, .. } = self;
         let grid = FingerGrid { model, constraints, flexion_steps: config.init.flexion_steps };
         grid.search(x, |x| workspace.iou_of(model, x, width_scale).unwrap_or(0.0))
+    }
+
+    /// [`Pipeline::finger_grid`] of every guess, in parallel on the calling rayon pool, each
+    /// task with its own copy of the workspace as the last rough-stage call prepared it for
+    /// this mask. A guess's grid reads only the prepared silhouette (the scorer's scratch
+    /// buffers and its evaluation count, which every rough-stage call resets, do not enter
+    /// an overlap), so the guesses end as they do one after another on one workspace.
+    fn finger_grids(&mut self, guesses: &mut [(f64, DVector<f64>, f64)], width_scale: f64) {
+        let Self { model, constraints, config, workspace, .. } = self;
+        let grid = FingerGrid { model, constraints, flexion_steps: config.init.flexion_steps };
+        let prepared: &RoughWorkspace = workspace;
+        guesses.par_iter_mut().with_max_len(1).for_each_init(
+            || prepared.clone(),
+            |own, g| g.0 = grid.search(&mut g.1, |x| own.iou_of(model, x, width_scale).unwrap_or(0.0)),
+        );
     }
 
     /// [`InitConfig::grid_pairs`]: each pair of neighbouring fingers of `x` set to the pair
