@@ -8,6 +8,7 @@ mod shape;
 use std::sync::Arc;
 
 use handfit_core::gaussian::Gaussian;
+use handfit_core::model::HandModel;
 use handfit_core::prior::RoughPrior;
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 
@@ -173,12 +174,16 @@ impl Pipeline {
             }
             guesses[..first].sort_by(|a, b| b.0.total_cmp(&a.0));
         }
-        let mut results: Vec<RoughResult> = Vec::new();
         let mut guesses = guesses.into_iter();
-        for (_, mean, scale) in guesses.by_ref().take(refined) {
-            let cov = self.search_cov(&shape_at(scale).cov, scale);
-            results.push(rough_pose(mask, features, &self.model, &mean, &cov, &full, &mut self.workspace)?);
-        }
+        let starts: Vec<(DVector<f64>, DMatrix<f64>)> = guesses
+            .by_ref()
+            .take(refined)
+            .map(|(_, mean, scale)| {
+                let cov = self.search_cov(&shape_at(scale).cov, scale);
+                (mean, cov)
+            })
+            .collect();
+        let mut results = self.rough_poses(mask, features, &starts, &full)?;
         // Stable: of equal costs the first guess wins, as it did.
         results.sort_by(|a, b| a.best().cost.total_cmp(&b.best().cost));
         // The other tracks need distinct starts: refined guesses whose beliefs project onto
@@ -254,6 +259,43 @@ impl Pipeline {
         let Self { model, constraints, config, workspace, .. } = self;
         let grid = FingerGrid { model, constraints, flexion_steps: config.init.flexion_steps };
         grid.search(x, |x| workspace.iou_of(model, x, width_scale).unwrap_or(0.0))
+    }
+
+    /// The rough stage from each of `starts` (mean, covariance), in their order, in parallel
+    /// on the calling rayon pool: the last on this pipeline's workspace, which it leaves
+    /// prepared for `mask` as a run one after another would, the others each on a copy of
+    /// it. Every call prepares its workspace for the mask afresh, so the results are those of
+    /// the calls one after another.
+    ///
+    /// # Errors
+    /// [`rough_pose`]'s.
+    fn rough_poses(
+        &mut self,
+        mask: &Mask,
+        features: &Features,
+        starts: &[(DVector<f64>, DMatrix<f64>)],
+        config: &RoughConfig,
+    ) -> Result<Vec<RoughResult>> {
+        let Some(((last_mean, last_cov), rest)) = starts.split_last() else { return Ok(Vec::new()) };
+        let Self { model, workspace, .. } = self;
+        let model: &HandModel = model;
+        let copy: RoughWorkspace = workspace.clone();
+        let (results, last) = rayon::join(
+            || {
+                rest.par_iter()
+                    .with_max_len(1)
+                    .map_init(
+                        || copy.clone(),
+                        |own, (mean, cov)| rough_pose(mask, features, model, mean, cov, config, own),
+                    )
+                    .collect::<Result<Vec<RoughResult>>>()
+            },
+            || rough_pose(mask, features, model, last_mean, last_cov, config, workspace),
+        );
+        // The first failure in the order of `starts`, as one after another would stop at.
+        let mut results = results?;
+        results.push(last?);
+        Ok(results)
     }
 
     /// [`Pipeline::finger_grid`] of every guess, in parallel on the calling rayon pool, each
