@@ -242,7 +242,7 @@ pub fn truncate_sequential(
     ws: &mut TruncationWorkspace,
     acted: &mut Vec<ActedConstraint>,
 ) -> Result<()> {
-    truncate_with(mean, cov, set, skip, None, f64::NEG_INFINITY, ws, acted)
+    truncate_with(mean, cov, set, skip, Acts::Always, ws, acted)
 }
 
 /// Like [`truncate_sequential`], but only constraints whose bounds the mean violates
@@ -257,7 +257,7 @@ pub fn truncate_violated(
     ws: &mut TruncationWorkspace,
     acted: &mut Vec<ActedConstraint>,
 ) -> Result<()> {
-    truncate_with(mean, cov, set, skip, Some(0.0), f64::NEG_INFINITY, ws, acted)
+    truncate_with(mean, cov, set, skip, Acts::Violated { tolerance: 0.0 }, ws, acted)
 }
 
 /// Like [`truncate_violated`], and constraints that hold less than half the belief's mass
@@ -275,17 +275,43 @@ pub fn truncate_mostly_outside(
     ws: &mut TruncationWorkspace,
     acted: &mut Vec<ActedConstraint>,
 ) -> Result<()> {
-    truncate_with(mean, cov, set, skip, Some(0.0), -std::f64::consts::LN_2, ws, acted)
+    truncate_with(mean, cov, set, skip, Acts::MostlyOutside, ws, acted)
 }
 
-#[allow(clippy::too_many_arguments)] // the three public forms' one body
+/// Which constraints of a set act in [`truncate_with`] (beyond the far and exact ones, which
+/// never do).
+#[derive(Debug, Clone, Copy)]
+enum Acts {
+    /// Every one ([`truncate_sequential`]).
+    Always,
+    /// Those whose bounds the mean violates by more than `tolerance` (in stds).
+    Violated { tolerance: f64 },
+    /// Those the mean violates, and those whose range holds less than half the belief
+    /// ([`truncate_mostly_outside`]).
+    MostlyOutside,
+}
+
+impl Acts {
+    /// Whether a constraint with normalised bounds `alpha`, `beta` is left alone.
+    fn holds(self, alpha: f64, beta: f64) -> bool {
+        match self {
+            Acts::Always => false,
+            Acts::Violated { tolerance } => alpha <= tolerance && beta >= -tolerance,
+            // A bound the mean holds is left alone, unless the range keeps less than half of
+            // the belief (then the cut is what the range says, not a tail).
+            Acts::MostlyOutside => {
+                alpha <= 0.0 && beta >= 0.0 && crate::truncnorm::log_normal_mass(alpha, beta) >= -std::f64::consts::LN_2
+            }
+        }
+    }
+}
+
 fn truncate_with(
     mean: &mut DVector<f64>,
     cov: &mut DMatrix<f64>,
     set: &ConstraintSet,
     skip: f64,
-    violated_beyond: Option<f64>,
-    min_log_mass: f64,
+    acts: Acts,
     ws: &mut TruncationWorkspace,
     acted: &mut Vec<ActedConstraint>,
 ) -> Result<()> {
@@ -299,14 +325,7 @@ fn truncate_with(
     for k in 0..set.len() {
         let f = normalised_bounds(set, k, mean.as_slice(), cov);
         let (alpha, beta) = (f.alpha, f.beta);
-        // A bound the mean holds is left alone, unless the range keeps less than
-        // `min_log_mass` of the belief (then the cut is what the range says, not a tail).
-        let holds = violated_beyond.is_some_and(|tol| {
-            alpha <= tol
-                && beta >= -tol
-                && (min_log_mass == f64::NEG_INFINITY || crate::truncnorm::log_normal_mass(alpha, beta) >= min_log_mass)
-        });
-        if f.exact || is_far(alpha, beta, skip) || holds {
+        if f.exact || is_far(alpha, beta, skip) || acts.holds(alpha, beta) {
             continue;
         }
         let m = moments(set.get(k).label, alpha, beta)?;
@@ -578,7 +597,7 @@ pub fn truncate_gaussian(mean: &DVector<f64>, cov: &DMatrix<f64>, set: &Constrai
     truncate_sequential(&mut m, &mut c, set, skip, &mut ws, &mut acted)?;
     let mut more = Vec::new();
     for _ in 0..MAX_SETTLE_PASSES {
-        truncate_with(&mut m, &mut c, set, skip, Some(SETTLE_TOLERANCE), f64::NEG_INFINITY, &mut ws, &mut more)?;
+        truncate_with(&mut m, &mut c, set, skip, Acts::Violated { tolerance: SETTLE_TOLERANCE }, &mut ws, &mut more)?;
         if more.is_empty() {
             break;
         }

@@ -456,7 +456,7 @@ impl Pipeline {
 
     /// What this track's step derives from the mask before it looks at its own state: the
     /// features and, with the outline, the silhouette's distance field. Tracks with the
-    /// same settings derive the same, so several tracks share one ([`FrameInputs::fits`]).
+    /// same settings derive the same, so several tracks share one ([`same_frame_inputs`]).
     ///
     /// # Errors
     /// [`features_from_mask`]'s.
@@ -469,13 +469,7 @@ impl Pipeline {
             .outline
             .as_ref()
             .map(|oc| Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px)));
-        Ok(FrameInputs {
-            features,
-            field,
-            features_config: self.config.observe.features.clone(),
-            field_settings: outline_field_settings(self),
-            elapsed: t.elapsed(),
-        })
+        Ok(FrameInputs { features, field, elapsed: t.elapsed() })
     }
 
     /// One frame of this track from the mask's `inputs` ([`Pipeline::frame_inputs`] with
@@ -483,7 +477,7 @@ impl Pipeline {
     fn step_one_with(&mut self, mask: &Mask, inputs: FrameInputs) -> Result<FrameResult> {
         let start = Instant::now();
         let mut timings = Timings::default();
-        let FrameInputs { features, field: shared_field, elapsed, .. } = inputs;
+        let FrameInputs { features, field: shared_field, elapsed } = inputs;
         // The derivation's own time, also where another track derived them for this one.
         timings.features = elapsed;
 
@@ -643,31 +637,21 @@ impl Pipeline {
     }
 }
 
-/// A mask's features and outline field ([`Pipeline::frame_inputs`]), with the settings
-/// they were derived under.
+/// A mask's features and outline field ([`Pipeline::frame_inputs`]).
 #[derive(Clone)]
 struct FrameInputs {
     features: Features,
     /// The silhouette's distance field, where the outline is measured.
     field: Option<Arc<SilhouetteField>>,
-    features_config: crate::features::FeatureConfig,
-    /// The field's sample spacing and reach, px ([`outline_field_settings`]).
-    field_settings: Option<(f64, f64)>,
     /// Time taken to derive them.
     elapsed: Duration,
 }
 
-impl FrameInputs {
-    /// Whether these are what `track` would derive from the same mask: the same feature
-    /// settings and the same outline field's settings.
-    fn fits(&self, track: &Pipeline) -> bool {
-        self.features_config == track.config.observe.features && self.field_settings == outline_field_settings(track)
-    }
-}
-
-/// The sample spacing and reach of the outline field `track` measures with, px.
-fn outline_field_settings(track: &Pipeline) -> Option<(f64, f64)> {
-    track.config.observe.outline.map(|oc| (oc.spacing_px, oc.max_distance_px))
+/// Whether tracks observing with `a` and `b` derive the same [`FrameInputs`] from a mask:
+/// the same feature settings and the same outline field's spacing and reach.
+fn same_frame_inputs(a: &ObserveConfig, b: &ObserveConfig) -> bool {
+    let field = |o: &ObserveConfig| o.outline.map(|oc| (oc.spacing_px, oc.max_distance_px));
+    a.features == b.features && field(a) == field(b)
 }
 
 fn decode(input: PngInput<'_>) -> Result<DecodedImage> {

@@ -401,18 +401,18 @@ fn tracks_share_a_frames_features_and_field_only_under_the_same_settings() {
     let inputs = with.frame_inputs(&masks[0]).expect("inputs");
     // Derived again by a track of the same settings: the same features and field samples.
     let (same, _) = pipeline(PipelineConfig { observe: outline(4.0), ..PipelineConfig::default() });
-    assert!(inputs.fits(&same));
+    assert!(same_frame_inputs(&with.config.observe, &same.config.observe));
     let again = same.frame_inputs(&masks[0]).expect("inputs");
     assert_eq!(inputs.features, again.features);
     let (a, b) = (inputs.field.as_ref().expect("field"), again.field.as_ref().expect("field"));
     assert_eq!(a.boundary(), b.boundary());
     // Other outline spacing, no outline, other feature thresholds: derived by the track itself.
     let (spaced, _) = pipeline(PipelineConfig { observe: outline(6.0), ..PipelineConfig::default() });
-    assert!(!inputs.fits(&spaced));
+    assert!(!same_frame_inputs(&with.config.observe, &spaced.config.observe));
     let (plain, _) = pipeline(PipelineConfig::default());
-    assert!(!inputs.fits(&plain));
+    assert!(!same_frame_inputs(&with.config.observe, &plain.config.observe));
     let mut observe = outline(4.0);
     observe.features.min_palm_radius_px += 1.0;
     let (other, _) = pipeline(PipelineConfig { observe, ..PipelineConfig::default() });
-    assert!(!inputs.fits(&other));
+    assert!(!same_frame_inputs(&with.config.observe, &other.config.observe));
 }

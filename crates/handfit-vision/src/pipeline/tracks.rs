@@ -20,7 +20,7 @@ use handfit_core::geometry::HandGeometry;
 use handfit_core::mirror::mirror_pairing;
 use handfit_core::model::HandModel;
 
-use super::{FrameResult, Pipeline, TrackReport, TracksConfig};
+use super::{same_frame_inputs, FrameResult, Pipeline, TrackReport, TracksConfig};
 
 /// Frames between two searches for a merged track ([`Pipeline::respawn_merged`]): a search
 /// costs about a restart, so this bounds the searches' added cost at a tenth of a restart
@@ -43,11 +43,13 @@ impl Pipeline {
         // so the results are those of stepping them one after another. A track that fails
         // is dropped (with its fit); the first is this pipeline's own, whose errors are the
         // frame's.
+        let observe = &self.config.observe;
         let stepped: Vec<Result<FrameResult>> = self
             .others
             .par_iter_mut()
             .map(|o| {
-                let own = if inputs.fits(o) { inputs.clone() } else { o.frame_inputs(mask)? };
+                let own =
+                    if same_frame_inputs(observe, &o.config.observe) { inputs.clone() } else { o.frame_inputs(mask)? };
                 o.step_one_with(mask, own)
             })
             .collect();
