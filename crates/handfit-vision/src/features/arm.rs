@@ -50,8 +50,43 @@ fn cut_pixels<'a>(mask: &'a Mask, contour: &'a Contour, forearm: &Forearm) -> im
     (0..forearm.arc.len(n)).map(move |k| contour.pixels()[(start + k) % n]).filter(|&p| mask.at(p))
 }
 
+/// Geodesic distances from the cut ([`geodesic_from_cut`]) over the mask's bounding box:
+/// every pixel the walk can reach (the foreground) lies in it, so the image around it need
+/// neither be stored nor scanned.
+#[derive(Debug, Clone, PartialEq)]
+struct Geodesic {
+    /// Top-left pixel of the box.
+    i0: i32,
+    j0: i32,
+    /// Box width, px (0 for an empty mask).
+    w: usize,
+    /// `dist[(j − j0) · w + (i − i0)]`, px (chamfer 5–7); `u32::MAX` where not reached.
+    dist: Vec<u32>,
+}
+
+impl Geodesic {
+    /// The distance at pixel `p`; `u32::MAX` where not reached (and outside the box).
+    fn at(&self, p: Pixel) -> u32 {
+        let (c, r) = (p.i - self.i0, p.j - self.j0);
+        if c < 0 || r < 0 || c as usize >= self.w {
+            return u32::MAX;
+        }
+        self.dist.get(r as usize * self.w + c as usize).copied().unwrap_or(u32::MAX)
+    }
+
+    /// The pixels reached, in row-major order, with their distances.
+    fn reached(&self) -> impl Iterator<Item = (Pixel, u32)> + '_ {
+        let w = self.w.max(1);
+        self.dist
+            .iter()
+            .enumerate()
+            .filter(|(_, &g)| g != u32::MAX)
+            .map(move |(at, &g)| (Pixel::new(self.i0 + (at % w) as i32, self.j0 + (at / w) as i32), g))
+    }
+}
+
 /// Geodesic distance from the cut to every foreground pixel of the palm's component, in
-/// px (chamfer 5–7), row-major over the whole image; `u32::MAX` where not reached.
+/// px (chamfer 5–7), over the mask's bounding box.
 ///
 /// Dijkstra's walk with a bucket queue (Dial's algorithm) instead of a binary heap: the
 /// steps weigh 5 or 7, so every distance waiting in the queue lies within 7 of the one
@@ -60,45 +95,53 @@ fn cut_pixels<'a>(mask: &'a Mask, contour: &'a Contour, forearm: &Forearm) -> im
 /// numbers, whatever order ties are taken in); the walk is linear in the pixels instead of
 /// linear-logarithmic: a tracked frame of `fixtures/two_finger` takes 2.2 % fewer
 /// instructions (38.27 → 37.43 M, `python3 benches/instructions.py`; records identical).
-fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Vec<u32> {
-    let (w, h) = (mask.width() as usize, mask.height() as usize);
+/// Held on the bounding box rather than the whole image, the distances are written and
+/// scanned over the box's pixels only (see [`Geodesic`]).
+fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Geodesic {
+    let Some(bb) = mask.bounding_box() else {
+        return Geodesic { i0: 0, j0: 0, w: 0, dist: Vec::new() };
+    };
+    let (i0, j0) = (bb.i_min as i32, bb.j_min as i32);
+    let w = (bb.i_max - bb.i_min + 1) as usize;
+    let h = (bb.j_max - bb.j_min + 1) as usize;
+    let index = |i: i32, j: i32| (j - j0) as usize * w + (i - i0) as usize;
     let mut dist = vec![u32::MAX; w * h];
-    let mut buckets: [Vec<usize>; BUCKETS] = Default::default();
+    let mut buckets: [Vec<(i32, i32)>; BUCKETS] = Default::default();
     let mut waiting = 0usize;
     for p in cut_pixels(mask, contour, forearm) {
-        let at = p.j as usize * w + p.i as usize;
+        let at = index(p.i, p.j);
         if dist[at] != 0 {
             dist[at] = 0;
-            buckets[0].push(at);
+            buckets[0].push((p.i, p.j));
             waiting += 1;
         }
     }
     let mut d = 0u32;
     while waiting > 0 {
         let slot = d as usize % BUCKETS;
-        while let Some(at) = buckets[slot].pop() {
+        while let Some((i, j)) = buckets[slot].pop() {
             waiting -= 1;
-            if dist[at] != d {
+            if dist[index(i, j)] != d {
                 continue; // reached more cheaply since it was queued
             }
-            let (i, j) = ((at % w) as i32, (at / w) as i32);
             for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
                 let (qi, qj) = (i + di, j + dj);
+                // Foreground, so inside the bounding box.
                 if !mask.get(qi, qj) {
                     continue;
                 }
-                let q = qj as usize * w + qi as usize;
+                let q = index(qi, qj);
                 let nd = d + if di != 0 && dj != 0 { STEP_DIAGONAL } else { STEP_AXIS };
                 if nd < dist[q] {
                     dist[q] = nd;
-                    buckets[nd as usize % BUCKETS].push(q);
+                    buckets[nd as usize % BUCKETS].push((qi, qj));
                     waiting += 1;
                 }
             }
         }
         d += 1;
     }
-    dist
+    Geodesic { i0, j0, w, dist }
 }
 
 /// The bucket queue's length: one more than the longest step, so that the distances
@@ -134,18 +177,15 @@ pub(crate) fn palm_beyond_forearm(
     palm: &Palm,
     plateau_px: f64,
 ) -> Option<Palm> {
-    let w = mask.width() as usize;
     let geo = geodesic_from_cut(mask, contour, forearm);
     let level = |g: u32| (g / STEP_AXIS) as usize;
-    let top = geo.iter().filter(|&&g| g != u32::MAX).map(|&g| level(g)).max()?;
+    let top = geo.reached().map(|(_, g)| level(g)).max()?;
     // Half-width profile: the largest inside distance at each geodesic level.
     let mut half = vec![0.0f64; top + 1];
-    for (at, &g) in geo.iter().enumerate() {
-        if g != u32::MAX {
-            let d = dist.distance((at % w) as i32, (at / w) as i32);
-            let b = &mut half[level(g)];
-            *b = b.max(d);
-        }
+    for (p, g) in geo.reached() {
+        let d = dist.distance(p.i, p.j);
+        let b = &mut half[level(g)];
+        *b = b.max(d);
     }
     let half = running_median(&half, PROFILE_SMOOTHING);
     // From the cut inward: forearm, wrist (the first narrowing), palm, fingers; fingers
@@ -153,7 +193,7 @@ pub(crate) fn palm_beyond_forearm(
     // the forearm's edge make more bulges: the palm is the largest beyond the wrist.
     let bulge = palm_levels(&half)?;
     let centre = Pixel::containing(palm.centre);
-    let g_palm = if mask.at(centre) { geo[centre.j as usize * w + centre.i as usize] } else { u32::MAX };
+    let g_palm = if mask.at(centre) { geo.at(centre) } else { u32::MAX };
     // A forearm's largest circle is held next to the cut (the forearm widens toward it);
     // one farther in, or already in the palm's bulge, is left as it is.
     let near_cut = g_palm != u32::MAX && (level(g_palm) as f64) <= NEAR_CUT_RADII * palm.radius + NEAR_CUT_PX;
@@ -161,14 +201,13 @@ pub(crate) fn palm_beyond_forearm(
         return None;
     }
     let in_bulge = |g: u32| g != u32::MAX && bulge.contains(&level(g));
-    let beyond = |p: Pixel| -> bool { mask.at(p) && in_bulge(geo[p.j as usize * w + p.i as usize]) };
+    let beyond = |p: Pixel| -> bool { mask.at(p) && in_bulge(geo.at(p)) };
     let (width, height) = (i64::from(mask.width()), i64::from(mask.height()));
     let mut best: Option<(Pixel, f64, bool)> = None;
-    for (at, &g) in geo.iter().enumerate() {
+    for (p, g) in geo.reached() {
         if !in_bulge(g) {
             continue;
         }
-        let p = Pixel::new((at % w) as i32, (at / w) as i32);
         let d2 = dist.squared(p.i, p.j);
         let (i, j) = (i64::from(p.i), i64::from(p.j));
         let frame = (i + 1).min(j + 1).min(width - i).min(height - j) as f64;
@@ -305,7 +344,6 @@ mod tests {
             let f = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
             let forearm = f.forearm.as_ref().expect("forearm");
             let geo = geodesic_from_cut(&mask, &f.contour, forearm);
-            let w = mask.width() as usize;
             let mut skipped = 0;
             for u in (2..200).step_by(3) {
                 for radius in [5.0, 12.0, 20.0] {
@@ -314,7 +352,7 @@ mod tests {
                     if !mask.at(c) {
                         continue;
                     }
-                    let level = (geo[c.j as usize * w + c.i as usize] / STEP_AXIS) as f64;
+                    let level = (geo.at(c) / STEP_AXIS) as f64;
                     let near = level <= NEAR_CUT_RADII * palm.radius + NEAR_CUT_PX;
                     let may = may_lie_next_to_cut(&mask, &f.contour, forearm, &palm);
                     assert!(may || !near, "u = {u}, r = {radius}: near the cut but skipped");
@@ -384,8 +422,11 @@ mod tests {
             let Some(forearm) = f.forearm.as_ref() else { continue };
             let got = geodesic_from_cut(&mask, &f.contour, forearm);
             let want = geodesic_by_heap(&mask, &f.contour, forearm);
-            assert_eq!(got, want, "trial {trial}");
-            assert!(got.iter().filter(|&&g| g != u32::MAX).count() > 1000, "trial {trial}: too little walked");
+            let w = mask.width() as usize;
+            let got_image: Vec<u32> =
+                (0..want.len()).map(|at| got.at(Pixel::new((at % w) as i32, (at / w) as i32))).collect();
+            assert_eq!(got_image, want, "trial {trial}");
+            assert!(got.reached().count() > 1000, "trial {trial}: too little walked");
             compared += 1;
         }
         assert!(compared >= 8, "only {compared} masks had a forearm");
