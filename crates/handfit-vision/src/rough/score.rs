@@ -83,19 +83,26 @@ impl Scorer {
     }
 
     /// Re-targets the scorer at a new image of any size, reusing its buffers.
+    ///
+    /// The prefix sums are accumulated over the image's bounding box only: left of it a
+    /// row's sums are 0, right of it its total, and a row outside it is all 0 (written as
+    /// one fill). The same sums as accumulating every pixel, for a fraction of the work:
+    /// a hand fills a third to a half of a frame's width.
     pub fn reset(&mut self, image: &Mask, cut: Option<(Point2<f64>, Vector2<f64>)>) {
         let (w, h) = (image.width(), image.height());
         self.width = w;
         self.height = h;
         self.rows.clear();
+        let w1 = w as usize + 1;
         self.prefix.clear();
-        self.prefix.reserve((w as usize + 1) * h as usize);
+        self.prefix.resize(w1 * h as usize, 0);
         self.span_count.clear();
         self.span_count.resize(h as usize, 0);
         self.spans.resize(h as usize * self.span_stride, (0, 0));
         self.observed = 0;
         self.evaluations = 0;
         let data = image.as_slice();
+        let bb = image.bounding_box();
         for j in 0..h {
             let v = f64::from(j) + 0.5;
             let (lo, hi) = match cut {
@@ -103,16 +110,19 @@ impl Scorer {
                 Some((p, d)) => half_plane_row(p, d, v, w),
             };
             self.rows.push((lo, hi));
-            let row = &data[j as usize * w as usize..(j as usize + 1) * w as usize];
-            let mut acc = 0u32;
-            self.prefix.push(0);
-            for &b in row {
-                acc += u32::from(b);
-                self.prefix.push(acc);
+            let prefix = &mut self.prefix[j as usize * w1..(j as usize + 1) * w1];
+            if let Some(bb) = bb.filter(|bb| (bb.j_min..=bb.j_max).contains(&j)) {
+                let (i0, i1) = (bb.i_min as usize, bb.i_max as usize);
+                let row = &data[j as usize * w as usize + i0..=j as usize * w as usize + i1];
+                let mut acc = 0u32;
+                for (out, &b) in prefix[i0 + 1..=i1 + 1].iter_mut().zip(row) {
+                    acc += u32::from(b);
+                    *out = acc;
+                }
+                prefix[i1 + 2..].fill(acc);
             }
             if lo <= hi {
-                let base = j as usize * (w as usize + 1);
-                self.observed += self.prefix[base + hi as usize + 1] - self.prefix[base + lo as usize];
+                self.observed += prefix[hi as usize + 1] - prefix[lo as usize];
             }
         }
     }
