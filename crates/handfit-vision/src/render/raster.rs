@@ -267,8 +267,9 @@ impl PolygonRows {
     }
 
     /// As [`CapsuleRows::fill`], bit for bit `PolygonRows::interval`: the edges one after
-    /// another, each over the batch's rows, skipping an edge that lies wholly above or below
-    /// them.
+    /// another, each over the batch's rows it can meet ([`rows_met`]), skipping an edge
+    /// that lies wholly above or below them. (An edge of a convex polygon meets a fraction
+    /// of its rows, so most of a batch's rows take two or three edges instead of all.)
     pub(super) fn fill(&self, j0: u32, lo: &mut [f64], hi: &mut [f64]) {
         lo.fill(f64::INFINITY);
         hi.fill(f64::NEG_INFINITY);
@@ -278,7 +279,8 @@ impl PolygonRows {
             if e.vmax < first || e.vmin > last {
                 continue;
             }
-            for (k, (l, h)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
+            let (k0, k1) = rows_met(e.vmin, e.vmax, first, lo.len());
+            for (k, (l, h)) in (k0..).zip(lo[k0..k1].iter_mut().zip(hi[k0..k1].iter_mut())) {
                 let v = batch_row_centre(first, k);
                 let meets = !(v < e.vmin || v > e.vmax);
                 let (u0, u1) = if e.flat {
@@ -293,6 +295,27 @@ impl PolygonRows {
         }
     }
 }
+
+/// The rows `k0..k1` of a batch of `n` rows (centres `first + k`) that an edge over
+/// `vmin..=vmax` may meet: every row it meets lies among them (with up to two more at each
+/// end), so the rows left out are those the edge's own test would pass over. All `n` rows
+/// for bounds that are not finite or far out (where the test itself decides).
+#[inline]
+fn rows_met(vmin: f64, vmax: f64, first: f64, n: usize) -> (usize, usize) {
+    let (a, b) = (vmin - first, vmax - first);
+    if !(a.abs() < ROWS_MET_LIMIT && b.abs() < ROWS_MET_LIMIT) {
+        return (0, n);
+    }
+    // Row k < ⌊a⌋ − 1 lies below vmin, row k ≥ ⌈b⌉ + 2 above vmax, whatever the rounding
+    // of a and b (an ulp at these magnitudes is far below 1).
+    let k1 = ((ceil(b) + 2.0).max(0.0) as usize).min(n);
+    let k0 = ((floor(a) - 1.0).max(0.0) as usize).min(k1);
+    (k0, k1)
+}
+
+/// [`rows_met`] narrows an edge's rows only when its bounds lie within this many px of the
+/// batch (rows are below 2^17; polygons of a hand in an image are far inside).
+const ROWS_MET_LIMIT: f64 = 1e9;
 
 /// The pixel spans of one convex shape with rows in `range` (v, px) in a `w × h` image, its
 /// row intervals (u, px) filled a batch at a time by `fill(j0, lo, hi)` (a row the shape
