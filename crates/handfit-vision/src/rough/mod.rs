@@ -407,7 +407,7 @@ pub fn rough_pose(
     }
     search.tried.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     search.tried.dedup_by(|a, b| a.state == b.state);
-    let evaluations = search.scorer.evaluations;
+    let evaluations = search.scorer.evaluations();
     let mut candidates = std::mem::take(&mut search.tried);
     candidates.truncate(config.keep);
     finish(model, features, config, candidates, render, evaluations, gated, prediction_score)
@@ -451,7 +451,7 @@ pub fn prediction_match(
     let cost = f64::from(matched.xor);
     let candidate = Candidate { state: mean.clone(), score: matched.iou(), cost, prior_distance2: 0.0, matched };
     let score = candidate.score;
-    finish(model, features, config, vec![candidate], render, scorer.evaluations, true, score)
+    finish(model, features, config, vec![candidate], render, scorer.evaluations(), true, score)
 }
 
 /// What both entry points set up: the scorer re-targeted at `mask`, the prediction's
@@ -626,7 +626,7 @@ impl Search<'_> {
     }
 
     fn exhausted(&self) -> bool {
-        self.scorer.evaluations >= self.config.max_evaluations
+        self.scorer.evaluations() >= self.config.max_evaluations
     }
 
     /// Compass search along the principal axes from `start`, steps from `first_step` σ

@@ -43,6 +43,55 @@ impl Match {
 /// image.
 #[derive(Debug, Clone)]
 pub(crate) struct Scorer {
+    counter: Counter,
+    /// The shapes of the last candidate [`Scorer::evaluate`] rendered: their buffers are
+    /// reused, so a comparison allocates nothing once they hold the model's fingers. Beside
+    /// the counter rather than in it, so that a candidate's shapes are rebuilt in place and
+    /// lent to the counter: moving them out and back (a `HandShapes` with its geometry is
+    /// several hundred bytes) cost two copies per candidate, 0.22 M instructions of a
+    /// tracked frame of `fixtures/two_finger` (35.87 → 35.65 M).
+    shapes: HandShapes,
+}
+
+impl Scorer {
+    /// A scorer for `image`; with `cut = Some((point, direction))` the half-plane
+    /// `(p − point) · direction < 0` is left out.
+    pub fn new(image: &Mask, cut: Option<(Point2<f64>, Vector2<f64>)>) -> Self {
+        Self { counter: Counter::new(image, cut), shapes: HandShapes::empty() }
+    }
+
+    /// Re-targets the scorer at a new image of any size, reusing its buffers.
+    pub fn reset(&mut self, image: &Mask, cut: Option<(Point2<f64>, Vector2<f64>)>) {
+        self.counter.reset(image, cut);
+    }
+
+    /// Number of comparisons made since the last reset.
+    pub fn evaluations(&self) -> usize {
+        self.counter.evaluations
+    }
+
+    /// Foreground pixels of the input in the counted region.
+    #[cfg(test)]
+    pub fn observed(&self) -> u32 {
+        self.counter.observed
+    }
+
+    /// Renders `x` and compares; `None` if `x` does not fit the model.
+    pub fn evaluate(&mut self, model: &HandModel, x: &[f64], render: &RenderConfig) -> Option<Match> {
+        self.shapes.set_from_state(model, x, render).ok()?;
+        Some(self.counter.evaluate_shapes(&self.shapes))
+    }
+
+    /// Compares already built shapes.
+    pub fn evaluate_shapes(&mut self, shapes: &HandShapes) -> Match {
+        self.counter.evaluate_shapes(shapes)
+    }
+}
+
+/// The input's side of the comparison (its per-row prefix sums and counted columns) and the
+/// buffers a candidate's spans are collected in.
+#[derive(Debug, Clone)]
+struct Counter {
     width: u32,
     height: u32,
     /// `prefix[j * (width + 1) + i]`: foreground pixels of row j left of column i.
@@ -55,17 +104,12 @@ pub(crate) struct Scorer {
     spans: Vec<(u32, u32)>,
     span_count: Vec<u32>,
     span_stride: usize,
-    /// The shapes of the last candidate [`Scorer::evaluate`] rendered: their buffers are
-    /// reused, so a comparison allocates nothing once they hold the model's fingers.
-    shapes: HandShapes,
     /// Number of comparisons made.
-    pub evaluations: usize,
+    evaluations: usize,
 }
 
-impl Scorer {
-    /// A scorer for `image`; with `cut = Some((point, direction))` the half-plane
-    /// `(p − point) · direction < 0` is left out.
-    pub fn new(image: &Mask, cut: Option<(Point2<f64>, Vector2<f64>)>) -> Self {
+impl Counter {
+    fn new(image: &Mask, cut: Option<(Point2<f64>, Vector2<f64>)>) -> Self {
         let mut s = Self {
             width: 0,
             height: 0,
@@ -75,7 +119,6 @@ impl Scorer {
             spans: Vec::new(),
             span_count: Vec::new(),
             span_stride: 0,
-            shapes: HandShapes::empty(),
             evaluations: 0,
         };
         s.reset(image, cut);
@@ -88,7 +131,7 @@ impl Scorer {
     /// row's sums are 0, right of it its total, and a row outside it is all 0 (written as
     /// one fill). The same sums as accumulating every pixel, for a fraction of the work:
     /// a hand fills a third to a half of a frame's width.
-    pub fn reset(&mut self, image: &Mask, cut: Option<(Point2<f64>, Vector2<f64>)>) {
+    fn reset(&mut self, image: &Mask, cut: Option<(Point2<f64>, Vector2<f64>)>) {
         let (w, h) = (image.width(), image.height());
         self.width = w;
         self.height = h;
@@ -127,22 +170,8 @@ impl Scorer {
         }
     }
 
-    /// Foreground pixels of the input in the counted region.
-    #[cfg(test)]
-    pub fn observed(&self) -> u32 {
-        self.observed
-    }
-
-    /// Renders `x` and compares; `None` if `x` does not fit the model.
-    pub fn evaluate(&mut self, model: &HandModel, x: &[f64], render: &RenderConfig) -> Option<Match> {
-        let mut shapes = std::mem::replace(&mut self.shapes, HandShapes::empty());
-        let matched = shapes.set_from_state(model, x, render).ok().map(|()| self.evaluate_shapes(&shapes));
-        self.shapes = shapes;
-        matched
-    }
-
     /// Compares already built shapes.
-    pub fn evaluate_shapes(&mut self, shapes: &HandShapes) -> Match {
+    fn evaluate_shapes(&mut self, shapes: &HandShapes) -> Match {
         self.evaluations += 1;
         // At most one span per shape and row.
         let stride = 1 + usize::from(shapes.forearm.is_some()) + 3 * shapes.links.len();
@@ -326,7 +355,7 @@ mod tests {
                     let m = s.evaluate(&model, &x, &render).expect("fits");
                     let mut drawn = Mask::new(90, 70);
                     crate::render::render_into(&mut drawn, &model, &x, &render).expect("render");
-                    let (xor, inter, r) = direct(&image, &drawn, &s.rows);
+                    let (xor, inter, r) = direct(&image, &drawn, &s.counter.rows);
                     assert_eq!((m.xor, m.intersection, m.rendered), (xor, inter, r), "trial {trial}");
                     assert_eq!(m.observed, s.observed());
                 }
