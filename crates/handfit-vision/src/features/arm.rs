@@ -50,12 +50,12 @@ fn cut_pixels<'a>(mask: &'a Mask, contour: &'a Contour, forearm: &Forearm) -> im
     (0..forearm.arc.len(n)).map(move |k| contour.pixels()[(start + k) % n]).filter(|&p| mask.at(p))
 }
 
-/// Geodesic distances from the cut ([`geodesic_from_cut`]) over the mask's bounding box:
-/// every pixel the walk can reach (the foreground) lies in it, so the image around it need
-/// neither be stored nor scanned.
+/// Geodesic distances from the cut ([`geodesic_from_cut`]) over the mask's bounding box
+/// (framed by one pixel on each side): every pixel the walk can reach (the foreground) lies
+/// in it, so the image around it need neither be stored nor scanned.
 #[derive(Debug, Clone, PartialEq)]
 struct Geodesic {
-    /// Top-left pixel of the box.
+    /// Top-left pixel of the box (may lie outside the image, by one).
     i0: i32,
     j0: i32,
     /// Box width, px (0 for an empty mask).
@@ -96,45 +96,65 @@ impl Geodesic {
 /// linear-logarithmic: a tracked frame of `fixtures/two_finger` takes 2.2 % fewer
 /// instructions (38.27 → 37.43 M, `python3 benches/instructions.py`; records identical).
 /// Held on the bounding box rather than the whole image, the distances are written and
-/// scanned over the box's pixels only (see [`Geodesic`]).
+/// scanned over the box's pixels only (see [`Geodesic`]); the box is framed by one row and
+/// column of background on each side, with the foreground copied into it, so a neighbour is
+/// one offset from its pixel and needs no test against the image's edges.
 fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Geodesic {
     let Some(bb) = mask.bounding_box() else {
         return Geodesic { i0: 0, j0: 0, w: 0, dist: Vec::new() };
     };
-    let (i0, j0) = (bb.i_min as i32, bb.j_min as i32);
-    let w = (bb.i_max - bb.i_min + 1) as usize;
-    let h = (bb.j_max - bb.j_min + 1) as usize;
+    // The framed box: columns i0..i0 + w, rows j0..j0 + h.
+    let (i0, j0) = (bb.i_min as i32 - 1, bb.j_min as i32 - 1);
+    let w = (bb.i_max - bb.i_min + 3) as usize;
+    let h = (bb.j_max - bb.j_min + 3) as usize;
     let index = |i: i32, j: i32| (j - j0) as usize * w + (i - i0) as usize;
+    let mut inside = vec![false; w * h];
+    let (data, stride) = (mask.as_slice(), mask.width() as usize);
+    for j in bb.j_min as usize..=bb.j_max as usize {
+        let row = &data[j * stride + bb.i_min as usize..=j * stride + bb.i_max as usize];
+        let at = index(bb.i_min as i32, j as i32);
+        inside[at..at + row.len()].copy_from_slice(row);
+    }
+    let (ws, axis, diagonal) = (w as isize, STEP_AXIS, STEP_DIAGONAL);
+    let neighbours = [
+        (1, axis),
+        (-1, axis),
+        (ws, axis),
+        (-ws, axis),
+        (ws + 1, diagonal),
+        (-ws + 1, diagonal),
+        (ws - 1, diagonal),
+        (-ws - 1, diagonal),
+    ];
     let mut dist = vec![u32::MAX; w * h];
-    let mut buckets: [Vec<(i32, i32)>; BUCKETS] = Default::default();
+    let mut buckets: [Vec<usize>; BUCKETS] = Default::default();
     let mut waiting = 0usize;
     for p in cut_pixels(mask, contour, forearm) {
         let at = index(p.i, p.j);
         if dist[at] != 0 {
             dist[at] = 0;
-            buckets[0].push((p.i, p.j));
+            buckets[0].push(at);
             waiting += 1;
         }
     }
     let mut d = 0u32;
     while waiting > 0 {
         let slot = d as usize % BUCKETS;
-        while let Some((i, j)) = buckets[slot].pop() {
+        while let Some(at) = buckets[slot].pop() {
             waiting -= 1;
-            if dist[index(i, j)] != d {
+            if dist[at] != d {
                 continue; // reached more cheaply since it was queued
             }
-            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
-                let (qi, qj) = (i + di, j + dj);
-                // Foreground, so inside the bounding box.
-                if !mask.get(qi, qj) {
+            for (offset, step) in neighbours {
+                // Within the framed box: `at` is foreground, so never on its frame.
+                let q = at.wrapping_add_signed(offset);
+                if !inside[q] {
                     continue;
                 }
-                let q = index(qi, qj);
-                let nd = d + if di != 0 && dj != 0 { STEP_DIAGONAL } else { STEP_AXIS };
+                let nd = d + step;
                 if nd < dist[q] {
                     dist[q] = nd;
-                    buckets[nd as usize % BUCKETS].push((qi, qj));
+                    buckets[nd as usize % BUCKETS].push(q);
                     waiting += 1;
                 }
             }
