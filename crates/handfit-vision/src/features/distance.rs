@@ -108,40 +108,69 @@ fn lower_envelope(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
     }
 }
 
+/// The first pass of the transform: each foreground pixel's distance in rows to the
+/// nearest background pixel in its column, over the mask's bounding box with a virtual
+/// background row above and below it. What the palm search ([`palm_from_mask`]) also starts
+/// from, so a frame that needs both computes it once.
+///
+/// [`palm_from_mask`]: super::palm_from_mask
+#[derive(Debug, Clone)]
+pub(crate) struct ColumnDistances {
+    /// Top-left pixel of the box.
+    pub(crate) i0: usize,
+    pub(crate) j0: usize,
+    /// Box size, px.
+    pub(crate) w: usize,
+    pub(crate) h: usize,
+    /// `g[r * w + c]`, rows; 0 for background.
+    pub(crate) g: Vec<u32>,
+}
+
+impl ColumnDistances {
+    /// The column distances of `mask`; `None` for an empty mask.
+    pub(crate) fn from_mask(mask: &Mask) -> Option<Self> {
+        let bb = mask.bounding_box()?;
+        let (i0, j0) = (bb.i_min as usize, bb.j_min as usize);
+        let w = (bb.i_max - bb.i_min + 1) as usize;
+        let h = (bb.j_max - bb.j_min + 1) as usize;
+        let data = mask.as_slice();
+        let stride = mask.width() as usize;
+        let row_of = |r: usize| &data[(j0 + r) * stride + i0..(j0 + r) * stride + i0 + w];
+        let mut g = vec![0u32; w * h];
+        for r in 0..h {
+            let (done, rest) = g.split_at_mut(r * w);
+            let above = if r == 0 { None } else { Some(&done[(r - 1) * w..]) };
+            for ((out, &fg), c) in rest[..w].iter_mut().zip(row_of(r)).zip(0..) {
+                *out = if fg { above.map_or(1, |a| a[c] + 1) } else { 0 };
+            }
+        }
+        // The virtual background row below the box.
+        for v in &mut g[(h - 1) * w..] {
+            *v = (*v).min(1);
+        }
+        for r in (0..h.saturating_sub(1)).rev() {
+            let (head, tail) = g.split_at_mut((r + 1) * w);
+            for (out, &below) in head[r * w..].iter_mut().zip(&tail[..w]) {
+                *out = (*out).min(below + 1);
+            }
+        }
+        Some(Self { i0, j0, w, h, g })
+    }
+}
+
 /// The [`InsideDistance`] of `mask`. O(pixels of the bounding box); an empty mask gives
 /// an empty map.
 pub fn inside_distance_from_mask(mask: &Mask) -> InsideDistance {
-    let Some(bb) = mask.bounding_box() else {
-        return InsideDistance { i0: 0, j0: 0, w: 0, h: 0, sq: Vec::new() };
-    };
-    let (i0, j0) = (bb.i_min as usize, bb.j_min as usize);
-    let w = (bb.i_max - bb.i_min + 1) as usize;
-    let h = (bb.j_max - bb.j_min + 1) as usize;
-    let data = mask.as_slice();
-    let stride = mask.width() as usize;
-    // Column pass: distance (in rows) to the nearest background pixel in the same column,
-    // with a virtual background row above and below the box.
-    let mut g = vec![0.0f64; w * h];
-    for r in 0..h {
-        let row = &data[(j0 + r) * stride + i0..(j0 + r) * stride + i0 + w];
-        for (c, &fg) in row.iter().enumerate() {
-            g[r * w + c] = if !fg {
-                0.0
-            } else if r == 0 {
-                1.0
-            } else {
-                g[(r - 1) * w + c] + 1.0
-            };
-        }
+    match ColumnDistances::from_mask(mask) {
+        Some(columns) => inside_distance_from_columns(&columns),
+        None => InsideDistance { i0: 0, j0: 0, w: 0, h: 0, sq: Vec::new() },
     }
-    for r in (0..h).rev() {
-        for c in 0..w {
-            let below = if r + 1 == h { 1.0 } else { g[(r + 1) * w + c] + 1.0 };
-            if g[r * w + c] > below {
-                g[r * w + c] = below;
-            }
-        }
-    }
+}
+
+/// The [`InsideDistance`] from the column pass ([`ColumnDistances::from_mask`]): the row
+/// pass on the squared column distances.
+pub(crate) fn inside_distance_from_columns(columns: &ColumnDistances) -> InsideDistance {
+    let (w, h, g) = (columns.w, columns.h, &columns.g);
     // Row pass on the squared column distances, with a virtual background column on
     // each side (f = 0 at positions 0 and w + 1).
     let mut f = vec![0.0f64; w + 2];
@@ -151,18 +180,19 @@ pub fn inside_distance_from_mask(mask: &Mask) -> InsideDistance {
     let mut sq = vec![0.0f64; w * h];
     for r in 0..h {
         let gr = &g[r * w..(r + 1) * w];
-        if gr.iter().all(|&x| x == 0.0) {
+        if gr.iter().all(|&x| x == 0) {
             continue;
         }
         for c in 0..w {
-            f[c + 1] = gr[c] * gr[c];
+            let gc = f64::from(gr[c]);
+            f[c + 1] = gc * gc;
         }
         lower_envelope(&f, &mut out, &mut v, &mut z);
         for c in 0..w {
-            sq[r * w + c] = if gr[c] == 0.0 { 0.0 } else { out[c + 1] };
+            sq[r * w + c] = if gr[c] == 0 { 0.0 } else { out[c + 1] };
         }
     }
-    InsideDistance { i0: i0 as i32, j0: j0 as i32, w, h, sq }
+    InsideDistance { i0: columns.i0 as i32, j0: columns.j0 as i32, w, h, sq }
 }
 
 #[cfg(test)]

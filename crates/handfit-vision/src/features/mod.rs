@@ -247,7 +247,10 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
         origin: MEMORY_ORIGIN.to_string(),
         detail: format!("the {}x{} mask has no foreground pixel", mask.width(), mask.height()),
     };
-    let mut palm = palm_from_mask(mask, config.palm_plateau_px).ok_or_else(no_foreground)?;
+    // The inside distance's column pass: the palm search starts from it, and the transform
+    // (when a forearm needs it, below) is finished from it instead of computed anew.
+    let columns = distance::ColumnDistances::from_mask(mask).ok_or_else(no_foreground)?;
+    let mut palm = palm::palm_from_columns(mask, &columns, config.palm_plateau_px).ok_or_else(no_foreground)?;
     if palm.radius < config.min_palm_radius_px {
         return Err(VisionError::PalmTooSmall { radius: palm.radius, minimum: config.min_palm_radius_px });
     }
@@ -255,7 +258,7 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
     let seed = if mask.at(seed) {
         seed
     } else {
-        inside_distance_from_mask(mask).argmax().map(|(p, _)| p).ok_or_else(no_foreground)?
+        distance::inside_distance_from_columns(&columns).argmax().map(|(p, _)| p).ok_or_else(no_foreground)?
     };
     let contour = outer_contour_from_mask(mask, seed).ok_or_else(no_foreground)?;
     let on_frame: Vec<bool> = contour.pixels().iter().map(|&p| mask.on_frame(p)).collect();
@@ -267,7 +270,7 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
 
     let mut forearm = wrist::forearm_from_contour(&contour, &on_frame, &palm, config);
     if let Some(arm) = forearm.as_ref().filter(|a| arm::may_lie_next_to_cut(mask, &contour, a, &palm)) {
-        let dist = inside_distance_from_mask(mask);
+        let dist = distance::inside_distance_from_columns(&columns);
         if let Some(p) = arm::palm_beyond_forearm(mask, &dist, &contour, arm, &palm, config.palm_plateau_px) {
             log::debug!("features: the largest circle lies in the forearm; palm taken beyond the wrist");
             palm = p;

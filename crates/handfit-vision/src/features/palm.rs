@@ -12,7 +12,7 @@
 
 use nalgebra::Point2;
 
-use super::distance::{inside_distance_from_mask, InsideDistance};
+use super::distance::{inside_distance_from_columns, ColumnDistances, InsideDistance};
 use crate::geometry::Pixel;
 use crate::mask::Mask;
 
@@ -52,33 +52,20 @@ pub fn palm_from_distance(mask: &Mask, dist: &InsideDistance, plateau_px: f64) -
 /// The same palm as [`palm_from_distance`], from the mask alone (see the module notes);
 /// `None` for an empty mask.
 pub fn palm_from_mask(mask: &Mask, plateau_px: f64) -> Option<Palm> {
-    let bb = mask.bounding_box()?;
-    let (i0, j0) = (bb.i_min as usize, bb.j_min as usize);
-    let w = (bb.i_max - bb.i_min + 1) as usize;
-    let h = (bb.j_max - bb.j_min + 1) as usize;
+    palm_from_columns(mask, &ColumnDistances::from_mask(mask)?, plateau_px)
+}
+
+/// [`palm_from_mask`] from the mask's column distances (the first pass of its inside
+/// distance, which [`features_from_mask`](super::features_from_mask) keeps for the
+/// transform when it needs it).
+pub(crate) fn palm_from_columns(mask: &Mask, columns: &ColumnDistances, plateau_px: f64) -> Option<Palm> {
+    let (i0, j0, w, h) = (columns.i0, columns.j0, columns.w, columns.h);
     let data = mask.as_slice();
     let stride = mask.width() as usize;
     let row_of = |r: usize| &data[(j0 + r) * stride + i0..(j0 + r) * stride + i0 + w];
     // Distances in pixels to the nearest background along the column (g) and the row
     // (then the bound min(g, row)), with virtual background around the box.
-    let mut g = vec![0u32; w * h];
-    for r in 0..h {
-        let (done, rest) = g.split_at_mut(r * w);
-        let above = if r == 0 { None } else { Some(&done[(r - 1) * w..]) };
-        for ((out, &fg), c) in rest[..w].iter_mut().zip(row_of(r)).zip(0..) {
-            *out = if fg { above.map_or(1, |a| a[c] + 1) } else { 0 };
-        }
-    }
-    // The virtual background row below the box.
-    for v in &mut g[(h - 1) * w..] {
-        *v = (*v).min(1);
-    }
-    for r in (0..h.saturating_sub(1)).rev() {
-        let (head, tail) = g.split_at_mut((r + 1) * w);
-        for (out, &below) in head[r * w..].iter_mut().zip(&tail[..w]) {
-            *out = (*out).min(below + 1);
-        }
-    }
+    let g = &columns.g;
     let mut bound = vec![0u32; w * h];
     for r in 0..h {
         let (row, fg_row, g_row) = (&mut bound[r * w..(r + 1) * w], row_of(r), &g[r * w..(r + 1) * w]);
@@ -147,7 +134,7 @@ pub fn palm_from_mask(mask: &Mask, plateau_px: f64) -> Option<Palm> {
         }
         if known.len() > budget {
             // Not a hand-like shape (e.g. everything held by the frame): go linear.
-            return palm_from_distance(mask, &inside_distance_from_mask(mask), plateau_px);
+            return palm_from_distance(mask, &inside_distance_from_columns(columns), plateau_px);
         }
         for &k in &order[starts[b]..starts[b + 1]] {
             let d2 = exact(k as usize);
@@ -228,6 +215,7 @@ pub(crate) fn palm_from_peak(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::features::inside_distance_from_mask;
 
     #[test]
     fn disc_palm_centre_and_radius() {
