@@ -98,7 +98,11 @@ impl Geodesic {
 /// Held on the bounding box rather than the whole image, the distances are written and
 /// scanned over the box's pixels only (see [`Geodesic`]); the box is framed by one row and
 /// column of background on each side, with the foreground copied into it, so a neighbour is
-/// one offset from its pixel and needs no test against the image's edges.
+/// one offset from its pixel and needs no test against the image's edges. Both together:
+/// `palm_beyond_forearm`'s own instructions per tracked frame of `fixtures/two_finger`
+/// 2.87 → 1.55 M (records identical). Hand-written rather than a graph crate's Dijkstra
+/// (`petgraph`) for the same reason as the bucket queue: the graph is the mask itself, and
+/// building it as nodes and edges would cost more than the walk.
 fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Geodesic {
     let Some(bb) = mask.bounding_box() else {
         return Geodesic { i0: 0, j0: 0, w: 0, dist: Vec::new() };

@@ -111,7 +111,8 @@ fn lower_envelope(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 /// The first pass of the transform: each foreground pixel's distance in rows to the
 /// nearest background pixel in its column, over the mask's bounding box with a virtual
 /// background row above and below it. What the palm search ([`palm_from_mask`]) also starts
-/// from, so a frame that needs both computes it once.
+/// from, so a frame that needs both computes it once (a tracked frame of
+/// `fixtures/two_finger`, which needs both, 34.98 → 34.58 M instructions).
 ///
 /// [`palm_from_mask`]: super::palm_from_mask
 #[derive(Debug, Clone)]

@@ -269,7 +269,8 @@ impl PolygonRows {
     /// As [`CapsuleRows::fill`], bit for bit `PolygonRows::interval`: the edges one after
     /// another, each over the batch's rows it can meet ([`rows_met`]), skipping an edge
     /// that lies wholly above or below them. (An edge of a convex polygon meets a fraction
-    /// of its rows, so most of a batch's rows take two or three edges instead of all.)
+    /// of its rows, so most of a batch's rows take two or three edges instead of all: own
+    /// instructions per tracked frame of `fixtures/two_finger` 1.68 → 1.30 M.)
     pub(super) fn fill(&self, j0: u32, lo: &mut [f64], hi: &mut [f64]) {
         lo.fill(f64::INFINITY);
         hi.fill(f64::NEG_INFINITY);
