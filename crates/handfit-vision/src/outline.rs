@@ -22,6 +22,26 @@
 //! measure: those samples are left out. A residual beyond [`OutlineConfig::max_distance_px`]
 //! has no reliable correspondence and is left out too.
 //!
+//! **Windows from the prediction** ([`OutlineConfig::predicted_windows`], opt-in): each
+//! residual is kept within `k` of its predicted std, `sqrt(σ_r² + g P̄ gᵀ)` with `g` its row
+//! and `P̄` the prediction's covariance ([`OutlineResiduals::with_prediction`]), between the
+//! fixed gate and [`OutlineConfig::window_cap_px`]. On the foreign set the kept points'
+//! predicted std is about 1.4 px, below the residual's own 2.4 px, so the windows seldom
+//! pass the gate (`docs/findings/image-path.md`, "The outline's windows from the
+//! prediction").
+//!
+//! **Unexplained silhouette** ([`OutlineConfig::unexplained_to_tips`], opt-in). A boundary
+//! point beyond its window from every model point, outside the model and past a knuckle line
+//! (along the wrist-to-knuckles axis) is silhouette no part of the model explains: a finger
+//! the model holds folded inside the silhouette, or locked onto a neighbour's protrusion,
+//! leaves one, and the two directions above are silent there (model to data sees only the
+//! model's outline outside the silhouette; data to model drops it as beyond the gate). At
+//! the true state of the foreign set such points are almost absent; at the tracks they are
+//! 2 % (two fingers) and 5 % (five) of the boundary. Each is matched to the fingertip cap of
+//! the finger whose knuckle is nearest: the residual `u·(tip + r u)` measured `u·b`, `u` the
+//! direction from the tip to the point, with a robust std that grows with the residual
+//! beyond `k σ_r` (a far match pulls no harder than a near one).
+//!
 //! **Noise.** Each residual's std is the boundary's position std
 //! ([`OutlineConfig::boundary_std_px`]) inflated for the correlation of neighbouring samples:
 //! the shape mismatch between the model's capsules and a real outline (tapering, rounded
@@ -33,13 +53,15 @@
 use handfit_core::geometry::HandGeometry;
 use handfit_core::layout::{EntryKind, StateLayout};
 use handfit_core::measurement::{
-    linearise_hand, LinearisedHand, LocalGrad, LocalJac, Residuals, ScalarEntry, SparseRow, MAX_ROW_NNZ,
+    linearise_hand, LinearisedHand, LinearisedPoint, LocalGrad, LocalJac, Residuals, ScalarEntry, SparseRow,
+    MAX_ROW_NNZ,
 };
 use handfit_core::model::HandModel;
 use handfit_core::observation::EntryId;
 use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector, Point2, Vector2};
+use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 use crate::error::{Result, VisionError};
 use crate::mask::Mask;
@@ -110,6 +132,27 @@ pub struct OutlineConfig {
     /// flexion, so the linearised update takes a length change for what a flexion does; the
     /// added variance is what that first-order model leaves out.
     pub curvature: bool,
+    /// Size each residual's window from the prediction (default false;
+    /// [`OutlineResiduals::with_prediction`]): a residual is kept while
+    /// `|r| ≤ k · sqrt(σ_r² + g P̄ gᵀ)`, `g` its row and `P̄` the prediction's covariance, `k`
+    /// the square root of the χ²₁ quantile of [`window_probability`](Self::window_probability),
+    /// never below [`max_distance_px`](Self::max_distance_px) (where the prediction is tight
+    /// the fixed gate's reason still holds) nor beyond
+    /// [`window_cap_px`](Self::window_cap_px). Without a prediction the fixed gate.
+    pub predicted_windows: bool,
+    /// The probability of the χ²₁ window ([`predicted_windows`](Self::predicted_windows);
+    /// default 0.997: `k` ≈ 2.97, three std).
+    pub window_probability: f64,
+    /// The largest window (px, default 20; [`predicted_windows`](Self::predicted_windows)):
+    /// half the distance between two neighbouring fingers' knuckles of the two-finger
+    /// model at the project's image scale (half of a 80 px palm's width). Beyond it a
+    /// nearest-point match may be the neighbour's, and the linearisation has no basin.
+    pub window_cap_px: f64,
+    /// Silhouette the model leaves unexplained pulls the fingertips (default false): a
+    /// boundary point beyond its window from every model outline point, outside the model,
+    /// and past the knuckle line, is matched to the fingertip cap of the finger whose
+    /// knuckle is nearest ([`OutlineResiduals`]'s module docs, "Unexplained silhouette").
+    pub unexplained_to_tips: bool,
 }
 
 impl Default for OutlineConfig {
@@ -125,6 +168,10 @@ impl Default for OutlineConfig {
             shape: true,
             measured_radii: false,
             curvature: false,
+            predicted_windows: false,
+            window_probability: 0.997,
+            window_cap_px: 20.0,
+            unexplained_to_tips: false,
         }
     }
 }
@@ -150,6 +197,21 @@ impl OutlineConfig {
         positive("observe.outline.boundary_std_px", self.boundary_std_px)?;
         positive("observe.outline.correlation_px", self.correlation_px)?;
         positive("observe.outline.max_distance_px", self.max_distance_px)?;
+        positive("observe.outline.window_cap_px", self.window_cap_px)?;
+        if !(self.window_probability > 0.0 && self.window_probability < 1.0) {
+            return Err(VisionError::InvalidConfig {
+                field: "observe.outline.window_probability",
+                value: handfit_core::error::format_number(self.window_probability),
+                reason: "must be in (0, 1)",
+            });
+        }
+        if self.predicted_windows && self.window_cap_px < self.max_distance_px {
+            return Err(VisionError::InvalidConfig {
+                field: "observe.outline.window_cap_px",
+                value: handfit_core::error::format_number(self.window_cap_px),
+                reason: "must be at least max_distance_px (the windows' floor) with predicted_windows",
+            });
+        }
         if self.spacing_px < 0.5 {
             return Err(VisionError::InvalidConfig {
                 field: "observe.outline.spacing_px",
@@ -158,6 +220,18 @@ impl OutlineConfig {
             });
         }
         Ok(())
+    }
+
+    /// How far from the boundary the silhouette's distance field must find distances (px):
+    /// the largest window, [`window_cap_px`](Self::window_cap_px) with
+    /// [`predicted_windows`](Self::predicted_windows), else
+    /// [`max_distance_px`](Self::max_distance_px).
+    pub fn field_reach_px(&self) -> f64 {
+        if self.predicted_windows {
+            self.window_cap_px.max(self.max_distance_px)
+        } else {
+            self.max_distance_px
+        }
     }
 
     /// Each residual's std: the boundary std inflated for correlated neighbours and for the
@@ -420,6 +494,43 @@ pub struct OutlineResiduals {
     /// Per finger, its angles' principal directions over ±1σ (full-state vectors; empty:
     /// no curvature term, [`OutlineResiduals::with_curvature`]).
     directions: Vec<(usize, DVector<f64>)>,
+    /// The prediction's covariance, for the windows ([`OutlineResiduals::with_prediction`]).
+    prediction: Option<Prediction>,
+}
+
+/// The square root of the χ²₁ quantile of `probability` (the normal's two-sided quantile);
+/// `None` outside (0, 1).
+fn chi2_1_root(probability: f64) -> Option<f64> {
+    let q = ChiSquared::new(1.0).ok()?.inverse_cdf(probability);
+    (q.is_finite() && q > 0.0).then(|| q.sqrt())
+}
+
+/// What the windows take from the prediction ([`OutlineResiduals::with_prediction`]).
+#[derive(Debug, Clone)]
+struct Prediction {
+    /// The prediction's covariance `P̄` (the full state's).
+    cov: DMatrix<f64>,
+    /// The window's multiple of the residual's predicted std: `sqrt(χ²₁⁻¹(p))`.
+    k: f64,
+}
+
+impl Prediction {
+    /// The predicted variance `g P̄ gᵀ` of a residual whose local row is `g` in the columns
+    /// `map` (px²).
+    fn variance(&self, g: &LocalGrad, map: &[usize; MAX_ROW_NNZ]) -> f64 {
+        let mut v = 0.0;
+        for (a, &ga) in g.iter().enumerate() {
+            if ga == 0.0 {
+                continue;
+            }
+            for (b, &gb) in g.iter().enumerate() {
+                if gb != 0.0 {
+                    v += ga * gb * self.cov[(map[a], map[b])];
+                }
+            }
+        }
+        v.max(0.0)
+    }
 }
 
 impl OutlineResiduals {
@@ -428,14 +539,54 @@ impl OutlineResiduals {
     /// rendering, [`OutlineResiduals::radii_of`]).
     pub fn new(field: Arc<SilhouetteField>, radii: Vec<[f64; 3]>, config: OutlineConfig) -> Self {
         let radii = radii.into_iter().map(|r| r.map(|r| [r, r])).collect();
-        Self { field, radii, config, directions: Vec::new() }
+        Self { field, radii, config, directions: Vec::new(), prediction: None }
     }
 
     /// The measurement of `field` with tapering links: `radii[f][k − 1]` holds link k's
     /// radius at its proximal and its distal end (px, e.g. from [`measure_radii`]); between
     /// them the radius is linear along the link.
     pub fn tapered(field: Arc<SilhouetteField>, radii: Vec<[LinkRadii; 3]>, config: OutlineConfig) -> Self {
-        Self { field, radii, config, directions: Vec::new() }
+        Self { field, radii, config, directions: Vec::new(), prediction: None }
+    }
+
+    /// The same measurement with its windows sized from the prediction's covariance `cov`
+    /// ([`OutlineConfig::predicted_windows`]; without that switch, or with a `cov` that does
+    /// not fit the model's state, the fixed gate stays). Each residual `r` with row `g` and
+    /// std `σ_r` is kept while `|r| ≤ clamp(k · sqrt(σ_r² + g P̄ gᵀ), max_distance_px,
+    /// window_cap_px)`: where the prediction is uncertain along the residual, its true value
+    /// may lie farther than the fixed gate.
+    pub fn with_prediction(mut self, model: &HandModel, cov: &DMatrix<f64>) -> Self {
+        let dim = model.layout().dim();
+        self.prediction = None;
+        if !self.config.predicted_windows || cov.nrows() != dim || cov.ncols() != dim {
+            return self;
+        }
+        if let Some(k) = chi2_1_root(self.config.window_probability) {
+            self.prediction = Some(Prediction { cov: cov.clone(), k });
+        }
+        self
+    }
+
+    /// The window's multiple of a residual's std: `sqrt(χ²₁⁻¹(p))` of
+    /// [`OutlineConfig::window_probability`] (about 2.97 at the default 0.997).
+    fn window_k(&self) -> f64 {
+        match &self.prediction {
+            Some(p) => p.k,
+            None => chi2_1_root(self.config.window_probability).unwrap_or(3.0),
+        }
+    }
+
+    /// The window of a residual with local row `g` in columns `map` and std `std` (px):
+    /// the fixed gate without a prediction ([`OutlineResiduals::with_prediction`]).
+    fn window(&self, g: &LocalGrad, map: &[usize; MAX_ROW_NNZ], std: f64) -> f64 {
+        let floor = self.config.max_distance_px;
+        match &self.prediction {
+            None => floor,
+            Some(p) => {
+                let w = p.k * (std * std + p.variance(g, map)).sqrt();
+                w.clamp(floor, self.config.window_cap_px.max(floor))
+            }
+        }
     }
 
     /// The same measurement with each residual's variance raised by its model point's
@@ -887,13 +1038,12 @@ impl Residuals for OutlineResiduals {
         // the correlated neighbours as the boundary std is ([`OutlineConfig::residual_std`]).
         let inflation = self.config.residual_std() / self.config.boundary_std_px;
         let b2 = self.config.boundary_std_px * self.config.boundary_std_px;
-        let std_of = |i: usize| Some((b2 + extra[i]).sqrt() * inflation);
-        let gate = self.config.max_distance_px;
+        let std_of = |i: usize| (b2 + extra[i]).sqrt() * inflation;
         let mut k = 0u32;
         // Model to data.
         for (i, o) in outline.iter().enumerate() {
             let Some((dist, grad)) = self.field.signed_distance(Point2::from(o.p)) else { continue };
-            if dist.abs() > gate || (self.config.one_sided && dist <= 0.0) {
+            if self.config.one_sided && dist <= 0.0 {
                 continue;
             }
             // The nearest boundary must face the model's outline the same way: moving the
@@ -902,17 +1052,22 @@ impl Residuals for OutlineResiduals {
                 continue;
             }
             let g: LocalGrad = grad.transpose() * o.jac;
+            let std = std_of(i);
+            if dist.abs() > self.window(&g, &o.map, std) {
+                continue;
+            }
             out.push(ScalarEntry {
                 id: EntryId::Residual(k),
                 y: 0.0,
                 h: dist,
-                std: std_of(i),
+                std: Some(std),
                 row: row_of(&g, &o.map, &layout, pose_only),
             });
             k += 1;
         }
         // Data to model.
         if self.config.data_to_model && !outline.is_empty() {
+            let tips = self.config.unexplained_to_tips.then(|| Unexplained::new(self, &lin));
             for (b, b_normal) in self.field.boundary().iter().zip(self.field.boundary_normals()) {
                 if self.field.near_frame(*b, 1.0) {
                     continue;
@@ -925,7 +1080,14 @@ impl Residuals for OutlineResiduals {
                 else {
                     continue;
                 };
-                if d2.sqrt() > gate {
+                let g: LocalGrad = o.normal.transpose() * o.jac;
+                let std = std_of(i);
+                if d2.sqrt() > self.window(&g, &o.map, std) {
+                    // No model point explains it: a fingertip may (`unexplained_to_tips`).
+                    if let Some(entry) = tips.as_ref().and_then(|t| t.entry(b.coords, &layout, pose_only)) {
+                        out.push(ScalarEntry { id: EntryId::Residual(k), ..entry });
+                        k += 1;
+                    }
                     continue;
                 }
                 // The boundary must face the same way as the model's outline there.
@@ -939,18 +1101,98 @@ impl Residuals for OutlineResiduals {
                 if self.config.one_sided && tangent.dot(&(b.coords - o.p)).abs() > self.config.spacing_px {
                     continue;
                 }
-                let g: LocalGrad = o.normal.transpose() * o.jac;
                 out.push(ScalarEntry {
                     id: EntryId::Residual(k),
                     y: o.normal.dot(&b.coords),
                     h: o.normal.dot(&o.p),
-                    std: std_of(i),
+                    std: Some(std),
                     row: row_of(&g, &o.map, &layout, pose_only),
                 });
                 k += 1;
             }
         }
         Ok(())
+    }
+}
+
+/// The fingertips that silhouette left unexplained is matched to
+/// ([`OutlineConfig::unexplained_to_tips`]), at one linearisation point.
+struct Unexplained {
+    /// The model's shapes, to leave out boundary points inside the model.
+    capsules: Vec<Tapered>,
+    palm: ConvexPolygon,
+    /// The wrist and the unit direction from it to the knuckles' centre.
+    wrist: Vector2<f64>,
+    axis: Vector2<f64>,
+    /// Per finger: knuckle, fingertip (with its Jacobian and column map), the tip's radius.
+    fingers: Vec<TipOf>,
+    /// The std of a residual at its least (px) and the largest normalised residual `c` a
+    /// residual reaches (its std grows as `|r| / c` beyond `c σ`).
+    std: f64,
+    c: f64,
+}
+
+/// One finger's knuckle and fingertip ([`Unexplained`]).
+struct TipOf {
+    knuckle: Vector2<f64>,
+    tip: LinearisedPoint,
+    map: [usize; MAX_ROW_NNZ],
+    radius: f64,
+}
+
+impl Unexplained {
+    fn new(res: &OutlineResiduals, lin: &LinearisedHand) -> Self {
+        let fingers: Vec<TipOf> = lin
+            .fingers
+            .iter()
+            .enumerate()
+            .map(|(f, fl)| TipOf {
+                knuckle: fl.joints[0].p,
+                tip: fl.joints[3],
+                map: fl.map,
+                radius: res.link_radii(f, 3)[1],
+            })
+            .collect();
+        let wrist = lin.wrist.p;
+        let centre = fingers.iter().fold(Vector2::zeros(), |acc, t| acc + t.knuckle) / fingers.len().max(1) as f64;
+        let axis = (centre - wrist).try_normalize(1e-9).unwrap_or(Vector2::new(1.0, 0.0));
+        Self {
+            capsules: res.capsules(lin),
+            palm: ConvexPolygon::hull(&lin.palm_corners.map(|c| Point2::from(c.p))),
+            wrist,
+            axis,
+            fingers,
+            std: res.config.residual_std(),
+            c: res.window_k(),
+        }
+    }
+
+    /// The residual that matches boundary point `b` (no model outline point within its
+    /// window) to a fingertip's cap, or `None` where `b` lies inside the model or on the
+    /// palm's side of every knuckle line. The finger: the one whose knuckle is nearest among
+    /// those `b` lies beyond (along the wrist-to-knuckles axis). The residual: the point of
+    /// its tip's cap that faces `b`, `h = u·(tip + r u)`, measured `u·b`, `u` the unit
+    /// direction from the tip to `b` (held for the linearisation point, as a nearest-point
+    /// match is).
+    fn entry(&self, b: Vector2<f64>, layout: &StateLayout, pose_only: bool) -> Option<ScalarEntry> {
+        let p = Point2::from(b);
+        if self.palm.contains(p) || self.capsules.iter().any(|c| c.signed_distance(p) < 0.0) {
+            return None;
+        }
+        let along = (b - self.wrist).dot(&self.axis);
+        let t = self
+            .fingers
+            .iter()
+            .filter(|t| along > (t.knuckle - self.wrist).dot(&self.axis))
+            .min_by(|a, c| (a.knuckle - b).norm_squared().total_cmp(&(c.knuckle - b).norm_squared()))?;
+        let u = (b - t.tip.p).try_normalize(1e-9)?;
+        let h = u.dot(&t.tip.p) + t.radius;
+        let y = u.dot(&b);
+        // Robust: a residual beyond `c σ` counts as `c σ` would (its std grows with it), so a
+        // far, possibly wrong match pulls no harder than a near one.
+        let std = self.std.max((y - h).abs() / self.c);
+        let g: LocalGrad = u.transpose() * t.tip.jac;
+        Some(ScalarEntry { id: EntryId::Residual(0), y, h, std: Some(std), row: row_of(&g, &t.map, layout, pose_only) })
     }
 }
 
@@ -1165,6 +1407,191 @@ mod tests {
             assert!(at_truth < 4.0, "at the truth {at_truth:.2} px²");
             assert!(lost > 3.0 * at_truth, "lost finger {lost:.2} px² against {at_truth:.2}");
         }
+    }
+
+    /// The Gauss–Newton step of `entries` on the columns `cols` alone (a weak prior of
+    /// `1 / prior²` information on each keeps it defined where no row touches them).
+    fn step_on(entries: &[ScalarEntry], cols: &[usize], prior: f64) -> Vec<f64> {
+        let n = cols.len();
+        let mut a = DMatrix::<f64>::identity(n, n) / (prior * prior);
+        let mut b = DVector::<f64>::zeros(n);
+        for e in entries {
+            let w = 1.0 / e.std.expect("std").powi(2);
+            let g: Vec<f64> =
+                cols.iter().map(|c| e.row.entries().find(|(i, _)| i == c).map_or(0.0, |(_, v)| v)).collect();
+            for r in 0..n {
+                b[r] += w * g[r] * (e.y - e.h);
+                for c in 0..n {
+                    a[(r, c)] += w * g[r] * g[c];
+                }
+            }
+        }
+        a.cholesky().expect("positive definite").solve(&b).iter().copied().collect()
+    }
+
+    #[test]
+    fn a_finger_folded_inside_the_silhouette_is_pulled_out_only_by_the_unexplained_term() {
+        let model = HandModel::two_finger();
+        let l = model.layout();
+        {
+            let x = states(&model, 6, &[8]).remove(0);
+            // The silhouette: finger 1 straight, drawn tapering (not the model's capsules).
+            let mut drawn = x.clone();
+            for j in 1..4 {
+                drawn[l.theta(1, j)] = 0.05;
+            }
+            let radii = tapering(&OutlineResiduals::radii_of(&model, &drawn, 1.0).expect("radii"));
+            let field = Arc::new(SilhouetteField::from_mask(&tapered_mask(&model, &drawn, &radii), 4.0, 10.0));
+            // The model: finger 1 folded back over the palm, inside the silhouette.
+            let mut folded = drawn.clone();
+            for (j, a) in [(1, 1.5), (2, 1.5), (3, 1.2)] {
+                folded[l.theta(1, j)] = a;
+            }
+            let cols: Vec<usize> = (1..4).map(|j| l.theta(1, j)).collect();
+            let tip = |x: &[f64]| linearise_hand(&model, x).expect("lin").fingers[1].joints[3].p;
+            // Ten Gauss–Newton steps on finger 1's flexions, re-linearised at each (as the
+            // iterated update does); how far its tip ends from the drawn tip (px).
+            let fit = |config: OutlineConfig| {
+                let r = OutlineResiduals::tapered(Arc::clone(&field), radii.clone(), config);
+                let mut x = folded.clone();
+                let mut first = None;
+                for _ in 0..10 {
+                    let mut out = Vec::new();
+                    r.linearise_append(&model, &x, &mut out).expect("linearise");
+                    let step = step_on(&out, &cols, 0.5);
+                    first.get_or_insert_with(|| step.clone());
+                    for (c, d) in cols.iter().zip(&step) {
+                        x[*c] += d;
+                    }
+                }
+                ((tip(&x) - tip(&drawn)).norm(), first.unwrap_or_default())
+            };
+            let before = (tip(&folded) - tip(&drawn)).norm();
+            let (old, old_step) = fit(OutlineConfig::default());
+            let (new, _) = fit(OutlineConfig { unexplained_to_tips: true, ..OutlineConfig::default() });
+            // The old residuals are silent on the folded finger: no step at all.
+            assert!(old_step.iter().all(|d| *d == 0.0) && old == before, "old: step {old_step:?}, tip {old:.1} px");
+            // The new ones pull it out of the palm: its tip ends less than half as far off.
+            assert!(before > 100.0 && new < 0.5 * before, "tip {before:.1} px off folded, {new:.1} px after the fit");
+        }
+    }
+
+    #[test]
+    fn unexplained_rows_match_finite_differences() {
+        for model in [HandModel::two_finger(), HandModel::five_finger()] {
+            let l = model.layout();
+            let x = states(&model, 3, &[17]).remove(0);
+            let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::default()).expect("render");
+            let field = Arc::new(SilhouetteField::from_mask(&mask, 4.0, 10.0));
+            let radii = OutlineResiduals::radii_of(&model, &x, 1.0).expect("radii");
+            let config = OutlineConfig { unexplained_to_tips: true, ..OutlineConfig::default() };
+            let res = OutlineResiduals::new(Arc::clone(&field), radii, config);
+            let lin = linearise_hand(&model, &x).expect("lin");
+            let un = Unexplained::new(&res, &lin);
+            // Points beyond every fingertip, along the hand's axis: each is matched to a tip,
+            // that of the finger whose angles its row holds.
+            let mut checked = 0;
+            for f in 0..l.fingers() {
+                let tip = lin.fingers[f].joints[3].p;
+                let Some((b, e)) = [25.0, 40.0, 60.0].iter().find_map(|&d| {
+                    let b = tip + un.axis * d + Vector2::new(3.0, -2.0);
+                    un.entry(b, &l, false).map(|e| (b, e))
+                }) else {
+                    continue;
+                };
+                let finger = (0..l.fingers())
+                    .find(|&c| e.row.entries().any(|(i, _)| (0..4).any(|j| i == l.theta(c, j))))
+                    .expect("a finger's row");
+                let t0 = lin.fingers[finger].joints[3].p;
+                let u = (b - t0).normalize();
+                let tip_at = |y: &[f64]| linearise_hand(&model, y).expect("lin").fingers[finger].joints[3].p;
+                for i in 0..x.len() {
+                    let hstep = 1e-5 * (1.0 + x[i].abs());
+                    let (mut xp, mut xm) = (x.clone(), x.clone());
+                    xp[i] += hstep;
+                    xm[i] -= hstep;
+                    // h(x) = u·tip(x) + r, u held for the linearisation point.
+                    let fd = u.dot(&(tip_at(&xp) - tip_at(&xm))) / (2.0 * hstep);
+                    let an = e.row.entries().filter(|(c, _)| *c == i).map(|(_, v)| v).sum::<f64>();
+                    assert!((fd - an).abs() < 1e-5 * (1.0 + fd.abs()), "{}: column {i}: {an} against {fd}", model.name);
+                }
+                assert!((e.h - u.dot(&t0) - res.link_radii(finger, 3)[1]).abs() < 1e-9);
+                checked += 1;
+            }
+            assert!(checked >= 1 + l.fingers() / 2, "{}: {checked} fingers checked", model.name);
+        }
+    }
+
+    #[test]
+    fn predicted_windows_widen_with_the_prediction_between_the_gate_and_the_cap() {
+        let model = HandModel::two_finger();
+        let l = model.layout();
+        let x = states(&model, 5, &[20]).remove(0);
+        let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::default()).expect("render");
+        let config = OutlineConfig { predicted_windows: true, ..OutlineConfig::default() };
+        let field = Arc::new(SilhouetteField::from_mask(&mask, 4.0, config.field_reach_px()));
+        let radii = OutlineResiduals::radii_of(&model, &x, 1.0).expect("radii");
+        // The model 15 px to the right of its silhouette: beyond the 10 px gate.
+        let mut moved = x.clone();
+        moved[l.tx()] += 15.0;
+        let count = |cov: Option<DMatrix<f64>>, config: OutlineConfig| {
+            let mut r = OutlineResiduals::new(Arc::clone(&field), radii.clone(), config);
+            if let Some(c) = cov {
+                r = r.with_prediction(&model, &c);
+            }
+            let mut out = Vec::new();
+            r.linearise_append(&model, &moved, &mut out).expect("linearise");
+            out
+        };
+        let plain = count(None, OutlineConfig::default());
+        // A tight prediction: every window at the floor, the fixed gate's entries.
+        let tight = DMatrix::<f64>::identity(l.dim(), l.dim()) * 1e-6;
+        assert_eq!(count(Some(tight), config), plain);
+        // A prediction uncertain in tx by 5 px: windows of about 3 · sqrt(2.45² + 5²) ≈ 16.5 px.
+        let mut wide = DMatrix::<f64>::identity(l.dim(), l.dim()) * 1e-6;
+        wide[(l.tx(), l.tx())] = 25.0;
+        let widened = count(Some(wide.clone()), config);
+        let far = |v: &[ScalarEntry]| v.iter().filter(|e| (e.y - e.h).abs() > 10.0).count();
+        assert_eq!(far(&plain), 0);
+        assert!(far(&widened) > 10, "{} entries beyond 10 px", far(&widened));
+        // The cap holds however wide the prediction.
+        wide[(l.tx(), l.tx())] = 1e6;
+        let capped = count(Some(wide), OutlineConfig { window_cap_px: 12.0, ..config });
+        assert!(capped.iter().all(|e| (e.y - e.h).abs() <= 12.0 + 1e-9));
+        // The switch off: the prediction is not used.
+        let off = count(Some(DMatrix::identity(l.dim(), l.dim()) * 1e6), OutlineConfig::default());
+        assert_eq!(off, plain);
+        // The predicted variance is the row's g P gᵀ over the full state.
+        let p = DMatrix::<f64>::from_fn(l.dim(), l.dim(), |i, j| if i == j { 1.0 + i as f64 } else { 0.1 });
+        let pred = Prediction { cov: p.clone(), k: 3.0 };
+        let lin = linearise_hand(&model, &x).expect("lin");
+        let o = OutlineResiduals::new(Arc::clone(&field), radii.clone(), config).outline(&lin)[3];
+        let g: LocalGrad = o.normal.transpose() * o.jac;
+        let mut dense = DVector::<f64>::zeros(l.dim());
+        for (c, &col) in o.map.iter().enumerate() {
+            dense[col] += g[c];
+        }
+        let want = (dense.transpose() * &p * &dense)[(0, 0)];
+        assert!((pred.variance(&g, &o.map) - want).abs() < 1e-9 * want, "{} against {want}", pred.variance(&g, &o.map));
+    }
+
+    #[test]
+    fn window_settings_are_validated() {
+        let ok = OutlineConfig { predicted_windows: true, ..OutlineConfig::default() };
+        assert!(ok.validate().is_ok());
+        for (bad, field) in [
+            (OutlineConfig { window_probability: 1.0, ..ok }, "window_probability"),
+            (OutlineConfig { window_probability: f64::NAN, ..ok }, "window_probability"),
+            (OutlineConfig { window_cap_px: 0.0, ..ok }, "window_cap_px"),
+            (OutlineConfig { window_cap_px: 5.0, ..ok }, "window_cap_px"),
+        ] {
+            let err = bad.validate().expect_err("out of range");
+            assert!(err.to_string().contains(field), "{err}");
+        }
+        // A cap below the gate is harmless without the windows.
+        assert!(OutlineConfig { window_cap_px: 5.0, ..OutlineConfig::default() }.validate().is_ok());
+        assert_eq!(ok.field_reach_px(), 20.0);
+        assert_eq!(OutlineConfig::default().field_reach_px(), 10.0);
     }
 
     #[test]

@@ -468,7 +468,7 @@ impl Pipeline {
             .observe
             .outline
             .as_ref()
-            .map(|oc| Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px)));
+            .map(|oc| Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.field_reach_px())));
         Ok(FrameInputs { features, field, elapsed: t.elapsed() })
     }
 
@@ -600,7 +600,7 @@ impl Pipeline {
                 let observation = record_kept(observation, oc.record);
                 let field = match shared_field {
                     Some(f) => f,
-                    None => Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px)),
+                    None => Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.field_reach_px())),
                 };
                 let best = rough.best().state.as_slice();
                 let radii = OutlineResiduals::radii_of(&self.model, best, rough.width_scale)?;
@@ -621,6 +621,9 @@ impl Pipeline {
                 }
                 if oc.curvature {
                     residuals = residuals.with_curvature(&self.model, &cov);
+                }
+                if oc.predicted_windows {
+                    residuals = residuals.with_prediction(&self.model, &cov);
                 }
                 let residuals = Arc::new(residuals);
                 tracker.update_with(&observation, residuals.as_ref()).map_err(update)?;
@@ -650,7 +653,7 @@ struct FrameInputs {
 /// Whether tracks observing with `a` and `b` derive the same [`FrameInputs`] from a mask:
 /// the same feature settings and the same outline field's spacing and reach.
 fn same_frame_inputs(a: &ObserveConfig, b: &ObserveConfig) -> bool {
-    let field = |o: &ObserveConfig| o.outline.map(|oc| (oc.spacing_px, oc.max_distance_px));
+    let field = |o: &ObserveConfig| o.outline.map(|oc| (oc.spacing_px, oc.field_reach_px()));
     a.features == b.features && field(a) == field(b)
 }
 
