@@ -1518,7 +1518,7 @@ mod tests {
                 assert!((e.h - u.dot(&t0) - res.link_radii(finger, 3)[1]).abs() < 1e-9);
                 checked += 1;
             }
-            assert!(checked >= 1 + l.fingers() / 2, "{}: {checked} fingers checked", model.name);
+            assert!(checked > l.fingers() / 2, "{}: {checked} fingers checked", model.name);
         }
     }
 
