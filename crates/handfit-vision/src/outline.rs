@@ -104,6 +104,7 @@ pub struct OutlineConfig {
     pub correlation_px: f64,
     /// Residuals larger than this (px) are left out (default 10): beyond it the nearest
     /// boundary is seldom the same limb's, and the distance's linearisation has no basin.
+    /// With [`predicted_windows`](Self::predicted_windows) it is the windows' floor.
     pub max_distance_px: f64,
     /// Include the data-to-model direction (default true).
     pub data_to_model: bool,
