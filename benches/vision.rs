@@ -13,11 +13,15 @@
 //!   `HandShapes::set_from_state` at the frame's prediction and `HandShapes::for_each_span`;
 //! - `pipeline/frame_320x240`: `Pipeline::step_png` on the frame's PNG bytes in memory:
 //!   decode, silhouette, features, predict + truncate, rough stage, assembly, update and
-//!   the estimate;
+//!   the estimate, on the paper's path (the feature record alone, one track:
+//!   `PipelineConfig::record_only`), as every id below but `default_frame_320x240`;
 //! - `pipeline/outline_frame_320x240`: the same with the outline measurement
-//!   (`observe.outline`, its defaults), tracked with it from the same prior;
-//! - `pipeline/foreign_frame_320x240`, `pipeline/foreign_five_frame_320x240`: the default
-//!   pipeline (first frame searched, no prior given) on a foreign sequence's frames read
+//!   (`observe.outline`, its defaults), one track, tracked with it from the same prior;
+//! - `pipeline/default_frame_320x240`: the default pipeline (the outline measurement, five
+//!   tracks), tracked with it from the same prior (tracks 1.. drawn from it); frames that
+//!   restart a track are left out;
+//! - `pipeline/foreign_frame_320x240`, `pipeline/foreign_five_frame_320x240`: the record
+//!   path (first frame searched, no prior given) on a foreign sequence's frames read
 //!   from [`FOREIGN`] (two fingers) and [`FOREIGN_FIVE`] (five fingers; drawn by another
 //!   renderer): frames [`WARM_UP`].. [`WARM_UP`] + [`FRAMES`], each with the state before
 //!   it; a frame that restarts the track (a full search) is left out of the cycle;
@@ -93,7 +97,7 @@ pub fn benches(c: &mut Criterion) {
             b.iter(|| features_from_mask(black_box(&mask), &features).expect("features"))
         });
     }
-    let frames = tracked_frames(PipelineConfig::default(), true);
+    let frames = tracked_frames(PipelineConfig::record_only(), true);
     let mask_config = MaskConfig::default();
     let mut next = 0;
     group.bench_function("silhouette_320x240", |b| {
@@ -136,9 +140,10 @@ pub fn benches(c: &mut Criterion) {
     bench_steps(&mut group, "frame_320x240", &frames);
     let outline = PipelineConfig {
         observe: ObserveConfig { outline: Some(OutlineConfig::default()), ..ObserveConfig::default() },
-        ..PipelineConfig::default()
+        ..PipelineConfig::record_only()
     };
     bench_steps(&mut group, "outline_frame_320x240", &tracked_frames(outline.clone(), false));
+    bench_steps(&mut group, "default_frame_320x240", &tracked_frames(PipelineConfig::default(), false));
     bench_steps(&mut group, "foreign_frame_320x240", &foreign_frames(FOREIGN, HandModel::two_finger(), false));
     bench_steps(
         &mut group,
@@ -153,7 +158,7 @@ pub fn benches(c: &mut Criterion) {
     bench_steps(
         &mut group,
         "when_needed_frame_320x240",
-        &tracked_frames(when_needed(PipelineConfig::default()), false),
+        &tracked_frames(when_needed(PipelineConfig::record_only()), false),
     );
     bench_steps(&mut group, "when_needed_outline_frame_320x240", &tracked_frames(when_needed(outline), false));
     bench_steps(
@@ -181,13 +186,13 @@ fn bench_steps(group: &mut BenchmarkGroup<'_, WallTime>, id: &str, frames: &[Tra
     });
 }
 
-/// The default pipeline (with `when_needed`, the rough stage's search only where needed)
+/// The record path (with `when_needed`, the rough stage's search only where needed)
 /// over the first [`WARM_UP`] + [`FRAMES`] frames of the foreign sequence `sequence` (read
 /// from the fixtures), keeping the last [`FRAMES`] that did not restart the track.
 fn foreign_frames(sequence: &str, model: HandModel, when_needed: bool) -> Vec<TrackedFrame> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(sequence);
     let cons = model.default_constraints().expect("the model's constraints");
-    let mut config = PipelineConfig::default();
+    let mut config = PipelineConfig::record_only();
     if when_needed {
         config.observe.rough.every = RoughEvery::WhenNeeded;
     }

@@ -78,7 +78,7 @@ fn truth_of(seq: &Path) -> Result<HashMap<String, HashMap<String, f64>>, Box<dyn
 
 /// The pipeline configuration of run `k`.
 fn config_of(k: usize) -> PipelineConfig {
-    let mut c = PipelineConfig::default();
+    let mut c = PipelineConfig::record_only();
     c.observe.outline = Some(OutlineConfig::default());
     let e = 1e-13;
     let pn = &mut c.tracker.process_noise;

@@ -123,7 +123,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let model = if args.five { HandModel::five_finger() } else { HandModel::two_finger() };
     let cons = model.default_constraints()?;
-    let mut config = PipelineConfig::default();
+    // One track, the record alone unless --outline: the paper's path, as the ids of benches/vision.rs.
+    let mut config = PipelineConfig::record_only();
     if args.outline {
         config.observe.outline = Some(OutlineConfig::default());
     }

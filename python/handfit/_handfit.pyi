@@ -503,10 +503,10 @@ def track_pngs(
     recover_below: float = 0.6,
     recover_drift_below: float = 0.6,
     smooth: Optional[int] = None,
-    outline: bool = False,
+    outline: bool = True,
     segment: str = "auto",
     background: Optional[_Path] = None,
     background_frames: int = 0,
-    tracks: int = 1,
+    tracks: int = 5,
     track_report: str = "median",
 ) -> List[Estimate]: ...

@@ -12,7 +12,7 @@ use handfit::core::sim::{MotionConfig, SimConfig};
 use handfit::core::tracker::{ProcessNoise, SmootherConfig, TrackerConfig, UpdateMethod};
 use handfit::core::truncation::DEFAULT_SKIP;
 use handfit::vision::mask::{BackgroundConfig, Segment};
-use handfit::vision::pipeline::{RecoveryConfig, TracksConfig};
+use handfit::vision::pipeline::{ObserveConfig, RecoveryConfig, TracksConfig};
 
 fn source(rel: &str) -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
@@ -145,7 +145,7 @@ fn rust_defaults() -> Vec<(&'static str, &'static str, Shown)> {
         ("paths,model,constraints", "max_hypotheses", n(tracker.max_hypotheses as f64)),
         ("paths,model,constraints", "recover_below", n(recovery.min_iou)),
         ("paths,model,constraints", "recover_drift_below", n(recovery.min_prediction_ratio)),
-        ("paths,model,constraints", "outline", Shown::Bool(false)),
+        ("paths,model,constraints", "outline", Shown::Bool(ObserveConfig::default().outline.is_some())),
         ("paths,model,constraints", "segment", Shown::Text(Segment::default().name().to_string())),
         ("paths,model,constraints", "background_frames", n(BackgroundConfig::default().frames as f64)),
         ("paths,model,constraints", "tracks", n(TracksConfig::default().count as f64)),

@@ -1,5 +1,7 @@
 //! End to end: a two-finger sequence drawn by the renderer through the whole image path to
-//! the tracker, 60 frames (`vision_setup`). The tracker is set up as in the paper's experiment
+//! the tracker, 60 frames (`vision_setup`), on the paper's path (the feature record alone,
+//! one track: `PipelineConfig::record_only`) and, in the last test, on the default path (the
+//! outline measurement, five tracks). The tracker is set up as in the paper's experiment
 //! (`common`): Table 1, the rough prior, process noise 0.2 / 0.002 / 0.06, observation noise
 //! twice the paper's variance for entries without their own std (the vision gives every entry
 //! one).
@@ -12,9 +14,9 @@
 //! median of the worst final link-length error and the seeds beyond 15 px, with the scale
 //! free, fixed, and fixed on degraded silhouettes; no seed loses the hand; drift recovery
 //! restarts. The bounds are today's level with margin (see the constants); the target, a
-//! median within 3 px over seeds 1–60, is not met by the default path
-//! (docs/findings/image-path.md, "How far a rounding-level change moves the figures"); with
-//! the outline measurement it is, and a test holds it.
+//! median within 3 px over seeds 1–60, is not met by the record path
+//! (docs/findings/image-path.md, "How far a rounding-level change moves the figures"); the
+//! default path meets it, and a test holds it.
 //!
 //! `cargo test --release --test integration vision_e2e -- --nocapture` prints every seed's
 //! worst error and restarts. The experiments on this setup are the `vision_sweep` example
@@ -149,23 +151,25 @@ fn drifting_tracks_are_restarted() {
 }
 
 /// The target of the own-renderer sweep: a median worst error within 3 px with the scale
-/// free and with it fixed. The default path misses it (module docs); the outline
-/// measurement (`observe.outline`, opt-in) meets it: over seeds 1–60 (`vision_sweep -- --to
-/// 60 --outline`) 1.27 px free (55 of 60 within 3 px) and 1.40 px fixed (50 of 60).
+/// free and with it fixed. The record path misses it (module docs); the default path (the
+/// outline measurement, five tracks) meets it: over seeds 1–60 (`vision_sweep -- --to 60
+/// --outline --tracks 5`) 1.25 px free (55 of 60 within 3 px, none beyond 15 px) and 1.40 px
+/// fixed (55 of 60, none beyond 15 px); with one track 1.27 / 1.40 px.
 const TARGET_MEDIAN_PX: f64 = 3.0;
 
-/// Seeds of one outline sweep allowed beyond [`FAR_PX`]: none of the 120 runs of seeds 1–60
-/// was, but the worst came within 0.1 px of it (14.94 px, scale free), so a rounding-level
-/// change may send one across (docs/findings/image-path.md, "The own renderer's sweep with
-/// the outline").
+/// Seeds of one sweep of the default path allowed beyond [`FAR_PX`]: none of its 120 runs
+/// of seeds 1–60 was (the worst 5.94 px), nor with one track, whose worst came within 0.1 px
+/// of it (14.94 px, scale free), so a rounding-level change may send one across
+/// (docs/findings/image-path.md, "The own renderer's sweep with the outline").
 const OUTLINE_FAR_MAX: usize = 1;
 
-/// With the outline measurement the own renderer's sweep reaches the target, with the
-/// scale free and fixed, and no seed loses the hand.
+/// On the default path (the outline measurement, five tracks) the own renderer's sweep
+/// reaches the target, with the scale free and fixed, and no seed loses the hand.
 #[test]
 fn own_renderer_sweep_with_the_outline_reaches_3px() {
     let outline = |c: &mut handfit::vision::pipeline::PipelineConfig| {
-        c.observe.outline = Some(handfit::vision::outline::OutlineConfig::default());
+        c.observe = handfit::vision::pipeline::ObserveConfig::default();
+        c.tracks = handfit::vision::pipeline::TracksConfig::default();
     };
     for fixed in [false, true] {
         let runs = sweep(SWEEP, fixed, |_| None, outline);

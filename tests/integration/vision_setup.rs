@@ -67,8 +67,9 @@ pub fn sequence(fixed_scale: bool, seed: u64) -> Sequence {
     Sequence { model, cons, sim, mean, cov, tracker }
 }
 
-/// Runs seed `seed`'s sequence through the pipeline, its configuration adjusted by `adjust`;
-/// `on_frame` sees every frame's result with the frame's truth.
+/// Runs seed `seed`'s sequence through the pipeline on the record alone and one track
+/// ([`PipelineConfig::record_only`], the paper's path), its configuration adjusted by
+/// `adjust`; `on_frame` sees every frame's result with the frame's truth.
 pub fn run_with(
     fixed_scale: bool,
     damage: Option<Degradation>,
@@ -79,7 +80,7 @@ pub fn run_with(
     let Sequence { model, cons, sim, mean, cov, tracker } = sequence(fixed_scale, seed);
     let config = SyntheticConfig { damage, ..SyntheticConfig::qvga() };
     let frames = SyntheticSequence::new(model.clone(), sim, config).unwrap();
-    let mut config = PipelineConfig { tracker, ..PipelineConfig::default() };
+    let mut config = PipelineConfig { tracker, ..PipelineConfig::record_only() };
     adjust(&mut config);
     let mut pipeline = Pipeline::with_prior(model, cons, mean, cov, config).unwrap();
     let (mut last, mut truth) = (None, None);

@@ -53,18 +53,23 @@ pub struct TrackingArgs {
     #[arg(long, value_name = "LAG", value_parser = clap::value_parser!(u32).range(1..))]
     pub smooth: Option<u32>,
     /// Measure the whole silhouette outline in each update, both ways (model to silhouette
-    /// and silhouette to model), beside the feature record: fewer restarts and, on two-finger
-    /// hands, smaller final errors; narrower bands that cover the truth less often, and
-    /// slower. Settings under `[observe.outline]` in `--config`. With `--smooth` the window
-    /// keeps each frame's outline (wider, better-covering bands at about 0.1 s per frame).
-    #[arg(long)]
+    /// and silhouette to model), beside the feature record (the default; with a `--config`
+    /// that turns it off, this turns it on with its default settings). Settings under
+    /// `[observe.outline]` in `--config`. With `--smooth` the window keeps each frame's
+    /// outline (wider, better-covering bands at about 0.1 s per frame).
+    #[arg(long, conflicts_with = "no_outline")]
     pub outline: bool,
-    /// Track the sequence K times from different starts (the first frame's search's K best
-    /// distinct guesses; with `--init`, its prior and K − 1 starts drawn from it) and report
-    /// at each frame the pose of the track whose outline has fitted the silhouettes best so
-    /// far (a track that lost a finger falls behind), with the tracks' median lengths
-    /// (`--track-report`). K times the cost. Settings under `[tracks]` in `--config`
-    /// (`count`, `seed`, `report`).
+    /// The feature record alone, without the outline measurement (`outline = false` under
+    /// `[observe]` in `--config`): faster, more restarts and larger errors on silhouettes of
+    /// other renderers.
+    #[arg(long)]
+    pub no_outline: bool,
+    /// Track the sequence K times from different starts (default 5: the first frame's
+    /// search's K best distinct guesses; with `--init`, its prior and K − 1 starts drawn
+    /// from it) and report at each frame the pose of the track whose outline has fitted the
+    /// silhouettes best so far (a track that lost a finger falls behind), with the tracks'
+    /// median lengths (`--track-report`). K times the cost of one track (`--tracks 1` is the
+    /// fastest). Settings under `[tracks]` in `--config` (`count`, `seed`, `report`).
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..=16))]
     pub tracks: Option<u32>,
     /// What a frame of several tracks reports: `median` (the default: the best-fitting
@@ -147,6 +152,9 @@ impl TrackingArgs {
         }
         if self.outline && config.observe.outline.is_none() {
             config.observe.outline = Some(OutlineConfig::default());
+        }
+        if self.no_outline {
+            config.observe.outline = None;
         }
         if let Some(segment) = &self.segment {
             config.mask.segment = Segment::parse(segment)?;

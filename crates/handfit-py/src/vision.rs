@@ -372,10 +372,10 @@ pub fn observe(
 ///     smooth: Report a fixed-lag smoother's estimates over the last `smooth` frames instead
 ///         of the filter's (see FixedLagSmoother), or None.
 ///     outline: Measure the whole silhouette outline in each update, both ways, beside the
-///         feature record (the vision crate's `outline` module, default settings): fewer
-///         restarts and, on two-finger hands, smaller final errors; narrower bands that cover
-///         the truth less often, and slower. With `smooth` the window keeps each frame's
-///         outline (wider, better-covering bands at about 0.1 s per frame).
+///         feature record (the vision crate's `outline` module, default settings; default
+///         True). False: the feature record alone, faster, with more restarts and larger
+///         errors on silhouettes of other renderers. With `smooth` the window keeps each
+///         frame's outline (wider, better-covering bands at about 0.1 s per frame).
 ///     segment: How the hand is told from the rest of a colour frame: "threshold"
 ///         (luminance or alpha), "background" (difference from `background` or from the
 ///         median of the first `background_frames` frames), "skin" (skin colour, adapted to
@@ -387,8 +387,8 @@ pub fn observe(
 ///     tracks: Track the sequence this many times from different starts (the first
 ///         frame's search's best distinct guesses; with a given prior, starts drawn from
 ///         it) and return, at each frame, the pose of the track whose outline has fitted
-///         the silhouettes best so far, with the lengths `track_report` says (1 to 16; the
-///         cost of that many tracks).
+///         the silhouettes best so far, with the lengths `track_report` says (1 to 16,
+///         default 5; the cost of that many tracks: 1 is the fastest).
 ///     track_report: What a frame of several tracks returns: "median" (the default: the
 ///         best-fitting track's pose, with each scale-free length and the scale the
 ///         tracks' median and a band that holds their spread, unmoved by a minority of lost
@@ -411,13 +411,13 @@ pub fn observe(
         process_noise = None, max_hypotheses = TrackerConfig::default().max_hypotheses,
         recover_below = RecoveryConfig::default().min_iou,
         recover_drift_below = RecoveryConfig::default().min_prediction_ratio, smooth = None,
-        outline = false, segment = "auto", background = None, background_frames = 0,
+        outline = true, segment = "auto", background = None, background_frames = 0,
         tracks = TracksConfig::default().count, track_report = "median",
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
                       process_noise=None, max_hypotheses=4, recover_below=0.6, \
-                      recover_drift_below=0.6, smooth=None, outline=False, segment='auto', \
-                      background=None, background_frames=0, tracks=1, track_report='median')"
+                      recover_drift_below=0.6, smooth=None, outline=True, segment='auto', \
+                      background=None, background_frames=0, tracks=5, track_report='median')"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(

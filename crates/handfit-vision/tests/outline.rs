@@ -70,13 +70,13 @@ fn sweep(config: &PipelineConfig) -> (Vec<f64>, usize) {
 fn with_outline() -> PipelineConfig {
     PipelineConfig {
         observe: ObserveConfig { outline: Some(OutlineConfig::default()), ..ObserveConfig::default() },
-        ..PipelineConfig::default()
+        ..PipelineConfig::record_only()
     }
 }
 
 #[test]
 fn the_outline_tracks_rendered_sequences_better_than_the_record_alone() {
-    let (record, record_restarts) = sweep(&PipelineConfig::default());
+    let (record, record_restarts) = sweep(&PipelineConfig::record_only());
     let (outline, outline_restarts) = sweep(&with_outline());
     let n = record.len();
     let (mr, mo) = (common::median(&record), common::median(&outline));

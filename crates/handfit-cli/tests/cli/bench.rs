@@ -187,7 +187,7 @@ fn track_config_file_round_trips_and_rejects_unknown_keys() {
 
     // A partial file changes what it names, and a flag given overrides the file.
     let partial = dir.path().join("partial.toml");
-    std::fs::write(&partial, "[tracker]\nmax_hypotheses = 1\n").unwrap();
+    std::fs::write(&partial, "[tracker]\nmax_hypotheses = 1\n[tracks]\ncount = 1\n").unwrap();
     let (one, flag) = (dir.path().join("one.jsonl"), dir.path().join("flag.jsonl"));
     let o = run(&["track", &seq, "--config", partial.to_str().unwrap(), "--out", one.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -199,6 +199,8 @@ fn track_config_file_round_trips_and_rejects_unknown_keys() {
         partial.to_str().unwrap(),
         "--max-hypotheses",
         "4",
+        "--tracks",
+        "5",
         "--out",
         flag.to_str().unwrap(),
     ]);
@@ -213,8 +215,9 @@ fn track_config_file_round_trips_and_rejects_unknown_keys() {
 
 #[test]
 fn bench_attribution_finds_the_project_renderer_tips_where_the_truth_projects_them() {
-    // The bundled sequence of `handfit synth` (the project's own renderer).
-    let rep = bench_json(&[&fixture("two_finger")]);
+    // The bundled sequence of `handfit synth` (the project's own renderer), on the record
+    // path: the attribution scores the record's entries, which the outline does not make.
+    let rep = bench_json(&[&fixture("two_finger"), "--no-outline", "--tracks", "1"]);
     let pooled = &rep["attribution"][0];
     assert_eq!(pooled["model"], "two_finger");
     assert_eq!(pooled["sequences"], 1);

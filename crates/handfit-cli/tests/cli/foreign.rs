@@ -104,40 +104,44 @@ fn check(g: &Guard) {
     assert!(failures.is_empty(), "{m} regressed on the foreign set: {failures:?}");
 }
 
-/// Guards of the two-finger sequences. Measured on 2026-12-24 (`handfit bench
-/// fixtures/foreign --jobs 2 --json`): median worst 6.77 px, 4 of 10 beyond 10 px,
-/// coverage 0.515, 3.80 restarts per sequence, std ratio 1.04, median frame-0 joint
-/// distance 43.9 px; over nine rounding-level changes of the process noise the figures
-/// ranged 6.8–13.0 px, 3–7, 0.44–0.60, 3.0–5.1, 0.99–1.61 and 42–49 px. Each bound lies
-/// beyond that range by about half of it or more.
+/// Guards of the two-finger sequences on the default path (the outline measurement, five
+/// tracks, their median). Measured (`handfit bench fixtures/foreign --jobs 2 --json`, and the
+/// same runs with the angle process noise × (1 + 1e-13), the start-0 runs of
+/// docs/findings/image-path.md's seventh round): median worst 4.42 / 4.32 px, 1 / 2 of 10
+/// beyond 10 px, coverage 0.839 / 0.804, 0.10 / 0.20 restarts per sequence, std ratio 1.01 /
+/// 1.19, median frame-0 joint distance 22.4 px. Each bound lies beyond by more than the
+/// record path's rounding spread at its level (6.8–13.0 px, 3–7, 0.44–0.60 over nine
+/// changes): the record alone (`PipelineConfig::record_only`) measured 6.77 px, 4 beyond
+/// 10 px, coverage 0.515, 3.80 restarts and std ratio 1.04, and fails the restart and
+/// coverage bounds.
 #[test]
 fn foreign_two_finger_does_not_regress() {
     check(&Guard {
         model: "two_finger",
-        median_worst_px: 20.0,
-        beyond_10px: Some(9),
-        coverage: 0.35,
-        restarts: 7.0,
-        std_ratio: 2.2,
-        frame0_joint_px: 65.0,
+        median_worst_px: 8.0,
+        beyond_10px: Some(5),
+        coverage: 0.6,
+        restarts: 1.5,
+        std_ratio: 2.0,
+        frame0_joint_px: 45.0,
     });
 }
 
 /// Guards of the five-finger sequences, as [`foreign_two_finger_does_not_regress`].
-/// Measured: median worst 7.17 px, 1 of 4 beyond 10 px, coverage 0.762, 3.25 restarts per
-/// sequence, std ratio 1.40, median frame-0 joint distance 44.0 px; under the same
-/// rounding-level changes 6.0–19.3 px, 0–3 of 4 (so no bound on it), 0.47–0.76, 3.25–5.25,
-/// 0.88–1.95 and 44.0 px.
+/// Measured: median worst 6.32 / 6.96 px, 1 / 1 of 4 beyond 10 px (no bound: 0–3 of 4 under
+/// rounding on the record path), coverage 0.927 / 0.944, 1.00 / 0.25 restarts per sequence,
+/// std ratio 1.25 / 1.53, median frame-0 joint distance 41.1 px; the record alone 7.17 px,
+/// coverage 0.762, 3.25 restarts, std ratio 1.40, 44.0 px.
 #[test]
 fn foreign_five_finger_does_not_regress() {
     check(&Guard {
         model: "five_finger",
-        median_worst_px: 30.0,
+        median_worst_px: 14.0,
         beyond_10px: None,
-        coverage: 0.3,
-        restarts: 7.5,
-        std_ratio: 2.8,
-        frame0_joint_px: 65.0,
+        coverage: 0.7,
+        restarts: 2.5,
+        std_ratio: 2.5,
+        frame0_joint_px: 60.0,
     });
 }
 
@@ -152,12 +156,15 @@ fn normalised(rep: &Value, model: &str, kind: &str) -> f64 {
 /// On the foreign silhouettes the palm lines err about twice what the record claims (the
 /// project's box palm against a rounded one); the noise adaptation learns that from the
 /// innovations and scales the claimed stds, so the records come out calibrated where the
-/// assembled ones are not.
+/// assembled ones are not. On the record path (one track, no outline), where the record is
+/// all the filter sees.
 #[test]
 fn the_noise_adaptation_calibrates_the_palm_lines_of_foreign_silhouettes() {
     let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("adapt.toml");
-    std::fs::write(&config, "[observe.noise_adaptation]\n").unwrap();
+    let (record, config) = (dir.path().join("record.toml"), dir.path().join("adapt.toml"));
+    let record_path = "[observe]\noutline = false\n[tracks]\ncount = 1\n";
+    std::fs::write(&record, record_path).unwrap();
+    std::fs::write(&config, format!("{record_path}[observe.noise_adaptation]\n")).unwrap();
     let bench = |extra: &[&str]| {
         let mut args = vec!["bench", "--json", "--jobs", "2", "--labelling", "observations"];
         let root = fixture("foreign");
@@ -167,7 +174,7 @@ fn the_noise_adaptation_calibrates_the_palm_lines_of_foreign_silhouettes() {
         assert!(o.status.success(), "{}", stderr(&o));
         serde_json::from_slice::<Value>(&o.stdout).expect("bench --json prints one JSON document")
     };
-    let plain = bench(&[]);
+    let plain = bench(&["--config", record.to_str().unwrap()]);
     let adapted = bench(&["--config", config.to_str().unwrap()]);
     for model in ["two_finger", "five_finger"] {
         for kind in ["palm_alpha", "palm_rho"] {
@@ -207,8 +214,7 @@ const FIRST_FRAMES_TWO_FINGER_MIN: u64 = 5;
 /// changes (the best-fitting track alone: 0.26 and 0.31).
 const COVERAGE_MIN: f64 = 0.85;
 
-/// Floor of the s·r coverage of the tracks' median report (the default with several
-/// tracks), per model: measured 0.80–0.84 on the two-finger sequences from frame 0 and
+/// Floor of the s·r coverage of the tracks' median report (the default path), per model: measured 0.80–0.84 on the two-finger sequences from frame 0 and
 /// 0.93–0.94 on the five-finger ones, under the defaults and the angle process noise ×
 /// (1 + 1e-13); the floor lies below by about the rounding spread, and far above the
 /// best-fitting track's 0.26–0.31.
@@ -235,10 +241,8 @@ fn tracks_summary(rep: &Value) -> Vec<(String, u64, u64, f64)> {
 /// the first frames are the best-fitting track's with either.
 #[test]
 fn several_tracks_find_the_hand_early_and_their_median_and_mixture_cover_the_lengths() {
-    let median = tracks_summary(&bench_with_config(
-        "[observe.outline]\n[tracks]\ncount = 5\n",
-        &[&fixture("foreign"), "--jobs", "2"],
-    ));
+    // The default path: the outline, five tracks, their median (the guards' shared report).
+    let median = tracks_summary(report());
     println!("median report (model, accurate by frame 5, sequences, coverage): {median:?}; target 12 of 14");
     let two = median.iter().find(|c| c.0 == "two_finger").expect("two-finger summary");
     assert!(two.1 >= FIRST_FRAMES_TWO_FINGER_MIN, "two-finger accurate by frame 5: {} of {}", two.1, two.2);

@@ -278,10 +278,24 @@ fn track_records_schema_4_with_the_observed_stds_and_the_mixture_and_eval_reads_
     let frames: Vec<String> = (0..6).map(|i| fixture(&format!("two_finger/frame_{i:04}.png"))).collect();
     let mut args = vec!["track"];
     args.extend(frames.iter().map(String::as_str));
-    args.extend(["--out", out.to_str().unwrap()]);
+    // One track: its own hypotheses are the record's (the default's five tracks are below).
+    args.extend(["--tracks", "1", "--out", out.to_str().unwrap()]);
     let o = run(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let recs = read_jsonl(&out);
+    // The default, five tracks reported by their median: the tracks are the hypotheses,
+    // and the band is theirs.
+    let five = dir.path().join("five.jsonl");
+    let mut args5 = vec!["track"];
+    args5.extend(frames.iter().map(String::as_str));
+    args5.extend(["--out", five.to_str().unwrap()]);
+    let o = run(&args5);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for r in read_jsonl(&five) {
+        assert_eq!(r["hypotheses"].as_array().unwrap().len(), 5, "{}", r["hypotheses"]);
+        assert_eq!(r["mixture"], true);
+        assert!(r["track"].as_u64().is_some_and(|t| t < 5), "{}", r["track"]);
+    }
     let mut stds_seen = 0;
     for r in &recs {
         assert_eq!(r["schema"], 4);
@@ -652,25 +666,40 @@ fn track_with_the_outline_measures_it_with_or_without_the_smoother() {
     let seq = copy_frames("two_finger", 6);
     let go = |extra: &[&str]| track_stdout(seq.path(), extra);
     let records = stdout_records;
-    let plain = go(&[]);
-    let outline = go(&["--outline"]);
+    // One track each, so that the runs differ only by the outline.
+    let plain = go(&["--no-outline", "--tracks", "1"]);
+    let outline = go(&["--tracks", "1"]);
     assert!(plain.status.success() && outline.status.success(), "{}", stderr(&outline));
     let (p, o) = (records(&plain), records(&outline));
     assert_eq!((p.len(), o.len()), (6, 6));
     let mean_of = |r: &Value, n: &str| r["mean"][n].as_f64().unwrap();
     assert!((0..6).any(|k| (mean_of(&o[k], "r_0_3") - mean_of(&p[k], "r_0_3")).abs() > 1e-9), "the outline was used");
-    // The same through the configuration file, with a setting of its own.
+    let means = |r: &[Value]| r.iter().map(|r| r["mean"].clone()).collect::<Vec<_>>();
+    assert!(means(&records(&go(&["--outline", "--tracks", "1"]))) == means(&o), "--outline is the default");
+    // The same through the configuration file: a setting of its own, the default's values;
+    // `outline = false` turns it off, and `--outline` back on over the file.
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("outline.toml");
-    std::fs::write(&cfg, "[observe.outline]\nspacing_px = 4.0\n").unwrap();
+    std::fs::write(&cfg, "[observe.outline]\nspacing_px = 4.0\n[tracks]\ncount = 1\n").unwrap();
     let file = go(&["--config", cfg.to_str().unwrap()]);
     assert!(file.status.success(), "{}", stderr(&file));
-    let means = |r: &[Value]| r.iter().map(|r| r["mean"].clone()).collect::<Vec<_>>();
-    assert!(means(&records(&file)) == means(&o), "--outline is the default [observe.outline]");
+    assert!(means(&records(&file)) == means(&o), "the default [observe.outline]");
+    let off = dir.path().join("off.toml");
+    std::fs::write(&off, "[observe]\noutline = false\n[tracks]\ncount = 1\n").unwrap();
+    let file_off = go(&["--config", off.to_str().unwrap()]);
+    assert!(file_off.status.success(), "{}", stderr(&file_off));
+    assert!(means(&records(&file_off)) == means(&p), "outline = false is --no-outline");
+    let on_again = go(&["--config", off.to_str().unwrap(), "--outline"]);
+    assert!(means(&records(&on_again)) == means(&o), "--outline over a file's outline = false");
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[observe]\noutline = 3\n").unwrap();
+    assert_failure(&go(&["--config", bad.to_str().unwrap()]), &["bad.toml", "true / false"]);
+    let o2 = go(&["--outline", "--no-outline"]);
+    assert_eq!(o2.status.code(), Some(2), "--outline and --no-outline conflict: {}", stderr(&o2));
     // The smoother keeps each frame's outline in its window: its estimates differ from the
     // filter's and from the smoother's on the records alone.
-    let both = go(&["--outline", "--smooth", "3"]);
-    let smoothed = go(&["--smooth", "3"]);
+    let both = go(&["--tracks", "1", "--smooth", "3"]);
+    let smoothed = go(&["--no-outline", "--tracks", "1", "--smooth", "3"]);
     assert!(both.status.success() && smoothed.status.success(), "{}", stderr(&both));
     let (b, s) = (records(&both), records(&smoothed));
     assert_eq!(b.len(), 6);

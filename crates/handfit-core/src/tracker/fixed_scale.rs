@@ -21,15 +21,30 @@ use crate::layout::StateLayout;
 /// projection; non-zero only to keep the covariance strictly positive definite.
 pub const FIXED_SCALE_REL_STD: f64 = 1e-4;
 
-/// Applies the projection to `(x, p)` in place (an 8×8 block on the stack; no scratch).
-pub(crate) fn enforce_fixed_scale(x: &mut DVector<f64>, p: &mut DMatrix<f64>, layout: &StateLayout, s0: f64) {
+/// The mean's projection onto the manifold, and what its Jacobian needs.
+struct Projected {
+    /// Radial unit vector of q before the projection.
+    u: [f64; 4],
+    /// √s₀ / |q|.
+    k: f64,
+    /// q after the projection.
+    qp: [f64; 4],
+    /// q̇ before the projection.
+    qd: [f64; 4],
+    /// q'·q̇ (q̇ before the projection).
+    dot: f64,
+}
+
+/// Projects the mean `x` onto the manifold in place (`q ← √s₀ q/|q|`, `q̇ ← q̇ − (q·q̇/s₀) q`);
+/// `None` (and `x` untouched) where `q = 0` or `s₀ ≤ 0`.
+fn project_mean(x: &mut DVector<f64>, layout: &StateLayout, s0: f64) -> Option<Projected> {
     let m = layout.pose_dim();
     let q0 = layout.quaternion().start;
     let q: [f64; 4] = std::array::from_fn(|a| x[q0 + a]);
     let qd: [f64; 4] = std::array::from_fn(|a| x[q0 + m + a]);
     let n2: f64 = q.iter().map(|v| v * v).sum();
     if !(n2 > 0.0 && s0 > 0.0) {
-        return;
+        return None;
     }
     let n = n2.sqrt();
     let u: [f64; 4] = std::array::from_fn(|a| q[a] / n); // radial unit vector
@@ -41,6 +56,22 @@ pub(crate) fn enforce_fixed_scale(x: &mut DVector<f64>, p: &mut DMatrix<f64>, la
         x[q0 + a] = qp[a];
         x[q0 + m + a] = qdp[a];
     }
+    Some(Projected { u, k, qp, qd, dot })
+}
+
+/// Projects a reported mean onto the manifold (the mean part of [`enforce_fixed_scale`],
+/// bit for bit). The reported cuts move the mean along the covariance's tangent
+/// directions, and a finite step along a tangent of the sphere leaves it: a cut that turns
+/// q by 8° moves |q|² by 0.5 %.
+pub(crate) fn project_reported_mean(x: &mut DVector<f64>, layout: &StateLayout, s0: f64) {
+    let _ = project_mean(x, layout, s0);
+}
+
+/// Applies the projection to `(x, p)` in place (an 8×8 block on the stack; no scratch).
+pub(crate) fn enforce_fixed_scale(x: &mut DVector<f64>, p: &mut DMatrix<f64>, layout: &StateLayout, s0: f64) {
+    let m = layout.pose_dim();
+    let q0 = layout.quaternion().start;
+    let Some(Projected { u, k, qp, qd, dot }) = project_mean(x, layout, s0) else { return };
     // T on (q, q̇): [[J, 0], [A, B]] with J = k (I − u uᵀ), B = I − q' q'ᵀ / s₀,
     // A = −(q' q̇ᵀ + (q'·q̇) I) J / s₀ (q̇ before the projection).
     let mut t = [[0.0f64; 8]; 8];

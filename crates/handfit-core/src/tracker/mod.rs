@@ -288,6 +288,9 @@ impl Tracker {
         // should one fail here all the same, the uncut covariance is the conservative answer.
         if cut.is_err() {
             cov.copy_from(&h.cov);
+        } else if let Some(s0) = self.config.fixed_scale {
+            // Back onto the manifold, as `finish` put the reported mean.
+            fixed_scale::enforce_fixed_scale(&mut mean, &mut cov, &self.layout, s0);
         }
         cov
     }
@@ -314,6 +317,9 @@ impl Tracker {
                 &mut self.trunc_ws,
                 &mut h.acted_static,
             )?;
+            if let Some(s0) = self.config.fixed_scale {
+                fixed_scale::project_reported_mean(&mut h.out_mean, &self.layout, s0);
+            }
             self.report.renumber(&mut h.acted_static);
             h.log_z_static = if single {
                 0.0

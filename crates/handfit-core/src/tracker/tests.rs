@@ -188,6 +188,44 @@ fn fixed_scale_holds_the_scale() {
     }
 }
 
+/// The reported cuts move the mean along the covariance's tangent directions of q, and a
+/// finite step along a tangent leaves the manifold `|q|² = s₀`: with a fixed scale the
+/// reported mean is put back on it, and its covariance through the same projection.
+#[test]
+fn fixed_scale_holds_the_scale_through_the_reported_cuts() {
+    let (model, x) = state();
+    let l = model.layout();
+    let d = x.len();
+    let s0 = l.quaternion().map(|i| x[i] * x[i]).sum::<f64>();
+    let p = prior_cov(d);
+    let i = l.theta(0, 1);
+    // A limit 2σ below the mean: the report cuts it, the recursion keeps it (WhenViolated).
+    let upper = x[i] - 2.0 * p[(i, i)].sqrt();
+    let mut cons = ConstraintSet::new(d);
+    cons.bound(&l, "theta_0_1", None, Some(upper)).unwrap();
+    let config = TrackerConfig {
+        fixed_scale: Some(s0),
+        max_hypotheses: 1,
+        pose_limits: LimitFeedback::WhenViolated,
+        ..TrackerConfig::default()
+    };
+    let t = Tracker::new(model, cons, x, p, config).unwrap();
+    // The cut alone, as the report made it before the projection, leaves the manifold ...
+    let (m0, p0) = (t.hyps[0].mean.clone(), t.hyps[0].cov.clone());
+    let cut = crate::truncation::truncate_gaussian(&m0, &p0, t.constraints(), t.config().skip).unwrap();
+    let off = l.quaternion().map(|k| cut.gaussian.mean[k].powi(2)).sum::<f64>() - s0;
+    assert!(off.abs() > 1e-6, "the test needs a cut that turns q: |q|² − s₀ = {off}");
+    // ... the reported belief does not.
+    let e = t.estimate();
+    assert!((e.scale - s0).abs() < 1e-12, "reported scale {} against {s0}", e.scale);
+    let dot: f64 = l.quaternion().map(|k| e.mean[k] * e.mean[k + l.pose_dim()]).sum();
+    assert!(dot.abs() < 1e-12, "q·q̇ = {dot}");
+    assert!(e.mean[i] < upper, "the cut still holds: {} against {upper}", e.mean[i]);
+    assert!(e.scale_std < 1e-3 * s0, "the radial variance is removed: scale std {}", e.scale_std);
+    let c = t.cov();
+    assert!((&c - c.transpose()).amax() < 1e-12);
+}
+
 #[test]
 fn scale_free_lengths_are_s_times_r() {
     let (model, x) = state();

@@ -18,7 +18,7 @@ use crate::rough::RoughConfig;
 use super::NoiseAdaptationConfig;
 
 /// Settings of [`observe`](super::observe): features, rough stage, assembly.
-#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ObserveConfig {
     /// Feature extraction.
@@ -41,13 +41,69 @@ pub struct ObserveConfig {
     pub anchor_std_px: Option<f64>,
     /// Measure the whole silhouette outline in the update ([`crate::outline`]): distance
     /// residuals between the model's outline and the silhouette's boundary, both ways,
-    /// beside the record's entries that [`OutlineConfig::record`] keeps (default `None`:
-    /// the record alone).
+    /// beside the record's entries that [`OutlineConfig::record`] keeps (default: on, with
+    /// [`OutlineConfig::default`]; `None`, the record alone). In TOML a table
+    /// `[observe.outline]` with its settings, `outline = true` for the defaults, or
+    /// `outline = false` for the record alone.
+    #[serde(with = "outline_switch")]
     pub outline: Option<OutlineConfig>,
     /// Learn each entry kind's noise from the sequence's own innovations at the prediction
     /// and scale the record's stds by it ([`NoiseAdaptationConfig`]; default `None`: the
     /// record's stds as assembled).
     pub noise_adaptation: Option<NoiseAdaptationConfig>,
+}
+
+/// The default observation: the feature record with the outline measurement
+/// ([`OutlineConfig::default`]). Over 42 foreign and 64 own-renderer runs, with five tracks,
+/// the outline ends fewer tracks lost and smaller length errors than the record alone on
+/// both models (docs/findings/image-path.md, "The default path").
+impl Default for ObserveConfig {
+    fn default() -> Self {
+        Self {
+            features: FeatureConfig::default(),
+            rough: RoughConfig::default(),
+            assemble: AssembleConfig::default(),
+            guided: None,
+            gate_probability: None,
+            anchor_std_px: None,
+            outline: Some(OutlineConfig::default()),
+            noise_adaptation: None,
+        }
+    }
+}
+
+/// `ObserveConfig::outline` in a configuration file: a table of settings, or a boolean
+/// (`true` the default settings, `false` no outline). TOML has no null, so a boolean is how
+/// a file turns off what is on by default.
+mod outline_switch {
+    use serde::de::{self, MapAccess, Visitor};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use crate::outline::OutlineConfig;
+
+    pub(super) fn serialize<S: Serializer>(value: &Option<OutlineConfig>, s: S) -> Result<S::Ok, S::Error> {
+        match value {
+            Some(c) => c.serialize(s),
+            None => s.serialize_bool(false),
+        }
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<OutlineConfig>, D::Error> {
+        struct Switch;
+        impl<'de> Visitor<'de> for Switch {
+            type Value = Option<OutlineConfig>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a table of outline settings, or true / false")
+            }
+            fn visit_bool<E: de::Error>(self, on: bool) -> Result<Self::Value, E> {
+                Ok(on.then(OutlineConfig::default))
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<Self::Value, A::Error> {
+                OutlineConfig::deserialize(de::value::MapAccessDeserializer::new(map)).map(Some)
+            }
+        }
+        d.deserialize_any(Switch)
+    }
 }
 
 impl ObserveConfig {
@@ -303,8 +359,23 @@ pub struct PipelineConfig {
     /// holds it.
     pub smoother: Option<SmootherConfig>,
     /// Several tracks of the sequence from different starts, the output the best-fitting
-    /// one's (default: one track).
+    /// one's pose with the tracks' median shape (default: [`DEFAULT_TRACKS`] tracks).
     pub tracks: TracksConfig,
+}
+
+impl PipelineConfig {
+    /// The fastest path: the feature record alone (no outline measurement) and one track,
+    /// the paper's path from a silhouette to the tracker, every other setting at its
+    /// default. About a quarter of the default's time per frame, with more restarts and
+    /// larger errors on silhouettes of other renderers (docs/findings/image-path.md, "The
+    /// default path"). In TOML: `[observe] outline = false` and `[tracks] count = 1`.
+    pub fn record_only() -> Self {
+        Self {
+            observe: ObserveConfig { outline: None, ..ObserveConfig::default() },
+            tracks: TracksConfig { count: 1, ..TracksConfig::default() },
+            ..Self::default()
+        }
+    }
 }
 
 /// The most tracks a pipeline runs ([`TracksConfig::count`]): each costs a whole track.
@@ -334,17 +405,23 @@ pub const MAX_TRACKS: usize = 16;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TracksConfig {
-    /// Tracks (default 1, at most [`MAX_TRACKS`]).
+    /// Tracks (default [`DEFAULT_TRACKS`], at most [`MAX_TRACKS`]).
     pub count: usize,
     /// Seed of the drawn starts (default 0; the search's guesses are not drawn).
     pub seed: u64,
-    /// What a frame reports of its tracks (default [`TrackReport::BestFit`]).
+    /// What a frame reports of its tracks (default [`TrackReport::Median`]).
     pub report: TrackReport,
 }
 
+/// Tracks of the default pipeline: 5. A median of five holds against two lost tracks, of
+/// three against one; over 42 foreign and 64 own-renderer runs with the outline, five
+/// tracks' median covered the lengths 0.85–0.93 of the time against 0.80–0.88 for three,
+/// at about twice three's cost (docs/findings/settings.md, "Several tracks").
+pub const DEFAULT_TRACKS: usize = 5;
+
 impl Default for TracksConfig {
     fn default() -> Self {
-        Self { count: 1, seed: 0, report: TrackReport::default() }
+        Self { count: DEFAULT_TRACKS, seed: 0, report: TrackReport::default() }
     }
 }
 

@@ -43,7 +43,8 @@ mod schedule;
 mod tracks;
 
 pub use config::{
-    GridScore, InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig, MAX_TRACKS,
+    GridScore, InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig, DEFAULT_TRACKS,
+    MAX_TRACKS,
 };
 pub use noise::NoiseAdaptationConfig;
 pub use observe::observe;

@@ -234,7 +234,8 @@ fn several_tracks_report_the_best_fitting_one_and_repeat_exactly() {
     }
     // One track: none other is made and every frame is track 0.
     let mut single =
-        Pipeline::new(model, cons, PipelineConfig { tracks: TracksConfig::default(), ..config }).expect("pipeline");
+        Pipeline::new(model, cons, PipelineConfig { tracks: TracksConfig { count: 1, ..config.tracks }, ..config })
+            .expect("pipeline");
     for m in &masks {
         assert_eq!(single.step_mask(m).expect("frame").track, 0);
     }
@@ -409,7 +410,7 @@ fn tracks_share_a_frames_features_and_field_only_under_the_same_settings() {
     // Other outline spacing, no outline, other feature thresholds: derived by the track itself.
     let (spaced, _) = pipeline(PipelineConfig { observe: outline(6.0), ..PipelineConfig::default() });
     assert!(!same_frame_inputs(&with.config.observe, &spaced.config.observe));
-    let (plain, _) = pipeline(PipelineConfig::default());
+    let (plain, _) = pipeline(PipelineConfig::record_only());
     assert!(!same_frame_inputs(&with.config.observe, &plain.config.observe));
     let mut observe = outline(4.0);
     observe.features.min_palm_radius_px += 1.0;
