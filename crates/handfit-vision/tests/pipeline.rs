@@ -93,6 +93,8 @@ fn pipeline_from_files_and_bytes_with_and_without_a_prior() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// One track on the record alone (`PipelineConfig::record_only`), so that the pipeline's
+/// tracker is the reported one.
 #[test]
 fn a_skipped_frame_is_a_prediction_and_tracking_goes_on() {
     let (model, cons, seq) = sequence();
@@ -103,7 +105,7 @@ fn a_skipped_frame_is_a_prediction_and_tracking_goes_on() {
     assert_eq!(fresh.frame(), 0);
 
     let Gaussian { mean, cov } = prior(&model, &cons, &seq.frame(0).expect("frame").truth);
-    let mut p = Pipeline::with_prior(model.clone(), cons, mean, cov, PipelineConfig::default()).expect("pipeline");
+    let mut p = Pipeline::with_prior(model.clone(), cons, mean, cov, PipelineConfig::record_only()).expect("pipeline");
     for k in 0..3 {
         p.step_mask(&seq.frame(k).expect("frame").mask).expect("frame with hand");
     }
@@ -237,12 +239,12 @@ fn a_smoother_reports_the_window_belief_and_follows_skipped_frames() {
     let Gaussian { mean, cov } = prior(&model, &cons, &frame0.truth);
     let config = PipelineConfig {
         smoother: Some(SmootherConfig { lag: 4, ..SmootherConfig::default() }),
-        ..PipelineConfig::default()
+        ..PipelineConfig::record_only()
     };
     let mut smoothed =
         Pipeline::with_prior(model.clone(), cons.clone(), mean.clone(), cov.clone(), config).expect("pipeline");
     let mut plain =
-        Pipeline::with_prior(model.clone(), cons.clone(), mean, cov, PipelineConfig::default()).expect("pipeline");
+        Pipeline::with_prior(model.clone(), cons.clone(), mean, cov, PipelineConfig::record_only()).expect("pipeline");
     let mut differs = false;
     for k in 0..7 {
         let (a, b) = if k == 3 {
@@ -305,8 +307,8 @@ fn the_rough_schedule_searches_where_its_triggers_say_and_passes_the_prediction_
     let Gaussian { mean, cov } = prior(&model, &cons, &truth0);
     let frames: Vec<_> = (0..16).map(|k| seq.frame(k).expect("frame").mask).collect();
     let scheduled = |rough: RoughConfig| PipelineConfig {
-        observe: ObserveConfig { rough, ..ObserveConfig::default() },
-        ..PipelineConfig::default()
+        observe: ObserveConfig { rough, ..PipelineConfig::record_only().observe },
+        ..PipelineConfig::record_only()
     };
     let budget = 3;
     let on = scheduled(RoughConfig { every: RoughEvery::WhenNeeded, budget_frames: budget, ..RoughConfig::default() });
