@@ -244,8 +244,9 @@ def test_track_pngs_with_a_smoother(model: handfit.HandModel, tmp_path: Path) ->
     paths = write_upright_frames(model, tmp_path, 4)
     cons = handfit.Constraints.paper_table1()
     prior = handfit.RoughPrior().build(model, cons, upright_state(model), handfit.paper_hand_shape(35.0))
-    plain = handfit.track_pngs(paths, model, cons, prior=prior)
-    smooth = handfit.track_pngs(paths, model, cons, prior=prior, smooth=3)
+    # One track: the window's belief is the report (with several tracks they are its hypotheses).
+    plain = handfit.track_pngs(paths, model, cons, prior=prior, tracks=1)
+    smooth = handfit.track_pngs(paths, model, cons, prior=prior, smooth=3, tracks=1)
     assert len(smooth) == 4
     for e in smooth:
         assert len(e.hypotheses) == 1
@@ -329,14 +330,16 @@ def test_track_pngs_reports_the_tracks_mixture(model: handfit.HandModel, tmp_pat
 
 
 def test_track_pngs_with_the_outline(model: handfit.HandModel, tmp_path: Path) -> None:
-    """outline=True measures the silhouette outline in each update: the same prior gives a
-    different, finite, SPD track that follows the hand; with a smoother it is a ValueError
-    naming both."""
+    """outline=True (the default) measures the silhouette outline in each update: the same
+    prior gives a different, finite, SPD track from the record alone's that follows the hand;
+    with a smoother the window keeps each frame's outline. One track each."""
     paths = write_upright_frames(model, tmp_path, 5)
     cons = handfit.Constraints.paper_table1()
     prior = handfit.RoughPrior().build(model, cons, upright_state(model), handfit.paper_hand_shape(35.0))
-    plain = handfit.track_pngs(paths, model, cons, prior=prior)
-    outline = handfit.track_pngs(paths, model, cons, prior=prior, outline=True)
+    plain = handfit.track_pngs(paths, model, cons, prior=prior, outline=False, tracks=1)
+    outline = handfit.track_pngs(paths, model, cons, prior=prior, outline=True, tracks=1)
+    default = handfit.track_pngs(paths, model, cons, prior=prior, tracks=1)
+    assert all(np.array_equal(a.mean, b.mean) for a, b in zip(outline, default)), "the outline is the default"
     assert len(outline) == 5
     assert any(not np.allclose(a.mean, b.mean, rtol=0, atol=1e-9) for a, b in zip(plain, outline))
     truth = upright_state(model, 4)
@@ -346,7 +349,7 @@ def test_track_pngs_with_the_outline(model: handfit.HandModel, tmp_path: Path) -
         assert np.all(np.linalg.eigvalsh(e.cov) > 0)
     # With the smoother the window keeps each frame's outline: other estimates, still finite
     # and positive definite.
-    both = handfit.track_pngs(paths, model, cons, prior=prior, outline=True, smooth=3)
+    both = handfit.track_pngs(paths, model, cons, prior=prior, outline=True, smooth=3, tracks=1)
     assert len(both) == 5
     assert any(not np.allclose(a.mean, b.mean, rtol=0, atol=1e-9) for a, b in zip(outline, both))
     for e in both:

@@ -86,6 +86,11 @@ impl FrameStage {
         x
     }
 
+    /// Tracks the stage's pipeline runs ([`TracksConfig::count`](handfit::vision::pipeline::TracksConfig::count)).
+    pub fn tracks(&self) -> usize {
+        self.config.tracks.count
+    }
+
     /// The silhouette the last frame gave (for overlays and `--masks`); `None` if it had none.
     pub fn silhouette(&self) -> Option<&Mask> {
         self.pipeline.last_mask()

@@ -134,8 +134,9 @@ fn progress(n: usize) -> ProgressBar {
 }
 
 /// The run's summary for standard error: frames, frame rate, the final shape ±2σ, where
-/// the records went.
-pub fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out: &str) -> String {
+/// the records went. With several `tracks` a line says which column is whose: the absolute
+/// lengths are the reported track's own, the scale and the scale-free lengths the tracks'.
+pub fn summary(est: &Estimate, tracks: usize, frames: usize, no_hand: usize, seconds: f64, out: &str) -> String {
     let mut s = format!(
         "tracked {frames} frames ({no_hand} without hand) in {seconds:.2} s, {:.1} fps\n",
         frames as f64 / seconds.max(1e-9)
@@ -151,6 +152,11 @@ pub fn summary(est: &Estimate, frames: usize, no_hand: usize, seconds: f64, out:
             2.0 * std[k],
             sf.value,
             2.0 * sf.std
+        );
+    }
+    if tracks > 1 {
+        s += &format!(
+            "(absolute: the reported track's own; the scale and s·r: the {tracks} tracks' answer, --track-report)\n"
         );
     }
     s += &format!("records written to {out}");
@@ -199,6 +205,8 @@ impl Outputs {
 pub struct LoopSummary {
     /// The last frame's estimate.
     pub estimate: Estimate,
+    /// Tracks of the pipeline.
+    pub tracks: usize,
     /// Frames tracked.
     pub frames: usize,
     /// Frames without hand.
@@ -212,7 +220,7 @@ pub struct LoopSummary {
 impl LoopSummary {
     /// The summary printed to standard error: frames, fps, the final shape ±2σ ([`summary`]).
     pub fn report(&self) -> String {
-        summary(&self.estimate, self.frames, self.no_hand, self.seconds, &self.out)
+        summary(&self.estimate, self.tracks, self.frames, self.no_hand, self.seconds, &self.out)
     }
 }
 
@@ -305,7 +313,8 @@ impl<'a> FrameLoop<'a> {
         sink.commit()?;
         let estimate = self.last.ok_or_else(|| anyhow!("no frames"))?;
         let seconds = self.started.elapsed().as_secs_f64();
-        Ok(LoopSummary { estimate, frames: self.frames, no_hand: self.no_hand, seconds, out })
+        let tracks = self.stage.tracks();
+        Ok(LoopSummary { estimate, tracks, frames: self.frames, no_hand: self.no_hand, seconds, out })
     }
 }
 
