@@ -168,7 +168,10 @@ impl<'a> From<&'a Vec<u8>> for PngInput<'a> {
 ///
 /// Frame 0 updates the prior (given, or made from the first silhouette — see
 /// [`InitConfig`]); every later frame predicts and truncates, runs the rough stage at the
-/// prediction and updates with the assembled record. If a frame fails after its
+/// prediction and updates with the assembled record and (by default) the outline
+/// measurement, on each of the tracks ([`TracksConfig`]; five by default, reported by their
+/// median; [`PipelineConfig::record_only`] is one track on the record alone, the paper's
+/// path). If a frame fails after its
 /// prediction (the rough stage or assembly), the tracker keeps that prediction — the
 /// frame counts as one without observation — and the error is returned; decoding,
 /// silhouette and feature errors leave the tracker untouched.
