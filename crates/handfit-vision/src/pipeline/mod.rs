@@ -43,7 +43,8 @@ mod schedule;
 mod tracks;
 
 pub use config::{
-    GridScore, InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig, MAX_TRACKS,
+    GridScore, InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig, DEFAULT_TRACKS,
+    MAX_TRACKS,
 };
 pub use noise::NoiseAdaptationConfig;
 pub use observe::observe;
@@ -167,7 +168,10 @@ impl<'a> From<&'a Vec<u8>> for PngInput<'a> {
 ///
 /// Frame 0 updates the prior (given, or made from the first silhouette — see
 /// [`InitConfig`]); every later frame predicts and truncates, runs the rough stage at the
-/// prediction and updates with the assembled record. If a frame fails after its
+/// prediction and updates with the assembled record and (by default) the outline
+/// measurement, on each of the tracks ([`TracksConfig`]; five by default, reported by their
+/// median; [`PipelineConfig::record_only`] is one track on the record alone, the paper's
+/// path). If a frame fails after its
 /// prediction (the rough stage or assembly), the tracker keeps that prediction — the
 /// frame counts as one without observation — and the error is returned; decoding,
 /// silhouette and feature errors leave the tracker untouched.
@@ -468,7 +472,7 @@ impl Pipeline {
             .observe
             .outline
             .as_ref()
-            .map(|oc| Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px)));
+            .map(|oc| Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.field_reach_px())));
         Ok(FrameInputs { features, field, elapsed: t.elapsed() })
     }
 
@@ -600,7 +604,7 @@ impl Pipeline {
                 let observation = record_kept(observation, oc.record);
                 let field = match shared_field {
                     Some(f) => f,
-                    None => Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.max_distance_px)),
+                    None => Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.field_reach_px())),
                 };
                 let best = rough.best().state.as_slice();
                 let radii = OutlineResiduals::radii_of(&self.model, best, rough.width_scale)?;
@@ -621,6 +625,9 @@ impl Pipeline {
                 }
                 if oc.curvature {
                     residuals = residuals.with_curvature(&self.model, &cov);
+                }
+                if oc.predicted_windows {
+                    residuals = residuals.with_prediction(&self.model, &cov);
                 }
                 let residuals = Arc::new(residuals);
                 tracker.update_with(&observation, residuals.as_ref()).map_err(update)?;
@@ -650,7 +657,7 @@ struct FrameInputs {
 /// Whether tracks observing with `a` and `b` derive the same [`FrameInputs`] from a mask:
 /// the same feature settings and the same outline field's spacing and reach.
 fn same_frame_inputs(a: &ObserveConfig, b: &ObserveConfig) -> bool {
-    let field = |o: &ObserveConfig| o.outline.map(|oc| (oc.spacing_px, oc.max_distance_px));
+    let field = |o: &ObserveConfig| o.outline.map(|oc| (oc.spacing_px, oc.field_reach_px()));
     a.features == b.features && field(a) == field(b)
 }
 
