@@ -366,7 +366,8 @@ pub struct PipelineConfig {
 impl PipelineConfig {
     /// The fastest path: the feature record alone (no outline measurement) and one track,
     /// the paper's path from a silhouette to the tracker, every other setting at its
-    /// default. About a quarter of the default's time per frame, with more restarts and
+    /// default. A fifth to a third of the default's time per frame (criterion 3.04 against
+    /// 14.70 ms, the bundled sequence 0.22 against 0.74 s; BENCHMARKS.md), with more restarts and
     /// larger errors on silhouettes of other renderers (docs/findings/image-path.md, "The
     /// default path"). In TOML: `[observe] outline = false` and `[tracks] count = 1`.
     pub fn record_only() -> Self {
