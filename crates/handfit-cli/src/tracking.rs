@@ -69,7 +69,7 @@ pub struct TrackingArgs {
     /// from it) and report at each frame the pose of the track whose outline has fitted the
     /// silhouettes best so far (a track that lost a finger falls behind), with the tracks'
     /// median lengths (`--track-report`). K times the cost of one track (`--tracks 1` is the
-    /// fastest). Settings under `[tracks]` in `--config` (`count`, `seed`, `report`).
+    /// fastest). Settings under `[tracks]` in `--config` (`count`, `seed`, `report`, `rough_every`).
     #[arg(long, value_name = "K", value_parser = clap::value_parser!(u32).range(1..=16))]
     pub tracks: Option<u32>,
     /// What a frame of several tracks reports: `median` (the default: the best-fitting

@@ -13,7 +13,7 @@ use crate::features::FeatureConfig;
 use crate::guided::GuidedConfig;
 use crate::mask::MaskConfig;
 use crate::outline::OutlineConfig;
-use crate::rough::RoughConfig;
+use crate::rough::{RoughConfig, RoughEvery};
 
 use super::NoiseAdaptationConfig;
 
@@ -412,6 +412,13 @@ pub struct TracksConfig {
     pub seed: u64,
     /// What a frame reports of its tracks (default [`TrackReport::Median`]).
     pub report: TrackReport,
+    /// The rough stage's schedule of tracks 1.. ([`RoughConfig::every`] of their pipelines;
+    /// `None`, the default: the pipeline's own, `[observe.rough] every`). Track 0 keeps the
+    /// pipeline's. TOML: `rough_every = "when_needed"`. Opt-in: with `when_needed` a
+    /// tracked frame of the bundled two-finger fixture costs 0.7 of the instructions (149 M
+    /// against 209 M), but over 42 foreign and 64 own runs the accuracy left today's spread
+    /// in three of the four groups (docs/findings/speed.md, "The default path's frame").
+    pub rough_every: Option<RoughEvery>,
 }
 
 /// Tracks of the default pipeline: 5. A median of five holds against two lost tracks, of
@@ -422,7 +429,7 @@ pub const DEFAULT_TRACKS: usize = 5;
 
 impl Default for TracksConfig {
     fn default() -> Self {
-        Self { count: DEFAULT_TRACKS, seed: 0, report: TrackReport::default() }
+        Self { count: DEFAULT_TRACKS, seed: 0, report: TrackReport::default(), rough_every: None }
     }
 }
 

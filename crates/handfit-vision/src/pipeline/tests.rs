@@ -258,7 +258,7 @@ fn the_number_of_tracks_is_validated() {
 fn the_mixture_and_median_reports_keep_the_best_tracks_pose_and_summarise_the_tracks_shape() {
     let model = HandModel::two_finger();
     let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
-    let tracks = |report| TracksConfig { count: 3, seed: 5, report };
+    let tracks = |report| TracksConfig { count: 3, seed: 5, report, ..TracksConfig::default() };
     let config = |report| PipelineConfig {
         observe: ObserveConfig { outline: Some(crate::outline::OutlineConfig::default()), ..ObserveConfig::default() },
         tracks: tracks(report),

@@ -155,9 +155,13 @@ impl Pipeline {
         outline_fit(&self.model, field, r.estimate.mean.as_slice(), r.rough.width_scale, gate)
     }
 
-    /// A pipeline of one track with this one's settings, started from N(`mean`, `cov`).
+    /// A pipeline of one track with this one's settings, started from N(`mean`, `cov`), its
+    /// rough stage on the schedule of the tracks 1.. ([`TracksConfig::rough_every`]).
     fn single_track(&self, mean: DVector<f64>, cov: DMatrix<f64>) -> Result<Pipeline> {
-        let config = super::PipelineConfig { tracks: TracksConfig::default(), ..self.config.clone() };
+        let mut config = super::PipelineConfig { tracks: TracksConfig::default(), ..self.config.clone() };
+        if let Some(every) = self.config.tracks.rough_every {
+            config.observe.rough.every = every;
+        }
         Pipeline::with_prior(self.model.clone(), self.constraints.clone(), mean, cov, config)
     }
 
