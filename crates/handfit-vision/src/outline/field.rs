@@ -30,6 +30,8 @@ pub struct SilhouetteField {
     cells_u: usize,
     cells_v: usize,
     reach: f64,
+    /// The spacing the boundary points were sampled at (px).
+    spacing: f64,
     boundary: Vec<Point2<f64>>,
     /// The outward normal of each boundary point's pixel edge.
     boundary_normals: Vec<Vector2<f64>>,
@@ -111,8 +113,43 @@ impl SilhouetteField {
             order[fill[c] as usize] = n as u32;
             fill[c] += 1;
         }
-        let reach = if reach_px.is_finite() { reach_px.max(0.0) } else { f64::from(w.max(h)) };
-        Self { width: w, height: h, inside, edges, start, order, cells_u, cells_v, reach, boundary, boundary_normals }
+        let reach = Self::reach_of(reach_px, w, h);
+        Self {
+            width: w,
+            height: h,
+            inside,
+            edges,
+            start,
+            order,
+            cells_u,
+            cells_v,
+            reach,
+            spacing: spacing_px,
+            boundary,
+            boundary_normals,
+        }
+    }
+
+    /// The same field finding distances within `reach_px` instead: what
+    /// [`from_mask`](Self::from_mask) of the same mask and spacing with `reach_px` builds
+    /// (nothing else in the field depends on the reach), at the cost of a copy.
+    pub fn with_reach(&self, reach_px: f64) -> Self {
+        Self { reach: Self::reach_of(reach_px, self.width, self.height), ..self.clone() }
+    }
+
+    /// The reach kept for `reach_px` on a `w` × `h` image: the whole image where it is not
+    /// finite.
+    fn reach_of(reach_px: f64, w: u32, h: u32) -> f64 {
+        if reach_px.is_finite() {
+            reach_px.max(0.0)
+        } else {
+            f64::from(w.max(h))
+        }
+    }
+
+    /// The spacing of the boundary points (px), as [`from_mask`](Self::from_mask) was given it.
+    pub fn spacing_px(&self) -> f64 {
+        self.spacing
     }
 
     /// The signed distance from image point `p` to the nearest boundary edge (negative

@@ -435,6 +435,34 @@ fn signed_distance_is_zero_on_the_boundary_and_negative_inside() {
 }
 
 #[test]
+fn a_field_with_another_reach_is_the_field_built_with_it() {
+    let model = HandModel::two_finger();
+    let x = states(&model, 4, &[12]).remove(0);
+    let mask = render_silhouette_with(&model, &x, 320, 240, &RenderConfig::default()).expect("render");
+    let near = SilhouetteField::from_mask(&mask, 4.0, 10.0);
+    for reach in [3.0, 30.0, f64::INFINITY] {
+        let (copy, built) = (near.with_reach(reach), SilhouetteField::from_mask(&mask, 4.0, reach));
+        assert_eq!(copy.spacing_px(), 4.0);
+        assert_eq!(copy.boundary(), built.boundary());
+        let (mut found, mut none) = (0, 0);
+        for j in 0..60 {
+            for i in 0..80 {
+                let p = Point2::new(4.0 * f64::from(i) + 0.3, 4.0 * f64::from(j) + 0.7);
+                let (a, b) = (copy.signed_distance(p), built.signed_distance(p));
+                assert_eq!(a, b, "reach {reach} at {p}");
+                if a.is_some() {
+                    found += 1;
+                } else {
+                    none += 1;
+                }
+            }
+        }
+        assert!(found > 100, "reach {reach}: {found} distances found");
+        assert!(reach.is_infinite() || none > 100, "reach {reach}: {none} beyond it");
+    }
+}
+
+#[test]
 fn outline_rows_match_finite_differences() {
     for model in [HandModel::two_finger(), HandModel::five_finger()] {
         let x = states(&model, 3, &[17]).remove(0);

@@ -68,8 +68,13 @@ impl Pipeline {
             }
         }
         let gate = OutlineConfig::default().max_distance_px;
-        let field =
-            Arc::new(SilhouetteField::from_mask(mask, OutlineConfig::default().spacing_px, OUTLINE_FIT_REACH * gate));
+        let (spacing, reach) = (OutlineConfig::default().spacing_px, OUTLINE_FIT_REACH * gate);
+        // The fits' field is the frame's outline field with another reach where the spacing
+        // is the same: the same field as built anew, without the build.
+        let field = Arc::new(match &inputs.field {
+            Some(f) if f.spacing_px() == spacing => f.with_reach(reach),
+            _ => SilhouetteField::from_mask(mask, spacing, reach),
+        });
         for (k, r) in results.iter().enumerate() {
             if let Some(f) = self.fit_of(&field, r)? {
                 self.fits[k].0 += f;
