@@ -164,8 +164,8 @@ def per_frame(binary, args, workdir, tag):
         a, b = caller_costs(few_profile), caller_costs(many_profile)
         stages = [(label, (stage_cost(b, *spec) - stage_cost(a, *spec)) / n) for label, *spec in STAGES]
         rest = (many - few) / n - sum(c for label, c in stages if not label.startswith(" "))
-        searches = sum(e["#"] for k, e in b.items() if k.endswith("::search_frame")) - sum(
-            e["#"] for k, e in a.items() if k.endswith("::search_frame"))
+        searches = sum(e["#"] for k, e in b.items() if k.endswith("::search_avoiding")) - sum(
+            e["#"] for k, e in a.items() if k.endswith("::search_avoiding"))
         stages.append((f"the rest ({searches} searches of restarts or merges, any track, among the counted frames)", rest))
     return (many - few) / n, restarts, costs, stages
 
