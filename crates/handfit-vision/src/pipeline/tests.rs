@@ -417,3 +417,28 @@ fn tracks_share_a_frames_features_and_field_only_under_the_same_settings() {
     let (other, _) = pipeline(PipelineConfig { observe, ..PipelineConfig::default() });
     assert!(!same_frame_inputs(&with.config.observe, &other.config.observe));
 }
+
+#[test]
+fn the_other_tracks_take_their_own_rough_schedule() {
+    use crate::rough::RoughEvery;
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+    let config = |rough_every| PipelineConfig {
+        tracks: TracksConfig { count: 3, rough_every, ..TracksConfig::default() },
+        ..PipelineConfig::default()
+    };
+    let masks = rendered_masks(4, 6);
+    for (rough_every, others) in [(None, RoughEvery::Always), (Some(RoughEvery::WhenNeeded), RoughEvery::WhenNeeded)] {
+        let mut p = Pipeline::new(model.clone(), cons.clone(), config(rough_every)).expect("pipeline");
+        let mut passed = 0;
+        for m in &masks {
+            p.step_mask(m).expect("frame");
+            passed += p.others.iter().filter(|o| o.since_search > 0).count();
+        }
+        assert_eq!(p.others.len(), 2);
+        assert_eq!(p.config.observe.rough.every, RoughEvery::Always, "track 0 keeps the pipeline's schedule");
+        assert!(p.others.iter().all(|o| o.config.observe.rough.every == others), "{rough_every:?}");
+        // Passed frames only on the schedule that lets them pass.
+        assert_eq!(passed > 0, others == RoughEvery::WhenNeeded, "{rough_every:?}: {passed} passed frames");
+    }
+}
