@@ -509,4 +509,5 @@ def track_pngs(
     background_frames: int = 0,
     tracks: int = 5,
     track_report: str = "median",
+    image_scale: float = 1.0,
 ) -> List[Estimate]: ...

@@ -12,7 +12,7 @@ use handfit::core::sim::{MotionConfig, SimConfig};
 use handfit::core::tracker::{ProcessNoise, SmootherConfig, TrackerConfig, UpdateMethod};
 use handfit::core::truncation::DEFAULT_SKIP;
 use handfit::vision::mask::{BackgroundConfig, Segment};
-use handfit::vision::pipeline::{ObserveConfig, RecoveryConfig, TracksConfig};
+use handfit::vision::pipeline::{ObserveConfig, PipelineConfig, RecoveryConfig, TracksConfig};
 
 fn source(rel: &str) -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
@@ -150,6 +150,7 @@ fn rust_defaults() -> Vec<(&'static str, &'static str, Shown)> {
         ("paths,model,constraints", "background_frames", n(BackgroundConfig::default().frames as f64)),
         ("paths,model,constraints", "tracks", n(TracksConfig::default().count as f64)),
         ("paths,model,constraints", "track_report", Shown::Text(TracksConfig::default().report.name().to_string())),
+        ("paths,model,constraints", "image_scale", n(PipelineConfig::default().image_scale.0)),
     ]
 }
 

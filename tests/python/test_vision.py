@@ -329,6 +329,24 @@ def test_track_pngs_reports_the_tracks_mixture(model: handfit.HandModel, tmp_pat
         handfit.track_pngs(paths, model, tracks=2, track_report="average")
 
 
+def test_track_pngs_image_scale(model: handfit.HandModel, tmp_path: Path) -> None:
+    """image_scale=1.0 is the default (the same track as without it); another factor
+    changes the settings and so the track, and stays finite and SPD; a factor that is not
+    finite and positive is a ValueError naming the setting."""
+    paths = write_upright_frames(model, tmp_path, 3)
+    plain = handfit.track_pngs(paths, model, tracks=1)
+    same = handfit.track_pngs(paths, model, tracks=1, image_scale=1.0)
+    larger = handfit.track_pngs(paths, model, tracks=1, image_scale=1.5)
+    for a, b, c in zip(plain, same, larger):
+        assert np.array_equal(a.mean, b.mean)
+        assert np.all(np.isfinite(c.mean))
+        assert np.all(np.linalg.eigvalsh(c.cov) > 0)
+    assert not np.array_equal(plain[-1].cov, larger[-1].cov)
+    for bad in [0.0, -2.0, float("nan")]:
+        with pytest.raises(ValueError, match="image_scale"):
+            handfit.track_pngs(paths, model, image_scale=bad)
+
+
 def test_track_pngs_with_the_outline(model: handfit.HandModel, tmp_path: Path) -> None:
     """outline=True (the default) measures the silhouette outline in each update: the same
     prior gives a different, finite, SPD track from the record alone's that follows the hand;

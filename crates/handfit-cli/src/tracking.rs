@@ -9,7 +9,7 @@ use clap::Args;
 use handfit::core::tracker::{LimitFeedback, SmootherConfig};
 use handfit::vision::mask::Segment;
 use handfit::vision::outline::OutlineConfig;
-use handfit::vision::pipeline::{PipelineConfig, TrackReport};
+use handfit::vision::pipeline::{ImageScale, PipelineConfig, TrackReport};
 
 /// Tracking flags. Each one given overrides the `--config` file's value; each one left out
 /// keeps the file's (or the default) value.
@@ -80,6 +80,12 @@ pub struct TrackingArgs {
     /// narrower bands).
     #[arg(long, value_parser = TrackReport::NAMES)]
     pub track_report: Option<String>,
+    /// The hand is K times as large in the image, in pixels, as in 320 × 240 frames framed
+    /// like the bundled sequences (e.g. 2 for 640 × 480 frames of the same view): every
+    /// pixel setting (gates, windows, spacings, clean-up radius, noise stds) × K
+    /// (`image_scale = K` at the top of `--config`). Default 1.
+    #[arg(long, value_name = "K")]
+    pub image_scale: Option<f64>,
     /// How the hand is told from the rest of each frame: `threshold` (luminance or alpha;
     /// silhouettes, a hand on a plain background), `background` (difference from a frame
     /// without the hand: `--background` (track), the median of `--background-frames`, or a
@@ -149,6 +155,9 @@ impl TrackingArgs {
         }
         if let Some(report) = &self.track_report {
             config.tracks.report = TrackReport::parse(report)?;
+        }
+        if let Some(k) = self.image_scale {
+            config.image_scale = ImageScale(k);
         }
         if self.outline && config.observe.outline.is_none() {
             config.observe.outline = Some(OutlineConfig::default());

@@ -11,7 +11,9 @@ use handfit_core::gaussian::Gaussian;
 use handfit_core::tracker::{ObsNoise, ProcessNoise, SmootherConfig, TrackerConfig};
 use handfit_vision::mask::{BackgroundConfig, Segment};
 use handfit_vision::outline::OutlineConfig;
-use handfit_vision::pipeline::{self, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig};
+use handfit_vision::pipeline::{
+    self, ImageScale, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig,
+};
 use handfit_vision::render::{render_silhouette_with, RenderConfig};
 use handfit_vision::{
     features_from_mask, load_silhouette as load_mask, FeatureConfig, Features, Mask, MaskConfig, Side, WristSource,
@@ -395,6 +397,10 @@ pub fn observe(
 ///         tracks), "mixture" (the same pose with the tracks' equal-weight mixture: wider
 ///         bands, and a lost track counts as much as the others) or "best_fit" (the
 ///         best-fitting track's estimate, with its own, narrower bands).
+///     image_scale: How many times larger the hand is in the frames, in pixels, than in
+///         320 × 240 frames framed like the bundled sequences (e.g. 2.0 for 640 × 480
+///         frames of the same view): every pixel setting (gates, windows, spacings, the
+///         mask clean-up's radius, noise stds) is multiplied by it (default 1.0; > 0).
 ///
 /// Returns:
 ///     list[Estimate]: the estimate after each frame.
@@ -412,12 +418,13 @@ pub fn observe(
         recover_below = RecoveryConfig::default().min_iou,
         recover_drift_below = RecoveryConfig::default().min_prediction_ratio, smooth = None,
         outline = true, segment = "auto", background = None, background_frames = 0,
-        tracks = TracksConfig::default().count, track_report = "median",
+        tracks = TracksConfig::default().count, track_report = "median", image_scale = 1.0,
     ),
     text_signature = "(paths, model, constraints=None, *, prior=None, fixed_scale=None, obs_noise=None, \
                       process_noise=None, max_hypotheses=4, recover_below=0.6, \
                       recover_drift_below=0.6, smooth=None, outline=True, segment='auto', \
-                      background=None, background_frames=0, tracks=5, track_report='median')"
+                      background=None, background_frames=0, tracks=5, track_report='median', \
+                      image_scale=1.0)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn track_pngs(
@@ -439,6 +446,7 @@ pub fn track_pngs(
     background_frames: usize,
     tracks: usize,
     track_report: &str,
+    image_scale: f64,
 ) -> PyResult<Vec<PyEstimate>> {
     use crate::errors::CoreResultExt;
     let set = match constraints {
@@ -475,6 +483,7 @@ pub fn track_pngs(
             report: TrackReport::parse(track_report).py_vision_err()?,
             ..TracksConfig::default()
         },
+        image_scale: ImageScale(image_scale),
         ..PipelineConfig::default()
     };
     let (m, s) = (model.inner.clone(), set.clone());

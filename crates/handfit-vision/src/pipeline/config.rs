@@ -361,9 +361,97 @@ pub struct PipelineConfig {
     /// Several tracks of the sequence from different starts, the output the best-fitting
     /// one's pose with the tracks' median shape (default: [`DEFAULT_TRACKS`] tracks).
     pub tracks: TracksConfig,
+    /// The hand's size in the image against the one the pixel settings are stated for
+    /// ([`ImageScale`]; default 1: the settings as they are). In TOML a top-level
+    /// `image_scale = 2.0`, before the first table.
+    pub image_scale: ImageScale,
+}
+
+/// How many times larger the hand is in the image, in pixels, than on the images the
+/// pipeline's pixel settings are stated for: the bundled sequences and the project's own
+/// renderer's at 320 × 240 ([`PipelineConfig::image_scale`], applied by
+/// [`PipelineConfig::at_image_scale`]; default 1).
+///
+/// Every length the settings give in pixels (gates, search windows, sample spacings,
+/// correlation lengths, floors, noise stds, the motion's translation noise) was chosen on
+/// hands of one size in the image. The same hand seen nearer, or by a camera of more
+/// pixels, shows every length `k` times longer; settings stated in pixels do not follow on
+/// their own. Measured on the foreign sequences enlarged twice (every pixel replicated),
+/// the defaults end farther off than on the originals, and `image_scale = 2` brings the
+/// five-finger sequences back near the originals' figures (docs/findings/image-scale.md).
+/// It is not measured from the images: the silhouette's palm radius in one frame changes
+/// with the pose by a factor of three or more on hands of one size (same page).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
+pub struct ImageScale(pub f64);
+
+impl Default for ImageScale {
+    fn default() -> Self {
+        ImageScale(1.0)
+    }
 }
 
 impl PipelineConfig {
+    /// These settings for an image whose hand is `k` times the size (in pixels) of the one
+    /// they are stated for ([`ImageScale`]): every pixel length × `k` — the mask clean-up's
+    /// radius (rounded to whole pixels, at least 1 where it was on), the features'
+    /// pixel floors and tolerances, the rough stage's pixel gates, the assembly's pixel
+    /// floors, gates and stds, the outline's spacing, boundary std, correlation length,
+    /// gate and window cap, the anchor's std, the tracker's position and offset noise and
+    /// its translation process noise, the first frame search's translation std. The
+    /// quaternion's process noise and search std × √k (its norm is √s, and s grows with
+    /// `k`); the rough stage's prior weight × k² (its cost counts pixels of area). Angles,
+    /// ratios, probabilities and counts stay; so do the absolute shape's settings (the
+    /// scale absorbs `k`). `image_scale` becomes 1 (applied). The image's own pixel noise
+    /// (about a pixel at any size) is scaled too: for a sharper image of a nearer hand the
+    /// boundary's std is then over-stated, which widens the bands rather than narrowing
+    /// them.
+    pub fn at_image_scale(&self, k: f64) -> Self {
+        let mut c = self.clone();
+        let root = k.sqrt();
+        // The clean-up's structuring element, rounded to whole pixels (at least the given
+        // radius's 0 or 1 where it rounds to nothing: a clean-up asked for stays on).
+        let radius = f64::from(c.mask.cleanup_radius) * k;
+        c.mask.cleanup_radius =
+            if c.mask.cleanup_radius == 0 { 0 } else { radius.round().clamp(1.0, f64::from(u8::MAX)) as u8 };
+        let f = &mut c.observe.features;
+        f.min_palm_radius_px *= k;
+        f.palm_plateau_px *= k;
+        f.min_defect_depth_px *= k;
+        f.wrist_width_tolerance_px *= k;
+        let r = &mut c.observe.rough;
+        r.link_gate_px *= k;
+        r.tip_gate_px *= k;
+        r.prior_weight *= k * k;
+        let a = &mut c.observe.assemble;
+        a.min_segment_px *= k;
+        a.occlusion_clearance_px *= k;
+        a.position_floor_px *= k;
+        a.offset_floor_px *= k;
+        a.wrist_std_px *= k;
+        a.border_cut_wrist_std_px = a.border_cut_wrist_std_px.map(|v| v * k);
+        a.fallback_wrist_std_px = a.fallback_wrist_std_px.map(|v| v * k);
+        a.palm_line_gate_px *= k;
+        a.palm_line_agreement_px *= k;
+        if let Some(o) = &mut c.observe.outline {
+            o.spacing_px *= k;
+            o.boundary_std_px *= k;
+            o.correlation_px *= k;
+            o.max_distance_px *= k;
+            o.window_cap_px *= k;
+        }
+        c.observe.anchor_std_px = c.observe.anchor_std_px.map(|v| v * k);
+        let t = &mut c.tracker;
+        t.process_noise.translation *= k;
+        t.process_noise.quaternion *= root;
+        t.obs_noise.position *= k;
+        t.obs_noise.offset *= k;
+        c.init.search_translation_std *= k;
+        c.init.search_quaternion_std *= root;
+        c.image_scale = ImageScale::default();
+        c
+    }
+
     /// The fastest path: the feature record alone (no outline measurement) and one track,
     /// the paper's path from a silhouette to the tracker, every other setting at its
     /// default. A fifth to a third of the default's time per frame (criterion 3.04 against
@@ -502,6 +590,14 @@ pub(super) fn validate(model: &HandModel, constraints: &ConstraintSet, config: &
     }
     config.mask.validate()?;
     config.observe.validate()?;
+    let ImageScale(k) = config.image_scale;
+    if !(k.is_finite() && k > 0.0) {
+        return Err(VisionError::InvalidConfig {
+            field: "image_scale",
+            value: handfit_core::error::format_number(k),
+            reason: "must be finite and > 0",
+        });
+    }
     if !(1..=MAX_TRACKS).contains(&config.tracks.count) {
         return Err(VisionError::InvalidConfig {
             field: "tracks.count",

@@ -43,8 +43,8 @@ mod schedule;
 mod tracks;
 
 pub use config::{
-    GridScore, InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig, DEFAULT_TRACKS,
-    MAX_TRACKS,
+    GridScore, ImageScale, InitConfig, ObserveConfig, PipelineConfig, RecoveryConfig, TrackReport, TracksConfig,
+    DEFAULT_TRACKS, MAX_TRACKS,
 };
 pub use noise::NoiseAdaptationConfig;
 pub use observe::observe;
@@ -226,6 +226,11 @@ impl Pipeline {
     /// [`VisionError::BackgroundUnreadable`] for a background file that cannot be loaded.
     pub fn new(model: HandModel, constraints: ConstraintSet, config: PipelineConfig) -> Result<Self> {
         validate(&model, &constraints, &config)?;
+        // The settings in this image's pixels.
+        let config = match config.image_scale {
+            ImageScale(k) if k != 1.0 => config.at_image_scale(k),
+            _ => config,
+        };
         let segmenter = Segmenter::new(&config.mask)?;
         let noise = config.observe.noise_adaptation.map(noise::NoiseAdaptation::new);
         Ok(Self {

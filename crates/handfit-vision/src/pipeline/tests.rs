@@ -417,3 +417,91 @@ fn tracks_share_a_frames_features_and_field_only_under_the_same_settings() {
     let (other, _) = pipeline(PipelineConfig { observe, ..PipelineConfig::default() });
     assert!(!same_frame_inputs(&with.config.observe, &other.config.observe));
 }
+
+/// Every numeric setting of `config` by its path (`observe.outline.max_distance_px`), from
+/// its serialised form, options with a value included.
+fn numeric_settings(config: &PipelineConfig) -> Vec<(String, f64)> {
+    fn walk(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
+        match v {
+            serde_json::Value::Number(n) => out.push((prefix.to_string(), n.as_f64().expect("a number"))),
+            serde_json::Value::Object(o) => {
+                for (k, x) in o {
+                    walk(&format!("{prefix}.{k}"), x, out);
+                }
+            }
+            serde_json::Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    walk(&format!("{prefix}[{i}]"), x, out);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk("", &serde_json::to_value(config).expect("serialisable"), &mut out);
+    out
+}
+
+#[test]
+fn the_image_scale_multiplies_every_pixel_setting_and_nothing_else() {
+    // With every optional pixel setting given, so that none is skipped as absent.
+    let mut base = PipelineConfig::default();
+    base.observe.anchor_std_px = Some(2.0);
+    base.observe.assemble.fallback_wrist_std_px = Some(3.0);
+    let k = 2.5;
+    let scaled = base.at_image_scale(k);
+    assert_eq!(scaled.image_scale, ImageScale::default(), "applied: the scaled settings are not scaled again");
+    // The settings that are lengths in pixels: every `*_px`, and those documented in px
+    // without the suffix; the quaternion's by √k, the area-counting prior weight by k².
+    let by_k = [
+        ".tracker.process_noise.translation",
+        ".tracker.obs_noise.position",
+        ".tracker.obs_noise.offset",
+        ".init.search_translation_std",
+    ];
+    let by_root = [".tracker.process_noise.quaternion", ".init.search_quaternion_std"];
+    let (before, after) = (numeric_settings(&base), numeric_settings(&scaled));
+    assert_eq!(before.len(), after.len());
+    let mut pixel = 0;
+    for ((name, a), (same, b)) in before.iter().zip(&after) {
+        assert_eq!(name, same);
+        let factor = if name.ends_with("_px") || by_k.contains(&name.as_str()) {
+            pixel += 1;
+            k
+        } else if by_root.contains(&name.as_str()) {
+            k.sqrt()
+        } else if name == ".observe.rough.prior_weight" {
+            k * k
+        } else if name == ".mask.cleanup_radius" {
+            (a * k).round() / a
+        } else if name == ".image_scale" {
+            1.0 / a
+        } else {
+            1.0
+        };
+        assert!((b - a * factor).abs() <= 1e-12 * (1.0 + a.abs()), "{name}: {a} → {b}, expected × {factor}");
+    }
+    assert!(pixel >= 20, "only {pixel} pixel settings found");
+    // The identity at 1, and validation of the factor.
+    assert_eq!(base.at_image_scale(1.0), base);
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let config = PipelineConfig { image_scale: ImageScale(bad), ..PipelineConfig::default() };
+        let model = HandModel::two_finger();
+        let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+        match Pipeline::new(model, cons, config) {
+            Err(VisionError::InvalidConfig { field: "image_scale", .. }) => {}
+            other => panic!("image_scale {bad}: {:?}", other.map(|_| ())),
+        }
+    }
+}
+
+#[test]
+fn a_pipeline_at_an_image_scale_works_in_that_images_pixels() {
+    let model = HandModel::two_finger();
+    let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
+    let config = PipelineConfig { image_scale: ImageScale(2.0), ..PipelineConfig::default() };
+    let p = Pipeline::new(model, cons, config.clone()).expect("pipeline");
+    assert_eq!(p.config(), &config.at_image_scale(2.0));
+    assert_eq!(p.config().observe.outline.expect("outline").max_distance_px, 20.0);
+    assert_eq!(p.config().mask.cleanup_radius, 2);
+}

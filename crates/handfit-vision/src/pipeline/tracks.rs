@@ -67,9 +67,9 @@ impl Pipeline {
                 }
             }
         }
-        let gate = OutlineConfig::default().max_distance_px;
-        let field =
-            Arc::new(SilhouetteField::from_mask(mask, OutlineConfig::default().spacing_px, OUTLINE_FIT_REACH * gate));
+        let fit = self.fit_settings();
+        let gate = fit.max_distance_px;
+        let field = Arc::new(SilhouetteField::from_mask(mask, fit.spacing_px, OUTLINE_FIT_REACH * gate));
         for (k, r) in results.iter().enumerate() {
             if let Some(f) = self.fit_of(&field, r)? {
                 self.fits[k].0 += f;
@@ -151,7 +151,7 @@ impl Pipeline {
     /// One frame's outline fit of a track's result ([`outline_fit`] at its estimate, with
     /// its own width scale), `None` where the outline has no sample.
     fn fit_of(&self, field: &Arc<SilhouetteField>, r: &FrameResult) -> Result<Option<f64>> {
-        let gate = OutlineConfig::default().max_distance_px;
+        let gate = self.fit_settings().max_distance_px;
         outline_fit(&self.model, field, r.estimate.mean.as_slice(), r.rough.width_scale, gate)
     }
 
@@ -200,12 +200,19 @@ impl Pipeline {
             .unwrap_or(0)
     }
 
+    /// The outline settings whose gate and spacing the outline fit scores with (the tracks'
+    /// pick, their merges, the first frame's outline grids): the configured outline's, so
+    /// that they scale with it ([`PipelineConfig::at_image_scale`](super::PipelineConfig::at_image_scale)), or the defaults without one.
+    pub(super) fn fit_settings(&self) -> OutlineConfig {
+        self.config.observe.outline.unwrap_or_default()
+    }
+
     /// The bound beyond which two states are distinct hypotheses, px: the outline's gate
     /// ([`OutlineConfig::max_distance_px`]). Two states whose every projected joint lies
     /// within it of the other's see the same silhouette boundary points and are drawn to
     /// the same optimum.
     pub(super) fn distinct_px(&self) -> f64 {
-        self.config.observe.outline.unwrap_or_default().max_distance_px
+        self.fit_settings().max_distance_px
     }
 
     /// Whether `state` is a distinct hypothesis from every state of `kept`

@@ -15,7 +15,7 @@ use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 use crate::error::{Result, VisionError};
 use crate::features::{hand_sizes_from_features, Features};
 use crate::mask::Mask;
-use crate::outline::{outline_fit, OutlineConfig, SilhouetteField, OUTLINE_FIT_REACH};
+use crate::outline::{outline_fit, SilhouetteField, OUTLINE_FIT_REACH};
 use crate::rough::{rough_pose, RoughConfig, RoughResult, RoughWorkspace};
 use rayon::prelude::*;
 
@@ -151,10 +151,10 @@ impl Pipeline {
             }
             guesses[..first].sort_by(|a, b| b.0.total_cmp(&a.0));
         }
-        let gate = OutlineConfig::default().max_distance_px;
-        let field = (init.finger_grid && init.grid_score == GridScore::Outline).then(|| {
-            Arc::new(SilhouetteField::from_mask(mask, OutlineConfig::default().spacing_px, OUTLINE_FIT_REACH * gate))
-        });
+        let fit = self.fit_settings();
+        let gate = fit.max_distance_px;
+        let field = (init.finger_grid && init.grid_score == GridScore::Outline)
+            .then(|| Arc::new(SilhouetteField::from_mask(mask, fit.spacing_px, OUTLINE_FIT_REACH * gate)));
         if let Some(field) = &field {
             let ws = width_scale.unwrap_or(1.0);
             for g in &mut guesses {
@@ -336,7 +336,7 @@ impl Pipeline {
             constraints: &self.constraints,
             flexion_steps: self.config.init.flexion_steps,
         };
-        let gate = OutlineConfig::default().max_distance_px;
+        let gate = self.fit_settings().max_distance_px;
         let fit = |x: &[f64]| outline_fit(&self.model, field, x, width_scale, gate).ok().flatten();
         -grid.search(x, |x| fit(x).map_or(f64::NEG_INFINITY, |f| -f))
     }
@@ -351,7 +351,7 @@ impl Pipeline {
         field: Option<&Arc<SilhouetteField>>,
         width_scale: f64,
     ) -> Result<f64> {
-        let gate = OutlineConfig::default().max_distance_px;
+        let gate = self.fit_settings().max_distance_px;
         let mut best = f64::NEG_INFINITY;
         for round in 0..PALM_ROUNDS {
             let search = PalmSearch { layout: self.model.layout(), constraints: &self.constraints };
