@@ -11,7 +11,9 @@
 //! fixed-lag smoother:
 //! - per flexion angle `theta_f_j` (j = 1..3): the mean (e/σ)², the ±2σ coverage and the RMSE;
 //! - the whole-state NEES per dimension (each sequence's mean over its ambiguous frames, then
-//!   the median over the sequences);
+//!   the median over the sequences), over the whole state and over the fixed scale's tangent
+//!   space (`Estimate::fixed_scale_tangent_nees`, d − 2 dimensions: the consistency figure
+//!   of a fixed-scale belief, `docs/findings/honest-bands.md`);
 //! - the branch fraction: ambiguous frames whose every out-of-plane segment points to the
 //!   true side in depth;
 //! - the seed spread of the angles' RMSE: each sequence's RMSE, their mean, sd and the
@@ -154,38 +156,10 @@ struct Tally {
     /// Each sequence's RMSE of the reported angles over its counted frames (rad).
     rmse: Vec<f64>,
     /// Each sequence's mean NEES per dimension of the pose, velocity and shape blocks alone,
-    /// of the whole state without the fixed scale's two radial directions, and of the whole
-    /// state with their second-order error's variance added ([`with_radial_second_moments`]).
+    /// of the whole state over the fixed scale's tangent space (d − 2 dimensions, without its
+    /// two radial directions; `Estimate::fixed_scale_tangent_nees`), and of the whole state
+    /// with their second-order error's variance added ([`with_radial_second_moments`]).
     blocks: [Vec<f64>; 5],
-}
-
-/// NEES per dimension of `e` under `cov` in the subspace orthogonal to the gradients of the
-/// fixed scale's two conditions, `|q|² = s₀` and `q·q̇ = 0`, at `mean` (the filter and the
-/// smoother hold them with a placeholder variance, 1e-4 and 1e-5 of s₀).
-fn tangent_nees(l: &StateLayout, mean: &DVector<f64>, e: &DVector<f64>, cov: &nalgebra::DMatrix<f64>) -> Option<f64> {
-    let d = l.dim();
-    let m = l.pose_dim();
-    let mut proj = nalgebra::DMatrix::<f64>::identity(d, d);
-    let mut g1 = DVector::<f64>::zeros(d);
-    let mut g2 = DVector::<f64>::zeros(d);
-    for i in l.quaternion() {
-        g1[i] = mean[i];
-        g2[i] = mean[i + m];
-        g2[i + m] = mean[i];
-    }
-    let g1 = g1.normalize();
-    let g2 = &g2 - &g1 * g1.dot(&g2);
-    proj -= &g1 * g1.transpose();
-    if g2.norm() > 0.0 {
-        let g2 = g2.normalize();
-        proj -= &g2 * g2.transpose();
-    }
-    let eig = proj.symmetric_eigen();
-    let keep: Vec<usize> = (0..d).filter(|&i| eig.eigenvalues[i] > 0.5).collect();
-    let b = eig.eigenvectors.select_columns(&keep);
-    let c = b.transpose() * cov * &b;
-    let eb = b.transpose() * e;
-    c.cholesky().map(|ch| eb.dot(&ch.solve(&eb)) / keep.len() as f64)
 }
 
 /// `cov` with the variance of the fixed scale's second-order error added along its two radial
@@ -278,8 +252,8 @@ impl Tally {
                     sums[g].1 += 1;
                 }
             }
-            if let Some(v) = tangent_nees(l, &est.mean, &e, &est.cov) {
-                sums[3].0 += v;
+            if let Ok(v) = est.fixed_scale_tangent_nees(truth) {
+                sums[3].0 += v / (l.dim() - 2) as f64;
                 sums[3].1 += 1;
             }
             let wide = with_radial_second_moments(l, &est.mean, &est.cov);
@@ -332,7 +306,7 @@ impl Tally {
             "pose block alone",
             "velocity block alone",
             "shape block alone",
-            "without the fixed scale's 2 directions",
+            "over the tangent space (d - 2 dimensions, without the fixed scale's 2 directions)",
             "with their second-order error's variance",
         ]
         .iter()

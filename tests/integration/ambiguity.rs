@@ -115,12 +115,15 @@ fn shows_depth(model: &HandModel, truth: &nalgebra::DVector<f64>) -> bool {
 }
 
 /// Over the frames that show a depth branch: each flexion angle's mean (e/σ)² and ±2σ
-/// coverage, and the branch fraction.
+/// coverage, the branch fraction, and the whole-state NEES per dimension over the fixed
+/// scale's tangent space (`Estimate::fixed_scale_tangent_nees` over d − 2; each sequence's
+/// mean over its frames, then the median over the sequences).
 struct FlexionBands {
     z2: Vec<f64>,
     coverage: Vec<f64>,
     branch: f64,
     frames: usize,
+    tangent_nees: f64,
 }
 
 /// [`FlexionBands`] of the first `sequences` sequences of `examples/depth_ambiguity/main.rs`
@@ -136,7 +139,9 @@ fn flexion_bands<E>(
     let angles: Vec<usize> = (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect();
     let (mut z2, mut coverage) = (vec![0.0; angles.len()], vec![0.0; angles.len()]);
     let (mut frames, mut right) = (0usize, 0usize);
+    let mut nees = Vec::new();
     for seed in 0..sequences {
+        let (mut sum, mut counted) = (0.0, 0usize);
         let mut at = start_at_truth(seed, facing_camera_motion());
         at.config.fixed_scale = Some(1.0);
         let mut estimator = make(&at);
@@ -154,27 +159,40 @@ fn flexion_bands<E>(
                 z2[a] += err * err / var;
                 coverage[a] += f64::from(u8::from(err.abs() <= 2.0 * var.sqrt()));
             }
+            sum += e.fixed_scale_tangent_nees(&f.truth).unwrap() / (l.dim() - 2) as f64;
+            counted += 1;
+        }
+        if counted > 0 {
+            nees.push(sum / counted as f64);
         }
     }
+    nees.sort_by(f64::total_cmp);
     let n = frames as f64;
     FlexionBands {
         z2: z2.iter().map(|v| v / n).collect(),
         coverage: coverage.iter().map(|v| v / n).collect(),
         branch: right as f64 / n,
         frames,
+        tangent_nees: nees[nees.len() / 2],
     }
 }
 
 impl FlexionBands {
     /// Asserts the targets: mean (e/σ)² ≤ 3 and coverage ≥ 0.85 for every flexion angle,
-    /// the branch fraction ≥ 0.95.
+    /// the branch fraction ≥ 0.95, and the whole-state NEES per dimension over the tangent
+    /// space ≤ 3 (the median over the sequences; the full state's NEES is not a consistency
+    /// figure of a fixed-scale belief, docs/findings/honest-bands.md).
     fn assert_targets(&self, what: &str) {
-        let FlexionBands { z2, coverage, branch, frames } = self;
-        println!("{what} over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {coverage:.3?}, branch {branch:.3}");
+        let FlexionBands { z2, coverage, branch, frames, tangent_nees } = self;
+        println!(
+            "{what} over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {coverage:.3?}, branch {branch:.3}, \
+             tangent NEES per dimension {tangent_nees:.2}"
+        );
         assert!(*frames > 500, "{frames} frames show a depth branch");
         assert!(z2.iter().all(|&v| v <= 3.0), "{what}: mean (e/σ)² {z2:.2?}");
         assert!(coverage.iter().all(|&c| c >= 0.85), "{what}: coverage {coverage:.3?}");
         assert!(*branch >= 0.95, "{what}: branch fraction {branch:.3}");
+        assert!(*tangent_nees <= 3.0, "{what}: tangent NEES per dimension {tangent_nees:.2}");
     }
 }
 
@@ -182,8 +200,9 @@ impl FlexionBands {
 fn the_smoothers_flexion_bands_are_honest_while_the_palm_faces_the_camera() {
     // The targets over the first 10 sequences of `examples/depth_ambiguity/main.rs` (lag 10; the
     // smoother's cost). Measured with the defaults (the fixed scale projected, the finger
-    // entries' curvature inflation): mean (e/σ)² 0.39-1.50, coverage ≥ 0.973, branch 0.982
-    // (over 20: 0.40-1.05, 0.973, 0.981); with the earlier per-frame scale pins and no
+    // entries' curvature inflation): mean (e/σ)² 0.42-1.19, coverage ≥ 0.973, branch 0.980,
+    // tangent NEES per dimension 1.32 (over 20: 0.40-1.05, 0.973, 0.981, 1.35; the full
+    // state's 6.09, its two radial directions); with the earlier per-frame scale pins and no
     // inflation θ_0_1's mean (e/σ)² was 4.52 (`--scale-pins --smoother-no-curvature`).
     use handfit::core::tracker::{FixedLagSmoother, SmootherConfig};
     let make = |at: &AtTruth| {
@@ -197,8 +216,8 @@ fn the_smoothers_flexion_bands_are_honest_while_the_palm_faces_the_camera() {
 fn the_filters_finger_block_curvature_gives_honest_flexion_bands_while_the_palm_faces_the_camera() {
     // The same targets for the filter with `CurvatureInflation::Fingers` (opt-in), over the 20
     // sequences. Measured:
-    // mean (e/σ)² 1.85-2.48, coverage ≥ 0.853, branch 0.953; without an inflation 4.4-63,
-    // 0.796, 0.945.
+    // mean (e/σ)² 1.85-2.48, coverage ≥ 0.853, branch 0.953, tangent NEES per dimension 1.01
+    // (the full state's 5.7); without an inflation 4.4-63, 0.796, 0.945, 2.81.
     use handfit::core::tracker::CurvatureInflation;
     let make = |at: &AtTruth| filter_with(at, CurvatureInflation::Fingers);
     flexion_bands(20, make, filter_step).assert_targets("filter (finger blocks)");
@@ -224,7 +243,8 @@ fn filter_step(t: &mut Tracker, k: usize, obs: &Observation) -> Estimate {
 #[test]
 fn the_filters_damped_finger_block_curvature_keeps_its_flexion_means_honest_at_no_cost_elsewhere() {
     // `CurvatureInflation::FingersDamped` (opt-in) over the 20 sequences. Measured: mean (e/σ)²
-    // 1.93-2.84, branch 0.963, but θ_0_1's ±2σ coverage 0.823 (the target 0.85 is not met;
+    // 1.93-2.84, branch 0.963, tangent NEES per dimension 1.26 (the full state's 6.2), but θ_0_1's
+    // ±2σ coverage 0.823 (the target 0.85 is not met;
     // `Fingers` 0.853, none 0.796; the shortfall is at the joint limits, where the prediction is
     // already off: `--limits`, docs/findings/honest-bands.md). Elsewhere (the simulator's default motion, every frame)
     // the sequences' flexion RMSE is a mean 1.668° against 1.652° without an inflation,
@@ -232,12 +252,16 @@ fn the_filters_damped_finger_block_curvature_keeps_its_flexion_means_honest_at_n
     use handfit::core::tracker::CurvatureInflation;
     let damped = |at: &AtTruth| filter_with(at, CurvatureInflation::FingersDamped);
     let bands = flexion_bands(20, damped, filter_step);
-    let FlexionBands { z2, coverage, branch, frames } = &bands;
-    println!("filter (damped finger blocks) over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {coverage:.3?}, branch {branch:.3}");
+    let FlexionBands { z2, coverage, branch, frames, tangent_nees } = &bands;
+    println!(
+        "filter (damped finger blocks) over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {coverage:.3?}, \
+         branch {branch:.3}, tangent NEES per dimension {tangent_nees:.2}"
+    );
     assert!(*frames > 500, "{frames} frames show a depth branch");
     assert!(z2.iter().all(|&v| v <= 3.0), "mean (e/σ)² {z2:.2?}");
     assert!(coverage.iter().all(|&c| c >= 0.8), "coverage {coverage:.3?}");
     assert!(*branch >= 0.95, "branch fraction {branch:.3}");
+    assert!(*tangent_nees <= 3.0, "tangent NEES per dimension {tangent_nees:.2}");
 
     assert_no_worse_elsewhere(damped);
 }
@@ -282,8 +306,9 @@ fn assert_no_worse_elsewhere(make: impl Fn(&AtTruth) -> Tracker) {
 fn the_filters_fold_correction_gives_honest_flexion_bands_at_the_joint_limits_at_no_cost_elsewhere() {
     // `TrackerConfig::fold_correction` (opt-in) over the 20 sequences. Measured: mean (e/σ)²
     // 1.65-2.86, ±2σ coverage ≥ 0.886, branch 0.986 (θ_0_1 where its truth lies below 5°: 0.856
-    // against 0.680 without). Elsewhere the sequences' mean flexion RMSE is 1.588° against
-    // 1.652° without (standard error 0.118°).
+    // against 0.680 without), tangent NEES per dimension 1.28 (the full state's 3.67, all of the
+    // excess along the fixed scale's two radial directions). Elsewhere the sequences' mean
+    // flexion RMSE is 1.588° against 1.652° without (standard error 0.118°).
     let fold = |at: &AtTruth| {
         let config = TrackerConfig { fold_correction: true, ..at.config };
         Tracker::new(at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone(), config).unwrap()
