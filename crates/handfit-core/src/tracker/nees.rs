@@ -130,18 +130,7 @@ mod tests {
         for i in l.shape() {
             cov[(i, i)] = 4.0;
         }
-        let (scale, scale_std, scale_free) = scale_quantities(&l, &mean, &cov);
-        let est = Estimate {
-            frame: 0,
-            layout: l,
-            mean: mean.clone(),
-            cov,
-            scale,
-            scale_std,
-            scale_free,
-            hypotheses: Vec::new(),
-            diagnostics: Default::default(),
-        };
+        let est = estimate(mean.clone(), cov);
         let mut truth = mean.clone();
         truth[l.r(0, 3)] += 2.0; // one std
         truth[l.q(0)] = 1.1f64.sqrt(); // s = 1.1: 0.1 off with std 2·0.1 = 0.2
@@ -183,17 +172,24 @@ mod tests {
             mean[i] = q[a];
             mean[l.vel(i)] = qd[a] - along * q[a];
         }
-        // The two normals, and an orthonormal basis of the rest built apart from the
-        // function's (the QR of [n₁ n₂ I]: its first two columns span the normals).
-        let mut n1 = DVector::<f64>::zeros(d);
-        let mut n2 = DVector::<f64>::zeros(d);
-        for i in l.quaternion() {
-            n1[i] = mean[i];
-            n2[i] = mean[l.vel(i)];
-            n2[l.vel(i)] = mean[i];
+        // The two normals, the gradients of |q|² and q·q̇ by central differences, and an
+        // orthonormal basis of the rest built apart from the function's (the QR of
+        // [n₁ n₂ I]: its first two columns span the normals).
+        let conditions = |x: &DVector<f64>| {
+            let q = l.quaternion();
+            (q.clone().map(|i| x[i] * x[i]).sum::<f64>(), q.map(|i| x[i] * x[l.vel(i)]).sum::<f64>())
+        };
+        let (mut n1, mut n2) = (DVector::<f64>::zeros(d), DVector::<f64>::zeros(d));
+        for i in 0..d {
+            let (mut up, mut down) = (mean.clone(), mean.clone());
+            up[i] += 1e-6;
+            down[i] -= 1e-6;
+            let ((a1, a2), (b1, b2)) = (conditions(&up), conditions(&down));
+            n1[i] = (a1 - b1) / 2e-6;
+            n2[i] = (a2 - b2) / 2e-6;
         }
         let (n1, n2) = (n1.normalize(), n2.normalize());
-        assert!(n1.dot(&n2).abs() < 1e-12);
+        assert!(n1.dot(&n2).abs() < 1e-9);
         let mut m = DMatrix::<f64>::zeros(d, d + 2);
         m.set_column(0, &n1);
         m.set_column(1, &n2);
