@@ -152,6 +152,20 @@ impl OutlineConfig {
         Ok(())
     }
 
+    /// These settings for a hand `k` times the size in pixels
+    /// ([`PipelineConfig::at_image_scale`](crate::pipeline::PipelineConfig::at_image_scale)):
+    /// the spacing, boundary std, correlation length, gate and window cap × `k`.
+    pub fn at_image_scale(&self, k: f64) -> Self {
+        Self {
+            spacing_px: self.spacing_px * k,
+            boundary_std_px: self.boundary_std_px * k,
+            correlation_px: self.correlation_px * k,
+            max_distance_px: self.max_distance_px * k,
+            window_cap_px: self.window_cap_px * k,
+            ..*self
+        }
+    }
+
     /// How far from the boundary the silhouette's distance field must find distances (px):
     /// the largest window, [`window_cap_px`](Self::window_cap_px) with
     /// [`predicted_windows`](Self::predicted_windows), else

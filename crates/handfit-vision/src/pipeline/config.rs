@@ -433,13 +433,7 @@ impl PipelineConfig {
         a.fallback_wrist_std_px = a.fallback_wrist_std_px.map(|v| v * k);
         a.palm_line_gate_px *= k;
         a.palm_line_agreement_px *= k;
-        if let Some(o) = &mut c.observe.outline {
-            o.spacing_px *= k;
-            o.boundary_std_px *= k;
-            o.correlation_px *= k;
-            o.max_distance_px *= k;
-            o.window_cap_px *= k;
-        }
+        c.observe.outline = c.observe.outline.map(|o| o.at_image_scale(k));
         c.observe.anchor_std_px = c.observe.anchor_std_px.map(|v| v * k);
         let t = &mut c.tracker;
         t.process_noise.translation *= k;

@@ -215,6 +215,10 @@ pub struct Pipeline {
     /// The frame count at the last search for a merged track
     /// ([`tracks::MERGE_SEARCH_FRAMES`]).
     last_merge_search: usize,
+    /// The factor the settings were scaled by at construction ([`PipelineConfig::image_scale`];
+    /// the scaled settings say 1), for the outline fit's settings without an outline
+    /// ([`Pipeline::fit_settings`]); the other tracks take it on.
+    image_scale: f64,
 }
 
 impl Pipeline {
@@ -226,11 +230,9 @@ impl Pipeline {
     /// [`VisionError::BackgroundUnreadable`] for a background file that cannot be loaded.
     pub fn new(model: HandModel, constraints: ConstraintSet, config: PipelineConfig) -> Result<Self> {
         validate(&model, &constraints, &config)?;
-        // The settings in this image's pixels.
-        let config = match config.image_scale {
-            ImageScale(k) if k != 1.0 => config.at_image_scale(k),
-            _ => config,
-        };
+        // The settings in this image's pixels (the same settings at 1).
+        let ImageScale(image_scale) = config.image_scale;
+        let config = config.at_image_scale(image_scale);
         let segmenter = Segmenter::new(&config.mask)?;
         let noise = config.observe.noise_adaptation.map(noise::NoiseAdaptation::new);
         Ok(Self {
@@ -254,6 +256,7 @@ impl Pipeline {
             candidates: Vec::new(),
             noise,
             last_merge_search: 0,
+            image_scale,
         })
     }
 

@@ -525,8 +525,27 @@ fn a_pipeline_at_an_image_scale_works_in_that_images_pixels() {
     let model = HandModel::two_finger();
     let cons = ConstraintSet::paper_table1(&model.layout()).expect("table 1");
     let config = PipelineConfig { image_scale: ImageScale(2.0), ..PipelineConfig::default() };
-    let p = Pipeline::new(model, cons, config.clone()).expect("pipeline");
+    let p = Pipeline::new(model.clone(), cons.clone(), config.clone()).expect("pipeline");
     assert_eq!(p.config(), &config.at_image_scale(2.0));
     assert_eq!(p.config().observe.outline.expect("outline").max_distance_px, 20.0);
     assert_eq!(p.config().mask.cleanup_radius, 2);
+    assert_eq!(p.fit_settings().max_distance_px, 20.0);
+    // Without an outline the fit's settings are the default outline's at the image scale,
+    // on every track.
+    let record = PipelineConfig {
+        image_scale: ImageScale(2.0),
+        tracks: TracksConfig { count: 3, ..TracksConfig::default() },
+        ..PipelineConfig::record_only()
+    };
+    let mut p = Pipeline::new(model.clone(), cons.clone(), record).expect("pipeline");
+    for m in &rendered_masks(4, 2) {
+        p.step_mask(m).expect("frame");
+    }
+    assert_eq!(p.others.len(), 2);
+    for track in std::iter::once(&p).chain(&p.others) {
+        assert_eq!(track.fit_settings().max_distance_px, 20.0);
+        assert_eq!(track.distinct_px(), 20.0);
+    }
+    let plain = Pipeline::new(model, cons, PipelineConfig::record_only()).expect("pipeline");
+    assert_eq!(plain.fit_settings().max_distance_px, 10.0);
 }

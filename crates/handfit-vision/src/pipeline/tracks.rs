@@ -168,7 +168,9 @@ impl Pipeline {
         if let Some(every) = self.config.tracks.rough_every {
             config.observe.rough.every = every;
         }
-        Pipeline::with_prior(self.model.clone(), self.constraints.clone(), mean, cov, config)
+        let mut track = Pipeline::with_prior(self.model.clone(), self.constraints.clone(), mean, cov, config)?;
+        track.image_scale = self.image_scale;
+        Ok(track)
     }
 
     /// The estimate a frame reports with [`TrackReport::Mixture`] or
@@ -211,10 +213,11 @@ impl Pipeline {
     }
 
     /// The outline settings whose gate and spacing the outline fit scores with (the tracks'
-    /// pick, their merges, the first frame's outline grids): the configured outline's, so
-    /// that they scale with it ([`PipelineConfig::at_image_scale`](super::PipelineConfig::at_image_scale)), or the defaults without one.
+    /// pick, their merges, the first frame's outline grids): the configured outline's, or
+    /// without one the defaults, at the image scale either way
+    /// ([`PipelineConfig::at_image_scale`](super::PipelineConfig::at_image_scale)).
     pub(super) fn fit_settings(&self) -> OutlineConfig {
-        self.config.observe.outline.unwrap_or_default()
+        self.config.observe.outline.unwrap_or_else(|| OutlineConfig::default().at_image_scale(self.image_scale))
     }
 
     /// The bound beyond which two states are distinct hypotheses, px: the outline's gate
