@@ -18,11 +18,14 @@
 //!   cargo run --release --example length_ambiguity -- fixtures/foreign/two_0* \
 //!       --factors 0.9,1.1,1.2,1.3
 //!   cargo run --release --example length_ambiguity -- fixtures/foreign/five_0* --links all
+//!   cargo run --release --example length_ambiguity -- fixtures/foreign/two_0* --factors 0.95,1.05,1.1 --outline-cost 1.8
 
 use clap::{Parser, ValueEnum};
 use handfit::core::constraints::default_constraints;
 use handfit::core::geometry::HandGeometry;
 use handfit::core::model::HandModel;
+use handfit::vision::outline::outline_fit_on_mask;
+use handfit::vision::{load_silhouette, MaskConfig};
 use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion, Vector3};
 use std::path::PathBuf;
 
@@ -53,6 +56,16 @@ struct Args {
     /// Print every frame's worst distance.
     #[arg(long)]
     frames: bool,
+    /// Also score both hands on the sequence's own silhouettes: the outline fit (the mean
+    /// truncated squared distance both ways, each state's link radii measured from the
+    /// silhouette after a calibration at this width scale, as `outline_at_truth` does) at the
+    /// truth and at the posed hand of each factor. Where the posed hand fits better than the
+    /// truth on most frames, the measurement itself prefers those lengths.
+    #[arg(long, value_name = "WIDTH_SCALE")]
+    outline_cost: Option<f64>,
+    /// The outline fit's gate (px; with `--outline-cost`).
+    #[arg(long, default_value_t = 10.0)]
+    gate: f64,
 }
 
 type Json = serde_json::Value;
@@ -268,6 +281,8 @@ fn main() {
                 "none".to_string()
             };
             let mut worst = Vec::new();
+            // With --outline-cost: (the truth's outline fit, the posed hand's) per frame.
+            let mut costs: Vec<(f64, f64)> = Vec::new();
             let mut violation: f64 = 0.0;
             let mut previous: Option<DVector<f64>> = None;
             for (t, truth) in truths.iter().enumerate() {
@@ -294,6 +309,22 @@ fn main() {
                     println!("  {label} λ {factor:.2} frame {t:2}: {w:6.2} px, violation {v:.4}");
                 }
                 worst.push(w);
+                if let Some(width_scale) = args.outline_cost {
+                    let file = rows[t]["file"].as_str().unwrap_or_default();
+                    let file = file.rsplit('/').next().unwrap_or(file);
+                    let mask = load_silhouette(seq.join(file), &MaskConfig::default()).expect("the frame's silhouette");
+                    let fit = |x: &[f64]| {
+                        outline_fit_on_mask(&model, &mask, x, width_scale, args.gate)
+                            .expect("outline fit")
+                            .unwrap_or(f64::INFINITY)
+                    };
+                    let posed = params.state(&model, &base, &best.0);
+                    let (ct, cp) = (fit(truth), fit(&posed));
+                    if args.frames {
+                        println!("  {label} λ {factor:.2} frame {t:2}: outline fit truth {ct:.2} posed {cp:.2} px²");
+                    }
+                    costs.push((ct, cp));
+                }
                 previous = Some(best.0);
             }
             let mut sorted = worst.clone();
@@ -306,6 +337,17 @@ fn main() {
                 at(0.9),
                 violation
             );
+            if !costs.is_empty() {
+                let n = costs.len() as f64;
+                let (st, sp) = costs.iter().fold((0.0, 0.0), |(a, b), (t, p)| (a + t, b + p));
+                let better = costs.iter().filter(|(t, p)| p < t).count();
+                println!(
+                    "{label:9} {factor:6.2}  outline fit: truth {:.2} px², posed {:.2} px² (mean), posed better in {better} of {} frames",
+                    st / n,
+                    sp / n,
+                    costs.len()
+                );
+            }
         }
     }
 }
