@@ -22,6 +22,17 @@
 //! [`LimitFeedback`](super::LimitFeedback) says); where h is linear along the line the ratio
 //! is 1 and nothing changes.
 //!
+//! The gate: an angle is corrected only where its own entries (those whose linearised row
+//! carries it) are in the record, and their prior innovations fit their prediction: the χ²
+//! `νᵀ S⁻¹ ν`, `S = H P⁻ Hᵀ + R` over those k entries, within its [`FIT_LEVEL`] quantile
+//! with k degrees of freedom. The fold is a property of those entries (they see θ only to
+//! second order), and the exact likelihood the correction integrates is only the right one
+//! where the record is what the model predicts. Without the gate, on the image path, most
+//! corrections were of angles with no entry of their own, moved along the regression line by
+//! the curvature of the other entries (palm lines, the other fingers), and the largest ones
+//! of angles whose entries missed their prediction by far (`docs/findings/honest-bands.md`,
+//! "The fold correction's gate").
+//!
 //! [`TrackerConfig::fold_correction`]: super::TrackerConfig::fold_correction
 
 use nalgebra::{DMatrix, DVector};
@@ -45,6 +56,15 @@ const GRID_POINTS: usize = 41;
 /// linearisation holds, and is left alone.
 const MIN_GRID_VARIANCE: f64 = 0.01;
 
+/// The quantile of the χ² distribution within which an angle's own prior innovations must lie
+/// for the correction to act (the record fits its prediction; see the module docs). A
+/// consistent filter's innovations fail it on 1 % of the frames.
+const FIT_LEVEL: f64 = 0.99;
+
+/// The most entries of its own one angle's fit test takes (a finger's joint, axis and tip
+/// entries number at most a dozen); beyond this many the angle is left alone.
+const MAX_OWN_ENTRIES: usize = 16;
+
 /// One flexion angle and its joint limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct FlexionBound {
@@ -62,10 +82,25 @@ pub(crate) struct FoldWorkspace {
     pub point: DVector<f64>,
     pub gain: DVector<f64>,
     pub log_weight: Vec<f64>,
+    /// The angle's own entries (indices into the linearised entries).
+    pub own: Vec<usize>,
+    /// `P⁻ hₐᵀ` of each own entry, one column of d after another.
+    pub own_cols: Vec<f64>,
+    /// Their innovations' covariance (k × k, row-major), factorised in place.
+    pub own_cov: Vec<f64>,
+    /// Their prior innovations, then the whitened ones.
+    pub own_innov: Vec<f64>,
+}
+
+/// The update's prior `N(x_prior, p_prior)`, against which the gate tests the record.
+pub(crate) struct Prior<'a> {
+    pub x: &'a DVector<f64>,
+    pub p: &'a DMatrix<f64>,
 }
 
 /// Corrects, one after another, the angles of `bounds` whose posterior `(x, p)` lies within
-/// `reach` of its std of a bound. `lin` are the update's last linearised entries (at `x_lin`),
+/// `reach` of its std of a bound and whose own entries fit their prediction from `prior`
+/// (the gate, module docs). `lin` are the update's last linearised entries (at `x_lin`),
 /// with the noise std the update used; the exact likelihood uses the record's own noise.
 /// Entries missing at a grid point, beyond the record, or whose posterior residual is beyond
 /// the Huber threshold `huber` count as linear (their ratio is 1). Returns how many angles
@@ -80,6 +115,7 @@ pub(crate) fn correct_folds(
     reach: f64,
     lin: &[ScalarEntry],
     x_lin: &DVector<f64>,
+    prior: Prior<'_>,
     x: &mut DVector<f64>,
     p: &mut DMatrix<f64>,
     ws: &mut FoldWorkspace,
@@ -96,6 +132,9 @@ pub(crate) fn correct_folds(
         let (m, var) = (x[i], p[(i, i)]);
         let s = var.sqrt();
         if !(s > 0.0) || !((m - b.lower) < reach * s || (b.upper - m) < reach * s) {
+            continue;
+        }
+        if !own_entries_fit(i, lin, x_lin, &prior, noise, ws) {
             continue;
         }
         for k in 0..d {
@@ -137,6 +176,96 @@ pub(crate) fn correct_folds(
         corrected += 1;
     }
     Ok(corrected)
+}
+
+/// Whether the angle `i` has entries of its own among `lin` (a nonzero coefficient in the row)
+/// and their prior innovations `ν = y − h(x_lin) − H (x⁻ − x_lin)` lie within the
+/// [`FIT_LEVEL`] quantile of χ² with k degrees of freedom under `S = H P⁻ Hᵀ + R`.
+fn own_entries_fit(
+    i: usize,
+    lin: &[ScalarEntry],
+    x_lin: &DVector<f64>,
+    prior: &Prior<'_>,
+    noise: &ObsNoise,
+    ws: &mut FoldWorkspace,
+) -> bool {
+    ws.own.clear();
+    ws.own.extend(
+        lin.iter().enumerate().filter(|(_, e)| e.row.entries().any(|(j, v)| j == i && v != 0.0)).map(|(a, _)| a),
+    );
+    let k = ws.own.len();
+    if k == 0 || k > MAX_OWN_ENTRIES {
+        return false;
+    }
+    let d = x_lin.len();
+    ws.own_cols.resize(k * d, 0.0);
+    ws.own_cov.resize(k * k, 0.0);
+    ws.own_innov.resize(k, 0.0);
+    for (a, &ea) in ws.own.iter().enumerate() {
+        let e = &lin[ea];
+        let col = &mut ws.own_cols[a * d..(a + 1) * d];
+        col.fill(0.0);
+        for (j, v) in e.row.entries() {
+            crate::linalg::sym_column_axpy(prior.p, j, v, col);
+        }
+        let mut nu = e.y - e.h - e.row.entries().map(|(j, v)| v * (prior.x[j] - x_lin[j])).sum::<f64>();
+        if e.id.is_angle() {
+            nu = wrap_angle(nu);
+        }
+        ws.own_innov[a] = nu;
+    }
+    for (a, &ea) in ws.own.iter().enumerate() {
+        for b in 0..k {
+            let col = &ws.own_cols[b * d..(b + 1) * d];
+            let mut v = lin[ea].row.entries().map(|(j, h)| h * col[j]).sum::<f64>();
+            if a == b {
+                let r = lin[ea].std.unwrap_or_else(|| noise.std_for(&lin[ea].id));
+                v += r * r;
+            }
+            ws.own_cov[a * k + b] = v;
+        }
+    }
+    let Some(chi2) = whitened_norm2(&mut ws.own_cov, &mut ws.own_innov, k) else { return false };
+    chi2 <= chi2_quantile(k, FIT_LEVEL)
+}
+
+/// `νᵀ S⁻¹ ν` by an in-place Cholesky factor of the k × k row-major `s` and a forward
+/// substitution into `nu`; `None` where `s` is not positive definite.
+fn whitened_norm2(s: &mut [f64], nu: &mut [f64], k: usize) -> Option<f64> {
+    for c in 0..k {
+        let mut diag = s[c * k + c];
+        for j in 0..c {
+            diag -= s[c * k + j] * s[c * k + j];
+        }
+        if !(diag > 0.0) {
+            return None;
+        }
+        let l = diag.sqrt();
+        s[c * k + c] = l;
+        for r in c + 1..k {
+            let mut v = s[r * k + c];
+            for j in 0..c {
+                v -= s[r * k + j] * s[c * k + j];
+            }
+            s[r * k + c] = v / l;
+        }
+    }
+    let mut sum = 0.0;
+    for r in 0..k {
+        let mut v = nu[r];
+        for j in 0..r {
+            v -= s[r * k + j] * nu[j];
+        }
+        nu[r] = v / s[r * k + r];
+        sum += nu[r] * nu[r];
+    }
+    Some(sum)
+}
+
+/// The `level` quantile of χ² with `k` degrees of freedom.
+fn chi2_quantile(k: usize, level: f64) -> f64 {
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    ChiSquared::new(k as f64).map_or(f64::INFINITY, |c| c.inverse_cdf(level))
 }
 
 /// The mean and variance of the grid points `(t, log w)`, the weights taken relative to `top`
@@ -260,5 +389,49 @@ mod tests {
             "plain {plain_mean:.4} ± {:.4}, exact {exact_mean:.4} ± {exact_std:.4}",
             plain_var.sqrt()
         );
+    }
+
+    /// The gate: a correction acts only where the angle's own entries are in the record and
+    /// fit their prediction. The prior couples θ_0_1 to θ_1_1 (both 0.15 ± 0.1, correlation
+    /// 0.9, truths at the fold 0), so its regression line crosses finger 1's fold, whose
+    /// entries bend along it; with finger 0's entries gone or moved far off, the update with
+    /// the correction over θ_0_1 is the plain one, and with them in place it is not.
+    #[test]
+    fn an_angle_without_fitting_entries_of_its_own_is_left_alone() {
+        let (model, truth, obs) = facing_camera();
+        let l = model.layout();
+        let (k0, k1) = (l.theta(0, 1), l.theta(1, 1));
+        let mut prior = truth.clone();
+        prior[k0] = 0.15;
+        prior[k1] = 0.15;
+        let mut p = DMatrix::identity(l.dim(), l.dim()) * 1e-30;
+        let (s0, rho) = (0.1, 0.9);
+        p[(k0, k0)] = s0 * s0;
+        p[(k1, k1)] = s0 * s0;
+        p[(k0, k1)] = rho * s0 * s0;
+        p[(k1, k0)] = rho * s0 * s0;
+        let noise = ObsNoise::default();
+        let bounds = [FlexionBound { index: k0, lower: 0.0, upper: std::f64::consts::FRAC_PI_2 }];
+        let moved = |obs: &Observation| {
+            let update = |folds: &[FlexionBound]| {
+                crate::tracker::tests::plain_ekf_update(&model, obs, &noise, &prior, &prior, &p, false, folds)
+            };
+            let ((x_plain, p_plain), (x, p)) = (update(&[]), update(&bounds));
+            (x - x_plain).amax().max((p - p_plain).amax())
+        };
+        assert!(moved(&obs) > 1e-4, "with its entries in place the correction acts ({:.2e})", moved(&obs));
+
+        let mut without = obs.clone();
+        for j in 1..4 {
+            without.joints[0][j] = None;
+            without.axes[0][j] = None;
+        }
+        assert_eq!(moved(&without), 0.0, "no entry of θ_0_1's own in the record");
+
+        let mut off = obs.clone();
+        if let Some(tip) = off.joints[0][3].as_mut() {
+            tip.u += 50.0;
+        }
+        assert_eq!(moved(&off), 0.0, "θ_0_1's fingertip 50 px off its prediction");
     }
 }

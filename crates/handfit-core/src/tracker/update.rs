@@ -206,7 +206,7 @@ pub(crate) fn ekf_update(
     };
     ws.x_prior.copy_from(x);
     ws.x_lin.copy_from(x_lin0);
-    if iterations > 1 {
+    if iterations > 1 || !folds.is_empty() {
         ws.p_prior.copy_from(p);
     }
     let mut out = UpdateOutcome::default();
@@ -287,6 +287,7 @@ pub(crate) fn ekf_update(
             fold_reach,
             &ws.entries,
             &ws.x_lin,
+            super::fold::Prior { x: &ws.x_prior, p: &ws.p_prior },
             x,
             p,
             &mut ws.fold,
