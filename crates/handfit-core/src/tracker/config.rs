@@ -49,8 +49,10 @@ pub struct TrackerConfig {
     pub curvature_inflation: CurvatureInflation,
     /// After the update, give each flexion angle whose posterior lies within `skip` of its
     /// std of a joint limit the moments of its exact posterior along the update's regression
-    /// line on it (default off; `tracker/fold.rs`, `docs/findings/honest-bands.md`, "At the
-    /// joint limits"). Up to 41 linearisations per such angle and frame.
+    /// line on it, where the angle's own entries are in the record and fit their prediction
+    /// (a χ² gate; default off; `tracker/fold.rs`, `docs/findings/honest-bands.md`, "At the
+    /// joint limits" and "The fold correction's gate"). Up to 41 linearisations per such angle
+    /// and frame.
     pub fold_correction: bool,
 }
 

@@ -40,7 +40,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::error::Result;
 use crate::measurement::{linearize_into, ScalarEntry};
 use crate::model::HandModel;
-use crate::observation::{wrap_angle, ObsNoise, Observation};
+use crate::observation::{wrap_angle, EntryId, ObsNoise, Observation};
 
 /// The grid's half-width in the posterior's std: the exact posterior along the line is the
 /// Gaussian times a likelihood ratio, and beyond 6σ the Gaussian's factor (e^−18) leaves no
@@ -61,8 +61,9 @@ const MIN_GRID_VARIANCE: f64 = 0.01;
 /// consistent filter's innovations fail it on 1 % of the frames.
 const FIT_LEVEL: f64 = 0.99;
 
-/// The most entries of its own one angle's fit test takes (a finger's joint, axis and tip
-/// entries number at most a dozen); beyond this many the angle is left alone.
+/// The most entries of its own one angle's fit test takes (the record's joint and axis entries
+/// of a finger's segments from the angle's on number at most a dozen); beyond this many the
+/// angle is left alone.
 const MAX_OWN_ENTRIES: usize = 16;
 
 /// One flexion angle and its joint limits.
@@ -82,7 +83,7 @@ pub(crate) struct FoldWorkspace {
     pub point: DVector<f64>,
     pub gain: DVector<f64>,
     pub log_weight: Vec<f64>,
-    /// The angle's own entries (indices into the linearised entries).
+    /// The angle's own entries (indices into the linearised entries; the first k used).
     pub own: Vec<usize>,
     /// `P⁻ hₐᵀ` of each own entry, one column of d after another.
     pub own_cols: Vec<f64>,
@@ -126,6 +127,11 @@ pub(crate) fn correct_folds(
         ws.gain = DVector::zeros(d);
     }
     ws.log_weight.resize(GRID_POINTS, 0.0);
+    // The gate's buffers at their largest, as lengths (a clone of the tracker keeps them).
+    ws.own.resize(MAX_OWN_ENTRIES, 0);
+    ws.own_cols.resize(MAX_OWN_ENTRIES * d, 0.0);
+    ws.own_cov.resize(MAX_OWN_ENTRIES * MAX_OWN_ENTRIES, 0.0);
+    ws.own_innov.resize(MAX_OWN_ENTRIES, 0.0);
     let mut corrected = 0;
     for b in bounds {
         let i = b.index;
@@ -178,7 +184,8 @@ pub(crate) fn correct_folds(
     Ok(corrected)
 }
 
-/// Whether the angle `i` has entries of its own among `lin` (a nonzero coefficient in the row)
+/// Whether the angle `i` has entries of its own among the record's of `lin` (a nonzero
+/// coefficient in the row; at most [`MAX_OWN_ENTRIES`])
 /// and their prior innovations `ν = y − h(x_lin) − H (x⁻ − x_lin)` lie within the
 /// [`FIT_LEVEL`] quantile of χ² with k degrees of freedom under `S = H P⁻ Hᵀ + R`.
 fn own_entries_fit(
@@ -189,19 +196,23 @@ fn own_entries_fit(
     noise: &ObsNoise,
     ws: &mut FoldWorkspace,
 ) -> bool {
-    ws.own.clear();
-    ws.own.extend(
-        lin.iter().enumerate().filter(|(_, e)| e.row.entries().any(|(j, v)| j == i && v != 0.0)).map(|(a, _)| a),
-    );
-    let k = ws.own.len();
-    if k == 0 || k > MAX_OWN_ENTRIES {
+    let mut k = 0;
+    for (a, e) in lin.iter().enumerate() {
+        // The record's entries only: the extra residuals (the outline's) are not in the exact
+        // likelihood the correction integrates either (`log_ratio`).
+        if !matches!(e.id, EntryId::Residual(_)) && e.row.entries().any(|(j, v)| j == i && v != 0.0) {
+            if k == MAX_OWN_ENTRIES {
+                return false;
+            }
+            ws.own[k] = a;
+            k += 1;
+        }
+    }
+    if k == 0 {
         return false;
     }
     let d = x_lin.len();
-    ws.own_cols.resize(k * d, 0.0);
-    ws.own_cov.resize(k * k, 0.0);
-    ws.own_innov.resize(k, 0.0);
-    for (a, &ea) in ws.own.iter().enumerate() {
+    for (a, &ea) in ws.own[..k].iter().enumerate() {
         let e = &lin[ea];
         let col = &mut ws.own_cols[a * d..(a + 1) * d];
         col.fill(0.0);
@@ -214,7 +225,7 @@ fn own_entries_fit(
         }
         ws.own_innov[a] = nu;
     }
-    for (a, &ea) in ws.own.iter().enumerate() {
+    for (a, &ea) in ws.own[..k].iter().enumerate() {
         for b in 0..k {
             let col = &ws.own_cols[b * d..(b + 1) * d];
             let mut v = lin[ea].row.entries().map(|(j, h)| h * col[j]).sum::<f64>();
@@ -225,7 +236,7 @@ fn own_entries_fit(
             ws.own_cov[a * k + b] = v;
         }
     }
-    let Some(chi2) = whitened_norm2(&mut ws.own_cov, &mut ws.own_innov, k) else { return false };
+    let Some(chi2) = whitened_norm2(&mut ws.own_cov[..k * k], &mut ws.own_innov[..k], k) else { return false };
     chi2 <= chi2_quantile(k, FIT_LEVEL)
 }
 
