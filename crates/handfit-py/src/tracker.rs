@@ -126,8 +126,10 @@ fn smoother_shared<'py>(slf: &Bound<'py, PyFixedLagSmoother>) -> PyResult<PyRef<
 ///         joint limit the mean and variance of its exact posterior along the update's
 ///         regression line on it (where a segment lies in the image plane the view holds
 ///         the flexion only to second order and the linearised update misplaces it; up to
-///         41 linearisations per such angle and frame). docs/findings/honest-bands.md,
-///         "At the joint limits", gives its figures.
+///         41 linearisations per such angle and frame). Only angles whose own record
+///         entries fit their prediction (chi-square at 0.99) are corrected.
+///         docs/findings/honest-bands.md, "At the joint limits" and "The fold correction's
+///         gate", gives its figures.
 ///
 /// Raises:
 ///     HandfitValueError: Wrong sizes, NaN, a covariance that is not symmetric positive

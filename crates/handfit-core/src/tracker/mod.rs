@@ -17,6 +17,7 @@ mod curvature;
 mod estimate;
 mod fixed_scale;
 mod fold;
+mod fold_gate;
 mod hypotheses;
 mod nees;
 mod noise;

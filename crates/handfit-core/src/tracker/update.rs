@@ -287,7 +287,7 @@ pub(crate) fn ekf_update(
             fold_reach,
             &ws.entries,
             &ws.x_lin,
-            super::fold::Prior { x: &ws.x_prior, p: &ws.p_prior },
+            super::fold_gate::Prior { x: &ws.x_prior, p: &ws.p_prior },
             x,
             p,
             &mut ws.fold,
