@@ -357,19 +357,31 @@ pub(super) fn shape_spans(
     }
 }
 
-/// `x.ceil()` as an integer for |x| < 2^31, branch-free.
+/// `x.ceil()` as an integer for |x| < 2^31, branch-free and without a float-to-integer
+/// conversion: `x + ROUNDING` is `ROUNDING` plus `x` rounded to an integer (exactly, for
+/// |x| < 2^51), one up where that fell below `x`, and that integer is the low 32 bits of
+/// the sum's representation (two's complement). Rust's `x as i32` saturates and maps NaN
+/// to 0, which costs a compare and a select per value after the conversion and keeps the
+/// compiler from converting a batch of rows two at a time; this is plain float arithmetic
+/// and a bit cast (`shape_spans` converts every row of every shape of every candidate).
 #[inline]
 pub(super) fn ceil_small(x: f64) -> i32 {
-    let t = x as i32;
-    t + i32::from(f64::from(t) < x)
+    let t = x + ROUNDING;
+    let c = if t - ROUNDING < x { t + 1.0 } else { t };
+    c.to_bits() as i32
 }
 
-/// `x.floor()` as an integer for |x| < 2^31, branch-free.
+/// `x.floor()` as an integer for |x| < 2^31, as [`ceil_small`].
 #[inline]
 pub(super) fn floor_small(x: f64) -> i32 {
-    let t = x as i32;
-    t - i32::from(f64::from(t) > x)
+    let t = x + ROUNDING;
+    let f = if t - ROUNDING > x { t - 1.0 } else { t };
+    f.to_bits() as i32
 }
+
+/// 1.5 · 2^52: a sum with it of any |x| < 2^51 lies in [2^52, 2^53), where the floats are
+/// the integers, so the sum is rounded to an integer and its mantissa's low bits hold it.
+const ROUNDING: f64 = 6_755_399_441_055_744.0;
 
 /// Below this magnitude an f64 rounds exactly through `i64` (2^52: every larger f64 is an
 /// integer).
