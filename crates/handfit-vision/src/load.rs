@@ -115,8 +115,12 @@ impl DecodedImage {
                 return Err(VisionError::PlaneSize { origin, plane, width, height, len: values.len(), expected });
             }
             let max = bit_depth.max_value();
-            if let Some((index, &value)) = values.iter().enumerate().find(|(_, &v)| v > max) {
-                return Err(VisionError::ValueRange { origin, value, index, bits: bit_depth.bits() });
+            // The largest value first (a loop the compiler vectorises), the offending index
+            // only if there is one.
+            if values.iter().copied().max().is_some_and(|m| m > max) {
+                if let Some((index, &value)) = values.iter().enumerate().find(|(_, &v)| v > max) {
+                    return Err(VisionError::ValueRange { origin, value, index, bits: bit_depth.bits() });
+                }
             }
         }
         Ok(Self { origin, width, height, bit_depth, luma, alpha, rgb: None })

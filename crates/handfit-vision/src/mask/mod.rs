@@ -191,7 +191,7 @@ impl Mask {
 
     /// Number of foreground pixels.
     pub fn count(&self) -> usize {
-        self.data.iter().filter(|&&v| v).count()
+        count_true(&self.data)
     }
 
     /// The smallest rectangle holding every foreground pixel, `None` if there is none.
@@ -219,6 +219,12 @@ impl Mask {
     pub(crate) fn data_mut(&mut self) -> &mut [bool] {
         &mut self.data
     }
+}
+
+/// The number of `true` values: summed as bytes, 255 at a time, so that the compiler adds
+/// 16 of them per instruction (a `filter().count()` adds one at a time into a `usize`).
+pub(crate) fn count_true(values: &[bool]) -> usize {
+    values.chunks(255).map(|chunk| usize::from(chunk.iter().fold(0u8, |n, &v| n + u8::from(v)))).sum()
 }
 
 #[cfg(test)]

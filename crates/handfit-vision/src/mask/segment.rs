@@ -107,8 +107,11 @@ fn is_silhouette(image: &DecodedImage) -> bool {
     let luma = image.luma();
     let first = luma.first().copied().unwrap_or(0);
     let other = luma.iter().copied().find(|&v| v != first);
-    let level_count_within_two = other.is_none_or(|o| luma.iter().all(|&v| v == first || v == o));
-    let gray = image.rgb().is_none_or(|rgb| rgb.iter().all(|p| p[0] == p[1] && p[1] == p[2]));
+    // Folds without an early exit, which the compiler vectorises: on a silhouette (the
+    // common case) every pixel is read either way.
+    let level_count_within_two =
+        other.is_none_or(|o| luma.iter().fold(true, |all, &v| all & ((v == first) | (v == o))));
+    let gray = image.rgb().is_none_or(|rgb| rgb.iter().fold(true, |all, p| all & (p[0] == p[1]) & (p[1] == p[2])));
     level_count_within_two && gray
 }
 

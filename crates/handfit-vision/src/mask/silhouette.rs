@@ -218,19 +218,30 @@ fn threshold_luma(image: &DecodedImage, config: &MaskConfig) -> (Vec<bool>, Stri
             }
         }
     };
-    let n_bright = bright.iter().filter(|&&b| b).count();
+    let n_bright = super::count_true(&bright);
     let bright_is_hand = match config.polarity {
         Polarity::Bright => true,
         Polarity::Dark => false,
         Polarity::Auto if n_bright == 0 || n_bright == bright.len() => true,
         Polarity::Auto => {
+            // Each pixel of the frame once: the first and last rows, then the first and last
+            // columns of the rows between.
             let (w, h) = (image.width() as usize, image.height() as usize);
             let mut on_frame = [0usize; 2];
-            for j in 0..h {
-                for i in 0..w {
-                    if i == 0 || j == 0 || i + 1 == w || j + 1 == h {
-                        on_frame[usize::from(bright[j * w + i])] += 1;
-                    }
+            let rows: &[usize] = match h {
+                0 => &[],
+                1 => &[0],
+                _ => &[0, h - 1],
+            };
+            for &j in rows {
+                for &b in &bright[j * w..(j + 1) * w] {
+                    on_frame[usize::from(b)] += 1;
+                }
+            }
+            for j in 1..h.saturating_sub(1) {
+                on_frame[usize::from(bright[j * w])] += 1;
+                if w > 1 {
+                    on_frame[usize::from(bright[j * w + w - 1])] += 1;
                 }
             }
             on_frame[1] <= on_frame[0]
