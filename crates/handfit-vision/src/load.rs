@@ -377,12 +377,14 @@ fn luma709(r: u16, g: u16, b: u16) -> u16 {
 
 fn planes_from_dynamic(image: DynamicImage, origin: String) -> Result<DecodedImage> {
     let (width, height) = (image.width(), image.height());
+    // The gray planes from the raw samples (loops the compiler vectorises; a pixel
+    // iterator yields one channel slice at a time).
     let (bit_depth, luma, alpha): (BitDepth, Vec<u16>, Option<Vec<u16>>) = match image {
-        DynamicImage::ImageLuma8(img) => (BitDepth::Eight, img.pixels().map(|p| u16::from(p[0])).collect(), None),
+        DynamicImage::ImageLuma8(img) => (BitDepth::Eight, img.as_raw().iter().map(|&v| u16::from(v)).collect(), None),
         DynamicImage::ImageLumaA8(img) => (
             BitDepth::Eight,
-            img.pixels().map(|p| u16::from(p[0])).collect(),
-            Some(img.pixels().map(|p| u16::from(p[1])).collect()),
+            img.as_raw().chunks_exact(2).map(|p| u16::from(p[0])).collect(),
+            Some(img.as_raw().chunks_exact(2).map(|p| u16::from(p[1])).collect()),
         ),
         DynamicImage::ImageRgb8(img) => {
             let rgb = img.pixels().map(|p| [p[0].into(), p[1].into(), p[2].into()]).collect();
@@ -393,7 +395,7 @@ fn planes_from_dynamic(image: DynamicImage, origin: String) -> Result<DecodedIma
             let alpha = Some(img.pixels().map(|p| u16::from(p[3])).collect());
             return DecodedImage::from_rgb(origin, width, height, BitDepth::Eight, rgb, alpha);
         }
-        DynamicImage::ImageLuma16(img) => (BitDepth::Sixteen, img.pixels().map(|p| p[0]).collect(), None),
+        DynamicImage::ImageLuma16(img) => (BitDepth::Sixteen, img.into_raw(), None),
         DynamicImage::ImageLumaA16(img) => {
             (BitDepth::Sixteen, img.pixels().map(|p| p[0]).collect(), Some(img.pixels().map(|p| p[1]).collect()))
         }
