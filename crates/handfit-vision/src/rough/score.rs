@@ -197,27 +197,21 @@ impl Counter {
             j_min = j_min.min(j0);
             j_max = j_max.max(j0 + n as u32 - 1);
         });
+        let mut m = Match { observed: self.observed, ..Match::default() };
         if j_min > j_max {
-            return Match { xor: self.observed, observed: self.observed, ..Match::default() };
+            m.xor = self.observed;
+            return m;
         }
         let w1 = self.width as usize + 1;
-        // The counts in locals rather than in the returned struct (which the compiler kept
-        // in memory, a store per span); the rows of the drawn range zipped with their
-        // counts, counted columns and prefix sums, without an index check per row.
-        let (mut rendered, mut intersection) = (0u32, 0u32);
-        let (j_min, j_max) = (j_min as usize, j_max as usize);
-        let rows = self.span_count[j_min..=j_max]
-            .iter_mut()
-            .zip(&self.rows[j_min..=j_max])
-            .zip(self.spans[j_min * stride..(j_max + 1) * stride].chunks_exact_mut(stride))
-            .zip(self.prefix[j_min * w1..(j_max + 1) * w1].chunks_exact(w1));
-        for (((count, &(lo, hi)), spans), prefix) in rows {
-            let n = std::mem::take(count) as usize;
+        for j in j_min..=j_max {
+            let n = std::mem::take(&mut self.span_count[j as usize]) as usize;
+            let (lo, hi) = self.rows[j as usize];
             if n == 0 || lo > hi {
                 continue;
             }
-            let row = &mut spans[..n];
+            let row = &mut self.spans[j as usize * stride..j as usize * stride + n];
             sort_spans(row);
+            let prefix = &self.prefix[j as usize * w1..(j as usize + 1) * w1];
             // The union of the row's spans, clipped to the counted columns.
             let (lo, hi) = (lo as u32, hi as u32);
             let mut covered_to = lo; // first column not yet counted
@@ -227,13 +221,13 @@ impl Counter {
                 if a > b {
                     continue;
                 }
-                rendered += b - a + 1;
-                intersection += prefix[b as usize + 1] - prefix[a as usize];
+                m.rendered += b - a + 1;
+                m.intersection += prefix[b as usize + 1] - prefix[a as usize];
                 covered_to = b + 1;
             }
         }
-        let observed = self.observed;
-        Match { xor: observed + rendered - 2 * intersection, intersection, rendered, observed }
+        m.xor = m.observed + m.rendered - 2 * m.intersection;
+        m
     }
 }
 
