@@ -248,6 +248,8 @@ fn main() {
             iterations: args.iterations,
         };
         let label = seq.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        // With --outline-cost: each frame's outline fit at the truth, once for all factors.
+        let mut truth_costs: Vec<Option<f64>> = vec![None; truths.len()];
         for &factor in &args.factors {
             let lengthen = |x: &mut Vec<f64>| {
                 for f in 0..fingers {
@@ -319,7 +321,9 @@ fn main() {
                             .unwrap_or(f64::INFINITY)
                     };
                     let posed = params.state(&model, &base, &best.0);
-                    let (ct, cp) = (fit(truth), fit(&posed));
+                    // The truth's fit is the same for every factor: computed at the first.
+                    let ct = *truth_costs[t].get_or_insert_with(|| fit(truth));
+                    let cp = fit(&posed);
                     if args.frames {
                         println!("  {label} λ {factor:.2} frame {t:2}: outline fit truth {ct:.2} posed {cp:.2} px²");
                     }

@@ -108,8 +108,9 @@ impl Turn {
 
     /// `r ⊗ q` (Hamilton product, scalar first): `R(r ⊗ q) = R(r) R(q)` and `|r ⊗ q| = |q|`.
     fn quaternion(&self, q: [f64; 4]) -> [f64; 4] {
-        let [w, _, _, z] = self.quat;
-        [w * q[0] - z * q[3], w * q[1] - z * q[2], w * q[2] + z * q[1], w * q[3] + z * q[0]]
+        let [w, i, j, k] = self.quat;
+        let p = nalgebra::Quaternion::new(w, i, j, k) * nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]);
+        [p.w, p.i, p.j, p.k]
     }
 
     /// The turned image (the frame's size swaps for 90° and 270°).

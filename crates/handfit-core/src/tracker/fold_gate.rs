@@ -82,7 +82,7 @@ pub(super) fn own_entries_fit(
         }
     }
     let Some(chi2) = whitened_norm2(&mut ws.own_cov[..k * k], &mut ws.own_innov[..k], k) else { return false };
-    chi2 <= chi2_quantile(k, FIT_LEVEL)
+    chi2 <= chi2_quantile(k)
 }
 
 /// `νᵀ S⁻¹ ν` by an in-place Cholesky factor of the k × k row-major `s` and a forward
@@ -118,8 +118,15 @@ fn whitened_norm2(s: &mut [f64], nu: &mut [f64], k: usize) -> Option<f64> {
     Some(sum)
 }
 
-/// The `level` quantile of χ² with `k` degrees of freedom.
-fn chi2_quantile(k: usize, level: f64) -> f64 {
+/// The [`FIT_LEVEL`] quantile of χ² with `k` degrees of freedom (1 ≤ k ≤
+/// [`MAX_OWN_ENTRIES`]), computed once for every k: the inverse CDF is a root search, and
+/// the gate asks for it for every corrected angle of every frame.
+fn chi2_quantile(k: usize) -> f64 {
     use statrs::distribution::{ChiSquared, ContinuousCDF};
-    ChiSquared::new(k as f64).map_or(f64::INFINITY, |c| c.inverse_cdf(level))
+    use std::sync::OnceLock;
+    static QUANTILES: OnceLock<[f64; MAX_OWN_ENTRIES]> = OnceLock::new();
+    let table = QUANTILES.get_or_init(|| {
+        std::array::from_fn(|n| ChiSquared::new((n + 1) as f64).map_or(f64::INFINITY, |c| c.inverse_cdf(FIT_LEVEL)))
+    });
+    table.get(k.wrapping_sub(1)).copied().unwrap_or(f64::INFINITY)
 }
