@@ -133,7 +133,8 @@ fn score(series: &Series, truth: &[&Truth], names: &[String], mirror_model: bool
         }
     }
     let t = truth_lengths(truth[last], names, mirror);
-    let z2_last = series[last].iter().zip(&t).map(|((v, s), t)| ((v - t) / s).powi(2)).sum::<f64>() / names.len() as f64;
+    let z2_last =
+        series[last].iter().zip(&t).map(|((v, s), t)| ((v - t) / s).powi(2)).sum::<f64>() / names.len() as f64;
     Scored { std_first: mean_std(0), std_last: mean_std(last), covered, counted, z2_last, worst_last: worst_in(mirror) }
 }
 
@@ -172,7 +173,9 @@ fn run(dir: &Path, start: usize, base: &PipelineConfig) -> Option<Run> {
     let mut frames: Vec<PathBuf> = std::fs::read_dir(dir)
         .expect("a sequence folder")
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("frame_") && n.ends_with(".png")))
+        .filter(|p| {
+            p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("frame_") && n.ends_with(".png"))
+        })
         .collect();
     frames.sort();
     let mut tracks: Vec<Series> = Vec::new();
@@ -224,7 +227,9 @@ fn mean(v: &[f64]) -> f64 {
 fn main() {
     let args = Args::parse();
     let config = match &args.config {
-        Some(p) => toml::from_str(&std::fs::read_to_string(p).expect("the configuration")).expect("a pipeline configuration"),
+        Some(p) => {
+            toml::from_str(&std::fs::read_to_string(p).expect("the configuration")).expect("a pipeline configuration")
+        }
         None => PipelineConfig::default(),
     };
     let mut runs = Vec::new();
@@ -267,11 +272,13 @@ fn main() {
         let all: Vec<&Scored> = rs.iter().flat_map(|r| r.tracks.iter()).collect();
         let first = mean(&all.iter().map(|t| t.std_first).collect::<Vec<_>>());
         let last = mean(&all.iter().map(|t| t.std_last).collect::<Vec<_>>());
-        let cov = all.iter().map(|t| t.covered).sum::<usize>() as f64 / all.iter().map(|t| t.counted).sum::<usize>().max(1) as f64;
+        let cov = all.iter().map(|t| t.covered).sum::<usize>() as f64
+            / all.iter().map(|t| t.counted).sum::<usize>().max(1) as f64;
         let rep: Vec<&Scored> = rs.iter().map(|r| &r.reported).collect();
         let rfirst = mean(&rep.iter().map(|t| t.std_first).collect::<Vec<_>>());
         let rlast = mean(&rep.iter().map(|t| t.std_last).collect::<Vec<_>>());
-        let rcov = rep.iter().map(|t| t.covered).sum::<usize>() as f64 / rep.iter().map(|t| t.counted).sum::<usize>().max(1) as f64;
+        let rcov = rep.iter().map(|t| t.covered).sum::<usize>() as f64
+            / rep.iter().map(|t| t.counted).sum::<usize>().max(1) as f64;
         println!(
             "{model} {} | {first:.2} {last:.2} {:.2}; {cov:.2}; {:.1}; {:.2} | {:.2} {:.2} | {rfirst:.2} {rlast:.2} {:.2}; {rcov:.2}; {:.1}",
             rs.len(),
