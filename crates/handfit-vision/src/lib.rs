@@ -106,7 +106,8 @@ mod testing;
 
 pub use error::{Result, VisionError};
 pub use features::{
-    features_from_mask, fit_axis_between, FeatureConfig, Features, Palm, PalmEdge, Protrusion, Side, Wrist, WristSource,
+    features_from_mask, fit_axis_between, FeatureConfig, Features, ForearmCut, Palm, PalmEdge, Protrusion, Side, Wrist,
+    WristSource,
 };
 pub use fit::{fit_line, LineFit, LineParams};
 pub use load::{

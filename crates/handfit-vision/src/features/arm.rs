@@ -317,7 +317,7 @@ fn palm_levels(half: &[f64]) -> Option<std::ops::Range<usize>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::features::{features_from_mask, inside_distance_from_mask, FeatureConfig};
+    use crate::features::{features_from_mask, inside_distance_from_mask, FeatureConfig, ForearmCut};
 
     /// A hand pointing right: a forearm from the left border widening toward it (half-width
     /// 9 px at the wrist, 20 px at the border), a palm of half-width `palm_half` from
@@ -338,8 +338,27 @@ mod tests {
         let dist = inside_distance_from_mask(&mask);
         // The largest circle of the whole silhouette is the forearm's…
         assert!(dist.argmax_inside_frame(240, 160).is_some_and(|(p, _)| p.i < 100));
-        // …the features' palm is the palm's.
-        let f = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
+        // …the features' palm is the palm's, with the cut on the frame or inside it.
+        for cut in [ForearmCut::Frame, ForearmCut::Inside] {
+            assert_palm_beyond_the_wrist(&mask, &FeatureConfig { forearm_cut: cut, ..FeatureConfig::default() });
+        }
+    }
+
+    #[test]
+    fn a_bitten_frame_column_keeps_the_palm_beyond_the_wrist_with_the_cut_inside() {
+        // The frame column and the one beside it bitten across the forearm's middle (28 of
+        // its 40 px): on the frame, 6 px are left on either side, short of 0.9 R.
+        let base = side_view(14.0);
+        let mask = Mask::from_fn(240, 160, |i, j| base.get(i as i32, j as i32) && !(i < 2 && (66..94).contains(&j)));
+        let on_frame = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
+        assert!(on_frame.forearm.is_none(), "{:?}", on_frame.forearm);
+        let cfg = FeatureConfig { forearm_cut: ForearmCut::Inside, ..FeatureConfig::default() };
+        assert_palm_beyond_the_wrist(&mask, &cfg);
+    }
+
+    /// The palm (half-width 14) and wrist of [`side_view`]`(14.0)`, found with `cfg`.
+    fn assert_palm_beyond_the_wrist(mask: &Mask, cfg: &FeatureConfig) {
+        let f = features_from_mask(mask, cfg).expect("features");
         assert!((f.palm.centre.x - 135.0).abs() < 12.0 && (f.palm.centre.y - 80.0).abs() < 1.0, "{:?}", f.palm);
         assert!((f.palm.radius - 14.0).abs() < 1.0, "{:?}", f.palm);
         let wrist = f.wrist.expect("wrist");

@@ -5,7 +5,8 @@
 //!    largest inscribed circle ([`Palm`]);
 //! 2. the outer contour of the palm's component ([`outer_contour_from_mask`]), its convex
 //!    hull and the deep convexity defects (valleys between fingers);
-//! 3. the forearm: the longest stretch of contour on the image frame ([`Forearm`]); if the
+//! 3. the forearm: the longest stretch of contour on the image frame ([`Forearm`]; with
+//!    [`ForearmCut::Inside`], the widest limb's chord a valley's depth inside it); if the
 //!    largest circle lies in it (a forearm wider than a palm seen edge-on), the palm is
 //!    taken as the largest circle beyond the narrowing seen from the cut; the wrist is the
 //!    narrowing on the walk from the palm centre to the cut ([`Wrist`]);
@@ -55,6 +56,23 @@ pub enum WristFallback {
     None,
 }
 
+/// Where the forearm's cut is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ForearmCut {
+    /// The longest run of the contour on the image frame: one pixel row of evidence, which
+    /// a bite into the frame row deeper than the mask's clean-up can fill splits in two.
+    #[default]
+    Frame,
+    /// The limb's chord a valley's depth inside the frame
+    /// (`max(min_defect_depth · R, min_defect_depth_px)`, rounded up to whole pixels): the
+    /// contour's stretches nearer the frame than that which touch it, each one limb; a bite
+    /// shallower than a valley stays inside one stretch, the gap between two limbs does
+    /// not. The wrist walk ends on that chord and leaves out chords with an end nearer the
+    /// frame than it (docs/findings/appearance.md, "The forearm's cut inside the frame").
+    Inside,
+}
+
 /// Thresholds of [`features_from_mask`]. "× R" means relative to the palm radius.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -85,6 +103,8 @@ pub struct FeatureConfig {
     pub min_defect_depth_px: f64,
     /// Shortest cut by the image frame that counts as a forearm, × R (default 0.9).
     pub forearm_min_width: f64,
+    /// Where the forearm's cut is measured (default `frame`, the frame row itself).
+    pub forearm_cut: ForearmCut,
     /// The wrist is searched from this distance from the palm centre on, × R (default 0.5).
     pub wrist_search_start: f64,
     /// The wrist is the first cross-section within this much of the narrowest, px (default 1.5).
@@ -120,6 +140,7 @@ impl Default for FeatureConfig {
             min_defect_depth: 0.2,
             min_defect_depth_px: 2.0,
             forearm_min_width: 0.9,
+            forearm_cut: ForearmCut::Frame,
             wrist_search_start: 0.5,
             wrist_width_tolerance_px: 1.5,
             wrist_smoothing: 5,
@@ -268,7 +289,10 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
     let valleys: Vec<ConvexityDefect> =
         convexity_defects(contour.pixels(), &hull).into_iter().filter(|d| d.depth >= min_depth).collect();
 
-    let mut forearm = wrist::forearm_from_contour(&contour, &on_frame, &palm, config);
+    let mut forearm = match config.forearm_cut {
+        ForearmCut::Frame => wrist::forearm_from_contour(&contour, &on_frame, &palm, config),
+        ForearmCut::Inside => wrist::forearm_inside_frame(mask, &contour, &on_frame, &palm, min_depth, config),
+    };
     if let Some(arm) = forearm.as_ref().filter(|a| arm::may_lie_next_to_cut(mask, &contour, a, &palm)) {
         let dist = distance::inside_distance_from_columns(&columns);
         if let Some(p) = arm::palm_beyond_forearm(mask, &dist, &contour, arm, &palm, config.palm_plateau_px) {
