@@ -103,7 +103,9 @@ pub struct FeatureConfig {
     pub min_defect_depth_px: f64,
     /// Shortest cut by the image frame that counts as a forearm, × R (default 0.9).
     pub forearm_min_width: f64,
-    /// Where the forearm's cut is measured (default `frame`, the frame row itself).
+    /// Where the forearm's cut is measured (default `frame`, the frame row itself; `inside`
+    /// where the frame row is bitten deeper than the mask's clean-up closes,
+    /// `docs/findings/settings.md`).
     pub forearm_cut: ForearmCut,
     /// The wrist is searched from this distance from the palm centre on, × R (default 0.5).
     pub wrist_search_start: f64,
