@@ -336,7 +336,7 @@ pub(super) fn shape_spans(
     if !(j0 <= j1) {
         return;
     }
-    let last = w as i32 - 1;
+    let w_last = w - 1.0;
     let (mut lo, mut hi) = ([0.0; BATCH], [0.0; BATCH]);
     let (mut first_col, mut last_col) = ([0i32; BATCH], [0i32; BATCH]);
     let (first, end) = (j0 as u32, j1 as u32 + 1);
@@ -345,13 +345,16 @@ pub(super) fn shape_spans(
         let (lo, hi) = (&mut lo[..n], &mut hi[..n]);
         fill(start, lo, hi);
         // ceil / floor of the clamped value: the clamp bounds are integers, so this is the
-        // clamp of the ceil / floor (intervals are finite, or ±∞ / ±MAX on a missed row).
-        // A missed row (`lo > hi`) gets `first > last`: the clamp keeps the order, and
-        // `ceil(x) > floor(y)` for `x > y`; where both clamp to −1 or to `w`, the `max(0)`
-        // or the `min(last)` parts them.
+        // clamp of the ceil / floor (intervals are finite, or ±∞ / ±MAX on a missed row):
+        // the first column is `ceil(lo − 0.5)` clamped to `0..=w`, the last `floor(hi −
+        // 0.5)` clamped to `−1..=w − 1`, both clamps done on the float (the same integers
+        // as clamping to `−1..=w` there and to `0` resp. `w − 1` after the conversion,
+        // without two integer selects per row). A missed row (`lo > hi`) gets `first >
+        // last`: `ceil(x) > floor(y)` for `x > y`, the clamp keeps that order where it
+        // moves either, and the two ranges part the cases where both would clamp alike.
         for ((i0, i1), (&lo, &hi)) in first_col.iter_mut().zip(last_col.iter_mut()).zip(lo.iter().zip(hi.iter())) {
-            *i0 = ceil_small((lo - 0.5).clamp(-1.0, w)).max(0);
-            *i1 = floor_small((hi - 0.5).clamp(-1.0, w)).min(last);
+            *i0 = ceil_small((lo - 0.5).clamp(0.0, w));
+            *i1 = floor_small((hi - 0.5).clamp(-1.0, w_last));
         }
         batch(start, &first_col[..n], &last_col[..n]);
     }
@@ -367,7 +370,8 @@ pub(super) fn shape_spans(
 #[inline]
 pub(super) fn ceil_small(x: f64) -> i32 {
     let t = x + ROUNDING;
-    let c = if t - ROUNDING < x { t + 1.0 } else { t };
+    // `t + 1` or `t + 0`, as a masked add rather than a select of two sums.
+    let c = t + if t - ROUNDING < x { 1.0 } else { 0.0 };
     c.to_bits() as i32
 }
 
@@ -375,7 +379,7 @@ pub(super) fn ceil_small(x: f64) -> i32 {
 #[inline]
 pub(super) fn floor_small(x: f64) -> i32 {
     let t = x + ROUNDING;
-    let f = if t - ROUNDING > x { t - 1.0 } else { t };
+    let f = t - if t - ROUNDING > x { 1.0 } else { 0.0 };
     f.to_bits() as i32
 }
 
