@@ -99,10 +99,12 @@ struct Counter {
     /// Per row, the inclusive column range counted (`lo > hi`: none).
     rows: Vec<(i32, i32)>,
     observed: u32,
-    /// Spans of the current candidate: row j holds `span_count[j]` of them at
-    /// `spans[j * span_stride..]`.
-    spans: Vec<(u32, u32)>,
-    span_count: Vec<u32>,
+    /// Spans of the current candidate, a record of `span_stride` words per row: row j's
+    /// record `spans[j * span_stride..]` holds its number of spans `n` first, then the
+    /// spans in increasing order, each `i0 << 32 | i1` (pixels `i0..=i1`; so by first
+    /// column, equal first columns by last, which the union does not see). Every `n` is 0
+    /// between comparisons.
+    spans: Vec<u64>,
     span_stride: usize,
     /// Number of comparisons made.
     evaluations: usize,
@@ -117,8 +119,7 @@ impl Counter {
             rows: Vec::new(),
             observed: 0,
             spans: Vec::new(),
-            span_count: Vec::new(),
-            span_stride: 0,
+            span_stride: 1,
             evaluations: 0,
         };
         s.reset(image, cut);
@@ -140,9 +141,6 @@ impl Counter {
         let w1 = w as usize + 1;
         self.prefix.clear();
         self.prefix.resize(w1 * h as usize, 0);
-        self.span_count.clear();
-        self.span_count.resize(h as usize, 0);
-        self.spans.resize(h as usize * self.span_stride, (0, 0));
         self.observed = 0;
         self.evaluations = 0;
         let data = image.as_slice();
@@ -169,28 +167,42 @@ impl Counter {
                 self.observed += prefix[hi as usize + 1] - prefix[lo as usize];
             }
         }
+        self.lay_out_spans(self.span_stride);
+    }
+
+    /// Empty span records of `stride` words for every row.
+    fn lay_out_spans(&mut self, stride: usize) {
+        self.span_stride = stride;
+        self.spans.clear();
+        self.spans.resize(self.height as usize * stride, 0);
     }
 
     /// Compares already built shapes.
     fn evaluate_shapes(&mut self, shapes: &HandShapes) -> Match {
         self.evaluations += 1;
-        // At most one span per shape and row.
-        let stride = 1 + usize::from(shapes.forearm.is_some()) + 3 * shapes.links.len();
+        // The count and at most one span per shape and row.
+        let stride = 2 + usize::from(shapes.forearm.is_some()) + 3 * shapes.links.len();
         if stride > self.span_stride {
-            self.span_stride = stride;
-            self.spans.resize(self.height as usize * stride, (0, 0));
+            self.lay_out_spans(stride);
         }
         let stride = self.span_stride;
-        let (spans, count) = (&mut self.spans, &mut self.span_count);
+        let spans = &mut self.spans;
         let (mut j_min, mut j_max) = (u32::MAX, 0);
         shapes.for_each_row_batch(self.width, self.height, |j0, first, last| {
             let (start, n) = (j0 as usize, first.len());
-            let counts = &mut count[start..start + n];
             let rows = &mut spans[start * stride..(start + n) * stride];
-            for (((&i0, &i1), c), row) in first.iter().zip(last).zip(counts).zip(rows.chunks_exact_mut(stride)) {
+            for ((&i0, &i1), row) in first.iter().zip(last).zip(rows.chunks_exact_mut(stride)) {
                 if i0 <= i1 {
-                    row[*c as usize] = (i0 as u32, i1 as u32);
-                    *c += 1;
+                    // Inserted in order: a row's spans come mostly in order already (the
+                    // shapes of a hand are drawn in a fixed order), so this rarely moves one.
+                    let span = u64::from(i0 as u32) << 32 | u64::from(i1 as u32);
+                    let mut k = row[0] as usize + 1;
+                    row[0] += 1;
+                    while k > 1 && row[k - 1] > span {
+                        row[k] = row[k - 1];
+                        k -= 1;
+                    }
+                    row[k] = span;
                 }
             }
             // The batch's rows, drawn or not: the count loop below skips empty rows.
@@ -198,47 +210,47 @@ impl Counter {
             j_max = j_max.max(j0 + n as u32 - 1);
         });
         let mut m = Match { observed: self.observed, ..Match::default() };
-        if j_min > j_max {
-            m.xor = self.observed;
-            return m;
-        }
-        let w1 = self.width as usize + 1;
-        for j in j_min..=j_max {
-            let n = std::mem::take(&mut self.span_count[j as usize]) as usize;
-            let (lo, hi) = self.rows[j as usize];
-            if n == 0 || lo > hi {
-                continue;
-            }
-            let row = &mut self.spans[j as usize * stride..j as usize * stride + n];
-            sort_spans(row);
-            let prefix = &self.prefix[j as usize * w1..(j as usize + 1) * w1];
-            // The union of the row's spans, clipped to the counted columns.
-            let (lo, hi) = (lo as u32, hi as u32);
-            let mut covered_to = lo; // first column not yet counted
-            for &(i0, i1) in row.iter() {
-                let a = i0.max(covered_to);
-                let b = i1.min(hi);
-                if a > b {
-                    continue;
-                }
-                m.rendered += b - a + 1;
-                m.intersection += prefix[b as usize + 1] - prefix[a as usize];
-                covered_to = b + 1;
-            }
+        if j_min <= j_max {
+            (m.rendered, m.intersection) = self.count_rows(j_min as usize, j_max as usize + 1);
         }
         m.xor = m.observed + m.rendered - 2 * m.intersection;
         m
     }
-}
 
-/// Insertion sort by first column (a row holds a handful of spans).
-fn sort_spans(spans: &mut [(u32, u32)]) {
-    for k in 1..spans.len() {
-        let mut i = k;
-        while i > 0 && spans[i - 1].0 > spans[i].0 {
-            spans.swap(i - 1, i);
-            i -= 1;
+    /// The rendered pixels and those also in the input, of the spans collected on rows
+    /// `j0..j1` (each row's union of spans, clipped to its counted columns), clearing the
+    /// rows' span counts for the next candidate.
+    ///
+    /// The rows' records, counted columns and prefix sums are walked together (no index
+    /// per row, so no bounds check per row), the sums in locals. A row's spans, in order
+    /// of first column, are swept once, `covered_to` the first column not yet counted. Not inlined into [`Counter::evaluate_shapes`], so that the span
+    /// collection there is compiled on its own.
+    #[inline(never)]
+    fn count_rows(&mut self, j0: usize, j1: usize) -> (u32, u32) {
+        let (stride, w1) = (self.span_stride, self.width as usize + 1);
+        let rows = self.spans[j0 * stride..j1 * stride].chunks_exact_mut(stride);
+        let prefixes = self.prefix[j0 * w1..j1 * w1].chunks_exact(w1);
+        let counted = &self.rows[j0..j1];
+        let (mut rendered, mut intersection) = (0u32, 0u32);
+        for ((record, &(lo, hi)), prefix) in rows.zip(counted).zip(prefixes) {
+            let n = std::mem::take(&mut record[0]) as usize;
+            if n == 0 || lo > hi {
+                continue;
+            }
+            let (lo, hi) = (lo as u32, hi as u32);
+            let mut covered_to = lo; // first column not yet counted
+            for &span in &record[1..=n] {
+                let a = ((span >> 32) as u32).max(covered_to);
+                let b = (span as u32).min(hi);
+                if a > b {
+                    continue;
+                }
+                rendered += b - a + 1;
+                intersection += prefix[b as usize + 1] - prefix[a as usize];
+                covered_to = b + 1;
+            }
         }
+        (rendered, intersection)
     }
 }
 
