@@ -13,6 +13,10 @@ const EIGEN_FLOOR: f64 = 1e-10;
 /// path).
 const MAX_SEARCHED: usize = 64;
 
+/// Directions [`Basis::distance2`] projects on at a time (a multiple of 2, the SIMD width of
+/// baseline x86-64; at most [`MAX_SEARCHED`], of which it is a divisor).
+const BLOCK: usize = 8;
+
 /// The prediction restricted to the searched entries, in principal axes.
 #[derive(Debug, Clone)]
 pub(crate) struct Basis {
@@ -20,7 +24,10 @@ pub(crate) struct Basis {
     pub indices: Vec<usize>,
     /// Prediction mean (full state).
     pub mean: DVector<f64>,
-    /// Principal directions (columns, over `indices`), largest variance first.
+    /// Principal directions, largest variance first: `directions[(k, r)]` is entry r (of
+    /// `indices`) of direction k, so that an entry's components along every direction
+    /// lie together (what [`Basis::distance2`] walks); zero rows after the `sigmas.len()`
+    /// directions pad them to a multiple of [`BLOCK`].
     pub directions: DMatrix<f64>,
     /// Their standard deviations.
     pub sigmas: Vec<f64>,
@@ -44,7 +51,9 @@ impl Basis {
             .into_iter()
             .filter(|&k| eig.eigenvalues[k].is_finite() && eig.eigenvalues[k] > EIGEN_FLOOR * top)
             .collect();
-        let directions = DMatrix::from_fn(n, keep.len(), |r, c| eig.eigenvectors[(r, keep[c])]);
+        let rows = keep.len().div_ceil(BLOCK) * BLOCK;
+        let directions =
+            DMatrix::from_fn(rows, n, |c, r| if c < keep.len() { eig.eigenvectors[(r, keep[c])] } else { 0.0 });
         let sigmas = keep.iter().map(|&k| eig.eigenvalues[k].sqrt()).collect();
         Self { indices, mean: mean.clone(), directions, sigmas }
     }
@@ -58,7 +67,7 @@ impl Basis {
     pub fn step(&self, x: &mut [f64], k: usize, z: f64) {
         let a = z * self.sigmas[k];
         for (r, &i) in self.indices.iter().enumerate() {
-            x[i] += a * self.directions[(r, k)];
+            x[i] += a * self.directions[(k, r)];
         }
     }
 
@@ -77,12 +86,28 @@ impl Basis {
         } else {
             return self.distance2_direct(x);
         };
-        self.directions
-            .as_slice()
-            .chunks_exact(n.max(1))
+        // z_k = Σ_r v_k[r] dx[r], each sum in the order of r, for BLOCK directions at a time
+        // in registers (independent sums, which the compiler puts two to a register; the
+        // directions are padded with zero ones to a multiple of BLOCK). A sum starts at +0
+        // where the iterator's sum starts at −0, which gives +0 for −0 + −0: z_k's sign,
+        // which z_k² does not see.
+        let k = self.sigmas.len();
+        let rows = self.directions.nrows();
+        let mut sums = [0.0; MAX_SEARCHED];
+        for (b, out) in sums[..rows].chunks_exact_mut(BLOCK).enumerate() {
+            let mut acc = [0.0; BLOCK];
+            for (v, &d) in self.directions.as_slice().chunks_exact(rows).zip(dx) {
+                for (a, &v) in acc.iter_mut().zip(&v[b * BLOCK..(b + 1) * BLOCK]) {
+                    *a += v * d;
+                }
+            }
+            out.copy_from_slice(&acc);
+        }
+        let z = &sums[..k];
+        z.iter()
             .zip(&self.sigmas)
-            .map(|(v, &sigma)| {
-                let z = v.iter().zip(dx).map(|(&a, &b)| a * b).sum::<f64>() / sigma;
+            .map(|(&z, &sigma)| {
+                let z = z / sigma;
                 z * z
             })
             .sum()
@@ -96,7 +121,7 @@ impl Basis {
                     .indices
                     .iter()
                     .enumerate()
-                    .map(|(r, &i)| self.directions[(r, k)] * (x[i] - self.mean[i]))
+                    .map(|(r, &i)| self.directions[(k, r)] * (x[i] - self.mean[i]))
                     .sum::<f64>()
                     / self.sigmas[k];
                 z * z
