@@ -139,7 +139,8 @@ impl Counter {
         self.height = h;
         self.rows.clear();
         let w1 = w as usize + 1;
-        self.prefix.clear();
+        // Every row is written in full below, so the buffer is not cleared first (a frame's
+        // 300 kB written once instead of twice).
         self.prefix.resize(w1 * h as usize, 0);
         self.observed = 0;
         self.evaluations = 0;
@@ -156,21 +157,27 @@ impl Counter {
             if let Some(bb) = bb.filter(|bb| (bb.j_min..=bb.j_max).contains(&j)) {
                 let (i0, i1) = (bb.i_min as usize, bb.i_max as usize);
                 let row = &data[j as usize * w as usize + i0..=j as usize * w as usize + i1];
+                prefix[..=i0].fill(0);
                 let mut acc = 0u32;
                 for (out, &b) in prefix[i0 + 1..=i1 + 1].iter_mut().zip(row) {
                     acc += u32::from(b);
                     *out = acc;
                 }
                 prefix[i1 + 2..].fill(acc);
+            } else {
+                prefix.fill(0);
             }
             if lo <= hi {
                 self.observed += prefix[hi as usize + 1] - prefix[lo as usize];
             }
         }
-        self.lay_out_spans(self.span_stride);
+        if self.spans.len() != h as usize * self.span_stride {
+            self.lay_out_spans(self.span_stride);
+        }
     }
 
-    /// Empty span records of `stride` words for every row.
+    /// Empty span records of `stride` words for every row (once per image size and model:
+    /// between comparisons every record is empty already).
     fn lay_out_spans(&mut self, stride: usize) {
         self.span_stride = stride;
         self.spans.clear();
