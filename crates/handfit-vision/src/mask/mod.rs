@@ -199,8 +199,8 @@ impl Mask {
         let w = self.width as usize;
         let mut rect: Option<PixelRect> = None;
         for (j, row) in self.data.chunks_exact(w.max(1)).enumerate() {
-            let Some(first) = row.iter().position(|&v| v) else { continue };
-            let last = row.iter().rposition(|&v| v).unwrap_or(first);
+            let Some(first) = first_true(row) else { continue };
+            let last = last_true(row).unwrap_or(first);
             let (j, first, last) = (j as u32, first as u32, last as u32);
             rect = Some(match rect {
                 None => PixelRect { i_min: first, j_min: j, i_max: last, j_max: j },
@@ -221,6 +221,26 @@ impl Mask {
     }
 }
 
+/// Pixels [`first_true`] and [`last_true`] test at a time before looking at them one by one.
+const SCAN_CHUNK: usize = 16;
+
+/// The index of the first `true` value, as `values.iter().position(|&v| v)`: whole chunks
+/// of [`SCAN_CHUNK`] are skipped by an OR of their values (which the compiler folds 16 at a
+/// time), only the chunk holding the first `true` is searched value by value. (The
+/// bounding box of a frame tested each pixel of its empty rows one at a time.)
+fn first_true(values: &[bool]) -> Option<usize> {
+    let start = values.chunks_exact(SCAN_CHUNK).take_while(|c| !c.iter().fold(false, |a, &v| a | v)).count();
+    let start = start * SCAN_CHUNK;
+    values[start..].iter().position(|&v| v).map(|k| start + k)
+}
+
+/// The index of the last `true` value, as `values.iter().rposition(|&v| v)`, by chunks from
+/// the end as [`first_true`].
+fn last_true(values: &[bool]) -> Option<usize> {
+    let skipped = values.rchunks_exact(SCAN_CHUNK).take_while(|c| !c.iter().fold(false, |a, &v| a | v)).count();
+    values[..values.len() - skipped * SCAN_CHUNK].iter().rposition(|&v| v)
+}
+
 /// The number of `true` values: summed as bytes, 255 at a time, so that the compiler adds
 /// 16 of them per instruction (a `filter().count()` adds one at a time into a `usize`).
 pub(crate) fn count_true(values: &[bool]) -> usize {
@@ -230,6 +250,25 @@ pub(crate) fn count_true(values: &[bool]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn first_and_last_true_are_position_and_rposition() {
+        let mut state = 5u64;
+        for trial in 0..2000 {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let n = (state >> 33) as usize % 90;
+            // Sparse: most trials have long runs of `false`, some none at all.
+            let values: Vec<bool> = (0..n)
+                .map(|k| {
+                    let h =
+                        (state ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                    h >> 58 < (trial % 4) as u64
+                })
+                .collect();
+            assert_eq!(first_true(&values), values.iter().position(|&v| v), "trial {trial}: {values:?}");
+            assert_eq!(last_true(&values), values.iter().rposition(|&v| v), "trial {trial}: {values:?}");
+        }
+    }
 
     #[test]
     fn indexing_and_bounds() {
