@@ -66,7 +66,7 @@ mod unexplained;
 pub use config::{OutlineConfig, RecordUse};
 pub use field::SilhouetteField;
 pub use fit::{outline_fit, outline_fit_on_mask, OUTLINE_FIT_REACH};
-pub use radii::{measure_radii, LinkRadii, WIDTH_FACTOR, WIDTH_STATIONS, WIDTH_STEP_PX};
+pub use radii::{measure_radii, measured_link_radii, LinkRadii, WIDTH_FACTOR, WIDTH_STATIONS, WIDTH_STEP_PX};
 pub use residuals::{OutlineResiduals, NORMAL_AGREEMENT};
 
 #[cfg(test)]

@@ -70,6 +70,42 @@ pub fn measure_radii(
     field: &SilhouetteField,
     calibrated: &[[f64; 3]],
 ) -> Result<Vec<[LinkRadii; 3]>> {
+    let measured = measured_link_radii(model, x, field, calibrated)?;
+    // A link without a measurement keeps its calibrated radius scaled by the ratio of
+    // measured to calibrated radius of its finger's measured links, or else of the hand's.
+    let calibrated_of = |f: usize, k: usize| calibrated.get(f).map_or(0.0, |r| r[k]);
+    let ratio = |fingers: std::ops::Range<usize>| -> Option<f64> {
+        let r: Vec<f64> = fingers
+            .flat_map(|f| (0..3).map(move |k| (f, k)))
+            .filter_map(|(f, k)| measured[f][k].map(|m| 0.5 * (m[0] + m[1]) / calibrated_of(f, k)))
+            .filter(|r| r.is_finite())
+            .collect();
+        (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
+    };
+    let hand = ratio(0..measured.len()).unwrap_or(1.0);
+    Ok((0..measured.len())
+        .map(|f| {
+            let finger = ratio(f..f + 1).unwrap_or(hand);
+            [0, 1, 2].map(|k| {
+                let r = calibrated_of(f, k);
+                measured[f][k].unwrap_or([r * finger, r * finger])
+            })
+        })
+        .collect())
+}
+
+/// The part of [`measure_radii`] that reads the silhouette: each link's radii at its two
+/// ends where at least one station was measured, `None` where none was (the same stations,
+/// walks and bounds as [`measure_radii`]; no fallback).
+///
+/// # Errors
+/// [`VisionError::Core`] if `x` does not fit the model.
+pub fn measured_link_radii(
+    model: &HandModel,
+    x: &[f64],
+    field: &SilhouetteField,
+    calibrated: &[[f64; 3]],
+) -> Result<Vec<[Option<LinkRadii>; 3]>> {
     let lin = linearise_hand(model, x)
         .map_err(|source| VisionError::Core { context: "outline: the state does not fit the model", source })?;
     let palm = ConvexPolygon::hull(&lin.palm_corners.map(|c| Point2::from(c.p)));
@@ -128,23 +164,5 @@ pub fn measure_radii(
             }
         });
     }
-    // A link without a measurement keeps its calibrated radius scaled by the ratio of
-    // measured to calibrated radius of its finger's measured links, or else of the hand's.
-    let ratio = |range: std::ops::Range<usize>| -> Option<f64> {
-        let r: Vec<f64> = range
-            .filter_map(|c| measured[c].map(|m| 0.5 * (m[0] + m[1]) / links[c].ra))
-            .filter(|r| r.is_finite())
-            .collect();
-        (!r.is_empty()).then(|| r.iter().sum::<f64>() / r.len() as f64)
-    };
-    let hand = ratio(0..links.len()).unwrap_or(1.0);
-    let mut out = Vec::with_capacity(lin.fingers.len());
-    for f in 0..lin.fingers.len() {
-        let finger = ratio(3 * f..3 * f + 3).unwrap_or(hand);
-        out.push([0, 1, 2].map(|k| {
-            let c = 3 * f + k;
-            measured[c].unwrap_or([links[c].ra * finger, links[c].rb * finger])
-        }));
-    }
-    Ok(out)
+    Ok(measured.chunks(3).map(|m| [m[0], m[1], m[2]]).collect())
 }
