@@ -54,7 +54,7 @@ use crate::error::{Result, VisionError};
 use crate::features::{Features, WristSource};
 use crate::fit::LineFit;
 use crate::mask::Mask;
-use crate::render::{Capsule, HandShapes, RenderConfig};
+use crate::render::{Capsule, HandShapes};
 use crate::rough::RoughResult;
 
 /// The observation record of one frame (see the module docs).
@@ -97,8 +97,7 @@ pub fn observation_from_features(
         let p = refined_wrist(features).unwrap_or(w.point) + shift * config.wrist_correction;
         Some(PointObs { u: p.x, v: p.y, std: Some(std.hypot(config.wrist_correction_uncertainty * ext)) })
     });
-    let shapes =
-        HandShapes::from_geometry(model, best.clone(), &RenderConfig { forearm: None, width_scale: rough.width_scale });
+    let shapes = HandShapes::from_geometry(model, best.clone(), &rough.render());
     for (f, m) in rough.correspondence.fingers.iter().enumerate().take(fingers) {
         let p = m.protrusion.and_then(|k| features.protrusions.get(k));
         if p.is_none() && config.unmatched_finger_min_iou.is_none_or(|iou| rough.best().score < iou) {

@@ -18,7 +18,7 @@ use super::field::SilhouetteField;
 use super::radii::{LinkRadii, Tapered};
 use super::unexplained::Unexplained;
 use crate::error::{Result, VisionError};
-use crate::render::{Capsule, ConvexPolygon};
+use crate::render::{Capsule, ConvexPolygon, RenderConfig};
 
 /// The least cosine between a model outline point's outward normal and the silhouette's
 /// outward normal (the signed distance's gradient) for the two to be one boundary: cos 60°.
@@ -265,9 +265,20 @@ impl OutlineResiduals {
     /// # Errors
     /// [`VisionError::Core`] if `x` does not fit the model.
     pub fn radii_of(model: &HandModel, x: &[f64], width_scale: f64) -> Result<Vec<[f64; 3]>> {
+        Self::radii_with(model, x, &RenderConfig { width_scale, ..RenderConfig::default() })
+    }
+
+    /// The link radii `render` draws for state `x` (half of `s · widths[k − 1] ·
+    /// width_scale`, `s` the state's scale or [`RenderConfig::held_scale`]; e.g. the rough
+    /// stage's [`RoughResult::render`](crate::rough::RoughResult::render)).
+    ///
+    /// # Errors
+    /// [`VisionError::Core`] if `x` does not fit the model.
+    pub fn radii_with(model: &HandModel, x: &[f64], render: &RenderConfig) -> Result<Vec<[f64; 3]>> {
         let lin = linearise_hand(model, x)
             .map_err(|source| VisionError::Core { context: "outline: the state does not fit the model", source })?;
-        Ok(model.fingers.iter().map(|f| [0, 1, 2].map(|k| 0.5 * lin.scale * f.widths[k] * width_scale)).collect())
+        let s = render.held_scale.unwrap_or(lin.scale);
+        Ok(model.fingers.iter().map(|f| [0, 1, 2].map(|k| 0.5 * s * f.widths[k] * render.width_scale)).collect())
     }
 
     pub(super) fn link_radii(&self, f: usize, k: usize) -> LinkRadii {

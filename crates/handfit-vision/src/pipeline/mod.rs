@@ -66,7 +66,7 @@ use crate::features::{features_from_mask, Features};
 use crate::load::{decode_png, load_png, DecodedImage};
 use crate::mask::{BackgroundModel, Mask, Segmenter};
 use crate::outline::{measure_radii, OutlineResiduals, RecordUse, SilhouetteField};
-use crate::render::{render_silhouette_with, RenderConfig};
+use crate::render::render_silhouette_with;
 use crate::rough::{RoughResult, RoughWorkspace};
 
 use config::validate;
@@ -417,8 +417,8 @@ impl Pipeline {
     /// [`RecoveryConfig::min_iou`] (the pipeline's own test of a followed hand), so that a
     /// lost track does not teach the model the background.
     fn adapt_skin(&mut self, image: &DecodedImage, result: &FrameResult) {
-        let (x, width_scale) = (result.estimate.mean.as_slice(), result.rough.width_scale);
-        let iou = self.workspace.iou_of(&self.model, x, width_scale).unwrap_or(0.0);
+        let (x, render) = (result.estimate.mean.as_slice(), result.rough.render());
+        let iou = self.workspace.iou_with(&self.model, x, &render).unwrap_or(0.0);
         if result.reinitialised || iou < self.config.recovery.min_iou {
             log::debug!(
                 "frame {}: skin model kept (estimate's IoU {iou:.2}, restarted: {})",
@@ -427,7 +427,6 @@ impl Pipeline {
             );
             return;
         }
-        let render = RenderConfig { forearm: None, width_scale };
         match render_silhouette_with(&self.model, x, image.width(), image.height(), &render) {
             Ok(tracked) if self.segmenter.adapt(image, &tracked) => {
                 let skin = self.segmenter.skin();
@@ -615,7 +614,7 @@ impl Pipeline {
                     None => Arc::new(SilhouetteField::from_mask(mask, oc.spacing_px, oc.field_reach_px())),
                 };
                 let best = rough.best().state.as_slice();
-                let radii = OutlineResiduals::radii_of(&self.model, best, rough.width_scale)?;
+                let radii = OutlineResiduals::radii_with(&self.model, best, &rough.render())?;
                 let mut residuals = if oc.measured_radii {
                     let tapered = measure_radii(&self.model, best, &field, &radii)?;
                     OutlineResiduals::tapered(field, tapered, *oc)

@@ -8,7 +8,8 @@
 //!   segment) around the projected segment `p_f(k−1) → p_fk`, of width
 //!   `s · widths[k−1] · width_scale`: [`FingerSpec::widths`] are px *at unit scale*, so
 //!   they are multiplied by the weak-perspective scale `s = |q|²` like every other length
-//!   of the model. A fingertip's silhouette therefore ends half a width beyond `p_f3`;
+//!   of the model (or by a fixed scale, [`RenderConfig::held_scale`]). A fingertip's
+//!   silhouette therefore ends half a width beyond `p_f3`;
 //! - **forearm** (optional, [`ForearmConfig`]): a band from the wrist point `t` away from
 //!   the knuckles (along the projected hand −x axis) to beyond the image frame, as wide at
 //!   the wrist as a fraction of the palm's projected extent there and widening with
@@ -58,11 +59,18 @@ pub struct RenderConfig {
     pub forearm: Option<ForearmConfig>,
     /// Factor on every link width (default 1).
     pub width_scale: f64,
+    /// The scale the links' widths are drawn at: `None` (the default) the state's own scale
+    /// `s`, so a link is `s · widths[k−1] · width_scale` wide; `Some(s₀)` the fixed `s₀`
+    /// whatever the state's scale, so that every state drawn with this config gives a link
+    /// the same width in px (a search over states then cannot widen the links by enlarging
+    /// the hand; the rough stage's [`WidthCalibration::Silhouette`](crate::rough::WidthCalibration::Silhouette)).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub held_scale: Option<f64>,
 }
 
 impl Default for RenderConfig {
     fn default() -> Self {
-        Self { forearm: None, width_scale: 1.0 }
+        Self { forearm: None, width_scale: 1.0, held_scale: None }
     }
 }
 
@@ -85,6 +93,9 @@ impl RenderConfig {
             }
         };
         check("width_scale", self.width_scale, self.width_scale.is_finite() && self.width_scale > 0.0, "must be > 0")?;
+        if let Some(s) = self.held_scale {
+            check("held_scale", s, s.is_finite() && s > 0.0, "must be > 0")?;
+        }
         if let Some(f) = self.forearm {
             check(
                 "forearm.width_ratio",

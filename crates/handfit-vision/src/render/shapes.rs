@@ -259,7 +259,8 @@ impl HandShapes {
     /// The palm, links and forearm of `self.geometry`.
     fn shapes_from_geometry(&mut self, model: &HandModel, config: &RenderConfig) {
         let geometry = &self.geometry;
-        let s = geometry.scale;
+        // The scale the widths are drawn at: the state's, or the config's held one.
+        let s = config.held_scale.unwrap_or(geometry.scale);
         self.palm = ConvexPolygon::hull(&geometry.palm_corners.map(Point2::from));
         self.links.clear();
         self.links.extend(model.fingers.iter().zip(&geometry.joints).map(|(spec, p)| {

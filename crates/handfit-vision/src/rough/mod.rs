@@ -36,6 +36,8 @@
 mod correspond;
 mod score;
 mod search;
+#[cfg(test)]
+mod tests;
 
 pub use correspond::{Correspondence, FingerMatch};
 pub use score::Match;
@@ -92,6 +94,37 @@ pub enum RoughEvery {
     WhenNeeded,
 }
 
+/// How the rough stage calibrates the model's link widths to the silhouette's
+/// ([`RoughConfig::width_calibration`]; with [`RoughConfig::adapt_widths`]). Each uses the
+/// same measurement, the width ratio: the median over the fingers whose tip shows of the
+/// matched protrusion's width over the mean of the finger's link widths rendered at the
+/// prediction (`s · widths`, px).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WidthCalibration {
+    /// The ratio held within [`WIDTH_RATIO_BOUNDS`] and applied as a factor on the model's
+    /// widths, `s · widths · ratio`, at every candidate's own scale (the default).
+    #[default]
+    ModelRatio,
+    /// The ratio as measured (no bounds beyond the protrusions' own: a protrusion is at
+    /// least 1 px and at most `max_width` palm radii wide, `FeatureConfig::max_width`),
+    /// applied as [`WidthCalibration::ModelRatio`] applies it. Measures what the bounds do.
+    Unbounded,
+    /// The silhouette's widths in px: the unbounded ratio applied at the prediction's scale
+    /// and held there for the frame ([`RenderConfig::held_scale`]), so every candidate of
+    /// the search, the correspondence and the outline draw link k of finger f
+    /// `ratio · s_pred · widths[k−1]` px wide. `s_pred` cancels out of that width: it is
+    /// the protrusions' median width shared among the links as the model's widths are, so
+    /// no absolute model width enters and a thickness the model's widths do not share (a
+    /// silhouette dilated by N px is 2N px wider on every link) stays a width: a candidate
+    /// cannot widen its links by enlarging the hand.
+    Silhouette,
+}
+
+/// The bounds of [`WidthCalibration::ModelRatio`]'s ratio: a finger of the hand is taken to
+/// differ from the model's widths by less than a factor of two either way.
+pub const WIDTH_RATIO_BOUNDS: (f64, f64) = (0.5, 2.0);
+
 /// Settings of [`rough_pose`]. σ are the prediction's principal standard deviations.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -137,6 +170,9 @@ pub struct RoughConfig {
     /// Scale the model's link widths to the protrusions' measured widths (default true;
     /// real fingers are rarely as wide as a generic model's).
     pub adapt_widths: bool,
+    /// How the widths are adapted ([`WidthCalibration`]; default
+    /// [`WidthCalibration::ModelRatio`]). TOML: `width_calibration = "silhouette"`.
+    pub width_calibration: WidthCalibration,
     /// The reduced stage: when the prediction's mean itself matches the silhouette with at
     /// least this IoU, no further candidates are generated and the refinement starts at
     /// [`RoughConfig::gated_refine_start`] σ, or is skipped (default `None`: the full stage
@@ -181,6 +217,7 @@ impl Default for RoughConfig {
             tip_gate: 1.5,
             tip_gate_px: 6.0,
             adapt_widths: true,
+            width_calibration: WidthCalibration::ModelRatio,
             prediction_iou: None,
             gated_refine_start: None,
             every: RoughEvery::Always,
@@ -275,6 +312,9 @@ pub struct RoughResult {
     pub correspondence: Correspondence,
     /// Factor applied to the model's link widths for matching.
     pub width_scale: f64,
+    /// The scale the link widths were drawn at, if held ([`RenderConfig::held_scale`];
+    /// [`WidthCalibration::Silhouette`]): `None` at each state's own scale.
+    pub held_scale: Option<f64>,
     /// Renderings made.
     pub evaluations: usize,
     /// The reduced stage ran ([`RoughConfig::prediction_iou`]): the prediction's mean
@@ -289,6 +329,12 @@ impl RoughResult {
     pub fn best(&self) -> &Candidate {
         &self.candidates[0]
     }
+
+    /// The rendering the stage matched with (no forearm; its widths, [`RoughResult::width_scale`]
+    /// and [`RoughResult::held_scale`]).
+    pub fn render(&self) -> RenderConfig {
+        RenderConfig { forearm: None, width_scale: self.width_scale, held_scale: self.held_scale }
+    }
 }
 
 /// Reusable buffers of the rough stage (the scorer's per-row spans and prefix sums).
@@ -299,11 +345,15 @@ pub struct RoughWorkspace {
 
 impl RoughWorkspace {
     /// IoU against the silhouette of the last [`rough_pose`] call of the model at state `x`,
-    /// rendered as that call rendered its candidates (link widths × `width_scale`, see
+    /// rendered with link widths × `width_scale` at `x`'s scale (see
     /// [`RoughResult::width_scale`]); `None` before any call or where `x` has no geometry.
     pub fn iou_of(&mut self, model: &HandModel, x: &[f64], width_scale: f64) -> Option<f64> {
-        let render = RenderConfig { forearm: None, width_scale };
-        self.scorer.as_mut()?.evaluate(model, x, &render).map(|m| m.iou())
+        self.iou_with(model, x, &RenderConfig { width_scale, ..RenderConfig::default() })
+    }
+
+    /// [`RoughWorkspace::iou_of`] with any rendering (e.g. [`RoughResult::render`]).
+    pub fn iou_with(&mut self, model: &HandModel, x: &[f64], render: &RenderConfig) -> Option<f64> {
+        self.scorer.as_mut()?.evaluate(model, x, render).map(|m| m.iou())
     }
 }
 
@@ -487,8 +537,18 @@ fn prepare<'w>(
     let shapes0 = HandShapes::from_geometry(model, first, &unit);
     let mut views = correspond::finger_views(model, &shapes0);
     correspond::correspond(&mut views, &shapes0.palm, features, config);
-    let width_scale = if config.adapt_widths { width_scale(&views, features) } else { 1.0 };
-    Ok(Prepared { scorer, views, render: RenderConfig { forearm: None, width_scale } })
+    let (width_scale, held_scale) = match (config.adapt_widths, config.width_calibration) {
+        (false, _) => (1.0, None),
+        (true, WidthCalibration::ModelRatio) => {
+            (width_ratio(&views, features).map_or(1.0, |r| r.clamp(WIDTH_RATIO_BOUNDS.0, WIDTH_RATIO_BOUNDS.1)), None)
+        }
+        (true, WidthCalibration::Unbounded) => (width_ratio(&views, features).unwrap_or(1.0), None),
+        // With nothing matched the model's widths at the prediction's scale, held as well.
+        (true, WidthCalibration::Silhouette) => {
+            (width_ratio(&views, features).unwrap_or(1.0), Some(shapes0.geometry.scale))
+        }
+    };
+    Ok(Prepared { scorer, views, render: RenderConfig { forearm: None, width_scale, held_scale } })
 }
 
 /// The result from the kept candidates (best first, never empty): the best one's
@@ -521,6 +581,7 @@ fn finish(
         candidates,
         correspondence: Correspondence { fingers },
         width_scale: render.width_scale,
+        held_scale: render.held_scale,
         evaluations,
         reduced,
         prediction_score,
@@ -528,9 +589,9 @@ fn finish(
 }
 
 /// Median ratio of the matched protrusions' widths to the mean rendered link widths of their
-/// fingers (the correspondence at the prediction, fingers whose tip shows), clamped to [0.5, 2]; 1 when nothing
-/// matches.
-fn width_scale(views: &[FingerMatch], features: &Features) -> f64 {
+/// fingers (the correspondence at the prediction, fingers whose tip shows); `None` when
+/// nothing matches.
+fn width_ratio(views: &[FingerMatch], features: &Features) -> Option<f64> {
     let mut ratios: Vec<f64> = views
         .iter()
         .filter(|v| v.tip_visible)
@@ -541,10 +602,10 @@ fn width_scale(views: &[FingerMatch], features: &Features) -> f64 {
         })
         .collect();
     if ratios.is_empty() {
-        return 1.0;
+        return None;
     }
     ratios.sort_by(f64::total_cmp);
-    ratios[ratios.len() / 2].clamp(0.5, 2.0)
+    Some(ratios[ratios.len() / 2])
 }
 
 struct Search<'a> {

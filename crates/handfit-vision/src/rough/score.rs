@@ -352,6 +352,7 @@ mod tests {
                     let render = RenderConfig {
                         width_scale: 0.5 + rng.next_f64(),
                         forearm: (trial % 3 == 0).then(crate::render::ForearmConfig::default),
+                        held_scale: (trial % 4 == 1).then(|| 0.3 + rng.next_f64()),
                     };
                     let m = s.evaluate(&model, &x, &render).expect("fits");
                     let mut drawn = Mask::new(90, 70);
