@@ -98,7 +98,10 @@ pub enum RoughEvery {
 /// ([`RoughConfig::width_calibration`]; with [`RoughConfig::adapt_widths`]). Each uses the
 /// same measurement, the width ratio: the median over the fingers whose tip shows of the
 /// matched protrusion's width over the mean of the finger's link widths rendered at the
-/// prediction (`s · widths`, px).
+/// prediction (`s · widths`, px). Neither opt-in variant brings every dilated probe of the
+/// foreign set back while keeping the originals and the own renderer's set within their
+/// spread; with `Silhouette` 12 of the 16 own five-finger runs end beyond 10 px
+/// (docs/findings/appearance.md, "The links' widths against the model's").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum WidthCalibration {
@@ -117,7 +120,8 @@ pub enum WidthCalibration {
     /// the protrusions' median width shared among the links as the model's widths are, so
     /// no absolute model width enters and a thickness the model's widths do not share (a
     /// silhouette dilated by N px is 2N px wider on every link) stays a width: a candidate
-    /// cannot widen its links by enlarging the hand.
+    /// cannot widen its links by enlarging the hand. (The first frame's finger grid still
+    /// renders each guess at its own scale with the ratio.)
     Silhouette,
 }
 
