@@ -350,7 +350,8 @@ mod tests {
         // its 40 px): on the frame, 6 px are left on either side, short of 0.9 R.
         let base = side_view(14.0);
         let mask = Mask::from_fn(240, 160, |i, j| base.get(i as i32, j as i32) && !(i < 2 && (66..94).contains(&j)));
-        let on_frame = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
+        let frame = FeatureConfig { forearm_cut: ForearmCut::Frame, ..FeatureConfig::default() };
+        let on_frame = features_from_mask(&mask, &frame).expect("features");
         assert!(on_frame.forearm.is_none(), "{:?}", on_frame.forearm);
         let cfg = FeatureConfig { forearm_cut: ForearmCut::Inside, ..FeatureConfig::default() };
         assert_palm_beyond_the_wrist(&mask, &cfg);

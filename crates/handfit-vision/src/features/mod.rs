@@ -61,8 +61,8 @@ pub enum WristFallback {
 #[serde(rename_all = "snake_case")]
 pub enum ForearmCut {
     /// The longest run of the contour on the image frame: one pixel row of evidence, which
-    /// a bite into the frame row deeper than the mask's clean-up can fill splits in two.
-    #[default]
+    /// a bite into the frame row deeper than the mask's clean-up can fill splits in two
+    /// (the default until 2026-12-25).
     Frame,
     /// The limb's chord a valley's depth inside the frame
     /// (`max(min_defect_depth · R, min_defect_depth_px)`, rounded up to whole pixels): the
@@ -70,6 +70,11 @@ pub enum ForearmCut {
     /// shallower than a valley stays inside one stretch, the gap between two limbs does
     /// not. The wrist walk ends on that chord and leaves out chords with an end nearer the
     /// frame than it (docs/findings/appearance.md, "The forearm's cut inside the frame").
+    /// The default: on the foreign set it holds the originals' accuracy within five
+    /// rounding-level rounds, and it removes most restarts where the frame row is bitten
+    /// (1 px thinner fingers: 1.63 → 0.20 per two-finger run; a roughened boundary: 2.27 →
+    /// 0.07), with the own renderer's runs as accurate or better.
+    #[default]
     Inside,
 }
 
@@ -103,9 +108,9 @@ pub struct FeatureConfig {
     pub min_defect_depth_px: f64,
     /// Shortest cut by the image frame that counts as a forearm, × R (default 0.9).
     pub forearm_min_width: f64,
-    /// Where the forearm's cut is measured (default `frame`, the frame row itself; `inside`
-    /// where the frame row is bitten deeper than the mask's clean-up closes,
-    /// `docs/findings/settings.md`).
+    /// Where the forearm's cut is measured (default `inside`, a valley's depth inside the
+    /// frame; `frame`, the frame row itself, which a bite deeper than the mask's clean-up
+    /// closes splits, `docs/findings/settings.md`).
     pub forearm_cut: ForearmCut,
     /// The wrist is searched from this distance from the palm centre on, × R (default 0.5).
     pub wrist_search_start: f64,
@@ -142,7 +147,7 @@ impl Default for FeatureConfig {
             min_defect_depth: 0.2,
             min_defect_depth_px: 2.0,
             forearm_min_width: 0.9,
-            forearm_cut: ForearmCut::Frame,
+            forearm_cut: ForearmCut::Inside,
             wrist_search_start: 0.5,
             wrist_width_tolerance_px: 1.5,
             wrist_smoothing: 5,
@@ -407,13 +412,20 @@ mod tests {
 
     #[test]
     fn forearm_wrist_is_the_narrowing_not_the_cut() {
+        // The frame row's cut on the bottom row (y 119.5); the inside cut (the default) a
+        // valley's depth above it, ⌈0.2 R⌉ = 4 rows; the same narrowing from either.
+        for (cut, depth) in [(ForearmCut::Frame, 0.0), (ForearmCut::Inside, 4.0)] {
+            let cfg = FeatureConfig { forearm_cut: cut, ..FeatureConfig::default() };
+            let f = features_from_mask(&hand(true), &cfg).expect("features");
+            let arm = f.forearm.as_ref().expect("forearm");
+            assert_eq!(arm.cut_depth, depth, "{cut:?}");
+            assert!((arm.entry.y - (119.5 - depth)).abs() < 1e-9 && (arm.cut_width - 28.0).abs() < 1.0, "{arm:?}");
+            let w = f.wrist.expect("wrist");
+            assert_eq!(w.source, WristSource::ForearmNarrowing);
+            assert!((w.point.y - 84.0).abs() < 2.0 && (w.point.x - 80.0).abs() < 0.5, "{cut:?}: {w:?}");
+            assert!((w.width.expect("measured") - 28.0).abs() < 1.0);
+        }
         let f = features_from_mask(&hand(true), &FeatureConfig::default()).expect("features");
-        let arm = f.forearm.as_ref().expect("forearm");
-        assert!((arm.entry.y - 119.5).abs() < 1e-9 && (arm.cut_width - 28.0).abs() < 1.0, "{arm:?}");
-        let w = f.wrist.expect("wrist");
-        assert_eq!(w.source, WristSource::ForearmNarrowing);
-        assert!((w.point.y - 84.0).abs() < 2.0 && (w.point.x - 80.0).abs() < 0.5, "{w:?}");
-        assert!((w.width.expect("measured") - 28.0).abs() < 1.0);
         // Left to right as seen from the wrist: increasing u for a hand pointing up.
         let us: Vec<f64> = f.protrusions.iter().map(|p| p.tip.x).collect();
         assert!(us.windows(2).all(|p| p[0] < p[1]), "{us:?}");

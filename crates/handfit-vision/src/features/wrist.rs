@@ -253,6 +253,10 @@ mod tests {
         FeatureConfig { forearm_cut: ForearmCut::Inside, ..FeatureConfig::default() }
     }
 
+    fn frame() -> FeatureConfig {
+        FeatureConfig { forearm_cut: ForearmCut::Frame, ..FeatureConfig::default() }
+    }
+
     fn features(mask: &Mask, cfg: &FeatureConfig) -> Features {
         features_from_mask(mask, cfg).expect("features")
     }
@@ -274,14 +278,14 @@ mod tests {
     fn a_bite_into_the_frame_row_leaves_one_forearm_and_its_wrist() {
         // Unbitten, both cuts find the forearm across its whole width; the inside one on
         // the row a valley's depth (⌈0.2 R⌉ = 4 px) above the frame row.
-        for cfg in [FeatureConfig::default(), inside()] {
+        for cfg in [frame(), inside()] {
             let f = features(&bitten_hand(0), &cfg);
             let arm = f.forearm.as_ref().expect("forearm");
             assert!((arm.cut_width - 28.0).abs() < 1.0 && (arm.entry.x - 80.0).abs() < 0.6, "{arm:?}");
         }
         let bitten = bitten_hand(2);
         // The frame row alone holds 6 and 8 px of the forearm, short of 0.9 R = 18 px…
-        let on_frame = features(&bitten, &FeatureConfig::default());
+        let on_frame = features(&bitten, &frame());
         assert!(on_frame.forearm.is_none(), "{:?}", on_frame.forearm);
         assert_eq!(on_frame.wrist.map(|w| w.source), Some(WristSource::OppositeFingers));
         // …the cut inside the frame is the whole forearm, and the walk from it finds the
@@ -307,7 +311,7 @@ mod tests {
             let limb = |c: f64| (u - c).abs() < 11.0 && v > 70.0;
             palm || limb(63.0) || limb(97.0)
         });
-        for cfg in [FeatureConfig::default(), inside()] {
+        for cfg in [frame(), inside()] {
             let f = features(&mask, &cfg);
             let arm = f.forearm.as_ref().expect("forearm");
             assert!((arm.cut_width - 22.0).abs() < 1.0, "{:?}: {arm:?}", cfg.forearm_cut);
