@@ -61,8 +61,9 @@ pub enum WristFallback {
 #[serde(rename_all = "snake_case")]
 pub enum ForearmCut {
     /// The longest run of the contour on the image frame: one pixel row of evidence, which
-    /// a bite into the frame row deeper than the mask's clean-up can fill splits in two
-    /// (the default until 2026-12-25).
+    /// a bite into the frame row deeper than the mask's clean-up can fill splits in two.
+    /// The default (docs/findings/appearance.md, "Measured further, and not adopted").
+    #[default]
     Frame,
     /// The limb's chord a valley's depth inside the frame
     /// (`max(min_defect_depth · R, min_defect_depth_px)`, rounded up to whole pixels): the
@@ -70,11 +71,9 @@ pub enum ForearmCut {
     /// shallower than a valley stays inside one stretch, the gap between two limbs does
     /// not. The wrist walk ends on that chord and leaves out chords with an end nearer the
     /// frame than it (docs/findings/appearance.md, "The forearm's cut inside the frame").
-    /// The default: on the foreign set it holds the originals' accuracy within five
-    /// rounding-level rounds, and it removes most restarts where the frame row is bitten
-    /// (1 px thinner fingers: 1.63 → 0.20 per two-finger run; a roughened boundary: 2.27 →
-    /// 0.07), with the own renderer's runs as accurate or better.
-    #[default]
+    /// It removes most restarts where the frame row is bitten (1 px thinner fingers: 1.63
+    /// → 0.20 per two-finger run; a roughened boundary: 2.27 → 0.07), but the record path
+    /// on the bundled two-finger sequence restarts 4 times with it against none.
     Inside,
 }
 
@@ -108,9 +107,9 @@ pub struct FeatureConfig {
     pub min_defect_depth_px: f64,
     /// Shortest cut by the image frame that counts as a forearm, × R (default 0.9).
     pub forearm_min_width: f64,
-    /// Where the forearm's cut is measured (default `inside`, a valley's depth inside the
-    /// frame; `frame`, the frame row itself, which a bite deeper than the mask's clean-up
-    /// closes splits, `docs/findings/settings.md`).
+    /// Where the forearm's cut is measured (default `frame`, the frame row itself; `inside`
+    /// where the frame row is bitten deeper than the mask's clean-up closes,
+    /// `docs/findings/settings.md`).
     pub forearm_cut: ForearmCut,
     /// The wrist is searched from this distance from the palm centre on, × R (default 0.5).
     pub wrist_search_start: f64,
@@ -147,7 +146,7 @@ impl Default for FeatureConfig {
             min_defect_depth: 0.2,
             min_defect_depth_px: 2.0,
             forearm_min_width: 0.9,
-            forearm_cut: ForearmCut::Inside,
+            forearm_cut: ForearmCut::Frame,
             wrist_search_start: 0.5,
             wrist_width_tolerance_px: 1.5,
             wrist_smoothing: 5,
@@ -412,7 +411,7 @@ mod tests {
 
     #[test]
     fn forearm_wrist_is_the_narrowing_not_the_cut() {
-        // The frame row's cut on the bottom row (y 119.5); the inside cut (the default) a
+        // The frame row's cut on the bottom row (y 119.5); the inside cut a
         // valley's depth above it, ⌈0.2 R⌉ = 4 rows; the same narrowing from either.
         for (cut, depth) in [(ForearmCut::Frame, 0.0), (ForearmCut::Inside, 4.0)] {
             let cfg = FeatureConfig { forearm_cut: cut, ..FeatureConfig::default() };
