@@ -55,17 +55,9 @@ struct Tally {
     fingers_seen: usize,
 }
 
+/// The median of `v` (reordered), NaN when empty.
 fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    handfit::core::stats::median_in_place(v).unwrap_or(f64::NAN)
 }
 
 /// The least-squares line `y = a x + b` with the standard error of `b` and the residuals'

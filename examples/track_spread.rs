@@ -206,18 +206,10 @@ fn run(dir: &Path, start: usize, base: &PipelineConfig) -> Option<Run> {
     })
 }
 
+/// The median of the finite values of `v`, NaN when there are none.
 fn median(mut v: Vec<f64>) -> f64 {
     v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    handfit::core::stats::median_in_place(&mut v).unwrap_or(f64::NAN)
 }
 
 fn mean(v: &[f64]) -> f64 {

@@ -75,6 +75,34 @@ pub fn upright_motion(width: u32, height: u32, model: &HandModel, shape: &[f64],
     }
 }
 
+/// Unit tests' true states: a simulated motion of `model` fitted to 320 × 240
+/// ([`upright_motion`], roll 10°), the shape at its constraints' range centres (40, 80, 90
+/// and 20 px where a range is open), drawn with `seed`, at `frames`.
+#[cfg(test)]
+pub(crate) fn midrange_states(model: &HandModel, seed: u64, frames: &[usize]) -> Vec<DVector<f64>> {
+    use handfit_core::sim::SimConfig;
+    let cons = model.default_constraints().expect("constraints");
+    let l = model.layout();
+    let mid = |i: usize, fallback: f64| {
+        let (lo, hi) = cons.entry_bounds(i);
+        if lo.is_finite() && hi.is_finite() {
+            0.5 * (lo + hi)
+        } else {
+            fallback
+        }
+    };
+    let mut shape = Vec::new();
+    for f in 0..l.fingers() {
+        for k in 1..=3 {
+            shape.push(mid(l.r(f, k), 40.0));
+        }
+    }
+    shape.extend([mid(l.palm_w(), 80.0), mid(l.palm_h(), 90.0), mid(l.palm_d(), 20.0)]);
+    let motion = upright_motion(320, 240, model, &shape, 10.0);
+    let sim = Simulator::new(model, &cons, &shape, SimConfig { seed, motion, ..SimConfig::default() }).expect("sim");
+    frames.iter().map(|&k| sim.truth_at(k)).collect()
+}
+
 /// Frames of a simulated sequence, drawn on demand (random access; nothing is stored).
 #[derive(Debug, Clone)]
 pub struct SyntheticSequence {

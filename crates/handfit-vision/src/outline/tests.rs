@@ -1,6 +1,5 @@
 use handfit_core::measurement::{linearise_hand, LinearisedHand, LocalGrad, Residuals, ScalarEntry};
 use handfit_core::model::HandModel;
-use handfit_core::sim::{SimConfig, Simulator};
 use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector, Point2, Vector2};
@@ -11,30 +10,11 @@ use super::unexplained::Unexplained;
 use super::*;
 use crate::mask::Mask;
 use crate::render::{render_silhouette_with, ConvexPolygon, RenderConfig};
-use crate::synthetic::upright_motion;
+use crate::synthetic::midrange_states;
 
 /// True states of simulated motions of `model` fitted to 320 × 240.
 fn states(model: &HandModel, seed: u64, frames: &[usize]) -> Vec<Vec<f64>> {
-    let cons = model.default_constraints().expect("constraints");
-    let l = model.layout();
-    let mid = |i: usize, fallback: f64| {
-        let (lo, hi) = cons.entry_bounds(i);
-        if lo.is_finite() && hi.is_finite() {
-            0.5 * (lo + hi)
-        } else {
-            fallback
-        }
-    };
-    let mut shape = Vec::new();
-    for f in 0..l.fingers() {
-        for k in 1..=3 {
-            shape.push(mid(l.r(f, k), 40.0));
-        }
-    }
-    shape.extend([mid(l.palm_w(), 80.0), mid(l.palm_h(), 90.0), mid(l.palm_d(), 20.0)]);
-    let motion = upright_motion(320, 240, model, &shape, 10.0);
-    let sim = Simulator::new(model, &cons, &shape, SimConfig { seed, motion, ..SimConfig::default() }).expect("sim");
-    frames.iter().map(|&k| sim.truth_at(k).as_slice().to_vec()).collect()
+    midrange_states(model, seed, frames).into_iter().map(|x| x.as_slice().to_vec()).collect()
 }
 
 fn entries(model: &HandModel, x: &[f64], field: &Arc<SilhouetteField>, config: OutlineConfig) -> Vec<ScalarEntry> {

@@ -3,14 +3,13 @@
 
 use handfit_core::geometry::HandGeometry;
 use handfit_core::model::HandModel;
-use handfit_core::sim::{SimConfig, Simulator};
 use nalgebra::{DVector, Point2};
 
 use super::*;
 use crate::features::{features_from_mask, FeatureConfig};
 use crate::outline::OutlineResiduals;
 use crate::render::ConvexPolygon;
-use crate::synthetic::upright_motion;
+use crate::synthetic::midrange_states;
 
 /// The drawn hand's radius at the four joints of a finger, as fractions of the knuckle's: a
 /// taper steeper than the model's widths (14, 12, 11), as real fingers have.
@@ -26,26 +25,7 @@ const ADDED: f64 = 3.0;
 
 /// True states of a simulated motion of `model` on 320 × 240 (the outline tests' states).
 fn states(model: &HandModel, frames: &[usize]) -> Vec<DVector<f64>> {
-    let cons = model.default_constraints().expect("constraints");
-    let l = model.layout();
-    let mid = |i: usize, fallback: f64| {
-        let (lo, hi) = cons.entry_bounds(i);
-        if lo.is_finite() && hi.is_finite() {
-            0.5 * (lo + hi)
-        } else {
-            fallback
-        }
-    };
-    let mut shape = Vec::new();
-    for f in 0..l.fingers() {
-        for k in 1..=3 {
-            shape.push(mid(l.r(f, k), 40.0));
-        }
-    }
-    shape.extend([mid(l.palm_w(), 80.0), mid(l.palm_h(), 90.0), mid(l.palm_d(), 20.0)]);
-    let motion = upright_motion(320, 240, model, &shape, 10.0);
-    let sim = Simulator::new(model, &cons, &shape, SimConfig { seed: 5, motion, ..SimConfig::default() }).expect("sim");
-    frames.iter().map(|&k| sim.truth_at(k)).collect()
+    midrange_states(model, 5, frames)
 }
 
 /// The drawn radii of link k of finger f at its two ends (px): [`THICKER`] × the model's
