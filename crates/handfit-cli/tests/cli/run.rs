@@ -498,13 +498,23 @@ fn track_goes_on_through_a_frame_without_hand_and_sorts_naturally() {
     }
     assert_eq!(recs[3]["no_hand"], true, "the blank frame is a pure prediction");
     assert!(recs[3]["observed"]["wrist"].is_null());
-    // A prediction: the previous estimate carried one frame by its velocity, less certain.
+    // A prediction, not a restart: the previous estimate carried one frame by its velocity,
+    // less certain. The report is the belief cut by the pose limits (`--pose-limits`), and the
+    // cut of the other entries moves tx and ty through their correlations, so the carried mean
+    // is not the report's to the digit: it lies inside the blank frame's own band. (That an
+    // empty record is exactly the prediction is the core's test
+    // `empty_observation_is_a_pure_prediction`.)
     let (prev, blank) = (&recs[2], &recs[3]);
+    assert_eq!(blank["reinitialised"], false, "a blank frame does not restart the track");
     for name in ["tx", "ty"] {
         let moved = blank["mean"][name].as_f64().unwrap() - prev["mean"][name].as_f64().unwrap();
         let velocity = prev["mean"][format!("{name}_dot")].as_f64().unwrap();
-        assert!((moved - velocity).abs() < 0.5, "{name}: moved {moved:.3} px, velocity {velocity:.3} px/frame");
-        assert!(blank["std"][name].as_f64().unwrap() > prev["std"][name].as_f64().unwrap(), "{name}: std grows");
+        let std = blank["std"][name].as_f64().unwrap();
+        assert!(
+            (moved - velocity).abs() < 2.0 * std,
+            "{name}: moved {moved:.3} px, velocity {velocity:.3} px/frame, std {std:.3} px"
+        );
+        assert!(std > prev["std"][name].as_f64().unwrap(), "{name}: std grows");
     }
     assert_eq!(recs[4]["no_hand"], false, "tracking goes on");
     for name in &order {
