@@ -13,7 +13,9 @@
 //! - the whole-state NEES per dimension (each sequence's mean over its ambiguous frames, then
 //!   the median over the sequences), over the whole state and over the fixed scale's tangent
 //!   space (`Estimate::fixed_scale_tangent_nees`, d − 2 dimensions: the consistency figure
-//!   of a fixed-scale belief, `docs/findings/honest-bands.md`);
+//!   of a fixed-scale belief, `docs/findings/honest-bands.md`), and with the rotation as a
+//!   3-D error-state rotation error and every other entry as it is
+//!   (`Estimate::rotation_error_state_nees`, d − 1 dimensions);
 //! - the branch fraction: ambiguous frames whose every out-of-plane segment points to the
 //!   true side in depth;
 //! - the seed spread of the angles' RMSE: each sequence's RMSE, their mean, sd and the
@@ -158,8 +160,11 @@ struct Tally {
     /// Each sequence's mean NEES per dimension of the pose, velocity and shape blocks alone,
     /// of the whole state over the fixed scale's tangent space (d − 2 dimensions, without its
     /// two radial directions; `Estimate::fixed_scale_tangent_nees`), and of the whole state
-    /// with their second-order error's variance added ([`with_radial_second_moments`]).
-    blocks: [Vec<f64>; 5],
+    /// with their second-order error's variance added ([`with_radial_second_moments`]), and
+    /// of the whole state with the rotation as a 3-D error (d − 1 dimensions,
+    /// `Estimate::rotation_error_state_nees`: the quaternion's 4-D difference holds a
+    /// second-order component along q that the belief gives only a placeholder variance).
+    blocks: [Vec<f64>; 6],
 }
 
 /// `cov` with the variance of the fixed scale's second-order error added along its two radial
@@ -225,7 +230,7 @@ impl Tally {
         self.e2.resize(angles.len(), 0.0);
         let (mut nees, mut n) = (0.0, 0);
         let groups: [Vec<usize>; 3] = [l.pose().collect(), l.velocity().collect(), l.shape().collect()];
-        let mut sums = [(0.0, 0usize); 5];
+        let mut sums = [(0.0, 0usize); 6];
         let (mut se, mut counted) = (0.0, 0usize);
         for (est, truth) in run {
             let side = branch(model, &est.mean, truth);
@@ -255,6 +260,10 @@ impl Tally {
             if let Ok(v) = est.fixed_scale_tangent_nees(truth) {
                 sums[3].0 += v / (l.dim() - 2) as f64;
                 sums[3].1 += 1;
+            }
+            if let Ok(v) = est.rotation_error_state_nees(truth) {
+                sums[5].0 += v / (l.dim() - 1) as f64;
+                sums[5].1 += 1;
             }
             let wide = with_radial_second_moments(l, &est.mean, &est.cov);
             if let Some(c) = wide.cholesky() {
@@ -308,6 +317,7 @@ impl Tally {
             "shape block alone",
             "over the tangent space (d - 2 dimensions, without the fixed scale's 2 directions)",
             "with their second-order error's variance",
+            "with the rotation as a 3-D error (d - 1 dimensions, the error-state rotation)",
         ]
         .iter()
         .enumerate()
