@@ -36,12 +36,7 @@ impl Estimate {
             j[(a + 1, i)] = 1.0;
             e[a + 1] = self.mean[i] - truth[i];
         }
-        let c = &j * &self.cov * j.transpose();
-        let chol = c.cholesky().ok_or_else(|| CoreError::Numerical {
-            stage: "scale and length NEES".into(),
-            reason: "their covariance is not positive definite".into(),
-        })?;
-        Ok(e.dot(&chol.solve(&e)))
+        mapped_nees(&j, &self.cov, &e, "scale and length NEES", "their covariance is not positive definite")
     }
 
     /// Normalised estimation error squared of a fixed-scale belief
@@ -70,14 +65,15 @@ impl Estimate {
         if truth.len() != d {
             return Err(CoreError::dim("true state", d, truth.len()));
         }
-        let b = fixed_scale_tangent_basis(&self.layout, &self.mean)?;
-        let c = b.transpose() * &self.cov * &b;
-        let e = b.transpose() * (&self.mean - truth);
-        let chol = c.cholesky().ok_or_else(|| CoreError::Numerical {
-            stage: "tangent NEES".into(),
-            reason: "the covariance over the tangent space is not positive definite".into(),
-        })?;
-        Ok(e.dot(&chol.solve(&e)))
+        let bt = fixed_scale_tangent_basis(&self.layout, &self.mean)?.transpose();
+        let e = &bt * (&self.mean - truth);
+        mapped_nees(
+            &bt,
+            &self.cov,
+            &e,
+            "tangent NEES",
+            "the covariance over the tangent space is not positive definite",
+        )
     }
 
     /// Normalised estimation error squared of a fixed-scale belief against the true state
@@ -162,13 +158,25 @@ impl Estimate {
             jac[(3 + k, i)] = 1.0;
             e[3 + k] = self.mean[i] - truth[i];
         }
-        let c = &jac * &self.cov * jac.transpose();
-        let chol = c.cholesky().ok_or_else(|| CoreError::Numerical {
-            stage: "rotation error-state NEES".into(),
-            reason: "the covariance with the rotation as a 3-D error is not positive definite".into(),
-        })?;
-        Ok(e.dot(&chol.solve(&e)))
+        mapped_nees(
+            &jac,
+            &self.cov,
+            &e,
+            "rotation error-state NEES",
+            "the covariance with the rotation as a 3-D error is not positive definite",
+        )
     }
+}
+
+/// `eᵀ (J P Jᵀ)⁻¹ e`, the NEES of the error `e` of the quantities `J x` (first order) under the
+/// belief's covariance `cov`.
+///
+/// # Errors
+/// [`CoreError::Numerical`] with `stage` and `reason` if `J P Jᵀ` is not positive definite.
+fn mapped_nees(j: &DMatrix<f64>, cov: &DMatrix<f64>, e: &DVector<f64>, stage: &str, reason: &str) -> Result<f64> {
+    let c = j * cov * j.transpose();
+    let chol = c.cholesky().ok_or_else(|| CoreError::Numerical { stage: stage.into(), reason: reason.into() })?;
+    Ok(e.dot(&chol.solve(e)))
 }
 
 /// An orthonormal basis (`d × (d − 2)`, columns) of the subspace orthogonal to the gradients
