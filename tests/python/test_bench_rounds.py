@@ -1,0 +1,67 @@
+"""scripts/bench-rounds: a candidate's rounds against the default's over the same runs of
+`handfit bench --json`; each summary figure's median over the candidate's rounds is judged
+against the default rounds' min-max, and runs are paired."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "scripts" / "bench-rounds"
+
+
+def report(path: Path, median: float, worst: tuple[float, float], names=("two_00", "two_01")) -> Path:
+    """A bench report of one model with two runs whose final worst errors are `worst`."""
+    seqs = [
+        {
+            "name": n,
+            "model": "two_finger",
+            "final_worst_px": w,
+            "final_signed_px": [w, -w / 2, 0.0, 0.5, 0.0, 0.0],
+            "covered": 200,
+            "coverage_entries": 240,
+        }
+        for n, w in zip(names, worst)
+    ]
+    summary = [
+        {"model": "two_finger", "median_worst_px": median, "beyond_10px": 0, "coverage_2sigma": 0.85, "mean_restarts": 0.1}
+    ]
+    path.write_text(json.dumps({"sequences": seqs, "summary": summary}))
+    return path
+
+
+def run(*args: Path | str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True)
+
+
+def test_a_candidate_inside_the_default_rounds_is_said_to_be_inside(tmp_path: Path) -> None:
+    d = [report(tmp_path / f"d{k}.json", m, (m, m + 1)) for k, m in enumerate((4.0, 5.0))]
+    c = [report(tmp_path / f"c{k}.json", m, (m, m + 1)) for k, m in enumerate((4.2, 4.8, 9.0))]
+    out = run(*d, "--", *c)
+    assert out.returncode == 0, out.stderr
+    assert "median 4.8000: inside" in out.stdout
+    assert "every median inside the default's range" in out.stdout
+    # The third candidate round (a median of 9.0, off the median of the rounds, so not in the
+    # judgement) ends its runs at 9.0 and 10.0 px, beyond every default round's 4-5 and 5-6 px
+    # by more than 1 px: both pair as worse.
+    assert "candidate rounds 0/0, 0/0, 2/0" in out.stdout
+
+
+def test_a_candidate_beyond_the_default_rounds_is_said_to_be_outside(tmp_path: Path) -> None:
+    d = [report(tmp_path / f"d{k}.json", m, (m, m)) for k, m in enumerate((4.0, 5.0))]
+    c = [report(tmp_path / f"c{k}.json", m, (m, m)) for k, m in enumerate((5.5, 6.0))]
+    out = run(*d, "--", *c)
+    assert out.returncode == 0, out.stderr
+    assert "OUTSIDE" in out.stdout
+    assert "NOT every median inside" in out.stdout
+
+
+def test_files_of_different_runs_are_refused(tmp_path: Path) -> None:
+    d = report(tmp_path / "d.json", 4.0, (4.0, 4.0))
+    c = report(tmp_path / "c.json", 4.0, (4.0, 4.0), names=("two_00", "two_09"))
+    out = run(d, "--", c)
+    assert out.returncode != 0
+    assert "same runs" in out.stderr
