@@ -54,17 +54,17 @@ fn cut_pixels<'a>(mask: &'a Mask, contour: &'a Contour, forearm: &Forearm) -> im
 /// (framed by one pixel on each side): every pixel the walk can reach (the foreground) lies
 /// in it, so the image around it need neither be stored nor scanned.
 #[derive(Debug, Clone, PartialEq)]
-struct Geodesic {
+struct Geodesic<'a> {
     /// Top-left pixel of the box (may lie outside the image, by one).
     i0: i32,
     j0: i32,
     /// Box width, px (0 for an empty mask).
     w: usize,
     /// `dist[(j − j0) · w + (i − i0)]`, px (chamfer 5–7); `u32::MAX` where not reached.
-    dist: Vec<u32>,
+    dist: &'a [u32],
 }
 
-impl Geodesic {
+impl Geodesic<'_> {
     /// The distance at pixel `p`; `u32::MAX` where not reached (and outside the box).
     fn at(&self, p: Pixel) -> u32 {
         let (c, r) = (p.i - self.i0, p.j - self.j0);
@@ -103,16 +103,26 @@ impl Geodesic {
 /// 2.87 → 1.55 M (records identical). Hand-written rather than a graph crate's Dijkstra
 /// (`petgraph`) for the same reason as the bucket queue: the graph is the mask itself, and
 /// building it as nodes and edges would cost more than the walk.
-fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Geodesic {
+///
+/// The framed foreground and the distances are written into the caller's buffers
+/// ([`GeodesicScratch`]), so that a frame allocates neither.
+fn geodesic_from_cut<'a>(
+    mask: &Mask,
+    contour: &Contour,
+    forearm: &Forearm,
+    scratch: &'a mut GeodesicScratch,
+) -> Geodesic<'a> {
+    let GeodesicScratch { inside, dist } = scratch;
     let Some(bb) = mask.bounding_box() else {
-        return Geodesic { i0: 0, j0: 0, w: 0, dist: Vec::new() };
+        return Geodesic { i0: 0, j0: 0, w: 0, dist: &[] };
     };
     // The framed box: columns i0..i0 + w, rows j0..j0 + h.
     let (i0, j0) = (bb.i_min as i32 - 1, bb.j_min as i32 - 1);
     let w = (bb.i_max - bb.i_min + 3) as usize;
     let h = (bb.j_max - bb.j_min + 3) as usize;
     let index = |i: i32, j: i32| (j - j0) as usize * w + (i - i0) as usize;
-    let mut inside = vec![false; w * h];
+    inside.clear();
+    inside.resize(w * h, false);
     let (data, stride) = (mask.as_slice(), mask.width() as usize);
     for j in bb.j_min as usize..=bb.j_max as usize {
         let row = &data[j * stride + bb.i_min as usize..=j * stride + bb.i_max as usize];
@@ -130,7 +140,8 @@ fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Geode
         (ws - 1, diagonal),
         (-ws - 1, diagonal),
     ];
-    let mut dist = vec![u32::MAX; w * h];
+    dist.clear();
+    dist.resize(w * h, u32::MAX);
     let mut buckets: [Vec<usize>; BUCKETS] = Default::default();
     let mut waiting = 0usize;
     for p in cut_pixels(mask, contour, forearm) {
@@ -168,6 +179,24 @@ fn geodesic_from_cut(mask: &Mask, contour: &Contour, forearm: &Forearm) -> Geode
     Geodesic { i0, j0, w, dist }
 }
 
+/// The buffers of [`geodesic_from_cut`] (their contents are overwritten), kept by the
+/// caller from frame to frame.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct GeodesicScratch {
+    /// The framed box's foreground.
+    inside: Vec<bool>,
+    /// The framed box's distances ([`Geodesic::dist`]).
+    dist: Vec<u32>,
+}
+
+impl GeodesicScratch {
+    /// Whether no walk has used the buffers yet.
+    #[cfg(test)]
+    pub(crate) fn is_empty(&self) -> bool {
+        self.dist.is_empty()
+    }
+}
+
 /// The bucket queue's length: one more than the longest step, so that the distances
 /// waiting (all within [`STEP_DIAGONAL`] of the one being taken) fall in distinct buckets.
 const BUCKETS: usize = STEP_DIAGONAL as usize + 1;
@@ -200,8 +229,9 @@ pub(crate) fn palm_beyond_forearm(
     forearm: &Forearm,
     palm: &Palm,
     plateau_px: f64,
+    scratch: &mut GeodesicScratch,
 ) -> Option<Palm> {
-    let geo = geodesic_from_cut(mask, contour, forearm);
+    let geo = geodesic_from_cut(mask, contour, forearm, scratch);
     let level = |g: u32| (g / STEP_AXIS) as usize;
     let top = geo.reached().map(|(_, g)| level(g)).max()?;
     // Half-width profile: the largest inside distance at each geodesic level.
@@ -374,7 +404,8 @@ mod tests {
         let f = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
         let contour = &f.contour;
         let forearm = f.forearm.as_ref().expect("forearm");
-        assert!(palm_beyond_forearm(&mask, &dist, contour, forearm, &f.palm, 1.0).is_none());
+        let mut scratch = GeodesicScratch::default();
+        assert!(palm_beyond_forearm(&mask, &dist, contour, forearm, &f.palm, 1.0, &mut scratch).is_none());
         assert!((f.palm.centre.x - 135.0).abs() < 2.0 && (f.palm.radius - 24.0).abs() < 1.0, "{:?}", f.palm);
     }
 
@@ -387,7 +418,8 @@ mod tests {
             let mask = side_view(half);
             let f = features_from_mask(&mask, &FeatureConfig::default()).expect("features");
             let forearm = f.forearm.as_ref().expect("forearm");
-            let geo = geodesic_from_cut(&mask, &f.contour, forearm);
+            let mut scratch = GeodesicScratch::default();
+            let geo = geodesic_from_cut(&mask, &f.contour, forearm, &mut scratch);
             let mut skipped = 0;
             for u in (2..200).step_by(3) {
                 for radius in [5.0, 12.0, 20.0] {
@@ -464,7 +496,8 @@ mod tests {
             });
             let Ok(f) = features_from_mask(&mask, &FeatureConfig::default()) else { continue };
             let Some(forearm) = f.forearm.as_ref() else { continue };
-            let got = geodesic_from_cut(&mask, &f.contour, forearm);
+            let mut scratch = GeodesicScratch::default();
+            let got = geodesic_from_cut(&mask, &f.contour, forearm, &mut scratch);
             let want = geodesic_by_heap(&mask, &f.contour, forearm);
             let w = mask.width() as usize;
             let got_image: Vec<u32> =

@@ -65,6 +65,11 @@ impl InsideDistance {
         best.map(|(k, d2)| (self.pixel(k), d2))
     }
 
+    /// The buffer of squared distances, for reuse ([`inside_distance_from_columns_in`]).
+    pub(crate) fn into_buffer(self) -> Vec<f64> {
+        self.sq
+    }
+
     fn pixel(&self, k: usize) -> Pixel {
         Pixel::new(self.i0 + (k % self.w.max(1)) as i32, self.j0 + (k / self.w.max(1)) as i32)
     }
@@ -130,6 +135,14 @@ pub(crate) struct ColumnDistances {
 impl ColumnDistances {
     /// The column distances of `mask`; `None` for an empty mask.
     pub(crate) fn from_mask(mask: &Mask) -> Option<Self> {
+        Self::from_mask_in(mask, Vec::new())
+    }
+
+    /// [`ColumnDistances::from_mask`] in the buffer `g` (whatever it holds is overwritten):
+    /// once it is as large as the box, nothing is allocated ([`FeatureScratch`]).
+    ///
+    /// [`FeatureScratch`]: super::FeatureScratch
+    pub(crate) fn from_mask_in(mask: &Mask, mut g: Vec<u32>) -> Option<Self> {
         let bb = mask.bounding_box()?;
         let (i0, j0) = (bb.i_min as usize, bb.j_min as usize);
         let w = (bb.i_max - bb.i_min + 1) as usize;
@@ -137,7 +150,8 @@ impl ColumnDistances {
         let data = mask.as_slice();
         let stride = mask.width() as usize;
         let row_of = |r: usize| &data[(j0 + r) * stride + i0..(j0 + r) * stride + i0 + w];
-        let mut g = vec![0u32; w * h];
+        // Every entry is written by the first pass below: resized, not cleared.
+        g.resize(w * h, 0);
         for r in 0..h {
             let (done, rest) = g.split_at_mut(r * w);
             let above = if r == 0 { None } else { Some(&done[(r - 1) * w..]) };
@@ -171,6 +185,12 @@ pub fn inside_distance_from_mask(mask: &Mask) -> InsideDistance {
 /// The [`InsideDistance`] from the column pass ([`ColumnDistances::from_mask`]): the row
 /// pass on the squared column distances.
 pub(crate) fn inside_distance_from_columns(columns: &ColumnDistances) -> InsideDistance {
+    inside_distance_from_columns_in(columns, Vec::new())
+}
+
+/// [`inside_distance_from_columns`] in the buffer `sq` (whatever it holds is overwritten),
+/// as [`ColumnDistances::from_mask_in`].
+pub(crate) fn inside_distance_from_columns_in(columns: &ColumnDistances, mut sq: Vec<f64>) -> InsideDistance {
     let (w, h, g) = (columns.w, columns.h, &columns.g);
     // Row pass on the squared column distances, with a virtual background column on
     // each side (f = 0 at positions 0 and w + 1).
@@ -178,10 +198,12 @@ pub(crate) fn inside_distance_from_columns(columns: &ColumnDistances) -> InsideD
     let mut out = vec![0.0f64; w + 2];
     let mut v = vec![0usize; w + 2];
     let mut z = vec![0.0f64; w + 3];
-    let mut sq = vec![0.0f64; w * h];
+    // Every row is written below (a background row as zeros): resized, not cleared.
+    sq.resize(w * h, 0.0);
     for r in 0..h {
         let gr = &g[r * w..(r + 1) * w];
         if gr.iter().all(|&x| x == 0) {
+            sq[r * w..(r + 1) * w].fill(0.0);
             continue;
         }
         for c in 0..w {

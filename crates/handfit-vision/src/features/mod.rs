@@ -269,6 +269,40 @@ impl Features {
 /// [`VisionError::PalmTooSmall`] if the largest inscribed circle's radius is below
 /// [`FeatureConfig::min_palm_radius_px`].
 pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Features> {
+    features_from_mask_with(mask, config, &mut FeatureScratch::default())
+}
+
+/// The per-pixel buffers [`features_from_mask`] works in, kept from frame to frame (the
+/// pipeline holds one, as it holds the rough stage's workspace) so that a tracked frame's
+/// features allocate none of them: their contents are overwritten, and a buffer that is
+/// large enough is not cleared first. A frame that fails (no foreground, a palm too small)
+/// may leave a buffer out, to be allocated again by the next.
+///
+/// Made per frame, the column distances, the palm search's bounds and order, the inside
+/// distance and the geodesic walk's buffers (a few box-sized arrays of `u32` and `f64`)
+/// were zeroed by `calloc` and, freed at the end of the frame, given back to the system
+/// and faulted in again by the next.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct FeatureScratch {
+    /// The column pass's distances ([`distance::ColumnDistances`]).
+    columns: Vec<u32>,
+    /// The palm search's ([`palm::palm_from_columns`]).
+    palm: palm::PalmScratch,
+    /// The inside distance's squared distances, where a forearm needs them.
+    squared: Vec<f64>,
+    /// The geodesic walk's ([`arm::palm_beyond_forearm`]).
+    geodesic: arm::GeodesicScratch,
+}
+
+/// [`features_from_mask`] in the buffers of `scratch`: the same features.
+///
+/// # Errors
+/// As [`features_from_mask`].
+pub(crate) fn features_from_mask_with(
+    mask: &Mask,
+    config: &FeatureConfig,
+    scratch: &mut FeatureScratch,
+) -> Result<Features> {
     config.validate()?;
     let no_foreground = || VisionError::NoForeground {
         origin: MEMORY_ORIGIN.to_string(),
@@ -276,8 +310,10 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
     };
     // The inside distance's column pass: the palm search starts from it, and the transform
     // (when a forearm needs it, below) is finished from it instead of computed anew.
-    let columns = distance::ColumnDistances::from_mask(mask).ok_or_else(no_foreground)?;
-    let mut palm = palm::palm_from_columns(mask, &columns, config.palm_plateau_px).ok_or_else(no_foreground)?;
+    let columns = distance::ColumnDistances::from_mask_in(mask, std::mem::take(&mut scratch.columns))
+        .ok_or_else(no_foreground)?;
+    let mut palm =
+        palm::palm_from_columns(mask, &columns, config.palm_plateau_px, &mut scratch.palm).ok_or_else(no_foreground)?;
     if palm.radius < config.min_palm_radius_px {
         return Err(VisionError::PalmTooSmall { radius: palm.radius, minimum: config.min_palm_radius_px });
     }
@@ -300,12 +336,16 @@ pub fn features_from_mask(mask: &Mask, config: &FeatureConfig) -> Result<Feature
         ForearmCut::Inside => wrist::forearm_inside_frame(mask, &contour, &on_frame, &palm, min_depth, config),
     };
     if let Some(arm) = forearm.as_ref().filter(|a| arm::may_lie_next_to_cut(mask, &contour, a, &palm)) {
-        let dist = distance::inside_distance_from_columns(&columns);
-        if let Some(p) = arm::palm_beyond_forearm(mask, &dist, &contour, arm, &palm, config.palm_plateau_px) {
+        let dist = distance::inside_distance_from_columns_in(&columns, std::mem::take(&mut scratch.squared));
+        let beyond =
+            arm::palm_beyond_forearm(mask, &dist, &contour, arm, &palm, config.palm_plateau_px, &mut scratch.geodesic);
+        if let Some(p) = beyond {
             log::debug!("features: the largest circle lies in the forearm; palm taken beyond the wrist");
             palm = p;
         }
+        scratch.squared = dist.into_buffer();
     }
+    scratch.columns = columns.g;
     let arm_wrist = forearm.as_mut().and_then(|f| wrist::wrist_from_forearm(mask, &palm, f, config));
     let mut protrusions = protrusion::find_protrusions(mask, &contour, &palm, &on_frame, config);
     if let Some(w) = &arm_wrist {
@@ -430,5 +470,51 @@ mod tests {
         assert!(us.windows(2).all(|p| p[0] < p[1]), "{us:?}");
         // The valleys between the fingers are deep convexity defects.
         assert!(f.valleys.len() >= 2);
+    }
+
+    /// A forearm from the left edge widening away from a palm narrower than it (the palm is
+    /// searched beyond the wrist: every buffer of the scratch is used), moved by `shift`
+    /// px, with a speck `gap` rows above it (rows of the box without foreground).
+    fn side_view(shift: f64, gap: f64) -> Mask {
+        Mask::from_fn(240, 160, |i, j| {
+            let (u, v) = (f64::from(i) + 0.5 - shift, f64::from(j) + 0.5 - shift);
+            let arm = u < 110.0 && (v - 80.0).abs() < 9.0 + 11.0 * (110.0 - u) / 110.0;
+            let palm = (110.0..160.0).contains(&u) && (v - 80.0).abs() < 14.0;
+            let finger = |c: f64| (160.0..200.0).contains(&u) && (v - c).abs() < 3.5;
+            let speck = (130.0..133.0).contains(&u) && (80.0 - 20.0 - gap..80.0 - 17.0 - gap).contains(&v);
+            arm || palm || finger(69.0) || finger(91.0) || speck
+        })
+    }
+
+    #[test]
+    fn reused_scratch_gives_the_features_of_fresh_buffers() {
+        // Boxes that shrink and grow, with and without the search beyond the wrist, a frame
+        // that fails in between: what a buffer held before must not show.
+        let masks = [
+            side_view(0.0, 0.0),
+            hand(true),
+            side_view(-8.0, 30.0),
+            Mask::new(240, 160),
+            hand(false),
+            side_view(10.0, 50.0),
+            side_view(0.0, 0.0),
+        ];
+        let cfg = FeatureConfig::default();
+        let mut scratch = FeatureScratch::default();
+        let mut beyond = 0;
+        for (k, mask) in masks.iter().enumerate() {
+            let fresh = features_from_mask(mask, &cfg);
+            let reused = features_from_mask_with(mask, &cfg, &mut scratch);
+            match (fresh, reused) {
+                (Ok(a), Ok(b)) => {
+                    assert_eq!(a, b, "mask {k}");
+                    beyond += usize::from(a.palm.centre.x > 110.0 && a.forearm.is_some());
+                }
+                (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string(), "mask {k}"),
+                (a, b) => panic!("mask {k}: {a:?} against {b:?}"),
+            }
+        }
+        assert!(!scratch.squared.is_empty() && !scratch.geodesic.is_empty(), "the search beyond the wrist never ran");
+        assert!(beyond >= 3, "the palm was found beyond the wrist on {beyond} masks");
     }
 }

@@ -52,13 +52,28 @@ pub fn palm_from_distance(mask: &Mask, dist: &InsideDistance, plateau_px: f64) -
 /// The same palm as [`palm_from_distance`], from the mask alone (see the module notes);
 /// `None` for an empty mask.
 pub fn palm_from_mask(mask: &Mask, plateau_px: f64) -> Option<Palm> {
-    palm_from_columns(mask, &ColumnDistances::from_mask(mask)?, plateau_px)
+    palm_from_columns(mask, &ColumnDistances::from_mask(mask)?, plateau_px, &mut PalmScratch::default())
+}
+
+/// The per-pixel buffers of [`palm_from_columns`], kept by the caller so that a frame
+/// allocates neither (their contents are overwritten).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct PalmScratch {
+    /// Each box cell's bound, `min(row run, column distance)`.
+    bound: Vec<u32>,
+    /// The box cells by decreasing bound.
+    order: Vec<u32>,
 }
 
 /// [`palm_from_mask`] from the mask's column distances (the first pass of its inside
 /// distance, which [`features_from_mask`](super::features_from_mask) keeps for the
-/// transform when it needs it).
-pub(crate) fn palm_from_columns(mask: &Mask, columns: &ColumnDistances, plateau_px: f64) -> Option<Palm> {
+/// transform when it needs it), in the buffers of `scratch`.
+pub(crate) fn palm_from_columns(
+    mask: &Mask,
+    columns: &ColumnDistances,
+    plateau_px: f64,
+    scratch: &mut PalmScratch,
+) -> Option<Palm> {
     let (i0, j0, w, h) = (columns.i0, columns.j0, columns.w, columns.h);
     let data = mask.as_slice();
     let stride = mask.width() as usize;
@@ -66,7 +81,10 @@ pub(crate) fn palm_from_columns(mask: &Mask, columns: &ColumnDistances, plateau_
     // Distances in pixels to the nearest background along the column (g) and the row
     // (then the bound min(g, row)), with virtual background around the box.
     let g = &columns.g;
-    let mut bound = vec![0u32; w * h];
+    // Every entry of `bound` is written below, and `order` is a permutation of the cells:
+    // both resized, not cleared.
+    let PalmScratch { bound, order } = scratch;
+    bound.resize(w * h, 0);
     for r in 0..h {
         let (row, fg_row, g_row) = (&mut bound[r * w..(r + 1) * w], row_of(r), &g[r * w..(r + 1) * w]);
         let mut run = 0u32;
@@ -86,13 +104,13 @@ pub(crate) fn palm_from_columns(mask: &Mask, columns: &ColumnDistances, plateau_
     }
     // Foreground cells by decreasing bound: a counting sort into one flat array.
     let mut starts = vec![0usize; top + 2];
-    for &b in &bound {
+    for &b in bound.iter() {
         starts[b as usize + 1] += 1;
     }
     for b in 1..starts.len() {
         starts[b] += starts[b - 1];
     }
-    let mut order = vec![0u32; bound.len()];
+    order.resize(bound.len(), 0);
     let mut fill = starts.clone();
     for (k, &b) in bound.iter().enumerate() {
         order[fill[b as usize]] = k as u32;

@@ -62,7 +62,7 @@ use handfit_core::tracker::{Estimate, SmoothingWindow, Tracker};
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{Result, VisionError};
-use crate::features::{features_from_mask, Features};
+use crate::features::{features_from_mask_with, FeatureScratch, Features};
 use crate::load::{decode_png, load_png, DecodedImage};
 use crate::mask::{BackgroundModel, Mask, Segmenter};
 use crate::outline::{measure_radii, OutlineResiduals, RecordUse, SilhouetteField};
@@ -187,6 +187,8 @@ pub struct Pipeline {
     tracker: Option<Tracker>,
     window: Option<SmoothingWindow>,
     workspace: RoughWorkspace,
+    /// The features' buffers, reused from frame to frame.
+    feature_scratch: FeatureScratch,
     frame: usize,
     /// Consecutive frames whose prediction fell below the drift ratio.
     drifting: usize,
@@ -243,6 +245,7 @@ impl Pipeline {
             tracker: None,
             window: None,
             workspace: RoughWorkspace::default(),
+            feature_scratch: FeatureScratch::default(),
             frame: 0,
             drifting: 0,
             full_match: None,
@@ -449,7 +452,7 @@ impl Pipeline {
     /// fitted the silhouettes best so far ([`FrameResult::track`]).
     ///
     /// # Errors
-    /// [`features_from_mask`]'s errors (the tracker untouched); [`VisionError::Core`] if
+    /// [`features_from_mask`](crate::features::features_from_mask)'s errors (the tracker untouched); [`VisionError::Core`] if
     /// the tracker fails (a numerical breakdown) or the first frame's prior cannot be made.
     pub fn step_mask(&mut self, mask: &Mask) -> Result<FrameResult> {
         if self.config.tracks.count > 1 {
@@ -470,10 +473,10 @@ impl Pipeline {
     /// same settings derive the same, so several tracks share one ([`same_frame_inputs`]).
     ///
     /// # Errors
-    /// [`features_from_mask`]'s.
-    fn frame_inputs(&self, mask: &Mask) -> Result<FrameInputs> {
+    /// [`features_from_mask`](crate::features::features_from_mask)'s.
+    fn frame_inputs(&mut self, mask: &Mask) -> Result<FrameInputs> {
         let t = Instant::now();
-        let features = features_from_mask(mask, &self.config.observe.features)?;
+        let features = features_from_mask_with(mask, &self.config.observe.features, &mut self.feature_scratch)?;
         let field = self
             .config
             .observe

@@ -398,10 +398,10 @@ fn tracks_share_a_frames_features_and_field_only_under_the_same_settings() {
         outline: Some(OutlineConfig { spacing_px, ..OutlineConfig::default() }),
         ..ObserveConfig::default()
     };
-    let (with, _) = pipeline(PipelineConfig { observe: outline(4.0), ..PipelineConfig::default() });
+    let (mut with, _) = pipeline(PipelineConfig { observe: outline(4.0), ..PipelineConfig::default() });
     let inputs = with.frame_inputs(&masks[0]).expect("inputs");
     // Derived again by a track of the same settings: the same features and field samples.
-    let (same, _) = pipeline(PipelineConfig { observe: outline(4.0), ..PipelineConfig::default() });
+    let (mut same, _) = pipeline(PipelineConfig { observe: outline(4.0), ..PipelineConfig::default() });
     assert!(same_frame_inputs(&with.config.observe, &same.config.observe));
     let again = same.frame_inputs(&masks[0]).expect("inputs");
     assert_eq!(inputs.features, again.features);
