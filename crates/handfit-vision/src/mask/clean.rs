@@ -8,9 +8,16 @@ use super::{Connectivity, Mask, PixelRect};
 /// The largest connected foreground component (ties: the first in row-major order);
 /// an empty mask stays empty. Run-based (`run_components`).
 pub fn largest_component(mask: &Mask, connectivity: Connectivity) -> Mask {
-    let mut out = Mask::new(mask.width(), mask.height());
+    let mut out = mask.clone();
+    largest_component_in_place(&mut out, connectivity);
+    out
+}
+
+/// [`largest_component`] in place: the mask's runs are found first, then its bounding
+/// box's rows are cleared and the largest component's runs set again (no new mask).
+pub(crate) fn largest_component_in_place(mask: &mut Mask, connectivity: Connectivity) {
     let Some(bb) = mask.bounding_box() else {
-        return out;
+        return;
     };
     let c = run_components(mask, true, connectivity, bb);
     let mut sizes = vec![0usize; c.runs.len()];
@@ -20,14 +27,17 @@ pub fn largest_component(mask: &Mask, connectivity: Connectivity) -> Mask {
     // The largest; among equals the smallest root, i.e. the first in row-major order.
     let best = sizes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map_or(0, |(k, _)| k) as u32;
     let w = mask.width() as usize;
-    let data = out.data_mut();
+    let data = mask.data_mut();
+    // Outside the box every pixel is background already.
+    for j in bb.j_min as usize..=bb.j_max as usize {
+        data[j * w + bb.i_min as usize..=j * w + bb.i_max as usize].fill(false);
+    }
     for (run, &r) in c.runs.iter().zip(&c.root) {
         if r == best {
             let row = run.j as usize * w;
             data[row + run.i0 as usize..=row + run.i1 as usize].fill(true);
         }
     }
-    out
 }
 
 /// Fills holes: background components (with the dual of `connectivity`) that do not
@@ -40,8 +50,14 @@ pub fn largest_component(mask: &Mask, connectivity: Connectivity) -> Mask {
 /// border. O(pixels of the box).
 pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
     let mut out = mask.clone();
+    fill_holes_in_place(&mut out, connectivity);
+    out
+}
+
+/// [`fill_holes`] in place (the holes are found before any is filled).
+pub(crate) fn fill_holes_in_place(mask: &mut Mask, connectivity: Connectivity) {
     let Some(bb) = mask.bounding_box() else {
-        return out;
+        return;
     };
     let (w, h) = (mask.width(), mask.height());
     let grown = PixelRect {
@@ -57,14 +73,13 @@ pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
             open[r as usize] = true;
         }
     }
-    let data = out.data_mut();
+    let data = mask.data_mut();
     for (run, &r) in c.runs.iter().zip(&c.root) {
         if !open[r as usize] {
             let row = run.j as usize * w as usize;
             data[row + run.i0 as usize..=row + run.i1 as usize].fill(true);
         }
     }
-    out
 }
 
 /// Opening then closing with a diamond of the given radius (imageproc's `L1` morphology;
@@ -78,21 +93,29 @@ pub fn fill_holes(mask: &Mask, connectivity: Connectivity) -> Mask {
 /// passes is r cross steps over the image (with the frame rule above, the same result as
 /// imageproc's distance-transform morphology, about ten times faster).
 pub fn open_close(mask: &Mask, radius: u8) -> Mask {
+    let mut out = mask.clone();
+    open_close_in_place(&mut out, radius, &mut Vec::new());
+    out
+}
+
+/// [`open_close`] in place, with `scratch` (its contents overwritten) as the second
+/// buffer of the passes: once it is as large as the mask, nothing is allocated.
+pub(crate) fn open_close_in_place(mask: &mut Mask, radius: u8, scratch: &mut Vec<bool>) {
     if radius == 0 {
-        return mask.clone();
+        return;
     }
     let (w, h) = (mask.width() as usize, mask.height() as usize);
-    let mut a = mask.as_slice().to_vec();
-    let mut b = vec![false; a.len()];
+    // Every pixel of the destination is written by each pass: resized, not cleared.
+    scratch.resize(mask.data.len(), false);
+    let (a, b) = (&mut mask.data, scratch);
     for erode in [true, false, false, true] {
         for _ in 0..radius {
-            cross_step(&a, &mut b, w, h, erode);
-            std::mem::swap(&mut a, &mut b);
+            cross_step(a, b, w, h, erode);
+            std::mem::swap(a, b);
         }
     }
-    let mut out = Mask::new(mask.width(), mask.height());
-    out.data_mut().copy_from_slice(&a);
-    out
+    // An even number of passes (4 × radius): the result is in the mask's own buffer again,
+    // but either buffer would do.
 }
 
 /// One erosion (`erode`) or dilation of `src` by the 4-neighbour cross into `dst`
@@ -261,6 +284,17 @@ mod tests {
         }
     }
 
+    /// imageproc's open-then-close; an all-foreground mask as it is (no background to erode
+    /// from; imageproc's distance transform empties an all-foreground image smaller than the
+    /// radius, e.g. 1 × 1 at radius 2, so it is no reference there).
+    fn open_close_imageproc_or_self(m: &Mask, radius: u8) -> Mask {
+        if m.count() == m.width() as usize * m.height() as usize {
+            m.clone()
+        } else {
+            open_close_imageproc(m, radius)
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(96))]
 
@@ -277,14 +311,28 @@ mod tests {
         #[test]
         fn open_close_equals_imageproc_morphology_on_random_masks(m in small_masks()) {
             for radius in 1..=3 {
-                if m.count() == m.width() as usize * m.height() as usize {
-                    // No background to erode from: the mask stays as it is. (imageproc's
-                    // distance transform empties an all-foreground image smaller than the
-                    // radius, e.g. 1 × 1 at radius 2, so it is no reference here.)
-                    prop_assert_eq!(open_close(&m, radius), m.clone(), "radius {}", radius);
-                } else {
-                    prop_assert_eq!(open_close(&m, radius), open_close_imageproc(&m, radius), "radius {}", radius);
-                }
+                prop_assert_eq!(open_close(&m, radius), open_close_imageproc_or_self(&m, radius), "radius {}", radius);
+            }
+        }
+
+        #[test]
+        fn the_clean_up_in_place_with_a_used_scratch_equals_new_masks(a in small_masks(), b in small_masks()) {
+            // The scratch holds another mask's passes (another size, other pixels) first.
+            let mut scratch = Vec::new();
+            let mut first = a.clone();
+            open_close_in_place(&mut first, 2, &mut scratch);
+            for radius in 1..=3 {
+                let mut m = b.clone();
+                open_close_in_place(&mut m, radius, &mut scratch);
+                prop_assert_eq!(&m, &open_close_imageproc_or_self(&b, radius), "radius {}", radius);
+            }
+            for c in [Connectivity::Eight, Connectivity::Four] {
+                prop_assume!(b.width() * b.height() > 1);
+                let (mut largest, mut filled) = (b.clone(), b.clone());
+                largest_component_in_place(&mut largest, c);
+                fill_holes_in_place(&mut filled, c);
+                prop_assert_eq!(largest, largest_by_labels(&b, c), "{:?}", c);
+                prop_assert_eq!(filled, fill_holes_by_labels(&b, c), "{:?}", c);
             }
         }
 

@@ -96,6 +96,8 @@ pub struct Segmenter {
     background: Option<BackgroundModel>,
     skin: SkinModel,
     last: Option<Method>,
+    /// The silhouette clean-up's second buffer, reused from frame to frame.
+    scratch: Vec<bool>,
 }
 
 /// Whether `image` is a silhouette already: at most two luminance values (1-bit, or any
@@ -124,7 +126,13 @@ impl Segmenter {
     pub fn new(config: &MaskConfig) -> Result<Self> {
         config.validate()?;
         let background = config.background.path.as_deref().map(BackgroundModel::load).transpose()?;
-        Ok(Self { config: config.clone(), background, skin: SkinModel::from_config(&config.skin), last: None })
+        Ok(Self {
+            config: config.clone(),
+            background,
+            skin: SkinModel::from_config(&config.skin),
+            last: None,
+            scratch: Vec::new(),
+        })
     }
 
     /// The frames still needed for a background from the median of the first frames
@@ -188,18 +196,18 @@ impl Segmenter {
             self.last = Some(method);
         }
         match method {
-            Method::Threshold => mask_by_threshold(image, &self.config),
+            Method::Threshold => mask_by_threshold(image, &self.config, &mut self.scratch),
             Method::Background => {
                 let background = self
                     .background
                     .as_ref()
                     .ok_or_else(|| VisionError::NoBackground { origin: image.origin().to_string() })?;
                 let (raw, detail) = foreground_by_difference(image, background, &self.config.background)?;
-                clean_silhouette(raw, &self.config, image.origin(), &detail)
+                clean_silhouette(raw, &self.config, image.origin(), &detail, &mut self.scratch)
             }
             Method::Skin => {
                 let (raw, detail) = self.skin.foreground(image, self.config.skin.probability)?;
-                clean_silhouette(raw, &self.config, image.origin(), &detail)
+                clean_silhouette(raw, &self.config, image.origin(), &detail, &mut self.scratch)
             }
         }
     }

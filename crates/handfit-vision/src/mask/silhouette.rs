@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use super::background::BackgroundConfig;
-use super::clean::{fill_holes, largest_component, open_close};
+use super::clean::{fill_holes_in_place, largest_component_in_place, open_close_in_place};
 use super::segment::{Segment, Segmenter};
 use super::skin::SkinConfig;
 use super::{Connectivity, Mask};
@@ -136,7 +136,7 @@ pub fn mask_from_image(image: &DecodedImage, config: &MaskConfig) -> Result<Mask
 }
 
 /// The luminance (or alpha) threshold of [`MaskConfig`], cleaned: today's silhouette path.
-pub(crate) fn mask_by_threshold(image: &DecodedImage, config: &MaskConfig) -> Result<Mask> {
+pub(crate) fn mask_by_threshold(image: &DecodedImage, config: &MaskConfig, scratch: &mut Vec<bool>) -> Result<Mask> {
     let (w, h) = (image.width(), image.height());
     let (raw, detail) = match image.alpha().filter(|a| config.alpha == AlphaMode::Auto && !is_constant(a)) {
         Some(alpha) => {
@@ -146,18 +146,29 @@ pub(crate) fn mask_by_threshold(image: &DecodedImage, config: &MaskConfig) -> Re
         }
         None => threshold_luma(image, config),
     };
-    clean_silhouette(Mask::from_vec(w, h, raw)?, config, image.origin(), &detail)
+    clean_silhouette(Mask::from_vec(w, h, raw)?, config, image.origin(), &detail, scratch)
 }
 
 /// The clean-up every segmentation shares: a raw foreground that is neither empty nor
 /// everything, the open-then-close, the largest component and (if configured) hole
 /// filling, and the same check after them. `detail` says how `raw` was made, for errors.
-pub(crate) fn clean_silhouette(raw: Mask, config: &MaskConfig, origin: &str, detail: &str) -> Result<Mask> {
+/// Each step works in `raw` itself (the open-then-close with `scratch` as its second
+/// buffer, reused from frame to frame by a [`Segmenter`](super::Segmenter)), where
+/// making a new mask per step cost four zeroed or copied buffers of the image's size per
+/// frame.
+pub(crate) fn clean_silhouette(
+    raw: Mask,
+    config: &MaskConfig,
+    origin: &str,
+    detail: &str,
+    scratch: &mut Vec<bool>,
+) -> Result<Mask> {
     check_extremes(&raw, origin, detail)?;
-    let mut mask = open_close(&raw, config.cleanup_radius);
-    mask = largest_component(&mask, config.connectivity);
+    let mut mask = raw;
+    open_close_in_place(&mut mask, config.cleanup_radius, scratch);
+    largest_component_in_place(&mut mask, config.connectivity);
     if config.fill_holes {
-        mask = fill_holes(&mask, config.connectivity);
+        fill_holes_in_place(&mut mask, config.connectivity);
     }
     check_extremes(&mask, origin, &format!("{detail}, after clean-up with radius {}", config.cleanup_radius))?;
     Ok(mask)
@@ -203,16 +214,21 @@ fn threshold_luma(image: &DecodedImage, config: &MaskConfig) -> (Vec<bool>, Stri
                 (luma.iter().map(|&v| f64::from(v) > cut).collect(), format!("level {cut:.1}"))
             }
             Threshold::Otsu => {
-                let eight: Vec<u8> = match image.bit_depth() {
-                    BitDepth::Eight => luma.iter().map(|&v| v as u8).collect(),
-                    BitDepth::Sixteen => {
-                        let span = u32::from(hi - lo);
-                        luma.iter().map(|&v| ((u32::from(v - lo) * 255 + span / 2) / span) as u8).collect()
+                let to_eight = || -> Vec<u8> {
+                    match image.bit_depth() {
+                        BitDepth::Eight => luma.iter().map(|&v| v as u8).collect(),
+                        BitDepth::Sixteen => {
+                            let span = u32::from(hi - lo);
+                            luma.iter().map(|&v| ((u32::from(v - lo) * 255 + span / 2) / span) as u8).collect()
+                        }
                     }
                 };
-                let level = image::GrayImage::from_raw(image.width(), image.height(), eight.clone())
-                    .map(|g| imageproc::contrast::otsu_level(&g))
-                    .unwrap_or(127);
+                // The samples lent to the image for Otsu's level and taken back, not copied.
+                let (level, eight) = match image::GrayImage::from_raw(image.width(), image.height(), to_eight()) {
+                    Some(g) => (imageproc::contrast::otsu_level(&g), g.into_raw()),
+                    // Not reached (the planes hold width × height samples).
+                    None => (127, to_eight()),
+                };
                 let scale = if image.bit_depth() == BitDepth::Eight { "" } else { " on the stretched 8-bit scale" };
                 (eight.iter().map(|&v| v > level).collect(), format!("Otsu level {level}{scale}"))
             }
