@@ -192,8 +192,16 @@ pub(crate) fn inside_distance_from_columns(columns: &ColumnDistances) -> InsideD
 /// as [`ColumnDistances::from_mask_in`].
 pub(crate) fn inside_distance_from_columns_in(columns: &ColumnDistances, mut sq: Vec<f64>) -> InsideDistance {
     let (w, h, g) = (columns.w, columns.h, &columns.g);
-    // Row pass on the squared column distances, with a virtual background column on
-    // each side (f = 0 at positions 0 and w + 1).
+    // Row pass on the squared column distances, each row over its foreground's columns
+    // a..=b with a background column on each side (f = 0 at a − 1 and b + 1, the pixel
+    // there or the virtual background beyond the box). Every column outside a..=b is
+    // background too, and farther from any pixel inside than a − 1 or b + 1, so its
+    // parabola lies above theirs there: the envelope over a − 1..=b + 1 is the whole row's.
+    // The same numbers as the row's full width: the values are integers below 2^53 and the
+    // breakpoints rationals of denominator at most 2 (w + 1), which the floats order
+    // exactly, so either way each pixel gets the exact minimum. (Rows of a hand's box
+    // are mostly narrower than the box: `inside_distance_from_columns_in`'s own
+    // instructions per tracked frame of `fixtures/two_finger` 1.28 → 0.56 M.)
     let mut f = vec![0.0f64; w + 2];
     let mut out = vec![0.0f64; w + 2];
     let mut v = vec![0usize; w + 2];
@@ -201,18 +209,24 @@ pub(crate) fn inside_distance_from_columns_in(columns: &ColumnDistances, mut sq:
     // Every row is written below (a background row as zeros): resized, not cleared.
     sq.resize(w * h, 0.0);
     for r in 0..h {
-        let gr = &g[r * w..(r + 1) * w];
-        if gr.iter().all(|&x| x == 0) {
-            sq[r * w..(r + 1) * w].fill(0.0);
+        let (gr, row) = (&g[r * w..(r + 1) * w], &mut sq[r * w..(r + 1) * w]);
+        let (Some(a), Some(b)) = (gr.iter().position(|&x| x != 0), gr.iter().rposition(|&x| x != 0)) else {
+            row.fill(0.0);
             continue;
+        };
+        let n = b - a + 1;
+        let (f, out) = (&mut f[..n + 2], &mut out[..n + 2]);
+        f[0] = 0.0;
+        f[n + 1] = 0.0;
+        for (fc, &gc) in f[1..=n].iter_mut().zip(&gr[a..=b]) {
+            let gc = f64::from(gc);
+            *fc = gc * gc;
         }
-        for c in 0..w {
-            let gc = f64::from(gr[c]);
-            f[c + 1] = gc * gc;
-        }
-        lower_envelope(&f, &mut out, &mut v, &mut z);
-        for c in 0..w {
-            sq[r * w + c] = if gr[c] == 0 { 0.0 } else { out[c + 1] };
+        lower_envelope(f, out, &mut v, &mut z);
+        row[..a].fill(0.0);
+        row[b + 1..].fill(0.0);
+        for ((o, &gc), &e) in row[a..=b].iter_mut().zip(&gr[a..=b]).zip(&out[1..=n]) {
+            *o = if gc == 0 { 0.0 } else { e };
         }
     }
     InsideDistance { i0: columns.i0 as i32, j0: columns.j0 as i32, w, h, sq }
