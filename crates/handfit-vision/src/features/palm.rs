@@ -81,8 +81,8 @@ pub(crate) fn palm_from_columns(
     // Distances in pixels to the nearest background along the column (g) and the row
     // (then the bound min(g, row)), with virtual background around the box.
     let g = &columns.g;
-    // Every entry of `bound` is written below, and `order` is a permutation of the cells:
-    // both resized, not cleared.
+    // Every entry of `bound` is written below, and every entry of `order` that is read
+    // (the foreground's cells by bound): both resized, not cleared.
     let PalmScratch { bound, order } = scratch;
     bound.resize(w * h, 0);
     for r in 0..h {
@@ -112,9 +112,13 @@ pub(crate) fn palm_from_columns(
     }
     order.resize(bound.len(), 0);
     let mut fill = starts.clone();
+    // The background's cells (bound 0) are never visited below: they are left out, and
+    // `order[..starts[1]]` is never read.
     for (k, &b) in bound.iter().enumerate() {
-        order[fill[b as usize]] = k as u32;
-        fill[b as usize] += 1;
+        if b != 0 {
+            order[fill[b as usize]] = k as u32;
+            fill[b as usize] += 1;
+        }
     }
     // Exact squared distance of box cell k: the nearest background along the row's
     // column distances, virtual background columns at −1 and w included.
