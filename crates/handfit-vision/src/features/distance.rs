@@ -65,6 +65,11 @@ impl InsideDistance {
         best.map(|(k, d2)| (self.pixel(k), d2))
     }
 
+    /// The buffer of squared distances, for reuse ([`inside_distance_from_columns_in`]).
+    pub(crate) fn into_buffer(self) -> Vec<f64> {
+        self.sq
+    }
+
     fn pixel(&self, k: usize) -> Pixel {
         Pixel::new(self.i0 + (k % self.w.max(1)) as i32, self.j0 + (k / self.w.max(1)) as i32)
     }
@@ -130,6 +135,14 @@ pub(crate) struct ColumnDistances {
 impl ColumnDistances {
     /// The column distances of `mask`; `None` for an empty mask.
     pub(crate) fn from_mask(mask: &Mask) -> Option<Self> {
+        Self::from_mask_in(mask, Vec::new())
+    }
+
+    /// [`ColumnDistances::from_mask`] in the buffer `g` (whatever it holds is overwritten):
+    /// once it is as large as the box, nothing is allocated ([`FeatureScratch`]).
+    ///
+    /// [`FeatureScratch`]: super::FeatureScratch
+    pub(crate) fn from_mask_in(mask: &Mask, mut g: Vec<u32>) -> Option<Self> {
         let bb = mask.bounding_box()?;
         let (i0, j0) = (bb.i_min as usize, bb.j_min as usize);
         let w = (bb.i_max - bb.i_min + 1) as usize;
@@ -137,7 +150,8 @@ impl ColumnDistances {
         let data = mask.as_slice();
         let stride = mask.width() as usize;
         let row_of = |r: usize| &data[(j0 + r) * stride + i0..(j0 + r) * stride + i0 + w];
-        let mut g = vec![0u32; w * h];
+        // Every entry is written by the first pass below: resized, not cleared.
+        g.resize(w * h, 0);
         for r in 0..h {
             let (done, rest) = g.split_at_mut(r * w);
             let above = if r == 0 { None } else { Some(&done[(r - 1) * w..]) };
@@ -171,26 +185,48 @@ pub fn inside_distance_from_mask(mask: &Mask) -> InsideDistance {
 /// The [`InsideDistance`] from the column pass ([`ColumnDistances::from_mask`]): the row
 /// pass on the squared column distances.
 pub(crate) fn inside_distance_from_columns(columns: &ColumnDistances) -> InsideDistance {
+    inside_distance_from_columns_in(columns, Vec::new())
+}
+
+/// [`inside_distance_from_columns`] in the buffer `sq` (whatever it holds is overwritten),
+/// as [`ColumnDistances::from_mask_in`].
+pub(crate) fn inside_distance_from_columns_in(columns: &ColumnDistances, mut sq: Vec<f64>) -> InsideDistance {
     let (w, h, g) = (columns.w, columns.h, &columns.g);
-    // Row pass on the squared column distances, with a virtual background column on
-    // each side (f = 0 at positions 0 and w + 1).
+    // Row pass on the squared column distances, each row over its foreground's columns
+    // a..=b with a background column on each side (f = 0 at a − 1 and b + 1, the pixel
+    // there or the virtual background beyond the box). Every column outside a..=b is
+    // background too, and farther from any pixel inside than a − 1 or b + 1, so its
+    // parabola lies above theirs there: the envelope over a − 1..=b + 1 is the whole row's.
+    // The same numbers as the row's full width: the values are integers below 2^53 and the
+    // breakpoints rationals of denominator at most 2 (w + 1), which the floats order
+    // exactly, so either way each pixel gets the exact minimum. (Rows of a hand's box
+    // are mostly narrower than the box: `inside_distance_from_columns_in`'s own
+    // instructions per tracked frame of `fixtures/two_finger` 1.28 → 0.56 M.)
     let mut f = vec![0.0f64; w + 2];
     let mut out = vec![0.0f64; w + 2];
     let mut v = vec![0usize; w + 2];
     let mut z = vec![0.0f64; w + 3];
-    let mut sq = vec![0.0f64; w * h];
+    // Every row is written below (a background row as zeros): resized, not cleared.
+    sq.resize(w * h, 0.0);
     for r in 0..h {
-        let gr = &g[r * w..(r + 1) * w];
-        if gr.iter().all(|&x| x == 0) {
+        let (gr, row) = (&g[r * w..(r + 1) * w], &mut sq[r * w..(r + 1) * w]);
+        let (Some(a), Some(b)) = (gr.iter().position(|&x| x != 0), gr.iter().rposition(|&x| x != 0)) else {
+            row.fill(0.0);
             continue;
+        };
+        let n = b - a + 1;
+        let (f, out) = (&mut f[..n + 2], &mut out[..n + 2]);
+        f[0] = 0.0;
+        f[n + 1] = 0.0;
+        for (fc, &gc) in f[1..=n].iter_mut().zip(&gr[a..=b]) {
+            let gc = f64::from(gc);
+            *fc = gc * gc;
         }
-        for c in 0..w {
-            let gc = f64::from(gr[c]);
-            f[c + 1] = gc * gc;
-        }
-        lower_envelope(&f, &mut out, &mut v, &mut z);
-        for c in 0..w {
-            sq[r * w + c] = if gr[c] == 0 { 0.0 } else { out[c + 1] };
+        lower_envelope(f, out, &mut v, &mut z);
+        row[..a].fill(0.0);
+        row[b + 1..].fill(0.0);
+        for ((o, &gc), &e) in row[a..=b].iter_mut().zip(&gr[a..=b]).zip(&out[1..=n]) {
+            *o = if gc == 0 { 0.0 } else { e };
         }
     }
     InsideDistance { i0: columns.i0 as i32, j0: columns.j0 as i32, w, h, sq }
