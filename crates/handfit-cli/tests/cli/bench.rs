@@ -213,13 +213,6 @@ fn track_config_file_round_trips_and_rejects_unknown_keys() {
     assert_failure(&run(&["bench", &fixture("foreign/two_00"), "--config", bad.to_str().unwrap()]), &["bad.toml"]);
 }
 
-/// The median of finite values (`None` if there are none).
-fn median_of(mut v: Vec<f64>) -> Option<f64> {
-    v.retain(|x| x.is_finite());
-    v.sort_by(f64::total_cmp);
-    (!v.is_empty()).then(|| v[v.len() / 2])
-}
-
 #[test]
 fn bench_attribution_finds_the_project_renderer_tips_where_the_truth_projects_them() {
     // Sequences of `handfit synth` (the project's own renderer: the bundled one, seed 1, and
@@ -278,7 +271,12 @@ fn bench_attribution_finds_the_project_renderer_tips_where_the_truth_projects_th
             &per_seq[1]
         })
         .collect();
-    let figure = |key: &str| median_of(tips.iter().map(|t| t[key].as_f64().unwrap_or(f64::NAN)).collect());
+    // The median over the sequences that have the figure (a finger-frame fraction is null
+    // where no tip was present).
+    let figure = |key: &str| {
+        let v: Vec<f64> = tips.iter().filter_map(|t| t[key].as_f64()).filter(|x| x.is_finite()).collect();
+        handfit::core::stats::median(&v)
+    };
     // The motions bend the fingers, so a tip shows on 0.2-0.6 of the finger-frames
     // (measured); a path that never assembles a tip gives 0.
     let present = figure("present_fraction").unwrap();

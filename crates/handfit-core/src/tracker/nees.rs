@@ -2,7 +2,7 @@
 //! and the NEES of a fixed-scale belief over its tangent space and with its rotation as a
 //! 3-D error.
 
-use nalgebra::{DMatrix, DVector, Matrix3x4, Matrix4, Quaternion, Vector4};
+use nalgebra::{DMatrix, DVector, Matrix3x4, Matrix4, Quaternion, UnitQuaternion, Vector4};
 
 use super::Estimate;
 use crate::error::{CoreError, Result};
@@ -124,14 +124,9 @@ impl Estimate {
         let (um, norm) = unit(&self.mean, "mean")?;
         let (ut, _) = unit(truth, "truth")?;
         let inv = um.conjugate();
-        // The truth's rotation in the mean's frame, on the hemisphere w ≥ 0 (q and −q are one rotation).
-        let mut rel = inv * ut;
-        if rel.w < 0.0 {
-            rel = -rel;
-        }
-        let v = rel.imag();
-        let sin = v.norm();
-        let log = if sin > 0.0 { v * (2.0 * sin.atan2(rel.w) / sin) } else { v * 2.0 };
+        // The truth's rotation in the mean's frame as an angle-axis vector: nalgebra's
+        // `scaled_axis` takes the hemisphere w ≥ 0 (q and −q are one rotation).
+        let log = UnitQuaternion::new_unchecked(inv * ut).scaled_axis();
         // The chart's Jacobian at the mean: 2 · vec(q̂ₘ⁻¹ ⊗ x) over x = (I − uuᵀ) δq / |q|.
         let u = Vector4::new(um.w, um.i, um.j, um.k);
         let radial_free = (Matrix4::identity() - u * u.transpose()) / norm;

@@ -114,8 +114,8 @@ pub(crate) fn open_close_in_place(mask: &mut Mask, radius: u8, scratch: &mut Vec
             std::mem::swap(a, b);
         }
     }
-    // An even number of passes (4 × radius): the result is in the mask's own buffer again,
-    // but either buffer would do.
+    // Each swap exchanges the two vectors, so after every pass the mask holds the result
+    // (in its own allocation again after the 4 × radius passes, which would not matter).
 }
 
 /// One erosion (`erode`) or dilation of `src` by the 4-neighbour cross into `dst`
