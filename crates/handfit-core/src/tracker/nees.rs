@@ -1,8 +1,10 @@
 //! Consistency against a known truth (simulations): the NEES of the scale and the lengths,
-//! and the NEES of a fixed-scale belief over its tangent space and with its rotation as a
-//! 3-D error.
+//! and the NEES of a fixed-scale belief over its tangent space and, in [`error_state`], with
+//! its rotation (and its rotation's rate) as an error-state filter takes them.
 
-use nalgebra::{DMatrix, DVector, Matrix3x4, Matrix4, Quaternion, UnitQuaternion, Vector4};
+mod error_state;
+
+use nalgebra::{DMatrix, DVector};
 
 use super::Estimate;
 use crate::error::{CoreError, Result};
@@ -73,92 +75,6 @@ impl Estimate {
             &e,
             "tangent NEES",
             "the covariance over the tangent space is not positive definite",
-        )
-    }
-
-    /// Normalised estimation error squared of a fixed-scale belief against the true state
-    /// `truth` with the rotation taken as an error-state filter takes it: a 3-D rotation
-    /// error in place of the quaternion's four entries, every other entry as it is (χ² with
-    /// `d − 1` degrees of freedom for a consistent belief, d = [`StateLayout::dim`]).
-    ///
-    /// The quaternion `q` holds the rotation `q/|q|` and the scale `|q|²`. With the scale
-    /// fixed both the mean and the truth have `|q|² = s₀`, so their 4-D difference has a
-    /// component along `q/|q|` that is second order in the rotation error and that the
-    /// belief holds only a placeholder variance for
-    /// ([`FIXED_SCALE_REL_STD`](super::FIXED_SCALE_REL_STD)): the full NEES counts it in
-    /// placeholder stds, and a truth given as `−q` (the same rotation) is 2√s₀ away. Here
-    /// the rotation error is `Log(q̂ₘ⁻¹ ⊗ q̂ₜ)` (unit quaternions, the sign chosen with a
-    /// non-negative scalar part: the angle-axis vector of the truth's rotation in the mean's
-    /// frame), and its covariance is `J P_q Jᵀ` with J the chart's first-order map at the
-    /// mean, `2 · vec(q̂ₘ⁻¹ ⊗ ·) · (I − uuᵀ)/|q|` (u = q̂ₘ): the radial direction is in
-    /// its null space. The cross covariances with every other entry go through the same J.
-    ///
-    /// Unlike [`fixed_scale_tangent_nees`](Self::fixed_scale_tangent_nees) this keeps the
-    /// velocity block whole, so the second fixed-scale condition's normal `(q̇, q)`, which
-    /// lies mostly along the velocity's radial direction, stays in (its error is second order
-    /// too). With the scale free the radial direction is the scale and
-    /// [`scale_length_nees`](Self::scale_length_nees) or the full NEES is the figure.
-    ///
-    /// # Errors
-    /// [`CoreError::DimensionMismatch`] for a `truth` of the wrong size;
-    /// [`CoreError::Numerical`] if the mean's or the truth's quaternion is zero or not
-    /// finite, or the mapped covariance is not positive definite.
-    pub fn rotation_error_state_nees(&self, truth: &DVector<f64>) -> Result<f64> {
-        let l = self.layout;
-        let d = l.dim();
-        if truth.len() != d {
-            return Err(CoreError::dim("true state", d, truth.len()));
-        }
-        let unit = |x: &DVector<f64>, what: &str| -> Result<(Quaternion<f64>, f64)> {
-            let q = Quaternion::new(x[l.q(0)], x[l.q(1)], x[l.q(2)], x[l.q(3)]);
-            let n = q.norm();
-            if n > 0.0 && n.is_finite() {
-                Ok((q / n, n))
-            } else {
-                Err(CoreError::Numerical {
-                    stage: "rotation error-state NEES".into(),
-                    reason: format!("the {what}'s quaternion is zero or not finite"),
-                })
-            }
-        };
-        let (um, norm) = unit(&self.mean, "mean")?;
-        let (ut, _) = unit(truth, "truth")?;
-        let inv = um.conjugate();
-        // The truth's rotation in the mean's frame as an angle-axis vector: nalgebra's
-        // `scaled_axis` takes the hemisphere w ≥ 0 (q and −q are one rotation).
-        let log = UnitQuaternion::new_unchecked(inv * ut).scaled_axis();
-        // The chart's Jacobian at the mean: 2 · vec(q̂ₘ⁻¹ ⊗ x) over x = (I − uuᵀ) δq / |q|.
-        let u = Vector4::new(um.w, um.i, um.j, um.k);
-        let radial_free = (Matrix4::identity() - u * u.transpose()) / norm;
-        let mut left = Matrix3x4::zeros();
-        for a in 0..4 {
-            let mut basis = Vector4::zeros();
-            basis[a] = 1.0;
-            let (w, i, j, k) = (basis[0], basis[1], basis[2], basis[3]);
-            left.set_column(a, &((inv * Quaternion::new(w, i, j, k)).imag() * 2.0));
-        }
-        let jq = left * radial_free;
-        let quaternion = l.quaternion();
-        let others: Vec<usize> = (0..d).filter(|i| !quaternion.contains(i)).collect();
-        let mut jac = DMatrix::<f64>::zeros(d - 1, d);
-        let mut e = DVector::<f64>::zeros(d - 1);
-        for r in 0..3 {
-            for (a, i) in quaternion.clone().enumerate() {
-                jac[(r, i)] = jq[(r, a)];
-            }
-            // mean − truth in the chart centred on the mean: 0 − Log(q̂ₘ⁻¹ ⊗ q̂ₜ).
-            e[r] = -log[r];
-        }
-        for (k, &i) in others.iter().enumerate() {
-            jac[(3 + k, i)] = 1.0;
-            e[3 + k] = self.mean[i] - truth[i];
-        }
-        mapped_nees(
-            &jac,
-            &self.cov,
-            &e,
-            "rotation error-state NEES",
-            "the covariance with the rotation as a 3-D error is not positive definite",
         )
     }
 }
@@ -234,7 +150,7 @@ mod tests {
     }
 
     /// An estimate of the two-finger model with `mean` and `cov`.
-    fn estimate(mean: DVector<f64>, cov: DMatrix<f64>) -> Estimate {
+    pub(super) fn estimate(mean: DVector<f64>, cov: DMatrix<f64>) -> Estimate {
         let l = HandModel::two_finger().layout();
         let (scale, scale_std, scale_free) = scale_quantities(&l, &mean, &cov);
         Estimate {
@@ -319,68 +235,5 @@ mod tests {
             zero_q[i] = 0.0;
         }
         assert!(estimate(zero_q, est.cov.clone()).fixed_scale_tangent_nees(&mean).is_err());
-    }
-    #[test]
-    fn the_rotation_error_state_nees_takes_the_rotation_as_three_angles_in_the_means_frame() {
-        use nalgebra::{Quaternion as Q, UnitQuaternion, Vector3};
-        let l = HandModel::two_finger().layout();
-        let d = l.dim();
-        let s0 = 1.3f64;
-        let qm = UnitQuaternion::from_scaled_axis(Vector3::new(0.4, -1.1, 0.7)).into_inner() * s0.sqrt();
-        let mut mean = DVector::from_fn(d, |i, _| 0.1 + 0.01 * i as f64);
-        for (a, i) in l.quaternion().enumerate() {
-            mean[i] = [qm.w, qm.i, qm.j, qm.k][a];
-        }
-        // M maps (3 rotation angles in the mean's frame, every other entry) to the state:
-        // d/dδ of qₘ ⊗ Exp(δ) at 0 is qₘ ⊗ (0, eₖ/2), so the chart's Jacobian J has J M = I
-        // and a belief P = M Σ Mᵀ + placeholder · uuᵀ has J P Jᵀ = Σ.
-        let quaternion = l.quaternion();
-        let others: Vec<usize> = (0..d).filter(|i| !quaternion.contains(i)).collect();
-        let mut m = DMatrix::<f64>::zeros(d, d - 1);
-        for k in 0..3 {
-            let mut axis = [0.0; 3];
-            axis[k] = 0.5;
-            let t = qm * Q::new(0.0, axis[0], axis[1], axis[2]);
-            for (a, i) in quaternion.clone().enumerate() {
-                m[(i, k)] = [t.w, t.i, t.j, t.k][a];
-            }
-        }
-        for (k, &i) in others.iter().enumerate() {
-            m[(i, 3 + k)] = 1.0;
-        }
-        let a = DMatrix::<f64>::from_fn(d - 1, d - 1, |i, j| ((i * 7 + j * 3) as f64).sin() * 0.3);
-        let sigma = &a * a.transpose() + DMatrix::<f64>::identity(d - 1, d - 1) * 0.05;
-        let u = DVector::<f64>::from_fn(d, |i, _| if quaternion.contains(&i) { mean[i] / s0.sqrt() } else { 0.0 });
-        let cov = &m * &sigma * m.transpose() + &u * u.transpose() * 1e-8;
-        let est = estimate(mean.clone(), cov);
-
-        // A truth whose rotation is 0.33 rad off (where 2·vec and the log differ by half a
-        // percent) and every other entry off too: e = z in the chart.
-        let z = DVector::<f64>::from_fn(d - 1, |i, _| ((i * 5 + 1) as f64).cos() * 0.3);
-        let expected = z.dot(&sigma.clone().cholesky().expect("positive definite").solve(&z));
-        let rot = Vector3::new(z[0], z[1], z[2]);
-        let qt = qm * UnitQuaternion::from_scaled_axis(-rot).into_inner();
-        let truth_with = |q: Q<f64>| {
-            let mut t = mean.clone();
-            for (a, i) in quaternion.clone().enumerate() {
-                t[i] = [q.w, q.i, q.j, q.k][a];
-            }
-            for (k, &i) in others.iter().enumerate() {
-                t[i] = mean[i] - z[3 + k];
-            }
-            t
-        };
-        // The same rotation given off the scale's sphere or as −q: the same figure.
-        for q in [qt, qt * 1.01, -qt] {
-            let nees = est.rotation_error_state_nees(&truth_with(q)).expect("positive definite");
-            assert!((nees - expected).abs() < 1e-9 * expected, "{nees} against {expected}");
-        }
-        // The 4-D difference counts −q as 2√s₀ off in placeholder stds.
-        let e = &mean - truth_with(-qt);
-        let full = e.dot(&est.cov.clone().cholesky().expect("positive definite").solve(&e));
-        assert!(full > 1e6 * expected, "{full}");
-
-        assert!(est.rotation_error_state_nees(&DVector::zeros(3)).is_err());
-        assert!(est.rotation_error_state_nees(&truth_with(Q::new(0.0, 0.0, 0.0, 0.0))).is_err());
     }
 }
