@@ -15,7 +15,8 @@
 //!   space (`Estimate::fixed_scale_tangent_nees`, d − 2 dimensions: the consistency figure
 //!   of a fixed-scale belief, `docs/findings/honest-bands.md`), and with the rotation as a
 //!   3-D error-state rotation error and every other entry as it is
-//!   (`Estimate::rotation_error_state_nees`, d − 1 dimensions);
+//!   (`Estimate::rotation_error_state_nees`, d − 1 dimensions), and with the rotation's
+//!   velocity as a 3-D body rate as well (`Estimate::rate_error_state_nees`, d − 2);
 //! - the branch fraction: ambiguous frames whose every out-of-plane segment points to the
 //!   true side in depth;
 //! - the seed spread of the angles' RMSE: each sequence's RMSE, their mean, sd and the
@@ -28,11 +29,14 @@
 //! `--finger-curvature` and `--finger-curvature-damped` (`TrackerConfig::curvature_inflation`), `--fold`
 //! (`TrackerConfig::fold_correction`) and `--mixture` (the moments of all the filter's
 //! hypotheses as its band); `--known-shape` starts from the true shape (a diagnostic); the smoother's earlier forms: `--scale-pins`
-//! (`SmootherConfig::fixed_scale_pins`) and `--smoother-no-curvature`. Figures: `docs/findings/honest-bands.md`.
+//! (`SmootherConfig::fixed_scale_pins`) and `--smoother-no-curvature`; `--radial-rate` splits
+//! the error-state χ² at the velocity's radial direction (`radial_rate.rs`, a diagnostic).
+//! Figures: `docs/findings/honest-bands.md`.
 //!
 //! Run: `cargo run --release --example depth_ambiguity -- --sequences 20`
 
 mod limits;
+mod radial_rate;
 #[path = "../setup/mod.rs"]
 mod setup;
 
@@ -45,6 +49,7 @@ use handfit::core::sim::MotionConfig;
 use handfit::core::tracker::{CurvatureInflation, Estimate, FixedLagSmoother, SmootherConfig, Tracker, UpdateMethod};
 use limits::LimitBands;
 use nalgebra::DVector;
+use radial_rate::RadialRate;
 use setup::common::{facing_camera_motion, start_at_truth, AtTruth};
 
 #[derive(Parser)]
@@ -114,11 +119,18 @@ struct Args {
     /// update's regression line (`TrackerConfig::fold_correction`).
     #[arg(long)]
     fold: bool,
+    /// Diagnostics: the velocity's radial direction's part of the error-state χ² and its band
+    /// against the truth's error there (`radial_rate.rs`).
+    #[arg(long)]
+    radial_rate: bool,
 }
 
 /// The prior's shape std with `--known-shape` (px): well below any length's effect on a
 /// projection.
 const KNOWN_SHAPE_STD: f64 = 0.01;
+
+/// The sequences' fixed scale `s₀ = |q|²`.
+const FIXED_SCALE: f64 = 1.0;
 
 /// The sine of the out-of-plane angle beyond which a segment's depth side counts.
 const OUT_OF_PLANE: f64 = 0.173_648_177_666_930_35; // sin 10°
@@ -163,8 +175,12 @@ struct Tally {
     /// with their second-order error's variance added ([`with_radial_second_moments`]), and
     /// of the whole state with the rotation as a 3-D error (d − 1 dimensions,
     /// `Estimate::rotation_error_state_nees`: the quaternion's 4-D difference holds a
-    /// second-order component along q that the belief gives only a placeholder variance).
-    blocks: [Vec<f64>; 6],
+    /// second-order component along q that the belief gives only a placeholder variance), and
+    /// with the rotation and its rate as 3-D errors (d − 2 dimensions,
+    /// `Estimate::rate_error_state_nees`: the velocity's 4-D difference holds the same along q).
+    blocks: [Vec<f64>; 7],
+    /// The velocity's radial direction's split of the error-state χ² (`--radial-rate`).
+    radial: Option<RadialRate>,
 }
 
 /// `cov` with the variance of the fixed scale's second-order error added along its two radial
@@ -209,7 +225,7 @@ fn block_nees(e: &DVector<f64>, cov: &nalgebra::DMatrix<f64>, idx: &[usize]) -> 
 }
 
 impl Tally {
-    fn new(angles: Vec<usize>) -> Self {
+    fn new(angles: Vec<usize>, radial_rate: bool) -> Self {
         Tally {
             angles,
             z2: Vec::new(),
@@ -220,6 +236,7 @@ impl Tally {
             nees: Vec::new(),
             rmse: Vec::new(),
             blocks: Default::default(),
+            radial: radial_rate.then(RadialRate::default),
         }
     }
 
@@ -230,7 +247,7 @@ impl Tally {
         self.e2.resize(angles.len(), 0.0);
         let (mut nees, mut n) = (0.0, 0);
         let groups: [Vec<usize>; 3] = [l.pose().collect(), l.velocity().collect(), l.shape().collect()];
-        let mut sums = [(0.0, 0usize); 6];
+        let mut sums = [(0.0, 0usize); 7];
         let (mut se, mut counted) = (0.0, 0usize);
         for (est, truth) in run {
             let side = branch(model, &est.mean, truth);
@@ -265,6 +282,13 @@ impl Tally {
                 sums[5].0 += v / (l.dim() - 1) as f64;
                 sums[5].1 += 1;
             }
+            if let Ok(v) = est.rate_error_state_nees(truth) {
+                sums[6].0 += v / (l.dim() - 2) as f64;
+                sums[6].1 += 1;
+            }
+            if let Some(r) = self.radial.as_mut() {
+                r.add(l, est, truth);
+            }
             let wide = with_radial_second_moments(l, &est.mean, &est.cov);
             if let Some(c) = wide.cholesky() {
                 sums[4].0 += e.dot(&c.solve(&e)) / l.dim() as f64;
@@ -277,6 +301,9 @@ impl Tally {
         }
         if n > 0 {
             self.nees.push(nees / n as f64);
+        }
+        if let Some(r) = self.radial.as_mut() {
+            r.end_sequence();
         }
         if counted > 0 {
             self.rmse.push((se / counted as f64).sqrt());
@@ -318,6 +345,7 @@ impl Tally {
             "over the tangent space (d - 2 dimensions, without the fixed scale's 2 directions)",
             "with their second-order error's variance",
             "with the rotation as a 3-D error (d - 1 dimensions, the error-state rotation)",
+            "with the rotation and its rate as 3-D errors (d - 2 dimensions, the error-state rotation and body rate)",
         ]
         .iter()
         .enumerate()
@@ -326,6 +354,9 @@ impl Tally {
             v.sort_by(f64::total_cmp);
             let median = if v.is_empty() { f64::NAN } else { v[v.len() / 2] };
             println!("    {name}: median {median:.3e}");
+        }
+        if let Some(r) = &self.radial {
+            r.print(FIXED_SCALE);
         }
         println!("  branch fraction: {:.3}", self.right_branch as f64 / n);
         // The seed spread: how far the mean of the sequences' RMSEs moves between seed sets.
@@ -364,7 +395,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let model = HandModel::two_finger();
     let l = model.layout();
     let angles = reported_entries(&l, args.all_pose);
-    let (mut filter, mut smoothed) = (Tally::new(angles.clone()), Tally::new(angles.clone()));
+    let (mut filter, mut smoothed) =
+        (Tally::new(angles.clone(), args.radial_rate), Tally::new(angles.clone(), args.radial_rate));
     let mut limits = LimitBands::new(angles);
     for seed in 0..args.sequences {
         let AtTruth { model, cons, mut sim, mut mean, mut cov, mut config } = start_at_truth(seed, motion);
@@ -379,7 +411,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 cov[(i, i)] = KNOWN_SHAPE_STD * KNOWN_SHAPE_STD;
             }
         }
-        config.fixed_scale = Some(1.0);
+        config.fixed_scale = Some(FIXED_SCALE);
         if let Some(a) = args.angle_noise {
             config.process_noise.angle = a;
         }

@@ -117,13 +117,18 @@ fn shows_depth(model: &HandModel, truth: &nalgebra::DVector<f64>) -> bool {
 /// Over the frames that show a depth branch: each flexion angle's mean (e/σ)² and ±2σ
 /// coverage, the branch fraction, and the whole-state NEES per dimension over the fixed
 /// scale's tangent space (`Estimate::fixed_scale_tangent_nees` over d − 2; each sequence's
-/// mean over its frames, then the median over the sequences).
+/// mean over its frames, then the median over the sequences), the same with the rotation and
+/// its rate as 3-D errors (`Estimate::rate_error_state_nees` over d − 2) and with the rotation
+/// alone as one (`Estimate::rotation_error_state_nees` over d − 1, the velocity's four entries
+/// as they are).
 struct FlexionBands {
     z2: Vec<f64>,
     coverage: Vec<f64>,
     branch: f64,
     frames: usize,
     tangent_nees: f64,
+    rate_nees: f64,
+    rotation_nees: f64,
 }
 
 /// [`FlexionBands`] of the first `sequences` sequences of `examples/depth_ambiguity/main.rs`
@@ -139,9 +144,10 @@ fn flexion_bands<E>(
     let angles: Vec<usize> = (0..2).flat_map(|f| (1..4).map(move |j| l.theta(f, j))).collect();
     let (mut z2, mut coverage) = (vec![0.0; angles.len()], vec![0.0; angles.len()]);
     let (mut frames, mut right) = (0usize, 0usize);
-    let mut nees = Vec::new();
+    let (mut nees, mut rate, mut rotation) = (Vec::new(), Vec::new(), Vec::new());
     for seed in 0..sequences {
         let (mut sum, mut counted) = (0.0, 0usize);
+        let (mut rate_sum, mut rotation_sum) = (0.0, 0.0);
         let mut at = start_at_truth(seed, facing_camera_motion());
         at.config.fixed_scale = Some(1.0);
         let mut estimator = make(&at);
@@ -160,13 +166,19 @@ fn flexion_bands<E>(
                 coverage[a] += f64::from(u8::from(err.abs() <= 2.0 * var.sqrt()));
             }
             sum += e.fixed_scale_tangent_nees(&f.truth).unwrap() / (l.dim() - 2) as f64;
+            rate_sum += e.rate_error_state_nees(&f.truth).unwrap() / (l.dim() - 2) as f64;
+            rotation_sum += e.rotation_error_state_nees(&f.truth).unwrap() / (l.dim() - 1) as f64;
             counted += 1;
         }
         if counted > 0 {
             nees.push(sum / counted as f64);
+            rate.push(rate_sum / counted as f64);
+            rotation.push(rotation_sum / counted as f64);
         }
     }
-    nees.sort_by(f64::total_cmp);
+    for v in [&mut nees, &mut rate, &mut rotation] {
+        v.sort_by(f64::total_cmp);
+    }
     let n = frames as f64;
     FlexionBands {
         z2: z2.iter().map(|v| v / n).collect(),
@@ -174,6 +186,8 @@ fn flexion_bands<E>(
         branch: right as f64 / n,
         frames,
         tangent_nees: nees[nees.len() / 2],
+        rate_nees: rate[rate.len() / 2],
+        rotation_nees: rotation[rotation.len() / 2],
     }
 }
 
@@ -183,10 +197,11 @@ impl FlexionBands {
     /// space ≤ 3 (the median over the sequences; the full state's NEES is not a consistency
     /// figure of a fixed-scale belief, docs/findings/honest-bands.md).
     fn assert_targets(&self, what: &str) {
-        let FlexionBands { z2, coverage, branch, frames, tangent_nees } = self;
+        let FlexionBands { z2, coverage, branch, frames, tangent_nees, rate_nees, rotation_nees } = self;
         println!(
             "{what} over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {coverage:.3?}, branch {branch:.3}, \
-             tangent NEES per dimension {tangent_nees:.2}"
+             tangent NEES per dimension {tangent_nees:.2} (the rotation and its rate as 3-D errors {rate_nees:.2}, \
+             the rotation alone {rotation_nees:.2})"
         );
         assert!(*frames > 500, "{frames} frames show a depth branch");
         assert!(z2.iter().all(|&v| v <= 3.0), "{what}: mean (e/σ)² {z2:.2?}");
@@ -209,7 +224,18 @@ fn the_smoothers_flexion_bands_are_honest_while_the_palm_faces_the_camera() {
         let (model, cons, mean, cov) = (at.model.clone(), at.cons.clone(), at.mean.clone(), at.cov.clone());
         FixedLagSmoother::new(model, cons, mean, cov, at.config, SmootherConfig::default()).unwrap()
     };
-    flexion_bands(10, make, |s, _, obs| s.step(obs).unwrap()).assert_targets("smoother");
+    let bands = flexion_bands(10, make, |s, _, obs| s.step(obs).unwrap());
+    bands.assert_targets("smoother");
+    // The whole-state NEES with the rotation and its rate as 3-D errors, as an error-state
+    // filter takes them (d − 2; the velocity's radial direction, where the belief holds only
+    // the fixed-scale projection's placeholder, left out): measured 1.32 on these 10 (1.57 over
+    // 20); the rotation alone as a 3-D error with the velocity's four entries as they are 1.39
+    // (3.25 over 20, the placeholder direction's share; docs/findings/honest-bands.md).
+    assert!(
+        bands.rate_nees <= 3.0,
+        "smoother: NEES per dimension with the rotation and its rate as 3-D errors {:.2}",
+        bands.rate_nees
+    );
 }
 
 #[test]
@@ -252,7 +278,7 @@ fn the_filters_damped_finger_block_curvature_keeps_its_flexion_means_honest_at_n
     use handfit::core::tracker::CurvatureInflation;
     let damped = |at: &AtTruth| filter_with(at, CurvatureInflation::FingersDamped);
     let bands = flexion_bands(20, damped, filter_step);
-    let FlexionBands { z2, coverage, branch, frames, tangent_nees } = &bands;
+    let FlexionBands { z2, coverage, branch, frames, tangent_nees, .. } = &bands;
     println!(
         "filter (damped finger blocks) over {frames} frames: mean (e/σ)² {z2:.2?}, ±2σ coverage {coverage:.3?}, \
          branch {branch:.3}, tangent NEES per dimension {tangent_nees:.2}"
