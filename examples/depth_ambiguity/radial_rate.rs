@@ -32,7 +32,8 @@ struct Frame {
     error_state: f64,
 }
 
-/// One sequence's means over its frames.
+/// One sequence's means over its frames (the sequences in seed order: each adds one, empty
+/// ones none, which the depth-ambiguity sequences never are).
 struct SequenceMeans {
     /// g's part of the χ² given the rest.
     part: f64,
@@ -114,6 +115,13 @@ impl RadialRate {
             upper_median(self.sequences.iter().map(|s| s.error_state).collect()),
             upper_median(self.sequences.iter().map(|s| s.error_state - s.part).collect())
         );
+        let each: Vec<String> = self
+            .sequences
+            .iter()
+            .enumerate()
+            .map(|(seed, s)| format!("{seed}: {:.2}/{:.2}", s.part, s.error_state))
+            .collect();
+        println!("    per sequence (seed: its part / the error-state chi2): {}", each.join(", "));
         println!(
             "    std given the rest: median {:.3e} (the placeholder FIXED_SCALE_REL_STD * sqrt(s0) = {:.3e}); \
              the truth's error there given the rest: RMS {:.3e}",
