@@ -63,7 +63,10 @@ impl Estimate {
     /// mean, `∂ω/∂q̇ = 2 · vec(q* ⊗ ·)/|q|²` (q in its null space) and
     /// `∂ω/∂q = 2 · vec(·* ⊗ q̇)/|q|² − 2 ω qᵀ/|q|²`, the cross covariances with every other
     /// entry through the same Jacobians. The two state directions the whole map drops are
-    /// the scale's, `(q, q̇)`, and its rate's, `(0, q)`.
+    /// the scale's, `(q, q̇)`, and its rate's, `(0, q)`: to first order this is
+    /// [`fixed_scale_tangent_nees`](Self::fixed_scale_tangent_nees) in other coordinates,
+    /// the errors taken on the manifold instead of projected. With the scale free both are
+    /// degrees of freedom and the full NEES is the figure.
     ///
     /// # Errors
     /// [`CoreError::DimensionMismatch`] for a `truth` of the wrong size;
