@@ -27,7 +27,8 @@
 //!
 //! The candidates for a band that does not over-claim are flags: `--curvature`,
 //! `--finger-curvature` and `--finger-curvature-damped` (`TrackerConfig::curvature_inflation`), `--fold`
-//! (`TrackerConfig::fold_correction`) and `--mixture` (the moments of all the filter's
+//! (`TrackerConfig::fold_correction`), `--fold-finger` (the same restricted to the corrected
+//! finger's block, `TrackerConfig::fold_scope`) and `--mixture` (the moments of all the filter's
 //! hypotheses as its band); `--known-shape` starts from the true shape (a diagnostic); the smoother's earlier forms: `--scale-pins`
 //! (`SmootherConfig::fixed_scale_pins`) and `--smoother-no-curvature`; `--radial-rate` splits
 //! the error-state χ² at the velocity's radial direction (`radial_rate.rs`, a diagnostic).
@@ -46,7 +47,9 @@ use handfit::core::geometry::HandGeometry;
 use handfit::core::layout::StateLayout;
 use handfit::core::model::HandModel;
 use handfit::core::sim::MotionConfig;
-use handfit::core::tracker::{CurvatureInflation, Estimate, FixedLagSmoother, SmootherConfig, Tracker, UpdateMethod};
+use handfit::core::tracker::{
+    CurvatureInflation, Estimate, FixedLagSmoother, FoldScope, SmootherConfig, Tracker, UpdateMethod,
+};
 use limits::LimitBands;
 use nalgebra::DVector;
 use radial_rate::RadialRate;
@@ -123,6 +126,18 @@ struct Args {
     /// against the truth's error there (`radial_rate.rs`).
     #[arg(long)]
     radial_rate: bool,
+    /// Candidate: the fold correction restricted to the corrected finger's block
+    /// (`TrackerConfig::fold_scope = FoldScope::Finger`; implies `--fold`).
+    #[arg(long)]
+    fold_finger: bool,
+    /// Candidate: the fold correction restricted to the pose without the scale
+    /// (`TrackerConfig::fold_scope = FoldScope::Pose`; implies `--fold`).
+    #[arg(long)]
+    fold_pose: bool,
+    /// Candidate: the fold correction along the whole line but the scale
+    /// (`TrackerConfig::fold_scope = FoldScope::AllButScale`; implies `--fold`).
+    #[arg(long)]
+    fold_no_scale: bool,
 }
 
 /// The prior's shape std with `--known-shape` (px): well below any length's effect on a
@@ -418,7 +433,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if args.ekf {
             config.update = UpdateMethod::Ekf;
         }
-        config.fold_correction = args.fold;
+        config.fold_correction = args.fold || args.fold_finger || args.fold_pose || args.fold_no_scale;
+        if args.fold_finger {
+            config.fold_scope = FoldScope::Finger;
+        } else if args.fold_pose {
+            config.fold_scope = FoldScope::Pose;
+        } else if args.fold_no_scale {
+            config.fold_scope = FoldScope::AllButScale;
+        }
         config.curvature_inflation = match (args.curvature, args.finger_curvature, args.finger_curvature_damped) {
             (true, _, _) => CurvatureInflation::Full,
             (false, true, _) => CurvatureInflation::Fingers,

@@ -2,7 +2,7 @@
 
 use handfit_core::observation::Observation;
 use handfit_core::tracker::{
-    CurvatureInflation, FixedLagSmoother, LimitFeedback, SmootherConfig, Tracker, TrackerConfig, UpdateMethod,
+    CurvatureInflation, FixedLagSmoother, FoldScope, LimitFeedback, SmootherConfig, Tracker, TrackerConfig, UpdateMethod,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -130,6 +130,10 @@ fn smoother_shared<'py>(slf: &Bound<'py, PyFixedLagSmoother>) -> PyResult<PyRef<
 ///         entries fit their prediction (chi-square at 0.99) are corrected.
 ///         docs/findings/honest-bands.md, "At the joint limits" and "The fold correction's
 ///         gate", gives its figures.
+///     fold_scope: Which entries the fold correction moves: "state" (every entry by its
+///         regression on the corrected angle, the scale and the lengths among them) or
+///         "finger" (only the corrected finger's angles and their velocities; the rest keeps
+///         its mean and covariance).
 ///
 /// Raises:
 ///     HandfitValueError: Wrong sizes, NaN, a covariance that is not symmetric positive
@@ -162,11 +166,13 @@ impl PyTracker {
             pose_limits = TrackerConfig::default().pose_limits.name(),
             curvature_inflation = TrackerConfig::default().curvature_inflation.name(),
             fold_correction = TrackerConfig::default().fold_correction,
+            fold_scope = TrackerConfig::default().fold_scope.name(),
         ),
         text_signature = "(model, constraints, mean, cov, *, obs_noise=None, process_noise=None, skip=3.0, max_hypotheses=4, \
                           fixed_scale=None, update='iterated', max_iterations=3, tolerance=0.1, ambiguity_threshold=0.25, \
                           reject_threshold=3.0, merge_distance=1.0, prune_weight=0.001, robust_threshold=4.0, \
-                          pose_limits='when_violated', curvature_inflation='off', fold_correction=False)"
+                          pose_limits='when_violated', curvature_inflation='off', fold_correction=False, \
+                          fold_scope='state')"
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -191,6 +197,7 @@ impl PyTracker {
         pose_limits: &str,
         curvature_inflation: &str,
         fold_correction: bool,
+        fold_scope: &str,
     ) -> PyResult<Self> {
         let mean = vector(mean, "mean")?;
         let cov = matrix(cov, "cov")?;
@@ -224,6 +231,12 @@ impl PyTracker {
                 )
             })?,
             fold_correction,
+            fold_scope: FoldScope::parse(fold_scope).map_err(|_| {
+                value_error(
+                    "InvalidParameter",
+                    format!("invalid parameter fold_scope: must be \"state\" or \"finger\" (got {fold_scope:?})"),
+                )
+            })?,
         };
         let (model, constraints) = (model.inner.clone(), constraints.inner.clone());
         let inner = py.detach(|| Tracker::new(model, constraints, mean, cov, config)).py_err()?;
@@ -423,6 +436,7 @@ impl PyTracker {
         d.set_item("pose_limits", c.pose_limits.name())?;
         d.set_item("curvature_inflation", c.curvature_inflation.name())?;
         d.set_item("fold_correction", c.fold_correction)?;
+        d.set_item("fold_scope", c.fold_scope.name())?;
         Ok(d)
     }
 

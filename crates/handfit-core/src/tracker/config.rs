@@ -54,6 +54,69 @@ pub struct TrackerConfig {
     /// joint limits" and "The fold correction's gate"). Up to 41 linearisations per such angle
     /// and frame.
     pub fold_correction: bool,
+    /// Which entries the fold correction moves (default [`FoldScope::State`], the whole
+    /// regression line; only read with [`fold_correction`](Self::fold_correction) on).
+    pub fold_scope: FoldScope,
+}
+
+/// Which entries the fold correction moves along the update's regression line on a corrected
+/// flexion angle (`tracker/fold.rs`).
+///
+/// The exact posterior along the line is taken over the angle alone: the likelihood's bend at
+/// a fold is a property of that finger's entries. Along the whole line the correction also
+/// moves every entry the posterior correlates with the angle (the scale and the lengths
+/// among them) by their regression on it, so a fold's second-order term, seen through the
+/// correlations the linearised update left, also reaches the hand's shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FoldScope {
+    /// The whole regression line: every entry by its regression on the angle (the moments of
+    /// the exact posterior along the line).
+    #[default]
+    State,
+    /// The corrected finger's block only: its four joint angles and their velocities move by
+    /// their regression on the angle; every other entry (the palm's pose, the other fingers,
+    /// the scale and the shape) keeps its mean and covariance, as a Schmidt (consider) update
+    /// keeps the states it does not estimate. The cross covariances are those of a Joseph
+    /// update with that restricted gain where the band narrows, and are left as they were
+    /// where it widens; either way the covariance stays positive semi-definite.
+    Finger,
+    /// The pose and its velocities (the palm's position and rotation, every joint angle),
+    /// without the quaternion's component along `q/|q|`: the scale (to first order) and the
+    /// shape keep their means and variances, in the same Schmidt form as
+    /// [`Finger`](Self::Finger).
+    Pose,
+    /// The whole line without the quaternion's component along `q/|q|`: every entry moves
+    /// by its regression on the angle but the scale, which keeps its mean and variance to
+    /// first order (the Schmidt form of [`Finger`](Self::Finger)). With the scale held
+    /// fixed ([`TrackerConfig::fixed_scale`]) it is not estimated, and this is
+    /// [`State`](Self::State).
+    AllButScale,
+}
+
+impl FoldScope {
+    /// Both scopes, in the order of the enum.
+    pub const ALL: [FoldScope; 4] = [FoldScope::State, FoldScope::Finger, FoldScope::Pose, FoldScope::AllButScale];
+
+    /// Parses `"state"`, `"finger"`, `"pose"` or `"all_but_scale"`.
+    ///
+    /// # Errors
+    /// [`CoreError::Parse`] for another name.
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == name).ok_or_else(|| CoreError::Parse {
+            what: "fold_scope".into(),
+            message: format!("{name:?} is none of \"state\", \"finger\", \"pose\", \"all_but_scale\""),
+        })
+    }
+    /// The name [`parse`](Self::parse) accepts (the serde name too).
+    pub fn name(self) -> &'static str {
+        match self {
+            FoldScope::State => "state",
+            FoldScope::Finger => "finger",
+            FoldScope::Pose => "pose",
+            FoldScope::AllButScale => "all_but_scale",
+        }
+    }
 }
 
 /// Which entries the update inflates by their curvature over the prior's spread, and along
@@ -192,6 +255,7 @@ impl Default for TrackerConfig {
             pose_limits: LimitFeedback::default(),
             curvature_inflation: CurvatureInflation::Off,
             fold_correction: false,
+            fold_scope: FoldScope::State,
         }
     }
 }

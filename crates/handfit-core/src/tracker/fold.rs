@@ -22,6 +22,17 @@
 //! [`LimitFeedback`](super::LimitFeedback) says); where h is linear along the line the ratio
 //! is 1 and nothing changes.
 //!
+//! With [`FoldScope::Finger`](super::FoldScope::Finger) the line and the moment update are
+//! restricted to the corrected finger's block B (its four angles and their velocities):
+//! `g_B` is `g` with every other entry zeroed, the line `x(θ) = m + g_B (θ − mᵢ)` holds the
+//! rest at its mean, and the mean moves by `g_B (μ − mᵢ)`. Where the band narrows
+//! (`v < Pᵢᵢ`) the covariance is a Joseph update by the pseudo-measurement of θ that gives
+//! the variance v, with its gain restricted to B, a Schmidt (consider) update:
+//! `P ← P + (v − Pᵢᵢ)(g_B g_Bᵀ + g_B g_Rᵀ + g_R g_Bᵀ)`, `g_R = g − g_B`, positive
+//! semi-definite by the Joseph form, the rest's block unchanged. Where it widens the
+//! rest's cross covariances are left as they were: `P ← P + (v − Pᵢᵢ) g_B g_Bᵀ`, a positive
+//! semi-definite term added. With `g_R = 0` both are the whole line's update.
+//!
 //! The gate: an angle is corrected only where its own entries (those whose linearised row
 //! carries it) are in the record, and their prior innovations fit their prediction: the χ²
 //! `νᵀ S⁻¹ ν`, `S = H P⁻ Hᵀ + R` over those k entries, within its [`FIT_LEVEL`](super::fold_gate::FIT_LEVEL) quantile
@@ -43,6 +54,7 @@ use crate::model::HandModel;
 use crate::observation::{wrap_angle, ObsNoise, Observation};
 
 use super::fold_gate::{own_entries_fit, Prior, MAX_OWN_ENTRIES};
+use super::FoldScope;
 
 /// The grid's half-width in the posterior's std: the exact posterior along the line is the
 /// Gaussian times a likelihood ratio, and beyond 6σ the Gaussian's factor (e^−18) leaves no
@@ -66,6 +78,10 @@ pub(crate) struct FlexionBound {
     /// Its bounds (either may be infinite).
     pub lower: f64,
     pub upper: f64,
+    /// The angle's finger.
+    pub finger: usize,
+    /// Which entries the correction moves.
+    pub scope: FoldScope,
 }
 
 /// Scratch of the correction, reused every frame.
@@ -74,6 +90,8 @@ pub(crate) struct FoldWorkspace {
     pub at_point: Vec<ScalarEntry>,
     pub point: DVector<f64>,
     pub gain: DVector<f64>,
+    /// The gain restricted to the corrected finger's block (the whole gain without one).
+    pub block_gain: DVector<f64>,
     pub log_weight: Vec<f64>,
     /// The angle's own entries (indices into the linearised entries; the first k used).
     pub own: Vec<usize>,
@@ -111,6 +129,7 @@ pub(crate) fn correct_folds(
     if ws.point.len() != d {
         ws.point = DVector::zeros(d);
         ws.gain = DVector::zeros(d);
+        ws.block_gain = DVector::zeros(d);
     }
     ws.log_weight.resize(GRID_POINTS, 0.0);
     // The gate's buffers at their largest, as lengths (a clone of the tracker keeps them).
@@ -132,13 +151,14 @@ pub(crate) fn correct_folds(
         for k in 0..d {
             ws.gain[k] = p[(k, i)] / var;
         }
+        restrict_gain(model, b, x, &ws.gain, &mut ws.block_gain);
         let step = 2.0 * GRID_REACH / (GRID_POINTS - 1) as f64;
         let mut top = f64::NEG_INFINITY;
         for n in 0..GRID_POINTS {
             let t = -GRID_REACH + step * n as f64;
             let delta = t * s;
             ws.point.copy_from(x);
-            ws.point.axpy(delta, &ws.gain, 1.0);
+            ws.point.axpy(delta, &ws.block_gain, 1.0);
             let lw = if linearize_into(model, ws.point.as_slice(), obs, &mut ws.at_point).is_ok() {
                 -0.5 * t * t + log_ratio(lin, x_lin, &ws.point, &ws.at_point, noise, huber)
             } else {
@@ -155,19 +175,70 @@ pub(crate) fn correct_folds(
         if !(mean_t.is_finite() && var_t >= MIN_GRID_VARIANCE) {
             continue;
         }
-        // m ← m + g (μ − mᵢ), P ← P + g gᵀ (v − Pᵢᵢ), in the angle's std units μ = mᵢ + s·t̄.
-        x.axpy(mean_t * s, &ws.gain, 1.0);
-        let c = var * (var_t - 1.0);
-        for col in 0..d {
-            for row in col..d {
-                let v = p[(row, col)] + c * ws.gain[row] * ws.gain[col];
-                p[(row, col)] = v;
-                p[(col, row)] = v;
-            }
-        }
+        // m ← m + g_B (μ − mᵢ), in the angle's std units μ = mᵢ + s·t̄; P ← P + c·(g_B g_Bᵀ
+        // + g_B g_Rᵀ + g_R g_Bᵀ) with c = v − Pᵢᵢ where the band narrows, P + c·g_B g_Bᵀ
+        // where it widens (module docs; with g_B = g both are P + c·g gᵀ).
+        x.axpy(mean_t * s, &ws.block_gain, 1.0);
+        covariance_update(p, &ws.gain, &ws.block_gain, var * (var_t - 1.0));
         corrected += 1;
     }
     Ok(corrected)
+}
+
+/// The regression gain `gain` restricted to what `b.scope` moves (module docs), into `out`.
+fn restrict_gain(model: &HandModel, b: &FlexionBound, x: &DVector<f64>, gain: &DVector<f64>, out: &mut DVector<f64>) {
+    let l = model.layout();
+    match b.scope {
+        FoldScope::State => out.copy_from(gain),
+        FoldScope::Finger => {
+            out.fill(0.0);
+            for j in 0..4 {
+                for k in [l.theta(b.finger, j), l.vel(l.theta(b.finger, j))] {
+                    out[k] = gain[k];
+                }
+            }
+        }
+        FoldScope::Pose | FoldScope::AllButScale => {
+            if b.scope == FoldScope::Pose {
+                out.fill(0.0);
+                let shape = l.shape().start;
+                out.rows_mut(0, shape).copy_from(&gain.rows(0, shape));
+            } else {
+                out.copy_from(gain);
+            }
+            // The quaternion's component along q/|q| is the scale's first-order change.
+            let q = l.quaternion();
+            let norm2 = x.rows(q.start, 4).norm_squared();
+            if norm2 > 0.0 {
+                let along = x.rows(q.start, 4).dot(&gain.rows(q.start, 4)) / norm2;
+                for k in q {
+                    out[k] -= along * x[k];
+                }
+            }
+        }
+    }
+}
+
+/// `P ← P + c·(g_B g_Bᵀ + g_B g_Rᵀ + g_R g_Bᵀ)` for `c < 0` (the band narrows: a Joseph
+/// update with the gain restricted to the block), `P + c·g_B g_Bᵀ` for `c ≥ 0` (it widens),
+/// with `g` the whole regression gain, `g_B` its restriction to the moved block and
+/// `g_R = g − g_B` (module docs). `c ≥ −Pᵢᵢ` (a variance v ≥ 0) keeps P positive
+/// semi-definite.
+fn covariance_update(p: &mut DMatrix<f64>, gain: &DVector<f64>, block_gain: &DVector<f64>, c: f64) {
+    let narrows = c < 0.0;
+    for col in 0..p.ncols() {
+        let (gb_c, gr_c) = (block_gain[col], gain[col] - block_gain[col]);
+        for row in col..p.nrows() {
+            let (gb_r, gr_r) = (block_gain[row], gain[row] - block_gain[row]);
+            // `c * g * g` in this order: the whole line's update (g_R = 0) as it was.
+            let mut v = p[(row, col)] + c * gb_r * gb_c;
+            if narrows {
+                v += c * (gb_r * gr_c + gr_r * gb_c);
+            }
+            p[(row, col)] = v;
+            p[(col, row)] = v;
+        }
+    }
 }
 
 /// The mean and variance of the grid points `(t, log w)`, the weights taken relative to `top`
@@ -249,7 +320,7 @@ mod tests {
         let mut p = DMatrix::identity(l.dim(), l.dim()) * 1e-30;
         p[(k, k)] = s0 * s0;
         let noise = ObsNoise::default();
-        let bounds = [FlexionBound { index: k, lower: 0.0, upper: std::f64::consts::FRAC_PI_2 }];
+        let bounds = [FlexionBound { index: k, lower: 0.0, upper: std::f64::consts::FRAC_PI_2, finger: 0, scope: FoldScope::State }];
         let update = |folds: &[FlexionBound]| {
             let (x, cov) =
                 crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, folds);
@@ -313,7 +384,7 @@ mod tests {
         p[(k0, k1)] = rho * s0 * s0;
         p[(k1, k0)] = rho * s0 * s0;
         let noise = ObsNoise::default();
-        let bounds = [FlexionBound { index: k0, lower: 0.0, upper: std::f64::consts::FRAC_PI_2 }];
+        let bounds = [FlexionBound { index: k0, lower: 0.0, upper: std::f64::consts::FRAC_PI_2, finger: 0, scope: FoldScope::State }];
         let moved = |obs: &Observation| {
             let update = |folds: &[FlexionBound]| {
                 crate::tracker::tests::plain_ekf_update(&model, obs, &noise, &prior, &prior, &p, false, folds)
@@ -335,5 +406,174 @@ mod tests {
             tip.u += 50.0;
         }
         assert_eq!(moved(&off), 0.0, "θ_0_1's fingertip 50 px off its prediction");
+    }
+
+    /// The regression gain of `p` on entry 0 and its restriction to the entries `block`.
+    fn gains(p: &DMatrix<f64>, block: &[usize]) -> (DVector<f64>, DVector<f64>) {
+        let g = p.column(0) / p[(0, 0)];
+        let mut gb = DVector::zeros(g.len());
+        for &k in block {
+            gb[k] = g[k];
+        }
+        (g, gb)
+    }
+
+    /// Where the band narrows, subtracting along the block's gain alone (`P + c·g_B g_Bᵀ`)
+    /// can leave P indefinite when the angle is correlated with the rest: here θ and one
+    /// other entry at correlation 0.99, the angle's variance cut to 1 %. The Joseph form's
+    /// cross terms keep it positive definite, give the angle its new variance, and leave the
+    /// rest's variance alone.
+    #[test]
+    fn a_narrowed_band_in_the_block_keeps_the_covariance_positive_definite() {
+        let mut p = DMatrix::from_row_slice(2, 2, &[1.0, 0.99, 0.99, 1.0]);
+        let (g, gb) = gains(&p, &[0]);
+        let c = -0.99;
+        let naive = &p + &gb * gb.transpose() * c;
+        assert!(naive.determinant() < 0.0, "the naive update is indefinite: {naive}");
+        covariance_update(&mut p, &g, &gb, c);
+        assert!(p.clone().cholesky().is_some(), "{p}");
+        assert!((p[(0, 0)] - 0.01).abs() < 1e-15 && p[(1, 1)] == 1.0, "{p}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Over random covariances and changes of the angle's variance from nearly all of it
+        /// taken (v → 0) to four times widened: the update keeps P symmetric positive
+        /// semi-definite, sets the angle's variance to v, leaves the rest's block bit for bit,
+        /// and with the block holding every correlated entry it is the whole line's update.
+        #[test]
+        fn the_covariance_update_keeps_the_rest_and_stays_positive_semi_definite(
+            raw in proptest::collection::vec(-1.0..1.0f64, 64),
+            ratio in 0.001..4.0f64,
+        ) {
+            let a = DMatrix::from_row_slice(8, 8, &raw);
+            let p0 = &a * a.transpose() + DMatrix::identity(8, 8) * 0.05;
+            let block = [0, 1, 2];
+            let (g, gb) = gains(&p0, &block);
+            let c = p0[(0, 0)] * (ratio - 1.0);
+            let mut p = p0.clone();
+            covariance_update(&mut p, &g, &gb, c);
+            proptest::prop_assert!((&p - p.transpose()).amax() == 0.0);
+            let min = p.clone().symmetric_eigen().eigenvalues.min();
+            proptest::prop_assert!(min >= -1e-12 * p0.amax(), "smallest eigenvalue {min:.3e}");
+            proptest::prop_assert!((p[(0, 0)] - ratio * p0[(0, 0)]).abs() <= 1e-12 * p0[(0, 0)]);
+            for r in 3..8 {
+                for k in 3..8 {
+                    proptest::prop_assert!(p[(r, k)] == p0[(r, k)]);
+                }
+            }
+            // The whole block: the whole line's rank-one update.
+            let mut whole = p0.clone();
+            covariance_update(&mut whole, &g, &g, c);
+            let expected = &p0 + &g * g.transpose() * c;
+            proptest::prop_assert!((&whole - &expected).amax() <= 1e-12 * p0.amax());
+        }
+    }
+
+    /// The finger's scope on the tracker's update: a prior that couples θ_0_1 to the scale
+    /// (the quaternion), to finger 0's proximal length and to finger 1's flexion moves all
+    /// of them under the whole line's correction; restricted to finger 0's block, every entry
+    /// outside it keeps its mean and its covariance with every other such entry, the angle
+    /// is still corrected, and the covariance stays positive definite.
+    #[test]
+    fn the_finger_scope_moves_only_the_corrected_fingers_block() {
+        let (model, truth, obs) = facing_camera();
+        let l = model.layout();
+        let k = l.theta(0, 1);
+        let coupled = [l.q(0), l.r(0, 1), l.theta(1, 1)];
+        let mut prior = truth.clone();
+        prior[k] = 0.15;
+        let mut p: DMatrix<f64> = DMatrix::identity(l.dim(), l.dim()) * 1e-6;
+        p[(k, k)] = 0.01;
+        p[(coupled[0], coupled[0])] = 1e-4;
+        p[(coupled[1], coupled[1])] = 4.0;
+        p[(coupled[2], coupled[2])] = 0.01;
+        for (&c, rho) in coupled.iter().zip([0.4, 0.5, 0.6f64]) {
+            let cov = rho * (p[(k, k)] * p[(c, c)]).sqrt();
+            p[(k, c)] = cov;
+            p[(c, k)] = cov;
+        }
+        assert!(p.clone().cholesky().is_some());
+        let noise = ObsNoise::default();
+        let bound = |scope| [FlexionBound { index: k, lower: 0.0, upper: std::f64::consts::FRAC_PI_2, finger: 0, scope }];
+        let update = |folds: &[FlexionBound]| {
+            crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, folds)
+        };
+        let (x_plain, p_plain) = update(&[]);
+        let (x_state, p_state) = update(&bound(FoldScope::State));
+        let (x_finger, p_finger) = update(&bound(FoldScope::Finger));
+        let block: Vec<usize> = (0..4).flat_map(|j| [l.theta(0, j), l.vel(l.theta(0, j))]).collect();
+        let rest: Vec<usize> = (0..l.dim()).filter(|i| !block.contains(i)).collect();
+        let moved = |x: &DVector<f64>, p: &DMatrix<f64>| {
+            rest.iter().map(|&r| (x[r] - x_plain[r]).abs() / p_plain[(r, r)].sqrt()).fold(0.0, f64::max).max(
+                rest.iter()
+                    .flat_map(|&r| rest.iter().map(move |&c| (r, c)))
+                    .map(|(r, c)| (p[(r, c)] - p_plain[(r, c)]).abs())
+                    .fold(0.0, f64::max),
+            )
+        };
+        assert!(moved(&x_state, &p_state) > 1e-3, "the whole line moves the rest ({:.2e})", moved(&x_state, &p_state));
+        assert_eq!(moved(&x_finger, &p_finger), 0.0, "the finger's scope leaves the rest");
+        let s = p_plain[(k, k)].sqrt();
+        assert!(
+            (x_finger[k] - x_plain[k]).abs() > 0.05 * s || (p_finger[(k, k)] / p_plain[(k, k)] - 1.0).abs() > 0.05,
+            "the angle is corrected: {:.4} ± {:.4} against {:.4} ± {s:.4}",
+            x_finger[k],
+            p_finger[(k, k)].sqrt(),
+            x_plain[k]
+        );
+        assert!(p_finger.clone().cholesky().is_some(), "positive definite");
+    }
+
+    /// All but the scale: a prior that couples θ_0_1 to the scale (the quaternion's radial
+    /// direction `u = q/|q|`) and to finger 0's proximal length. The whole line moves the
+    /// scale `|q|²`; without the scale the quaternion's move is orthogonal to u and the
+    /// scale's variance `uᵀ P_qq u` is kept (both to rounding), while the length still moves
+    /// with the corrected angle.
+    #[test]
+    fn all_but_the_scale_moves_the_shape_and_leaves_the_scale() {
+        let (model, truth, obs) = facing_camera();
+        let l = model.layout();
+        let (k, r) = (l.theta(0, 1), l.r(0, 1));
+        let q = l.quaternion();
+        let u = truth.rows(q.start, 4).normalize();
+        let mut prior = truth.clone();
+        prior[k] = 0.15;
+        let mut p: DMatrix<f64> = DMatrix::identity(l.dim(), l.dim()) * 1e-6;
+        p[(k, k)] = 0.01;
+        p[(r, r)] = 4.0;
+        let (sk, sr, sq) = (0.1, 2.0, 0.02);
+        p[(k, r)] = 0.5 * sk * sr;
+        p[(r, k)] = p[(k, r)];
+        for a in 0..4 {
+            for b in 0..4 {
+                p[(q.start + a, q.start + b)] += sq * sq * u[a] * u[b];
+            }
+            p[(k, q.start + a)] = 0.5 * sk * sq * u[a];
+            p[(q.start + a, k)] = p[(k, q.start + a)];
+        }
+        assert!(p.clone().cholesky().is_some());
+        let noise = ObsNoise::default();
+        let update = |scope| {
+            let folds = [FlexionBound { index: k, lower: 0.0, upper: std::f64::consts::FRAC_PI_2, finger: 0, scope }];
+            crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, &folds)
+        };
+        let (x_plain, p_plain) = crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, &[]);
+        // The scale's direction at the mean the correction starts from.
+        let u = x_plain.rows(q.start, 4).normalize();
+        let scale_moves = |x: &DVector<f64>, p: &DMatrix<f64>| {
+            let dq = x.rows(q.start, 4) - x_plain.rows(q.start, 4);
+            let var = |p: &DMatrix<f64>| (u.transpose() * p.view((q.start, q.start), (4, 4)) * &u)[0];
+            (dq.dot(&u).abs() / sq, (var(p) / var(&p_plain) - 1.0).abs())
+        };
+        let (x_state, p_state) = update(FoldScope::State);
+        let (x_no, p_no) = update(FoldScope::AllButScale);
+        let (mean_state, var_state) = scale_moves(&x_state, &p_state);
+        let (mean_no, var_no) = scale_moves(&x_no, &p_no);
+        assert!(mean_state > 1e-3 || var_state > 1e-3, "the whole line moves the scale: {mean_state:.2e}, {var_state:.2e}");
+        assert!(mean_no < 1e-12 && var_no < 1e-9, "the scale is left: {mean_no:.2e}, {var_no:.2e}");
+        assert!((x_no[r] - x_plain[r]).abs() > 1e-3 * sr, "the length moves: {} against {}", x_no[r], x_plain[r]);
+        assert!(p_no.clone().cholesky().is_some(), "positive definite");
     }
 }

@@ -30,7 +30,7 @@ use nalgebra::{DMatrix, DVector};
 
 /// Defined beside the observation it describes; this path stays for the tracker's users.
 pub use crate::observation::ObsNoise;
-pub use config::{CurvatureInflation, LimitFeedback, TrackerConfig, MAX_FIXED_SCALE};
+pub use config::{CurvatureInflation, FoldScope, LimitFeedback, TrackerConfig, MAX_FIXED_SCALE};
 pub use estimate::{Estimate, HypothesisEvent, HypothesisSummary, MixtureBand, ScaleFreeLength, StepDiagnostics};
 pub use fixed_scale::FIXED_SCALE_REL_STD;
 pub use noise::{ProcessNoise, DEFAULT_SHAPE_NOISE, SHAPE_VARIANCE_FLOOR};
@@ -194,11 +194,16 @@ impl Tracker {
             }
         };
         let folds = if config.fold_correction {
+            // With the scale held fixed it is not estimated: nothing to leave alone.
+            let scope = match config.fold_scope {
+                FoldScope::AllButScale if config.fixed_scale.is_some() => FoldScope::State,
+                scope => scope,
+            };
             (0..model.finger_count())
-                .flat_map(|f| (1..4).map(move |j| layout.theta(f, j)))
-                .map(|index| {
+                .flat_map(|f| (1..4).map(move |j| (f, layout.theta(f, j))))
+                .map(|(f, index)| {
                     let (lower, upper) = constraints.entry_bounds(index);
-                    fold::FlexionBound { index, lower, upper }
+                    fold::FlexionBound { index, lower, upper, finger: f, scope }
                 })
                 .filter(|b| b.lower.is_finite() || b.upper.is_finite())
                 .collect()
