@@ -2,7 +2,8 @@
 
 use handfit_core::observation::Observation;
 use handfit_core::tracker::{
-    CurvatureInflation, FixedLagSmoother, FoldScope, LimitFeedback, SmootherConfig, Tracker, TrackerConfig, UpdateMethod,
+    CurvatureInflation, FixedLagSmoother, FoldScope, LimitFeedback, SmootherConfig, Tracker, TrackerConfig,
+    UpdateMethod,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;

@@ -320,7 +320,13 @@ mod tests {
         let mut p = DMatrix::identity(l.dim(), l.dim()) * 1e-30;
         p[(k, k)] = s0 * s0;
         let noise = ObsNoise::default();
-        let bounds = [FlexionBound { index: k, lower: 0.0, upper: std::f64::consts::FRAC_PI_2, finger: 0, scope: FoldScope::State }];
+        let bounds = [FlexionBound {
+            index: k,
+            lower: 0.0,
+            upper: std::f64::consts::FRAC_PI_2,
+            finger: 0,
+            scope: FoldScope::State,
+        }];
         let update = |folds: &[FlexionBound]| {
             let (x, cov) =
                 crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, folds);
@@ -384,7 +390,13 @@ mod tests {
         p[(k0, k1)] = rho * s0 * s0;
         p[(k1, k0)] = rho * s0 * s0;
         let noise = ObsNoise::default();
-        let bounds = [FlexionBound { index: k0, lower: 0.0, upper: std::f64::consts::FRAC_PI_2, finger: 0, scope: FoldScope::State }];
+        let bounds = [FlexionBound {
+            index: k0,
+            lower: 0.0,
+            upper: std::f64::consts::FRAC_PI_2,
+            finger: 0,
+            scope: FoldScope::State,
+        }];
         let moved = |obs: &Observation| {
             let update = |folds: &[FlexionBound]| {
                 crate::tracker::tests::plain_ekf_update(&model, obs, &noise, &prior, &prior, &p, false, folds)
@@ -496,7 +508,8 @@ mod tests {
         }
         assert!(p.clone().cholesky().is_some());
         let noise = ObsNoise::default();
-        let bound = |scope| [FlexionBound { index: k, lower: 0.0, upper: std::f64::consts::FRAC_PI_2, finger: 0, scope }];
+        let bound =
+            |scope| [FlexionBound { index: k, lower: 0.0, upper: std::f64::consts::FRAC_PI_2, finger: 0, scope }];
         let update = |folds: &[FlexionBound]| {
             crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, folds)
         };
@@ -559,7 +572,8 @@ mod tests {
             let folds = [FlexionBound { index: k, lower: 0.0, upper: std::f64::consts::FRAC_PI_2, finger: 0, scope }];
             crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, &folds)
         };
-        let (x_plain, p_plain) = crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, &[]);
+        let (x_plain, p_plain) =
+            crate::tracker::tests::plain_ekf_update(&model, &obs, &noise, &prior, &prior, &p, false, &[]);
         // The scale's direction at the mean the correction starts from.
         let u = x_plain.rows(q.start, 4).normalize();
         let scale_moves = |x: &DVector<f64>, p: &DMatrix<f64>| {
@@ -571,7 +585,10 @@ mod tests {
         let (x_no, p_no) = update(FoldScope::AllButScale);
         let (mean_state, var_state) = scale_moves(&x_state, &p_state);
         let (mean_no, var_no) = scale_moves(&x_no, &p_no);
-        assert!(mean_state > 1e-3 || var_state > 1e-3, "the whole line moves the scale: {mean_state:.2e}, {var_state:.2e}");
+        assert!(
+            mean_state > 1e-3 || var_state > 1e-3,
+            "the whole line moves the scale: {mean_state:.2e}, {var_state:.2e}"
+        );
         assert!(mean_no < 1e-12 && var_no < 1e-9, "the scale is left: {mean_no:.2e}, {var_no:.2e}");
         assert!((x_no[r] - x_plain[r]).abs() > 1e-3 * sr, "the length moves: {} against {}", x_no[r], x_plain[r]);
         assert!(p_no.clone().cholesky().is_some(), "positive definite");
