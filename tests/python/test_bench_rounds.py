@@ -65,3 +65,25 @@ def test_files_of_different_runs_are_refused(tmp_path: Path) -> None:
     out = run(d, "--", c)
     assert out.returncode != 0
     assert "same runs" in out.stderr
+
+
+def test_the_null_probability_of_outside_is_the_rank_count() -> None:
+    # For an odd candidate count the median of its rounds lies above every default round iff
+    # the candidate holds the top (n_c + 1) / 2 ranks of all draws: 2 · C(n_d + (n_c − 1)/2, n_d)
+    # / C(n_d + n_c, n_c) for both sides, 2 / (n_d + 1) for a single candidate round.
+    import importlib.util
+    from importlib.machinery import SourceFileLoader
+    from math import comb
+
+    loader = SourceFileLoader("bench_rounds", str(SCRIPT))
+    spec = importlib.util.spec_from_loader("bench_rounds", loader)
+    assert spec is not None
+    rounds = importlib.util.module_from_spec(spec)
+    loader.exec_module(rounds)
+    for n_d, n_c in [(5, 5), (5, 1), (3, 3), (4, 7), (2, 5)]:
+        expected = 2 * comb(n_d + n_c // 2, n_d) / comb(n_d + n_c, n_c)
+        assert abs(rounds.null_outside(n_d, n_c) - expected) < 1e-12, (n_d, n_c)
+    assert rounds.null_outside(5, 5) == 1 / 6
+    # An even count by Monte Carlo lies between its odd neighbours' exact values.
+    even = rounds.null_outside(5, 4, draws=20_000)
+    assert rounds.null_outside(5, 5) - 0.02 < even < rounds.null_outside(5, 3) + 0.02
