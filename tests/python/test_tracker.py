@@ -553,12 +553,10 @@ def test_a_smoother_used_from_two_threads_says_why_not() -> None:
     np.testing.assert_array_equal(a.mean, b.mean)
 
 
-def test_fold_correction_moves_a_flexion_at_its_limit_toward_its_exact_posterior(model: handfit.HandModel) -> None:
-    # The palm facing the camera (90° about the hand's x axis) and theta_0_1 on its lower limit:
-    # segment 1 lies in the image plane, where the view holds its flexion only to second order.
-    # From a prior 1.5σ inside the limit the plain update keeps the mean about that far from
-    # the truth in its own std; the corrected one brings it nearer. With no limit on the angle
-    # (constraints without bounds) the option changes nothing.
+def at_a_fold(model: handfit.HandModel) -> tuple[int, handfit.Observation, np.ndarray, np.ndarray]:
+    """The palm facing the camera (90° about the hand's x axis) with theta_0_1 on its lower
+    limit, the noise-free record there, and a prior 1.5σ inside the limit on that angle alone
+    (0.15 ± 0.1): the angle's index, the record, the prior's mean and covariance."""
     x = generic_state(model)
     x[model.index("q0") : model.index("q3") + 1] = [np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0]
     k = model.index("theta_0_1")
@@ -568,6 +566,16 @@ def test_fold_correction_moves_a_flexion_at_its_limit_toward_its_exact_posterior
     prior[k] = 0.15
     p0 = np.eye(model.state_dim) * 1e-6
     p0[k, k] = 0.1**2
+    return k, obs, prior, p0
+
+
+def test_fold_correction_moves_a_flexion_at_its_limit_toward_its_exact_posterior(model: handfit.HandModel) -> None:
+    # The palm facing the camera (90° about the hand's x axis) and theta_0_1 on its lower limit:
+    # segment 1 lies in the image plane, where the view holds its flexion only to second order.
+    # From a prior 1.5σ inside the limit the plain update keeps the mean about that far from
+    # the truth in its own std; the corrected one brings it nearer. With no limit on the angle
+    # (constraints without bounds) the option changes nothing.
+    k, obs, prior, p0 = at_a_fold(model)
     z = {}
     for fold in (False, True):
         t = handfit.Tracker(
@@ -598,15 +606,8 @@ def test_fold_scope_finger_leaves_the_shape_where_the_whole_line_moves_it(model:
     # The same fold as above, with theta_0_1 correlated (0.6) with finger 0's proximal length:
     # the whole regression line ("state") moves the length with the corrected angle; the
     # finger's scope leaves the length's mean and variance alone.
-    x = generic_state(model)
-    x[model.index("q0") : model.index("q3") + 1] = [np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0]
-    k, r = model.index("theta_0_1"), model.index("r_0_1")
-    x[k] = 0.0
-    obs = handfit.project(model, x)
-    prior = x.copy()
-    prior[k] = 0.15
-    p0 = np.eye(model.state_dim) * 1e-6
-    p0[k, k] = 0.1**2
+    k, obs, prior, p0 = at_a_fold(model)
+    r = model.index("r_0_1")
     p0[r, r] = 2.0**2
     p0[k, r] = p0[r, k] = 0.6 * 0.1 * 2.0
 
