@@ -230,8 +230,10 @@ impl Counter {
     ///
     /// The rows' records, counted columns and prefix sums are walked together (no index
     /// per row, so no bounds check per row), the sums in locals. A row's spans, in order
-    /// of first column, are swept once, `covered_to` the first column not yet counted. Not inlined into [`Counter::evaluate_shapes`], so that the span
-    /// collection there is compiled on its own.
+    /// of first column, are merged into runs as they come ([`merge_runs`]), and only each
+    /// run is clipped and looked up in the prefix sums. Not inlined into
+    /// [`Counter::evaluate_shapes`], so that the span collection there is compiled on its
+    /// own.
     #[inline(never)]
     fn count_rows(&mut self, j0: usize, j1: usize) -> (u32, u32) {
         let (stride, w1) = (self.span_stride, self.width as usize + 1);
@@ -245,20 +247,41 @@ impl Counter {
                 continue;
             }
             let (lo, hi) = (lo as u32, hi as u32);
-            let mut covered_to = lo; // first column not yet counted
-            for &span in &record[1..=n] {
-                let a = ((span >> 32) as u32).max(covered_to);
-                let b = (span as u32).min(hi);
-                if a > b {
-                    continue;
+            merge_runs(&record[1..=n], |s, e| {
+                let (a, b) = (s.max(lo), e.min(hi));
+                if a <= b {
+                    rendered += b - a + 1;
+                    intersection += prefix[b as usize + 1] - prefix[a as usize];
                 }
-                rendered += b - a + 1;
-                intersection += prefix[b as usize + 1] - prefix[a as usize];
-                covered_to = b + 1;
-            }
+            });
         }
         (rendered, intersection)
     }
+}
+
+/// Calls `run(s, e)` for each maximal run of columns `s..=e` covered by `spans` (at least
+/// one, in order of first column, each `i0 << 32 | i1` with `i0 ≤ i1 < 2^32 − 1`): a span
+/// that starts at most one column past the current run's end extends it, any other starts
+/// the next run. The runs are disjoint, in increasing order, and their union is the spans'
+/// union, so a count over the runs (clipped to a range) is the count of the same pixels as
+/// a sweep over the spans that counts each span's part not yet counted (what the count did
+/// before, [`sweep_reference`] in the tests): integer sums of the same set, the same `u32`.
+/// The prefix sums are looked up once per run (about 1.3 per drawn row on
+/// `fixtures/two_finger`) instead of once per span (about 2.3).
+#[inline]
+fn merge_runs(spans: &[u64], mut run: impl FnMut(u32, u32)) {
+    let split = |span: u64| ((span >> 32) as u32, span as u32);
+    let (mut s, mut e) = split(spans[0]);
+    for &span in &spans[1..] {
+        let (a, b) = split(span);
+        if a > e + 1 {
+            run(s, e);
+            (s, e) = (a, b);
+        } else {
+            e = e.max(b);
+        }
+    }
+    run(s, e);
 }
 
 /// Columns of row `v` (pixel centres) with `(p − point) · d ≥ 0`, clipped to `0..width`.
@@ -334,6 +357,70 @@ mod tests {
             }
         }
         (xor, inter, r)
+    }
+
+    /// The count's former sweep over a row's sorted spans: each span's part right of the
+    /// columns already counted, clipped to `lo..=hi`.
+    fn sweep_reference(spans: &[u64], lo: u32, hi: u32, prefix: &[u32]) -> (u32, u32) {
+        let (mut rendered, mut intersection) = (0, 0);
+        let mut covered_to = lo;
+        for &span in spans {
+            let a = ((span >> 32) as u32).max(covered_to);
+            let b = (span as u32).min(hi);
+            if a > b {
+                continue;
+            }
+            rendered += b - a + 1;
+            intersection += prefix[b as usize + 1] - prefix[a as usize];
+            covered_to = b + 1;
+        }
+        (rendered, intersection)
+    }
+
+    #[test]
+    fn merged_runs_count_as_the_sweep_over_spans() {
+        use crate::sketch::SplitMix64;
+        let mut rng = SplitMix64::new(12);
+        let w = 40u32;
+        for trial in 0..20_000 {
+            // A ragged row of the input and its prefix sums.
+            let row: Vec<u32> = (0..w).map(|_| u32::from(rng.next_f64() < 0.5)).collect();
+            let prefix: Vec<u32> = std::iter::once(0)
+                .chain(row.iter().scan(0, |acc, &b| {
+                    *acc += b;
+                    Some(*acc)
+                }))
+                .collect();
+            // 1 to 8 spans, nested, touching, overlapping and apart, sorted as the records are.
+            let n = 1 + trial % 8;
+            let mut spans: Vec<u64> = (0..n)
+                .map(|_| {
+                    let i0 = (rng.next_f64() * f64::from(w)) as u32;
+                    let len = (rng.next_f64() * if trial % 3 == 0 { 3.0 } else { 15.0 }) as u32;
+                    u64::from(i0) << 32 | u64::from((i0 + len).min(w - 1))
+                })
+                .collect();
+            spans.sort_unstable();
+            let lo = (rng.next_f64() * f64::from(w) * 0.5) as u32;
+            let hi = if trial % 4 == 0 { w - 1 } else { lo + (rng.next_f64() * f64::from(w - lo)) as u32 };
+            let (mut rendered, mut intersection, mut runs) = (0, 0, Vec::new());
+            merge_runs(&spans, |s, e| {
+                runs.push((s, e));
+                let (a, b) = (s.max(lo), e.min(hi));
+                if a <= b {
+                    rendered += b - a + 1;
+                    intersection += prefix[b as usize + 1] - prefix[a as usize];
+                }
+            });
+            assert_eq!((rendered, intersection), sweep_reference(&spans, lo, hi, &prefix), "trial {trial}: {spans:?}");
+            // The runs are disjoint, apart by at least one column, and cover exactly the spans.
+            assert!(runs.windows(2).all(|p| p[0].1 + 1 < p[1].0), "trial {trial}: {runs:?}");
+            for i in 0..w {
+                let in_spans = spans.iter().any(|&s| ((s >> 32) as u32..=s as u32).contains(&i));
+                let in_runs = runs.iter().any(|&(s, e)| (s..=e).contains(&i));
+                assert_eq!(in_spans, in_runs, "trial {trial}, column {i}");
+            }
+        }
     }
 
     #[test]
