@@ -265,9 +265,10 @@ impl Counter {
 /// the next run. The runs are disjoint, in increasing order, and their union is the spans'
 /// union, so a count over the runs (clipped to a range) is the count of the same pixels as
 /// a sweep over the spans that counts each span's part not yet counted (what the count did
-/// before, [`sweep_reference`] in the tests): integer sums of the same set, the same `u32`.
-/// The prefix sums are looked up once per run (about 1.3 per drawn row on
-/// `fixtures/two_finger`) instead of once per span (about 2.3).
+/// before, `sweep_reference` in the tests): integer sums of the same set, the same `u32`.
+/// The prefix sums are then looked up and the clip to the counted columns made once per run
+/// instead of once per span (spans overlap where a finger's links meet at a joint and where
+/// a finger's base lies on the palm).
 #[inline]
 fn merge_runs(spans: &[u64], mut run: impl FnMut(u32, u32)) {
     let split = |span: u64| ((span >> 32) as u32, span as u32);
