@@ -16,7 +16,7 @@ use handfit::core::constraints::ConstraintSet;
 use handfit::core::gaussian::Gaussian;
 use handfit::core::model::HandModel;
 use handfit::core::sim::{paper_hand_shape, RoughPrior, SimConfig, Simulator};
-use handfit::core::tracker::{FixedLagSmoother, SmootherConfig, Tracker, TrackerConfig, UpdateMethod};
+use handfit::core::tracker::{FixedLagSmoother, FoldScope, SmootherConfig, Tracker, TrackerConfig, UpdateMethod};
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 #[derive(Parser)]
@@ -63,10 +63,17 @@ struct Args {
     /// Diagnostics: the filter's observation variance relative to the true one.
     #[arg(long, default_value_t = 1.0)]
     variance_factor: f64,
+    /// Candidate: the fold correction (`TrackerConfig::fold_correction`), along the whole
+    /// regression line or with `--fold-scope` (`state`, `finger`, `pose`, `all_but_scale`).
+    #[arg(long)]
+    fold: bool,
+    /// The fold correction's scope (implies `--fold`).
+    #[arg(long)]
+    fold_scope: Option<String>,
 }
 
 impl Args {
-    fn config(&self) -> TrackerConfig {
+    fn config(&self) -> handfit::core::Result<TrackerConfig> {
         let mut c = TrackerConfig {
             fixed_scale: self.fixed_scale.then_some(1.0),
             max_hypotheses: self.max_hypotheses,
@@ -86,7 +93,11 @@ impl Args {
         n.angle = self.angle_noise.unwrap_or(n.angle);
         n.quaternion = self.quaternion_noise.unwrap_or(n.quaternion);
         c.obs_noise = c.obs_noise.scaled_variance(self.variance_factor);
-        c
+        c.fold_correction = self.fold || self.fold_scope.is_some();
+        if let Some(scope) = &self.fold_scope {
+            c.fold_scope = FoldScope::parse(scope)?;
+        }
+        Ok(c)
     }
 }
 
@@ -109,10 +120,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .smoother
             .then(|| {
                 let (c, m, p) = (cons.clone(), mean.clone(), cov.clone());
-                FixedLagSmoother::new(model.clone(), c, m, p, args.config(), SmootherConfig::default())
+                FixedLagSmoother::new(model.clone(), c, m, p, args.config()?, SmootherConfig::default())
             })
             .transpose()?;
-        let mut tracker = Tracker::new(model.clone(), cons.clone(), mean, cov, args.config())?;
+        let mut tracker = Tracker::new(model.clone(), cons.clone(), mean, cov, args.config()?)?;
         for k in 1..=args.frames {
             let f = sim.next_frame();
             let est = match smoother.as_mut() {
