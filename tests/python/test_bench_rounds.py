@@ -87,3 +87,20 @@ def test_the_null_probability_of_outside_is_the_rank_count() -> None:
     # An even count by Monte Carlo lies between its odd neighbours' exact values.
     even = rounds.null_outside(5, 4, draws=20_000)
     assert rounds.null_outside(5, 5) - 0.02 < even < rounds.null_outside(5, 3) + 0.02
+
+
+def test_the_sign_test_rule_shows_a_candidate_worse_on_most_runs_and_not_on_an_even_split(tmp_path: Path) -> None:
+    # Eight runs: worse on all eight (one-sided p = 2^-8 < 0.01) is shown worse; worse on four
+    # and better on four is not, though both candidates have the same median over runs.
+    names = tuple(f"two_0{i}" for i in range(8))
+    d = [report(tmp_path / f"d{k}.json", 4.0, (4.0,) * 8, names=names) for k in range(2)]
+    worse = [report(tmp_path / f"w{k}.json", 4.0, (5.0,) * 8, names=names) for k in range(2)]
+    split = [report(tmp_path / f"s{k}.json", 4.0, (5.0, 3.0) * 4, names=names) for k in range(2)]
+    out = run(*d, "--", *worse)
+    assert out.returncode == 0, out.stderr
+    assert "worse on 8, better on 0" in out.stdout
+    assert "sign-test rule: shown worse" in out.stdout and "final worst px (one-sided p 0.0039)" in out.stdout
+    out = run(*d, "--", *split)
+    assert out.returncode == 0, out.stderr
+    assert "worse on 4, better on 4" in out.stdout
+    assert "sign-test rule: no paired test shows the candidate worse" in out.stdout
