@@ -198,23 +198,27 @@ fn restrict_gain(model: &HandModel, b: &FlexionBound, x: &DVector<f64>, gain: &D
                 }
             }
         }
-        FoldScope::Pose | FoldScope::AllButScale => {
-            if b.scope == FoldScope::Pose {
-                out.fill(0.0);
-                let shape = l.shape().start;
-                out.rows_mut(0, shape).copy_from(&gain.rows(0, shape));
-            } else {
-                out.copy_from(gain);
-            }
-            // The quaternion's component along q/|q| is the scale's first-order change.
-            let q = l.quaternion();
-            let norm2 = x.rows(q.start, 4).norm_squared();
-            if norm2 > 0.0 {
-                let along = x.rows(q.start, 4).dot(&gain.rows(q.start, 4)) / norm2;
-                for k in q {
-                    out[k] -= along * x[k];
-                }
-            }
+        FoldScope::Pose => {
+            out.fill(0.0);
+            let shape = l.shape().start;
+            out.rows_mut(0, shape).copy_from(&gain.rows(0, shape));
+            without_scale(l.quaternion(), x, gain, out);
+        }
+        FoldScope::AllButScale => {
+            out.copy_from(gain);
+            without_scale(l.quaternion(), x, gain, out);
+        }
+    }
+}
+
+/// Takes from `out` the quaternion's part of `gain` along `q/|q|` at the mean `x` (the scale's
+/// first-order change; `q` the quaternion's range).
+fn without_scale(q: std::ops::Range<usize>, x: &DVector<f64>, gain: &DVector<f64>, out: &mut DVector<f64>) {
+    let norm2 = x.rows(q.start, 4).norm_squared();
+    if norm2 > 0.0 {
+        let along = x.rows(q.start, 4).dot(&gain.rows(q.start, 4)) / norm2;
+        for k in q {
+            out[k] -= along * x[k];
         }
     }
 }
